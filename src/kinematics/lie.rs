@@ -1,0 +1,188 @@
+//! Lie-group helpers for rigid motions, ported from Modern Robotics (Lynch & Park) so that results match
+//! the reference library bit for bit where its branches matter (MatrixLog3's `acosinput` tests, NearZero).
+//! Pure functions on nalgebra fixed-size matrices; no allocation.
+
+use nalgebra::{Matrix3, Matrix4, Matrix6, Vector3, Vector6};
+
+/// Modern Robotics' `NearZero` threshold.
+pub const NEAR_ZERO: f64 = 1e-6;
+
+pub fn near_zero(z: f64) -> bool {
+    z.abs() < NEAR_ZERO
+}
+
+/// ω → [ω] (skew-symmetric).
+pub fn vec_to_so3(w: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -w[2], w[1], w[2], 0.0, -w[0], -w[1], w[0], 0.0)
+}
+
+/// [ω] → ω.
+pub fn so3_to_vec(m: &Matrix3<f64>) -> Vector3<f64> {
+    Vector3::new(m[(2, 1)], m[(0, 2)], m[(1, 0)])
+}
+
+/// V = (ω, v) → [V] ∈ se(3).
+pub fn vec_to_se3(v: &Vector6<f64>) -> Matrix4<f64> {
+    let w = vec_to_so3(&Vector3::new(v[0], v[1], v[2]));
+    let mut m = Matrix4::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&w);
+    m[(0, 3)] = v[3];
+    m[(1, 3)] = v[4];
+    m[(2, 3)] = v[5];
+    m
+}
+
+/// [V] ∈ se(3) → V = (ω, v).
+pub fn se3_to_vec(m: &Matrix4<f64>) -> Vector6<f64> {
+    Vector6::new(
+        m[(2, 1)],
+        m[(0, 2)],
+        m[(1, 0)],
+        m[(0, 3)],
+        m[(1, 3)],
+        m[(2, 3)],
+    )
+}
+
+pub fn rot(t: &Matrix4<f64>) -> Matrix3<f64> {
+    t.fixed_view::<3, 3>(0, 0).into_owned()
+}
+
+pub fn trans(t: &Matrix4<f64>) -> Vector3<f64> {
+    Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)])
+}
+
+pub fn rp_to_trans(r: &Matrix3<f64>, p: &Vector3<f64>) -> Matrix4<f64> {
+    let mut t = Matrix4::identity();
+    t.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+    t[(0, 3)] = p[0];
+    t[(1, 3)] = p[1];
+    t[(2, 3)] = p[2];
+    t
+}
+
+/// Inverse of a homogeneous transform: (Rᵀ, −Rᵀp).
+pub fn trans_inv(t: &Matrix4<f64>) -> Matrix4<f64> {
+    let rt = rot(t).transpose();
+    let p = -(rt * trans(t));
+    rp_to_trans(&rt, &p)
+}
+
+/// The 6×6 adjoint [Ad_T] = [[R, 0], [[p]R, R]].
+pub fn adjoint(t: &Matrix4<f64>) -> Matrix6<f64> {
+    let r = rot(t);
+    let pr = vec_to_so3(&trans(t)) * r;
+    let mut a = Matrix6::zeros();
+    a.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    a.fixed_view_mut::<3, 3>(3, 0).copy_from(&pr);
+    a.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
+    a
+}
+
+/// exp([ω]θ) by Rodrigues' formula.
+pub fn matrix_exp3(so3: &Matrix3<f64>) -> Matrix3<f64> {
+    let omgtheta = so3_to_vec(so3);
+    let theta = omgtheta.norm();
+    if near_zero(theta) {
+        return Matrix3::identity();
+    }
+    let omgmat = so3 / theta;
+    Matrix3::identity() + omgmat * theta.sin() + (omgmat * omgmat) * (1.0 - theta.cos())
+}
+
+/// exp([S]θ) for a twist matrix in se(3).
+pub fn matrix_exp6(se3: &Matrix4<f64>) -> Matrix4<f64> {
+    let so3 = rot(se3);
+    let v = trans(se3);
+    let omgtheta = so3_to_vec(&so3);
+    let theta = omgtheta.norm();
+    if near_zero(theta) {
+        return rp_to_trans(&Matrix3::identity(), &v);
+    }
+    let omgmat = so3 / theta;
+    let r = matrix_exp3(&so3);
+    let g = Matrix3::identity() * theta
+        + omgmat * (1.0 - theta.cos())
+        + (omgmat * omgmat) * (theta - theta.sin());
+    rp_to_trans(&r, &(g * v / theta))
+}
+
+/// The trace test exactly as Modern Robotics computes it: `(R00 + R11 + R22 - 1) / 2.0`.
+fn acos_input(r: &Matrix3<f64>) -> f64 {
+    (r[(0, 0)] + r[(1, 1)] + r[(2, 2)] - 1.0) / 2.0
+}
+
+/// log(R) ∈ so(3), following the library's branches (`>= 1` → zero, `<= -1` → the π branch).
+pub fn matrix_log3(r: &Matrix3<f64>) -> Matrix3<f64> {
+    let c = acos_input(r);
+    if c >= 1.0 {
+        Matrix3::zeros()
+    } else if c <= -1.0 {
+        let omg = if !near_zero(1.0 + r[(2, 2)]) {
+            Vector3::new(r[(0, 2)], r[(1, 2)], 1.0 + r[(2, 2)])
+                * (1.0 / (2.0 * (1.0 + r[(2, 2)])).sqrt())
+        } else if !near_zero(1.0 + r[(1, 1)]) {
+            Vector3::new(r[(0, 1)], 1.0 + r[(1, 1)], r[(2, 1)])
+                * (1.0 / (2.0 * (1.0 + r[(1, 1)])).sqrt())
+        } else {
+            Vector3::new(1.0 + r[(0, 0)], r[(1, 0)], r[(2, 0)])
+                * (1.0 / (2.0 * (1.0 + r[(0, 0)])).sqrt())
+        };
+        vec_to_so3(&(omg * std::f64::consts::PI))
+    } else {
+        let theta = c.acos();
+        (r - r.transpose()) * (theta / 2.0 / theta.sin())
+    }
+}
+
+/// log(T) ∈ se(3).
+pub fn matrix_log6(t: &Matrix4<f64>) -> Matrix4<f64> {
+    let r = rot(t);
+    let p = trans(t);
+    let omgmat = matrix_log3(&r);
+    let mut out = Matrix4::zeros();
+    if omgmat == Matrix3::zeros() {
+        out[(0, 3)] = p[0];
+        out[(1, 3)] = p[1];
+        out[(2, 3)] = p[2];
+        return out;
+    }
+    // The library takes arccos of the raw input; clamping only differs where it would produce NaN.
+    let theta = acos_input(&r).clamp(-1.0, 1.0).acos();
+    let g = Matrix3::identity() - omgmat / 2.0
+        + (omgmat * omgmat) * ((1.0 / theta - 1.0 / (theta / 2.0).tan() / 2.0) / theta);
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&omgmat);
+    let v = g * p;
+    out[(0, 3)] = v[0];
+    out[(1, 3)] = v[1];
+    out[(2, 3)] = v[2];
+    out
+}
+
+/// Interpolates in SE(3) along the geodesic: `from · exp(s · log(from⁻¹ · to))`.
+pub fn interpolate(from: &Matrix4<f64>, to: &Matrix4<f64>, s: f64) -> Matrix4<f64> {
+    let rel = matrix_log6(&(trans_inv(from) * to));
+    from * matrix_exp6(&(rel * s))
+}
+
+/// Re-orthonormalises a rotation that accumulated floating-point drift (polar projection via SVD).
+pub fn project_to_so3(r: &Matrix3<f64>) -> Matrix3<f64> {
+    let svd = r.svd(true, true);
+    match (svd.u, svd.v_t) {
+        (Some(u), Some(vt)) => {
+            let mut p = u * vt;
+            if p.determinant() < 0.0 {
+                let mut u2 = u;
+                u2.column_mut(2).neg_mut();
+                p = u2 * vt;
+            }
+            p
+        }
+        _ => *r,
+    }
+}
+
+/// Rotation about a unit axis by angle (Rodrigues).
+pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
+    matrix_exp3(&vec_to_so3(&(axis * angle)))
+}

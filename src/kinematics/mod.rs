@@ -1,0 +1,13 @@
+//! ViperX 300s kinematics on nalgebra: SE(3)/so(3) exp and log, adjoint, product-of-exponentials FK, the
+//! space Jacobian, Newton–Raphson IKinSpace (Modern Robotics) and a damped least-squares solver.
+//! Pure math: no I/O, no clocks. The arm itself is data (`ArmModel`, from a robot description TOML).
+
+pub mod chain;
+pub mod ik;
+pub mod lie;
+pub mod robot;
+
+pub use chain::{fkin_space, jacobian_space, manipulability};
+pub use ik::{ikin_dls, ikin_space, space_error, DlsParams, IkSolution, IkTolerance};
+pub use robot::{ArmModel, DescriptionError, GripperRange, JointLimits, NamedPoses};
+pub mod jsonl;

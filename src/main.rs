@@ -1,0 +1,12 @@
+use clap::Parser;
+
+fn main() {
+    let cli = untether::cli::Cli::parse();
+    match untether::cli::run(cli) {
+        Ok(code) => std::process::exit(code),
+        Err(e) => {
+            eprintln!("untether: {e:#}");
+            std::process::exit(2);
+        }
+    }
+}

@@ -1,0 +1,255 @@
+//! Teleop configuration: the numbers of SPEC §2 as data (defaults embedded from `src/config/teleop.toml`).
+
+use serde::{Deserialize, Serialize};
+
+pub const DEFAULT_TELEOP_TOML: &str = include_str!("../config/teleop.toml");
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeleopConfig {
+    pub rate_hz: f64,
+    pub input: InputConfig,
+    pub arm: ArmSpeedConfig,
+    pub speed: SpeedConfig,
+    pub workspace: WorkspaceConfig,
+    pub ik: IkConfig,
+    pub fallback: FallbackConfig,
+    pub gripper: GripperConfig,
+    pub base: BaseConfig,
+    pub home: HomeConfig,
+    pub exit: ExitConfig,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputConfig {
+    pub deadzone: f64,
+    pub staleness_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmSpeedConfig {
+    pub linear_speed: f64,
+    pub angular_speed: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedConfig {
+    pub default: f64,
+    pub min: f64,
+    pub max: f64,
+    pub step: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkspaceConfig {
+    pub x_min: f64,
+    pub x_max: f64,
+    pub y_min: f64,
+    pub y_max: f64,
+    pub z_max: f64,
+    pub z_floor_retracted: f64,
+    pub z_floor_extended: f64,
+    pub message_every_ticks: u32,
+}
+
+impl WorkspaceConfig {
+    /// z_min(x): linear from z_floor_retracted at x_min to z_floor_extended at x_max (x clamped).
+    pub fn z_floor(&self, x: f64) -> f64 {
+        let xc = x.clamp(self.x_min, self.x_max);
+        let slope = (self.z_floor_extended - self.z_floor_retracted) / (self.x_max - self.x_min);
+        self.z_floor_retracted + slope * (xc - self.x_min)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IkSolverKind {
+    Newton,
+    Dls,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkConfig {
+    pub solver: IkSolverKind,
+    pub eomg: f64,
+    pub ev: f64,
+    pub max_iterations: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FallbackConfig {
+    pub max_consecutive_fails: u32,
+    pub factor: f64,
+    pub status_every_ticks: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperConfig {
+    pub step: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseConfig {
+    pub max_linear: f64,
+    pub max_angular: f64,
+    pub accel_linear: f64,
+    pub accel_angular: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HomeConfig {
+    pub duration_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExitConfig {
+    pub ps_hold_s: f64,
+}
+
+impl Default for TeleopConfig {
+    fn default() -> Self {
+        // The embedded defaults are checked by a unit test; a failure here is a build defect.
+        Self::from_toml(DEFAULT_TELEOP_TOML, "<embedded teleop.toml>")
+            .unwrap_or_else(|e| panic!("{e}"))
+    }
+}
+
+impl TeleopConfig {
+    pub fn dt(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
+        let cfg: TeleopConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|message| ConfigError::Invalid {
+            path: path.to_string(),
+            message,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Checks ranges; the message names the key, quotes the value and says what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v}: must be a positive number"))
+            }
+        };
+        pos("rate_hz", self.rate_hz)?;
+        if !(0.0..1.0).contains(&self.input.deadzone) {
+            return Err(format!(
+                "input.deadzone = {}: must be in [0, 1)",
+                self.input.deadzone
+            ));
+        }
+        pos("input.staleness_s", self.input.staleness_s)?;
+        pos("arm.linear_speed", self.arm.linear_speed)?;
+        pos("arm.angular_speed", self.arm.angular_speed)?;
+        let s = &self.speed;
+        if !(s.min > 0.0 && s.min <= s.default && s.default <= s.max && s.step > 0.0) {
+            return Err(format!(
+                "speed: need 0 < min ({}) <= default ({}) <= max ({}) and step ({}) > 0",
+                s.min, s.default, s.max, s.step
+            ));
+        }
+        let w = &self.workspace;
+        if !(w.x_min < w.x_max && w.y_min < w.y_max) {
+            return Err(format!(
+                "workspace: need x_min < x_max ({} < {}) and y_min < y_max ({} < {})",
+                w.x_min, w.x_max, w.y_min, w.y_max
+            ));
+        }
+        if !(w.z_floor_retracted < w.z_max && w.z_floor_extended < w.z_max) {
+            return Err(format!(
+                "workspace: the z floors ({}, {}) must lie below z_max ({})",
+                w.z_floor_retracted, w.z_floor_extended, w.z_max
+            ));
+        }
+        pos("ik.eomg", self.ik.eomg)?;
+        pos("ik.ev", self.ik.ev)?;
+        if self.ik.max_iterations == 0 {
+            return Err("ik.max_iterations = 0: must be at least 1".into());
+        }
+        if !(self.fallback.factor > 0.0 && self.fallback.factor <= 1.0) {
+            return Err(format!(
+                "fallback.factor = {}: must be in (0, 1]",
+                self.fallback.factor
+            ));
+        }
+        pos("gripper.step", self.gripper.step)?;
+        pos("base.max_linear", self.base.max_linear)?;
+        pos("base.max_angular", self.base.max_angular)?;
+        pos("base.accel_linear", self.base.accel_linear)?;
+        pos("base.accel_angular", self.base.accel_angular)?;
+        pos("home.duration_s", self.home.duration_s)?;
+        pos("exit.ps_hold_s", self.exit.ps_hold_s)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_defaults_parse() {
+        let c = TeleopConfig::default();
+        assert_eq!(c.rate_hz, 50.0);
+        assert!((c.workspace.z_floor(0.10) - 0.20).abs() < 1e-12);
+        assert!((c.workspace.z_floor(0.65) + 0.05).abs() < 1e-12);
+        assert!((c.workspace.z_floor(0.375) - (0.20 - 0.4545 * 0.275)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn bad_values_name_the_key() {
+        let bad = DEFAULT_TELEOP_TOML.replace("deadzone = 0.15", "deadzone = 1.5");
+        let e = TeleopConfig::from_toml(&bad, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("t.toml") && e.contains("input.deadzone = 1.5"),
+            "{e}"
+        );
+        let unknown = format!("{DEFAULT_TELEOP_TOML}\nbogus = 1\n");
+        let e = TeleopConfig::from_toml(&unknown, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bogus"), "{e}");
+    }
+}

@@ -1,0 +1,9 @@
+//! The pure teleop core: `step(&mut TeleopState, &InputSnapshot, &Feedback, now) -> (Commands, status)`.
+//! No I/O, no clock reads, no terminal, no ROS: time is an argument. Everything safety-relevant (joint
+//! limits, workspace box, IK fallback, deadman, staleness, recording state) lives here.
+
+pub mod config;
+pub mod types;
+
+pub use config::{ConfigError, TeleopConfig};
+pub use types::*;

@@ -1,0 +1,391 @@
+//! The values that cross the teleop core's boundary: what comes in (an input snapshot, measured robot
+//! state, the time) and what goes out (commands, effects, operator messages, a status snapshot for the
+//! console). Plain data, serialisable, no behaviour beyond small helpers.
+
+use serde::{Deserialize, Serialize};
+
+/// The two arms. Index 0 = left, 1 = right everywhere (arrays, state vectors, topics).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Side {
+    Left,
+    Right,
+}
+
+impl Side {
+    pub const BOTH: [Side; 2] = [Side::Left, Side::Right];
+    pub fn index(self) -> usize {
+        match self {
+            Side::Left => 0,
+            Side::Right => 1,
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Left => "left",
+            Side::Right => "right",
+        }
+    }
+    /// As the operator messages spell it: "LEFT", "RIGHT".
+    pub fn upper(self) -> &'static str {
+        match self {
+            Side::Left => "LEFT",
+            Side::Right => "RIGHT",
+        }
+    }
+}
+
+/// Which arm(s) the sticks drive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ArmSelection {
+    Left,
+    Right,
+    Both,
+}
+
+impl ArmSelection {
+    pub fn includes(self, side: Side) -> bool {
+        matches!(
+            (self, side),
+            (ArmSelection::Both, _)
+                | (ArmSelection::Left, Side::Left)
+                | (ArmSelection::Right, Side::Right)
+        )
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            ArmSelection::Left => "left",
+            ArmSelection::Right => "right",
+            ArmSelection::Both => "both",
+        }
+    }
+}
+
+/// PS4 buttons (names as in scripts, keymaps and the ROS joy node's DualShock 4 layout).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Button {
+    #[serde(alias = "x")]
+    Cross,
+    Circle,
+    Triangle,
+    Square,
+    L1,
+    R1,
+    L2,
+    R2,
+    Share,
+    Options,
+    Ps,
+    L3,
+    R3,
+    DpadUp,
+    DpadDown,
+    DpadLeft,
+    DpadRight,
+}
+
+impl Button {
+    pub const ALL: [Button; 17] = [
+        Button::Cross,
+        Button::Circle,
+        Button::Triangle,
+        Button::Square,
+        Button::L1,
+        Button::R1,
+        Button::L2,
+        Button::R2,
+        Button::Share,
+        Button::Options,
+        Button::Ps,
+        Button::L3,
+        Button::R3,
+        Button::DpadUp,
+        Button::DpadDown,
+        Button::DpadLeft,
+        Button::DpadRight,
+    ];
+    fn bit(self) -> u32 {
+        1 << (self as u32)
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Button::Cross => "cross",
+            Button::Circle => "circle",
+            Button::Triangle => "triangle",
+            Button::Square => "square",
+            Button::L1 => "l1",
+            Button::R1 => "r1",
+            Button::L2 => "l2",
+            Button::R2 => "r2",
+            Button::Share => "share",
+            Button::Options => "options",
+            Button::Ps => "ps",
+            Button::L3 => "l3",
+            Button::R3 => "r3",
+            Button::DpadUp => "dpad_up",
+            Button::DpadDown => "dpad_down",
+            Button::DpadLeft => "dpad_left",
+            Button::DpadRight => "dpad_right",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<Button> {
+        let s = s.to_ascii_lowercase();
+        if s == "x" {
+            return Some(Button::Cross);
+        }
+        Button::ALL.into_iter().find(|b| b.name() == s)
+    }
+}
+
+/// Stick axes; +1 = left / up, as the ROS joy node reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axis {
+    LeftX,
+    LeftY,
+    RightX,
+    RightY,
+}
+
+impl Axis {
+    pub const ALL: [Axis; 4] = [Axis::LeftX, Axis::LeftY, Axis::RightX, Axis::RightY];
+    pub fn index(self) -> usize {
+        self as usize
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Axis::LeftX => "left_x",
+            Axis::LeftY => "left_y",
+            Axis::RightX => "right_x",
+            Axis::RightY => "right_y",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<Axis> {
+        Axis::ALL
+            .into_iter()
+            .find(|a| a.name() == s.to_ascii_lowercase())
+    }
+}
+
+/// Held buttons as a bit set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct ButtonSet(pub u32);
+
+impl ButtonSet {
+    pub fn contains(self, b: Button) -> bool {
+        self.0 & b.bit() != 0
+    }
+    pub fn set(&mut self, b: Button, held: bool) {
+        if held {
+            self.0 |= b.bit();
+        } else {
+            self.0 &= !b.bit();
+        }
+    }
+    pub fn with(mut self, b: Button) -> Self {
+        self.set(b, true);
+        self
+    }
+    /// Buttons held now that were not held in `before` (rising edges).
+    pub fn pressed_since(self, before: ButtonSet) -> impl Iterator<Item = Button> {
+        Button::ALL
+            .into_iter()
+            .filter(move |b| self.contains(*b) && !before.contains(*b))
+    }
+    pub fn iter(self) -> impl Iterator<Item = Button> {
+        Button::ALL.into_iter().filter(move |b| self.contains(*b))
+    }
+}
+
+/// The state of a (possibly virtual) gamepad: raw stick values in [-1, 1] (no deadzone applied yet:
+/// the core applies the one deadzone) and held buttons.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PadState {
+    pub axes: [f64; 4],
+    pub buttons: ButtonSet,
+}
+
+impl PadState {
+    pub fn axis(&self, a: Axis) -> f64 {
+        self.axes[a.index()]
+    }
+    pub fn held(&self, b: Button) -> bool {
+        self.buttons.contains(b)
+    }
+}
+
+/// Discrete, one-shot operator actions (from keyboard keys, the UI, or resolved from pad edges).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "action", content = "arg")]
+pub enum CoreAction {
+    SelectArm(ArmSelection),
+    SpeedUp,
+    SpeedDown,
+    ToggleRecording,
+    DiscardTake,
+    /// Smooth joint-space move of the given arm(s) to the home pose.
+    Home(ArmSelection),
+    /// Home whatever is selected (the Options button).
+    HomeSelected,
+    /// Smooth joint-space move to the sleep pose.
+    Sleep(ArmSelection),
+    /// Stop every arm where it is and zero the base (cancels home moves).
+    Hold,
+}
+
+/// Everything the core sees from the operator on one tick.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct InputSnapshot {
+    pub pad: PadState,
+    /// When the device last vouched for `pad` (seconds, same clock as `now`). `None`: no device, or
+    /// the device was lost. Older than `input.staleness_s` counts as all-released.
+    pub stamp: Option<f64>,
+    /// One-shot actions since the last tick, in order.
+    pub actions: Vec<CoreAction>,
+}
+
+/// What the robot reports, fed back into the core each tick (for status and for seeding).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Feedback {
+    /// Measured arm joints, when the robot reports them.
+    pub q_meas: [Option<[f64; 6]>; 2],
+    pub gripper_meas: [Option<f64>; 2],
+    /// Set when the robot's state stream is stale (e.g. joint_states older than 200 ms): arms hold, base zero.
+    pub robot_stale: bool,
+}
+
+/// A command to one arm for this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArmCommand {
+    /// Commanded joints (rad), always inside the buffered limits.
+    pub q: [f64; 6],
+    /// Gripper motor joint (rad).
+    pub gripper: f64,
+}
+
+/// Base velocity command.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct BaseCommand {
+    pub v: f64,
+    pub w: f64,
+}
+
+/// Side effects the edge executes (the recorder, the app). Data, never I/O.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Effect {
+    StartEpisode,
+    StopEpisode,
+    DiscardEpisode,
+    /// PS held long enough: the program exits (holding the robot, finalising the dataset).
+    Quit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Level {
+    Info,
+    Warn,
+    Error,
+}
+
+/// An operator message (throttled by the core, never one per tick).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Message {
+    pub level: Level,
+    pub text: String,
+}
+
+/// The per-arm IK state shown to the operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IkStatus {
+    /// Solved and commanded this tick.
+    Ok,
+    /// Not moving (arm unselected, no input, stale input, or homing finished): holds its joints.
+    Hold,
+    /// IK failed or was rejected this tick: holding the last good joints.
+    Fail,
+    /// After repeated failures the target is being pulled back toward the last good pose.
+    Fallback,
+    /// Executing a joint-space move to a named pose.
+    Homing,
+}
+
+impl IkStatus {
+    pub fn name(self) -> &'static str {
+        match self {
+            IkStatus::Ok => "ok",
+            IkStatus::Hold => "hold",
+            IkStatus::Fail => "fail",
+            IkStatus::Fallback => "fallback",
+            IkStatus::Homing => "homing",
+        }
+    }
+}
+
+/// Per-arm status snapshot for the console.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ArmStatus {
+    pub selected: bool,
+    /// Commanded joints and gripper.
+    pub q: [f64; 6],
+    pub gripper: f64,
+    /// Clamped target position (m, arm base frame) and orientation as roll/pitch/yaw (rad, display only).
+    pub target: [f64; 3],
+    pub target_rpy: [f64; 3],
+    /// EE position from FK of the commanded joints.
+    pub ee_cmd: [f64; 3],
+    /// EE position from FK of the measured joints, when reported.
+    pub ee_meas: Option<[f64; 3]>,
+    pub q_meas: Option<[f64; 6]>,
+    /// Distance (m) from the target to the nearer wall along x, y and z (z uses the z floor at target x).
+    pub workspace_margin: [f64; 3],
+    /// Distance (rad) from each commanded joint to its nearer buffered limit.
+    pub joint_margin: [f64; 6],
+    pub ik: IkStatus,
+    pub consecutive_fails: u32,
+    pub fallback_active: bool,
+    /// 2-norm condition number of the space Jacobian at the commanded joints.
+    pub condition: f64,
+    pub manipulability: f64,
+    /// IK iterations used on this tick (0 when IK was not called).
+    pub ik_iterations: usize,
+    /// The wall(s) the target is pressed against this tick, if any.
+    pub at_wall: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BaseStatus {
+    pub v: f64,
+    pub w: f64,
+    pub deadman: bool,
+}
+
+/// The whole status snapshot after one tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TeleopStatus {
+    pub tick: u64,
+    pub t: f64,
+    pub selected: ArmSelection,
+    pub speed: f64,
+    pub arms: [ArmStatus; 2],
+    pub base: BaseStatus,
+    /// Input is stale or missing: everything holds.
+    pub input_stale: bool,
+    pub robot_stale: bool,
+    pub recording: bool,
+    /// Seconds PS has been held (0 when not held), for the console's exit countdown.
+    pub ps_held_s: f64,
+}
+
+/// The output of one control tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Commands {
+    pub arms: [ArmCommand; 2],
+    pub base: BaseCommand,
+    pub effects: Vec<Effect>,
+    pub messages: Vec<Message>,
+}

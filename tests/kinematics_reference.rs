@@ -1,0 +1,216 @@
+//! Cross-check against the real Modern Robotics library: `../shared/kinematics/vx300s_reference_public.json`
+//! (written by modern_robotics 1.1.1). Tolerances are the ones its README gives.
+
+use nalgebra::{Matrix4, Matrix6, Vector6};
+use serde_json::Value;
+use untether::kinematics::{self as kin, lie, ArmModel, IkTolerance};
+
+fn reference() -> Value {
+    let dir = std::env::var("UNTETHER_SHARED")
+        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared").to_string());
+    let path = format!("{dir}/kinematics/vx300s_reference_public.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
+        panic!("reference data {path} is missing ({e}); set UNTETHER_SHARED to the shared/ folder")
+    });
+    serde_json::from_str(&text).expect("reference JSON parses")
+}
+
+fn m4(v: &Value) -> Matrix4<f64> {
+    Matrix4::from_fn(|r, c| v[r][c].as_f64().unwrap())
+}
+fn m6(v: &Value) -> Matrix6<f64> {
+    Matrix6::from_fn(|r, c| v[r][c].as_f64().unwrap())
+}
+fn v6(v: &Value) -> Vector6<f64> {
+    Vector6::from_fn(|i, _| v[i].as_f64().unwrap())
+}
+fn max_abs<const R: usize, const C: usize>(
+    a: &nalgebra::SMatrix<f64, R, C>,
+    b: &nalgebra::SMatrix<f64, R, C>,
+) -> f64 {
+    (a - b).abs().max()
+}
+
+#[test]
+fn robot_description_matches_the_library() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    assert_eq!(arm.slist, m6(&r["robot"]["Slist"]), "Slist");
+    assert_eq!(arm.m, m4(&r["robot"]["M"]), "M");
+    let lim = &r["robot"]["joint_limits"];
+    for i in 0..6 {
+        assert_eq!(arm.limits.lower[i], lim["lower"][i].as_f64().unwrap());
+        assert_eq!(arm.limits.upper[i], lim["upper"][i].as_f64().unwrap());
+    }
+    let start = &r["robot"]["named_poses"]["aloha_start"];
+    assert_eq!(
+        arm.poses.home.to_vec(),
+        start["thetalist"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect::<Vec<_>>()
+    );
+    assert!(
+        max_abs(
+            &arm.fk(&Vector6::from_column_slice(&arm.poses.home)),
+            &m4(&start["T"])
+        ) < 1e-12
+    );
+}
+
+#[test]
+fn fk_matches_to_1e_12() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    let cases = r["fk_cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 100);
+    for c in cases {
+        let t = arm.fk(&v6(&c["thetalist"]));
+        let e = max_abs(&t, &m4(&c["T"]));
+        assert!(e <= 1e-12, "{}: |ΔT| = {e}", c["id"]);
+    }
+}
+
+#[test]
+fn jacobian_matches_to_1e_12() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    for c in r["jacobian_cases"].as_array().unwrap() {
+        let j = arm.jacobian(&v6(&c["thetalist"]));
+        let e = max_abs(&j, &m6(&c["Js"]));
+        assert!(e <= 1e-12, "{}: |ΔJ| = {e}", c["id"]);
+    }
+}
+
+#[test]
+fn matrix_log6_matches_to_1e_12_including_edge_branches() {
+    let r = reference();
+    let cases = r["matrixlog6_cases"].as_array().unwrap();
+    assert!(cases
+        .iter()
+        .any(|c| c["kind"].as_str().unwrap().starts_with("edge:")));
+    for c in cases {
+        let se3 = lie::matrix_log6(&m4(&c["T"]));
+        let e = max_abs(&se3, &m4(&c["se3"]));
+        assert!(e <= 1e-12, "{} ({}): |Δlog| = {e}", c["id"], c["kind"]);
+        let v = lie::se3_to_vec(&se3);
+        assert!(max_abs(&v, &v6(&c["V"])) <= 1e-12, "{}: V", c["id"]);
+    }
+}
+
+#[test]
+fn trans_inv_matches_to_1e_12() {
+    let r = reference();
+    for c in r["transinv_cases"].as_array().unwrap() {
+        let e = max_abs(&lie::trans_inv(&m4(&c["T"])), &m4(&c["T_inv"]));
+        assert!(e <= 1e-12, "{}: {e}", c["id"]);
+    }
+}
+
+#[test]
+fn ik_matches_the_library_on_stable_cases_and_meets_tolerance_otherwise() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    let tol = IkTolerance::default();
+    let (mut stable, mut unstable) = (0, 0);
+    for c in r["ik_cases"].as_array().unwrap() {
+        assert_eq!(c["eomg"].as_f64().unwrap(), tol.eomg);
+        assert_eq!(c["ev"].as_f64().unwrap(), tol.ev);
+        let sol = kin::ikin_space(
+            &arm.slist,
+            &arm.m,
+            &m4(&c["T_target"]),
+            &v6(&c["thetalist0"]),
+            &tol,
+        );
+        let id = c["id"].as_str().unwrap();
+        if c["stable"].as_bool().unwrap() {
+            stable += 1;
+            assert_eq!(
+                sol.ok,
+                c["success"].as_bool().unwrap(),
+                "{id}: success flag"
+            );
+            assert_eq!(
+                sol.iterations as u64,
+                c["iterations"].as_u64().unwrap(),
+                "{id}: iterations"
+            );
+            let e = max_abs(&sol.q, &v6(&c["theta"]));
+            assert!(e <= 1e-9, "{id}: |Δθ| = {e}");
+        } else {
+            unstable += 1;
+            if sol.ok {
+                let vs = kin::space_error(&arm.slist, &arm.m, &m4(&c["T_target"]), &sol.q);
+                let w = vs.fixed_rows::<3>(0).norm();
+                let v = vs.fixed_rows::<3>(3).norm();
+                assert!(
+                    w <= tol.eomg && v <= tol.ev,
+                    "{id}: reported success with residual ω {w}, v {v}"
+                );
+            }
+        }
+    }
+    assert!(
+        stable > 100 && unstable > 0,
+        "stable {stable}, unstable {unstable}"
+    );
+}
+
+#[test]
+fn dls_solver_converges_on_small_noise_cases() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    let tol = IkTolerance {
+        max_iterations: 50,
+        ..IkTolerance::default()
+    };
+    let params = kin::DlsParams::default();
+    let mut ok = 0;
+    let small: Vec<_> = r["ik_cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["noise"] == "small")
+        .collect();
+    for c in &small {
+        let t = m4(&c["T_target"]);
+        let sol = kin::ikin_dls(&arm.slist, &arm.m, &t, &v6(&c["thetalist0"]), &tol, &params);
+        if sol.ok {
+            ok += 1;
+            let vs = kin::space_error(&arm.slist, &arm.m, &t, &sol.q);
+            assert!(
+                vs.fixed_rows::<3>(0).norm() <= tol.eomg && vs.fixed_rows::<3>(3).norm() <= tol.ev
+            );
+        }
+    }
+    assert!(
+        ok * 100 >= small.len() * 95,
+        "DLS converged on {ok} of {} small-noise cases",
+        small.len()
+    );
+}
+
+#[test]
+fn unreachable_targets_fail() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    for c in r["ik_cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["noise"] == "unreachable")
+    {
+        let sol = kin::ikin_space(
+            &arm.slist,
+            &arm.m,
+            &m4(&c["T_target"]),
+            &v6(&c["thetalist0"]),
+            &IkTolerance::default(),
+        );
+        assert!(!sol.ok, "{}", c["id"]);
+        assert_eq!(sol.iterations, 20);
+    }
+}
