@@ -21,6 +21,10 @@ pub enum ConfigError {
 #[serde(deny_unknown_fields)]
 pub struct TeleopConfig {
     pub rate_hz: f64,
+    /// Longest measured tick (s) the step integrates over; a longer gap (a scheduler hiccup) counts as
+    /// this long, so a stall can never turn into a jump.
+    #[serde(default = "default_max_dt_s")]
+    pub max_dt_s: f64,
     pub input: InputConfig,
     pub arm: ArmSpeedConfig,
     pub speed: SpeedConfig,
@@ -92,6 +96,17 @@ pub struct IkConfig {
     pub eomg: f64,
     pub ev: f64,
     pub max_iterations: usize,
+    /// A solution further than this (rad, any joint) from the seed is rejected as a branch jump.
+    #[serde(default = "default_max_joint_jump")]
+    pub max_joint_jump: f64,
+}
+
+fn default_max_dt_s() -> f64 {
+    0.1
+}
+
+fn default_max_joint_jump() -> f64 {
+    0.5
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -172,6 +187,7 @@ impl TeleopConfig {
             }
         };
         pos("rate_hz", self.rate_hz)?;
+        pos("max_dt_s", self.max_dt_s)?;
         if !(0.0..1.0).contains(&self.input.deadzone) {
             return Err(format!(
                 "input.deadzone = {}: must be in [0, 1)",
@@ -203,6 +219,7 @@ impl TeleopConfig {
         }
         pos("ik.eomg", self.ik.eomg)?;
         pos("ik.ev", self.ik.ev)?;
+        pos("ik.max_joint_jump", self.ik.max_joint_jump)?;
         if self.ik.max_iterations == 0 {
             return Err("ik.max_iterations = 0: must be at least 1".into());
         }

@@ -2,8 +2,11 @@
 //! No I/O, no clock reads, no terminal, no ROS: time is an argument. Everything safety-relevant (joint
 //! limits, workspace box, IK fallback, deadman, staleness, recording state) lives here.
 
+pub mod arm;
 pub mod config;
+pub mod step;
 pub mod types;
 
 pub use config::{ConfigError, TeleopConfig};
+pub use step::{deadzone, step, TeleopError, TeleopState};
 pub use types::*;

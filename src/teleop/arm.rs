@@ -1,0 +1,624 @@
+//! One arm inside the teleop step: its SE(3) target, the workspace box, IK with limit checks, the
+//! per-arm failure counter and fallback, joint-space moves to named poses, and the joint velocity
+//! guard every command passes through. Pure: no I/O, no clock; the caller passes dt and the flags.
+
+use super::config::{IkSolverKind, TeleopConfig, WorkspaceConfig};
+use super::types::{ArmStatus, IkStatus, Level, Message, Side};
+use crate::kinematics::lie::{axis_angle, interpolate, rot, trans};
+use crate::kinematics::{ikin_dls, ikin_space, manipulability, ArmModel, DlsParams, IkTolerance};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
+
+/// What the sticks ask of one arm this tick (already deadzoned and scaled to m/s and rad/s).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ArmTwist {
+    /// Linear velocity in the arm's base frame (m/s).
+    pub linear: [f64; 3],
+    /// Roll about tool x, pitch about tool y, yaw about base z (rad/s).
+    pub roll: f64,
+    pub pitch: f64,
+    pub yaw: f64,
+}
+
+impl ArmTwist {
+    pub fn is_zero(&self) -> bool {
+        self.linear == [0.0; 3] && self.roll == 0.0 && self.pitch == 0.0 && self.yaw == 0.0
+    }
+}
+
+/// Why a joint-space move runs (decides its name in messages and its pace).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MoveKind {
+    Home,
+    Sleep,
+    /// Bringing joints that started outside the buffered limits back inside them.
+    Recover,
+}
+
+impl MoveKind {
+    fn name(self) -> &'static str {
+        match self {
+            MoveKind::Home => "home",
+            MoveKind::Sleep => "sleep",
+            MoveKind::Recover => "the buffered joint limits",
+        }
+    }
+}
+
+/// A minimum-jerk joint-space move, advanced by the loop's dt.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointMove {
+    pub kind: MoveKind,
+    from: Vector6<f64>,
+    to: Vector6<f64>,
+    duration: f64,
+    elapsed: f64,
+}
+
+/// Minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵; peak ds/dτ is 1.875.
+fn min_jerk(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+}
+
+/// The peak-speed factor of the minimum-jerk profile.
+const MIN_JERK_PEAK: f64 = 1.875;
+
+/// Why IK did not give a usable solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum IkReject {
+    NoConvergence,
+    JointLimit(usize),
+    Jump(usize, f64),
+}
+
+/// Moves every joint from `from` toward `to`, scaled uniformly so that no joint exceeds its velocity
+/// limit over `dt` (the direction of the step is kept).
+pub fn rate_limit(
+    from: &Vector6<f64>,
+    to: &Vector6<f64>,
+    velocity: &[f64; 6],
+    dt: f64,
+) -> Vector6<f64> {
+    let d = to - from;
+    let mut scale: f64 = 1.0;
+    for i in 0..6 {
+        let max = velocity[i] * dt;
+        let a = d[i].abs();
+        if a > max {
+            scale = scale.min(if a > 0.0 { max / a } else { 0.0 });
+        }
+    }
+    if scale >= 1.0 {
+        *to
+    } else {
+        from + d * scale.max(0.0)
+    }
+}
+
+/// Re-orthonormalises the target's rotation (Gram–Schmidt): integrating thousands of small rotations
+/// must not let it drift off SO(3).
+fn orthonormalise(r: &Matrix3<f64>) -> Matrix3<f64> {
+    let x = r.column(0).normalize();
+    let y0 = r.column(1);
+    let y = (y0 - x * x.dot(&y0)).normalize();
+    let z = x.cross(&y);
+    Matrix3::from_columns(&[x, y, z])
+}
+
+/// Roll/pitch/yaw (ZYX) of a rotation, for display only.
+pub fn rpy(r: &Matrix3<f64>) -> [f64; 3] {
+    let roll = r[(2, 1)].atan2(r[(2, 2)]);
+    let pitch = (-r[(2, 0)]).atan2((r[(0, 0)] * r[(0, 0)] + r[(1, 0)] * r[(1, 0)]).sqrt());
+    let yaw = r[(1, 0)].atan2(r[(0, 0)]);
+    [roll, pitch, yaw]
+}
+
+/// Distance to the nearer wall along x, y, z (z against the floor at this x); negative outside.
+pub fn workspace_margin(w: &WorkspaceConfig, p: &Vector3<f64>) -> [f64; 3] {
+    [
+        (p[0] - w.x_min).min(w.x_max - p[0]),
+        (p[1] - w.y_min).min(w.y_max - p[1]),
+        (p[2] - w.z_floor(p[0])).min(w.z_max - p[2]),
+    ]
+}
+
+/// Clamps a new target position to the box. A coordinate that was already outside (an arm started or
+/// parked outside the box, e.g. asleep) may only move toward the box, never further out; inside, the
+/// clamp is strict. Returns the clamped position and whether any wall stopped the motion.
+pub fn clamp_to_box(
+    w: &WorkspaceConfig,
+    old: &Vector3<f64>,
+    new: &Vector3<f64>,
+) -> (Vector3<f64>, bool) {
+    let axis = |n: f64, o: f64, lo: f64, hi: f64| n.clamp(lo.min(o), hi.max(o));
+    let x = axis(new[0], old[0], w.x_min, w.x_max);
+    let y = axis(new[1], old[1], w.y_min, w.y_max);
+    let floor_new = w.z_floor(x);
+    let z_lo = if old[2] >= w.z_floor(old[0]) {
+        floor_new
+    } else {
+        floor_new.min(old[2])
+    };
+    let z = new[2].clamp(z_lo, w.z_max.max(old[2]).max(z_lo));
+    let out = Vector3::new(x, y, z);
+    (out, out != *new)
+}
+
+/// Everything the core keeps per arm.
+#[derive(Debug, Clone)]
+pub struct ArmState {
+    pub side: Side,
+    /// Joints commanded on the last tick (always what the robot was told).
+    pub q: Vector6<f64>,
+    /// Where the arm is heading: the last accepted IK solution (q catches up under the velocity guard).
+    pub q_goal: Vector6<f64>,
+    pub gripper: f64,
+    /// Target pose (clamped to the box) and the target at the last IK success.
+    pub target: Matrix4<f64>,
+    pub good_target: Matrix4<f64>,
+    /// The target changed since the last success, or the last attempt failed: IK must run.
+    pub ik_pending: bool,
+    pub consecutive_fails: u32,
+    pub fallback: bool,
+    /// Ticks of sustained wall contact (0 = not touching).
+    pub wall_ticks: u32,
+    pub motion: Option<JointMove>,
+    // Per-tick results for the status.
+    pub ik: IkStatus,
+    pub ik_iterations: usize,
+    pub at_wall: bool,
+    // Cached kinematics of `q` (recomputed only when q changes).
+    cached_q: Vector6<f64>,
+    ee_cmd: [f64; 3],
+    condition: f64,
+    manip: f64,
+}
+
+/// The per-arm inputs of one tick.
+pub struct ArmTick {
+    pub dt: f64,
+    /// Input or robot stale: everything holds (joint moves pause).
+    pub frozen: bool,
+    pub selected: bool,
+    pub twist: ArmTwist,
+    /// +1 open, −1 close, 0 nothing.
+    pub gripper_dir: f64,
+}
+
+impl ArmState {
+    pub fn new(side: Side, arm: &ArmModel, q: Vector6<f64>, gripper: f64) -> ArmState {
+        let target = arm.fk(&q);
+        let mut s = ArmState {
+            side,
+            q,
+            q_goal: q,
+            gripper: arm.gripper.clamp(gripper),
+            target,
+            good_target: target,
+            ik_pending: false,
+            consecutive_fails: 0,
+            fallback: false,
+            wall_ticks: 0,
+            motion: None,
+            ik: IkStatus::Hold,
+            ik_iterations: 0,
+            at_wall: false,
+            cached_q: q,
+            ee_cmd: [0.0; 3],
+            condition: 0.0,
+            manip: 0.0,
+        };
+        s.refresh_cache(arm, true);
+        s
+    }
+
+    fn refresh_cache(&mut self, arm: &ArmModel, force: bool) {
+        if !force && self.cached_q == self.q {
+            return;
+        }
+        self.cached_q = self.q;
+        let t = arm.fk(&self.q);
+        self.ee_cmd = [t[(0, 3)], t[(1, 3)], t[(2, 3)]];
+        let (m, c) = manipulability(&arm.jacobian(&self.q));
+        self.manip = m;
+        self.condition = c;
+    }
+
+    /// Starts a joint-space move to `to`. Duration: `duration_s` for named poses (stretched so that the
+    /// minimum-jerk peak never exceeds the velocity limit); a recovery move runs at half the limit.
+    pub fn start_move(
+        &mut self,
+        kind: MoveKind,
+        to: Vector6<f64>,
+        arm: &ArmModel,
+        duration_s: f64,
+    ) {
+        let from = self.q;
+        let mut needed: f64 = 0.0;
+        for i in 0..6 {
+            needed = needed.max(MIN_JERK_PEAK * (to[i] - from[i]).abs() / arm.limits.velocity[i]);
+        }
+        let duration = match kind {
+            MoveKind::Home | MoveKind::Sleep => duration_s.max(needed),
+            MoveKind::Recover => (2.0 * needed).max(0.5),
+        };
+        self.motion = Some(JointMove {
+            kind,
+            from,
+            to,
+            duration,
+            elapsed: 0.0,
+        });
+        self.fallback = false;
+        self.consecutive_fails = 0;
+        self.ik_pending = false;
+    }
+
+    /// Stops where the arm is: cancels a joint move and drops any pending target change.
+    pub fn hold(&mut self, arm: &ArmModel) {
+        self.motion = None;
+        self.q_goal = self.q;
+        self.target = arm.fk(&self.q);
+        self.good_target = self.target;
+        self.ik_pending = false;
+        self.fallback = false;
+        self.consecutive_fails = 0;
+        self.wall_ticks = 0;
+    }
+
+    pub fn is_moving_to_pose(&self) -> bool {
+        self.motion.is_some()
+    }
+
+    /// One tick of this arm. Pushes operator messages into `out`.
+    pub fn tick(
+        &mut self,
+        cfg: &TeleopConfig,
+        arm: &ArmModel,
+        t: &ArmTick,
+        out: &mut Vec<Message>,
+    ) {
+        self.ik_iterations = 0;
+        self.at_wall = false;
+        let vel = &arm.limits.velocity;
+
+        if t.frozen {
+            // Hold exactly where the last command left the arm; re-solve for the target afterwards.
+            if self.q_goal != self.q {
+                self.q_goal = self.q;
+                if self.motion.is_none() {
+                    self.ik_pending = true;
+                }
+            }
+            self.wall_ticks = 0;
+            self.ik = if self.motion.is_some() {
+                IkStatus::Homing
+            } else {
+                IkStatus::Hold
+            };
+            self.refresh_cache(arm, false);
+            return;
+        }
+
+        if let Some(mut mv) = self.motion {
+            mv.elapsed += t.dt;
+            let want = if mv.elapsed >= mv.duration {
+                mv.to
+            } else {
+                mv.from + (mv.to - mv.from) * min_jerk(mv.elapsed / mv.duration)
+            };
+            self.q = rate_limit(&self.q, &want, vel, t.dt);
+            self.q_goal = self.q;
+            if mv.elapsed >= mv.duration && self.q == mv.to {
+                self.motion = None;
+                self.q_goal = mv.to;
+                self.target = arm.fk(&mv.to);
+                self.good_target = self.target;
+                self.ik_pending = false;
+                self.consecutive_fails = 0;
+                self.fallback = false;
+                out.push(Message {
+                    level: Level::Info,
+                    text: format!("{} arm reached {}", self.side.upper(), mv.kind.name()),
+                });
+                self.ik = IkStatus::Hold;
+            } else {
+                self.motion = Some(mv);
+                self.ik = IkStatus::Homing;
+            }
+            self.step_gripper(cfg, arm, t);
+            self.refresh_cache(arm, false);
+            return;
+        }
+
+        if t.selected && !t.twist.is_zero() && t.dt > 0.0 {
+            self.integrate(cfg, &t.twist, t.dt, out);
+        } else {
+            self.wall_ticks = 0;
+        }
+
+        self.ik = IkStatus::Hold;
+        if t.selected && self.ik_pending {
+            self.solve(cfg, arm, out);
+        }
+        self.q = rate_limit(&self.q, &self.q_goal, vel, t.dt);
+        self.step_gripper(cfg, arm, t);
+        self.refresh_cache(arm, false);
+    }
+
+    fn step_gripper(&mut self, cfg: &TeleopConfig, arm: &ArmModel, t: &ArmTick) {
+        if t.selected && t.gripper_dir != 0.0 {
+            let g = arm.gripper;
+            // "Open" means toward g.open, whichever way the motor counts.
+            let dir = if g.open >= g.closed { 1.0 } else { -1.0 };
+            self.gripper = g.clamp(self.gripper + dir * t.gripper_dir * cfg.gripper.step);
+        }
+    }
+
+    fn integrate(&mut self, cfg: &TeleopConfig, tw: &ArmTwist, dt: f64, out: &mut Vec<Message>) {
+        let r = rot(&self.target);
+        let p = trans(&self.target);
+        let mut r_new = r;
+        if tw.roll != 0.0 {
+            r_new *= axis_angle(&Vector3::x(), tw.roll * dt);
+        }
+        if tw.pitch != 0.0 {
+            r_new *= axis_angle(&Vector3::y(), tw.pitch * dt);
+        }
+        if tw.yaw != 0.0 {
+            r_new = axis_angle(&Vector3::z(), tw.yaw * dt) * r_new;
+        }
+        let r_new = orthonormalise(&r_new);
+        let p_want = p + Vector3::from(tw.linear) * dt;
+        let (p_new, hit) = clamp_to_box(&cfg.workspace, &p, &p_want);
+        if hit {
+            if self.wall_ticks % cfg.workspace.message_every_ticks.max(1) == 0 {
+                out.push(Message {
+                    level: Level::Warn,
+                    text: format!("{} arm hit workspace limit", self.side.upper()),
+                });
+            }
+            self.wall_ticks = self.wall_ticks.saturating_add(1);
+            self.at_wall = true;
+        } else {
+            self.wall_ticks = 0;
+        }
+        let mut t_new = Matrix4::identity();
+        t_new.fixed_view_mut::<3, 3>(0, 0).copy_from(&r_new);
+        t_new[(0, 3)] = p_new[0];
+        t_new[(1, 3)] = p_new[1];
+        t_new[(2, 3)] = p_new[2];
+        if t_new != self.target {
+            self.target = t_new;
+            self.ik_pending = true;
+        }
+    }
+
+    fn run_ik(
+        &self,
+        cfg: &TeleopConfig,
+        arm: &ArmModel,
+    ) -> (Result<Vector6<f64>, IkReject>, usize) {
+        let tol = IkTolerance {
+            eomg: cfg.ik.eomg,
+            ev: cfg.ik.ev,
+            max_iterations: cfg.ik.max_iterations,
+        };
+        let solve = |tol: &IkTolerance| match cfg.ik.solver {
+            IkSolverKind::Newton => ikin_space(&arm.slist, &arm.m, &self.target, &self.q_goal, tol),
+            IkSolverKind::Dls => {
+                let p = DlsParams {
+                    home: arm.poses.home,
+                    ..DlsParams::default()
+                };
+                ikin_dls(&arm.slist, &arm.m, &self.target, &self.q_goal, tol, &p)
+            }
+        };
+        let mut sol = solve(&tol);
+        if sol.ok && sol.iterations == 0 {
+            // The new target is already within tolerance of the seed. Still take one update, so slow
+            // sticks move the arm every tick instead of in 1 mm / 0.01 rad stair-steps.
+            let one = solve(&IkTolerance {
+                eomg: 0.0,
+                ev: 0.0,
+                max_iterations: 1,
+            });
+            if one.err_omg <= tol.eomg && one.err_v <= tol.ev && one.q.iter().all(|v| v.is_finite())
+            {
+                sol = one;
+                sol.ok = true;
+            }
+        }
+        if !sol.ok {
+            return (Err(IkReject::NoConvergence), sol.iterations);
+        }
+        let q = arm.limits.wrap(&sol.q);
+        if let Some(i) = arm.limits.first_violation(&q) {
+            return (Err(IkReject::JointLimit(i)), sol.iterations);
+        }
+        let mut worst = (0, 0.0);
+        for i in 0..6 {
+            let d = (q[i] - self.q_goal[i]).abs();
+            if d > worst.1 {
+                worst = (i, d);
+            }
+        }
+        if worst.1 > cfg.ik.max_joint_jump {
+            return (Err(IkReject::Jump(worst.0, worst.1)), sol.iterations);
+        }
+        (Ok(q), sol.iterations)
+    }
+
+    fn solve(&mut self, cfg: &TeleopConfig, arm: &ArmModel, out: &mut Vec<Message>) {
+        let fb = &cfg.fallback;
+        if self.fallback {
+            let pulled = interpolate(&self.target, &self.good_target, fb.factor);
+            // The screw path between two poses inside the box can bulge out of it: clamp again.
+            let (p, _) = clamp_to_box(&cfg.workspace, &trans(&self.target), &trans(&pulled));
+            self.target = pulled;
+            self.target[(0, 3)] = p[0];
+            self.target[(1, 3)] = p[1];
+            self.target[(2, 3)] = p[2];
+        }
+        let (res, iters) = self.run_ik(cfg, arm);
+        self.ik_iterations = iters;
+        match res {
+            Ok(q) => {
+                if self.fallback {
+                    out.push(Message {
+                        level: Level::Info,
+                        text: format!("{} arm back in reachable zone", self.side.upper()),
+                    });
+                }
+                self.q_goal = q;
+                self.good_target = self.target;
+                self.ik_pending = false;
+                self.consecutive_fails = 0;
+                self.fallback = false;
+                self.ik = IkStatus::Ok;
+            }
+            Err(why) => {
+                self.consecutive_fails = self.consecutive_fails.saturating_add(1);
+                let n = self.consecutive_fails;
+                let name = self.side.name();
+                if n == 1 {
+                    let text = match why {
+                        IkReject::NoConvergence => {
+                            format!("IK failed for {name} arm (target out of reach)")
+                        }
+                        IkReject::JointLimit(i) => format!(
+                            "IK solution exceeds {} joint limit ({name} arm)",
+                            arm.joint_names[i]
+                        ),
+                        IkReject::Jump(i, d) => format!(
+                            "IK solution jumps {d:.2} rad at {} ({name} arm): holding",
+                            arm.joint_names[i]
+                        ),
+                    };
+                    out.push(Message {
+                        level: Level::Warn,
+                        text,
+                    });
+                }
+                if !self.fallback && n >= fb.max_consecutive_fails {
+                    self.fallback = true;
+                    out.push(Message {
+                        level: Level::Warn,
+                        text: format!("IK fallback: {name} arm moving back toward reachable zone"),
+                    });
+                } else if n > 1 && n % fb.status_every_ticks.max(1) == 0 {
+                    out.push(Message {
+                        level: Level::Warn,
+                        text: format!(
+                            "{} arm: IK failing for {n} ticks, holding last good joints{}",
+                            self.side.upper(),
+                            if self.fallback {
+                                ", fallback active"
+                            } else {
+                                ""
+                            }
+                        ),
+                    });
+                }
+                self.ik = if self.fallback {
+                    IkStatus::Fallback
+                } else {
+                    IkStatus::Fail
+                };
+            }
+        }
+    }
+
+    pub fn status(
+        &self,
+        cfg: &TeleopConfig,
+        arm: &ArmModel,
+        selected: bool,
+        q_meas: Option<[f64; 6]>,
+    ) -> ArmStatus {
+        let p = trans(&self.target);
+        let ee_meas = q_meas.and_then(|q| {
+            let v = Vector6::from_column_slice(&q);
+            if v.iter().all(|x| x.is_finite()) {
+                let t = arm.fk(&v);
+                Some([t[(0, 3)], t[(1, 3)], t[(2, 3)]])
+            } else {
+                None
+            }
+        });
+        ArmStatus {
+            selected,
+            q: self.q.into(),
+            gripper: self.gripper,
+            target: p.into(),
+            target_rpy: rpy(&rot(&self.target)),
+            ee_cmd: self.ee_cmd,
+            ee_meas,
+            q_meas,
+            workspace_margin: workspace_margin(&cfg.workspace, &p),
+            joint_margin: arm.limits.margins(&self.q),
+            ik: self.ik,
+            consecutive_fails: self.consecutive_fails,
+            fallback_active: self.fallback,
+            condition: self.condition,
+            manipulability: self.manip,
+            ik_iterations: self.ik_iterations,
+            at_wall: self.at_wall,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_limit_scales_uniformly() {
+        let from = Vector6::zeros();
+        let to = Vector6::new(1.0, 0.5, 0.0, 0.0, 0.0, -0.25);
+        let q = rate_limit(&from, &to, &[0.1; 6], 1.0);
+        assert!((q[0] - 0.1).abs() < 1e-12);
+        assert!((q[1] - 0.05).abs() < 1e-12);
+        assert!((q[5] + 0.025).abs() < 1e-12);
+        let small = Vector6::repeat(0.01);
+        assert_eq!(rate_limit(&from, &small, &[0.1; 6], 1.0), small);
+    }
+
+    #[test]
+    fn min_jerk_ends_and_peak() {
+        assert_eq!(min_jerk(0.0), 0.0);
+        assert_eq!(min_jerk(1.0), 1.0);
+        let h = 1e-6;
+        let peak = (min_jerk(0.5 + h) - min_jerk(0.5 - h)) / (2.0 * h);
+        assert!((peak - MIN_JERK_PEAK).abs() < 1e-6);
+    }
+
+    #[test]
+    fn box_clamp_is_strict_inside_and_monotone_outside() {
+        let w = TeleopConfig::default().workspace;
+        let (p, hit) = clamp_to_box(
+            &w,
+            &Vector3::new(0.3, 0.0, 0.3),
+            &Vector3::new(0.7, 0.6, 0.5),
+        );
+        assert!(hit);
+        assert_eq!(p, Vector3::new(0.65, 0.5, 0.45));
+        // Retracting at the floor raises the floor: the target is pushed up, never below it.
+        let old = Vector3::new(0.5, 0.0, w.z_floor(0.5));
+        let (p, hit) = clamp_to_box(&w, &old, &Vector3::new(0.45, 0.0, old[2]));
+        assert!(hit && (p[2] - w.z_floor(0.45)).abs() < 1e-15);
+        // Outside (asleep, below the floor): may rise, may not sink further.
+        let old = Vector3::new(0.12, 0.0, 0.1);
+        let (p, hit) = clamp_to_box(&w, &old, &Vector3::new(0.12, 0.0, 0.09));
+        assert!(hit && p[2] == 0.1);
+        let (p, hit) = clamp_to_box(&w, &old, &Vector3::new(0.12, 0.0, 0.11));
+        assert!(!hit && p[2] == 0.11);
+    }
+
+    #[test]
+    fn rpy_of_axis_rotations() {
+        let r = axis_angle(&Vector3::x(), 0.3);
+        let a = rpy(&r);
+        assert!((a[0] - 0.3).abs() < 1e-12 && a[1].abs() < 1e-12 && a[2].abs() < 1e-12);
+    }
+}

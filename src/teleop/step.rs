@@ -1,0 +1,506 @@
+//! The 50 Hz teleop step: operator input (pad + one-shot actions) and robot feedback in, joint/base
+//! commands, effects, throttled operator messages and a status snapshot out. Pure: time is the `now`
+//! argument, no I/O. The per-arm work (target, box, IK, fallback, joint moves) lives in `arm.rs`.
+
+use super::arm::{ArmState, ArmTick, ArmTwist, MoveKind};
+use super::config::TeleopConfig;
+use super::types::*;
+use crate::kinematics::ArmModel;
+use nalgebra::Vector6;
+
+#[derive(Debug, thiserror::Error)]
+pub enum TeleopError {
+    #[error("teleop configuration: {0}")]
+    Config(String),
+    #[error("{side} arm: initial {what} is not a finite number ({value:?}); check the robot's joint_states")]
+    NotFinite {
+        side: &'static str,
+        what: String,
+        value: Vec<f64>,
+    },
+    #[error(
+        "{side} arm: measured {joint} = {value:.4} rad lies outside its joint limits [{lower:.4}, {upper:.4}]; \
+         move the arm into range (e.g. with the Interbotix tools or by hand, torque off) and start again"
+    )]
+    OutsideLimits {
+        side: &'static str,
+        joint: String,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("start time {0} is not a finite number")]
+    BadTime(f64),
+}
+
+/// The whole teleop core state. Create with [`TeleopState::new`], advance with [`step`].
+#[derive(Debug, Clone)]
+pub struct TeleopState {
+    cfg: TeleopConfig,
+    arm: ArmModel,
+    arms: [ArmState; 2],
+    tick: u64,
+    last_now: f64,
+    speed: f64,
+    selected: ArmSelection,
+    recording: bool,
+    base: BaseCommand,
+    /// Buttons of the last fresh snapshot; `None` right after stale input (the first fresh snapshot
+    /// then only latches, so a button held across an outage never fires).
+    prev_buttons: Option<ButtonSet>,
+    ps_since: Option<f64>,
+    quit_sent: bool,
+    was_input_stale: bool,
+    was_robot_stale: bool,
+}
+
+impl TeleopState {
+    /// Seeds targets and IK from the measured joints. Joints are wrapped into the URDF limits first
+    /// (a driver may report any 2π representative). Joints outside the URDF limits are refused with an
+    /// error naming the joint; joints inside the URDF limits but outside the safety buffers start a slow
+    /// joint-space move to the nearest buffered pose (status `Homing`) — the only time a command lies
+    /// outside the buffered limits, and it only moves toward them.
+    pub fn new(
+        cfg: TeleopConfig,
+        arm: ArmModel,
+        initial_q: [[f64; 6]; 2],
+        initial_gripper: [f64; 2],
+        now: f64,
+    ) -> Result<Self, TeleopError> {
+        cfg.validate().map_err(TeleopError::Config)?;
+        if !now.is_finite() {
+            return Err(TeleopError::BadTime(now));
+        }
+        let seed = |side: Side| -> Result<ArmState, TeleopError> {
+            let raw = initial_q[side.index()];
+            if raw.iter().any(|v| !v.is_finite()) {
+                return Err(TeleopError::NotFinite {
+                    side: side.name(),
+                    what: "joints".into(),
+                    value: raw.to_vec(),
+                });
+            }
+            let g = initial_gripper[side.index()];
+            if !g.is_finite() {
+                return Err(TeleopError::NotFinite {
+                    side: side.name(),
+                    what: "gripper".into(),
+                    value: vec![g],
+                });
+            }
+            let raw = Vector6::from_column_slice(&raw);
+            // Only joints outside the URDF range are wrapped: valid readings are kept bit for bit.
+            let wrapped = arm.limits.wrap(&raw);
+            let q = Vector6::from_fn(|i, _| {
+                if raw[i] >= arm.limits.lower[i] && raw[i] <= arm.limits.upper[i] {
+                    raw[i]
+                } else {
+                    wrapped[i]
+                }
+            });
+            for i in 0..6 {
+                if q[i] < arm.limits.lower[i] || q[i] > arm.limits.upper[i] {
+                    return Err(TeleopError::OutsideLimits {
+                        side: side.name(),
+                        joint: arm.joint_names[i].clone(),
+                        value: q[i],
+                        lower: arm.limits.lower[i],
+                        upper: arm.limits.upper[i],
+                    });
+                }
+            }
+            let mut a = ArmState::new(side, &arm, q, g);
+            if !arm.limits.within_buffered(&q) {
+                let to = arm.limits.clamp_buffered(&q);
+                a.start_move(MoveKind::Recover, to, &arm, cfg.home.duration_s);
+            }
+            Ok(a)
+        };
+        let arms = [seed(Side::Left)?, seed(Side::Right)?];
+        Ok(TeleopState {
+            speed: cfg.speed.default,
+            cfg,
+            arm,
+            arms,
+            tick: 0,
+            last_now: now,
+            selected: ArmSelection::Both,
+            recording: false,
+            base: BaseCommand::default(),
+            prev_buttons: Some(ButtonSet::default()),
+            ps_since: None,
+            quit_sent: false,
+            was_input_stale: false,
+            was_robot_stale: false,
+        })
+    }
+
+    pub fn selected(&self) -> ArmSelection {
+        self.selected
+    }
+    /// Speed gain in [speed.min, speed.max].
+    pub fn speed(&self) -> f64 {
+        self.speed
+    }
+    pub fn recording(&self) -> bool {
+        self.recording
+    }
+    /// The recorder stopped (or failed to start) an episode on its own: keep the core's flag truthful.
+    pub fn set_recording(&mut self, on: bool) {
+        self.recording = on;
+    }
+    pub fn config(&self) -> &TeleopConfig {
+        &self.cfg
+    }
+    pub fn arm_model(&self) -> &ArmModel {
+        &self.arm
+    }
+    /// Last commanded joints per arm.
+    pub fn commanded_q(&self) -> [[f64; 6]; 2] {
+        [self.arms[0].q.into(), self.arms[1].q.into()]
+    }
+    /// Current (clamped) target poses, row-major 4×4, per arm.
+    pub fn target(&self, side: Side) -> [[f64; 4]; 4] {
+        let t = &self.arms[side.index()].target;
+        std::array::from_fn(|r| std::array::from_fn(|c| t[(r, c)]))
+    }
+    pub fn base(&self) -> BaseCommand {
+        self.base
+    }
+    /// A joint-space move (home, sleep, limit recovery) is running on this arm.
+    pub fn moving_to_pose(&self, side: Side) -> bool {
+        self.arms[side.index()].is_moving_to_pose()
+    }
+
+    fn adjust_speed(&mut self, up: bool) {
+        let s = &self.cfg.speed;
+        let v = if up {
+            self.speed + s.step
+        } else {
+            self.speed - s.step
+        };
+        // Rounded so that ten 0.1 steps land on 1.0 exactly, not 0.9999999999999999.
+        self.speed = ((v * 1e9).round() / 1e9).clamp(s.min, s.max);
+    }
+
+    fn start_pose_move(&mut self, which: ArmSelection, kind: MoveKind, msgs: &mut Vec<Message>) {
+        let label = if kind == MoveKind::Sleep {
+            "Sleep"
+        } else {
+            "Home"
+        };
+        if self.recording {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "{label} refused while recording: stop the episode first (Circle), then {}",
+                    label.to_ascii_lowercase()
+                ),
+            });
+            return;
+        }
+        let pose = if kind == MoveKind::Sleep {
+            self.arm.poses.sleep
+        } else {
+            self.arm.poses.home
+        };
+        let to = Vector6::from_column_slice(&pose);
+        for side in Side::BOTH {
+            if which.includes(side) {
+                let a = &mut self.arms[side.index()];
+                a.start_move(kind, to, &self.arm, self.cfg.home.duration_s);
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: format!(
+                        "{} arm moving to {}",
+                        side.upper(),
+                        label.to_ascii_lowercase()
+                    ),
+                });
+            }
+        }
+    }
+
+    fn apply_action(&mut self, a: CoreAction, fx: &mut Vec<Effect>, msgs: &mut Vec<Message>) {
+        match a {
+            CoreAction::SelectArm(s) => self.selected = s,
+            CoreAction::SpeedUp => self.adjust_speed(true),
+            CoreAction::SpeedDown => self.adjust_speed(false),
+            CoreAction::ToggleRecording => {
+                if self.recording {
+                    self.recording = false;
+                    fx.push(Effect::StopEpisode);
+                } else {
+                    self.recording = true;
+                    fx.push(Effect::StartEpisode);
+                }
+            }
+            CoreAction::DiscardTake => {
+                // The recorder says what it actually discarded; the core only asks.
+                self.recording = false;
+                fx.push(Effect::DiscardEpisode);
+            }
+            CoreAction::Home(sel) => self.start_pose_move(sel, MoveKind::Home, msgs),
+            CoreAction::HomeSelected => self.start_pose_move(self.selected, MoveKind::Home, msgs),
+            CoreAction::Sleep(sel) => self.start_pose_move(sel, MoveKind::Sleep, msgs),
+            CoreAction::Hold => {
+                for a in &mut self.arms {
+                    a.hold(&self.arm);
+                }
+                self.base = BaseCommand::default();
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: "Hold: arms stopped, base zero".into(),
+                });
+            }
+        }
+    }
+}
+
+/// One rescaled deadzone: |v| < dz → 0, else sign(v)(|v| − dz)/(1 − dz). Non-finite → 0.
+pub fn deadzone(v: f64, dz: f64) -> f64 {
+    if !v.is_finite() {
+        return 0.0;
+    }
+    let v = v.clamp(-1.0, 1.0);
+    if v.abs() < dz {
+        0.0
+    } else {
+        v.signum() * (v.abs() - dz) / (1.0 - dz)
+    }
+}
+
+/// Selection from press edges only: a chord is decided when its second button goes down, and
+/// releasing either button afterwards changes nothing.
+fn select_on_edges(current: ArmSelection, pressed: ButtonSet, held: ButtonSet) -> ArmSelection {
+    let l1 = pressed.contains(Button::L1);
+    let r1 = pressed.contains(Button::R1);
+    if !(l1 || r1) {
+        return current;
+    }
+    let l1_down = held.contains(Button::L1);
+    let r1_down = held.contains(Button::R1);
+    if l1_down && r1_down {
+        ArmSelection::Both
+    } else if l1 {
+        ArmSelection::Left
+    } else {
+        ArmSelection::Right
+    }
+}
+
+/// Advances the core by one tick at time `now` (seconds, same clock as `input.stamp`).
+pub fn step(
+    state: &mut TeleopState,
+    input: &InputSnapshot,
+    fb: &Feedback,
+    now: f64,
+) -> (Commands, TeleopStatus) {
+    let mut effects = Vec::new();
+    let mut msgs = Vec::new();
+
+    // Measured dt, with hiccups clamped and time going backwards treated as no time.
+    let raw_dt = now - state.last_now;
+    let dt = if raw_dt.is_finite() && raw_dt > 0.0 {
+        raw_dt.min(state.cfg.max_dt_s)
+    } else {
+        0.0
+    };
+    if now.is_finite() {
+        state.last_now = now;
+    }
+    state.tick += 1;
+
+    let input_stale = match input.stamp {
+        Some(s) if s.is_finite() && now.is_finite() => {
+            let age = now - s;
+            !(age <= state.cfg.input.staleness_s && age >= -state.cfg.input.staleness_s)
+        }
+        _ => true,
+    };
+    let robot_stale = fb.robot_stale;
+    let frozen = input_stale || robot_stale;
+
+    if input_stale != state.was_input_stale {
+        msgs.push(Message {
+            level: if input_stale {
+                Level::Warn
+            } else {
+                Level::Info
+            },
+            text: if input_stale {
+                "Input lost or stale: arms hold, base stopped".into()
+            } else {
+                "Input back".into()
+            },
+        });
+        state.was_input_stale = input_stale;
+    }
+    if robot_stale != state.was_robot_stale {
+        msgs.push(Message {
+            level: if robot_stale {
+                Level::Warn
+            } else {
+                Level::Info
+            },
+            text: if robot_stale {
+                "Robot state stale: arms hold, base stopped".into()
+            } else {
+                "Robot state back".into()
+            },
+        });
+        state.was_robot_stale = robot_stale;
+    }
+
+    // Stale data counts as all released and generates no edges.
+    let pad = if frozen {
+        PadState::default()
+    } else {
+        input.pad
+    };
+    let held = pad.buttons;
+    let pressed = if frozen {
+        state.prev_buttons = None;
+        ButtonSet::default()
+    } else {
+        let p = match state.prev_buttons {
+            Some(prev) => ButtonSet(held.0 & !prev.0),
+            None => ButtonSet::default(),
+        };
+        state.prev_buttons = Some(held);
+        p
+    };
+
+    // Pad edges become the same actions the keyboard sends, then the queued actions, in order.
+    state.selected = select_on_edges(state.selected, pressed, held);
+    let mut actions: Vec<CoreAction> = Vec::new();
+    if pressed.0 != 0 {
+        for b in pressed.iter() {
+            let a = match b {
+                Button::DpadUp => Some(CoreAction::SpeedUp),
+                Button::DpadDown => Some(CoreAction::SpeedDown),
+                Button::Circle => Some(CoreAction::ToggleRecording),
+                Button::Square => Some(CoreAction::DiscardTake),
+                Button::Options => Some(CoreAction::HomeSelected),
+                Button::Share => Some(CoreAction::Home(ArmSelection::Both)),
+                _ => None,
+            };
+            if let Some(a) = a {
+                actions.push(a);
+            }
+        }
+    }
+    for a in actions.into_iter().chain(input.actions.iter().copied()) {
+        state.apply_action(a, &mut effects, &mut msgs);
+    }
+
+    // PS held long enough quits, once.
+    let mut ps_held_s = 0.0;
+    if pad.held(Button::Ps) {
+        let since = *state.ps_since.get_or_insert(now);
+        ps_held_s = (now - since).max(0.0);
+        if ps_held_s >= state.cfg.exit.ps_hold_s && !state.quit_sent {
+            state.quit_sent = true;
+            effects.push(Effect::Quit);
+            msgs.push(Message {
+                level: Level::Info,
+                text: "PS held: exiting".into(),
+            });
+        }
+    } else {
+        state.ps_since = None;
+        state.quit_sent = false;
+    }
+
+    // Sticks → per-arm twist.
+    let cfg = &state.cfg;
+    let dz = cfg.input.deadzone;
+    let lx = deadzone(pad.axis(Axis::LeftX), dz);
+    let ly = deadzone(pad.axis(Axis::LeftY), dz);
+    let rx = deadzone(pad.axis(Axis::RightX), dz);
+    let ry = deadzone(pad.axis(Axis::RightY), dz);
+    let deadman = pad.held(Button::L2);
+    let orient = pad.held(Button::R2);
+    let lin = cfg.arm.linear_speed * state.speed;
+    let ang = cfg.arm.angular_speed * state.speed;
+    let mut twist = ArmTwist::default();
+    if orient {
+        twist.pitch = ang * ly;
+        twist.yaw = ang * lx;
+    } else {
+        twist.linear[0] = lin * ly;
+        twist.linear[1] = lin * lx;
+    }
+    if !deadman {
+        twist.linear[2] = lin * ry;
+        // Stick right (negative x) rolls clockwise as seen from behind the tool: +roll about tool x.
+        twist.roll = -ang * rx;
+    }
+    let gripper_dir = match (pad.held(Button::Triangle), pad.held(Button::Cross)) {
+        (true, false) => 1.0,
+        (false, true) => -1.0,
+        _ => 0.0,
+    };
+
+    for side in Side::BOTH {
+        let t = ArmTick {
+            dt,
+            frozen,
+            selected: state.selected.includes(side),
+            twist,
+            gripper_dir,
+        };
+        state.arms[side.index()].tick(cfg, &state.arm, &t, &mut msgs);
+    }
+
+    // Base: deadman, acceleration limits, exactly zero on release or staleness.
+    if deadman && !frozen {
+        let b = &cfg.base;
+        let vt = b.max_linear * state.speed * ry;
+        let wt = b.max_angular * state.speed * rx;
+        let dv = b.accel_linear * dt;
+        let dw = b.accel_angular * dt;
+        state.base.v += (vt - state.base.v).clamp(-dv, dv);
+        state.base.w += (wt - state.base.w).clamp(-dw, dw);
+    } else {
+        state.base = BaseCommand::default();
+    }
+
+    let arms_cmd: [ArmCommand; 2] = std::array::from_fn(|i| ArmCommand {
+        q: state.arms[i].q.into(),
+        gripper: state.arms[i].gripper,
+    });
+    let arms_status: [ArmStatus; 2] = std::array::from_fn(|i| {
+        state.arms[i].status(
+            cfg,
+            &state.arm,
+            state.selected.includes(Side::BOTH[i]),
+            fb.q_meas[i],
+        )
+    });
+    let status = TeleopStatus {
+        tick: state.tick,
+        t: now,
+        selected: state.selected,
+        speed: state.speed,
+        arms: arms_status,
+        base: BaseStatus {
+            v: state.base.v,
+            w: state.base.w,
+            deadman: deadman && !frozen,
+        },
+        input_stale,
+        robot_stale,
+        recording: state.recording,
+        ps_held_s,
+    };
+    (
+        Commands {
+            arms: arms_cmd,
+            base: state.base,
+            effects,
+            messages: msgs,
+        },
+        status,
+    )
+}

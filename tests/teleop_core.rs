@@ -1,0 +1,932 @@
+//! The teleop core driven with plain values: property tests over long random input sequences (joint
+//! limits, joint velocity, workspace box, base acceleration, deadman) and scenario tests for each safety
+//! rule of SPEC §2 (walls and message throttling, per-arm fallback, staleness, chord, speed gain, angle
+//! wrap, home refused while recording, PS hold).
+
+// Index loops over joints read like the math they check.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::{Matrix3, Vector3, Vector6};
+use proptest::prelude::*;
+use untether::kinematics::ArmModel;
+use untether::teleop::{
+    step, ArmSelection, Axis, Button, ButtonSet, Commands, CoreAction, Effect, Feedback, IkStatus,
+    InputSnapshot, PadState, Side, TeleopConfig, TeleopState, TeleopStatus,
+};
+
+const HOME: [f64; 6] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0];
+
+/// A scripted operator: keeps the clock, stamps the pad fresh unless told otherwise.
+struct Op {
+    st: TeleopState,
+    now: f64,
+    dt: f64,
+    fb: Feedback,
+    pad: PadState,
+    stale: bool,
+    no_stamp: bool,
+    actions: Vec<CoreAction>,
+}
+
+impl Op {
+    fn new(ql: [f64; 6], qr: [f64; 6]) -> Op {
+        Op::with_cfg(TeleopConfig::default(), ql, qr)
+    }
+    fn with_cfg(cfg: TeleopConfig, ql: [f64; 6], qr: [f64; 6]) -> Op {
+        let st = TeleopState::new(cfg, ArmModel::vx300s(), [ql, qr], [1.0, 1.0], 100.0).unwrap();
+        Op {
+            st,
+            now: 100.0,
+            dt: 0.02,
+            fb: Feedback::default(),
+            pad: PadState::default(),
+            stale: false,
+            no_stamp: false,
+            actions: Vec::new(),
+        }
+    }
+    fn home() -> Op {
+        Op::new(HOME, HOME)
+    }
+    fn axis(&mut self, a: Axis, v: f64) -> &mut Self {
+        self.pad.axes[a.index()] = v;
+        self
+    }
+    fn press(&mut self, b: Button) -> &mut Self {
+        self.pad.buttons.set(b, true);
+        self
+    }
+    fn release(&mut self, b: Button) -> &mut Self {
+        self.pad.buttons.set(b, false);
+        self
+    }
+    fn clear(&mut self) -> &mut Self {
+        self.pad = PadState::default();
+        self
+    }
+    fn tick(&mut self) -> (Commands, TeleopStatus) {
+        self.now += self.dt;
+        let input = InputSnapshot {
+            pad: self.pad,
+            stamp: if self.no_stamp {
+                None
+            } else if self.stale {
+                Some(self.now - 0.2)
+            } else {
+                Some(self.now)
+            },
+            actions: std::mem::take(&mut self.actions),
+        };
+        step(&mut self.st, &input, &self.fb, self.now)
+    }
+    /// Runs n ticks, returning every message text and the last output.
+    fn run(&mut self, n: usize) -> (Vec<String>, Commands, TeleopStatus) {
+        let mut texts = Vec::new();
+        let mut last = None;
+        for _ in 0..n {
+            let (c, s) = self.tick();
+            texts.extend(c.messages.iter().map(|m| m.text.clone()));
+            last = Some((c, s));
+        }
+        let (c, s) = last.unwrap();
+        (texts, c, s)
+    }
+    /// One tick with the button pressed, one with it released.
+    fn tap(&mut self, b: Button) -> Commands {
+        self.press(b);
+        let (c, _) = self.tick();
+        self.release(b);
+        self.tick();
+        c
+    }
+}
+
+fn count(texts: &[String], needle: &str) -> usize {
+    texts.iter().filter(|t| t.contains(needle)).count()
+}
+
+fn rot_of(t: &[[f64; 4]; 4]) -> Matrix3<f64> {
+    Matrix3::from_fn(|r, c| t[r][c])
+}
+
+fn pos_of(t: &[[f64; 4]; 4]) -> Vector3<f64> {
+    Vector3::new(t[0][3], t[1][3], t[2][3])
+}
+
+// ---------------------------------------------------------------- scenarios
+
+/// A stick held for some ticks (with or without R2) to get into position before a wall test.
+type PreMove = (Axis, f64, bool, usize);
+
+fn pre_move(op: &mut Op, moves: &[PreMove]) {
+    for &(axis, v, r2, n) in moves {
+        op.clear();
+        if r2 {
+            op.press(Button::R2);
+        }
+        op.axis(axis, v);
+        op.run(n);
+    }
+    op.clear();
+}
+
+#[test]
+fn each_wall_stops_the_target_with_a_throttled_message() {
+    let cfg = TeleopConfig::default();
+    let w = cfg.workspace;
+    // (wall, moves to get near it, stick pushing into it, coordinate, wall value (NaN: the z floor))
+    type Case = (&'static str, Vec<PreMove>, (Axis, f64), usize, f64);
+    let cases: Vec<Case> = vec![
+        ("x_max", vec![], (Axis::LeftY, 1.0), 0, w.x_max),
+        (
+            "x_min",
+            vec![
+                (Axis::RightY, 1.0, false, 140),
+                (Axis::LeftY, -1.0, true, 100),
+            ],
+            (Axis::LeftY, -1.0),
+            0,
+            w.x_min,
+        ),
+        ("y_max", vec![], (Axis::LeftX, 1.0), 1, w.y_max),
+        ("y_min", vec![], (Axis::LeftX, -1.0), 1, w.y_min),
+        ("z_max", vec![], (Axis::RightY, 1.0), 2, w.z_max),
+        (
+            "z_floor",
+            vec![(Axis::LeftY, 1.0, false, 200), (Axis::LeftY, 1.0, true, 80)],
+            (Axis::RightY, -1.0),
+            2,
+            f64::NAN,
+        ),
+    ];
+    for (name, moves, (axis, defl), k, wall) in cases {
+        let mut op = Op::home();
+        op.actions.push(CoreAction::SelectArm(ArmSelection::Right));
+        pre_move(&mut op, &moves);
+        op.axis(axis, defl);
+        let mut before = Vec::new();
+        for i in 0.. {
+            let (c, s) = op.tick();
+            assert!(
+                s.arms[1].ik == IkStatus::Ok || s.arms[1].ik == IkStatus::Hold,
+                "{name}: IK {:?} on the way to the wall at tick {i}: {:?}",
+                s.arms[1].ik,
+                c.messages
+            );
+            before.extend(c.messages.iter().map(|m| m.text.clone()));
+            if s.arms[1].at_wall {
+                break;
+            }
+            assert!(i < 2000, "{name}: never reached the wall");
+        }
+        // 120 more ticks of sustained contact.
+        let (during, _, s) = op.run(120);
+        let p = s.arms[1].target;
+        let want = if wall.is_nan() { w.z_floor(p[0]) } else { wall };
+        assert!((p[k] - want).abs() < 1e-12, "{name}: target {p:?}");
+        assert!(
+            s.arms[1].workspace_margin[k].abs() < 1e-12,
+            "{name}: margin {:?}",
+            s.arms[1].workspace_margin
+        );
+        assert!(s.arms[1].at_wall && s.arms[1].ik == IkStatus::Hold);
+        // The EE (FK of the command) is at the wall within the IK tolerance, and stays there.
+        assert!(
+            (s.arms[1].ee_cmd[k] - want).abs() < cfg.ik.ev,
+            "{name}: ee {:?}",
+            s.arms[1].ee_cmd
+        );
+        // First hit on the tick the wall is touched, then once per 50 ticks of sustained contact
+        // (contact ticks 50 and 100 of the 120 that follow).
+        assert_eq!(count(&before, "RIGHT arm hit workspace limit"), 1, "{name}");
+        assert_eq!(
+            count(&during, "RIGHT arm hit workspace limit"),
+            2,
+            "{name}: {during:?}"
+        );
+        assert_eq!(
+            count(&during, "LEFT arm"),
+            0,
+            "{name}: left arm is unselected"
+        );
+        assert_eq!(s.arms[0].q, HOME, "{name}: the unselected arm holds");
+        // Letting go ends the contact; pushing again is a new first hit.
+        op.clear().tick();
+        op.axis(axis, defl);
+        let (c, s) = op.tick();
+        assert!(s.arms[1].at_wall);
+        assert_eq!(c.messages.len(), 1, "{name}");
+    }
+}
+
+#[test]
+fn retracting_along_the_floor_pushes_the_target_up() {
+    let w = TeleopConfig::default().workspace;
+    let mut op = Op::home();
+    pre_move(
+        &mut op,
+        &[
+            (Axis::LeftY, 1.0, false, 200),
+            (Axis::LeftY, 1.0, true, 80),
+            (Axis::RightY, -1.0, false, 300),
+        ],
+    );
+    let p0 = op.tick().1.arms[0].target;
+    assert!(
+        (p0[2] - w.z_floor(p0[0])).abs() < 1e-12,
+        "on the floor: {p0:?}"
+    );
+    // Back (−x) while still pushing down: the floor rises under the target.
+    op.axis(Axis::LeftY, -1.0).axis(Axis::RightY, -1.0);
+    for _ in 0..100 {
+        let (_, s) = op.tick();
+        let p = s.arms[0].target;
+        assert_eq!(s.arms[0].ik, IkStatus::Ok);
+        assert!((p[2] - w.z_floor(p[0])).abs() < 1e-12 && s.arms[0].at_wall);
+    }
+    let p1 = op.tick().1.arms[0].target;
+    assert!(
+        p1[0] < p0[0] - 0.09 && p1[2] > p0[2] + 0.04,
+        "{p0:?} -> {p1:?}"
+    );
+}
+
+#[test]
+fn unreachable_orientation_falls_back_on_that_arm_only() {
+    // Right wrist_rotate starts 0.2 rad short of its buffered limit: rolling runs it out of range.
+    let mut right = HOME;
+    right[5] = 2.6;
+    let mut op = Op::new(HOME, right);
+    assert_eq!(op.st.selected(), ArmSelection::Both);
+    op.axis(Axis::RightX, -1.0); // roll
+    let q_left0 = op.st.commanded_q()[0];
+    let q_right_start = op.st.commanded_q()[1];
+    let mut texts = Vec::new();
+    let mut right_fallback_ticks = 0;
+    let mut right_max_fails = 0;
+    for _ in 0..150 {
+        let (c, s) = op.tick();
+        texts.extend(c.messages.iter().map(|m| m.text.clone()));
+        assert!(!s.arms[0].fallback_active, "left must not fall back");
+        assert_eq!(s.arms[0].consecutive_fails, 0, "left counter is its own");
+        assert_eq!(s.arms[0].ik, IkStatus::Ok, "left keeps solving");
+        if s.arms[1].fallback_active {
+            right_fallback_ticks += 1;
+            assert_eq!(s.arms[1].ik, IkStatus::Fallback);
+        }
+        right_max_fails = right_max_fails.max(s.arms[1].consecutive_fails);
+        // Never past the buffered limit of wrist_rotate (π − 1e-5 − 20°).
+        assert!(s.arms[1].q[5] < 2.7925);
+    }
+    let q_left = op.st.commanded_q()[0];
+    // Left rolled ~150 ticks × 0.25 rad/s × 0.02 s = 0.75 rad about its tool axis.
+    assert!(
+        (q_left[5] - q_left0[5]).abs() > 0.6,
+        "left arm kept rolling: {q_left:?}"
+    );
+    assert!(right_fallback_ticks > 100, "{right_fallback_ticks}");
+    assert!(right_max_fails >= 5);
+    assert_eq!(
+        count(
+            &texts,
+            "IK solution exceeds wrist_rotate joint limit (right arm)"
+        ),
+        1
+    );
+    assert_eq!(
+        count(
+            &texts,
+            "IK fallback: right arm moving back toward reachable zone"
+        ),
+        1
+    );
+    assert_eq!(count(&texts, "left arm"), 0, "{texts:?}");
+    // Periodic status during sustained failure (every 50 ticks), not every tick.
+    let periodic = count(&texts, "RIGHT arm: IK failing");
+    assert!((2..=3).contains(&periodic), "{texts:?}");
+    assert!(q_right_start[5] < op.st.commanded_q()[1][5]);
+    // Letting go: the target is pulled back into reach and the arm recovers.
+    op.clear();
+    let (texts, _, s) = op.run(20);
+    assert!(!s.arms[1].fallback_active && s.arms[1].consecutive_fails == 0);
+    assert_eq!(count(&texts, "RIGHT arm back in reachable zone"), 1);
+}
+
+#[test]
+fn stale_or_missing_input_and_stale_robot_stop_everything() {
+    for how in ["old", "none", "robot"] {
+        let mut op = Op::home();
+        op.axis(Axis::LeftY, 1.0)
+            .axis(Axis::RightY, 1.0)
+            .press(Button::L2);
+        let (_, _, s) = op.run(30);
+        assert!(s.base.v > 0.0);
+        let q_before = op.st.commanded_q();
+        let target_before = op.st.target(Side::Left);
+        // The pad keeps claiming full deflection, but the data is stale.
+        let (c, s) = match how {
+            "old" => {
+                op.stale = true;
+                op.tick()
+            }
+            "none" => {
+                op.no_stamp = true;
+                op.tick()
+            }
+            _ => {
+                op.fb.robot_stale = true;
+                op.tick()
+            }
+        };
+        assert_eq!(c.base.v, 0.0, "{how}");
+        assert_eq!(c.base.w, 0.0, "{how}");
+        assert!(!s.base.deadman);
+        if how == "robot" {
+            assert!(s.robot_stale && !s.input_stale);
+        } else {
+            assert!(s.input_stale && !s.robot_stale);
+        }
+        assert!(c.messages.iter().any(|m| m.text.contains("stale")), "{how}");
+        // Arms hold on the same tick: no more motion toward the next target.
+        let q_now = [c.arms[0].q, c.arms[1].q];
+        for (a, b) in q_now.iter().zip(q_before.iter()) {
+            assert_eq!(a, b, "{how}");
+        }
+        let (texts, c, s) = op.run(50);
+        assert_eq!(op.st.target(Side::Left), target_before, "{how}");
+        assert_eq!(c.arms[0].q, q_before[0]);
+        assert_eq!(s.arms[0].ik, IkStatus::Hold);
+        assert!(texts.is_empty(), "no flood while stale: {texts:?}");
+    }
+}
+
+#[test]
+fn buttons_held_across_an_outage_do_not_fire() {
+    let mut op = Op::home();
+    op.stale = true;
+    op.press(Button::Circle).press(Button::L1);
+    let (c, _) = op.tick();
+    assert!(c.effects.is_empty());
+    op.stale = false;
+    let (c, s) = op.tick();
+    assert!(c.effects.is_empty(), "a held Circle is not a press");
+    assert_eq!(s.selected, ArmSelection::Both);
+    assert!(!s.recording);
+    // A real press after the outage works.
+    op.release(Button::Circle).tick();
+    let c = op.tap(Button::Circle);
+    assert_eq!(c.effects, vec![Effect::StartEpisode]);
+}
+
+#[test]
+fn l1_r1_chord_does_not_depend_on_release_order() {
+    for first_release in [Button::L1, Button::R1] {
+        for first_press in [Button::L1, Button::R1] {
+            let mut op = Op::home();
+            op.actions.push(CoreAction::SelectArm(ArmSelection::Left));
+            op.tick();
+            let second = if first_press == Button::L1 {
+                Button::R1
+            } else {
+                Button::L1
+            };
+            op.press(first_press).tick();
+            op.press(second);
+            assert_eq!(op.tick().1.selected, ArmSelection::Both);
+            op.release(first_release);
+            assert_eq!(op.tick().1.selected, ArmSelection::Both);
+            op.clear();
+            assert_eq!(op.tick().1.selected, ArmSelection::Both);
+            op.run(5);
+            assert_eq!(op.st.selected(), ArmSelection::Both);
+        }
+    }
+    let mut op = Op::home();
+    op.tap(Button::L1);
+    assert_eq!(op.st.selected(), ArmSelection::Left);
+    op.tap(Button::R1);
+    assert_eq!(op.st.selected(), ArmSelection::Right);
+    // Same-tick chord.
+    op.press(Button::L1).press(Button::R1).tick();
+    assert_eq!(op.st.selected(), ArmSelection::Both);
+}
+
+#[test]
+fn unselected_arm_holds_while_the_selected_one_moves() {
+    let mut op = Op::home();
+    op.tap(Button::R1);
+    op.axis(Axis::LeftY, 1.0)
+        .press(Button::Triangle)
+        .press(Button::DpadUp);
+    let (_, c, s) = op.run(50);
+    assert_eq!(c.arms[0].q, HOME);
+    assert_eq!(c.arms[0].gripper, 1.0);
+    assert!(!s.arms[0].selected && s.arms[1].selected);
+    assert!(s.arms[1].target[0] > 0.3);
+    assert_eq!(c.arms[1].gripper, 1.6214, "opened to the limit and clamped");
+}
+
+#[test]
+fn speed_gain_steps_and_clamps_at_10_and_100_percent() {
+    let mut op = Op::home();
+    assert_eq!(op.st.speed(), 0.5);
+    for _ in 0..8 {
+        op.tap(Button::DpadUp);
+    }
+    assert_eq!(op.st.speed(), 1.0);
+    // Holding is one press, not one per tick.
+    op.press(Button::DpadDown);
+    op.run(30);
+    assert_eq!(op.st.speed(), 0.9);
+    op.clear().tick();
+    for _ in 0..15 {
+        op.actions.push(CoreAction::SpeedDown);
+    }
+    op.tick();
+    assert_eq!(op.st.speed(), 0.1);
+    op.actions.push(CoreAction::SpeedUp);
+    assert!((op.tick().1.speed - 0.2).abs() < 1e-12);
+    // The gain scales the stick: 0.2 × 0.1 m/s × 0.02 s per tick at full deflection.
+    let x0 = op.tick().1.arms[0].target[0];
+    op.axis(Axis::LeftY, 1.0);
+    let x1 = op.tick().1.arms[0].target[0];
+    assert!(((x1 - x0) - 0.2 * 0.1 * 0.02).abs() < 1e-12, "{}", x1 - x0);
+}
+
+#[test]
+fn one_rescaled_deadzone() {
+    use untether::teleop::deadzone;
+    assert_eq!(deadzone(0.149, 0.15), 0.0);
+    assert_eq!(deadzone(1.0, 0.15), 1.0);
+    assert!((deadzone(-0.575, 0.15) + 0.5).abs() < 1e-12);
+    assert_eq!(deadzone(f64::NAN, 0.15), 0.0);
+    assert_eq!(deadzone(3.0, 0.15), 1.0);
+}
+
+#[test]
+fn rolling_across_pi_never_jumps() {
+    // Tool roll starts near +3.0 rad; rolling on crosses the ±π seam of the displayed angle.
+    let start = [0.0, -0.96, 1.16, 1.6, 0.6, 1.4];
+    let mut op = Op::new(start, start);
+    op.axis(Axis::RightX, -1.0).press(Button::DpadUp).tick();
+    op.release(Button::DpadUp);
+    let mut prev = op.tick().1;
+    let mut crossed = false;
+    for _ in 0..60 {
+        let (_, s) = op.tick();
+        for i in 0..2 {
+            assert_eq!(s.arms[i].ik, IkStatus::Ok);
+            let dq = (0..6)
+                .map(|j| (s.arms[i].q[j] - prev.arms[i].q[j]).abs())
+                .fold(0.0, f64::max);
+            assert!(dq < 0.02, "joint step {dq}");
+        }
+        if prev.arms[0].target_rpy[0] > 3.0 && s.arms[0].target_rpy[0] < -3.0 {
+            crossed = true;
+        }
+        prev = s;
+    }
+    assert!(crossed, "the displayed roll wrapped");
+}
+
+#[test]
+fn pitching_through_vertical_keeps_turning_the_same_way() {
+    let mut op = Op::home();
+    op.tap(Button::L1);
+    op.press(Button::DpadUp).tick();
+    op.release(Button::DpadUp);
+    op.press(Button::R2).axis(Axis::LeftY, 1.0);
+    let step_angle = 0.6 * 0.5 * 0.02;
+    let mut r_prev = rot_of(&op.st.target(Side::Left));
+    let mut total = 0.0;
+    for _ in 0..300 {
+        let (_, s) = op.tick();
+        if s.arms[0].ik != IkStatus::Ok {
+            break;
+        }
+        let r = rot_of(&op.st.target(Side::Left));
+        // Each tick is a pure rotation about the tool y axis by +gain·0.5 rad/s·dt: no flips.
+        let rel = r_prev.transpose() * r;
+        let expect = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), step_angle);
+        assert!((rel - expect.matrix()).norm() < 1e-9);
+        total += step_angle;
+        r_prev = r;
+    }
+    // From pitch −0.1 (slightly up) through straight down (+π/2) and beyond.
+    assert!(total > 1.8, "pitched {total} rad");
+    let x_axis = r_prev.column(0);
+    assert!(x_axis[2] < -0.9 || x_axis[0] < 0.0, "{x_axis:?}");
+}
+
+#[test]
+fn home_is_refused_while_recording_and_smooth_otherwise() {
+    let start = [0.3, -0.5, 0.6, 0.2, 0.4, -0.5];
+    let mut op = Op::new(start, start);
+    assert_eq!(op.tap(Button::Circle).effects, vec![Effect::StartEpisode]);
+    let c = op.tap(Button::Options);
+    assert!(c
+        .messages
+        .iter()
+        .any(|m| m.text.contains("Home refused while recording")));
+    op.actions.push(CoreAction::Home(ArmSelection::Both));
+    let (c, s) = op.tick();
+    assert!(c.messages.iter().any(|m| m.text.contains("refused")));
+    assert!(s.arms.iter().all(|a| a.ik != IkStatus::Homing));
+    assert_eq!(c.arms[0].q, start);
+    assert_eq!(op.tap(Button::Circle).effects, vec![Effect::StopEpisode]);
+
+    // Now Options homes the selected arm(s) (both by default), as a smooth joint-space move.
+    op.press(Button::Options);
+    let mut prev = op.st.commanded_q();
+    let mut ticks = 0;
+    let vmax = std::f64::consts::PI * 0.02;
+    loop {
+        let (c, s) = op.tick();
+        op.release(Button::Options);
+        ticks += 1;
+        for i in 0..2 {
+            for j in 0..6 {
+                assert!((c.arms[i].q[j] - prev[i][j]).abs() <= vmax + 1e-12);
+            }
+        }
+        prev = [c.arms[0].q, c.arms[1].q];
+        if s.arms[0].ik != IkStatus::Homing {
+            assert!(c.messages.iter().any(|m| m.text == "LEFT arm reached home"));
+            break;
+        }
+        assert!(ticks < 1000);
+    }
+    assert!((195..=205).contains(&ticks), "took {ticks} ticks for ~4 s");
+    assert_eq!(op.st.commanded_q(), [HOME, HOME]);
+    let fk = ArmModel::vx300s().fk(&Vector6::from_column_slice(&HOME));
+    let t = op.st.target(Side::Right);
+    assert!((pos_of(&t) - Vector3::new(fk[(0, 3)], fk[(1, 3)], fk[(2, 3)])).norm() < 1e-15);
+    // Teleop resumes from there.
+    op.axis(Axis::LeftY, 1.0);
+    let (_, _, s) = op.run(5);
+    assert_eq!(s.arms[1].ik, IkStatus::Ok);
+}
+
+#[test]
+fn share_homes_both_and_sleep_goes_outside_the_box() {
+    let mut op = Op::home();
+    op.tap(Button::L1);
+    op.actions.push(CoreAction::Sleep(ArmSelection::Both));
+    let (_, _, s) = op.run(260);
+    assert!(s.arms.iter().all(|a| a.ik == IkStatus::Hold));
+    let sleep = ArmModel::vx300s().poses.sleep;
+    assert_eq!(op.st.commanded_q(), [sleep, sleep]);
+    // Asleep, the EE is behind x_min; sticks may only bring it toward the box, never further back.
+    let x0 = op.st.target(Side::Left)[0][3];
+    assert!(x0 < TeleopConfig::default().workspace.x_min);
+    op.axis(Axis::LeftY, -1.0);
+    let (texts, _, _) = op.run(20);
+    assert_eq!(op.st.target(Side::Left)[0][3], x0);
+    assert_eq!(count(&texts, "LEFT arm hit workspace limit"), 1);
+    op.clear();
+    op.tap(Button::Share);
+    op.run(260);
+    assert_eq!(op.st.commanded_q(), [HOME, HOME]);
+}
+
+#[test]
+fn hold_action_cancels_a_home_move() {
+    let start = [0.3, -0.5, 0.6, 0.2, 0.4, -0.5];
+    let mut op = Op::new(start, start);
+    op.actions.push(CoreAction::HomeSelected);
+    op.run(50);
+    op.actions.push(CoreAction::Hold);
+    let (_, c, s) = op.run(1);
+    assert!(s.arms.iter().all(|a| a.ik == IkStatus::Hold));
+    let q = c.arms[0].q;
+    let (_, c, _) = op.run(30);
+    assert_eq!(c.arms[0].q, q);
+    assert_ne!(q, HOME);
+}
+
+#[test]
+fn ps_hold_quits_once() {
+    let mut op = Op::home();
+    op.press(Button::Ps);
+    let mut quits = 0;
+    let mut first_quit_at = None;
+    let mut last_held = 0.0;
+    for i in 0..200 {
+        let (c, s) = op.tick();
+        assert!(s.ps_held_s >= last_held);
+        last_held = s.ps_held_s;
+        let q = c.effects.iter().filter(|e| **e == Effect::Quit).count();
+        if q > 0 && first_quit_at.is_none() {
+            first_quit_at = Some(i);
+        }
+        quits += q;
+    }
+    assert_eq!(quits, 1);
+    // Pressed on tick 0 (held 0 s), 2 s later is tick 100.
+    // (The clock is a float sum of 0.02 s steps, so 2 s may land one tick later.)
+    assert!(
+        matches!(first_quit_at, Some(100) | Some(101)),
+        "{first_quit_at:?}"
+    );
+    op.release(Button::Ps);
+    assert_eq!(op.tick().1.ps_held_s, 0.0);
+    // A short press does nothing.
+    op.press(Button::Ps);
+    let (_, c, _) = op.run(50);
+    assert!(c.effects.is_empty());
+}
+
+#[test]
+fn circle_toggles_recording_and_square_discards() {
+    let mut op = Op::home();
+    assert_eq!(op.tap(Button::Circle).effects, vec![Effect::StartEpisode]);
+    assert!(op.st.recording());
+    let c = op.tap(Button::Square);
+    assert_eq!(c.effects, vec![Effect::DiscardEpisode]);
+    assert!(!op.st.recording());
+    assert!(
+        c.messages.iter().all(|m| !m.text.contains("discarded")),
+        "the recorder says what it discarded, not the core"
+    );
+    op.actions.push(CoreAction::ToggleRecording);
+    assert_eq!(op.tick().0.effects, vec![Effect::StartEpisode]);
+    op.actions.push(CoreAction::ToggleRecording);
+    assert_eq!(op.tick().0.effects, vec![Effect::StopEpisode]);
+}
+
+#[test]
+fn deadman_hands_the_right_stick_to_the_base_and_release_stops_it_now() {
+    let cfg = TeleopConfig::default();
+    let mut op = Op::home();
+    op.press(Button::L2)
+        .axis(Axis::RightY, 1.0)
+        .axis(Axis::RightX, -1.0);
+    let z0 = op.st.target(Side::Left)[2][3];
+    let r0 = rot_of(&op.st.target(Side::Left));
+    let mut v_prev = 0.0;
+    for _ in 0..100 {
+        let (c, _) = op.tick();
+        assert!((c.base.v - v_prev).abs() <= cfg.base.accel_linear * 0.02 + 1e-12);
+        v_prev = c.base.v;
+    }
+    // Reached 0.5 × 0.2 m/s and −0.5 × 0.4 rad/s.
+    let (c, s) = op.tick();
+    assert!((c.base.v - 0.1).abs() < 1e-12 && (c.base.w + 0.2).abs() < 1e-12);
+    assert!(s.base.deadman);
+    assert_eq!(
+        op.st.target(Side::Left)[2][3],
+        z0,
+        "arms ignore the right stick"
+    );
+    assert_eq!(rot_of(&op.st.target(Side::Left)), r0);
+    op.release(Button::L2);
+    let (c, s) = op.tick();
+    assert_eq!((c.base.v, c.base.w), (0.0, 0.0));
+    assert!(!s.base.deadman);
+    // Without the deadman the right stick moves the arms again.
+    assert!(op.st.target(Side::Left)[2][3] > z0);
+}
+
+#[test]
+fn gripper_opens_and_closes_by_step_within_range() {
+    let mut op = Op::home();
+    op.press(Button::Cross);
+    let (c, _) = op.tick();
+    assert!((c.arms[0].gripper - 0.95).abs() < 1e-12);
+    let (_, c, _) = op.run(20);
+    assert_eq!(c.arms[0].gripper, 0.6197);
+    op.press(Button::Triangle);
+    let (_, c, _) = op.run(3);
+    assert_eq!(c.arms[0].gripper, 0.6197, "both held: nothing");
+    op.release(Button::Cross);
+    let (_, c, _) = op.run(2);
+    assert!((c.arms[1].gripper - 0.7197).abs() < 1e-12);
+}
+
+#[test]
+fn a_scheduler_hiccup_is_integrated_as_max_dt_at_most() {
+    let mut op = Op::home();
+    op.axis(Axis::LeftY, 1.0);
+    let x0 = op.tick().1.arms[0].target[0];
+    op.dt = 1.0; // a one-second stall, with a fresh stamp afterwards
+    let x1 = op.tick().1.arms[0].target[0];
+    assert!(((x1 - x0) - 0.5 * 0.1 * 0.1).abs() < 1e-12, "{}", x1 - x0);
+}
+
+#[test]
+fn start_outside_the_buffer_recovers_and_outside_urdf_is_refused() {
+    let arm = ArmModel::vx300s();
+    let mut q = HOME;
+    q[1] = -1.84; // inside the URDF limit, outside the 5° buffer
+    let mut op = Op::new(q, HOME);
+    let (_, s) = op.tick();
+    assert_eq!(s.arms[0].ik, IkStatus::Homing);
+    let (_, c, s) = op.run(100);
+    assert_eq!(s.arms[0].ik, IkStatus::Hold);
+    assert!((c.arms[0].q[1] - arm.limits.buffered_lower(1)).abs() < 1e-12);
+
+    let bad = [0.0, -2.05, 1.7, 0.0, -2.0, 0.0]; // Interbotix' sleep pose
+    let e = TeleopState::new(
+        TeleopConfig::default(),
+        arm.clone(),
+        [HOME, bad],
+        [1.0; 2],
+        0.0,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("right arm") && e.contains("shoulder"), "{e}");
+    let e = TeleopState::new(
+        TeleopConfig::default(),
+        arm.clone(),
+        [[f64::NAN; 6], HOME],
+        [1.0; 2],
+        0.0,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("left arm") && e.contains("finite"), "{e}");
+    // Any 2π representative of a valid pose is accepted.
+    let mut wrapped = HOME;
+    wrapped[0] += 2.0 * std::f64::consts::PI;
+    let st =
+        TeleopState::new(TeleopConfig::default(), arm, [wrapped, HOME], [1.0; 2], 0.0).unwrap();
+    assert!(st.commanded_q()[0][0].abs() < 1e-12);
+}
+
+#[test]
+fn status_reports_what_the_console_shows() {
+    let mut op = Op::home();
+    op.fb.q_meas = [Some(HOME), None];
+    let (_, s) = op.tick();
+    let a = &s.arms[0];
+    assert!((a.ee_cmd[0] - 0.2585).abs() < 1e-3 && (a.ee_cmd[2] - 0.3060).abs() < 1e-3);
+    assert_eq!(a.ee_meas.map(|p| p[0]), Some(a.ee_cmd[0]));
+    assert!(s.arms[1].ee_meas.is_none());
+    assert!(a.condition.is_finite() && a.condition > 1.0 && a.manipulability > 0.0);
+    assert!((a.joint_margin[1] - (-0.96 - (-1.85005 + 0.08727))).abs() < 1e-3);
+    assert!((a.workspace_margin[2] - (0.45 - 0.3060)).abs() < 1e-3);
+    assert_eq!(s.speed, 0.5);
+    assert_eq!(s.selected, ArmSelection::Both);
+}
+
+#[test]
+fn dls_solver_option_tracks_too() {
+    let mut cfg = TeleopConfig::default();
+    cfg.ik.solver = untether::teleop::config::IkSolverKind::Dls;
+    let mut op = Op::with_cfg(cfg, HOME, HOME);
+    op.axis(Axis::LeftY, 1.0).axis(Axis::RightX, 0.5);
+    let (_, _, s) = op.run(50);
+    assert_eq!(s.arms[0].ik, IkStatus::Ok);
+    let ee = s.arms[0].ee_cmd;
+    let t = s.arms[0].target;
+    assert!((Vector3::from(ee) - Vector3::from(t)).norm() < 2e-3);
+}
+
+// ---------------------------------------------------------------- properties
+
+/// One segment of operator behaviour: a pad state held for some ticks, maybe stale, with jittered dt.
+#[derive(Debug, Clone)]
+struct Segment {
+    axes: [f64; 4],
+    buttons: u32,
+    ticks: usize,
+    stale: bool,
+    dt: f64,
+}
+
+fn segment() -> impl Strategy<Value = Segment> {
+    let axis = prop_oneof![
+        2 => Just(0.0),
+        1 => Just(1.0),
+        1 => Just(-1.0),
+        3 => -1.0f64..1.0,
+    ];
+    // Buttons that matter for motion; PS is left out (it only quits).
+    let pool = [
+        Button::L1,
+        Button::R1,
+        Button::L2,
+        Button::R2,
+        Button::Triangle,
+        Button::Cross,
+        Button::DpadUp,
+        Button::DpadDown,
+        Button::Options,
+        Button::Share,
+        Button::Circle,
+    ];
+    let dt = prop_oneof![
+        8 => 0.015f64..0.025,
+        1 => Just(0.0),
+        1 => 0.05f64..0.5,
+    ];
+    (
+        [axis.clone(), axis.clone(), axis.clone(), axis],
+        proptest::collection::vec(proptest::sample::select(pool.to_vec()), 0..3),
+        1usize..60,
+        proptest::bool::weighted(0.08),
+        dt,
+    )
+        .prop_map(|(axes, bs, ticks, stale, dt)| {
+            let mut set = ButtonSet::default();
+            for b in bs {
+                // Home buttons are rare: they take 4 s each.
+                if matches!(b, Button::Options | Button::Share) && ticks % 4 != 0 {
+                    continue;
+                }
+                set.set(b, true);
+            }
+            Segment {
+                axes,
+                buttons: set.0,
+                ticks,
+                stale,
+                dt,
+            }
+        })
+}
+
+/// A start pose near home (random offsets), inside the buffered limits and the box.
+fn start_pose() -> impl Strategy<Value = [f64; 6]> {
+    proptest::array::uniform6(-0.5f64..0.5).prop_map(|d| std::array::from_fn(|i| HOME[i] + d[i]))
+}
+
+fn inside_box(cfg: &TeleopConfig, q: &[f64; 6]) -> bool {
+    let arm = ArmModel::vx300s();
+    let v = Vector6::from_column_slice(q);
+    let t = arm.fk(&v);
+    let w = &cfg.workspace;
+    let p = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+    arm.limits.within_buffered(&v)
+        && (w.x_min..=w.x_max).contains(&p[0])
+        && (w.y_min..=w.y_max).contains(&p[1])
+        && p[2] <= w.z_max
+        && p[2] >= w.z_floor(p[0])
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, max_global_rejects: 4096, .. ProptestConfig::default() })]
+
+    #[test]
+    fn safety_invariants_hold_over_long_random_sessions(
+        ql in start_pose(),
+        qr in start_pose(),
+        segs in proptest::collection::vec(segment(), 60..90),
+    ) {
+        let cfg = TeleopConfig::default();
+        prop_assume!(inside_box(&cfg, &ql) && inside_box(&cfg, &qr));
+        let arm = ArmModel::vx300s();
+        let mut st = TeleopState::new(cfg.clone(), arm.clone(), [ql, qr], [1.0, 1.0], 0.0).unwrap();
+        let mut now = 0.0;
+        let mut prev_q = [ql, qr];
+        let mut prev_base = (0.0, 0.0);
+        let mut ticks = 0usize;
+        let w = cfg.workspace;
+        for seg in &segs {
+            for _ in 0..seg.ticks {
+                let before = now;
+                now += seg.dt;
+                let input = InputSnapshot {
+                    pad: PadState { axes: seg.axes, buttons: ButtonSet(seg.buttons) },
+                    stamp: Some(if seg.stale { now - 0.3 } else { now }),
+                    actions: vec![],
+                };
+                let (c, s) = step(&mut st, &input, &Feedback::default(), now);
+                ticks += 1;
+                let dt = (now - before).clamp(0.0, cfg.max_dt_s);
+                for i in 0..2 {
+                    let q = Vector6::from_column_slice(&c.arms[i].q);
+                    prop_assert!(arm.limits.within_buffered(&q), "tick {}: arm {} q {:?}", ticks, i, q);
+                    for j in 0..6 {
+                        let dq = (c.arms[i].q[j] - prev_q[i][j]).abs();
+                        prop_assert!(dq <= arm.limits.velocity[j] * dt + 1e-12,
+                            "tick {}: arm {} joint {} stepped {} in dt {}", ticks, i, j, dq, dt);
+                    }
+                    let p = s.arms[i].target;
+                    prop_assert!(p[0] >= w.x_min - 1e-12 && p[0] <= w.x_max + 1e-12, "x {:?}", p);
+                    prop_assert!(p[1] >= w.y_min - 1e-12 && p[1] <= w.y_max + 1e-12, "y {:?}", p);
+                    prop_assert!(p[2] <= w.z_max + 1e-12 && p[2] >= w.z_floor(p[0]) - 1e-12, "z {:?}", p);
+                    let g = c.arms[i].gripper;
+                    prop_assert!((arm.gripper.closed..=arm.gripper.open).contains(&g));
+                    prev_q[i] = c.arms[i].q;
+                }
+                let (v, om) = (c.base.v, c.base.w);
+                let deadman = seg.buttons & ButtonSet::default().with(Button::L2).0 != 0 && !seg.stale;
+                if deadman {
+                    prop_assert!((v - prev_base.0).abs() <= cfg.base.accel_linear * dt + 1e-12);
+                    prop_assert!((om - prev_base.1).abs() <= cfg.base.accel_angular * dt + 1e-12);
+                    prop_assert!(v.abs() <= cfg.base.max_linear * s.speed + 1e-12);
+                    prop_assert!(om.abs() <= cfg.base.max_angular * s.speed + 1e-12);
+                } else {
+                    // Released (or stale): exactly zero on this very tick.
+                    prop_assert_eq!((v, om), (0.0, 0.0));
+                }
+                prop_assert_eq!(s.base.deadman, deadman);
+                prop_assert!(s.speed >= cfg.speed.min - 1e-12 && s.speed <= cfg.speed.max + 1e-12);
+                prev_base = (v, om);
+            }
+        }
+        prop_assert!(ticks >= 1000, "only {} ticks", ticks);
+    }
+}
