@@ -214,3 +214,92 @@ fn unreachable_targets_fail() {
         assert_eq!(sol.iterations, 20);
     }
 }
+
+/// Runs `untether kin <sub>` with `input` on stdin and returns its stdout lines.
+fn run_kin(sub: &str, input: &str) -> Vec<Value> {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let mut child = Command::new(env!("CARGO_BIN_EXE_untether"))
+        .args(["kin", sub])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("spawn untether");
+    let mut stdin = child.stdin.take().unwrap();
+    let input = input.to_string();
+    let writer = std::thread::spawn(move || stdin.write_all(input.as_bytes()));
+    let out = child.wait_with_output().expect("wait");
+    writer.join().unwrap().unwrap();
+    assert!(out.status.success(), "kin {sub} exited {:?}", out.status);
+    String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("bad output line {l}: {e}")))
+        .collect()
+}
+
+#[test]
+fn kin_cli_fk_matches_the_library_line_by_line() {
+    let r = reference();
+    let cases = r["fk_cases"].as_array().unwrap();
+    let mut input = String::new();
+    for (i, c) in cases.iter().enumerate() {
+        input += &format!("{{\"q\":{}}}\n", c["thetalist"]);
+        if i == 3 {
+            input += "this is not json\n";
+        }
+    }
+    let out = run_kin("fk", &input);
+    assert_eq!(out.len(), cases.len() + 1, "one output line per input line");
+    assert!(
+        out[4]["error"].is_string(),
+        "the bad line gets an error on its own line: {}",
+        out[4]
+    );
+    let good: Vec<_> = out
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != 4)
+        .map(|(_, v)| v)
+        .collect();
+    for (c, o) in cases.iter().zip(good) {
+        assert!(max_abs(&m4(&o["T"]), &m4(&c["T"])) <= 1e-12, "{}", c["id"]);
+    }
+}
+
+#[test]
+fn kin_cli_ik_returns_the_raw_newton_result() {
+    let r = reference();
+    let cases: Vec<_> = r["ik_cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["stable"] == true)
+        .collect();
+    let mut input = String::new();
+    for c in &cases {
+        input += &format!("{{\"T\":{},\"q0\":{}}}\n", c["T_target"], c["thetalist0"]);
+    }
+    input += "{\"T\":[[1,0,0,0.3],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]],\"q0\":[0,0,0,0,0,0],\"solver\":\"dls\"}\n";
+    input += "{\"T\":[[1,0,0,0.3]],\"q0\":[0,0,0,0,0,0]}\n";
+    let out = run_kin("ik", &input);
+    assert_eq!(out.len(), cases.len() + 2);
+    for (c, o) in cases.iter().zip(&out) {
+        assert_eq!(o["ok"], c["success"], "{}", c["id"]);
+        assert_eq!(o["iterations"], c["iterations"], "{}", c["id"]);
+        assert!(
+            max_abs(&v6(&o["q"]), &v6(&c["theta"])) <= 1e-9,
+            "{}",
+            c["id"]
+        );
+    }
+    let dls = &out[cases.len()];
+    assert!(
+        dls["ok"].is_boolean() && dls["q"].as_array().unwrap().len() == 6,
+        "{dls}"
+    );
+    assert!(out[cases.len() + 1]["error"]
+        .as_str()
+        .unwrap()
+        .contains("T"));
+}

@@ -186,3 +186,55 @@ pub fn project_to_so3(r: &Matrix3<f64>) -> Matrix3<f64> {
 pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     matrix_exp3(&vec_to_so3(&(axis * angle)))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn twist() -> impl Strategy<Value = Vector6<f64>> {
+        proptest::array::uniform6(-3.0f64..3.0).prop_map(|a| Vector6::from_column_slice(&a))
+    }
+
+    proptest! {
+        #[test]
+        fn log_inverts_exp_away_from_pi(v in twist()) {
+            prop_assume!(Vector3::new(v[0], v[1], v[2]).norm() < 3.1);
+            let t = matrix_exp6(&vec_to_se3(&v));
+            let back = matrix_exp6(&matrix_log6(&t));
+            prop_assert!((back - t).abs().max() < 1e-9);
+        }
+
+        #[test]
+        fn trans_inv_is_an_inverse(v in twist()) {
+            let t = matrix_exp6(&vec_to_se3(&v));
+            prop_assert!((trans_inv(&t) * t - Matrix4::identity()).abs().max() < 1e-12);
+        }
+
+        #[test]
+        fn adjoint_maps_twists_like_conjugation(v in twist(), s in twist()) {
+            // [Ad_T V] = T [V] T⁻¹
+            let t = matrix_exp6(&vec_to_se3(&v));
+            let lhs = vec_to_se3(&(adjoint(&t) * s));
+            let rhs = t * vec_to_se3(&s) * trans_inv(&t);
+            prop_assert!((lhs - rhs).abs().max() < 1e-9);
+        }
+
+        #[test]
+        fn interpolation_hits_both_ends(a in twist(), b in twist()) {
+            // Each rotation below ~1.04 rad, so the relative one stays below π (log is unique there).
+            let ta = matrix_exp6(&vec_to_se3(&(a * 0.2)));
+            let tb = matrix_exp6(&vec_to_se3(&(b * 0.2)));
+            prop_assert!((interpolate(&ta, &tb, 0.0) - ta).abs().max() < 1e-9);
+            prop_assert!((interpolate(&ta, &tb, 1.0) - tb).abs().max() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn projection_repairs_drift() {
+        let r = axis_angle(&Vector3::new(0.0, 0.6, 0.8), 1.2) * 1.001;
+        let p = project_to_so3(&r);
+        assert!((p.transpose() * p - Matrix3::identity()).abs().max() < 1e-12);
+        assert!((p.determinant() - 1.0).abs() < 1e-12);
+    }
+}
