@@ -23,7 +23,7 @@ fn bench(c: &mut Criterion) {
     let mut fk = String::new();
     let mut ik = String::new();
     for i in 0..10_000 {
-        let a = (i as f64) * 1e-4;
+        let a = ((i % 100) as f64) * 1e-4; // up to 1 cm from the seed
         fk += &format!("{{\"q\":[{a},-0.5,0.6,0.1,0.3,-0.2]}}\n");
         // A target near the seed: the small-noise regime of teleoperation.
         ik += &format!(

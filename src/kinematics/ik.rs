@@ -2,7 +2,7 @@
 //! 20-iteration cap, so iteration counts match the reference library) and, as a second solver, the
 //! damped least-squares update of the G4 thesis, J# = W⁻¹Jᵀ(JW⁻¹Jᵀ + C⁻¹)⁻¹, with a null-space homing term.
 
-use super::chain::{fkin_space, jacobian_space};
+use super::chain::{fk_and_jacobian, fkin_space};
 use super::lie::{adjoint, matrix_log6, se3_to_vec, trans_inv};
 use nalgebra::{Matrix4, Matrix6, Vector6};
 use serde::{Deserialize, Serialize};
@@ -70,8 +70,11 @@ pub fn space_error(
     target: &Matrix4<f64>,
     q: &Vector6<f64>,
 ) -> Vector6<f64> {
-    let tsb = fkin_space(m, slist, q);
-    adjoint(&tsb) * se3_to_vec(&matrix_log6(&(trans_inv(&tsb) * target)))
+    error_at(&fkin_space(m, slist, q), target)
+}
+
+fn error_at(tsb: &Matrix4<f64>, target: &Matrix4<f64>) -> Vector6<f64> {
+    adjoint(tsb) * se3_to_vec(&matrix_log6(&(trans_inv(tsb) * target)))
 }
 
 fn err_norms(vs: &Vector6<f64>) -> (f64, f64) {
@@ -112,15 +115,18 @@ pub fn ikin_space(
     q0: &Vector6<f64>,
     tol: &IkTolerance,
 ) -> IkSolution {
+    // Same sequence as the library (error at θ, then θ += pinv(J(θ))·Vs), with FK and J from one pass.
     let mut q = *q0;
-    let mut vs = space_error(slist, m, target, &q);
+    let (mut tsb, mut js) = fk_and_jacobian(m, slist, &q);
+    let mut vs = error_at(&tsb, target);
     let (mut ew, mut ev) = err_norms(&vs);
     let mut i = 0;
     let mut err = ew > tol.eomg || ev > tol.ev;
     while err && i < tol.max_iterations {
-        q += pinv_solve(&jacobian_space(slist, &q), &vs);
+        q += pinv_solve(&js, &vs);
         i += 1;
-        vs = space_error(slist, m, target, &q);
+        (tsb, js) = fk_and_jacobian(m, slist, &q);
+        vs = error_at(&tsb, target);
         (ew, ev) = err_norms(&vs);
         err = ew > tol.eomg || ev > tol.ev;
     }
@@ -156,7 +162,7 @@ pub fn ikin_dls(
     let mut i = 0;
     let mut err = ew > tol.eomg || ev > tol.ev;
     while err && i < tol.max_iterations {
-        let j = jacobian_space(slist, &q);
+        let j = fk_and_jacobian(m, slist, &q).1;
         let a = j * winv * j.transpose() + cinv;
         let Some(ainv) = a.try_inverse() else { break };
         let jsharp = winv * j.transpose() * ainv;

@@ -7,7 +7,7 @@ pub mod ik;
 pub mod lie;
 pub mod robot;
 
-pub use chain::{fkin_space, jacobian_space, manipulability};
+pub use chain::{fk_and_jacobian, fkin_space, jacobian_space, manipulability};
 pub use ik::{ikin_dls, ikin_space, space_error, DlsParams, IkSolution, IkTolerance};
 pub use robot::{ArmModel, DescriptionError, GripperRange, JointLimits, NamedPoses};
 pub mod jsonl;
