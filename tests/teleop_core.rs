@@ -916,8 +916,9 @@ proptest! {
                 if deadman {
                     prop_assert!((v - prev_base.0).abs() <= cfg.base.accel_linear * dt + 1e-12);
                     prop_assert!((om - prev_base.1).abs() <= cfg.base.accel_angular * dt + 1e-12);
-                    prop_assert!(v.abs() <= cfg.base.max_linear * s.speed + 1e-12);
-                    prop_assert!(om.abs() <= cfg.base.max_angular * s.speed + 1e-12);
+                    // Never faster than the cap; after a speed-gain drop it ramps down at the limit.
+                    prop_assert!(v.abs() <= (cfg.base.max_linear * s.speed).max(prev_base.0.abs()) + 1e-12);
+                    prop_assert!(om.abs() <= (cfg.base.max_angular * s.speed).max(prev_base.1.abs()) + 1e-12);
                 } else {
                     // Released (or stale): exactly zero on this very tick.
                     prop_assert_eq!((v, om), (0.0, 0.0));
