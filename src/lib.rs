@@ -13,3 +13,4 @@ pub mod kinematics;
 pub mod robot;
 pub mod runtime;
 pub mod teleop;
+pub mod ui;

@@ -1,0 +1,564 @@
+//! Keymaps: layered TOML (keymaps/default.toml embedded, then a user file that overrides or extends
+//! sections). Sections are contexts (`[teleop] [record] [review] [confirm] [gamepad]`), entries are
+//! `{ on = KEY, run = ACTION, desc = TEXT }`. The help overlay and the footer are generated from the
+//! resolved keymap. No terminal I/O here.
+
+use super::action::{Action, Key};
+use super::config_file::{self, ConfigFileError, Source};
+use super::theme::Loaded;
+use crate::teleop::{Axis, Button};
+use serde::Deserialize;
+use std::fmt;
+use std::path::Path;
+use toml::Spanned;
+
+pub const DEFAULT_KEYMAP_TOML: &str = include_str!("../../keymaps/default.toml");
+
+/// A keymap section: where a binding applies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Context {
+    /// The console's main screen: driving the robot.
+    Teleop,
+    /// The main screen's recording and episode-list keys.
+    Record,
+    /// Dataset triage.
+    Review,
+    /// A yes/no question.
+    Confirm,
+    /// The pad's controls (help text, gamepad remapping).
+    Gamepad,
+}
+
+impl Context {
+    pub const ALL: [Context; 5] = [
+        Context::Teleop,
+        Context::Record,
+        Context::Review,
+        Context::Confirm,
+        Context::Gamepad,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            Context::Teleop => "teleop",
+            Context::Record => "record",
+            Context::Review => "review",
+            Context::Confirm => "confirm",
+            Context::Gamepad => "gamepad",
+        }
+    }
+}
+
+/// A physical pad control (the `on` of a [gamepad] entry).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum PadControl {
+    Button(Button),
+    Axis(Axis),
+}
+
+impl fmt::Display for PadControl {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            PadControl::Button(b) => write!(f, "{}", b.name()),
+            PadControl::Axis(a) => write!(f, "{}", a.name()),
+        }
+    }
+}
+
+/// What triggers a binding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Trigger {
+    Key(Key),
+    Pad(PadControl),
+}
+
+impl fmt::Display for Trigger {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Trigger::Key(k) => write!(f, "{k}"),
+            Trigger::Pad(p) => write!(f, "{p}"),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Binding {
+    pub on: Trigger,
+    pub run: Action,
+    pub desc: String,
+}
+
+/// The resolved keymap: bindings per context, in file order (the help lists them in this order).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Keymap {
+    sections: Vec<(Context, Vec<Binding>)>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEntry {
+    on: Spanned<String>,
+    run: Spanned<String>,
+    #[serde(default)]
+    desc: String,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSection {
+    #[serde(default)]
+    replace: bool,
+    #[serde(default)]
+    keymap: Vec<RawEntry>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawKeymap {
+    teleop: Option<RawSection>,
+    record: Option<RawSection>,
+    review: Option<RawSection>,
+    confirm: Option<RawSection>,
+    gamepad: Option<RawSection>,
+}
+
+impl RawKeymap {
+    fn section(&self, c: Context) -> Option<&RawSection> {
+        match c {
+            Context::Teleop => self.teleop.as_ref(),
+            Context::Record => self.record.as_ref(),
+            Context::Review => self.review.as_ref(),
+            Context::Confirm => self.confirm.as_ref(),
+            Context::Gamepad => self.gamepad.as_ref(),
+        }
+    }
+}
+
+fn keymap_fix(message: &str) -> String {
+    if message.contains("unknown field") && message.contains("`teleop`") {
+        "sections are [teleop], [record], [review], [confirm] and [gamepad]".into()
+    } else if message.contains("unknown field") && message.contains("`replace`") {
+        "a section holds only keymap = [ … ] and optionally replace = true".into()
+    } else if message.contains("unknown field") || message.contains("missing field") {
+        "each entry is { on = \"KEY\", run = \"ACTION\", desc = \"what it does\" }".into()
+    } else if message.contains("invalid type") {
+        "check the value's type: on/run/desc are quoted strings, keymap is a list [ {…}, {…} ], replace is true/false".into()
+    } else {
+        "fix the TOML syntax at that spot (see https://toml.io); keymaps/default.toml shows the format".into()
+    }
+}
+
+fn action_fix(message: &str) -> String {
+    if message.starts_with("unknown action") || message.starts_with("wrong arguments") {
+        format!("write one of: {}", super::action::ACTION_GRAMMAR)
+    } else if message.contains("pad button") {
+        "use one of the buttons listed, e.g. run = \"hold l2\"".into()
+    } else if message.contains("axis value") {
+        "use +1 or -1 (or a fraction such as +0.5), e.g. run = \"axis left_y +1\"".into()
+    } else {
+        "use one of the values listed; keymaps/default.toml has an example of every action".into()
+    }
+}
+
+fn at(
+    path: &str,
+    text: &str,
+    span: std::ops::Range<usize>,
+    message: String,
+    fix: String,
+) -> ConfigFileError {
+    let (line, column) = config_file::line_col(text, span.start);
+    ConfigFileError::Parse {
+        path: path.into(),
+        line,
+        column,
+        message,
+        fix,
+    }
+}
+
+fn parse_entry(
+    path: &str,
+    text: &str,
+    ctx: Context,
+    e: &RawEntry,
+) -> Result<Binding, ConfigFileError> {
+    let run: Action = e
+        .run
+        .get_ref()
+        .parse()
+        .map_err(|err: super::action::ActionParseError| {
+            at(
+                path,
+                text,
+                e.run.span(),
+                format!("[{}] {}", ctx.name(), err.message),
+                action_fix(&err.message),
+            )
+        })?;
+    let raw_on = e.on.get_ref().as_str();
+    let on = if ctx == Context::Gamepad {
+        let pad = if let Some(b) = Button::from_name(raw_on) {
+            PadControl::Button(b)
+        } else if let Some(a) = Axis::from_name(raw_on) {
+            PadControl::Axis(a)
+        } else {
+            return Err(at(
+                path,
+                text,
+                e.on.span(),
+                format!("[gamepad] unknown pad control \"{raw_on}\""),
+                format!(
+                    "use a button ({}) or an axis (left_x, left_y, right_x, right_y)",
+                    Button::ALL
+                        .iter()
+                        .map(|b| b.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ));
+        };
+        let fits = matches!(
+            (pad, run),
+            (PadControl::Button(_), Action::Hold(_))
+                | (PadControl::Axis(_), Action::Axis { with: None, .. })
+                | (_, Action::Noop)
+        );
+        if !fits {
+            return Err(at(
+                path,
+                text,
+                e.run.span(),
+                format!("[gamepad] \"{raw_on}\" cannot run \"{run}\""),
+                "a pad button runs \"hold <button>\", a pad axis runs \"axis <axis> <+1|-1>\""
+                    .into(),
+            ));
+        }
+        Trigger::Pad(pad)
+    } else {
+        let key = Key::parse(raw_on).map_err(|err| {
+            at(
+                path,
+                text,
+                e.on.span(),
+                format!("[{}] {}", ctx.name(), err.message),
+                format!("write {}", super::action::KEY_GRAMMAR),
+            )
+        })?;
+        if run.is_hold() && ctx != Context::Teleop {
+            return Err(at(
+                path,
+                text,
+                e.run.span(),
+                format!(
+                    "[{}] \"{run}\" is a hold-type action, only [teleop] drives the robot",
+                    ctx.name()
+                ),
+                "move this binding to [teleop], or bind a one-shot action here".into(),
+            ));
+        }
+        Trigger::Key(key)
+    };
+    Ok(Binding {
+        on,
+        run,
+        desc: e.desc.trim().to_string(),
+    })
+}
+
+impl Keymap {
+    /// The embedded default keymap.
+    pub fn default_keymap() -> Keymap {
+        match Self::parse("keymaps/default.toml", DEFAULT_KEYMAP_TOML, None) {
+            Ok(k) => k,
+            // Only reachable if the shipped file were broken; a unit test forbids that.
+            Err(_) => Keymap {
+                sections: Vec::new(),
+            },
+        }
+    }
+
+    /// Parse a keymap file, layered over `base` (None: the file stands alone, as the default does).
+    pub fn parse(path: &str, text: &str, base: Option<&Keymap>) -> Result<Keymap, ConfigFileError> {
+        let raw: RawKeymap = toml::from_str(text)
+            .map_err(|e| ConfigFileError::from_toml(path, text, &e, &keymap_fix))?;
+        let mut sections = Vec::new();
+        for ctx in Context::ALL {
+            let mut bindings: Vec<Binding> =
+                base.map(|b| b.section(ctx).to_vec()).unwrap_or_default();
+            if let Some(sec) = raw.section(ctx) {
+                if sec.replace {
+                    bindings.clear();
+                }
+                let mut seen: Vec<(Trigger, &Spanned<String>)> = Vec::new();
+                for e in &sec.keymap {
+                    let b = parse_entry(path, text, ctx, e)?;
+                    if let Some((_, first)) = seen.iter().find(|(t, _)| *t == b.on) {
+                        let (line, _) = config_file::line_col(text, first.span().start);
+                        return Err(at(
+                            path,
+                            text,
+                            e.on.span(),
+                            format!(
+                                "[{}] \"{}\" is bound twice (first on line {line})",
+                                ctx.name(),
+                                e.on.get_ref()
+                            ),
+                            "keep one binding per key in a section".into(),
+                        ));
+                    }
+                    seen.push((b.on, &e.on));
+                    // A user entry replaces every default binding of its key, in place.
+                    match bindings.iter().position(|x| x.on == b.on) {
+                        Some(i) => {
+                            bindings.retain(|x| x.on != b.on);
+                            bindings.insert(i.min(bindings.len()), b);
+                        }
+                        None => bindings.push(b),
+                    }
+                }
+            }
+            bindings.retain(|b| b.run != Action::Noop);
+            sections.push((ctx, bindings));
+        }
+        Ok(Keymap { sections })
+    }
+
+    pub fn section(&self, ctx: Context) -> &[Binding] {
+        self.sections
+            .iter()
+            .find(|(c, _)| *c == ctx)
+            .map(|(_, b)| b.as_slice())
+            .unwrap_or(&[])
+    }
+
+    /// The binding of `key` in `ctx`.
+    pub fn lookup(&self, ctx: Context, key: &Key) -> Option<&Binding> {
+        self.section(ctx)
+            .iter()
+            .find(|b| b.on == Trigger::Key(*key))
+    }
+
+    /// Keys bound to exactly this action in `ctx`, in file order (for footer hints).
+    pub fn keys_for(&self, ctx: Context, action: &Action) -> Vec<Key> {
+        self.section(ctx)
+            .iter()
+            .filter(|b| b.run == *action)
+            .filter_map(|b| match b.on {
+                Trigger::Key(k) => Some(k),
+                Trigger::Pad(_) => None,
+            })
+            .collect()
+    }
+
+    /// The first key bound to `action` in `ctx`, as text ("?" when unbound, so hints never lie by
+    /// naming a key that does nothing — callers drop hints whose key is unbound).
+    pub fn key_label(&self, ctx: Context, action: &Action) -> Option<String> {
+        self.keys_for(ctx, action).first().map(|k| k.to_string())
+    }
+}
+
+/// Resolve `--keymap FILE` and the user file `keymap.toml` in `user_dir`. The explicit file must work;
+/// a broken default-location file is returned as a warning with the default keymap.
+pub fn load_keymap(
+    arg: Option<&Path>,
+    user_dir: Option<&Path>,
+) -> Result<Loaded<Keymap>, ConfigFileError> {
+    let default = Keymap::default_keymap();
+    if let Some(path) = arg {
+        let text = config_file::read_file(path)?;
+        let k = Keymap::parse(&path.display().to_string(), &text, Some(&default))?;
+        return Ok(Loaded {
+            value: k,
+            source: Source::Explicit(path.to_path_buf()),
+            warning: None,
+        });
+    }
+    if let Some(dir) = user_dir {
+        let path = dir.join("keymap.toml");
+        if path.exists() {
+            let parsed = config_file::read_file(&path)
+                .and_then(|text| Keymap::parse(&path.display().to_string(), &text, Some(&default)));
+            return Ok(match parsed {
+                Ok(k) => Loaded {
+                    value: k,
+                    source: Source::UserDefault(path),
+                    warning: None,
+                },
+                Err(e) => Loaded {
+                    value: default,
+                    source: Source::Builtin("keymap"),
+                    warning: Some(e),
+                },
+            });
+        }
+    }
+    Ok(Loaded {
+        value: default,
+        source: Source::Builtin("keymap"),
+        warning: None,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::teleop::{ArmSelection, CoreAction};
+
+    fn k(s: &str) -> Key {
+        Key::parse(s).unwrap()
+    }
+
+    #[test]
+    fn default_keymap_parses_standalone() {
+        let km = Keymap::parse("default", DEFAULT_KEYMAP_TOML, None).unwrap();
+        for ctx in Context::ALL {
+            assert!(!km.section(ctx).is_empty(), "{ctx:?}");
+        }
+        assert_eq!(km, Keymap::default_keymap());
+    }
+
+    /// SPEC §2: every operator action has a keyboard binding.
+    #[test]
+    fn default_keyboard_covers_every_spec_action() {
+        let km = Keymap::default_keymap();
+        let all: Vec<Action> = [Context::Teleop, Context::Record]
+            .iter()
+            .flat_map(|c| km.section(*c).iter().map(|b| b.run))
+            .collect();
+        let has = |a: Action| all.contains(&a);
+        for axis in Axis::ALL {
+            for sign in [1.0, -1.0] {
+                assert!(
+                    has(Action::Axis {
+                        axis,
+                        value: sign,
+                        with: None
+                    }),
+                    "{axis:?} {sign}"
+                );
+            }
+        }
+        for axis in [Axis::LeftX, Axis::LeftY] {
+            for sign in [1.0, -1.0] {
+                assert!(
+                    has(Action::Axis {
+                        axis,
+                        value: sign,
+                        with: Some(Button::R2)
+                    }),
+                    "pitch/yaw"
+                );
+            }
+        }
+        for axis in [Axis::RightX, Axis::RightY] {
+            for sign in [1.0, -1.0] {
+                assert!(
+                    has(Action::Axis {
+                        axis,
+                        value: sign,
+                        with: Some(Button::L2)
+                    }),
+                    "base"
+                );
+            }
+        }
+        for a in [
+            Action::Hold(Button::Triangle),
+            Action::Hold(Button::Cross),
+            Action::Core(CoreAction::SelectArm(ArmSelection::Left)),
+            Action::Core(CoreAction::SelectArm(ArmSelection::Right)),
+            Action::Core(CoreAction::SelectArm(ArmSelection::Both)),
+            Action::Core(CoreAction::SpeedUp),
+            Action::Core(CoreAction::SpeedDown),
+            Action::Core(CoreAction::HomeSelected),
+            Action::Core(CoreAction::Home(ArmSelection::Both)),
+            Action::Core(CoreAction::ToggleRecording),
+            Action::Core(CoreAction::DiscardTake),
+            Action::Quit,
+            Action::Help,
+        ] {
+            assert!(has(a), "{a}");
+        }
+    }
+
+    #[test]
+    fn no_key_is_bound_twice_across_the_main_screen_without_intent() {
+        // [record] keys that share a key with [teleop] only act while the episode list is focused.
+        let km = Keymap::default_keymap();
+        for b in km.section(Context::Record) {
+            if let Some(t) = km.section(Context::Teleop).iter().find(|t| t.on == b.on) {
+                assert!(
+                    matches!(b.run, Action::Up | Action::Down),
+                    "{} shared by {} and {}",
+                    b.on,
+                    t.run,
+                    b.run
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn user_file_overrides_extends_and_unbinds() {
+        let base = Keymap::default_keymap();
+        let user = r#"
+[teleop]
+keymap = [
+  { on = "w", run = "axis left_y -1", desc = "inverted" },
+  { on = "<F2>", run = "record", desc = "record" },
+  { on = "Z", run = "noop" },
+]
+"#;
+        let km = Keymap::parse("u.toml", user, Some(&base)).unwrap();
+        let w = km.lookup(Context::Teleop, &k("w")).unwrap();
+        assert_eq!(w.desc, "inverted");
+        let pos_w = km
+            .section(Context::Teleop)
+            .iter()
+            .position(|b| b.on == Trigger::Key(k("w")));
+        assert_eq!(pos_w, Some(0), "override stays in place");
+        assert!(km.lookup(Context::Teleop, &k("<F2>")).is_some());
+        assert!(km.lookup(Context::Teleop, &k("Z")).is_none());
+        assert!(
+            km.lookup(Context::Teleop, &k("s")).is_some(),
+            "untouched defaults stay"
+        );
+        let km = Keymap::parse(
+            "u.toml",
+            "[confirm]\nreplace = true\nkeymap = [{ on = \"j\", run = \"confirm_yes\" }]\n",
+            Some(&base),
+        )
+        .unwrap();
+        assert_eq!(km.section(Context::Confirm).len(), 1);
+    }
+
+    #[test]
+    fn errors_name_line_and_fix() {
+        let e = Keymap::parse(
+            "u.toml",
+            "[teleop]\nkeymap = [\n  { on = \"w\", run = \"fly\" },\n]\n",
+            None,
+        )
+        .unwrap_err();
+        let s = e.to_string();
+        assert!(s.starts_with("u.toml:3:"), "{s}");
+        assert!(s.contains("unknown action \"fly\""), "{s}");
+        assert!(s.contains("fix: write one of"), "{s}");
+    }
+
+    #[test]
+    fn loader_explicit_fails_default_location_warns() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("keymap.toml");
+        std::fs::write(
+            &f,
+            "[teleop]\nkeymap = [{ on = \"<Hyper-x>\", run = \"quit\" }]\n",
+        )
+        .unwrap();
+        let l = load_keymap(None, Some(dir.path())).unwrap();
+        assert_eq!(l.value, Keymap::default_keymap());
+        assert!(l.warning.unwrap().to_string().contains("unknown key"));
+        assert!(load_keymap(Some(&f), None).is_err());
+        assert!(load_keymap(Some(&dir.path().join("missing.toml")), None).is_err());
+    }
+}
