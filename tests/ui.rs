@@ -241,3 +241,361 @@ fn shipped_keymap_and_themes_parse() {
     Theme::parse("themes/dark.toml", untether::ui::theme::DARK_TOML, None).unwrap();
     Theme::parse("themes/light.toml", untether::ui::theme::LIGHT_TOML, None).unwrap();
 }
+
+// ---------------------------------------------------------------------------------------------------
+// Screen snapshots: text, then a grid of the theme role of every cell (so a widget that bypasses the
+// theme shows up as '?'), then the theme's colours for those roles.
+
+mod screens {
+    use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+    use ratatui::backend::TestBackend;
+    use ratatui::buffer::Buffer;
+    use ratatui::style::{Color, Modifier};
+    use ratatui::Terminal;
+    use untether::input::keyboard::KeyMode;
+    use untether::input::{DeviceState, DeviceStatus};
+    use untether::robot::StreamHealth;
+    use untether::runtime::{ConsoleSnapshot, EpisodeRow, LoopStats, RecordingSnapshot};
+    use untether::teleop::{
+        ArmSelection, ArmStatus, BaseStatus, IkStatus, Level, Message, TeleopConfig, TeleopStatus,
+    };
+    use untether::ui::console::{Console, UiEffect};
+    use untether::ui::keymap::Keymap;
+    use untether::ui::theme::{Role, Theme};
+    use untether::ui::view;
+
+    fn role_char(r: Role) -> char {
+        match r {
+            Role::Text => 't',
+            Role::Dim => 'd',
+            Role::Title => 'T',
+            Role::Border => 'b',
+            Role::BorderFocus => 'B',
+            Role::Accent => 'a',
+            Role::Ok => 'o',
+            Role::Warn => 'w',
+            Role::Halt => 'h',
+            Role::Recording => 'R',
+            Role::Selection => 's',
+            Role::Gauge => 'g',
+            Role::GaugeWarn => 'W',
+            Role::GaugeHalt => 'H',
+            Role::GaugeTrack => '.',
+            Role::Key => 'k',
+            Role::Header => 'e',
+        }
+    }
+
+    fn render_text(buf: &Buffer, theme: &Theme) -> String {
+        let area = buf.area;
+        let mut text = String::new();
+        let mut roles = String::new();
+        for y in 0..area.height {
+            let mut line = String::new();
+            let mut rl = String::new();
+            for x in 0..area.width {
+                let cell = &buf[(x, y)];
+                line.push_str(cell.symbol());
+                let plain = cell.fg == Color::Reset && cell.bg == Color::Reset && cell.modifier == Modifier::empty();
+                let ch = if cell.symbol() == " " && cell.bg == Color::Reset {
+                    ' '
+                } else if plain {
+                    // Unstyled text is allowed only for spaces; anything else must have a role.
+                    if cell.symbol().trim().is_empty() { ' ' } else { 't' }
+                } else {
+                    Role::ALL
+                        .iter()
+                        .find(|r| {
+                            let s = theme.style(**r);
+                            s.fg.unwrap_or(Color::Reset) == cell.fg
+                                && s.bg.unwrap_or(Color::Reset) == cell.bg
+                                && s.add_modifier == cell.modifier
+                        })
+                        .map(|r| role_char(*r))
+                        .unwrap_or('?')
+                };
+                rl.push(ch);
+            }
+            text.push_str(line.trim_end());
+            text.push('\n');
+            roles.push_str(rl.trim_end());
+            roles.push('\n');
+        }
+        assert!(!roles.contains('?'), "a cell has a style that is no theme role:\n{roles}");
+        let mut legend = format!("theme {}:", theme.name);
+        for r in Role::ALL {
+            let s = theme.style(*r);
+            legend.push_str(&format!(
+                "\n  {} {:<12} fg={:?} bg={:?} {:?}",
+                role_char(*r),
+                r.name(),
+                s.fg.unwrap_or(Color::Reset),
+                s.bg.unwrap_or(Color::Reset),
+                s.add_modifier
+            ));
+        }
+        format!("{text}---- roles\n{roles}---- {legend}\n")
+    }
+
+    fn arm(selected: bool, ee: [f64; 3]) -> ArmStatus {
+        ArmStatus {
+            selected,
+            q: [0.0, -0.96, 1.16, 0.0, -0.3, 0.0],
+            gripper: 1.12,
+            target: ee,
+            target_rpy: [0.0, -0.1, 0.0],
+            ee_cmd: ee,
+            ee_meas: Some([ee[0] - 0.001, ee[1], ee[2] + 0.0005]),
+            q_meas: Some([0.0, -0.96, 1.16, 0.0, -0.3, 0.0]),
+            workspace_margin: [0.1585, 0.5, 0.144],
+            joint_margin: [2.79, 0.803, 0.515, 2.79, 1.48, 2.79],
+            ik: IkStatus::Hold,
+            consecutive_fails: 0,
+            fallback_active: false,
+            condition: 14.2,
+            manipulability: 0.0123,
+            ik_iterations: 0,
+            at_wall: false,
+        }
+    }
+
+    pub fn idle() -> ConsoleSnapshot {
+        ConsoleSnapshot {
+            robot: "sim".into(),
+            status: TeleopStatus {
+                tick: 1500,
+                t: 30.0,
+                selected: ArmSelection::Both,
+                speed: 0.5,
+                arms: [arm(true, [0.2585, 0.0, 0.306]), arm(true, [0.2585, 0.0, 0.306])],
+                base: BaseStatus { v: 0.0, w: 0.0, deadman: false },
+                input_stale: false,
+                robot_stale: false,
+                recording: false,
+                ps_held_s: 0.0,
+            },
+            loop_stats: LoopStats {
+                ticks: 1500,
+                rate_hz: 50.0,
+                period_median: 0.02,
+                period_p99: 0.0204,
+                period_worst: 0.0231,
+                overruns: 0,
+                compute_last: 0.0004,
+            },
+            devices: vec![
+                DeviceStatus { name: "keyboard".into(), state: DeviceState::Idle, detail: "auto-repeat hold".into() },
+                DeviceStatus { name: "gamepad".into(), state: DeviceState::Absent, detail: String::new() },
+            ],
+            health: vec![],
+            recording: RecordingSnapshot {
+                dataset: Some("~/data/tubes".into()),
+                task: "pick up the tube from the rack".into(),
+                ..Default::default()
+            },
+            messages: vec![(0.0, Message { level: Level::Info, text: "sim robot ready; both arms selected".into() })],
+        }
+    }
+
+    /// Recording, the left arm pressed against the x wall, the right arm in IK fallback, base moving.
+    pub fn busy() -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.selected = ArmSelection::Left;
+        s.status.speed = 0.8;
+        s.status.recording = true;
+        let l = &mut s.status.arms[0];
+        l.selected = true;
+        l.ik = IkStatus::Ok;
+        l.ik_iterations = 2;
+        l.target = [0.65, 0.12, 0.2];
+        l.ee_cmd = [0.6498, 0.12, 0.2];
+        l.ee_meas = Some([0.6461, 0.1199, 0.2004]);
+        l.workspace_margin = [0.0, 0.38, 0.021];
+        l.joint_margin = [2.5, 0.12, 0.02, 2.79, 0.9, 2.79];
+        l.at_wall = true;
+        l.condition = 212.0;
+        let r = &mut s.status.arms[1];
+        r.selected = false;
+        r.ik = IkStatus::Fallback;
+        r.consecutive_fails = 7;
+        r.fallback_active = true;
+        s.status.base = BaseStatus { v: 0.08, w: -0.12, deadman: true };
+        s.recording.active = true;
+        s.recording.take_s = 12.34;
+        s.recording.take_frames = 617;
+        s.recording.encode_lag_frames = 3;
+        s.recording.episodes = (0..14)
+            .map(|i| EpisodeRow {
+                index: i,
+                length: 900 + i * 13,
+                duration_s: (900 + i * 13) as f64 / 50.0,
+                task: "pick up the tube from the rack".into(),
+                label: if i % 3 == 0 { "success".into() } else { String::new() },
+                rate_hz: 50.0,
+                flags: if i == 4 { vec!["slow".into()] } else { vec![] },
+            })
+            .collect();
+        s.devices[0].state = DeviceState::Connected;
+        s.devices[0].detail = "key release events".into();
+        s.health = vec![StreamHealth { name: "cam_high".into(), age_s: Some(0.02), rate_hz: 30.0 }];
+        s.loop_stats.rate_hz = 49.2;
+        s.loop_stats.period_worst = 0.0612;
+        s.messages.extend([
+            (21.5, Message { level: Level::Warn, text: "LEFT arm hit workspace limit".into() }),
+            (22.0, Message { level: Level::Warn, text: "IK failed for right arm (target out of reach)".into() }),
+            (22.1, Message { level: Level::Error, text: "IK fallback: right arm moving back toward reachable zone".into() }),
+        ]);
+        s
+    }
+
+    pub fn stale() -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.input_stale = true;
+        s.devices[0].state = DeviceState::Lost;
+        s.messages.push((31.0, Message { level: Level::Warn, text: "input stale: arms hold, base stopped".into() }));
+        s
+    }
+
+    fn console(theme: &Theme) -> Console {
+        Console::new(Keymap::default_keymap(), theme.clone(), KeyMode::AutoRepeat, &TeleopConfig::default())
+    }
+
+    fn key(c: &mut Console, snap: &ConsoleSnapshot, code: KeyCode, mods: KeyModifiers) -> Vec<UiEffect> {
+        c.handle_key(KeyEvent::new_with_kind(code, mods, KeyEventKind::Press), snap)
+    }
+
+    fn draw(c: &Console, snap: &ConsoleSnapshot, w: u16, h: u16) -> String {
+        let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
+        term.draw(|f| view::draw(f, c, snap)).unwrap();
+        render_text(term.backend().buffer(), &c.theme)
+    }
+
+    /// (name, snapshot, how to get the console into the screen)
+    fn screens() -> Vec<(&'static str, ConsoleSnapshot, Box<dyn Fn(&mut Console, &ConsoleSnapshot)>)> {
+        let none: Box<dyn Fn(&mut Console, &ConsoleSnapshot)> = Box::new(|_, _| {});
+        vec![
+            ("main_idle", idle(), none),
+            ("main_busy", busy(), Box::new(|_, _| {})),
+            ("main_stale", stale(), Box::new(|_, _| {})),
+            (
+                "episodes_focused",
+                busy(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Tab, KeyModifiers::NONE);
+                    key(c, s, KeyCode::Down, KeyModifiers::NONE);
+                    key(c, s, KeyCode::Down, KeyModifiers::NONE);
+                }),
+            ),
+            ("help", idle(), Box::new(|c, s| { key(c, s, KeyCode::Char('?'), KeyModifiers::NONE); })),
+            (
+                "help_scrolled",
+                idle(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('?'), KeyModifiers::NONE);
+                    for _ in 0..30 {
+                        key(c, s, KeyCode::Down, KeyModifiers::NONE);
+                    }
+                }),
+            ),
+            (
+                "confirm_quit",
+                busy(),
+                Box::new(|c, s| { key(c, s, KeyCode::Char('c'), KeyModifiers::CONTROL); }),
+            ),
+            (
+                "edit_task",
+                idle(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('E'), KeyModifiers::SHIFT);
+                    for _ in 0..6 {
+                        key(c, s, KeyCode::Backspace, KeyModifiers::NONE);
+                    }
+                    for ch in "tray".chars() {
+                        key(c, s, KeyCode::Char(ch), KeyModifiers::NONE);
+                    }
+                }),
+            ),
+            (
+                "config_notice",
+                idle(),
+                Box::new(|c, _| {
+                    c.notices.push(
+                        "/home/op/.config/untether/keymap.toml:3:21: [teleop] unknown action \"fly\"\n  fix: see keymaps/default.toml; running on the default keymap".into(),
+                    );
+                }),
+            ),
+        ]
+    }
+
+    #[test]
+    fn every_screen_at_both_sizes_in_both_themes() {
+        for theme in [Theme::dark(), Theme::light()] {
+            for (name, snap, setup) in screens() {
+                let mut c = console(&theme);
+                setup(&mut c, &snap);
+                for (w, h) in [(80, 24), (120, 40)] {
+                    let out = draw(&c, &snap, w, h);
+                    insta::assert_snapshot!(format!("{name}_{w}x{h}_{}", theme.name), out);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn quit_asks_only_while_recording() {
+        let mut c = console(&Theme::dark());
+        let e = key(&mut c, &idle(), KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(e.contains(&UiEffect::Quit));
+        let snap = busy();
+        let e = key(&mut c, &snap, KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(!e.contains(&UiEffect::Quit));
+        assert!(matches!(c.overlay, untether::ui::Overlay::Confirm(_)));
+        assert!(key(&mut c, &snap, KeyCode::Char('w'), KeyModifiers::NONE).is_empty(), "overlay swallows keys");
+        let e = key(&mut c, &snap, KeyCode::Char('n'), KeyModifiers::NONE);
+        assert!(e.is_empty() && c.overlay == untether::ui::Overlay::None);
+        key(&mut c, &snap, KeyCode::Char('Q'), KeyModifiers::SHIFT);
+        let e = key(&mut c, &snap, KeyCode::Char('y'), KeyModifiers::NONE);
+        assert!(e.contains(&UiEffect::Quit));
+    }
+
+    #[test]
+    fn keys_become_holds_core_actions_and_releases() {
+        use untether::input::keyboard::HoldAction;
+        use untether::teleop::{Axis, Button, CoreAction};
+        let mut c = console(&Theme::dark());
+        let s = idle();
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE),
+            vec![UiEffect::Press(KeyCode::Char('w'), HoldAction::Axis { axis: Axis::LeftY, value: 1.0, with: None })]
+        );
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Up, KeyModifiers::NONE),
+            vec![UiEffect::Press(KeyCode::Up, HoldAction::Axis { axis: Axis::RightY, value: 1.0, with: Some(Button::L2) })]
+        );
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('1'), KeyModifiers::NONE),
+            vec![UiEffect::Core(CoreAction::SelectArm(ArmSelection::Left))]
+        );
+        assert_eq!(key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE), vec![UiEffect::Core(CoreAction::ToggleRecording)]);
+        let rel = c.handle_key(KeyEvent::new_with_kind(KeyCode::Char('w'), KeyModifiers::NONE, KeyEventKind::Release), &s);
+        assert_eq!(rel, vec![UiEffect::Release(KeyCode::Char('w'))]);
+        let rep = c.handle_key(KeyEvent::new_with_kind(KeyCode::Char('1'), KeyModifiers::NONE, KeyEventKind::Repeat), &s);
+        assert!(rep.is_empty(), "one-shot actions ignore repeats");
+        // Opening help lets go of every held key.
+        assert_eq!(key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE), vec![UiEffect::ReleaseAll]);
+        assert!(key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE).is_empty());
+    }
+
+    #[test]
+    fn help_is_generated_from_the_keymap() {
+        let user = "[teleop]\nkeymap = [{ on = \"<F7>\", run = \"home both\", desc = \"park both arms now\" }]\n";
+        let km = Keymap::parse("u.toml", user, Some(&Keymap::default_keymap())).unwrap();
+        let mut c = Console::new(km, Theme::dark(), KeyMode::ReleaseEvents, &TeleopConfig::default());
+        let s = idle();
+        key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE);
+        let out = draw(&c, &s, 120, 40);
+        assert!(out.contains("key release events"), "{out}");
+        let text: String = view::help_lines(&c, 200).iter().map(|l| l.to_string() + "\n").collect();
+        assert!(text.contains("<F7>  park both arms now"), "{text}");
+    }
+}

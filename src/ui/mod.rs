@@ -11,3 +11,8 @@ pub use action::{Action, Key};
 pub use config_file::ConfigFileError;
 pub use keymap::{Context, Keymap};
 pub use theme::{Role, Theme};
+pub mod console;
+pub mod view;
+pub mod widgets;
+
+pub use console::{ConfirmAction, Console, Focus, Overlay, UiEffect};

@@ -1,0 +1,289 @@
+//! The console's state machine: `Console::handle_key(event, &snapshot) -> Vec<UiEffect>`. Pure: no
+//! terminal, no clock, no robot. Effects are data executed by the terminal loop (`ui::run`): key holds go
+//! to the keyboard device, core actions to the control loop, the rest stay in the console.
+
+use super::action::{Action, Key};
+use super::keymap::{Context, Keymap};
+use super::theme::Theme;
+use crate::input::keyboard::{HoldAction, KeyMode};
+use crate::runtime::ConsoleSnapshot;
+use crate::teleop::config::WorkspaceConfig;
+use crate::teleop::{CoreAction, TeleopConfig};
+use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+
+/// A destructive action waiting for a yes (gitui's `ConfirmAction`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ConfirmAction {
+    /// Quit while a take is being recorded (the take is saved on the way out).
+    QuitWhileRecording,
+}
+
+impl ConfirmAction {
+    pub fn question(self) -> &'static str {
+        match self {
+            ConfirmAction::QuitWhileRecording => {
+                "A take is being recorded. Quit anyway? The take is saved as an episode and the robot holds."
+            }
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Overlay {
+    None,
+    Help { scroll: u16 },
+    Confirm(ConfirmAction),
+    /// Editing the language task; the text so far.
+    EditTask(String),
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Focus {
+    Teleop,
+    Episodes,
+}
+
+/// What the terminal loop must do after a key.
+#[derive(Debug, Clone, PartialEq)]
+pub enum UiEffect {
+    /// A hold-type key went down (or auto-repeated).
+    Press(KeyCode, HoldAction),
+    /// A release-event terminal reported a repeat of a held key.
+    Repeat(KeyCode),
+    Release(KeyCode),
+    /// Let go of every held key (an overlay opened).
+    ReleaseAll,
+    Core(CoreAction),
+    SetTask(String),
+    Quit,
+}
+
+/// Everything the console shows besides the snapshot.
+#[derive(Debug, Clone)]
+pub struct Console {
+    pub keymap: Keymap,
+    pub theme: Theme,
+    pub overlay: Overlay,
+    pub focus: Focus,
+    /// Selected row of the episode list.
+    pub episode_cursor: usize,
+    pub key_mode: KeyMode,
+    /// Config problems found at startup (broken user files): shown pinned above the message log.
+    pub notices: Vec<String>,
+    /// For gauge scaling and the loop-rate colour.
+    pub workspace: WorkspaceConfig,
+    pub rate_hz: f64,
+    pub joint_half_range: [f64; 6],
+    /// Base speed limits at 100 % gain (m/s, rad/s).
+    pub base_max: [f64; 2],
+}
+
+impl Console {
+    pub fn new(keymap: Keymap, theme: Theme, key_mode: KeyMode, cfg: &TeleopConfig) -> Console {
+        Console {
+            keymap,
+            theme,
+            overlay: Overlay::None,
+            focus: Focus::Teleop,
+            episode_cursor: 0,
+            key_mode,
+            notices: Vec::new(),
+            workspace: cfg.workspace,
+            rate_hz: cfg.rate_hz,
+            joint_half_range: default_joint_half_range(),
+            base_max: [cfg.base.max_linear, cfg.base.max_angular],
+        }
+    }
+
+    fn lookup(&self, contexts: &[Context], key: &Key) -> Option<Action> {
+        contexts
+            .iter()
+            .find_map(|c| self.keymap.lookup(*c, key))
+            .map(|b| b.run)
+    }
+
+    pub fn handle_key(&mut self, ev: KeyEvent, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+        if ev.kind == KeyEventKind::Release {
+            // Releases always reach the keyboard device: a hold must end even if an overlay opened.
+            return vec![UiEffect::Release(ev.code)];
+        }
+        let repeat = ev.kind == KeyEventKind::Repeat;
+        let key = Key::from_event(&ev);
+        match self.overlay.clone() {
+            Overlay::Help { scroll } => {
+                match self.lookup(&[Context::Record, Context::Teleop, Context::Confirm], &key) {
+                    Some(Action::Down) => self.overlay = Overlay::Help { scroll: scroll.saturating_add(1) },
+                    Some(Action::Up) => self.overlay = Overlay::Help { scroll: scroll.saturating_sub(1) },
+                    Some(Action::PageDown) => self.overlay = Overlay::Help { scroll: scroll.saturating_add(10) },
+                    Some(Action::PageUp) => self.overlay = Overlay::Help { scroll: scroll.saturating_sub(10) },
+                    Some(Action::Quit) if !repeat => return self.quit(snap),
+                    Some(Action::Help | Action::Back | Action::ConfirmNo | Action::ConfirmYes) if !repeat => {
+                        self.overlay = Overlay::None
+                    }
+                    _ => {}
+                }
+                Vec::new()
+            }
+            Overlay::Confirm(what) => {
+                if repeat {
+                    return Vec::new();
+                }
+                match self.lookup(&[Context::Confirm], &key) {
+                    Some(Action::ConfirmYes) => {
+                        self.overlay = Overlay::None;
+                        match what {
+                            ConfirmAction::QuitWhileRecording => vec![UiEffect::ReleaseAll, UiEffect::Quit],
+                        }
+                    }
+                    Some(Action::ConfirmNo) => {
+                        self.overlay = Overlay::None;
+                        Vec::new()
+                    }
+                    _ => Vec::new(),
+                }
+            }
+            Overlay::EditTask(mut text) => {
+                let plain = !ev.modifiers.intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
+                match ev.code {
+                    KeyCode::Char(c) if plain => {
+                        if text.chars().count() < 200 {
+                            text.push(c);
+                        }
+                        self.overlay = Overlay::EditTask(text);
+                        return Vec::new();
+                    }
+                    KeyCode::Backspace => {
+                        text.pop();
+                        self.overlay = Overlay::EditTask(text);
+                        return Vec::new();
+                    }
+                    _ => {}
+                }
+                match self.lookup(&[Context::Confirm], &key) {
+                    Some(Action::ConfirmYes) => {
+                        self.overlay = Overlay::None;
+                        let t = text.trim().to_string();
+                        if t.is_empty() {
+                            Vec::new()
+                        } else {
+                            vec![UiEffect::SetTask(t)]
+                        }
+                    }
+                    Some(Action::ConfirmNo) => {
+                        self.overlay = Overlay::None;
+                        Vec::new()
+                    }
+                    _ => Vec::new(),
+                }
+            }
+            Overlay::None => {
+                let order: &[Context] = match self.focus {
+                    Focus::Teleop => &[Context::Teleop, Context::Record],
+                    Focus::Episodes => &[Context::Record, Context::Teleop],
+                };
+                let Some(action) = self.lookup(order, &key) else {
+                    return Vec::new();
+                };
+                self.run(action, ev.code, repeat, snap)
+            }
+        }
+    }
+
+    fn quit(&mut self, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+        if snap.recording.active || snap.status.recording {
+            self.overlay = Overlay::Confirm(ConfirmAction::QuitWhileRecording);
+            vec![UiEffect::ReleaseAll]
+        } else {
+            vec![UiEffect::ReleaseAll, UiEffect::Quit]
+        }
+    }
+
+    fn run(&mut self, action: Action, code: KeyCode, repeat: bool, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+        let n = snap.recording.episodes.len();
+        match action {
+            Action::Axis { axis, value, with } => {
+                let hold = HoldAction::Axis { axis, value, with };
+                if repeat {
+                    vec![UiEffect::Repeat(code)]
+                } else {
+                    vec![UiEffect::Press(code, hold)]
+                }
+            }
+            Action::Hold(b) => {
+                if repeat {
+                    vec![UiEffect::Repeat(code)]
+                } else {
+                    vec![UiEffect::Press(code, HoldAction::Button(b))]
+                }
+            }
+            // One-shot actions fire on presses only (a release-event terminal also reports repeats).
+            _ if repeat && !matches!(action, Action::Up | Action::Down | Action::PageUp | Action::PageDown) => Vec::new(),
+            Action::Core(c) => vec![UiEffect::Core(c)],
+            Action::Help => {
+                self.overlay = Overlay::Help { scroll: 0 };
+                vec![UiEffect::ReleaseAll]
+            }
+            Action::Quit => self.quit(snap),
+            Action::ToggleTheme => {
+                self.theme = self.theme.toggled();
+                Vec::new()
+            }
+            Action::EditTask => {
+                self.overlay = Overlay::EditTask(snap.recording.task.clone());
+                vec![UiEffect::ReleaseAll]
+            }
+            Action::FocusEpisodes => {
+                self.focus = match self.focus {
+                    Focus::Teleop => Focus::Episodes,
+                    Focus::Episodes => Focus::Teleop,
+                };
+                Vec::new()
+            }
+            Action::Back => {
+                self.focus = Focus::Teleop;
+                Vec::new()
+            }
+            Action::Up => {
+                self.episode_cursor = self.episode_cursor.min(n.saturating_sub(1)).saturating_sub(1);
+                Vec::new()
+            }
+            Action::Down => {
+                self.episode_cursor = (self.episode_cursor + 1).min(n.saturating_sub(1));
+                Vec::new()
+            }
+            Action::PageUp => {
+                self.episode_cursor = self.episode_cursor.saturating_sub(10);
+                Vec::new()
+            }
+            Action::PageDown => {
+                self.episode_cursor = (self.episode_cursor + 10).min(n.saturating_sub(1));
+                Vec::new()
+            }
+            Action::First => {
+                self.episode_cursor = 0;
+                Vec::new()
+            }
+            Action::Last => {
+                self.episode_cursor = n.saturating_sub(1);
+                Vec::new()
+            }
+            _ => Vec::new(),
+        }
+    }
+}
+
+/// Half of each joint's buffered range (rad), for scaling joint-margin gauges (SPEC §1.2).
+pub fn default_joint_half_range() -> [f64; 6] {
+    let pi = std::f64::consts::PI;
+    let b20 = 20f64.to_radians();
+    let b5 = 5f64.to_radians();
+    let half = |lo: f64, hi: f64, b: f64| ((hi - b) - (lo + b)) / 2.0;
+    [
+        half(-pi, pi, b20),
+        half(-1.85005, 1.25664, b5),
+        half(-1.76278, 1.60570, b5),
+        half(-pi, pi, b20),
+        half(-1.86750, 2.23402, b5),
+        half(-pi, pi, b20),
+    ]
+}
