@@ -1,10 +1,125 @@
 //! The binary's edge: builds the robot, input devices, recorder and UI for a subcommand and runs them.
 //! (Filled in by the runtime, dataset and review work; see docs/ARCHITECTURE.md.)
 
-use crate::cli::{DatasetCommand, ReviewArgs, TeleopArgs};
+use crate::cli::{DatasetCommand, ReviewArgs, RobotKind, TeleopArgs};
+use crate::input::script::ScriptDevice;
+use crate::kinematics::ArmModel;
+use crate::robot::{CameraMode, Robot, SimRobot};
+use crate::runtime::stats::quantile;
+use crate::runtime::trace::TraceWriter;
+use crate::runtime::{self, ExitReason, RecorderSink, RuntimeParts, SimClock, WallClock};
+use crate::teleop::TeleopConfig;
+use anyhow::Context;
 
-pub fn run_teleop(_args: TeleopArgs) -> anyhow::Result<i32> {
+pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
+    if args.headless {
+        return run_headless(args);
+    }
     anyhow::bail!("the console is not built yet")
+}
+
+/// The teleop config: the named file (fails loudly), else the embedded defaults.
+pub fn load_teleop_config(args: &TeleopArgs) -> anyhow::Result<TeleopConfig> {
+    Ok(match &args.config {
+        Some(p) => TeleopConfig::load(p)?,
+        None => TeleopConfig::default(),
+    })
+}
+
+pub fn load_arm(args: &TeleopArgs) -> anyhow::Result<ArmModel> {
+    Ok(match &args.robot_description {
+        Some(p) => ArmModel::load(p)?,
+        None => ArmModel::vx300s(),
+    })
+}
+
+/// The recorder for `--dataset`, if any.
+fn recorder_for(args: &TeleopArgs) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
+    match &args.dataset {
+        None => Ok(None),
+        Some(dir) => anyhow::bail!(
+            "--dataset {}: recording is not available in this build yet",
+            dir.display()
+        ),
+    }
+}
+
+/// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
+/// without the TUI, driven by a script, on a simulated clock unless `--realtime`.
+pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
+    let Some(script) = &args.script else {
+        anyhow::bail!("--headless needs --script FILE (see docs/HEADLESS.md)");
+    };
+    let cfg = load_teleop_config(&args)?;
+    let arm = load_arm(&args)?;
+    let device = ScriptDevice::load(script)?;
+    let recorder = recorder_for(&args)?;
+    let robot: Box<dyn Robot> = match args.robot {
+        RobotKind::Sim => {
+            // Cameras only matter when someone records them; live sessions render off the loop thread.
+            let cameras = match (&recorder, args.realtime) {
+                (None, _) => CameraMode::Off,
+                (Some(_), true) => CameraMode::Thread { hz: cfg.rate_hz },
+                (Some(_), false) => CameraMode::OnDemand,
+            };
+            Box::new(SimRobot::new(arm.clone(), cameras))
+        }
+        RobotKind::Ros2 => {
+            anyhow::bail!("--robot ros2 is not available in this build yet")
+        }
+    };
+    let mut parts = RuntimeParts::new(robot, cfg, arm);
+    parts.devices.push(Box::new(device));
+    parts.recorder = recorder;
+    parts.task = args.task.clone().unwrap_or_default();
+    parts.keep_periods = args.realtime;
+    parts.clock = if args.realtime {
+        Box::new(WallClock::new())
+    } else {
+        Box::new(SimClock::new())
+    };
+    if let Some(trace) = &args.trace {
+        let w = TraceWriter::create(trace)
+            .with_context(|| format!("cannot create the trace file {}", trace.display()))?;
+        parts.observer = Some(Box::new(w));
+    }
+    let handle = runtime::spawn(parts)?;
+    handle.stop_on_signals()?;
+    let exit = handle.join();
+    let s = &exit.stats;
+    let mut summary = format!(
+        "untether: headless session ended ({}) after {} ticks",
+        match &exit.reason {
+            ExitReason::Quit => "quit",
+            ExitReason::Stopped => "stopped",
+            ExitReason::InputEnded => "script ended",
+            ExitReason::Panicked(_) => "control loop panicked",
+        },
+        s.ticks
+    );
+    if let Some(p) = &exit.periods {
+        let mut v = p.clone();
+        v.sort_by(f64::total_cmp);
+        summary += &format!(
+            "; loop period median {:.3} ms, p99 {:.3} ms, worst {:.3} ms, {} overruns",
+            quantile(&v, 0.5) * 1e3,
+            quantile(&v, 0.99) * 1e3,
+            v.last().copied().unwrap_or(0.0) * 1e3,
+            s.overruns
+        );
+    }
+    eprintln!("{summary}");
+    if let Some(e) = exit.observer_error {
+        anyhow::bail!(e);
+    }
+    Ok(match exit.reason {
+        ExitReason::Quit | ExitReason::InputEnded => 0,
+        ExitReason::Stopped => 130,
+        ExitReason::Panicked(p) => {
+            eprintln!("untether: the control loop panicked ({p}); the robot was held");
+            1
+        }
+    })
 }
 
 pub fn run_review(_args: ReviewArgs) -> anyhow::Result<i32> {

@@ -1,6 +1,8 @@
 //! Input devices: everything the operator does arrives as an `InputSnapshot` (a virtual PS4 pad plus
 //! one-shot actions). Keyboard, gilrs gamepads, ROS `/joy` and headless scripts all implement
-//! `InputDevice`; the control loop polls each device once per tick and merges them.
+//! `InputDevice`; the control loop polls each device once per tick and merges them (`merge`).
+
+pub mod script;
 
 use crate::teleop::InputSnapshot;
 
@@ -28,4 +30,96 @@ pub trait InputDevice: Send {
     /// This tick's snapshot. Never blocks. `now` is the loop's clock (s).
     fn snapshot(&mut self, now: f64) -> InputSnapshot;
     fn status(&self) -> DeviceStatus;
+
+    /// True once the device asks the session to end (a script's `end`, or its last event plus a short
+    /// linger). Live devices never end a session by themselves.
+    fn ended(&self) -> bool {
+        false
+    }
+}
+
+/// Merge the snapshots of every device polled this tick into the one the core sees.
+/// A device whose stamp is missing or older than `staleness_s` contributes no pad state (its held
+/// buttons and sticks are ignored), so a lost pad cannot keep anything moving while another device is
+/// live. Among live devices buttons are OR-ed and each axis takes the value of largest magnitude. The
+/// stamp is the freshest one reported (a stale one if no device is live, so the core sees staleness;
+/// `None` if no device reports one). One-shot actions are events that arrived since the last tick and
+/// are kept from every device, in device order.
+pub fn merge(snaps: &[InputSnapshot], now: f64, staleness_s: f64) -> InputSnapshot {
+    let mut out = InputSnapshot::default();
+    for s in snaps {
+        out.actions.extend(s.actions.iter().copied());
+        let Some(stamp) = s.stamp else { continue };
+        if out.stamp.is_none_or(|best| stamp > best) {
+            out.stamp = Some(stamp);
+        }
+        let live = now - stamp <= staleness_s;
+        if !live {
+            continue;
+        }
+        out.pad.buttons.0 |= s.pad.buttons.0;
+        for (m, v) in out.pad.axes.iter_mut().zip(s.pad.axes) {
+            if v.abs() > m.abs() {
+                *m = v;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::teleop::{ArmSelection, Axis, Button, CoreAction};
+
+    fn snap(stamp: Option<f64>, buttons: &[Button], axes: [f64; 4]) -> InputSnapshot {
+        let mut s = InputSnapshot {
+            stamp,
+            ..Default::default()
+        };
+        for b in buttons {
+            s.pad.buttons.set(*b, true);
+        }
+        s.pad.axes = axes;
+        s
+    }
+
+    #[test]
+    fn live_devices_or_buttons_and_take_the_largest_axis() {
+        let mut a = snap(Some(0.99), &[Button::L2], [0.3, -0.9, 0.0, 0.0]);
+        a.actions.push(CoreAction::SpeedUp);
+        let mut b = snap(Some(1.0), &[Button::R1], [-0.5, 0.2, 0.0, 0.1]);
+        b.actions.push(CoreAction::SelectArm(ArmSelection::Left));
+        let m = merge(&[a, b], 1.0, 0.15);
+        assert!(m.pad.held(Button::L2) && m.pad.held(Button::R1));
+        assert_eq!(m.pad.axis(Axis::LeftX), -0.5);
+        assert_eq!(m.pad.axis(Axis::LeftY), -0.9);
+        assert_eq!(m.pad.axis(Axis::RightY), 0.1);
+        assert_eq!(m.stamp, Some(1.0));
+        assert_eq!(
+            m.actions,
+            vec![
+                CoreAction::SpeedUp,
+                CoreAction::SelectArm(ArmSelection::Left)
+            ]
+        );
+    }
+
+    #[test]
+    fn a_stale_or_lost_device_contributes_no_pad_state() {
+        let stale = snap(Some(0.5), &[Button::L2], [1.0, 1.0, 1.0, 1.0]);
+        let lost = snap(None, &[Button::R2], [1.0, 1.0, 1.0, 1.0]);
+        let live = snap(Some(1.0), &[], [0.0, 0.2, 0.0, 0.0]);
+        let m = merge(&[stale.clone(), lost.clone(), live], 1.0, 0.15);
+        assert_eq!(m.pad.buttons.0, 0);
+        assert_eq!(m.pad.axes, [0.0, 0.2, 0.0, 0.0]);
+        // Only stale devices: the stale stamp passes through so the core sees staleness.
+        let m = merge(&[stale, lost.clone()], 1.0, 0.15);
+        assert_eq!(m.stamp, Some(0.5));
+        assert_eq!(m.pad.buttons.0, 0);
+        assert_eq!(m.pad.axes, [0.0; 4]);
+        let m = merge(&[lost], 1.0, 0.15);
+        assert_eq!(m.stamp, None);
+        assert_eq!(merge(&[], 1.0, 0.15), InputSnapshot::default());
+    }
 }

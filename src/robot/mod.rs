@@ -89,3 +89,6 @@ pub trait Robot: Send {
     /// Stop everything where it is: arms hold their measured pose, base zero. Called on every exit path.
     fn hold(&mut self);
 }
+
+pub mod sim;
+pub use sim::{CameraMode, SimRobot};

@@ -1,0 +1,479 @@
+//! A scripted virtual gamepad for headless sessions: JSON lines of timed events (docs/HEADLESS.md).
+//! The whole file is parsed and checked up front, so a bad line is a startup error naming `file:line`,
+//! never a surprise halfway through a session. Events apply on the first tick at or after their time.
+
+use crate::input::{DeviceState, DeviceStatus, InputDevice};
+use crate::teleop::{Axis, Button, CoreAction, InputSnapshot, PadState};
+use serde_json::{Map, Value};
+use std::path::Path;
+
+/// After the last event of a script without `{"end":true}`, the session lingers this long (s) so the
+/// robot settles and the trace shows it.
+pub const LINGER_S: f64 = 1.0;
+
+/// Ticks land on `k·dt` in floating point; an event at t = 0.5 must apply on the tick at 0.5.
+const TIME_EPS: f64 = 1e-9;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScriptError {
+    #[error("cannot read script {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}: {message}")]
+    Line {
+        path: String,
+        line: usize,
+        message: String,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ScriptEvent {
+    Press(Button),
+    Release(Button),
+    Axis(Axis, f64),
+    /// A one-shot action, as the keyboard would send it (e.g. `{"action":"speed_up"}`).
+    Action(CoreAction),
+    /// The device is lost (unplugged pad): it stops vouching for anything; the merged input has no stamp.
+    Disconnect,
+    /// The link stalls (frozen SSH session, dead /joy publisher): the last state stays, its stamp ages.
+    Stall,
+    /// The device is back (after a disconnect or a stall), every button released, sticks centred.
+    Connect,
+    /// End the session.
+    End,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimedEvent {
+    pub t: f64,
+    pub event: ScriptEvent,
+    /// 1-based line in the script, for messages.
+    pub line: usize,
+}
+
+const KINDS: [&str; 8] = [
+    "press",
+    "release",
+    "axis",
+    "action",
+    "disconnect",
+    "stall",
+    "connect",
+    "end",
+];
+
+fn button_names() -> String {
+    Button::ALL
+        .iter()
+        .map(|b| b.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn axis_names() -> String {
+    Axis::ALL
+        .iter()
+        .map(|a| a.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Parse a whole script. `path` is only used in messages.
+pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptError> {
+    let mut out = Vec::new();
+    let mut last_t = 0.0f64;
+    for (i, raw) in text.lines().enumerate() {
+        let line = i + 1;
+        let trimmed = raw.trim();
+        if trimmed.is_empty() || trimmed.starts_with('#') || trimmed.starts_with("//") {
+            continue;
+        }
+        let err = |message: String| ScriptError::Line {
+            path: path.to_string(),
+            line,
+            message,
+        };
+        let value: Value = serde_json::from_str(trimmed)
+            .map_err(|e| err(format!("not a JSON object: {e}")))?;
+        let Value::Object(obj) = value else {
+            return Err(err(format!(
+                "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {trimmed}"
+            )));
+        };
+        let (t, event) = parse_event(&obj, last_t).map_err(err)?;
+        last_t = t;
+        out.push(TimedEvent { t, event, line });
+    }
+    Ok(out)
+}
+
+fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEvent), String> {
+    for key in obj.keys() {
+        if key != "t" && key != "value" && key != "arg" && !KINDS.contains(&key.as_str()) {
+            return Err(format!(
+                "unknown key \"{key}\" (expected \"t\" and one of {})",
+                KINDS.join(", ")
+            ));
+        }
+    }
+    let t = match obj.get("t") {
+        None => last_t,
+        Some(v) => {
+            let t = v
+                .as_f64()
+                .ok_or_else(|| format!("\"t\" must be a number of seconds, got {v}"))?;
+            if !(t.is_finite() && t >= 0.0) {
+                return Err(format!("\"t\" = {t}: must be a time ≥ 0 s"));
+            }
+            if t < last_t {
+                return Err(format!(
+                    "\"t\" = {t} is earlier than the previous event's t = {last_t}: keep events in time order"
+                ));
+            }
+            t
+        }
+    };
+    let kinds: Vec<&str> = KINDS
+        .iter()
+        .copied()
+        .filter(|k| obj.contains_key(*k))
+        .collect();
+    let kind = match kinds.as_slice() {
+        [k] => *k,
+        [] => {
+            return Err(format!(
+                "no event: add one of {} (e.g. {{\"t\":0.5,\"press\":\"r1\"}})",
+                KINDS.join(", ")
+            ))
+        }
+        many => {
+            return Err(format!(
+                "one event per line, found {}",
+                many.iter()
+                    .map(|k| format!("\"{k}\""))
+                    .collect::<Vec<_>>()
+                    .join(" and ")
+            ))
+        }
+    };
+    if kind != "axis" && obj.contains_key("value") {
+        return Err("\"value\" belongs to an \"axis\" event".into());
+    }
+    if kind != "action" && obj.contains_key("arg") {
+        return Err("\"arg\" belongs to an \"action\" event".into());
+    }
+    let v = &obj[kind];
+    let flag = |name: &str| -> Result<(), String> {
+        if v == &Value::Bool(true) {
+            Ok(())
+        } else {
+            Err(format!("\"{name}\" takes true, got {v}"))
+        }
+    };
+    let button = |v: &Value| -> Result<Button, String> {
+        let name = v
+            .as_str()
+            .ok_or_else(|| format!("\"{kind}\" takes a button name, got {v}"))?;
+        Button::from_name(name).ok_or_else(|| {
+            format!(
+                "unknown button \"{name}\" (buttons: {})",
+                button_names()
+            )
+        })
+    };
+    let event = match kind {
+        "press" => ScriptEvent::Press(button(v)?),
+        "release" => ScriptEvent::Release(button(v)?),
+        "axis" => {
+            let name = v
+                .as_str()
+                .ok_or_else(|| format!("\"axis\" takes an axis name, got {v}"))?;
+            let axis = Axis::from_name(name)
+                .ok_or_else(|| format!("unknown axis \"{name}\" (axes: {})", axis_names()))?;
+            let value = obj
+                .get("value")
+                .ok_or_else(|| {
+                    format!("axis \"{name}\" needs a \"value\" in [-1, 1] (+1 = left / up)")
+                })?
+                .as_f64()
+                .ok_or_else(|| format!("\"value\" must be a number, got {}", obj["value"]))?;
+            if !(value >= -1.0 && value <= 1.0) {
+                return Err(format!(
+                    "\"value\" = {value} for axis \"{name}\": must be in [-1, 1]"
+                ));
+            }
+            ScriptEvent::Axis(axis, value)
+        }
+        "action" => {
+            let action: CoreAction = serde_json::from_value(Value::Object(obj_action(obj)))
+                .map_err(|e| {
+                    format!(
+                        "bad action {v}: {e} (e.g. \"speed_up\", or {{\"action\":\"select_arm\",\"arg\":\"left\"}})"
+                    )
+                })?;
+            ScriptEvent::Action(action)
+        }
+        "disconnect" => {
+            flag("disconnect")?;
+            ScriptEvent::Disconnect
+        }
+        "stall" => {
+            flag("stall")?;
+            ScriptEvent::Stall
+        }
+        "connect" => {
+            flag("connect")?;
+            ScriptEvent::Connect
+        }
+        _ => {
+            flag("end")?;
+            ScriptEvent::End
+        }
+    };
+    Ok((t, event))
+}
+
+/// `{"action":"speed_up"}` or `{"action":{"action":"select_arm","arg":"left"}}` or
+/// `{"action":"select_arm","arg":"left"}`: rebuild the serde form of `CoreAction`.
+fn obj_action(obj: &Map<String, Value>) -> Map<String, Value> {
+    let mut m = Map::new();
+    match &obj["action"] {
+        Value::Object(inner) => return inner.clone(),
+        other => {
+            m.insert("action".into(), other.clone());
+        }
+    }
+    if let Some(arg) = obj.get("arg") {
+        m.insert("arg".into(), arg.clone());
+    }
+    m
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Link {
+    Connected,
+    Stalled,
+    Lost,
+}
+
+/// The scripted device. Time is the loop's clock, starting at 0 with the session.
+#[derive(Debug, Clone)]
+pub struct ScriptDevice {
+    name: String,
+    events: Vec<TimedEvent>,
+    next: usize,
+    pad: PadState,
+    link: Link,
+    /// Stamp frozen at the stall.
+    stalled_stamp: Option<f64>,
+    end_at: f64,
+    ended: bool,
+}
+
+impl ScriptDevice {
+    pub fn load(path: &Path) -> Result<Self, ScriptError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScriptError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        let events = parse_script(&text, &path.display().to_string())?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| path.display().to_string());
+        Ok(Self::from_events(&format!("script {name}"), events))
+    }
+
+    pub fn from_events(name: &str, events: Vec<TimedEvent>) -> Self {
+        let end_at = match events.iter().find(|e| e.event == ScriptEvent::End) {
+            Some(e) => e.t,
+            None => events.last().map_or(0.0, |e| e.t) + LINGER_S,
+        };
+        ScriptDevice {
+            name: name.to_string(),
+            events,
+            next: 0,
+            pad: PadState::default(),
+            link: Link::Connected,
+            stalled_stamp: None,
+            end_at,
+            ended: false,
+        }
+    }
+
+    /// When the session ends (the `end` event, or the last event plus the linger).
+    pub fn end_time(&self) -> f64 {
+        self.end_at
+    }
+}
+
+impl InputDevice for ScriptDevice {
+    fn snapshot(&mut self, now: f64) -> InputSnapshot {
+        let mut actions = Vec::new();
+        while let Some(e) = self.events.get(self.next) {
+            if e.t > now + TIME_EPS {
+                break;
+            }
+            match &e.event {
+                ScriptEvent::Press(b) => self.pad.buttons.set(*b, true),
+                ScriptEvent::Release(b) => self.pad.buttons.set(*b, false),
+                ScriptEvent::Axis(a, v) => self.pad.axes[a.index()] = *v,
+                ScriptEvent::Action(a) => actions.push(*a),
+                ScriptEvent::Disconnect => self.link = Link::Lost,
+                ScriptEvent::Stall => {
+                    if self.link == Link::Connected {
+                        // The last report before the stall was the previous tick's; its stamp ages.
+                        self.stalled_stamp = Some(e.t);
+                    }
+                    self.link = Link::Stalled;
+                }
+                ScriptEvent::Connect => {
+                    self.link = Link::Connected;
+                    self.pad = PadState::default();
+                }
+                ScriptEvent::End => self.ended = true,
+            }
+            self.next += 1;
+        }
+        if now + TIME_EPS >= self.end_at {
+            self.ended = true;
+        }
+        let stamp = match self.link {
+            Link::Connected => Some(now),
+            Link::Stalled => self.stalled_stamp,
+            Link::Lost => None,
+        };
+        InputSnapshot {
+            pad: self.pad,
+            stamp,
+            actions,
+        }
+    }
+
+    fn status(&self) -> DeviceStatus {
+        let (state, what) = match self.link {
+            Link::Connected => (DeviceState::Connected, "connected"),
+            Link::Stalled => (DeviceState::Idle, "stalled"),
+            Link::Lost => (DeviceState::Lost, "disconnected"),
+        };
+        DeviceStatus {
+            name: self.name.clone(),
+            state,
+            detail: format!("{what}, event {} of {}", self.next, self.events.len()),
+        }
+    }
+
+    fn ended(&self) -> bool {
+        self.ended
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::teleop::ArmSelection;
+
+    fn err_of(text: &str) -> String {
+        parse_script(text, "s.jsonl").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn parses_every_event_kind() {
+        let text = r#"
+# a comment
+{"t":0.5,"press":"r1"}
+{"t":0.6,"release":"R1"}
+{"t":1.0,"axis":"left_y","value":1.0}
+{"press":"x"}
+{"t":2,"action":"speed_up"}
+{"t":2,"action":"select_arm","arg":"left"}
+{"t":3,"stall":true}
+{"t":4,"connect":true}
+{"t":5.0,"disconnect":true}
+{"t":9.0,"end":true}
+"#;
+        let ev = parse_script(text, "s.jsonl").unwrap();
+        let kinds: Vec<ScriptEvent> = ev.iter().map(|e| e.event.clone()).collect();
+        assert_eq!(
+            kinds,
+            vec![
+                ScriptEvent::Press(Button::R1),
+                ScriptEvent::Release(Button::R1),
+                ScriptEvent::Axis(Axis::LeftY, 1.0),
+                ScriptEvent::Press(Button::Cross),
+                ScriptEvent::Action(CoreAction::SpeedUp),
+                ScriptEvent::Action(CoreAction::SelectArm(ArmSelection::Left)),
+                ScriptEvent::Stall,
+                ScriptEvent::Connect,
+                ScriptEvent::Disconnect,
+                ScriptEvent::End,
+            ]
+        );
+        // A line without "t" happens with the previous event; line numbers count comments and blanks.
+        assert_eq!((ev[3].t, ev[3].line), (1.0, 6));
+    }
+
+    #[test]
+    fn bad_lines_name_file_line_and_the_problem() {
+        let e = err_of("{\"t\":0.5,\"press\":\"r1\"}\n{\"t\":0.6,\"press\":\"r5\"}\n");
+        assert!(
+            e.starts_with("s.jsonl:2: unknown button \"r5\"") && e.contains("cross"),
+            "{e}"
+        );
+        let e = err_of("{\"t\":1,\"axis\":\"left_z\",\"value\":1}");
+        assert!(e.contains("s.jsonl:1: unknown axis \"left_z\""), "{e}");
+        let e = err_of("{\"t\":1,\"axis\":\"left_y\",\"value\":1.5}");
+        assert!(e.contains("must be in [-1, 1]"), "{e}");
+        let e = err_of("{\"t\":1,\"axis\":\"left_y\"}");
+        assert!(e.contains("needs a \"value\""), "{e}");
+        let e = err_of("{\"t\":1,\"press\":\"r1\"}\n{\"t\":0.5,\"press\":\"l1\"}");
+        assert!(e.contains("s.jsonl:2:") && e.contains("time order"), "{e}");
+        let e = err_of("{\"t\":1,\"press\":\"r1\",\"release\":\"r1\"}");
+        assert!(e.contains("one event per line"), "{e}");
+        let e = err_of("{\"t\":1,\"pres\":\"r1\"}");
+        assert!(e.contains("unknown key \"pres\""), "{e}");
+        let e = err_of("{\"t\":1,\"press\":\"r1\"");
+        assert!(e.contains("s.jsonl:1: not a JSON object"), "{e}");
+        let e = err_of("[1,2]");
+        assert!(e.contains("expected a JSON object"), "{e}");
+        let e = err_of("{\"t\":-1,\"end\":true}");
+        assert!(e.contains("≥ 0"), "{e}");
+        let e = err_of("{\"t\":1,\"end\":false}");
+        assert!(e.contains("\"end\" takes true"), "{e}");
+        let e = err_of("{\"t\":1,\"action\":\"fly\"}");
+        assert!(e.contains("bad action"), "{e}");
+    }
+
+    #[test]
+    fn device_applies_events_on_time_and_goes_stale_or_lost() {
+        let ev = parse_script(
+            "{\"t\":0.02,\"press\":\"l2\"}\n{\"t\":0.04,\"stall\":true}\n{\"t\":0.1,\"connect\":true}\n{\"t\":0.12,\"disconnect\":true}",
+            "s",
+        )
+        .unwrap();
+        let mut d = ScriptDevice::from_events("s", ev);
+        let dt = 0.02;
+        let at = |k: u32| k as f64 * dt;
+        let s0 = d.snapshot(at(0));
+        assert!(!s0.pad.held(Button::L2) && s0.stamp == Some(0.0));
+        let s1 = d.snapshot(at(1));
+        assert!(s1.pad.held(Button::L2));
+        let s2 = d.snapshot(at(2));
+        assert_eq!(s2.stamp, Some(0.04));
+        let s4 = d.snapshot(at(4));
+        assert_eq!(s4.stamp, Some(0.04), "a stalled link's stamp ages");
+        assert!(s4.pad.held(Button::L2));
+        let s5 = d.snapshot(at(5));
+        assert!(!s5.pad.held(Button::L2), "connect starts released");
+        assert_eq!(s5.stamp, Some(at(5)));
+        let s6 = d.snapshot(at(6));
+        assert_eq!(s6.stamp, None);
+        assert_eq!(d.status().state, DeviceState::Lost);
+        assert!(!d.ended());
+        d.snapshot(0.12 + LINGER_S);
+        assert!(d.ended());
+    }
+}

@@ -1,0 +1,572 @@
+//! The control loop thread: every tick polls the robot, polls and merges the input devices, runs the
+//! pure teleop step, sends the commands, executes the effects (recorder, quit), and publishes a console
+//! snapshot into a latest-only slot. It never blocks on the UI (try_lock; a busy slot skips one publish),
+//! the recorder (its sink never blocks) or the trace (a channel to a writer thread).
+//! Every exit path — quit, stop, Ctrl-C / SIGTERM, the input script ending, a panic inside the tick —
+//! ends in `robot.hold()` and `RecorderCommand::Finalize`.
+
+use super::core_stub as core;
+use crate::input::{merge, InputDevice};
+use crate::kinematics::ArmModel;
+use crate::robot::{CameraFrame, Robot, RobotState};
+use crate::runtime::clock::{Clock, Scheduler};
+use crate::runtime::stats::PeriodStats;
+use crate::runtime::{ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
+use crate::teleop::{
+    Commands, CoreAction, Effect, Feedback, InputSnapshot, Level, Message, Side, TeleopConfig,
+    TeleopStatus,
+};
+use crossbeam_channel::{Receiver, Sender};
+use nalgebra::Vector6;
+use std::collections::VecDeque;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Operator messages kept for the console.
+pub const MESSAGE_LOG_LEN: usize = 300;
+/// Measured arm state older than this (s) counts as a stale robot: the core holds everything.
+pub const ROBOT_STALE_S: f64 = 0.2;
+/// How long `spawn` waits for the robot to report both arms before giving up (s).
+pub const FIRST_STATE_TIMEOUT_S: f64 = 5.0;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RuntimeError {
+    #[error("the {robot} robot reported no state for both arms within {waited_s:.1} s (is the robot driver running?)")]
+    NoArmState { robot: String, waited_s: f64 },
+    #[error("teleop core: {0}")]
+    Core(String),
+    #[error("cannot start the control loop thread: {0}")]
+    Thread(std::io::Error),
+    #[error("the control loop thread ended before it started")]
+    DiedAtStart,
+    #[error("cannot install the Ctrl-C / SIGTERM handler: {0}")]
+    Signal(std::io::Error),
+}
+
+/// Commands into the loop, from the console or the app. Applied at the start of the next tick.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LoopCommand {
+    /// A one-shot action, added to this tick's input (as if a device had sent it).
+    Action(CoreAction),
+    /// Forwarded to the recorder (`SetTask` also changes the task of episodes started by the core).
+    Recorder(RecorderCommand),
+    /// End the session: hold the robot, finalize the recorder.
+    Quit,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExitReason {
+    /// The operator quit (PS held, or `LoopCommand::Quit`).
+    Quit,
+    /// `RuntimeHandle::stop`, or Ctrl-C / SIGTERM.
+    Stopped,
+    /// An input device ended the session (a script's end).
+    InputEnded,
+    /// The tick panicked; the robot was held and the recorder finalized anyway.
+    Panicked(String),
+}
+
+#[derive(Debug, Clone)]
+pub struct LoopExit {
+    pub reason: ExitReason,
+    pub stats: crate::runtime::LoopStats,
+    /// Every measured period (s), when `RuntimeParts::keep_periods` was set (benchmarks).
+    pub periods: Option<Vec<f64>>,
+    /// The observer's failure (e.g. the trace file could not be written), if any.
+    pub observer_error: Option<String>,
+}
+
+/// What one tick did, for observers such as the headless trace writer.
+pub struct TickView<'a> {
+    /// 0-based tick number and the loop time the tick ran at (s).
+    pub tick: u64,
+    pub t: f64,
+    pub input: &'a InputSnapshot,
+    pub status: &'a TeleopStatus,
+    pub commands: &'a Commands,
+    pub robot: &'a RobotState,
+    /// FK of the measured joints, per arm, when the robot reports them.
+    pub ee_meas: [Option<[f64; 3]>; 2],
+}
+
+/// Sees every tick. Runs on the loop thread: must be quick and must not block (send to a thread).
+pub trait TickObserver: Send {
+    fn on_tick(&mut self, tick: &TickView);
+    /// Called after the loop ended and the robot was held; returns an error text if output was lost.
+    fn finish(&mut self) -> Option<String> {
+        None
+    }
+}
+
+/// Everything the loop needs. Build with `RuntimeParts::new` and set the optional parts.
+pub struct RuntimeParts {
+    pub robot: Box<dyn Robot>,
+    pub devices: Vec<Box<dyn InputDevice>>,
+    pub recorder: Option<Box<dyn RecorderSink>>,
+    pub cfg: TeleopConfig,
+    pub arm: ArmModel,
+    pub clock: Box<dyn Clock>,
+    /// Language task for episodes the core starts.
+    pub task: String,
+    pub observer: Option<Box<dyn TickObserver>>,
+    /// Copy the robot's latest camera frames into the handle every tick (`RuntimeHandle::frames`).
+    pub publish_frames: bool,
+    /// Keep every period for `LoopExit::periods`.
+    pub keep_periods: bool,
+}
+
+impl RuntimeParts {
+    /// Wall clock, no devices, no recorder, no observer.
+    pub fn new(robot: Box<dyn Robot>, cfg: TeleopConfig, arm: ArmModel) -> Self {
+        RuntimeParts {
+            robot,
+            devices: Vec::new(),
+            recorder: None,
+            cfg,
+            arm,
+            clock: Box::new(crate::runtime::clock::WallClock::new()),
+            task: String::new(),
+            observer: None,
+            publish_frames: false,
+            keep_periods: false,
+        }
+    }
+}
+
+type Slot<T> = Arc<Mutex<T>>;
+
+/// The running loop. Dropping the handle stops the loop and waits for it (the robot is held).
+pub struct RuntimeHandle {
+    snapshot: Slot<Arc<ConsoleSnapshot>>,
+    frames: Slot<Vec<Arc<CameraFrame>>>,
+    tx: Sender<LoopCommand>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<LoopExit>>,
+}
+
+impl RuntimeHandle {
+    /// The latest published snapshot (cheap: shared). Never blocks the loop.
+    pub fn snapshot(&self) -> Arc<ConsoleSnapshot> {
+        match self.snapshot.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// The latest camera frames (when `publish_frames` was set), in `Robot::cameras()` order.
+    pub fn frames(&self) -> Vec<Arc<CameraFrame>> {
+        match self.frames.lock() {
+            Ok(g) => g.clone(),
+            Err(p) => p.into_inner().clone(),
+        }
+    }
+
+    /// Queue a command for the next tick. Never blocks.
+    pub fn send(&self, cmd: LoopCommand) {
+        // The loop drains the channel every tick; a send after it ended has nowhere to go and no effect.
+        let _ = self.tx.send(cmd);
+    }
+
+    /// A sender for other threads (input threads, the UI's event thread).
+    pub fn sender(&self) -> Sender<LoopCommand> {
+        self.tx.clone()
+    }
+
+    /// Ask the loop to stop after the current tick.
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+
+    /// The flag `stop` sets (for signal handlers).
+    pub fn stop_flag(&self) -> Arc<AtomicBool> {
+        self.stop.clone()
+    }
+
+    /// Ctrl-C and SIGTERM stop the loop in order (hold, finalize). A second Ctrl-C while stopping
+    /// exits at once with status 130, for a loop that cannot stop.
+    pub fn stop_on_signals(&self) -> Result<(), RuntimeError> {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        for sig in [SIGINT, SIGTERM] {
+            signal_hook::flag::register_conditional_shutdown(sig, 130, self.stop.clone())
+                .map_err(RuntimeError::Signal)?;
+            signal_hook::flag::register(sig, self.stop.clone()).map_err(RuntimeError::Signal)?;
+        }
+        Ok(())
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.thread.as_ref().is_none_or(|t| t.is_finished())
+    }
+
+    /// Wait for the loop to end (it ends by itself on quit, a script's end, or `stop`).
+    pub fn join(mut self) -> LoopExit {
+        self.join_inner()
+    }
+
+    fn join_inner(&mut self) -> LoopExit {
+        let stats = self.snapshot().loop_stats;
+        let Some(t) = self.thread.take() else {
+            return LoopExit {
+                reason: ExitReason::Stopped,
+                stats,
+                periods: None,
+                observer_error: None,
+            };
+        };
+        t.join().unwrap_or_else(|e| LoopExit {
+            reason: ExitReason::Panicked(panic_text(&*e)),
+            stats,
+            periods: None,
+            observer_error: None,
+        })
+    }
+}
+
+impl Drop for RuntimeHandle {
+    fn drop(&mut self) {
+        if self.thread.is_some() {
+            self.stop();
+            self.join_inner();
+        }
+    }
+}
+
+fn panic_text(e: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = e.downcast_ref::<&str>() {
+        s.to_string()
+    } else if let Some(s) = e.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "unknown panic".into()
+    }
+}
+
+/// Start the control loop on its own thread. Returns once the first tick has run and published its
+/// snapshot, or with the error that kept the loop from starting (no robot state, core refused).
+pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
+    let (tx, rx) = crossbeam_channel::unbounded();
+    let (init_tx, init_rx) = crossbeam_channel::bounded(1);
+    let stop = Arc::new(AtomicBool::new(false));
+    let frames: Slot<Vec<Arc<CameraFrame>>> = Arc::new(Mutex::new(Vec::new()));
+    let shared = Shared {
+        frames: frames.clone(),
+        stop: stop.clone(),
+    };
+    let thread = std::thread::Builder::new()
+        .name("control-loop".into())
+        .spawn(move || run_thread(parts, rx, shared, init_tx))
+        .map_err(RuntimeError::Thread)?;
+    match init_rx.recv() {
+        Ok(Ok(slot)) => Ok(RuntimeHandle {
+            snapshot: slot,
+            frames,
+            tx,
+            stop,
+            thread: Some(thread),
+        }),
+        Ok(Err(e)) => {
+            let _ = thread.join();
+            Err(e)
+        }
+        Err(_) => {
+            let _ = thread.join();
+            Err(RuntimeError::DiedAtStart)
+        }
+    }
+}
+
+struct Shared {
+    frames: Slot<Vec<Arc<CameraFrame>>>,
+    stop: Arc<AtomicBool>,
+}
+
+type InitResult = Result<Slot<Arc<ConsoleSnapshot>>, RuntimeError>;
+
+fn run_thread(
+    mut parts: RuntimeParts,
+    rx: Receiver<LoopCommand>,
+    shared: Shared,
+    init_tx: Sender<InitResult>,
+) -> LoopExit {
+    let mut stats = PeriodStats::new(parts.keep_periods);
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        run_loop(&mut parts, &rx, &shared, &init_tx, &mut stats)
+    }));
+    // Every exit path: hold the robot, finalize the recorder, flush the observer.
+    let held = catch_unwind(AssertUnwindSafe(|| parts.robot.hold()));
+    if let Some(r) = &mut parts.recorder {
+        let _ = catch_unwind(AssertUnwindSafe(|| r.send(RecorderCommand::Finalize)));
+    }
+    let observer_error = parts
+        .observer
+        .as_mut()
+        .and_then(|o| catch_unwind(AssertUnwindSafe(|| o.finish())).unwrap_or(None));
+    let reason = match result {
+        Ok(Ok(reason)) => reason,
+        Ok(Err(e)) => {
+            let _ = init_tx.send(Err(e));
+            ExitReason::Stopped
+        }
+        Err(p) => ExitReason::Panicked(panic_text(&*p)),
+    };
+    let reason = match (reason, held) {
+        (ExitReason::Panicked(s), _) => ExitReason::Panicked(s),
+        (r, Ok(())) => r,
+        (_, Err(p)) => ExitReason::Panicked(format!("robot.hold(): {}", panic_text(&*p))),
+    };
+    LoopExit {
+        reason,
+        stats: stats.stats(),
+        periods: stats.all_periods().map(|p| p.to_vec()),
+        observer_error,
+    }
+}
+
+fn ee_of(arm: &ArmModel, q: &[f64; 6]) -> [f64; 3] {
+    let t = arm.fk(&Vector6::from_column_slice(q));
+    [t[(0, 3)], t[(1, 3)], t[(2, 3)]]
+}
+
+/// Wait (polling) until the robot reports both arms; the simulator does at once, a ROS robot once its
+/// joint_states arrive.
+fn first_state(parts: &mut RuntimeParts) -> Result<RobotState, RuntimeError> {
+    let started = Instant::now();
+    loop {
+        let s = parts.robot.poll(parts.clock.now());
+        if s.arms.iter().all(|a| a.is_some()) {
+            return Ok(s);
+        }
+        let waited_s = started.elapsed().as_secs_f64();
+        if waited_s > FIRST_STATE_TIMEOUT_S {
+            return Err(RuntimeError::NoArmState {
+                robot: parts.robot.name().to_string(),
+                waited_s,
+            });
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn run_loop(
+    parts: &mut RuntimeParts,
+    rx: &Receiver<LoopCommand>,
+    shared: &Shared,
+    init_tx: &Sender<InitResult>,
+    stats: &mut PeriodStats,
+) -> Result<ExitReason, RuntimeError> {
+    let s0 = first_state(parts)?;
+    let initial_q = [0, 1].map(|i| s0.arms[i].map_or([0.0; 6], |a| a.q));
+    let initial_g = [0, 1].map(|i| s0.arms[i].map_or(0.0, |a| a.gripper));
+    let start = parts.clock.now();
+    let mut state = core::TeleopState::new(
+        parts.cfg.clone(),
+        parts.arm.clone(),
+        initial_q,
+        initial_g,
+        start,
+    )
+    .map_err(|e| RuntimeError::Core(e.to_string()))?;
+    let dt = parts.cfg.dt();
+    let staleness = parts.cfg.input.staleness_s;
+    let mut sched = Scheduler::new(start, dt);
+    let mut log: VecDeque<(f64, Message)> = VecDeque::with_capacity(MESSAGE_LOG_LEN);
+    let mut slot: Option<Slot<Arc<ConsoleSnapshot>>> = None;
+    let mut tick: u64 = 0;
+    let mut warned_no_recorder = false;
+    let wall = parts.clock.is_wall();
+    loop {
+        sched.wait(parts.clock.as_mut());
+        let now = parts.clock.now();
+        let work = Instant::now();
+        stats.tick_started(if wall { now } else { sched.deadline() - dt });
+
+        let robot_state = parts.robot.poll(now);
+        let feedback = Feedback {
+            q_meas: [0, 1].map(|i| robot_state.arms[i].map(|a| a.q)),
+            gripper_meas: [0, 1].map(|i| robot_state.arms[i].map(|a| a.gripper)),
+            robot_stale: robot_state
+                .arms
+                .iter()
+                .any(|a| a.is_none_or(|a| now - a.stamp > ROBOT_STALE_S)),
+        };
+        let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();
+        let mut input = merge(&snaps, now, staleness);
+
+        let mut quit = false;
+        for cmd in rx.try_iter() {
+            match cmd {
+                LoopCommand::Action(a) => input.actions.push(a),
+                LoopCommand::Recorder(rc) => {
+                    if let RecorderCommand::SetTask(t) = &rc {
+                        parts.task = t.clone();
+                    }
+                    if let Some(r) = &mut parts.recorder {
+                        r.send(rc);
+                    }
+                }
+                LoopCommand::Quit => quit = true,
+            }
+        }
+
+        let (commands, status) = core::step(&mut state, &input, &feedback, now);
+
+        for side in Side::BOTH {
+            let c = &commands.arms[side.index()];
+            parts.robot.command_arm(side, &c.q);
+            parts.robot.command_gripper(side, c.gripper);
+        }
+        parts.robot.command_base(commands.base.v, commands.base.w);
+
+        let mut runtime_msgs = Vec::new();
+        for e in &commands.effects {
+            let rc = match e {
+                Effect::StartEpisode => Some(RecorderCommand::Start {
+                    task: parts.task.clone(),
+                }),
+                Effect::StopEpisode => Some(RecorderCommand::Stop),
+                Effect::DiscardEpisode => Some(RecorderCommand::Discard),
+                Effect::Quit => {
+                    quit = true;
+                    None
+                }
+            };
+            match (rc, &mut parts.recorder) {
+                (Some(rc), Some(r)) => r.send(rc),
+                (Some(_), None) if !warned_no_recorder => {
+                    warned_no_recorder = true;
+                    runtime_msgs.push(Message {
+                        level: Level::Warn,
+                        text: "no dataset configured: nothing is recorded (start with --dataset DIR)"
+                            .into(),
+                    });
+                }
+                _ => {}
+            }
+        }
+        if status.recording {
+            if let Some(r) = &mut parts.recorder {
+                let frames = parts.robot.latest_frames();
+                r.send(RecorderCommand::Frame(Box::new(tick_record(
+                    &parts.arm,
+                    tick,
+                    now,
+                    &robot_state,
+                    &commands,
+                    frames,
+                ))));
+            }
+        }
+
+        for m in commands.messages.iter().chain(&runtime_msgs) {
+            if log.len() == MESSAGE_LOG_LEN {
+                log.pop_front();
+            }
+            log.push_back((now, m.clone()));
+        }
+        let ee_meas = [0, 1].map(|i| feedback.q_meas[i].map(|q| ee_of(&parts.arm, &q)));
+        if let Some(o) = &mut parts.observer {
+            let mut all = commands.clone();
+            all.messages.extend(runtime_msgs.iter().cloned());
+            o.on_tick(&TickView {
+                tick,
+                t: now,
+                input: &input,
+                status: &status,
+                commands: &all,
+                robot: &robot_state,
+                ee_meas,
+            });
+        }
+
+        let ended = parts.devices.iter().any(|d| d.ended());
+        stats.tick_finished(work.elapsed().as_secs_f64(), sched.overruns());
+        let snap = Arc::new(ConsoleSnapshot {
+            robot: parts.robot.name().to_string(),
+            status,
+            loop_stats: stats.stats(),
+            devices: parts.devices.iter().map(|d| d.status()).collect(),
+            health: parts.robot.health(now),
+            recording: parts
+                .recorder
+                .as_ref()
+                .map_or_else(RecordingSnapshot::default, |r| r.snapshot()),
+            messages: log.iter().cloned().collect(),
+        });
+        match &slot {
+            Some(s) => {
+                if let Ok(mut g) = s.try_lock() {
+                    *g = snap;
+                }
+            }
+            None => {
+                let s = Arc::new(Mutex::new(snap));
+                slot = Some(s.clone());
+                let _ = init_tx.send(Ok(s));
+            }
+        }
+        if parts.publish_frames {
+            let frames = parts.robot.latest_frames();
+            if let Ok(mut g) = shared.frames.try_lock() {
+                *g = frames;
+            }
+        }
+        tick += 1;
+
+        if quit {
+            return Ok(ExitReason::Quit);
+        }
+        if ended {
+            return Ok(ExitReason::InputEnded);
+        }
+        if shared.stop.load(Ordering::SeqCst) {
+            return Ok(ExitReason::Stopped);
+        }
+    }
+}
+
+/// One dataset frame: measured state (6 joints + normalised gripper per arm), velocities, efforts,
+/// the commanded action in the same layout, base command and odometry, and the latest camera frames.
+fn tick_record(
+    arm: &ArmModel,
+    tick: u64,
+    t: f64,
+    s: &RobotState,
+    c: &Commands,
+    frames: Vec<Arc<CameraFrame>>,
+) -> TickRecord {
+    let g = &arm.gripper;
+    let span = g.open - g.closed;
+    let mut rec = TickRecord {
+        t,
+        tick,
+        state: [0.0; 14],
+        velocity: [0.0; 14],
+        effort: [0.0; 14],
+        action: [0.0; 14],
+        base_cmd: [c.base.v as f32, c.base.w as f32],
+        base_odom: s.base.map_or([0.0; 2], |b| [b.v as f32, b.w as f32]),
+        frames,
+    };
+    for i in 0..2 {
+        let o = 7 * i;
+        if let Some(a) = s.arms[i] {
+            for j in 0..6 {
+                rec.state[o + j] = a.q[j] as f32;
+                rec.velocity[o + j] = a.dq[j] as f32;
+                rec.effort[o + j] = a.effort[j] as f32;
+            }
+            rec.state[o + 6] = g.normalise(a.gripper) as f32;
+            rec.velocity[o + 6] = (a.gripper_dq / span) as f32;
+            rec.effort[o + 6] = a.gripper_effort as f32;
+        }
+        for j in 0..6 {
+            rec.action[o + j] = c.arms[i].q[j] as f32;
+        }
+        rec.action[o + 6] = g.normalise(c.arms[i].gripper) as f32;
+    }
+    rec
+}

@@ -1,0 +1,173 @@
+//! The headless trace: one JSON line per control tick and one per operator message (docs/HEADLESS.md).
+//! Lines are formatted on the loop thread (a few microseconds) and written by a writer thread, so the
+//! loop never touches the disk.
+
+use crate::runtime::control::{TickObserver, TickView};
+use crate::teleop::Side;
+use serde::Serialize;
+use std::io::Write;
+use std::path::Path;
+use std::thread::JoinHandle;
+
+#[derive(Debug, Serialize)]
+struct ArmLine {
+    q: [f64; 6],
+    gripper: f64,
+    target: [f64; 3],
+    ee: Option<[f64; 3]>,
+    ik: &'static str,
+    fails: u32,
+    q_meas: Option<[f64; 6]>,
+    gripper_meas: Option<f64>,
+    fallback: bool,
+    at_wall: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Arms {
+    left: ArmLine,
+    right: ArmLine,
+}
+
+#[derive(Debug, Serialize)]
+struct BaseLine {
+    v: f64,
+    w: f64,
+    deadman: bool,
+    v_meas: Option<f64>,
+    w_meas: Option<f64>,
+}
+
+#[derive(Debug, Serialize)]
+struct TickLine {
+    tick: u64,
+    t: f64,
+    selected: &'static str,
+    speed: f64,
+    arms: Arms,
+    base: BaseLine,
+    input_stale: bool,
+    recording: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct MessageLine<'a> {
+    t: f64,
+    message: &'a str,
+    level: &'static str,
+}
+
+/// The tick line and the message lines of one tick, each without a trailing newline.
+pub fn format_tick(v: &TickView) -> Vec<String> {
+    let arm = |side: Side| {
+        let i = side.index();
+        let a = &v.status.arms[i];
+        ArmLine {
+            q: v.commands.arms[i].q,
+            gripper: v.commands.arms[i].gripper,
+            target: a.target,
+            ee: v.ee_meas[i],
+            ik: a.ik.name(),
+            fails: a.consecutive_fails,
+            q_meas: v.robot.arms[i].map(|s| s.q),
+            gripper_meas: v.robot.arms[i].map(|s| s.gripper),
+            fallback: a.fallback_active,
+            at_wall: a.at_wall,
+        }
+    };
+    let line = TickLine {
+        tick: v.tick,
+        t: v.t,
+        selected: v.status.selected.name(),
+        speed: v.status.speed,
+        arms: Arms {
+            left: arm(Side::Left),
+            right: arm(Side::Right),
+        },
+        base: BaseLine {
+            v: v.commands.base.v,
+            w: v.commands.base.w,
+            deadman: v.status.base.deadman,
+            v_meas: v.robot.base.map(|b| b.v),
+            w_meas: v.robot.base.map(|b| b.w),
+        },
+        input_stale: v.status.input_stale,
+        recording: v.status.recording,
+    };
+    let mut out = Vec::with_capacity(1 + v.commands.messages.len());
+    // Serialising plain numbers, strings and bools cannot fail; non-finite floats become null.
+    out.push(serde_json::to_string(&line).unwrap_or_default());
+    for m in &v.commands.messages {
+        let level = match m.level {
+            crate::teleop::Level::Info => "info",
+            crate::teleop::Level::Warn => "warn",
+            crate::teleop::Level::Error => "error",
+        };
+        out.push(
+            serde_json::to_string(&MessageLine {
+                t: v.t,
+                message: &m.text,
+                level,
+            })
+            .unwrap_or_default(),
+        );
+    }
+    out
+}
+
+/// Writes the trace file from its own thread.
+pub struct TraceWriter {
+    tx: Option<crossbeam_channel::Sender<Vec<String>>>,
+    thread: Option<JoinHandle<std::io::Result<()>>>,
+    path: String,
+}
+
+impl TraceWriter {
+    /// Creates (truncates) the file now, so an unwritable path fails before the session starts.
+    pub fn create(path: &Path) -> std::io::Result<Self> {
+        let file = std::fs::File::create(path)?;
+        let (tx, rx) = crossbeam_channel::unbounded::<Vec<String>>();
+        let thread = std::thread::Builder::new()
+            .name("trace-writer".into())
+            .spawn(move || {
+                let mut w = std::io::BufWriter::new(file);
+                for lines in rx {
+                    for l in lines {
+                        w.write_all(l.as_bytes())?;
+                        w.write_all(b"\n")?;
+                    }
+                }
+                w.flush()
+            })?;
+        Ok(TraceWriter {
+            tx: Some(tx),
+            thread: Some(thread),
+            path: path.display().to_string(),
+        })
+    }
+}
+
+impl TickObserver for TraceWriter {
+    fn on_tick(&mut self, tick: &TickView) {
+        if let Some(tx) = &self.tx {
+            // If the writer died its error is reported by `finish`.
+            let _ = tx.send(format_tick(tick));
+        }
+    }
+
+    fn finish(&mut self) -> Option<String> {
+        self.tx = None;
+        let t = self.thread.take()?;
+        match t.join() {
+            Ok(Ok(())) => None,
+            Ok(Err(e)) => Some(format!("writing the trace {}: {e}", self.path)),
+            Err(_) => Some(format!("the trace writer for {} crashed", self.path)),
+        }
+    }
+}
+
+impl Drop for TraceWriter {
+    fn drop(&mut self) {
+        let _ = self.finish();
+    }
+}
