@@ -4,6 +4,8 @@
 
 pub mod script;
 
+pub mod keyboard;
+
 use crate::teleop::InputSnapshot;
 
 /// Connection state of a device, for the console's device list.
