@@ -96,8 +96,8 @@ pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptErr
             line,
             message,
         };
-        let value: Value = serde_json::from_str(trimmed)
-            .map_err(|e| err(format!("not a JSON object: {e}")))?;
+        let value: Value =
+            serde_json::from_str(trimmed).map_err(|e| err(format!("not a JSON object: {e}")))?;
         let Value::Object(obj) = value else {
             return Err(err(format!(
                 "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {trimmed}"
@@ -177,12 +177,8 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
         let name = v
             .as_str()
             .ok_or_else(|| format!("\"{kind}\" takes a button name, got {v}"))?;
-        Button::from_name(name).ok_or_else(|| {
-            format!(
-                "unknown button \"{name}\" (buttons: {})",
-                button_names()
-            )
-        })
+        Button::from_name(name)
+            .ok_or_else(|| format!("unknown button \"{name}\" (buttons: {})", button_names()))
     };
     let event = match kind {
         "press" => ScriptEvent::Press(button(v)?),
@@ -200,7 +196,7 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
                 })?
                 .as_f64()
                 .ok_or_else(|| format!("\"value\" must be a number, got {}", obj["value"]))?;
-            if !(value >= -1.0 && value <= 1.0) {
+            if !(-1.0..=1.0).contains(&value) {
                 return Err(format!(
                     "\"value\" = {value} for axis \"{name}\": must be in [-1, 1]"
                 ));

@@ -168,11 +168,12 @@ impl SimRobot {
         let p = self.params;
         let vlim = self.model.limits.velocity;
         for a in &mut self.arms {
-            for i in 0..6 {
-                let v = ((a.q_cmd[i] - a.q[i]) / p.arm_tau).clamp(-vlim[i], vlim[i]);
+            for (i, &vl) in vlim.iter().enumerate() {
+                let v = ((a.q_cmd[i] - a.q[i]) / p.arm_tau).clamp(-vl, vl);
                 a.q[i] += v * h;
             }
-            let v = ((a.g_cmd - a.g) / p.gripper_tau).clamp(-p.gripper_velocity, p.gripper_velocity);
+            let v =
+                ((a.g_cmd - a.g) / p.gripper_tau).clamp(-p.gripper_velocity, p.gripper_velocity);
             a.g += v * h;
         }
         let b = &mut self.base;
@@ -316,7 +317,10 @@ impl Robot for SimRobot {
             stamp: now,
         };
         RobotState {
-            arms: [Some(arm_state(&self.arms[0])), Some(arm_state(&self.arms[1]))],
+            arms: [
+                Some(arm_state(&self.arms[0])),
+                Some(arm_state(&self.arms[1])),
+            ],
             base: Some(BaseState {
                 v: self.base.v,
                 w: self.base.w,
@@ -403,7 +407,11 @@ mod tests {
         let s = r.poll(0.02);
         let a = s.arms[0].unwrap();
         // Big step: velocity-limited to π rad/s, so 0.02 s moves at most 0.0628 rad.
-        assert!(a.q[0] > 0.05 && a.q[0] <= std::f64::consts::PI * 0.02 + 1e-12, "{}", a.q[0]);
+        assert!(
+            a.q[0] > 0.05 && a.q[0] <= std::f64::consts::PI * 0.02 + 1e-12,
+            "{}",
+            a.q[0]
+        );
         assert!((a.dq[0] - a.q[0] / 0.02).abs() < 1e-9);
         // The right arm was not commanded.
         assert_eq!(s.arms[1].unwrap().q, r.model.poses.home);
@@ -433,9 +441,10 @@ mod tests {
         let s = r.poll(t).base.unwrap();
         assert!((s.v - 0.2).abs() < 1e-9, "{}", s.v);
         assert!(s.x > 0.3 && s.x < 0.4 && s.y.abs() < 1e-12, "{}", s.x);
-        // No more commands: still moving at 0.28 s, stopped (and decelerated) well after 0.3 s.
+        // No more commands (the last one was sent at t0 - 0.02): still moving 0.28 s after it,
+        // stopped (and decelerated) well after 0.3 s.
         let t0 = t;
-        while t < t0 + 0.28 {
+        while t < t0 + 0.26 - 1e-9 {
             t += 0.02;
             r.poll(t);
         }

@@ -5,13 +5,15 @@
 //! Every exit path — quit, stop, Ctrl-C / SIGTERM, the input script ending, a panic inside the tick —
 //! ends in `robot.hold()` and `RecorderCommand::Finalize`.
 
-use super::core_stub as core;
 use crate::input::{merge, InputDevice};
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraFrame, Robot, RobotState};
 use crate::runtime::clock::{Clock, Scheduler};
 use crate::runtime::stats::PeriodStats;
-use crate::runtime::{ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
+use crate::runtime::{
+    ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord,
+};
+use crate::teleop as core;
 use crate::teleop::{
     Commands, CoreAction, Effect, Feedback, InputSnapshot, Level, Message, Side, TeleopConfig,
     TeleopStatus,
@@ -440,8 +442,9 @@ fn run_loop(
                     warned_no_recorder = true;
                     runtime_msgs.push(Message {
                         level: Level::Warn,
-                        text: "no dataset configured: nothing is recorded (start with --dataset DIR)"
-                            .into(),
+                        text:
+                            "no dataset configured: nothing is recorded (start with --dataset DIR)"
+                                .into(),
                     });
                 }
                 _ => {}

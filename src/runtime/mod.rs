@@ -6,7 +6,6 @@
 
 pub mod clock;
 pub mod control;
-mod core_stub;
 pub mod record;
 pub mod snapshot;
 pub mod stats;

@@ -151,7 +151,7 @@ impl SceneRenderer {
                 fill2x2(&mut img, bx, by, world_color(wx, wy));
             }
         }
-        for side in 0..2 {
+        for (side, &color) in ARM_COLOR.iter().enumerate() {
             let pts = arm_points(&self.model, &s.q[side]);
             let px: Vec<(f64, f64)> = pts.iter().map(|p| top_pixel(*p, side)).collect();
             // The mount, then links shaded by height (brighter is higher).
@@ -159,15 +159,19 @@ impl SceneRenderer {
             for k in 0..4 {
                 let z = 0.5 * (pts[k][2] + pts[k + 1][2]);
                 let shade = (0.55 + 1.2 * z).clamp(0.35, 1.2);
-                let c = ARM_COLOR[side].map(|v| (v as f64 * shade).min(255.0) as u8);
+                let c = color.map(|v| (v as f64 * shade).min(255.0) as u8);
                 line(&mut img, px[k], px[k + 1], 4.0, c);
             }
             // End effector: a disc whose size is its height, fingers as far apart as the gripper is open.
             let ee = pts[4];
             let r = (8.0 + 30.0 * (ee[2] - TABLE_Z)).clamp(4.0, 30.0);
             disc(&mut img, px[4], r, [235, 235, 235]);
-            disc(&mut img, px[4], r * 0.55, ARM_COLOR[side]);
-            let open = self.model.gripper.normalise(s.gripper[side]).clamp(0.0, 1.0);
+            disc(&mut img, px[4], r * 0.55, color);
+            let open = self
+                .model
+                .gripper
+                .normalise(s.gripper[side])
+                .clamp(0.0, 1.0);
             let t = self.model.fk(&Vector6::from_column_slice(&s.q[side]));
             let (ty_x, ty_y) = (t[(0, 1)], t[(1, 1)]);
             let half = 0.012 + 0.045 * open;
@@ -177,7 +181,11 @@ impl SceneRenderer {
                 60,
             ];
             for sign in [-1.0, 1.0] {
-                let p = [ee[0] + sign * half * ty_x, ee[1] + sign * half * ty_y, ee[2]];
+                let p = [
+                    ee[0] + sign * half * ty_x,
+                    ee[1] + sign * half * ty_y,
+                    ee[2],
+                ];
                 let q = top_pixel(p, side);
                 disc(&mut img, q, 5.0, finger);
             }
@@ -222,7 +230,11 @@ impl SceneRenderer {
             }
         }
         // The fingers in the foreground, as far apart as the gripper is open.
-        let open = self.model.gripper.normalise(s.gripper[side]).clamp(0.0, 1.0);
+        let open = self
+            .model
+            .gripper
+            .normalise(s.gripper[side])
+            .clamp(0.0, 1.0);
         let gap = 30.0 + 260.0 * open;
         let cx = WIDTH as f64 / 2.0;
         for x0 in [cx - gap / 2.0 - 70.0, cx + gap / 2.0] {
@@ -341,8 +353,8 @@ mod tests {
         s.q[1][0] = 0.5; // right arm swung left by its waist
         let img = r.render_top(&s);
         assert_eq!(img.len(), (WIDTH * HEIGHT * 3) as usize);
-        for side in 0..2 {
-            let ee = arm_points(&m, &s.q[side])[4];
+        for (side, q) in s.q.iter().enumerate() {
+            let ee = arm_points(&m, q)[4];
             let px = top_pixel(ee, side);
             assert!(
                 marker_pixels(&img, px, ARM_COLOR[side]) > 50,
@@ -361,14 +373,19 @@ mod tests {
         let m = ArmModel::vx300s();
         let r = SceneRenderer::new(&m);
         let s = state(&m);
-        // Left open, right closed: the dark gap between the fingers on row 400 differs.
+        // Left open, right closed: the space between the two dark fingers on row 400.
         let gap = |img: &[u8]| {
             let y = 400usize;
             let dark = |x: usize| {
                 let i = (y * WIDTH as usize + x) * 3;
                 img[i..i + 3] == [45, 45, 50]
             };
-            (0..WIDTH as usize).filter(|&x| !dark(x)).count()
+            let c = WIDTH as usize / 2;
+            let left = (0..c).rev().find(|&x| dark(x)).unwrap_or(0);
+            let right = (c..WIDTH as usize)
+                .find(|&x| dark(x))
+                .unwrap_or(WIDTH as usize);
+            right - left
         };
         let open = gap(&r.render_wrist(&s, 0));
         let closed = gap(&r.render_wrist(&s, 1));

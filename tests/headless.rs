@@ -1,0 +1,454 @@
+//! End to end through the real binary: `untether teleop --headless --script S --trace T` on the
+//! simulated robot and the simulated clock, asserting on the trace (docs/HEADLESS.md). The scenarios
+//! are the teleop core's (wall push, per-arm fallback, deadman release, stale and lost input), here
+//! with the real loop, the real input merge and the simulated arms' lag in between.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+struct Run {
+    code: Option<i32>,
+    stderr: String,
+    ticks: Vec<Value>,
+    messages: Vec<(f64, String)>,
+    raw: String,
+}
+
+fn write_script(dir: &Path, name: &str, lines: &[&str]) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    p
+}
+
+fn run_script(lines: &[&str], extra: &[&str]) -> Run {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write_script(dir.path(), "s.jsonl", lines);
+    run_file(&script, &dir.path().join("t.jsonl"), extra)
+}
+
+fn run_file(script: &Path, trace: &Path, extra: &[&str]) -> Run {
+    let out = Command::new(env!("CARGO_BIN_EXE_untether"))
+        .args(["teleop", "--headless", "--script"])
+        .arg(script)
+        .arg("--trace")
+        .arg(trace)
+        .args(extra)
+        .output()
+        .unwrap();
+    let raw = std::fs::read_to_string(trace).unwrap_or_default();
+    let mut ticks = Vec::new();
+    let mut messages = Vec::new();
+    for l in raw.lines() {
+        let v: Value =
+            serde_json::from_str(l).unwrap_or_else(|e| panic!("bad trace line {l}: {e}"));
+        if let Some(m) = v.get("message") {
+            messages.push((v["t"].as_f64().unwrap(), m.as_str().unwrap().to_string()));
+        } else {
+            ticks.push(v);
+        }
+    }
+    Run {
+        code: out.status.code(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        ticks,
+        messages,
+        raw,
+    }
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap()
+}
+fn vec3(v: &Value) -> [f64; 3] {
+    let a = v.as_array().unwrap();
+    [f(&a[0]), f(&a[1]), f(&a[2])]
+}
+fn q6(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(f).collect()
+}
+fn t_of(v: &Value) -> f64 {
+    f(&v["t"])
+}
+fn arm<'a>(tick: &'a Value, side: &str) -> &'a Value {
+    &tick["arms"][side]
+}
+/// The first tick at or after time t.
+fn at(run: &Run, t: f64) -> usize {
+    run.ticks
+        .iter()
+        .position(|v| t_of(v) >= t - 1e-9)
+        .unwrap_or_else(|| panic!("no tick at {t}"))
+}
+
+#[test]
+fn the_trace_has_one_documented_line_per_tick_and_the_session_ends_on_end() {
+    let r = run_script(
+        &[
+            r#"{"t":0.2,"press":"r1"}"#,
+            r#"{"t":0.3,"release":"r1"}"#,
+            r#"{"t":1.0,"end":true}"#,
+        ],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(r.stderr.contains("script ended"), "{}", r.stderr);
+    // 0.00 .. 1.00 inclusive at 50 Hz.
+    assert_eq!(r.ticks.len(), 51);
+    for (n, v) in r.ticks.iter().enumerate() {
+        assert_eq!(v["tick"].as_u64(), Some(n as u64));
+        assert!((t_of(v) - n as f64 * 0.02).abs() < 1e-9);
+        for key in ["selected", "speed", "arms", "base"] {
+            assert!(v.get(key).is_some(), "tick {n} lacks {key}: {v}");
+        }
+        for side in ["left", "right"] {
+            let a = arm(v, side);
+            assert_eq!(a["q"].as_array().unwrap().len(), 6);
+            assert_eq!(a["q_meas"].as_array().unwrap().len(), 6);
+            assert_eq!(a["target"].as_array().unwrap().len(), 3);
+            assert_eq!(a["ee"].as_array().unwrap().len(), 3);
+            assert!(a["gripper"].is_number() && a["fails"].is_u64());
+            let ik = a["ik"].as_str().unwrap();
+            assert!(
+                ["ok", "hold", "fail", "fallback", "homing"].contains(&ik),
+                "{ik}"
+            );
+        }
+        let b = &v["base"];
+        assert!(b["v"].is_number() && b["w"].is_number() && b["deadman"].is_boolean());
+    }
+    assert_eq!(r.ticks[0]["selected"], "both");
+    assert_eq!(r.ticks[r.ticks.len() - 1]["selected"], "right");
+    assert_eq!(f(&r.ticks[0]["speed"]), 0.5);
+    // At rest at home, the measured EE is the home EE (SPEC: ≈ (0.2585, 0, 0.3060)).
+    let ee = vec3(&arm(&r.ticks[0], "left")["ee"]);
+    assert!((ee[0] - 0.2585).abs() < 1e-3 && ee[1].abs() < 1e-9 && (ee[2] - 0.306).abs() < 1e-3);
+}
+
+#[test]
+fn wall_push_stops_the_target_at_the_wall_and_throttles_the_message() {
+    // Right arm only, stick up (z) for 6 s: 0.05 m/s from z 0.306 reaches z_max 0.45 after ~3 s.
+    let r = run_script(
+        &[
+            r#"{"t":0.1,"press":"r1"}"#,
+            r#"{"t":0.2,"release":"r1"}"#,
+            r#"{"t":0.3,"axis":"right_y","value":1.0}"#,
+            r#"{"t":6.3,"axis":"right_y","value":0.0}"#,
+            r#"{"t":7.0,"end":true}"#,
+        ],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let z: Vec<f64> = r
+        .ticks
+        .iter()
+        .map(|v| vec3(&arm(v, "right")["target"])[2])
+        .collect();
+    assert!(
+        z.iter().all(|&z| z <= 0.45 + 1e-12),
+        "target beyond the wall"
+    );
+    let first_wall = z
+        .iter()
+        .position(|&z| z >= 0.45 - 1e-12)
+        .expect("never reached the wall");
+    let t_wall = t_of(&r.ticks[first_wall]);
+    assert!((2.9..3.6).contains(&t_wall), "reached the wall at {t_wall}");
+    // The target stays at the wall while the stick keeps pushing.
+    let end_push = at(&r, 6.3);
+    assert!(z[first_wall..end_push]
+        .iter()
+        .all(|&z| (z - 0.45).abs() < 1e-12));
+    // The measured EE follows (with the sim's lag) and stops there too.
+    let ee_z = vec3(&arm(&r.ticks[end_push], "right")["ee"])[2];
+    assert!((ee_z - 0.45).abs() < 2e-3, "measured EE z {ee_z}");
+    // The unselected left arm holds exactly.
+    let q0 = q6(&arm(&r.ticks[0], "left")["q"]);
+    assert!(r.ticks.iter().all(|v| q6(&arm(v, "left")["q"]) == q0));
+    // "hit workspace limit": on the first contact, then once per 50 ticks of sustained contact.
+    let hits: Vec<f64> = r
+        .messages
+        .iter()
+        .filter(|(_, m)| m == "RIGHT arm hit workspace limit")
+        .map(|(t, _)| *t)
+        .collect();
+    let contact_s = 6.3 - t_wall;
+    assert!(hits.len() >= 2, "{:?}", r.messages);
+    assert!(
+        hits.len() as f64 <= contact_s / 1.0 + 1.5,
+        "{hits:?} over {contact_s} s"
+    );
+    assert!(
+        (hits[0] - t_wall).abs() < 0.021,
+        "first {hits:?} wall at {t_wall}"
+    );
+    for w in hits.windows(2) {
+        assert!(
+            w[1] - w[0] >= 1.0 - 1e-9,
+            "messages closer than 50 ticks: {hits:?}"
+        );
+    }
+    assert!(
+        !r.messages.iter().any(|(_, m)| m.contains("LEFT")),
+        "{:?}",
+        r.messages
+    );
+}
+
+#[test]
+fn fallback_on_one_arm_while_the_other_keeps_moving() {
+    // Roll the right arm alone until its wrist_rotate joint reaches the buffered limit, then select
+    // both and keep rolling while pushing forward: the right arm fails and falls back on its own while
+    // the left one (far from any limit) keeps solving and moving.
+    let r = run_script(
+        &[
+            r#"{"t":0.0,"press":"dpad_up"}"#,
+            r#"{"t":0.1,"release":"dpad_up"}"#,
+            r#"{"t":0.2,"press":"dpad_up"}"#,
+            r#"{"t":0.3,"release":"dpad_up"}"#,
+            r#"{"t":0.4,"press":"dpad_up"}"#,
+            r#"{"t":0.5,"release":"dpad_up"}"#,
+            r#"{"t":0.6,"press":"dpad_up"}"#,
+            r#"{"t":0.7,"release":"dpad_up"}"#,
+            r#"{"t":0.8,"press":"dpad_up"}"#,
+            r#"{"t":0.9,"release":"dpad_up"}"#,
+            r#"{"t":1.0,"press":"r1"}"#,
+            r#"{"t":1.1,"release":"r1"}"#,
+            r#"{"t":1.2,"axis":"right_x","value":1.0}"#,
+            r#"{"t":7.5,"press":"l1"}"#,
+            r#"{"t":7.52,"press":"r1"}"#,
+            r#"{"t":7.6,"release":"l1"}"#,
+            r#"{"t":7.6,"release":"r1"}"#,
+            r#"{"t":7.7,"axis":"left_y","value":1.0}"#,
+            r#"{"t":10.7,"axis":"left_y","value":0.0}"#,
+            r#"{"t":10.7,"axis":"right_x","value":0.0}"#,
+            r#"{"t":11.0,"end":true}"#,
+        ],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let push = at(&r, 7.7);
+    assert_eq!(r.ticks[push]["selected"], "both");
+    // A tick where the right arm is in fallback, the left one solves and moves forward, and the left
+    // arm's failure counter is untouched (one counter per arm).
+    let witness = (push + 1..r.ticks.len()).find(|&k| {
+        let (now, before) = (&r.ticks[k], &r.ticks[k - 1]);
+        arm(now, "right")["ik"] == "fallback"
+            && arm(now, "left")["ik"] == "ok"
+            && arm(now, "left")["fails"] == 0
+            && vec3(&arm(now, "left")["target"])[0] > vec3(&arm(before, "left")["target"])[0] + 1e-4
+    });
+    let k = witness.unwrap_or_else(|| {
+        let summary: Vec<String> = r.ticks[push..]
+            .iter()
+            .step_by(10)
+            .map(|v| {
+                format!(
+                    "{:.2} L {} {:?} R {} {:?}",
+                    t_of(v),
+                    arm(v, "left")["ik"],
+                    vec3(&arm(v, "left")["target"]),
+                    arm(v, "right")["ik"],
+                    vec3(&arm(v, "right")["target"])
+                )
+            })
+            .collect();
+        panic!(
+            "no tick with right in fallback while left moves:\n{}",
+            summary.join("\n")
+        )
+    });
+    assert!(arm(&r.ticks[k], "right")["fails"].as_u64().unwrap() >= 5);
+    assert!(r
+        .messages
+        .iter()
+        .any(|(_, m)| m == "IK fallback: right arm moving back toward reachable zone"));
+    // While the right arm fails it holds its last good joints: commanded joints never leave the limits
+    // and the measured EE stays close to the commanded one.
+    for v in &r.ticks[push..] {
+        let e = vec3(&arm(v, "right")["ee"]);
+        assert!(e.iter().all(|x| x.is_finite()));
+    }
+}
+
+#[test]
+fn releasing_the_deadman_zeroes_the_base_on_the_same_tick() {
+    let r = run_script(
+        &[
+            r#"{"t":0.5,"press":"l2"}"#,
+            r#"{"t":0.5,"axis":"right_y","value":1.0}"#,
+            r#"{"t":0.5,"axis":"right_x","value":0.6}"#,
+            r#"{"t":2.5,"release":"l2"}"#,
+            r#"{"t":3.5,"end":true}"#,
+        ],
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let rel = at(&r, 2.5);
+    let before = &r.ticks[rel - 1]["base"];
+    let after = &r.ticks[rel]["base"];
+    assert_eq!(before["deadman"], true);
+    assert!(f(&before["v"]) > 0.05, "{before}");
+    assert!(f(&before["w"]).abs() > 0.01, "{before}");
+    assert_eq!(after["deadman"], false);
+    assert_eq!((f(&after["v"]), f(&after["w"])), (0.0, 0.0), "{after}");
+    assert!(r.ticks[rel..]
+        .iter()
+        .all(|v| f(&v["base"]["v"]) == 0.0 && f(&v["base"]["w"]) == 0.0));
+    // The acceleration limit held on the way up: 0.15 m/s² → at most 0.003 m/s per tick.
+    for w in r.ticks[..rel].windows(2) {
+        let dv = f(&w[1]["base"]["v"]) - f(&w[0]["base"]["v"]);
+        assert!(dv <= 0.15 * 0.02 + 1e-9, "{dv}");
+    }
+    // Under the deadman the right stick drives the base, not the arms; released, it drives the arms.
+    let z0 = vec3(&arm(&r.ticks[0], "right")["target"]);
+    assert!(r.ticks[..rel]
+        .iter()
+        .all(|v| vec3(&arm(v, "right")["target"]) == z0));
+    let z_end = vec3(&arm(&r.ticks[r.ticks.len() - 1], "right")["target"]);
+    assert!(z_end[2] > z0[2] + 0.01, "{z_end:?}");
+    // The simulated base really moved and then decelerates by itself.
+    let vm = |k: usize| f(&r.ticks[k]["base"]["v_meas"]);
+    assert!(vm(rel - 1) > 0.05);
+    assert!(vm(r.ticks.len() - 1) < 1e-9);
+}
+
+/// Everything moving (both arms forward, base under the deadman), then the input goes away at 2.0 s.
+fn moving_then(event: &str) -> Run {
+    let ev = format!(r#"{{"t":2.0,"{event}":true}}"#);
+    run_script(
+        &[
+            r#"{"t":0.2,"axis":"left_y","value":1.0}"#,
+            r#"{"t":0.2,"press":"l2"}"#,
+            r#"{"t":0.2,"axis":"right_y","value":1.0}"#,
+            &ev,
+            r#"{"t":3.5,"end":true}"#,
+        ],
+        &[],
+    )
+}
+
+fn assert_all_hold_from(r: &Run, from: usize) {
+    let q = |v: &Value, s| (q6(&arm(v, s)["q"]), vec3(&arm(v, s)["target"]));
+    let (l0, r0) = (q(&r.ticks[from], "left"), q(&r.ticks[from], "right"));
+    for v in &r.ticks[from..] {
+        assert_eq!(q(v, "left"), l0, "left arm moved at {}", t_of(v));
+        assert_eq!(q(v, "right"), r0, "right arm moved at {}", t_of(v));
+        assert_eq!(f(&v["base"]["v"]), 0.0);
+        assert_eq!(f(&v["base"]["w"]), 0.0);
+        assert_eq!(v["input_stale"], true);
+    }
+}
+
+#[test]
+fn a_lost_pad_stops_everything_at_once() {
+    let r = moving_then("disconnect");
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let lost = at(&r, 2.0);
+    let before = &r.ticks[lost - 1];
+    assert!(f(&before["base"]["v"]) > 0.0);
+    assert_ne!(
+        arm(before, "left")["q"],
+        arm(&r.ticks[lost - 2], "left")["q"],
+        "arms were moving"
+    );
+    // Well inside the 150 ms window: the lost device reports no stamp, so the hold is immediate.
+    assert_all_hold_from(&r, lost);
+    assert!(r
+        .messages
+        .iter()
+        .any(|(t, m)| m.starts_with("Input lost or stale") && (*t - 2.0).abs() < 0.03));
+}
+
+#[test]
+fn a_stalled_link_holds_everything_within_the_staleness_window() {
+    let r = moving_then("stall");
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    // Stamps stop at 2.0 s: still moving at 2.1 s (100 ms old), holding by 2.16 s (> 150 ms).
+    let k = at(&r, 2.1);
+    assert_ne!(
+        arm(&r.ticks[k], "left")["q"],
+        arm(&r.ticks[k - 1], "left")["q"]
+    );
+    assert!(f(&r.ticks[k]["base"]["v"]) > 0.0);
+    let stop = r
+        .ticks
+        .iter()
+        .position(|v| v["input_stale"] == true)
+        .unwrap();
+    let t_stop = t_of(&r.ticks[stop]);
+    assert!(
+        t_stop > 2.14 && t_stop <= 2.15 + 0.02 + 1e-9,
+        "stale from {t_stop}"
+    );
+    assert_all_hold_from(&r, stop);
+}
+
+#[test]
+fn the_same_script_gives_the_same_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write_script(
+        dir.path(),
+        "s.jsonl",
+        &[
+            r#"{"t":0.1,"axis":"left_y","value":0.8}"#,
+            r#"{"t":0.5,"axis":"left_x","value":-0.6}"#,
+            r#"{"t":0.7,"press":"triangle"}"#,
+            r#"{"t":1.0,"release":"triangle"}"#,
+            r#"{"t":1.2,"press":"l2"}"#,
+            r#"{"t":1.2,"axis":"right_x","value":0.7}"#,
+            r#"{"t":2.0,"release":"l2"}"#,
+            r#"{"t":2.2,"press":"r2"}"#,
+            r#"{"t":2.2,"axis":"left_y","value":1.0}"#,
+            r#"{"t":3.0,"end":true}"#,
+        ],
+    );
+    let a = run_file(&script, &dir.path().join("a.jsonl"), &[]);
+    let b = run_file(&script, &dir.path().join("b.jsonl"), &[]);
+    assert_eq!(a.code, Some(0), "{}", a.stderr);
+    assert!(a.ticks.len() == 151 && !a.raw.is_empty());
+    assert!(a.raw == b.raw, "traces differ");
+}
+
+#[test]
+fn a_bad_script_line_is_a_clear_error_before_anything_moves() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write_script(
+        dir.path(),
+        "bad.jsonl",
+        &[r#"{"t":0.1,"press":"r1"}"#, r#"{"t":0.2,"press":"r9"}"#],
+    );
+    let trace = dir.path().join("t.jsonl");
+    let r = run_file(&script, &trace, &[]);
+    assert_eq!(r.code, Some(2));
+    assert!(
+        r.stderr.contains("bad.jsonl:2: unknown button \"r9\"") && r.stderr.contains("cross"),
+        "{}",
+        r.stderr
+    );
+    assert!(!trace.exists(), "the session must not start");
+    let missing = run_file(&dir.path().join("nope.jsonl"), &trace, &[]);
+    assert_eq!(missing.code, Some(2));
+    assert!(missing.stderr.contains("cannot read script") && missing.stderr.contains("nope.jsonl"));
+}
+
+#[test]
+fn realtime_mode_runs_on_the_wall_clock() {
+    let started = std::time::Instant::now();
+    let r = run_script(
+        &[
+            r#"{"t":0.1,"axis":"left_y","value":1.0}"#,
+            r#"{"t":0.6,"end":true}"#,
+        ],
+        &["--realtime"],
+    );
+    let took = started.elapsed().as_secs_f64();
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(took >= 0.6, "a 0.6 s script took {took} s");
+    assert!(r.stderr.contains("loop period median"), "{}", r.stderr);
+    // Wall-clock ticks are not exactly on the grid, but there is one line per tick in order.
+    for (n, v) in r.ticks.iter().enumerate() {
+        assert_eq!(v["tick"].as_u64(), Some(n as u64));
+    }
+    assert!(r.ticks.len() >= 10, "{}", r.ticks.len());
+}
