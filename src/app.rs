@@ -11,6 +11,9 @@ pub fn run_review(_args: ReviewArgs) -> anyhow::Result<i32> {
     anyhow::bail!("review is not built yet")
 }
 
-pub fn run_dataset(_cmd: DatasetCommand) -> anyhow::Result<i32> {
-    anyhow::bail!("dataset tools are not built yet")
+pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
+    match cmd {
+        DatasetCommand::Check { dir, json } => crate::dataset::check::run_cli(&dir, json),
+        _ => anyhow::bail!("dataset tools are not built yet"),
+    }
 }

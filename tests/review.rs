@@ -1,0 +1,573 @@
+//! Dataset review: reader, check, metrics and the review app, on the datasets the real lerobot
+//! wrote (`../shared/lerobot/golden*`) and on a corpus of broken copies built here, each breaking
+//! one SPEC §4 rule.
+
+use arrow_array::{Array, ArrayRef, Float32Array, Float64Array, Int64Array, RecordBatch};
+use arrow_schema::{Field, Schema};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use untether::dataset::check::{check, CheckOptions, Report};
+use untether::dataset::read::Dataset;
+
+fn golden(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/lerobot")
+        .join(name)
+        .canonicalize()
+        .or_else(|_| Path::new("/work/shared/lerobot").join(name).canonicalize())
+        .expect("golden dataset present")
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        let t = to.join(e.file_name());
+        if p.is_dir() {
+            copy_dir(&p, &t);
+        } else {
+            std::fs::copy(&p, &t).unwrap();
+            // The golden files are read-only; the copies must be editable.
+            let mut perm = std::fs::metadata(&t).unwrap().permissions();
+            #[allow(clippy::permissions_set_readonly_false)]
+            perm.set_readonly(false);
+            std::fs::set_permissions(&t, perm).unwrap();
+        }
+    }
+}
+
+fn temp_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join(name);
+    copy_dir(&golden(name), &dir);
+    (tmp, dir)
+}
+
+fn read_batches(path: &Path) -> (Arc<Schema>, Vec<RecordBatch>) {
+    let b = ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(path).unwrap()).unwrap();
+    let schema = b.schema().clone();
+    let batches = b.build().unwrap().map(|b| b.unwrap()).collect();
+    (schema, batches)
+}
+
+fn write_batches(path: &Path, batches: &[RecordBatch], keep_metadata_of: Option<&Schema>) {
+    let schema = batches[0].schema();
+    let schema = match keep_metadata_of {
+        Some(s) => Arc::new(schema.as_ref().clone().with_metadata(s.metadata().clone())),
+        None => Arc::new(
+            schema
+                .as_ref()
+                .clone()
+                .with_metadata(std::collections::HashMap::<String, String>::new()),
+        ),
+    };
+    let f = std::fs::File::create(path).unwrap();
+    let mut w = ArrowWriter::try_new(f, schema.clone(), None).unwrap();
+    for b in batches {
+        w.write(&b.clone().with_schema(schema.clone()).unwrap())
+            .unwrap();
+    }
+    w.close().unwrap();
+}
+
+/// Rewrite one parquet file through `f`, keeping the schema metadata unless `keep` is false.
+fn rewrite(path: &Path, keep: bool, f: impl Fn(RecordBatch) -> RecordBatch) {
+    let (schema, batches) = read_batches(path);
+    let out: Vec<RecordBatch> = batches.into_iter().map(f).collect();
+    write_batches(path, &out, keep.then_some(schema.as_ref()));
+}
+
+fn replace_col(b: RecordBatch, name: &str, a: ArrayRef) -> RecordBatch {
+    let schema = b.schema();
+    let i = schema.index_of(name).unwrap();
+    let mut fields: Vec<Field> = schema.fields().iter().map(|f| f.as_ref().clone()).collect();
+    fields[i] = Field::new(name, a.data_type().clone(), true);
+    let mut cols = b.columns().to_vec();
+    cols[i] = a;
+    RecordBatch::try_new(Arc::new(Schema::new(fields)), cols).unwrap()
+}
+
+fn drop_col(b: RecordBatch, name: &str) -> RecordBatch {
+    let i = b.schema().index_of(name).unwrap();
+    let mut b = b;
+    b.remove_column(i);
+    b
+}
+
+fn ints(b: &RecordBatch, name: &str) -> Vec<i64> {
+    b.column_by_name(name)
+        .unwrap()
+        .as_any()
+        .downcast_ref::<Int64Array>()
+        .unwrap()
+        .values()
+        .to_vec()
+}
+
+fn edit_json(path: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+fn full_check(dir: &Path) -> Report {
+    check(dir, CheckOptions::default())
+}
+
+/// Everything review does with a dataset, on whatever state it is in: must not panic.
+fn exercise_reader(dir: &Path) {
+    let Ok(ds) = Dataset::open(dir) else { return };
+    for ep in ds.episodes.clone() {
+        let _ = ds.load_episode(&ep);
+        let cams: Vec<String> = ds.info.cameras().map(|c| c.key.clone()).collect();
+        for c in cams {
+            let _ = ds.load_frame(&ep, &c, 0);
+            let _ = ds.load_frame(&ep, &c, ep.length as usize + 5);
+        }
+    }
+    let _ = untether::dataset::metrics::compute_all(&ds, &mut |_| {});
+}
+
+#[test]
+fn golden_datasets_check_clean_and_read() {
+    for name in ["golden", "golden_image"] {
+        let dir = golden(name);
+        let rep = full_check(&dir);
+        assert!(rep.problems.is_empty(), "{name}: {:#?}", rep.problems);
+        assert_eq!((rep.episodes, rep.frames), (3, 75));
+
+        let ds = Dataset::open(&dir).unwrap();
+        assert!(ds.warnings.is_empty(), "{:?}", ds.warnings);
+        assert_eq!(ds.episodes.len(), 3);
+        assert_eq!(
+            ds.episodes.iter().map(|e| e.length).collect::<Vec<_>>(),
+            vec![20, 25, 30]
+        );
+        assert_eq!(ds.episodes[1].tasks, vec!["pick up the tube from the rack"]);
+        let state = ds.info.feature("observation.state").unwrap();
+        assert_eq!(state.dim(), 14);
+        assert_eq!(state.dim_name(13), "right_gripper");
+        assert_eq!(ds.info.cameras().count(), 1);
+
+        // Episode 1's data: its own rows only, values as lerobot wrote them.
+        let ep = ds.episodes[1].clone();
+        let data = ds.load_episode(&ep).unwrap();
+        assert_eq!(data.len, 25);
+        let fi = data.column("frame_index").unwrap();
+        assert_eq!(fi.values, (0..25).map(|i| i as f32).collect::<Vec<_>>());
+        let idx = data.column("index").unwrap();
+        assert_eq!(idx.values[0], 20.0);
+        assert_eq!(data.column("observation.state").unwrap().dim, 14);
+
+        // Frames decode at the camera's size, and differ along the episode.
+        let a = ds
+            .load_frame(&ep, "observation.images.cam_high", 0)
+            .unwrap();
+        let b = ds
+            .load_frame(&ep, "observation.images.cam_high", 24)
+            .unwrap();
+        assert_eq!((a.width, a.height), (128, 96));
+        assert_eq!(a.rgb.len(), 128 * 96 * 3);
+        assert_ne!(a.rgb, b.rgb, "{name}: first and last frame identical");
+        assert!(ds
+            .load_frame(&ep, "observation.images.cam_high", 500)
+            .is_err());
+    }
+}
+
+/// The video frame the reader decodes is the one the image dataset stores for the same index
+/// (both goldens were written from the same synthetic frames; AV1 is lossy, so compare loosely).
+#[test]
+fn video_frames_match_the_image_dataset() {
+    let v = Dataset::open(&golden("golden")).unwrap();
+    let i = Dataset::open(&golden("golden_image")).unwrap();
+    for (e, f) in [(0usize, 0usize), (1, 7), (2, 29)] {
+        let fv = v
+            .load_frame(&v.episodes[e], "observation.images.cam_high", f)
+            .unwrap();
+        let fi = i
+            .load_frame(&i.episodes[e], "observation.images.cam_high", f)
+            .unwrap();
+        let mad: f64 = fv
+            .rgb
+            .iter()
+            .zip(&fi.rgb)
+            .map(|(a, b)| (*a as f64 - *b as f64).abs())
+            .sum::<f64>()
+            / fv.rgb.len() as f64;
+        // A neighbouring frame must be clearly further away than the right one.
+        let fn_ = i
+            .load_frame(
+                &i.episodes[e],
+                "observation.images.cam_high",
+                if f == 0 { 3 } else { f - 3 },
+            )
+            .unwrap();
+        let mad_other: f64 = fv
+            .rgb
+            .iter()
+            .zip(&fn_.rgb)
+            .map(|(a, b)| (*a as f64 - *b as f64).abs())
+            .sum::<f64>()
+            / fv.rgb.len() as f64;
+        assert!(
+            mad < mad_other,
+            "ep {e} frame {f}: {mad} vs neighbour {mad_other}"
+        );
+    }
+}
+
+struct Case {
+    name: &'static str,
+    rule: &'static str,
+    base: &'static str,
+    breaker: fn(&Path),
+}
+
+fn cases() -> Vec<Case> {
+    vec![
+        Case {
+            name: "tasks.parquet without pandas index metadata",
+            rule: "tasks-pandas-index",
+            base: "golden",
+            breaker: |d| rewrite(&d.join("meta/tasks.parquet"), false, |b| b),
+        },
+        Case {
+            name: "timestamps off fps",
+            rule: "data-timestamps",
+            base: "golden",
+            breaker: |d| {
+                rewrite(&d.join("data/chunk-000/file-000.parquet"), true, |b| {
+                    let fi = ints(&b, "frame_index");
+                    let ts: Float32Array = fi.iter().map(|&f| Some(f as f32 / 30.0)).collect();
+                    replace_col(b, "timestamp", Arc::new(ts))
+                })
+            },
+        },
+        Case {
+            name: "video missing frames",
+            rule: "video-frames",
+            base: "golden",
+            breaker: |d| {
+                let v = d.join("videos/observation.images.cam_high/chunk-000/file-000.mp4");
+                let tmp = d.join("short.mp4");
+                let ok = std::process::Command::new("ffmpeg")
+                    .args(["-v", "error", "-y", "-i"])
+                    .arg(&v)
+                    .args([
+                        "-frames:v",
+                        "60",
+                        "-c:v",
+                        "libx264",
+                        "-pix_fmt",
+                        "yuv420p",
+                        "-g",
+                        "2",
+                    ])
+                    .arg(&tmp)
+                    .status()
+                    .unwrap()
+                    .success();
+                assert!(ok);
+                std::fs::rename(&tmp, &v).unwrap();
+            },
+        },
+        Case {
+            name: "from_timestamp not on a frame",
+            rule: "video-offsets",
+            base: "golden",
+            breaker: |d| {
+                rewrite(
+                    &d.join("meta/episodes/chunk-000/file-000.parquet"),
+                    true,
+                    |b| {
+                        let k = "videos/observation.images.cam_high/from_timestamp";
+                        let v: Float64Array = b
+                            .column_by_name(k)
+                            .unwrap()
+                            .as_any()
+                            .downcast_ref::<Float64Array>()
+                            .unwrap()
+                            .iter()
+                            .map(|x| x.map(|x| x + 0.01))
+                            .collect();
+                        replace_col(b, k, Arc::new(v))
+                    },
+                )
+            },
+        },
+        Case {
+            name: "data files out of index order (path order)",
+            rule: "data-index",
+            base: "golden",
+            breaker: |d| {
+                // Episode 2 into file-000, episodes 0-1 into file-001; metadata points right.
+                let p0 = d.join("data/chunk-000/file-000.parquet");
+                let (schema, batches) = read_batches(&p0);
+                let all = arrow_select_concat(&batches);
+                let ep = ints(&all, "episode_index");
+                let split = ep.iter().position(|&e| e == 2).unwrap();
+                write_batches(
+                    &p0,
+                    &[all.slice(split, all.num_rows() - split)],
+                    Some(&schema),
+                );
+                write_batches(
+                    &d.join("data/chunk-000/file-001.parquet"),
+                    &[all.slice(0, split)],
+                    Some(&schema),
+                );
+                rewrite(
+                    &d.join("meta/episodes/chunk-000/file-000.parquet"),
+                    true,
+                    |b| {
+                        let e = ints(&b, "episode_index");
+                        let f: Int64Array = e
+                            .iter()
+                            .map(|&e| Some(if e == 2 { 0 } else { 1 }))
+                            .collect();
+                        replace_col(b, "data/file_index", Arc::new(f))
+                    },
+                );
+            },
+        },
+        Case {
+            name: "total_frames wrong",
+            rule: "totals-frames",
+            base: "golden",
+            breaker: |d| edit_json(&d.join("meta/info.json"), |v| v["total_frames"] = 80.into()),
+        },
+        Case {
+            name: "total_episodes wrong",
+            rule: "totals-episodes",
+            base: "golden_image",
+            breaker: |d| {
+                edit_json(&d.join("meta/info.json"), |v| {
+                    v["total_episodes"] = 4.into()
+                })
+            },
+        },
+        Case {
+            name: "stats.json mean off",
+            rule: "stats-values",
+            base: "golden",
+            breaker: |d| {
+                edit_json(&d.join("meta/stats.json"), |v| {
+                    v["observation.state"]["mean"][3] = 7.5.into()
+                })
+            },
+        },
+        Case {
+            name: "column type differs from feature dtype",
+            rule: "data-types",
+            base: "golden",
+            breaker: |d| {
+                edit_json(&d.join("meta/info.json"), |v| {
+                    v["features"]["observation.velocity"]["dtype"] = "float64".into()
+                })
+            },
+        },
+        Case {
+            name: "feature declared but not in data",
+            rule: "data-columns",
+            base: "golden_image",
+            breaker: |d| {
+                edit_json(&d.join("meta/info.json"), |v| {
+                    v["features"]["observation.effort"] =
+                        serde_json::json!({"dtype": "float32", "shape": [14], "names": null})
+                })
+            },
+        },
+        Case {
+            name: "episodes metadata without dataset_from_index",
+            rule: "episodes-columns",
+            base: "golden",
+            breaker: |d| {
+                rewrite(
+                    &d.join("meta/episodes/chunk-000/file-000.parquet"),
+                    true,
+                    |b| drop_col(b, "dataset_from_index"),
+                )
+            },
+        },
+        Case {
+            name: "episode ranges do not tile",
+            rule: "episodes-contiguity",
+            base: "golden",
+            breaker: |d| {
+                rewrite(
+                    &d.join("meta/episodes/chunk-000/file-000.parquet"),
+                    true,
+                    |b| {
+                        let v: Int64Array = ints(&b, "dataset_to_index")
+                            .iter()
+                            .map(|&x| Some(if x == 20 { 21 } else { x }))
+                            .collect();
+                        replace_col(b, "dataset_to_index", Arc::new(v))
+                    },
+                )
+            },
+        },
+        Case {
+            name: "garbage info.json",
+            rule: "info-json",
+            base: "golden",
+            breaker: |d| std::fs::write(d.join("meta/info.json"), "{\"fps\": 50, \"feat").unwrap(),
+        },
+        Case {
+            name: "truncated data parquet",
+            rule: "data-unreadable",
+            base: "golden_image",
+            breaker: |d| {
+                let p = d.join("data/chunk-000/file-000.parquet");
+                let bytes = std::fs::read(&p).unwrap();
+                std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+            },
+        },
+        Case {
+            name: "video file missing",
+            rule: "video-missing",
+            base: "golden",
+            breaker: |d| {
+                std::fs::remove_file(
+                    d.join("videos/observation.images.cam_high/chunk-000/file-000.mp4"),
+                )
+                .unwrap()
+            },
+        },
+        Case {
+            name: "video codec name not canonical",
+            rule: "video-codec",
+            base: "golden",
+            breaker: |d| {
+                edit_json(&d.join("meta/info.json"), |v| {
+                    v["features"]["observation.images.cam_high"]["info"]["video.codec"] =
+                        "libsvtav1".into()
+                })
+            },
+        },
+        Case {
+            name: "per-episode stats stale",
+            rule: "episodes-stats",
+            base: "golden_image",
+            breaker: |d| {
+                // Scale the state of every frame: the episodes' stats/* no longer describe it.
+                rewrite(&d.join("data/chunk-000/file-000.parquet"), true, |b| {
+                    let col = b.column_by_name("observation.velocity").unwrap().clone();
+                    let l = col
+                        .as_any()
+                        .downcast_ref::<arrow_array::FixedSizeListArray>()
+                        .unwrap();
+                    let vals: Float32Array = l
+                        .values()
+                        .as_any()
+                        .downcast_ref::<Float32Array>()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.map(|x| x * 3.0 + 1.0))
+                        .collect();
+                    let field =
+                        Arc::new(Field::new("element", arrow_schema::DataType::Float32, true));
+                    let nl =
+                        arrow_array::FixedSizeListArray::try_new(field, 2, Arc::new(vals), None)
+                            .unwrap();
+                    replace_col(b, "observation.velocity", Arc::new(nl))
+                })
+            },
+        },
+        Case {
+            name: "episode task not in tasks.parquet",
+            rule: "tasks-index",
+            base: "golden",
+            breaker: |d| {
+                rewrite(&d.join("meta/tasks.parquet"), true, |b| {
+                    let v: Int64Array = vec![Some(3)].into_iter().collect();
+                    replace_col(b, "task_index", Arc::new(v))
+                })
+            },
+        },
+    ]
+}
+
+fn arrow_select_concat(batches: &[RecordBatch]) -> RecordBatch {
+    // The golden data is one batch per file (75 rows).
+    assert_eq!(batches.len(), 1);
+    batches[0].clone()
+}
+
+#[test]
+fn broken_corpus_each_rule_named_and_no_panic() {
+    let mut failures = Vec::new();
+    for c in cases() {
+        let (_tmp, dir) = temp_copy(c.base);
+        // The untouched copy is clean: the problem comes from the breaker alone.
+        (c.breaker)(&dir);
+        let rep = full_check(&dir);
+        eprintln!(
+            "== {}\n{}",
+            c.name,
+            untether::dataset::check::render_text(&rep)
+        );
+        if !rep.has_rule(c.rule) || rep.is_clean() {
+            failures.push(format!(
+                "{}: expected rule {}, got {:#?}",
+                c.name, c.rule, rep.problems
+            ));
+        }
+        for p in &rep.problems {
+            let line = p.to_string();
+            assert!(!p.file.is_empty() && !p.fix.is_empty(), "{line}");
+            assert!(!line.contains('\n'), "one line per problem: {line}");
+        }
+        exercise_reader(&dir);
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+#[test]
+fn check_cli_exit_codes_and_json() {
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let ok = std::process::Command::new(bin)
+        .args(["dataset", "check"])
+        .arg(golden("golden"))
+        .output()
+        .unwrap();
+    assert_eq!(
+        ok.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&ok.stdout)
+    );
+
+    let (_tmp, dir) = temp_copy("golden");
+    rewrite(&dir.join("meta/tasks.parquet"), false, |b| b);
+    let bad = std::process::Command::new(bin)
+        .args(["dataset", "check"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&bad.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.contains("tasks-pandas-index"))
+        .unwrap();
+    assert!(
+        line.contains("meta/tasks.parquet") && line.contains("fix:"),
+        "{line}"
+    );
+
+    let js = std::process::Command::new(bin)
+        .args(["dataset", "check", "--json"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert_eq!(js.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&js.stdout).unwrap();
+    assert_eq!(v["problems"][0]["rule"], "tasks-pandas-index");
+    assert_eq!(v["problems"][0]["severity"], "error");
+}
