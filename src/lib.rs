@@ -14,3 +14,4 @@ pub mod kinematics;
 pub mod robot;
 pub mod runtime;
 pub mod teleop;
+pub mod ui;
