@@ -15,7 +15,76 @@ pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
     if args.headless {
         return run_headless(args);
     }
-    anyhow::bail!("the console is not built yet")
+    run_console(args)
+}
+
+/// `untether` / `untether teleop`: the console on the chosen robot, driven by the keyboard.
+/// Config errors in files named on the command line stop here, before the terminal is touched; broken
+/// files in the default location are shown in the console, which then runs on the defaults.
+pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
+    use crate::input::keyboard::{HoldWindows, KeyboardDevice};
+    use crate::ui::{config_file, keymap, run, theme, Console};
+    if args.script.is_some() {
+        anyhow::bail!("--script drives a headless session: add --headless");
+    }
+    let cfg = load_teleop_config(&args)?;
+    let arm = load_arm(&args)?;
+    let dir = config_file::config_dir();
+    let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
+    let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
+    let recorder = recorder_for(&args)?;
+    let robot: Box<dyn Robot> = match args.robot {
+        RobotKind::Sim => {
+            let cameras = if recorder.is_some() {
+                CameraMode::Thread { hz: cfg.rate_hz }
+            } else {
+                CameraMode::Off
+            };
+            Box::new(SimRobot::new(arm.clone(), cameras))
+        }
+        RobotKind::Ros2 => anyhow::bail!("--robot ros2 is not available in this build yet"),
+    };
+    let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
+    let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
+    let mut parts = RuntimeParts::new(robot, cfg.clone(), arm);
+    parts.devices.push(Box::new(device));
+    parts.recorder = recorder;
+    parts.task = args.task.clone().unwrap_or_default();
+    parts.keep_periods = true;
+    let handle = runtime::spawn(parts)?;
+    handle.stop_on_signals()?;
+    let mut console = Console::new(keymap.value, theme.value, guard.key_mode, &cfg);
+    for w in [keymap.warning, theme.warning].into_iter().flatten() {
+        console.notices.push(format!(
+            "{w}\n  (running on the defaults until the file is fixed)"
+        ));
+    }
+    let ui = run::run_console(&mut guard, &mut console, &feeder, &handle);
+    // The keyboard stops vouching (everything released), then the terminal comes back.
+    drop(feeder);
+    drop(guard);
+    handle.stop();
+    let exit = handle.join();
+    if let Some(p) = &exit.periods {
+        let mut v = p.clone();
+        v.sort_by(f64::total_cmp);
+        eprintln!(
+            "untether: console session ended after {} ticks; loop period median {:.3} ms, p99 {:.3} ms, worst {:.3} ms, {} overruns",
+            exit.stats.ticks,
+            quantile(&v, 0.5) * 1e3,
+            quantile(&v, 0.99) * 1e3,
+            v.last().copied().unwrap_or(0.0) * 1e3,
+            exit.stats.overruns
+        );
+    }
+    ui.context("console terminal I/O failed")?;
+    Ok(match exit.reason {
+        ExitReason::Panicked(p) => {
+            eprintln!("untether: the control loop panicked ({p}); the robot was held");
+            1
+        }
+        _ => 0,
+    })
 }
 
 /// The teleop config: the named file (fails loudly), else the embedded defaults.

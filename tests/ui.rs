@@ -296,12 +296,18 @@ mod screens {
             for x in 0..area.width {
                 let cell = &buf[(x, y)];
                 line.push_str(cell.symbol());
-                let plain = cell.fg == Color::Reset && cell.bg == Color::Reset && cell.modifier == Modifier::empty();
+                let plain = cell.fg == Color::Reset
+                    && cell.bg == Color::Reset
+                    && cell.modifier == Modifier::empty();
                 let ch = if cell.symbol() == " " && cell.bg == Color::Reset {
                     ' '
                 } else if plain {
                     // Unstyled text is allowed only for spaces; anything else must have a role.
-                    if cell.symbol().trim().is_empty() { ' ' } else { 't' }
+                    if cell.symbol().trim().is_empty() {
+                        ' '
+                    } else {
+                        't'
+                    }
                 } else {
                     Role::ALL
                         .iter()
@@ -321,7 +327,10 @@ mod screens {
             roles.push_str(rl.trim_end());
             roles.push('\n');
         }
-        assert!(!roles.contains('?'), "a cell has a style that is no theme role:\n{roles}");
+        assert!(
+            !roles.contains('?'),
+            "a cell has a style that is no theme role:\n{roles}"
+        );
         let mut legend = format!("theme {}:", theme.name);
         for r in Role::ALL {
             let s = theme.style(*r);
@@ -367,8 +376,15 @@ mod screens {
                 t: 30.0,
                 selected: ArmSelection::Both,
                 speed: 0.5,
-                arms: [arm(true, [0.2585, 0.0, 0.306]), arm(true, [0.2585, 0.0, 0.306])],
-                base: BaseStatus { v: 0.0, w: 0.0, deadman: false },
+                arms: [
+                    arm(true, [0.2585, 0.0, 0.306]),
+                    arm(true, [0.2585, 0.0, 0.306]),
+                ],
+                base: BaseStatus {
+                    v: 0.0,
+                    w: 0.0,
+                    deadman: false,
+                },
                 input_stale: false,
                 robot_stale: false,
                 recording: false,
@@ -384,8 +400,16 @@ mod screens {
                 compute_last: 0.0004,
             },
             devices: vec![
-                DeviceStatus { name: "keyboard".into(), state: DeviceState::Idle, detail: "auto-repeat hold".into() },
-                DeviceStatus { name: "gamepad".into(), state: DeviceState::Absent, detail: String::new() },
+                DeviceStatus {
+                    name: "keyboard".into(),
+                    state: DeviceState::Idle,
+                    detail: "auto-repeat hold".into(),
+                },
+                DeviceStatus {
+                    name: "gamepad".into(),
+                    state: DeviceState::Absent,
+                    detail: String::new(),
+                },
             ],
             health: vec![],
             recording: RecordingSnapshot {
@@ -393,7 +417,13 @@ mod screens {
                 task: "pick up the tube from the rack".into(),
                 ..Default::default()
             },
-            messages: vec![(0.0, Message { level: Level::Info, text: "sim robot ready; both arms selected".into() })],
+            messages: vec![(
+                0.0,
+                Message {
+                    level: Level::Info,
+                    text: "sim robot ready; both arms selected".into(),
+                },
+            )],
         }
     }
 
@@ -419,7 +449,11 @@ mod screens {
         r.ik = IkStatus::Fallback;
         r.consecutive_fails = 7;
         r.fallback_active = true;
-        s.status.base = BaseStatus { v: 0.08, w: -0.12, deadman: true };
+        s.status.base = BaseStatus {
+            v: 0.08,
+            w: -0.12,
+            deadman: true,
+        };
         s.recording.active = true;
         s.recording.take_s = 12.34;
         s.recording.take_frames = 617;
@@ -430,20 +464,46 @@ mod screens {
                 length: 900 + i * 13,
                 duration_s: (900 + i * 13) as f64 / 50.0,
                 task: "pick up the tube from the rack".into(),
-                label: if i % 3 == 0 { "success".into() } else { String::new() },
+                label: if i % 3 == 0 {
+                    "success".into()
+                } else {
+                    String::new()
+                },
                 rate_hz: 50.0,
                 flags: if i == 4 { vec!["slow".into()] } else { vec![] },
             })
             .collect();
         s.devices[0].state = DeviceState::Connected;
         s.devices[0].detail = "key release events".into();
-        s.health = vec![StreamHealth { name: "cam_high".into(), age_s: Some(0.02), rate_hz: 30.0 }];
+        s.health = vec![StreamHealth {
+            name: "cam_high".into(),
+            age_s: Some(0.02),
+            rate_hz: 30.0,
+        }];
         s.loop_stats.rate_hz = 49.2;
         s.loop_stats.period_worst = 0.0612;
         s.messages.extend([
-            (21.5, Message { level: Level::Warn, text: "LEFT arm hit workspace limit".into() }),
-            (22.0, Message { level: Level::Warn, text: "IK failed for right arm (target out of reach)".into() }),
-            (22.1, Message { level: Level::Error, text: "IK fallback: right arm moving back toward reachable zone".into() }),
+            (
+                21.5,
+                Message {
+                    level: Level::Warn,
+                    text: "LEFT arm hit workspace limit".into(),
+                },
+            ),
+            (
+                22.0,
+                Message {
+                    level: Level::Warn,
+                    text: "IK failed for right arm (target out of reach)".into(),
+                },
+            ),
+            (
+                22.1,
+                Message {
+                    level: Level::Error,
+                    text: "IK fallback: right arm moving back toward reachable zone".into(),
+                },
+            ),
         ]);
         s
     }
@@ -452,16 +512,35 @@ mod screens {
         let mut s = idle();
         s.status.input_stale = true;
         s.devices[0].state = DeviceState::Lost;
-        s.messages.push((31.0, Message { level: Level::Warn, text: "input stale: arms hold, base stopped".into() }));
+        s.messages.push((
+            31.0,
+            Message {
+                level: Level::Warn,
+                text: "input stale: arms hold, base stopped".into(),
+            },
+        ));
         s
     }
 
     fn console(theme: &Theme) -> Console {
-        Console::new(Keymap::default_keymap(), theme.clone(), KeyMode::AutoRepeat, &TeleopConfig::default())
+        Console::new(
+            Keymap::default_keymap(),
+            theme.clone(),
+            KeyMode::AutoRepeat,
+            &TeleopConfig::default(),
+        )
     }
 
-    fn key(c: &mut Console, snap: &ConsoleSnapshot, code: KeyCode, mods: KeyModifiers) -> Vec<UiEffect> {
-        c.handle_key(KeyEvent::new_with_kind(code, mods, KeyEventKind::Press), snap)
+    fn key(
+        c: &mut Console,
+        snap: &ConsoleSnapshot,
+        code: KeyCode,
+        mods: KeyModifiers,
+    ) -> Vec<UiEffect> {
+        c.handle_key(
+            KeyEvent::new_with_kind(code, mods, KeyEventKind::Press),
+            snap,
+        )
     }
 
     fn draw(c: &Console, snap: &ConsoleSnapshot, w: u16, h: u16) -> String {
@@ -471,8 +550,10 @@ mod screens {
     }
 
     /// (name, snapshot, how to get the console into the screen)
-    fn screens() -> Vec<(&'static str, ConsoleSnapshot, Box<dyn Fn(&mut Console, &ConsoleSnapshot)>)> {
-        let none: Box<dyn Fn(&mut Console, &ConsoleSnapshot)> = Box::new(|_, _| {});
+    type Setup = Box<dyn Fn(&mut Console, &ConsoleSnapshot)>;
+
+    fn screens() -> Vec<(&'static str, ConsoleSnapshot, Setup)> {
+        let none: Setup = Box::new(|_, _| {});
         vec![
             ("main_idle", idle(), none),
             ("main_busy", busy(), Box::new(|_, _| {})),
@@ -486,7 +567,13 @@ mod screens {
                     key(c, s, KeyCode::Down, KeyModifiers::NONE);
                 }),
             ),
-            ("help", idle(), Box::new(|c, s| { key(c, s, KeyCode::Char('?'), KeyModifiers::NONE); })),
+            (
+                "help",
+                idle(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('?'), KeyModifiers::NONE);
+                }),
+            ),
             (
                 "help_scrolled",
                 idle(),
@@ -500,7 +587,9 @@ mod screens {
             (
                 "confirm_quit",
                 busy(),
-                Box::new(|c, s| { key(c, s, KeyCode::Char('c'), KeyModifiers::CONTROL); }),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('c'), KeyModifiers::CONTROL);
+                }),
             ),
             (
                 "edit_task",
@@ -550,7 +639,10 @@ mod screens {
         let e = key(&mut c, &snap, KeyCode::Char('c'), KeyModifiers::CONTROL);
         assert!(!e.contains(&UiEffect::Quit));
         assert!(matches!(c.overlay, untether::ui::Overlay::Confirm(_)));
-        assert!(key(&mut c, &snap, KeyCode::Char('w'), KeyModifiers::NONE).is_empty(), "overlay swallows keys");
+        assert!(
+            key(&mut c, &snap, KeyCode::Char('w'), KeyModifiers::NONE).is_empty(),
+            "overlay swallows keys"
+        );
         let e = key(&mut c, &snap, KeyCode::Char('n'), KeyModifiers::NONE);
         assert!(e.is_empty() && c.overlay == untether::ui::Overlay::None);
         key(&mut c, &snap, KeyCode::Char('Q'), KeyModifiers::SHIFT);
@@ -566,23 +658,53 @@ mod screens {
         let s = idle();
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE),
-            vec![UiEffect::Press(KeyCode::Char('w'), HoldAction::Axis { axis: Axis::LeftY, value: 1.0, with: None })]
+            vec![UiEffect::Press(
+                KeyCode::Char('w'),
+                HoldAction::Axis {
+                    axis: Axis::LeftY,
+                    value: 1.0,
+                    with: None
+                }
+            )]
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Up, KeyModifiers::NONE),
-            vec![UiEffect::Press(KeyCode::Up, HoldAction::Axis { axis: Axis::RightY, value: 1.0, with: Some(Button::L2) })]
+            vec![UiEffect::Press(
+                KeyCode::Up,
+                HoldAction::Axis {
+                    axis: Axis::RightY,
+                    value: 1.0,
+                    with: Some(Button::L2)
+                }
+            )]
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('1'), KeyModifiers::NONE),
             vec![UiEffect::Core(CoreAction::SelectArm(ArmSelection::Left))]
         );
-        assert_eq!(key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE), vec![UiEffect::Core(CoreAction::ToggleRecording)]);
-        let rel = c.handle_key(KeyEvent::new_with_kind(KeyCode::Char('w'), KeyModifiers::NONE, KeyEventKind::Release), &s);
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
+            vec![UiEffect::Core(CoreAction::ToggleRecording)]
+        );
+        let rel = c.handle_key(
+            KeyEvent::new_with_kind(
+                KeyCode::Char('w'),
+                KeyModifiers::NONE,
+                KeyEventKind::Release,
+            ),
+            &s,
+        );
         assert_eq!(rel, vec![UiEffect::Release(KeyCode::Char('w'))]);
-        let rep = c.handle_key(KeyEvent::new_with_kind(KeyCode::Char('1'), KeyModifiers::NONE, KeyEventKind::Repeat), &s);
+        let rep = c.handle_key(
+            KeyEvent::new_with_kind(KeyCode::Char('1'), KeyModifiers::NONE, KeyEventKind::Repeat),
+            &s,
+        );
         assert!(rep.is_empty(), "one-shot actions ignore repeats");
         // Opening help lets go of every held key.
-        assert_eq!(key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE), vec![UiEffect::ReleaseAll]);
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE),
+            vec![UiEffect::ReleaseAll]
+        );
         assert!(key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE).is_empty());
     }
 
@@ -590,12 +712,20 @@ mod screens {
     fn help_is_generated_from_the_keymap() {
         let user = "[teleop]\nkeymap = [{ on = \"<F7>\", run = \"home both\", desc = \"park both arms now\" }]\n";
         let km = Keymap::parse("u.toml", user, Some(&Keymap::default_keymap())).unwrap();
-        let mut c = Console::new(km, Theme::dark(), KeyMode::ReleaseEvents, &TeleopConfig::default());
+        let mut c = Console::new(
+            km,
+            Theme::dark(),
+            KeyMode::ReleaseEvents,
+            &TeleopConfig::default(),
+        );
         let s = idle();
         key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE);
         let out = draw(&c, &s, 120, 40);
         assert!(out.contains("key release events"), "{out}");
-        let text: String = view::help_lines(&c, 200).iter().map(|l| l.to_string() + "\n").collect();
+        let text: String = view::help_lines(&c, 200)
+            .iter()
+            .map(|l| l.to_string() + "\n")
+            .collect();
         assert!(text.contains("<F7>  park both arms now"), "{text}");
     }
 }

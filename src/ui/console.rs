@@ -31,7 +31,9 @@ impl ConfirmAction {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Overlay {
     None,
-    Help { scroll: u16 },
+    Help {
+        scroll: u16,
+    },
     Confirm(ConfirmAction),
     /// Editing the language task; the text so far.
     EditTask(String),
@@ -112,12 +114,30 @@ impl Console {
         match self.overlay.clone() {
             Overlay::Help { scroll } => {
                 match self.lookup(&[Context::Record, Context::Teleop, Context::Confirm], &key) {
-                    Some(Action::Down) => self.overlay = Overlay::Help { scroll: scroll.saturating_add(1) },
-                    Some(Action::Up) => self.overlay = Overlay::Help { scroll: scroll.saturating_sub(1) },
-                    Some(Action::PageDown) => self.overlay = Overlay::Help { scroll: scroll.saturating_add(10) },
-                    Some(Action::PageUp) => self.overlay = Overlay::Help { scroll: scroll.saturating_sub(10) },
+                    Some(Action::Down) => {
+                        self.overlay = Overlay::Help {
+                            scroll: scroll.saturating_add(1),
+                        }
+                    }
+                    Some(Action::Up) => {
+                        self.overlay = Overlay::Help {
+                            scroll: scroll.saturating_sub(1),
+                        }
+                    }
+                    Some(Action::PageDown) => {
+                        self.overlay = Overlay::Help {
+                            scroll: scroll.saturating_add(10),
+                        }
+                    }
+                    Some(Action::PageUp) => {
+                        self.overlay = Overlay::Help {
+                            scroll: scroll.saturating_sub(10),
+                        }
+                    }
                     Some(Action::Quit) if !repeat => return self.quit(snap),
-                    Some(Action::Help | Action::Back | Action::ConfirmNo | Action::ConfirmYes) if !repeat => {
+                    Some(Action::Help | Action::Back | Action::ConfirmNo | Action::ConfirmYes)
+                        if !repeat =>
+                    {
                         self.overlay = Overlay::None
                     }
                     _ => {}
@@ -132,7 +152,9 @@ impl Console {
                     Some(Action::ConfirmYes) => {
                         self.overlay = Overlay::None;
                         match what {
-                            ConfirmAction::QuitWhileRecording => vec![UiEffect::ReleaseAll, UiEffect::Quit],
+                            ConfirmAction::QuitWhileRecording => {
+                                vec![UiEffect::ReleaseAll, UiEffect::Quit]
+                            }
                         }
                     }
                     Some(Action::ConfirmNo) => {
@@ -143,7 +165,9 @@ impl Console {
                 }
             }
             Overlay::EditTask(mut text) => {
-                let plain = !ev.modifiers.intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
+                let plain = !ev
+                    .modifiers
+                    .intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
                 match ev.code {
                     KeyCode::Char(c) if plain => {
                         if text.chars().count() < 200 {
@@ -198,7 +222,13 @@ impl Console {
         }
     }
 
-    fn run(&mut self, action: Action, code: KeyCode, repeat: bool, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+    fn run(
+        &mut self,
+        action: Action,
+        code: KeyCode,
+        repeat: bool,
+        snap: &ConsoleSnapshot,
+    ) -> Vec<UiEffect> {
         let n = snap.recording.episodes.len();
         match action {
             Action::Axis { axis, value, with } => {
@@ -217,7 +247,14 @@ impl Console {
                 }
             }
             // One-shot actions fire on presses only (a release-event terminal also reports repeats).
-            _ if repeat && !matches!(action, Action::Up | Action::Down | Action::PageUp | Action::PageDown) => Vec::new(),
+            _ if repeat
+                && !matches!(
+                    action,
+                    Action::Up | Action::Down | Action::PageUp | Action::PageDown
+                ) =>
+            {
+                Vec::new()
+            }
             Action::Core(c) => vec![UiEffect::Core(c)],
             Action::Help => {
                 self.overlay = Overlay::Help { scroll: 0 };
@@ -244,7 +281,10 @@ impl Console {
                 Vec::new()
             }
             Action::Up => {
-                self.episode_cursor = self.episode_cursor.min(n.saturating_sub(1)).saturating_sub(1);
+                self.episode_cursor = self
+                    .episode_cursor
+                    .min(n.saturating_sub(1))
+                    .saturating_sub(1);
                 Vec::new()
             }
             Action::Down => {

@@ -12,6 +12,7 @@ pub use config_file::ConfigFileError;
 pub use keymap::{Context, Keymap};
 pub use theme::{Role, Theme};
 pub mod console;
+pub mod run;
 pub mod view;
 pub mod widgets;
 

@@ -22,8 +22,9 @@ pub const MARGIN_HALT_M: f64 = 0.002;
 /// Joint margin (rad) thresholds: 10° and 2° from the buffered limit.
 pub const JOINT_WARN_RAD: f64 = 0.1745;
 pub const JOINT_HALT_RAD: f64 = 0.035;
-/// Jacobian condition number above which the arm is near a singularity.
-pub const CONDITION_WARN: f64 = 100.0;
+/// Jacobian condition number above which the arm counts as near a singularity (the sim home pose
+/// reads ~110, an extended arm ~30; it grows without bound at a singularity).
+pub const CONDITION_WARN: f64 = 300.0;
 
 const GRIPPER_CLOSED: f64 = 0.6197;
 const GRIPPER_OPEN: f64 = 1.6214;
@@ -43,7 +44,8 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
     ])
     .areas(area);
     draw_header(frame, header, c, snap);
-    let [left, right] = Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(arms);
+    let [left, right] =
+        Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(arms);
     for (side, r) in [(Side::Left, left), (Side::Right, right)] {
         draw_arm(frame, r, c, snap, side, tall);
     }
@@ -56,7 +58,8 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
     draw_base(frame, base, c, snap);
     draw_recording(frame, rec, c, snap);
     draw_devices(frame, dev, c, snap);
-    let [eps, log] = Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(bottom);
+    let [eps, log] =
+        Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(bottom);
     draw_episodes(frame, eps, c, snap);
     draw_messages(frame, log, c, snap);
     draw_footer(frame, footer, c, snap);
@@ -94,38 +97,74 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             spans.push(styled(t, Role::Dim, format!(" {}", snap.robot)));
         }
         if st.input_stale || st.robot_stale {
-            let what = if st.robot_stale { "ROBOT STALE" } else { "INPUT STALE" };
+            let what = if st.robot_stale {
+                "ROBOT STALE"
+            } else {
+                "INPUT STALE"
+            };
             spans.push(sep());
             spans.push(styled(t, Role::Halt, format!("{what}: holding")));
         }
         if st.ps_held_s > 0.0 {
             spans.push(sep());
-            spans.push(styled(t, Role::Halt, format!("exit in {:.1} s", (2.0 - st.ps_held_s).max(0.0))));
+            spans.push(styled(
+                t,
+                Role::Halt,
+                format!("exit in {:.1} s", (2.0 - st.ps_held_s).max(0.0)),
+            ));
         }
         spans.push(sep());
-        spans.push(styled(t, Role::Text, if compact < 2 { "arms " } else { "" }));
+        spans.push(styled(
+            t,
+            Role::Text,
+            if compact < 2 { "arms " } else { "" },
+        ));
         spans.push(styled(t, Role::Accent, st.selected.name().to_uppercase()));
         spans.push(sep());
-        spans.push(styled(t, Role::Text, if compact < 2 { "speed " } else { "" }));
+        spans.push(styled(
+            t,
+            Role::Text,
+            if compact < 2 { "speed " } else { "" },
+        ));
         spans.push(styled(t, Role::Accent, format!("{:.0}%", st.speed * 100.0)));
         if recording {
             spans.push(sep());
-            spans.push(styled(t, Role::Recording, format!(" ● REC {} ", fmt_dur(snap.recording.take_s))));
+            spans.push(styled(
+                t,
+                Role::Recording,
+                format!(" ● REC {} ", fmt_dur(snap.recording.take_s)),
+            ));
         } else if compact == 0 {
             spans.push(sep());
             spans.push(styled(t, Role::Dim, "not recording"));
         }
         spans.push(sep());
-        spans.push(styled(t, Role::Text, if compact < 2 { "loop " } else { "" }));
-        spans.push(styled(t, if rate_ok { Role::Ok } else { Role::Warn }, format!("{:.1} Hz", ls.rate_hz)));
+        spans.push(styled(
+            t,
+            Role::Text,
+            if compact < 2 { "loop " } else { "" },
+        ));
+        spans.push(styled(
+            t,
+            if rate_ok { Role::Ok } else { Role::Warn },
+            format!("{:.1} Hz", ls.rate_hz),
+        ));
         spans.push(styled(t, Role::Dim, " worst "));
         spans.push(styled(
             t,
-            if worst_ms > 2.0 * period_ms { Role::Warn } else { Role::Text },
+            if worst_ms > 2.0 * period_ms {
+                Role::Warn
+            } else {
+                Role::Text
+            },
             format!("{worst_ms:.1} ms"),
         ));
         if compact == 0 {
-            spans.push(styled(t, Role::Dim, format!(" p99 {:.1} ms", ls.period_p99 * 1e3)));
+            spans.push(styled(
+                t,
+                Role::Dim,
+                format!(" p99 {:.1} ms", ls.period_p99 * 1e3),
+            ));
         }
         if line_width(&spans) <= r.width as usize || compact == 2 {
             frame.render_widget(Paragraph::new(Line::from(spans)), r);
@@ -153,7 +192,14 @@ fn ik_role(ik: IkStatus) -> Role {
     }
 }
 
-fn draw_arm(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot, side: Side, tall: bool) {
+fn draw_arm(
+    frame: &mut Frame,
+    r: Rect,
+    c: &Console,
+    snap: &ConsoleSnapshot,
+    side: Side,
+    tall: bool,
+) {
     let t = &c.theme;
     let a: &ArmStatus = &snap.status.arms[side.index()];
     let name = format!("{} arm", side.upper());
@@ -172,7 +218,11 @@ fn draw_arm(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot, sid
     let mut lines: Vec<Line> = Vec::new();
     let ee = a.ee_meas.unwrap_or(a.ee_cmd);
     lines.push(Line::from(vec![
-        dim(if a.ee_meas.is_some() { "EE   " } else { "cmd  " }),
+        dim(if a.ee_meas.is_some() {
+            "EE   "
+        } else {
+            "cmd  "
+        }),
         dim("x "),
         num(ee[0]),
         dim(" y "),
@@ -208,14 +258,26 @@ fn draw_arm(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot, sid
         dim(" fails "),
         styled(
             t,
-            if a.consecutive_fails > 0 { Role::Warn } else { Role::Text },
+            if a.consecutive_fails > 0 {
+                Role::Warn
+            } else {
+                Role::Text
+            },
             a.consecutive_fails.to_string(),
         ),
         dim(" cond "),
         styled(
             t,
-            if a.condition > CONDITION_WARN || !a.condition.is_finite() { Role::Warn } else { Role::Text },
-            if a.condition.is_finite() { format!("{:.0}", a.condition) } else { "inf".into() },
+            if a.condition > CONDITION_WARN || !a.condition.is_finite() {
+                Role::Warn
+            } else {
+                Role::Text
+            },
+            if a.condition.is_finite() {
+                format!("{:.0}", a.condition)
+            } else {
+                "inf".into()
+            },
         ),
     ];
     if a.fallback_active && a.ik != IkStatus::Fallback {
@@ -234,7 +296,10 @@ fn draw_arm(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot, sid
             dim(" track err "),
             match a.ee_meas {
                 Some(m) => {
-                    let e = ((m[0] - a.ee_cmd[0]).powi(2) + (m[1] - a.ee_cmd[1]).powi(2) + (m[2] - a.ee_cmd[2]).powi(2)).sqrt();
+                    let e = ((m[0] - a.ee_cmd[0]).powi(2)
+                        + (m[1] - a.ee_cmd[1]).powi(2)
+                        + (m[2] - a.ee_cmd[2]).powi(2))
+                    .sqrt();
                     styled(t, Role::Text, format!("{:.1} mm", e * 1e3))
                 }
                 None => dim("n/a"),
@@ -250,7 +315,9 @@ fn draw_arm(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot, sid
     ];
     let bar_w = w.saturating_sub(7 + 8).clamp(4, 40);
     if tall {
-        lines.push(Line::from(dim("workspace margin (distance to the nearer wall)")));
+        lines.push(Line::from(dim(
+            "workspace margin (distance to the nearer wall)",
+        )));
     }
     for (i, ax) in ["x", "y", "z"].iter().enumerate() {
         let m = a.workspace_margin[i];
@@ -277,13 +344,22 @@ fn draw_arm(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot, sid
                 s.extend(bar(t, m / c.joint_half_range[j], 3, gauge_role(role)));
                 s.push(plain(" "));
             }
-            s.push(styled(t, role, format!("{:>4.0}°", m.max(0.0).to_degrees())));
+            s.push(styled(
+                t,
+                role,
+                format!("{:>4.0}°", m.max(0.0).to_degrees()),
+            ));
         }
         lines.push(Line::from(s));
     }
     let g = ((a.gripper - GRIPPER_CLOSED) / (GRIPPER_OPEN - GRIPPER_CLOSED)).clamp(0.0, 1.0);
     let mut s = vec![dim("grip   ")];
-    s.extend(bar(t, g, w.saturating_sub(7 + 10).clamp(4, 40), Role::Gauge));
+    s.extend(bar(
+        t,
+        g,
+        w.saturating_sub(7 + 10).clamp(4, 40),
+        Role::Gauge,
+    ));
     s.push(styled(t, Role::Text, format!(" {:>3.0}% open", g * 100.0)));
     lines.push(Line::from(s));
     frame.render_widget(Paragraph::new(lines), inner);
@@ -297,11 +373,22 @@ fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     frame.render_widget(block, r);
     let dim = |s: &str| styled(t, Role::Dim, s.to_string());
     let mut lines = vec![
-        Line::from(vec![dim("v "), styled(t, Role::Text, format!("{:+.3}", b.v)), dim(" m/s")]),
-        Line::from(vec![dim("w "), styled(t, Role::Text, format!("{:+.3}", b.w)), dim(" rad/s")]),
+        Line::from(vec![
+            dim("v "),
+            styled(t, Role::Text, format!("{:+.3}", b.v)),
+            dim(" m/s"),
+        ]),
+        Line::from(vec![
+            dim("w "),
+            styled(t, Role::Text, format!("{:+.3}", b.w)),
+            dim(" rad/s"),
+        ]),
     ];
     lines.push(if b.deadman {
-        Line::from(vec![dim("deadman "), styled(t, Role::Warn, "HELD: base live")])
+        Line::from(vec![
+            dim("deadman "),
+            styled(t, Role::Warn, "HELD: base live"),
+        ])
     } else {
         Line::from(vec![dim("deadman "), styled(t, Role::Ok, "released")])
     });
@@ -325,10 +412,16 @@ fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapsho
     if active {
         lines.push(Line::from(vec![
             styled(t, Role::Recording, " ● REC "),
-            styled(t, Role::Text, format!(" {}  {} fr", fmt_dur(rec.take_s), rec.take_frames)),
+            styled(
+                t,
+                Role::Text,
+                format!(" {}  {} fr", fmt_dur(rec.take_s), rec.take_frames),
+            ),
         ]));
     } else if rec.dataset.is_some() {
-        let key = c.keymap.key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
+        let key = c
+            .keymap
+            .key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
         lines.push(Line::from(match key {
             Some(k) => vec![dim("idle · "), styled(t, Role::Key, k), dim(" records")],
             None => vec![dim("idle")],
@@ -337,14 +430,25 @@ fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapsho
         lines.push(Line::from(vec![dim("off: no --dataset given")]));
     }
     let w = inner.width as usize;
-    let task = if rec.task.is_empty() { "(no task)".to_string() } else { rec.task.clone() };
-    lines.push(Line::from(vec![dim("task "), styled(t, Role::Text, ellipsize(&task, w.saturating_sub(5)))]));
+    let task = if rec.task.is_empty() {
+        "(no task)".to_string()
+    } else {
+        rec.task.clone()
+    };
+    lines.push(Line::from(vec![
+        dim("task "),
+        styled(t, Role::Text, ellipsize(&task, w.saturating_sub(5))),
+    ]));
     if let Some(e) = &rec.error {
         lines.push(Line::from(styled(t, Role::Halt, ellipsize(e, w))));
     } else {
         let mut s = vec![dim(&format!("{} episodes", rec.episodes.len()))];
         if rec.encode_lag_frames > 0 {
-            s.push(styled(t, Role::Warn, format!(" · lag {} fr", rec.encode_lag_frames)));
+            s.push(styled(
+                t,
+                Role::Warn,
+                format!(" · lag {} fr", rec.encode_lag_frames),
+            ));
         }
         lines.push(Line::from(s));
     }
@@ -367,10 +471,17 @@ fn draw_devices(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot)
             DeviceState::Lost => (Role::Halt, "LOST"),
             DeviceState::Absent => (Role::Dim, "absent"),
         };
-        let mut spans = vec![styled(t, Role::Text, format!("{} ", d.name)), styled(t, role, state)];
+        let mut spans = vec![
+            styled(t, Role::Text, format!("{} ", d.name)),
+            styled(t, role, state),
+        ];
         let room = (inner.width as usize).saturating_sub(line_width(&spans) + 1);
         if !d.detail.is_empty() && room >= 6 {
-            spans.push(styled(t, Role::Dim, format!(" {}", ellipsize(&d.detail, room))));
+            spans.push(styled(
+                t,
+                Role::Dim,
+                format!(" {}", ellipsize(&d.detail, room)),
+            ));
         }
         lines.push(Line::from(spans));
     }
@@ -397,14 +508,19 @@ fn draw_episodes(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
     let eps = &snap.recording.episodes;
     let block = panel(
         t,
-        Line::from(vec![title(t, "Episodes"), styled(t, Role::Dim, format!("{} ", eps.len()))]),
+        Line::from(vec![
+            title(t, "Episodes"),
+            styled(t, Role::Dim, format!("{} ", eps.len())),
+        ]),
         focused,
     );
     let inner = block.inner(r);
     frame.render_widget(block, r);
     let mut lines = Vec::new();
     if eps.is_empty() {
-        let key = c.keymap.key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
+        let key = c
+            .keymap
+            .key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
         lines.push(Line::from(styled(
             t,
             Role::Dim,
@@ -421,7 +537,10 @@ fn draw_episodes(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
         lines.push(Line::from(styled(
             t,
             Role::Header,
-            format!("{:>4} {:>6} {:>7} {:<8} task", "#", "frames", "dur", "label"),
+            format!(
+                "{:>4} {:>6} {:>7} {:<8} task",
+                "#", "frames", "dur", "label"
+            ),
         )));
         let rows = (inner.height as usize).saturating_sub(1).max(1);
         let cursor = c.episode_cursor.min(eps.len() - 1);
@@ -484,7 +603,13 @@ fn wrap_rows(text: &str, w: usize, indent: usize) -> Vec<String> {
     }
     rows.into_iter()
         .enumerate()
-        .map(|(i, r)| if i == 0 { r } else { format!("{}{r}", " ".repeat(indent)) })
+        .map(|(i, r)| {
+            if i == 0 {
+                r
+            } else {
+                format!("{}{r}", " ".repeat(indent))
+            }
+        })
         .collect()
 }
 
@@ -504,7 +629,11 @@ fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
             }
         }
     }
-    let notice_room = if c.notices.is_empty() { 0 } else { (h / 2).max(2) };
+    let notice_room = if c.notices.is_empty() {
+        0
+    } else {
+        (h / 2).max(2)
+    };
     lines.truncate(notice_room.min(h));
     let room = h - lines.len();
     let mut rows: Vec<Line> = Vec::new();
@@ -523,7 +652,11 @@ fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
             .into_iter()
             .enumerate()
             .map(|(i, b)| {
-                let head = if i == 0 { stamp.clone() } else { " ".repeat(stamp.chars().count()) };
+                let head = if i == 0 {
+                    stamp.clone()
+                } else {
+                    " ".repeat(stamp.chars().count())
+                };
                 Line::from(vec![styled(t, Role::Dim, head), styled(t, role, b)])
             })
             .collect();
@@ -539,7 +672,10 @@ fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
 
 /// Keys (first of each action) for a group of actions, e.g. "w/s/a/d".
 fn keys_of(c: &Console, ctx: Context, actions: &[Action]) -> Option<String> {
-    let ks: Vec<String> = actions.iter().filter_map(|a| c.keymap.key_label(ctx, a)).collect();
+    let ks: Vec<String> = actions
+        .iter()
+        .filter_map(|a| c.keymap.key_label(ctx, a))
+        .collect();
     (!ks.is_empty()).then(|| ks.join("/"))
 }
 
@@ -549,7 +685,11 @@ fn axis(axis: Axis, value: f64, with: Option<Button>) -> Action {
 
 fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     let t = &c.theme;
-    let rec_label = if snap.recording.active || snap.status.recording { "stop rec" } else { "rec" };
+    let rec_label = if snap.recording.active || snap.status.recording {
+        "stop rec"
+    } else {
+        "rec"
+    };
     let groups: Vec<(Context, Vec<Action>, &str)> = match (&c.overlay, c.focus) {
         (Overlay::Help { .. }, _) => vec![
             (Context::Teleop, vec![Action::Help], "close"),
@@ -565,7 +705,11 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
         ],
         (Overlay::None, Focus::Episodes) => vec![
             (Context::Record, vec![Action::Up, Action::Down], "select"),
-            (Context::Record, vec![Action::FocusEpisodes], "back to teleop"),
+            (
+                Context::Record,
+                vec![Action::FocusEpisodes],
+                "back to teleop",
+            ),
             (Context::Teleop, vec![Action::Help], "help"),
             (Context::Teleop, vec![Action::Quit], "quit"),
         ],
@@ -583,7 +727,10 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             ),
             (
                 Context::Teleop,
-                vec![axis(Axis::RightY, 1.0, None), axis(Axis::RightY, -1.0, None)],
+                vec![
+                    axis(Axis::RightY, 1.0, None),
+                    axis(Axis::RightY, -1.0, None),
+                ],
                 "up/down",
             ),
             (
@@ -600,14 +747,25 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
                 vec![Action::Hold(Button::Triangle), Action::Hold(Button::Cross)],
                 "grip",
             ),
-            (Context::Record, vec![Action::Core(CoreAction::ToggleRecording)], rec_label),
+            (
+                Context::Record,
+                vec![Action::Core(CoreAction::ToggleRecording)],
+                rec_label,
+            ),
             (Context::Teleop, vec![Action::Quit], "quit"),
             (
                 Context::Teleop,
-                vec![Action::Core(CoreAction::SpeedUp), Action::Core(CoreAction::SpeedDown)],
+                vec![
+                    Action::Core(CoreAction::SpeedUp),
+                    Action::Core(CoreAction::SpeedDown),
+                ],
                 "speed",
             ),
-            (Context::Teleop, vec![Action::Core(CoreAction::HomeSelected)], "home"),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::HomeSelected)],
+                "home",
+            ),
         ],
     };
     let mut pairs: Vec<(String, String)> = groups
@@ -615,9 +773,16 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
         .filter_map(|(ctx, acts, label)| keys_of(c, ctx, &acts).map(|k| (k, label.to_string())))
         .collect();
     // Too wide: drop hints from the end of the list, but help (first) and quit stay.
-    let width = |p: &[(String, String)]| p.iter().map(|(k, d)| k.chars().count() + d.chars().count() + 3).sum::<usize>();
+    let width = |p: &[(String, String)]| {
+        p.iter()
+            .map(|(k, d)| k.chars().count() + d.chars().count() + 3)
+            .sum::<usize>()
+    };
     while width(&pairs) > r.width as usize && pairs.len() > 2 {
-        let drop = pairs.iter().rposition(|(_, d)| d != "quit" && d != "help").unwrap_or(pairs.len() - 1);
+        let drop = pairs
+            .iter()
+            .rposition(|(_, d)| d != "quit" && d != "help")
+            .unwrap_or(pairs.len() - 1);
         pairs.remove(drop);
     }
     frame.render_widget(Paragraph::new(hints(t, &pairs, r.width as usize)), r);
@@ -638,7 +803,11 @@ fn centered(area: Rect, w: u16, h: u16) -> Rect {
 fn help_entries(bindings: &[Binding]) -> Vec<(String, String)> {
     let mut out: Vec<(String, String, String)> = Vec::new();
     for b in bindings {
-        let desc = if b.desc.is_empty() { b.run.to_string() } else { b.desc.clone() };
+        let desc = if b.desc.is_empty() {
+            b.run.to_string()
+        } else {
+            b.desc.clone()
+        };
         let run = b.run.to_string();
         let on = match b.on {
             Trigger::Key(k) => k.to_string(),
@@ -674,7 +843,10 @@ pub fn help_lines<'a>(c: &Console, width: usize) -> Vec<Line<'a>> {
     lines.push(Line::from(styled(
         t,
         Role::Dim,
-        ellipsize("movement keys drive the selected arm(s); base keys move it only while held", width),
+        ellipsize(
+            "movement keys drive the selected arm(s); base keys move it only while held",
+            width,
+        ),
     )));
     for (ctx, heading) in [
         (Context::Teleop, "Teleop"),
@@ -687,7 +859,12 @@ pub fn help_lines<'a>(c: &Console, width: usize) -> Vec<Line<'a>> {
         }
         lines.push(Line::from(""));
         lines.push(Line::from(styled(t, Role::Title, heading.to_string())));
-        let key_w = entries.iter().map(|(k, _)| k.chars().count()).max().unwrap_or(1).min(14);
+        let key_w = entries
+            .iter()
+            .map(|(k, _)| k.chars().count())
+            .max()
+            .unwrap_or(1)
+            .min(14);
         let two_col_desc = (width.saturating_sub(2) / 2).saturating_sub(key_w + 2);
         let cols = if two_col_desc >= 26 { 2 } else { 1 };
         let rows = entries.len().div_ceil(cols);
@@ -695,7 +872,11 @@ pub fn help_lines<'a>(c: &Console, width: usize) -> Vec<Line<'a>> {
             let mut spans: Vec<Span> = Vec::new();
             for col in 0..cols {
                 if let Some((k, d)) = entries.get(col * rows + row) {
-                    let desc_w = if cols == 2 { two_col_desc } else { width.saturating_sub(key_w + 2) };
+                    let desc_w = if cols == 2 {
+                        two_col_desc
+                    } else {
+                        width.saturating_sub(key_w + 2)
+                    };
                     let d = ellipsize(d, desc_w);
                     spans.push(styled(t, Role::Key, format!("{k:>key_w$}  ")));
                     spans.push(styled(t, Role::Text, format!("{d:<desc_w$}")));
@@ -712,7 +893,11 @@ pub fn help_lines<'a>(c: &Console, width: usize) -> Vec<Line<'a>> {
 
 fn draw_help(frame: &mut Frame, area: Rect, c: &Console, scroll: u16) {
     let t = &c.theme;
-    let r = centered(area, area.width.saturating_sub(4).min(110), area.height.saturating_sub(2));
+    let r = centered(
+        area,
+        area.width.saturating_sub(4).min(110),
+        area.height.saturating_sub(2),
+    );
     frame.render_widget(Clear, r);
     let block = panel(t, Line::from(title(t, "Help")), true);
     let inner = block.inner(r);
@@ -737,8 +922,20 @@ fn draw_confirm(frame: &mut Frame, area: Rect, c: &Console, question: &str) {
     let block = panel(t, Line::from(title(t, "Confirm")), true);
     let inner = block.inner(r);
     frame.render_widget(block, r);
-    let yes: String = c.keymap.keys_for(Context::Confirm, &Action::ConfirmYes).iter().map(|k| k.to_string()).collect::<Vec<_>>().join("/");
-    let no_all: String = c.keymap.keys_for(Context::Confirm, &Action::ConfirmNo).iter().map(|k| k.to_string()).collect::<Vec<_>>().join("/");
+    let yes: String = c
+        .keymap
+        .keys_for(Context::Confirm, &Action::ConfirmYes)
+        .iter()
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join("/");
+    let no_all: String = c
+        .keymap
+        .keys_for(Context::Confirm, &Action::ConfirmNo)
+        .iter()
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join("/");
     let lines = vec![
         Line::from(styled(t, Role::Warn, question.to_string())),
         Line::from(""),
@@ -772,10 +969,15 @@ fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &str) {
     let w = inner.width as usize;
     let shown: String = {
         let n = text.chars().count();
-        text.chars().skip(n.saturating_sub(w.saturating_sub(2))).collect()
+        text.chars()
+            .skip(n.saturating_sub(w.saturating_sub(2)))
+            .collect()
     };
     let lines = vec![
-        Line::from(vec![styled(t, Role::Text, shown), styled(t, Role::Accent, "▏")]),
+        Line::from(vec![
+            styled(t, Role::Text, shown),
+            styled(t, Role::Accent, "▏"),
+        ]),
         Line::from(""),
         Line::from(vec![
             styled(t, Role::Key, label(Action::ConfirmYes)),

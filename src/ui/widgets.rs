@@ -10,7 +10,11 @@ use ratatui::widgets::{Block, BorderType};
 pub fn panel<'a>(theme: &Theme, title: Line<'a>, focused: bool) -> Block<'a> {
     Block::bordered()
         .border_type(BorderType::Plain)
-        .border_style(theme.style(if focused { Role::BorderFocus } else { Role::Border }))
+        .border_style(theme.style(if focused {
+            Role::BorderFocus
+        } else {
+            Role::Border
+        }))
         .title(title)
 }
 
@@ -21,7 +25,11 @@ pub fn title<'a>(theme: &Theme, text: &str) -> Span<'a> {
 
 /// A horizontal bar of `width` cells filled to `frac` (0..1), in `fill`, on the gauge track.
 pub fn bar<'a>(theme: &Theme, frac: f64, width: usize, fill: Role) -> Vec<Span<'a>> {
-    let frac = if frac.is_finite() { frac.clamp(0.0, 1.0) } else { 0.0 };
+    let frac = if frac.is_finite() {
+        frac.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     // Eighth blocks give sub-cell resolution, so a small margin still shows as non-empty.
     const PARTS: [&str; 8] = ["", "▏", "▎", "▍", "▌", "▋", "▊", "▉"];
     let eighths = (frac * (width * 8) as f64).round() as usize;

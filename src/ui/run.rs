@@ -1,0 +1,161 @@
+//! The console's terminal edge: raw mode, alternate screen, keyboard enhancement, the event loop that
+//! feeds the keyboard device and draws the latest snapshot at ≤ 30 fps, and terminal restoration on
+//! every exit path (normal, error, panic). The UI thread only reads snapshots and queues commands: it
+//! can never stall the control loop.
+
+use super::console::{Console, UiEffect};
+use super::view;
+use crate::input::keyboard::{KeyMode, KeyboardFeeder};
+use crate::runtime::{LoopCommand, RecorderCommand, RuntimeHandle};
+use crossterm::event::{
+    self, Event, KeyboardEnhancementFlags, PopKeyboardEnhancementFlags,
+    PushKeyboardEnhancementFlags,
+};
+use crossterm::terminal::{self, EnterAlternateScreen, LeaveAlternateScreen};
+use crossterm::{cursor, execute};
+use ratatui::backend::CrosstermBackend;
+use ratatui::Terminal;
+use std::io::{self, Stdout};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Frame interval: at most 30 frames per second.
+pub const FRAME: Duration = Duration::from_millis(33);
+/// After a quit, how long the UI waits for the loop to hold the robot and finish.
+pub const QUIT_WAIT: Duration = Duration::from_secs(5);
+
+static ENHANCED: AtomicBool = AtomicBool::new(false);
+
+/// Put the terminal back as it was. Safe to call more than once and from the panic hook.
+pub fn restore_terminal() {
+    let mut out = io::stdout();
+    if ENHANCED.swap(false, Ordering::SeqCst) {
+        let _ = execute!(out, PopKeyboardEnhancementFlags);
+    }
+    let _ = execute!(out, LeaveAlternateScreen, cursor::Show);
+    let _ = terminal::disable_raw_mode();
+}
+
+/// The terminal in console mode; restores it when dropped.
+pub struct TerminalGuard {
+    pub terminal: Terminal<CrosstermBackend<Stdout>>,
+    pub key_mode: KeyMode,
+}
+
+impl TerminalGuard {
+    /// Raw mode, alternate screen, key release events where the terminal offers them, a panic hook that
+    /// restores the terminal before the panic message prints.
+    pub fn enter() -> io::Result<TerminalGuard> {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            restore_terminal();
+            previous(info);
+        }));
+        terminal::enable_raw_mode()?;
+        let mut out = io::stdout();
+        // Ask before switching screens: the answer (or its absence) arrives on the normal screen.
+        let enhanced = matches!(terminal::supports_keyboard_enhancement(), Ok(true));
+        execute!(out, EnterAlternateScreen, cursor::Hide)?;
+        if enhanced {
+            execute!(
+                out,
+                PushKeyboardEnhancementFlags(
+                    KeyboardEnhancementFlags::DISAMBIGUATE_ESCAPE_CODES
+                        | KeyboardEnhancementFlags::REPORT_EVENT_TYPES
+                )
+            )?;
+            ENHANCED.store(true, Ordering::SeqCst);
+        }
+        let terminal = Terminal::new(CrosstermBackend::new(out))?;
+        Ok(TerminalGuard {
+            terminal,
+            key_mode: if enhanced {
+                KeyMode::ReleaseEvents
+            } else {
+                KeyMode::AutoRepeat
+            },
+        })
+    }
+}
+
+impl Drop for TerminalGuard {
+    fn drop(&mut self) {
+        restore_terminal();
+    }
+}
+
+fn apply(effects: Vec<UiEffect>, feeder: &KeyboardFeeder, handle: &RuntimeHandle) -> bool {
+    let mut quit = false;
+    for e in effects {
+        match e {
+            UiEffect::Press(code, hold) => feeder.press(code, hold),
+            UiEffect::Repeat(code) => feeder.repeat(code),
+            UiEffect::Release(code) => feeder.release(code),
+            UiEffect::ReleaseAll => feeder.release_all(),
+            UiEffect::Core(a) => feeder.action(a),
+            UiEffect::SetTask(t) => handle.send(LoopCommand::Recorder(RecorderCommand::SetTask(t))),
+            UiEffect::Quit => {
+                feeder.release_all();
+                handle.send(LoopCommand::Quit);
+                quit = true;
+            }
+        }
+    }
+    quit
+}
+
+/// Run the console until the operator quits or the loop ends (PS held, Ctrl-C / SIGTERM, a crash).
+pub fn run_console(
+    guard: &mut TerminalGuard,
+    console: &mut Console,
+    feeder: &KeyboardFeeder,
+    handle: &RuntimeHandle,
+) -> io::Result<()> {
+    let mut last_draw: Option<Instant> = None;
+    let mut quit_at: Option<Instant> = None;
+    let stop = handle.stop_flag();
+    loop {
+        feeder.heartbeat();
+        console.key_mode = feeder.mode();
+        if handle.is_finished() {
+            return Ok(());
+        }
+        if let Some(t) = quit_at {
+            if t.elapsed() > QUIT_WAIT {
+                // The loop did not finish by itself: stop it (it holds the robot on the way out).
+                handle.stop();
+                return Ok(());
+            }
+        }
+        let due = last_draw.is_none_or(|t| t.elapsed() >= FRAME);
+        if due {
+            let snap = handle.snapshot();
+            guard.terminal.draw(|f| view::draw(f, console, &snap))?;
+            last_draw = Some(Instant::now());
+        }
+        let wait = last_draw.map_or(Duration::ZERO, |t| FRAME.saturating_sub(t.elapsed()));
+        if event::poll(wait)? {
+            // Drain everything that is queued: holds must not lag behind the keys.
+            loop {
+                match event::read()? {
+                    Event::Key(k) => {
+                        let snap = handle.snapshot();
+                        let effects = console.handle_key(k, &snap);
+                        if apply(effects, feeder, handle) && quit_at.is_none() {
+                            quit_at = Some(Instant::now());
+                        }
+                    }
+                    Event::FocusLost => feeder.release_all(),
+                    Event::Resize(_, _) => last_draw = None,
+                    _ => {}
+                }
+                if !event::poll(Duration::ZERO)? {
+                    break;
+                }
+            }
+        }
+        if stop.load(Ordering::SeqCst) && quit_at.is_none() {
+            quit_at = Some(Instant::now());
+        }
+    }
+}

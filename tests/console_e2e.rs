@@ -1,0 +1,210 @@
+//! End to end: the real binary in tmux (120x40) on the simulated robot. Drives an arm with keys (the
+//! auto-repeat path tmux gives, and the release-event path through injected CSI-u sequences), reads the
+//! pose change on screen, quits, and checks the terminal was restored. Also: a broken --keymap is a
+//! startup error naming file and line; a broken default-location keymap is shown in the console.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+struct Tmux {
+    socket: String,
+}
+
+impl Tmux {
+    fn cmd(&self, args: &[&str]) -> String {
+        let out = Command::new("tmux")
+            .arg("-L")
+            .arg(&self.socket)
+            .args(args)
+            .output()
+            .expect("tmux must be installed (bash .ci/install)");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    }
+    fn screen(&self) -> String {
+        self.cmd(&["capture-pane", "-p", "-t", "e2e"])
+    }
+    fn keys(&self, keys: &[&str]) {
+        let mut a = vec!["send-keys", "-t", "e2e"];
+        a.extend_from_slice(keys);
+        self.cmd(&a);
+    }
+    fn literal(&self, s: &str) {
+        self.cmd(&["send-keys", "-t", "e2e", "-l", s]);
+    }
+    fn wait_for(&self, what: &str, timeout: Duration) -> String {
+        let t0 = Instant::now();
+        loop {
+            let s = self.screen();
+            if s.contains(what) {
+                return s;
+            }
+            assert!(
+                t0.elapsed() < timeout,
+                "waited {timeout:?} for {what:?}; screen:\n{s}"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+}
+
+impl Drop for Tmux {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["-L", &self.socket, "kill-server"])
+            .output();
+    }
+}
+
+/// The left arm's EE position as printed on its panel ("EE   x +0.258 y +0.000 z +0.306 m").
+fn left_ee(screen: &str) -> [f64; 3] {
+    let line = screen
+        .lines()
+        .find(|l| l.contains("EE   x"))
+        .unwrap_or_else(|| panic!("no EE line on screen:\n{screen}"));
+    let left = &line[line.find("EE   x").unwrap()..];
+    let nums: Vec<f64> = left
+        .split_whitespace()
+        .filter_map(|w| w.parse::<f64>().ok())
+        .take(3)
+        .collect();
+    assert_eq!(nums.len(), 3, "{line}");
+    [nums[0], nums[1], nums[2]]
+}
+
+fn settle(t: &Tmux) -> [f64; 3] {
+    // Motion must stop within the hold window; wait until two reads 300 ms apart agree.
+    let t0 = Instant::now();
+    let mut last = left_ee(&t.screen());
+    loop {
+        std::thread::sleep(Duration::from_millis(300));
+        let now = left_ee(&t.screen());
+        if now == last {
+            return now;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(3),
+            "arm kept moving: {last:?} -> {now:?}"
+        );
+        last = now;
+    }
+}
+
+#[test]
+fn console_drives_an_arm_and_restores_the_terminal() {
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let cfg = tempfile::tempdir().unwrap();
+    let udir = cfg.path().join("untether");
+    std::fs::create_dir_all(&udir).unwrap();
+    std::fs::write(
+        udir.join("keymap.toml"),
+        "[teleop]\nkeymap = [\n  { on = \"w\", run = \"fly\" },\n]\n",
+    )
+    .unwrap();
+    let t = Tmux {
+        socket: format!("untether-e2e-{}", std::process::id()),
+    };
+    let script = format!(
+        "XDG_CONFIG_HOME={} {bin}; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
+        cfg.path().display()
+    );
+    t.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "e2e",
+        "-x",
+        "120",
+        "-y",
+        "40",
+        &script,
+    ]);
+    let s = t.wait_for("LEFT arm", Duration::from_secs(20));
+    // The broken default-location keymap is reported with path and line, and the defaults run.
+    assert!(
+        s.contains("keymap.toml:3:") && s.contains("unknown action \"fly\""),
+        "{s}"
+    );
+    assert!(
+        s.contains("auto-repeat hold"),
+        "tmux reports no key releases: {s}"
+    );
+    assert_eq!(
+        t.cmd(&["display", "-p", "-t", "e2e", "#{alternate_on}"])
+            .trim(),
+        "1"
+    );
+
+    // Auto-repeat path: a burst of 'w' presses (as a held key repeats) moves the arm forward (+x).
+    let p0 = settle(&t);
+    for _ in 0..30 {
+        t.keys(&["w"]);
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    let p1 = settle(&t);
+    assert!(p1[0] > p0[0] + 0.02, "x {} -> {}", p0[0], p1[0]);
+    assert!((p1[1] - p0[1]).abs() < 1e-3);
+
+    // Release-event path: CSI-u press of 'a' (+y), held 0.5 s, then its release event.
+    t.literal("\x1b[97u");
+    std::thread::sleep(Duration::from_millis(500));
+    t.literal("\x1b[97;1:3u");
+    let p2 = settle(&t);
+    assert!(p2[1] > p1[1] + 0.01, "y {} -> {}", p1[1], p2[1]);
+    let s = t.screen();
+    assert!(
+        s.contains("key release events"),
+        "mode switched on the first release: {s}"
+    );
+
+    // Help overlay comes from the keymap.
+    t.keys(&["?"]);
+    let s = t.wait_for("Help", Duration::from_secs(3));
+    assert!(s.contains("arm forward (+x)"), "{s}");
+    t.keys(&["?"]);
+
+    // Quit: the terminal is back (main screen, cooked mode) and the exit status is 0.
+    t.keys(&["C-c"]);
+    let s = t.wait_for("EXIT=", Duration::from_secs(10));
+    assert!(s.contains("EXIT=0"), "{s}");
+    assert!(s.contains("loop period median"), "{s}");
+    assert!(
+        s.lines().any(|l| l.trim() == "icanon"),
+        "terminal left in raw mode: {s}"
+    );
+    assert_eq!(
+        t.cmd(&["display", "-p", "-t", "e2e", "#{alternate_on}"])
+            .trim(),
+        "0"
+    );
+    assert_eq!(
+        t.cmd(&["display", "-p", "-t", "e2e", "#{cursor_flag}"])
+            .trim(),
+        "1"
+    );
+}
+
+#[test]
+fn explicit_broken_files_are_startup_errors() {
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/invalid");
+    let km = fixtures.join("keymap-unknown-action.toml");
+    let out = Command::new(bin).arg("--keymap").arg(&km).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("{}:3:", km.display())), "{err}");
+    assert!(
+        err.contains("unknown action") && err.contains("fix:"),
+        "{err}"
+    );
+    let out = Command::new(bin)
+        .args(["teleop", "--theme", "solarized"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("solarized") && err.contains("--theme dark|light"),
+        "{err}"
+    );
+}
