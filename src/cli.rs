@@ -19,112 +19,136 @@ untether teleop --dataset ~/data/tubes --task \"pick up the tube\"\n  \
 untether teleop --robot ros2               console on a real Mobile ALOHA over ROS 2\n  \
 untether teleop --headless --script s.jsonl --trace t.jsonl\n  \
 untether review ~/data/tubes               triage a LeRobot v3.0 dataset\n  \
-untether dataset check ~/data/tubes        structural checks, one line per problem"
+untether dataset check ~/data/tubes        structural checks, one line per problem\n\n\
+Run `untether <COMMAND> --help` for the options of a command."
 )]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
-    /// Options for the console when no subcommand is given (same as `untether teleop`).
+    /// Options for the console when no subcommand is given (same as `untether teleop`)
     #[command(flatten)]
     pub teleop: TeleopArgs,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Teleoperate: the console (default), or a headless scripted session.
+    /// Teleoperate: the console (default), or a headless scripted session
+    #[command(
+        long_about = "Teleoperate Mobile ALOHA: the console (default), or a headless scripted session.\n\n\
+The console drives both arms in Cartesian space and the base under a deadman from a gamepad or the \
+keyboard; `?` shows the bindings. With --headless the same 50 Hz control loop runs without the TUI, \
+driven by a JSON-lines script, on a simulated clock (deterministic, as fast as possible) unless \
+--realtime is given; --trace writes one JSON line per tick (docs/HEADLESS.md).",
+        after_help = "Examples:\n  \
+untether teleop                                      console on the simulated robot\n  \
+untether teleop --dataset ~/data/tubes --task \"pick up the tube\"\n  \
+untether teleop --robot ros2 --ros-config aloha.toml console on a real robot\n  \
+untether teleop --headless --script s.jsonl --trace t.jsonl\n  \
+untether teleop --headless --script s.jsonl --realtime\n\n\
+Headless scripts and traces: docs/HEADLESS.md"
+    )]
     Teleop(TeleopArgs),
-    /// Review and triage a LeRobot v3.0 dataset in the terminal.
+    /// Review and triage a LeRobot v3.0 dataset in the terminal
     Review(ReviewArgs),
-    /// Dataset tools: info, check, delete episodes.
+    /// Dataset tools: info, check, delete episodes
     #[command(subcommand)]
     Dataset(DatasetCommand),
-    /// Kinematics debugging over JSON lines (stdin -> stdout).
+    /// Kinematics debugging over JSON lines (stdin -> stdout)
     #[command(subcommand)]
     Kin(KinCommand),
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum RobotKind {
-    /// The built-in simulated Mobile ALOHA (default).
+    /// The built-in simulated Mobile ALOHA: two arms, base and cameras, no hardware
     Sim,
-    /// A real robot over ROS 2 (Interbotix / Trossen ALOHA topics).
+    /// A real robot over ROS 2 (Interbotix / Trossen ALOHA driver topics)
     Ros2,
 }
 
 #[derive(Debug, Clone, Args)]
 pub struct TeleopArgs {
-    /// Which robot to drive.
-    #[arg(long, value_enum, default_value_t = RobotKind::Sim)]
+    /// Which robot to drive
+    #[arg(long, value_enum, default_value_t = RobotKind::Sim, help_heading = "Robot")]
     pub robot: RobotKind,
-    /// Run without the TUI (requires --script).
-    #[arg(long, requires = "script")]
+    /// Run without the TUI, driven by --script
+    #[arg(long, requires = "script", help_heading = "Headless sessions")]
     pub headless: bool,
-    /// JSON-lines script of timed gamepad events (see docs/HEADLESS.md).
-    #[arg(long, value_name = "FILE")]
+    /// JSON-lines script of timed gamepad events, e.g. {"t":0.5,"press":"r1"} (docs/HEADLESS.md)
+    #[arg(long, value_name = "FILE", help_heading = "Headless sessions")]
     pub script: Option<PathBuf>,
-    /// Write one JSON line per control tick (and per operator message) to FILE.
-    #[arg(long, value_name = "FILE")]
+    /// Write one JSON line per control tick, and one per operator message, to FILE
+    #[arg(
+        long,
+        value_name = "FILE",
+        requires = "headless",
+        help_heading = "Headless sessions"
+    )]
     pub trace: Option<PathBuf>,
-    /// Headless: run on the wall clock instead of a simulated clock.
-    #[arg(long)]
+    /// Run on the wall clock instead of the simulated one (prints the measured loop period)
+    #[arg(long, requires = "headless", help_heading = "Headless sessions")]
     pub realtime: bool,
-    /// Record into this LeRobot v3.0 dataset (created, or resumed if it exists).
-    #[arg(long, value_name = "DIR")]
+    /// Record into this LeRobot v3.0 dataset (created, or resumed if it exists)
+    #[arg(long, value_name = "DIR", help_heading = "Recording")]
     pub dataset: Option<PathBuf>,
-    /// Language task for the episodes of this session.
-    #[arg(long, value_name = "TEXT")]
+    /// Language task for the episodes of this session, e.g. "pick up the tube"
+    #[arg(long, value_name = "TEXT", help_heading = "Recording")]
     pub task: Option<String>,
-    /// Teleop config TOML (overrides the defaults; see src/config/teleop.toml).
-    #[arg(long, value_name = "FILE")]
+    /// Teleop config TOML: speeds, workspace box, IK, deadman (defaults: src/config/teleop.toml)
+    #[arg(long, value_name = "FILE", help_heading = "Robot")]
     pub config: Option<PathBuf>,
-    /// Robot description TOML (default: the embedded vx300s).
-    #[arg(long, value_name = "FILE")]
+    /// Arm description TOML: screw axes, limits, named poses (default: the embedded vx300s)
+    #[arg(long, value_name = "FILE", help_heading = "Robot")]
     pub robot_description: Option<PathBuf>,
-    /// ROS 2 config TOML (topics, QoS, domain id) for --robot ros2.
-    #[arg(long, value_name = "FILE")]
+    /// ROS 2 config TOML for --robot ros2: topics, QoS, domain id
+    #[arg(long, value_name = "FILE", help_heading = "Robot")]
     pub ros_config: Option<PathBuf>,
-    /// Keymap TOML (layered over the default keymap).
-    #[arg(long, value_name = "FILE")]
+    /// Keymap TOML, layered over the default keymap
+    #[arg(long, value_name = "FILE", help_heading = "Console")]
     pub keymap: Option<PathBuf>,
-    /// Theme: a name (dark, light) or a TOML file.
-    #[arg(long, value_name = "NAME|FILE")]
+    /// Theme: a name (dark, light) or a TOML file
+    #[arg(long, value_name = "NAME|FILE", help_heading = "Console")]
     pub theme: Option<String>,
 }
 
 #[derive(Debug, Clone, Args)]
 pub struct ReviewArgs {
-    /// The dataset folder (holds meta/info.json).
+    /// The dataset folder (the one holding meta/info.json)
     pub dir: PathBuf,
-    /// Theme: a name (dark, light) or a TOML file.
+    /// Theme: a name (dark, light) or a TOML file
     #[arg(long, value_name = "NAME|FILE")]
     pub theme: Option<String>,
-    /// Keymap TOML (layered over the default keymap).
+    /// Keymap TOML, layered over the default keymap
     #[arg(long, value_name = "FILE")]
     pub keymap: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
 pub enum DatasetCommand {
-    /// Summary of a dataset: episodes, frames, features, tasks.
+    /// Summary of a dataset: episodes, frames, features, tasks
     Info {
+        /// The dataset folder (the one holding meta/info.json)
         dir: PathBuf,
-        /// Machine-readable JSON instead of text.
+        /// Machine-readable JSON instead of text
         #[arg(long)]
         json: bool,
     },
-    /// Structural and consistency checks; exit 0 when clean, 1 with one line per problem otherwise.
+    /// Structural and consistency checks: exit 0 when clean, 1 with one line per problem
     Check {
+        /// The dataset folder (the one holding meta/info.json)
         dir: PathBuf,
+        /// One JSON object per problem instead of text
         #[arg(long)]
         json: bool,
     },
-    /// Delete episodes, rewriting the dataset (built beside it, swapped only on success).
+    /// Delete episodes, rewriting the dataset (built beside it, swapped in only on success)
     Delete {
+        /// The dataset folder (the one holding meta/info.json)
         dir: PathBuf,
-        /// Episode indices to delete, e.g. 1,3,7.
-        #[arg(long, value_delimiter = ',', required = true)]
+        /// Episode indices to delete, e.g. 1,3,7
+        #[arg(long, value_delimiter = ',', required = true, value_name = "LIST")]
         episodes: Vec<u64>,
-        /// Write the result here and leave DIR untouched.
+        /// Write the result here and leave DIR untouched
         #[arg(long, value_name = "NEW_DIR")]
         out: Option<PathBuf>,
     },
@@ -132,15 +156,15 @@ pub enum DatasetCommand {
 
 #[derive(Debug, Subcommand)]
 pub enum KinCommand {
-    /// Forward kinematics: lines {"q":[6]} -> {"T":[[4x4]]}.
+    /// Forward kinematics: lines {"q":[6]} -> {"T":[[4x4]]}
     Fk(KinArgs),
-    /// Inverse kinematics: lines {"T":[[4x4]],"q0":[6],"solver":"newton"|"dls"} -> {"q":[6],"ok":b,"iterations":n}.
+    /// Inverse kinematics: lines {"T":[[4x4]],"q0":[6],"solver":"newton"|"dls"} -> {"q":[6],"ok":b,"iterations":n}
     Ik(KinArgs),
 }
 
 #[derive(Debug, Clone, Args)]
 pub struct KinArgs {
-    /// Robot description TOML (default: the embedded vx300s).
+    /// Arm description TOML (default: the embedded vx300s)
     #[arg(long, value_name = "FILE")]
     pub robot_description: Option<PathBuf>,
 }
@@ -152,5 +176,30 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Some(Command::Review(args)) => crate::app::run_review(args),
         Some(Command::Dataset(cmd)) => crate::app::run_dataset(cmd),
         Some(Command::Kin(cmd)) => crate::kinematics::jsonl::run(cmd),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_cli_definition_is_consistent() {
+        Cli::command().debug_assert();
+        // Headless-only flags need --headless; --headless needs a script.
+        assert!(Cli::try_parse_from(["untether", "teleop", "--realtime"]).is_err());
+        assert!(Cli::try_parse_from(["untether", "teleop", "--headless"]).is_err());
+        let ok = Cli::try_parse_from([
+            "untether",
+            "teleop",
+            "--headless",
+            "--script",
+            "s",
+            "--trace",
+            "t",
+            "--realtime",
+        ]);
+        assert!(ok.is_ok());
     }
 }
