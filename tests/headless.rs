@@ -452,3 +452,49 @@ fn realtime_mode_runs_on_the_wall_clock() {
     }
     assert!(r.ticks.len() >= 10, "{}", r.ticks.len());
 }
+
+#[test]
+fn sigterm_stops_a_realtime_session_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = write_script(
+        dir.path(),
+        "long.jsonl",
+        &[
+            r#"{"t":0.1,"axis":"left_y","value":1.0}"#,
+            r#"{"t":60.0,"end":true}"#,
+        ],
+    );
+    let trace = dir.path().join("t.jsonl");
+    let child = Command::new(env!("CARGO_BIN_EXE_untether"))
+        .args(["teleop", "--headless", "--realtime", "--script"])
+        .arg(&script)
+        .arg("--trace")
+        .arg(&trace)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the loop is running (the trace has lines), then ask it to stop.
+    let t0 = std::time::Instant::now();
+    while std::fs::metadata(&trace).map_or(0, |m| m.len()) == 0 {
+        assert!(t0.elapsed().as_secs() < 30, "the session never started");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let rc = unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert_eq!(rc, 0);
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("stopped"), "{stderr}");
+    // The trace was flushed: every line is complete JSON and the ticks are contiguous.
+    let raw = std::fs::read_to_string(&trace).unwrap();
+    let ticks: Vec<Value> = raw
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|v| v.get("tick").is_some())
+        .collect();
+    assert!(!ticks.is_empty());
+    for (n, v) in ticks.iter().enumerate() {
+        assert_eq!(v["tick"].as_u64(), Some(n as u64));
+    }
+}

@@ -573,3 +573,173 @@ fn tick_record(
     }
     rec
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::script::{parse_script, ScriptDevice};
+    use crate::robot::{CameraMode, SimRobot, StreamHealth};
+    use crate::runtime::SimClock;
+
+    /// Records what the loop sent to the recorder.
+    #[derive(Clone, Default)]
+    struct Recorded(Arc<Mutex<Vec<RecorderCommand>>>);
+    impl RecorderSink for Recorded {
+        fn send(&mut self, cmd: RecorderCommand) {
+            self.0.lock().unwrap().push(cmd);
+        }
+        fn snapshot(&self) -> RecordingSnapshot {
+            RecordingSnapshot::default()
+        }
+    }
+
+    /// A sim robot that panics in `poll` after some ticks and counts `hold` calls.
+    struct Flaky {
+        inner: SimRobot,
+        polls: u32,
+        panic_after: u32,
+        holds: Arc<Mutex<u32>>,
+    }
+    impl Robot for Flaky {
+        fn name(&self) -> &str {
+            "flaky"
+        }
+        fn cameras(&self) -> Vec<String> {
+            self.inner.cameras()
+        }
+        fn poll(&mut self, now: f64) -> RobotState {
+            self.polls += 1;
+            if self.polls > self.panic_after {
+                panic!("driver exploded");
+            }
+            self.inner.poll(now)
+        }
+        fn command_arm(&mut self, side: Side, q: &[f64; 6]) {
+            self.inner.command_arm(side, q)
+        }
+        fn command_gripper(&mut self, side: Side, g: f64) {
+            self.inner.command_gripper(side, g)
+        }
+        fn command_base(&mut self, v: f64, w: f64) {
+            self.inner.command_base(v, w)
+        }
+        fn latest_frames(&mut self) -> Vec<Arc<CameraFrame>> {
+            self.inner.latest_frames()
+        }
+        fn health(&self, now: f64) -> Vec<StreamHealth> {
+            self.inner.health(now)
+        }
+        fn hold(&mut self) {
+            *self.holds.lock().unwrap() += 1;
+            self.inner.hold()
+        }
+    }
+
+    fn parts(robot: Box<dyn Robot>, script: &str) -> RuntimeParts {
+        let mut p = RuntimeParts::new(robot, TeleopConfig::default(), ArmModel::vx300s());
+        p.clock = Box::new(SimClock::new());
+        let ev = parse_script(script, "test").unwrap();
+        p.devices
+            .push(Box::new(ScriptDevice::from_events("test", ev)));
+        p
+    }
+
+    #[test]
+    fn a_panic_in_the_tick_still_holds_the_robot_and_finalizes_the_recorder() {
+        let holds = Arc::new(Mutex::new(0));
+        let robot = Flaky {
+            inner: SimRobot::new(ArmModel::vx300s(), CameraMode::Off),
+            polls: 0,
+            panic_after: 10,
+            holds: holds.clone(),
+        };
+        let rec = Recorded::default();
+        let mut p = parts(Box::new(robot), "{\"t\":100,\"end\":true}");
+        p.recorder = Some(Box::new(rec.clone()));
+        let h = spawn(p).unwrap();
+        let exit = h.join();
+        assert_eq!(exit.reason, ExitReason::Panicked("driver exploded".into()));
+        assert_eq!(*holds.lock().unwrap(), 1);
+        assert_eq!(
+            rec.0.lock().unwrap().last(),
+            Some(&RecorderCommand::Finalize)
+        );
+    }
+
+    #[test]
+    fn recording_sends_start_then_one_frame_per_tick_with_camera_frames() {
+        let rec = Recorded::default();
+        let robot = SimRobot::new(ArmModel::vx300s(), CameraMode::OnDemand);
+        let mut p = parts(
+            Box::new(robot),
+            "{\"t\":0.1,\"press\":\"circle\"}\n{\"t\":0.2,\"release\":\"circle\"}\n{\"t\":0.5,\"press\":\"circle\"}\n{\"t\":0.6,\"end\":true}",
+        );
+        p.task = "pick up the tube".into();
+        p.recorder = Some(Box::new(rec.clone()));
+        let exit = spawn(p).unwrap().join();
+        assert_eq!(exit.reason, ExitReason::InputEnded);
+        let cmds = rec.0.lock().unwrap().clone();
+        assert_eq!(
+            cmds[0],
+            RecorderCommand::Start {
+                task: "pick up the tube".into()
+            }
+        );
+        let frames: Vec<&TickRecord> = cmds
+            .iter()
+            .filter_map(|c| match c {
+                RecorderCommand::Frame(f) => Some(&**f),
+                _ => None,
+            })
+            .collect();
+        // Recording from the press at 0.1 s to the press at 0.5 s: about 20 frames at 50 Hz.
+        assert!((19..=21).contains(&frames.len()), "{} frames", frames.len());
+        for w in frames.windows(2) {
+            assert_eq!(w[1].tick, w[0].tick + 1);
+        }
+        let f = frames[0];
+        assert_eq!(f.frames.len(), 3);
+        assert_eq!(f.frames[0].camera, "cam_high");
+        // Home pose joints and the normalised gripper (1.0 rad → (1.0-0.6197)/(1.6214-0.6197)).
+        assert!((f.state[1] - -0.96).abs() < 1e-6 && (f.state[8] - -0.96).abs() < 1e-6);
+        assert!((f.state[6] - (1.0 - 0.6197) / (1.6214 - 0.6197)).abs() < 1e-6);
+        assert_eq!(f.action[..6], f.state[..6]);
+        assert!(cmds.contains(&RecorderCommand::Stop));
+        assert_eq!(cmds.last(), Some(&RecorderCommand::Finalize));
+    }
+
+    #[test]
+    fn commands_from_the_console_reach_the_core_and_quit_ends_the_loop() {
+        let robot = SimRobot::new(ArmModel::vx300s(), CameraMode::Off);
+        let mut p = parts(Box::new(robot), "{\"t\":1000,\"end\":true}");
+        p.clock = Box::new(crate::runtime::WallClock::new());
+        let h = spawn(p).unwrap();
+        assert_eq!(h.snapshot().status.speed, 0.5);
+        h.send(LoopCommand::Action(CoreAction::SpeedUp));
+        let t0 = Instant::now();
+        while h.snapshot().status.speed < 0.55 && t0.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!((h.snapshot().status.speed - 0.6).abs() < 1e-9);
+        h.send(LoopCommand::Quit);
+        let exit = h.join();
+        assert_eq!(exit.reason, ExitReason::Quit);
+        assert!(exit.stats.ticks >= 2);
+    }
+
+    #[test]
+    fn stop_and_drop_hold_the_robot() {
+        let holds = Arc::new(Mutex::new(0));
+        let robot = Flaky {
+            inner: SimRobot::new(ArmModel::vx300s(), CameraMode::Off),
+            polls: 0,
+            panic_after: u32::MAX,
+            holds: holds.clone(),
+        };
+        let mut p = parts(Box::new(robot), "{\"t\":1000,\"end\":true}");
+        p.clock = Box::new(crate::runtime::WallClock::new());
+        let h = spawn(p).unwrap();
+        drop(h);
+        assert_eq!(*holds.lock().unwrap(), 1);
+    }
+}
