@@ -550,6 +550,8 @@ mod screens {
     }
 
     /// (name, snapshot, how to get the console into the screen)
+    const NOTICE: &str = "/home/op/.config/untether/keymap.toml:3:21: [teleop] unknown action \"fly\"\n  fix: write one of: axis <left_x|left_y|right_x|right_y> <+1|-1> [with <button>], hold <button>, select <left|right|both>\n  (running on the defaults until the file is fixed)";
+
     type Setup = Box<dyn Fn(&mut Console, &ConsoleSnapshot)>;
 
     fn screens() -> Vec<(&'static str, ConsoleSnapshot, Setup)> {
@@ -608,9 +610,15 @@ mod screens {
                 "config_notice",
                 idle(),
                 Box::new(|c, _| {
-                    c.notices.push(
-                        "/home/op/.config/untether/keymap.toml:3:21: [teleop] unknown action \"fly\"\n  fix: see keymaps/default.toml; running on the default keymap".into(),
-                    );
+                    c.add_notice(NOTICE.into());
+                }),
+            ),
+            (
+                "config_notice_dismissed",
+                idle(),
+                Box::new(|c, s| {
+                    c.add_notice(NOTICE.into());
+                    key(c, s, KeyCode::Esc, KeyModifiers::NONE);
                 }),
             ),
         ]

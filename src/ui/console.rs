@@ -37,6 +37,8 @@ pub enum Overlay {
     Confirm(ConfirmAction),
     /// Editing the language task; the text so far.
     EditTask(String),
+    /// Config problems found at startup, shown in full until dismissed (they stay pinned in the log).
+    Notice,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -97,6 +99,14 @@ impl Console {
         }
     }
 
+    /// Add a startup problem (a broken user file): shown in an overlay first, then pinned in the log.
+    pub fn add_notice(&mut self, text: String) {
+        self.notices.push(text);
+        if self.overlay == Overlay::None {
+            self.overlay = Overlay::Notice;
+        }
+    }
+
     fn lookup(&self, contexts: &[Context], key: &Key) -> Option<Action> {
         contexts
             .iter()
@@ -141,6 +151,17 @@ impl Console {
                         self.overlay = Overlay::None
                     }
                     _ => {}
+                }
+                Vec::new()
+            }
+            Overlay::Notice => {
+                if !repeat
+                    && matches!(
+                        self.lookup(&[Context::Confirm, Context::Record, Context::Teleop], &key),
+                        Some(Action::ConfirmYes | Action::ConfirmNo | Action::Back | Action::Help)
+                    )
+                {
+                    self.overlay = Overlay::None;
                 }
                 Vec::new()
             }

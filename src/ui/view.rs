@@ -68,6 +68,7 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
         Overlay::Help { scroll } => draw_help(frame, area, c, *scroll),
         Overlay::Confirm(what) => draw_confirm(frame, area, c, what.question()),
         Overlay::EditTask(text) => draw_edit_task(frame, area, c, text),
+        Overlay::Notice => draw_notice(frame, area, c),
     }
 }
 
@@ -521,18 +522,17 @@ fn draw_episodes(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
         let key = c
             .keymap
             .key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
-        lines.push(Line::from(styled(
-            t,
-            Role::Dim,
-            if snap.recording.dataset.is_none() {
-                "none: recording is off (start with --dataset DIR)".to_string()
-            } else {
-                match key {
-                    Some(k) => format!("none yet: {k} starts a take"),
-                    None => "none yet".to_string(),
-                }
-            },
-        )));
+        let text = if snap.recording.dataset.is_none() {
+            "none: recording is off (start with --dataset DIR)".to_string()
+        } else {
+            match key {
+                Some(k) => format!("none yet: {k} starts a take"),
+                None => "none yet".to_string(),
+            }
+        };
+        for row in wrap_rows(&text, inner.width as usize, 0) {
+            lines.push(Line::from(styled(t, Role::Dim, row)));
+        }
     } else {
         lines.push(Line::from(styled(
             t,
@@ -699,10 +699,19 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             (Context::Confirm, vec![Action::ConfirmYes], "yes"),
             (Context::Confirm, vec![Action::ConfirmNo], "no"),
         ],
-        (Overlay::EditTask(_), _) => vec![
-            (Context::Confirm, vec![Action::ConfirmYes], "save"),
-            (Context::Confirm, vec![Action::ConfirmNo], "cancel"),
-        ],
+        (Overlay::EditTask(_), _) => {
+            // Characters are typed into the task: only other keys can save or cancel.
+            let pairs = [(Action::ConfirmYes, "save"), (Action::ConfirmNo, "cancel")]
+                .into_iter()
+                .filter_map(|(a, label)| {
+                    let k = edit_keys(c, a);
+                    (!k.is_empty()).then(|| (k, label.to_string()))
+                })
+                .collect::<Vec<_>>();
+            frame.render_widget(Paragraph::new(hints(t, &pairs, r.width as usize)), r);
+            return;
+        }
+        (Overlay::Notice, _) => vec![(Context::Confirm, vec![Action::ConfirmYes], "close")],
         (Overlay::None, Focus::Episodes) => vec![
             (Context::Record, vec![Action::Up, Action::Down], "select"),
             (
@@ -956,16 +965,7 @@ fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &str) {
     let block = panel(t, Line::from(title(t, "Task of the next episodes")), true);
     let inner = block.inner(r);
     frame.render_widget(block, r);
-    // Only non-character keys can end the edit (characters are typed).
-    let label = |a: Action| {
-        c.keymap
-            .keys_for(Context::Confirm, &a)
-            .iter()
-            .filter(|k| !matches!(k.code, crossterm::event::KeyCode::Char(_)) || k.ctrl)
-            .map(|k| k.to_string())
-            .collect::<Vec<_>>()
-            .join("/")
-    };
+    let label = |a: Action| edit_keys(c, a);
     let w = inner.width as usize;
     let shown: String = {
         let n = text.chars().count();
@@ -986,5 +986,51 @@ fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &str) {
             styled(t, Role::Dim, " cancel"),
         ]),
     ];
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// Keys of a [confirm] action that work while typing (characters are typed, not bound).
+fn edit_keys(c: &Console, a: Action) -> String {
+    c.keymap
+        .keys_for(Context::Confirm, &a)
+        .iter()
+        .filter(|k| !matches!(k.code, crossterm::event::KeyCode::Char(_)) || k.ctrl || k.alt)
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+fn draw_notice(frame: &mut Frame, area: Rect, c: &Console) {
+    let t = &c.theme;
+    let w = area.width.saturating_sub(4).min(100);
+    let inner_w = w.saturating_sub(2) as usize;
+    let mut lines: Vec<Line> = Vec::new();
+    for n in &c.notices {
+        for l in n.lines() {
+            for row in wrap_rows(l, inner_w, 4) {
+                lines.push(Line::from(styled(t, Role::Halt, row)));
+            }
+        }
+        lines.push(Line::from(""));
+    }
+    let close = keys_of(c, Context::Confirm, &[Action::ConfirmYes]).unwrap_or_default();
+    lines.push(Line::from(vec![
+        styled(t, Role::Key, close),
+        styled(
+            t,
+            Role::Dim,
+            " close (the problem stays listed under Messages)",
+        ),
+    ]));
+    let h = (lines.len() as u16 + 2).min(area.height);
+    let r = centered(area, w, h);
+    frame.render_widget(Clear, r);
+    let block = panel(
+        t,
+        Line::from(title(t, "Config problem: running on the defaults")),
+        true,
+    );
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
     frame.render_widget(Paragraph::new(lines), inner);
 }
