@@ -792,6 +792,9 @@ struct Segment {
     buttons: u32,
     ticks: usize,
     stale: bool,
+    robot_stale: bool,
+    /// Send `CoreAction::Hold` on the segment's first tick.
+    hold: bool,
     dt: f64,
 }
 
@@ -826,9 +829,11 @@ fn segment() -> impl Strategy<Value = Segment> {
         proptest::collection::vec(proptest::sample::select(pool.to_vec()), 0..3),
         1usize..60,
         proptest::bool::weighted(0.08),
+        proptest::bool::weighted(0.04),
+        proptest::bool::weighted(0.03),
         dt,
     )
-        .prop_map(|(axes, bs, ticks, stale, dt)| {
+        .prop_map(|(axes, bs, ticks, stale, robot_stale, hold, dt)| {
             let mut set = ButtonSet::default();
             for b in bs {
                 // Home buttons are rare: they take 4 s each.
@@ -842,6 +847,8 @@ fn segment() -> impl Strategy<Value = Segment> {
                 buttons: set.0,
                 ticks,
                 stale,
+                robot_stale,
+                hold,
                 dt,
             }
         })
@@ -849,7 +856,7 @@ fn segment() -> impl Strategy<Value = Segment> {
 
 /// A start pose near home (random offsets), inside the buffered limits and the box.
 fn start_pose() -> impl Strategy<Value = [f64; 6]> {
-    proptest::array::uniform6(-0.5f64..0.5).prop_map(|d| std::array::from_fn(|i| HOME[i] + d[i]))
+    proptest::array::uniform6(-0.6f64..0.6).prop_map(|d| std::array::from_fn(|i| HOME[i] + d[i]))
 }
 
 fn inside_box(cfg: &TeleopConfig, q: &[f64; 6]) -> bool {
@@ -866,15 +873,19 @@ fn inside_box(cfg: &TeleopConfig, q: &[f64; 6]) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, max_global_rejects: 4096, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 64, max_global_rejects: 4096, .. ProptestConfig::default() })]
 
     #[test]
     fn safety_invariants_hold_over_long_random_sessions(
         ql in start_pose(),
         qr in start_pose(),
         segs in proptest::collection::vec(segment(), 60..90),
+        dls in proptest::bool::weighted(0.25),
     ) {
-        let cfg = TeleopConfig::default();
+        let mut cfg = TeleopConfig::default();
+        if dls {
+            cfg.ik.solver = untether::teleop::config::IkSolverKind::Dls;
+        }
         prop_assume!(inside_box(&cfg, &ql) && inside_box(&cfg, &qr));
         let arm = ArmModel::vx300s();
         let mut st = TeleopState::new(cfg.clone(), arm.clone(), [ql, qr], [1.0, 1.0], 0.0).unwrap();
@@ -884,15 +895,16 @@ proptest! {
         let mut ticks = 0usize;
         let w = cfg.workspace;
         for seg in &segs {
-            for _ in 0..seg.ticks {
+            for k in 0..seg.ticks {
                 let before = now;
                 now += seg.dt;
                 let input = InputSnapshot {
                     pad: PadState { axes: seg.axes, buttons: ButtonSet(seg.buttons) },
                     stamp: Some(if seg.stale { now - 0.3 } else { now }),
-                    actions: vec![],
+                    actions: if seg.hold && k == 0 { vec![CoreAction::Hold] } else { vec![] },
                 };
-                let (c, s) = step(&mut st, &input, &Feedback::default(), now);
+                let fb = Feedback { robot_stale: seg.robot_stale, ..Feedback::default() };
+                let (c, s) = step(&mut st, &input, &fb, now);
                 ticks += 1;
                 let dt = (now - before).clamp(0.0, cfg.max_dt_s);
                 for i in 0..2 {
@@ -912,7 +924,10 @@ proptest! {
                     prev_q[i] = c.arms[i].q;
                 }
                 let (v, om) = (c.base.v, c.base.w);
-                let deadman = seg.buttons & ButtonSet::default().with(Button::L2).0 != 0 && !seg.stale;
+                let deadman = seg.buttons & ButtonSet::default().with(Button::L2).0 != 0
+                    && !seg.stale
+                    && !seg.robot_stale
+                    && !(seg.hold && k == 0);
                 if deadman {
                     prop_assert!((v - prev_base.0).abs() <= cfg.base.accel_linear * dt + 1e-12);
                     prop_assert!((om - prev_base.1).abs() <= cfg.base.accel_angular * dt + 1e-12);

@@ -254,11 +254,17 @@ impl ArmState {
         self.ik_pending = false;
     }
 
-    /// Stops where the arm is: cancels a joint move and drops any pending target change.
-    pub fn hold(&mut self, arm: &ArmModel) {
+    /// Stops where the arm is: cancels a joint move and drops any pending target change. The new target
+    /// is FK of the held joints, kept inside the box (FK may sit up to the IK tolerance outside it).
+    pub fn hold(&mut self, cfg: &TeleopConfig, arm: &ArmModel) {
         self.motion = None;
         self.q_goal = self.q;
+        let old = trans(&self.target);
         self.target = arm.fk(&self.q);
+        let (p, _) = clamp_to_box(&cfg.workspace, &old, &trans(&self.target));
+        self.target[(0, 3)] = p[0];
+        self.target[(1, 3)] = p[1];
+        self.target[(2, 3)] = p[2];
         self.good_target = self.target;
         self.ik_pending = false;
         self.fallback = false;

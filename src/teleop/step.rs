@@ -52,6 +52,8 @@ pub struct TeleopState {
     quit_sent: bool,
     was_input_stale: bool,
     was_robot_stale: bool,
+    /// A Hold action arrived this tick: the base stays at zero until the next tick.
+    hold_now: bool,
 }
 
 impl TeleopState {
@@ -132,6 +134,7 @@ impl TeleopState {
             quit_sent: false,
             was_input_stale: false,
             was_robot_stale: false,
+            hold_now: false,
         })
     }
 
@@ -245,9 +248,10 @@ impl TeleopState {
             CoreAction::Sleep(sel) => self.start_pose_move(sel, MoveKind::Sleep, msgs),
             CoreAction::Hold => {
                 for a in &mut self.arms {
-                    a.hold(&self.arm);
+                    a.hold(&self.cfg, &self.arm);
                 }
                 self.base = BaseCommand::default();
+                self.hold_now = true;
                 msgs.push(Message {
                     level: Level::Info,
                     text: "Hold: arms stopped, base zero".into(),
@@ -390,6 +394,7 @@ pub fn step(
             }
         }
     }
+    state.hold_now = false;
     for a in actions.into_iter().chain(input.actions.iter().copied()) {
         state.apply_action(a, &mut effects, &mut msgs);
     }
@@ -454,7 +459,7 @@ pub fn step(
     }
 
     // Base: deadman, acceleration limits, exactly zero on release or staleness.
-    if deadman && !frozen {
+    if deadman && !frozen && !state.hold_now {
         let b = &cfg.base;
         let vt = b.max_linear * state.speed * ry;
         let wt = b.max_angular * state.speed * rx;
@@ -487,7 +492,7 @@ pub fn step(
         base: BaseStatus {
             v: state.base.v,
             w: state.base.w,
-            deadman: deadman && !frozen,
+            deadman: deadman && !frozen && !state.hold_now,
         },
         input_stale,
         robot_stale,
@@ -503,4 +508,63 @@ pub fn step(
         },
         status,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(bs: &[Button]) -> ButtonSet {
+        bs.iter().fold(ButtonSet::default(), |s, b| s.with(*b))
+    }
+
+    #[test]
+    fn selection_changes_only_on_press_edges() {
+        use ArmSelection::*;
+        let none = ButtonSet::default();
+        // Releases never change the selection.
+        assert_eq!(select_on_edges(Both, none, set(&[Button::R1])), Both);
+        assert_eq!(select_on_edges(Both, none, none), Both);
+        // A press alone selects that arm; the second press of a chord selects both.
+        assert_eq!(
+            select_on_edges(Both, set(&[Button::L1]), set(&[Button::L1])),
+            Left
+        );
+        assert_eq!(
+            select_on_edges(Left, set(&[Button::R1]), set(&[Button::L1, Button::R1])),
+            Both
+        );
+        assert_eq!(
+            select_on_edges(
+                Right,
+                set(&[Button::L1, Button::R1]),
+                set(&[Button::L1, Button::R1])
+            ),
+            Both
+        );
+        assert_eq!(
+            select_on_edges(Both, set(&[Button::R1]), set(&[Button::R1])),
+            Right
+        );
+    }
+
+    #[test]
+    fn deadzone_is_rescaled_once() {
+        assert_eq!(deadzone(0.1, 0.15), 0.0);
+        assert_eq!(deadzone(-1.0, 0.15), -1.0);
+        assert!((deadzone(0.575, 0.15) - 0.5).abs() < 1e-12);
+        assert_eq!(deadzone(f64::INFINITY, 0.15), 0.0);
+    }
+
+    #[test]
+    fn non_finite_start_time_is_refused() {
+        let e = TeleopState::new(
+            TeleopConfig::default(),
+            ArmModel::vx300s(),
+            [[0.0, -0.96, 1.16, 0.0, -0.3, 0.0]; 2],
+            [1.0; 2],
+            f64::NAN,
+        );
+        assert!(matches!(e, Err(TeleopError::BadTime(_))));
+    }
 }
