@@ -196,7 +196,7 @@ impl TeleopState {
             msgs.push(Message {
                 level: Level::Warn,
                 text: format!(
-                    "{label} refused while recording: stop the episode first (Circle), then {}",
+                    "{label} refused while recording: stop the episode first, then {}",
                     label.to_ascii_lowercase()
                 ),
             });
