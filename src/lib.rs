@@ -8,8 +8,10 @@
 
 pub mod app;
 pub mod cli;
+pub mod dataset;
 pub mod input;
 pub mod kinematics;
 pub mod robot;
 pub mod runtime;
 pub mod teleop;
+pub mod ui;

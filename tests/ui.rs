@@ -1,0 +1,731 @@
+//! The console's integration tests: the config corpus (valid / invalid keymaps and themes) and the
+//! screen snapshots. One test binary on purpose (each binary links the whole crate).
+
+use std::path::{Path, PathBuf};
+use untether::ui::config_file::ConfigFileError;
+use untether::ui::keymap::{load_keymap, Context, Keymap};
+use untether::ui::theme::{load_theme, Theme};
+use untether::ui::Key;
+
+fn fixtures(kind: &str) -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(kind);
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    v.sort();
+    v
+}
+
+fn load(path: &Path) -> Result<(), ConfigFileError> {
+    let name = path.file_name().unwrap().to_str().unwrap();
+    if name.starts_with("keymap-") {
+        load_keymap(Some(path), None).map(|_| ())
+    } else if name.starts_with("theme-") {
+        load_theme(Some(path.to_str().unwrap()), None).map(|_| ())
+    } else {
+        panic!("fixture {name} must start with keymap- or theme-")
+    }
+}
+
+#[test]
+fn corpus_valid_files_load() {
+    let files = fixtures("valid");
+    assert!(files.len() >= 4);
+    for f in files {
+        load(&f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+    }
+}
+
+#[test]
+fn corpus_valid_files_do_what_they_say() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/valid");
+    let km = load_keymap(Some(&dir.join("keymap-vim-arms.toml")), None)
+        .unwrap()
+        .value;
+    let k = |s: &str| Key::parse(s).unwrap();
+    assert_eq!(
+        km.lookup(Context::Teleop, &k("k")).unwrap().run.to_string(),
+        "axis left_y +1"
+    );
+    assert!(km.lookup(Context::Teleop, &k("w")).is_none());
+    assert!(
+        km.lookup(Context::Teleop, &k("r")).is_some(),
+        "other defaults kept"
+    );
+    let km = load_keymap(Some(&dir.join("keymap-empty.toml")), None)
+        .unwrap()
+        .value;
+    assert_eq!(km, Keymap::default_keymap());
+    let t = load_theme(
+        Some(dir.join("theme-high-contrast.toml").to_str().unwrap()),
+        None,
+    )
+    .unwrap()
+    .value;
+    assert_eq!(t.name, "high-contrast");
+    assert_ne!(t, Theme::dark());
+}
+
+/// (file, line, what the message says, what the fix says)
+const INVALID: &[(&str, usize, &str, &str)] = &[
+    (
+        "keymap-axis-value.toml",
+        3,
+        "axis value \"2\" must be a number in [-1, 1]",
+        "use +1 or -1",
+    ),
+    (
+        "keymap-bad-button.toml",
+        3,
+        "unknown pad button \"l4\"",
+        "use one of the buttons listed",
+    ),
+    (
+        "keymap-duplicate.toml",
+        4,
+        "\"w\" is bound twice (first on line 3)",
+        "keep one binding per key",
+    ),
+    (
+        "keymap-gamepad-control.toml",
+        3,
+        "[gamepad] unknown pad control \"w\"",
+        "use a button",
+    ),
+    (
+        "keymap-gamepad-mismatch.toml",
+        3,
+        "[gamepad] \"left_y\" cannot run \"hold l2\"",
+        "a pad axis runs",
+    ),
+    (
+        "keymap-hold-outside-teleop.toml",
+        3,
+        "[record] \"hold l2\" is a hold-type action",
+        "move this binding to [teleop]",
+    ),
+    ("keymap-syntax.toml", 3, "", "fix the TOML syntax"),
+    (
+        "keymap-typo-field.toml",
+        3,
+        "unknown field `key`",
+        "each entry is { on =",
+    ),
+    (
+        "keymap-unknown-action.toml",
+        3,
+        "unknown action \"fly forward\"",
+        "write one of",
+    ),
+    (
+        "keymap-unknown-key.toml",
+        3,
+        "unknown key \"<Hyper-w>\"",
+        "write a single character",
+    ),
+    (
+        "keymap-unknown-section.toml",
+        1,
+        "unknown field `drive`",
+        "sections are [teleop], [record]",
+    ),
+    (
+        "theme-bad-extends.toml",
+        0,
+        "extends = \"solarized\" is not a built-in theme",
+        "use extends = \"dark\" or \"light\"",
+    ),
+    (
+        "theme-bold-type.toml",
+        3,
+        "invalid type",
+        "bold/italic/... are true or false",
+    ),
+    (
+        "theme-style-field.toml",
+        2,
+        "unknown field `colour`",
+        "a role is a table like",
+    ),
+    (
+        "theme-unknown-colour.toml",
+        3,
+        "unknown colour \"orange\"",
+        "ANSI colour names",
+    ),
+    (
+        "theme-unknown-role.toml",
+        2,
+        "unknown field `okay`",
+        "use one of the roles",
+    ),
+];
+
+#[test]
+fn corpus_invalid_files_fail_with_their_message() {
+    let files = fixtures("invalid");
+    let names: Vec<String> = files
+        .iter()
+        .map(|f| f.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    let listed: Vec<&str> = INVALID.iter().map(|r| r.0).collect();
+    assert_eq!(
+        names, listed,
+        "every invalid fixture has exactly one row in INVALID"
+    );
+    for (f, (name, line, message, fix)) in files.iter().zip(INVALID) {
+        let err = load(f).expect_err(name);
+        let text = err.to_string();
+        assert!(
+            text.starts_with(&f.display().to_string()),
+            "{name}: names the file: {text}"
+        );
+        assert!(
+            text.contains(message),
+            "{name}: message {message:?} in {text}"
+        );
+        assert!(
+            text.contains(&format!("fix: {fix}")) || text.contains(fix),
+            "{name}: fix {fix:?} in {text}"
+        );
+        match &err {
+            ConfigFileError::Parse { line: l, .. } => {
+                assert_eq!(*l, *line, "{name}: line in {text}")
+            }
+            ConfigFileError::Invalid { .. } => {
+                assert_eq!(*line, 0, "{name}: expected a located error: {text}")
+            }
+            ConfigFileError::Io { .. } => panic!("{name}: io error {text}"),
+        }
+    }
+}
+
+#[test]
+fn broken_default_location_file_warns_and_runs_on_defaults() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/invalid");
+    std::fs::copy(
+        src.join("keymap-unknown-action.toml"),
+        dir.path().join("keymap.toml"),
+    )
+    .unwrap();
+    std::fs::copy(
+        src.join("theme-unknown-colour.toml"),
+        dir.path().join("theme.toml"),
+    )
+    .unwrap();
+    let km = load_keymap(None, Some(dir.path())).unwrap();
+    assert_eq!(km.value, Keymap::default_keymap());
+    let w = km.warning.unwrap().to_string();
+    assert!(
+        w.contains("keymap.toml:3:") && w.contains("unknown action"),
+        "{w}"
+    );
+    let th = load_theme(None, Some(dir.path())).unwrap();
+    assert_eq!(th.value, Theme::dark());
+    assert!(th.warning.unwrap().to_string().contains("theme.toml:3:"));
+}
+
+#[test]
+fn shipped_keymap_and_themes_parse() {
+    Keymap::parse(
+        "keymaps/default.toml",
+        untether::ui::keymap::DEFAULT_KEYMAP_TOML,
+        None,
+    )
+    .unwrap();
+    Theme::parse("themes/dark.toml", untether::ui::theme::DARK_TOML, None).unwrap();
+    Theme::parse("themes/light.toml", untether::ui::theme::LIGHT_TOML, None).unwrap();
+}
+
+// ---------------------------------------------------------------------------------------------------
+// Screen snapshots: text, then a grid of the theme role of every cell (so a widget that bypasses the
+// theme shows up as '?'), then the theme's colours for those roles.
+
+mod screens {
+    use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+    use ratatui::backend::TestBackend;
+    use ratatui::buffer::Buffer;
+    use ratatui::style::{Color, Modifier};
+    use ratatui::Terminal;
+    use untether::input::keyboard::KeyMode;
+    use untether::input::{DeviceState, DeviceStatus};
+    use untether::robot::StreamHealth;
+    use untether::runtime::{ConsoleSnapshot, EpisodeRow, LoopStats, RecordingSnapshot};
+    use untether::teleop::{
+        ArmSelection, ArmStatus, BaseStatus, IkStatus, Level, Message, TeleopConfig, TeleopStatus,
+    };
+    use untether::ui::console::{Console, UiEffect};
+    use untether::ui::keymap::Keymap;
+    use untether::ui::theme::{Role, Theme};
+    use untether::ui::view;
+
+    fn role_char(r: Role) -> char {
+        match r {
+            Role::Text => 't',
+            Role::Dim => 'd',
+            Role::Title => 'T',
+            Role::Border => 'b',
+            Role::BorderFocus => 'B',
+            Role::Accent => 'a',
+            Role::Ok => 'o',
+            Role::Warn => 'w',
+            Role::Halt => 'h',
+            Role::Recording => 'R',
+            Role::Selection => 's',
+            Role::Gauge => 'g',
+            Role::GaugeWarn => 'W',
+            Role::GaugeHalt => 'H',
+            Role::GaugeTrack => '.',
+            Role::Key => 'k',
+            Role::Header => 'e',
+        }
+    }
+
+    fn render_text(buf: &Buffer, theme: &Theme) -> String {
+        let area = buf.area;
+        let mut text = String::new();
+        let mut roles = String::new();
+        for y in 0..area.height {
+            let mut line = String::new();
+            let mut rl = String::new();
+            for x in 0..area.width {
+                let cell = &buf[(x, y)];
+                line.push_str(cell.symbol());
+                let plain = cell.fg == Color::Reset
+                    && cell.bg == Color::Reset
+                    && cell.modifier == Modifier::empty();
+                let ch = if cell.symbol() == " " && cell.bg == Color::Reset {
+                    ' '
+                } else if plain {
+                    // Unstyled text is allowed only for spaces; anything else must have a role.
+                    if cell.symbol().trim().is_empty() {
+                        ' '
+                    } else {
+                        't'
+                    }
+                } else {
+                    Role::ALL
+                        .iter()
+                        .find(|r| {
+                            let s = theme.style(**r);
+                            s.fg.unwrap_or(Color::Reset) == cell.fg
+                                && s.bg.unwrap_or(Color::Reset) == cell.bg
+                                && s.add_modifier == cell.modifier
+                        })
+                        .map(|r| role_char(*r))
+                        .unwrap_or('?')
+                };
+                rl.push(ch);
+            }
+            text.push_str(line.trim_end());
+            text.push('\n');
+            roles.push_str(rl.trim_end());
+            roles.push('\n');
+        }
+        assert!(
+            !roles.contains('?'),
+            "a cell has a style that is no theme role:\n{roles}"
+        );
+        let mut legend = format!("theme {}:", theme.name);
+        for r in Role::ALL {
+            let s = theme.style(*r);
+            legend.push_str(&format!(
+                "\n  {} {:<12} fg={:?} bg={:?} {:?}",
+                role_char(*r),
+                r.name(),
+                s.fg.unwrap_or(Color::Reset),
+                s.bg.unwrap_or(Color::Reset),
+                s.add_modifier
+            ));
+        }
+        format!("{text}---- roles\n{roles}---- {legend}\n")
+    }
+
+    fn arm(selected: bool, ee: [f64; 3]) -> ArmStatus {
+        ArmStatus {
+            selected,
+            q: [0.0, -0.96, 1.16, 0.0, -0.3, 0.0],
+            gripper: 1.12,
+            target: ee,
+            target_rpy: [0.0, -0.1, 0.0],
+            ee_cmd: ee,
+            ee_meas: Some([ee[0] - 0.001, ee[1], ee[2] + 0.0005]),
+            q_meas: Some([0.0, -0.96, 1.16, 0.0, -0.3, 0.0]),
+            workspace_margin: [0.1585, 0.5, 0.144],
+            joint_margin: [2.79, 0.803, 0.515, 2.79, 1.48, 2.79],
+            ik: IkStatus::Hold,
+            consecutive_fails: 0,
+            fallback_active: false,
+            condition: 14.2,
+            manipulability: 0.0123,
+            ik_iterations: 0,
+            at_wall: false,
+        }
+    }
+
+    pub fn idle() -> ConsoleSnapshot {
+        ConsoleSnapshot {
+            robot: "sim".into(),
+            status: TeleopStatus {
+                tick: 1500,
+                t: 30.0,
+                selected: ArmSelection::Both,
+                speed: 0.5,
+                arms: [
+                    arm(true, [0.2585, 0.0, 0.306]),
+                    arm(true, [0.2585, 0.0, 0.306]),
+                ],
+                base: BaseStatus {
+                    v: 0.0,
+                    w: 0.0,
+                    deadman: false,
+                },
+                input_stale: false,
+                robot_stale: false,
+                recording: false,
+                ps_held_s: 0.0,
+            },
+            loop_stats: LoopStats {
+                ticks: 1500,
+                rate_hz: 50.0,
+                period_median: 0.02,
+                period_p99: 0.0204,
+                period_worst: 0.0231,
+                overruns: 0,
+                compute_last: 0.0004,
+            },
+            devices: vec![
+                DeviceStatus {
+                    name: "keyboard".into(),
+                    state: DeviceState::Idle,
+                    detail: "auto-repeat hold".into(),
+                },
+                DeviceStatus {
+                    name: "gamepad".into(),
+                    state: DeviceState::Absent,
+                    detail: String::new(),
+                },
+            ],
+            health: vec![],
+            recording: RecordingSnapshot {
+                dataset: Some("~/data/tubes".into()),
+                task: "pick up the tube from the rack".into(),
+                ..Default::default()
+            },
+            messages: vec![(
+                0.0,
+                Message {
+                    level: Level::Info,
+                    text: "sim robot ready; both arms selected".into(),
+                },
+            )],
+        }
+    }
+
+    /// Recording, the left arm pressed against the x wall, the right arm in IK fallback, base moving.
+    pub fn busy() -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.selected = ArmSelection::Left;
+        s.status.speed = 0.8;
+        s.status.recording = true;
+        let l = &mut s.status.arms[0];
+        l.selected = true;
+        l.ik = IkStatus::Ok;
+        l.ik_iterations = 2;
+        l.target = [0.65, 0.12, 0.2];
+        l.ee_cmd = [0.6498, 0.12, 0.2];
+        l.ee_meas = Some([0.6461, 0.1199, 0.2004]);
+        l.workspace_margin = [0.0, 0.38, 0.021];
+        l.joint_margin = [2.5, 0.12, 0.02, 2.79, 0.9, 2.79];
+        l.at_wall = true;
+        l.condition = 212.0;
+        let r = &mut s.status.arms[1];
+        r.selected = false;
+        r.ik = IkStatus::Fallback;
+        r.consecutive_fails = 7;
+        r.fallback_active = true;
+        s.status.base = BaseStatus {
+            v: 0.08,
+            w: -0.12,
+            deadman: true,
+        };
+        s.recording.active = true;
+        s.recording.take_s = 12.34;
+        s.recording.take_frames = 617;
+        s.recording.encode_lag_frames = 3;
+        s.recording.episodes = (0..14)
+            .map(|i| EpisodeRow {
+                index: i,
+                length: 900 + i * 13,
+                duration_s: (900 + i * 13) as f64 / 50.0,
+                task: "pick up the tube from the rack".into(),
+                label: if i % 3 == 0 {
+                    "success".into()
+                } else {
+                    String::new()
+                },
+                rate_hz: 50.0,
+                flags: if i == 4 { vec!["slow".into()] } else { vec![] },
+            })
+            .collect();
+        s.devices[0].state = DeviceState::Connected;
+        s.devices[0].detail = "key release events".into();
+        s.health = vec![StreamHealth {
+            name: "cam_high".into(),
+            age_s: Some(0.02),
+            rate_hz: 30.0,
+        }];
+        s.loop_stats.rate_hz = 49.2;
+        s.loop_stats.period_worst = 0.0612;
+        s.messages.extend([
+            (
+                21.5,
+                Message {
+                    level: Level::Warn,
+                    text: "LEFT arm hit workspace limit".into(),
+                },
+            ),
+            (
+                22.0,
+                Message {
+                    level: Level::Warn,
+                    text: "IK failed for right arm (target out of reach)".into(),
+                },
+            ),
+            (
+                22.1,
+                Message {
+                    level: Level::Error,
+                    text: "IK fallback: right arm moving back toward reachable zone".into(),
+                },
+            ),
+        ]);
+        s
+    }
+
+    pub fn stale() -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.input_stale = true;
+        s.devices[0].state = DeviceState::Lost;
+        s.messages.push((
+            31.0,
+            Message {
+                level: Level::Warn,
+                text: "input stale: arms hold, base stopped".into(),
+            },
+        ));
+        s
+    }
+
+    fn console(theme: &Theme) -> Console {
+        Console::new(
+            Keymap::default_keymap(),
+            theme.clone(),
+            KeyMode::AutoRepeat,
+            &TeleopConfig::default(),
+        )
+    }
+
+    fn key(
+        c: &mut Console,
+        snap: &ConsoleSnapshot,
+        code: KeyCode,
+        mods: KeyModifiers,
+    ) -> Vec<UiEffect> {
+        c.handle_key(
+            KeyEvent::new_with_kind(code, mods, KeyEventKind::Press),
+            snap,
+        )
+    }
+
+    fn draw(c: &Console, snap: &ConsoleSnapshot, w: u16, h: u16) -> String {
+        let mut term = Terminal::new(TestBackend::new(w, h)).unwrap();
+        term.draw(|f| view::draw(f, c, snap)).unwrap();
+        render_text(term.backend().buffer(), &c.theme)
+    }
+
+    /// (name, snapshot, how to get the console into the screen)
+    type Setup = Box<dyn Fn(&mut Console, &ConsoleSnapshot)>;
+
+    fn screens() -> Vec<(&'static str, ConsoleSnapshot, Setup)> {
+        let none: Setup = Box::new(|_, _| {});
+        vec![
+            ("main_idle", idle(), none),
+            ("main_busy", busy(), Box::new(|_, _| {})),
+            ("main_stale", stale(), Box::new(|_, _| {})),
+            (
+                "episodes_focused",
+                busy(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Tab, KeyModifiers::NONE);
+                    key(c, s, KeyCode::Down, KeyModifiers::NONE);
+                    key(c, s, KeyCode::Down, KeyModifiers::NONE);
+                }),
+            ),
+            (
+                "help",
+                idle(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('?'), KeyModifiers::NONE);
+                }),
+            ),
+            (
+                "help_scrolled",
+                idle(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('?'), KeyModifiers::NONE);
+                    for _ in 0..30 {
+                        key(c, s, KeyCode::Down, KeyModifiers::NONE);
+                    }
+                }),
+            ),
+            (
+                "confirm_quit",
+                busy(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('c'), KeyModifiers::CONTROL);
+                }),
+            ),
+            (
+                "edit_task",
+                idle(),
+                Box::new(|c, s| {
+                    key(c, s, KeyCode::Char('E'), KeyModifiers::SHIFT);
+                    for _ in 0..6 {
+                        key(c, s, KeyCode::Backspace, KeyModifiers::NONE);
+                    }
+                    for ch in "tray".chars() {
+                        key(c, s, KeyCode::Char(ch), KeyModifiers::NONE);
+                    }
+                }),
+            ),
+            (
+                "config_notice",
+                idle(),
+                Box::new(|c, _| {
+                    c.notices.push(
+                        "/home/op/.config/untether/keymap.toml:3:21: [teleop] unknown action \"fly\"\n  fix: see keymaps/default.toml; running on the default keymap".into(),
+                    );
+                }),
+            ),
+        ]
+    }
+
+    #[test]
+    fn every_screen_at_both_sizes_in_both_themes() {
+        for theme in [Theme::dark(), Theme::light()] {
+            for (name, snap, setup) in screens() {
+                let mut c = console(&theme);
+                setup(&mut c, &snap);
+                for (w, h) in [(80, 24), (120, 40)] {
+                    let out = draw(&c, &snap, w, h);
+                    insta::assert_snapshot!(format!("{name}_{w}x{h}_{}", theme.name), out);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn quit_asks_only_while_recording() {
+        let mut c = console(&Theme::dark());
+        let e = key(&mut c, &idle(), KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(e.contains(&UiEffect::Quit));
+        let snap = busy();
+        let e = key(&mut c, &snap, KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(!e.contains(&UiEffect::Quit));
+        assert!(matches!(c.overlay, untether::ui::Overlay::Confirm(_)));
+        assert!(
+            key(&mut c, &snap, KeyCode::Char('w'), KeyModifiers::NONE).is_empty(),
+            "overlay swallows keys"
+        );
+        let e = key(&mut c, &snap, KeyCode::Char('n'), KeyModifiers::NONE);
+        assert!(e.is_empty() && c.overlay == untether::ui::Overlay::None);
+        key(&mut c, &snap, KeyCode::Char('Q'), KeyModifiers::SHIFT);
+        let e = key(&mut c, &snap, KeyCode::Char('y'), KeyModifiers::NONE);
+        assert!(e.contains(&UiEffect::Quit));
+    }
+
+    #[test]
+    fn keys_become_holds_core_actions_and_releases() {
+        use untether::input::keyboard::HoldAction;
+        use untether::teleop::{Axis, Button, CoreAction};
+        let mut c = console(&Theme::dark());
+        let s = idle();
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE),
+            vec![UiEffect::Press(
+                KeyCode::Char('w'),
+                HoldAction::Axis {
+                    axis: Axis::LeftY,
+                    value: 1.0,
+                    with: None
+                }
+            )]
+        );
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Up, KeyModifiers::NONE),
+            vec![UiEffect::Press(
+                KeyCode::Up,
+                HoldAction::Axis {
+                    axis: Axis::RightY,
+                    value: 1.0,
+                    with: Some(Button::L2)
+                }
+            )]
+        );
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('1'), KeyModifiers::NONE),
+            vec![UiEffect::Core(CoreAction::SelectArm(ArmSelection::Left))]
+        );
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
+            vec![UiEffect::Core(CoreAction::ToggleRecording)]
+        );
+        let rel = c.handle_key(
+            KeyEvent::new_with_kind(
+                KeyCode::Char('w'),
+                KeyModifiers::NONE,
+                KeyEventKind::Release,
+            ),
+            &s,
+        );
+        assert_eq!(rel, vec![UiEffect::Release(KeyCode::Char('w'))]);
+        let rep = c.handle_key(
+            KeyEvent::new_with_kind(KeyCode::Char('1'), KeyModifiers::NONE, KeyEventKind::Repeat),
+            &s,
+        );
+        assert!(rep.is_empty(), "one-shot actions ignore repeats");
+        // Opening help lets go of every held key.
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE),
+            vec![UiEffect::ReleaseAll]
+        );
+        assert!(key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE).is_empty());
+    }
+
+    #[test]
+    fn help_is_generated_from_the_keymap() {
+        let user = "[teleop]\nkeymap = [{ on = \"<F7>\", run = \"home both\", desc = \"park both arms now\" }]\n";
+        let km = Keymap::parse("u.toml", user, Some(&Keymap::default_keymap())).unwrap();
+        let mut c = Console::new(
+            km,
+            Theme::dark(),
+            KeyMode::ReleaseEvents,
+            &TeleopConfig::default(),
+        );
+        let s = idle();
+        key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE);
+        let out = draw(&c, &s, 120, 40);
+        assert!(out.contains("key release events"), "{out}");
+        let text: String = view::help_lines(&c, 200)
+            .iter()
+            .map(|l| l.to_string() + "\n")
+            .collect();
+        assert!(text.contains("<F7>  park both arms now"), "{text}");
+    }
+}
