@@ -924,10 +924,9 @@ proptest! {
                     prev_q[i] = c.arms[i].q;
                 }
                 let (v, om) = (c.base.v, c.base.w);
-                let deadman = seg.buttons & ButtonSet::default().with(Button::L2).0 != 0
-                    && !seg.stale
-                    && !seg.robot_stale
-                    && !(seg.hold && k == 0);
+                let l2 = ButtonSet(seg.buttons).contains(Button::L2);
+                let held_off = seg.stale || seg.robot_stale || (seg.hold && k == 0);
+                let deadman = l2 && !held_off;
                 if deadman {
                     prop_assert!((v - prev_base.0).abs() <= cfg.base.accel_linear * dt + 1e-12);
                     prop_assert!((om - prev_base.1).abs() <= cfg.base.accel_angular * dt + 1e-12);
