@@ -7,8 +7,8 @@ pub fn run_teleop(_args: TeleopArgs) -> anyhow::Result<i32> {
     anyhow::bail!("the console is not built yet")
 }
 
-pub fn run_review(_args: ReviewArgs) -> anyhow::Result<i32> {
-    anyhow::bail!("review is not built yet")
+pub fn run_review(args: ReviewArgs) -> anyhow::Result<i32> {
+    crate::review::run::run(args)
 }
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {

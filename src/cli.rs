@@ -101,6 +101,9 @@ pub struct ReviewArgs {
     /// Keymap TOML (layered over the default keymap).
     #[arg(long, value_name = "FILE")]
     pub keymap: Option<PathBuf>,
+    /// Write the dataset without the deleted episodes here and leave DIR untouched.
+    #[arg(long, value_name = "NEW_DIR")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]

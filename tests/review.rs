@@ -571,3 +571,277 @@ fn check_cli_exit_codes_and_json() {
     assert_eq!(v["problems"][0]["rule"], "tasks-pandas-index");
     assert_eq!(v["problems"][0]["severity"], "error");
 }
+
+// ---------------------------------------------------------------- the review app
+
+use crossterm::event::KeyCode;
+use ratatui::backend::TestBackend;
+use ratatui::Terminal;
+use untether::review::app::{update, Effect, Loaded, Mode, Msg, ReviewApp, View};
+use untether::review::sidecar::{Decision, Sidecar};
+use untether::review::view::{render, Images};
+use untether::ui::{Key, Keymap, Theme};
+
+fn app_for(dir: &Path) -> (Dataset, ReviewApp) {
+    let ds = Dataset::open(dir).unwrap();
+    let app = untether::review::run::new_app(
+        &ds,
+        Sidecar::default(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    );
+    (ds, app)
+}
+
+fn key(app: &mut ReviewApp, k: &str) -> Vec<Effect> {
+    update(app, Msg::Key(Key::parse(k).unwrap()))
+}
+
+fn typed(app: &mut ReviewApp, text: &str) {
+    for c in text.chars() {
+        update(app, Msg::Key(Key::char(c)));
+    }
+}
+
+/// Run the effects a test cares about synchronously, as the runner would.
+fn execute(ds: &Dataset, app: &mut ReviewApp, fx: Vec<Effect>) {
+    for e in fx {
+        match e {
+            Effect::LoadEpisode(ep) => {
+                let result = ds.load_episode(&ep).map_err(|e| e.to_string());
+                update(
+                    app,
+                    Msg::EpisodeLoaded {
+                        episode_index: ep.episode_index,
+                        result,
+                    },
+                );
+            }
+            Effect::DecodeFrame {
+                episode,
+                camera,
+                frame,
+            } => {
+                let result = ds
+                    .load_frame(&episode, &camera, frame)
+                    .map_err(|e| e.to_string());
+                update(
+                    app,
+                    Msg::FrameDecoded {
+                        episode_index: episode.episode_index,
+                        camera,
+                        frame,
+                        result,
+                    },
+                );
+            }
+            _ => {}
+        }
+    }
+}
+
+fn analysed(dir: &Path) -> (Dataset, ReviewApp) {
+    let (ds, mut app) = app_for(dir);
+    let m = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).map_err(|e| e.to_string());
+    update(&mut app, Msg::MetricsDone(m));
+    update(&mut app, Msg::CheckDone(full_check(dir)));
+    (ds, app)
+}
+
+fn screen(app: &ReviewApp, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    let mut images = Images::halfblocks();
+    t.draw(|f| render(f, app, &mut images)).unwrap();
+    let buf = t.backend().buffer();
+    let mut out = String::new();
+    for y in 0..h {
+        for x in 0..w {
+            out.push_str(buf[(x, y)].symbol());
+        }
+        out.push('\n');
+    }
+    out
+}
+
+#[test]
+fn triage_flow_decisions_notes_filter_sort_confirm() {
+    let (_ds, mut app) = analysed(&golden("golden"));
+    assert_eq!(app.visible.len(), 3);
+    key(&mut app, "j");
+    let fx = key(&mut app, "d");
+    let Some(Effect::SaveSidecar(s)) = fx.first() else {
+        panic!("{fx:?}")
+    };
+    assert_eq!(s.get(1).unwrap().decision, Some(Decision::Delete));
+    // d again undoes.
+    key(&mut app, "d");
+    assert!(app.sidecar.get(1).is_none());
+    key(&mut app, "d");
+
+    key(&mut app, "k");
+    key(&mut app, "r");
+    assert_eq!(
+        app.sidecar.get(0).unwrap().decision,
+        Some(Decision::NeedsReview)
+    );
+    key(&mut app, "n");
+    typed(&mut app, "gripper slips");
+    let fx = key(&mut app, "<Enter>");
+    assert!(matches!(fx.as_slice(), [Effect::SaveSidecar(_)]));
+    assert_eq!(app.sidecar.get(0).unwrap().note, "gripper slips");
+    assert_eq!(app.mode, Mode::Normal);
+
+    // Filter on the note text, then clear it.
+    key(&mut app, "/");
+    typed(&mut app, "SLIPS");
+    assert_eq!(app.visible.len(), 1);
+    assert_eq!(app.selected_episode().unwrap().episode_index, 0);
+    key(&mut app, "<Esc>");
+    assert_eq!(app.visible.len(), 3);
+
+    // Sort by length, descending: 2, 1, 0.
+    key(&mut app, "o");
+    key(&mut app, "O");
+    let order: Vec<i64> = app
+        .visible
+        .iter()
+        .map(|&r| app.episodes[r].episode_index)
+        .collect();
+    assert_eq!(order, vec![2, 1, 0]);
+
+    // Apply: asks first; "n" cancels; "y" emits the rewrite of exactly the marked episodes.
+    key(&mut app, "D");
+    assert_eq!(app.mode, Mode::ConfirmDelete(vec![1]));
+    assert!(key(&mut app, "n").is_empty());
+    assert_eq!(app.mode, Mode::Normal);
+    key(&mut app, "D");
+    assert_eq!(key(&mut app, "y"), vec![Effect::ApplyDeletions(vec![1])]);
+    assert!(matches!(app.mode, Mode::Applying(_)));
+    // Keys wait while the rewrite runs.
+    assert!(key(&mut app, "q").is_empty());
+    update(&mut app, Msg::DeleteDone(Err("disk full".into())));
+    assert_eq!(app.mode, Mode::Normal);
+    assert!(app.status.contains("disk full"));
+    assert!(!app.quit);
+    key(&mut app, "q");
+    assert!(app.quit);
+}
+
+#[test]
+fn detail_view_loads_scrubs_plays_and_switches_features() {
+    let (ds, mut app) = analysed(&golden("golden_image"));
+    key(&mut app, "j");
+    let fx = key(&mut app, "<Enter>");
+    assert_eq!(app.view, View::Detail);
+    assert!(
+        matches!(fx.as_slice(), [Effect::LoadEpisode(e), Effect::DecodeFrame { frame: 0, .. }] if e.episode_index == 1)
+    );
+    execute(&ds, &mut app, fx);
+    let d = app.detail.as_ref().unwrap();
+    assert!(matches!(&d.data, Loaded::Ready(x) if x.len == 25));
+    assert!(matches!(&d.image, Some((0, _, Ok(f))) if f.width == 128));
+    assert_eq!(app.signals[0].key, "observation.state");
+
+    let fx = key(&mut app, "l");
+    assert!(matches!(
+        fx.as_slice(),
+        [Effect::DecodeFrame { frame: 1, .. }]
+    ));
+    key(&mut app, "L");
+    assert_eq!(
+        app.detail.as_ref().unwrap().frame,
+        24,
+        "a 1 s jump clamps to the last frame"
+    );
+    assert!(key(&mut app, "l").is_empty(), "no decode past the end");
+    key(&mut app, "H");
+    assert_eq!(app.detail.as_ref().unwrap().frame, 0);
+
+    // Play: 0.1 s at 50 fps is 5 frames.
+    key(&mut app, "<Space>");
+    let fx = update(&mut app, Msg::Tick { dt_s: 0.1 });
+    assert!(matches!(
+        fx.as_slice(),
+        [Effect::DecodeFrame { frame: 5, .. }]
+    ));
+    update(&mut app, Msg::Tick { dt_s: 10.0 });
+    let d = app.detail.as_ref().unwrap();
+    assert_eq!(d.frame, 24);
+    update(&mut app, Msg::Tick { dt_s: 0.1 });
+    assert!(!app.detail.as_ref().unwrap().playing, "stops at the end");
+
+    key(&mut app, "]");
+    assert_eq!(app.detail.as_ref().unwrap().dim, Some(0));
+    key(&mut app, "[");
+    assert_eq!(app.detail.as_ref().unwrap().dim, Some(13));
+    key(&mut app, "<Tab>");
+    let d = app.detail.as_ref().unwrap();
+    assert_eq!((d.feature, d.dim), (1, None));
+    // Decisions apply to the episode on screen; the list keys move to the next episode.
+    key(&mut app, "a");
+    assert_eq!(app.sidecar.get(1).unwrap().decision, Some(Decision::Keep));
+    let fx = key(&mut app, "j");
+    assert!(matches!(fx.first(), Some(Effect::LoadEpisode(e)) if e.episode_index == 2));
+    key(&mut app, "<Esc>");
+    assert_eq!(app.view, View::Table);
+}
+
+#[test]
+fn snapshots_table_and_detail() {
+    for (w, h) in [(80u16, 24u16), (120, 40)] {
+        let (ds, mut app) = analysed(&golden("golden_image"));
+        app.sidecar.edit(1, |n| {
+            n.decision = Some(Decision::Delete);
+            n.note = "dropped the tube".into();
+        });
+        app.sidecar.edit(2, |n| n.label = "success".into());
+        insta::assert_snapshot!(format!("table_{w}x{h}"), screen(&app, w, h));
+        key(&mut app, "j");
+        let fx = key(&mut app, "<Enter>");
+        execute(&ds, &mut app, fx);
+        let fx = key(&mut app, "l");
+        execute(&ds, &mut app, fx);
+        key(&mut app, "]");
+        insta::assert_snapshot!(format!("detail_{w}x{h}"), screen(&app, w, h));
+        key(&mut app, "?");
+        insta::assert_snapshot!(format!("help_{w}x{h}"), screen(&app, w, h));
+    }
+}
+
+#[test]
+fn review_shows_problems_of_broken_datasets_without_panicking() {
+    for c in cases() {
+        let (_tmp, dir) = temp_copy(c.base);
+        (c.breaker)(&dir);
+        let Ok(ds) = Dataset::open(&dir) else {
+            // Only an unreadable info.json stops the review from opening, with a message.
+            let e = Dataset::open(&dir).unwrap_err().to_string();
+            assert!(e.contains("info.json"), "{}: {e}", c.name);
+            continue;
+        };
+        let (_, mut app) = (ds, app_for(&dir).1);
+        let m = untether::dataset::metrics::compute_all(&app_for(&dir).0, &mut |_| {})
+            .map_err(|e| e.to_string());
+        update(&mut app, Msg::MetricsDone(m));
+        update(&mut app, Msg::CheckDone(full_check(&dir)));
+        assert!(app.error_count() > 0, "{}", c.name);
+        key(&mut app, "p");
+        let s = screen(&app, 120, 40);
+        assert!(
+            s.contains(c.rule),
+            "{}: problems overlay lacks {}:\n{s}",
+            c.name,
+            c.rule
+        );
+        key(&mut app, "x");
+        let ds = app_for(&dir).0;
+        for _ in 0..app.visible.len() {
+            let fx = key(&mut app, "<Enter>");
+            execute(&ds, &mut app, fx);
+            let _ = screen(&app, 80, 24);
+            key(&mut app, "<Esc>");
+            key(&mut app, "j");
+        }
+    }
+    let _ = KeyCode::Enter;
+}

@@ -177,7 +177,7 @@ pub struct VideoRef {
     pub to_timestamp: f64,
 }
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeMeta {
     pub episode_index: i64,
     pub tasks: Vec<String>,

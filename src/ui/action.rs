@@ -67,8 +67,72 @@ pub enum Action {
     Label(EpisodeLabel),
     MarkDelete,
     ApplyDeletions,
+    /// Review-only commands (`review <cmd>`; see [`ReviewAction`]).
+    Review(ReviewAction),
     /// Unbinds the key (a user keymap's way to remove a default binding).
     Noop,
+}
+
+/// Triage commands of `untether review` (`run = "review open"`, ...).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ReviewAction {
+    Open,
+    Sort,
+    Reverse,
+    Filter,
+    FlaggedOnly,
+    Keep,
+    NeedsReview,
+    Note,
+    NextFeature,
+    PrevFeature,
+    NextDim,
+    PrevDim,
+    AllDims,
+    JumpForward,
+    JumpBack,
+    Problems,
+}
+
+impl ReviewAction {
+    pub const ALL: [ReviewAction; 16] = [
+        ReviewAction::Open,
+        ReviewAction::Sort,
+        ReviewAction::Reverse,
+        ReviewAction::Filter,
+        ReviewAction::FlaggedOnly,
+        ReviewAction::Keep,
+        ReviewAction::NeedsReview,
+        ReviewAction::Note,
+        ReviewAction::NextFeature,
+        ReviewAction::PrevFeature,
+        ReviewAction::NextDim,
+        ReviewAction::PrevDim,
+        ReviewAction::AllDims,
+        ReviewAction::JumpForward,
+        ReviewAction::JumpBack,
+        ReviewAction::Problems,
+    ];
+    pub fn name(self) -> &'static str {
+        match self {
+            ReviewAction::Open => "open",
+            ReviewAction::Sort => "sort",
+            ReviewAction::Reverse => "reverse",
+            ReviewAction::Filter => "filter",
+            ReviewAction::FlaggedOnly => "flagged",
+            ReviewAction::Keep => "keep",
+            ReviewAction::NeedsReview => "needs_review",
+            ReviewAction::Note => "note",
+            ReviewAction::NextFeature => "next_feature",
+            ReviewAction::PrevFeature => "prev_feature",
+            ReviewAction::NextDim => "next_dim",
+            ReviewAction::PrevDim => "prev_dim",
+            ReviewAction::AllDims => "all_dims",
+            ReviewAction::JumpForward => "jump_forward",
+            ReviewAction::JumpBack => "jump_back",
+            ReviewAction::Problems => "problems",
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -80,7 +144,8 @@ pub const ACTION_GRAMMAR: &str = "axis <left_x|left_y|right_x|right_y> <+1|-1> [
 select <left|right|both>, speed <up|down>, record, discard, home <selected|left|right|both>, \
 sleep <left|right|both>, stop, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
-label <success|failure|clear>, mark_delete, apply_deletions, noop";
+label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
+needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems>, noop";
 
 fn button_names() -> String {
     Button::ALL
@@ -210,8 +275,15 @@ impl std::str::FromStr for Action {
             })),
             "mark_delete" => simple(Action::MarkDelete),
             "apply_deletions" => simple(Action::ApplyDeletions),
+            "review" if words.len() == 2 => ReviewAction::ALL
+                .iter()
+                .find(|a| a.name() == words[1])
+                .map(|a| Action::Review(*a))
+                .ok_or_else(|| ActionParseError {
+                    message: format!("unknown review command \"{}\"", words[1]),
+                }),
             "noop" => simple(Action::Noop),
-            "hold" | "select" | "speed" | "home" | "sleep" | "label" => Err(bad_arity()),
+            "hold" | "select" | "speed" | "home" | "sleep" | "label" | "review" => Err(bad_arity()),
             _ => Err(ActionParseError {
                 message: format!("unknown action \"{s}\""),
             }),
@@ -271,6 +343,7 @@ impl fmt::Display for Action {
             ),
             Action::MarkDelete => write!(f, "mark_delete"),
             Action::ApplyDeletions => write!(f, "apply_deletions"),
+            Action::Review(r) => write!(f, "review {}", r.name()),
             Action::Noop => write!(f, "noop"),
         }
     }

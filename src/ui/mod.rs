@@ -7,7 +7,7 @@ pub mod config_file;
 pub mod keymap;
 pub mod theme;
 
-pub use action::{Action, Key};
+pub use action::{Action, Key, ReviewAction};
 pub use config_file::ConfigFileError;
 pub use keymap::{Context, Keymap};
 pub use theme::{Role, Theme};

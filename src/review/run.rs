@@ -1,0 +1,337 @@
+//! The edge of `untether review`: terminal, input thread, background workers (check, metrics,
+//! episode loading, frame decoding with a cache, the delete rewrite) and the effect executor.
+//! All decisions are made in `app::update`; this file only moves data.
+
+use super::app::{update, Effect, Msg, ReviewApp};
+use super::sidecar::{self, Sidecar};
+use super::view::{self, Images};
+use crate::cli::ReviewArgs;
+use crate::dataset::check::{self, CheckOptions};
+use crate::dataset::metrics;
+use crate::dataset::read::{Dataset, EpisodeMeta, Frame};
+use crate::ui::{Key, Keymap, Theme};
+use crossbeam_channel::{unbounded, Receiver, Sender};
+use crossterm::event::{Event, KeyEventKind};
+use std::collections::{HashMap, VecDeque};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Decoded frames kept for scrubbing back and forth.
+const FRAME_CACHE: usize = 256;
+
+enum Job {
+    /// The dataset was rewritten: read the new one from now on.
+    Reopen(Arc<Dataset>),
+    Episode(EpisodeMeta),
+    Frame {
+        episode: EpisodeMeta,
+        camera: String,
+        frame: usize,
+    },
+}
+
+/// Loads episodes and decodes frames off the UI thread. While the user scrubs, only the newest
+/// frame request is decoded; older ones are dropped.
+fn spawn_loader(ds: Arc<Dataset>, jobs: Receiver<Job>, tx: Sender<Msg>) {
+    std::thread::spawn(move || {
+        let mut ds = ds;
+        let mut cache: HashMap<(i64, String, usize), Frame> = HashMap::new();
+        let mut order: VecDeque<(i64, String, usize)> = VecDeque::new();
+        while let Ok(first) = jobs.recv() {
+            let mut pending = vec![first];
+            pending.extend(jobs.try_iter());
+            // Episodes first (all of them, cheap); then only the last frame request.
+            let mut last_frame = None;
+            for j in pending {
+                match j {
+                    Job::Reopen(d) => {
+                        ds = d;
+                        cache.clear();
+                        order.clear();
+                        last_frame = None;
+                    }
+                    Job::Episode(ep) => {
+                        let result = ds.load_episode(&ep).map_err(|e| e.to_string());
+                        let _ = tx.send(Msg::EpisodeLoaded {
+                            episode_index: ep.episode_index,
+                            result,
+                        });
+                    }
+                    f @ Job::Frame { .. } => last_frame = Some(f),
+                }
+            }
+            if let Some(Job::Frame {
+                episode,
+                camera,
+                frame,
+            }) = last_frame
+            {
+                let key = (episode.episode_index, camera.clone(), frame);
+                let result = match cache.get(&key) {
+                    Some(f) => Ok(f.clone()),
+                    None => {
+                        let r = ds.load_frame(&episode, &camera, frame);
+                        if let Ok(f) = &r {
+                            cache.insert(key.clone(), f.clone());
+                            order.push_back(key);
+                            while order.len() > FRAME_CACHE {
+                                if let Some(old) = order.pop_front() {
+                                    cache.remove(&old);
+                                }
+                            }
+                        }
+                        r.map_err(|e| e.to_string())
+                    }
+                };
+                let _ = tx.send(Msg::FrameDecoded {
+                    episode_index: episode.episode_index,
+                    camera,
+                    frame,
+                    result,
+                });
+            }
+        }
+    });
+}
+
+fn spawn_analysis(ds: Arc<Dataset>, tx: Sender<Msg>) {
+    let t2 = tx.clone();
+    let d2 = ds.clone();
+    std::thread::spawn(move || {
+        let rep = check::check(&d2.root, CheckOptions::default());
+        let _ = t2.send(Msg::CheckDone(rep));
+    });
+    std::thread::spawn(move || {
+        let mut last = Instant::now();
+        let r = metrics::compute_all(&ds, &mut |p| {
+            if last.elapsed() > Duration::from_millis(100) {
+                last = Instant::now();
+                let _ = tx.send(Msg::MetricsProgress(p));
+            }
+        });
+        let _ = tx.send(Msg::MetricsDone(r.map_err(|e| e.to_string())));
+    });
+}
+
+/// Delete `episodes` from `dir` safely: build the new dataset beside it, check it with our own
+/// check, and only then put it in place (at `out`, or swapped with `dir`). Returns where it is.
+pub fn apply_deletions(
+    dir: &Path,
+    episodes: &[u64],
+    out: Option<&Path>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<PathBuf, String> {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dataset".into());
+    let parent = dir.parent().unwrap_or(Path::new("."));
+    let staging = parent.join(format!(".{name}.untether-new-{}", std::process::id()));
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| format!("{}: {e}", staging.display()))?;
+    }
+    if let Some(o) = out {
+        if o.exists() {
+            return Err(format!(
+                "{} already exists; pick a new --out folder",
+                o.display()
+            ));
+        }
+    }
+    delete_into(dir, episodes, &staging, &mut |p| progress(0.9 * p))?;
+    let rep = check::check(&staging, CheckOptions::default());
+    progress(0.97);
+    if !rep.is_clean() {
+        let first = rep
+            .problems
+            .iter()
+            .find(|p| p.severity == check::Severity::Error)
+            .map(|p| p.to_string())
+            .unwrap_or_default();
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(format!(
+            "the rewritten dataset failed the check ({} error(s), e.g. {first}); nothing was changed",
+            rep.errors()
+        ));
+    }
+    let target = match out {
+        Some(o) => {
+            std::fs::rename(&staging, o).map_err(|e| format!("{}: {e}", o.display()))?;
+            o.to_path_buf()
+        }
+        None => {
+            let old = parent.join(format!(".{name}.untether-old-{}", std::process::id()));
+            std::fs::rename(dir, &old).map_err(|e| format!("{}: {e}", dir.display()))?;
+            if let Err(e) = std::fs::rename(&staging, dir) {
+                // Put the original back: the user must never be left without a dataset.
+                let _ = std::fs::rename(&old, dir);
+                return Err(format!("{}: {e}", dir.display()));
+            }
+            let _ = std::fs::remove_dir_all(&old);
+            dir.to_path_buf()
+        }
+    };
+    progress(1.0);
+    Ok(target)
+}
+
+/// The dataset helper's safe rewrite (dataset::delete), writing the result to `staging`.
+fn delete_into(
+    _dir: &Path,
+    _episodes: &[u64],
+    _staging: &Path,
+    _progress: &mut dyn FnMut(f64),
+) -> Result<(), String> {
+    Err("the dataset rewrite (dataset::delete) is not in this build yet".into())
+}
+
+pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
+    let ds = Dataset::open(&args.dir).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let cfg_dir = crate::ui::config_file::config_dir();
+    let theme = crate::ui::theme::load_theme(args.theme.as_deref(), cfg_dir.as_deref())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), cfg_dir.as_deref())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut sidecar_path = sidecar::path_for(&args.dir);
+    let sc = Sidecar::load(&sidecar_path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut app = new_app(&ds, sc, keymap.value, theme.value);
+    for w in [theme.warning, keymap.warning].into_iter().flatten() {
+        app.warnings.push(w.to_string());
+    }
+    let ds = Arc::new(ds);
+    let (tx, rx) = unbounded::<Msg>();
+    let (job_tx, job_rx) = unbounded::<Job>();
+    spawn_loader(ds.clone(), job_rx, tx.clone());
+    spawn_analysis(ds.clone(), tx.clone());
+    {
+        let tx = tx.clone();
+        std::thread::spawn(move || loop {
+            match crossterm::event::read() {
+                Ok(Event::Key(k)) if k.kind != KeyEventKind::Release => {
+                    if tx.send(Msg::Key(Key::from_event(&k))).is_err() {
+                        break;
+                    }
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        });
+    }
+    let picker = ratatui_image::picker::Picker::from_query_stdio()
+        .unwrap_or_else(|_| ratatui_image::picker::Picker::halfblocks());
+    let mut images = Images::new(picker);
+    let mut terminal = ratatui::init();
+    let mut dir = args.dir.clone();
+    let mut last = Instant::now();
+    let result: anyhow::Result<()> = (|| {
+        while !app.quit {
+            terminal.draw(|f| view::render(f, &app, &mut images))?;
+            let mut msgs = Vec::new();
+            if let Ok(m) = rx.recv_timeout(Duration::from_millis(33)) {
+                msgs.push(m);
+                msgs.extend(rx.try_iter());
+            }
+            let now = Instant::now();
+            msgs.push(Msg::Tick {
+                dt_s: (now - last).as_secs_f64(),
+            });
+            last = now;
+            for m in msgs {
+                for fx in update(&mut app, m) {
+                    match fx {
+                        Effect::Quit => {}
+                        Effect::LoadEpisode(ep) => {
+                            let _ = job_tx.send(Job::Episode(ep));
+                        }
+                        Effect::DecodeFrame {
+                            episode,
+                            camera,
+                            frame,
+                        } => {
+                            let _ = job_tx.send(Job::Frame {
+                                episode,
+                                camera,
+                                frame,
+                            });
+                        }
+                        Effect::SaveSidecar(s) => {
+                            if let Err(e) = s.save(&sidecar_path) {
+                                app.status = e.to_string();
+                            }
+                        }
+                        Effect::ApplyDeletions(eps) => {
+                            let tx = tx.clone();
+                            let jobs = job_tx.clone();
+                            let src = dir.clone();
+                            let out = args.out.clone();
+                            std::thread::spawn(move || {
+                                let mut last = Instant::now();
+                                let r = apply_deletions(&src, &eps, out.as_deref(), &mut |p| {
+                                    if last.elapsed() > Duration::from_millis(100) {
+                                        last = Instant::now();
+                                        let _ = tx.send(Msg::DeleteProgress(p));
+                                    }
+                                });
+                                let msg = match r.and_then(|target| {
+                                    Dataset::open(&target)
+                                        .map(|d| (target, d))
+                                        .map_err(|e| e.to_string())
+                                }) {
+                                    Ok((target, d)) => {
+                                        let _ = tx.send(Msg::DeleteProgress(1.0));
+                                        let _ = tx.send(Msg::CheckDone(check::check(
+                                            &target,
+                                            CheckOptions::default(),
+                                        )));
+                                        let d = Arc::new(d);
+                                        let _ = jobs.send(Job::Reopen(d.clone()));
+                                        let m = metrics::compute_all(&d, &mut |_| {});
+                                        let episodes = d.episodes.clone();
+                                        let _ = tx.send(Msg::DeleteDone(Ok((eps, episodes))));
+                                        let _ =
+                                            tx.send(Msg::MetricsDone(m.map_err(|e| e.to_string())));
+                                        Some(target)
+                                    }
+                                    Err(e) => {
+                                        let _ = tx.send(Msg::DeleteDone(Err(e)));
+                                        None
+                                    }
+                                };
+                                let _ = msg;
+                            });
+                            if let Some(o) = &args.out {
+                                dir = o.clone();
+                                sidecar_path = sidecar::path_for(o);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    })();
+    ratatui::restore();
+    result?;
+    Ok(0)
+}
+
+/// The review core for an opened dataset.
+pub fn new_app(ds: &Dataset, sc: Sidecar, keymap: Keymap, theme: Theme) -> ReviewApp {
+    let title = ds
+        .root
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| ds.root.display().to_string());
+    let mut app = ReviewApp::new(
+        title,
+        ds.fps(),
+        ds.episodes.clone(),
+        &ds.info.features,
+        sc,
+        keymap,
+        theme,
+    );
+    app.warnings = ds.warnings.clone();
+    app
+}

@@ -1,0 +1,755 @@
+//! Drawing `untether review` from a [`ReviewApp`]: the episode table, the detail view (plots,
+//! timeline, camera), overlays (help from the keymap, problems, prompts, confirm, progress).
+//! Styles come from theme roles only; key names come from the keymap only.
+
+use super::app::{Loaded, Mode, ReviewApp, View};
+use crate::dataset::check::Severity;
+use crate::ui::{Action, Context, ReviewAction, Role};
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::style::{Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{
+    Axis, Block, Borders, Cell, Chart, Clear, Dataset as ChartData, Gauge, GraphType, Paragraph,
+    Row, Table, TableState, Wrap,
+};
+use ratatui::Frame;
+use ratatui_image::picker::Picker;
+use ratatui_image::protocol::Protocol;
+use ratatui_image::{Image, Resize};
+
+/// The terminal-graphics side of the camera panel (kept by the runner between draws).
+pub struct Images {
+    pub picker: Picker,
+    cached: Option<((i64, String, usize), Rect, Protocol)>,
+}
+
+impl Images {
+    pub fn new(picker: Picker) -> Images {
+        Images {
+            picker,
+            cached: None,
+        }
+    }
+    /// Half blocks: works in every terminal (and in tests).
+    pub fn halfblocks() -> Images {
+        Images::new(Picker::halfblocks())
+    }
+}
+
+const PALETTE: [Role; 8] = [
+    Role::Accent,
+    Role::Ok,
+    Role::Warn,
+    Role::Halt,
+    Role::Key,
+    Role::Header,
+    Role::Title,
+    Role::Recording,
+];
+
+fn key_of(app: &ReviewApp, a: Action) -> String {
+    app.keymap
+        .key_label(Context::Review, &a)
+        .unwrap_or_else(|| "?".into())
+}
+
+fn hints(app: &ReviewApp, list: &[(Action, &str)]) -> Line<'static> {
+    let mut spans = Vec::new();
+    for (a, label) in list {
+        if let Some(k) = app.keymap.key_label(Context::Review, a) {
+            spans.push(Span::styled(k, app.theme.style(Role::Key)));
+            spans.push(Span::styled(
+                format!(" {label}  "),
+                app.theme.style(Role::Dim),
+            ));
+        }
+    }
+    Line::from(spans)
+}
+
+pub fn render(f: &mut Frame, app: &ReviewApp, images: &mut Images) {
+    let area = f.area();
+    f.render_widget(Block::default().style(app.theme.style(Role::Text)), area);
+    match app.view {
+        View::Table => render_table(f, app, area),
+        View::Detail => render_detail(f, app, area, images),
+    }
+    render_overlay(f, app, area);
+}
+
+fn header_line(app: &ReviewApp) -> Line<'static> {
+    let th = &app.theme;
+    let frames: u64 = app.episodes.iter().map(|e| e.length).sum();
+    let mut spans = vec![
+        Span::styled(format!(" {} ", app.title), th.style(Role::Title)),
+        Span::styled(
+            format!(
+                " {} episodes · {} frames · {} fps · {} camera(s) ",
+                app.episodes.len(),
+                frames,
+                app.fps,
+                app.cameras.len()
+            ),
+            th.style(Role::Dim),
+        ),
+    ];
+    match app.metrics_progress {
+        Some(p) => spans.push(Span::styled(
+            format!(" metrics {:>3.0}% ", p * 100.0),
+            th.style(Role::Warn),
+        )),
+        None if app.metrics_error.is_some() => {
+            spans.push(Span::styled(" metrics failed ", th.style(Role::Halt)))
+        }
+        None => {}
+    }
+    match &app.problems {
+        None => spans.push(Span::styled(" checking… ", th.style(Role::Dim))),
+        Some(_) if app.error_count() > 0 => spans.push(Span::styled(
+            format!(" {} problem(s) ", app.error_count()),
+            th.style(Role::Halt),
+        )),
+        Some(_) => spans.push(Span::styled(" check ok ", th.style(Role::Ok))),
+    }
+    Line::from(spans)
+}
+
+fn fmt_opt(v: Option<f64>, f: impl Fn(f64) -> String) -> String {
+    v.map(f).unwrap_or_else(|| "·".into())
+}
+
+fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
+    let th = &app.theme;
+    let wide = area.width >= 110;
+    let chunks = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([
+            Constraint::Length(1),
+            Constraint::Min(3),
+            Constraint::Length(1),
+            Constraint::Length(1),
+        ])
+        .split(area);
+    f.render_widget(Paragraph::new(header_line(app)), chunks[0]);
+
+    let mut head = vec![
+        "ep", "len", "dur s", "decision", "label", "flags", "idle", "jerk", "lag ms",
+    ];
+    if wide {
+        head.extend(["grip", "drop", "task", "note"]);
+    } else {
+        head.push("task");
+    }
+    let rows: Vec<Row> = app
+        .visible
+        .iter()
+        .map(|&r| {
+            let e = &app.episodes[r];
+            let m = app.metrics.get(r).and_then(|m| m.as_ref());
+            let n = app.sidecar.get(e.episode_index);
+            let decision = n.and_then(|n| n.decision);
+            let flags = m
+                .map(|m| {
+                    m.flags
+                        .iter()
+                        .map(|f| f.label())
+                        .collect::<Vec<_>>()
+                        .join(",")
+                })
+                .unwrap_or_default();
+            let mut cells = vec![
+                Cell::from(e.episode_index.to_string()),
+                Cell::from(e.length.to_string()),
+                Cell::from(format!("{:.1}", e.duration_s(app.fps))),
+                Cell::from(decision.map(|d| d.label()).unwrap_or("")).style(match decision {
+                    Some(super::sidecar::Decision::Delete) => th.style(Role::Halt),
+                    Some(super::sidecar::Decision::NeedsReview) => th.style(Role::Warn),
+                    Some(super::sidecar::Decision::Keep) => th.style(Role::Ok),
+                    None => th.style(Role::Dim),
+                }),
+                Cell::from(n.map(|n| n.label.clone()).unwrap_or_default()),
+                Cell::from(flags).style(th.style(Role::Warn)),
+                Cell::from(fmt_opt(m.and_then(|m| m.idle_fraction), |v| {
+                    format!("{:.0}%", v * 100.0)
+                })),
+                Cell::from(fmt_opt(m.and_then(|m| m.jerk_rms), |v| format!("{v:.3}"))),
+                Cell::from(fmt_opt(m.and_then(|m| m.lag_s), |v| {
+                    format!("{:.0}", v * 1000.0)
+                })),
+            ];
+            if wide {
+                cells.push(Cell::from(fmt_opt(m.and_then(|m| m.gripper_travel), |v| {
+                    format!("{v:.2}")
+                })));
+                cells.push(Cell::from(
+                    m.map(|m| (m.dropped_frames + m.duplicate_frames).to_string())
+                        .unwrap_or_else(|| "·".into()),
+                ));
+            }
+            cells.push(Cell::from(e.task_label()));
+            if wide {
+                cells.push(Cell::from(n.map(|n| n.note.clone()).unwrap_or_default()));
+            }
+            Row::new(cells)
+        })
+        .collect();
+    let mut widths = vec![
+        Constraint::Length(5),
+        Constraint::Length(6),
+        Constraint::Length(6),
+        Constraint::Length(8),
+        Constraint::Length(7),
+        Constraint::Length(9),
+        Constraint::Length(5),
+        Constraint::Length(7),
+        Constraint::Length(6),
+    ];
+    if wide {
+        widths.extend([
+            Constraint::Length(5),
+            Constraint::Length(4),
+            Constraint::Min(16),
+            Constraint::Min(10),
+        ]);
+    } else {
+        widths.push(Constraint::Min(8));
+    }
+    let title = format!(
+        " episodes {}/{} · sort {}{}{}{} ",
+        app.visible.len(),
+        app.episodes.len(),
+        app.sort.name(),
+        if app.descending { " ↓" } else { " ↑" },
+        if app.filter.is_empty() {
+            String::new()
+        } else {
+            format!(" · filter \"{}\"", app.filter)
+        },
+        if app.flagged_only {
+            " · flagged only"
+        } else {
+            ""
+        }
+    );
+    let table = Table::new(rows, widths)
+        .header(Row::new(head).style(th.style(Role::Header)))
+        .block(
+            Block::default()
+                .borders(Borders::ALL)
+                .border_style(th.style(Role::Border))
+                .title(Span::styled(title, th.style(Role::Title))),
+        )
+        .row_highlight_style(th.style(Role::Selection));
+    let mut state = TableState::default().with_selected(Some(app.selected));
+    f.render_stateful_widget(table, chunks[1], &mut state);
+    f.render_widget(
+        Paragraph::new(Span::styled(app.status.clone(), th.style(Role::Accent))),
+        chunks[2],
+    );
+    f.render_widget(
+        Paragraph::new(hints(
+            app,
+            &[
+                (Action::Review(ReviewAction::Open), "open"),
+                (Action::Review(ReviewAction::Keep), "keep"),
+                (Action::MarkDelete, "delete"),
+                (Action::Review(ReviewAction::NeedsReview), "review?"),
+                (Action::Review(ReviewAction::Note), "note"),
+                (Action::Review(ReviewAction::Filter), "filter"),
+                (Action::Review(ReviewAction::Sort), "sort"),
+                (Action::ApplyDeletions, "apply"),
+                (Action::Help, "help"),
+                (Action::Quit, "quit"),
+            ],
+        )),
+        chunks[3],
+    );
+}
+
+fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images) {
+    let th = &app.theme;
+    let Some(d) = app.detail.as_ref() else {
+        return;
+    };
+    let chunks = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([
+            Constraint::Length(1),
+            Constraint::Min(6),
+            Constraint::Length(1),
+            Constraint::Length(1),
+            Constraint::Length(1),
+            Constraint::Length(1),
+        ])
+        .split(area);
+    let e = &d.episode;
+    let notes = app.sidecar.get(e.episode_index);
+    let mut head = vec![
+        Span::styled(
+            format!(" episode {} ", e.episode_index),
+            th.style(Role::Title),
+        ),
+        Span::styled(
+            format!(
+                " {} frames · {:.2} s · {} ",
+                e.length,
+                e.duration_s(app.fps),
+                e.task_label()
+            ),
+            th.style(Role::Dim),
+        ),
+    ];
+    if let Some(dec) = notes.and_then(|n| n.decision) {
+        head.push(Span::styled(
+            format!(" {} ", dec.label()),
+            th.style(Role::Warn),
+        ));
+    }
+    if let Some(n) = notes.filter(|n| !n.note.is_empty()) {
+        head.push(Span::styled(
+            format!(" “{}”", n.note),
+            th.style(Role::Accent),
+        ));
+    }
+    f.render_widget(Paragraph::new(Line::from(head)), chunks[0]);
+
+    let main = if app.cameras.is_empty() {
+        vec![Rect::default(), chunks[1]]
+    } else {
+        Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(40), Constraint::Percentage(60)])
+            .split(chunks[1])
+            .to_vec()
+    };
+    if !app.cameras.is_empty() {
+        render_camera(f, app, main[0], images);
+    }
+    render_chart(f, app, main[1]);
+
+    // Values at the cursor.
+    let values = match (&d.data, app.signals.get(d.feature)) {
+        (Loaded::Ready(data), Some(feat)) => match data.column(&feat.key) {
+            Some(s) => {
+                let dims: Vec<usize> = match d.dim {
+                    Some(x) => vec![x],
+                    None => (0..s.dim).collect(),
+                };
+                dims.iter()
+                    .map(|&k| {
+                        format!(
+                            "{}={}",
+                            feat.dim_name(k),
+                            s.get(d.frame, k)
+                                .map(|v| format!("{v:.3}"))
+                                .unwrap_or_else(|| "·".into())
+                        )
+                    })
+                    .collect::<Vec<_>>()
+                    .join("  ")
+            }
+            None => format!("no column '{}' in the data", feat.key),
+        },
+        _ => String::new(),
+    };
+    f.render_widget(
+        Paragraph::new(Span::styled(format!(" {values}"), th.style(Role::Text))),
+        chunks[2],
+    );
+    let len = e.length.max(1) as f64;
+    let ratio = ((d.frame as f64 + 1.0) / len).clamp(0.0, 1.0);
+    let label = format!(
+        "{} frame {}/{} · {:.2}/{:.2} s",
+        if d.playing { "▶" } else { "⏸" },
+        d.frame,
+        e.length.saturating_sub(1),
+        d.frame as f64 / app.fps.max(1.0),
+        e.duration_s(app.fps)
+    );
+    f.render_widget(
+        Gauge::default()
+            .ratio(ratio)
+            .label(label)
+            .gauge_style(th.style(Role::Gauge)),
+        chunks[3],
+    );
+    f.render_widget(
+        Paragraph::new(Span::styled(app.status.clone(), th.style(Role::Accent))),
+        chunks[4],
+    );
+    f.render_widget(
+        Paragraph::new(hints(
+            app,
+            &[
+                (Action::PlayPause, "play"),
+                (Action::StepForward, "frame"),
+                (Action::Review(ReviewAction::JumpForward), "1 s"),
+                (Action::Review(ReviewAction::NextFeature), "feature"),
+                (Action::Review(ReviewAction::NextDim), "dim"),
+                (Action::NextCamera, "camera"),
+                (Action::Review(ReviewAction::Keep), "keep"),
+                (Action::MarkDelete, "delete"),
+                (Action::Back, "back"),
+                (Action::Help, "help"),
+            ],
+        )),
+        chunks[5],
+    );
+}
+
+fn render_camera(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images) {
+    let th = &app.theme;
+    let Some(d) = app.detail.as_ref() else {
+        return;
+    };
+    let cam = app.cameras.get(d.camera);
+    let short = cam
+        .map(|c| c.key.rsplit('.').next().unwrap_or(&c.key).to_string())
+        .unwrap_or_default();
+    let shown = d.image.as_ref().map(|(fr, _, _)| *fr);
+    let title = match shown {
+        Some(fr) if fr != d.frame => format!(" {short} · frame {fr} (decoding {}…) ", d.frame),
+        Some(fr) => format!(" {short} · frame {fr} "),
+        None => format!(" {short} "),
+    };
+    let block = Block::default()
+        .borders(Borders::ALL)
+        .border_style(th.style(Role::Border))
+        .title(Span::styled(title, th.style(Role::Title)));
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    match &d.image {
+        None => f.render_widget(
+            Paragraph::new(Span::styled("decoding…", th.style(Role::Dim))),
+            inner,
+        ),
+        Some((_, _, Err(e))) => f.render_widget(
+            Paragraph::new(Span::styled(e.clone(), th.style(Role::Halt))).wrap(Wrap { trim: true }),
+            inner,
+        ),
+        Some((fr, camkey, Ok(img))) => {
+            let key = (d.episode.episode_index, camkey.clone(), *fr);
+            let fresh = matches!(&images.cached, Some((k, a, _)) if *k == key && *a == inner);
+            if !fresh {
+                let Some(buf) = image::RgbImage::from_raw(img.width, img.height, img.rgb.clone())
+                else {
+                    return;
+                };
+                let dynimg = image::DynamicImage::ImageRgb8(buf);
+                match images
+                    .picker
+                    .new_protocol(dynimg, inner.as_size(), Resize::Scale(None))
+                {
+                    Ok(p) => images.cached = Some((key, inner, p)),
+                    Err(e) => {
+                        f.render_widget(Paragraph::new(e.to_string()), inner);
+                        return;
+                    }
+                }
+            }
+            if let Some((_, _, p)) = &images.cached {
+                f.render_widget(Image::new(p), inner);
+            }
+        }
+    }
+}
+
+fn render_chart(f: &mut Frame, app: &ReviewApp, area: Rect) {
+    let th = &app.theme;
+    let Some(d) = app.detail.as_ref() else {
+        return;
+    };
+    let Some(feat) = app.signals.get(d.feature) else {
+        f.render_widget(
+            Paragraph::new("no vector features to plot")
+                .block(Block::default().borders(Borders::ALL)),
+            area,
+        );
+        return;
+    };
+    let title = format!(
+        " {} [{}] ({}/{}) ",
+        feat.key,
+        match d.dim {
+            Some(k) => feat.dim_name(k),
+            None => format!("all {}", feat.dim()),
+        },
+        d.feature + 1,
+        app.signals.len()
+    );
+    let block = Block::default()
+        .borders(Borders::ALL)
+        .border_style(th.style(Role::Border))
+        .title(Span::styled(title, th.style(Role::Title)));
+    let data = match &d.data {
+        Loaded::Loading => {
+            f.render_widget(Paragraph::new("loading…").block(block), area);
+            return;
+        }
+        Loaded::Failed(e) => {
+            f.render_widget(
+                Paragraph::new(Span::styled(e.clone(), th.style(Role::Halt)))
+                    .wrap(Wrap { trim: true })
+                    .block(block),
+                area,
+            );
+            return;
+        }
+        Loaded::Ready(x) => x,
+    };
+    let Some(s) = data.column(&feat.key) else {
+        f.render_widget(
+            Paragraph::new(format!("no column '{}' in the data file", feat.key)).block(block),
+            area,
+        );
+        return;
+    };
+    let dt = 1.0 / app.fps.max(1.0);
+    let dims: Vec<usize> = match d.dim {
+        Some(k) if k < s.dim => vec![k],
+        _ => (0..s.dim).collect(),
+    };
+    let series: Vec<Vec<(f64, f64)>> = dims
+        .iter()
+        .map(|&k| {
+            (0..s.len())
+                .filter_map(|r| {
+                    let v = s.get(r, k)? as f64;
+                    v.is_finite().then_some((r as f64 * dt, v))
+                })
+                .collect()
+        })
+        .collect();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in series.iter().flatten() {
+        lo = lo.min(p.1);
+        hi = hi.max(p.1);
+    }
+    if !lo.is_finite() {
+        lo = 0.0;
+        hi = 1.0;
+    }
+    if hi - lo < 1e-9 {
+        lo -= 0.5;
+        hi += 0.5;
+    }
+    let t_end = (s.len().max(2) - 1) as f64 * dt;
+    let t_cur = d.frame as f64 * dt;
+    let cursor = vec![(t_cur, lo), (t_cur, hi)];
+    let mut sets: Vec<ChartData> = series
+        .iter()
+        .zip(&dims)
+        .enumerate()
+        .map(|(i, (pts, &k))| {
+            ChartData::default()
+                .name(feat.dim_name(k))
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(th.style(PALETTE[i % PALETTE.len()]))
+                .data(pts)
+        })
+        .collect();
+    sets.push(
+        ChartData::default()
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(th.style(Role::Dim).add_modifier(Modifier::BOLD))
+            .data(&cursor),
+    );
+    let chart = Chart::new(sets)
+        .block(block)
+        .x_axis(
+            Axis::default()
+                .style(th.style(Role::Dim))
+                .bounds([0.0, t_end])
+                .labels([
+                    Line::from("0 s"),
+                    Line::from(format!("{:.1} s", t_end / 2.0)),
+                    Line::from(format!("{t_end:.1} s")),
+                ]),
+        )
+        .y_axis(
+            Axis::default()
+                .style(th.style(Role::Dim))
+                .bounds([lo, hi])
+                .labels([
+                    Line::from(format!("{lo:.2}")),
+                    Line::from(format!("{hi:.2}")),
+                ]),
+        )
+        .hidden_legend_constraints((Constraint::Ratio(1, 3), Constraint::Ratio(1, 2)));
+    let chart = if dims.len() > 4 {
+        chart.legend_position(None)
+    } else {
+        chart
+    };
+    f.render_widget(chart, area);
+}
+
+fn centered(area: Rect, w: u16, h: u16) -> Rect {
+    let w = w.min(area.width);
+    let h = h.min(area.height);
+    Rect {
+        x: area.x + (area.width - w) / 2,
+        y: area.y + (area.height - h) / 2,
+        width: w,
+        height: h,
+    }
+}
+
+fn overlay_block<'a>(app: &ReviewApp, title: &'a str) -> Block<'a> {
+    Block::default()
+        .borders(Borders::ALL)
+        .border_style(app.theme.style(Role::BorderFocus))
+        .title(Span::styled(title, app.theme.style(Role::Title)))
+        .style(app.theme.style(Role::Text))
+}
+
+fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
+    let th = &app.theme;
+    match &app.mode {
+        Mode::Normal => {}
+        Mode::Help => {
+            // One entry per action (keys joined), in two columns when they do not fit in one.
+            let mut entries: Vec<(String, String)> = Vec::new();
+            for b in app.keymap.section(Context::Review) {
+                if matches!(b.run, Action::Noop) {
+                    continue;
+                }
+                match entries.iter_mut().find(|(_, d)| *d == b.desc) {
+                    Some(e) => e.0 = format!("{}/{}", e.0, b.on),
+                    None => entries.push((b.on.to_string(), b.desc.clone())),
+                }
+            }
+            let rows_avail = area.height.saturating_sub(2).max(1) as usize;
+            let cols = if entries.len() > rows_avail { 2 } else { 1 };
+            let per_col = entries.len().div_ceil(cols);
+            let col_w = 38usize;
+            let mut lines: Vec<Line> = Vec::new();
+            for r in 0..per_col {
+                let mut spans = Vec::new();
+                for c in 0..cols {
+                    if let Some((k, d)) = entries.get(c * per_col + r) {
+                        let k = format!("{k:>13} ");
+                        let d = format!("{d:<w$}", w = col_w - 14);
+                        spans.push(Span::styled(k, th.style(Role::Key)));
+                        spans.push(Span::styled(d, th.style(Role::Text)));
+                    }
+                }
+                lines.push(Line::from(spans));
+            }
+            let r = centered(area, (col_w * cols) as u16 + 2, per_col as u16 + 2);
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Paragraph::new(lines).block(overlay_block(app, " keys (any key closes) ")),
+                r,
+            );
+        }
+        Mode::Problems => {
+            let mut lines: Vec<Line> = Vec::new();
+            for w in &app.warnings {
+                lines.push(Line::from(Span::styled(w.clone(), th.style(Role::Warn))));
+            }
+            match &app.problems {
+                None => lines.push(Line::from("the check is still running…")),
+                Some(p) if p.is_empty() && app.warnings.is_empty() => lines.push(Line::from(
+                    Span::styled("no problems found", th.style(Role::Ok)),
+                )),
+                Some(p) => {
+                    for p in p {
+                        let role = if p.severity == Severity::Error {
+                            Role::Halt
+                        } else {
+                            Role::Warn
+                        };
+                        lines.push(Line::from(Span::styled(p.to_string(), th.style(role))));
+                    }
+                }
+            }
+            let r = centered(
+                area,
+                area.width.saturating_sub(4),
+                area.height.saturating_sub(4),
+            );
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Paragraph::new(lines)
+                    .wrap(Wrap { trim: false })
+                    .block(overlay_block(app, " dataset check (any key closes) ")),
+                r,
+            );
+        }
+        Mode::Filter(t) | Mode::Note { text: t, .. } => {
+            let title = match &app.mode {
+                Mode::Note { episode, .. } => format!(" note for episode {episode} (Enter saves, Esc cancels) "),
+                _ => " filter: task, note, label, decision, flag or episode number (Enter keeps, Esc clears) ".into(),
+            };
+            let r = Rect {
+                x: area.x,
+                y: area.y + area.height.saturating_sub(3),
+                width: area.width,
+                height: 3.min(area.height),
+            };
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Paragraph::new(Line::from(vec![
+                    Span::styled(t.clone(), th.style(Role::Text)),
+                    Span::styled("█", th.style(Role::Accent)),
+                ]))
+                .block(overlay_block(app, &title)),
+                r,
+            );
+        }
+        Mode::ConfirmDelete(del) => {
+            let yes = app
+                .keymap
+                .key_label(Context::Confirm, &Action::ConfirmYes)
+                .unwrap_or_else(|| "y".into());
+            let no = app
+                .keymap
+                .key_label(Context::Confirm, &Action::ConfirmNo)
+                .unwrap_or_else(|| "n".into());
+            let list = del
+                .iter()
+                .map(|e| e.to_string())
+                .collect::<Vec<_>>()
+                .join(", ");
+            let text = vec![
+                Line::from(format!("Delete {} episode(s): {list}?", del.len())),
+                Line::from(Span::styled(
+                    "A new dataset is written beside this one, checked, then swapped in.",
+                    th.style(Role::Dim),
+                )),
+                Line::from(vec![
+                    Span::styled(yes, th.style(Role::Key)),
+                    Span::raw(" delete   "),
+                    Span::styled(no, th.style(Role::Key)),
+                    Span::raw(" cancel"),
+                ]),
+            ];
+            let r = centered(area, 70, 5);
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Paragraph::new(text)
+                    .wrap(Wrap { trim: true })
+                    .block(overlay_block(app, " delete episodes ")),
+                r,
+            );
+        }
+        Mode::Applying(p) => {
+            let r = centered(area, 60, 3);
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Gauge::default()
+                    .block(overlay_block(app, " rewriting the dataset "))
+                    .gauge_style(th.style(Role::Gauge))
+                    .ratio(p.clamp(0.0, 1.0))
+                    .label(format!("{:.0}%", p * 100.0)),
+                r,
+            );
+        }
+    }
+    let _ = key_of;
+    let _ = Style::default();
+}
