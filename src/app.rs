@@ -191,8 +191,8 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     })
 }
 
-pub fn run_review(_args: ReviewArgs) -> anyhow::Result<i32> {
-    anyhow::bail!("review is not built yet")
+pub fn run_review(args: ReviewArgs) -> anyhow::Result<i32> {
+    crate::review::run::run(args)
 }
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
