@@ -208,3 +208,54 @@ fn explicit_broken_files_are_startup_errors() {
         "{err}"
     );
 }
+
+#[test]
+fn sigterm_stops_the_loop_and_restores_the_terminal() {
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let cfg = tempfile::tempdir().unwrap();
+    let t = Tmux {
+        socket: format!("untether-e2e-term-{}", std::process::id()),
+    };
+    let script = format!(
+        "XDG_CONFIG_HOME={} {bin} teleop; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
+        cfg.path().display()
+    );
+    t.cmd(&[
+        "new-session",
+        "-d",
+        "-s",
+        "e2e",
+        "-x",
+        "80",
+        "-y",
+        "24",
+        &script,
+    ]);
+    t.wait_for("LEFT arm", Duration::from_secs(20));
+    let shell = t.cmd(&["display", "-p", "-t", "e2e", "#{pane_pid}"]);
+    let out = Command::new("pgrep")
+        .args(["-P", shell.trim(), "untether"])
+        .output()
+        .unwrap();
+    let pid = String::from_utf8_lossy(&out.stdout).trim().to_string();
+    assert!(
+        !pid.is_empty(),
+        "untether is running under the pane's shell"
+    );
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let s = t.wait_for("EXIT=", Duration::from_secs(10));
+    assert!(s.contains("EXIT=0"), "{s}");
+    assert!(
+        s.lines().any(|l| l.trim() == "icanon"),
+        "terminal left in raw mode: {s}"
+    );
+    assert_eq!(
+        t.cmd(&["display", "-p", "-t", "e2e", "#{alternate_on}"])
+            .trim(),
+        "0"
+    );
+}

@@ -656,6 +656,15 @@ mod screens {
         key(&mut c, &snap, KeyCode::Char('Q'), KeyModifiers::SHIFT);
         let e = key(&mut c, &snap, KeyCode::Char('y'), KeyModifiers::NONE);
         assert!(e.contains(&UiEffect::Quit));
+        // Without a dataset nothing is recorded, even if the core toggled its flag: no REC, no question.
+        let mut s = idle();
+        s.recording.dataset = None;
+        s.status.recording = true;
+        let out = draw(&c, &s, 120, 40);
+        assert!(!out.contains("REC"), "{out}");
+        assert!(
+            key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL).contains(&UiEffect::Quit)
+        );
     }
 
     #[test]

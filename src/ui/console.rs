@@ -235,7 +235,7 @@ impl Console {
     }
 
     fn quit(&mut self, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
-        if snap.recording.active || snap.status.recording {
+        if is_recording(snap) {
             self.overlay = Overlay::Confirm(ConfirmAction::QuitWhileRecording);
             vec![UiEffect::ReleaseAll]
         } else {
@@ -331,6 +331,12 @@ impl Console {
             _ => Vec::new(),
         }
     }
+}
+
+/// A take is really being recorded: the recorder says so, or the core started one and a recorder
+/// exists (it catches up within a tick). Without a dataset nothing is recorded, whatever the core thinks.
+pub fn is_recording(snap: &ConsoleSnapshot) -> bool {
+    snap.recording.active || (snap.status.recording && snap.recording.dataset.is_some())
 }
 
 /// Half of each joint's buffered range (rad), for scaling joint-margin gauges (SPEC §1.2).

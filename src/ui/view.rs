@@ -3,7 +3,7 @@
 //! the snapshot; every key name comes from the keymap.
 
 use super::action::Action;
-use super::console::{Console, Focus, Overlay};
+use super::console::{is_recording, Console, Focus, Overlay};
 use super::keymap::{Binding, Context, Trigger};
 use super::theme::Role;
 use super::widgets::{bar, gauge_role, hints, margin_role, panel, plain, styled, title};
@@ -86,7 +86,7 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
     let t = &c.theme;
     let st = &snap.status;
     let ls = &snap.loop_stats;
-    let recording = snap.recording.active || st.recording;
+    let recording = is_recording(snap);
     let rate_ok = (ls.rate_hz - c.rate_hz).abs() <= 0.02 * c.rate_hz;
     let worst_ms = ls.period_worst * 1e3;
     let period_ms = 1e3 / c.rate_hz.max(1.0);
@@ -404,7 +404,7 @@ fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
 fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     let t = &c.theme;
     let rec = &snap.recording;
-    let active = rec.active || snap.status.recording;
+    let active = is_recording(snap);
     let block = panel(t, Line::from(title(t, "Recording")), active);
     let inner = block.inner(r);
     frame.render_widget(block, r);
@@ -685,7 +685,7 @@ fn axis(axis: Axis, value: f64, with: Option<Button>) -> Action {
 
 fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     let t = &c.theme;
-    let rec_label = if snap.recording.active || snap.status.recording {
+    let rec_label = if is_recording(snap) {
         "stop rec"
     } else {
         "rec"
