@@ -97,6 +97,9 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         },
         s.ticks
     );
+    if let Some(p) = &exit.priority {
+        summary += &format!("; {p}");
+    }
     if let Some(p) = &exit.periods {
         let mut v = p.clone();
         v.sort_by(f64::total_cmp);
@@ -106,6 +109,16 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
             quantile(&v, 0.99) * 1e3,
             v.last().copied().unwrap_or(0.0) * 1e3,
             s.overruns
+        );
+    }
+    if let Some(c) = &exit.compute {
+        let mut v = c.clone();
+        v.sort_by(f64::total_cmp);
+        summary += &format!(
+            "; compute per tick median {:.3} ms, p99 {:.3} ms, worst {:.3} ms",
+            quantile(&v, 0.5) * 1e3,
+            quantile(&v, 0.99) * 1e3,
+            v.last().copied().unwrap_or(0.0) * 1e3
         );
     }
     eprintln!("{summary}");

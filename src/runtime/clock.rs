@@ -208,3 +208,58 @@ mod tests {
         assert_eq!(c.now(), want[3]);
     }
 }
+
+/// How the control thread is scheduled (for the console and the headless summary).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum LoopPriority {
+    /// Real-time FIFO scheduling at this priority: compile jobs and the UI cannot preempt the loop.
+    RealTime(i32),
+    /// Raised nice value (less preemption, no guarantee).
+    Nice(i32),
+    /// Normal scheduling; the reason the raise was refused.
+    Normal(String),
+}
+
+impl std::fmt::Display for LoopPriority {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LoopPriority::RealTime(p) => write!(f, "real-time priority (SCHED_FIFO {p})"),
+            LoopPriority::Nice(n) => write!(f, "raised priority (nice {n})"),
+            LoopPriority::Normal(why) => write!(
+                f,
+                "normal priority ({why}; allow `ulimit -r 20` or CAP_SYS_NICE for steadier timing)"
+            ),
+        }
+    }
+}
+
+/// Give the calling thread (the control loop) real-time priority if the system allows it, else a
+/// better nice value, else leave it. On a shared 2-core machine this is what keeps the 50 Hz period
+/// steady while compilers or the encoder run. Never fails: the result says what was obtained.
+pub fn raise_loop_priority() -> LoopPriority {
+    #[cfg(target_os = "linux")]
+    {
+        const FIFO_PRIORITY: i32 = 20;
+        const NICE: i32 = -10;
+        let param = libc::sched_param {
+            sched_priority: FIFO_PRIORITY,
+        };
+        // SAFETY: plain syscalls on the calling thread with a valid, initialised parameter struct.
+        unsafe {
+            if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) == 0 {
+                return LoopPriority::RealTime(FIFO_PRIORITY);
+            }
+            let fifo_err = std::io::Error::last_os_error();
+            // On Linux the nice value is per thread: `who` = this thread's id.
+            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+            if libc::setpriority(libc::PRIO_PROCESS, tid, NICE) == 0 {
+                return LoopPriority::Nice(NICE);
+            }
+            LoopPriority::Normal(format!("SCHED_FIFO refused: {fifo_err}"))
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        LoopPriority::Normal("not supported on this platform".into())
+    }
+}

@@ -8,7 +8,7 @@
 use crate::input::{merge, InputDevice};
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraFrame, Robot, RobotState};
-use crate::runtime::clock::{Clock, Scheduler};
+use crate::runtime::clock::{raise_loop_priority, Clock, LoopPriority, Scheduler};
 use crate::runtime::stats::PeriodStats;
 use crate::runtime::{
     ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord,
@@ -78,8 +78,12 @@ pub struct LoopExit {
     pub stats: crate::runtime::LoopStats,
     /// Every measured period (s), when `RuntimeParts::keep_periods` was set (benchmarks).
     pub periods: Option<Vec<f64>>,
+    /// Every tick's compute time (s: robot poll to snapshot publish), with `keep_periods`.
+    pub compute: Option<Vec<f64>>,
     /// The observer's failure (e.g. the trace file could not be written), if any.
     pub observer_error: Option<String>,
+    /// How the loop thread was scheduled (`None` on a simulated clock, or when not asked to raise it).
+    pub priority: Option<LoopPriority>,
 }
 
 /// What one tick did, for observers such as the headless trace writer.
@@ -119,6 +123,8 @@ pub struct RuntimeParts {
     pub publish_frames: bool,
     /// Keep every period for `LoopExit::periods`.
     pub keep_periods: bool,
+    /// On the wall clock, try to run the loop thread at real-time priority (default true).
+    pub raise_priority: bool,
 }
 
 impl RuntimeParts {
@@ -135,6 +141,7 @@ impl RuntimeParts {
             observer: None,
             publish_frames: false,
             keep_periods: false,
+            raise_priority: true,
         }
     }
 }
@@ -216,14 +223,18 @@ impl RuntimeHandle {
                 reason: ExitReason::Stopped,
                 stats,
                 periods: None,
+                compute: None,
                 observer_error: None,
+                priority: None,
             };
         };
         t.join().unwrap_or_else(|e| LoopExit {
             reason: ExitReason::Panicked(panic_text(&*e)),
             stats,
             periods: None,
+            compute: None,
             observer_error: None,
+            priority: None,
         })
     }
 }
@@ -295,8 +306,16 @@ fn run_thread(
     init_tx: Sender<InitResult>,
 ) -> LoopExit {
     let mut stats = PeriodStats::new(parts.keep_periods);
+    let priority = (parts.raise_priority && parts.clock.is_wall()).then(raise_loop_priority);
     let result = catch_unwind(AssertUnwindSafe(|| {
-        run_loop(&mut parts, &rx, &shared, &init_tx, &mut stats)
+        run_loop(
+            &mut parts,
+            &rx,
+            &shared,
+            &init_tx,
+            &mut stats,
+            priority.as_ref(),
+        )
     }));
     // Every exit path: hold the robot, finalize the recorder, flush the observer.
     let held = catch_unwind(AssertUnwindSafe(|| parts.robot.hold()));
@@ -324,7 +343,9 @@ fn run_thread(
         reason,
         stats: stats.stats(),
         periods: stats.all_periods().map(|p| p.to_vec()),
+        compute: stats.all_compute().map(|p| p.to_vec()),
         observer_error,
+        priority,
     }
 }
 
@@ -359,6 +380,7 @@ fn run_loop(
     shared: &Shared,
     init_tx: &Sender<InitResult>,
     stats: &mut PeriodStats,
+    priority: Option<&LoopPriority>,
 ) -> Result<ExitReason, RuntimeError> {
     let s0 = first_state(parts)?;
     let initial_q = [0, 1].map(|i| s0.arms[i].map_or([0.0; 6], |a| a.q));
@@ -376,6 +398,19 @@ fn run_loop(
     let staleness = parts.cfg.input.staleness_s;
     let mut sched = Scheduler::new(start, dt);
     let mut log: VecDeque<(f64, Message)> = VecDeque::with_capacity(MESSAGE_LOG_LEN);
+    if let Some(p) = priority {
+        let level = match p {
+            LoopPriority::Normal(_) => Level::Warn,
+            _ => Level::Info,
+        };
+        log.push_back((
+            start,
+            Message {
+                level,
+                text: format!("control loop at {p}"),
+            },
+        ));
+    }
     let mut slot: Option<Slot<Arc<ConsoleSnapshot>>> = None;
     let mut tick: u64 = 0;
     let mut warned_no_recorder = false;

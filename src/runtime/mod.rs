@@ -10,7 +10,7 @@ pub mod record;
 pub mod snapshot;
 pub mod stats;
 pub mod trace;
-pub use clock::{Clock, Scheduler, SimClock, WallClock};
+pub use clock::{Clock, LoopPriority, Scheduler, SimClock, WallClock};
 pub use control::{
     spawn, ExitReason, LoopCommand, LoopExit, RuntimeError, RuntimeHandle, RuntimeParts,
     TickObserver, TickView,

@@ -16,6 +16,7 @@ pub struct PeriodStats {
     stats: LoopStats,
     /// Every period since start, kept only when asked (benchmarks want the whole distribution).
     all: Option<Vec<f64>>,
+    all_compute: Option<Vec<f64>>,
 }
 
 impl PeriodStats {
@@ -25,6 +26,7 @@ impl PeriodStats {
             last_start: None,
             stats: LoopStats::default(),
             all: keep_all.then(Vec::new),
+            all_compute: keep_all.then(Vec::new),
         }
     }
 
@@ -52,6 +54,9 @@ impl PeriodStats {
 
     pub fn tick_finished(&mut self, compute_s: f64, overruns: u64) {
         self.stats.compute_last = compute_s;
+        if let Some(all) = &mut self.all_compute {
+            all.push(compute_s);
+        }
         self.stats.overruns = overruns;
     }
 
@@ -75,6 +80,11 @@ impl PeriodStats {
 
     pub fn stats(&self) -> LoopStats {
         self.stats
+    }
+
+    /// Every tick's compute time since start (when constructed with `keep_all`).
+    pub fn all_compute(&self) -> Option<&[f64]> {
+        self.all_compute.as_deref()
     }
 
     /// Every period since start (when constructed with `keep_all`).
