@@ -11,6 +11,12 @@ pub fn run_review(_args: ReviewArgs) -> anyhow::Result<i32> {
     anyhow::bail!("review is not built yet")
 }
 
-pub fn run_dataset(_cmd: DatasetCommand) -> anyhow::Result<i32> {
-    anyhow::bail!("dataset tools are not built yet")
+pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
+    match cmd {
+        DatasetCommand::Info { dir, json } => crate::dataset::info::run_info(&dir, json),
+        DatasetCommand::Delete { dir, episodes, out } => {
+            crate::dataset::delete::run_delete(&dir, &episodes, out.as_deref())
+        }
+        DatasetCommand::Check { .. } => anyhow::bail!("dataset check is not built yet"),
+    }
 }

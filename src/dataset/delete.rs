@@ -1,0 +1,350 @@
+//! Deleting episodes is a rewrite, never an edit in place: a complete new dataset is built beside the
+//! original (renumbered episode_index / index / task_index, statistics recomputed and re-pooled, video
+//! files that mix kept and dropped episodes re-encoded frame-exact, untouched files linked or copied),
+//! and only when it is complete does it replace the original (or land at `--out`). A failure at any
+//! point leaves the original as it was.
+
+use super::load::{read_data_file, read_episodes, read_tasks};
+use super::meta::{EpisodeMeta, Info, VideoLoc};
+use super::repair::{self, Sidecar};
+use super::video::{probe, reencode_frames, VideoConfig};
+use super::write::{DatasetWriter, EpisodeData};
+use super::{DatasetError, STATE_DIR};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// What a delete did.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct DeleteReport {
+    /// Where the result is (the original folder, or `--out`).
+    pub dir: PathBuf,
+    pub deleted: Vec<u64>,
+    pub episodes: u64,
+    pub frames: u64,
+    /// Video files re-encoded because they mixed kept and deleted episodes.
+    pub reencoded_files: u64,
+    /// Video files carried over unchanged.
+    pub copied_files: u64,
+}
+
+/// Delete `episodes` from the dataset in `dir`. With `out`, the result is written there and `dir` is
+/// left untouched; without, `dir` is replaced once the new dataset is complete. `progress` gets 0..1.
+pub fn delete_episodes(
+    dir: &Path,
+    episodes: &[u64],
+    out: Option<&Path>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<DeleteReport, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    delete_locked(dir, episodes, out, progress)
+}
+
+/// `delete_episodes` for a caller that already holds the dataset's lock (the recorder).
+pub fn delete_locked(
+    dir: &Path,
+    episodes: &[u64],
+    out: Option<&Path>,
+    progress: &mut dyn FnMut(f64),
+) -> Result<DeleteReport, DatasetError> {
+    let info = Info::load(dir)?;
+    let tasks = read_tasks(dir)?;
+    let eps = read_episodes(dir, &info)?;
+    let total = eps.len() as u64;
+    let mut deleted: Vec<u64> = episodes.to_vec();
+    deleted.sort_unstable();
+    deleted.dedup();
+    if let Some(&bad) = deleted.iter().find(|&&e| e >= total) {
+        return Err(DatasetError::NoSuchEpisode {
+            dir: dir.to_path_buf(),
+            episode: bad,
+            total,
+        });
+    }
+    if deleted.len() as u64 == total {
+        return Err(DatasetError::invalid(
+            dir,
+            "deleting every episode would leave no dataset",
+            "delete the folder itself instead",
+        ));
+    }
+    if let Some(o) = out {
+        if o.exists()
+            && std::fs::read_dir(o)
+                .map(|mut d| d.next().is_some())
+                .unwrap_or(true)
+        {
+            return Err(DatasetError::invalid(
+                o,
+                "the --out folder already exists and is not empty",
+                "pass a new folder for the result",
+            ));
+        }
+    }
+    let final_dir = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| dir.to_path_buf());
+    let build = sibling(&final_dir, "untether-delete-new");
+    if build.exists() {
+        std::fs::remove_dir_all(&build).map_err(|e| DatasetError::io("remove", &build, e))?;
+    }
+    let result = build_without(dir, &build, &info, &tasks, &eps, &deleted, progress);
+    let (episodes_left, frames, reencoded, copied) = match result {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&build);
+            return Err(e);
+        }
+    };
+    // The labels travel with their episodes.
+    let sidecar = Sidecar::load(dir)?.renumbered(&deleted);
+    sidecar.save(&build)?;
+    swap_into_place(&build, &final_dir, out.is_none())?;
+    progress(1.0);
+    Ok(DeleteReport {
+        dir: final_dir,
+        deleted,
+        episodes: episodes_left,
+        frames,
+        reencoded_files: reencoded,
+        copied_files: copied,
+    })
+}
+
+fn sibling(dir: &Path, tag: &str) -> PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dataset".into());
+    dir.with_file_name(format!(".{name}.{tag}"))
+}
+
+fn swap_into_place(build: &Path, target: &Path, replace: bool) -> Result<(), DatasetError> {
+    if !replace {
+        if target.exists() {
+            // An empty --out folder: replace it.
+            std::fs::remove_dir(target).map_err(|e| DatasetError::io("replace", target, e))?;
+        }
+        return std::fs::rename(build, target)
+            .map_err(|e| DatasetError::io("move into place", target, e));
+    }
+    let old = sibling(target, "untether-delete-old");
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove", &old, e))?;
+    }
+    std::fs::rename(target, &old).map_err(|e| DatasetError::io("move aside", target, e))?;
+    if let Err(e) = std::fs::rename(build, target) {
+        // Put the original back: nothing is lost.
+        let _ = std::fs::rename(&old, target);
+        return Err(DatasetError::io("move into place", target, e));
+    }
+    std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove the old copy", &old, e))
+}
+
+/// Write the kept episodes of `src` into `dst`: (episodes, frames, re-encoded files, copied files).
+fn build_without(
+    src: &Path,
+    dst: &Path,
+    info: &Info,
+    tasks: &[String],
+    eps: &[EpisodeMeta],
+    deleted: &[u64],
+    progress: &mut dyn FnMut(f64),
+) -> Result<(u64, u64, u64, u64), DatasetError> {
+    let kept: Vec<&EpisodeMeta> = eps
+        .iter()
+        .filter(|e| !deleted.contains(&e.episode_index))
+        .collect();
+    let mut new_info = info.clone();
+    new_info.set_totals(0, 0, 0);
+    let mut w = DatasetWriter::create(dst, new_info, false)?;
+    std::fs::create_dir_all(dst.join(STATE_DIR))
+        .map_err(|e| DatasetError::io("create folder", dst, e))?;
+    let fps = info.fps as f64;
+    let staging = dst.join(STATE_DIR).join("delete");
+    std::fs::create_dir_all(&staging)
+        .map_err(|e| DatasetError::io("create folder", &staging, e))?;
+
+    // Videos first, file by file: old episode index -> its new location per camera.
+    let mut locs: HashMap<u64, Vec<VideoLoc>> = HashMap::new();
+    let (mut reencoded, mut copied) = (0u64, 0u64);
+    let video_keys = info.features.video_keys();
+    let files_total: usize = video_keys
+        .iter()
+        .map(|k| {
+            eps.iter()
+                .filter_map(|e| e.video(k).map(|l| (l.chunk, l.file)))
+                .collect::<std::collections::BTreeSet<_>>()
+                .len()
+        })
+        .sum::<usize>()
+        .max(1);
+    let mut files_done = 0usize;
+    for key in &video_keys {
+        let cfg =
+            VideoConfig::from_info_block(info.features.get(key).and_then(|f| f.info.as_ref()));
+        let mut by_file: BTreeMap<(u64, u64), Vec<&EpisodeMeta>> = BTreeMap::new();
+        for e in eps {
+            let l = e.video(key).ok_or_else(|| {
+                DatasetError::invalid(
+                    &src.join("meta/episodes"),
+                    format!("episode {} has no location for {key}", e.episode_index),
+                    "run `untether dataset check`",
+                )
+            })?;
+            by_file.entry((l.chunk, l.file)).or_default().push(e);
+        }
+        for ((chunk, file), mut in_file) in by_file {
+            files_done += 1;
+            progress(0.8 * files_done as f64 / files_total as f64);
+            in_file.sort_by(|a, b| {
+                let fa = a.video(key).map(|l| l.from_timestamp).unwrap_or(0.0);
+                let fb = b.video(key).map(|l| l.from_timestamp).unwrap_or(0.0);
+                fa.total_cmp(&fb)
+            });
+            let keep: Vec<&&EpisodeMeta> = in_file
+                .iter()
+                .filter(|e| !deleted.contains(&e.episode_index))
+                .collect();
+            if keep.is_empty() {
+                continue;
+            }
+            let path = src.join(info.video_file(key, chunk, file));
+            let seg = staging.join(format!("{}-{chunk}-{file}.mp4", key.replace('/', "_")));
+            let start_of = |e: &EpisodeMeta| -> u64 {
+                e.video(key)
+                    .map(|l| (l.from_timestamp * fps).round() as u64)
+                    .unwrap_or(0)
+            };
+            if keep.len() == in_file.len() {
+                // Untouched file: link (or copy) it; timestamps stay as they were.
+                if std::fs::hard_link(&path, &seg).is_err() {
+                    std::fs::copy(&path, &seg).map_err(|e| DatasetError::io("copy", &path, e))?;
+                }
+                let (frames, _) = probe(&seg)?;
+                let (c, f, _) = w.add_video_segment(key, &seg, frames, true)?;
+                for e in keep {
+                    let l = e.video(key).cloned().unwrap_or_else(|| empty_loc(key));
+                    locs.entry(e.episode_index).or_default().push(VideoLoc {
+                        chunk: c,
+                        file: f,
+                        ..l
+                    });
+                }
+                copied += 1;
+            } else {
+                let ranges: Vec<(u64, u64)> = keep
+                    .iter()
+                    .map(|e| (start_of(e), start_of(e) + e.length))
+                    .collect();
+                let want: u64 = keep.iter().map(|e| e.length).sum();
+                reencode_frames(&path, &ranges, &seg, info.fps, &cfg)?;
+                let (got, _) = probe(&seg)?;
+                if got != want {
+                    return Err(DatasetError::Ffmpeg {
+                        what: format!("cutting {}", path.display()),
+                        detail: format!("kept {got} frames, expected {want}"),
+                    });
+                }
+                let (c, f, _) = w.add_video_segment(key, &seg, want, true)?;
+                let mut offset = 0u64;
+                for e in keep {
+                    locs.entry(e.episode_index).or_default().push(VideoLoc {
+                        key: key.clone(),
+                        chunk: c,
+                        file: f,
+                        from_timestamp: offset as f64 / fps,
+                        to_timestamp: (offset + e.length) as f64 / fps,
+                    });
+                    offset += e.length;
+                }
+                reencoded += 1;
+            }
+        }
+    }
+
+    // Then the frames, episode by episode in order, renumbered by the writer.
+    let mut cache: Option<CachedFile> = None;
+    for (n, e) in kept.iter().enumerate() {
+        progress(0.8 + 0.2 * n as f64 / kept.len() as f64);
+        let key = (e.data_chunk, e.data_file);
+        if cache.as_ref().map(|c| c.0) != Some(key) {
+            let path = src.join(info.data_file(e.data_chunk, e.data_file));
+            cache = Some((key, read_data_file(&path, info, tasks)?));
+        }
+        let rows = cache
+            .as_ref()
+            .and_then(|c| c.1.iter().find(|(i, _)| *i == e.episode_index))
+            .map(|(_, d)| d)
+            .ok_or_else(|| {
+                DatasetError::invalid(
+                    &src.join(info.data_file(e.data_chunk, e.data_file)),
+                    format!("episode {} has no rows in its data file", e.episode_index),
+                    "run `untether dataset check`",
+                )
+            })?;
+        if rows.len() as u64 != e.length {
+            return Err(DatasetError::invalid(
+                &src.join(info.data_file(e.data_chunk, e.data_file)),
+                format!(
+                    "episode {} has {} rows but length {}",
+                    e.episode_index,
+                    rows.len(),
+                    e.length
+                ),
+                "run `untether dataset check`",
+            ));
+        }
+        let visual: Vec<_> = e
+            .stats
+            .iter()
+            .filter(|(k, _)| info.features.get(k).is_some_and(|f| f.is_visual()))
+            .cloned()
+            .collect();
+        let mut v = locs.remove(&e.episode_index).unwrap_or_default();
+        v.sort_by_key(|l| video_keys.iter().position(|k| *k == l.key));
+        w.add_episode(rows, v, visual)?;
+    }
+    let written = w.finish()?;
+    let _ = std::fs::remove_dir_all(&staging);
+    let frames = written.last().map(|e| e.dataset_to_index).unwrap_or(0);
+    Ok((written.len() as u64, frames, reencoded, copied))
+}
+
+/// The frames of one source data file, keyed by (chunk, file).
+type CachedFile = ((u64, u64), Vec<(u64, EpisodeData)>);
+
+fn empty_loc(key: &str) -> VideoLoc {
+    VideoLoc {
+        key: key.to_string(),
+        chunk: 0,
+        file: 0,
+        from_timestamp: 0.0,
+        to_timestamp: 0.0,
+    }
+}
+
+/// The `dataset delete` subcommand: progress on stderr, the result on stdout.
+pub fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Result<i32> {
+    use std::io::Write;
+    let mut last = -1i64;
+    let mut progress = |p: f64| {
+        let pct = (p * 100.0) as i64;
+        if pct / 10 != last / 10 {
+            last = pct;
+            eprint!("\rdeleting… {pct:>3} %");
+            let _ = std::io::stderr().flush();
+        }
+    };
+    let r = delete_episodes(dir, episodes, out, &mut progress)?;
+    eprintln!();
+    println!(
+        "deleted episodes {:?}: {} now holds {} episodes, {} frames ({} video files re-encoded, {} kept as they were)",
+        r.deleted,
+        r.dir.display(),
+        r.episodes,
+        r.frames,
+        r.reencoded_files,
+        r.copied_files
+    );
+    Ok(0)
+}

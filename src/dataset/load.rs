@@ -1,0 +1,377 @@
+//! Reading back what `write` (or the real lerobot) wrote: tasks, episode rows with their stats, and the
+//! frames of data files. Used by resume, repair, delete and `dataset info`.
+
+use super::meta::{EpisodeMeta, Info, VideoLoc};
+use super::stats::{FeatureStats, QUANTILES};
+use super::write::{EpisodeData, Values};
+use super::DatasetError;
+use arrow_array::cast::AsArray;
+use arrow_array::types::{Float32Type, Float64Type, Int32Type, Int64Type};
+use arrow_array::{Array, ArrayRef, RecordBatch};
+use arrow_schema::DataType;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+/// All record batches of a parquet file.
+pub fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, DatasetError> {
+    let f = File::open(path).map_err(|e| DatasetError::io("open", path, e))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
+        .map_err(|e| DatasetError::parquet(path, e))?
+        .with_batch_size(65_536)
+        .build()
+        .map_err(|e| DatasetError::parquet(path, e))?;
+    reader
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| DatasetError::arrow(path, e))
+}
+
+fn column<'a>(b: &'a RecordBatch, name: &str, path: &Path) -> Result<&'a ArrayRef, DatasetError> {
+    b.column_by_name(name).ok_or_else(|| {
+        DatasetError::invalid(
+            path,
+            format!("column {name:?} is missing"),
+            "the file was not written by lerobot v3.0 (or untether); run `untether dataset check`",
+        )
+    })
+}
+
+/// Integer column values (int64 or int32).
+pub fn ints(a: &dyn Array, path: &Path, name: &str) -> Result<Vec<i64>, DatasetError> {
+    match a.data_type() {
+        DataType::Int64 => Ok(a.as_primitive::<Int64Type>().values().to_vec()),
+        DataType::Int32 => Ok(a
+            .as_primitive::<Int32Type>()
+            .values()
+            .iter()
+            .map(|&v| v as i64)
+            .collect()),
+        other => Err(DatasetError::invalid(
+            path,
+            format!("column {name:?} is {other}, expected int64"),
+            "run `untether dataset check`",
+        )),
+    }
+}
+
+fn floats(a: &dyn Array, path: &Path, name: &str) -> Result<Vec<f64>, DatasetError> {
+    match a.data_type() {
+        DataType::Float64 => Ok(a.as_primitive::<Float64Type>().values().to_vec()),
+        DataType::Float32 => Ok(a
+            .as_primitive::<Float32Type>()
+            .values()
+            .iter()
+            .map(|&v| v as f64)
+            .collect()),
+        DataType::Int64 | DataType::Int32 => {
+            Ok(ints(a, path, name)?.into_iter().map(|v| v as f64).collect())
+        }
+        other => Err(DatasetError::invalid(
+            path,
+            format!("column {name:?} is {other}, expected a number"),
+            "run `untether dataset check`",
+        )),
+    }
+}
+
+/// Every number inside a (nested) list value, flattened (respecting slices).
+fn flat_numbers(a: &dyn Array, path: &Path, name: &str) -> Result<(Vec<f64>, bool), DatasetError> {
+    match a.data_type() {
+        DataType::List(_) => {
+            let l = a.as_list::<i32>();
+            let nested = matches!(l.value_type(), DataType::List(_) | DataType::LargeList(_));
+            let off = l.value_offsets();
+            let (start, end) = (off[0] as usize, off[off.len() - 1] as usize);
+            let (v, _) = flat_numbers(l.values().slice(start, end - start).as_ref(), path, name)?;
+            Ok((v, nested))
+        }
+        DataType::LargeList(_) => {
+            let l = a.as_list::<i64>();
+            let nested = matches!(l.value_type(), DataType::List(_) | DataType::LargeList(_));
+            let off = l.value_offsets();
+            let (start, end) = (off[0] as usize, off[off.len() - 1] as usize);
+            let (v, _) = flat_numbers(l.values().slice(start, end - start).as_ref(), path, name)?;
+            Ok((v, nested))
+        }
+        DataType::FixedSizeList(_, _) => {
+            // arrow-rs slices the child values of a fixed-size list together with the list.
+            let l = a.as_fixed_size_list();
+            flat_numbers(l.values().as_ref(), path, name)
+        }
+        _ => Ok((floats(a, path, name)?, false)),
+    }
+}
+
+/// Tasks in task_index order.
+pub fn read_tasks(dir: &Path) -> Result<Vec<String>, DatasetError> {
+    let path = dir.join("meta/tasks.parquet");
+    let mut rows: Vec<(i64, String)> = Vec::new();
+    for b in read_batches(&path)? {
+        let idx = ints(
+            column(&b, "task_index", &path)?.as_ref(),
+            &path,
+            "task_index",
+        )?;
+        let task = column(&b, "task", &path)?;
+        let strings: Vec<String> = match task.data_type() {
+            DataType::Utf8 => task
+                .as_string::<i32>()
+                .iter()
+                .map(|s| s.unwrap_or("").to_string())
+                .collect(),
+            DataType::LargeUtf8 => task
+                .as_string::<i64>()
+                .iter()
+                .map(|s| s.unwrap_or("").to_string())
+                .collect(),
+            other => {
+                return Err(DatasetError::invalid(
+                    &path,
+                    format!("column task is {other}"),
+                    "expected strings",
+                ))
+            }
+        };
+        rows.extend(idx.into_iter().zip(strings));
+    }
+    rows.sort_by_key(|r| r.0);
+    if rows.iter().enumerate().any(|(i, r)| r.0 != i as i64) {
+        return Err(DatasetError::invalid(
+            &path,
+            "task_index values are not 0..N-1",
+            "run `untether dataset check`; the tasks file was edited by another tool",
+        ));
+    }
+    Ok(rows.into_iter().map(|r| r.1).collect())
+}
+
+/// The episodes parquet files, in path order.
+pub fn episode_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let base = dir.join("meta/episodes");
+    if let Ok(chunks) = std::fs::read_dir(&base) {
+        for c in chunks.flatten() {
+            if let Ok(files) = std::fs::read_dir(c.path()) {
+                for f in files.flatten() {
+                    let p = f.path();
+                    if p.extension().is_some_and(|e| e == "parquet") {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Every episode row, in episode order, with the stats of every feature that has them.
+pub fn read_episodes(dir: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, DatasetError> {
+    let mut eps = Vec::new();
+    for path in episode_files(dir) {
+        for b in read_batches(&path)? {
+            let get = |name: &str| -> Result<Vec<i64>, DatasetError> {
+                ints(column(&b, name, &path)?.as_ref(), &path, name)
+            };
+            let idx = get("episode_index")?;
+            let length = get("length")?;
+            let dc = get("data/chunk_index")?;
+            let df = get("data/file_index")?;
+            let from = get("dataset_from_index")?;
+            let to = get("dataset_to_index")?;
+            let (mc, mf) = match (
+                b.column_by_name("meta/episodes/chunk_index"),
+                b.column_by_name("meta/episodes/file_index"),
+            ) {
+                (Some(c), Some(f)) => (
+                    ints(c.as_ref(), &path, "meta")?,
+                    ints(f.as_ref(), &path, "meta")?,
+                ),
+                _ => (vec![0; b.num_rows()], vec![0; b.num_rows()]),
+            };
+            let tasks_col = column(&b, "tasks", &path)?;
+            let mut videos: Vec<Vec<VideoLoc>> = vec![Vec::new(); b.num_rows()];
+            for key in info.features.video_keys() {
+                let c = get(&format!("videos/{key}/chunk_index"))?;
+                let f = get(&format!("videos/{key}/file_index"))?;
+                let name_from = format!("videos/{key}/from_timestamp");
+                let name_to = format!("videos/{key}/to_timestamp");
+                let fr = floats(column(&b, &name_from, &path)?.as_ref(), &path, &name_from)?;
+                let tt = floats(column(&b, &name_to, &path)?.as_ref(), &path, &name_to)?;
+                for (i, v) in videos.iter_mut().enumerate() {
+                    v.push(VideoLoc {
+                        key: key.clone(),
+                        chunk: c[i] as u64,
+                        file: f[i] as u64,
+                        from_timestamp: fr[i],
+                        to_timestamp: tt[i],
+                    });
+                }
+            }
+            for i in 0..b.num_rows() {
+                let tl = match tasks_col.data_type() {
+                    DataType::List(_) => {
+                        let l = tasks_col.as_list::<i32>();
+                        let v = l.value(i);
+                        v.as_string_opt::<i32>()
+                            .map(|s| s.iter().map(|x| x.unwrap_or("").to_string()).collect())
+                            .unwrap_or_default()
+                    }
+                    _ => Vec::new(),
+                };
+                let mut stats = Vec::new();
+                for (key, f) in info.features.iter() {
+                    if !f.has_stats() {
+                        continue;
+                    }
+                    let mut s = FeatureStats::default();
+                    let mut complete = true;
+                    for name in ["min", "max", "mean", "std"]
+                        .into_iter()
+                        .chain(QUANTILES.iter().map(|(q, _)| *q))
+                    {
+                        let cname = format!("stats/{key}/{name}");
+                        match b.column_by_name(&cname) {
+                            Some(col) => {
+                                let (v, nested) =
+                                    flat_numbers(col.slice(i, 1).as_ref(), &path, &cname)?;
+                                s.image |= nested || f.is_visual();
+                                if let Some(slot) = s.get_mut(name) {
+                                    *slot = v;
+                                }
+                            }
+                            None if name.starts_with('q') => {}
+                            None => complete = false,
+                        }
+                    }
+                    let cname = format!("stats/{key}/count");
+                    if let Some(col) = b.column_by_name(&cname) {
+                        let (v, _) = flat_numbers(col.slice(i, 1).as_ref(), &path, &cname)?;
+                        s.count = v.first().copied().unwrap_or(0.0) as u64;
+                    } else {
+                        s.count = length[i] as u64;
+                    }
+                    if complete {
+                        stats.push((key.to_string(), s));
+                    }
+                }
+                eps.push(EpisodeMeta {
+                    episode_index: idx[i] as u64,
+                    tasks: tl,
+                    length: length[i] as u64,
+                    data_chunk: dc[i] as u64,
+                    data_file: df[i] as u64,
+                    dataset_from_index: from[i] as u64,
+                    dataset_to_index: to[i] as u64,
+                    videos: std::mem::take(&mut videos[i]),
+                    stats,
+                    meta_chunk: mc[i] as u64,
+                    meta_file: mf[i] as u64,
+                });
+            }
+        }
+    }
+    eps.sort_by_key(|e| e.episode_index);
+    for (i, e) in eps.iter().enumerate() {
+        if e.episode_index != i as u64 {
+            return Err(DatasetError::invalid(
+                &dir.join("meta/episodes"),
+                format!(
+                    "episode indices are not 0..N-1 (found {} at position {i})",
+                    e.episode_index
+                ),
+                "run `untether dataset check`",
+            ));
+        }
+    }
+    Ok(eps)
+}
+
+/// The frames of the episodes stored in one data file, keyed by episode index, as `EpisodeData`
+/// (tasks resolved to strings through `tasks`).
+pub fn read_data_file(
+    path: &Path,
+    info: &Info,
+    tasks: &[String],
+) -> Result<Vec<(u64, EpisodeData)>, DatasetError> {
+    let mut out: Vec<(u64, EpisodeData)> = Vec::new();
+    for b in read_batches(path)? {
+        let ep = ints(
+            column(&b, "episode_index", path)?.as_ref(),
+            path,
+            "episode_index",
+        )?;
+        let task = ints(column(&b, "task_index", path)?.as_ref(), path, "task_index")?;
+        let mut cols: Vec<(String, usize, Values)> = Vec::new();
+        for key in info.features.value_keys() {
+            let Some(f) = info.features.get(&key) else {
+                continue;
+            };
+            let a = column(&b, &key, path)?;
+            let (flat, _) = flat_numbers(a.as_ref(), path, &key)?;
+            let w = f.width();
+            if flat.len() != w * b.num_rows() {
+                return Err(DatasetError::invalid(
+                    path,
+                    format!(
+                        "column {key:?} has {} values for {} rows of width {w}",
+                        flat.len(),
+                        b.num_rows()
+                    ),
+                    "run `untether dataset check`",
+                ));
+            }
+            let v = match f.dtype.as_str() {
+                "float32" => Values::F32(flat.iter().map(|&x| x as f32).collect()),
+                "int64" => Values::I64(flat.iter().map(|&x| x as i64).collect()),
+                _ => Values::F64(flat),
+            };
+            cols.push((key, w, v));
+        }
+        for row in 0..b.num_rows() {
+            let e = ep[row] as u64;
+            if out.last().map(|(i, _)| *i) != Some(e) {
+                let d = EpisodeData {
+                    columns: cols
+                        .iter()
+                        .map(|(k, w, v)| {
+                            let empty = match v {
+                                Values::F32(_) => Values::F32(Vec::new()),
+                                Values::F64(_) => Values::F64(Vec::new()),
+                                Values::I64(_) => Values::I64(Vec::new()),
+                            };
+                            (k.clone(), *w, empty)
+                        })
+                        .collect(),
+                    ..Default::default()
+                };
+                out.push((e, d));
+            }
+            let Some((_, d)) = out.last_mut() else {
+                continue;
+            };
+            for ((_, w, dst), (_, _, src)) in d.columns.iter_mut().zip(cols.iter()) {
+                let r = row * *w..(row + 1) * *w;
+                match (dst, src) {
+                    (Values::F32(a), Values::F32(b)) => a.extend_from_slice(&b[r]),
+                    (Values::F64(a), Values::F64(b)) => a.extend_from_slice(&b[r]),
+                    (Values::I64(a), Values::I64(b)) => a.extend_from_slice(&b[r]),
+                    _ => {}
+                }
+            }
+            let t = tasks
+                .get(task[row].max(0) as usize)
+                .cloned()
+                .unwrap_or_default();
+            let local = match d.tasks.iter().position(|x| *x == t) {
+                Some(i) => i,
+                None => {
+                    d.tasks.push(t);
+                    d.tasks.len() - 1
+                }
+            };
+            d.task_of_frame.push(local as u32);
+        }
+    }
+    Ok(out)
+}

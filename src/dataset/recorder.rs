@@ -1,0 +1,677 @@
+//! The recorder: its own thread behind `RecorderSink`. The control loop's `send` never blocks: control
+//! commands always queue, frames queue while fewer than `max_queued_frames` wait (else the tick is
+//! dropped whole, so data and video stay aligned, and the take's measured rate shows it). A take
+//! streams: numbers into columns (small), camera frames to one ffmpeg per camera as they arrive, so
+//! memory stays bounded and stopping only waits for the last few frames. Each stop commits the episode
+//! durably (see `write`); the last episode can be discarded in place until the next take starts.
+//! May not touch: the control loop, the robot, the terminal.
+
+use super::meta::{camera_key, robot_features, Info, VideoLoc};
+use super::repair::{self, DatasetLock, EpisodeNote, RepairReport, Sidecar, TAKE_DIR};
+use super::video::{CameraEncoder, Segment, VideoConfig};
+use super::write::{can_undo, drop_undo, undo_last_commit, DatasetWriter, EpisodeData, Values};
+use super::{DatasetError, STATE_DIR};
+use crate::robot::CameraFrame;
+use crate::runtime::{EpisodeRow, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
+use crossbeam_channel::{unbounded, Receiver, Sender};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+/// What the recorder needs to know about the session.
+#[derive(Debug, Clone)]
+pub struct RecorderConfig {
+    pub dir: PathBuf,
+    /// `info.robot_type` (e.g. "aloha").
+    pub robot_type: String,
+    pub fps: u32,
+    /// Camera name, width, height, in `Robot::cameras()` order.
+    pub cameras: Vec<(String, u32, u32)>,
+    pub video: VideoConfig,
+    pub task: String,
+    /// Frames that may wait for the recorder thread before ticks are dropped (bounded memory).
+    pub max_queued_frames: usize,
+}
+
+impl RecorderConfig {
+    pub fn new(dir: &Path, cameras: Vec<(String, u32, u32)>, task: &str) -> Self {
+        RecorderConfig {
+            dir: dir.to_path_buf(),
+            robot_type: "aloha".into(),
+            fps: 50,
+            cameras,
+            video: VideoConfig::default(),
+            task: task.to_string(),
+            max_queued_frames: 25,
+        }
+    }
+
+    /// The features this session records.
+    pub fn info(&self) -> Info {
+        Info::new(
+            &self.robot_type,
+            self.fps,
+            robot_features(&self.cameras, self.fps, &self.video),
+        )
+    }
+}
+
+/// Measurements for benchmarks and the console.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecorderStats {
+    /// Ticks dropped because the recorder fell behind.
+    pub dropped_frames: u64,
+    /// Seconds from each Stop to the episode being on disk and loadable.
+    pub save_s: Vec<f64>,
+    /// Largest number of frames that waited for an encoder.
+    pub max_encode_lag: u64,
+    /// Episodes saved in this session.
+    pub saved: u64,
+}
+
+struct Shared {
+    snapshot: RecordingSnapshot,
+    stats: RecorderStats,
+}
+
+pub struct Recorder {
+    tx: Sender<RecorderCommand>,
+    encode_lag: Arc<AtomicU64>,
+    queued: Arc<AtomicUsize>,
+    dropped: Arc<AtomicU64>,
+    max_queued: usize,
+    shared: Arc<Mutex<Shared>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Recorder {
+    /// Open (repairing leftovers of a crash) or create the dataset and start the recorder thread.
+    pub fn start(cfg: RecorderConfig) -> Result<(Recorder, RepairReport), DatasetError> {
+        let dir = cfg.dir.clone();
+        std::fs::create_dir_all(&dir).map_err(|e| DatasetError::io("create folder", &dir, e))?;
+        let is_dataset = dir.join("meta/info.json").exists();
+        if !is_dataset {
+            let foreign = std::fs::read_dir(&dir)
+                .map_err(|e| DatasetError::io("read", &dir, e))?
+                .flatten()
+                .any(|e| e.file_name() != STATE_DIR);
+            if foreign {
+                return Err(DatasetError::invalid(
+                    &dir,
+                    "the folder exists and is not a LeRobot dataset (no meta/info.json)",
+                    "pass a new or empty folder to --dataset, or an existing dataset to append to it",
+                ));
+            }
+        }
+        let lock = repair::lock(&dir)?;
+        let report = repair::repair(&dir)?;
+        drop_undo(&dir);
+        let ours = cfg.info();
+        let writer = if dir.join("meta/info.json").exists() {
+            let mut w = DatasetWriter::open(&dir)?;
+            check_compatible(&dir, &w.info, &ours)?;
+            adopt_video_settings(&mut w, &ours);
+            w
+        } else {
+            DatasetWriter::create(&dir, ours, true)?
+        };
+        let sidecar = Sidecar::load(&dir)?;
+        let shared = Arc::new(Mutex::new(Shared {
+            snapshot: RecordingSnapshot {
+                dataset: Some(dir.display().to_string()),
+                task: cfg.task.clone(),
+                ..Default::default()
+            },
+            stats: RecorderStats::default(),
+        }));
+        let (tx, rx) = unbounded();
+        let queued = Arc::new(AtomicUsize::new(0));
+        let dropped = Arc::new(AtomicU64::new(0));
+        let max_queued = cfg.max_queued_frames.max(1);
+        let encode_lag = Arc::new(AtomicU64::new(0));
+        let mut worker = Worker {
+            cfg,
+            writer,
+            sidecar,
+            take: None,
+            undoable: false,
+            shared: shared.clone(),
+            queued: queued.clone(),
+            dropped: dropped.clone(),
+            encode_lag: encode_lag.clone(),
+            _lock: lock,
+        };
+        worker.publish(None, true);
+        let thread = std::thread::Builder::new()
+            .name("untether-recorder".into())
+            .spawn(move || worker.run(rx))
+            .map_err(|e| {
+                DatasetError::Recorder(format!("cannot start the recorder thread: {e}"))
+            })?;
+        Ok((
+            Recorder {
+                tx,
+                encode_lag,
+                queued,
+                dropped,
+                max_queued,
+                shared,
+                thread: Some(thread),
+            },
+            report,
+        ))
+    }
+
+    pub fn stats(&self) -> RecorderStats {
+        let mut s = self
+            .shared
+            .lock()
+            .map(|s| s.stats.clone())
+            .unwrap_or_default();
+        s.dropped_frames = self.dropped.load(Ordering::Relaxed);
+        s
+    }
+
+    /// Save any take, close every file and wait for the thread (every exit path calls this or drops).
+    pub fn finish(mut self) -> RecorderStats {
+        self.shutdown();
+        self.stats()
+    }
+
+    fn shutdown(&mut self) {
+        let _ = self.tx.send(RecorderCommand::Finalize);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.shutdown();
+    }
+}
+
+impl RecorderSink for Recorder {
+    fn send(&mut self, cmd: RecorderCommand) {
+        if let RecorderCommand::Frame(_) = cmd {
+            if self.queued.load(Ordering::Relaxed) >= self.max_queued {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+            self.queued.fetch_add(1, Ordering::Relaxed);
+        }
+        let _ = self.tx.send(cmd);
+    }
+
+    fn snapshot(&self) -> RecordingSnapshot {
+        let mut s = self
+            .shared
+            .lock()
+            .map(|s| s.snapshot.clone())
+            .unwrap_or_default();
+        // Frames still waiting for the recorder thread count as backlog too (live, not as published).
+        s.encode_lag_frames =
+            self.encode_lag.load(Ordering::Relaxed) + self.queued.load(Ordering::Relaxed) as u64;
+        s
+    }
+}
+
+/// Same features (names, dtypes, shapes, joint names), fps and robot: else a clear error.
+pub fn check_compatible(dir: &Path, existing: &Info, ours: &Info) -> Result<(), DatasetError> {
+    let incompatible = |what: &str, a: String, b: String| DatasetError::Incompatible {
+        dir: dir.to_path_buf(),
+        what: what.into(),
+        existing: a,
+        ours: b,
+    };
+    if existing.fps != ours.fps {
+        return Err(incompatible(
+            "fps",
+            existing.fps.to_string(),
+            ours.fps.to_string(),
+        ));
+    }
+    if existing.robot_type != ours.robot_type {
+        return Err(incompatible(
+            "robot_type",
+            format!("{:?}", existing.robot_type),
+            format!("{:?}", ours.robot_type),
+        ));
+    }
+    if existing.features.keys() != ours.features.keys() {
+        return Err(incompatible(
+            "feature list",
+            existing.features.keys().join(", "),
+            ours.features.keys().join(", "),
+        ));
+    }
+    for (k, f) in ours.features.iter() {
+        let Some(e) = existing.features.get(k) else {
+            continue;
+        };
+        if e.dtype != f.dtype || e.shape != f.shape || (!f.is_visual() && e.names != f.names) {
+            return Err(incompatible(
+                &format!("feature {k}"),
+                format!("{} {:?} {}", e.dtype, e.shape, e.names),
+                format!("{} {:?} {}", f.dtype, f.shape, f.names),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Videos recorded now use this session's encoder; a different codec starts new files.
+fn adopt_video_settings(w: &mut DatasetWriter, ours: &Info) {
+    for key in ours.features.video_keys() {
+        let new_info = ours.features.get(&key).and_then(|f| f.info.clone());
+        let codec = |i: &Option<serde_json::Value>| {
+            i.as_ref()
+                .and_then(|v| v.get("video.codec"))
+                .and_then(|c| c.as_str())
+                .map(String::from)
+        };
+        let old = w.info.features.get(&key).and_then(|f| f.info.clone());
+        if codec(&old) != codec(&new_info) {
+            w.force_new_video_file(&key);
+        }
+        if let Some(f) = w.info.features.get_mut(&key) {
+            f.info = new_info;
+        }
+    }
+}
+
+struct Take {
+    task: String,
+    dir: PathBuf,
+    encoders: Vec<CameraEncoder>,
+    data: EpisodeData,
+    last_frames: Vec<Option<Arc<CameraFrame>>>,
+    first_t: Option<f64>,
+    last_t: f64,
+    /// Per camera: current run of ticks with an unchanged frame, and the longest run.
+    stall_run: Vec<(u64, u64, u64)>,
+}
+
+struct Worker {
+    cfg: RecorderConfig,
+    writer: DatasetWriter,
+    sidecar: Sidecar,
+    take: Option<Take>,
+    /// The last episode was saved in this session and no take started since.
+    undoable: bool,
+    shared: Arc<Mutex<Shared>>,
+    queued: Arc<AtomicUsize>,
+    dropped: Arc<AtomicU64>,
+    /// Frames pushed to the encoders and not yet written to ffmpeg (all cameras).
+    encode_lag: Arc<AtomicU64>,
+    _lock: DatasetLock,
+}
+
+impl Worker {
+    fn run(&mut self, rx: Receiver<RecorderCommand>) {
+        loop {
+            let cmd = rx.recv().unwrap_or(RecorderCommand::Finalize);
+            let finalize = matches!(cmd, RecorderCommand::Finalize);
+            let is_frame = matches!(cmd, RecorderCommand::Frame(_));
+            if is_frame {
+                self.queued.fetch_sub(1, Ordering::Relaxed);
+            }
+            let result = self.handle(cmd);
+            // The last error stays until the next command that succeeds (frames do not count).
+            let error = match result {
+                Err(e) => Some(Some(e.to_string())),
+                Ok(()) if is_frame => None,
+                Ok(()) => Some(None),
+            };
+            self.publish(error, !is_frame);
+            if finalize {
+                break;
+            }
+        }
+    }
+
+    fn handle(&mut self, cmd: RecorderCommand) -> Result<(), DatasetError> {
+        match cmd {
+            RecorderCommand::Start { task } => self.start_take(task),
+            RecorderCommand::Frame(rec) => self.frame(&rec),
+            RecorderCommand::Stop => self.stop_take(),
+            RecorderCommand::Discard => self.discard(),
+            RecorderCommand::SetTask(t) => {
+                self.cfg.task = t;
+                Ok(())
+            }
+            RecorderCommand::Label { episode, label } => {
+                if !matches!(label.as_str(), "success" | "failure" | "") {
+                    return Err(DatasetError::Recorder(format!(
+                        "label {label:?} is not one of \"success\", \"failure\" or \"\" (clear)"
+                    )));
+                }
+                self.note(episode)?.label = label;
+                self.sidecar.save(&self.cfg.dir)
+            }
+            RecorderCommand::MarkDelete { episode, marked } => {
+                self.note(episode)?.marked_delete = marked;
+                self.sidecar.save(&self.cfg.dir)
+            }
+            RecorderCommand::ApplyDeletions => self.apply_deletions(),
+            RecorderCommand::Finalize => {
+                if self.take.is_some() {
+                    self.stop_take()?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    fn note(&mut self, episode: u64) -> Result<&mut EpisodeNote, DatasetError> {
+        let total = self.writer.episodes.len() as u64;
+        if episode >= total {
+            return Err(DatasetError::NoSuchEpisode {
+                dir: self.cfg.dir.clone(),
+                episode,
+                total,
+            });
+        }
+        Ok(self.sidecar.episodes.entry(episode).or_default())
+    }
+
+    fn start_take(&mut self, task: String) -> Result<(), DatasetError> {
+        if self.take.is_some() {
+            return Ok(());
+        }
+        let task = if task.trim().is_empty() {
+            self.cfg.task.clone()
+        } else {
+            task
+        };
+        self.undoable = false;
+        drop_undo(&self.cfg.dir);
+        let dir = self.cfg.dir.join(STATE_DIR).join(TAKE_DIR);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|e| DatasetError::io("remove", &dir, e))?;
+        }
+        std::fs::create_dir_all(&dir).map_err(|e| DatasetError::io("create folder", &dir, e))?;
+        let marker = serde_json::json!({ "task": task }).to_string();
+        std::fs::write(dir.join("take.json"), marker)
+            .map_err(|e| DatasetError::io("write", &dir, e))?;
+        let mut encoders = Vec::new();
+        for (name, w, h) in &self.cfg.cameras {
+            encoders.push(CameraEncoder::start(
+                &dir.join(format!("{name}.mp4")),
+                *w,
+                *h,
+                self.cfg.fps,
+                &self.cfg.video,
+                self.encode_lag.clone(),
+            )?);
+        }
+        let mut data = EpisodeData::for_info(&self.writer.info, &self.cfg.dir)?;
+        data.tasks = vec![task.clone()];
+        let n = self.cfg.cameras.len();
+        self.take = Some(Take {
+            task,
+            dir,
+            encoders,
+            data,
+            last_frames: vec![None; n],
+            first_t: None,
+            last_t: 0.0,
+            stall_run: vec![(u64::MAX, 0, 0); n],
+        });
+        Ok(())
+    }
+
+    fn frame(&mut self, rec: &TickRecord) -> Result<(), DatasetError> {
+        let Some(take) = self.take.as_mut() else {
+            return Ok(());
+        };
+        for (key, _, values) in &mut take.data.columns {
+            let src: &[f32] = match key.as_str() {
+                "observation.state" => &rec.state,
+                "observation.velocity" => &rec.velocity,
+                "observation.effort" => &rec.effort,
+                "action" => &rec.action,
+                "observation.base_cmd" => &rec.base_cmd,
+                "observation.base_odom" => &rec.base_odom,
+                _ => &[],
+            };
+            if let Values::F32(v) = values {
+                v.extend_from_slice(src);
+            }
+        }
+        take.data.task_of_frame.push(0);
+        take.first_t.get_or_insert(rec.t);
+        take.last_t = rec.t;
+        for (i, enc) in take.encoders.iter().enumerate() {
+            let frame = rec
+                .frames
+                .get(i)
+                .cloned()
+                .or_else(|| take.last_frames[i].clone());
+            let frame = match frame {
+                Some(f) => f,
+                None => {
+                    let (name, w, h) = &self.cfg.cameras[i];
+                    Arc::new(CameraFrame {
+                        camera: name.clone(),
+                        width: *w,
+                        height: *h,
+                        rgb: Arc::new(vec![0; (*w * *h * 3) as usize]),
+                        stamp: rec.t,
+                        seq: 0,
+                    })
+                }
+            };
+            let run = &mut take.stall_run[i];
+            if frame.seq == run.0 {
+                run.1 += 1;
+                run.2 = run.2.max(run.1);
+            } else {
+                *run = (frame.seq, 0, run.2);
+            }
+            take.last_frames[i] = Some(frame.clone());
+            enc.push(frame)?;
+        }
+        Ok(())
+    }
+
+    fn stop_take(&mut self) -> Result<(), DatasetError> {
+        let Some(take) = self.take.take() else {
+            return Ok(());
+        };
+        let t0 = Instant::now();
+        let frames = take.data.len() as u64;
+        let mut segments: Vec<Segment> = Vec::new();
+        let mut first_err = None;
+        for enc in take.encoders {
+            match enc.finish() {
+                Ok(s) => segments.push(s),
+                Err(e) => first_err = first_err.or(Some(e)),
+            }
+        }
+        if let Some(e) = first_err {
+            let _ = std::fs::remove_dir_all(&take.dir);
+            return Err(e);
+        }
+        if frames == 0 {
+            let _ = std::fs::remove_dir_all(&take.dir);
+            return Ok(());
+        }
+        let fps = self.cfg.fps as f64;
+        let mut locs = Vec::new();
+        let mut visual = Vec::new();
+        for ((name, _, _), seg) in self.cfg.cameras.iter().zip(segments) {
+            let key = camera_key(name);
+            if seg.frames != frames {
+                return Err(DatasetError::Recorder(format!(
+                    "camera {name} encoded {} frames for {frames} ticks",
+                    seg.frames
+                )));
+            }
+            let (chunk, file, first) = self
+                .writer
+                .add_video_segment(&key, &seg.path, frames, false)?;
+            locs.push(VideoLoc {
+                key: key.clone(),
+                chunk,
+                file,
+                from_timestamp: first as f64 / fps,
+                to_timestamp: (first + frames) as f64 / fps,
+            });
+            visual.push((key, seg.stats));
+        }
+        let ep = self
+            .writer
+            .add_episode(&take.data, locs, visual)?
+            .episode_index;
+        let _ = std::fs::remove_dir_all(&take.dir);
+        let span = take.last_t - take.first_t.unwrap_or(take.last_t);
+        let rate = if frames >= 2 && span > 0.0 {
+            (frames - 1) as f64 / span
+        } else {
+            fps
+        };
+        let mut flags = Vec::new();
+        if rate < 0.9 * fps {
+            flags.push("slow".to_string());
+        }
+        if take.stall_run.iter().any(|r| r.2 as f64 > fps / 2.0) {
+            flags.push("camera stall".to_string());
+        }
+        self.sidecar.episodes.insert(
+            ep,
+            EpisodeNote {
+                label: String::new(),
+                marked_delete: false,
+                rate_hz: Some(rate),
+                flags,
+            },
+        );
+        self.sidecar.save(&self.cfg.dir)?;
+        self.undoable = can_undo(&self.cfg.dir);
+        if let Ok(mut s) = self.shared.lock() {
+            s.stats.save_s.push(t0.elapsed().as_secs_f64());
+            s.stats.saved += 1;
+        }
+        let _ = take.task;
+        Ok(())
+    }
+
+    fn discard(&mut self) -> Result<(), DatasetError> {
+        if let Some(take) = self.take.take() {
+            for enc in take.encoders {
+                enc.abort();
+            }
+            let _ = std::fs::remove_dir_all(&take.dir);
+            return Ok(());
+        }
+        if !self.undoable {
+            return Err(DatasetError::Recorder(
+                "nothing to discard: the last episode is kept once a new take starts (mark it for deletion instead)"
+                    .into(),
+            ));
+        }
+        let last = self.writer.episodes.len().saturating_sub(1) as u64;
+        undo_last_commit(&self.cfg.dir)?;
+        self.writer = DatasetWriter::open_or_new(&self.cfg.dir, self.cfg.info())?;
+        adopt_video_settings(&mut self.writer, &self.cfg.info());
+        self.sidecar.episodes.remove(&last);
+        self.sidecar.save(&self.cfg.dir)?;
+        self.undoable = false;
+        Ok(())
+    }
+
+    fn apply_deletions(&mut self) -> Result<(), DatasetError> {
+        if self.take.is_some() {
+            return Err(DatasetError::Recorder(
+                "stop the take before applying deletions".into(),
+            ));
+        }
+        let marked: Vec<u64> = self
+            .sidecar
+            .episodes
+            .iter()
+            .filter(|(_, n)| n.marked_delete)
+            .map(|(&i, _)| i)
+            .collect();
+        if marked.is_empty() {
+            return Ok(());
+        }
+        let shared = self.shared.clone();
+        let mut progress = |p: f64| {
+            if let Ok(mut s) = shared.lock() {
+                s.snapshot.error = None;
+                s.snapshot.take_s = 0.0;
+                s.snapshot.task = format!("deleting episodes… {:.0} %", p * 100.0);
+            }
+        };
+        super::delete::delete_locked(&self.cfg.dir, &marked, None, &mut progress)?;
+        self._lock = repair::lock(&self.cfg.dir)?;
+        self.writer = DatasetWriter::open_or_new(&self.cfg.dir, self.cfg.info())?;
+        adopt_video_settings(&mut self.writer, &self.cfg.info());
+        self.sidecar = Sidecar::load(&self.cfg.dir)?;
+        self.undoable = false;
+        Ok(())
+    }
+
+    /// `error`: `Some(e)` sets (or with `None` clears) the error shown; `rows`: rebuild the episode list.
+    fn publish(&mut self, error: Option<Option<String>>, rows: bool) {
+        let fps = self.cfg.fps as f64;
+        let rows: Option<Vec<EpisodeRow>> = rows.then(|| {
+            self.writer
+                .episodes
+                .iter()
+                .map(|e| {
+                    let note = self
+                        .sidecar
+                        .episodes
+                        .get(&e.episode_index)
+                        .cloned()
+                        .unwrap_or_default();
+                    let mut flags = note.flags.clone();
+                    if note.marked_delete {
+                        flags.push("marked for deletion".into());
+                    }
+                    EpisodeRow {
+                        index: e.episode_index,
+                        length: e.length,
+                        duration_s: e.length as f64 / fps,
+                        task: e.tasks.join(" | "),
+                        label: note.label.clone(),
+                        rate_hz: note.rate_hz.unwrap_or(fps),
+                        flags,
+                    }
+                })
+                .collect()
+        });
+        let (active, frames, take_s, lag) = match &self.take {
+            Some(t) => (
+                true,
+                t.data.len() as u64,
+                t.last_t - t.first_t.unwrap_or(t.last_t),
+                self.encode_lag.load(Ordering::Relaxed),
+            ),
+            None => (false, 0, 0.0, 0),
+        };
+        let queued = self.queued.load(Ordering::Relaxed) as u64;
+        if let Ok(mut s) = self.shared.lock() {
+            let snap = &mut s.snapshot;
+            snap.task = self.cfg.task.clone();
+            snap.active = active;
+            snap.take_frames = frames;
+            snap.take_s = take_s;
+            snap.encode_lag_frames = lag;
+            if let Some(rows) = rows {
+                snap.episodes = rows;
+            }
+            if let Some(e) = error {
+                snap.error = e;
+            }
+            s.stats.max_encode_lag = s.stats.max_encode_lag.max(lag + queued);
+            s.stats.dropped_frames = self.dropped.load(Ordering::Relaxed);
+        }
+    }
+}

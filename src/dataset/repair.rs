@@ -1,0 +1,261 @@
+//! Leftovers of a crash or kill -9, found and repaired when a dataset is opened: an interrupted save is
+//! rolled forward from its journal (or an interrupted undo from its own), the unfinished take and stray
+//! temp files are removed. The dataset ends at its last complete episode; the report says what was done.
+//! Also the per-dataset lock (one untether process per dataset) and the label sidecar.
+
+use super::write::{run_renames, Staged, JOURNAL};
+use super::{DatasetError, STATE_DIR};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+pub const TAKE_DIR: &str = "take";
+pub const UNDO_DIR: &str = "undo";
+pub const UNDO_JOURNAL: &str = "undo.json";
+pub const SIDECAR: &str = "episodes.json";
+pub const LOCK: &str = "lock";
+
+/// What a repair did, for the operator.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RepairReport {
+    pub actions: Vec<String>,
+}
+
+impl RepairReport {
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+}
+
+impl std::fmt::Display for RepairReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "repaired after an unclean exit: {}",
+            self.actions.join("; ")
+        )
+    }
+}
+
+/// An exclusive advisory lock on the dataset, held for as long as the value lives (the kernel drops it
+/// when the process dies, so kill -9 never leaves a stale lock).
+#[derive(Debug)]
+pub struct DatasetLock {
+    _file: File,
+}
+
+pub fn lock(dir: &Path) -> Result<DatasetLock, DatasetError> {
+    let state = dir.join(STATE_DIR);
+    std::fs::create_dir_all(&state).map_err(|e| DatasetError::io("create folder", &state, e))?;
+    let path = state.join(LOCK);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| DatasetError::io("open", &path, e))?;
+    use std::os::unix::io::AsRawFd;
+    // SAFETY: flock on a file descriptor we own; no memory is shared with the kernel.
+    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if rc != 0 {
+        return Err(DatasetError::Locked {
+            dir: dir.to_path_buf(),
+            lock: path,
+        });
+    }
+    Ok(DatasetLock { _file: file })
+}
+
+/// Bring `dir` back to its last complete episode. Call with the lock held.
+pub fn repair(dir: &Path) -> Result<RepairReport, DatasetError> {
+    let mut report = RepairReport::default();
+    let state = dir.join(STATE_DIR);
+    let journal = state.join(JOURNAL);
+    if journal.exists() {
+        let staged = read_journal(&journal)?;
+        run_renames(&staged)?;
+        remove(&journal)?;
+        report.actions.push(format!(
+            "finished saving the last episode ({} files)",
+            staged.len()
+        ));
+    }
+    let undo_journal = state.join(UNDO_JOURNAL);
+    if undo_journal.exists() {
+        let staged = read_journal(&undo_journal)?;
+        run_renames(&staged)?;
+        remove_new_files(dir)?;
+        remove(&undo_journal)?;
+        report
+            .actions
+            .push("finished discarding the last episode".into());
+    }
+    let take = state.join(TAKE_DIR);
+    if take.exists() {
+        let what = std::fs::read_to_string(take.join("take.json")).unwrap_or_default();
+        let task = serde_json::from_str::<serde_json::Value>(&what)
+            .ok()
+            .and_then(|v| v.get("task").and_then(|t| t.as_str()).map(String::from));
+        let had_frames = std::fs::read_dir(&take)
+            .map(|d| {
+                d.flatten()
+                    .any(|f| f.path().extension().is_some_and(|e| e == "mp4"))
+            })
+            .unwrap_or(false);
+        std::fs::remove_dir_all(&take).map_err(|e| DatasetError::io("remove", &take, e))?;
+        if had_frames {
+            report.actions.push(match task {
+                Some(t) => format!("dropped the take that was being recorded (task {t:?})"),
+                None => "dropped the take that was being recorded".into(),
+            });
+        }
+    }
+    let mut stray = 0;
+    for sub in ["data", "videos", "meta"] {
+        stray += remove_tmp_files(&dir.join(sub))?;
+    }
+    if stray > 0 {
+        report
+            .actions
+            .push(format!("removed {stray} unfinished temporary files"));
+    }
+    Ok(report)
+}
+
+fn read_journal(path: &Path) -> Result<Vec<Staged>, DatasetError> {
+    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io("read", path, e))?;
+    serde_json::from_str(&text).map_err(|source| DatasetError::Json {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+fn remove(path: &Path) -> Result<(), DatasetError> {
+    std::fs::remove_file(path).map_err(|e| DatasetError::io("remove", path, e))
+}
+
+/// Files an undone commit had created (listed in `undo/new.json`).
+pub fn remove_new_files(dir: &Path) -> Result<(), DatasetError> {
+    let list = dir.join(STATE_DIR).join(UNDO_DIR).join("new.json");
+    if let Ok(text) = std::fs::read_to_string(&list) {
+        let files: Vec<PathBuf> =
+            serde_json::from_str(&text).map_err(|source| DatasetError::Json {
+                path: list.clone(),
+                source,
+            })?;
+        for f in files {
+            if f.exists() {
+                remove(&f)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn remove_tmp_files(dir: &Path) -> Result<usize, DatasetError> {
+    let mut n = 0;
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Ok(0);
+    };
+    for e in rd.flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            n += remove_tmp_files(&p)?;
+        } else if p.to_string_lossy().ends_with(".tmp")
+            || p.to_string_lossy().ends_with(".concat.txt")
+        {
+            remove(&p)?;
+            n += 1;
+        }
+    }
+    Ok(n)
+}
+
+/// What untether keeps per episode beside the dataset (lerobot never reads it): operator label,
+/// deletion mark, the measured recording rate.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeNote {
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub label: String,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub marked_delete: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub flags: Vec<String>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sidecar {
+    pub episodes: BTreeMap<u64, EpisodeNote>,
+}
+
+impl Sidecar {
+    pub fn path(dir: &Path) -> PathBuf {
+        dir.join(STATE_DIR).join(SIDECAR)
+    }
+
+    /// A missing sidecar is empty; a broken one is an error naming the file.
+    pub fn load(dir: &Path) -> Result<Sidecar, DatasetError> {
+        let path = Sidecar::path(dir);
+        match std::fs::read_to_string(&path) {
+            Ok(text) => {
+                serde_json::from_str(&text).map_err(|source| DatasetError::Json { path, source })
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Sidecar::default()),
+            Err(e) => Err(DatasetError::io("read", &path, e)),
+        }
+    }
+
+    pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
+        let path = Sidecar::path(dir);
+        let text = serde_json::to_string_pretty(self).map_err(|source| DatasetError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        super::write::write_atomic(&path, text.as_bytes())
+    }
+
+    /// After deleting `deleted`, old episode i becomes i minus the number of deleted ones below it.
+    pub fn renumbered(&self, deleted: &[u64]) -> Sidecar {
+        let mut out = Sidecar::default();
+        for (&i, note) in &self.episodes {
+            if deleted.contains(&i) {
+                continue;
+            }
+            let shift = deleted.iter().filter(|&&d| d < i).count() as u64;
+            out.episodes.insert(i - shift, note.clone());
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sidecar_renumbers_after_delete() {
+        let mut s = Sidecar::default();
+        for i in 0..5 {
+            s.episodes.insert(
+                i,
+                EpisodeNote {
+                    label: format!("e{i}"),
+                    ..Default::default()
+                },
+            );
+        }
+        let r = s.renumbered(&[1, 3]);
+        let labels: Vec<_> = r
+            .episodes
+            .iter()
+            .map(|(i, n)| (*i, n.label.clone()))
+            .collect();
+        assert_eq!(
+            labels,
+            vec![(0, "e0".into()), (1, "e2".into()), (2, "e4".into())]
+        );
+    }
+}

@@ -1,0 +1,492 @@
+//! Video through Debian's ffmpeg as a subprocess: raw rgb24 frames on stdin, MP4 out, constant frame
+//! rate (pts of frame k = k/fps), yuv420p, GOP 2 like lerobot. One writer thread per camera feeds its
+//! ffmpeg, so a slow pipe never blocks the recorder or the control loop; the same thread keeps the
+//! camera's pixel histogram for the statistics. Also: stream-copy concatenation of finished segments
+//! into a dataset file, frame-exact re-encoding of kept episodes (delete), probing, AV1 transcode.
+
+use super::stats::{FeatureStats, ImageHistogram};
+use super::DatasetError;
+use crate::robot::CameraFrame;
+use crossbeam_channel::{bounded, Receiver, Sender};
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// The `ffmpeg` to run: `$UNTETHER_FFMPEG` or `ffmpeg` on PATH.
+pub fn ffmpeg_bin() -> String {
+    std::env::var("UNTETHER_FFMPEG").unwrap_or_else(|_| "ffmpeg".into())
+}
+
+fn ffprobe_bin() -> String {
+    std::env::var("UNTETHER_FFPROBE").unwrap_or_else(|_| "ffprobe".into())
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VideoCodec {
+    /// libx264: keeps up live with three 640x480 cameras at 50 fps on two cores (SPEC §7).
+    H264,
+    /// libsvtav1 at lerobot's settings: lerobot's default, too slow for live recording here.
+    Av1,
+}
+
+impl VideoCodec {
+    /// The canonical name lerobot puts in `info.video.codec`.
+    pub fn canonical(self) -> &'static str {
+        match self {
+            VideoCodec::H264 => "h264",
+            VideoCodec::Av1 => "av1",
+        }
+    }
+    pub fn from_canonical(name: &str) -> Option<VideoCodec> {
+        match name {
+            "h264" | "libx264" | "avc1" => Some(VideoCodec::H264),
+            "av1" | "libsvtav1" | "libaom-av1" | "librav1e" | "libdav1d" => Some(VideoCodec::Av1),
+            _ => None,
+        }
+    }
+}
+
+/// Encoder settings. Defaults: H.264 ultrafast, crf 23, GOP 2, one thread per camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VideoConfig {
+    pub codec: VideoCodec,
+    pub crf: u32,
+    /// x264 preset name or SVT-AV1 preset number.
+    pub preset: String,
+    pub g: u32,
+    pub threads: u32,
+}
+
+impl Default for VideoConfig {
+    fn default() -> Self {
+        VideoConfig::h264()
+    }
+}
+
+impl VideoConfig {
+    pub fn h264() -> Self {
+        VideoConfig {
+            codec: VideoCodec::H264,
+            crf: 23,
+            preset: "ultrafast".into(),
+            g: 2,
+            threads: 1,
+        }
+    }
+    /// lerobot 0.6.1's settings (libsvtav1, crf 30, preset 12, g 2).
+    pub fn av1() -> Self {
+        VideoConfig {
+            codec: VideoCodec::Av1,
+            crf: 30,
+            preset: "12".into(),
+            g: 2,
+            threads: 0,
+        }
+    }
+
+    /// The `info` block of a video feature, with lerobot's keys.
+    pub fn info_block(&self, width: u32, height: u32, fps: u32) -> serde_json::Value {
+        let preset: serde_json::Value = self
+            .preset
+            .parse::<u64>()
+            .map(serde_json::Value::from)
+            .unwrap_or_else(|_| serde_json::Value::from(self.preset.clone()));
+        serde_json::json!({
+            "video.height": height,
+            "video.width": width,
+            "video.codec": self.codec.canonical(),
+            "video.pix_fmt": "yuv420p",
+            "video.fps": fps,
+            "video.channels": 3,
+            "has_audio": false,
+            "video.g": self.g,
+            "video.crf": self.crf,
+            "video.preset": preset,
+            "video.fast_decode": 0,
+            "video.video_backend": "pyav",
+            "video.extra_options": {},
+            "is_depth_map": false
+        })
+    }
+
+    /// Settings matching a feature's info block (for re-encoding kept episodes the way they were).
+    pub fn from_info_block(info: Option<&serde_json::Value>) -> VideoConfig {
+        let codec = info
+            .and_then(|i| i.get("video.codec"))
+            .and_then(|c| c.as_str())
+            .and_then(VideoCodec::from_canonical)
+            .unwrap_or(VideoCodec::H264);
+        let mut c = match codec {
+            VideoCodec::H264 => VideoConfig::h264(),
+            VideoCodec::Av1 => VideoConfig::av1(),
+        };
+        if let Some(i) = info {
+            if let Some(crf) = i.get("video.crf").and_then(|v| v.as_u64()) {
+                c.crf = crf as u32;
+            }
+            if let Some(g) = i.get("video.g").and_then(|v| v.as_u64()) {
+                c.g = g as u32;
+            }
+            match i.get("video.preset") {
+                Some(serde_json::Value::Number(n)) if codec == VideoCodec::Av1 => {
+                    c.preset = n.to_string()
+                }
+                Some(serde_json::Value::String(s)) if codec == VideoCodec::H264 => {
+                    c.preset = s.clone()
+                }
+                _ => {}
+            }
+        }
+        c
+    }
+
+    /// Encoder arguments (after the input).
+    pub fn encoder_args(&self, fps: Option<u32>) -> Vec<String> {
+        let mut a: Vec<String> = Vec::new();
+        let mut push = |s: &str| a.push(s.to_string());
+        match self.codec {
+            VideoCodec::H264 => {
+                push("-c:v");
+                push("libx264");
+                push("-preset");
+                push(&self.preset);
+                push("-bf");
+                push("0");
+            }
+            VideoCodec::Av1 => {
+                push("-c:v");
+                push("libsvtav1");
+                push("-preset");
+                push(&self.preset);
+            }
+        }
+        push("-crf");
+        push(&self.crf.to_string());
+        push("-g");
+        push(&self.g.to_string());
+        if self.threads > 0 {
+            push("-threads");
+            push(&self.threads.to_string());
+        }
+        push("-pix_fmt");
+        push("yuv420p");
+        if let Some(fps) = fps {
+            push("-r");
+            push(&fps.to_string());
+        }
+        push("-an");
+        push("-f");
+        push("mp4");
+        a
+    }
+}
+
+/// What a finished camera stream produced.
+#[derive(Debug, Clone)]
+pub struct Segment {
+    pub path: PathBuf,
+    pub frames: u64,
+    pub stats: FeatureStats,
+}
+
+/// One camera's encoder: a writer thread feeding an ffmpeg subprocess.
+pub struct CameraEncoder {
+    tx: Option<Sender<Arc<CameraFrame>>>,
+    thread: Option<JoinHandle<Result<Segment, DatasetError>>>,
+    queued: Arc<AtomicU64>,
+    child: Arc<std::sync::Mutex<Option<Child>>>,
+}
+
+/// Frames of this many ticks may wait per camera before the recorder waits (bounded memory).
+pub const CAMERA_QUEUE: usize = 16;
+
+impl CameraEncoder {
+    /// Start ffmpeg writing `out` for `width`x`height` rgb24 frames at `fps`.
+    pub fn start(
+        out: &Path,
+        width: u32,
+        height: u32,
+        fps: u32,
+        cfg: &VideoConfig,
+        total_lag: Arc<AtomicU64>,
+    ) -> Result<CameraEncoder, DatasetError> {
+        let mut cmd = Command::new(ffmpeg_bin());
+        cmd.args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+        ])
+        .args(["-video_size", &format!("{width}x{height}")])
+        .args(["-framerate", &fps.to_string(), "-i", "pipe:0"])
+        .args(cfg.encoder_args(Some(fps)))
+        .arg("-y")
+        .arg(out)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+        let mut child = cmd.spawn().map_err(|e| DatasetError::Ffmpeg {
+            what: "start".into(),
+            detail: format!("{}: {e}", ffmpeg_bin()),
+        })?;
+        let stdin = child.stdin.take().ok_or_else(|| DatasetError::Ffmpeg {
+            what: "start".into(),
+            detail: "no stdin pipe".into(),
+        })?;
+        let (tx, rx) = bounded::<Arc<CameraFrame>>(CAMERA_QUEUE);
+        let queued = total_lag;
+        let child = Arc::new(std::sync::Mutex::new(Some(child)));
+        let thread = {
+            let queued = queued.clone();
+            let child = child.clone();
+            let out = out.to_path_buf();
+            std::thread::Builder::new()
+                .name("untether-video".into())
+                .spawn(move || writer_thread(rx, stdin, child, queued, out, width, height))
+                .map_err(|e| DatasetError::Recorder(format!("cannot start a video thread: {e}")))?
+        };
+        Ok(CameraEncoder {
+            tx: Some(tx),
+            thread: Some(thread),
+            queued,
+            child,
+        })
+    }
+
+    /// Queue one frame (waits only when `CAMERA_QUEUE` frames are already waiting).
+    pub fn push(&self, frame: Arc<CameraFrame>) -> Result<(), DatasetError> {
+        let tx = self
+            .tx
+            .as_ref()
+            .ok_or_else(|| DatasetError::Recorder("encoder closed".into()))?;
+        self.queued.fetch_add(1, Ordering::Relaxed);
+        tx.send(frame)
+            .map_err(|_| DatasetError::Recorder("the video writer thread stopped".into()))
+    }
+
+    /// Frames waiting to be encoded (the counter shared by the encoders of a recorder).
+    pub fn lag(&self) -> u64 {
+        self.queued.load(Ordering::Relaxed)
+    }
+
+    /// Close the stream and wait for ffmpeg to write the file.
+    pub fn finish(mut self) -> Result<Segment, DatasetError> {
+        self.tx.take();
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(r)) => r,
+            Some(Err(_)) => Err(DatasetError::Recorder(
+                "the video writer thread panicked".into(),
+            )),
+            None => Err(DatasetError::Recorder("encoder already finished".into())),
+        }
+    }
+
+    /// Drop the take: stop ffmpeg without waiting for it to finish the file.
+    pub fn abort(mut self) {
+        self.tx.take();
+        if let Ok(mut c) = self.child.lock() {
+            if let Some(ch) = c.as_mut() {
+                let _ = ch.kill();
+            }
+        }
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for CameraEncoder {
+    fn drop(&mut self) {
+        self.tx.take();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+fn writer_thread(
+    rx: Receiver<Arc<CameraFrame>>,
+    mut stdin: std::process::ChildStdin,
+    child: Arc<std::sync::Mutex<Option<Child>>>,
+    queued: Arc<AtomicU64>,
+    out: PathBuf,
+    width: u32,
+    height: u32,
+) -> Result<Segment, DatasetError> {
+    let mut hist = ImageHistogram::default();
+    let mut frames = 0u64;
+    let mut pipe_error: Option<String> = None;
+    let size = (width * height * 3) as usize;
+    let black = vec![0u8; size];
+    for frame in rx.iter() {
+        // A frame of the wrong size (camera reconfigured) is replaced by black to keep the frame count.
+        let px: &[u8] = if frame.rgb.len() == size && frame.width == width {
+            frame.rgb.as_slice()
+        } else {
+            &black
+        };
+        hist.add_frame(px, width as usize, height as usize, 4);
+        if pipe_error.is_none() {
+            if let Err(e) = stdin.write_all(px) {
+                pipe_error = Some(e.to_string());
+            }
+        }
+        frames += 1;
+        queued.fetch_sub(1, Ordering::Relaxed);
+    }
+    drop(stdin);
+    let taken = child.lock().ok().and_then(|mut c| c.take());
+    let Some(ch) = taken else {
+        return Err(DatasetError::Recorder("ffmpeg was stopped".into()));
+    };
+    let res = ch.wait_with_output().map_err(|e| DatasetError::Ffmpeg {
+        what: "encode".into(),
+        detail: e.to_string(),
+    })?;
+    if !res.status.success() || pipe_error.is_some() {
+        return Err(DatasetError::Ffmpeg {
+            what: format!("encoding {}", out.display()),
+            detail: format!(
+                "{} {}",
+                pipe_error.unwrap_or_default(),
+                String::from_utf8_lossy(&res.stderr).trim()
+            ),
+        });
+    }
+    Ok(Segment {
+        path: out,
+        frames,
+        stats: hist.stats(),
+    })
+}
+
+fn run(cmd: &mut Command, what: &str) -> Result<String, DatasetError> {
+    let out = cmd
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| DatasetError::Ffmpeg {
+            what: what.into(),
+            detail: e.to_string(),
+        })?;
+    if !out.status.success() {
+        return Err(DatasetError::Ffmpeg {
+            what: what.into(),
+            detail: String::from_utf8_lossy(&out.stderr).trim().to_string(),
+        });
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// Concatenate complete MP4s with the same encoding into `out` by stream copy (no re-encode).
+pub fn concat(ffmpeg: &str, inputs: &[&Path], out: &Path) -> Result<(), DatasetError> {
+    let list = tmp_sibling(out, "concat.txt");
+    let mut text = String::new();
+    for p in inputs {
+        let abs = std::fs::canonicalize(p).map_err(|e| DatasetError::io("find", p, e))?;
+        text.push_str(&format!(
+            "file '{}'\n",
+            abs.display().to_string().replace('\'', r"'\''")
+        ));
+    }
+    std::fs::write(&list, text).map_err(|e| DatasetError::io("write", &list, e))?;
+    let r = run(
+        Command::new(ffmpeg)
+            .args([
+                "-hide_banner",
+                "-loglevel",
+                "error",
+                "-f",
+                "concat",
+                "-safe",
+                "0",
+                "-i",
+            ])
+            .arg(&list)
+            .args(["-map", "0:v", "-c", "copy", "-f", "mp4", "-y"])
+            .arg(out),
+        &format!("concatenating into {}", out.display()),
+    );
+    let _ = std::fs::remove_file(&list);
+    r.map(|_| ())
+}
+
+fn tmp_sibling(path: &Path, suffix: &str) -> PathBuf {
+    let mut s = path.as_os_str().to_os_string();
+    s.push(format!(".{suffix}"));
+    PathBuf::from(s)
+}
+
+/// Re-encode the frames `ranges` (half-open frame ranges, in order) of `src` into `out`, frame-exact,
+/// with pts renumbered from 0 at `fps`.
+pub fn reencode_frames(
+    src: &Path,
+    ranges: &[(u64, u64)],
+    out: &Path,
+    fps: u32,
+    cfg: &VideoConfig,
+) -> Result<(), DatasetError> {
+    let terms: Vec<String> = ranges
+        .iter()
+        .filter(|(a, b)| b > a)
+        .map(|(a, b)| format!("between(n\\,{a}\\,{})", b - 1))
+        .collect();
+    if terms.is_empty() {
+        return Err(DatasetError::Recorder("no frames to keep".into()));
+    }
+    let filter = format!("select='{}',setpts=N/({fps}*TB)", terms.join("+"));
+    let mut cmd = Command::new(ffmpeg_bin());
+    cmd.args(["-hide_banner", "-loglevel", "error", "-i"])
+        .arg(src)
+        .args(["-map", "0:v:0", "-vf", &filter, "-fps_mode", "passthrough"])
+        .args(cfg.encoder_args(None))
+        .arg("-y")
+        .arg(out);
+    run(&mut cmd, &format!("re-encoding {}", src.display())).map(|_| ())
+}
+
+/// Number of video frames (packets) in an MP4, and its codec name.
+pub fn probe(path: &Path) -> Result<(u64, String), DatasetError> {
+    let out = run(
+        Command::new(ffprobe_bin())
+            .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
+            .args([
+                "-show_entries",
+                "stream=codec_name,nb_read_packets",
+                "-of",
+                "csv=p=0",
+            ])
+            .arg(path),
+        &format!("probing {}", path.display()),
+    )?;
+    let line = out.lines().next().unwrap_or("").trim().to_string();
+    let mut parts = line.split(',');
+    let codec = parts.next().unwrap_or("").to_string();
+    let n = parts
+        .next()
+        .and_then(|s| s.trim().parse::<u64>().ok())
+        .ok_or_else(|| DatasetError::Ffmpeg {
+            what: format!("probing {}", path.display()),
+            detail: format!("unexpected ffprobe output {line:?}"),
+        })?;
+    Ok((n, codec))
+}
+
+/// Transcode a finished file to lerobot's AV1 settings (same frames, same timestamps) into `out`.
+pub fn transcode(src: &Path, out: &Path, cfg: &VideoConfig) -> Result<(), DatasetError> {
+    let mut cmd = Command::new(ffmpeg_bin());
+    cmd.args(["-hide_banner", "-loglevel", "error", "-i"])
+        .arg(src)
+        .args(["-map", "0:v:0", "-fps_mode", "passthrough"])
+        .args(cfg.encoder_args(None))
+        .arg("-y")
+        .arg(out);
+    run(&mut cmd, &format!("transcoding {}", src.display())).map(|_| ())
+}

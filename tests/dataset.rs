@@ -1,0 +1,399 @@
+//! Dataset integration tests: schemas against the datasets the real lerobot 0.6.1 wrote, recording round
+//! trips (takes, discards, resume, labels, delete) checked by the real-library validator, delete on a
+//! copy of lerobot's golden dataset, crash repair.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Arc, OnceLock};
+use untether::dataset::load::{read_batches, read_episodes, read_tasks};
+use untether::dataset::meta::Info;
+use untether::dataset::{delete_episodes, Recorder, RecorderConfig};
+use untether::robot::CameraFrame;
+use untether::runtime::{RecorderCommand, RecorderSink, TickRecord};
+
+fn shared() -> PathBuf {
+    std::env::var_os("UNTETHER_SHARED")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared")))
+}
+
+fn golden() -> PathBuf {
+    shared().join("lerobot/golden")
+}
+
+/// The venv python with the real lerobot (created once by the shared script, cached).
+fn python() -> &'static Path {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        let out = Command::new("bash")
+            .arg(shared().join("lerobot/setup-venv.sh"))
+            .output()
+            .expect("run setup-venv.sh");
+        assert!(
+            out.status.success(),
+            "setup-venv.sh failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        PathBuf::from(String::from_utf8_lossy(&out.stdout).trim().to_string())
+    })
+}
+
+/// Run the real-library validator; assert 0 FAIL and 0 WARN.
+fn validate(dir: &Path) {
+    let out = Command::new(python())
+        .arg(shared().join("lerobot/validate_lerobot.py"))
+        .arg(dir)
+        .env("HF_HUB_OFFLINE", "1")
+        .env("HF_DATASETS_CACHE", dir.parent().unwrap().join("hf-cache"))
+        .output()
+        .expect("run the validator");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let summary = text
+        .lines()
+        .rev()
+        .find(|l| l.contains(" passed, "))
+        .unwrap_or("")
+        .to_string();
+    assert!(
+        out.status.success() && summary.contains(" 0 failed, 0 warnings"),
+        "validator on {}:\n{text}",
+        dir.display()
+    );
+}
+
+fn py(code: &str) -> String {
+    let out = Command::new(python())
+        .arg("-c")
+        .arg(code)
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+const W: u32 = 64;
+const H: u32 = 48;
+
+/// A frame whose 8x8 block means differ from its neighbours' (the validator matches frames that way).
+fn frame(cam: usize, k: u64) -> Arc<CameraFrame> {
+    let mut rgb = vec![0u8; (W * H * 3) as usize];
+    let band = (k as u32 * 8) % W;
+    for y in 0..H {
+        for x in 0..W {
+            let i = ((y * W + x) * 3) as usize;
+            let on = x >= band && x < band + 8;
+            rgb[i] = if on { 250 } else { (x * 3) as u8 };
+            rgb[i + 1] = ((y * 4) as u8).wrapping_add((cam * 60) as u8);
+            rgb[i + 2] = ((k * 13) % 200) as u8;
+        }
+    }
+    Arc::new(CameraFrame {
+        camera: format!("cam{cam}"),
+        width: W,
+        height: H,
+        rgb: Arc::new(rgb),
+        stamp: k as f64 / 50.0,
+        seq: k,
+    })
+}
+
+fn tick(k: u64) -> TickRecord {
+    let s = |o: f32| {
+        std::array::from_fn::<f32, 14, _>(|j| (k as f32 * 0.01 + j as f32 * 0.1 + o).sin())
+    };
+    TickRecord {
+        t: k as f64 / 50.0,
+        tick: k,
+        state: s(0.0),
+        velocity: s(1.0),
+        effort: s(2.0),
+        action: s(3.0),
+        base_cmd: [0.1 * (k % 7) as f32, -0.05],
+        base_odom: [0.09 * (k % 7) as f32, -0.04],
+        frames: (0..3).map(|c| frame(c, k)).collect(),
+    }
+}
+
+fn config(dir: &Path, task: &str) -> RecorderConfig {
+    let cams = ["cam_high", "cam_left_wrist", "cam_right_wrist"];
+    RecorderConfig::new(
+        dir,
+        cams.iter().map(|c| (c.to_string(), W, H)).collect(),
+        task,
+    )
+}
+
+/// Record a take of `n` frames starting at tick `k0`.
+fn take(rec: &mut Recorder, task: &str, k0: u64, n: u64) {
+    rec.send(RecorderCommand::Start { task: task.into() });
+    for k in k0..k0 + n {
+        // Faster than real time, but never past the bounded queue (the sink drops rather than blocks).
+        while rec.snapshot().encode_lag_frames > 10 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        rec.send(RecorderCommand::Frame(Box::new(tick(k))));
+    }
+    rec.send(RecorderCommand::Stop);
+}
+
+fn wait_saved(rec: &Recorder, episodes: usize) {
+    for _ in 0..2000 {
+        let s = rec.snapshot();
+        if s.episodes.len() == episodes && !s.active {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    panic!(
+        "recorder did not reach {episodes} episodes: {:?}",
+        rec.snapshot()
+    );
+}
+
+fn schema_of(path: &Path) -> Vec<(String, String)> {
+    let code = format!(
+        "import pyarrow.parquet as pq\ns=pq.read_schema({:?})\nfor f in s: print(f.name+'\\t'+str(f.type))",
+        path.display().to_string()
+    );
+    py(&code)
+        .lines()
+        .filter_map(|l| l.split_once('\t'))
+        .map(|(a, b)| (a.into(), b.into()))
+        .collect()
+}
+
+#[test]
+fn recording_round_trip_with_discards_resume_labels_and_delete() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("tubes");
+
+    // Session 1: three takes, one discarded mid-take, the last one discarded after stopping.
+    let (mut rec, report) =
+        Recorder::start(config(&dir, "pick up the tube from the rack")).unwrap();
+    assert!(report.is_empty());
+    take(&mut rec, "", 0, 40);
+    wait_saved(&rec, 1);
+    rec.send(RecorderCommand::Start {
+        task: String::new(),
+    });
+    for k in 0..15 {
+        rec.send(RecorderCommand::Frame(Box::new(tick(k))));
+    }
+    rec.send(RecorderCommand::Discard);
+    take(&mut rec, "place the tube in the holder", 100, 33);
+    wait_saved(&rec, 2);
+    take(&mut rec, "", 200, 21);
+    wait_saved(&rec, 3);
+    rec.send(RecorderCommand::Discard); // the last saved episode, in place
+    wait_saved(&rec, 2);
+    rec.send(RecorderCommand::Label {
+        episode: 1,
+        label: "failure".into(),
+    });
+    let stats = rec.finish();
+    assert_eq!(stats.dropped_frames, 0);
+    assert_eq!(stats.saved, 3);
+    let info = Info::load(&dir).unwrap();
+    assert_eq!(
+        (info.total_episodes, info.total_frames, info.total_tasks),
+        (2, 73, 2)
+    );
+
+    // Session 2 resumes the folder: one more take lands in the same files.
+    let (mut rec, _) = Recorder::start(config(&dir, "pick up the tube from the rack")).unwrap();
+    assert_eq!(rec.snapshot().episodes.len(), 2);
+    assert_eq!(rec.snapshot().episodes[1].label, "failure");
+    take(&mut rec, "", 300, 27);
+    wait_saved(&rec, 3);
+    rec.send(RecorderCommand::Discard);
+    wait_saved(&rec, 2);
+    take(&mut rec, "", 400, 26);
+    wait_saved(&rec, 3);
+    drop(rec);
+    let info = Info::load(&dir).unwrap();
+    assert_eq!((info.total_episodes, info.total_frames), (3, 99));
+    let eps = read_episodes(&dir, &info).unwrap();
+    assert!(eps.iter().all(|e| (e.data_chunk, e.data_file) == (0, 0)));
+    assert_eq!(
+        eps[2]
+            .video("observation.images.cam_high")
+            .unwrap()
+            .from_timestamp,
+        73.0 / 50.0
+    );
+    assert_eq!(
+        read_tasks(&dir).unwrap(),
+        vec![
+            "pick up the tube from the rack",
+            "place the tube in the holder"
+        ]
+    );
+    // One row group per episode.
+    let rg = py(&format!(
+        "import pyarrow.parquet as pq;m=pq.ParquetFile({:?}).metadata;print([m.row_group(i).num_rows for i in range(m.num_row_groups)])",
+        dir.join("data/chunk-000/file-000.parquet").display().to_string()
+    ));
+    assert_eq!(rg.trim(), "[40, 33, 26]");
+    validate(&dir);
+
+    // Delete the middle episode in place: the mixed video files are cut, labels follow their episodes.
+    let mut seen = Vec::new();
+    let r = delete_episodes(&dir, &[1], None, &mut |p| seen.push(p)).unwrap();
+    assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 66, 3));
+    assert_eq!(seen.last(), Some(&1.0));
+    let info = Info::load(&dir).unwrap();
+    assert_eq!(
+        (info.total_episodes, info.total_frames, info.total_tasks),
+        (2, 66, 1)
+    );
+    validate(&dir);
+}
+
+#[test]
+fn our_schemas_match_the_golden_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("schema");
+    let (mut rec, _) = Recorder::start(config(&dir, "pick up the tube from the rack")).unwrap();
+    take(&mut rec, "", 0, 5);
+    drop(rec);
+    let g = golden();
+    let ours = schema_of(&dir.join("data/chunk-000/file-000.parquet"));
+    let theirs = schema_of(&g.join("data/chunk-000/file-000.parquet"));
+    for (name, ty) in &theirs {
+        if name == "observation.velocity" {
+            // lerobot's golden has a [2] velocity; ours is [14] per SPEC §4 — same type family.
+            assert_eq!(ty, "fixed_size_list<element: float>[2]");
+            continue;
+        }
+        let mine = ours
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        assert_eq!(&mine.1, ty, "column {name}");
+    }
+    assert_eq!(
+        ours.iter()
+            .find(|(n, _)| n == "observation.velocity")
+            .unwrap()
+            .1,
+        "fixed_size_list<element: float>[14]"
+    );
+    let tasks_ours = schema_of(&dir.join("meta/tasks.parquet"));
+    assert_eq!(tasks_ours, schema_of(&g.join("meta/tasks.parquet")));
+    // Episodes: every golden column kind exists with the same type (ours has more cameras/features).
+    let ep_ours = schema_of(&dir.join("meta/episodes/chunk-000/file-000.parquet"));
+    let ep_theirs = schema_of(&g.join("meta/episodes/chunk-000/file-000.parquet"));
+    for (name, ty) in &ep_theirs {
+        if name.contains("observation.velocity") {
+            continue;
+        }
+        let mine = ep_ours
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("no episodes column {name}"));
+        assert_eq!(&mine.1, ty, "episodes column {name}");
+    }
+    // Schema metadata: huggingface on data files, pandas index on tasks.
+    let md = py(&format!(
+        "import pyarrow.parquet as pq,json\nd=pq.read_schema({:?}).metadata\nt=pq.read_schema({:?}).metadata\n\
+         h=json.loads(d[b'huggingface'])\nprint(h['info']['features']['observation.state'])\nprint(json.loads(t[b'pandas'])['index_columns'])",
+        dir.join("data/chunk-000/file-000.parquet").display().to_string(),
+        dir.join("meta/tasks.parquet").display().to_string()
+    ));
+    assert!(
+        md.contains(
+            "{'feature': {'dtype': 'float32', '_type': 'Value'}, 'length': 14, '_type': 'List'}"
+        ),
+        "{md}"
+    );
+    assert!(md.contains("['task']"), "{md}");
+    // info.json: the same keys as lerobot's, the same keys per video feature info block.
+    let ours: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("meta/info.json")).unwrap())
+            .unwrap();
+    let theirs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(g.join("meta/info.json")).unwrap()).unwrap();
+    let keys = |v: &serde_json::Value| {
+        let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        k.sort();
+        k
+    };
+    assert_eq!(keys(&ours), keys(&theirs));
+    assert_eq!(
+        keys(&ours["features"]["observation.images.cam_high"]["info"]),
+        keys(&theirs["features"]["observation.images.cam_high"]["info"])
+    );
+    assert_eq!(
+        ours["features"]["observation.images.cam_high"]["info"]["video.codec"],
+        "h264"
+    );
+    assert_eq!(
+        ours["features"]["observation.state"]["names"],
+        theirs["features"]["observation.state"]["names"]
+    );
+    // stats.json: ten statistics per feature, cameras (3,1,1) in [0,1].
+    let st: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("meta/stats.json")).unwrap())
+            .unwrap();
+    for (k, v) in st.as_object().unwrap() {
+        assert_eq!(keys(v), keys(&theirs_stats()["observation.state"]), "{k}");
+    }
+    let cam = &st["observation.images.cam_high"]["mean"];
+    assert_eq!(cam.as_array().unwrap().len(), 3);
+    assert!(cam[0][0][0].as_f64().unwrap() > 0.0 && cam[0][0][0].as_f64().unwrap() < 1.0);
+    let rows = read_batches(&dir.join("data/chunk-000/file-000.parquet")).unwrap();
+    assert_eq!(rows[0].num_rows(), 5);
+}
+
+fn theirs_stats() -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(golden().join("meta/stats.json")).unwrap())
+        .unwrap()
+}
+
+#[test]
+fn delete_from_a_copy_of_lerobots_golden_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden(), &src);
+    let out = tmp.path().join("golden-without-1");
+    let r = delete_episodes(&src, &[1], Some(&out), &mut |_| {}).unwrap();
+    assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 50, 1));
+    // The original is untouched (apart from untether's lock folder).
+    assert_eq!(Info::load(&src).unwrap().total_episodes, 3);
+    let info = Info::load(&out).unwrap();
+    assert_eq!((info.total_episodes, info.total_frames), (2, 50));
+    assert_eq!(
+        info.features
+            .get("observation.images.cam_high")
+            .unwrap()
+            .info
+            .as_ref()
+            .unwrap()["video.codec"],
+        "av1"
+    );
+    validate(&out);
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        if p.is_dir() {
+            copy_dir(&p, &to.join(e.file_name()));
+        } else {
+            std::fs::copy(&p, to.join(e.file_name())).unwrap();
+            let mut perm = std::fs::metadata(to.join(e.file_name()))
+                .unwrap()
+                .permissions();
+            #[allow(clippy::permissions_set_readonly_false)]
+            perm.set_readonly(false);
+            std::fs::set_permissions(to.join(e.file_name()), perm).unwrap();
+        }
+    }
+}
