@@ -172,7 +172,7 @@ pub fn render(s: &DatasetSummary) -> String {
             .unwrap_or_default();
         line(
             &mut out,
-            format!("  {:<28} {:<8} {:?}{codec}", f.name, f.dtype, f.shape),
+            format!("  {:<36} {:<8} {:?}{codec}", f.name, f.dtype, f.shape),
         );
     }
     line(&mut out, "episodes".into());

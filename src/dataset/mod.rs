@@ -1,13 +1,17 @@
 //! LeRobot v3.0 datasets: the typed metadata (`meta`), the parquet writer (`write`), video through an
 //! ffmpeg subprocess (`video`), the recorder thread behind `RecorderSink` (`recorder`), crash repair and
-//! resume (`repair`), the safe episode delete (`delete`) and `dataset info` (`info`).
+//! resume (`repair`), the safe episode delete (`delete`) and `dataset info` (`info`); the tolerant reader
+//! (`read`), checks (`check`) and metrics (`metrics`) belong to the review work.
 //! Nothing here touches the control loop: the loop only calls `RecorderSink::send`, which never blocks.
 //! Formats follow SPEC §4 and the datasets the real lerobot 0.6.1 wrote (`../shared/lerobot/golden*`).
 
+pub mod check;
 pub mod delete;
 pub mod info;
 pub mod load;
 pub mod meta;
+pub mod metrics;
+pub mod read;
 pub mod recorder;
 pub mod repair;
 pub mod stats;

@@ -33,6 +33,11 @@ pub struct RecorderConfig {
     pub task: String,
     /// Frames that may wait for the recorder thread before ticks are dropped (bounded memory).
     pub max_queued_frames: usize,
+    /// Wait instead of dropping when the queue is full. Only for a simulated clock (headless scripts),
+    /// where waiting cannot make the loop miss a deadline; a wall-clock loop must never wait.
+    pub lossless: bool,
+    /// Remove the folder at the end if no episode was ever saved into it (the console's default folder).
+    pub remove_if_unused: bool,
 }
 
 impl RecorderConfig {
@@ -45,6 +50,8 @@ impl RecorderConfig {
             video: VideoConfig::default(),
             task: task.to_string(),
             max_queued_frames: 25,
+            lossless: false,
+            remove_if_unused: false,
         }
     }
 
@@ -82,6 +89,7 @@ pub struct Recorder {
     queued: Arc<AtomicUsize>,
     dropped: Arc<AtomicU64>,
     max_queued: usize,
+    lossless: bool,
     shared: Arc<Mutex<Shared>>,
     thread: Option<JoinHandle<()>>,
 }
@@ -130,6 +138,7 @@ impl Recorder {
         let queued = Arc::new(AtomicUsize::new(0));
         let dropped = Arc::new(AtomicU64::new(0));
         let max_queued = cfg.max_queued_frames.max(1);
+        let lossless = cfg.lossless;
         let encode_lag = Arc::new(AtomicU64::new(0));
         let mut worker = Worker {
             cfg,
@@ -157,6 +166,7 @@ impl Recorder {
                 queued,
                 dropped,
                 max_queued,
+                lossless,
                 shared,
                 thread: Some(thread),
             },
@@ -197,6 +207,12 @@ impl Drop for Recorder {
 impl RecorderSink for Recorder {
     fn send(&mut self, cmd: RecorderCommand) {
         if let RecorderCommand::Frame(_) = cmd {
+            while self.lossless
+                && self.queued.load(Ordering::Relaxed) >= self.max_queued
+                && self.thread.as_ref().is_some_and(|t| !t.is_finished())
+            {
+                std::thread::sleep(std::time::Duration::from_micros(200));
+            }
             if self.queued.load(Ordering::Relaxed) >= self.max_queued {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
                 return;
@@ -329,6 +345,14 @@ impl Worker {
             self.publish(error, !is_frame);
             if finalize {
                 break;
+            }
+        }
+        if self.cfg.remove_if_unused && self.writer.episodes.is_empty() {
+            let only_state = std::fs::read_dir(&self.cfg.dir)
+                .map(|d| d.flatten().all(|e| e.file_name() == STATE_DIR))
+                .unwrap_or(false);
+            if only_state {
+                let _ = std::fs::remove_dir_all(&self.cfg.dir);
             }
         }
     }
