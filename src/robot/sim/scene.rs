@@ -79,9 +79,9 @@ fn world_color(x: f64, y: f64) -> [u8; 3] {
         return [40, 160, 70]; // green tube rack
     }
     if (0.15..0.95).contains(&x) && (-0.75..0.75).contains(&y) {
-        let grain = ((y * 40.0).sin() * 6.0) as i32;
-        let base = [176i32, 138, 96];
-        return base.map(|c| (c + grain).clamp(0, 255) as u8);
+        // Planks 5 cm wide, alternating shade (cheap: no trigonometry per pixel).
+        let plank = ((y * 20.0).floor() as i64 & 1) as u8;
+        return [176 - 10 * plank, 138 - 8 * plank, 96 - 6 * plank];
     }
     let tile = ((x * 5.0).floor() as i64 + (y * 5.0).floor() as i64) & 1 == 0;
     if tile {
@@ -142,14 +142,17 @@ impl SceneRenderer {
 
     pub fn render_top(&self, s: &SceneState) -> Vec<u8> {
         let mut img = vec![0u8; (WIDTH * HEIGHT * 3) as usize];
-        // Background at half resolution: pixel centre -> robot frame -> world.
+        // Background at half resolution: pixel centre -> robot frame -> world, an affine map worked
+        // out once per frame.
+        let (sn, cs) = s.base[2].sin_cos();
         for by in 0..HEIGHT / 2 {
             let x = TOP_X0 + (HEIGHT as f64 - (2 * by) as f64 - 1.0) / TOP_SCALE;
+            let (rx, ry) = to_world(&s.base, x, 0.0);
             for bx in 0..WIDTH / 2 {
                 let y = (WIDTH as f64 / 2.0 - (2 * bx) as f64 - 1.0) / TOP_SCALE;
-                let (wx, wy) = to_world(&s.base, x, y);
-                fill2x2(&mut img, bx, by, world_color(wx, wy));
+                fill2x2(&mut img, bx, by, world_color(rx - sn * y, ry + cs * y));
             }
+            double_row(&mut img, by);
         }
         for (side, &color) in ARM_COLOR.iter().enumerate() {
             let pts = arm_points(&self.model, &s.q[side]);
@@ -208,26 +211,35 @@ impl SceneRenderer {
         let (w2, h2) = (WIDTH / 2, HEIGHT / 2);
         let f = w2 as f64 / 2.0;
         let depth = centre.z - TABLE_Z;
+        // Everything into the world frame once (the base pose is a rotation about z plus a shift),
+        // so the per-pixel work is a few multiply-adds and one division.
+        let (sn, cs) = s.base[2].sin_cos();
+        let rot = |v: Vector3<f64>| [cs * v.x - sn * v.y, sn * v.x + cs * v.y, v.z];
+        let (wcx, wcy) = to_world(&s.base, centre.x, centre.y);
+        let (fw, dn, rt) = (rot(fwd), rot(down), rot(right));
         for by in 0..h2 {
             let vy = (by as f64 + 0.5 - h2 as f64 / 2.0) / f;
-            let row = fwd + vy * down;
+            let row = [fw[0] + vy * dn[0], fw[1] + vy * dn[1], fw[2] + vy * dn[2]];
             for bx in 0..w2 {
                 let ux = (bx as f64 + 0.5 - w2 as f64 / 2.0) / f;
-                let d = row + ux * right;
-                let c = if d.z < -1e-6 {
-                    let k = depth / -d.z;
-                    let (x, y) = (centre.x + k * d.x, centre.y + k * d.y);
-                    let (wx, wy) = to_world(&s.base, x, y);
+                let dz = row[2] + ux * rt[2];
+                let c = if dz < -1e-6 {
+                    let k = depth / -dz;
+                    let wx = wcx + k * (row[0] + ux * rt[0]);
+                    let wy = wcy + k * (row[1] + ux * rt[1]);
                     let c = world_color(wx, wy);
-                    // Fog with distance, so height reads from brightness too.
-                    let fog = (k * (d.norm()) / 2.5).min(0.7);
-                    c.map(|v| (v as f64 * (1.0 - fog) + 200.0 * fog) as u8)
+                    // Fog with distance along the ray (|d| ≥ 1, so k is a cheap stand-in for the
+                    // range), so height reads from brightness too.
+                    let fog = (k * 0.4).min(0.7);
+                    let haze = 200.0 * fog;
+                    c.map(|v| (v as f64 * (1.0 - fog) + haze) as u8)
                 } else {
-                    let g = (190.0 - 60.0 * d.z.min(1.0)) as u8;
+                    let g = (190.0 - 60.0 * dz.min(1.0)) as u8;
                     [g, g, g.saturating_add(20)]
                 };
                 fill2x2(&mut img, bx, by, c);
             }
+            double_row(&mut img, by);
         }
         // The fingers in the foreground, as far apart as the gripper is open.
         let open = self
@@ -245,15 +257,22 @@ impl SceneRenderer {
     }
 }
 
+/// Write one half-resolution pixel as two full-resolution pixels of row `2·by` (the row is doubled
+/// downward by `double_row` once it is complete).
+#[inline]
 fn fill2x2(img: &mut [u8], bx: u32, by: u32, c: [u8; 3]) {
-    let w = WIDTH as usize;
-    let (x, y) = (2 * bx as usize, 2 * by as usize);
-    for row in [y, y + 1] {
-        let i = (row * w + x) * 3;
-        if let Some(px) = img.get_mut(i..i + 6) {
-            px[..3].copy_from_slice(&c);
-            px[3..].copy_from_slice(&c);
-        }
+    let i = ((2 * by as usize) * WIDTH as usize + 2 * bx as usize) * 3;
+    if let Some(px) = img.get_mut(i..i + 6) {
+        px.copy_from_slice(&[c[0], c[1], c[2], c[0], c[1], c[2]]);
+    }
+}
+
+/// Copy full-resolution row `2·by` onto row `2·by + 1`.
+fn double_row(img: &mut [u8], by: u32) {
+    let row = WIDTH as usize * 3;
+    let start = 2 * by as usize * row;
+    if start + 2 * row <= img.len() {
+        img.copy_within(start..start + row, start + row);
     }
 }
 
