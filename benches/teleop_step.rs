@@ -33,8 +33,9 @@ fn bench(c: &mut Criterion) {
             now += 0.02;
             tick += 1;
             let ph = now * std::f64::consts::TAU / 4.0;
-            // Alternate position-only and orientation (R2) phases every 2 s.
-            if tick % 100 == 0 {
+            // Alternate position-only and orientation (R2) phases, one full stick period (4 s) each,
+            // so the motion integrates back to where it started and the arms stay in reach.
+            if tick % 200 == 0 {
                 orientation_phase = !orientation_phase;
             }
             let mut buttons = ButtonSet::default().with(Button::L2);
@@ -74,5 +75,50 @@ fn bench(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench);
+/// The sustained-failure path: both arms rolled into the wrist_rotate limit and held there, so every
+/// tick runs the fallback pull-back plus an IK solve that is rejected on the joint limit.
+fn bench_fallback(c: &mut Criterion) {
+    let mut q = HOME;
+    q[5] = 2.6;
+    let mut st = TeleopState::new(
+        TeleopConfig::default(),
+        ArmModel::vx300s(),
+        [q, q],
+        [1.0; 2],
+        0.0,
+    )
+    .expect("valid pose");
+    let fb = Feedback::default();
+    let mut now = 0.0;
+    let input_at = |t: f64| InputSnapshot {
+        pad: PadState {
+            axes: [0.0, 0.0, -1.0, 0.0],
+            buttons: ButtonSet::default(),
+        },
+        stamp: Some(t),
+        actions: Vec::new(),
+    };
+    for _ in 0..100 {
+        now += 0.02;
+        step(&mut st, &input_at(now), &fb, now);
+    }
+    c.bench_function("teleop_step_two_arms_in_fallback", |b| {
+        b.iter(|| {
+            now += 0.02;
+            let input = input_at(now);
+            black_box(step(&mut st, black_box(&input), &fb, now))
+        })
+    });
+    now += 0.02;
+    let (_, s) = step(&mut st, &input_at(now), &fb, now);
+    for a in &s.arms {
+        assert_eq!(
+            a.ik,
+            IkStatus::Fallback,
+            "the benchmark must measure the fallback path"
+        );
+    }
+}
+
+criterion_group!(benches, bench, bench_fallback);
 criterion_main!(benches);
