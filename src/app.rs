@@ -32,7 +32,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let dir = config_file::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let recorder = recorder_for(&args)?;
+    let recorder = recorder_for(&args, cfg.rate_hz, true, false)?;
     let robot: Box<dyn Robot> = match args.robot {
         RobotKind::Sim => {
             let cameras = if recorder.is_some() {
@@ -102,15 +102,51 @@ pub fn load_arm(args: &TeleopArgs) -> anyhow::Result<ArmModel> {
     })
 }
 
-/// The recorder for `--dataset`, if any.
-fn recorder_for(args: &TeleopArgs) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
-    match &args.dataset {
-        None => Ok(None),
-        Some(dir) => anyhow::bail!(
-            "--dataset {}: recording is not available in this build yet",
-            dir.display()
-        ),
+/// The recorder for `--dataset` (the console without `--dataset` records into a new timestamped folder
+/// under `$XDG_DATA_HOME/untether/datasets/`). `lossless`: a simulated-clock session waits for the
+/// recorder instead of dropping ticks (its clock does not run away).
+fn recorder_for(
+    args: &TeleopArgs,
+    fps: f64,
+    default_dir: bool,
+    lossless: bool,
+) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
+    use crate::dataset::{default_dataset_dir, Recorder, RecorderConfig};
+    let dir = match (&args.dataset, default_dir) {
+        (Some(d), _) => d.clone(),
+        (None, true) => {
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            default_dataset_dir(now)
+        }
+        (None, false) => return Ok(None),
+    };
+    let cameras = match args.robot {
+        RobotKind::Sim => crate::robot::sim::CAMERAS
+            .iter()
+            .map(|c| {
+                (
+                    c.to_string(),
+                    crate::robot::sim::WIDTH,
+                    crate::robot::sim::HEIGHT,
+                )
+            })
+            .collect(),
+        RobotKind::Ros2 => anyhow::bail!("--robot ros2 is not available in this build yet"),
+    };
+    let mut cfg = RecorderConfig::new(&dir, cameras, args.task.as_deref().unwrap_or(""));
+    cfg.fps = fps.round() as u32;
+    cfg.lossless = lossless;
+    cfg.remove_if_unused = args.dataset.is_none();
+    let (rec, report) =
+        Recorder::start(cfg).with_context(|| format!("cannot record into {}", dir.display()))?;
+    eprintln!("untether: recording into {}", dir.display());
+    if !report.is_empty() {
+        eprintln!("untether: {}: {report}", dir.display());
     }
+    Ok(Some(Box::new(rec)))
 }
 
 /// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
@@ -122,7 +158,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
     let device = ScriptDevice::load(script)?;
-    let recorder = recorder_for(&args)?;
+    let recorder = recorder_for(&args, cfg.rate_hz, false, !args.realtime)?;
     let robot: Box<dyn Robot> = match args.robot {
         RobotKind::Sim => {
             // Cameras only matter when someone records them; live sessions render off the loop thread.
@@ -198,6 +234,9 @@ pub fn run_review(args: ReviewArgs) -> anyhow::Result<i32> {
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
     match cmd {
         DatasetCommand::Check { dir, json } => crate::dataset::check::run_cli(&dir, json),
-        _ => anyhow::bail!("dataset tools are not built yet"),
+        DatasetCommand::Info { dir, json } => crate::dataset::info::run_info(&dir, json),
+        DatasetCommand::Delete { dir, episodes, out } => {
+            crate::dataset::delete::run_delete(&dir, &episodes, out.as_deref())
+        }
     }
 }
