@@ -78,7 +78,7 @@ fn world_color(x: f64, y: f64) -> [u8; 3] {
     if (x - 0.52).abs() < 0.02 && (y + 0.40).abs() < 0.09 {
         return [40, 160, 70]; // green tube rack
     }
-    if (0.15..0.95).contains(&x) && (-0.75..0.75).contains(&y) {
+    if (0.15..1.35).contains(&x) && (-0.9..0.9).contains(&y) {
         // Planks 5 cm wide, alternating shade (cheap: no trigonometry per pixel).
         let plank = ((y * 20.0).floor() as i64 & 1) as u8;
         return [176 - 10 * plank, 138 - 8 * plank, 96 - 6 * plank];
@@ -100,7 +100,7 @@ fn to_world(base: &[f64; 3], x: f64, y: f64) -> (f64, f64) {
 const ARM_COLOR: [[u8; 3]; 2] = [[70, 130, 230], [235, 150, 50]];
 /// Top view: pixels per metre and the robot-frame x at the bottom row.
 const TOP_SCALE: f64 = 480.0;
-const TOP_X0: f64 = -0.15;
+const TOP_X0: f64 = -0.30;
 
 fn top_pixel(p: [f64; 3], side: usize) -> (f64, f64) {
     let y = p[1] + ARM_MOUNT_Y[side];
@@ -202,9 +202,9 @@ impl SceneRenderer {
         let col = |c: usize| Vector3::new(t[(0, c)], t[(1, c)], t[(2, c)]);
         let (tx, ty, tz) = (col(0), col(1), col(2));
         let mut centre = Vector3::new(t[(0, 3)], t[(1, 3)] + ARM_MOUNT_Y[side], t[(2, 3)]);
-        // Mounted on top of the gripper, looking forward and a little down.
+        // Mounted on top of the gripper, looking forward and down at the fingers and the table.
         centre += -0.03 * tx + 0.06 * tz;
-        let fwd = (tx - 0.35 * tz).normalize();
+        let fwd = (tx - 0.9 * tz).normalize();
         let right = -ty;
         let down = fwd.cross(&right).normalize();
         // Half resolution: 320x240 with a 90° horizontal field of view.
