@@ -443,7 +443,11 @@ fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapsho
     if let Some(e) = &rec.error {
         lines.push(Line::from(styled(t, Role::Halt, ellipsize(e, w))));
     } else {
-        let mut s = vec![dim(&format!("{} episodes", rec.episodes.len()))];
+        let n = rec.episodes.len();
+        let mut s = vec![dim(&format!(
+            "{n} episode{}",
+            if n == 1 { "" } else { "s" }
+        ))];
         if rec.encode_lag_frames > 0 {
             s.push(styled(
                 t,
