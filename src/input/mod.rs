@@ -2,6 +2,9 @@
 //! one-shot actions). Keyboard, gilrs gamepads, ROS `/joy` and headless scripts all implement
 //! `InputDevice`; the control loop polls each device once per tick and merges them.
 
+pub mod gamepad;
+pub mod joy;
+
 use crate::teleop::InputSnapshot;
 
 /// Connection state of a device, for the console's device list.

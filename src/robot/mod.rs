@@ -2,6 +2,8 @@
 //! embedded default; the ROS 2 backend (`ros2`) implements the same trait. Implementations never block
 //! the caller: commands are queued, state reads return the latest values received.
 
+pub mod ros2;
+
 use crate::teleop::Side;
 use std::sync::Arc;
 
@@ -88,4 +90,13 @@ pub trait Robot: Send {
     fn health(&self, now: f64) -> Vec<StreamHealth>;
     /// Stop everything where it is: arms hold their measured pose, base zero. Called on every exit path.
     fn hold(&mut self);
+    /// Why the robot's measured state is stale right now (e.g. "joint_states silent for 0.25 s"),
+    /// `None` when fresh. The runtime feeds this into `Feedback::robot_stale`: arms hold, base zero.
+    fn stale(&self, _now: f64) -> Option<String> {
+        None
+    }
+    /// Operator messages from the backend since the last call (warnings, stale / recovered notices).
+    fn take_messages(&mut self) -> Vec<crate::teleop::Message> {
+        Vec::new()
+    }
 }

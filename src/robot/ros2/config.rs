@@ -1,0 +1,393 @@
+//! The ROS 2 backend's configuration: topic names, namespaces, QoS and the DDS domain, as data
+//! (defaults embedded from `src/config/ros.toml`). Loading and validation only; no DDS here.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const DEFAULT_ROS_TOML: &str = include_str!("../../config/ros.toml");
+
+/// Environment variable that overrides `domain_id` (ros2-client itself ignores ROS_DOMAIN_ID).
+pub const DOMAIN_ENV: &str = "UNTETHER_ROS_DOMAIN_ID";
+
+#[derive(Debug, thiserror::Error)]
+pub enum RosConfigError {
+    #[error("cannot read ROS config {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("ROS config {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("ROS config {path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RosConfig {
+    pub domain_id: u16,
+    pub node_name: String,
+    pub node_namespace: String,
+    pub startup: StartupConfig,
+    pub safety: SafetyConfig,
+    pub arms: ArmsConfig,
+    pub base: BaseTopics,
+    pub cameras: CamerasConfig,
+    pub joy: JoyConfig,
+    pub qos: QosConfig,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StartupConfig {
+    pub timeout_s: f64,
+    pub first_command_tolerance_rad: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    pub stale_after_s: f64,
+    pub max_step_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmsConfig {
+    /// Left arm first.
+    pub namespaces: [String; 2],
+    pub joint_group_topic: String,
+    pub joint_single_topic: String,
+    pub joint_states_topic: String,
+    pub group_name: String,
+    pub gripper_name: String,
+    pub joint_names: [String; 6],
+    pub gripper_joint: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseTopics {
+    pub enabled: bool,
+    pub cmd_vel_topic: String,
+    pub odom_topic: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CamerasConfig {
+    pub names: Vec<String>,
+    pub topics: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JoyConfig {
+    pub enabled: bool,
+    pub topic: String,
+    pub trigger_threshold: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reliability {
+    Reliable,
+    BestEffort,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StreamQos {
+    pub reliability: Reliability,
+    pub depth: usize,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QosConfig {
+    pub commands: StreamQos,
+    pub cmd_vel: StreamQos,
+    pub joint_states: StreamQos,
+    pub odom: StreamQos,
+    pub cameras: StreamQos,
+    pub joy: StreamQos,
+}
+
+impl Default for RosConfig {
+    fn default() -> Self {
+        // The embedded defaults are checked by a unit test; a failure here is a build defect.
+        Self::from_toml(DEFAULT_ROS_TOML, "<embedded ros.toml>").unwrap_or_else(|e| panic!("{e}"))
+    }
+}
+
+impl RosConfig {
+    /// The embedded defaults, or `path` when given; then `UNTETHER_ROS_DOMAIN_ID` if set.
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, RosConfigError> {
+        let mut cfg = match path {
+            Some(p) => Self::load(p)?,
+            None => Self::from_toml(DEFAULT_ROS_TOML, "<embedded ros.toml>")?,
+        };
+        if let Ok(v) = std::env::var(DOMAIN_ENV) {
+            cfg.domain_id = v.trim().parse().map_err(|_| RosConfigError::Invalid {
+                path: DOMAIN_ENV.to_string(),
+                message: format!("{DOMAIN_ENV} = {v:?}: must be a domain id 0..=232"),
+            })?;
+            cfg.validate().map_err(|message| RosConfigError::Invalid {
+                path: DOMAIN_ENV.to_string(),
+                message,
+            })?;
+        }
+        Ok(cfg)
+    }
+
+    pub fn load(path: &Path) -> Result<Self, RosConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| RosConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, RosConfigError> {
+        let cfg: RosConfig = toml::from_str(text).map_err(|e| RosConfigError::Parse {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|message| RosConfigError::Invalid {
+            path: path.to_string(),
+            message,
+        })?;
+        Ok(cfg)
+    }
+
+    /// Full topic name of an arm's topic (`/follower_left` + `joint_states`).
+    pub fn arm_topic(&self, arm: usize, topic: &str) -> String {
+        if topic.starts_with('/') {
+            return topic.to_string();
+        }
+        format!(
+            "{}/{}",
+            self.arms.namespaces[arm].trim_end_matches('/'),
+            topic
+        )
+    }
+
+    /// Checks ranges and names; the message names the key, quotes the value and says what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        // DDS port arithmetic allows domain ids up to 232 (7400 + 250 * id must stay below 65536).
+        if self.domain_id > 232 {
+            return Err(format!(
+                "domain_id = {}: must be 0..=232 (the DDS port range)",
+                self.domain_id
+            ));
+        }
+        ros_name("node_name", &self.node_name, false)?;
+        if !self.node_namespace.starts_with('/') {
+            return Err(format!(
+                "node_namespace = {:?}: must start with '/' (e.g. \"/\")",
+                self.node_namespace
+            ));
+        }
+        let pos = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v}: must be a positive number"))
+            }
+        };
+        pos("startup.timeout_s", self.startup.timeout_s)?;
+        pos(
+            "startup.first_command_tolerance_rad",
+            self.startup.first_command_tolerance_rad,
+        )?;
+        pos("safety.stale_after_s", self.safety.stale_after_s)?;
+        pos("safety.max_step_rad", self.safety.max_step_rad)?;
+        for (i, ns) in self.arms.namespaces.iter().enumerate() {
+            if !ns.starts_with('/') {
+                return Err(format!(
+                    "arms.namespaces[{i}] = {ns:?}: must be an absolute namespace such as \"/follower_left\""
+                ));
+            }
+        }
+        for (key, t) in [
+            ("arms.joint_group_topic", &self.arms.joint_group_topic),
+            ("arms.joint_single_topic", &self.arms.joint_single_topic),
+            ("arms.joint_states_topic", &self.arms.joint_states_topic),
+        ] {
+            for arm in 0..2 {
+                topic_name(key, &self.arm_topic(arm, t))?;
+            }
+        }
+        if self.arms.group_name.is_empty() || self.arms.gripper_name.is_empty() {
+            return Err("arms.group_name and arms.gripper_name must not be empty".into());
+        }
+        let mut names: Vec<&String> = self.arms.joint_names.iter().collect();
+        names.push(&self.arms.gripper_joint);
+        for (i, n) in names.iter().enumerate() {
+            if names[..i].contains(n) {
+                return Err(format!(
+                    "arms.joint_names / arms.gripper_joint: {n:?} appears twice; every joint needs its own name"
+                ));
+            }
+        }
+        if self.base.enabled {
+            topic_name("base.cmd_vel_topic", &self.base.cmd_vel_topic)?;
+            topic_name("base.odom_topic", &self.base.odom_topic)?;
+        }
+        if self.cameras.names.len() != self.cameras.topics.len() {
+            return Err(format!(
+                "cameras: {} names but {} topics; give one topic per camera name",
+                self.cameras.names.len(),
+                self.cameras.topics.len()
+            ));
+        }
+        for (i, n) in self.cameras.names.iter().enumerate() {
+            if n.is_empty() || self.cameras.names[..i].contains(n) {
+                return Err(format!(
+                    "cameras.names[{i}] = {n:?}: camera names must be unique and not empty"
+                ));
+            }
+        }
+        for t in &self.cameras.topics {
+            topic_name("cameras.topics", t)?;
+        }
+        if self.joy.enabled {
+            topic_name("joy.topic", &self.joy.topic)?;
+        }
+        if !(-1.0..=1.0).contains(&self.joy.trigger_threshold) {
+            return Err(format!(
+                "joy.trigger_threshold = {}: must be in [-1, 1] (triggers rest at +1, pressed -1)",
+                self.joy.trigger_threshold
+            ));
+        }
+        for (key, q) in [
+            ("qos.commands", self.qos.commands),
+            ("qos.cmd_vel", self.qos.cmd_vel),
+            ("qos.joint_states", self.qos.joint_states),
+            ("qos.odom", self.qos.odom),
+            ("qos.cameras", self.qos.cameras),
+            ("qos.joy", self.qos.joy),
+        ] {
+            if q.depth == 0 || q.depth > 10_000 {
+                return Err(format!("{key}.depth = {}: must be 1..=10000", q.depth));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A ROS name token: letters, digits and '_', not starting with a digit.
+fn ros_name(key: &str, s: &str, allow_empty: bool) -> Result<(), String> {
+    let ok = (allow_empty && s.is_empty())
+        || (!s.is_empty()
+            && !s.starts_with(|c: char| c.is_ascii_digit())
+            && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_'));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "{key} = {s:?}: use letters, digits and '_' only, not starting with a digit"
+        ))
+    }
+}
+
+/// An absolute topic name: "/a/b_c", no empty or malformed tokens.
+fn topic_name(key: &str, t: &str) -> Result<(), String> {
+    let Some(rest) = t.strip_prefix('/') else {
+        return Err(format!(
+            "{key} = {t:?}: topic names must be absolute (start with '/'), e.g. \"/mobile_base/odom\""
+        ));
+    };
+    for tok in rest.split('/') {
+        if tok.is_empty() {
+            return Err(format!(
+                "{key} = {t:?}: empty name part ('//' or trailing '/')"
+            ));
+        }
+        ros_name(key, tok, false).map_err(|_| {
+            format!("{key} = {t:?}: name part {tok:?} may use letters, digits and '_' only, not starting with a digit")
+        })?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_defaults_follow_spec() {
+        let c = RosConfig::default();
+        assert_eq!(c.domain_id, 0);
+        assert_eq!(
+            c.arm_topic(0, &c.arms.joint_states_topic),
+            "/follower_left/joint_states"
+        );
+        assert_eq!(
+            c.arm_topic(1, &c.arms.joint_group_topic),
+            "/follower_right/commands/joint_group"
+        );
+        assert_eq!(c.qos.cameras.reliability, Reliability::BestEffort);
+        assert_eq!(c.qos.cmd_vel.depth, 1);
+        assert_eq!(
+            c.qos.commands,
+            StreamQos {
+                reliability: Reliability::Reliable,
+                depth: 10
+            }
+        );
+        assert_eq!(c.cameras.names.len(), 3);
+        assert!(!c.joy.enabled);
+    }
+
+    #[test]
+    fn errors_name_the_file_key_and_value() {
+        let e = RosConfig::from_toml(
+            &DEFAULT_ROS_TOML.replace("domain_id = 0", "domain_id = 300"),
+            "my.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("my.toml") && e.contains("domain_id = 300"),
+            "{e}"
+        );
+
+        let e = RosConfig::from_toml(&format!("{DEFAULT_ROS_TOML}\ncolour = 1\n"), "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("colour"), "{e}");
+
+        let e = RosConfig::from_toml(
+            &DEFAULT_ROS_TOML.replace("\"/mobile_base/odom\"", "\"mobile base/odom\""),
+            "my.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("base.odom_topic") && e.contains("mobile base/odom"),
+            "{e}"
+        );
+
+        let e = RosConfig::from_toml(
+            &DEFAULT_ROS_TOML.replace("reliability = \"best_effort\"", "reliability = \"maybe\""),
+            "my.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("maybe"), "{e}");
+
+        let e = RosConfig::from_toml(
+            &DEFAULT_ROS_TOML.replace("\"cam_right_wrist\"]", "\"cam_high\"]"),
+            "my.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("cam_high") && e.contains("unique"), "{e}");
+
+        let e = RosConfig::load(Path::new("/nonexistent/ros.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("/nonexistent/ros.toml"), "{e}");
+    }
+}

@@ -1,0 +1,570 @@
+//! The DDS side of the ROS 2 backend: one thread owns the ros2-client context and node, publishes
+//! what the control loop queued and writes what arrives into latest-value slots (`Inbox`). The control
+//! loop only ever takes a short mutex; it never waits on the network.
+//!
+//! Times in here are seconds since `Shared::epoch` (a monotonic `Instant`); the robot maps them onto
+//! the caller's clock.
+
+use super::config::{Reliability, RosConfig, StreamQos};
+use super::msgs::{
+    self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, Odometry, Twist,
+};
+use crate::robot::{ArmState, BaseState, CameraFrame};
+use futures::StreamExt;
+use ros2_client::qos::{History, Reliability as DdsReliability, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+};
+use std::collections::VecDeque;
+use std::future::Future;
+use std::pin::Pin;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// Most commands queued and not yet published; beyond this the oldest are dropped (and counted).
+const OUTBOX_CAP: usize = 256;
+/// Receipt times kept per stream for the rate estimate (s).
+const RATE_WINDOW_S: f64 = 1.0;
+
+/// A command waiting for the DDS thread.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Outgoing {
+    Arm { arm: usize, q: [f64; 6] },
+    Gripper { arm: usize, g: f64 },
+    Base { v: f64, w: f64 },
+}
+
+/// Per-topic statistics for `health()`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct StreamStats {
+    pub topic: String,
+    pub count: u64,
+    /// Receipt time of the last message (s since epoch).
+    pub last: Option<f64>,
+    recent: VecDeque<f64>,
+    /// Messages that arrived but could not be used (bad encoding, missing joints, ...).
+    pub rejected: u64,
+}
+
+impl StreamStats {
+    fn new(topic: &str) -> Self {
+        StreamStats {
+            topic: topic.to_string(),
+            ..Default::default()
+        }
+    }
+    fn hit(&mut self, t: f64) {
+        self.count += 1;
+        self.last = Some(t);
+        self.recent.push_back(t);
+        while self.recent.front().is_some_and(|&f| f < t - RATE_WINDOW_S) {
+            self.recent.pop_front();
+        }
+    }
+    /// Messages per second over the last second, as of `t`.
+    pub fn rate(&self, t: f64) -> f64 {
+        let n = self
+            .recent
+            .iter()
+            .filter(|&&r| r >= t - RATE_WINDOW_S)
+            .count();
+        n as f64 / RATE_WINDOW_S
+    }
+}
+
+/// The latest joy message and when it arrived.
+#[derive(Debug, Clone)]
+pub(crate) struct JoySample {
+    pub axes: Vec<f32>,
+    pub buttons: Vec<i32>,
+    pub received: f64,
+}
+
+/// Latest values, written by the DDS thread. Arm/base/frame stamps are s since epoch.
+#[derive(Debug, Default)]
+pub(crate) struct Inbox {
+    pub arms: [Option<ArmState>; 2],
+    pub base: Option<BaseState>,
+    pub frames: Vec<Option<Arc<CameraFrame>>>,
+    pub joy: Option<JoySample>,
+    /// Index: STREAM_LEFT, STREAM_RIGHT, STREAM_ODOM, then cameras, then joy (when enabled).
+    pub streams: Vec<StreamStats>,
+    /// Problems for the operator, not yet handed out (deduplicated per kind by the writer).
+    pub problems: Vec<String>,
+    /// Commands dropped because the DDS thread fell behind, and publish errors.
+    pub dropped_commands: u64,
+    pub publish_errors: u64,
+    /// Set by the DDS thread when it stops (error text, or "" for a normal stop).
+    pub stopped: Option<String>,
+}
+
+pub(crate) const STREAM_LEFT: usize = 0;
+pub(crate) const STREAM_ODOM: usize = 2;
+pub(crate) const STREAM_CAMERAS: usize = 3;
+
+pub(crate) struct Shared {
+    pub epoch: Instant,
+    pub inbox: Mutex<Inbox>,
+    pub outbox: Mutex<VecDeque<Outgoing>>,
+    pub joy_stream: Option<usize>,
+}
+
+impl Shared {
+    pub fn new(cfg: &RosConfig) -> Shared {
+        let mut streams = vec![
+            StreamStats::new(&cfg.arm_topic(0, &cfg.arms.joint_states_topic)),
+            StreamStats::new(&cfg.arm_topic(1, &cfg.arms.joint_states_topic)),
+            StreamStats::new(if cfg.base.enabled {
+                &cfg.base.odom_topic
+            } else {
+                ""
+            }),
+        ];
+        streams.extend(cfg.cameras.topics.iter().map(|t| StreamStats::new(t)));
+        let joy_stream = cfg.joy.enabled.then(|| {
+            streams.push(StreamStats::new(&cfg.joy.topic));
+            streams.len() - 1
+        });
+        Shared {
+            epoch: Instant::now(),
+            inbox: Mutex::new(Inbox {
+                frames: vec![None; cfg.cameras.names.len()],
+                streams,
+                ..Inbox::default()
+            }),
+            outbox: Mutex::new(VecDeque::new()),
+            joy_stream,
+        }
+    }
+
+    pub fn elapsed(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
+
+    /// A poisoned lock only means a panic elsewhere while holding it; the plain data is still usable.
+    pub fn inbox(&self) -> MutexGuard<'_, Inbox> {
+        self.inbox.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn push(&self, cmd: Outgoing) {
+        let mut out = self.outbox.lock().unwrap_or_else(|e| e.into_inner());
+        out.push_back(cmd);
+        if out.len() > OUTBOX_CAP {
+            out.pop_front();
+            drop(out);
+            self.inbox().dropped_commands += 1;
+        }
+    }
+
+    fn take_outgoing(&self) -> Vec<Outgoing> {
+        let mut out = self.outbox.lock().unwrap_or_else(|e| e.into_inner());
+        out.drain(..).collect()
+    }
+}
+
+fn note_problem(inbox: &mut Inbox, text: String) {
+    if inbox.problems.len() < 32 && !inbox.problems.contains(&text) {
+        inbox.problems.push(text);
+    }
+}
+
+pub(crate) fn qos(q: StreamQos) -> QosProfile {
+    let base = QosProfile::publisher_default().history(History::KeepLast { depth: q.depth });
+    match q.reliability {
+        Reliability::Reliable => base.reliability(DdsReliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        }),
+        Reliability::BestEffort => base.reliability(DdsReliability::BestEffort),
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error("cannot start ROS 2 (DDS domain {domain}): {message}")]
+    Start { domain: u16, message: String },
+    #[error("ROS 2 topic {topic}: {message}")]
+    Topic { topic: String, message: String },
+}
+
+fn topic_err(topic: &str) -> impl Fn(String) -> NodeError + '_ {
+    move |message| NodeError::Topic {
+        topic: topic.to_string(),
+        message,
+    }
+}
+
+type Task<'a> = Pin<Box<dyn Future<Output = ()> + 'a>>;
+
+/// Runs the node until the robot drops `wake`'s sender. `ready` gets Ok once every publisher and
+/// subscription exists, or the error that prevented it.
+pub(crate) fn run(
+    cfg: RosConfig,
+    shared: Arc<Shared>,
+    wake: smol::channel::Receiver<()>,
+    ready: std::sync::mpsc::Sender<Result<(), NodeError>>,
+) {
+    let result = run_inner(&cfg, &shared, wake, &ready);
+    let text = match result {
+        Ok(()) => String::new(),
+        Err(e) => {
+            let t = e.to_string();
+            // If startup failed the robot learns it through `ready`; afterwards through `stopped`.
+            let _ = ready.send(Err(e));
+            t
+        }
+    };
+    shared.inbox().stopped = Some(text);
+}
+
+fn run_inner(
+    cfg: &RosConfig,
+    shared: &Arc<Shared>,
+    wake: smol::channel::Receiver<()>,
+    ready: &std::sync::mpsc::Sender<Result<(), NodeError>>,
+) -> Result<(), NodeError> {
+    let domain = cfg.domain_id;
+    let start_err = |e: String| NodeError::Start { domain, message: e };
+    let context = Context::with_options(ContextOptions::new().domain_id(domain))
+        .map_err(|e| start_err(format!("{e:?}")))?;
+    let node_name = NodeName::new(&cfg.node_namespace, &cfg.node_name)
+        .map_err(|e| start_err(format!("node name {:?}: {e:?}", cfg.node_name)))?;
+    let mut node = context
+        .new_node(
+            node_name,
+            NodeOptions::new()
+                .enable_rosout(false)
+                .start_parameter_services(false),
+        )
+        .map_err(|e| start_err(format!("{e:?}")))?;
+
+    // One macro-free helper per direction keeps the create calls readable.
+    macro_rules! topic {
+        ($name:expr, $pkg:expr, $ty:expr, $qos:expr) => {{
+            let name: &str = $name;
+            let ros_name = Name::parse(name).map_err(|e| topic_err(name)(format!("{e:?}")))?;
+            node.create_topic(&ros_name, MessageTypeName::new($pkg, $ty), &qos($qos))
+                .map_err(|e| topic_err(name)(format!("{e:?}")))?
+        }};
+    }
+
+    let q = cfg.qos;
+    let mut group_pubs = Vec::new();
+    let mut single_pubs = Vec::new();
+    let mut state_subs = Vec::new();
+    for arm in 0..2 {
+        let t = cfg.arm_topic(arm, &cfg.arms.joint_group_topic);
+        let topic = topic!(&t, "interbotix_xs_msgs", "JointGroupCommand", q.commands);
+        group_pubs.push(
+            node.create_publisher::<JointGroupCommand>(&topic, None)
+                .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+        );
+        let t = cfg.arm_topic(arm, &cfg.arms.joint_single_topic);
+        let topic = topic!(&t, "interbotix_xs_msgs", "JointSingleCommand", q.commands);
+        single_pubs.push(
+            node.create_publisher::<JointSingleCommand>(&topic, None)
+                .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+        );
+        let t = cfg.arm_topic(arm, &cfg.arms.joint_states_topic);
+        let topic = topic!(&t, "sensor_msgs", "JointState", q.joint_states);
+        state_subs.push(
+            node.create_subscription::<JointState>(&topic, None)
+                .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+        );
+    }
+    let (cmd_vel_pub, odom_sub) = if cfg.base.enabled {
+        let t = &cfg.base.cmd_vel_topic;
+        let topic = topic!(t, "geometry_msgs", "Twist", q.cmd_vel);
+        let p = node
+            .create_publisher::<Twist>(&topic, None)
+            .map_err(|e| topic_err(t)(format!("{e:?}")))?;
+        let t = &cfg.base.odom_topic;
+        let topic = topic!(t, "nav_msgs", "Odometry", q.odom);
+        let s = node
+            .create_subscription::<Odometry>(&topic, None)
+            .map_err(|e| topic_err(t)(format!("{e:?}")))?;
+        (Some(p), Some(s))
+    } else {
+        (None, None)
+    };
+    let mut camera_subs = Vec::new();
+    for t in &cfg.cameras.topics {
+        let topic = topic!(t, "sensor_msgs", "Image", q.cameras);
+        camera_subs.push(
+            node.create_subscription::<Image>(&topic, None)
+                .map_err(|e| topic_err(t)(format!("{e:?}")))?,
+        );
+    }
+    let joy_sub = if cfg.joy.enabled {
+        let t = &cfg.joy.topic;
+        let topic = topic!(t, "sensor_msgs", "Joy", q.joy);
+        Some(
+            node.create_subscription::<Joy>(&topic, None)
+                .map_err(|e| topic_err(t)(format!("{e:?}")))?,
+        )
+    } else {
+        None
+    };
+    let spinner = node.spinner().map_err(|e| start_err(format!("{e:?}")))?;
+    let _ = ready.send(Ok(()));
+
+    let mut tasks: Vec<Task> = Vec::new();
+    tasks.push(Box::pin(async move {
+        // Discovery bookkeeping for ROS graph tools; its end (node dropped) is not an error.
+        let _ = spinner.spin().await;
+    }));
+    for (arm, sub) in state_subs.iter().enumerate() {
+        let shared = shared.clone();
+        let names = cfg.arms.joint_names.clone();
+        let gripper = cfg.arms.gripper_joint.clone();
+        tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
+            if let Ok((msg, _)) = r {
+                on_joint_state(&shared, arm, &names, &gripper, &msg);
+            }
+            async {}
+        })));
+    }
+    if let Some(sub) = &odom_sub {
+        let shared = shared.clone();
+        tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
+            if let Ok((msg, _)) = r {
+                on_odom(&shared, &msg);
+            }
+            async {}
+        })));
+    }
+    for (cam, sub) in camera_subs.iter().enumerate() {
+        let shared = shared.clone();
+        let name = cfg.cameras.names[cam].clone();
+        tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
+            if let Ok((msg, _)) = r {
+                on_image(&shared, cam, &name, &msg);
+            }
+            async {}
+        })));
+    }
+    if let (Some(sub), Some(stream)) = (&joy_sub, shared.joy_stream) {
+        let shared = shared.clone();
+        tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
+            if let Ok((msg, _)) = r {
+                let t = shared.elapsed();
+                let mut inbox = shared.inbox();
+                inbox.streams[stream].hit(t);
+                inbox.joy = Some(JoySample {
+                    axes: msg.axes,
+                    buttons: msg.buttons,
+                    received: t,
+                });
+            }
+            async {}
+        })));
+    }
+
+    let publisher = async {
+        // Ends when the robot drops its sender; what was queued before that is still published.
+        loop {
+            let open = wake.recv().await.is_ok();
+            for cmd in shared.take_outgoing() {
+                let ok = match cmd {
+                    Outgoing::Arm { arm, q } => group_pubs[arm]
+                        .async_publish(JointGroupCommand {
+                            name: cfg.arms.group_name.clone(),
+                            cmd: q.iter().map(|&v| v as f32).collect(),
+                        })
+                        .await
+                        .is_ok(),
+                    Outgoing::Gripper { arm, g } => single_pubs[arm]
+                        .async_publish(JointSingleCommand {
+                            name: cfg.arms.gripper_name.clone(),
+                            cmd: g as f32,
+                        })
+                        .await
+                        .is_ok(),
+                    Outgoing::Base { v, w } => match &cmd_vel_pub {
+                        Some(p) => {
+                            let mut t = Twist::default();
+                            t.linear.x = v;
+                            t.angular.z = w;
+                            p.async_publish(t).await.is_ok()
+                        }
+                        None => true,
+                    },
+                };
+                if !ok {
+                    shared.inbox().publish_errors += 1;
+                }
+            }
+            if !open {
+                break;
+            }
+        }
+        // Give reliable writers a moment to hand the last (hold) commands to the wire.
+        smol::Timer::after(Duration::from_millis(100)).await;
+    };
+    let subscriptions = futures::future::join_all(tasks);
+    smol::block_on(futures::future::select(Box::pin(publisher), subscriptions));
+    Ok(())
+}
+
+fn on_joint_state(
+    shared: &Shared,
+    arm: usize,
+    names: &[String; 6],
+    gripper: &str,
+    msg: &JointState,
+) {
+    let t = shared.elapsed();
+    let mut inbox = shared.inbox();
+    inbox.streams[STREAM_LEFT + arm].hit(t);
+    match joint_state_to_arm(names, gripper, msg) {
+        Ok(mut s) => {
+            s.stamp = t;
+            inbox.arms[arm] = Some(s);
+        }
+        Err(e) => {
+            inbox.streams[STREAM_LEFT + arm].rejected += 1;
+            let topic = inbox.streams[STREAM_LEFT + arm].topic.clone();
+            note_problem(&mut inbox, format!("{topic}: {e}"));
+        }
+    }
+}
+
+/// Maps a JointState by name onto the arm (stamp left 0). Missing velocity/effort count as 0.
+pub(crate) fn joint_state_to_arm(
+    names: &[String; 6],
+    gripper: &str,
+    msg: &JointState,
+) -> Result<ArmState, String> {
+    let find = |n: &str| -> Result<usize, String> {
+        let i = msg.name.iter().position(|m| m == n).ok_or_else(|| {
+            format!(
+                "joint {n:?} missing (the message names {:?}); check arms.joint_names",
+                msg.name
+            )
+        })?;
+        if i >= msg.position.len() || !msg.position[i].is_finite() {
+            return Err(format!("joint {n:?} has no finite position"));
+        }
+        Ok(i)
+    };
+    let val = |v: &Vec<f64>, i: usize| v.get(i).copied().filter(|x| x.is_finite()).unwrap_or(0.0);
+    let mut s = ArmState::default();
+    for (j, n) in names.iter().enumerate() {
+        let i = find(n)?;
+        s.q[j] = msg.position[i];
+        s.dq[j] = val(&msg.velocity, i);
+        s.effort[j] = val(&msg.effort, i);
+    }
+    let i = find(gripper)?;
+    s.gripper = msg.position[i];
+    s.gripper_dq = val(&msg.velocity, i);
+    s.gripper_effort = val(&msg.effort, i);
+    Ok(s)
+}
+
+fn on_odom(shared: &Shared, msg: &Odometry) {
+    let t = shared.elapsed();
+    let base = BaseState {
+        v: msg.twist.twist.linear.x,
+        w: msg.twist.twist.angular.z,
+        x: msg.pose.pose.position.x,
+        y: msg.pose.pose.position.y,
+        theta: msg.yaw(),
+        stamp: t,
+    };
+    let mut inbox = shared.inbox();
+    inbox.streams[STREAM_ODOM].hit(t);
+    inbox.base = Some(base);
+}
+
+fn on_image(shared: &Shared, cam: usize, name: &str, msg: &Image) {
+    // Convert outside the lock: a 640x480 copy must not hold up the control loop.
+    let converted = msgs::to_rgb8(msg);
+    let t = shared.elapsed();
+    let mut inbox = shared.inbox();
+    let stream = STREAM_CAMERAS + cam;
+    inbox.streams[stream].hit(t);
+    match converted {
+        Ok(rgb) => {
+            let seq = inbox.streams[stream].count;
+            inbox.frames[cam] = Some(Arc::new(CameraFrame {
+                camera: name.to_string(),
+                width: msg.width,
+                height: msg.height,
+                rgb: Arc::new(rgb),
+                stamp: t,
+                seq,
+            }));
+        }
+        Err(e) => {
+            inbox.streams[stream].rejected += 1;
+            let topic = inbox.streams[stream].topic.clone();
+            note_problem(&mut inbox, format!("{topic}: {e}"));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names() -> [String; 6] {
+        [
+            "waist",
+            "shoulder",
+            "elbow",
+            "forearm_roll",
+            "wrist_angle",
+            "wrist_rotate",
+        ]
+        .map(String::from)
+    }
+
+    #[test]
+    fn joint_states_map_by_name_in_any_order() {
+        let msg = JointState {
+            name: [
+                "gripper",
+                "elbow",
+                "waist",
+                "shoulder",
+                "wrist_rotate",
+                "wrist_angle",
+                "forearm_roll",
+            ]
+            .map(String::from)
+            .to_vec(),
+            position: vec![0.7, 3.0, 1.0, 2.0, 6.0, 5.0, 4.0],
+            velocity: vec![0.1, 0.3],
+            effort: vec![],
+            ..Default::default()
+        };
+        let s = joint_state_to_arm(&names(), "gripper", &msg).unwrap();
+        assert_eq!(s.q, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(s.gripper, 0.7);
+        assert_eq!(s.gripper_dq, 0.1);
+        assert_eq!(s.dq[2], 0.3);
+        assert_eq!(s.dq[0], 0.0);
+    }
+
+    #[test]
+    fn joint_states_missing_a_joint_are_rejected_with_its_name() {
+        let msg = JointState {
+            name: vec!["waist".into()],
+            position: vec![0.0],
+            ..Default::default()
+        };
+        let e = joint_state_to_arm(&names(), "gripper", &msg).unwrap_err();
+        assert!(e.contains("\"shoulder\" missing"), "{e}");
+    }
+
+    #[test]
+    fn rates_count_the_last_second() {
+        let mut s = StreamStats::new("/x");
+        for i in 0..300 {
+            s.hit(i as f64 * 0.01);
+        }
+        assert!((s.rate(2.99) - 100.0).abs() <= 1.0, "{}", s.rate(2.99));
+        assert_eq!(s.rate(10.0), 0.0);
+        assert_eq!(s.count, 300);
+    }
+}

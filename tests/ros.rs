@@ -1,0 +1,444 @@
+//! Real-peer tests of the ROS 2 backend: a real rclpy node (`../shared/ros/fake_aloha.py`) plays the
+//! robot, `joy_pub.py` plays the pad. Everything DDS runs inside a private network namespace: each
+//! test re-executes this test binary through `netns-run.sh` (build outside, run inside), so a plain
+//! `cargo test` runs them and DDS never touches the real network. Each test uses its own domain id.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+use untether::robot::ros2::{Ros2Robot, RosConfig};
+use untether::robot::Robot;
+use untether::teleop::Side;
+
+const INSIDE: &str = "UNTETHER_ROS_NETNS_INSIDE";
+
+fn shared_dir() -> PathBuf {
+    match std::env::var("UNTETHER_SHARED") {
+        Ok(s) => PathBuf::from(s),
+        Err(_) => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"),
+    }
+}
+
+fn kit() -> PathBuf {
+    shared_dir().join("ros")
+}
+
+/// The venv python of the ROS kit (built by setup-venv.sh outside the namespace, once).
+fn python() -> String {
+    if let Ok(p) = std::env::var("UNTETHER_ROS_PY") {
+        return p;
+    }
+    let out = Command::new(kit().join("setup-venv.sh"))
+        .stderr(Stdio::inherit())
+        .output()
+        .expect("run ../shared/ros/setup-venv.sh");
+    assert!(out.status.success(), "setup-venv.sh failed");
+    String::from_utf8(out.stdout).unwrap().trim().to_string()
+}
+
+/// Outside the namespace: re-run test `name` inside a fresh one and assert it passed (returns
+/// false: the caller stops). Inside: returns true and the caller runs the body.
+fn inside_netns(name: &str) -> bool {
+    if std::env::var_os(INSIDE).is_some() {
+        return true;
+    }
+    let py = python();
+    let status = Command::new(kit().join("netns-run.sh"))
+        .arg(std::env::current_exe().unwrap())
+        .args(["--exact", name, "--nocapture", "--test-threads=1"])
+        .env(INSIDE, "1")
+        .env("UNTETHER_ROS_PY", &py)
+        .env_remove("UNTETHER_ROS_DOMAIN_ID")
+        .status()
+        .expect("run ../shared/ros/netns-run.sh");
+    assert!(
+        status.success(),
+        "{name} failed inside the network namespace"
+    );
+    false
+}
+
+fn log_path(tag: &str, domain: u16) -> PathBuf {
+    std::env::temp_dir().join(format!(
+        "untether_{tag}_{}_{domain}.jsonl",
+        std::process::id()
+    ))
+}
+
+struct Fake {
+    child: Child,
+    _stdout: BufReader<ChildStdout>,
+    log: PathBuf,
+}
+
+impl Fake {
+    fn start(domain: u16, extra: &[&str]) -> Fake {
+        let log = log_path("fake", domain);
+        let _ = std::fs::remove_file(&log);
+        let mut child = Command::new(python())
+            .arg(kit().join("fake_aloha.py"))
+            .args(["--domain-id", &domain.to_string()])
+            .arg("--log")
+            .arg(&log)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        assert_eq!(line.trim(), "fake_aloha ready");
+        Fake {
+            child,
+            _stdout: stdout,
+            log,
+        }
+    }
+    fn signal(&self, sig: &str) {
+        let ok = Command::new("kill")
+            .arg(format!("-{sig}"))
+            .arg(self.child.id().to_string())
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "kill -{sig}");
+    }
+    fn stop(mut self) -> Vec<serde_json::Value> {
+        self.signal("TERM");
+        assert!(self.child.wait().unwrap().success());
+        read_log(&self.log)
+    }
+}
+
+fn read_log(p: &PathBuf) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+fn wall() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+fn config(domain: u16) -> RosConfig {
+    let mut cfg = RosConfig {
+        domain_id: domain,
+        ..RosConfig::default()
+    };
+    cfg.startup.timeout_s = 20.0;
+    cfg
+}
+
+/// For a fake started with `--cameras none`.
+fn config_no_cameras(domain: u16) -> RosConfig {
+    let mut cfg = config(domain);
+    cfg.cameras.names.clear();
+    cfg.cameras.topics.clear();
+    cfg
+}
+
+fn connect(cfg: RosConfig) -> Ros2Robot {
+    Ros2Robot::connect(cfg, &mut |p| eprintln!("{}", p.line())).expect("connect to fake_aloha")
+}
+
+fn records<'a>(
+    log: &'a [serde_json::Value],
+    topic: &'a str,
+) -> impl Iterator<Item = &'a serde_json::Value> {
+    log.iter()
+        .filter(move |r| r["topic"] == topic && r.get("rejected").is_none())
+}
+
+fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+const START: [f64; 6] = [0.0, -0.96, 1.16, 0.0, -0.3, 0.0];
+
+/// (d) JointGroupCommand / JointSingleCommand / Twist we publish arrive in rclpy with the right names
+/// and values; the measured pose seeds everything; a first command far from it is never sent.
+#[test]
+fn commands_arrive_in_rclpy_with_names_and_values() {
+    if !inside_netns("commands_arrive_in_rclpy_with_names_and_values") {
+        return;
+    }
+    let fake = Fake::start(21, &["--cameras", "none"]);
+    let mut robot = connect(config_no_cameras(21));
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    let st = robot.poll(now());
+    let left = st.arms[0].expect("left arm measured");
+    for (q, start) in left.q.iter().zip(START) {
+        assert!((q - start).abs() < 1e-3, "measured {:?}", left.q);
+    }
+    assert_eq!(robot.measured_pose()[1].map(|p| p.0.len()), Some(6));
+
+    // Far from the measured pose: refused, with a message saying why.
+    let mut far = left.q;
+    far[0] += 1.0;
+    robot.command_arm(Side::Left, &far);
+    let msgs = robot.take_messages();
+    assert!(
+        msgs.iter()
+            .any(|m| m.text.contains("first command") && m.text.contains("waist")),
+        "{msgs:?}"
+    );
+
+    // A ramp on the left waist, 50 ticks at 50 Hz, gripper opening, base forward.
+    let mut sent = Vec::new();
+    for k in 1..=50 {
+        let mut q = left.q;
+        q[0] += 0.006 * k as f64;
+        robot.poll(now());
+        robot.command_arm(Side::Left, &q);
+        robot.command_gripper(Side::Left, left.gripper + 0.002 * k as f64);
+        robot.command_base(0.05, 0.1);
+        sent.push(q);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(700));
+    let st = robot.poll(now());
+    let waist = st.arms[0].unwrap().q[0];
+    assert!(
+        (waist - 0.3).abs() < 0.01,
+        "the fake's waist followed to {waist}"
+    );
+    assert!(
+        (st.arms[1].unwrap().q[0]).abs() < 1e-6,
+        "the right arm held"
+    );
+    let base = st.base.expect("odometry");
+    assert!(base.x > 0.0, "odometry integrated the twist: {base:?}");
+    drop(robot);
+    let log = fake.stop();
+
+    let group: Vec<&serde_json::Value> =
+        records(&log, "/follower_left/commands/joint_group").collect();
+    assert!(group.iter().all(|r| r["msg"]["name"] == "arm"));
+    let cmds: Vec<Vec<f64>> = group.iter().map(|r| floats(&r["msg"]["cmd"])).collect();
+    assert!(cmds.iter().all(|c| c.len() == 6));
+    assert!(
+        cmds.iter().all(|c| (c[0] - far[0]).abs() > 0.5),
+        "the far command was sent"
+    );
+    // Every ramp command arrived, in order, with float32 values; then the hold on drop.
+    assert!(cmds.len() >= 51, "{} joint_group commands", cmds.len());
+    for (k, q) in sent.iter().enumerate() {
+        for j in 0..6 {
+            assert!(
+                (cmds[k][j] - q[j]).abs() < 1e-6,
+                "command {k} joint {j}: {} vs {}",
+                cmds[k][j],
+                q[j]
+            );
+        }
+    }
+    let hold = cmds.last().unwrap();
+    assert!(
+        (hold[0] - waist).abs() < 0.01,
+        "hold at the measured pose: {hold:?}"
+    );
+    let single: Vec<&serde_json::Value> =
+        records(&log, "/follower_left/commands/joint_single").collect();
+    assert!(single.len() >= 50);
+    assert!(single.iter().all(|r| r["msg"]["name"] == "gripper"));
+    assert!((single[49]["msg"]["cmd"].as_f64().unwrap() - (0.6197 + 0.1)).abs() < 1e-5);
+    let twists: Vec<&serde_json::Value> = records(&log, "/mobile_base/cmd_vel").collect();
+    assert!(twists.len() >= 50);
+    assert_eq!(twists[0]["msg"]["linear"]["x"].as_f64(), Some(0.05f64));
+    assert!((twists[0]["msg"]["angular"]["z"].as_f64().unwrap() - 0.1).abs() < 1e-12);
+    let last = twists.last().unwrap();
+    assert_eq!(
+        last["msg"]["linear"]["x"].as_f64(),
+        Some(0.0),
+        "hold stops the base"
+    );
+    assert!(
+        records(&log, "/follower_right/commands/joint_group").count() >= 1,
+        "hold reached the right arm too"
+    );
+}
+
+/// Joint states, odometry and three cameras arrive (best effort, rgb8, any size) with rising
+/// per-frame seq and the health rates a console shows.
+#[test]
+fn state_frames_and_health_from_the_fake() {
+    if !inside_netns("state_frames_and_health_from_the_fake") {
+        return;
+    }
+    let fake = Fake::start(22, &["--image-size", "320x240"]);
+    let mut robot = connect(config(22));
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    std::thread::sleep(Duration::from_millis(1500));
+    robot.poll(now());
+    let f1 = robot.latest_frames();
+    assert_eq!(f1.len(), 3, "one frame per camera");
+    let names: Vec<&str> = f1.iter().map(|f| f.camera.as_str()).collect();
+    assert_eq!(names, ["cam_high", "cam_left_wrist", "cam_right_wrist"]);
+    for f in &f1 {
+        assert_eq!((f.width, f.height), (320, 240));
+        assert_eq!(f.rgb.len(), 320 * 240 * 3);
+        assert!(
+            f.stamp <= now() && f.stamp > now() - 0.2,
+            "stamp {} now {}",
+            f.stamp,
+            now()
+        );
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    robot.poll(now());
+    let f2 = robot.latest_frames();
+    for (a, b) in f1.iter().zip(&f2) {
+        assert!(
+            b.seq >= a.seq + 10,
+            "{} seq {} -> {}",
+            a.camera,
+            a.seq,
+            b.seq
+        );
+    }
+    // Two calls without a new frame in between return the same seq (the recorder's stall check).
+    let h = robot.health(now());
+    let rate = |t: &str| h.iter().find(|s| s.name == t).unwrap().rate_hz;
+    let age = |t: &str| h.iter().find(|s| s.name == t).unwrap().age_s.unwrap();
+    assert!(
+        (rate("/follower_left/joint_states") - 100.0).abs() < 8.0,
+        "{h:?}"
+    );
+    assert!(
+        (rate("/follower_right/joint_states") - 100.0).abs() < 8.0,
+        "{h:?}"
+    );
+    assert!((rate("/mobile_base/odom") - 50.0).abs() < 5.0, "{h:?}");
+    for cam in ["cam_high", "cam_left_wrist", "cam_right_wrist"] {
+        let t = format!("/{cam}/camera/color/image_rect_raw");
+        assert!((rate(&t) - 30.0).abs() < 4.0, "{t}: {h:?}");
+        assert!(age(&t) < 0.2);
+    }
+    // The frame counter the fake writes in data[0:4] matches our seq one for one (no loss here).
+    let counter = |f: &untether::robot::CameraFrame| {
+        u32::from_le_bytes([f.rgb[0], f.rgb[1], f.rgb[2], f.rgb[3]])
+    };
+    for (a, b) in f1.iter().zip(&f2) {
+        let (da, ds) = (counter(b) - counter(a), b.seq - a.seq);
+        assert!(
+            da as u64 >= ds && da as u64 <= ds + 2,
+            "{}: counter +{da}, seq +{ds}",
+            a.camera
+        );
+    }
+    assert!(robot.stale(now()).is_none());
+    drop(robot);
+    fake.stop();
+}
+
+/// Nothing answering: the startup wait counts down and fails naming both silent topics.
+#[test]
+fn startup_times_out_naming_the_silent_topics() {
+    if !inside_netns("startup_times_out_naming_the_silent_topics") {
+        return;
+    }
+    let mut cfg = config(23);
+    cfg.startup.timeout_s = 1.5;
+    let mut lines = Vec::new();
+    let t = Instant::now();
+    let err = match Ros2Robot::connect(cfg, &mut |p| lines.push(p.line())) {
+        Ok(_) => panic!("connected to nothing"),
+        Err(e) => e.to_string(),
+    };
+    assert!(t.elapsed() < Duration::from_secs(5));
+    assert!(
+        err.contains("/follower_left/joint_states") && err.contains("/follower_right/joint_states"),
+        "{err}"
+    );
+    assert!(
+        err.contains("domain 23") && err.contains("timed out after 1.5"),
+        "{err}"
+    );
+    assert!(lines.len() >= 3, "countdown lines: {lines:?}");
+    assert!(lines[0].contains("(2 s left)"), "{lines:?}");
+}
+
+/// Paused joint_states (the fake frozen with SIGSTOP): within the stale window the backend reports
+/// stale, says so, and sends only zero twists whatever is asked; recovery is reported.
+#[test]
+fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
+    if !inside_netns("paused_joint_states_make_the_robot_stale_and_stop_the_base") {
+        return;
+    }
+    let fake = Fake::start(24, &["--cameras", "none"]);
+    let mut robot = connect(config_no_cameras(24));
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    for _ in 0..10 {
+        robot.poll(now());
+        robot.command_base(0.1, 0.0);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(robot.stale(now()).is_none());
+    fake.signal("STOP");
+    let paused = wall();
+    let mut stale_after = None;
+    while wall() - paused < 0.6 {
+        robot.poll(now());
+        if stale_after.is_none() && robot.stale(now()).is_some() {
+            stale_after = Some(wall() - paused);
+        }
+        robot.command_base(0.1, 0.0);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let resumed = wall();
+    fake.signal("CONT");
+    let stale_after = stale_after.expect("stale while joint_states were paused");
+    assert!(
+        (0.15..0.3).contains(&stale_after),
+        "stale after {stale_after} s"
+    );
+    let msgs = robot.take_messages();
+    assert!(
+        msgs.iter()
+            .any(|m| m.text.contains("ROBOT STALE") && m.text.contains("base stopped")),
+        "{msgs:?}"
+    );
+    std::thread::sleep(Duration::from_millis(400));
+    robot.poll(now());
+    assert!(robot.stale(now()).is_none());
+    assert!(robot
+        .take_messages()
+        .iter()
+        .any(|m| m.text.contains("fresh again")));
+    drop(robot);
+    let log = fake.stop();
+    // Twists sent (source time) from the moment we called it stale until the resume are all zero.
+    // cmd_vel is keep-last 1, so the frozen fake receives only the newest of them on resume.
+    let during: Vec<(f64, f64)> = records(&log, "/mobile_base/cmd_vel")
+        .map(|r| {
+            (
+                r["src"].as_f64().unwrap(),
+                r["msg"]["linear"]["x"].as_f64().unwrap(),
+            )
+        })
+        .filter(|(src, _)| *src > paused + stale_after && *src < resumed)
+        .collect();
+    assert!(!during.is_empty(), "no twist from the stale window arrived");
+    assert!(during.iter().all(|(_, v)| *v == 0.0), "{during:?}");
+    let before: Vec<f64> = records(&log, "/mobile_base/cmd_vel")
+        .filter(|r| r["src"].as_f64().unwrap() < paused)
+        .map(|r| r["msg"]["linear"]["x"].as_f64().unwrap())
+        .collect();
+    assert!(
+        before.len() >= 5 && before.iter().all(|v| *v == 0.1),
+        "{before:?}"
+    );
+}
