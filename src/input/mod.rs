@@ -4,6 +4,7 @@
 
 pub mod gamepad;
 pub mod joy;
+pub mod keyboard;
 
 use crate::teleop::InputSnapshot;
 
