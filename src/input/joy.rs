@@ -85,6 +85,7 @@ pub struct JoyDevice {
     cfg: JoyConfig,
     /// Age of the last message as of the last snapshot (s), for `status()`.
     last_age: Option<f64>,
+    remap: Option<super::gamepad::PadRemap>,
 }
 
 impl JoyDevice {
@@ -93,7 +94,14 @@ impl JoyDevice {
             shared,
             cfg,
             last_age: None,
+            remap: None,
         }
+    }
+
+    /// Apply the keymap's `[gamepad]` remapping to this pad too.
+    pub fn with_remap(mut self, remap: Option<super::gamepad::PadRemap>) -> JoyDevice {
+        self.remap = remap;
+        self
     }
 }
 
@@ -109,8 +117,12 @@ impl InputDevice for JoyDevice {
             Some(j) => {
                 let age = (t - j.received).max(0.0);
                 self.last_age = Some(age);
+                let pad = joy_to_pad(&j.axes, &j.buttons, self.cfg.trigger_threshold);
                 InputSnapshot {
-                    pad: joy_to_pad(&j.axes, &j.buttons, self.cfg.trigger_threshold),
+                    pad: match &self.remap {
+                        Some(r) => r.apply(&pad),
+                        None => pad,
+                    },
                     stamp: Some(now - age),
                     actions: Vec::new(),
                 }
