@@ -100,3 +100,6 @@ pub trait Robot: Send {
         Vec::new()
     }
 }
+
+pub mod sim;
+pub use sim::{CameraMode, SimRobot};
