@@ -44,6 +44,34 @@ fn recorder_for(args: &TeleopArgs) -> anyhow::Result<Option<Box<dyn RecorderSink
     }
 }
 
+/// `--robot ros2`: the ROS config (`--ros-config FILE`, else the embedded defaults), then connect,
+/// counting down on stderr until both arms report joint states. Also the `/joy` device when the
+/// config enables it.
+pub fn connect_ros2(
+    args: &TeleopArgs,
+) -> anyhow::Result<(
+    crate::robot::ros2::Ros2Robot,
+    Option<Box<dyn crate::input::InputDevice>>,
+)> {
+    use crate::robot::ros2::{stderr_countdown, Ros2Robot, RosConfig};
+    let cfg = RosConfig::load_or_default(args.ros_config.as_deref())?;
+    eprintln!(
+        "untether: ROS 2 on DDS domain {} ({})",
+        cfg.domain_id,
+        args.ros_config
+            .as_ref()
+            .map_or("embedded ros.toml".to_string(), |p| p.display().to_string())
+    );
+    // Before connecting: a broken --keymap fails before anything waits on the robot.
+    let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), None)?;
+    let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
+    let robot = Ros2Robot::connect(cfg, &mut stderr_countdown)?;
+    let joy = robot
+        .joy_device()
+        .map(|j| Box::new(j.with_remap(remap)) as Box<dyn crate::input::InputDevice>);
+    Ok((robot, joy))
+}
+
 /// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
 /// without the TUI, driven by a script, on a simulated clock unless `--realtime`.
 pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
@@ -54,6 +82,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let arm = load_arm(&args)?;
     let device = ScriptDevice::load(script)?;
     let recorder = recorder_for(&args)?;
+    let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
     let robot: Box<dyn Robot> = match args.robot {
         RobotKind::Sim => {
             // Cameras only matter when someone records them; live sessions render off the loop thread.
@@ -65,15 +94,20 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
             Box::new(SimRobot::new(arm.clone(), cameras))
         }
         RobotKind::Ros2 => {
-            anyhow::bail!("--robot ros2 is not available in this build yet")
+            let (robot, joy) = connect_ros2(&args)?;
+            extra_devices.extend(joy);
+            Box::new(robot)
         }
     };
+    // A real robot lives on the wall clock: --robot ros2 implies --realtime.
+    let realtime = args.realtime || args.robot == RobotKind::Ros2;
     let mut parts = RuntimeParts::new(robot, cfg, arm);
     parts.devices.push(Box::new(device));
+    parts.devices.extend(extra_devices);
     parts.recorder = recorder;
     parts.task = args.task.clone().unwrap_or_default();
-    parts.keep_periods = args.realtime;
-    parts.clock = if args.realtime {
+    parts.keep_periods = realtime;
+    parts.clock = if realtime {
         Box::new(WallClock::new())
     } else {
         Box::new(SimClock::new())

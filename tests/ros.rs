@@ -442,3 +442,389 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
         "{before:?}"
     );
 }
+
+// ---- The whole program: headless teleop on --robot ros2 against the fake ----
+
+const VEL_LIMIT: f64 = std::f64::consts::PI;
+
+fn write(path: &PathBuf, text: &str) {
+    std::fs::write(path, text).unwrap();
+}
+
+/// A ROS config for domain `domain` (joy on or off, cameras or none), written next to the logs.
+fn ros_config_file(domain: u16, joy: bool, cameras: bool) -> PathBuf {
+    let mut text = untether::robot::ros2::config::DEFAULT_ROS_TOML.to_string();
+    if !cameras {
+        let (a, b) = (text.find("[cameras]").unwrap(), text.find("[joy]").unwrap());
+        text.replace_range(a..b, "[cameras]\nnames = []\ntopics = []\n\n");
+    }
+    let text = text
+        .replace("domain_id = 0", &format!("domain_id = {domain}"))
+        .replace(
+            "[joy]\n# Read the pad from sensor_msgs/Joy (the way AG did: the joy node runs on the robot).\nenabled = false",
+            &format!("[joy]\nenabled = {joy}"),
+        );
+    assert!(text.contains(&format!("domain_id = {domain}")));
+    assert!(text.contains(&format!("enabled = {joy}")));
+    let p = log_path("ros_config", domain).with_extension("toml");
+    write(&p, &text);
+    p
+}
+
+struct Session {
+    status: std::process::ExitStatus,
+    stderr: String,
+    trace: Vec<serde_json::Value>,
+    /// Wall time the process ended.
+    ended: f64,
+}
+
+fn headless(domain: u16, joy: bool, cameras: bool, script: &str) -> Session {
+    let script_path = log_path("script", domain);
+    write(&script_path, script);
+    let trace = log_path("trace", domain);
+    let out = Command::new(env!("CARGO_BIN_EXE_untether"))
+        .args(["teleop", "--robot", "ros2", "--headless", "--realtime"])
+        .arg("--ros-config")
+        .arg(ros_config_file(domain, joy, cameras))
+        .arg("--script")
+        .arg(&script_path)
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    let ended = wall();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    eprintln!("{stderr}");
+    Session {
+        status: out.status,
+        stderr,
+        trace: read_log(&trace),
+        ended,
+    }
+}
+
+fn group_cmds(log: &[serde_json::Value], arm: &str) -> Vec<(f64, Vec<f64>)> {
+    records(log, &format!("/follower_{arm}/commands/joint_group"))
+        .map(|r| (r["wall"].as_f64().unwrap(), floats(&r["msg"]["cmd"])))
+        .collect()
+}
+
+fn twists(log: &[serde_json::Value]) -> Vec<(f64, f64, f64)> {
+    records(log, "/mobile_base/cmd_vel")
+        .map(|r| {
+            (
+                r["wall"].as_f64().unwrap(),
+                r["msg"]["linear"]["x"].as_f64().unwrap(),
+                r["msg"]["angular"]["z"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+fn largest_step(cmds: &[(f64, Vec<f64>)]) -> f64 {
+    cmds.windows(2)
+        .map(|w| {
+            w[0].1
+                .iter()
+                .zip(&w[1].1)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// (a) Headless teleop on --robot ros2 drives both arms forward and then the base under the deadman;
+/// the fake's log shows every command, and no joint step beyond the velocity limit per tick.
+#[test]
+fn headless_teleop_drives_the_arms_and_the_base() {
+    if !inside_netns("headless_teleop_drives_the_arms_and_the_base") {
+        return;
+    }
+    let fake = Fake::start(31, &["--image-size", "64x48"]);
+    let s = headless(
+        31,
+        false,
+        true,
+        r#"{"t":0.5,"axis":"left_y","value":1.0}
+{"t":2.5,"axis":"left_y","value":0.0}
+{"t":3.0,"press":"l2"}
+{"t":3.0,"axis":"right_y","value":1.0}
+{"t":5.0,"release":"l2"}
+{"t":5.0,"axis":"right_y","value":0.0}
+{"t":6.0,"end":true}
+"#,
+    );
+    let log = fake.stop();
+    assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
+    assert!(s.stderr.contains("DDS domain 31"), "{}", s.stderr);
+    let ticks = s.trace.iter().filter(|r| r.get("tick").is_some()).count();
+    assert!(ticks >= 290, "{ticks} ticks");
+    for arm in ["left", "right"] {
+        let cmds = group_cmds(&log, arm);
+        // One command per tick, all of them reaching rclpy.
+        assert!(
+            cmds.len() + 5 >= ticks,
+            "{arm}: {} commands for {ticks} ticks",
+            cmds.len()
+        );
+        let first = &cmds[0].1;
+        for (q, s0) in first.iter().zip(START) {
+            assert!(
+                (q - s0).abs() < 0.01,
+                "{arm}: first command {first:?} far from the start pose"
+            );
+        }
+        let step = largest_step(&cmds);
+        assert!(
+            step <= VEL_LIMIT * 0.02 + 1e-4,
+            "{arm}: a command jumped {step} rad in one tick"
+        );
+        let moved = cmds
+            .iter()
+            .map(|(_, q)| (q[1] - START[1]).abs())
+            .fold(0.0, f64::max);
+        assert!(moved > 0.05, "{arm}: the shoulder moved only {moved} rad");
+    }
+    let tw = twists(&log);
+    let vmax = tw.iter().map(|t| t.1).fold(0.0, f64::max);
+    assert!(vmax > 0.05, "the base was driven (max {vmax} m/s)");
+    assert_eq!(tw.last().unwrap().1, 0.0, "the base ends stopped");
+    let odom_moved = s
+        .trace
+        .iter()
+        .filter_map(|r| r["base"]["v_meas"].as_f64())
+        .fold(0.0, f64::max);
+    assert!(
+        odom_moved > 0.05,
+        "odometry reported the motion back: {odom_moved}"
+    );
+}
+
+/// (b) With `/joy` as the pad (joy_pub.py): releasing the deadman sends zero cmd_vel within one tick;
+/// stopping the publisher (disconnect) holds the arms and zeroes the base within 150 ms + one tick.
+#[test]
+fn joy_deadman_release_and_lost_publisher_stop_everything() {
+    if !inside_netns("joy_deadman_release_and_lost_publisher_stop_everything") {
+        return;
+    }
+    let fake = Fake::start(32, &["--cameras", "none"]);
+    let joy_script = log_path("joy_script", 32);
+    write(
+        &joy_script,
+        // joy_pub's clock starts when our subscription matches, a little before the loop runs.
+        r#"{"t":2.0,"press":"l2"}
+{"t":2.0,"axis":"right_y","value":1.0}
+{"t":3.5,"release":"l2"}
+{"t":4.0,"press":"l2"}
+{"t":4.0,"axis":"left_y","value":1.0}
+{"t":5.5,"disconnect":true}
+"#,
+    );
+    let joy_log = log_path("joy", 32);
+    let mut joy = Command::new(python())
+        .arg(kit().join("joy_pub.py"))
+        .arg(&joy_script)
+        .args(["--domain-id", "32", "--linger", "3", "--wait-timeout", "30"])
+        .arg("--log")
+        .arg(&joy_log)
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The console's own script only ends the session; the pad is /joy.
+    let s = headless(
+        32,
+        true,
+        false,
+        "{\"t\":0.0,\"disconnect\":true}\n{\"t\":10.0,\"end\":true}\n",
+    );
+    assert!(joy.wait().unwrap().success());
+    let log = fake.stop();
+    assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
+    let jl = read_log(&joy_log);
+    let event_wall = |kind: &str| {
+        jl.iter()
+            .find(|r| r["event"] == "script" && r["action"]["kind"] == kind)
+            .and_then(|r| r["wall"].as_f64())
+            .unwrap_or_else(|| panic!("no {kind} in the joy log"))
+    };
+    let release = jl
+        .iter()
+        .find(|r| {
+            r["event"] == "script" && r["action"]["kind"] == "release" && r["action"]["button"] == 6
+        })
+        .and_then(|r| r["wall"].as_f64())
+        .expect("the deadman release in the joy log");
+    let disconnect = event_wall("disconnect");
+    let last_joy = jl
+        .iter()
+        .filter(|r| r.get("pub").is_some())
+        .filter_map(|r| r["wall"].as_f64())
+        .fold(0.0, f64::max);
+    let tw = twists(&log);
+    let moving_before = tw.iter().any(|t| t.0 < release && t.1 > 0.01);
+    assert!(moving_before, "the base never moved before the release");
+    let zero_after = |t0: f64| {
+        tw.iter()
+            .find(|t| t.0 > t0 && t.1 == 0.0 && t.2 == 0.0)
+            .map(|t| t.0)
+    };
+    let dz = zero_after(release).unwrap() - release;
+    eprintln!("deadman release -> zero cmd_vel: {:.1} ms", dz * 1e3);
+    assert!(
+        dz <= 0.020 + 0.005,
+        "zero cmd_vel {:.1} ms after the release",
+        dz * 1e3
+    );
+    // Driving again, then the publisher goes silent.
+    assert!(tw
+        .iter()
+        .any(|t| t.0 > release + 0.6 && t.0 < disconnect && t.1 > 0.01));
+    let dz = zero_after(disconnect).unwrap() - last_joy;
+    eprintln!("last /joy message -> zero cmd_vel: {:.1} ms", dz * 1e3);
+    assert!(
+        dz <= 0.150 + 0.020 + 0.005,
+        "zero {:.1} ms after the last /joy",
+        dz * 1e3
+    );
+    let stop = last_joy + 0.150 + 0.025;
+    assert!(
+        tw.iter().filter(|t| t.0 > stop).all(|t| t.1 == 0.0),
+        "the base moved after the stop"
+    );
+    for arm in ["left", "right"] {
+        let cmds: Vec<Vec<f64>> = group_cmds(&log, arm)
+            .into_iter()
+            .filter(|c| c.0 > stop)
+            .map(|c| c.1)
+            .collect();
+        assert!(
+            cmds.len() > 50,
+            "{arm}: commands kept coming ({})",
+            cmds.len()
+        );
+        assert!(
+            cmds.windows(2).all(|w| w[0] == w[1]),
+            "{arm}: the arm moved after the pad was lost"
+        );
+        let moving: Vec<(f64, Vec<f64>)> = group_cmds(&log, arm)
+            .into_iter()
+            .filter(|c| c.0 > disconnect - 1.0 && c.0 < last_joy)
+            .collect();
+        assert!(
+            largest_step(&moving) > 1e-4,
+            "{arm}: the arm was not moving before the loss"
+        );
+    }
+    assert!(
+        !log.iter()
+            .any(|r| r["event"] == "base_watchdog_stop" && r["wall"].as_f64().unwrap() < s.ended),
+        "the base stopped by its own watchdog: we never sent zero"
+    );
+}
+
+/// (b) Paused joint_states during a drive (the fake frozen): the console says the robot is stale,
+/// the commands hold and the base command is zero from 200 ms on.
+#[test]
+fn paused_joint_states_hold_the_console() {
+    if !inside_netns("paused_joint_states_hold_the_console") {
+        return;
+    }
+    let fake = Fake::start(33, &["--cameras", "none"]);
+    let pid = fake.child.id();
+    let fake_log = fake.log.clone();
+    let pauser = std::thread::spawn(move || {
+        // Freeze the fake for 0.8 s once the base has been driven for 1.5 s.
+        let driving = Instant::now();
+        while driving.elapsed() < Duration::from_secs(20) {
+            let text = std::fs::read_to_string(&fake_log).unwrap_or_default();
+            let moving = text
+                .lines()
+                .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+                .any(|r| {
+                    r["topic"] == "/mobile_base/cmd_vel"
+                        && r["msg"]["linear"]["x"].as_f64().is_some_and(|v| v > 0.01)
+                });
+            if moving {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_millis(1500));
+        let t = wall();
+        Command::new("kill")
+            .args(["-STOP", &pid.to_string()])
+            .status()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(800));
+        Command::new("kill")
+            .args(["-CONT", &pid.to_string()])
+            .status()
+            .unwrap();
+        t
+    });
+    let s = headless(
+        33,
+        false,
+        false,
+        r#"{"t":0.5,"press":"l2"}
+{"t":0.5,"axis":"right_y","value":1.0}
+{"t":0.5,"axis":"left_y","value":1.0}
+{"t":7.0,"end":true}
+"#,
+    );
+    let paused = pauser.join().unwrap();
+    let log = fake.stop();
+    assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
+    let stale_msg = s.trace.iter().find(|r| {
+        r["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("ROBOT STALE"))
+    });
+    assert!(stale_msg.is_some(), "no stale message in the trace");
+    assert!(
+        s.trace.iter().any(|r| r["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("fresh again"))),
+        "no recovery message"
+    );
+    // Ticks while stale: base command zero and the commanded joints frozen.
+    let lines: Vec<&serde_json::Value> =
+        s.trace.iter().filter(|r| r.get("tick").is_some()).collect();
+    let stale_t = stale_msg.unwrap()["t"].as_f64().unwrap();
+    let held: Vec<&&serde_json::Value> = lines
+        .iter()
+        .filter(|r| {
+            let t = r["t"].as_f64().unwrap();
+            t >= stale_t && t < stale_t + 0.5
+        })
+        .collect();
+    assert!(held.len() >= 20);
+    assert!(
+        held.iter().all(|r| r["base"]["v"].as_f64() == Some(0.0)),
+        "base not zero while stale"
+    );
+    let q0 = &held[0]["arms"]["left"]["q"];
+    assert!(
+        held.iter().all(|r| &r["arms"]["left"]["q"] == q0),
+        "left arm moved while stale"
+    );
+    // Moving before the pause.
+    let before: Vec<f64> = lines
+        .iter()
+        .filter(|r| {
+            r["t"].as_f64().unwrap() < stale_t - 0.5 && r["t"].as_f64().unwrap() > stale_t - 1.5
+        })
+        .map(|r| r["base"]["v"].as_f64().unwrap())
+        .collect();
+    assert!(
+        before.iter().all(|v| *v > 0.01),
+        "base not driving before the pause: {before:?}"
+    );
+    // What the frozen fake got on resume (cmd_vel keep-last 1): a zero sent while stale.
+    let resumed: Vec<(f64, f64, f64)> = twists(&log)
+        .into_iter()
+        .filter(|t| t.0 > paused && t.0 < paused + 0.85)
+        .collect();
+    assert!(!resumed.is_empty() && resumed[0].1 == 0.0, "{resumed:?}");
+}

@@ -185,6 +185,7 @@ impl Ros2Robot {
     fn wait_for_cameras(&mut self, progress: &mut dyn FnMut(&StartupProgress)) {
         let start = Instant::now();
         let patience = 3.0;
+        let mut next_report = 0.0;
         loop {
             let missing: Vec<String> = {
                 let inbox = self.shared.inbox();
@@ -204,12 +205,15 @@ impl Ros2Robot {
                 });
                 return;
             }
-            progress(&StartupProgress {
-                waited_s: waited,
-                remaining_s: patience - waited,
-                waiting_for: missing,
-            });
-            std::thread::sleep(Duration::from_millis(100));
+            if waited >= next_report {
+                progress(&StartupProgress {
+                    waited_s: waited,
+                    remaining_s: patience - waited,
+                    waiting_for: missing,
+                });
+                next_report = waited + 0.5;
+            }
+            std::thread::sleep(Duration::from_millis(20));
         }
     }
 

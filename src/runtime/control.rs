@@ -393,7 +393,8 @@ fn run_loop(
             robot_stale: robot_state
                 .arms
                 .iter()
-                .any(|a| a.is_none_or(|a| now - a.stamp > ROBOT_STALE_S)),
+                .any(|a| a.is_none_or(|a| now - a.stamp > ROBOT_STALE_S))
+                || parts.robot.stale(now).is_some(),
         };
         let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();
         let mut input = merge(&snaps, now, staleness);
@@ -423,7 +424,8 @@ fn run_loop(
         }
         parts.robot.command_base(commands.base.v, commands.base.w);
 
-        let mut runtime_msgs = Vec::new();
+        // The backend's own notices (ROS: stale / recovered streams, refused commands).
+        let mut runtime_msgs = parts.robot.take_messages();
         for e in &commands.effects {
             let rc = match e {
                 Effect::StartEpisode => Some(RecorderCommand::Start {
