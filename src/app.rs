@@ -33,6 +33,8 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
     let recorder = recorder_for(&args)?;
+    let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
+    let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
     let robot: Box<dyn Robot> = match args.robot {
         RobotKind::Sim => {
             let cameras = if recorder.is_some() {
@@ -42,12 +44,27 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
             };
             Box::new(SimRobot::new(arm.clone(), cameras))
         }
-        RobotKind::Ros2 => anyhow::bail!("--robot ros2 is not available in this build yet"),
+        RobotKind::Ros2 => {
+            // Connects (with its countdown on stderr) before the terminal is taken over.
+            let (robot, joy) = connect_ros2(&args, remap.clone())?;
+            extra_devices.extend(joy);
+            Box::new(robot)
+        }
     };
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
     let mut parts = RuntimeParts::new(robot, cfg.clone(), arm);
     parts.devices.push(Box::new(device));
+    // A gamepad on this machine (none in containers: its status says "no gamepad").
+    parts
+        .devices
+        .push(Box::new(crate::input::gamepad::GamepadDevice::start(
+            crate::input::gamepad::GamepadConfig {
+                remap,
+                ..Default::default()
+            },
+        )));
+    parts.devices.extend(extra_devices);
     parts.recorder = recorder;
     parts.task = args.task.clone().unwrap_or_default();
     parts.keep_periods = true;
@@ -118,6 +135,7 @@ fn recorder_for(args: &TeleopArgs) -> anyhow::Result<Option<Box<dyn RecorderSink
 /// config enables it.
 pub fn connect_ros2(
     args: &TeleopArgs,
+    remap: Option<crate::input::gamepad::PadRemap>,
 ) -> anyhow::Result<(
     crate::robot::ros2::Ros2Robot,
     Option<Box<dyn crate::input::InputDevice>>,
@@ -131,9 +149,6 @@ pub fn connect_ros2(
             .as_ref()
             .map_or("embedded ros.toml".to_string(), |p| p.display().to_string())
     );
-    // Before connecting: a broken --keymap fails before anything waits on the robot.
-    let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), None)?;
-    let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
     let robot = Ros2Robot::connect(cfg, &mut stderr_countdown)?;
     let joy = robot
         .joy_device()
@@ -163,7 +178,11 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
             Box::new(SimRobot::new(arm.clone(), cameras))
         }
         RobotKind::Ros2 => {
-            let (robot, joy) = connect_ros2(&args)?;
+            // The keymap's [gamepad] section also remaps /joy.
+            let dir = crate::ui::config_file::config_dir();
+            let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
+            let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
+            let (robot, joy) = connect_ros2(&args, remap)?;
             extra_devices.extend(joy);
             Box::new(robot)
         }
