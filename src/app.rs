@@ -32,23 +32,25 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let dir = config_file::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let recorder = recorder_for(&args)?;
     let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
     let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
-    let robot: Box<dyn Robot> = match args.robot {
+    let (robot, recorder): (Box<dyn Robot>, _) = match args.robot {
         RobotKind::Sim => {
+            let recorder = recorder_for(&args, cfg.rate_hz, true, false, None)?;
             let cameras = if recorder.is_some() {
                 CameraMode::Thread { hz: cfg.rate_hz }
             } else {
                 CameraMode::Off
             };
-            Box::new(SimRobot::new(arm.clone(), cameras))
+            (Box::new(SimRobot::new(arm.clone(), cameras)), recorder)
         }
         RobotKind::Ros2 => {
             // Connects (with its countdown on stderr) before the terminal is taken over.
-            let (robot, joy) = connect_ros2(&args, remap.clone())?;
+            let (mut robot, joy) = connect_ros2(&args, remap.clone())?;
             extra_devices.extend(joy);
-            Box::new(robot)
+            let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
+            let recorder = recorder_for(&args, cfg.rate_hz, true, false, Some(cams))?;
+            (Box::new(robot), recorder)
         }
     };
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
@@ -119,15 +121,55 @@ pub fn load_arm(args: &TeleopArgs) -> anyhow::Result<ArmModel> {
     })
 }
 
-/// The recorder for `--dataset`, if any.
-fn recorder_for(args: &TeleopArgs) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
-    match &args.dataset {
-        None => Ok(None),
-        Some(dir) => anyhow::bail!(
-            "--dataset {}: recording is not available in this build yet",
-            dir.display()
-        ),
+/// The recorder for `--dataset` (the console without `--dataset` records into a new timestamped folder
+/// under `$XDG_DATA_HOME/untether/datasets/`). `lossless`: a simulated-clock session waits for the
+/// recorder instead of dropping ticks (its clock does not run away).
+fn recorder_for(
+    args: &TeleopArgs,
+    fps: f64,
+    default_dir: bool,
+    lossless: bool,
+    ros_cameras: Option<Vec<(String, u32, u32)>>,
+) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
+    use crate::dataset::{default_dataset_dir, Recorder, RecorderConfig};
+    let dir = match (&args.dataset, default_dir) {
+        (Some(d), _) => d.clone(),
+        (None, true) => {
+            let now = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            default_dataset_dir(now)
+        }
+        (None, false) => return Ok(None),
+    };
+    let cameras = match args.robot {
+        RobotKind::Sim => crate::robot::sim::CAMERAS
+            .iter()
+            .map(|c| {
+                (
+                    c.to_string(),
+                    crate::robot::sim::WIDTH,
+                    crate::robot::sim::HEIGHT,
+                )
+            })
+            .collect(),
+        RobotKind::Ros2 => match ros_cameras {
+            Some(c) => c,
+            None => anyhow::bail!("--robot ros2: connect before building the recorder"),
+        },
+    };
+    let mut cfg = RecorderConfig::new(&dir, cameras, args.task.as_deref().unwrap_or(""));
+    cfg.fps = fps.round() as u32;
+    cfg.lossless = lossless;
+    cfg.remove_if_unused = args.dataset.is_none();
+    let (rec, report) =
+        Recorder::start(cfg).with_context(|| format!("cannot record into {}", dir.display()))?;
+    eprintln!("untether: recording into {}", dir.display());
+    if !report.is_empty() {
+        eprintln!("untether: {}: {report}", dir.display());
     }
+    Ok(Some(Box::new(rec)))
 }
 
 /// `--robot ros2`: the ROS config (`--ros-config FILE`, else the embedded defaults), then connect,
@@ -156,6 +198,27 @@ pub fn connect_ros2(
     Ok((robot, joy))
 }
 
+/// The ROS cameras as the recorder needs them (name, width, height), from their first frames. When
+/// recording, a camera that sent nothing is an error (its video could not be written).
+fn ros2_cameras(
+    robot: &mut crate::robot::ros2::Ros2Robot,
+    recording: bool,
+) -> anyhow::Result<Vec<(String, u32, u32)>> {
+    let frames = robot.latest_frames();
+    let mut out = Vec::new();
+    for name in robot.cameras() {
+        match frames.iter().find(|f| f.camera == name) {
+            Some(f) => out.push((name, f.width, f.height)),
+            None if recording => anyhow::bail!(
+                "camera {name} sent no image yet, so it cannot be recorded: check its topic in the \
+                 ROS config ([cameras]), or remove it there to record without it"
+            ),
+            None => {}
+        }
+    }
+    Ok(out)
+}
+
 /// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
 /// without the TUI, driven by a script, on a simulated clock unless `--realtime`.
 pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
@@ -165,26 +228,29 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
     let device = ScriptDevice::load(script)?;
-    let recorder = recorder_for(&args)?;
     let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
-    let robot: Box<dyn Robot> = match args.robot {
+    let (robot, recorder): (Box<dyn Robot>, _) = match args.robot {
         RobotKind::Sim => {
+            let recorder = recorder_for(&args, cfg.rate_hz, false, !args.realtime, None)?;
             // Cameras only matter when someone records them; live sessions render off the loop thread.
             let cameras = match (&recorder, args.realtime) {
                 (None, _) => CameraMode::Off,
                 (Some(_), true) => CameraMode::Thread { hz: cfg.rate_hz },
                 (Some(_), false) => CameraMode::OnDemand,
             };
-            Box::new(SimRobot::new(arm.clone(), cameras))
+            (Box::new(SimRobot::new(arm.clone(), cameras)), recorder)
         }
         RobotKind::Ros2 => {
             // The keymap's [gamepad] section also remaps /joy.
             let dir = crate::ui::config_file::config_dir();
             let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
             let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
-            let (robot, joy) = connect_ros2(&args, remap)?;
+            let (mut robot, joy) = connect_ros2(&args, remap)?;
             extra_devices.extend(joy);
-            Box::new(robot)
+            let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
+            // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
+            let recorder = recorder_for(&args, cfg.rate_hz, false, false, Some(cams))?;
+            (Box::new(robot), recorder)
         }
     };
     // A real robot lives on the wall clock: --robot ros2 implies --realtime.
@@ -244,13 +310,16 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     })
 }
 
-pub fn run_review(_args: ReviewArgs) -> anyhow::Result<i32> {
-    anyhow::bail!("review is not built yet")
+pub fn run_review(args: ReviewArgs) -> anyhow::Result<i32> {
+    crate::review::run::run(args)
 }
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
     match cmd {
         DatasetCommand::Check { dir, json } => crate::dataset::check::run_cli(&dir, json),
-        _ => anyhow::bail!("dataset tools are not built yet"),
+        DatasetCommand::Info { dir, json } => crate::dataset::info::run_info(&dir, json),
+        DatasetCommand::Delete { dir, episodes, out } => {
+            crate::dataset::delete::run_delete(&dir, &episodes, out.as_deref())
+        }
     }
 }
