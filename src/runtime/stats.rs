@@ -6,6 +6,9 @@ use std::collections::VecDeque;
 
 /// Periods kept for the median / p99 (10 s at 50 Hz).
 const WINDOW: usize = 500;
+/// `keep_all` keeps at most this many periods (2 h at 50 Hz, ~3 MB), so a console left running for
+/// days cannot grow without bound; the session statistics then cover the first two hours.
+pub const KEEP_ALL_MAX: usize = 360_000;
 /// Recompute the order statistics every this many ticks (sorting 500 numbers every tick is waste).
 const REFRESH_EVERY: u64 = 25;
 
@@ -39,7 +42,7 @@ impl PeriodStats {
                 self.periods.pop_front();
             }
             self.periods.push_back(p);
-            if let Some(all) = &mut self.all {
+            if let Some(all) = self.all.as_mut().filter(|a| a.len() < KEEP_ALL_MAX) {
                 all.push(p);
             }
             if p > self.stats.period_worst {
@@ -54,7 +57,7 @@ impl PeriodStats {
 
     pub fn tick_finished(&mut self, compute_s: f64, overruns: u64) {
         self.stats.compute_last = compute_s;
-        if let Some(all) = &mut self.all_compute {
+        if let Some(all) = self.all_compute.as_mut().filter(|a| a.len() < KEEP_ALL_MAX) {
             all.push(compute_s);
         }
         self.stats.overruns = overruns;
