@@ -40,6 +40,10 @@ fn python() -> String {
 /// Outside the namespace: re-run test `name` inside a fresh one and assert it passed (returns
 /// false: the caller stops). Inside: returns true and the caller runs the body.
 fn inside_netns(name: &str) -> bool {
+    inside_netns_with(name, &[])
+}
+
+fn inside_netns_with(name: &str, envs: &[(&str, &str)]) -> bool {
     if std::env::var_os(INSIDE).is_some() {
         return true;
     }
@@ -47,6 +51,7 @@ fn inside_netns(name: &str) -> bool {
     let status = Command::new(kit().join("netns-run.sh"))
         .arg(std::env::current_exe().unwrap())
         .args(["--exact", name, "--nocapture", "--test-threads=1"])
+        .envs(envs.iter().copied())
         .env(INSIDE, "1")
         .env("UNTETHER_ROS_PY", &py)
         .env_remove("UNTETHER_ROS_DOMAIN_ID")
@@ -490,6 +495,16 @@ struct Session {
 }
 
 fn headless(domain: u16, joy: bool, cameras: bool, script: &str) -> Session {
+    headless_with(domain, joy, cameras, script, &[])
+}
+
+fn headless_with(
+    domain: u16,
+    joy: bool,
+    cameras: bool,
+    script: &str,
+    extra: &[&std::ffi::OsStr],
+) -> Session {
     let script_path = log_path("script", domain);
     write(&script_path, script);
     let trace = log_path("trace", domain);
@@ -501,6 +516,7 @@ fn headless(domain: u16, joy: bool, cameras: bool, script: &str) -> Session {
         .arg(&script_path)
         .arg("--trace")
         .arg(&trace)
+        .args(extra)
         .output()
         .unwrap();
     let ended = wall();
@@ -842,4 +858,91 @@ fn paused_joint_states_hold_the_console() {
         .map(|r| r["msg"]["linear"]["x"].as_f64().unwrap())
         .collect();
     assert!(sent_stale.iter().all(|v| *v == 0.0), "{sent_stale:?}");
+}
+
+/// (c) A take recorded on --robot ros2 from the fake robot's three cameras (and its joints) passes
+/// the real lerobot validator. Recorded inside the namespace, validated outside (offline).
+#[test]
+fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
+    let name = "a_take_from_the_fake_cameras_passes_the_lerobot_validator";
+    let dir = std::env::var("UNTETHER_ROS_TAKE_DIR").unwrap_or_else(|_| {
+        std::env::temp_dir()
+            .join(format!("untether_ros_take_{}", std::process::id()))
+            .display()
+            .to_string()
+    });
+    if !inside_netns_with(name, &[("UNTETHER_ROS_TAKE_DIR", &dir)]) {
+        validate_outside(std::path::Path::new(&dir));
+        let _ = std::fs::remove_dir_all(&dir);
+        return;
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    let fake = Fake::start(34, &["--image-size", "160x120"]);
+    let s = headless_with(
+        34,
+        false,
+        true,
+        r#"{"t":0.5,"press":"circle"}
+{"t":0.6,"release":"circle"}
+{"t":0.7,"axis":"left_y","value":1.0}
+{"t":3.5,"press":"circle"}
+{"t":3.6,"release":"circle"}
+{"t":4.5,"end":true}
+"#,
+        &[
+            std::ffi::OsStr::new("--dataset"),
+            std::ffi::OsStr::new(&dir),
+            std::ffi::OsStr::new("--task"),
+            std::ffi::OsStr::new("reach forward"),
+        ],
+    );
+    fake.stop();
+    assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(format!("{dir}/meta/info.json")).unwrap())
+            .unwrap();
+    assert_eq!(info["total_episodes"], 1, "{info}");
+    let frames = info["total_frames"].as_u64().unwrap();
+    assert!(
+        (140..=160).contains(&frames),
+        "{frames} frames for a 3 s take"
+    );
+    for cam in ["cam_high", "cam_left_wrist", "cam_right_wrist"] {
+        let key = format!("observation.images.{cam}");
+        let f = &info["features"][&key];
+        assert_eq!(f["shape"][0], 120, "{key}: {f}");
+        assert_eq!(f["shape"][1], 160, "{key}: {f}");
+    }
+}
+
+/// The real lerobot validator (its venv from ../shared/lerobot/setup-venv.sh): 0 failed, 0 warnings.
+fn validate_outside(dir: &std::path::Path) {
+    let lerobot = shared_dir().join("lerobot");
+    let out = Command::new("bash")
+        .arg(lerobot.join("setup-venv.sh"))
+        .stderr(Stdio::inherit())
+        .output()
+        .expect("run ../shared/lerobot/setup-venv.sh");
+    assert!(out.status.success(), "lerobot setup-venv.sh failed");
+    let py = String::from_utf8(out.stdout).unwrap().trim().to_string();
+    let out = Command::new(py)
+        .arg(lerobot.join("validate_lerobot.py"))
+        .arg(dir)
+        .env("HF_HUB_OFFLINE", "1")
+        .env("HF_DATASETS_CACHE", dir.with_extension("hf-cache"))
+        .output()
+        .expect("run the validator");
+    let text =
+        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
+    let summary = text
+        .lines()
+        .rev()
+        .find(|l| l.contains(" passed, "))
+        .unwrap_or("");
+    assert!(
+        out.status.success() && summary.contains(" 0 failed, 0 warnings"),
+        "validator on {}:\n{text}",
+        dir.display()
+    );
+    let _ = std::fs::remove_dir_all(dir.with_extension("hf-cache"));
 }
