@@ -397,3 +397,146 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+fn untether() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_untether"))
+}
+
+fn write_script(path: &Path, lines: &[&str]) {
+    std::fs::write(path, lines.join("\n") + "\n").unwrap();
+}
+
+/// A realtime headless recording killed with SIGKILL mid-take: the next start repairs the dataset to its
+/// last complete episode and says so; one more take; the real loader validates it; the CLI tools work.
+#[test]
+fn kill_9_mid_take_then_restart_repairs_and_records() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("killed");
+    let s1 = tmp.path().join("s1.jsonl");
+    write_script(
+        &s1,
+        &[
+            r#"{"t":0.1,"press":"circle"}"#,
+            r#"{"t":0.15,"release":"circle"}"#,
+            r#"{"t":0.3,"axis":"left_y","value":0.6}"#,
+            r#"{"t":1.1,"press":"circle"}"#,
+            r#"{"t":1.15,"release":"circle"}"#,
+            r#"{"t":1.5,"press":"circle"}"#,
+            r#"{"t":1.55,"release":"circle"}"#,
+            r#"{"t":60.0,"end":true}"#,
+        ],
+    );
+    let mut child = untether()
+        .args([
+            "teleop",
+            "--headless",
+            "--realtime",
+            "--task",
+            "pick up the tube",
+            "--script",
+        ])
+        .arg(&s1)
+        .arg("--dataset")
+        .arg(&dir)
+        .env("XDG_DATA_HOME", tmp.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait until the first episode is saved and the second take has been streaming for a while.
+    let take = dir.join(".untether/take/cam_high.mp4");
+    let t0 = std::time::Instant::now();
+    loop {
+        let saved = Info::load(&dir)
+            .map(|i| i.total_episodes == 1)
+            .unwrap_or(false);
+        let streaming = std::fs::metadata(&take)
+            .map(|m| m.len() > 20_000)
+            .unwrap_or(false);
+        if saved && streaming {
+            break;
+        }
+        assert!(
+            t0.elapsed().as_secs() < 40,
+            "the session never reached the second take"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    assert!(
+        dir.join(".untether/take").exists(),
+        "the kill should leave the unfinished take behind"
+    );
+
+    let s2 = tmp.path().join("s2.jsonl");
+    write_script(
+        &s2,
+        &[
+            r#"{"t":0.1,"press":"circle"}"#,
+            r#"{"t":0.15,"release":"circle"}"#,
+            r#"{"t":0.9,"press":"circle"}"#,
+            r#"{"t":0.95,"release":"circle"}"#,
+            r#"{"t":1.2,"end":true}"#,
+        ],
+    );
+    let out = untether()
+        .args(["teleop", "--headless", "--realtime", "--script"])
+        .arg(&s2)
+        .arg("--dataset")
+        .arg(&dir)
+        .env("XDG_DATA_HOME", tmp.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("repaired after an unclean exit"),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains("dropped the take that was being recorded"),
+        "{stderr}"
+    );
+    assert!(!dir.join(".untether/take").exists());
+    let info = Info::load(&dir).unwrap();
+    assert_eq!(info.total_episodes, 2);
+    validate(&dir);
+
+    // The CLI: info as JSON, delete into a new folder (the original stays).
+    let out = untether()
+        .args(["dataset", "info", "--json"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["episodes"], 2);
+    assert_eq!(j["episode_list"][0]["tasks"][0], "pick up the tube");
+    let out_dir = tmp.path().join("first-only");
+    let out = untether()
+        .args(["dataset", "delete", "--episodes", "1", "--out"])
+        .arg(&out_dir)
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(Info::load(&out_dir).unwrap().total_episodes, 1);
+    assert_eq!(Info::load(&dir).unwrap().total_episodes, 2);
+    let bad = untether()
+        .args(["dataset", "delete", "--episodes", "7"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("no episode 7"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+}
