@@ -238,5 +238,10 @@ pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
         DatasetCommand::Delete { dir, episodes, out } => {
             crate::dataset::delete::run_delete(&dir, &episodes, out.as_deref())
         }
+        DatasetCommand::Transcode { dir } => {
+            let n = crate::dataset::video::transcode_dataset(&dir, &mut |_| {})?;
+            println!("{}: {n} video files re-encoded to AV1", dir.display());
+            Ok(0)
+        }
     }
 }

@@ -155,6 +155,11 @@ pub enum DatasetCommand {
         #[arg(long, value_name = "NEW_DIR")]
         out: Option<PathBuf>,
     },
+    /// Re-encode the videos to lerobot's AV1 settings (after a session; live recording uses H.264)
+    Transcode {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+    },
 }
 
 #[derive(Debug, Subcommand)]

@@ -76,8 +76,8 @@ fn py(code: &str) -> String {
     String::from_utf8_lossy(&out.stdout).to_string()
 }
 
-const W: u32 = 64;
-const H: u32 = 48;
+const W: u32 = 128;
+const H: u32 = 96;
 
 /// A frame whose 8x8 block means differ from its neighbours' (the validator matches frames that way).
 fn frame(cam: usize, k: u64) -> Arc<CameraFrame> {
@@ -87,8 +87,8 @@ fn frame(cam: usize, k: u64) -> Arc<CameraFrame> {
         for x in 0..W {
             let i = ((y * W + x) * 3) as usize;
             let on = x >= band && x < band + 8;
-            rgb[i] = if on { 250 } else { (x * 3) as u8 };
-            rgb[i + 1] = ((y * 4) as u8).wrapping_add((cam * 60) as u8);
+            rgb[i] = if on { 250 } else { (x * 3 / 2) as u8 };
+            rgb[i + 1] = ((y * 2) as u8).wrapping_add((cam * 60) as u8);
             rgb[i + 2] = ((k * 13) % 200) as u8;
         }
     }
@@ -251,6 +251,15 @@ fn recording_round_trip_with_discards_resume_labels_and_delete() {
         (info.total_episodes, info.total_frames, info.total_tasks),
         (2, 66, 1)
     );
+    // Then the after-session transcode to lerobot's AV1 settings.
+    let n = untether::dataset::video::transcode_dataset(&dir, &mut |_| {}).unwrap();
+    assert_eq!(n, 3);
+    let info = Info::load(&dir).unwrap();
+    let cam = info
+        .features
+        .get("observation.images.cam_left_wrist")
+        .unwrap();
+    assert_eq!(cam.info.as_ref().unwrap()["video.codec"], "av1");
     validate(&dir);
 }
 

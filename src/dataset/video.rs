@@ -490,3 +490,60 @@ pub fn transcode(src: &Path, out: &Path, cfg: &VideoConfig) -> Result<(), Datase
         .arg(out);
     run(&mut cmd, &format!("transcoding {}", src.display())).map(|_| ())
 }
+
+/// Re-encode every video file of a dataset to lerobot's AV1 settings, one file at a time (each swapped in
+/// atomically after its frame count is checked), then record the codec in info.json. Meant to run after
+/// a session (`nice untether dataset transcode DIR`): live AV1 cannot keep up on two cores.
+pub fn transcode_dataset(dir: &Path, progress: &mut dyn FnMut(f64)) -> Result<u64, DatasetError> {
+    use super::meta::Info;
+    let _lock = super::repair::lock(dir)?;
+    let mut info = Info::load(dir)?;
+    let cfg = VideoConfig::av1();
+    let mut files = Vec::new();
+    for key in info.features.video_keys() {
+        let base = dir.join("videos").join(&key);
+        let Ok(chunks) = std::fs::read_dir(&base) else {
+            continue;
+        };
+        for c in chunks.flatten() {
+            if let Ok(rd) = std::fs::read_dir(c.path()) {
+                files.extend(
+                    rd.flatten()
+                        .map(|f| f.path())
+                        .filter(|p| p.extension().is_some_and(|e| e == "mp4")),
+                );
+            }
+        }
+    }
+    files.sort();
+    let mut done = 0u64;
+    for (i, f) in files.iter().enumerate() {
+        progress(i as f64 / files.len().max(1) as f64);
+        let (frames, codec) = probe(f)?;
+        if VideoCodec::from_canonical(&codec) == Some(VideoCodec::Av1) {
+            continue;
+        }
+        let tmp = super::write::tmp_path(f);
+        transcode(f, &tmp, &cfg)?;
+        let (got, _) = probe(&tmp)?;
+        if got != frames {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(DatasetError::Ffmpeg {
+                what: format!("transcoding {}", f.display()),
+                detail: format!("{got} frames out of {frames}"),
+            });
+        }
+        std::fs::rename(&tmp, f).map_err(|e| DatasetError::io("rename into place", f, e))?;
+        done += 1;
+    }
+    for key in info.features.video_keys() {
+        if let Some(feat) = info.features.get_mut(&key) {
+            if let Some((h, w, _)) = feat.hwc() {
+                feat.info = Some(cfg.info_block(w, h, info.fps));
+            }
+        }
+    }
+    super::write::write_atomic(&dir.join("meta/info.json"), info.to_json().as_bytes())?;
+    progress(1.0);
+    Ok(done)
+}
