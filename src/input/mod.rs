@@ -4,6 +4,8 @@
 
 pub mod script;
 
+pub mod gamepad;
+pub mod joy;
 pub mod keyboard;
 
 use crate::teleop::InputSnapshot;
