@@ -131,7 +131,7 @@ fn recorder_for(
     lossless: bool,
     ros_cameras: Option<Vec<(String, u32, u32)>>,
 ) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
-    use crate::dataset::{default_dataset_dir, Recorder, RecorderConfig};
+    use crate::dataset::{reserve_default_dataset_dir, Recorder, RecorderConfig};
     let dir = match (&args.dataset, default_dir) {
         (Some(d), _) => d.clone(),
         (None, true) => {
@@ -139,7 +139,7 @@ fn recorder_for(
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_secs())
                 .unwrap_or(0);
-            default_dataset_dir(now)
+            reserve_default_dataset_dir(now)?
         }
         (None, false) => return Ok(None),
     };

@@ -105,7 +105,7 @@ fn console_drives_an_arm_and_restores_the_terminal() {
         socket: format!("untether-e2e-{}", std::process::id()),
     };
     let script = format!(
-        "XDG_CONFIG_HOME={} {bin}; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
+        "XDG_CONFIG_HOME={0} XDG_DATA_HOME={0}/data {bin}; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
         cfg.path().display()
     );
     t.cmd(&[
@@ -217,7 +217,7 @@ fn sigterm_stops_the_loop_and_restores_the_terminal() {
         socket: format!("untether-e2e-term-{}", std::process::id()),
     };
     let script = format!(
-        "XDG_CONFIG_HOME={} {bin} teleop; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
+        "XDG_CONFIG_HOME={0} XDG_DATA_HOME={0}/data {bin} teleop; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
         cfg.path().display()
     );
     t.cmd(&[

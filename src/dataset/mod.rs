@@ -127,6 +127,35 @@ pub fn default_dataset_dir(now_unix_s: u64) -> PathBuf {
         .join(utc_stamp(now_unix_s))
 }
 
+/// Creates a fresh, empty default dataset folder for a session started at `now_unix_s`: the timestamped
+/// name, or `-2`, `-3`, … after it when that exists already (two sessions started in the same second
+/// must never share a folder). `create_dir` is atomic, so concurrent sessions cannot pick the same one.
+pub fn reserve_default_dataset_dir(now_unix_s: u64) -> Result<PathBuf, DatasetError> {
+    let first = default_dataset_dir(now_unix_s);
+    let parent = first
+        .parent()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&parent).map_err(|e| DatasetError::io("create folder", &parent, e))?;
+    for n in 1..1000 {
+        let dir = if n == 1 {
+            first.clone()
+        } else {
+            PathBuf::from(format!("{}-{n}", first.display()))
+        };
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(DatasetError::io("create folder", &dir, e)),
+        }
+    }
+    Err(DatasetError::invalid(
+        &parent,
+        "a thousand dataset folders already exist for this second",
+        "pass --dataset DIR",
+    ))
+}
+
 /// `YYYYMMDD-HHMMSS` in UTC (civil-from-days, no time crate needed).
 pub fn utc_stamp(unix_s: u64) -> String {
     let days = (unix_s / 86_400) as i64;
