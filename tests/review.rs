@@ -845,3 +845,137 @@ fn review_shows_problems_of_broken_datasets_without_panicking() {
     }
     let _ = KeyCode::Enter;
 }
+// ---------------------------------------------------------------- delete round trip
+
+fn validator_ok(dir: &Path) -> (bool, String) {
+    let py = std::process::Command::new("/work/shared/lerobot/setup-venv.sh")
+        .output()
+        .unwrap();
+    let py = String::from_utf8_lossy(&py.stdout).trim().to_string();
+    let out = std::process::Command::new(py)
+        .arg(
+            golden("golden")
+                .parent()
+                .unwrap()
+                .join("validate_lerobot.py"),
+        )
+        .arg(dir)
+        .env("HF_HUB_OFFLINE", "1")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let last = text
+        .lines()
+        .rev()
+        .find(|l| l.contains("passed"))
+        .unwrap_or("")
+        .to_string();
+    (out.status.success() && last.contains(" 0 failed"), text)
+}
+
+fn mad(a: &[u8], b: &[u8]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x as f64 - *y as f64).abs())
+        .sum::<f64>()
+        / a.len() as f64
+}
+
+/// Mark an episode for deletion through the review core, apply it the way the review does
+/// (rewrite beside, our check, then in place), and compare with the original.
+#[test]
+fn delete_round_trip_through_review_passes_the_real_validator() {
+    // dataset::delete does not rewrite PNG image features yet: that must fail cleanly, untouched.
+    {
+        let (_tmp, dir) = temp_copy("golden_image");
+        let e = untether::review::run::apply_deletions(&dir, &[1], None, &mut |_| {}).unwrap_err();
+        assert!(e.contains("image"), "{e}");
+        assert!(
+            full_check(&dir).problems.is_empty(),
+            "the original is untouched"
+        );
+        assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 3);
+        let leftovers: Vec<_> = std::fs::read_dir(dir.parent().unwrap())
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.contains("untether-new"))
+            .collect();
+        assert!(
+            leftovers.is_empty(),
+            "staging folder removed: {leftovers:?}"
+        );
+    }
+    for name in ["golden"] {
+        let (_tmp, dir) = temp_copy(name);
+        let orig = Dataset::open(&golden(name)).unwrap();
+        let (_, mut app) = app_for(&dir);
+        key(&mut app, "j");
+        key(&mut app, "d");
+        key(&mut app, "D");
+        let fx = key(&mut app, "y");
+        assert_eq!(fx, vec![Effect::ApplyDeletions(vec![1])]);
+        let mut progress = Vec::new();
+        let target =
+            untether::review::run::apply_deletions(&dir, &[1], None, &mut |p| progress.push(p))
+                .unwrap();
+        assert_eq!(target, dir);
+        assert!(progress.windows(2).all(|w| w[1] >= w[0]) && progress.last() == Some(&1.0));
+        let new = Dataset::open(&dir).unwrap();
+        update(
+            &mut app,
+            Msg::DeleteDone(Ok((vec![1], new.episodes.clone()))),
+        );
+        assert_eq!(app.episodes.len(), 2);
+        assert!(
+            app.sidecar.to_delete().is_empty(),
+            "the deleted episode's mark is gone"
+        );
+
+        assert!(
+            full_check(&dir).is_clean(),
+            "{:#?}",
+            full_check(&dir).problems
+        );
+        let (ok, text) = validator_ok(&dir);
+        assert!(ok, "{name}: real validator:\n{text}");
+
+        // Kept episodes: old 0 -> new 0, old 2 -> new 1; same values, same frames.
+        for (old_i, new_i) in [(0usize, 0usize), (2, 1)] {
+            let (a, b) = (&orig.episodes[old_i], &new.episodes[new_i]);
+            assert_eq!(a.length, b.length);
+            let da = orig.load_episode(a).unwrap();
+            let db = new.load_episode(b).unwrap();
+            for k in [
+                "observation.state",
+                "action",
+                "observation.velocity",
+                "timestamp",
+                "frame_index",
+            ] {
+                assert_eq!(
+                    da.column(k),
+                    db.column(k),
+                    "{name}: {k} of old episode {old_i}"
+                );
+            }
+            for f in [0, a.length as usize / 2, a.length as usize - 1] {
+                let cam = "observation.images.cam_high";
+                let fa = orig.load_frame(a, cam, f).unwrap();
+                let fb = new.load_frame(b, cam, f).unwrap();
+                if name == "golden_image" {
+                    assert_eq!(fa, fb, "PNG frames are copied exactly");
+                } else {
+                    // Video may be re-encoded (lossy): the same picture, clearly not a neighbour's.
+                    let other = orig
+                        .load_frame(a, cam, if f == 0 { 3 } else { f - 3 })
+                        .unwrap();
+                    assert!(
+                        mad(&fa.rgb, &fb.rgb) < mad(&other.rgb, &fb.rgb).max(2.0),
+                        "{name} ep {old_i} frame {f}"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -139,7 +139,10 @@ pub fn apply_deletions(
             ));
         }
     }
-    delete_into(dir, episodes, &staging, &mut |p| progress(0.9 * p))?;
+    if let Err(e) = delete_into(dir, episodes, &staging, &mut |p| progress(0.9 * p)) {
+        let _ = std::fs::remove_dir_all(&staging);
+        return Err(e);
+    }
     let rep = check::check(&staging, CheckOptions::default());
     progress(0.97);
     if !rep.is_clean() {
@@ -178,12 +181,14 @@ pub fn apply_deletions(
 
 /// The dataset helper's safe rewrite (dataset::delete), writing the result to `staging`.
 fn delete_into(
-    _dir: &Path,
-    _episodes: &[u64],
-    _staging: &Path,
-    _progress: &mut dyn FnMut(f64),
+    dir: &Path,
+    episodes: &[u64],
+    staging: &Path,
+    progress: &mut dyn FnMut(f64),
 ) -> Result<(), String> {
-    Err("the dataset rewrite (dataset::delete) is not in this build yet".into())
+    crate::dataset::delete::delete_episodes(dir, episodes, Some(staging), progress)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
