@@ -32,22 +32,41 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let dir = config_file::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let recorder = recorder_for(&args, cfg.rate_hz, true, false)?;
-    let robot: Box<dyn Robot> = match args.robot {
+    let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
+    let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
+    let (robot, recorder): (Box<dyn Robot>, _) = match args.robot {
         RobotKind::Sim => {
+            let recorder = recorder_for(&args, cfg.rate_hz, true, false, None)?;
             let cameras = if recorder.is_some() {
                 CameraMode::Thread { hz: cfg.rate_hz }
             } else {
                 CameraMode::Off
             };
-            Box::new(SimRobot::new(arm.clone(), cameras))
+            (Box::new(SimRobot::new(arm.clone(), cameras)), recorder)
         }
-        RobotKind::Ros2 => anyhow::bail!("--robot ros2 is not available in this build yet"),
+        RobotKind::Ros2 => {
+            // Connects (with its countdown on stderr) before the terminal is taken over.
+            let (mut robot, joy) = connect_ros2(&args, remap.clone())?;
+            extra_devices.extend(joy);
+            let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
+            let recorder = recorder_for(&args, cfg.rate_hz, true, false, Some(cams))?;
+            (Box::new(robot), recorder)
+        }
     };
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
     let mut parts = RuntimeParts::new(robot, cfg.clone(), arm);
     parts.devices.push(Box::new(device));
+    // A gamepad on this machine (none in containers: its status says "no gamepad").
+    parts
+        .devices
+        .push(Box::new(crate::input::gamepad::GamepadDevice::start(
+            crate::input::gamepad::GamepadConfig {
+                remap,
+                ..Default::default()
+            },
+        )));
+    parts.devices.extend(extra_devices);
     parts.recorder = recorder;
     parts.task = args.task.clone().unwrap_or_default();
     parts.keep_periods = true;
@@ -110,6 +129,7 @@ fn recorder_for(
     fps: f64,
     default_dir: bool,
     lossless: bool,
+    ros_cameras: Option<Vec<(String, u32, u32)>>,
 ) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
     use crate::dataset::{default_dataset_dir, Recorder, RecorderConfig};
     let dir = match (&args.dataset, default_dir) {
@@ -134,7 +154,10 @@ fn recorder_for(
                 )
             })
             .collect(),
-        RobotKind::Ros2 => anyhow::bail!("--robot ros2 is not available in this build yet"),
+        RobotKind::Ros2 => match ros_cameras {
+            Some(c) => c,
+            None => anyhow::bail!("--robot ros2: connect before building the recorder"),
+        },
     };
     let mut cfg = RecorderConfig::new(&dir, cameras, args.task.as_deref().unwrap_or(""));
     cfg.fps = fps.round() as u32;
@@ -149,6 +172,53 @@ fn recorder_for(
     Ok(Some(Box::new(rec)))
 }
 
+/// `--robot ros2`: the ROS config (`--ros-config FILE`, else the embedded defaults), then connect,
+/// counting down on stderr until both arms report joint states. Also the `/joy` device when the
+/// config enables it.
+pub fn connect_ros2(
+    args: &TeleopArgs,
+    remap: Option<crate::input::gamepad::PadRemap>,
+) -> anyhow::Result<(
+    crate::robot::ros2::Ros2Robot,
+    Option<Box<dyn crate::input::InputDevice>>,
+)> {
+    use crate::robot::ros2::{stderr_countdown, Ros2Robot, RosConfig};
+    let cfg = RosConfig::load_or_default(args.ros_config.as_deref())?;
+    eprintln!(
+        "untether: ROS 2 on DDS domain {} ({})",
+        cfg.domain_id,
+        args.ros_config
+            .as_ref()
+            .map_or("embedded ros.toml".to_string(), |p| p.display().to_string())
+    );
+    let robot = Ros2Robot::connect(cfg, &mut stderr_countdown)?;
+    let joy = robot
+        .joy_device()
+        .map(|j| Box::new(j.with_remap(remap)) as Box<dyn crate::input::InputDevice>);
+    Ok((robot, joy))
+}
+
+/// The ROS cameras as the recorder needs them (name, width, height), from their first frames. When
+/// recording, a camera that sent nothing is an error (its video could not be written).
+fn ros2_cameras(
+    robot: &mut crate::robot::ros2::Ros2Robot,
+    recording: bool,
+) -> anyhow::Result<Vec<(String, u32, u32)>> {
+    let frames = robot.latest_frames();
+    let mut out = Vec::new();
+    for name in robot.cameras() {
+        match frames.iter().find(|f| f.camera == name) {
+            Some(f) => out.push((name, f.width, f.height)),
+            None if recording => anyhow::bail!(
+                "camera {name} sent no image yet, so it cannot be recorded: check its topic in the \
+                 ROS config ([cameras]), or remove it there to record without it"
+            ),
+            None => {}
+        }
+    }
+    Ok(out)
+}
+
 /// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
 /// without the TUI, driven by a script, on a simulated clock unless `--realtime`.
 pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
@@ -158,27 +228,40 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
     let device = ScriptDevice::load(script)?;
-    let recorder = recorder_for(&args, cfg.rate_hz, false, !args.realtime)?;
-    let robot: Box<dyn Robot> = match args.robot {
+    let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
+    let (robot, recorder): (Box<dyn Robot>, _) = match args.robot {
         RobotKind::Sim => {
+            let recorder = recorder_for(&args, cfg.rate_hz, false, !args.realtime, None)?;
             // Cameras only matter when someone records them; live sessions render off the loop thread.
             let cameras = match (&recorder, args.realtime) {
                 (None, _) => CameraMode::Off,
                 (Some(_), true) => CameraMode::Thread { hz: cfg.rate_hz },
                 (Some(_), false) => CameraMode::OnDemand,
             };
-            Box::new(SimRobot::new(arm.clone(), cameras))
+            (Box::new(SimRobot::new(arm.clone(), cameras)), recorder)
         }
         RobotKind::Ros2 => {
-            anyhow::bail!("--robot ros2 is not available in this build yet")
+            // The keymap's [gamepad] section also remaps /joy.
+            let dir = crate::ui::config_file::config_dir();
+            let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
+            let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
+            let (mut robot, joy) = connect_ros2(&args, remap)?;
+            extra_devices.extend(joy);
+            let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
+            // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
+            let recorder = recorder_for(&args, cfg.rate_hz, false, false, Some(cams))?;
+            (Box::new(robot), recorder)
         }
     };
+    // A real robot lives on the wall clock: --robot ros2 implies --realtime.
+    let realtime = args.realtime || args.robot == RobotKind::Ros2;
     let mut parts = RuntimeParts::new(robot, cfg, arm);
     parts.devices.push(Box::new(device));
+    parts.devices.extend(extra_devices);
     parts.recorder = recorder;
     parts.task = args.task.clone().unwrap_or_default();
-    parts.keep_periods = args.realtime;
-    parts.clock = if args.realtime {
+    parts.keep_periods = realtime;
+    parts.clock = if realtime {
         Box::new(WallClock::new())
     } else {
         Box::new(SimClock::new())
