@@ -424,6 +424,21 @@ fn tmp_sibling(path: &Path, suffix: &str) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// Joins touching or overlapping half-open ranges (kept episodes are mostly adjacent): ffmpeg's
+/// expression parser runs out of memory on hundreds of `between` terms, one per kept run is enough.
+fn merge_ranges(ranges: &[(u64, u64)]) -> Vec<(u64, u64)> {
+    let mut v: Vec<(u64, u64)> = ranges.iter().copied().filter(|(a, b)| b > a).collect();
+    v.sort_unstable();
+    let mut out: Vec<(u64, u64)> = Vec::with_capacity(v.len());
+    for (a, b) in v {
+        match out.last_mut() {
+            Some(last) if a <= last.1 => last.1 = last.1.max(b),
+            _ => out.push((a, b)),
+        }
+    }
+    out
+}
+
 /// Re-encode the frames `ranges` (half-open frame ranges, in order) of `src` into `out`, frame-exact,
 /// with pts renumbered from 0 at `fps`.
 pub fn reencode_frames(
@@ -433,9 +448,8 @@ pub fn reencode_frames(
     fps: u32,
     cfg: &VideoConfig,
 ) -> Result<(), DatasetError> {
-    let terms: Vec<String> = ranges
+    let terms: Vec<String> = merge_ranges(ranges)
         .iter()
-        .filter(|(a, b)| b > a)
         .map(|(a, b)| format!("between(n\\,{a}\\,{})", b - 1))
         .collect();
     if terms.is_empty() {
@@ -546,4 +560,19 @@ pub fn transcode_dataset(dir: &Path, progress: &mut dyn FnMut(f64)) -> Result<u6
     super::write::write_atomic(&dir.join("meta/info.json"), info.to_json().as_bytes())?;
     progress(1.0);
     Ok(done)
+}
+
+#[cfg(test)]
+mod merge_tests {
+    use super::merge_ranges;
+
+    #[test]
+    fn adjacent_kept_episodes_become_one_run() {
+        assert_eq!(
+            merge_ranges(&[(0, 10), (10, 25), (30, 40), (40, 41), (50, 50)]),
+            vec![(0, 25), (30, 41)]
+        );
+        assert_eq!(merge_ranges(&[(5, 9), (0, 6)]), vec![(0, 9)]);
+        assert!(merge_ranges(&[(3, 3)]).is_empty());
+    }
 }
