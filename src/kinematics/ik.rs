@@ -107,15 +107,17 @@ fn pinv_solve(j: &Matrix6<f64>, vs: &Vector6<f64>) -> Vector6<f64> {
     }
 }
 
-/// Newton–Raphson IKinSpace, as in Modern Robotics 1.1.1.
-pub fn ikin_space(
+/// The iteration both solvers share, in Modern Robotics' order: error twist at θ; while it exceeds the
+/// tolerances and fewer than `max_iterations` updates were made, θ += update(θ, J(θ), Vs). FK and J come
+/// from one pass. `update` returning `None` stops the loop (a singular system).
+fn iterate(
     slist: &Matrix6<f64>,
     m: &Matrix4<f64>,
     target: &Matrix4<f64>,
     q0: &Vector6<f64>,
     tol: &IkTolerance,
+    mut update: impl FnMut(&Vector6<f64>, &Matrix6<f64>, &Vector6<f64>) -> Option<Vector6<f64>>,
 ) -> IkSolution {
-    // Same sequence as the library (error at θ, then θ += pinv(J(θ))·Vs), with FK and J from one pass.
     let mut q = *q0;
     let (mut tsb, mut js) = fk_and_jacobian(m, slist, &q);
     let mut vs = error_at(&tsb, target);
@@ -123,7 +125,10 @@ pub fn ikin_space(
     let mut i = 0;
     let mut err = ew > tol.eomg || ev > tol.ev;
     while err && i < tol.max_iterations {
-        q += pinv_solve(&js, &vs);
+        let Some(dq) = update(&q, &js, &vs) else {
+            break;
+        };
+        q += dq;
         i += 1;
         (tsb, js) = fk_and_jacobian(m, slist, &q);
         vs = error_at(&tsb, target);
@@ -137,6 +142,19 @@ pub fn ikin_space(
         err_omg: ew,
         err_v: ev,
     }
+}
+
+/// Newton–Raphson IKinSpace, as in Modern Robotics 1.1.1: θ += pinv(J(θ))·Vs.
+pub fn ikin_space(
+    slist: &Matrix6<f64>,
+    m: &Matrix4<f64>,
+    target: &Matrix4<f64>,
+    q0: &Vector6<f64>,
+    tol: &IkTolerance,
+) -> IkSolution {
+    iterate(slist, m, target, q0, tol, |_, js, vs| {
+        Some(pinv_solve(js, vs))
+    })
 }
 
 /// Damped least squares with null-space homing:
@@ -156,28 +174,10 @@ pub fn ikin_dls(
         p.task_precision.iter().map(|c| 1.0 / c),
     ));
     let home = Vector6::from_column_slice(&p.home);
-    let mut q = *q0;
-    let mut vs = space_error(slist, m, target, &q);
-    let (mut ew, mut ev) = err_norms(&vs);
-    let mut i = 0;
-    let mut err = ew > tol.eomg || ev > tol.ev;
-    while err && i < tol.max_iterations {
-        let j = fk_and_jacobian(m, slist, &q).1;
-        let a = j * winv * j.transpose() + cinv;
-        let Some(ainv) = a.try_inverse() else { break };
+    iterate(slist, m, target, q0, tol, |q, j, vs| {
+        let ainv = (j * winv * j.transpose() + cinv).try_inverse()?;
         let jsharp = winv * j.transpose() * ainv;
         let null = Matrix6::identity() - jsharp * j;
-        q += jsharp * vs + null * ((home - q) * p.homing_gain);
-        i += 1;
-        vs = space_error(slist, m, target, &q);
-        (ew, ev) = err_norms(&vs);
-        err = ew > tol.eomg || ev > tol.ev;
-    }
-    IkSolution {
-        q,
-        ok: !err && q.iter().all(|v| v.is_finite()),
-        iterations: i,
-        err_omg: ew,
-        err_v: ev,
-    }
+        Some(jsharp * vs + null * ((home - q) * p.homing_gain))
+    })
 }
