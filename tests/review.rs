@@ -11,12 +11,31 @@ use std::sync::Arc;
 use untether::dataset::check::{check, CheckOptions, Report};
 use untether::dataset::read::Dataset;
 
+fn shared() -> PathBuf {
+    // $UNTETHER_SHARED, else ../shared beside the clone (CI), else ../../shared (a git worktree).
+    let candidates = [
+        std::env::var_os("UNTETHER_SHARED").map(PathBuf::from),
+        Some(PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../shared"
+        ))),
+        Some(PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../shared"
+        ))),
+    ];
+    candidates
+        .into_iter()
+        .flatten()
+        .find(|p| p.join("lerobot/golden").is_dir())
+        .expect("shared/ with lerobot/golden beside the clone (or set UNTETHER_SHARED)")
+}
+
 fn golden(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/lerobot")
+    shared()
+        .join("lerobot")
         .join(name)
         .canonicalize()
-        .or_else(|_| Path::new("/work/shared/lerobot").join(name).canonicalize())
         .expect("golden dataset present")
 }
 
@@ -848,7 +867,7 @@ fn review_shows_problems_of_broken_datasets_without_panicking() {
 // ---------------------------------------------------------------- delete round trip
 
 fn validator_ok(dir: &Path) -> (bool, String) {
-    let py = std::process::Command::new("/work/shared/lerobot/setup-venv.sh")
+    let py = std::process::Command::new(shared().join("lerobot/setup-venv.sh"))
         .output()
         .unwrap();
     let py = String::from_utf8_lossy(&py.stdout).trim().to_string();
@@ -978,4 +997,69 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
             }
         }
     }
+}
+
+// ---------------------------------------------------------------- our own recordings
+
+#[test]
+fn our_own_recording_checks_clean_and_reviews() {
+    let tmp = tempfile::tempdir().unwrap();
+    let script = tmp.path().join("take.jsonl");
+    // Two takes on the simulated clock: both arms move, the gripper opens, the base drives.
+    std::fs::write(
+        &script,
+        [
+            r#"{"t":0.2,"press":"circle"}"#,
+            r#"{"t":0.3,"release":"circle"}"#,
+            r#"{"t":0.4,"axis":"left_y","value":1.0}"#,
+            r#"{"t":1.0,"press":"triangle"}"#,
+            r#"{"t":1.5,"release":"triangle"}"#,
+            r#"{"t":1.6,"axis":"left_y","value":0.0}"#,
+            r#"{"t":2.0,"press":"circle"}"#,
+            r#"{"t":2.1,"release":"circle"}"#,
+            r#"{"t":2.5,"press":"circle"}"#,
+            r#"{"t":2.6,"release":"circle"}"#,
+            r#"{"t":2.7,"press":"l2"}"#,
+            r#"{"t":2.7,"axis":"right_y","value":1.0}"#,
+            r#"{"t":3.5,"press":"circle"}"#,
+            r#"{"t":3.6,"release":"circle"}"#,
+            r#"{"t":4.0,"end":true}"#,
+        ]
+        .join("\n"),
+    )
+    .unwrap();
+    let dir = tmp.path().join("ours");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_untether"))
+        .args(["teleop", "--headless", "--script"])
+        .arg(&script)
+        .arg("--dataset")
+        .arg(&dir)
+        .args(["--task", "pick up the tube"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let rep = full_check(&dir);
+    assert!(rep.problems.is_empty(), "{:#?}", rep.problems);
+    assert_eq!(rep.episodes, 2);
+
+    let ds = Dataset::open(&dir).unwrap();
+    assert!(ds.warnings.is_empty(), "{:?}", ds.warnings);
+    assert_eq!(ds.episodes.len(), 2);
+    let cams: Vec<String> = ds.info.cameras().map(|c| c.key.clone()).collect();
+    assert_eq!(cams.len(), 3, "three sim cameras: {cams:?}");
+    let ep = ds.episodes[0].clone();
+    let data = ds.load_episode(&ep).unwrap();
+    assert_eq!(data.len as u64, ep.length);
+    assert!(data.column("observation.state").is_some() && data.column("action").is_some());
+    for c in &cams {
+        ds.load_frame(&ep, c, 0)
+            .unwrap_or_else(|e| panic!("{c}: {e}"));
+    }
+    let metrics = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
+    assert_eq!(metrics.len(), 2);
 }
