@@ -272,7 +272,7 @@ fn check_info(rep: &mut Report, info: &Info) {
             );
         }
     }
-    if info.cameras().any(|c| c.kind == FeatureKind::Video) && info.video_path.is_none() {
+    if info.videos().next().is_some() && info.video_path.is_none() {
         rep.err(
             "info-video-path",
             f,
@@ -496,12 +496,7 @@ fn check_episodes(
         );
         return eps;
     }
-    let video_keys: Vec<&str> = info
-        .features
-        .iter()
-        .filter(|f| f.kind == FeatureKind::Video)
-        .map(|f| f.key.as_str())
-        .collect();
+    let video_keys: Vec<&str> = info.videos().map(|f| f.key.as_str()).collect();
     for path in &files {
         let file = rel(root, path);
         let Some((schema, batches)) = read_all(rep, "episodes-unreadable", root, path, &[]) else {
@@ -1320,11 +1315,7 @@ fn check_videos(rep: &mut Report, root: &Path, info: &Info, eps: &Episodes) {
     let template = info.video_path.clone().unwrap_or_else(|| {
         "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4".into()
     });
-    for feat in info
-        .features
-        .iter()
-        .filter(|f| f.kind == FeatureKind::Video)
-    {
+    for feat in info.videos() {
         let mut by_file: BTreeMap<(i64, i64), Vec<&read::EpisodeMeta>> = BTreeMap::new();
         for m in &eps.meta {
             if let Some(v) = m.videos.get(&feat.key) {

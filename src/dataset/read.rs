@@ -166,6 +166,12 @@ impl Info {
     pub fn signals(&self) -> impl Iterator<Item = &Feature> {
         self.features.iter().filter(|f| f.is_signal())
     }
+    /// Cameras stored as video files (not images in parquet).
+    pub fn videos(&self) -> impl Iterator<Item = &Feature> {
+        self.features
+            .iter()
+            .filter(|f| f.kind == FeatureKind::Video)
+    }
 }
 
 /// Where an episode's frames of one camera live.
@@ -1119,12 +1125,7 @@ pub fn read_tasks(path: &Path) -> Result<BTreeMap<i64, String>, ReadError> {
 
 /// The bookkeeping columns of one `meta/episodes/*/*.parquet` (never the stats columns).
 pub fn read_episode_file(path: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, ReadError> {
-    let video_keys: Vec<&str> = info
-        .features
-        .iter()
-        .filter(|f| f.kind == FeatureKind::Video)
-        .map(|f| f.key.as_str())
-        .collect();
+    let video_keys: Vec<&str> = info.videos().map(|f| f.key.as_str()).collect();
     let mut names: Vec<String> = [
         "episode_index",
         "tasks",
@@ -1262,11 +1263,7 @@ fn episodes_from_data(
     }
     // Videos without episodes metadata: assume lerobot's layout (one file, episodes in order).
     let fps = info.fps.max(1.0);
-    for f in info
-        .features
-        .iter()
-        .filter(|f| f.kind == FeatureKind::Video)
-    {
+    for f in info.videos() {
         let mut off = 0u64;
         for m in by_ep.values_mut() {
             m.videos.insert(
