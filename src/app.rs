@@ -1,7 +1,10 @@
 //! The binary's edge: builds the robot, input devices, recorder and UI for a subcommand and runs them.
 //! (Filled in by the runtime, dataset and review work; see docs/ARCHITECTURE.md.)
 
-use crate::cli::{DatasetCommand, ReviewArgs, RobotKind, TeleopArgs};
+pub mod dataset;
+pub use dataset::run_dataset;
+
+use crate::cli::{ReviewArgs, RobotKind, TeleopArgs};
 use crate::input::script::ScriptDevice;
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraMode, Robot, SimRobot};
@@ -325,19 +328,4 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
 
 pub fn run_review(args: ReviewArgs) -> anyhow::Result<i32> {
     crate::review::run::run(args)
-}
-
-pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
-    match cmd {
-        DatasetCommand::Check { dir, json } => crate::dataset::check::run_cli(&dir, json),
-        DatasetCommand::Info { dir, json } => crate::dataset::info::run_info(&dir, json),
-        DatasetCommand::Delete { dir, episodes, out } => {
-            crate::dataset::delete::run_delete(&dir, &episodes, out.as_deref())
-        }
-        DatasetCommand::Transcode { dir } => {
-            let n = crate::dataset::video::transcode_dataset(&dir, &mut |_| {})?;
-            println!("{}: {n} video files re-encoded to AV1", dir.display());
-            Ok(0)
-        }
-    }
 }

@@ -5,7 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, OnceLock};
-use untether::dataset::load::{read_batches, read_episodes, read_tasks};
+use untether::dataset::columns::read_batches;
+use untether::dataset::load::{read_episodes, tasks_in_order};
 use untether::dataset::meta::Info;
 use untether::dataset::{delete_episodes, Recorder, RecorderConfig};
 use untether::robot::CameraFrame;
@@ -227,7 +228,7 @@ fn recording_round_trip_with_discards_resume_labels_and_delete() {
         73.0 / 50.0
     );
     assert_eq!(
-        read_tasks(&dir).unwrap(),
+        tasks_in_order(&dir).unwrap(),
         vec![
             "pick up the tube from the rack",
             "place the tube in the holder"

@@ -529,7 +529,7 @@ fn broken_corpus_each_rule_named_and_no_panic() {
         eprintln!(
             "== {}\n{}",
             c.name,
-            untether::dataset::check::render_text(&rep)
+            untether::app::dataset::render_text(&rep)
         );
         if !rep.has_rule(c.rule) || rep.is_clean() {
             failures.push(format!(
@@ -721,7 +721,7 @@ fn triage_flow_decisions_notes_filter_sort_confirm() {
     // Sort by length, descending: 2, 1, 0.
     key(&mut app, "o");
     key(&mut app, "O");
-    let order: Vec<i64> = app
+    let order: Vec<u64> = app
         .visible
         .iter()
         .map(|&r| app.episodes[r].episode_index)

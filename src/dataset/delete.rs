@@ -4,12 +4,14 @@
 //! and only when it is complete does it replace the original (or land at `--out`). A failure at any
 //! point leaves the original as it was.
 
-use super::load::{read_data_file, read_episodes, read_tasks};
+use super::error::DatasetError;
+use super::layout::{Layout, STATE_DIR};
+use super::load::{read_data_file, read_episodes, tasks_in_order};
+use super::meta::EpisodeFrames;
 use super::meta::{EpisodeMeta, Info, VideoLoc};
 use super::repair::{self, Sidecar};
 use super::video::{probe, reencode_frames, VideoConfig};
-use super::write::{DatasetWriter, EpisodeData};
-use super::{DatasetError, STATE_DIR};
+use super::write::DatasetWriter;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
@@ -47,7 +49,7 @@ pub fn delete_locked(
     progress: &mut dyn FnMut(f64),
 ) -> Result<DeleteReport, DatasetError> {
     let info = Info::load(dir)?;
-    let tasks = read_tasks(dir)?;
+    let tasks = tasks_in_order(dir)?;
     let eps = read_episodes(dir, &info)?;
     let total = eps.len() as u64;
     let mut deleted: Vec<u64> = episodes.to_vec();
@@ -186,7 +188,7 @@ fn build_without(
         for e in eps {
             let l = e.video(key).ok_or_else(|| {
                 DatasetError::invalid(
-                    &src.join("meta/episodes"),
+                    &Layout::new(src).episodes_dir(),
                     format!("episode {} has no location for {key}", e.episode_index),
                     "run `untether dataset check`",
                 )
@@ -220,7 +222,7 @@ fn build_without(
                 if std::fs::hard_link(&path, &seg).is_err() {
                     std::fs::copy(&path, &seg).map_err(|e| DatasetError::io("copy", &path, e))?;
                 }
-                let (frames, _) = probe(&seg)?;
+                let frames = probe(&seg)?.frames();
                 let (c, f, _) = w.add_video_segment(key, &seg, frames, true)?;
                 for e in keep {
                     let l = e.video(key).cloned().unwrap_or_else(|| empty_loc(key));
@@ -238,7 +240,7 @@ fn build_without(
                     .collect();
                 let want: u64 = keep.iter().map(|e| e.length).sum();
                 reencode_frames(&path, &ranges, &seg, info.fps, &cfg)?;
-                let (got, _) = probe(&seg)?;
+                let got = probe(&seg)?.frames();
                 if got != want {
                     return Err(DatasetError::Ffmpeg {
                         what: format!("cutting {}", path.display()),
@@ -311,7 +313,7 @@ fn build_without(
 }
 
 /// The frames of one source data file, keyed by (chunk, file).
-type CachedFile = ((u64, u64), Vec<(u64, EpisodeData)>);
+type CachedFile = ((u64, u64), Vec<(u64, EpisodeFrames)>);
 
 fn empty_loc(key: &str) -> VideoLoc {
     VideoLoc {
@@ -321,30 +323,4 @@ fn empty_loc(key: &str) -> VideoLoc {
         from_timestamp: 0.0,
         to_timestamp: 0.0,
     }
-}
-
-/// The `dataset delete` subcommand: progress on stderr, the result on stdout.
-pub fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Result<i32> {
-    use std::io::Write;
-    let mut last = -1i64;
-    let mut progress = |p: f64| {
-        let pct = (p * 100.0) as i64;
-        if pct / 10 != last / 10 {
-            last = pct;
-            eprint!("\rdeleting… {pct:>3} %");
-            let _ = std::io::stderr().flush();
-        }
-    };
-    let r = delete_episodes(dir, episodes, out, &mut progress)?;
-    eprintln!();
-    println!(
-        "deleted episodes {:?}: {} now holds {} episodes, {} frames ({} video files re-encoded, {} kept as they were)",
-        r.deleted,
-        r.dir.display(),
-        r.episodes,
-        r.frames,
-        r.reencoded_files,
-        r.copied_files
-    );
-    Ok(0)
 }

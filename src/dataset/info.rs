@@ -1,9 +1,10 @@
 //! `untether dataset info DIR [--json]`: what is in a dataset, as text for people or JSON for machines.
 
-use super::load::{read_episodes, read_tasks};
+use super::error::DatasetError;
+use super::layout::Layout;
+use super::load::{read_episodes, tasks_in_order};
 use super::meta::Info;
 use super::repair::Sidecar;
-use super::DatasetError;
 use serde::Serialize;
 use std::path::Path;
 
@@ -48,23 +49,25 @@ pub struct DatasetSummary {
 
 pub fn summarize(dir: &Path) -> Result<DatasetSummary, DatasetError> {
     let info = Info::load(dir)?;
-    let tasks = read_tasks(dir)?;
+    let tasks = tasks_in_order(dir)?;
     let eps = read_episodes(dir, &info)?;
     let sidecar = Sidecar::load(dir).unwrap_or_default();
     let (mut data_files, mut video_files, mut size) = (0, 0, 0u64);
-    walk(&dir.join("data"), &mut |p, len| {
+    walk(&Layout::new(dir).data_dir(), &mut |p, len| {
         if p.extension().is_some_and(|e| e == "parquet") {
             data_files += 1;
         }
         size += len;
     });
-    walk(&dir.join("videos"), &mut |p, len| {
+    walk(&Layout::new(dir).videos_dir(), &mut |p, len| {
         if p.extension().is_some_and(|e| e == "mp4") {
             video_files += 1;
         }
         size += len;
     });
-    walk(&dir.join("meta"), &mut |_, len| size += len);
+    walk(&dir.join(super::layout::META_DIR), &mut |_, len| {
+        size += len
+    });
     let fps = info.fps as f64;
     Ok(DatasetSummary {
         dir: dir.display().to_string(),
@@ -211,15 +214,4 @@ pub fn render(s: &DatasetSummary) -> String {
         );
     }
     out
-}
-
-/// The `dataset info` subcommand.
-pub fn run_info(dir: &Path, json: bool) -> anyhow::Result<i32> {
-    let s = summarize(dir)?;
-    if json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
-    } else {
-        print!("{}", render(&s));
-    }
-    Ok(0)
 }

@@ -1,174 +1,37 @@
-//! Reading back what `write` (or the real lerobot) wrote: tasks, episode rows with their stats, and the
-//! frames of data files. Used by resume, repair, delete and `dataset info`.
+//! Strict reads of what `write` (or the real lerobot) wrote: tasks in order, episode rows with their
+//! stats, and the frames of data files. Used by resume, repair, delete and `dataset info`. Any
+//! deviation is an error (the lenient reader for review and check is `read`).
 
-use super::meta::{EpisodeMeta, Info, VideoLoc};
+use super::columns::{
+    column, flat_numbers, read_batches, strict_floats as floats, strict_ints as ints,
+};
+use super::error::DatasetError;
+use super::layout::{parquet_files, Layout};
+use super::meta::{EpisodeFrames, EpisodeMeta, Info, Values, VideoLoc};
+use super::read::read_tasks;
 use super::stats::{FeatureStats, QUANTILES};
-use super::write::{EpisodeData, Values};
-use super::DatasetError;
 use arrow_array::cast::AsArray;
-use arrow_array::types::{Float32Type, Float64Type, Int32Type, Int64Type};
-use arrow_array::{Array, ArrayRef, RecordBatch};
 use arrow_schema::DataType;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use std::fs::File;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// All record batches of a parquet file.
-pub fn read_batches(path: &Path) -> Result<Vec<RecordBatch>, DatasetError> {
-    let f = File::open(path).map_err(|e| DatasetError::io("open", path, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(f)
-        .map_err(|e| DatasetError::parquet(path, e))?
-        .with_batch_size(65_536)
-        .build()
-        .map_err(|e| DatasetError::parquet(path, e))?;
-    reader
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| DatasetError::arrow(path, e))
-}
-
-fn column<'a>(b: &'a RecordBatch, name: &str, path: &Path) -> Result<&'a ArrayRef, DatasetError> {
-    b.column_by_name(name).ok_or_else(|| {
-        DatasetError::invalid(
-            path,
-            format!("column {name:?} is missing"),
-            "the file was not written by lerobot v3.0 (or untether); run `untether dataset check`",
-        )
-    })
-}
-
-/// Integer column values (int64 or int32).
-pub fn ints(a: &dyn Array, path: &Path, name: &str) -> Result<Vec<i64>, DatasetError> {
-    match a.data_type() {
-        DataType::Int64 => Ok(a.as_primitive::<Int64Type>().values().to_vec()),
-        DataType::Int32 => Ok(a
-            .as_primitive::<Int32Type>()
-            .values()
-            .iter()
-            .map(|&v| v as i64)
-            .collect()),
-        other => Err(DatasetError::invalid(
-            path,
-            format!("column {name:?} is {other}, expected int64"),
-            "run `untether dataset check`",
-        )),
-    }
-}
-
-fn floats(a: &dyn Array, path: &Path, name: &str) -> Result<Vec<f64>, DatasetError> {
-    match a.data_type() {
-        DataType::Float64 => Ok(a.as_primitive::<Float64Type>().values().to_vec()),
-        DataType::Float32 => Ok(a
-            .as_primitive::<Float32Type>()
-            .values()
-            .iter()
-            .map(|&v| v as f64)
-            .collect()),
-        DataType::Int64 | DataType::Int32 => {
-            Ok(ints(a, path, name)?.into_iter().map(|v| v as f64).collect())
-        }
-        other => Err(DatasetError::invalid(
-            path,
-            format!("column {name:?} is {other}, expected a number"),
-            "run `untether dataset check`",
-        )),
-    }
-}
-
-/// Every number inside a (nested) list value, flattened (respecting slices).
-fn flat_numbers(a: &dyn Array, path: &Path, name: &str) -> Result<(Vec<f64>, bool), DatasetError> {
-    match a.data_type() {
-        DataType::List(_) => {
-            let l = a.as_list::<i32>();
-            let nested = matches!(l.value_type(), DataType::List(_) | DataType::LargeList(_));
-            let off = l.value_offsets();
-            let (start, end) = (off[0] as usize, off[off.len() - 1] as usize);
-            let (v, _) = flat_numbers(l.values().slice(start, end - start).as_ref(), path, name)?;
-            Ok((v, nested))
-        }
-        DataType::LargeList(_) => {
-            let l = a.as_list::<i64>();
-            let nested = matches!(l.value_type(), DataType::List(_) | DataType::LargeList(_));
-            let off = l.value_offsets();
-            let (start, end) = (off[0] as usize, off[off.len() - 1] as usize);
-            let (v, _) = flat_numbers(l.values().slice(start, end - start).as_ref(), path, name)?;
-            Ok((v, nested))
-        }
-        DataType::FixedSizeList(_, _) => {
-            // arrow-rs slices the child values of a fixed-size list together with the list.
-            let l = a.as_fixed_size_list();
-            flat_numbers(l.values().as_ref(), path, name)
-        }
-        _ => Ok((floats(a, path, name)?, false)),
-    }
-}
-
-/// Tasks in task_index order.
-pub fn read_tasks(dir: &Path) -> Result<Vec<String>, DatasetError> {
-    let path = dir.join("meta/tasks.parquet");
-    let mut rows: Vec<(i64, String)> = Vec::new();
-    for b in read_batches(&path)? {
-        let idx = ints(
-            column(&b, "task_index", &path)?.as_ref(),
-            &path,
-            "task_index",
-        )?;
-        let task = column(&b, "task", &path)?;
-        let strings: Vec<String> = match task.data_type() {
-            DataType::Utf8 => task
-                .as_string::<i32>()
-                .iter()
-                .map(|s| s.unwrap_or("").to_string())
-                .collect(),
-            DataType::LargeUtf8 => task
-                .as_string::<i64>()
-                .iter()
-                .map(|s| s.unwrap_or("").to_string())
-                .collect(),
-            other => {
-                return Err(DatasetError::invalid(
-                    &path,
-                    format!("column task is {other}"),
-                    "expected strings",
-                ))
-            }
-        };
-        rows.extend(idx.into_iter().zip(strings));
-    }
-    rows.sort_by_key(|r| r.0);
-    if rows.iter().enumerate().any(|(i, r)| r.0 != i as i64) {
+/// Tasks in task_index order (`read::read_tasks`, which must give exactly 0..N-1).
+pub fn tasks_in_order(dir: &Path) -> Result<Vec<String>, DatasetError> {
+    let path = Layout::new(dir).tasks();
+    let tasks = read_tasks(&path)?;
+    if tasks.keys().enumerate().any(|(i, &k)| k != i as i64) {
         return Err(DatasetError::invalid(
             &path,
             "task_index values are not 0..N-1",
             "run `untether dataset check`; the tasks file was edited by another tool",
         ));
     }
-    Ok(rows.into_iter().map(|r| r.1).collect())
-}
-
-/// The episodes parquet files, in path order.
-pub fn episode_files(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    let base = dir.join("meta/episodes");
-    if let Ok(chunks) = std::fs::read_dir(&base) {
-        for c in chunks.flatten() {
-            if let Ok(files) = std::fs::read_dir(c.path()) {
-                for f in files.flatten() {
-                    let p = f.path();
-                    if p.extension().is_some_and(|e| e == "parquet") {
-                        out.push(p);
-                    }
-                }
-            }
-        }
-    }
-    out.sort();
-    out
+    Ok(tasks.into_values().collect())
 }
 
 /// Every episode row, in episode order, with the stats of every feature that has them.
 pub fn read_episodes(dir: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, DatasetError> {
     let mut eps = Vec::new();
-    for path in episode_files(dir) {
+    for path in parquet_files(&Layout::new(dir).episodes_dir()) {
         for b in read_batches(&path)? {
             let get = |name: &str| -> Result<Vec<i64>, DatasetError> {
                 ints(column(&b, name, &path)?.as_ref(), &path, name)
@@ -275,7 +138,7 @@ pub fn read_episodes(dir: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, Datase
     for (i, e) in eps.iter().enumerate() {
         if e.episode_index != i as u64 {
             return Err(DatasetError::invalid(
-                &dir.join("meta/episodes"),
+                &Layout::new(dir).episodes_dir(),
                 format!(
                     "episode indices are not 0..N-1 (found {} at position {i})",
                     e.episode_index
@@ -287,14 +150,14 @@ pub fn read_episodes(dir: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, Datase
     Ok(eps)
 }
 
-/// The frames of the episodes stored in one data file, keyed by episode index, as `EpisodeData`
+/// The frames of the episodes stored in one data file, keyed by episode index, as `EpisodeFrames`
 /// (tasks resolved to strings through `tasks`).
 pub fn read_data_file(
     path: &Path,
     info: &Info,
     tasks: &[String],
-) -> Result<Vec<(u64, EpisodeData)>, DatasetError> {
-    let mut out: Vec<(u64, EpisodeData)> = Vec::new();
+) -> Result<Vec<(u64, EpisodeFrames)>, DatasetError> {
+    let mut out: Vec<(u64, EpisodeFrames)> = Vec::new();
     for b in read_batches(path)? {
         let ep = ints(
             column(&b, "episode_index", path)?.as_ref(),
@@ -331,7 +194,7 @@ pub fn read_data_file(
         for row in 0..b.num_rows() {
             let e = ep[row] as u64;
             if out.last().map(|(i, _)| *i) != Some(e) {
-                let d = EpisodeData {
+                let d = EpisodeFrames {
                     columns: cols
                         .iter()
                         .map(|(k, w, v)| {

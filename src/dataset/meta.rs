@@ -1,37 +1,46 @@
 //! Typed LeRobot v3.0 metadata: `meta/info.json` (features in their file order), the episode rows of
-//! `meta/episodes/…parquet`, and the robot's feature set (SPEC §4). Pure data + JSON; parquet lives in
-//! `write`. Unknown info.json keys are kept so a rewrite (delete) does not lose them.
+//! `meta/episodes/…parquet`, the frames an episode writes (`EpisodeFrames`), and the robot's feature set
+//! (SPEC §4). One model for every reader: info.json is parsed strictly (writer side) or leniently
+//! (review, check) into the same `Info`. Pure data + JSON; parquet lives in `columns`/`encode`.
+//! Unknown info.json keys are kept so a rewrite (delete) does not lose them.
 
+use super::error::DatasetError;
+use super::layout::{
+    format_template, Layout, CODEBASE_VERSION, DATA_PATH, DEFAULT_FEATURES, VIDEO_PATH,
+};
 use super::stats::FeatureStats;
-use super::DatasetError;
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::path::Path;
 
-pub const CODEBASE_VERSION: &str = "v3.0";
-pub const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
-pub const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
 /// lerobot's defaults (DEFAULT_CHUNK_SIZE, DEFAULT_DATA_FILE_SIZE_IN_MB, DEFAULT_VIDEO_FILE_SIZE_IN_MB).
 pub const CHUNKS_SIZE: u64 = 1000;
 pub const DATA_FILES_SIZE_IN_MB: u64 = 100;
 pub const VIDEO_FILES_SIZE_IN_MB: u64 = 200;
-/// The five features every lerobot dataset has, in lerobot's order.
-pub const DEFAULT_FEATURES: [&str; 5] = [
-    "timestamp",
-    "frame_index",
-    "episode_index",
-    "index",
-    "task_index",
-];
+/// What a feature is, as far as review and check care.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FeatureKind {
+    /// A camera stored as MP4 under `videos/`.
+    Video,
+    /// A camera stored as PNG bytes inside the data parquet.
+    Image,
+    /// Numbers: `dim` values per frame (1 for scalars).
+    Numeric { dim: usize },
+    /// Strings or anything we do not plot.
+    Other,
+}
 
-/// One entry of `info.features`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One entry of `info.features`. `key` is its name in the `features` map (not serialised inside it).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Feature {
+    #[serde(skip)]
+    pub key: String,
     pub dtype: String,
     pub shape: Vec<usize>,
     #[serde(default)]
     pub names: serde_json::Value,
+    /// The `info` object of video features (codec, pix_fmt, ...), if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub info: Option<serde_json::Value>,
 }
@@ -68,24 +77,106 @@ impl Feature {
             Some((s[0], s[1], s[2]))
         }
     }
+    pub fn kind(&self) -> FeatureKind {
+        match self.dtype.as_str() {
+            "video" => FeatureKind::Video,
+            "image" => FeatureKind::Image,
+            "string" | "language" | "unknown" => FeatureKind::Other,
+            _ => FeatureKind::Numeric { dim: self.width() },
+        }
+    }
+    pub fn is_camera(&self) -> bool {
+        matches!(self.kind(), FeatureKind::Video | FeatureKind::Image)
+    }
+    /// A vector worth plotting: numeric and not one of the five bookkeeping columns.
+    pub fn is_signal(&self) -> bool {
+        matches!(self.kind(), FeatureKind::Numeric { .. })
+            && !DEFAULT_FEATURES.contains(&self.key.as_str())
+    }
+    /// Values per frame of a numeric feature (0 for the others).
+    pub fn dim(&self) -> usize {
+        match self.kind() {
+            FeatureKind::Numeric { dim } => dim,
+            _ => 0,
+        }
+    }
+    /// One name per dimension when info.json gives them (flattened, also from older
+    /// `{"motors": [...]}` objects), else empty. A scalar's names count only when there is one.
+    pub fn dim_names(&self) -> Vec<String> {
+        fn flatten(v: &serde_json::Value, out: &mut Vec<String>) {
+            match v {
+                serde_json::Value::String(s) => out.push(s.clone()),
+                serde_json::Value::Array(a) => a.iter().for_each(|x| flatten(x, out)),
+                serde_json::Value::Object(m) => m.values().for_each(|x| flatten(x, out)),
+                _ => {}
+            }
+        }
+        let mut names = Vec::new();
+        flatten(&self.names, &mut names);
+        // Names of cameras describe axes, not values.
+        if self.kind() == (FeatureKind::Numeric { dim: 1 }) && names.len() != 1 {
+            names.clear();
+        }
+        names
+    }
+    /// Name of dimension `i`: from `names` or `key[i]`.
+    pub fn dim_name(&self, i: usize) -> String {
+        self.dim_names()
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| format!("{}[{i}]", self.key))
+    }
+    /// (height, width) of a camera from its shape and names.
+    pub fn frame_size(&self) -> Option<(usize, usize)> {
+        if self.shape.len() != 3 {
+            return None;
+        }
+        if self.dim_names().first().map(String::as_str) == Some("channels") {
+            Some((self.shape[1], self.shape[2]))
+        } else {
+            Some((self.shape[0], self.shape[1]))
+        }
+    }
 }
 
 /// Features in the order of the file (it is the column order of the data files and of the stats).
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct Features(pub Vec<(String, Feature)>);
+pub struct Features(Vec<Feature>);
+
+impl FromIterator<(String, Feature)> for Features {
+    fn from_iter<I: IntoIterator<Item = (String, Feature)>>(it: I) -> Self {
+        Features(
+            it.into_iter()
+                .map(|(key, f)| Feature { key, ..f })
+                .collect(),
+        )
+    }
+}
+
+impl<'a> IntoIterator for &'a Features {
+    type Item = &'a Feature;
+    type IntoIter = std::slice::Iter<'a, Feature>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter()
+    }
+}
 
 impl Features {
     pub fn get(&self, key: &str) -> Option<&Feature> {
-        self.0.iter().find(|(k, _)| k == key).map(|(_, f)| f)
+        self.0.iter().find(|f| f.key == key)
     }
     pub fn get_mut(&mut self, key: &str) -> Option<&mut Feature> {
-        self.0.iter_mut().find(|(k, _)| k == key).map(|(_, f)| f)
+        self.0.iter_mut().find(|f| f.key == key)
     }
+    pub fn as_slice(&self) -> &[Feature] {
+        &self.0
+    }
+    /// (name, feature) pairs, in order.
     pub fn iter(&self) -> impl Iterator<Item = (&str, &Feature)> {
-        self.0.iter().map(|(k, f)| (k.as_str(), f))
+        self.0.iter().map(|f| (f.key.as_str(), f))
     }
     pub fn keys(&self) -> Vec<String> {
-        self.0.iter().map(|(k, _)| k.clone()).collect()
+        self.0.iter().map(|f| f.key.clone()).collect()
     }
     /// Video features, in order.
     pub fn video_keys(&self) -> Vec<String> {
@@ -113,8 +204,8 @@ impl Features {
 impl Serialize for Features {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let mut m = s.serialize_map(Some(self.0.len()))?;
-        for (k, v) in &self.0 {
-            m.serialize_entry(k, v)?;
+        for f in &self.0 {
+            m.serialize_entry(&f.key, f)?;
         }
         m.end()
     }
@@ -133,11 +224,20 @@ impl<'de> Deserialize<'de> for Features {
                 while let Some((k, v)) = a.next_entry::<String, Feature>()? {
                     out.push((k, v));
                 }
-                Ok(Features(out))
+                Ok(out.into_iter().collect())
             }
         }
         d.deserialize_map(V)
     }
+}
+
+/// How to read a `meta/info.json`: *strict* (resume, delete, `dataset info`: every key lerobot writes,
+/// v3.0, fps > 0, the default features) or *lenient* (review, check: only `features` is
+/// indispensable, everything else falls back to lerobot's defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Parse {
+    Strict,
+    Lenient,
 }
 
 /// `meta/info.json`.
@@ -183,17 +283,40 @@ impl Info {
         }
     }
 
+    /// Read `dir/meta/info.json` strictly.
     pub fn load(dir: &Path) -> Result<Info, DatasetError> {
-        let path = dir.join("meta/info.json");
+        let path = Layout::new(dir).info_json();
         let text =
             std::fs::read_to_string(&path).map_err(|e| DatasetError::io("read", &path, e))?;
         let info: Info = serde_json::from_str(&text).map_err(|source| DatasetError::Json {
             path: path.clone(),
             source,
         })?;
+        info.validate(&path)?;
+        Ok(info)
+    }
+
+    /// Parse an info.json document (`path` is only for messages).
+    pub fn parse(path: &Path, raw: &serde_json::Value, mode: Parse) -> Result<Info, DatasetError> {
+        match mode {
+            Parse::Strict => {
+                let info = Info::deserialize(raw).map_err(|source| DatasetError::Json {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+                info.validate(path)?;
+                Ok(info)
+            }
+            Parse::Lenient => Info::lenient(path, raw),
+        }
+    }
+
+    /// The strict rules beyond the JSON shape.
+    fn validate(&self, path: &Path) -> Result<(), DatasetError> {
+        let info = self;
         if info.codebase_version != CODEBASE_VERSION {
             return Err(DatasetError::invalid(
-                &path,
+                path,
                 format!(
                     "codebase_version is {:?}, untether reads and writes only v3.0",
                     info.codebase_version
@@ -203,7 +326,7 @@ impl Info {
         }
         if info.fps == 0 {
             return Err(DatasetError::invalid(
-                &path,
+                path,
                 "fps is 0",
                 "set the dataset's real frame rate",
             ));
@@ -211,13 +334,123 @@ impl Info {
         for k in DEFAULT_FEATURES {
             if info.features.get(k).is_none() {
                 return Err(DatasetError::invalid(
-                    &path,
+                    path,
                     format!("feature {k:?} is missing"),
                     "every lerobot dataset declares timestamp, frame_index, episode_index, index and task_index",
                 ));
             }
         }
-        Ok(info)
+        Ok(())
+    }
+
+    /// Only `features` is indispensable: everything else falls back to lerobot's defaults (fps 0,
+    /// totals 0, lerobot's templates). Unknown keys go to `extra`.
+    fn lenient(path: &Path, raw: &serde_json::Value) -> Result<Info, DatasetError> {
+        use serde_json::Value;
+        let Some(obj) = raw.as_object() else {
+            return Err(DatasetError::invalid(
+                path,
+                "the top level is not a JSON object",
+                "restore meta/info.json (it must be an object with fps, features, totals)",
+            ));
+        };
+        let Some(feats) = obj.get("features").and_then(Value::as_object) else {
+            return Err(DatasetError::invalid(
+                path,
+                "has no \"features\" object",
+                "restore meta/info.json: every LeRobot dataset declares its features there",
+            ));
+        };
+        let features = feats
+            .iter()
+            .map(|(key, f)| {
+                let feature = Feature {
+                    key: key.clone(),
+                    dtype: f
+                        .get("dtype")
+                        .and_then(Value::as_str)
+                        .unwrap_or("unknown")
+                        .to_string(),
+                    shape: f
+                        .get("shape")
+                        .and_then(Value::as_array)
+                        .map(|a| {
+                            a.iter()
+                                .filter_map(|x| x.as_u64().map(|v| v as usize))
+                                .collect()
+                        })
+                        .unwrap_or_default(),
+                    names: f.get("names").cloned().unwrap_or(Value::Null),
+                    info: f.get("info").cloned(),
+                };
+                (key.clone(), feature)
+            })
+            .collect();
+        let num = |k: &str| {
+            obj.get(k)
+                .and_then(|x| x.as_u64().or_else(|| x.as_f64().map(|f| f as u64)))
+        };
+        let text = |k: &str| obj.get(k).and_then(Value::as_str).map(str::to_string);
+        const KNOWN: [&str; 13] = [
+            "codebase_version",
+            "fps",
+            "features",
+            "total_episodes",
+            "total_frames",
+            "total_tasks",
+            "chunks_size",
+            "data_files_size_in_mb",
+            "video_files_size_in_mb",
+            "data_path",
+            "video_path",
+            "robot_type",
+            "splits",
+        ];
+        Ok(Info {
+            codebase_version: text("codebase_version").unwrap_or_default(),
+            fps: obj
+                .get("fps")
+                .and_then(Value::as_f64)
+                .map(|f| f.round().max(0.0) as u32)
+                .unwrap_or(0),
+            features,
+            total_episodes: num("total_episodes").unwrap_or(0),
+            total_frames: num("total_frames").unwrap_or(0),
+            total_tasks: num("total_tasks").unwrap_or(0),
+            chunks_size: num("chunks_size").unwrap_or(CHUNKS_SIZE),
+            data_files_size_in_mb: num("data_files_size_in_mb").unwrap_or(DATA_FILES_SIZE_IN_MB),
+            video_files_size_in_mb: num("video_files_size_in_mb").unwrap_or(VIDEO_FILES_SIZE_IN_MB),
+            data_path: text("data_path").unwrap_or_else(|| DATA_PATH.to_string()),
+            video_path: text("video_path"),
+            robot_type: text("robot_type"),
+            splits: obj
+                .get("splits")
+                .and_then(Value::as_object)
+                .cloned()
+                .unwrap_or_default(),
+            extra: obj
+                .iter()
+                .filter(|(k, _)| !KNOWN.contains(&k.as_str()))
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
+        })
+    }
+
+    pub fn feature(&self, key: &str) -> Option<&Feature> {
+        self.features.get(key)
+    }
+    pub fn cameras(&self) -> impl Iterator<Item = &Feature> {
+        self.features.as_slice().iter().filter(|f| f.is_camera())
+    }
+    pub fn signals(&self) -> impl Iterator<Item = &Feature> {
+        self.features.as_slice().iter().filter(|f| f.is_signal())
+    }
+    /// Cameras stored as video files (not images in parquet).
+    pub fn videos(&self) -> impl Iterator<Item = &Feature> {
+        self.features
+            .as_slice()
+            .iter()
+            .filter(|f| f.kind() == FeatureKind::Video)
     }
 
     pub fn to_json(&self) -> String {
@@ -226,11 +459,11 @@ impl Info {
     }
 
     pub fn data_file(&self, chunk: u64, file: u64) -> String {
-        format_path(&self.data_path, "", chunk, file)
+        format_template(&self.data_path, "", chunk, file)
     }
 
     pub fn video_file(&self, key: &str, chunk: u64, file: u64) -> String {
-        format_path(
+        format_template(
             self.video_path.as_deref().unwrap_or(VIDEO_PATH),
             key,
             chunk,
@@ -249,14 +482,6 @@ impl Info {
     }
 }
 
-/// Fill lerobot's `{video_key}`, `{chunk_index:03d}`, `{file_index:03d}` placeholders.
-pub fn format_path(template: &str, key: &str, chunk: u64, file: u64) -> String {
-    template
-        .replace("{video_key}", key)
-        .replace("{chunk_index:03d}", &format!("{chunk:03}"))
-        .replace("{file_index:03d}", &format!("{file:03}"))
-}
-
 /// Where one episode's frames of one camera live.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VideoLoc {
@@ -267,8 +492,9 @@ pub struct VideoLoc {
     pub to_timestamp: f64,
 }
 
-/// One row of `meta/episodes/…parquet`.
-#[derive(Debug, Clone, PartialEq)]
+/// One row of `meta/episodes/…parquet`. The lenient reader (review, check) fills only the bookkeeping
+/// columns: its `stats` stay empty and `meta_chunk`/`meta_file` are 0.
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct EpisodeMeta {
     pub episode_index: u64,
     pub tasks: Vec<String>,
@@ -287,6 +513,113 @@ pub struct EpisodeMeta {
 impl EpisodeMeta {
     pub fn video(&self, key: &str) -> Option<&VideoLoc> {
         self.videos.iter().find(|v| v.key == key)
+    }
+    pub fn duration_s(&self, fps: f64) -> f64 {
+        if fps > 0.0 {
+            self.length as f64 / fps
+        } else {
+            0.0
+        }
+    }
+    pub fn task_label(&self) -> String {
+        self.tasks.join(" | ")
+    }
+    /// `dataset_from_index` as the data's int64 `index`.
+    pub fn from_i64(&self) -> i64 {
+        self.dataset_from_index as i64
+    }
+    /// `dataset_to_index` as the data's int64 `index`.
+    pub fn to_i64(&self) -> i64 {
+        self.dataset_to_index as i64
+    }
+}
+
+/// Values of one data column for the frames of an episode (row-major, `width` per frame).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Values {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+    I64(Vec<i64>),
+}
+
+impl Values {
+    pub fn len(&self) -> usize {
+        match self {
+            Values::F32(v) => v.len(),
+            Values::F64(v) => v.len(),
+            Values::I64(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn as_f64(&self) -> Vec<f64> {
+        match self {
+            Values::F32(v) => v.iter().map(|&x| x as f64).collect(),
+            Values::F64(v) => v.clone(),
+            Values::I64(v) => v.iter().map(|&x| x as f64).collect(),
+        }
+    }
+    pub(crate) fn for_dtype(dtype: &str) -> Option<Values> {
+        match dtype {
+            "float32" => Some(Values::F32(Vec::new())),
+            "float64" => Some(Values::F64(Vec::new())),
+            "int64" => Some(Values::I64(Vec::new())),
+            _ => None,
+        }
+    }
+}
+
+/// The frames of one episode: the non-default, non-visual columns in feature order, and the task of
+/// each frame (an index into `tasks`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct EpisodeFrames {
+    pub columns: Vec<(String, usize, Values)>,
+    pub tasks: Vec<String>,
+    pub task_of_frame: Vec<u32>,
+}
+
+impl EpisodeFrames {
+    /// Empty columns for the value features of `info`.
+    pub fn for_info(info: &Info, path: &Path) -> Result<EpisodeFrames, DatasetError> {
+        let mut columns = Vec::new();
+        for key in info.features.value_keys() {
+            let f = info.features.get(&key).ok_or_else(|| {
+                DatasetError::invalid(path, format!("feature {key:?} vanished"), "report this bug")
+            })?;
+            let v = Values::for_dtype(&f.dtype).ok_or_else(|| {
+                DatasetError::invalid(
+                    path,
+                    format!("feature {key:?} has dtype {:?}", f.dtype),
+                    "untether handles float32, float64 and int64 features (plus videos)",
+                )
+            })?;
+            if f.shape.len() != 1 {
+                return Err(DatasetError::invalid(
+                    path,
+                    format!("feature {key:?} has shape {:?}", f.shape),
+                    "untether handles 1-D numeric features",
+                ));
+            }
+            columns.push((key, f.width(), v));
+        }
+        Ok(EpisodeFrames {
+            columns,
+            tasks: Vec::new(),
+            task_of_frame: Vec::new(),
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.task_of_frame.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.task_of_frame.is_empty()
+    }
+    /// Bytes this episode takes uncompressed (for the file size caps).
+    pub fn approx_bytes(&self) -> u64 {
+        let per_frame: usize = self.columns.iter().map(|(_, w, _)| w * 4).sum::<usize>() + 5 * 8;
+        (per_frame * self.len()) as u64
     }
 }
 
@@ -313,6 +646,7 @@ fn float_feature(names: Vec<String>) -> Feature {
         shape: vec![names.len()],
         names: serde_json::json!(names),
         info: None,
+        ..Default::default()
     }
 }
 
@@ -353,7 +687,7 @@ pub fn robot_features(
     for k in ["frame_index", "episode_index", "index", "task_index"] {
         f.push((k.into(), scalar("int64")));
     }
-    Features(f)
+    f.into_iter().collect()
 }
 
 pub fn camera_key(camera: &str) -> String {
@@ -366,6 +700,7 @@ fn scalar(dtype: &str) -> Feature {
         shape: vec![1],
         names: serde_json::Value::Null,
         info: None,
+        ..Default::default()
     }
 }
 
@@ -376,6 +711,7 @@ pub fn video_feature(width: u32, height: u32, fps: u32, video: &super::VideoConf
         shape: vec![height as usize, width as usize, 3],
         names: serde_json::json!(["height", "width", "channels"]),
         info: Some(video.info_block(width, height, fps)),
+        ..Default::default()
     }
 }
 
@@ -395,18 +731,6 @@ mod tests {
         let back = info.to_json();
         assert!(back.find("\"b\"").unwrap() < back.find("\"a\"").unwrap());
         assert!(back.contains("\"custom\": 7"));
-    }
-
-    #[test]
-    fn paths_are_formatted_like_lerobot() {
-        assert_eq!(
-            format_path(DATA_PATH, "", 0, 12),
-            "data/chunk-000/file-012.parquet"
-        );
-        assert_eq!(
-            format_path(VIDEO_PATH, "observation.images.cam_high", 1, 2),
-            "videos/observation.images.cam_high/chunk-001/file-002.mp4"
-        );
     }
 
     #[test]

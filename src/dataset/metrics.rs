@@ -3,7 +3,10 @@
 //! docs/REVIEW.md; keep the two in step. Pure functions of the data: no I/O except
 //! [`compute_all`], which reads through [`Dataset::scan_episodes`].
 
-use super::read::{Dataset, EpisodeData, EpisodeMeta, ReadError, Series};
+use super::columns::Series;
+use super::error::DatasetError;
+use super::meta::EpisodeMeta;
+use super::read::{Dataset, EpisodeSeries};
 use serde::Serialize;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,7 +66,7 @@ impl Flag {
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct EpisodeMetrics {
-    pub episode_index: i64,
+    pub episode_index: u64,
     pub length: usize,
     pub duration_s: f64,
     /// Fraction of frames where every state dimension moves slower than `idle_speed`.
@@ -99,7 +102,7 @@ pub fn gripper_dims(ds: &Dataset, key: &str) -> Vec<usize> {
     ds.info
         .feature(key)
         .map(|f| {
-            f.names
+            f.dim_names()
                 .iter()
                 .enumerate()
                 .filter(|(_, n)| n.to_lowercase().contains("gripper"))
@@ -115,7 +118,7 @@ fn finite(v: f64) -> Option<f64> {
 
 /// The metrics of one episode from its columns.
 pub fn compute_episode(
-    data: &EpisodeData,
+    data: &EpisodeSeries,
     state: Option<&Series>,
     action: Option<&Series>,
     grippers: &[usize],
@@ -313,7 +316,7 @@ pub fn flag_outliers(all: &mut [EpisodeMetrics], cfg: &MetricsConfig) {
 pub fn compute_all(
     ds: &Dataset,
     progress: &mut dyn FnMut(f64),
-) -> Result<Vec<EpisodeMetrics>, ReadError> {
+) -> Result<Vec<EpisodeMetrics>, DatasetError> {
     compute_all_with(ds, &MetricsConfig::default(), progress)
 }
 
@@ -321,7 +324,7 @@ pub fn compute_all_with(
     ds: &Dataset,
     cfg: &MetricsConfig,
     progress: &mut dyn FnMut(f64),
-) -> Result<Vec<EpisodeMetrics>, ReadError> {
+) -> Result<Vec<EpisodeMetrics>, DatasetError> {
     let skey = state_key(ds);
     let grippers = skey
         .as_deref()
@@ -339,7 +342,7 @@ pub fn compute_all_with(
     ds.scan_episodes(
         &cols,
         progress,
-        &mut |_ep: &EpisodeMeta, data: EpisodeData| {
+        &mut |_ep: &EpisodeMeta, data: EpisodeSeries| {
             let state = skey.as_deref().and_then(|k| data.column(k));
             out.push(compute_episode(
                 &data,
@@ -360,7 +363,7 @@ mod tests {
     use super::*;
     use std::collections::BTreeMap;
 
-    fn episode(state: Vec<[f32; 2]>, action: Option<Vec<[f32; 2]>>, fps: f64) -> EpisodeData {
+    fn episode(state: Vec<[f32; 2]>, action: Option<Vec<[f32; 2]>>, fps: f64) -> EpisodeSeries {
         let n = state.len();
         let mut columns = BTreeMap::new();
         columns.insert(
@@ -386,14 +389,14 @@ mod tests {
                 values: (0..n).map(|i| (i as f64 / fps) as f32).collect(),
             },
         );
-        EpisodeData {
+        EpisodeSeries {
             episode_index: 0,
             len: n,
             columns,
         }
     }
 
-    fn run(e: &EpisodeData, grippers: &[usize]) -> EpisodeMetrics {
+    fn run(e: &EpisodeSeries, grippers: &[usize]) -> EpisodeMetrics {
         compute_episode(
             e,
             e.column("observation.state"),
@@ -474,7 +477,7 @@ mod tests {
             .iter()
             .enumerate()
             .map(|(i, &d)| EpisodeMetrics {
-                episode_index: i as i64,
+                episode_index: i as u64,
                 duration_s: d,
                 length: 500,
                 ..Default::default()

@@ -6,10 +6,12 @@
 //! durably (see `write`); the last episode can be discarded in place until the next take starts.
 //! May not touch: the control loop, the robot, the terminal.
 
-use super::meta::{camera_key, robot_features, Info, VideoLoc};
-use super::repair::{self, DatasetLock, EpisodeNote, RepairReport, Sidecar, TAKE_DIR};
+use super::commit::{can_undo, drop_undo, undo_last_commit};
+use super::layout::TAKE_DIR;
+use super::meta::{camera_key, robot_features, EpisodeFrames, Info, Values, VideoLoc};
+use super::repair::{self, DatasetLock, EpisodeNote, RepairReport, Sidecar};
 use super::video::{CameraEncoder, Segment, VideoConfig};
-use super::write::{can_undo, drop_undo, undo_last_commit, DatasetWriter, EpisodeData, Values};
+use super::write::DatasetWriter;
 use super::{DatasetError, STATE_DIR};
 use crate::robot::CameraFrame;
 use crate::runtime::{EpisodeRow, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
@@ -303,7 +305,7 @@ struct Take {
     task: String,
     dir: PathBuf,
     encoders: Vec<CameraEncoder>,
-    data: EpisodeData,
+    data: EpisodeFrames,
     last_frames: Vec<Option<Arc<CameraFrame>>>,
     first_t: Option<f64>,
     last_t: f64,
@@ -432,7 +434,7 @@ impl Worker {
                 self.encode_lag.clone(),
             )?);
         }
-        let mut data = EpisodeData::for_info(&self.writer.info, &self.cfg.dir)?;
+        let mut data = EpisodeFrames::for_info(&self.writer.info, &self.cfg.dir)?;
         data.tasks = vec![task.clone()];
         let n = self.cfg.cameras.len();
         self.take = Some(Take {

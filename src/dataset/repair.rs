@@ -1,20 +1,18 @@
 //! Leftovers of a crash or kill -9, found and repaired when a dataset is opened: an interrupted save is
 //! rolled forward from its journal (or an interrupted undo from its own), the unfinished take and stray
 //! temp files are removed. The dataset ends at its last complete episode; the report says what was done.
-//! Also the per-dataset lock (one untether process per dataset) and the label sidecar.
+//! Also the per-dataset lock (one untether process per dataset) and the label sidecar. The commit
+//! transaction itself lives in `commit`.
 
-use super::write::{run_renames, Staged, JOURNAL};
-use super::{DatasetError, STATE_DIR};
+use super::commit::{read_journal, remove_new_files, run_renames};
+use super::error::DatasetError;
+use super::layout::{
+    Layout, DATA_DIR, JOURNAL, LOCK, META_DIR, SIDECAR, TAKE_DIR, UNDO_JOURNAL, VIDEOS_DIR,
+};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
-
-pub const TAKE_DIR: &str = "take";
-pub const UNDO_DIR: &str = "undo";
-pub const UNDO_JOURNAL: &str = "undo.json";
-pub const SIDECAR: &str = "episodes.json";
-pub const LOCK: &str = "lock";
 
 /// What a repair did, for the operator.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -46,7 +44,7 @@ pub struct DatasetLock {
 }
 
 pub fn lock(dir: &Path) -> Result<DatasetLock, DatasetError> {
-    let state = dir.join(STATE_DIR);
+    let state = Layout::new(dir).state_dir();
     std::fs::create_dir_all(&state).map_err(|e| DatasetError::io("create folder", &state, e))?;
     let path = state.join(LOCK);
     let file = std::fs::OpenOptions::new()
@@ -55,22 +53,21 @@ pub fn lock(dir: &Path) -> Result<DatasetLock, DatasetError> {
         .write(true)
         .open(&path)
         .map_err(|e| DatasetError::io("open", &path, e))?;
-    use std::os::unix::io::AsRawFd;
-    // SAFETY: flock on a file descriptor we own; no memory is shared with the kernel.
-    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
-    if rc != 0 {
-        return Err(DatasetError::Locked {
+    // flock(2) underneath: the kernel releases it when the process dies.
+    match file.try_lock() {
+        Ok(()) => Ok(DatasetLock { _file: file }),
+        Err(std::fs::TryLockError::WouldBlock) => Err(DatasetError::Locked {
             dir: dir.to_path_buf(),
             lock: path,
-        });
+        }),
+        Err(std::fs::TryLockError::Error(e)) => Err(DatasetError::io("lock", &path, e)),
     }
-    Ok(DatasetLock { _file: file })
 }
 
 /// Bring `dir` back to its last complete episode. Call with the lock held.
 pub fn repair(dir: &Path) -> Result<RepairReport, DatasetError> {
     let mut report = RepairReport::default();
-    let state = dir.join(STATE_DIR);
+    let state = Layout::new(dir).state_dir();
     let journal = state.join(JOURNAL);
     if journal.exists() {
         let staged = read_journal(&journal)?;
@@ -112,7 +109,7 @@ pub fn repair(dir: &Path) -> Result<RepairReport, DatasetError> {
         }
     }
     let mut stray = 0;
-    for sub in ["data", "videos", "meta"] {
+    for sub in [DATA_DIR, VIDEOS_DIR, META_DIR] {
         stray += remove_tmp_files(&dir.join(sub))?;
     }
     if stray > 0 {
@@ -123,34 +120,8 @@ pub fn repair(dir: &Path) -> Result<RepairReport, DatasetError> {
     Ok(report)
 }
 
-fn read_journal(path: &Path) -> Result<Vec<Staged>, DatasetError> {
-    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::io("read", path, e))?;
-    serde_json::from_str(&text).map_err(|source| DatasetError::Json {
-        path: path.to_path_buf(),
-        source,
-    })
-}
-
 fn remove(path: &Path) -> Result<(), DatasetError> {
     std::fs::remove_file(path).map_err(|e| DatasetError::io("remove", path, e))
-}
-
-/// Files an undone commit had created (listed in `undo/new.json`).
-pub fn remove_new_files(dir: &Path) -> Result<(), DatasetError> {
-    let list = dir.join(STATE_DIR).join(UNDO_DIR).join("new.json");
-    if let Ok(text) = std::fs::read_to_string(&list) {
-        let files: Vec<PathBuf> =
-            serde_json::from_str(&text).map_err(|source| DatasetError::Json {
-                path: list.clone(),
-                source,
-            })?;
-        for f in files {
-            if f.exists() {
-                remove(&f)?;
-            }
-        }
-    }
-    Ok(())
 }
 
 fn remove_tmp_files(dir: &Path) -> Result<usize, DatasetError> {
@@ -193,7 +164,7 @@ pub struct Sidecar {
 
 impl Sidecar {
     pub fn path(dir: &Path) -> PathBuf {
-        dir.join(STATE_DIR).join(SIDECAR)
+        Layout::new(dir).state(SIDECAR)
     }
 
     /// A missing sidecar is empty; a broken one is an error naming the file.
@@ -214,7 +185,7 @@ impl Sidecar {
             path: path.clone(),
             source,
         })?;
-        super::write::write_atomic(&path, text.as_bytes())
+        super::commit::write_atomic(&path, text.as_bytes())
     }
 
     /// After deleting `deleted`, old episode i becomes i minus the number of deleted ones below it.

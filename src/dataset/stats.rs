@@ -167,7 +167,8 @@ impl FeatureStats {
     }
 }
 
-fn flatten(v: &Value) -> (Vec<f64>, bool) {
+/// Every number of a (nested) JSON value, and whether it was a list of lists.
+pub fn flatten(v: &Value) -> (Vec<f64>, bool) {
     match v {
         Value::Array(a) => {
             let mut out = Vec::new();

@@ -2,13 +2,17 @@
 //! rate (pts of frame k = k/fps), yuv420p, GOP 2 like lerobot. One writer thread per camera feeds its
 //! ffmpeg, so a slow pipe never blocks the recorder or the control loop; the same thread keeps the
 //! camera's pixel histogram for the statistics. Also: stream-copy concatenation of finished segments
-//! into a dataset file, frame-exact re-encoding of kept episodes (delete), probing, AV1 transcode.
+//! into a dataset file, frame-exact re-encoding of kept episodes (delete), the one ffprobe call
+//! (`probe`), decoding one frame for review (`decode_video_frame`, `decode_png`), AV1 transcode.
+//! Every ffmpeg/ffprobe run of the crate goes through `ffmpeg_bin()`/`ffprobe_bin()`.
 
+use super::error::DatasetError;
+use super::layout::Layout;
 use super::stats::{FeatureStats, ImageHistogram};
-use super::DatasetError;
 use crate::robot::CameraFrame;
 use crossbeam_channel::{bounded, Receiver, Sender};
 use serde::{Deserialize, Serialize};
+use serde_json::Value;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -21,7 +25,8 @@ pub fn ffmpeg_bin() -> String {
     std::env::var("UNTETHER_FFMPEG").unwrap_or_else(|_| "ffmpeg".into())
 }
 
-fn ffprobe_bin() -> String {
+/// The `ffprobe` to run: `$UNTETHER_FFPROBE` or `ffprobe` on PATH.
+pub fn ffprobe_bin() -> String {
     std::env::var("UNTETHER_FFPROBE").unwrap_or_else(|_| "ffprobe".into())
 }
 
@@ -466,31 +471,148 @@ pub fn reencode_frames(
     run(&mut cmd, &format!("re-encoding {}", src.display())).map(|_| ())
 }
 
-/// Number of video frames (packets) in an MP4, and its codec name.
-pub fn probe(path: &Path) -> Result<(u64, String), DatasetError> {
-    let out = run(
-        Command::new(ffprobe_bin())
-            .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
-            .args([
-                "-show_entries",
-                "stream=codec_name,nb_read_packets",
-                "-of",
-                "csv=p=0",
-            ])
-            .arg(path),
-        &format!("probing {}", path.display()),
-    )?;
-    let line = out.lines().next().unwrap_or("").trim().to_string();
-    let mut parts = line.split(',');
-    let codec = parts.next().unwrap_or("").to_string();
-    let n = parts
-        .next()
-        .and_then(|s| s.trim().parse::<u64>().ok())
-        .ok_or_else(|| DatasetError::Ffmpeg {
-            what: format!("probing {}", path.display()),
-            detail: format!("unexpected ffprobe output {line:?}"),
+/// What ffprobe says about a video file.
+#[derive(Debug, Clone, Default)]
+pub struct Probe {
+    pub codec: String,
+    pub pix_fmt: String,
+    pub width: u64,
+    pub height: u64,
+    /// Presentation times of every packet, sorted, in seconds.
+    pub pts: Vec<f64>,
+}
+
+impl Probe {
+    /// Number of video frames (packets).
+    pub fn frames(&self) -> u64 {
+        self.pts.len() as u64
+    }
+}
+
+/// Run ffprobe on `path` (packets only, no decoding: fast): codec, pixel format, size and the pts of
+/// every packet (their number is the frame count). A failure is `DatasetError::Ffmpeg` whose `detail`
+/// is ffprobe's last message line.
+pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
+    probe_detail(path).map_err(|detail| DatasetError::Ffmpeg {
+        what: format!("probing {}", path.display()),
+        detail,
+    })
+}
+
+fn probe_detail(path: &Path) -> Result<Probe, String> {
+    let out = Command::new(ffprobe_bin())
+        .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+        .arg("stream=codec_name,pix_fmt,width,height,time_base:packet=pts")
+        .args(["-of", "json"])
+        .arg(path)
+        .output()
+        .map_err(|e| format!("cannot run ffprobe: {e}"))?;
+    if !out.status.success() {
+        let msg = String::from_utf8_lossy(&out.stderr);
+        return Err(msg.lines().last().unwrap_or("ffprobe failed").to_string());
+    }
+    let v: Value =
+        serde_json::from_slice(&out.stdout).map_err(|e| format!("ffprobe output: {e}"))?;
+    let Some(st) = v.get("streams").and_then(|s| s.get(0)) else {
+        return Err("no video stream".into());
+    };
+    let tb = st
+        .get("time_base")
+        .and_then(Value::as_str)
+        .and_then(|s| s.split_once('/'))
+        .and_then(|(a, b)| Some(a.parse::<f64>().ok()? / b.parse::<f64>().ok()?))
+        .unwrap_or(0.0);
+    let mut pts: Vec<f64> = v
+        .get("packets")
+        .and_then(Value::as_array)
+        .map(|a| {
+            a.iter()
+                .filter_map(|p| p.get("pts").and_then(Value::as_i64))
+                .map(|p| p as f64 * tb)
+                .collect()
+        })
+        .unwrap_or_default();
+    pts.sort_by(f64::total_cmp);
+    Ok(Probe {
+        codec: st
+            .get("codec_name")
+            .and_then(Value::as_str)
+            .unwrap_or("")
+            .to_string(),
+        pix_fmt: st
+            .get("pix_fmt")
+            .and_then(Value::as_str)
+            .unwrap_or("")
+            .to_string(),
+        width: st.get("width").and_then(Value::as_u64).unwrap_or(0),
+        height: st.get("height").and_then(Value::as_u64).unwrap_or(0),
+        pts,
+    })
+}
+
+/// A decoded RGB frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    /// RGB8, row-major.
+    pub rgb: Vec<u8>,
+}
+
+/// Decode PNG (or any format the `image` crate was built with) bytes to RGB8.
+pub fn decode_png(source: &Path, bytes: &[u8]) -> Result<Frame, DatasetError> {
+    let img = image::load_from_memory(bytes).map_err(|e| {
+        DatasetError::invalid(
+            source,
+            format!("holds image bytes that do not decode ({e})"),
+            "re-save the frame as PNG",
+        )
+    })?;
+    let rgb = img.to_rgb8();
+    Ok(Frame {
+        width: rgb.width(),
+        height: rgb.height(),
+        rgb: rgb.into_raw(),
+    })
+}
+
+/// Decode the frame shown at `t` seconds of `path` with ffmpeg (exact seek; lerobot's GOP of 2
+/// keeps it cheap). The seek point sits half a frame early so rounding never skips a frame.
+pub fn decode_video_frame(path: &Path, t: f64, fps: f64) -> Result<Frame, DatasetError> {
+    if !path.exists() {
+        return Err(DatasetError::invalid(
+            path,
+            "does not exist",
+            "restore the video file or delete the episodes that reference it",
+        ));
+    }
+    let half = if fps > 0.0 { 0.5 / fps } else { 0.0 };
+    let seek = (t - half).max(0.0);
+    let out = Command::new(ffmpeg_bin())
+        .args(["-nostdin", "-v", "error", "-ss"])
+        .arg(format!("{seek:.6}"))
+        .arg("-i")
+        .arg(path)
+        .args(["-frames:v", "1", "-f", "image2pipe", "-c:v", "png", "-"])
+        .output()
+        .map_err(|e| DatasetError::Decode {
+            path: path.to_path_buf(),
+            time: t,
+            message: format!("cannot run ffmpeg: {e}"),
         })?;
-    Ok((n, codec))
+    if !out.status.success() || out.stdout.is_empty() {
+        let msg = String::from_utf8_lossy(&out.stderr).trim().to_string();
+        return Err(DatasetError::Decode {
+            path: path.to_path_buf(),
+            time: t,
+            message: if msg.is_empty() {
+                "no frame at that time (past the end of the file?)".to_string()
+            } else {
+                msg.lines().last().unwrap_or_default().to_string()
+            },
+        });
+    }
+    decode_png(path, &out.stdout)
 }
 
 /// Transcode a finished file to lerobot's AV1 settings (same frames, same timestamps) into `out`.
@@ -515,7 +637,7 @@ pub fn transcode_dataset(dir: &Path, progress: &mut dyn FnMut(f64)) -> Result<u6
     let cfg = VideoConfig::av1();
     let mut files = Vec::new();
     for key in info.features.video_keys() {
-        let base = dir.join("videos").join(&key);
+        let base = Layout::new(dir).videos_dir().join(&key);
         let Ok(chunks) = std::fs::read_dir(&base) else {
             continue;
         };
@@ -533,13 +655,14 @@ pub fn transcode_dataset(dir: &Path, progress: &mut dyn FnMut(f64)) -> Result<u6
     let mut done = 0u64;
     for (i, f) in files.iter().enumerate() {
         progress(i as f64 / files.len().max(1) as f64);
-        let (frames, codec) = probe(f)?;
-        if VideoCodec::from_canonical(&codec) == Some(VideoCodec::Av1) {
+        let p = probe(f)?;
+        let frames = p.frames();
+        if VideoCodec::from_canonical(&p.codec) == Some(VideoCodec::Av1) {
             continue;
         }
-        let tmp = super::write::tmp_path(f);
+        let tmp = super::commit::tmp_path(f);
         transcode(f, &tmp, &cfg)?;
-        let (got, _) = probe(&tmp)?;
+        let got = probe(&tmp)?.frames();
         if got != frames {
             let _ = std::fs::remove_file(&tmp);
             return Err(DatasetError::Ffmpeg {
@@ -557,7 +680,7 @@ pub fn transcode_dataset(dir: &Path, progress: &mut dyn FnMut(f64)) -> Result<u6
             }
         }
     }
-    super::write::write_atomic(&dir.join("meta/info.json"), info.to_json().as_bytes())?;
+    super::commit::write_atomic(&Layout::new(dir).info_json(), info.to_json().as_bytes())?;
     progress(1.0);
     Ok(done)
 }

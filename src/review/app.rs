@@ -5,8 +5,10 @@
 
 use super::sidecar::{Decision, Sidecar};
 use crate::dataset::check::{Problem, Report, Severity};
+use crate::dataset::meta::{EpisodeMeta, Feature};
 use crate::dataset::metrics::EpisodeMetrics;
-use crate::dataset::read::{EpisodeData, EpisodeMeta, Feature, Frame};
+use crate::dataset::read::EpisodeSeries;
+use crate::dataset::video::Frame;
 use crate::ui::action::EpisodeLabel;
 use crate::ui::{Action, Context, Key, Keymap, ReviewAction, Theme};
 use crossterm::event::KeyCode;
@@ -57,7 +59,7 @@ pub enum Mode {
     Filter(String),
     /// Typing the note of an episode.
     Note {
-        episode: i64,
+        episode: u64,
         text: String,
     },
     /// Asking before deleting these episodes.
@@ -82,7 +84,7 @@ pub enum Loaded<T> {
 #[derive(Debug, Clone)]
 pub struct Detail {
     pub episode: EpisodeMeta,
-    pub data: Loaded<EpisodeData>,
+    pub data: Loaded<EpisodeSeries>,
     pub frame: usize,
     pub playing: bool,
     /// Index into `ReviewApp::signals`.
@@ -121,11 +123,11 @@ pub enum Msg {
     MetricsDone(Result<Vec<EpisodeMetrics>, String>),
     CheckDone(Report),
     EpisodeLoaded {
-        episode_index: i64,
-        result: Result<EpisodeData, String>,
+        episode_index: u64,
+        result: Result<EpisodeSeries, String>,
     },
     FrameDecoded {
-        episode_index: i64,
+        episode_index: u64,
         camera: String,
         frame: usize,
         result: Result<Frame, String>,
@@ -242,7 +244,7 @@ impl ReviewApp {
     /// Text a filter matches against: task, note, label, decision, flags.
     fn haystack(&self, row: usize) -> String {
         let e = &self.episodes[row];
-        let notes = self.sidecar.get(e.episode_index);
+        let notes = self.sidecar.get(e.episode_index as i64);
         let mut s = e.task_label();
         if let Some(n) = notes {
             s.push(' ');
@@ -283,7 +285,7 @@ impl ReviewApp {
         };
         let decision_rank = |r: usize| match self
             .sidecar
-            .get(self.episodes[r].episode_index)
+            .get(self.episodes[r].episode_index as i64)
             .and_then(|n| n.decision)
         {
             Some(Decision::Delete) => 0,
@@ -338,13 +340,13 @@ impl ReviewApp {
             .as_ref()
             .map(|x| x.episode.episode_index)
             .unwrap_or(e);
-        self.sidecar.edit(e, |n| {
+        self.sidecar.edit(e as i64, |n| {
             n.decision = if n.decision == Some(d) { None } else { Some(d) };
         });
         self.status = format!(
             "episode {e}: {}",
             self.sidecar
-                .get(e)
+                .get(e as i64)
                 .and_then(|n| n.decision)
                 .map(|d| d.label())
                 .unwrap_or("undecided")
@@ -352,7 +354,7 @@ impl ReviewApp {
         vec![Effect::SaveSidecar(self.sidecar.clone())]
     }
 
-    fn current_episode_index(&self) -> Option<i64> {
+    fn current_episode_index(&self) -> Option<u64> {
         match (&self.view, &self.detail) {
             (View::Detail, Some(d)) => Some(d.episode.episode_index),
             _ => self.selected_episode().map(|e| e.episode_index),
@@ -483,7 +485,7 @@ impl ReviewApp {
                 let Some(e) = self.current_episode_index() else {
                     return vec![];
                 };
-                self.sidecar.edit(e, |n| {
+                self.sidecar.edit(e as i64, |n| {
                     n.label = match l {
                         EpisodeLabel::Clear => String::new(),
                         other => other.as_str().to_string(),
@@ -544,7 +546,7 @@ impl ReviewApp {
                 if let Some(e) = self.current_episode_index() {
                     let text = self
                         .sidecar
-                        .get(e)
+                        .get(e as i64)
                         .map(|n| n.note.clone())
                         .unwrap_or_default();
                     self.mode = Mode::Note { episode: e, text };
@@ -631,7 +633,7 @@ impl ReviewApp {
                 match mode {
                     Mode::Note { episode, text } => {
                         self.sidecar
-                            .edit(episode, |n| n.note = text.trim().to_string());
+                            .edit(episode as i64, |n| n.note = text.trim().to_string());
                         self.status = format!("episode {episode}: note saved");
                         vec![Effect::SaveSidecar(self.sidecar.clone())]
                     }

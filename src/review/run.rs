@@ -7,8 +7,10 @@ use super::sidecar::{self, Sidecar};
 use super::view::{self, Images};
 use crate::cli::ReviewArgs;
 use crate::dataset::check::{self, CheckOptions};
+use crate::dataset::meta::EpisodeMeta;
 use crate::dataset::metrics;
-use crate::dataset::read::{Dataset, EpisodeMeta, Frame};
+use crate::dataset::read::Dataset;
+use crate::dataset::video::Frame;
 use crate::ui::{Key, Keymap, Theme};
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use crossterm::event::{Event, KeyEventKind};
@@ -36,8 +38,8 @@ enum Job {
 fn spawn_loader(ds: Arc<Dataset>, jobs: Receiver<Job>, tx: Sender<Msg>) {
     std::thread::spawn(move || {
         let mut ds = ds;
-        let mut cache: HashMap<(i64, String, usize), Frame> = HashMap::new();
-        let mut order: VecDeque<(i64, String, usize)> = VecDeque::new();
+        let mut cache: HashMap<(u64, String, usize), Frame> = HashMap::new();
+        let mut order: VecDeque<(u64, String, usize)> = VecDeque::new();
         while let Ok(first) = jobs.recv() {
             let mut pending = vec![first];
             pending.extend(jobs.try_iter());
@@ -332,7 +334,7 @@ pub fn new_app(ds: &Dataset, sc: Sidecar, keymap: Keymap, theme: Theme) -> Revie
         title,
         ds.fps(),
         ds.episodes.clone(),
-        &ds.info.features,
+        ds.info.features.as_slice(),
         sc,
         keymap,
         theme,

@@ -21,7 +21,7 @@ use ratatui_image::{Image, Resize};
 /// The terminal-graphics side of the camera panel (kept by the runner between draws).
 pub struct Images {
     pub picker: Picker,
-    cached: Option<((i64, String, usize), Rect, Protocol)>,
+    cached: Option<((u64, String, usize), Rect, Protocol)>,
 }
 
 impl Images {
@@ -147,7 +147,7 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
         .map(|&r| {
             let e = &app.episodes[r];
             let m = app.metrics.get(r).and_then(|m| m.as_ref());
-            let n = app.sidecar.get(e.episode_index);
+            let n = app.sidecar.get(e.episode_index as i64);
             let decision = n.and_then(|n| n.decision);
             let flags = m
                 .map(|m| {
@@ -284,7 +284,7 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
         ])
         .split(area);
     let e = &d.episode;
-    let notes = app.sidecar.get(e.episode_index);
+    let notes = app.sidecar.get(e.episode_index as i64);
     let mut head = vec![
         Span::styled(
             format!(" episode {} ", e.episode_index),

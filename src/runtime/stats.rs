@@ -48,7 +48,7 @@ impl PeriodStats {
             if p > self.stats.period_worst {
                 self.stats.period_worst = p;
             }
-            if self.stats.ticks % REFRESH_EVERY == 0 || self.periods.len() < 3 {
+            if self.stats.ticks.is_multiple_of(REFRESH_EVERY) || self.periods.len() < 3 {
                 self.refresh();
             }
         }

@@ -378,7 +378,10 @@ impl ArmState {
         let p_want = p + Vector3::from(tw.linear) * dt;
         let (p_new, hit) = clamp_to_box(&cfg.workspace, &p, &p_want);
         if hit {
-            if self.wall_ticks % cfg.workspace.message_every_ticks.max(1) == 0 {
+            if self
+                .wall_ticks
+                .is_multiple_of(cfg.workspace.message_every_ticks.max(1))
+            {
                 out.push(Message {
                     level: Level::Warn,
                     text: format!("{} arm hit workspace limit", self.side.upper()),
@@ -512,7 +515,7 @@ impl ArmState {
                         level: Level::Warn,
                         text: format!("IK fallback: {name} arm moving back toward reachable zone"),
                     });
-                } else if n > 1 && n % fb.status_every_ticks.max(1) == 0 {
+                } else if n > 1 && n.is_multiple_of(fb.status_every_ticks.max(1)) {
                     out.push(Message {
                         level: Level::Warn,
                         text: format!(

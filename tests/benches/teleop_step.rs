@@ -35,7 +35,7 @@ fn bench(c: &mut Criterion) {
             let ph = now * std::f64::consts::TAU / 4.0;
             // Alternate position-only and orientation (R2) phases, one full stick period (4 s) each,
             // so the motion integrates back to where it started and the arms stay in reach.
-            if tick % 200 == 0 {
+            if tick.is_multiple_of(200) {
                 orientation_phase = !orientation_phase;
             }
             let mut buttons = ButtonSet::default().with(Button::L2);

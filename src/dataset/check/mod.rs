@@ -1,0 +1,280 @@
+//! `untether dataset check`: the SPEC §4 rules that make the real lerobot loader fail, or —
+//! worse — load silently wrong data. Each broken rule becomes one [`Problem`] naming the file,
+//! what is wrong and how to fix it. Reads everything (data, episodes stats, ffprobe of every
+//! video) but never writes, and never panics on malformed input: an unreadable file is a problem
+//! like any other.
+//!
+//! This file holds the report types, the entry point and the helpers every rule family shares; each
+//! family has its own file (`info`, `tasks`, `episodes`, `data`, `stats`, `videos`), in the order
+//! they run. Printing and exit codes live in the binary (`app::dataset`).
+
+mod data;
+mod episodes;
+mod info;
+mod stats;
+mod tasks;
+mod videos;
+
+use super::columns::{open_parquet, read_columns};
+use super::error::DatasetError;
+use super::layout::{Layout, INFO};
+use super::meta::{Info, Parse};
+use arrow_array::RecordBatch;
+use arrow_schema::Schema;
+use serde::Serialize;
+use serde_json::Value;
+use std::fmt;
+use std::path::Path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Severity {
+    /// The loader fails or returns wrong data.
+    Error,
+    /// Loads, but not as lerobot writes it (or policies will be surprised).
+    Warning,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Problem {
+    pub severity: Severity,
+    /// Stable rule id (`tasks-pandas-index`, `data-timestamps`, ...), documented in docs/REVIEW.md.
+    pub rule: &'static str,
+    /// Path relative to the dataset root.
+    pub file: String,
+    pub what: String,
+    pub fix: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let sev = match self.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        write!(
+            f,
+            "{sev}[{}] {}: {} (fix: {})",
+            self.rule, self.file, self.what, self.fix
+        )
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct Report {
+    pub problems: Vec<Problem>,
+    pub episodes: usize,
+    pub frames: usize,
+}
+
+impl Report {
+    pub fn errors(&self) -> usize {
+        self.problems
+            .iter()
+            .filter(|p| p.severity == Severity::Error)
+            .count()
+    }
+    pub fn is_clean(&self) -> bool {
+        self.errors() == 0
+    }
+    pub fn has_rule(&self, rule: &str) -> bool {
+        self.problems.iter().any(|p| p.rule == rule)
+    }
+    pub(super) fn push(
+        &mut self,
+        severity: Severity,
+        rule: &'static str,
+        file: impl Into<String>,
+        what: impl Into<String>,
+        fix: impl Into<String>,
+    ) {
+        // Many frames can break the same rule: keep one line per (rule, file).
+        let file = file.into();
+        if self
+            .problems
+            .iter()
+            .any(|p| p.rule == rule && p.file == file)
+        {
+            return;
+        }
+        self.problems.push(Problem {
+            severity,
+            rule,
+            file,
+            what: what.into(),
+            fix: fix.into(),
+        });
+    }
+    pub(super) fn err(
+        &mut self,
+        rule: &'static str,
+        file: impl Into<String>,
+        what: impl Into<String>,
+        fix: impl Into<String>,
+    ) {
+        self.push(Severity::Error, rule, file, what, fix)
+    }
+    pub(super) fn warn(
+        &mut self,
+        rule: &'static str,
+        file: impl Into<String>,
+        what: impl Into<String>,
+        fix: impl Into<String>,
+    ) {
+        self.push(Severity::Warning, rule, file, what, fix)
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct CheckOptions {
+    /// Probe every video with ffprobe (frame counts, pts, codec). On by default.
+    pub videos: bool,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        CheckOptions { videos: true }
+    }
+}
+
+pub(super) const TS_TOL: f64 = 1e-4;
+pub(super) const REGEN: &str =
+    "regenerate the metadata with the writer that made the dataset, or re-record";
+
+pub(super) fn rel(root: &Path, p: &Path) -> String {
+    p.strip_prefix(root)
+        .unwrap_or(p)
+        .to_string_lossy()
+        .into_owned()
+}
+
+pub(super) fn schema_meta_json(schema: &Schema, key: &str) -> Option<Value> {
+    schema
+        .metadata()
+        .get(key)
+        .and_then(|s| serde_json::from_str(s).ok())
+}
+
+pub(super) fn read_all(
+    rep: &mut Report,
+    rule: &'static str,
+    root: &Path,
+    path: &Path,
+    skip: &[&str],
+) -> Option<(Schema, Vec<RecordBatch>)> {
+    let file = rel(root, path);
+    let builder = match open_parquet(path) {
+        Ok(b) => b,
+        Err(e) => {
+            rep.err(rule, file, short(&e), "restore the file from a backup");
+            return None;
+        }
+    };
+    let schema = builder.schema().as_ref().clone();
+    let names: Vec<&str> = schema
+        .fields()
+        .iter()
+        .map(|f| f.name().as_str())
+        .filter(|n| !skip.contains(n))
+        .collect();
+    drop(builder);
+    match read_columns(path, &names, None) {
+        Ok(b) => Some((schema, b)),
+        Err(e) => {
+            rep.err(rule, file, short(&e), "restore the file from a backup");
+            None
+        }
+    }
+}
+
+/// A read error without the path (the problem line names the file already).
+pub(super) fn short(e: &DatasetError) -> String {
+    match e {
+        DatasetError::Unreadable { message, .. } => format!("cannot be read ({message})"),
+        DatasetError::NotParquet { message, .. } => {
+            format!("is not a readable parquet file ({message}): truncated or corrupt")
+        }
+        other => other.to_string(),
+    }
+}
+
+/// info.json as check sees it: the one model (parsed leniently) plus the document itself, for the
+/// keys the model fills with defaults (check must know whether they were there).
+pub(super) struct InfoDoc {
+    info: Info,
+    pub(super) raw: Value,
+}
+
+impl std::ops::Deref for InfoDoc {
+    type Target = Info;
+    fn deref(&self) -> &Info {
+        &self.info
+    }
+}
+
+impl InfoDoc {
+    /// A total as written (None when missing or not a number).
+    pub(super) fn total(&self, key: &str) -> Option<u64> {
+        self.raw
+            .get(key)
+            .and_then(|x| x.as_u64().or_else(|| x.as_f64().map(|f| f as u64)))
+    }
+    /// fps as written (0 when missing): the checks compute with it even when it is not an integer.
+    pub(super) fn fps(&self) -> f64 {
+        self.raw.get("fps").and_then(Value::as_f64).unwrap_or(0.0)
+    }
+}
+
+/// Check the dataset at `root`.
+pub fn check(root: &Path, opts: CheckOptions) -> Report {
+    let mut rep = Report::default();
+    let info_path = Layout::new(root).info_json();
+    let info_file = INFO;
+    let raw = match std::fs::read_to_string(&info_path) {
+        Ok(t) => t,
+        Err(e) => {
+            rep.err(
+                "info-missing",
+                info_file,
+                format!("cannot be read ({e})"),
+                "point at the dataset folder (the one holding meta/info.json)",
+            );
+            return rep;
+        }
+    };
+    let value: Value = match serde_json::from_str(&raw) {
+        Ok(v) => v,
+        Err(e) => {
+            rep.err(
+                "info-json",
+                info_file,
+                format!("is not valid JSON ({e})"),
+                "restore meta/info.json from a backup or rewrite it",
+            );
+            return rep;
+        }
+    };
+    let info = match Info::parse(&info_path, &value, Parse::Lenient) {
+        Ok(info) => InfoDoc { info, raw: value },
+        Err(e) => {
+            rep.err(
+                "info-json",
+                info_file,
+                e.to_string(),
+                "restore meta/info.json",
+            );
+            return rep;
+        }
+    };
+    info::check_info(&mut rep, &info);
+    let tasks = tasks::check_tasks(&mut rep, root, &info);
+    let eps = episodes::check_episodes(&mut rep, root, &info, &tasks);
+    let data = data::check_data(&mut rep, root, &info, &eps, &tasks);
+    stats::check_stats(&mut rep, root, &info, &eps, &data);
+    if opts.videos {
+        videos::check_videos(&mut rep, root, &info, &eps);
+    }
+    rep.episodes = eps.rows.len();
+    rep.frames = data.rows;
+    rep
+}

@@ -1,0 +1,189 @@
+//! video rules: files exist, frame counts and offsets, constant pts, codec, pixel format, size.
+
+use super::episodes::Episodes;
+use super::InfoDoc;
+use super::Report;
+use crate::dataset::error::DatasetError;
+use crate::dataset::layout::{format_template, INFO, VIDEO_PATH};
+use crate::dataset::meta::EpisodeMeta;
+use crate::dataset::video;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &Episodes) {
+    let fps = info.fps().max(1.0);
+    let template = info.video_path.clone().unwrap_or_else(|| VIDEO_PATH.into());
+    for feat in info.videos() {
+        let mut by_file: BTreeMap<(u64, u64), Vec<&EpisodeMeta>> = BTreeMap::new();
+        for m in &eps.meta {
+            if let Some(v) = m.video(&feat.key) {
+                by_file.entry((v.chunk, v.file)).or_default().push(m);
+            }
+        }
+        for ((c, fi), mut list) in by_file {
+            let file = format_template(&template, &feat.key, c, fi);
+            let path = root.join(&file);
+            if !path.exists() {
+                rep.err(
+                    "video-missing",
+                    file,
+                    format!("does not exist but {} episode(s) reference it", list.len()),
+                    "restore the video or delete the episodes that use it",
+                );
+                continue;
+            }
+            list.sort_by(|a, b| {
+                let fa = a.video(&feat.key).map(|v| v.from_timestamp).unwrap_or(0.0);
+                let fb = b.video(&feat.key).map(|v| v.from_timestamp).unwrap_or(0.0);
+                fa.total_cmp(&fb)
+            });
+            let mut end = 0i64;
+            for m in &list {
+                let Some(v) = m.video(&feat.key) else {
+                    continue;
+                };
+                let start = (v.from_timestamp * fps).round() as i64;
+                if !((v.from_timestamp * fps - start as f64).abs() <= 0.01) {
+                    rep.err(
+                        "video-offsets",
+                        file.clone(),
+                        format!(
+                            "episode {}: from_timestamp {} is not a multiple of 1/fps",
+                            m.episode_index, v.from_timestamp
+                        ),
+                        "from_timestamp must be (frames before the episode in this file) / fps",
+                    );
+                }
+                let span = v.to_timestamp - v.from_timestamp;
+                if !((span - m.length as f64 / fps).abs() <= 0.5 / fps) {
+                    rep.err(
+                        "video-offsets",
+                        file.clone(),
+                        format!(
+                            "episode {}: to_timestamp - from_timestamp = {span:.4} s but length/fps = {:.4} s",
+                            m.episode_index,
+                            m.length as f64 / fps
+                        ),
+                        "set to_timestamp = from_timestamp + length / fps",
+                    );
+                }
+                if start < end {
+                    rep.err(
+                        "video-offsets",
+                        file.clone(),
+                        format!(
+                            "episode {} overlaps the previous episode's frames",
+                            m.episode_index
+                        ),
+                        "episodes in a video file must not share frames",
+                    );
+                }
+                end = end.max(start + m.length as i64);
+            }
+            let probe = match video::probe(&path) {
+                Ok(p) => p,
+                Err(e) => {
+                    let e = match e {
+                        DatasetError::Ffmpeg { detail, .. } => detail,
+                        other => other.to_string(),
+                    };
+                    rep.err(
+                        "video-unreadable",
+                        file,
+                        format!("ffprobe cannot read it ({e})"),
+                        "restore the video file (truncated or corrupt)",
+                    );
+                    continue;
+                }
+            };
+            if (probe.pts.len() as i64) < end {
+                rep.err(
+                    "video-frames",
+                    file.clone(),
+                    format!(
+                        "has {} frames but the episodes reference {end}",
+                        probe.pts.len()
+                    ),
+                    "re-encode the video with every frame, or fix from/to_timestamp",
+                );
+            } else if probe.pts.len() as i64 > end {
+                rep.warn(
+                    "video-frames",
+                    file.clone(),
+                    format!(
+                        "has {} frames, {} more than referenced",
+                        probe.pts.len(),
+                        probe.pts.len() as i64 - end
+                    ),
+                    "harmless, but lerobot writes exactly the referenced frames",
+                );
+            }
+            let step = 1.0 / fps;
+            if let Some(w) = probe
+                .pts
+                .windows(2)
+                .find(|w| !((w[1] - w[0] - step).abs() <= 1e-4))
+            {
+                rep.err(
+                    "video-pts",
+                    file.clone(),
+                    format!(
+                        "frame times jump from {:.4} to {:.4} s (want steps of 1/fps = {step:.4})",
+                        w[0], w[1]
+                    ),
+                    "encode at constant frame rate with pts k/fps",
+                );
+            }
+            if let Some(first) = probe.pts.first() {
+                if first.abs() > 1e-4 {
+                    rep.err(
+                        "video-pts",
+                        file.clone(),
+                        format!("first frame at {first:.4} s, not 0"),
+                        "encode with pts starting at 0",
+                    );
+                }
+            }
+            let declared = feat
+                .info
+                .as_ref()
+                .and_then(|v| v.get("video.codec"))
+                .and_then(Value::as_str);
+            if let Some(d) = declared {
+                if d != probe.codec {
+                    rep.err(
+                        "video-codec",
+                        INFO,
+                        format!(
+                            "'{}' declares video.codec {d:?} but {file} is {:?}",
+                            feat.key, probe.codec
+                        ),
+                        format!("set video.codec to the canonical name {:?}", probe.codec),
+                    );
+                }
+            }
+            if probe.pix_fmt != "yuv420p" {
+                rep.warn(
+                    "video-pix-fmt",
+                    file.clone(),
+                    format!("pixel format {}, lerobot writes yuv420p", probe.pix_fmt),
+                    "re-encode with -pix_fmt yuv420p",
+                );
+            }
+            if let Some((h, w)) = feat.frame_size() {
+                if probe.width as usize != w || probe.height as usize != h {
+                    rep.err(
+                        "video-size",
+                        file.clone(),
+                        format!(
+                            "is {}x{} but info.json says {w}x{h}",
+                            probe.width, probe.height
+                        ),
+                        "fix the feature's shape in info.json",
+                    );
+                }
+            }
+        }
+    }
+}

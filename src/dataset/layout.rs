@@ -1,0 +1,260 @@
+//! Every path of a LeRobot v3.0 dataset folder in one place: the `meta/` files, lerobot's data, video
+//! and episodes templates (and the one function that fills them), untether's own `.untether/` state
+//! names, the parquet listing and the default folder of a session. Imports nothing above `error`.
+
+use super::error::DatasetError;
+use std::path::{Path, PathBuf};
+
+pub const CODEBASE_VERSION: &str = "v3.0";
+pub const INFO: &str = "meta/info.json";
+pub const TASKS: &str = "meta/tasks.parquet";
+pub const STATS: &str = "meta/stats.json";
+pub const EPISODES_DIR: &str = "meta/episodes";
+pub const META_DIR: &str = "meta";
+pub const DATA_DIR: &str = "data";
+pub const VIDEOS_DIR: &str = "videos";
+pub const DATA_PATH: &str = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
+pub const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
+pub const EPISODES_PATH: &str =
+    "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet";
+
+/// The five features every lerobot dataset has, in lerobot's order.
+pub const DEFAULT_FEATURES: [&str; 5] = [
+    "timestamp",
+    "frame_index",
+    "episode_index",
+    "index",
+    "task_index",
+];
+
+/// Folder (inside a dataset) for untether's own state: the take being recorded, the commit journal, the
+/// label sidecar, the lock. The lerobot loader only looks at `meta/`, `data/` and `videos/`.
+pub const STATE_DIR: &str = ".untether";
+/// The journal of a commit in progress (inside `STATE_DIR`).
+pub const JOURNAL: &str = "journal.json";
+pub const TAKE_DIR: &str = "take";
+pub const UNDO_DIR: &str = "undo";
+pub const UNDO_JOURNAL: &str = "undo.json";
+pub const SIDECAR: &str = "episodes.json";
+pub const LOCK: &str = "lock";
+
+/// The paths of one dataset folder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Layout {
+    pub root: PathBuf,
+}
+
+impl Layout {
+    pub fn new(root: &Path) -> Layout {
+        Layout {
+            root: root.to_path_buf(),
+        }
+    }
+    pub fn info_json(&self) -> PathBuf {
+        self.root.join(INFO)
+    }
+    pub fn tasks(&self) -> PathBuf {
+        self.root.join(TASKS)
+    }
+    pub fn stats(&self) -> PathBuf {
+        self.root.join(STATS)
+    }
+    pub fn episodes_dir(&self) -> PathBuf {
+        self.root.join(EPISODES_DIR)
+    }
+    pub fn data_dir(&self) -> PathBuf {
+        self.root.join(DATA_DIR)
+    }
+    pub fn videos_dir(&self) -> PathBuf {
+        self.root.join(VIDEOS_DIR)
+    }
+    /// A data file, from info.json's `data_path` template.
+    pub fn data_file(&self, template: &str, chunk: u64, file: u64) -> PathBuf {
+        self.root.join(format_template(template, "", chunk, file))
+    }
+    /// A video file, from info.json's `video_path` template (lerobot's when there is none).
+    pub fn video_file(&self, template: Option<&str>, key: &str, chunk: u64, file: u64) -> PathBuf {
+        self.root.join(format_template(
+            template.unwrap_or(VIDEO_PATH),
+            key,
+            chunk,
+            file,
+        ))
+    }
+    /// `.untether/`
+    pub fn state_dir(&self) -> PathBuf {
+        self.root.join(STATE_DIR)
+    }
+    /// `.untether/<name>`
+    pub fn state(&self, name: &str) -> PathBuf {
+        self.state_dir().join(name)
+    }
+}
+
+/// Expand lerobot's path templates: `{chunk_index:03d}`, `{file_index:03d}`, `{video_key}` (any
+/// zero-padded width; unknown placeholders are kept as they are).
+pub fn format_template(template: &str, video_key: &str, chunk: u64, file: u64) -> String {
+    let mut out = String::new();
+    let mut rest = template;
+    while let Some(open) = rest.find('{') {
+        out.push_str(&rest[..open]);
+        let Some(close) = rest[open..].find('}') else {
+            out.push_str(&rest[open..]);
+            return out;
+        };
+        let inner = &rest[open + 1..open + close];
+        let (name, fmt) = match inner.split_once(':') {
+            Some((n, f)) => (n, f),
+            None => (inner, ""),
+        };
+        let value = match name {
+            "chunk_index" | "episode_chunk" => Some(chunk),
+            "file_index" => Some(file),
+            _ => None,
+        };
+        match (name, value) {
+            ("video_key", _) => out.push_str(video_key),
+            (_, Some(v)) => {
+                let width: usize = fmt
+                    .trim_start_matches('0')
+                    .trim_end_matches('d')
+                    .parse()
+                    .unwrap_or(0);
+                out.push_str(&format!("{v:0width$}"));
+            }
+            _ => out.push_str(&rest[open..=open + close]),
+        }
+        rest = &rest[open + close + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Files matching `dir/*/*.parquet`, sorted by path (lerobot's order).
+pub fn parquet_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let Ok(chunks) = std::fs::read_dir(dir) else {
+        return out;
+    };
+    for c in chunks.flatten() {
+        let p = c.path();
+        if !p.is_dir() {
+            continue;
+        }
+        if let Ok(files) = std::fs::read_dir(&p) {
+            for f in files.flatten() {
+                let fp = f.path();
+                if fp.extension().and_then(|e| e.to_str()) == Some("parquet") {
+                    out.push(fp);
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// (chunk, file) numbers from `.../chunk-XXX/file-YYY.ext`.
+pub fn chunk_file_of(path: &Path) -> (u64, u64) {
+    let num = |s: Option<&std::ffi::OsStr>, prefix: &str| {
+        s.and_then(|x| x.to_str())
+            .and_then(|x| x.split('.').next())
+            .and_then(|x| x.strip_prefix(prefix))
+            .and_then(|x| x.parse().ok())
+            .unwrap_or(0)
+    };
+    let file = num(path.file_name(), "file-");
+    let chunk = num(path.parent().and_then(Path::file_name), "chunk-");
+    (chunk, file)
+}
+
+/// The default folder for a session without `--dataset`: `$XDG_DATA_HOME/untether/datasets/<timestamp>`.
+pub fn default_dataset_dir(now_unix_s: u64) -> PathBuf {
+    let base = std::env::var_os("XDG_DATA_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/share")))
+        .unwrap_or_else(|| PathBuf::from("."));
+    base.join("untether")
+        .join("datasets")
+        .join(utc_stamp(now_unix_s))
+}
+
+/// Creates a fresh, empty default dataset folder for a session started at `now_unix_s`: the timestamped
+/// name, or `-2`, `-3`, … after it when that exists already (two sessions started in the same second
+/// must never share a folder). `create_dir` is atomic, so concurrent sessions cannot pick the same one.
+pub fn reserve_default_dataset_dir(now_unix_s: u64) -> Result<PathBuf, DatasetError> {
+    let first = default_dataset_dir(now_unix_s);
+    let parent = first
+        .parent()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&parent).map_err(|e| DatasetError::io("create folder", &parent, e))?;
+    for n in 1..1000 {
+        let dir = if n == 1 {
+            first.clone()
+        } else {
+            PathBuf::from(format!("{}-{n}", first.display()))
+        };
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(DatasetError::io("create folder", &dir, e)),
+        }
+    }
+    Err(DatasetError::invalid(
+        &parent,
+        "a thousand dataset folders already exist for this second",
+        "pass --dataset DIR",
+    ))
+}
+
+/// `YYYYMMDD-HHMMSS` in UTC (civil-from-days, no time crate needed).
+pub fn utc_stamp(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let rem = unix_s % 86_400;
+    let (h, m, s) = (rem / 3600, (rem % 3600) / 60, rem % 60);
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let mo = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + if mo <= 2 { 1 } else { 0 };
+    format!("{y:04}{mo:02}{d:02}-{h:02}{m:02}{s:02}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn templates_expand_like_python_format() {
+        assert_eq!(
+            format_template(VIDEO_PATH, "cam", 1, 12),
+            "videos/cam/chunk-001/file-012.mp4"
+        );
+        assert_eq!(
+            format_template(DATA_PATH, "", 0, 12),
+            "data/chunk-000/file-012.parquet"
+        );
+        assert_eq!(format_template("a{unknown}b{", "", 0, 0), "a{unknown}b{");
+    }
+
+    #[test]
+    fn chunk_and_file_from_path() {
+        assert_eq!(
+            chunk_file_of(Path::new("data/chunk-002/file-010.parquet")),
+            (2, 10)
+        );
+    }
+
+    #[test]
+    fn utc_stamp_known_dates() {
+        assert_eq!(utc_stamp(0), "19700101-000000");
+        assert_eq!(utc_stamp(951_782_400), "20000229-000000");
+        assert_eq!(utc_stamp(1_797_163_200 + 3661), "20261213-130101");
+    }
+}
