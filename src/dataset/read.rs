@@ -5,7 +5,9 @@
 //! shows at once. Per-episode data is loaded on demand from the one data file and the row groups
 //! that hold the episode. Camera frames come from ffmpeg (video) or the PNG bytes stored in the
 //! data parquet (image). Nothing here panics on malformed data: every failure is a [`DatasetError`]
-//! naming the file and what to do. This module never writes.
+//! naming the file and what to do. This module never writes. It reads into the one model of `meta`
+//! (`Info` parsed with `Parse::Lenient`, `EpisodeMeta` without stats) through `columns` and `layout`;
+//! what review reads of an episode is an [`EpisodeSeries`].
 
 use arrow_array::RecordBatch;
 use parquet::file::statistics::Statistics;
