@@ -12,7 +12,6 @@ use super::error::DatasetError;
 use arrow_array::cast::AsArray;
 use arrow_array::types::{Float32Type, Float64Type};
 use arrow_array::{downcast_integer, Array, ArrayRef, ArrowPrimitiveType, RecordBatch};
-use arrow_buffer::ArrowNativeType;
 use arrow_schema::{DataType, Field, FieldRef};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ProjectionMask;
@@ -86,13 +85,18 @@ pub fn column<'a>(
 
 // ------------------------------------------------------------------------------------------ lenient
 
-/// The values of an integer column of any width, as i64 (None for other types).
-fn integers(a: &dyn Array) -> Option<Vec<Option<i64>>> {
-    fn collect<T: ArrowPrimitiveType>(a: &dyn Array) -> Option<Vec<Option<i64>>> {
+/// The values of an integer column of any width, widened to i128 so that every i8..u64 value is exact
+/// (None for other types). `ints` then wraps u64 above i64::MAX like `as i64` and `floats` takes the
+/// exact value, so odd data stays visible to check and review instead of turning into nulls.
+fn integers(a: &dyn Array) -> Option<Vec<Option<i128>>> {
+    fn collect<T: ArrowPrimitiveType>(a: &dyn Array) -> Option<Vec<Option<i128>>>
+    where
+        T::Native: Into<i128>,
+    {
         Some(
             a.as_primitive_opt::<T>()?
                 .iter()
-                .map(|v| v.and_then(ArrowNativeType::to_i64))
+                .map(|v| v.map(Into::into))
                 .collect(),
         )
     }
@@ -115,7 +119,7 @@ pub fn ints(a: &dyn Array) -> Option<Vec<Option<i64>>> {
                 .map(|x| x.filter(|f| f.is_finite()).map(|f| f.round() as i64))
                 .collect()
         }),
-        _ => integers(a),
+        _ => integers(a).map(|v| v.into_iter().map(|x| x.map(|i| i as i64)).collect()),
     }
 }
 
@@ -277,7 +281,7 @@ pub fn cell_json(a: &dyn Array, r: usize) -> Value {
     }
     let one = a.slice(r, 1);
     if let Some(v) = integers(one.as_ref()) {
-        return v[0].map(Value::from).unwrap_or(Value::Null);
+        return v[0].map(|i| Value::from(i as i64)).unwrap_or(Value::Null);
     }
     if let Some(v) = floats(one.as_ref()) {
         return v[0].map(Value::from).unwrap_or(Value::Null);
@@ -321,9 +325,10 @@ pub fn cell_json(a: &dyn Array, r: usize) -> Value {
 /// Integer column values (int64 or int32 only).
 pub fn strict_ints(a: &dyn Array, path: &Path, name: &str) -> Result<Vec<i64>, DatasetError> {
     match (a.data_type(), integers(a)) {
-        (DataType::Int64 | DataType::Int32, Some(v)) => {
-            Ok(v.into_iter().map(Option::unwrap_or_default).collect())
-        }
+        (DataType::Int64 | DataType::Int32, Some(v)) => Ok(v
+            .into_iter()
+            .map(|x| x.unwrap_or_default() as i64)
+            .collect()),
         (other, _) => Err(DatasetError::invalid(
             path,
             format!("column {name:?} is {other}, expected int64"),
@@ -419,6 +424,21 @@ mod tests {
         let f = arrow_array::Float32Array::from(vec![1.6, f32::NAN]);
         assert_eq!(ints(&f), Some(vec![Some(2), None]));
         assert_eq!(ints(&StringArray::from(vec!["x"])), None);
+    }
+
+    #[test]
+    fn unsigned_beyond_i64_stays_visible() {
+        // As before the fold: `ints` wraps like `as i64` (a negative index check reports), `floats`
+        // keeps the exact value; neither turns the row into a null.
+        let a = arrow_array::UInt64Array::from(vec![Some(u64::MAX), Some(7), None]);
+        assert_eq!(ints(&a), Some(vec![Some(-1), Some(7), None]));
+        assert_eq!(
+            floats(&a),
+            Some(vec![Some(u64::MAX as f64), Some(7.0), None])
+        );
+        assert_eq!(cell_json(&a, 0), serde_json::json!(-1));
+        let n = arrow_array::Int64Array::from(vec![-3]);
+        assert_eq!(ints(&n), Some(vec![Some(-3)]));
     }
 
     #[test]

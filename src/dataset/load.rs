@@ -7,25 +7,18 @@ use super::columns::{
 };
 use super::error::DatasetError;
 use super::layout::{parquet_files, Layout};
-use super::meta::{EpisodeFrames, EpisodeMeta, Info, Values, VideoLoc};
+use super::meta::{EpisodeFrames, EpisodeMeta, Info, Parse, Values, VideoLoc};
 use super::read::read_tasks;
 use super::stats::{FeatureStats, QUANTILES};
 use arrow_array::cast::AsArray;
 use arrow_schema::DataType;
 use std::path::Path;
 
-/// Tasks in task_index order (`read::read_tasks`, which must give exactly 0..N-1).
+/// Tasks in task_index order (`read::read_tasks` in `Parse::Strict`: exactly 0..N-1).
 pub fn tasks_in_order(dir: &Path) -> Result<Vec<String>, DatasetError> {
-    let path = Layout::new(dir).tasks();
-    let tasks = read_tasks(&path)?;
-    if tasks.keys().enumerate().any(|(i, &k)| k != i as i64) {
-        return Err(DatasetError::invalid(
-            &path,
-            "task_index values are not 0..N-1",
-            "run `untether dataset check`; the tasks file was edited by another tool",
-        ));
-    }
-    Ok(tasks.into_values().collect())
+    Ok(read_tasks(&Layout::new(dir).tasks(), Parse::Strict)?
+        .into_values()
+        .collect())
 }
 
 /// Every episode row, in episode order, with the stats of every feature that has them.
@@ -237,4 +230,95 @@ pub fn read_data_file(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arrow_array::{ArrayRef, Int64Array, RecordBatch, StringArray};
+    use parquet::arrow::ArrowWriter;
+    use std::sync::Arc;
+
+    fn tasks_file(cols: Vec<(&str, ArrayRef)>) -> (tempfile::TempDir, std::path::PathBuf) {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().to_path_buf();
+        std::fs::create_dir_all(dir.join("meta")).unwrap();
+        let b = RecordBatch::try_from_iter(cols).unwrap();
+        let f = std::fs::File::create(dir.join("meta/tasks.parquet")).unwrap();
+        let mut w = ArrowWriter::try_new(f, b.schema(), None).unwrap();
+        w.write(&b).unwrap();
+        w.close().unwrap();
+        (tmp, dir)
+    }
+
+    fn ints(v: Vec<i64>) -> ArrayRef {
+        Arc::new(Int64Array::from(v))
+    }
+
+    fn strs(v: Vec<&str>) -> ArrayRef {
+        Arc::new(StringArray::from(v))
+    }
+
+    #[test]
+    fn strict_tasks_come_in_index_order() {
+        let (_t, dir) = tasks_file(vec![
+            ("task_index", ints(vec![1, 0])),
+            ("task", strs(vec!["b", "a"])),
+        ]);
+        assert_eq!(tasks_in_order(&dir).unwrap(), vec!["a", "b"]);
+    }
+
+    #[test]
+    fn strict_tasks_reject_a_repeated_task_index() {
+        // 0, 1, 1 has every index of 0..2 but three rows: not what lerobot writes.
+        let (_t, dir) = tasks_file(vec![
+            ("task_index", ints(vec![0, 1, 1])),
+            ("task", strs(vec!["a", "b", "c"])),
+        ]);
+        let e = tasks_in_order(&dir).unwrap_err().to_string();
+        assert!(e.contains("tasks.parquet: task_index values are not 0..N-1; run `untether dataset check`; the tasks file was edited by another tool"), "{e}");
+    }
+
+    #[test]
+    fn strict_tasks_name_the_broken_column() {
+        let (_t, dir) = tasks_file(vec![("task", strs(vec!["a"]))]);
+        let e = tasks_in_order(&dir).unwrap_err().to_string();
+        assert!(e.contains("tasks.parquet: column \"task_index\" is missing; the file was not written by lerobot v3.0 (or untether); run `untether dataset check`"), "{e}");
+
+        let (_t, dir) = tasks_file(vec![
+            (
+                "task_index",
+                Arc::new(StringArray::from(vec!["0"])) as ArrayRef,
+            ),
+            ("task", strs(vec!["a"])),
+        ]);
+        let e = tasks_in_order(&dir).unwrap_err().to_string();
+        assert!(e.contains("tasks.parquet: column \"task_index\" is Utf8, expected int64; run `untether dataset check`"), "{e}");
+
+        // pandas' index column alone is not enough for the strict reader (the lenient one takes it).
+        let (_t, dir) = tasks_file(vec![
+            ("task_index", ints(vec![0])),
+            ("__index_level_0__", strs(vec!["a"])),
+        ]);
+        let e = tasks_in_order(&dir).unwrap_err().to_string();
+        assert!(e.contains("column \"task\" is missing"), "{e}");
+
+        let (_t, dir) = tasks_file(vec![("task_index", ints(vec![0])), ("task", ints(vec![7]))]);
+        let e = tasks_in_order(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("tasks.parquet: column task is Int64; expected strings"),
+            "{e}"
+        );
+
+        std::fs::write(dir.join("meta/tasks.parquet"), b"not parquet").unwrap();
+        let e = tasks_in_order(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("tasks.parquet: not a readable parquet file ("),
+            "{e}"
+        );
+        assert!(
+            e.contains("restore it from a backup or delete the dataset folder"),
+            "{e}"
+        );
+    }
 }

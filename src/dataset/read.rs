@@ -9,6 +9,7 @@
 //! (`Info` parsed with `Parse::Lenient`, `EpisodeMeta` without stats) through `columns` and `layout`;
 //! what review reads of an episode is an [`EpisodeSeries`].
 
+use arrow_array::cast::AsArray;
 use arrow_array::RecordBatch;
 use parquet::file::statistics::Statistics;
 use serde_json::Value;
@@ -16,7 +17,8 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::columns::{
-    batch_floats, batch_ints, binary_at, open_parquet, read_columns, series, string_lists, Series,
+    batch_floats, batch_ints, binary_at, column, open_parquet, read_batches, read_columns, series,
+    strict_ints, string_lists, Series,
 };
 use super::error::DatasetError;
 use super::layout::{chunk_file_of, parquet_files, Layout};
@@ -76,7 +78,7 @@ impl Dataset {
         }
         let info = Info::parse(&info_path, &read_json(&info_path)?, Parse::Lenient)?;
         let mut warnings = Vec::new();
-        let tasks = match read_tasks(&layout.tasks()) {
+        let tasks = match read_tasks(&layout.tasks(), Parse::Lenient) {
             Ok(t) => t,
             Err(e) => {
                 warnings.push(e.to_string());
@@ -412,7 +414,20 @@ fn row_mask(b: &RecordBatch, ep: &EpisodeMeta) -> Vec<bool> {
 }
 
 /// `meta/tasks.parquet` -> task_index -> task.
-pub fn read_tasks(path: &Path) -> Result<BTreeMap<i64, String>, DatasetError> {
+///
+/// `Parse::Lenient` (review, check) takes any integer `task_index` and a utf8 `task` (or pandas'
+/// `__index_level_0__`) column and skips null rows; a repeated task_index keeps its last task.
+/// `Parse::Strict` (resume, delete, `dataset info`) wants exactly what lerobot writes: an int64/int32
+/// `task_index` and a utf8 `task` column whose indices are exactly 0..N-1 (no repeats), and fails
+/// with a message naming the file otherwise.
+pub fn read_tasks(path: &Path, mode: Parse) -> Result<BTreeMap<i64, String>, DatasetError> {
+    match mode {
+        Parse::Lenient => read_tasks_lenient(path),
+        Parse::Strict => read_tasks_strict(path),
+    }
+}
+
+fn read_tasks_lenient(path: &Path) -> Result<BTreeMap<i64, String>, DatasetError> {
     let batches = read_columns(path, &["task_index", "task", "__index_level_0__"], None)?;
     let mut out = BTreeMap::new();
     for b in &batches {
@@ -441,6 +456,35 @@ pub fn read_tasks(path: &Path) -> Result<BTreeMap<i64, String>, DatasetError> {
         }
     }
     Ok(out)
+}
+
+fn read_tasks_strict(path: &Path) -> Result<BTreeMap<i64, String>, DatasetError> {
+    let mut rows: Vec<(i64, String)> = Vec::new();
+    for b in read_batches(path)? {
+        let idx = strict_ints(column(&b, "task_index", path)?.as_ref(), path, "task_index")?;
+        let task = column(&b, "task", path)?;
+        let strings: Vec<String> = if let Some(s) = task.as_string_opt::<i32>() {
+            s.iter().map(|s| s.unwrap_or("").to_string()).collect()
+        } else if let Some(s) = task.as_string_opt::<i64>() {
+            s.iter().map(|s| s.unwrap_or("").to_string()).collect()
+        } else {
+            return Err(DatasetError::invalid(
+                path,
+                format!("column task is {}", task.data_type()),
+                "expected strings",
+            ));
+        };
+        rows.extend(idx.into_iter().zip(strings));
+    }
+    rows.sort_by_key(|r| r.0);
+    if rows.iter().enumerate().any(|(i, r)| r.0 != i as i64) {
+        return Err(DatasetError::invalid(
+            path,
+            "task_index values are not 0..N-1",
+            "run `untether dataset check`; the tasks file was edited by another tool",
+        ));
+    }
+    Ok(rows.into_iter().collect())
 }
 
 /// The bookkeeping columns of one `meta/episodes/*/*.parquet` (never the stats columns).

@@ -3,6 +3,7 @@
 use super::InfoDoc;
 use super::{read_all, schema_meta_json, Report};
 use crate::dataset::layout::{Layout, INFO, TASKS};
+use crate::dataset::meta::Parse;
 use crate::dataset::read;
 use arrow_schema::DataType;
 use std::collections::BTreeMap;
@@ -58,7 +59,7 @@ pub(super) fn check_tasks(rep: &mut Report, root: &Path, info: &InfoDoc) -> BTre
             "rewrite it from pandas with the task as index (df.set_index(\"task\").to_parquet(...)) or with untether's writer",
         );
     }
-    match read::read_tasks(&path) {
+    match read::read_tasks(&path, Parse::Lenient) {
         Ok(t) => tasks = t,
         Err(e) => rep.err("tasks-columns", f, e.to_string(), "rewrite tasks.parquet"),
     }
