@@ -131,7 +131,7 @@ fn recorder_for(
     lossless: bool,
     ros_cameras: Option<Vec<(String, u32, u32)>>,
 ) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
-    use crate::dataset::{reserve_default_dataset_dir, Recorder, RecorderConfig};
+    use crate::recorder::{reserve_default_dataset_dir, Recorder, RecorderConfig};
     let dir = match (&args.dataset, default_dir) {
         (Some(d), _) => d.clone(),
         (None, true) => {

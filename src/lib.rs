@@ -11,6 +11,7 @@ pub mod cli;
 pub mod dataset;
 pub mod input;
 pub mod kinematics;
+pub mod recorder;
 pub mod review;
 pub mod robot;
 pub mod runtime;

@@ -5,9 +5,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, OnceLock};
+use untether::dataset::delete_episodes;
 use untether::dataset::load::{read_batches, read_episodes, read_tasks};
 use untether::dataset::meta::Info;
-use untether::dataset::{delete_episodes, Recorder, RecorderConfig};
+use untether::dataset::sidecar::EpisodeLabel;
+use untether::recorder::{Recorder, RecorderConfig};
 use untether::robot::CameraFrame;
 use untether::runtime::{RecorderCommand, RecorderSink, TickRecord};
 
@@ -193,7 +195,7 @@ fn recording_round_trip_with_discards_resume_labels_and_delete() {
     wait_saved(&rec, 2);
     rec.send(RecorderCommand::Label {
         episode: 1,
-        label: "failure".into(),
+        label: EpisodeLabel::Failure,
     });
     let stats = rec.finish();
     assert_eq!(stats.dropped_frames, 0);
@@ -547,5 +549,63 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
         String::from_utf8_lossy(&bad.stderr).contains("no episode 7"),
         "{}",
         String::from_utf8_lossy(&bad.stderr)
+    );
+}
+
+/// The console's recorder and `untether review` keep one notes file (`.untether/episodes.json`, one
+/// type): a label set while recording shows in review; a label and decision set in review show in the
+/// console's episode list.
+#[test]
+fn console_and_review_share_one_notes_file() {
+    use untether::dataset::read::Dataset;
+    use untether::dataset::sidecar::{Decision, EpisodeFlag, Sidecar};
+    use untether::review::{update, Effect, Msg};
+    use untether::ui::{Key, Keymap, Theme};
+
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("notes");
+    let (mut rec, _) = Recorder::start(config(&dir, "pick up the tube from the rack")).unwrap();
+    take(&mut rec, "", 0, 12);
+    wait_saved(&rec, 1);
+    take(&mut rec, "", 100, 12);
+    wait_saved(&rec, 2);
+    rec.send(RecorderCommand::Label {
+        episode: 0,
+        label: EpisodeLabel::Success,
+    });
+    rec.finish();
+
+    // Review reads the recorder's label through its own loader.
+    let ds = Dataset::open(&dir).unwrap();
+    let sc = Sidecar::load(&dir).unwrap();
+    let mut app = untether::review::run::new_app(&ds, sc, Keymap::default_keymap(), Theme::dark());
+    assert_eq!(app.sidecar.get(0).unwrap().label, "success");
+
+    // Review labels and marks episode 1; its executor saves the same file.
+    let mut press = |k: &str| update(&mut app, Msg::Key(Key::parse(k).unwrap()));
+    press("j");
+    press("f");
+    let fx = press("d");
+    let Some(Effect::SaveSidecar(s)) = fx.first() else {
+        panic!("{fx:?}")
+    };
+    s.save_if_needed(&dir).unwrap();
+    assert!(!Sidecar::legacy_review_path(&dir).exists());
+
+    let (rec, _) = Recorder::start(config(&dir, "pick up the tube from the rack")).unwrap();
+    let rows = rec.snapshot().episodes;
+    assert_eq!(rows[0].label, "success");
+    assert_eq!(rows[1].label, "failure");
+    assert!(
+        rows[1].flags.contains(&EpisodeFlag::MarkedForDeletion),
+        "{:?}",
+        rows[1].flags
+    );
+    drop(rec);
+    let notes = Sidecar::load(&dir).unwrap();
+    assert_eq!(notes.get(1).unwrap().decision, Some(Decision::Delete));
+    assert!(
+        notes.get(1).unwrap().rate_hz.is_some(),
+        "the recorder's rate is kept"
     );
 }

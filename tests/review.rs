@@ -596,8 +596,8 @@ fn check_cli_exit_codes_and_json() {
 use crossterm::event::KeyCode;
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
+use untether::dataset::sidecar::{Decision, Sidecar};
 use untether::review::app::{update, Effect, Loaded, Mode, Msg, ReviewApp, View};
-use untether::review::sidecar::{Decision, Sidecar};
 use untether::review::view::{render, Images};
 use untether::ui::{Key, Keymap, Theme};
 
@@ -1062,4 +1062,54 @@ fn our_own_recording_checks_clean_and_reviews() {
     }
     let metrics = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
     assert_eq!(metrics.len(), 2);
+}
+
+/// Opening a dataset writes nothing into it; an old `<name>.review.json` beside it is merged into
+/// the one notes file on the first save and not read after that.
+#[test]
+fn review_migrates_an_old_review_json_once_and_only_writes_decisions() {
+    let (_tmp, dir) = temp_copy("golden");
+    let legacy = Sidecar::legacy_review_path(&dir);
+    assert_eq!(legacy, dir.with_file_name("golden.review.json"));
+    let sc = Sidecar::load(&dir).unwrap();
+    assert!(sc.is_empty());
+    sc.save_if_needed(&dir).unwrap();
+    assert!(
+        !dir.join(".untether").exists(),
+        "opening wrote into the dataset"
+    );
+
+    std::fs::write(
+        &legacy,
+        r#"{"version":1,"episodes":{"2":{"decision":"needs_review","note":"blurry"}}}"#,
+    )
+    .unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    let mut app = untether::review::run::new_app(
+        &ds,
+        Sidecar::load(&dir).unwrap(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    );
+    assert_eq!(
+        app.sidecar.get(2).unwrap().decision,
+        Some(Decision::NeedsReview)
+    );
+    let fx = key(&mut app, "a");
+    let Some(Effect::SaveSidecar(s)) = fx.first() else {
+        panic!("{fx:?}")
+    };
+    s.save_if_needed(&dir).unwrap();
+    std::fs::write(
+        &legacy,
+        r#"{"version":1,"episodes":{"2":{"note":"changed later"}}}"#,
+    )
+    .unwrap();
+    let again = Sidecar::load(&dir).unwrap();
+    assert_eq!(again.get(0).unwrap().decision, Some(Decision::Keep));
+    assert_eq!(
+        again.get(2).unwrap().note,
+        "blurry",
+        "the new file is authoritative"
+    );
 }

@@ -252,6 +252,7 @@ mod screens {
     use ratatui::buffer::Buffer;
     use ratatui::style::{Color, Modifier};
     use ratatui::Terminal;
+    use untether::dataset::sidecar::EpisodeFlag;
     use untether::input::keyboard::KeyMode;
     use untether::input::{DeviceState, DeviceStatus};
     use untether::robot::StreamHealth;
@@ -470,7 +471,11 @@ mod screens {
                     String::new()
                 },
                 rate_hz: 50.0,
-                flags: if i == 4 { vec!["slow".into()] } else { vec![] },
+                flags: if i == 4 {
+                    vec![EpisodeFlag::Slow]
+                } else {
+                    vec![]
+                },
             })
             .collect();
         s.devices[0].state = DeviceState::Connected;

@@ -6,7 +6,8 @@
 
 use super::load::{read_data_file, read_episodes, read_tasks};
 use super::meta::{EpisodeMeta, Info, VideoLoc};
-use super::repair::{self, Sidecar};
+use super::repair;
+use super::sidecar::Sidecar;
 use super::video::{probe, reencode_frames, VideoConfig};
 use super::write::{DatasetWriter, EpisodeData};
 use super::{DatasetError, STATE_DIR};
@@ -96,7 +97,8 @@ pub fn delete_locked(
         }
     };
     // The labels travel with their episodes.
-    let sidecar = Sidecar::load(dir)?.renumbered(&deleted);
+    let mut sidecar = Sidecar::load(dir)?;
+    sidecar.renumber_after_delete(&deleted);
     sidecar.save(&build)?;
     swap_into_place(&build, &final_dir, out.is_none())?;
     progress(1.0);

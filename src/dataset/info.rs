@@ -2,7 +2,7 @@
 
 use super::load::{read_episodes, read_tasks};
 use super::meta::Info;
-use super::repair::Sidecar;
+use super::sidecar::Sidecar;
 use super::DatasetError;
 use serde::Serialize;
 use std::path::Path;
@@ -106,10 +106,10 @@ pub fn summarize(dir: &Path) -> Result<DatasetSummary, DatasetError> {
                     length: e.length,
                     duration_s: e.length as f64 / fps,
                     tasks: e.tasks.clone(),
+                    marked_delete: note.marked_delete(),
                     label: note.label,
                     rate_hz: note.rate_hz,
-                    flags: note.flags,
-                    marked_delete: note.marked_delete,
+                    flags: note.flags.iter().map(ToString::to_string).collect(),
                 }
             })
             .collect(),

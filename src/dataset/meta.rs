@@ -1,5 +1,5 @@
 //! Typed LeRobot v3.0 metadata: `meta/info.json` (features in their file order), the episode rows of
-//! `meta/episodes/…parquet`, and the robot's feature set (SPEC §4). Pure data + JSON; parquet lives in
+//! `meta/episodes/…parquet` and the video feature block (SPEC §4). Pure data + JSON; parquet lives in
 //! `write`. Unknown info.json keys are kept so a rewrite (delete) does not lose them.
 
 use super::stats::FeatureStats;
@@ -290,85 +290,6 @@ impl EpisodeMeta {
     }
 }
 
-/// The joint names of `observation.state`, `observation.velocity`, `observation.effort` and `action`.
-pub fn joint_names() -> Vec<String> {
-    const JOINTS: [&str; 7] = [
-        "waist",
-        "shoulder",
-        "elbow",
-        "forearm_roll",
-        "wrist_angle",
-        "wrist_rotate",
-        "gripper",
-    ];
-    ["left", "right"]
-        .iter()
-        .flat_map(|side| JOINTS.iter().map(move |j| format!("{side}_{j}")))
-        .collect()
-}
-
-fn float_feature(names: Vec<String>) -> Feature {
-    Feature {
-        dtype: "float32".into(),
-        shape: vec![names.len()],
-        names: serde_json::json!(names),
-        info: None,
-    }
-}
-
-/// The recorded features for a Mobile ALOHA (SPEC §4), cameras in `cameras` order.
-pub fn robot_features(
-    cameras: &[(String, u32, u32)],
-    fps: u32,
-    video: &super::VideoConfig,
-) -> Features {
-    let joints = joint_names();
-    let mut f = vec![
-        (
-            "observation.state".to_string(),
-            float_feature(joints.clone()),
-        ),
-        (
-            "observation.velocity".to_string(),
-            float_feature(joints.clone()),
-        ),
-        (
-            "observation.effort".to_string(),
-            float_feature(joints.clone()),
-        ),
-        ("action".to_string(), float_feature(joints)),
-        (
-            "observation.base_cmd".to_string(),
-            float_feature(vec!["linear_x".into(), "angular_z".into()]),
-        ),
-        (
-            "observation.base_odom".to_string(),
-            float_feature(vec!["linear_x".into(), "angular_z".into()]),
-        ),
-    ];
-    for (name, w, h) in cameras {
-        f.push((camera_key(name), video_feature(*w, *h, fps, video)));
-    }
-    f.push(("timestamp".into(), scalar("float32")));
-    for k in ["frame_index", "episode_index", "index", "task_index"] {
-        f.push((k.into(), scalar("int64")));
-    }
-    Features(f)
-}
-
-pub fn camera_key(camera: &str) -> String {
-    format!("observation.images.{camera}")
-}
-
-fn scalar(dtype: &str) -> Feature {
-    Feature {
-        dtype: dtype.into(),
-        shape: vec![1],
-        names: serde_json::Value::Null,
-        info: None,
-    }
-}
-
 /// A video feature with lerobot's `info` block (canonical codec name).
 pub fn video_feature(width: u32, height: u32, fps: u32, video: &super::VideoConfig) -> Feature {
     Feature {
@@ -407,14 +328,5 @@ mod tests {
             format_path(VIDEO_PATH, "observation.images.cam_high", 1, 2),
             "videos/observation.images.cam_high/chunk-001/file-002.mp4"
         );
-    }
-
-    #[test]
-    fn joint_names_per_spec() {
-        let n = joint_names();
-        assert_eq!(n.len(), 14);
-        assert_eq!(n[0], "left_waist");
-        assert_eq!(n[6], "left_gripper");
-        assert_eq!(n[13], "right_gripper");
     }
 }

@@ -1,12 +1,10 @@
 //! Leftovers of a crash or kill -9, found and repaired when a dataset is opened: an interrupted save is
 //! rolled forward from its journal (or an interrupted undo from its own), the unfinished take and stray
 //! temp files are removed. The dataset ends at its last complete episode; the report says what was done.
-//! Also the per-dataset lock (one untether process per dataset) and the label sidecar.
+//! Also the per-dataset lock (one untether process per dataset). The notes file is `sidecar`.
 
 use super::write::{run_renames, Staged, JOURNAL};
 use super::{DatasetError, STATE_DIR};
-use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -170,92 +168,4 @@ fn remove_tmp_files(dir: &Path) -> Result<usize, DatasetError> {
         }
     }
     Ok(n)
-}
-
-/// What untether keeps per episode beside the dataset (lerobot never reads it): operator label,
-/// deletion mark, the measured recording rate.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeNote {
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub label: String,
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub marked_delete: bool,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rate_hz: Option<f64>,
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub flags: Vec<String>,
-}
-
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct Sidecar {
-    pub episodes: BTreeMap<u64, EpisodeNote>,
-}
-
-impl Sidecar {
-    pub fn path(dir: &Path) -> PathBuf {
-        dir.join(STATE_DIR).join(SIDECAR)
-    }
-
-    /// A missing sidecar is empty; a broken one is an error naming the file.
-    pub fn load(dir: &Path) -> Result<Sidecar, DatasetError> {
-        let path = Sidecar::path(dir);
-        match std::fs::read_to_string(&path) {
-            Ok(text) => {
-                serde_json::from_str(&text).map_err(|source| DatasetError::Json { path, source })
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Sidecar::default()),
-            Err(e) => Err(DatasetError::io("read", &path, e)),
-        }
-    }
-
-    pub fn save(&self, dir: &Path) -> Result<(), DatasetError> {
-        let path = Sidecar::path(dir);
-        let text = serde_json::to_string_pretty(self).map_err(|source| DatasetError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        super::write::write_atomic(&path, text.as_bytes())
-    }
-
-    /// After deleting `deleted`, old episode i becomes i minus the number of deleted ones below it.
-    pub fn renumbered(&self, deleted: &[u64]) -> Sidecar {
-        let mut out = Sidecar::default();
-        for (&i, note) in &self.episodes {
-            if deleted.contains(&i) {
-                continue;
-            }
-            let shift = deleted.iter().filter(|&&d| d < i).count() as u64;
-            out.episodes.insert(i - shift, note.clone());
-        }
-        out
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn sidecar_renumbers_after_delete() {
-        let mut s = Sidecar::default();
-        for i in 0..5 {
-            s.episodes.insert(
-                i,
-                EpisodeNote {
-                    label: format!("e{i}"),
-                    ..Default::default()
-                },
-            );
-        }
-        let r = s.renumbered(&[1, 3]);
-        let labels: Vec<_> = r
-            .episodes
-            .iter()
-            .map(|(i, n)| (*i, n.label.clone()))
-            .collect();
-        assert_eq!(
-            labels,
-            vec![(0, "e0".into()), (1, "e2".into()), (2, "e4".into())]
-        );
-    }
 }

@@ -916,8 +916,10 @@ impl DatasetWriter {
     ) -> Result<&EpisodeMeta, DatasetError> {
         let n = data.len() as u64;
         if n == 0 {
-            return Err(DatasetError::Recorder(
-                "an episode needs at least one frame".into(),
+            return Err(DatasetError::invalid(
+                &self.root,
+                "an episode needs at least one frame",
+                "record at least one frame before saving",
             ));
         }
         let episode_index = self.episodes.len() as u64;
@@ -1018,9 +1020,13 @@ impl DatasetWriter {
         if self.durable {
             self.commit()?;
         }
-        self.episodes
-            .last()
-            .ok_or_else(|| DatasetError::Recorder("episode vanished".into()))
+        self.episodes.last().ok_or_else(|| {
+            DatasetError::invalid(
+                &self.root,
+                "the episode just saved is missing",
+                "run `untether dataset check`",
+            )
+        })
     }
 
     fn close_open_data(&mut self) -> Result<(), DatasetError> {

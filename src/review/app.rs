@@ -3,11 +3,10 @@
 //! here), background results as messages; loading, decoding, saving and deleting leave as
 //! [`Effect`]s for the executor in `run.rs`.
 
-use super::sidecar::{Decision, Sidecar};
 use crate::dataset::check::{Problem, Report, Severity};
 use crate::dataset::metrics::EpisodeMetrics;
 use crate::dataset::read::{EpisodeData, EpisodeMeta, Feature, Frame};
-use crate::ui::action::EpisodeLabel;
+use crate::dataset::sidecar::{Decision, Sidecar};
 use crate::ui::{Action, Context, Key, Keymap, ReviewAction, Theme};
 use crossterm::event::KeyCode;
 
@@ -483,12 +482,7 @@ impl ReviewApp {
                 let Some(e) = self.current_episode_index() else {
                     return vec![];
                 };
-                self.sidecar.edit(e, |n| {
-                    n.label = match l {
-                        EpisodeLabel::Clear => String::new(),
-                        other => other.as_str().to_string(),
-                    }
-                });
+                self.sidecar.edit(e, |n| n.set_label(l));
                 vec![Effect::SaveSidecar(self.sidecar.clone())]
             }
             Action::MarkDelete => self.decide(Decision::Delete),

@@ -3,12 +3,12 @@
 //! All decisions are made in `app::update`; this file only moves data.
 
 use super::app::{update, Effect, Msg, ReviewApp};
-use super::sidecar::{self, Sidecar};
 use super::view::{self, Images};
 use crate::cli::ReviewArgs;
 use crate::dataset::check::{self, CheckOptions};
 use crate::dataset::metrics;
 use crate::dataset::read::{Dataset, EpisodeMeta, Frame};
+use crate::dataset::sidecar::Sidecar;
 use crate::ui::{Key, Keymap, Theme};
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use crossterm::event::{Event, KeyEventKind};
@@ -198,8 +198,7 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), cfg_dir.as_deref())
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut sidecar_path = sidecar::path_for(&args.dir);
-    let sc = Sidecar::load(&sidecar_path).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let sc = Sidecar::load(&args.dir).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut app = new_app(&ds, sc, keymap.value, theme.value);
     for w in [theme.warning, keymap.warning].into_iter().flatten() {
         app.warnings.push(w.to_string());
@@ -261,7 +260,7 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
                             });
                         }
                         Effect::SaveSidecar(s) => {
-                            if let Err(e) = s.save(&sidecar_path) {
+                            if let Err(e) = s.save_if_needed(&dir) {
                                 app.status = e.to_string();
                             }
                         }
@@ -307,7 +306,6 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
                             });
                             if let Some(o) = &args.out {
                                 dir = o.clone();
-                                sidecar_path = sidecar::path_for(o);
                             }
                         }
                     }

@@ -163,9 +163,9 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 Cell::from(e.length.to_string()),
                 Cell::from(format!("{:.1}", e.duration_s(app.fps))),
                 Cell::from(decision.map(|d| d.label()).unwrap_or("")).style(match decision {
-                    Some(super::sidecar::Decision::Delete) => th.style(Role::Halt),
-                    Some(super::sidecar::Decision::NeedsReview) => th.style(Role::Warn),
-                    Some(super::sidecar::Decision::Keep) => th.style(Role::Ok),
+                    Some(crate::dataset::sidecar::Decision::Delete) => th.style(Role::Halt),
+                    Some(crate::dataset::sidecar::Decision::NeedsReview) => th.style(Role::Warn),
+                    Some(crate::dataset::sidecar::Decision::Keep) => th.style(Role::Ok),
                     None => th.style(Role::Dim),
                 }),
                 Cell::from(n.map(|n| n.label.clone()).unwrap_or_default()),

@@ -1,7 +1,8 @@
 //! The link from the control loop to a recorder. The loop builds one `TickRecord` per tick while a take is
-//! active and hands it to a `RecorderSink`, which must never block (the dataset module implements it
+//! active and hands it to a `RecorderSink`, which must never block (`crate::recorder` implements it
 //! with a bounded channel to its own thread).
 
+use crate::dataset::sidecar::EpisodeLabel;
 use crate::robot::CameraFrame;
 use crate::runtime::RecordingSnapshot;
 use std::sync::Arc;
@@ -38,10 +39,10 @@ pub enum RecorderCommand {
     /// Drop the take in progress, or (when idle) the episode saved last, if no take started since.
     Discard,
     SetTask(String),
-    /// Label a saved episode ("success", "failure", or "" to clear); kept in a sidecar.
+    /// Label a saved episode (or clear its label); kept in the dataset's notes (`dataset::sidecar`).
     Label {
         episode: u64,
-        label: String,
+        label: EpisodeLabel,
     },
     /// Mark / unmark a saved episode for deletion (applied with a safe rewrite on `ApplyDeletions`).
     MarkDelete {

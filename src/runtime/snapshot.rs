@@ -1,5 +1,6 @@
 //! What the control loop publishes for the console after each tick (the UI renders only from these).
 
+use crate::dataset::sidecar::EpisodeFlag;
 use crate::input::DeviceStatus;
 use crate::robot::StreamHealth;
 use crate::teleop::{Message, TeleopStatus};
@@ -34,7 +35,7 @@ pub struct EpisodeRow {
     /// Measured recording rate (frames per second of wall time).
     pub rate_hz: f64,
     /// Flags such as "slow" (rate below 90 % of fps), "camera stall", "marked for deletion".
-    pub flags: Vec<String>,
+    pub flags: Vec<EpisodeFlag>,
 }
 
 /// Recorder state as the console shows it.

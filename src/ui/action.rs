@@ -7,24 +7,8 @@ use crate::teleop::{ArmSelection, Axis, Button, CoreAction};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::fmt;
 
-/// A label for a saved episode (review / triage).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum EpisodeLabel {
-    Success,
-    Failure,
-    Clear,
-}
-
-impl EpisodeLabel {
-    /// As stored by the recorder ("" clears).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            EpisodeLabel::Success => "success",
-            EpisodeLabel::Failure => "failure",
-            EpisodeLabel::Clear => "",
-        }
-    }
-}
+/// A label for a saved episode (review / triage): the one label type, kept with the episode notes.
+pub use crate::dataset::sidecar::EpisodeLabel;
 
 /// Everything a binding can run.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -560,7 +560,8 @@ fn draw_episodes(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
                 e.index, e.length, e.duration_s, e.label, e.task
             );
             if !e.flags.is_empty() {
-                text.push_str(&format!(" [{}]", e.flags.join(", ")));
+                let flags: Vec<String> = e.flags.iter().map(ToString::to_string).collect();
+                text.push_str(&format!(" [{}]", flags.join(", ")));
             }
             let text = ellipsize(&text, inner.width as usize);
             let role = if focused && i == cursor {

@@ -12,9 +12,10 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use untether::dataset::{Recorder, RecorderConfig, VideoConfig};
+use untether::dataset::VideoConfig;
 use untether::input::script::ScriptDevice;
 use untether::kinematics::ArmModel;
+use untether::recorder::{Recorder, RecorderConfig};
 use untether::robot::sim::{CAMERAS, HEIGHT, WIDTH};
 use untether::robot::{CameraMode, SimRobot};
 use untether::runtime::{

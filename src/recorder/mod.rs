@@ -3,22 +3,42 @@
 //! dropped whole, so data and video stay aligned, and the take's measured rate shows it). A take
 //! streams: numbers into columns (small), camera frames to one ffmpeg per camera as they arrive, so
 //! memory stays bounded and stopping only waits for the last few frames. Each stop commits the episode
-//! durably (see `write`); the last episode can be discarded in place until the next take starts.
+//! durably (see `dataset::write`); the last episode can be discarded in place until the next take
+//! starts. Also the default dataset folder of a session without `--dataset`.
+//! The session adapter above the `runtime` port it implements and the `dataset` format library it uses.
 //! May not touch: the control loop, the robot, the terminal.
 
-use super::meta::{camera_key, robot_features, Info, VideoLoc};
-use super::repair::{self, DatasetLock, EpisodeNote, RepairReport, Sidecar, TAKE_DIR};
-use super::video::{CameraEncoder, Segment, VideoConfig};
-use super::write::{can_undo, drop_undo, undo_last_commit, DatasetWriter, EpisodeData, Values};
-use super::{DatasetError, STATE_DIR};
+pub mod encoder;
+pub mod features;
+
+use crate::dataset::meta::{Info, VideoLoc};
+use crate::dataset::repair::{self, DatasetLock, RepairReport, TAKE_DIR};
+use crate::dataset::sidecar::{EpisodeFlag, EpisodeNotes, Sidecar};
+use crate::dataset::video::VideoConfig;
+use crate::dataset::write::{
+    can_undo, drop_undo, undo_last_commit, DatasetWriter, EpisodeData, Values,
+};
+use crate::dataset::{DatasetError, STATE_DIR};
+use crate::kinematics::ArmModel;
 use crate::robot::CameraFrame;
 use crate::runtime::{EpisodeRow, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
 use crossbeam_channel::{unbounded, Receiver, Sender};
+use encoder::{CameraEncoder, Segment};
+use features::{camera_key, robot_features};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Instant;
+
+/// What can go wrong while recording: a dataset error (it names the file), or the session itself.
+#[derive(Debug, thiserror::Error)]
+pub enum RecorderError {
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    #[error("recorder: {0}")]
+    Session(String),
+}
 
 /// What the recorder needs to know about the session.
 #[derive(Debug, Clone)]
@@ -29,6 +49,8 @@ pub struct RecorderConfig {
     pub fps: u32,
     /// Camera name, width, height, in `Robot::cameras()` order.
     pub cameras: Vec<(String, u32, u32)>,
+    /// The arm on both sides (its joint names name the joint features).
+    pub arm: ArmModel,
     pub video: VideoConfig,
     pub task: String,
     /// Frames that may wait for the recorder thread before ticks are dropped (bounded memory).
@@ -47,6 +69,7 @@ impl RecorderConfig {
             robot_type: "aloha".into(),
             fps: 50,
             cameras,
+            arm: ArmModel::vx300s(),
             video: VideoConfig::default(),
             task: task.to_string(),
             max_queued_frames: 25,
@@ -60,7 +83,7 @@ impl RecorderConfig {
         Info::new(
             &self.robot_type,
             self.fps,
-            robot_features(&self.cameras, self.fps, &self.video),
+            robot_features(&self.arm, &self.cameras, self.fps, &self.video),
         )
     }
 }
@@ -96,7 +119,7 @@ pub struct Recorder {
 
 impl Recorder {
     /// Open (repairing leftovers of a crash) or create the dataset and start the recorder thread.
-    pub fn start(cfg: RecorderConfig) -> Result<(Recorder, RepairReport), DatasetError> {
+    pub fn start(cfg: RecorderConfig) -> Result<(Recorder, RepairReport), RecorderError> {
         let dir = cfg.dir.clone();
         std::fs::create_dir_all(&dir).map_err(|e| DatasetError::io("create folder", &dir, e))?;
         let is_dataset = dir.join("meta/info.json").exists();
@@ -110,7 +133,8 @@ impl Recorder {
                     &dir,
                     "the folder exists and is not a LeRobot dataset (no meta/info.json)",
                     "pass a new or empty folder to --dataset, or an existing dataset to append to it",
-                ));
+                )
+                .into());
             }
         }
         let lock = repair::lock(&dir)?;
@@ -157,7 +181,7 @@ impl Recorder {
             .name("untether-recorder".into())
             .spawn(move || worker.run(rx))
             .map_err(|e| {
-                DatasetError::Recorder(format!("cannot start the recorder thread: {e}"))
+                RecorderError::Session(format!("cannot start the recorder thread: {e}"))
             })?;
         Ok((
             Recorder {
@@ -357,7 +381,7 @@ impl Worker {
         }
     }
 
-    fn handle(&mut self, cmd: RecorderCommand) -> Result<(), DatasetError> {
+    fn handle(&mut self, cmd: RecorderCommand) -> Result<(), RecorderError> {
         match cmd {
             RecorderCommand::Start { task } => self.start_take(task),
             RecorderCommand::Frame(rec) => self.frame(&rec),
@@ -368,17 +392,12 @@ impl Worker {
                 Ok(())
             }
             RecorderCommand::Label { episode, label } => {
-                if !matches!(label.as_str(), "success" | "failure" | "") {
-                    return Err(DatasetError::Recorder(format!(
-                        "label {label:?} is not one of \"success\", \"failure\" or \"\" (clear)"
-                    )));
-                }
-                self.note(episode)?.label = label;
-                self.sidecar.save(&self.cfg.dir)
+                self.note(episode)?.set_label(label);
+                Ok(self.sidecar.save(&self.cfg.dir)?)
             }
             RecorderCommand::MarkDelete { episode, marked } => {
-                self.note(episode)?.marked_delete = marked;
-                self.sidecar.save(&self.cfg.dir)
+                self.note(episode)?.set_marked_delete(marked);
+                Ok(self.sidecar.save(&self.cfg.dir)?)
             }
             RecorderCommand::ApplyDeletions => self.apply_deletions(),
             RecorderCommand::Finalize => {
@@ -390,7 +409,7 @@ impl Worker {
         }
     }
 
-    fn note(&mut self, episode: u64) -> Result<&mut EpisodeNote, DatasetError> {
+    fn note(&mut self, episode: u64) -> Result<&mut EpisodeNotes, DatasetError> {
         let total = self.writer.episodes.len() as u64;
         if episode >= total {
             return Err(DatasetError::NoSuchEpisode {
@@ -402,7 +421,7 @@ impl Worker {
         Ok(self.sidecar.episodes.entry(episode).or_default())
     }
 
-    fn start_take(&mut self, task: String) -> Result<(), DatasetError> {
+    fn start_take(&mut self, task: String) -> Result<(), RecorderError> {
         if self.take.is_some() {
             return Ok(());
         }
@@ -448,7 +467,7 @@ impl Worker {
         Ok(())
     }
 
-    fn frame(&mut self, rec: &TickRecord) -> Result<(), DatasetError> {
+    fn frame(&mut self, rec: &TickRecord) -> Result<(), RecorderError> {
         let Some(take) = self.take.as_mut() else {
             return Ok(());
         };
@@ -502,7 +521,7 @@ impl Worker {
         Ok(())
     }
 
-    fn stop_take(&mut self) -> Result<(), DatasetError> {
+    fn stop_take(&mut self) -> Result<(), RecorderError> {
         let Some(take) = self.take.take() else {
             return Ok(());
         };
@@ -530,7 +549,7 @@ impl Worker {
         for ((name, _, _), seg) in self.cfg.cameras.iter().zip(segments) {
             let key = camera_key(name);
             if seg.frames != frames {
-                return Err(DatasetError::Recorder(format!(
+                return Err(RecorderError::Session(format!(
                     "camera {name} encoded {} frames for {frames} ticks",
                     seg.frames
                 )));
@@ -560,18 +579,17 @@ impl Worker {
         };
         let mut flags = Vec::new();
         if rate < 0.9 * fps {
-            flags.push("slow".to_string());
+            flags.push(EpisodeFlag::Slow);
         }
         if take.stall_run.iter().any(|r| r.2 as f64 > fps / 2.0) {
-            flags.push("camera stall".to_string());
+            flags.push(EpisodeFlag::CameraStall);
         }
         self.sidecar.episodes.insert(
             ep,
-            EpisodeNote {
-                label: String::new(),
-                marked_delete: false,
+            EpisodeNotes {
                 rate_hz: Some(rate),
                 flags,
+                ..Default::default()
             },
         );
         self.sidecar.save(&self.cfg.dir)?;
@@ -584,7 +602,7 @@ impl Worker {
         Ok(())
     }
 
-    fn discard(&mut self) -> Result<(), DatasetError> {
+    fn discard(&mut self) -> Result<(), RecorderError> {
         if let Some(take) = self.take.take() {
             for enc in take.encoders {
                 enc.abort();
@@ -593,7 +611,7 @@ impl Worker {
             return Ok(());
         }
         if !self.undoable {
-            return Err(DatasetError::Recorder(
+            return Err(RecorderError::Session(
                 "nothing to discard: the last episode is kept once a new take starts (mark it for deletion instead)"
                     .into(),
             ));
@@ -608,9 +626,9 @@ impl Worker {
         Ok(())
     }
 
-    fn apply_deletions(&mut self) -> Result<(), DatasetError> {
+    fn apply_deletions(&mut self) -> Result<(), RecorderError> {
         if self.take.is_some() {
-            return Err(DatasetError::Recorder(
+            return Err(RecorderError::Session(
                 "stop the take before applying deletions".into(),
             ));
         }
@@ -618,7 +636,7 @@ impl Worker {
             .sidecar
             .episodes
             .iter()
-            .filter(|(_, n)| n.marked_delete)
+            .filter(|(_, n)| n.marked_delete())
             .map(|(&i, _)| i)
             .collect();
         if marked.is_empty() {
@@ -632,7 +650,7 @@ impl Worker {
                 s.snapshot.task = format!("deleting episodes… {:.0} %", p * 100.0);
             }
         };
-        super::delete::delete_locked(&self.cfg.dir, &marked, None, &mut progress)?;
+        crate::dataset::delete::delete_locked(&self.cfg.dir, &marked, None, &mut progress)?;
         self._lock = repair::lock(&self.cfg.dir)?;
         self.writer = DatasetWriter::open_or_new(&self.cfg.dir, self.cfg.info())?;
         adopt_video_settings(&mut self.writer, &self.cfg.info());
@@ -655,10 +673,6 @@ impl Worker {
                         .get(&e.episode_index)
                         .cloned()
                         .unwrap_or_default();
-                    let mut flags = note.flags.clone();
-                    if note.marked_delete {
-                        flags.push("marked for deletion".into());
-                    }
                     EpisodeRow {
                         index: e.episode_index,
                         length: e.length,
@@ -666,7 +680,7 @@ impl Worker {
                         task: e.tasks.join(" | "),
                         label: note.label.clone(),
                         rate_hz: note.rate_hz.unwrap_or(fps),
-                        flags,
+                        flags: note.shown_flags(),
                     }
                 })
                 .collect()
@@ -697,5 +711,67 @@ impl Worker {
             s.stats.max_encode_lag = s.stats.max_encode_lag.max(lag + queued);
             s.stats.dropped_frames = self.dropped.load(Ordering::Relaxed);
         }
+    }
+}
+
+/// The default folder for a session without `--dataset`: `$XDG_DATA_HOME/untether/datasets/<timestamp>`.
+pub fn default_dataset_dir(now_unix_s: u64) -> PathBuf {
+    let base = std::env::var_os("XDG_DATA_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".local/share")))
+        .unwrap_or_else(|| PathBuf::from("."));
+    base.join("untether")
+        .join("datasets")
+        .join(utc_stamp(now_unix_s))
+}
+
+/// Creates a fresh, empty default dataset folder for a session started at `now_unix_s`: the timestamped
+/// name, or `-2`, `-3`, … after it when that exists already (two sessions started in the same second
+/// must never share a folder). `create_dir` is atomic, so concurrent sessions cannot pick the same one.
+pub fn reserve_default_dataset_dir(now_unix_s: u64) -> Result<PathBuf, DatasetError> {
+    let first = default_dataset_dir(now_unix_s);
+    let parent = first
+        .parent()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("."));
+    std::fs::create_dir_all(&parent).map_err(|e| DatasetError::io("create folder", &parent, e))?;
+    for n in 1..1000 {
+        let dir = if n == 1 {
+            first.clone()
+        } else {
+            PathBuf::from(format!("{}-{n}", first.display()))
+        };
+        match std::fs::create_dir(&dir) {
+            Ok(()) => return Ok(dir),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => continue,
+            Err(e) => return Err(DatasetError::io("create folder", &dir, e)),
+        }
+    }
+    Err(DatasetError::invalid(
+        &parent,
+        "a thousand dataset folders already exist for this second",
+        "pass --dataset DIR",
+    ))
+}
+
+/// `YYYYMMDD-HHMMSS` in UTC.
+pub fn utc_stamp(unix_s: u64) -> String {
+    let t = i64::try_from(unix_s)
+        .ok()
+        .and_then(|s| chrono::DateTime::from_timestamp(s, 0))
+        .unwrap_or_default();
+    t.format("%Y%m%d-%H%M%S").to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_stamp_known_dates() {
+        assert_eq!(utc_stamp(0), "19700101-000000");
+        assert_eq!(utc_stamp(951_782_400), "20000229-000000");
+        assert_eq!(utc_stamp(1_797_163_200 + 3661), "20261213-130101");
     }
 }
