@@ -5,10 +5,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, OnceLock};
-use untether::dataset::delete_episodes;
 use untether::dataset::load::{read_batches, read_episodes, read_tasks};
 use untether::dataset::meta::Info;
 use untether::dataset::sidecar::EpisodeLabel;
+use untether::dataset::{delete_episodes, DeleteOptions};
 use untether::recorder::{Recorder, RecorderConfig};
 use untether::robot::CameraFrame;
 use untether::runtime::{RecorderCommand, RecorderSink, TickRecord};
@@ -245,7 +245,10 @@ fn recording_round_trip_with_discards_resume_labels_and_delete() {
 
     // Delete the middle episode in place: the mixed video files are cut, labels follow their episodes.
     let mut seen = Vec::new();
-    let r = delete_episodes(&dir, &[1], None, &mut |p| seen.push(p)).unwrap();
+    let r = delete_episodes(&dir, &[1], None, DeleteOptions::default(), &mut |p| {
+        seen.push(p)
+    })
+    .unwrap();
     assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 66, 3));
     assert_eq!(seen.last(), Some(&1.0));
     let info = Info::load(&dir).unwrap();
@@ -372,7 +375,14 @@ fn delete_from_a_copy_of_lerobots_golden_dataset() {
     let src = tmp.path().join("golden");
     copy_dir(&golden(), &src);
     let out = tmp.path().join("golden-without-1");
-    let r = delete_episodes(&src, &[1], Some(&out), &mut |_| {}).unwrap();
+    let r = delete_episodes(
+        &src,
+        &[1],
+        Some(&out),
+        DeleteOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 50, 1));
     // The original is untouched (apart from untether's lock folder).
     assert_eq!(Info::load(&src).unwrap().total_episodes, 3);

@@ -900,6 +900,18 @@ fn mad(a: &[u8], b: &[u8]) -> f64 {
         / a.len() as f64
 }
 
+/// What review's executor runs for `Effect::ApplyDeletions`: the one delete path, verified.
+fn review_delete(
+    dir: &Path,
+    episodes: &[u64],
+    progress: &mut dyn FnMut(f64),
+) -> Result<std::path::PathBuf, String> {
+    let verify = untether::dataset::DeleteOptions { verify: true };
+    untether::dataset::delete_episodes(dir, episodes, None, verify, progress)
+        .map(|r| r.dir)
+        .map_err(|e| e.to_string())
+}
+
 /// Mark an episode for deletion through the review core, apply it the way the review does
 /// (rewrite beside, our check, then in place), and compare with the original.
 #[test]
@@ -907,7 +919,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
     // dataset::delete does not rewrite PNG image features yet: that must fail cleanly, untouched.
     {
         let (_tmp, dir) = temp_copy("golden_image");
-        let e = untether::review::run::apply_deletions(&dir, &[1], None, &mut |_| {}).unwrap_err();
+        let e = review_delete(&dir, &[1], &mut |_| {}).unwrap_err();
         assert!(e.contains("image"), "{e}");
         assert!(
             full_check(&dir).problems.is_empty(),
@@ -935,9 +947,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
         let fx = key(&mut app, "y");
         assert_eq!(fx, vec![Effect::ApplyDeletions(vec![1])]);
         let mut progress = Vec::new();
-        let target =
-            untether::review::run::apply_deletions(&dir, &[1], None, &mut |p| progress.push(p))
-                .unwrap();
+        let target = review_delete(&dir, &[1], &mut |p| progress.push(p)).unwrap();
         assert_eq!(target, dir);
         assert!(progress.windows(2).all(|w| w[1] >= w[0]) && progress.last() == Some(&1.0));
         let new = Dataset::open(&dir).unwrap();
@@ -1062,6 +1072,33 @@ fn our_own_recording_checks_clean_and_reviews() {
     }
     let metrics = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
     assert_eq!(metrics.len(), 2);
+}
+
+/// Review deletes through `dataset::delete_episodes`, which holds the dataset lock from the first
+/// read to after the swap: another holder makes it refuse, and nobody can take the lock meanwhile.
+#[test]
+fn review_delete_holds_the_dataset_lock() {
+    use untether::dataset::repair;
+    let (_tmp, dir) = temp_copy("golden");
+    {
+        let _held = repair::lock(&dir).unwrap();
+        let e = review_delete(&dir, &[1], &mut |_| {}).unwrap_err();
+        assert!(e.contains("in use by another untether process"), "{e}");
+        assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 3);
+    }
+    let mut free_at = Vec::new();
+    review_delete(&dir, &[1], &mut |p| {
+        if repair::lock(&dir).is_ok() {
+            free_at.push(p);
+        }
+    })
+    .unwrap();
+    assert!(free_at.is_empty(), "lock was free at progress {free_at:?}");
+    assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 2);
+    assert!(
+        repair::lock(&dir).is_ok(),
+        "released when the delete returns"
+    );
 }
 
 /// Opening a dataset writes nothing into it; an old `<name>.review.json` beside it is merged into

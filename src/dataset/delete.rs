@@ -1,9 +1,11 @@
 //! Deleting episodes is a rewrite, never an edit in place: a complete new dataset is built beside the
 //! original (renumbered episode_index / index / task_index, statistics recomputed and re-pooled, video
 //! files that mix kept and dropped episodes re-encoded frame-exact, untouched files linked or copied),
-//! and only when it is complete does it replace the original (or land at `--out`). A failure at any
-//! point leaves the original as it was.
+//! and only when it is complete (and, with `DeleteOptions::verify`, passes `check`) does it replace the
+//! original (or land at `--out`), all under the dataset lock. A failure at any point leaves the
+//! original as it was. This is the one delete path: the CLI, the console's recorder and review use it.
 
+use super::check::{self, CheckOptions, Severity};
 use super::load::{read_data_file, read_episodes, read_tasks};
 use super::meta::{EpisodeMeta, Info, VideoLoc};
 use super::repair;
@@ -28,16 +30,25 @@ pub struct DeleteReport {
     pub copied_files: u64,
 }
 
-/// Delete `episodes` from the dataset in `dir`. With `out`, the result is written there and `dir` is
-/// left untouched; without, `dir` is replaced once the new dataset is complete. `progress` gets 0..1.
+/// How to delete.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DeleteOptions {
+    /// Run `check` (with videos) on the rebuilt dataset and refuse the swap unless it is clean.
+    pub verify: bool,
+}
+
+/// Delete `episodes` from the dataset in `dir`, holding its lock throughout. With `out`, the result is
+/// written there and `dir` is left untouched; without, `dir` is replaced once the new dataset is
+/// complete. `progress` gets 0..1.
 pub fn delete_episodes(
     dir: &Path,
     episodes: &[u64],
     out: Option<&Path>,
+    opts: DeleteOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<DeleteReport, DatasetError> {
     let _lock = repair::lock(dir)?;
-    delete_locked(dir, episodes, out, progress)
+    delete_locked(dir, episodes, out, opts, progress)
 }
 
 /// `delete_episodes` for a caller that already holds the dataset's lock (the recorder).
@@ -45,6 +56,7 @@ pub fn delete_locked(
     dir: &Path,
     episodes: &[u64],
     out: Option<&Path>,
+    opts: DeleteOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<DeleteReport, DatasetError> {
     let info = Info::load(dir)?;
@@ -96,11 +108,11 @@ pub fn delete_locked(
             return Err(e);
         }
     };
-    // The labels travel with their episodes.
-    let mut sidecar = Sidecar::load(dir)?;
-    sidecar.renumber_after_delete(&deleted);
-    sidecar.save(&build)?;
-    swap_into_place(&build, &final_dir, out.is_none())?;
+    let swapped = finish_build(dir, &build, &final_dir, &deleted, out.is_none(), opts);
+    if swapped.is_err() {
+        let _ = std::fs::remove_dir_all(&build);
+    }
+    let _new_lock = swapped?;
     progress(1.0);
     Ok(DeleteReport {
         dir: final_dir,
@@ -110,6 +122,44 @@ pub fn delete_locked(
         reencoded_files: reencoded,
         copied_files: copied,
     })
+}
+
+/// Carry the notes over, verify if asked, and swap `build` into place. The rebuilt dataset is locked
+/// before it replaces the original, so it is never unlocked while this delete runs.
+fn finish_build(
+    dir: &Path,
+    build: &Path,
+    final_dir: &Path,
+    deleted: &[u64],
+    replace: bool,
+    opts: DeleteOptions,
+) -> Result<repair::DatasetLock, DatasetError> {
+    // The notes travel with their episodes.
+    let mut sidecar = Sidecar::load(dir)?;
+    sidecar.renumber_after_delete(deleted);
+    sidecar.save(build)?;
+    if opts.verify {
+        let rep = check::check(build, CheckOptions::default());
+        if !rep.is_clean() {
+            let first = rep
+                .problems
+                .iter()
+                .find(|p| p.severity == Severity::Error)
+                .map(|p| p.to_string())
+                .unwrap_or_default();
+            return Err(DatasetError::invalid(
+                dir,
+                format!(
+                    "the rewritten dataset failed the check ({} error(s), e.g. {first})",
+                    rep.errors()
+                ),
+                "nothing was changed",
+            ));
+        }
+    }
+    let lock = repair::lock(build)?;
+    swap_into_place(build, final_dir, replace)?;
+    Ok(lock)
 }
 
 fn sibling(dir: &Path, tag: &str) -> PathBuf {
@@ -337,7 +387,7 @@ pub fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::R
             let _ = std::io::stderr().flush();
         }
     };
-    let r = delete_episodes(dir, episodes, out, &mut progress)?;
+    let r = delete_episodes(dir, episodes, out, DeleteOptions::default(), &mut progress)?;
     eprintln!();
     println!(
         "deleted episodes {:?}: {} now holds {} episodes, {} frames ({} video files re-encoded, {} kept as they were)",

@@ -18,7 +18,7 @@ pub mod stats;
 pub mod video;
 pub mod write;
 
-pub use delete::{delete_episodes, DeleteReport};
+pub use delete::{delete_episodes, DeleteOptions, DeleteReport};
 pub use meta::{EpisodeMeta, Feature, Info};
 pub use repair::RepairReport;
 pub use video::{VideoCodec, VideoConfig};

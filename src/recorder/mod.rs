@@ -18,7 +18,7 @@ use crate::dataset::video::VideoConfig;
 use crate::dataset::write::{
     can_undo, drop_undo, undo_last_commit, DatasetWriter, EpisodeData, Values,
 };
-use crate::dataset::{DatasetError, STATE_DIR};
+use crate::dataset::{DatasetError, DeleteOptions, STATE_DIR};
 use crate::kinematics::ArmModel;
 use crate::robot::CameraFrame;
 use crate::runtime::{EpisodeRow, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
@@ -650,7 +650,13 @@ impl Worker {
                 s.snapshot.task = format!("deleting episodes… {:.0} %", p * 100.0);
             }
         };
-        crate::dataset::delete::delete_locked(&self.cfg.dir, &marked, None, &mut progress)?;
+        crate::dataset::delete::delete_locked(
+            &self.cfg.dir,
+            &marked,
+            None,
+            DeleteOptions::default(),
+            &mut progress,
+        )?;
         self._lock = repair::lock(&self.cfg.dir)?;
         self.writer = DatasetWriter::open_or_new(&self.cfg.dir, self.cfg.info())?;
         adopt_video_settings(&mut self.writer, &self.cfg.info());

@@ -1,5 +1,6 @@
 //! The edge of `untether review`: terminal, input thread, background workers (check, metrics,
-//! episode loading, frame decoding with a cache, the delete rewrite) and the effect executor.
+//! episode loading, frame decoding with a cache, the delete rewrite through
+//! `dataset::delete_episodes`, verified and under the dataset lock) and the effect executor.
 //! All decisions are made in `app::update`; this file only moves data.
 
 use super::app::{update, Effect, Msg, ReviewApp};
@@ -9,11 +10,11 @@ use crate::dataset::check::{self, CheckOptions};
 use crate::dataset::metrics;
 use crate::dataset::read::{Dataset, EpisodeMeta, Frame};
 use crate::dataset::sidecar::Sidecar;
+use crate::dataset::{delete_episodes, DeleteOptions};
 use crate::ui::{Key, Keymap, Theme};
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use crossterm::event::{Event, KeyEventKind};
 use std::collections::{HashMap, VecDeque};
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -114,83 +115,6 @@ fn spawn_analysis(ds: Arc<Dataset>, tx: Sender<Msg>) {
     });
 }
 
-/// Delete `episodes` from `dir` safely: build the new dataset beside it, check it with our own
-/// check, and only then put it in place (at `out`, or swapped with `dir`). Returns where it is.
-pub fn apply_deletions(
-    dir: &Path,
-    episodes: &[u64],
-    out: Option<&Path>,
-    progress: &mut dyn FnMut(f64),
-) -> Result<PathBuf, String> {
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".into());
-    let parent = dir.parent().unwrap_or(Path::new("."));
-    let staging = parent.join(format!(".{name}.untether-new-{}", std::process::id()));
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging).map_err(|e| format!("{}: {e}", staging.display()))?;
-    }
-    if let Some(o) = out {
-        if o.exists() {
-            return Err(format!(
-                "{} already exists; pick a new --out folder",
-                o.display()
-            ));
-        }
-    }
-    if let Err(e) = delete_into(dir, episodes, &staging, &mut |p| progress(0.9 * p)) {
-        let _ = std::fs::remove_dir_all(&staging);
-        return Err(e);
-    }
-    let rep = check::check(&staging, CheckOptions::default());
-    progress(0.97);
-    if !rep.is_clean() {
-        let first = rep
-            .problems
-            .iter()
-            .find(|p| p.severity == check::Severity::Error)
-            .map(|p| p.to_string())
-            .unwrap_or_default();
-        let _ = std::fs::remove_dir_all(&staging);
-        return Err(format!(
-            "the rewritten dataset failed the check ({} error(s), e.g. {first}); nothing was changed",
-            rep.errors()
-        ));
-    }
-    let target = match out {
-        Some(o) => {
-            std::fs::rename(&staging, o).map_err(|e| format!("{}: {e}", o.display()))?;
-            o.to_path_buf()
-        }
-        None => {
-            let old = parent.join(format!(".{name}.untether-old-{}", std::process::id()));
-            std::fs::rename(dir, &old).map_err(|e| format!("{}: {e}", dir.display()))?;
-            if let Err(e) = std::fs::rename(&staging, dir) {
-                // Put the original back: the user must never be left without a dataset.
-                let _ = std::fs::rename(&old, dir);
-                return Err(format!("{}: {e}", dir.display()));
-            }
-            let _ = std::fs::remove_dir_all(&old);
-            dir.to_path_buf()
-        }
-    };
-    progress(1.0);
-    Ok(target)
-}
-
-/// The dataset helper's safe rewrite (dataset::delete), writing the result to `staging`.
-fn delete_into(
-    dir: &Path,
-    episodes: &[u64],
-    staging: &Path,
-    progress: &mut dyn FnMut(f64),
-) -> Result<(), String> {
-    crate::dataset::delete::delete_episodes(dir, episodes, Some(staging), progress)
-        .map(|_| ())
-        .map_err(|e| e.to_string())
-}
-
 pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
     let ds = Dataset::open(&args.dir).map_err(|e| anyhow::anyhow!("{e}"))?;
     let cfg_dir = crate::ui::config_file::config_dir();
@@ -271,12 +195,16 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
                             let out = args.out.clone();
                             std::thread::spawn(move || {
                                 let mut last = Instant::now();
-                                let r = apply_deletions(&src, &eps, out.as_deref(), &mut |p| {
-                                    if last.elapsed() > Duration::from_millis(100) {
-                                        last = Instant::now();
-                                        let _ = tx.send(Msg::DeleteProgress(p));
-                                    }
-                                });
+                                let verify = DeleteOptions { verify: true };
+                                let r =
+                                    delete_episodes(&src, &eps, out.as_deref(), verify, &mut |p| {
+                                        if last.elapsed() > Duration::from_millis(100) {
+                                            last = Instant::now();
+                                            let _ = tx.send(Msg::DeleteProgress(p));
+                                        }
+                                    })
+                                    .map(|report| report.dir)
+                                    .map_err(|e| e.to_string());
                                 let msg = match r.and_then(|target| {
                                     Dataset::open(&target)
                                         .map(|d| (target, d))
