@@ -596,8 +596,8 @@ fn check_cli_exit_codes_and_json() {
 use crossterm::event::KeyCode;
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
+use untether::dataset::sidecar::{Decision, Sidecar};
 use untether::review::app::{update, Effect, Loaded, Mode, Msg, ReviewApp, View};
-use untether::review::sidecar::{Decision, Sidecar};
 use untether::review::view::{render, Images};
 use untether::ui::{Key, Keymap, Theme};
 
@@ -900,6 +900,18 @@ fn mad(a: &[u8], b: &[u8]) -> f64 {
         / a.len() as f64
 }
 
+/// What review's executor runs for `Effect::ApplyDeletions`: the one delete path, verified.
+fn review_delete(
+    dir: &Path,
+    episodes: &[u64],
+    progress: &mut dyn FnMut(f64),
+) -> Result<std::path::PathBuf, String> {
+    let verify = untether::dataset::DeleteOptions { verify: true };
+    untether::dataset::delete_episodes(dir, episodes, None, verify, progress)
+        .map(|r| r.dir)
+        .map_err(|e| e.to_string())
+}
+
 /// Mark an episode for deletion through the review core, apply it the way the review does
 /// (rewrite beside, our check, then in place), and compare with the original.
 #[test]
@@ -907,7 +919,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
     // dataset::delete does not rewrite PNG image features yet: that must fail cleanly, untouched.
     {
         let (_tmp, dir) = temp_copy("golden_image");
-        let e = untether::review::run::apply_deletions(&dir, &[1], None, &mut |_| {}).unwrap_err();
+        let e = review_delete(&dir, &[1], &mut |_| {}).unwrap_err();
         assert!(e.contains("image"), "{e}");
         assert!(
             full_check(&dir).problems.is_empty(),
@@ -935,9 +947,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
         let fx = key(&mut app, "y");
         assert_eq!(fx, vec![Effect::ApplyDeletions(vec![1])]);
         let mut progress = Vec::new();
-        let target =
-            untether::review::run::apply_deletions(&dir, &[1], None, &mut |p| progress.push(p))
-                .unwrap();
+        let target = review_delete(&dir, &[1], &mut |p| progress.push(p)).unwrap();
         assert_eq!(target, dir);
         assert!(progress.windows(2).all(|w| w[1] >= w[0]) && progress.last() == Some(&1.0));
         let new = Dataset::open(&dir).unwrap();
@@ -1062,4 +1072,81 @@ fn our_own_recording_checks_clean_and_reviews() {
     }
     let metrics = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
     assert_eq!(metrics.len(), 2);
+}
+
+/// Review deletes through `dataset::delete_episodes`, which holds the dataset lock from the first
+/// read to after the swap: another holder makes it refuse, and nobody can take the lock meanwhile.
+#[test]
+fn review_delete_holds_the_dataset_lock() {
+    use untether::dataset::repair;
+    let (_tmp, dir) = temp_copy("golden");
+    {
+        let _held = repair::lock(&dir).unwrap();
+        let e = review_delete(&dir, &[1], &mut |_| {}).unwrap_err();
+        assert!(e.contains("in use by another untether process"), "{e}");
+        assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 3);
+    }
+    let mut free_at = Vec::new();
+    review_delete(&dir, &[1], &mut |p| {
+        if repair::lock(&dir).is_ok() {
+            free_at.push(p);
+        }
+    })
+    .unwrap();
+    assert!(free_at.is_empty(), "lock was free at progress {free_at:?}");
+    assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 2);
+    assert!(
+        repair::lock(&dir).is_ok(),
+        "released when the delete returns"
+    );
+}
+
+/// Opening a dataset writes nothing into it; an old `<name>.review.json` beside it is merged into
+/// the one notes file on the first save and not read after that.
+#[test]
+fn review_migrates_an_old_review_json_once_and_only_writes_decisions() {
+    let (_tmp, dir) = temp_copy("golden");
+    let legacy = Sidecar::legacy_review_path(&dir);
+    assert_eq!(legacy, dir.with_file_name("golden.review.json"));
+    let sc = Sidecar::load(&dir).unwrap();
+    assert!(sc.is_empty());
+    sc.save_if_needed(&dir).unwrap();
+    assert!(
+        !dir.join(".untether").exists(),
+        "opening wrote into the dataset"
+    );
+
+    std::fs::write(
+        &legacy,
+        r#"{"version":1,"episodes":{"2":{"decision":"needs_review","note":"blurry"}}}"#,
+    )
+    .unwrap();
+    let ds = Dataset::open(&dir).unwrap();
+    let mut app = untether::review::run::new_app(
+        &ds,
+        Sidecar::load(&dir).unwrap(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    );
+    assert_eq!(
+        app.sidecar.get(2).unwrap().decision,
+        Some(Decision::NeedsReview)
+    );
+    let fx = key(&mut app, "a");
+    let Some(Effect::SaveSidecar(s)) = fx.first() else {
+        panic!("{fx:?}")
+    };
+    s.save_if_needed(&dir).unwrap();
+    std::fs::write(
+        &legacy,
+        r#"{"version":1,"episodes":{"2":{"note":"changed later"}}}"#,
+    )
+    .unwrap();
+    let again = Sidecar::load(&dir).unwrap();
+    assert_eq!(again.get(0).unwrap().decision, Some(Decision::Keep));
+    assert_eq!(
+        again.get(2).unwrap().note,
+        "blurry",
+        "the new file is authoritative"
+    );
 }

@@ -3,7 +3,7 @@
 
 use crate::cli::DatasetCommand;
 use crate::dataset::check::{check, CheckOptions, Report};
-use crate::dataset::{delete_episodes, info, video};
+use crate::dataset::{delete_episodes, info, video, DeleteOptions};
 use std::path::Path;
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
@@ -73,7 +73,7 @@ fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Resul
             let _ = std::io::stderr().flush();
         }
     };
-    let r = delete_episodes(dir, episodes, out, &mut progress)?;
+    let r = delete_episodes(dir, episodes, out, DeleteOptions::default(), &mut progress)?;
     eprintln!();
     println!(
         "deleted episodes {:?}: {} now holds {} episodes, {} frames ({} video files re-encoded, {} kept as they were)",

@@ -4,7 +4,7 @@ use super::error::DatasetError;
 use super::layout::Layout;
 use super::load::{read_episodes, tasks_in_order};
 use super::meta::Info;
-use super::repair::Sidecar;
+use super::sidecar::Sidecar;
 use serde::Serialize;
 use std::path::Path;
 
@@ -109,10 +109,10 @@ pub fn summarize(dir: &Path) -> Result<DatasetSummary, DatasetError> {
                     length: e.length,
                     duration_s: e.length as f64 / fps,
                     tasks: e.tasks.clone(),
+                    marked_delete: note.marked_delete(),
                     label: note.label,
                     rate_hz: note.rate_hz,
-                    flags: note.flags,
-                    marked_delete: note.marked_delete,
+                    flags: note.flags.iter().map(ToString::to_string).collect(),
                 }
             })
             .collect(),

@@ -1,8 +1,9 @@
 //! Typed LeRobot v3.0 metadata: `meta/info.json` (features in their file order), the episode rows of
-//! `meta/episodes/…parquet`, the frames an episode writes (`EpisodeFrames`), and the robot's feature set
-//! (SPEC §4). One model for every reader: info.json is parsed strictly (writer side) or leniently
+//! `meta/episodes/…parquet`, the frames an episode writes (`EpisodeFrames`) and the video feature
+//! block (SPEC §4). One model for every reader: info.json is parsed strictly (writer side) or leniently
 //! (review, check) into the same `Info`. Pure data + JSON; parquet lives in `columns`/`encode`.
-//! Unknown info.json keys are kept so a rewrite (delete) does not lose them.
+//! Unknown info.json keys are kept so a rewrite (delete) does not lose them. What a Mobile ALOHA
+//! session records is the recorder's business (`recorder::features`).
 
 use super::error::DatasetError;
 use super::layout::{
@@ -623,87 +624,6 @@ impl EpisodeFrames {
     }
 }
 
-/// The joint names of `observation.state`, `observation.velocity`, `observation.effort` and `action`.
-pub fn joint_names() -> Vec<String> {
-    const JOINTS: [&str; 7] = [
-        "waist",
-        "shoulder",
-        "elbow",
-        "forearm_roll",
-        "wrist_angle",
-        "wrist_rotate",
-        "gripper",
-    ];
-    ["left", "right"]
-        .iter()
-        .flat_map(|side| JOINTS.iter().map(move |j| format!("{side}_{j}")))
-        .collect()
-}
-
-fn float_feature(names: Vec<String>) -> Feature {
-    Feature {
-        dtype: "float32".into(),
-        shape: vec![names.len()],
-        names: serde_json::json!(names),
-        info: None,
-        ..Default::default()
-    }
-}
-
-/// The recorded features for a Mobile ALOHA (SPEC §4), cameras in `cameras` order.
-pub fn robot_features(
-    cameras: &[(String, u32, u32)],
-    fps: u32,
-    video: &super::VideoConfig,
-) -> Features {
-    let joints = joint_names();
-    let mut f = vec![
-        (
-            "observation.state".to_string(),
-            float_feature(joints.clone()),
-        ),
-        (
-            "observation.velocity".to_string(),
-            float_feature(joints.clone()),
-        ),
-        (
-            "observation.effort".to_string(),
-            float_feature(joints.clone()),
-        ),
-        ("action".to_string(), float_feature(joints)),
-        (
-            "observation.base_cmd".to_string(),
-            float_feature(vec!["linear_x".into(), "angular_z".into()]),
-        ),
-        (
-            "observation.base_odom".to_string(),
-            float_feature(vec!["linear_x".into(), "angular_z".into()]),
-        ),
-    ];
-    for (name, w, h) in cameras {
-        f.push((camera_key(name), video_feature(*w, *h, fps, video)));
-    }
-    f.push(("timestamp".into(), scalar("float32")));
-    for k in ["frame_index", "episode_index", "index", "task_index"] {
-        f.push((k.into(), scalar("int64")));
-    }
-    f.into_iter().collect()
-}
-
-pub fn camera_key(camera: &str) -> String {
-    format!("observation.images.{camera}")
-}
-
-fn scalar(dtype: &str) -> Feature {
-    Feature {
-        dtype: dtype.into(),
-        shape: vec![1],
-        names: serde_json::Value::Null,
-        info: None,
-        ..Default::default()
-    }
-}
-
 /// A video feature with lerobot's `info` block (canonical codec name).
 pub fn video_feature(width: u32, height: u32, fps: u32, video: &super::VideoConfig) -> Feature {
     Feature {
@@ -731,14 +651,5 @@ mod tests {
         let back = info.to_json();
         assert!(back.find("\"b\"").unwrap() < back.find("\"a\"").unwrap());
         assert!(back.contains("\"custom\": 7"));
-    }
-
-    #[test]
-    fn joint_names_per_spec() {
-        let n = joint_names();
-        assert_eq!(n.len(), 14);
-        assert_eq!(n[0], "left_waist");
-        assert_eq!(n[6], "left_gripper");
-        assert_eq!(n[13], "right_gripper");
     }
 }

@@ -1,11 +1,12 @@
 //! The LeRobot v3.0 file-format library: paths (`layout`), the one error (`error`), arrow/parquet
 //! access (`columns`), the typed model (`meta`), the bytes of each file (`encode`), the writer's
 //! chunk/file placement (`write`), the durable commit (`commit`), lock and crash repair (`repair`),
-//! strict reads for resume/delete (`load`), the lenient reader for review (`read`), ffmpeg/ffprobe
-//! (`video`), statistics, metrics, checks, `dataset info`'s summary and the safe delete.
+//! per-episode notes (`sidecar`), strict reads for resume/delete (`load`), the lenient reader for
+//! review (`read`), ffmpeg/ffprobe (`video`), statistics, metrics, checks, `dataset info`'s summary
+//! and the safe delete.
 //! This file holds module declarations and re-exports only. Files point down to layout, error,
-//! columns, meta and commit; nothing here imports from the crate above except `config` (the
-//! recorder, still in `recorder.rs`, is leaving for `src/recorder/`).
+//! columns, meta and commit; nothing here imports `runtime`, `robot` or the recorder
+//! (`crate::recorder` sits above and implements the runtime's port).
 //! Formats follow SPEC §4 and the datasets the real lerobot 0.6.1 wrote (`../shared/lerobot/golden*`).
 
 pub mod check;
@@ -20,16 +21,15 @@ pub mod load;
 pub mod meta;
 pub mod metrics;
 pub mod read;
-pub mod recorder;
 pub mod repair;
+pub mod sidecar;
 pub mod stats;
 pub mod video;
 pub mod write;
 
-pub use delete::{delete_episodes, DeleteReport};
+pub use delete::{delete_episodes, DeleteOptions, DeleteReport};
 pub use error::DatasetError;
-pub use layout::{default_dataset_dir, reserve_default_dataset_dir, utc_stamp, Layout, STATE_DIR};
+pub use layout::{Layout, STATE_DIR};
 pub use meta::{EpisodeMeta, Feature, Info};
-pub use recorder::{Recorder, RecorderConfig};
 pub use repair::RepairReport;
 pub use video::{VideoCodec, VideoConfig};

@@ -3,13 +3,12 @@
 //! here), background results as messages; loading, decoding, saving and deleting leave as
 //! [`Effect`]s for the executor in `run.rs`.
 
-use super::sidecar::{Decision, Sidecar};
 use crate::dataset::check::{Problem, Report, Severity};
 use crate::dataset::meta::{EpisodeMeta, Feature};
 use crate::dataset::metrics::EpisodeMetrics;
 use crate::dataset::read::EpisodeSeries;
+use crate::dataset::sidecar::{Decision, Sidecar};
 use crate::dataset::video::Frame;
-use crate::ui::action::EpisodeLabel;
 use crate::ui::{Action, Context, Key, Keymap, ReviewAction, Theme};
 use crossterm::event::KeyCode;
 
@@ -244,7 +243,7 @@ impl ReviewApp {
     /// Text a filter matches against: task, note, label, decision, flags.
     fn haystack(&self, row: usize) -> String {
         let e = &self.episodes[row];
-        let notes = self.sidecar.get(e.episode_index as i64);
+        let notes = self.sidecar.get(e.episode_index);
         let mut s = e.task_label();
         if let Some(n) = notes {
             s.push(' ');
@@ -285,7 +284,7 @@ impl ReviewApp {
         };
         let decision_rank = |r: usize| match self
             .sidecar
-            .get(self.episodes[r].episode_index as i64)
+            .get(self.episodes[r].episode_index)
             .and_then(|n| n.decision)
         {
             Some(Decision::Delete) => 0,
@@ -340,13 +339,13 @@ impl ReviewApp {
             .as_ref()
             .map(|x| x.episode.episode_index)
             .unwrap_or(e);
-        self.sidecar.edit(e as i64, |n| {
+        self.sidecar.edit(e, |n| {
             n.decision = if n.decision == Some(d) { None } else { Some(d) };
         });
         self.status = format!(
             "episode {e}: {}",
             self.sidecar
-                .get(e as i64)
+                .get(e)
                 .and_then(|n| n.decision)
                 .map(|d| d.label())
                 .unwrap_or("undecided")
@@ -485,12 +484,7 @@ impl ReviewApp {
                 let Some(e) = self.current_episode_index() else {
                     return vec![];
                 };
-                self.sidecar.edit(e as i64, |n| {
-                    n.label = match l {
-                        EpisodeLabel::Clear => String::new(),
-                        other => other.as_str().to_string(),
-                    }
-                });
+                self.sidecar.edit(e, |n| n.set_label(l));
                 vec![Effect::SaveSidecar(self.sidecar.clone())]
             }
             Action::MarkDelete => self.decide(Decision::Delete),
@@ -546,7 +540,7 @@ impl ReviewApp {
                 if let Some(e) = self.current_episode_index() {
                     let text = self
                         .sidecar
-                        .get(e as i64)
+                        .get(e)
                         .map(|n| n.note.clone())
                         .unwrap_or_default();
                     self.mode = Mode::Note { episode: e, text };
@@ -633,7 +627,7 @@ impl ReviewApp {
                 match mode {
                     Mode::Note { episode, text } => {
                         self.sidecar
-                            .edit(episode as i64, |n| n.note = text.trim().to_string());
+                            .edit(episode, |n| n.note = text.trim().to_string());
                         self.status = format!("episode {episode}: note saved");
                         vec![Effect::SaveSidecar(self.sidecar.clone())]
                     }
