@@ -1,5 +1,5 @@
-//! Command-line interface (clap). `untether` with no subcommand opens the console on the simulated
-//! robot. Each subcommand's work lives in its module; this file only parses and dispatches.
+//! Command-line interface: the clap types only. `untether` with no subcommand opens the console on the
+//! simulated robot. A leaf: imports std and clap, nothing from the crate (`app::run` dispatches).
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -175,16 +175,6 @@ pub struct KinArgs {
     /// Arm description TOML (default: the embedded vx300s)
     #[arg(long, value_name = "FILE")]
     pub robot_description: Option<PathBuf>,
-}
-
-pub fn run(cli: Cli) -> anyhow::Result<i32> {
-    match cli.command {
-        None => crate::app::run_teleop(cli.teleop),
-        Some(Command::Teleop(args)) => crate::app::run_teleop(args),
-        Some(Command::Review(args)) => crate::app::run_review(args),
-        Some(Command::Dataset(cmd)) => crate::app::run_dataset(cmd),
-        Some(Command::Kin(cmd)) => crate::kinematics::jsonl::run(cmd),
-    }
 }
 
 #[cfg(test)]

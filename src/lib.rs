@@ -8,8 +8,10 @@
 
 pub mod app;
 pub mod cli;
+pub mod config;
 pub mod dataset;
 pub mod input;
+pub mod keymap;
 pub mod kinematics;
 pub mod review;
 pub mod robot;

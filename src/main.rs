@@ -2,7 +2,7 @@ use clap::Parser;
 
 fn main() {
     let cli = untether::cli::Cli::parse();
-    match untether::cli::run(cli) {
+    match untether::app::run(cli) {
         Ok(code) => std::process::exit(code),
         Err(e) => {
             eprintln!("untether: {e:#}");

@@ -596,10 +596,12 @@ fn check_cli_exit_codes_and_json() {
 use crossterm::event::KeyCode;
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
+use untether::keymap::action::Key;
+use untether::keymap::Keymap;
 use untether::review::app::{update, Effect, Loaded, Mode, Msg, ReviewApp, View};
 use untether::review::sidecar::{Decision, Sidecar};
 use untether::review::view::{render, Images};
-use untether::ui::{Key, Keymap, Theme};
+use untether::ui::Theme;
 
 fn app_for(dir: &Path) -> (Dataset, ReviewApp) {
     let ds = Dataset::open(dir).unwrap();

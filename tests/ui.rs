@@ -2,10 +2,10 @@
 //! screen snapshots. One test binary on purpose (each binary links the whole crate).
 
 use std::path::{Path, PathBuf};
-use untether::ui::config_file::ConfigFileError;
-use untether::ui::keymap::{load_keymap, Context, Keymap};
+use untether::config::ConfigError;
+use untether::keymap::action::Key;
+use untether::keymap::{load_keymap, Context, Keymap};
 use untether::ui::theme::{load_theme, Theme};
-use untether::ui::Key;
 
 fn fixtures(kind: &str) -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -20,7 +20,7 @@ fn fixtures(kind: &str) -> Vec<PathBuf> {
     v
 }
 
-fn load(path: &Path) -> Result<(), ConfigFileError> {
+fn load(path: &Path) -> Result<(), ConfigError> {
     let name = path.file_name().unwrap().to_str().unwrap();
     if name.starts_with("keymap-") {
         load_keymap(Some(path), None).map(|_| ())
@@ -193,13 +193,13 @@ fn corpus_invalid_files_fail_with_their_message() {
             "{name}: fix {fix:?} in {text}"
         );
         match &err {
-            ConfigFileError::Parse { line: l, .. } => {
+            ConfigError::Parse { line: l, .. } => {
                 assert_eq!(*l, *line, "{name}: line in {text}")
             }
-            ConfigFileError::Invalid { .. } => {
+            ConfigError::Invalid { .. } => {
                 assert_eq!(*line, 0, "{name}: expected a located error: {text}")
             }
-            ConfigFileError::Io { .. } => panic!("{name}: io error {text}"),
+            ConfigError::Io { .. } => panic!("{name}: io error {text}"),
         }
     }
 }
@@ -234,7 +234,7 @@ fn broken_default_location_file_warns_and_runs_on_defaults() {
 fn shipped_keymap_and_themes_parse() {
     Keymap::parse(
         "keymaps/default.toml",
-        untether::ui::keymap::DEFAULT_KEYMAP_TOML,
+        untether::keymap::DEFAULT_KEYMAP_TOML,
         None,
     )
     .unwrap();
@@ -254,13 +254,13 @@ mod screens {
     use ratatui::Terminal;
     use untether::input::keyboard::KeyMode;
     use untether::input::{DeviceState, DeviceStatus};
+    use untether::keymap::Keymap;
     use untether::robot::StreamHealth;
     use untether::runtime::{ConsoleSnapshot, EpisodeRow, LoopStats, RecordingSnapshot};
     use untether::teleop::{
         ArmSelection, ArmStatus, BaseStatus, IkStatus, Level, Message, TeleopConfig, TeleopStatus,
     };
     use untether::ui::console::{Console, UiEffect};
-    use untether::ui::keymap::Keymap;
     use untether::ui::theme::{Role, Theme};
     use untether::ui::view;
 

@@ -6,9 +6,8 @@
 //! It may not touch the robot or teleop state.
 
 use super::{DeviceState, DeviceStatus, InputDevice};
-use crate::teleop::{Axis, Button, ButtonSet, InputSnapshot, PadState};
-use crate::ui::keymap::{Context, Keymap, PadControl, Trigger};
-use crate::ui::Action;
+use crate::keymap::pad::PadRemap;
+use crate::teleop::{Button, ButtonSet, InputSnapshot, PadState};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -34,86 +33,6 @@ impl Default for GamepadConfig {
             extra_mappings: String::new(),
             remap: None,
         }
-    }
-}
-
-/// What one physical control drives.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Target {
-    Hold(Button),
-    Axis {
-        axis: Axis,
-        value: f64,
-        with: Option<Button>,
-    },
-}
-
-/// The keymap's `[gamepad]` section as a function from the physical pad (standard PS4 names) to the
-/// virtual pad the core reads: `on` the physical control, `run` the virtual one (`hold triangle`,
-/// `axis left_y +1`); the core resolves button edges into actions. Controls not in the section do
-/// nothing.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PadRemap {
-    bindings: Vec<(PadControl, Target)>,
-}
-
-/// A stick counts as "pressed" for a button-type target beyond this deflection.
-const AXIS_AS_BUTTON: f64 = 0.5;
-
-impl PadRemap {
-    /// From a resolved keymap; an empty `[gamepad]` section means identity (None).
-    pub fn from_keymap(k: &Keymap) -> Option<PadRemap> {
-        let bindings: Vec<(PadControl, Target)> = k
-            .section(Context::Gamepad)
-            .iter()
-            .filter_map(|b| {
-                let Trigger::Pad(on) = b.on else { return None };
-                let t = match b.run {
-                    Action::Hold(v) => Target::Hold(v),
-                    Action::Axis { axis, value, with } => Target::Axis { axis, value, with },
-                    _ => return None,
-                };
-                Some((on, t))
-            })
-            .collect();
-        (!bindings.is_empty()).then_some(PadRemap { bindings })
-    }
-
-    /// The virtual pad for this physical state.
-    pub fn apply(&self, phys: &PadState) -> PadState {
-        let mut out = PadState::default();
-        let level = |p: &PadState, c: PadControl| match c {
-            PadControl::Button(b) => {
-                if p.held(b) {
-                    1.0
-                } else {
-                    0.0
-                }
-            }
-            PadControl::Axis(a) => p.axis(a),
-        };
-        for &(on, target) in &self.bindings {
-            let v = level(phys, on);
-            let active = v.abs() > AXIS_AS_BUTTON;
-            match target {
-                Target::Hold(b) => {
-                    if active {
-                        out.buttons.set(b, true);
-                    }
-                }
-                Target::Axis { axis, value, with } => {
-                    let x = (v * value).clamp(-1.0, 1.0);
-                    let slot = &mut out.axes[axis.index()];
-                    if x.abs() > slot.abs() {
-                        *slot = x;
-                    }
-                    if let (Some(w), true) = (with, x != 0.0) {
-                        out.buttons.set(w, true);
-                    }
-                }
-            }
-        }
-        out
     }
 }
 
@@ -438,48 +357,6 @@ mod tests {
         r.triggers = [0.0, 0.0];
         r.l2 = true; // a pad with digital triggers
         assert!(pad_from_reading(&r, 0.5).held(Button::L2));
-    }
-
-    #[test]
-    fn default_keymap_is_the_identity_on_used_controls() {
-        let r = PadRemap::from_keymap(&Keymap::default_keymap()).expect("a [gamepad] section");
-        let mut phys = PadState {
-            axes: [0.3, -0.7, 1.0, -0.2],
-            ..PadState::default()
-        };
-        for b in [
-            Button::L2,
-            Button::Triangle,
-            Button::Ps,
-            Button::DpadUp,
-            Button::L1,
-        ] {
-            phys.buttons.set(b, true);
-        }
-        assert_eq!(r.apply(&phys), phys);
-    }
-
-    #[test]
-    fn a_user_remap_swaps_controls_and_inverts_axes() {
-        let text = r#"
-[gamepad]
-keymap = [
-  { on = "cross", run = "hold triangle" },
-  { on = "triangle", run = "hold cross" },
-  { on = "r3", run = "hold l2" },
-  { on = "left_y", run = "axis left_y -1" },
-]
-"#;
-        let k = Keymap::parse("user.toml", text, Some(&Keymap::default_keymap())).unwrap();
-        let r = PadRemap::from_keymap(&k).unwrap();
-        let mut phys = PadState::default();
-        phys.buttons.set(Button::Cross, true);
-        phys.buttons.set(Button::R3, true);
-        phys.axes[Axis::LeftY.index()] = 0.6;
-        let v = r.apply(&phys);
-        assert!(v.held(Button::Triangle) && !v.held(Button::Cross));
-        assert!(v.held(Button::L2), "r3 drives the deadman");
-        assert_eq!(v.axis(Axis::LeftY), -0.6);
     }
 
     #[test]

@@ -1,12 +1,11 @@
 //! Input devices: everything the operator does arrives as an `InputSnapshot` (a virtual PS4 pad plus
-//! one-shot actions). Keyboard, gilrs gamepads, ROS `/joy` and headless scripts all implement
-//! `InputDevice`; the control loop polls each device once per tick and merges them (`merge`).
-
-pub mod script;
+//! one-shot actions). Keyboard, gilrs gamepads and headless scripts (and ROS `/joy`, which lives in
+//! `robot::ros2::joy`) implement `InputDevice`; the control loop polls each device once per tick and
+//! merges them (`merge`). Local devices only: no ROS, no UI; the keymap's pad section comes from `keymap`.
 
 pub mod gamepad;
-pub mod joy;
 pub mod keyboard;
+pub mod script;
 
 use crate::teleop::InputSnapshot;
 

@@ -65,14 +65,6 @@ const KINDS: [&str; 8] = [
     "end",
 ];
 
-fn button_names() -> String {
-    Button::ALL
-        .iter()
-        .map(|b| b.name())
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 fn axis_names() -> String {
     Axis::ALL
         .iter()
@@ -178,7 +170,7 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
             .as_str()
             .ok_or_else(|| format!("\"{kind}\" takes a button name, got {v}"))?;
         Button::from_name(name)
-            .ok_or_else(|| format!("unknown button \"{name}\" (buttons: {})", button_names()))
+            .ok_or_else(|| format!("unknown button \"{name}\" (buttons: {})", Button::names()))
     };
     let event = match kind {
         "press" => ScriptEvent::Press(button(v)?),
@@ -299,7 +291,9 @@ impl ScriptDevice {
             ended: false,
         }
     }
+}
 
+impl ScriptDevice {
     /// When the session ends (the `end` event, or the last event plus the linger).
     pub fn end_time(&self) -> f64 {
         self.end_at

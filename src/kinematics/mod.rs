@@ -1,6 +1,7 @@
 //! ViperX 300s kinematics on nalgebra: SE(3)/so(3) exp and log, adjoint, product-of-exponentials FK, the
 //! space Jacobian, Newton–Raphson IKinSpace (Modern Robotics) and a damped least-squares solver.
-//! Pure math: no I/O, no clocks. The arm itself is data (`ArmModel`, from a robot description TOML).
+//! Pure math: no I/O of its own (a description file is read by `config`), no clocks. The arm itself is
+//! data (`ArmModel`, from a robot description TOML).
 
 pub mod chain;
 pub mod ik;
@@ -9,5 +10,4 @@ pub mod robot;
 
 pub use chain::{fk_and_jacobian, fkin_space, jacobian_space, manipulability};
 pub use ik::{ikin_dls, ikin_space, space_error, DlsParams, IkSolution, IkTolerance};
-pub use robot::{ArmModel, DescriptionError, GripperRange, JointLimits, NamedPoses};
-pub mod jsonl;
+pub use robot::{ArmModel, GripperRange, JointLimits, NamedPoses};

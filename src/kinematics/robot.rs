@@ -2,6 +2,7 @@
 //! range, loaded from a robot description TOML (the vx300s one is embedded). Nothing else in the
 //! program hard-codes a kinematic constant.
 
+use crate::config::{self, ConfigError, TomlFile};
 use nalgebra::{Matrix4, Matrix6, Vector6};
 use serde::Deserialize;
 use std::f64::consts::PI;
@@ -9,22 +10,10 @@ use std::path::Path;
 
 pub const VX300S_TOML: &str = include_str!("../config/vx300s.toml");
 
-#[derive(Debug, thiserror::Error)]
-pub enum DescriptionError {
-    #[error("cannot read robot description {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("robot description {path}: {message}")]
-    Parse { path: String, message: String },
-    #[error("robot description {path}: {message}")]
-    Invalid { path: String, message: String },
-}
-
+/// The description file as written; `ArmModel` is what it means (checked by `ArmModel::check`).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct RawDescription {
+pub struct RawDescription {
     name: String,
     joint_names: [String; 6],
     screw_axes: [[f64; 6]; 6],
@@ -139,30 +128,23 @@ impl ArmModel {
         Self::from_toml(VX300S_TOML, "<embedded vx300s.toml>").unwrap_or_else(|e| panic!("{e}"))
     }
 
-    pub fn load(path: &Path) -> Result<ArmModel, DescriptionError> {
-        let text = std::fs::read_to_string(path).map_err(|source| DescriptionError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml(&text, &path.display().to_string())
+    pub fn load(path: &Path) -> Result<ArmModel, ConfigError> {
+        config::load_toml(path)
     }
 
-    pub fn from_toml(text: &str, path: &str) -> Result<ArmModel, DescriptionError> {
-        let raw: RawDescription = toml::from_str(text).map_err(|e| DescriptionError::Parse {
-            path: path.to_string(),
-            message: e.to_string(),
-        })?;
-        let invalid = |message: String| DescriptionError::Invalid {
-            path: path.to_string(),
-            message,
-        };
+    pub fn from_toml(text: &str, path: &str) -> Result<ArmModel, ConfigError> {
+        config::parse_toml(text, path)
+    }
+
+    /// Checks a parsed description and builds the model; the message names the key and the value.
+    fn from_raw(raw: RawDescription) -> Result<ArmModel, String> {
         let mut slist = Matrix6::zeros();
         for (j, axis) in raw.screw_axes.iter().enumerate() {
             let w = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
             if (w - 1.0).abs() > 1e-9 && w > 1e-12 {
-                return Err(invalid(format!(
+                return Err(format!(
                     "screw_axes[{j}] has |ω| = {w}; a revolute axis needs a unit ω (fix the first three numbers)"
-                )));
+                ));
             }
             for (r, v) in axis.iter().enumerate() {
                 slist[(r, j)] = *v;
@@ -170,28 +152,28 @@ impl ArmModel {
         }
         let m = Matrix4::from_fn(|r, c| raw.home_pose[r][c]);
         if (0..3).any(|c| m[(3, c)] != 0.0) || m[(3, 3)] != 1.0 {
-            return Err(invalid("home_pose's last row must be [0, 0, 0, 1]".into()));
+            return Err("home_pose's last row must be [0, 0, 0, 1]".into());
         }
         let l = &raw.limits;
         for i in 0..6 {
             let name = &raw.joint_names[i];
             if !(l.lower[i] < l.upper[i]) {
-                return Err(invalid(format!(
+                return Err(format!(
                     "limits for {name}: lower {} is not below upper {}",
                     l.lower[i], l.upper[i]
-                )));
+                ));
             }
             if !(l.buffer[i] >= 0.0 && l.lower[i] + l.buffer[i] < l.upper[i] - l.buffer[i]) {
-                return Err(invalid(format!(
+                return Err(format!(
                     "limits.buffer for {name} = {} leaves no commandable range (must be ≥ 0 and < half the range)",
                     l.buffer[i]
-                )));
+                ));
             }
             if !(l.velocity[i] > 0.0) {
-                return Err(invalid(format!(
+                return Err(format!(
                     "limits.velocity for {name} = {} must be > 0 rad/s",
                     l.velocity[i]
-                )));
+                ));
             }
         }
         let limits = JointLimits {
@@ -202,19 +184,17 @@ impl ArmModel {
         };
         for (pose, q) in [("home", raw.poses.home), ("sleep", raw.poses.sleep)] {
             if let Some(i) = limits.first_violation(&Vector6::from_column_slice(&q)) {
-                return Err(invalid(format!(
+                return Err(format!(
                     "poses.{pose}: {} = {} lies outside the buffered limits [{:.4}, {:.4}]",
                     raw.joint_names[i],
                     q[i],
                     limits.buffered_lower(i),
                     limits.buffered_upper(i)
-                )));
+                ));
             }
         }
         if !(raw.gripper.closed != raw.gripper.open) {
-            return Err(invalid(
-                "gripper.closed and gripper.open must differ".into(),
-            ));
+            return Err("gripper.closed and gripper.open must differ".into());
         }
         Ok(ArmModel {
             name: raw.name,
@@ -232,6 +212,15 @@ impl ArmModel {
     }
     pub fn jacobian(&self, q: &Vector6<f64>) -> Matrix6<f64> {
         super::jacobian_space(&self.slist, q)
+    }
+}
+
+impl TomlFile for ArmModel {
+    const WHAT: &'static str = "robot description";
+    const SHIPPED: &'static str = "src/config/vx300s.toml";
+    type Raw = RawDescription;
+    fn check(raw: RawDescription) -> Result<ArmModel, String> {
+        ArmModel::from_raw(raw)
     }
 }
 

@@ -7,8 +7,9 @@ use super::sidecar::{Decision, Sidecar};
 use crate::dataset::check::{Problem, Report, Severity};
 use crate::dataset::metrics::EpisodeMetrics;
 use crate::dataset::read::{EpisodeData, EpisodeMeta, Feature, Frame};
-use crate::ui::action::EpisodeLabel;
-use crate::ui::{Action, Context, Key, Keymap, ReviewAction, Theme};
+use crate::keymap::action::{Action, EpisodeLabel, Key, ReviewAction};
+use crate::keymap::{Context, Keymap};
+use crate::ui::Theme;
 use crossterm::event::KeyCode;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

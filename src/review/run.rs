@@ -5,11 +5,13 @@
 use super::app::{update, Effect, Msg, ReviewApp};
 use super::sidecar::{self, Sidecar};
 use super::view::{self, Images};
-use crate::cli::ReviewArgs;
 use crate::dataset::check::{self, CheckOptions};
 use crate::dataset::metrics;
 use crate::dataset::read::{Dataset, EpisodeMeta, Frame};
-use crate::ui::{Key, Keymap, Theme};
+use crate::keymap::action::Key;
+use crate::keymap::Keymap;
+use crate::ui::run::TerminalGuard;
+use crate::ui::Theme;
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use crossterm::event::{Event, KeyEventKind};
 use std::collections::{HashMap, VecDeque};
@@ -191,19 +193,21 @@ fn delete_into(
         .map_err(|e| e.to_string())
 }
 
-pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
-    let ds = Dataset::open(&args.dir).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let cfg_dir = crate::ui::config_file::config_dir();
-    let theme = crate::ui::theme::load_theme(args.theme.as_deref(), cfg_dir.as_deref())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), cfg_dir.as_deref())
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut sidecar_path = sidecar::path_for(&args.dir);
+/// Review the opened dataset `ds` (read from `dir`) until the operator quits. `out`: write the dataset
+/// without the deleted episodes there and leave `dir` untouched. `warnings` (e.g. a broken user keymap)
+/// are shown in the review screen.
+pub fn run(
+    ds: Dataset,
+    dir: &Path,
+    out: Option<&Path>,
+    keymap: Keymap,
+    theme: Theme,
+    warnings: Vec<String>,
+) -> anyhow::Result<i32> {
+    let mut sidecar_path = sidecar::path_for(dir);
     let sc = Sidecar::load(&sidecar_path).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut app = new_app(&ds, sc, keymap.value, theme.value);
-    for w in [theme.warning, keymap.warning].into_iter().flatten() {
-        app.warnings.push(w.to_string());
-    }
+    let mut app = new_app(&ds, sc, keymap, theme);
+    app.warnings.extend(warnings);
     let ds = Arc::new(ds);
     let (tx, rx) = unbounded::<Msg>();
     let (job_tx, job_rx) = unbounded::<Job>();
@@ -226,12 +230,15 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
     let picker = ratatui_image::picker::Picker::from_query_stdio()
         .unwrap_or_else(|_| ratatui_image::picker::Picker::halfblocks());
     let mut images = Images::new(picker);
-    let mut terminal = ratatui::init();
-    let mut dir = args.dir.clone();
+    let mut guard = TerminalGuard::enter()?;
+    let out_dir = out.map(Path::to_path_buf);
+    let mut dir = dir.to_path_buf();
     let mut last = Instant::now();
     let result: anyhow::Result<()> = (|| {
         while !app.quit {
-            terminal.draw(|f| view::render(f, &app, &mut images))?;
+            guard
+                .terminal
+                .draw(|f| view::render(f, &app, &mut images))?;
             let mut msgs = Vec::new();
             if let Ok(m) = rx.recv_timeout(Duration::from_millis(33)) {
                 msgs.push(m);
@@ -269,7 +276,7 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
                             let tx = tx.clone();
                             let jobs = job_tx.clone();
                             let src = dir.clone();
-                            let out = args.out.clone();
+                            let out = out_dir.clone();
                             std::thread::spawn(move || {
                                 let mut last = Instant::now();
                                 let r = apply_deletions(&src, &eps, out.as_deref(), &mut |p| {
@@ -305,7 +312,7 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
                                 };
                                 let _ = msg;
                             });
-                            if let Some(o) = &args.out {
+                            if let Some(o) = &out_dir {
                                 dir = o.clone();
                                 sidecar_path = sidecar::path_for(o);
                             }
@@ -316,7 +323,7 @@ pub fn run(args: ReviewArgs) -> anyhow::Result<i32> {
         }
         Ok(())
     })();
-    ratatui::restore();
+    drop(guard);
     result?;
     Ok(0)
 }

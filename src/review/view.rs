@@ -4,7 +4,9 @@
 
 use super::app::{Loaded, Mode, ReviewApp, View};
 use crate::dataset::check::Severity;
-use crate::ui::{Action, Context, ReviewAction, Role};
+use crate::keymap::action::{Action, ReviewAction};
+use crate::keymap::Context;
+use crate::ui::Role;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Modifier, Style};
 use ratatui::symbols::Marker;

@@ -8,12 +8,12 @@
 //! asks. It may not touch the teleop logic.
 
 pub mod config;
+pub mod joy;
 pub mod msgs;
 mod node;
 
-pub use config::{RosConfig, RosConfigError};
+pub use config::RosConfig;
 pub use node::NodeError;
-pub(crate) use node::Shared as SharedHandle;
 
 use crate::robot::{ArmState, CameraFrame, Robot, RobotError, RobotState, StreamHealth};
 use crate::teleop::{Level, Message, Side};
@@ -228,10 +228,10 @@ impl Ros2Robot {
     }
 
     /// The `/joy` input device fed by this robot's node (when `joy.enabled`).
-    pub fn joy_device(&self) -> Option<crate::input::joy::JoyDevice> {
+    pub fn joy_device(&self) -> Option<joy::JoyDevice> {
         self.shared
             .joy_stream
-            .map(|_| crate::input::joy::JoyDevice::new(self.shared.clone(), self.cfg.joy.clone()))
+            .map(|_| joy::JoyDevice::new(self.shared.clone(), self.cfg.joy.clone()))
     }
 
     /// Caller's clock minus ours: `now` maps to `epoch + elapsed`.

@@ -1,21 +1,10 @@
 //! Teleop configuration: the numbers of SPEC §2 as data (defaults embedded from `src/config/teleop.toml`).
+//! Reading and error reporting are `config`'s; this file says what the keys mean and which values work.
 
+use crate::config::{self, ConfigError, TomlFile};
 use serde::{Deserialize, Serialize};
 
 pub const DEFAULT_TELEOP_TOML: &str = include_str!("../config/teleop.toml");
-
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("cannot read {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("{path}: {message}")]
-    Parse { path: String, message: String },
-    #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -158,23 +147,11 @@ impl TeleopConfig {
     }
 
     pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml(&text, &path.display().to_string())
+        config::load_toml(path)
     }
 
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
-        let cfg: TeleopConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
-            path: path.to_string(),
-            message: e.to_string(),
-        })?;
-        cfg.validate().map_err(|message| ConfigError::Invalid {
-            path: path.to_string(),
-            message,
-        })?;
-        Ok(cfg)
+        config::parse_toml(text, path)
     }
 
     /// Checks ranges; the message names the key, quotes the value and says what is allowed.
@@ -237,6 +214,16 @@ impl TeleopConfig {
         pos("home.duration_s", self.home.duration_s)?;
         pos("exit.ps_hold_s", self.exit.ps_hold_s)?;
         Ok(())
+    }
+}
+
+impl TomlFile for TeleopConfig {
+    const WHAT: &'static str = "teleop config";
+    const SHIPPED: &'static str = "src/config/teleop.toml";
+    type Raw = TeleopConfig;
+    fn check(raw: TeleopConfig) -> Result<TeleopConfig, String> {
+        raw.validate()?;
+        Ok(raw)
     }
 }
 

@@ -7,6 +7,6 @@ pub mod config;
 pub mod step;
 pub mod types;
 
-pub use config::{ConfigError, TeleopConfig};
+pub use config::TeleopConfig;
 pub use step::{deadzone, step, TeleopError, TeleopState};
 pub use types::*;

@@ -109,6 +109,14 @@ impl Button {
     fn bit(self) -> u32 {
         1 << (self as u32)
     }
+    /// Every button name, comma separated (for error messages that list the valid ones).
+    pub fn names() -> String {
+        Button::ALL
+            .iter()
+            .map(|b| b.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
     pub fn name(self) -> &'static str {
         match self {
             Button::Cross => "cross",

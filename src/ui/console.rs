@@ -2,10 +2,10 @@
 //! terminal, no clock, no robot. Effects are data executed by the terminal loop (`ui::run`): key holds go
 //! to the keyboard device, core actions to the control loop, the rest stay in the console.
 
-use super::action::{Action, Key};
-use super::keymap::{Context, Keymap};
 use super::theme::Theme;
 use crate::input::keyboard::{HoldAction, KeyMode};
+use crate::keymap::action::{Action, Key};
+use crate::keymap::{Context, Keymap};
 use crate::runtime::ConsoleSnapshot;
 use crate::teleop::config::WorkspaceConfig;
 use crate::teleop::{CoreAction, TeleopConfig};

@@ -4,7 +4,7 @@
 //! (`$XDG_CONFIG_HOME/untether/theme.toml` or `--theme FILE`) may `extends = "dark"|"light"` and
 //! override single roles. No terminal I/O here.
 
-use super::config_file::{self, ConfigFileError, Source};
+use crate::config::{self, ConfigError, Loaded, Source};
 use ratatui::style::{Color, Modifier, Style};
 use serde::Deserialize;
 use std::path::Path;
@@ -248,12 +248,12 @@ impl Theme {
 
     /// Parse a theme file. Roles it leaves out come from `extends` (or `base`, or dark); a file with no
     /// base at all (the shipped themes) must define every role.
-    pub fn parse(path: &str, text: &str, base: Option<&Theme>) -> Result<Theme, ConfigFileError> {
-        let file: ThemeFile = toml::from_str(text)
-            .map_err(|e| ConfigFileError::from_toml(path, text, &e, &theme_fix))?;
+    pub fn parse(path: &str, text: &str, base: Option<&Theme>) -> Result<Theme, ConfigError> {
+        let file: ThemeFile =
+            toml::from_str(text).map_err(|e| ConfigError::from_toml(path, text, &e, &theme_fix))?;
         let inherited = match file.extends.as_deref() {
-            Some(n) => Some(Self::builtin(n).ok_or_else(|| ConfigFileError::Invalid {
-                path: path.into(),
+            Some(n) => Some(Self::builtin(n).ok_or_else(|| ConfigError::Invalid {
+                file: path.into(),
                 message: format!("extends = \"{n}\" is not a built-in theme"),
                 fix: format!(
                     "use extends = \"dark\" or \"light\" ({})",
@@ -275,8 +275,8 @@ impl Theme {
             }
         }
         if !missing.is_empty() {
-            return Err(ConfigFileError::Invalid {
-                path: path.into(),
+            return Err(ConfigError::Invalid {
+                file: path.into(),
                 message: format!("roles missing: {}", missing.join(", ")),
                 fix: "define them under [roles], or add extends = \"dark\" to inherit the rest"
                     .into(),
@@ -308,21 +308,13 @@ impl Theme {
     }
 }
 
-/// A loaded user-facing config value, with where it came from and a non-fatal problem to show.
-#[derive(Debug, Clone)]
-pub struct Loaded<T> {
-    pub value: T,
-    pub source: Source,
-    /// A broken file in the default location: shown in the console, defaults used.
-    pub warning: Option<ConfigFileError>,
-}
-
-/// Resolve `--theme NAME|FILE` and the user file in `user_dir` (normally `config_file::config_dir()`).
+/// Resolve `--theme NAME|FILE` and the user file in `user_dir` (normally `config::config_dir()`).
 /// An explicit argument that does not work is an error; a broken default-location file is a warning.
 pub fn load_theme(
     arg: Option<&str>,
     user_dir: Option<&Path>,
-) -> Result<Loaded<Theme>, ConfigFileError> {
+) -> Result<Loaded<Theme>, ConfigError> {
+    let mut explicit = None;
     if let Some(arg) = arg {
         if let Some(t) = Theme::builtin(arg) {
             return Ok(Loaded {
@@ -333,8 +325,8 @@ pub fn load_theme(
         }
         let path = Path::new(arg);
         if !path.exists() {
-            return Err(ConfigFileError::Invalid {
-                path: arg.into(),
+            return Err(ConfigError::Invalid {
+                file: arg.into(),
                 message: "no such theme or file".into(),
                 fix: format!(
                     "pass --theme {} or the path of a theme TOML file",
@@ -342,39 +334,16 @@ pub fn load_theme(
                 ),
             });
         }
-        let text = config_file::read_file(path)?;
-        let t = Theme::parse(&path.display().to_string(), &text, Some(&Theme::dark()))?;
-        return Ok(Loaded {
-            value: t,
-            source: Source::Explicit(path.to_path_buf()),
-            warning: None,
-        });
+        explicit = Some(path);
     }
-    if let Some(dir) = user_dir {
-        let path = dir.join("theme.toml");
-        if path.exists() {
-            let parsed = config_file::read_file(&path).and_then(|text| {
-                Theme::parse(&path.display().to_string(), &text, Some(&Theme::dark()))
-            });
-            return Ok(match parsed {
-                Ok(t) => Loaded {
-                    value: t,
-                    source: Source::UserDefault(path),
-                    warning: None,
-                },
-                Err(e) => Loaded {
-                    value: Theme::dark(),
-                    source: Source::Builtin("dark"),
-                    warning: Some(e),
-                },
-            });
-        }
-    }
-    Ok(Loaded {
-        value: Theme::dark(),
-        source: Source::Builtin("dark"),
-        warning: None,
-    })
+    config::load_layered(
+        explicit,
+        user_dir,
+        "theme.toml",
+        "dark",
+        Theme::dark(),
+        &|file, text, default| Theme::parse(file, text, Some(default)),
+    )
 }
 
 #[cfg(test)]

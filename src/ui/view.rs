@@ -2,13 +2,13 @@
 //! inputs give the same buffer (the snapshot tests rely on it). Everything the operator reads comes from
 //! the snapshot; every key name comes from the keymap.
 
-use super::action::Action;
 use super::console::{is_recording, Console, Focus, Overlay};
-use super::keymap::{Binding, Context, Trigger};
 use super::theme::Role;
 use super::widgets::{bar, gauge_role, hints, margin_role, panel, plain, styled, title};
 use crate::input::keyboard::KeyMode;
 use crate::input::DeviceState;
+use crate::keymap::action::Action;
+use crate::keymap::{Binding, Context, Trigger};
 use crate::runtime::ConsoleSnapshot;
 use crate::teleop::{ArmSelection, ArmStatus, Axis, Button, CoreAction, IkStatus, Level, Side};
 use ratatui::layout::{Constraint, Layout, Rect};

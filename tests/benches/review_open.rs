@@ -468,7 +468,7 @@ fn main() {
         let app = untether::review::run::new_app(
             &ds,
             Default::default(),
-            untether::ui::Keymap::default_keymap(),
+            untether::keymap::Keymap::default_keymap(),
             untether::ui::Theme::dark(),
         );
         let mut term = Terminal::new(TestBackend::new(120, 40)).expect("terminal");

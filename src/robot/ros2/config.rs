@@ -1,6 +1,7 @@
 //! The ROS 2 backend's configuration: topic names, namespaces, QoS and the DDS domain, as data
 //! (defaults embedded from `src/config/ros.toml`). Loading and validation only; no DDS here.
 
+use crate::config::{self, ConfigError, TomlFile};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -8,19 +9,6 @@ pub const DEFAULT_ROS_TOML: &str = include_str!("../../config/ros.toml");
 
 /// Environment variable that overrides `domain_id` (ros2-client itself ignores ROS_DOMAIN_ID).
 pub const DOMAIN_ENV: &str = "UNTETHER_ROS_DOMAIN_ID";
-
-#[derive(Debug, thiserror::Error)]
-pub enum RosConfigError {
-    #[error("cannot read ROS config {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("ROS config {path}: {message}")]
-    Parse { path: String, message: String },
-    #[error("ROS config {path}: {message}")]
-    Invalid { path: String, message: String },
-}
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -122,42 +110,31 @@ impl Default for RosConfig {
 
 impl RosConfig {
     /// The embedded defaults, or `path` when given; then `UNTETHER_ROS_DOMAIN_ID` if set.
-    pub fn load_or_default(path: Option<&Path>) -> Result<Self, RosConfigError> {
+    pub fn load_or_default(path: Option<&Path>) -> Result<Self, ConfigError> {
         let mut cfg = match path {
             Some(p) => Self::load(p)?,
             None => Self::from_toml(DEFAULT_ROS_TOML, "<embedded ros.toml>")?,
         };
         if let Ok(v) = std::env::var(DOMAIN_ENV) {
-            cfg.domain_id = v.trim().parse().map_err(|_| RosConfigError::Invalid {
-                path: DOMAIN_ENV.to_string(),
-                message: format!("{DOMAIN_ENV} = {v:?}: must be a domain id 0..=232"),
-            })?;
-            cfg.validate().map_err(|message| RosConfigError::Invalid {
-                path: DOMAIN_ENV.to_string(),
+            let env_error = |message: String| ConfigError::Invalid {
+                file: DOMAIN_ENV.to_string(),
                 message,
+                fix: format!("set {DOMAIN_ENV} to a number 0..=232, or unset it"),
+            };
+            cfg.domain_id = v.trim().parse().map_err(|_| {
+                env_error(format!("{DOMAIN_ENV} = {v:?}: must be a domain id 0..=232"))
             })?;
+            cfg.validate().map_err(env_error)?;
         }
         Ok(cfg)
     }
 
-    pub fn load(path: &Path) -> Result<Self, RosConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RosConfigError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Self::from_toml(&text, &path.display().to_string())
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        config::load_toml(path)
     }
 
-    pub fn from_toml(text: &str, path: &str) -> Result<Self, RosConfigError> {
-        let cfg: RosConfig = toml::from_str(text).map_err(|e| RosConfigError::Parse {
-            path: path.to_string(),
-            message: e.to_string(),
-        })?;
-        cfg.validate().map_err(|message| RosConfigError::Invalid {
-            path: path.to_string(),
-            message,
-        })?;
-        Ok(cfg)
+    pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
+        config::parse_toml(text, path)
     }
 
     /// Full topic name of an arm's topic (`/follower_left` + `joint_states`).
@@ -309,6 +286,16 @@ fn topic_name(key: &str, t: &str) -> Result<(), String> {
         })?;
     }
     Ok(())
+}
+
+impl TomlFile for RosConfig {
+    const WHAT: &'static str = "ROS config";
+    const SHIPPED: &'static str = "src/config/ros.toml";
+    type Raw = RosConfig;
+    fn check(raw: RosConfig) -> Result<RosConfig, String> {
+        raw.validate()?;
+        Ok(raw)
+    }
 }
 
 #[cfg(test)]

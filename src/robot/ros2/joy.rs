@@ -1,29 +1,28 @@
 //! The pad as the ROS joy node reports it (`sensor_msgs/Joy` on `/mobile_base/joy`, the way AG read
 //! its DualShock 4): PS4 indices of SPEC §3 to the virtual pad. The message arrives through the ROS 2
 //! backend's node; the stamp is the receipt time of the last message, so a dead publisher goes stale
-//! (all-released in the core) without any extra rule here. It may not touch the robot or teleop state.
+//! (all-released in the core) without any extra rule here. An input device that lives with the ROS
+//! backend because it reads the backend's node; it only reads that node's inbox, never commands the
+//! robot, and may not touch teleop state.
 
-use super::{DeviceState, DeviceStatus, InputDevice};
-use crate::robot::ros2::config::JoyConfig;
+use super::config::JoyConfig;
+use super::node::Shared;
+use crate::input::{DeviceState, DeviceStatus, InputDevice};
+use crate::keymap::pad::PadRemap;
 use crate::teleop::{Button, ButtonSet, InputSnapshot, PadState};
 use std::sync::Arc;
 
-/// Buttons in the joy node's DualShock 4 order (index = position).
-pub const PS4_BUTTONS: [Button; 13] = [
-    Button::Cross,
-    Button::Circle,
-    Button::Triangle,
-    Button::Square,
-    Button::L1,
-    Button::R1,
-    Button::L2,
-    Button::R2,
-    Button::Share,
-    Button::Options,
-    Button::Ps,
-    Button::L3,
-    Button::R3,
-];
+/// Buttons in the joy node's DualShock 4 order (index = position): `Button::ALL` up to R3, the
+/// D-pad comes as axes.
+pub const PS4_BUTTONS: [Button; 13] = {
+    let mut out = [Button::Cross; 13];
+    let mut i = 0;
+    while i < out.len() {
+        out[i] = Button::ALL[i];
+        i += 1;
+    }
+    out
+};
 /// Axis indices: left X/Y, L2 trigger, right X/Y, R2 trigger, D-pad X/Y.
 pub const AXIS_LEFT_X: usize = 0;
 pub const AXIS_LEFT_Y: usize = 1;
@@ -81,15 +80,15 @@ pub fn joy_to_pad(axes: &[f32], buttons: &[i32], trigger_threshold: f64) -> PadS
 
 /// `/joy` as an input device. Built by `Ros2Robot::joy_device()` (it shares the robot's DDS node).
 pub struct JoyDevice {
-    shared: Arc<crate::robot::ros2::SharedHandle>,
+    shared: Arc<Shared>,
     cfg: JoyConfig,
     /// Age of the last message as of the last snapshot (s), for `status()`.
     last_age: Option<f64>,
-    remap: Option<super::gamepad::PadRemap>,
+    remap: Option<PadRemap>,
 }
 
 impl JoyDevice {
-    pub(crate) fn new(shared: Arc<crate::robot::ros2::SharedHandle>, cfg: JoyConfig) -> JoyDevice {
+    pub(super) fn new(shared: Arc<Shared>, cfg: JoyConfig) -> JoyDevice {
         JoyDevice {
             shared,
             cfg,
@@ -99,7 +98,7 @@ impl JoyDevice {
     }
 
     /// Apply the keymap's `[gamepad]` remapping to this pad too.
-    pub fn with_remap(mut self, remap: Option<super::gamepad::PadRemap>) -> JoyDevice {
+    pub fn with_remap(mut self, remap: Option<PadRemap>) -> JoyDevice {
         self.remap = remap;
         self
     }
@@ -163,6 +162,13 @@ mod tests {
     fn idle_pad_is_all_released() {
         let p = joy_to_pad(&idle_axes(), &[0; 13], 0.0);
         assert_eq!(p, PadState::default());
+    }
+
+    #[test]
+    fn ps4_order_is_the_joy_nodes() {
+        assert_eq!(PS4_BUTTONS[0], Button::Cross);
+        assert_eq!(PS4_BUTTONS[3], Button::Square);
+        assert_eq!(PS4_BUTTONS[12], Button::R3);
     }
 
     #[test]

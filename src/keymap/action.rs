@@ -147,19 +147,11 @@ back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems>, noop";
 
-fn button_names() -> String {
-    Button::ALL
-        .iter()
-        .map(|b| b.name())
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
 fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     Button::from_name(s).ok_or_else(|| ActionParseError {
         message: format!(
             "unknown pad button \"{s}\" (buttons are {})",
-            button_names()
+            Button::names()
         ),
     })
 }

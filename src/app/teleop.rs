@@ -1,8 +1,11 @@
-//! The binary's edge: builds the robot, input devices, recorder and UI for a subcommand and runs them.
-//! (Filled in by the runtime, dataset and review work; see docs/ARCHITECTURE.md.)
+//! `untether` / `untether teleop`: builds the robot, input devices, recorder and console (or the headless
+//! script and trace) for a session, runs the control loop and prints the session summary. Wiring only:
+//! every decision is in the runtime and the teleop core.
 
-use crate::cli::{DatasetCommand, ReviewArgs, RobotKind, TeleopArgs};
+use crate::cli::{RobotKind, TeleopArgs};
 use crate::input::script::ScriptDevice;
+use crate::input::InputDevice;
+use crate::keymap::pad::PadRemap;
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraMode, Robot, SimRobot};
 use crate::runtime::stats::quantile;
@@ -23,39 +26,21 @@ pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
 /// files in the default location are shown in the console, which then runs on the defaults.
 pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     use crate::input::keyboard::{HoldWindows, KeyboardDevice};
-    use crate::ui::{config_file, keymap, run, theme, Console};
+    use crate::keymap;
+    use crate::ui::{run, theme, Console};
     if args.script.is_some() {
         anyhow::bail!("--script drives a headless session: add --headless");
     }
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
-    let dir = config_file::config_dir();
+    let dir = crate::config::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
-    let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
-    let (robot, recorder): (Box<dyn Robot>, _) = match args.robot {
-        RobotKind::Sim => {
-            let recorder = recorder_for(&args, cfg.rate_hz, true, false, None)?;
-            let cameras = if recorder.is_some() {
-                CameraMode::Thread { hz: cfg.rate_hz }
-            } else {
-                CameraMode::Off
-            };
-            (Box::new(SimRobot::new(arm.clone(), cameras)), recorder)
-        }
-        RobotKind::Ros2 => {
-            // Connects (with its countdown on stderr) before the terminal is taken over.
-            let (mut robot, joy) = connect_ros2(&args, remap.clone())?;
-            extra_devices.extend(joy);
-            let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
-            let recorder = recorder_for(&args, cfg.rate_hz, true, false, Some(cams))?;
-            (Box::new(robot), recorder)
-        }
-    };
+    let remap = PadRemap::from_keymap(&keymap.value);
+    let session = Session::build(&args, &cfg, &arm, remap.clone(), Mode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
-    let mut parts = RuntimeParts::new(robot, cfg.clone(), arm);
+    let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm);
     parts.devices.push(Box::new(device));
     // A gamepad on this machine (none in containers: its status says "no gamepad").
     parts
@@ -66,8 +51,8 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
                 ..Default::default()
             },
         )));
-    parts.devices.extend(extra_devices);
-    parts.recorder = recorder;
+    parts.devices.extend(session.devices);
+    parts.recorder = session.recorder;
     parts.task = args.task.clone().unwrap_or_default();
     parts.keep_periods = true;
     let handle = runtime::spawn(parts)?;
@@ -85,14 +70,10 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     handle.stop();
     let exit = handle.join();
     if let Some(p) = &exit.periods {
-        let mut v = p.clone();
-        v.sort_by(f64::total_cmp);
         eprintln!(
-            "untether: console session ended after {} ticks; loop period median {:.3} ms, p99 {:.3} ms, worst {:.3} ms, {} overruns",
+            "untether: console session ended after {} ticks; loop period {}, {} overruns",
             exit.stats.ticks,
-            quantile(&v, 0.5) * 1e3,
-            quantile(&v, 0.99) * 1e3,
-            v.last().copied().unwrap_or(0.0) * 1e3,
+            timing_summary(p),
             exit.stats.overruns
         );
     }
@@ -177,11 +158,8 @@ fn recorder_for(
 /// config enables it.
 pub fn connect_ros2(
     args: &TeleopArgs,
-    remap: Option<crate::input::gamepad::PadRemap>,
-) -> anyhow::Result<(
-    crate::robot::ros2::Ros2Robot,
-    Option<Box<dyn crate::input::InputDevice>>,
-)> {
+    remap: Option<PadRemap>,
+) -> anyhow::Result<(crate::robot::ros2::Ros2Robot, Option<Box<dyn InputDevice>>)> {
     use crate::robot::ros2::{stderr_countdown, Ros2Robot, RosConfig};
     let cfg = RosConfig::load_or_default(args.ros_config.as_deref())?;
     eprintln!(
@@ -194,7 +172,7 @@ pub fn connect_ros2(
     let robot = Ros2Robot::connect(cfg, &mut stderr_countdown)?;
     let joy = robot
         .joy_device()
-        .map(|j| Box::new(j.with_remap(remap)) as Box<dyn crate::input::InputDevice>);
+        .map(|j| Box::new(j.with_remap(remap)) as Box<dyn InputDevice>);
     Ok((robot, joy))
 }
 
@@ -228,37 +206,26 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
     let device = ScriptDevice::load(script)?;
-    let mut extra_devices: Vec<Box<dyn crate::input::InputDevice>> = Vec::new();
-    let (robot, recorder): (Box<dyn Robot>, _) = match args.robot {
-        RobotKind::Sim => {
-            let recorder = recorder_for(&args, cfg.rate_hz, false, !args.realtime, None)?;
-            // Cameras only matter when someone records them; live sessions render off the loop thread.
-            let cameras = match (&recorder, args.realtime) {
-                (None, _) => CameraMode::Off,
-                (Some(_), true) => CameraMode::Thread { hz: cfg.rate_hz },
-                (Some(_), false) => CameraMode::OnDemand,
-            };
-            (Box::new(SimRobot::new(arm.clone(), cameras)), recorder)
-        }
+    let remap = match args.robot {
+        RobotKind::Sim => None,
+        // The keymap's [gamepad] section also remaps /joy.
         RobotKind::Ros2 => {
-            // The keymap's [gamepad] section also remaps /joy.
-            let dir = crate::ui::config_file::config_dir();
-            let keymap = crate::ui::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
-            let remap = crate::input::gamepad::PadRemap::from_keymap(&keymap.value);
-            let (mut robot, joy) = connect_ros2(&args, remap)?;
-            extra_devices.extend(joy);
-            let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
-            // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
-            let recorder = recorder_for(&args, cfg.rate_hz, false, false, Some(cams))?;
-            (Box::new(robot), recorder)
+            let dir = crate::config::config_dir();
+            let keymap = crate::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
+            PadRemap::from_keymap(&keymap.value)
         }
     };
     // A real robot lives on the wall clock: --robot ros2 implies --realtime.
     let realtime = args.realtime || args.robot == RobotKind::Ros2;
-    let mut parts = RuntimeParts::new(robot, cfg, arm);
+    let mode = Mode {
+        default_dir: false,
+        realtime,
+    };
+    let session = Session::build(&args, &cfg, &arm, remap, mode)?;
+    let mut parts = RuntimeParts::new(session.robot, cfg, arm);
     parts.devices.push(Box::new(device));
-    parts.devices.extend(extra_devices);
-    parts.recorder = recorder;
+    parts.devices.extend(session.devices);
+    parts.recorder = session.recorder;
     parts.task = args.task.clone().unwrap_or_default();
     parts.keep_periods = realtime;
     parts.clock = if realtime {
@@ -289,25 +256,14 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         summary += &format!("; {p}");
     }
     if let Some(p) = &exit.periods {
-        let mut v = p.clone();
-        v.sort_by(f64::total_cmp);
         summary += &format!(
-            "; loop period median {:.3} ms, p99 {:.3} ms, worst {:.3} ms, {} overruns",
-            quantile(&v, 0.5) * 1e3,
-            quantile(&v, 0.99) * 1e3,
-            v.last().copied().unwrap_or(0.0) * 1e3,
+            "; loop period {}, {} overruns",
+            timing_summary(p),
             s.overruns
         );
     }
     if let Some(c) = &exit.compute {
-        let mut v = c.clone();
-        v.sort_by(f64::total_cmp);
-        summary += &format!(
-            "; compute per tick median {:.3} ms, p99 {:.3} ms, worst {:.3} ms",
-            quantile(&v, 0.5) * 1e3,
-            quantile(&v, 0.99) * 1e3,
-            v.last().copied().unwrap_or(0.0) * 1e3
-        );
+        summary += &format!("; compute per tick {}", timing_summary(c));
     }
     eprintln!("{summary}");
     if let Some(e) = exit.observer_error {
@@ -323,21 +279,90 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     })
 }
 
-pub fn run_review(args: ReviewArgs) -> anyhow::Result<i32> {
-    crate::review::run::run(args)
+/// How a session runs: `default_dir` records into a new timestamped folder when no `--dataset` is given
+/// (the console); `realtime` is the wall clock (a simulated clock makes the recorder lossless and renders
+/// camera frames on demand).
+#[derive(Debug, Clone, Copy)]
+struct Mode {
+    default_dir: bool,
+    realtime: bool,
 }
 
-pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
-    match cmd {
-        DatasetCommand::Check { dir, json } => crate::dataset::check::run_cli(&dir, json),
-        DatasetCommand::Info { dir, json } => crate::dataset::info::run_info(&dir, json),
-        DatasetCommand::Delete { dir, episodes, out } => {
-            crate::dataset::delete::run_delete(&dir, &episodes, out.as_deref())
+impl Mode {
+    const CONSOLE: Mode = Mode {
+        default_dir: true,
+        realtime: true,
+    };
+}
+
+/// The robot, its recorder and the input devices the robot brings (ROS `/joy`) for one session.
+struct Session {
+    robot: Box<dyn Robot>,
+    recorder: Option<Box<dyn RecorderSink>>,
+    devices: Vec<Box<dyn InputDevice>>,
+}
+
+impl Session {
+    /// `--robot sim|ros2` and `--dataset`. ROS connects here (with its countdown on stderr), before the
+    /// console takes over the terminal; `remap` is the keymap's [gamepad] section, also used for `/joy`.
+    fn build(
+        args: &TeleopArgs,
+        cfg: &TeleopConfig,
+        arm: &ArmModel,
+        remap: Option<PadRemap>,
+        mode: Mode,
+    ) -> anyhow::Result<Session> {
+        match args.robot {
+            RobotKind::Sim => {
+                let recorder =
+                    recorder_for(args, cfg.rate_hz, mode.default_dir, !mode.realtime, None)?;
+                // Cameras only matter when someone records them; live sessions render off the loop thread.
+                let cameras = match (&recorder, mode.realtime) {
+                    (None, _) => CameraMode::Off,
+                    (Some(_), true) => CameraMode::Thread { hz: cfg.rate_hz },
+                    (Some(_), false) => CameraMode::OnDemand,
+                };
+                Ok(Session {
+                    robot: Box::new(SimRobot::new(arm.clone(), cameras)),
+                    recorder,
+                    devices: Vec::new(),
+                })
+            }
+            RobotKind::Ros2 => {
+                let (mut robot, joy) = connect_ros2(args, remap)?;
+                let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
+                // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
+                let recorder =
+                    recorder_for(args, cfg.rate_hz, mode.default_dir, false, Some(cams))?;
+                Ok(Session {
+                    robot: Box::new(robot),
+                    recorder,
+                    devices: joy.into_iter().collect(),
+                })
+            }
         }
-        DatasetCommand::Transcode { dir } => {
-            let n = crate::dataset::video::transcode_dataset(&dir, &mut |_| {})?;
-            println!("{}: {n} video files re-encoded to AV1", dir.display());
-            Ok(0)
-        }
+    }
+}
+
+/// "median 1.234 ms, p99 2.345 ms, worst 3.456 ms" over measured durations (s).
+fn timing_summary(durations: &[f64]) -> String {
+    let mut v = durations.to_vec();
+    v.sort_by(f64::total_cmp);
+    format!(
+        "median {:.3} ms, p99 {:.3} ms, worst {:.3} ms",
+        quantile(&v, 0.5) * 1e3,
+        quantile(&v, 0.99) * 1e3,
+        v.last().copied().unwrap_or(0.0) * 1e3
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn timing_summary_sorts_and_reports_milliseconds() {
+        let s = timing_summary(&[0.003, 0.001, 0.002]);
+        assert_eq!(s, "median 2.000 ms, p99 3.000 ms, worst 3.000 ms");
     }
 }

@@ -1,9 +1,10 @@
 //! `untether kin fk|ik`: kinematics over JSON lines, for tests, cross-checks and debugging.
 //! One output line per input line, in order; a bad line gets `{"error":"…"}` and the rest continue.
 //! For the default (newton) solver, `q` is the raw Newton result exactly as Modern Robotics returns it.
+//! The I/O edge of `kinematics` (which stays pure math): stdin, stdout and the description file.
 
-use super::{ikin_dls, ikin_space, ArmModel, DlsParams, IkTolerance};
 use crate::cli::KinCommand;
+use crate::kinematics::{ikin_dls, ikin_space, ArmModel, DlsParams, IkTolerance};
 use nalgebra::{Matrix4, Vector6};
 use serde::Deserialize;
 use serde_json::json;

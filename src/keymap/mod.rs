@@ -1,12 +1,15 @@
 //! Keymaps: layered TOML (keymaps/default.toml embedded, then a user file that overrides or extends
 //! sections). Sections are contexts (`[teleop] [record] [review] [confirm] [gamepad]`), entries are
 //! `{ on = KEY, run = ACTION, desc = TEXT }`. The help overlay and the footer are generated from the
-//! resolved keymap. No terminal I/O here.
+//! resolved keymap. Config, not UI: input devices, the console and review all read it. May import only
+//! `config`, `teleop` (pad types) and below; no terminal I/O here.
 
-use super::action::{Action, Key};
-use super::config_file::{self, ConfigFileError, Source};
-use super::theme::Loaded;
+pub mod action;
+pub mod pad;
+
+use crate::config::{self, ConfigError, Loaded};
 use crate::teleop::{Axis, Button};
+use action::{Action, Key};
 use serde::Deserialize;
 use std::fmt;
 use std::path::Path;
@@ -149,7 +152,7 @@ fn keymap_fix(message: &str) -> String {
 
 fn action_fix(message: &str) -> String {
     if message.starts_with("unknown action") || message.starts_with("wrong arguments") {
-        format!("write one of: {}", super::action::ACTION_GRAMMAR)
+        format!("write one of: {}", action::ACTION_GRAMMAR)
     } else if message.contains("pad button") {
         "use one of the buttons listed, e.g. run = \"hold l2\"".into()
     } else if message.contains("axis value") {
@@ -165,28 +168,16 @@ fn at(
     span: std::ops::Range<usize>,
     message: String,
     fix: String,
-) -> ConfigFileError {
-    let (line, column) = config_file::line_col(text, span.start);
-    ConfigFileError::Parse {
-        path: path.into(),
-        line,
-        column,
-        message,
-        fix,
-    }
+) -> ConfigError {
+    ConfigError::at(path, text, span.start, message, fix)
 }
 
-fn parse_entry(
-    path: &str,
-    text: &str,
-    ctx: Context,
-    e: &RawEntry,
-) -> Result<Binding, ConfigFileError> {
+fn parse_entry(path: &str, text: &str, ctx: Context, e: &RawEntry) -> Result<Binding, ConfigError> {
     let run: Action = e
         .run
         .get_ref()
         .parse()
-        .map_err(|err: super::action::ActionParseError| {
+        .map_err(|err: action::ActionParseError| {
             at(
                 path,
                 text,
@@ -241,7 +232,7 @@ fn parse_entry(
                 text,
                 e.on.span(),
                 format!("[{}] {}", ctx.name(), err.message),
-                format!("write {}", super::action::KEY_GRAMMAR),
+                format!("write {}", action::KEY_GRAMMAR),
             )
         })?;
         if run.is_hold() && ctx != Context::Teleop {
@@ -278,9 +269,9 @@ impl Keymap {
     }
 
     /// Parse a keymap file, layered over `base` (None: the file stands alone, as the default does).
-    pub fn parse(path: &str, text: &str, base: Option<&Keymap>) -> Result<Keymap, ConfigFileError> {
+    pub fn parse(path: &str, text: &str, base: Option<&Keymap>) -> Result<Keymap, ConfigError> {
         let raw: RawKeymap = toml::from_str(text)
-            .map_err(|e| ConfigFileError::from_toml(path, text, &e, &keymap_fix))?;
+            .map_err(|e| ConfigError::from_toml(path, text, &e, &keymap_fix))?;
         let mut sections = Vec::new();
         for ctx in Context::ALL {
             let mut bindings: Vec<Binding> =
@@ -293,7 +284,7 @@ impl Keymap {
                 for e in &sec.keymap {
                     let b = parse_entry(path, text, ctx, e)?;
                     if let Some((_, first)) = seen.iter().find(|(t, _)| *t == b.on) {
-                        let (line, _) = config_file::line_col(text, first.span().start);
+                        let (line, _) = config::line_col(text, first.span().start);
                         return Err(at(
                             path,
                             text,
@@ -362,41 +353,15 @@ impl Keymap {
 pub fn load_keymap(
     arg: Option<&Path>,
     user_dir: Option<&Path>,
-) -> Result<Loaded<Keymap>, ConfigFileError> {
-    let default = Keymap::default_keymap();
-    if let Some(path) = arg {
-        let text = config_file::read_file(path)?;
-        let k = Keymap::parse(&path.display().to_string(), &text, Some(&default))?;
-        return Ok(Loaded {
-            value: k,
-            source: Source::Explicit(path.to_path_buf()),
-            warning: None,
-        });
-    }
-    if let Some(dir) = user_dir {
-        let path = dir.join("keymap.toml");
-        if path.exists() {
-            let parsed = config_file::read_file(&path)
-                .and_then(|text| Keymap::parse(&path.display().to_string(), &text, Some(&default)));
-            return Ok(match parsed {
-                Ok(k) => Loaded {
-                    value: k,
-                    source: Source::UserDefault(path),
-                    warning: None,
-                },
-                Err(e) => Loaded {
-                    value: default,
-                    source: Source::Builtin("keymap"),
-                    warning: Some(e),
-                },
-            });
-        }
-    }
-    Ok(Loaded {
-        value: default,
-        source: Source::Builtin("keymap"),
-        warning: None,
-    })
+) -> Result<Loaded<Keymap>, ConfigError> {
+    config::load_layered(
+        arg,
+        user_dir,
+        "keymap.toml",
+        "keymap",
+        Keymap::default_keymap(),
+        &|file, text, default| Keymap::parse(file, text, Some(default)),
+    )
 }
 
 #[cfg(test)]

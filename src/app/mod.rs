@@ -1,0 +1,21 @@
+//! The binary's edge: `run(cli)` dispatches each subcommand to its file here, which builds the robot,
+//! input devices, recorder and UI (or the dataset tool) and turns results into output and exit codes.
+//! Only this module (and `main`) prints for a subcommand; the modules below return values and errors.
+
+pub mod dataset;
+pub mod kin;
+pub mod review;
+pub mod teleop;
+
+use crate::cli::{Cli, Command};
+
+/// Run the parsed command line; the exit code on success (`main` prints errors and exits 2).
+pub fn run(cli: Cli) -> anyhow::Result<i32> {
+    match cli.command {
+        None => teleop::run_teleop(cli.teleop),
+        Some(Command::Teleop(args)) => teleop::run_teleop(args),
+        Some(Command::Review(args)) => review::run_review(args),
+        Some(Command::Dataset(cmd)) => dataset::run_dataset(cmd),
+        Some(Command::Kin(cmd)) => kin::run(cmd),
+    }
+}
