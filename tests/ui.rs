@@ -260,7 +260,7 @@ mod screens {
     use untether::teleop::{
         ArmSelection, ArmStatus, BaseStatus, IkStatus, Level, Message, TeleopConfig, TeleopStatus,
     };
-    use untether::ui::console::{Console, UiEffect};
+    use untether::ui::console::{Console, Effect};
     use untether::ui::theme::{Role, Theme};
     use untether::ui::view;
 
@@ -536,7 +536,7 @@ mod screens {
         snap: &ConsoleSnapshot,
         code: KeyCode,
         mods: KeyModifiers,
-    ) -> Vec<UiEffect> {
+    ) -> Vec<Effect> {
         c.handle_key(
             KeyEvent::new_with_kind(code, mods, KeyEventKind::Press),
             snap,
@@ -642,10 +642,10 @@ mod screens {
     fn quit_asks_only_while_recording() {
         let mut c = console(&Theme::dark());
         let e = key(&mut c, &idle(), KeyCode::Char('c'), KeyModifiers::CONTROL);
-        assert!(e.contains(&UiEffect::Quit));
+        assert!(e.contains(&Effect::Quit));
         let snap = busy();
         let e = key(&mut c, &snap, KeyCode::Char('c'), KeyModifiers::CONTROL);
-        assert!(!e.contains(&UiEffect::Quit));
+        assert!(!e.contains(&Effect::Quit));
         assert!(matches!(c.overlay, untether::ui::Overlay::Confirm(_)));
         assert!(
             key(&mut c, &snap, KeyCode::Char('w'), KeyModifiers::NONE).is_empty(),
@@ -655,16 +655,14 @@ mod screens {
         assert!(e.is_empty() && c.overlay == untether::ui::Overlay::None);
         key(&mut c, &snap, KeyCode::Char('Q'), KeyModifiers::SHIFT);
         let e = key(&mut c, &snap, KeyCode::Char('y'), KeyModifiers::NONE);
-        assert!(e.contains(&UiEffect::Quit));
+        assert!(e.contains(&Effect::Quit));
         // Without a dataset nothing is recorded, even if the core toggled its flag: no REC, no question.
         let mut s = idle();
         s.recording.dataset = None;
         s.status.recording = true;
         let out = draw(&c, &s, 120, 40);
         assert!(!out.contains("REC"), "{out}");
-        assert!(
-            key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL).contains(&UiEffect::Quit)
-        );
+        assert!(key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL).contains(&Effect::Quit));
     }
 
     #[test]
@@ -675,7 +673,7 @@ mod screens {
         let s = idle();
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE),
-            vec![UiEffect::Press(
+            vec![Effect::Press(
                 KeyCode::Char('w'),
                 HoldAction::Axis {
                     axis: Axis::LeftY,
@@ -686,7 +684,7 @@ mod screens {
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Up, KeyModifiers::NONE),
-            vec![UiEffect::Press(
+            vec![Effect::Press(
                 KeyCode::Up,
                 HoldAction::Axis {
                     axis: Axis::RightY,
@@ -697,11 +695,11 @@ mod screens {
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('1'), KeyModifiers::NONE),
-            vec![UiEffect::Core(CoreAction::SelectArm(ArmSelection::Left))]
+            vec![Effect::Core(CoreAction::SelectArm(ArmSelection::Left))]
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
-            vec![UiEffect::Core(CoreAction::ToggleRecording)]
+            vec![Effect::Core(CoreAction::ToggleRecording)]
         );
         let rel = c.handle_key(
             KeyEvent::new_with_kind(
@@ -711,7 +709,7 @@ mod screens {
             ),
             &s,
         );
-        assert_eq!(rel, vec![UiEffect::Release(KeyCode::Char('w'))]);
+        assert_eq!(rel, vec![Effect::Release(KeyCode::Char('w'))]);
         let rep = c.handle_key(
             KeyEvent::new_with_kind(KeyCode::Char('1'), KeyModifiers::NONE, KeyEventKind::Repeat),
             &s,
@@ -720,7 +718,7 @@ mod screens {
         // Opening help lets go of every held key.
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE),
-            vec![UiEffect::ReleaseAll]
+            vec![Effect::ReleaseAll]
         );
         assert!(key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE).is_empty());
     }

@@ -293,13 +293,6 @@ impl ScriptDevice {
     }
 }
 
-impl ScriptDevice {
-    /// When the session ends (the `end` event, or the last event plus the linger).
-    pub fn end_time(&self) -> f64 {
-        self.end_at
-    }
-}
-
 impl InputDevice for ScriptDevice {
     fn snapshot(&mut self, now: f64) -> InputSnapshot {
         let mut actions = Vec::new();

@@ -9,7 +9,7 @@ use std::sync::Arc;
 
 /// Measured state of one arm.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct ArmState {
+pub struct ArmReading {
     pub q: [f64; 6],
     pub dq: [f64; 6],
     pub effort: [f64; 6],
@@ -59,7 +59,7 @@ pub struct StreamHealth {
 /// Everything measured, as of the last `poll`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RobotState {
-    pub arms: [Option<ArmState>; 2],
+    pub arms: [Option<ArmReading>; 2],
     pub base: Option<BaseState>,
 }
 

@@ -15,7 +15,7 @@ mod node;
 pub use config::RosConfig;
 pub use node::NodeError;
 
-use crate::robot::{ArmState, CameraFrame, Robot, RobotError, RobotState, StreamHealth};
+use crate::robot::{ArmReading, CameraFrame, Robot, RobotError, RobotState, StreamHealth};
 use crate::teleop::{Level, Message, Side};
 use node::{Outgoing, Shared, STREAM_CAMERAS, STREAM_LEFT};
 use std::sync::Arc;
@@ -239,7 +239,7 @@ impl Ros2Robot {
         now - self.shared.elapsed()
     }
 
-    fn measured(&self, arm: usize) -> Option<ArmState> {
+    fn measured(&self, arm: usize) -> Option<ArmReading> {
         self.shared.inbox().arms[arm]
     }
 

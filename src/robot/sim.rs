@@ -10,7 +10,7 @@ mod scene;
 pub use scene::{SceneRenderer, SceneState, CAMERAS, HEIGHT, WIDTH};
 
 use crate::kinematics::ArmModel;
-use crate::robot::{ArmState, BaseState, CameraFrame, Robot, RobotState, StreamHealth};
+use crate::robot::{ArmReading, BaseState, CameraFrame, Robot, RobotState, StreamHealth};
 use crate::teleop::Side;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -143,16 +143,6 @@ impl SimRobot {
             CameraMode::Off => {}
         }
         robot
-    }
-
-    /// Put an arm somewhere else before the session starts (tests, demos). Clamped into the URDF limits.
-    pub fn set_arm_joints(&mut self, side: Side, q: [f64; 6]) {
-        let l = &self.model.limits;
-        let q: [f64; 6] = std::array::from_fn(|i| q[i].clamp(l.lower[i], l.upper[i]));
-        let a = &mut self.arms[side.index()];
-        a.q = q;
-        a.q_cmd = q;
-        a.dq = [0.0; 6];
     }
 
     fn scene(&self, t: f64) -> SceneState {
@@ -307,7 +297,7 @@ impl Robot for SimRobot {
                 *s = Some(self.scene(now));
             }
         }
-        let arm_state = |a: &SimArm| ArmState {
+        let arm_state = |a: &SimArm| ArmReading {
             q: a.q,
             dq: a.dq,
             effort: self.effort(a),

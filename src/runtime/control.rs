@@ -450,7 +450,7 @@ fn run_loop(
             }
         }
 
-        let (commands, status) = core::step(&mut state, &input, &feedback, now);
+        let (commands, mut status) = core::step(&mut state, &input, &feedback, now);
 
         for side in Side::BOTH {
             let c = &commands.arms[side.index()];
@@ -486,6 +486,11 @@ fn run_loop(
                 }
                 _ => {}
             }
+        }
+        if parts.recorder.is_none() && state.recording() {
+            // No recorder, so no take started: the core must not refuse Home/Sleep "while recording".
+            state.set_recording(false);
+            status.recording = false;
         }
         if status.recording {
             if let Some(r) = &mut parts.recorder {
@@ -743,6 +748,30 @@ mod tests {
         assert_eq!(f.action[..6], f.state[..6]);
         assert!(cmds.contains(&RecorderCommand::Stop));
         assert_eq!(cmds.last(), Some(&RecorderCommand::Finalize));
+    }
+
+    /// The core's recording flag, tick by tick.
+    struct RecordingFlag(Arc<Mutex<Vec<bool>>>);
+    impl TickObserver for RecordingFlag {
+        fn on_tick(&mut self, tick: &TickView) {
+            self.0.lock().unwrap().push(tick.status.recording);
+        }
+    }
+
+    #[test]
+    fn without_a_recorder_the_core_never_believes_it_records() {
+        let robot = SimRobot::new(ArmModel::vx300s(), CameraMode::Off);
+        let mut p = parts(
+            Box::new(robot),
+            "{\"t\":0.1,\"press\":\"circle\"}\n{\"t\":0.2,\"release\":\"circle\"}\n{\"t\":0.5,\"end\":true}",
+        );
+        let flags = Arc::new(Mutex::new(Vec::new()));
+        p.observer = Some(Box::new(RecordingFlag(flags.clone())));
+        let exit = spawn(p).unwrap().join();
+        assert_eq!(exit.reason, ExitReason::InputEnded);
+        let flags = flags.lock().unwrap();
+        assert!(flags.len() > 20, "{} ticks", flags.len());
+        assert!(flags.iter().all(|r| !r), "{flags:?}");
     }
 
     #[test]

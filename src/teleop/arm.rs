@@ -272,10 +272,6 @@ impl ArmState {
         self.wall_ticks = 0;
     }
 
-    pub fn is_moving_to_pose(&self) -> bool {
-        self.motion.is_some()
-    }
-
     /// One tick of this arm. Pushes operator messages into `out`.
     pub fn tick(
         &mut self,

@@ -148,15 +148,13 @@ impl TeleopState {
     pub fn recording(&self) -> bool {
         self.recording
     }
-    /// The recorder stopped (or failed to start) an episode on its own: keep the core's flag truthful.
+    /// No recorder took the episode (none is configured): keep the core's flag truthful. The runtime
+    /// calls this; a recorder that fails to start a take is not wired back yet (its state is asynchronous).
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
     }
     pub fn config(&self) -> &TeleopConfig {
         &self.cfg
-    }
-    pub fn arm_model(&self) -> &ArmModel {
-        &self.arm
     }
     /// Last commanded joints per arm.
     pub fn commanded_q(&self) -> [[f64; 6]; 2] {
@@ -169,10 +167,6 @@ impl TeleopState {
     }
     pub fn base(&self) -> BaseCommand {
         self.base
-    }
-    /// A joint-space move (home, sleep, limit recovery) is running on this arm.
-    pub fn moving_to_pose(&self, side: Side) -> bool {
-        self.arms[side.index()].is_moving_to_pose()
     }
 
     fn adjust_speed(&mut self, up: bool) {
@@ -368,7 +362,7 @@ pub fn step(
         ButtonSet::default()
     } else {
         let p = match state.prev_buttons {
-            Some(prev) => ButtonSet(held.0 & !prev.0),
+            Some(prev) => held.pressed_since(prev),
             None => ButtonSet::default(),
         };
         state.prev_buttons = Some(held);

@@ -197,10 +197,8 @@ impl ButtonSet {
         self
     }
     /// Buttons held now that were not held in `before` (rising edges).
-    pub fn pressed_since(self, before: ButtonSet) -> impl Iterator<Item = Button> {
-        Button::ALL
-            .into_iter()
-            .filter(move |b| self.contains(*b) && !before.contains(*b))
+    pub fn pressed_since(self, before: ButtonSet) -> ButtonSet {
+        ButtonSet(self.0 & !before.0)
     }
     pub fn iter(self) -> impl Iterator<Item = Button> {
         Button::ALL.into_iter().filter(move |b| self.contains(*b))
@@ -396,4 +394,25 @@ pub struct Commands {
     pub base: BaseCommand,
     pub effects: Vec<Effect>,
     pub messages: Vec<Message>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pressed_since_is_the_rising_edges() {
+        let before = ButtonSet::default().with(Button::Cross).with(Button::L2);
+        let now = ButtonSet::default().with(Button::L2).with(Button::Circle);
+        let edges: Vec<Button> = now.pressed_since(before).iter().collect();
+        assert_eq!(edges, vec![Button::Circle]);
+        assert_eq!(before.pressed_since(before), ButtonSet::default());
+    }
+
+    #[test]
+    fn names_lists_every_button() {
+        let names = Button::names();
+        assert!(names.starts_with("cross, circle, "), "{names}");
+        assert_eq!(names.split(", ").count(), Button::ALL.len());
+    }
 }

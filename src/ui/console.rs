@@ -1,4 +1,4 @@
-//! The console's state machine: `Console::handle_key(event, &snapshot) -> Vec<UiEffect>`. Pure: no
+//! The console's state machine: `Console::handle_key(event, &snapshot) -> Vec<Effect>`. Pure: no
 //! terminal, no clock, no robot. Effects are data executed by the terminal loop (`ui::run`): key holds go
 //! to the keyboard device, core actions to the control loop, the rest stay in the console.
 
@@ -49,7 +49,7 @@ pub enum Focus {
 
 /// What the terminal loop must do after a key.
 #[derive(Debug, Clone, PartialEq)]
-pub enum UiEffect {
+pub enum Effect {
     /// A hold-type key went down (or auto-repeated).
     Press(KeyCode, HoldAction),
     /// A release-event terminal reported a repeat of a held key.
@@ -114,10 +114,10 @@ impl Console {
             .map(|b| b.run)
     }
 
-    pub fn handle_key(&mut self, ev: KeyEvent, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+    pub fn handle_key(&mut self, ev: KeyEvent, snap: &ConsoleSnapshot) -> Vec<Effect> {
         if ev.kind == KeyEventKind::Release {
             // Releases always reach the keyboard device: a hold must end even if an overlay opened.
-            return vec![UiEffect::Release(ev.code)];
+            return vec![Effect::Release(ev.code)];
         }
         let repeat = ev.kind == KeyEventKind::Repeat;
         let key = Key::from_event(&ev);
@@ -174,7 +174,7 @@ impl Console {
                         self.overlay = Overlay::None;
                         match what {
                             ConfirmAction::QuitWhileRecording => {
-                                vec![UiEffect::ReleaseAll, UiEffect::Quit]
+                                vec![Effect::ReleaseAll, Effect::Quit]
                             }
                         }
                     }
@@ -211,7 +211,7 @@ impl Console {
                         if t.is_empty() {
                             Vec::new()
                         } else {
-                            vec![UiEffect::SetTask(t)]
+                            vec![Effect::SetTask(t)]
                         }
                     }
                     Some(Action::ConfirmNo) => {
@@ -234,12 +234,12 @@ impl Console {
         }
     }
 
-    fn quit(&mut self, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+    fn quit(&mut self, snap: &ConsoleSnapshot) -> Vec<Effect> {
         if is_recording(snap) {
             self.overlay = Overlay::Confirm(ConfirmAction::QuitWhileRecording);
-            vec![UiEffect::ReleaseAll]
+            vec![Effect::ReleaseAll]
         } else {
-            vec![UiEffect::ReleaseAll, UiEffect::Quit]
+            vec![Effect::ReleaseAll, Effect::Quit]
         }
     }
 
@@ -249,22 +249,22 @@ impl Console {
         code: KeyCode,
         repeat: bool,
         snap: &ConsoleSnapshot,
-    ) -> Vec<UiEffect> {
+    ) -> Vec<Effect> {
         let n = snap.recording.episodes.len();
         match action {
             Action::Axis { axis, value, with } => {
                 let hold = HoldAction::Axis { axis, value, with };
                 if repeat {
-                    vec![UiEffect::Repeat(code)]
+                    vec![Effect::Repeat(code)]
                 } else {
-                    vec![UiEffect::Press(code, hold)]
+                    vec![Effect::Press(code, hold)]
                 }
             }
             Action::Hold(b) => {
                 if repeat {
-                    vec![UiEffect::Repeat(code)]
+                    vec![Effect::Repeat(code)]
                 } else {
-                    vec![UiEffect::Press(code, HoldAction::Button(b))]
+                    vec![Effect::Press(code, HoldAction::Button(b))]
                 }
             }
             // One-shot actions fire on presses only (a release-event terminal also reports repeats).
@@ -276,10 +276,10 @@ impl Console {
             {
                 Vec::new()
             }
-            Action::Core(c) => vec![UiEffect::Core(c)],
+            Action::Core(c) => vec![Effect::Core(c)],
             Action::Help => {
                 self.overlay = Overlay::Help { scroll: 0 };
-                vec![UiEffect::ReleaseAll]
+                vec![Effect::ReleaseAll]
             }
             Action::Quit => self.quit(snap),
             Action::ToggleTheme => {
@@ -288,7 +288,7 @@ impl Console {
             }
             Action::EditTask => {
                 self.overlay = Overlay::EditTask(snap.recording.task.clone());
-                vec![UiEffect::ReleaseAll]
+                vec![Effect::ReleaseAll]
             }
             Action::FocusEpisodes => {
                 self.focus = match self.focus {

@@ -8,5 +8,5 @@ pub mod theme;
 pub mod view;
 pub mod widgets;
 
-pub use console::{ConfirmAction, Console, Focus, Overlay, UiEffect};
+pub use console::{ConfirmAction, Console, Focus, Overlay};
 pub use theme::{Role, Theme};

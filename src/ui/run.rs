@@ -3,7 +3,7 @@
 //! every exit path (normal, error, panic). The UI thread only reads snapshots and queues commands: it
 //! can never stall the control loop.
 
-use super::console::{Console, UiEffect};
+use super::console::{Console, Effect};
 use super::view;
 use crate::input::keyboard::{KeyMode, KeyboardFeeder};
 use crate::runtime::{LoopCommand, RecorderCommand, RuntimeHandle};
@@ -84,17 +84,17 @@ impl Drop for TerminalGuard {
     }
 }
 
-fn apply(effects: Vec<UiEffect>, feeder: &KeyboardFeeder, handle: &RuntimeHandle) -> bool {
+fn apply(effects: Vec<Effect>, feeder: &KeyboardFeeder, handle: &RuntimeHandle) -> bool {
     let mut quit = false;
     for e in effects {
         match e {
-            UiEffect::Press(code, hold) => feeder.press(code, hold),
-            UiEffect::Repeat(code) => feeder.repeat(code),
-            UiEffect::Release(code) => feeder.release(code),
-            UiEffect::ReleaseAll => feeder.release_all(),
-            UiEffect::Core(a) => feeder.action(a),
-            UiEffect::SetTask(t) => handle.send(LoopCommand::Recorder(RecorderCommand::SetTask(t))),
-            UiEffect::Quit => {
+            Effect::Press(code, hold) => feeder.press(code, hold),
+            Effect::Repeat(code) => feeder.repeat(code),
+            Effect::Release(code) => feeder.release(code),
+            Effect::ReleaseAll => feeder.release_all(),
+            Effect::Core(a) => feeder.action(a),
+            Effect::SetTask(t) => handle.send(LoopCommand::Recorder(RecorderCommand::SetTask(t))),
+            Effect::Quit => {
                 feeder.release_all();
                 handle.send(LoopCommand::Quit);
                 quit = true;

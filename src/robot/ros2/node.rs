@@ -9,7 +9,7 @@ use super::config::{Reliability, RosConfig, StreamQos};
 use super::msgs::{
     self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, Odometry, Twist,
 };
-use crate::robot::{ArmState, BaseState, CameraFrame};
+use crate::robot::{ArmReading, BaseState, CameraFrame};
 use futures::StreamExt;
 use ros2_client::qos::{History, Reliability as DdsReliability, WhenFull};
 use ros2_client::{
@@ -83,7 +83,7 @@ pub(crate) struct JoySample {
 /// Latest values, written by the DDS thread. Arm/base/frame stamps are s since epoch.
 #[derive(Debug, Default)]
 pub(crate) struct Inbox {
-    pub arms: [Option<ArmState>; 2],
+    pub arms: [Option<ArmReading>; 2],
     pub base: Option<BaseState>,
     pub frames: Vec<Option<Arc<CameraFrame>>>,
     pub joy: Option<JoySample>,
@@ -433,7 +433,7 @@ pub(crate) fn joint_state_to_arm(
     names: &[String; 6],
     gripper: &str,
     msg: &JointState,
-) -> Result<ArmState, String> {
+) -> Result<ArmReading, String> {
     let find = |n: &str| -> Result<usize, String> {
         let i = msg.name.iter().position(|m| m == n).ok_or_else(|| {
             format!(
@@ -447,7 +447,7 @@ pub(crate) fn joint_state_to_arm(
         Ok(i)
     };
     let val = |v: &Vec<f64>, i: usize| v.get(i).copied().filter(|x| x.is_finite()).unwrap_or(0.0);
-    let mut s = ArmState::default();
+    let mut s = ArmReading::default();
     for (j, n) in names.iter().enumerate() {
         let i = find(n)?;
         s.q[j] = msg.position[i];
