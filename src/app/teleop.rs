@@ -40,7 +40,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let session = Session::build(&args, &cfg, &arm, remap.clone(), Mode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
-    let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm);
+    let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
     parts.devices.push(Box::new(device));
     // A gamepad on this machine (none in containers: its status says "no gamepad").
     parts
@@ -57,7 +57,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.keep_periods = true;
     let handle = runtime::spawn(parts)?;
     handle.stop_on_signals()?;
-    let mut console = Console::new(keymap.value, theme.value, guard.key_mode, &cfg);
+    let mut console = Console::new(keymap.value, theme.value, guard.key_mode, &cfg).with_arm(&arm);
     for w in [keymap.warning, theme.warning].into_iter().flatten() {
         console.notices.push(format!(
             "{w}\n  (running on the defaults until the file is fixed)"

@@ -6,6 +6,7 @@ use super::app::{Loaded, Mode, ReviewApp, View};
 use crate::dataset::check::Severity;
 use crate::keymap::action::{Action, ReviewAction};
 use crate::keymap::Context;
+use crate::ui::widgets::{self, centered};
 use crate::ui::Role;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Modifier, Style};
@@ -56,18 +57,16 @@ fn key_of(app: &ReviewApp, a: Action) -> String {
         .unwrap_or_else(|| "?".into())
 }
 
+/// The footer hints of the bound actions in `list` (unbound ones are left out), never cut.
 fn hints(app: &ReviewApp, list: &[(Action, &str)]) -> Line<'static> {
-    let mut spans = Vec::new();
-    for (a, label) in list {
-        if let Some(k) = app.keymap.key_label(Context::Review, a) {
-            spans.push(Span::styled(k, app.theme.style(Role::Key)));
-            spans.push(Span::styled(
-                format!(" {label}  "),
-                app.theme.style(Role::Dim),
-            ));
-        }
-    }
-    Line::from(spans)
+    let pairs: Vec<(String, String)> = list
+        .iter()
+        .filter_map(|(a, label)| {
+            let k = app.keymap.key_label(Context::Review, a)?;
+            Some((k, label.to_string()))
+        })
+        .collect();
+    widgets::hints(&app.theme, &pairs, usize::MAX)
 }
 
 pub fn render(f: &mut Frame, app: &ReviewApp, images: &mut Images) {
@@ -587,17 +586,6 @@ fn render_chart(f: &mut Frame, app: &ReviewApp, area: Rect) {
         chart
     };
     f.render_widget(chart, area);
-}
-
-fn centered(area: Rect, w: u16, h: u16) -> Rect {
-    let w = w.min(area.width);
-    let h = h.min(area.height);
-    Rect {
-        x: area.x + (area.width - w) / 2,
-        y: area.y + (area.height - h) / 2,
-        width: w,
-        height: h,
-    }
 }
 
 fn overlay_block<'a>(app: &ReviewApp, title: &'a str) -> Block<'a> {

@@ -6,6 +6,7 @@ use super::theme::Theme;
 use crate::input::keyboard::{HoldAction, KeyMode};
 use crate::keymap::action::{Action, Key};
 use crate::keymap::{Context, Keymap};
+use crate::kinematics::{ArmModel, GripperRange};
 use crate::runtime::ConsoleSnapshot;
 use crate::teleop::config::WorkspaceConfig;
 use crate::teleop::{CoreAction, TeleopConfig};
@@ -80,6 +81,8 @@ pub struct Console {
     pub joint_half_range: [f64; 6],
     /// Base speed limits at 100 % gain (m/s, rad/s).
     pub base_max: [f64; 2],
+    /// The arm's gripper range, for the gripper gauge (`with_arm`; the vx300s by default).
+    pub gripper: GripperRange,
 }
 
 impl Console {
@@ -96,7 +99,14 @@ impl Console {
             rate_hz: cfg.rate_hz,
             joint_half_range: default_joint_half_range(),
             base_max: [cfg.base.max_linear, cfg.base.max_angular],
+            gripper: ArmModel::vx300s().gripper,
         }
+    }
+
+    /// Gauges scaled for this arm (the one the session drives, e.g. from `--robot-description`).
+    pub fn with_arm(mut self, arm: &ArmModel) -> Console {
+        self.gripper = arm.gripper;
+        self
     }
 
     /// Add a startup problem (a broken user file): shown in an overlay first, then pinned in the log.
@@ -353,4 +363,24 @@ pub fn default_joint_half_range() -> [f64; 6] {
         half(-1.86750, 2.23402, b5),
         half(-pi, pi, b20),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gripper_gauge_follows_the_arm_description() {
+        let cfg = TeleopConfig::default();
+        let c = Console::new(
+            Keymap::default_keymap(),
+            Theme::dark(),
+            KeyMode::AutoRepeat,
+            &cfg,
+        );
+        assert_eq!(c.gripper, ArmModel::vx300s().gripper);
+        let mut arm = ArmModel::vx300s();
+        arm.gripper.open = 2.0;
+        assert_eq!(c.with_arm(&arm).gripper.open, 2.0);
+    }
 }

@@ -4,7 +4,10 @@
 
 use super::console::{is_recording, Console, Focus, Overlay};
 use super::theme::Role;
-use super::widgets::{bar, gauge_role, hints, margin_role, panel, plain, styled, title};
+use super::widgets::{
+    bar, centered, ellipsize, gauge_role, hints, line_width, margin_role, panel, plain, styled,
+    title, wrap_rows,
+};
 use crate::input::keyboard::KeyMode;
 use crate::input::DeviceState;
 use crate::keymap::action::Action;
@@ -26,8 +29,6 @@ pub const JOINT_HALT_RAD: f64 = 0.035;
 /// reads ~110, an extended arm ~30; it grows without bound at a singularity).
 pub const CONDITION_WARN: f64 = 300.0;
 
-const GRIPPER_CLOSED: f64 = 0.6197;
-const GRIPPER_OPEN: f64 = 1.6214;
 const JOINT_NAMES: [&str; 6] = ["wst", "shl", "elb", "frl", "wra", "wrr"];
 
 pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
@@ -76,10 +77,6 @@ fn fmt_dur(s: f64) -> String {
     let s = s.max(0.0);
     let m = (s / 60.0).floor();
     format!("{:02}:{:04.1}", m as u64, s - m * 60.0)
-}
-
-fn line_width(spans: &[Span]) -> usize {
-    spans.iter().map(|s| s.content.chars().count()).sum()
 }
 
 fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
@@ -172,16 +169,6 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             return;
         }
     }
-}
-
-/// Cut `text` to `w` characters, marking the cut with "…".
-pub fn ellipsize(text: &str, w: usize) -> String {
-    if text.chars().count() <= w {
-        return text.to_string();
-    }
-    let mut s: String = text.chars().take(w.saturating_sub(1)).collect();
-    s.push('…');
-    s
 }
 
 fn ik_role(ik: IkStatus) -> Role {
@@ -353,7 +340,8 @@ fn draw_arm(
         }
         lines.push(Line::from(s));
     }
-    let g = ((a.gripper - GRIPPER_CLOSED) / (GRIPPER_OPEN - GRIPPER_CLOSED)).clamp(0.0, 1.0);
+    let (closed, open) = (c.gripper.closed, c.gripper.open);
+    let g = ((a.gripper - closed) / (open - closed)).clamp(0.0, 1.0);
     let mut s = vec![dim("grip   ")];
     s.extend(bar(
         t,
@@ -576,47 +564,6 @@ fn draw_episodes(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot
     frame.render_widget(Paragraph::new(lines), inner);
 }
 
-/// Split `text` into rows of at most `w` characters, continuation rows indented by `indent`.
-fn wrap_rows(text: &str, w: usize, indent: usize) -> Vec<String> {
-    let w = w.max(indent + 8);
-    let mut rows = Vec::new();
-    let mut cur = String::new();
-    for word in text.split(' ') {
-        let limit = if rows.is_empty() { w } else { w - indent };
-        let needed = cur.chars().count() + usize::from(!cur.is_empty()) + word.chars().count();
-        if needed > limit && !cur.is_empty() {
-            rows.push(std::mem::take(&mut cur));
-        }
-        let limit = if rows.is_empty() { w } else { w - indent };
-        let mut word = word.to_string();
-        while word.chars().count() > limit {
-            let head: String = word.chars().take(limit).collect();
-            word = word.chars().skip(limit).collect();
-            if !cur.is_empty() {
-                rows.push(std::mem::take(&mut cur));
-            }
-            rows.push(head);
-        }
-        if !cur.is_empty() {
-            cur.push(' ');
-        }
-        cur.push_str(&word);
-    }
-    if !cur.is_empty() || rows.is_empty() {
-        rows.push(cur);
-    }
-    rows.into_iter()
-        .enumerate()
-        .map(|(i, r)| {
-            if i == 0 {
-                r
-            } else {
-                format!("{}{r}", " ".repeat(indent))
-            }
-        })
-        .collect()
-}
-
 fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     let t = &c.theme;
     let block = panel(t, Line::from(title(t, "Messages")), false);
@@ -799,17 +746,6 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
         pairs.remove(drop);
     }
     frame.render_widget(Paragraph::new(hints(t, &pairs, r.width as usize)), r);
-}
-
-fn centered(area: Rect, w: u16, h: u16) -> Rect {
-    let w = w.min(area.width);
-    let h = h.min(area.height);
-    Rect {
-        x: area.x + (area.width - w) / 2,
-        y: area.y + (area.height - h) / 2,
-        width: w,
-        height: h,
-    }
 }
 
 /// One help entry: the keys bound to the same action and description, e.g. "+ =  speed +10%".

@@ -1,7 +1,9 @@
 //! Small building blocks shared by the console and review screens: themed blocks, text gauges,
-//! key-hint lines. They take a `Theme` and ask it for roles; no colour literals.
+//! key-hint lines, text fitting (ellipsize, wrap) and overlay placement. They take a `Theme` and ask it
+//! for roles; no colour literals.
 
 use super::theme::{Role, Theme};
+use ratatui::layout::Rect;
 use ratatui::style::Style;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, BorderType};
@@ -88,4 +90,72 @@ pub fn styled<'a>(theme: &Theme, role: Role, text: impl Into<String>) -> Span<'a
 
 pub fn plain<'a>(text: impl Into<String>) -> Span<'a> {
     Span::styled(text.into(), Style::default())
+}
+
+/// Width of a line in characters.
+pub fn line_width(spans: &[Span]) -> usize {
+    spans.iter().map(|s| s.content.chars().count()).sum()
+}
+
+/// Cut `text` to `w` characters, marking the cut with "…".
+pub fn ellipsize(text: &str, w: usize) -> String {
+    if text.chars().count() <= w {
+        return text.to_string();
+    }
+    let mut s: String = text.chars().take(w.saturating_sub(1)).collect();
+    s.push('…');
+    s
+}
+
+/// Split `text` into rows of at most `w` characters, continuation rows indented by `indent`.
+pub fn wrap_rows(text: &str, w: usize, indent: usize) -> Vec<String> {
+    let w = w.max(indent + 8);
+    let mut rows = Vec::new();
+    let mut cur = String::new();
+    for word in text.split(' ') {
+        let limit = if rows.is_empty() { w } else { w - indent };
+        let needed = cur.chars().count() + usize::from(!cur.is_empty()) + word.chars().count();
+        if needed > limit && !cur.is_empty() {
+            rows.push(std::mem::take(&mut cur));
+        }
+        let limit = if rows.is_empty() { w } else { w - indent };
+        let mut word = word.to_string();
+        while word.chars().count() > limit {
+            let head: String = word.chars().take(limit).collect();
+            word = word.chars().skip(limit).collect();
+            if !cur.is_empty() {
+                rows.push(std::mem::take(&mut cur));
+            }
+            rows.push(head);
+        }
+        if !cur.is_empty() {
+            cur.push(' ');
+        }
+        cur.push_str(&word);
+    }
+    if !cur.is_empty() || rows.is_empty() {
+        rows.push(cur);
+    }
+    rows.into_iter()
+        .enumerate()
+        .map(|(i, r)| {
+            if i == 0 {
+                r
+            } else {
+                format!("{}{r}", " ".repeat(indent))
+            }
+        })
+        .collect()
+}
+
+/// A `w`×`h` box centred in `area` (clipped to it), for overlays.
+pub fn centered(area: Rect, w: u16, h: u16) -> Rect {
+    let w = w.min(area.width);
+    let h = h.min(area.height);
+    Rect {
+        x: area.x + (area.width - w) / 2,
+        y: area.y + (area.height - h) / 2,
+        width: w,
+        height: h,
+    }
 }
