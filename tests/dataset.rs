@@ -570,8 +570,10 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
 fn console_and_review_share_one_notes_file() {
     use untether::dataset::read::Dataset;
     use untether::dataset::sidecar::{Decision, EpisodeFlag, Sidecar};
+    use untether::keymap::action::Key;
+    use untether::keymap::Keymap;
     use untether::review::{update, Effect, Msg};
-    use untether::ui::{Key, Keymap, Theme};
+    use untether::ui::Theme;
 
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("notes");

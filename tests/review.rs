@@ -597,9 +597,11 @@ use crossterm::event::KeyCode;
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
 use untether::dataset::sidecar::{Decision, Sidecar};
+use untether::keymap::action::Key;
+use untether::keymap::Keymap;
 use untether::review::app::{update, Effect, Loaded, Mode, Msg, ReviewApp, View};
 use untether::review::view::{render, Images};
-use untether::ui::{Key, Keymap, Theme};
+use untether::ui::Theme;
 
 fn app_for(dir: &Path) -> (Dataset, ReviewApp) {
     let ds = Dataset::open(dir).unwrap();

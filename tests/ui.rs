@@ -2,10 +2,10 @@
 //! screen snapshots. One test binary on purpose (each binary links the whole crate).
 
 use std::path::{Path, PathBuf};
-use untether::ui::config_file::ConfigFileError;
-use untether::ui::keymap::{load_keymap, Context, Keymap};
+use untether::config::ConfigError;
+use untether::keymap::action::Key;
+use untether::keymap::{load_keymap, Context, Keymap};
 use untether::ui::theme::{load_theme, Theme};
-use untether::ui::Key;
 
 fn fixtures(kind: &str) -> Vec<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -20,7 +20,7 @@ fn fixtures(kind: &str) -> Vec<PathBuf> {
     v
 }
 
-fn load(path: &Path) -> Result<(), ConfigFileError> {
+fn load(path: &Path) -> Result<(), ConfigError> {
     let name = path.file_name().unwrap().to_str().unwrap();
     if name.starts_with("keymap-") {
         load_keymap(Some(path), None).map(|_| ())
@@ -193,13 +193,13 @@ fn corpus_invalid_files_fail_with_their_message() {
             "{name}: fix {fix:?} in {text}"
         );
         match &err {
-            ConfigFileError::Parse { line: l, .. } => {
+            ConfigError::Parse { line: l, .. } => {
                 assert_eq!(*l, *line, "{name}: line in {text}")
             }
-            ConfigFileError::Invalid { .. } => {
+            ConfigError::Invalid { .. } => {
                 assert_eq!(*line, 0, "{name}: expected a located error: {text}")
             }
-            ConfigFileError::Io { .. } => panic!("{name}: io error {text}"),
+            ConfigError::Io { .. } => panic!("{name}: io error {text}"),
         }
     }
 }
@@ -234,7 +234,7 @@ fn broken_default_location_file_warns_and_runs_on_defaults() {
 fn shipped_keymap_and_themes_parse() {
     Keymap::parse(
         "keymaps/default.toml",
-        untether::ui::keymap::DEFAULT_KEYMAP_TOML,
+        untether::keymap::DEFAULT_KEYMAP_TOML,
         None,
     )
     .unwrap();
@@ -255,13 +255,13 @@ mod screens {
     use untether::dataset::sidecar::EpisodeFlag;
     use untether::input::keyboard::KeyMode;
     use untether::input::{DeviceState, DeviceStatus};
+    use untether::keymap::Keymap;
     use untether::robot::StreamHealth;
     use untether::runtime::{ConsoleSnapshot, EpisodeRow, LoopStats, RecordingSnapshot};
     use untether::teleop::{
         ArmSelection, ArmStatus, BaseStatus, IkStatus, Level, Message, TeleopConfig, TeleopStatus,
     };
-    use untether::ui::console::{Console, UiEffect};
-    use untether::ui::keymap::Keymap;
+    use untether::ui::console::{Console, Effect};
     use untether::ui::theme::{Role, Theme};
     use untether::ui::view;
 
@@ -541,7 +541,7 @@ mod screens {
         snap: &ConsoleSnapshot,
         code: KeyCode,
         mods: KeyModifiers,
-    ) -> Vec<UiEffect> {
+    ) -> Vec<Effect> {
         c.handle_key(
             KeyEvent::new_with_kind(code, mods, KeyEventKind::Press),
             snap,
@@ -647,10 +647,10 @@ mod screens {
     fn quit_asks_only_while_recording() {
         let mut c = console(&Theme::dark());
         let e = key(&mut c, &idle(), KeyCode::Char('c'), KeyModifiers::CONTROL);
-        assert!(e.contains(&UiEffect::Quit));
+        assert!(e.contains(&Effect::Quit));
         let snap = busy();
         let e = key(&mut c, &snap, KeyCode::Char('c'), KeyModifiers::CONTROL);
-        assert!(!e.contains(&UiEffect::Quit));
+        assert!(!e.contains(&Effect::Quit));
         assert!(matches!(c.overlay, untether::ui::Overlay::Confirm(_)));
         assert!(
             key(&mut c, &snap, KeyCode::Char('w'), KeyModifiers::NONE).is_empty(),
@@ -660,16 +660,14 @@ mod screens {
         assert!(e.is_empty() && c.overlay == untether::ui::Overlay::None);
         key(&mut c, &snap, KeyCode::Char('Q'), KeyModifiers::SHIFT);
         let e = key(&mut c, &snap, KeyCode::Char('y'), KeyModifiers::NONE);
-        assert!(e.contains(&UiEffect::Quit));
+        assert!(e.contains(&Effect::Quit));
         // Without a dataset nothing is recorded, even if the core toggled its flag: no REC, no question.
         let mut s = idle();
         s.recording.dataset = None;
         s.status.recording = true;
         let out = draw(&c, &s, 120, 40);
         assert!(!out.contains("REC"), "{out}");
-        assert!(
-            key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL).contains(&UiEffect::Quit)
-        );
+        assert!(key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL).contains(&Effect::Quit));
     }
 
     #[test]
@@ -680,7 +678,7 @@ mod screens {
         let s = idle();
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE),
-            vec![UiEffect::Press(
+            vec![Effect::Press(
                 KeyCode::Char('w'),
                 HoldAction::Axis {
                     axis: Axis::LeftY,
@@ -691,7 +689,7 @@ mod screens {
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Up, KeyModifiers::NONE),
-            vec![UiEffect::Press(
+            vec![Effect::Press(
                 KeyCode::Up,
                 HoldAction::Axis {
                     axis: Axis::RightY,
@@ -702,11 +700,11 @@ mod screens {
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('1'), KeyModifiers::NONE),
-            vec![UiEffect::Core(CoreAction::SelectArm(ArmSelection::Left))]
+            vec![Effect::Core(CoreAction::SelectArm(ArmSelection::Left))]
         );
         assert_eq!(
             key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
-            vec![UiEffect::Core(CoreAction::ToggleRecording)]
+            vec![Effect::Core(CoreAction::ToggleRecording)]
         );
         let rel = c.handle_key(
             KeyEvent::new_with_kind(
@@ -716,7 +714,7 @@ mod screens {
             ),
             &s,
         );
-        assert_eq!(rel, vec![UiEffect::Release(KeyCode::Char('w'))]);
+        assert_eq!(rel, vec![Effect::Release(KeyCode::Char('w'))]);
         let rep = c.handle_key(
             KeyEvent::new_with_kind(KeyCode::Char('1'), KeyModifiers::NONE, KeyEventKind::Repeat),
             &s,
@@ -725,7 +723,7 @@ mod screens {
         // Opening help lets go of every held key.
         assert_eq!(
             key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE),
-            vec![UiEffect::ReleaseAll]
+            vec![Effect::ReleaseAll]
         );
         assert!(key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::NONE).is_empty());
     }

@@ -9,7 +9,9 @@ use crate::dataset::metrics::EpisodeMetrics;
 use crate::dataset::read::EpisodeSeries;
 use crate::dataset::sidecar::{Decision, Sidecar};
 use crate::dataset::video::Frame;
-use crate::ui::{Action, Context, Key, Keymap, ReviewAction, Theme};
+use crate::keymap::action::{Action, Key, ReviewAction};
+use crate::keymap::{Context, Keymap};
+use crate::ui::Theme;
 use crossterm::event::KeyCode;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,11 +1,12 @@
-//! The console's state machine: `Console::handle_key(event, &snapshot) -> Vec<UiEffect>`. Pure: no
+//! The console's state machine: `Console::handle_key(event, &snapshot) -> Vec<Effect>`. Pure: no
 //! terminal, no clock, no robot. Effects are data executed by the terminal loop (`ui::run`): key holds go
 //! to the keyboard device, core actions to the control loop, the rest stay in the console.
 
-use super::action::{Action, Key};
-use super::keymap::{Context, Keymap};
 use super::theme::Theme;
 use crate::input::keyboard::{HoldAction, KeyMode};
+use crate::keymap::action::{Action, Key};
+use crate::keymap::{Context, Keymap};
+use crate::kinematics::{ArmModel, GripperRange};
 use crate::runtime::ConsoleSnapshot;
 use crate::teleop::config::WorkspaceConfig;
 use crate::teleop::{CoreAction, TeleopConfig};
@@ -49,7 +50,7 @@ pub enum Focus {
 
 /// What the terminal loop must do after a key.
 #[derive(Debug, Clone, PartialEq)]
-pub enum UiEffect {
+pub enum Effect {
     /// A hold-type key went down (or auto-repeated).
     Press(KeyCode, HoldAction),
     /// A release-event terminal reported a repeat of a held key.
@@ -80,6 +81,8 @@ pub struct Console {
     pub joint_half_range: [f64; 6],
     /// Base speed limits at 100 % gain (m/s, rad/s).
     pub base_max: [f64; 2],
+    /// The arm's gripper range, for the gripper gauge (`with_arm`; the vx300s by default).
+    pub gripper: GripperRange,
 }
 
 impl Console {
@@ -96,7 +99,14 @@ impl Console {
             rate_hz: cfg.rate_hz,
             joint_half_range: default_joint_half_range(),
             base_max: [cfg.base.max_linear, cfg.base.max_angular],
+            gripper: ArmModel::vx300s().gripper,
         }
+    }
+
+    /// Gauges scaled for this arm (the one the session drives, e.g. from `--robot-description`).
+    pub fn with_arm(mut self, arm: &ArmModel) -> Console {
+        self.gripper = arm.gripper;
+        self
     }
 
     /// Add a startup problem (a broken user file): shown in an overlay first, then pinned in the log.
@@ -114,10 +124,10 @@ impl Console {
             .map(|b| b.run)
     }
 
-    pub fn handle_key(&mut self, ev: KeyEvent, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+    pub fn handle_key(&mut self, ev: KeyEvent, snap: &ConsoleSnapshot) -> Vec<Effect> {
         if ev.kind == KeyEventKind::Release {
             // Releases always reach the keyboard device: a hold must end even if an overlay opened.
-            return vec![UiEffect::Release(ev.code)];
+            return vec![Effect::Release(ev.code)];
         }
         let repeat = ev.kind == KeyEventKind::Repeat;
         let key = Key::from_event(&ev);
@@ -174,7 +184,7 @@ impl Console {
                         self.overlay = Overlay::None;
                         match what {
                             ConfirmAction::QuitWhileRecording => {
-                                vec![UiEffect::ReleaseAll, UiEffect::Quit]
+                                vec![Effect::ReleaseAll, Effect::Quit]
                             }
                         }
                     }
@@ -211,7 +221,7 @@ impl Console {
                         if t.is_empty() {
                             Vec::new()
                         } else {
-                            vec![UiEffect::SetTask(t)]
+                            vec![Effect::SetTask(t)]
                         }
                     }
                     Some(Action::ConfirmNo) => {
@@ -234,12 +244,12 @@ impl Console {
         }
     }
 
-    fn quit(&mut self, snap: &ConsoleSnapshot) -> Vec<UiEffect> {
+    fn quit(&mut self, snap: &ConsoleSnapshot) -> Vec<Effect> {
         if is_recording(snap) {
             self.overlay = Overlay::Confirm(ConfirmAction::QuitWhileRecording);
-            vec![UiEffect::ReleaseAll]
+            vec![Effect::ReleaseAll]
         } else {
-            vec![UiEffect::ReleaseAll, UiEffect::Quit]
+            vec![Effect::ReleaseAll, Effect::Quit]
         }
     }
 
@@ -249,22 +259,22 @@ impl Console {
         code: KeyCode,
         repeat: bool,
         snap: &ConsoleSnapshot,
-    ) -> Vec<UiEffect> {
+    ) -> Vec<Effect> {
         let n = snap.recording.episodes.len();
         match action {
             Action::Axis { axis, value, with } => {
                 let hold = HoldAction::Axis { axis, value, with };
                 if repeat {
-                    vec![UiEffect::Repeat(code)]
+                    vec![Effect::Repeat(code)]
                 } else {
-                    vec![UiEffect::Press(code, hold)]
+                    vec![Effect::Press(code, hold)]
                 }
             }
             Action::Hold(b) => {
                 if repeat {
-                    vec![UiEffect::Repeat(code)]
+                    vec![Effect::Repeat(code)]
                 } else {
-                    vec![UiEffect::Press(code, HoldAction::Button(b))]
+                    vec![Effect::Press(code, HoldAction::Button(b))]
                 }
             }
             // One-shot actions fire on presses only (a release-event terminal also reports repeats).
@@ -276,10 +286,10 @@ impl Console {
             {
                 Vec::new()
             }
-            Action::Core(c) => vec![UiEffect::Core(c)],
+            Action::Core(c) => vec![Effect::Core(c)],
             Action::Help => {
                 self.overlay = Overlay::Help { scroll: 0 };
-                vec![UiEffect::ReleaseAll]
+                vec![Effect::ReleaseAll]
             }
             Action::Quit => self.quit(snap),
             Action::ToggleTheme => {
@@ -288,7 +298,7 @@ impl Console {
             }
             Action::EditTask => {
                 self.overlay = Overlay::EditTask(snap.recording.task.clone());
-                vec![UiEffect::ReleaseAll]
+                vec![Effect::ReleaseAll]
             }
             Action::FocusEpisodes => {
                 self.focus = match self.focus {
@@ -353,4 +363,24 @@ pub fn default_joint_half_range() -> [f64; 6] {
         half(-1.86750, 2.23402, b5),
         half(-pi, pi, b20),
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_gripper_gauge_follows_the_arm_description() {
+        let cfg = TeleopConfig::default();
+        let c = Console::new(
+            Keymap::default_keymap(),
+            Theme::dark(),
+            KeyMode::AutoRepeat,
+            &cfg,
+        );
+        assert_eq!(c.gripper, ArmModel::vx300s().gripper);
+        let mut arm = ArmModel::vx300s();
+        arm.gripper.open = 2.0;
+        assert_eq!(c.with_arm(&arm).gripper.open, 2.0);
+    }
 }
