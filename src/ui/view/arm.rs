@@ -1,0 +1,224 @@
+//! The two arm panels and the base panel of the console: joints, margins, IK and gripper gauges.
+//! Pure rendering from the snapshot (see `view`).
+
+use super::*;
+
+const JOINT_NAMES: [&str; 6] = ["wst", "shl", "elb", "frl", "wra", "wrr"];
+
+fn ik_role(ik: IkStatus) -> Role {
+    match ik {
+        IkStatus::Ok => Role::Ok,
+        IkStatus::Hold | IkStatus::Homing => Role::Accent,
+        IkStatus::Fail => Role::Warn,
+        IkStatus::Fallback => Role::Halt,
+    }
+}
+
+pub(super) fn draw_arm(
+    frame: &mut Frame,
+    r: Rect,
+    c: &Console,
+    snap: &ConsoleSnapshot,
+    side: Side,
+    tall: bool,
+) {
+    let t = &c.theme;
+    let a: &ArmStatus = &snap.status.arms[side.index()];
+    let name = format!("{} arm", side.upper());
+    let mut title_spans = vec![title(t, &name)];
+    if a.selected {
+        title_spans.push(styled(t, Role::Selection, " SELECTED "));
+    } else {
+        title_spans.push(styled(t, Role::Dim, " not selected "));
+    }
+    let block = panel(t, Line::from(title_spans), a.selected);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let w = inner.width as usize;
+    let dim = |s: &str| styled(t, Role::Dim, s.to_string());
+    let num = |v: f64| styled(t, Role::Text, format!("{v:+.3}"));
+    let mut lines: Vec<Line> = Vec::new();
+    let ee = a.ee_meas.unwrap_or(a.ee_cmd);
+    lines.push(Line::from(vec![
+        dim(if a.ee_meas.is_some() {
+            "EE   "
+        } else {
+            "cmd  "
+        }),
+        dim("x "),
+        num(ee[0]),
+        dim(" y "),
+        num(ee[1]),
+        dim(" z "),
+        num(ee[2]),
+        dim(" m"),
+    ]));
+    if tall {
+        lines.push(Line::from(vec![
+            dim("tgt  x "),
+            num(a.target[0]),
+            dim(" y "),
+            num(a.target[1]),
+            dim(" z "),
+            num(a.target[2]),
+            dim(" m"),
+        ]));
+    }
+    let rpy = a.target_rpy;
+    lines.push(Line::from(vec![
+        dim("rpy  r "),
+        styled(t, Role::Text, format!("{:+.2}", rpy[0])),
+        dim(" p "),
+        styled(t, Role::Text, format!("{:+.2}", rpy[1])),
+        dim(" y "),
+        styled(t, Role::Text, format!("{:+.2}", rpy[2])),
+        dim(" rad"),
+    ]));
+    let mut ik = vec![
+        dim("IK "),
+        styled(t, ik_role(a.ik), a.ik.name().to_uppercase()),
+        dim(" fails "),
+        styled(
+            t,
+            if a.consecutive_fails > 0 {
+                Role::Warn
+            } else {
+                Role::Text
+            },
+            a.consecutive_fails.to_string(),
+        ),
+        dim(" cond "),
+        styled(
+            t,
+            if a.condition > CONDITION_WARN || !a.condition.is_finite() {
+                Role::Warn
+            } else {
+                Role::Text
+            },
+            if a.condition.is_finite() {
+                format!("{:.0}", a.condition)
+            } else {
+                "inf".into()
+            },
+        ),
+    ];
+    if a.fallback_active && a.ik != IkStatus::Fallback {
+        ik.push(styled(t, Role::Halt, " FALLBACK"));
+    }
+    if a.at_wall {
+        ik.push(styled(t, Role::Halt, " AT WALL"));
+    }
+    lines.push(Line::from(ik));
+    if tall {
+        lines.push(Line::from(vec![
+            dim("     iters "),
+            styled(t, Role::Text, a.ik_iterations.to_string()),
+            dim(" manip "),
+            styled(t, Role::Text, format!("{:.4}", a.manipulability)),
+            dim(" track err "),
+            match a.ee_meas {
+                Some(m) => {
+                    let e = ((m[0] - a.ee_cmd[0]).powi(2)
+                        + (m[1] - a.ee_cmd[1]).powi(2)
+                        + (m[2] - a.ee_cmd[2]).powi(2))
+                    .sqrt();
+                    styled(t, Role::Text, format!("{:.1} mm", e * 1e3))
+                }
+                None => dim("n/a"),
+            },
+        ]));
+    }
+    // Workspace margins: distance to the nearer wall per axis, scaled to half the box along that axis.
+    let ws = &c.workspace;
+    let half = [
+        (ws.x_max - ws.x_min) / 2.0,
+        (ws.y_max - ws.y_min) / 2.0,
+        ((ws.z_max - ws.z_floor(a.target[0])) / 2.0).max(1e-3),
+    ];
+    let bar_w = w.saturating_sub(7 + 8).clamp(4, 40);
+    if tall {
+        lines.push(Line::from(dim(
+            "workspace margin (distance to the nearer wall)",
+        )));
+    }
+    for (i, ax) in ["x", "y", "z"].iter().enumerate() {
+        let m = a.workspace_margin[i];
+        let role = margin_role(m, MARGIN_WARN_M, MARGIN_HALT_M);
+        let mut s = vec![dim(&format!("wall {ax} "))];
+        s.extend(bar(t, m / half[i], bar_w, gauge_role(role)));
+        s.push(styled(t, role, format!(" {:>5.3}m", m.max(0.0))));
+        lines.push(Line::from(s));
+    }
+    // Joint margins in degrees to the buffered limit, three per line.
+    if tall {
+        lines.push(Line::from(dim("joint margin (to the buffered limit)")));
+    }
+    for chunk in [0..3, 3..6] {
+        let mut s = Vec::new();
+        for j in chunk {
+            let m = a.joint_margin[j];
+            let role = margin_role(m, JOINT_WARN_RAD, JOINT_HALT_RAD);
+            if !s.is_empty() {
+                s.push(plain(" "));
+            }
+            s.push(dim(&format!("{} ", JOINT_NAMES[j])));
+            if tall {
+                s.extend(bar(t, m / c.joint_half_range[j], 3, gauge_role(role)));
+                s.push(plain(" "));
+            }
+            s.push(styled(
+                t,
+                role,
+                format!("{:>4.0}°", m.max(0.0).to_degrees()),
+            ));
+        }
+        lines.push(Line::from(s));
+    }
+    let (closed, open) = (c.gripper.closed, c.gripper.open);
+    let g = ((a.gripper - closed) / (open - closed)).clamp(0.0, 1.0);
+    let mut s = vec![dim("grip   ")];
+    s.extend(bar(
+        t,
+        g,
+        w.saturating_sub(7 + 10).clamp(4, 40),
+        Role::Gauge,
+    ));
+    s.push(styled(t, Role::Text, format!(" {:>3.0}% open", g * 100.0)));
+    lines.push(Line::from(s));
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
+    let t = &c.theme;
+    let b = &snap.status.base;
+    let block = panel(t, Line::from(title(t, "Base")), b.deadman);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let dim = |s: &str| styled(t, Role::Dim, s.to_string());
+    let mut lines = vec![
+        Line::from(vec![
+            dim("v "),
+            styled(t, Role::Text, format!("{:+.3}", b.v)),
+            dim(" m/s"),
+        ]),
+        Line::from(vec![
+            dim("w "),
+            styled(t, Role::Text, format!("{:+.3}", b.w)),
+            dim(" rad/s"),
+        ]),
+    ];
+    lines.push(if b.deadman {
+        Line::from(vec![
+            dim("deadman "),
+            styled(t, Role::Warn, "HELD: base live"),
+        ])
+    } else {
+        Line::from(vec![dim("deadman "), styled(t, Role::Ok, "released")])
+    });
+    lines.push(Line::from(dim(&format!(
+        "limit {:.2} m/s {:.2} rad/s",
+        c.base_max[0] * snap.status.speed,
+        c.base_max[1] * snap.status.speed
+    ))));
+    frame.render_widget(Paragraph::new(lines), inner);
+}

@@ -1,0 +1,164 @@
+//! The console's overlays: help (generated from the keymap), confirm, edit task and startup notices.
+//! Pure rendering (see `view`).
+
+use super::*;
+
+/// One help entry: the keys bound to the same action and description, e.g. "+ =  speed +10%".
+pub(super) fn help_entries(bindings: &[Binding]) -> Vec<(String, String)> {
+    let mut out: Vec<(String, String, String)> = Vec::new();
+    for b in bindings {
+        let desc = if b.desc.is_empty() {
+            b.run.to_string()
+        } else {
+            b.desc.clone()
+        };
+        let run = b.run.to_string();
+        let on = match b.on {
+            Trigger::Key(k) => k.to_string(),
+            Trigger::Pad(p) => p.to_string(),
+        };
+        match out.iter_mut().find(|(_, d, r)| *d == desc && *r == run) {
+            Some(e) => {
+                e.0.push(' ');
+                e.0.push_str(&on);
+            }
+            None => out.push((on, desc, run)),
+        }
+    }
+    out.into_iter().map(|(k, d, _)| (k, d)).collect()
+}
+
+pub(super) fn draw_help(frame: &mut Frame, area: Rect, c: &Console, scroll: u16) {
+    let t = &c.theme;
+    let r = centered(
+        area,
+        area.width.saturating_sub(4).min(110),
+        area.height.saturating_sub(2),
+    );
+    frame.render_widget(Clear, r);
+    let block = panel(t, Line::from(title(t, "Help")), true);
+    let inner = block.inner(r);
+    let lines = help_lines(c, inner.width as usize);
+    let max_scroll = (lines.len() as u16).saturating_sub(inner.height);
+    let scroll = scroll.min(max_scroll);
+    let more = if scroll < max_scroll {
+        let k = keys_of(c, Context::Record, &[Action::Down]).unwrap_or_default();
+        format!(" more below: {k} ")
+    } else {
+        String::new()
+    };
+    let block = block.title_bottom(Line::from(styled(t, Role::Dim, more)));
+    frame.render_widget(block, r);
+    frame.render_widget(Paragraph::new(lines).scroll((scroll, 0)), inner);
+}
+
+pub(super) fn draw_confirm(frame: &mut Frame, area: Rect, c: &Console, question: &str) {
+    let t = &c.theme;
+    let r = centered(area, 60, 7);
+    frame.render_widget(Clear, r);
+    let block = panel(t, Line::from(title(t, "Confirm")), true);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let yes: String = c
+        .keymap
+        .keys_for(Context::Confirm, &Action::ConfirmYes)
+        .iter()
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join("/");
+    let no_all: String = c
+        .keymap
+        .keys_for(Context::Confirm, &Action::ConfirmNo)
+        .iter()
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join("/");
+    let lines = vec![
+        Line::from(styled(t, Role::Warn, question.to_string())),
+        Line::from(""),
+        Line::from(vec![
+            styled(t, Role::Key, yes),
+            styled(t, Role::Text, " yes   "),
+            styled(t, Role::Key, no_all),
+            styled(t, Role::Text, " no"),
+        ]),
+    ];
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
+}
+
+pub(super) fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &str) {
+    let t = &c.theme;
+    let r = centered(area, area.width.saturating_sub(6).min(90), 6);
+    frame.render_widget(Clear, r);
+    let block = panel(t, Line::from(title(t, "Task of the next episodes")), true);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let label = |a: Action| edit_keys(c, a);
+    let w = inner.width as usize;
+    let shown: String = {
+        let n = text.chars().count();
+        text.chars()
+            .skip(n.saturating_sub(w.saturating_sub(2)))
+            .collect()
+    };
+    let lines = vec![
+        Line::from(vec![
+            styled(t, Role::Text, shown),
+            styled(t, Role::Accent, "▏"),
+        ]),
+        Line::from(""),
+        Line::from(vec![
+            styled(t, Role::Key, label(Action::ConfirmYes)),
+            styled(t, Role::Dim, " save   "),
+            styled(t, Role::Key, label(Action::ConfirmNo)),
+            styled(t, Role::Dim, " cancel"),
+        ]),
+    ];
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// Keys of a [confirm] action that work while typing (characters are typed, not bound).
+pub(super) fn edit_keys(c: &Console, a: Action) -> String {
+    c.keymap
+        .keys_for(Context::Confirm, &a)
+        .iter()
+        .filter(|k| !matches!(k.code, crossterm::event::KeyCode::Char(_)) || k.ctrl || k.alt)
+        .map(|k| k.to_string())
+        .collect::<Vec<_>>()
+        .join("/")
+}
+
+pub(super) fn draw_notice(frame: &mut Frame, area: Rect, c: &Console) {
+    let t = &c.theme;
+    let w = area.width.saturating_sub(4).min(100);
+    let inner_w = w.saturating_sub(2) as usize;
+    let mut lines: Vec<Line> = Vec::new();
+    for n in &c.notices {
+        for l in n.lines() {
+            for row in wrap_rows(l, inner_w, 4) {
+                lines.push(Line::from(styled(t, Role::Halt, row)));
+            }
+        }
+        lines.push(Line::from(""));
+    }
+    let close = keys_of(c, Context::Confirm, &[Action::ConfirmYes]).unwrap_or_default();
+    lines.push(Line::from(vec![
+        styled(t, Role::Key, close),
+        styled(
+            t,
+            Role::Dim,
+            " close (the problem stays listed under Messages)",
+        ),
+    ]));
+    let h = (lines.len() as u16 + 2).min(area.height);
+    let r = centered(area, w, h);
+    frame.render_widget(Clear, r);
+    let block = panel(
+        t,
+        Line::from(title(t, "Config problem: running on the defaults")),
+        true,
+    );
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    frame.render_widget(Paragraph::new(lines), inner);
+}

@@ -1,0 +1,236 @@
+//! The console's side panels: recording, devices, the episode list and the message log.
+//! Pure rendering from the snapshot (see `view`).
+
+use super::*;
+
+pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
+    let t = &c.theme;
+    let rec = &snap.recording;
+    let active = is_recording(snap);
+    let block = panel(t, Line::from(title(t, "Recording")), active);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let dim = |s: &str| styled(t, Role::Dim, s.to_string());
+    let mut lines = Vec::new();
+    if active {
+        lines.push(Line::from(vec![
+            styled(t, Role::Recording, " ● REC "),
+            styled(
+                t,
+                Role::Text,
+                format!(" {}  {} fr", fmt_dur(rec.take_s), rec.take_frames),
+            ),
+        ]));
+    } else if rec.dataset.is_some() {
+        let key = c
+            .keymap
+            .key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
+        lines.push(Line::from(match key {
+            Some(k) => vec![dim("idle · "), styled(t, Role::Key, k), dim(" records")],
+            None => vec![dim("idle")],
+        }));
+    } else {
+        lines.push(Line::from(vec![dim("off: no --dataset given")]));
+    }
+    let w = inner.width as usize;
+    let task = if rec.task.is_empty() {
+        "(no task)".to_string()
+    } else {
+        rec.task.clone()
+    };
+    lines.push(Line::from(vec![
+        dim("task "),
+        styled(t, Role::Text, ellipsize(&task, w.saturating_sub(5))),
+    ]));
+    if let Some(e) = &rec.error {
+        lines.push(Line::from(styled(t, Role::Halt, ellipsize(e, w))));
+    } else {
+        let n = rec.episodes.len();
+        let mut s = vec![dim(&format!(
+            "{n} episode{}",
+            if n == 1 { "" } else { "s" }
+        ))];
+        if rec.encode_lag_frames > 0 {
+            s.push(styled(
+                t,
+                Role::Warn,
+                format!(" · lag {} fr", rec.encode_lag_frames),
+            ));
+        }
+        lines.push(Line::from(s));
+    }
+    if let Some(d) = &rec.dataset {
+        lines.push(Line::from(dim(&ellipsize(&format!("into {d}"), w))));
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+pub(super) fn draw_devices(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
+    let t = &c.theme;
+    let block = panel(t, Line::from(title(t, "Devices")), false);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let mut lines = Vec::new();
+    for d in &snap.devices {
+        let (role, state) = match d.state {
+            DeviceState::Connected => (Role::Ok, "active"),
+            DeviceState::Idle => (Role::Text, "idle"),
+            DeviceState::Lost => (Role::Halt, "LOST"),
+            DeviceState::Absent => (Role::Dim, "absent"),
+        };
+        let mut spans = vec![
+            styled(t, Role::Text, format!("{} ", d.name)),
+            styled(t, role, state),
+        ];
+        let room = (inner.width as usize).saturating_sub(line_width(&spans) + 1);
+        if !d.detail.is_empty() && room >= 6 {
+            spans.push(styled(
+                t,
+                Role::Dim,
+                format!(" {}", ellipsize(&d.detail, room)),
+            ));
+        }
+        lines.push(Line::from(spans));
+    }
+    if snap.devices.is_empty() {
+        lines.push(Line::from(styled(t, Role::Halt, "no input device")));
+    }
+    for h in &snap.health {
+        let (role, age) = match h.age_s {
+            None => (Role::Halt, "never".to_string()),
+            Some(a) if a > 0.5 => (Role::Halt, format!("{a:.1} s old")),
+            Some(_) => (Role::Ok, format!("{:.0} Hz", h.rate_hz)),
+        };
+        lines.push(Line::from(vec![
+            styled(t, Role::Text, format!("{} ", h.name)),
+            styled(t, role, age),
+        ]));
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+pub(super) fn draw_episodes(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
+    let t = &c.theme;
+    let focused = c.focus == Focus::Episodes;
+    let eps = &snap.recording.episodes;
+    let block = panel(
+        t,
+        Line::from(vec![
+            title(t, "Episodes"),
+            styled(t, Role::Dim, format!("{} ", eps.len())),
+        ]),
+        focused,
+    );
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let mut lines = Vec::new();
+    if eps.is_empty() {
+        let key = c
+            .keymap
+            .key_label(Context::Record, &Action::Core(CoreAction::ToggleRecording));
+        let text = if snap.recording.dataset.is_none() {
+            "none: recording is off (start with --dataset DIR)".to_string()
+        } else {
+            match key {
+                Some(k) => format!("none yet: {k} starts a take"),
+                None => "none yet".to_string(),
+            }
+        };
+        for row in wrap_rows(&text, inner.width as usize, 0) {
+            lines.push(Line::from(styled(t, Role::Dim, row)));
+        }
+    } else {
+        lines.push(Line::from(styled(
+            t,
+            Role::Header,
+            format!(
+                "{:>4} {:>6} {:>7} {:<8} task",
+                "#", "frames", "dur", "label"
+            ),
+        )));
+        let rows = (inner.height as usize).saturating_sub(1).max(1);
+        let cursor = c.episode_cursor.min(eps.len() - 1);
+        // Keep the cursor visible; otherwise show the newest episodes.
+        let start = if focused {
+            cursor.saturating_sub(rows - 1)
+        } else {
+            eps.len().saturating_sub(rows)
+        };
+        for (i, e) in eps.iter().enumerate().skip(start).take(rows) {
+            let mut text = format!(
+                "{:>4} {:>6} {:>6.1}s {:<8} {}",
+                e.index, e.length, e.duration_s, e.label, e.task
+            );
+            if !e.flags.is_empty() {
+                text.push_str(&format!(" [{}]", e.flags.join(", ")));
+            }
+            let text = ellipsize(&text, inner.width as usize);
+            let role = if focused && i == cursor {
+                Role::Selection
+            } else if !e.flags.is_empty() {
+                Role::Warn
+            } else {
+                Role::Text
+            };
+            lines.push(Line::from(styled(t, role, text)));
+        }
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}
+
+pub(super) fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
+    let t = &c.theme;
+    let block = panel(t, Line::from(title(t, "Messages")), false);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let w = inner.width as usize;
+    let h = inner.height as usize;
+    // Config notices stay pinned on top (at most half the panel); then the newest messages that fit.
+    let mut lines: Vec<Line> = Vec::new();
+    for n in &c.notices {
+        for l in n.lines() {
+            for row in wrap_rows(l, w, 4) {
+                lines.push(Line::from(styled(t, Role::Halt, row)));
+            }
+        }
+    }
+    let notice_room = if c.notices.is_empty() {
+        0
+    } else {
+        (h / 2).max(2)
+    };
+    lines.truncate(notice_room.min(h));
+    let room = h - lines.len();
+    let mut rows: Vec<Line> = Vec::new();
+    for (at, m) in snap.messages.iter().rev() {
+        let (role, mark) = match m.level {
+            Level::Info => (Role::Text, " "),
+            Level::Warn => (Role::Warn, "!"),
+            Level::Error => (Role::Halt, "✖"),
+        };
+        let stamp = format!("{at:>6.1}s {mark} ");
+        let body = wrap_rows(&m.text, w.saturating_sub(stamp.chars().count()), 0);
+        if rows.len() + body.len() > room {
+            break;
+        }
+        let mut msg_rows: Vec<Line> = body
+            .into_iter()
+            .enumerate()
+            .map(|(i, b)| {
+                let head = if i == 0 {
+                    stamp.clone()
+                } else {
+                    " ".repeat(stamp.chars().count())
+                };
+                Line::from(vec![styled(t, Role::Dim, head), styled(t, role, b)])
+            })
+            .collect();
+        msg_rows.append(&mut rows);
+        rows = msg_rows;
+    }
+    lines.extend(rows);
+    if lines.is_empty() {
+        lines.push(Line::from(styled(t, Role::Dim, "no messages")));
+    }
+    frame.render_widget(Paragraph::new(lines), inner);
+}
