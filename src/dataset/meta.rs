@@ -624,17 +624,6 @@ impl EpisodeFrames {
     }
 }
 
-/// A video feature with lerobot's `info` block (canonical codec name).
-pub fn video_feature(width: u32, height: u32, fps: u32, video: &super::VideoConfig) -> Feature {
-    Feature {
-        dtype: "video".into(),
-        shape: vec![height as usize, width as usize, 3],
-        names: serde_json::json!(["height", "width", "channels"]),
-        info: Some(video.info_block(width, height, fps)),
-        ..Default::default()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

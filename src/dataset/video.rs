@@ -7,6 +7,7 @@
 
 use super::error::DatasetError;
 use super::layout::Layout;
+use super::meta::Feature;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -180,6 +181,17 @@ impl VideoConfig {
         push("-f");
         push("mp4");
         a
+    }
+}
+
+/// A video feature with lerobot's `info` block (canonical codec name).
+pub fn video_feature(width: u32, height: u32, fps: u32, video: &VideoConfig) -> Feature {
+    Feature {
+        dtype: "video".into(),
+        shape: vec![height as usize, width as usize, 3],
+        names: serde_json::json!(["height", "width", "channels"]),
+        info: Some(video.info_block(width, height, fps)),
+        ..Default::default()
     }
 }
 

@@ -4,7 +4,8 @@
 //! change: existing datasets are appended to only when they match.
 //! May not touch: files (this is the feature list only; `dataset` writes it).
 
-use crate::dataset::meta::{video_feature, Feature, Features};
+use crate::dataset::meta::{Feature, Features};
+use crate::dataset::video::video_feature;
 use crate::dataset::VideoConfig;
 use crate::kinematics::ArmModel;
 
