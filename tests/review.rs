@@ -509,7 +509,61 @@ fn cases() -> Vec<Case> {
                 })
             },
         },
+        Case {
+            name: "negative episode_index in the episodes metadata",
+            rule: "data-episode-rows",
+            base: "golden",
+            breaker: negative_first_episode,
+        },
     ]
+}
+
+/// Episode 0 of the metadata renamed -1 (the data keeps 0).
+fn negative_first_episode(d: &Path) {
+    rewrite(
+        &d.join("meta/episodes/chunk-000/file-000.parquet"),
+        true,
+        |b| {
+            let v: Int64Array = ints(&b, "episode_index")
+                .iter()
+                .map(|&e| Some(if e == 0 { -1 } else { e }))
+                .collect();
+            replace_col(b, "episode_index", Arc::new(v))
+        },
+    )
+}
+
+#[test]
+fn negative_episode_index_is_reported_and_shown_as_it_is() {
+    // The readers keep a negative index (they do not clamp it to 0, which would silently match
+    // episode 0's rows): check names episode -1 and review lists -1.
+    let (_tmp, dir) = temp_copy("golden");
+    negative_first_episode(&dir);
+    let rep = full_check(&dir);
+    let text: Vec<String> = rep.problems.iter().map(|p| p.to_string()).collect();
+    let has = |rule: &str, what: &str| {
+        rep.problems
+            .iter()
+            .any(|p| p.rule == rule && p.what.starts_with(what))
+    };
+    assert!(
+        has(
+            "episodes-order",
+            "episode_index rows are [-1, 1, 2]…, not 0..3 in order"
+        ),
+        "{text:#?}"
+    );
+    assert!(
+        has(
+            "data-episode-rows",
+            "episode -1: metadata says 20 rows in data/chunk-000/file-000.parquet, data has 0 rows in []"
+        ),
+        "{text:#?}"
+    );
+    let (ds, app) = app_for(&dir);
+    assert_eq!(ds.episodes[0].episode_i64(), -1);
+    let s = screen(&app, 120, 40);
+    assert!(s.contains("-1"), "{s}");
 }
 
 fn arrow_select_concat(batches: &[RecordBatch]) -> RecordBatch {

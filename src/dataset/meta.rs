@@ -493,7 +493,9 @@ pub struct VideoLoc {
 }
 
 /// One row of `meta/episodes/…parquet`. The lenient reader (review, check) fills only the bookkeeping
-/// columns: its `stats` stay empty and `meta_chunk`/`meta_file` are 0.
+/// columns: its `stats` stay empty and `meta_chunk`/`meta_file` are 0. It keeps the int64 indices the
+/// file holds bit for bit, negative ones too (`-1 as u64`), so check and review show and look them up
+/// as they are through `episode_i64`/`from_i64`/`to_i64`; the writer only ever stores 0..N.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct EpisodeMeta {
     pub episode_index: u64,
@@ -523,6 +525,10 @@ impl EpisodeMeta {
     }
     pub fn task_label(&self) -> String {
         self.tasks.join(" | ")
+    }
+    /// `episode_index` as the file's int64 (negative ones too: the lenient reader keeps them).
+    pub fn episode_i64(&self) -> i64 {
+        self.episode_index as i64
     }
     /// `dataset_from_index` as the data's int64 `index`.
     pub fn from_i64(&self) -> i64 {

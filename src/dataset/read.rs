@@ -111,7 +111,7 @@ impl Dataset {
                 Err(e) => warnings.push(e.to_string()),
             }
         }
-        episodes.sort_by_key(|e| e.episode_index);
+        episodes.sort_by_key(EpisodeMeta::episode_i64);
         Ok(Dataset {
             root: root.to_path_buf(),
             info,
@@ -569,13 +569,14 @@ pub fn read_episode_file(path: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, D
                 }
             }
             out.push(EpisodeMeta {
-                episode_index: episode_index.max(0) as u64,
+                // As the file has them (see `EpisodeMeta`): check reports a negative index.
+                episode_index: episode_index as u64,
                 tasks: tasks.get(r).cloned().unwrap_or_default(),
                 length,
                 data_chunk: dchunk[r].unwrap_or(0).max(0) as u64,
                 data_file: dfile[r].unwrap_or(0).max(0) as u64,
-                dataset_from_index: from_index.max(0) as u64,
-                dataset_to_index: to_index.max(0) as u64,
+                dataset_from_index: from_index as u64,
+                dataset_to_index: to_index as u64,
                 videos,
                 ..Default::default()
             });
@@ -605,7 +606,7 @@ fn episodes_from_data(
                 let Some(e) = ep[r] else { continue };
                 let (m, from, to) = by_ep.entry(e).or_insert_with(|| {
                     let meta = EpisodeMeta {
-                        episode_index: e.max(0) as u64,
+                        episode_index: e as u64,
                         data_chunk: chunk,
                         data_file: file,
                         ..Default::default()
@@ -628,8 +629,8 @@ fn episodes_from_data(
     let mut eps: Vec<EpisodeMeta> = by_ep
         .into_values()
         .map(|(mut m, from, to)| {
-            m.dataset_from_index = from.max(0) as u64;
-            m.dataset_to_index = to.max(0) as u64;
+            m.dataset_from_index = from as u64;
+            m.dataset_to_index = to as u64;
             m
         })
         .collect();

@@ -59,7 +59,7 @@ pub enum Mode {
     Filter(String),
     /// Typing the note of an episode.
     Note {
-        episode: u64,
+        episode: i64,
         text: String,
     },
     /// Asking before deleting these episodes.
@@ -244,7 +244,7 @@ impl ReviewApp {
     /// Text a filter matches against: task, note, label, decision, flags.
     fn haystack(&self, row: usize) -> String {
         let e = &self.episodes[row];
-        let notes = self.sidecar.get(e.episode_index as i64);
+        let notes = self.sidecar.get(e.episode_i64());
         let mut s = e.task_label();
         if let Some(n) = notes {
             s.push(' ');
@@ -272,7 +272,7 @@ impl ReviewApp {
             .filter(|&r| !self.flagged_only || self.flags_of(r) > 0)
             .filter(|&r| {
                 needle.is_empty()
-                    || self.episodes[r].episode_index.to_string() == needle
+                    || self.episodes[r].episode_i64().to_string() == needle
                     || self.haystack(r).contains(&needle)
             })
             .collect();
@@ -285,7 +285,7 @@ impl ReviewApp {
         };
         let decision_rank = |r: usize| match self
             .sidecar
-            .get(self.episodes[r].episode_index as i64)
+            .get(self.episodes[r].episode_i64())
             .and_then(|n| n.decision)
         {
             Some(Decision::Delete) => 0,
@@ -294,7 +294,7 @@ impl ReviewApp {
             Some(Decision::Keep) => 3,
         };
         match self.sort {
-            SortKey::Index => rows.sort_by_key(|&r| self.episodes[r].episode_index),
+            SortKey::Index => rows.sort_by_key(|&r| self.episodes[r].episode_i64()),
             SortKey::Length => rows.sort_by_key(|&r| self.episodes[r].length),
             SortKey::Task => rows.sort_by_key(|&r| self.episodes[r].task_label()),
             SortKey::Decision => rows.sort_by_key(|&r| decision_rank(r)),
@@ -332,21 +332,21 @@ impl ReviewApp {
     }
 
     fn decide(&mut self, d: Decision) -> Vec<Effect> {
-        let Some(e) = self.selected_episode().map(|e| e.episode_index) else {
+        let Some(e) = self.selected_episode().map(EpisodeMeta::episode_i64) else {
             return vec![];
         };
         let e = self
             .detail
             .as_ref()
-            .map(|x| x.episode.episode_index)
+            .map(|x| x.episode.episode_i64())
             .unwrap_or(e);
-        self.sidecar.edit(e as i64, |n| {
+        self.sidecar.edit(e, |n| {
             n.decision = if n.decision == Some(d) { None } else { Some(d) };
         });
         self.status = format!(
             "episode {e}: {}",
             self.sidecar
-                .get(e as i64)
+                .get(e)
                 .and_then(|n| n.decision)
                 .map(|d| d.label())
                 .unwrap_or("undecided")
@@ -354,10 +354,11 @@ impl ReviewApp {
         vec![Effect::SaveSidecar(self.sidecar.clone())]
     }
 
-    fn current_episode_index(&self) -> Option<u64> {
+    /// The episode_index as the file holds it (negative ones too): the sidecar's key.
+    fn current_episode_index(&self) -> Option<i64> {
         match (&self.view, &self.detail) {
-            (View::Detail, Some(d)) => Some(d.episode.episode_index),
-            _ => self.selected_episode().map(|e| e.episode_index),
+            (View::Detail, Some(d)) => Some(d.episode.episode_i64()),
+            _ => self.selected_episode().map(EpisodeMeta::episode_i64),
         }
     }
 
@@ -485,7 +486,7 @@ impl ReviewApp {
                 let Some(e) = self.current_episode_index() else {
                     return vec![];
                 };
-                self.sidecar.edit(e as i64, |n| {
+                self.sidecar.edit(e, |n| {
                     n.label = match l {
                         EpisodeLabel::Clear => String::new(),
                         other => other.as_str().to_string(),
@@ -546,7 +547,7 @@ impl ReviewApp {
                 if let Some(e) = self.current_episode_index() {
                     let text = self
                         .sidecar
-                        .get(e as i64)
+                        .get(e)
                         .map(|n| n.note.clone())
                         .unwrap_or_default();
                     self.mode = Mode::Note { episode: e, text };
@@ -633,7 +634,7 @@ impl ReviewApp {
                 match mode {
                     Mode::Note { episode, text } => {
                         self.sidecar
-                            .edit(episode as i64, |n| n.note = text.trim().to_string());
+                            .edit(episode, |n| n.note = text.trim().to_string());
                         self.status = format!("episode {episode}: note saved");
                         vec![Effect::SaveSidecar(self.sidecar.clone())]
                     }

@@ -147,7 +147,7 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
         .map(|&r| {
             let e = &app.episodes[r];
             let m = app.metrics.get(r).and_then(|m| m.as_ref());
-            let n = app.sidecar.get(e.episode_index as i64);
+            let n = app.sidecar.get(e.episode_i64());
             let decision = n.and_then(|n| n.decision);
             let flags = m
                 .map(|m| {
@@ -159,7 +159,7 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 })
                 .unwrap_or_default();
             let mut cells = vec![
-                Cell::from(e.episode_index.to_string()),
+                Cell::from(e.episode_i64().to_string()),
                 Cell::from(e.length.to_string()),
                 Cell::from(format!("{:.1}", e.duration_s(app.fps))),
                 Cell::from(decision.map(|d| d.label()).unwrap_or("")).style(match decision {
@@ -284,10 +284,10 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
         ])
         .split(area);
     let e = &d.episode;
-    let notes = app.sidecar.get(e.episode_index as i64);
+    let notes = app.sidecar.get(e.episode_i64());
     let mut head = vec![
         Span::styled(
-            format!(" episode {} ", e.episode_index),
+            format!(" episode {} ", e.episode_i64()),
             th.style(Role::Title),
         ),
         Span::styled(

@@ -235,7 +235,7 @@ pub(super) fn check_data(
         let want = format_template(&info.data_path, "", m.data_chunk, m.data_file);
         let rows = data
             .ep_rows
-            .get(&(m.episode_index as i64))
+            .get(&m.episode_i64())
             .cloned()
             .unwrap_or_default();
         let files_of: Vec<&str> = {
@@ -253,7 +253,7 @@ pub(super) fn check_data(
                 want.clone(),
                 format!(
                     "episode {}: metadata says {} rows in {want}, data has {} rows in {files_of:?}{}",
-                    m.episode_index,
+                    m.episode_i64(),
                     m.length,
                     rows.len(),
                     if contiguous { "" } else { ", not contiguous" }
@@ -274,7 +274,8 @@ pub(super) fn check_data(
                         file.clone(),
                         format!(
                             "episode {} row {pos} has frame_index {}",
-                            m.episode_index, fi.values[r]
+                            m.episode_i64(),
+                            fi.values[r]
                         ),
                         "frame_index must count 0..length-1 within each episode",
                     );
@@ -289,7 +290,7 @@ pub(super) fn check_data(
                         file.clone(),
                         format!(
                             "episode {} frame {}: timestamp {got:.6} ≠ frame_index/fps = {want:.6} (tolerance 1e-4 s)",
-                            m.episode_index, fi.values[r]
+                            m.episode_i64(), fi.values[r]
                         ),
                         "write timestamp = frame_index / fps exactly (the loader rejects the dataset otherwise)",
                     );
@@ -301,7 +302,7 @@ pub(super) fn check_data(
                     None if !tasks.is_empty() => rep.err(
                         "data-task-index",
                         file.clone(),
-                        format!("episode {}: task_index {t} is not in meta/tasks.parquet", m.episode_index),
+                        format!("episode {}: task_index {t} is not in meta/tasks.parquet", m.episode_i64()),
                         "renumber task_index to the rows of tasks.parquet",
                     ),
                     Some(name) if !m.tasks.is_empty() && !m.tasks.contains(name) => rep.err(
@@ -309,7 +310,7 @@ pub(super) fn check_data(
                         file.clone(),
                         format!(
                             "episode {}: task_index {t} ({name:?}) is not one of the episode's tasks {:?}",
-                            m.episode_index, m.tasks
+                            m.episode_i64(), m.tasks
                         ),
                         "fix task_index or the episode's tasks",
                     ),

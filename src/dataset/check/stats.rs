@@ -202,7 +202,7 @@ pub(super) fn check_stats(
     }
     // Per-episode stats/* columns.
     for (row, (m, file)) in eps.rows.iter().zip(eps.meta.iter().zip(&eps.files)) {
-        let Some(rows) = data.ep_rows.get(&(m.episode_index as i64)) else {
+        let Some(rows) = data.ep_rows.get(&m.episode_i64()) else {
             continue;
         };
         for feat in info
@@ -231,7 +231,7 @@ pub(super) fn check_stats(
             if !bad.is_empty() {
                 let what = format!(
                     "episode {} stats/{} does not match its data: {}",
-                    m.episode_index,
+                    m.episode_i64(),
                     feat.key,
                     bad.join("; ")
                 );

@@ -50,7 +50,8 @@ pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &
                         file.clone(),
                         format!(
                             "episode {}: from_timestamp {} is not a multiple of 1/fps",
-                            m.episode_index, v.from_timestamp
+                            m.episode_i64(),
+                            v.from_timestamp
                         ),
                         "from_timestamp must be (frames before the episode in this file) / fps",
                     );
@@ -62,7 +63,7 @@ pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &
                         file.clone(),
                         format!(
                             "episode {}: to_timestamp - from_timestamp = {span:.4} s but length/fps = {:.4} s",
-                            m.episode_index,
+                            m.episode_i64(),
                             m.length as f64 / fps
                         ),
                         "set to_timestamp = from_timestamp + length / fps",
@@ -74,7 +75,7 @@ pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &
                         file.clone(),
                         format!(
                             "episode {} overlaps the previous episode's frames",
-                            m.episode_index
+                            m.episode_i64()
                         ),
                         "episodes in a video file must not share frames",
                     );
