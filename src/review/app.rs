@@ -60,7 +60,7 @@ pub enum Mode {
     Filter(String),
     /// Typing the note of an episode.
     Note {
-        episode: u64,
+        episode: i64,
         text: String,
     },
     /// Asking before deleting these episodes.
@@ -245,7 +245,7 @@ impl ReviewApp {
     /// Text a filter matches against: task, note, label, decision, flags.
     fn haystack(&self, row: usize) -> String {
         let e = &self.episodes[row];
-        let notes = self.sidecar.get(e.episode_index);
+        let notes = self.sidecar.get(e.episode_i64());
         let mut s = e.task_label();
         if let Some(n) = notes {
             s.push(' ');
@@ -273,7 +273,7 @@ impl ReviewApp {
             .filter(|&r| !self.flagged_only || self.flags_of(r) > 0)
             .filter(|&r| {
                 needle.is_empty()
-                    || self.episodes[r].episode_index.to_string() == needle
+                    || self.episodes[r].episode_i64().to_string() == needle
                     || self.haystack(r).contains(&needle)
             })
             .collect();
@@ -286,7 +286,7 @@ impl ReviewApp {
         };
         let decision_rank = |r: usize| match self
             .sidecar
-            .get(self.episodes[r].episode_index)
+            .get(self.episodes[r].episode_i64())
             .and_then(|n| n.decision)
         {
             Some(Decision::Delete) => 0,
@@ -295,7 +295,7 @@ impl ReviewApp {
             Some(Decision::Keep) => 3,
         };
         match self.sort {
-            SortKey::Index => rows.sort_by_key(|&r| self.episodes[r].episode_index),
+            SortKey::Index => rows.sort_by_key(|&r| self.episodes[r].episode_i64()),
             SortKey::Length => rows.sort_by_key(|&r| self.episodes[r].length),
             SortKey::Task => rows.sort_by_key(|&r| self.episodes[r].task_label()),
             SortKey::Decision => rows.sort_by_key(|&r| decision_rank(r)),
@@ -333,13 +333,13 @@ impl ReviewApp {
     }
 
     fn decide(&mut self, d: Decision) -> Vec<Effect> {
-        let Some(e) = self.selected_episode().map(|e| e.episode_index) else {
+        let Some(e) = self.selected_episode().map(EpisodeMeta::episode_i64) else {
             return vec![];
         };
         let e = self
             .detail
             .as_ref()
-            .map(|x| x.episode.episode_index)
+            .map(|x| x.episode.episode_i64())
             .unwrap_or(e);
         self.sidecar.edit(e, |n| {
             n.decision = if n.decision == Some(d) { None } else { Some(d) };
@@ -355,10 +355,11 @@ impl ReviewApp {
         vec![Effect::SaveSidecar(self.sidecar.clone())]
     }
 
-    fn current_episode_index(&self) -> Option<u64> {
+    /// The episode_index as the file holds it (negative ones too): the sidecar's key.
+    fn current_episode_index(&self) -> Option<i64> {
         match (&self.view, &self.detail) {
-            (View::Detail, Some(d)) => Some(d.episode.episode_index),
-            _ => self.selected_episode().map(|e| e.episode_index),
+            (View::Detail, Some(d)) => Some(d.episode.episode_i64()),
+            _ => self.selected_episode().map(EpisodeMeta::episode_i64),
         }
     }
 
