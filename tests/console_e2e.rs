@@ -3,58 +3,11 @@
 //! pose change on screen, quits, and checks the terminal was restored. Also: a broken --keymap is a
 //! startup error naming file and line; a broken default-location keymap is shown in the console.
 
-use std::path::Path;
+mod support;
+
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-struct Tmux {
-    socket: String,
-}
-
-impl Tmux {
-    fn cmd(&self, args: &[&str]) -> String {
-        let out = Command::new("tmux")
-            .arg("-L")
-            .arg(&self.socket)
-            .args(args)
-            .output()
-            .expect("tmux must be installed (bash .ci/install)");
-        String::from_utf8_lossy(&out.stdout).into_owned()
-    }
-    fn screen(&self) -> String {
-        self.cmd(&["capture-pane", "-p", "-t", "e2e"])
-    }
-    fn keys(&self, keys: &[&str]) {
-        let mut a = vec!["send-keys", "-t", "e2e"];
-        a.extend_from_slice(keys);
-        self.cmd(&a);
-    }
-    fn literal(&self, s: &str) {
-        self.cmd(&["send-keys", "-t", "e2e", "-l", s]);
-    }
-    fn wait_for(&self, what: &str, timeout: Duration) -> String {
-        let t0 = Instant::now();
-        loop {
-            let s = self.screen();
-            if s.contains(what) {
-                return s;
-            }
-            assert!(
-                t0.elapsed() < timeout,
-                "waited {timeout:?} for {what:?}; screen:\n{s}"
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
-    }
-}
-
-impl Drop for Tmux {
-    fn drop(&mut self) {
-        let _ = Command::new("tmux")
-            .args(["-L", &self.socket, "kill-server"])
-            .output();
-    }
-}
+use support::Tmux;
 
 /// The left arm's EE position as printed on its panel ("EE   x +0.258 y +0.000 z +0.306 m").
 fn left_ee(screen: &str) -> [f64; 3] {
@@ -101,24 +54,11 @@ fn console_drives_an_arm_and_restores_the_terminal() {
         "[teleop]\nkeymap = [\n  { on = \"w\", run = \"fly\" },\n]\n",
     )
     .unwrap();
-    let t = Tmux {
-        socket: format!("untether-e2e-{}", std::process::id()),
-    };
     let script = format!(
         "XDG_CONFIG_HOME={0} XDG_DATA_HOME={0}/data {bin}; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
         cfg.path().display()
     );
-    t.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        "e2e",
-        "-x",
-        "120",
-        "-y",
-        "40",
-        &script,
-    ]);
+    let t = Tmux::start(120, 40, &script);
     let s = t.wait_for("LEFT arm", Duration::from_secs(20));
     // The broken default-location keymap is reported with path and line, and the defaults run.
     assert!(
@@ -129,11 +69,7 @@ fn console_drives_an_arm_and_restores_the_terminal() {
         s.contains("auto-repeat hold"),
         "tmux reports no key releases: {s}"
     );
-    assert_eq!(
-        t.cmd(&["display", "-p", "-t", "e2e", "#{alternate_on}"])
-            .trim(),
-        "1"
-    );
+    assert_eq!(t.display("#{alternate_on}"), "1");
 
     // Auto-repeat path: a burst of 'w' presses (as a held key repeats) moves the arm forward (+x).
     let p0 = settle(&t);
@@ -172,22 +108,14 @@ fn console_drives_an_arm_and_restores_the_terminal() {
         s.lines().any(|l| l.trim() == "icanon"),
         "terminal left in raw mode: {s}"
     );
-    assert_eq!(
-        t.cmd(&["display", "-p", "-t", "e2e", "#{alternate_on}"])
-            .trim(),
-        "0"
-    );
-    assert_eq!(
-        t.cmd(&["display", "-p", "-t", "e2e", "#{cursor_flag}"])
-            .trim(),
-        "1"
-    );
+    assert_eq!(t.display("#{alternate_on}"), "0");
+    assert_eq!(t.display("#{cursor_flag}"), "1");
 }
 
 #[test]
 fn explicit_broken_files_are_startup_errors() {
     let bin = env!("CARGO_BIN_EXE_untether");
-    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/invalid");
+    let fixtures = support::fixtures_dir("invalid");
     let km = fixtures.join("keymap-unknown-action.toml");
     let out = Command::new(bin).arg("--keymap").arg(&km).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
@@ -213,26 +141,13 @@ fn explicit_broken_files_are_startup_errors() {
 fn sigterm_stops_the_loop_and_restores_the_terminal() {
     let bin = env!("CARGO_BIN_EXE_untether");
     let cfg = tempfile::tempdir().unwrap();
-    let t = Tmux {
-        socket: format!("untether-e2e-term-{}", std::process::id()),
-    };
     let script = format!(
         "XDG_CONFIG_HOME={0} XDG_DATA_HOME={0}/data {bin} teleop; echo EXIT=$?; stty -a | tr ' ' '\\n' | grep -x -- '-\\?icanon'; sleep 30",
         cfg.path().display()
     );
-    t.cmd(&[
-        "new-session",
-        "-d",
-        "-s",
-        "e2e",
-        "-x",
-        "80",
-        "-y",
-        "24",
-        &script,
-    ]);
+    let t = Tmux::start(80, 24, &script);
     t.wait_for("LEFT arm", Duration::from_secs(20));
-    let shell = t.cmd(&["display", "-p", "-t", "e2e", "#{pane_pid}"]);
+    let shell = t.display("#{pane_pid}");
     let out = Command::new("pgrep")
         .args(["-P", shell.trim(), "untether"])
         .output()
@@ -253,9 +168,5 @@ fn sigterm_stops_the_loop_and_restores_the_terminal() {
         s.lines().any(|l| l.trim() == "icanon"),
         "terminal left in raw mode: {s}"
     );
-    assert_eq!(
-        t.cmd(&["display", "-p", "-t", "e2e", "#{alternate_on}"])
-            .trim(),
-        "0"
-    );
+    assert_eq!(t.display("#{alternate_on}"), "0");
 }

@@ -2,79 +2,19 @@
 //! trips (takes, discards, resume, labels, delete) checked by the real-library validator, delete on a
 //! copy of lerobot's golden dataset, crash repair.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-use std::sync::{Arc, OnceLock};
+mod support;
+
+use std::path::Path;
+use std::sync::Arc;
+use support::{
+    copy_dir, golden, lerobot_py as py, untether_cmd as untether,
+    validate_with_lerobot as validate, Script,
+};
 use untether::dataset::load::{read_batches, read_episodes, read_tasks};
 use untether::dataset::meta::Info;
 use untether::dataset::{delete_episodes, Recorder, RecorderConfig};
 use untether::robot::CameraFrame;
 use untether::runtime::{RecorderCommand, RecorderSink, TickRecord};
-
-fn shared() -> PathBuf {
-    std::env::var_os("UNTETHER_SHARED")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared")))
-}
-
-fn golden() -> PathBuf {
-    shared().join("lerobot/golden")
-}
-
-/// The venv python with the real lerobot (created once by the shared script, cached).
-fn python() -> &'static Path {
-    static PY: OnceLock<PathBuf> = OnceLock::new();
-    PY.get_or_init(|| {
-        let out = Command::new("bash")
-            .arg(shared().join("lerobot/setup-venv.sh"))
-            .output()
-            .expect("run setup-venv.sh");
-        assert!(
-            out.status.success(),
-            "setup-venv.sh failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        PathBuf::from(String::from_utf8_lossy(&out.stdout).trim().to_string())
-    })
-}
-
-/// Run the real-library validator; assert 0 FAIL and 0 WARN.
-fn validate(dir: &Path) {
-    let out = Command::new(python())
-        .arg(shared().join("lerobot/validate_lerobot.py"))
-        .arg(dir)
-        .env("HF_HUB_OFFLINE", "1")
-        .env("HF_DATASETS_CACHE", dir.parent().unwrap().join("hf-cache"))
-        .output()
-        .expect("run the validator");
-    let text =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    let summary = text
-        .lines()
-        .rev()
-        .find(|l| l.contains(" passed, "))
-        .unwrap_or("")
-        .to_string();
-    assert!(
-        out.status.success() && summary.contains(" 0 failed, 0 warnings"),
-        "validator on {}:\n{text}",
-        dir.display()
-    );
-}
-
-fn py(code: &str) -> String {
-    let out = Command::new(python())
-        .arg("-c")
-        .arg(code)
-        .output()
-        .expect("python");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).to_string()
-}
 
 const W: u32 = 128;
 const H: u32 = 96;
@@ -270,7 +210,7 @@ fn our_schemas_match_the_golden_dataset() {
     let (mut rec, _) = Recorder::start(config(&dir, "pick up the tube from the rack")).unwrap();
     take(&mut rec, "", 0, 5);
     drop(rec);
-    let g = golden();
+    let g = golden("golden");
     let ours = schema_of(&dir.join("data/chunk-000/file-000.parquet"));
     let theirs = schema_of(&g.join("data/chunk-000/file-000.parquet"));
     for (name, ty) in &theirs {
@@ -360,15 +300,17 @@ fn our_schemas_match_the_golden_dataset() {
 }
 
 fn theirs_stats() -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(golden().join("meta/stats.json")).unwrap())
-        .unwrap()
+    serde_json::from_str(
+        &std::fs::read_to_string(golden("golden").join("meta/stats.json")).unwrap(),
+    )
+    .unwrap()
 }
 
 #[test]
 fn delete_from_a_copy_of_lerobots_golden_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let src = tmp.path().join("golden");
-    copy_dir(&golden(), &src);
+    copy_dir(&golden("golden"), &src);
     let out = tmp.path().join("golden-without-1");
     let r = delete_episodes(&src, &[1], Some(&out), &mut |_| {}).unwrap();
     assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 50, 1));
@@ -388,33 +330,6 @@ fn delete_from_a_copy_of_lerobots_golden_dataset() {
     validate(&out);
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        if p.is_dir() {
-            copy_dir(&p, &to.join(e.file_name()));
-        } else {
-            std::fs::copy(&p, to.join(e.file_name())).unwrap();
-            let mut perm = std::fs::metadata(to.join(e.file_name()))
-                .unwrap()
-                .permissions();
-            #[allow(clippy::permissions_set_readonly_false)]
-            perm.set_readonly(false);
-            std::fs::set_permissions(to.join(e.file_name()), perm).unwrap();
-        }
-    }
-}
-
-fn untether() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_untether"))
-}
-
-fn write_script(path: &Path, lines: &[&str]) {
-    std::fs::write(path, lines.join("\n") + "\n").unwrap();
-}
-
 /// A realtime headless recording killed with SIGKILL mid-take: the next start repairs the dataset to its
 /// last complete episode and says so; one more take; the real loader validates it; the CLI tools work.
 #[test]
@@ -422,19 +337,13 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("killed");
     let s1 = tmp.path().join("s1.jsonl");
-    write_script(
-        &s1,
-        &[
-            r#"{"t":0.1,"press":"circle"}"#,
-            r#"{"t":0.15,"release":"circle"}"#,
-            r#"{"t":0.3,"axis":"left_y","value":0.6}"#,
-            r#"{"t":1.1,"press":"circle"}"#,
-            r#"{"t":1.15,"release":"circle"}"#,
-            r#"{"t":1.5,"press":"circle"}"#,
-            r#"{"t":1.55,"release":"circle"}"#,
-            r#"{"t":60.0,"end":true}"#,
-        ],
-    );
+    Script::new()
+        .tap(0.1, "circle", 0.05)
+        .axis(0.3, "left_y", 0.6)
+        .tap(1.1, "circle", 0.05)
+        .tap(1.5, "circle", 0.05)
+        .end(60.0)
+        .write(&s1);
     let mut child = untether()
         .args([
             "teleop",
@@ -480,16 +389,11 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
     );
 
     let s2 = tmp.path().join("s2.jsonl");
-    write_script(
-        &s2,
-        &[
-            r#"{"t":0.1,"press":"circle"}"#,
-            r#"{"t":0.15,"release":"circle"}"#,
-            r#"{"t":0.9,"press":"circle"}"#,
-            r#"{"t":0.95,"release":"circle"}"#,
-            r#"{"t":1.2,"end":true}"#,
-        ],
-    );
+    Script::new()
+        .tap(0.1, "circle", 0.05)
+        .tap(0.9, "circle", 0.05)
+        .end(1.2)
+        .write(&s2);
     let out = untether()
         .args(["teleop", "--headless", "--realtime", "--script"])
         .arg(&s2)

@@ -3,9 +3,11 @@
 //! are the teleop core's (wall push, per-arm fallback, deadman release, stale and lost input), here
 //! with the real loop, the real input merge and the simulated arms' lag in between.
 
+mod support;
+
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
+use support::{untether_cmd, Script};
 
 struct Run {
     code: Option<i32>,
@@ -15,20 +17,14 @@ struct Run {
     raw: String,
 }
 
-fn write_script(dir: &Path, name: &str, lines: &[&str]) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
-    p
-}
-
-fn run_script(lines: &[&str], extra: &[&str]) -> Run {
+fn run_script(script: &Script, extra: &[&str]) -> Run {
     let dir = tempfile::tempdir().unwrap();
-    let script = write_script(dir.path(), "s.jsonl", lines);
+    let script = script.write(&dir.path().join("s.jsonl"));
     run_file(&script, &dir.path().join("t.jsonl"), extra)
 }
 
 fn run_file(script: &Path, trace: &Path, extra: &[&str]) -> Run {
-    let out = Command::new(env!("CARGO_BIN_EXE_untether"))
+    let out = untether_cmd()
         .args(["teleop", "--headless", "--script"])
         .arg(script)
         .arg("--trace")
@@ -83,14 +79,7 @@ fn at(run: &Run, t: f64) -> usize {
 
 #[test]
 fn the_trace_has_one_documented_line_per_tick_and_the_session_ends_on_end() {
-    let r = run_script(
-        &[
-            r#"{"t":0.2,"press":"r1"}"#,
-            r#"{"t":0.3,"release":"r1"}"#,
-            r#"{"t":1.0,"end":true}"#,
-        ],
-        &[],
-    );
+    let r = run_script(&Script::new().tap(0.2, "r1", 0.1).end(1.0), &[]);
     assert_eq!(r.code, Some(0), "{}", r.stderr);
     assert!(r.stderr.contains("script ended"), "{}", r.stderr);
     // 0.00 .. 1.00 inclusive at 50 Hz.
@@ -129,13 +118,11 @@ fn the_trace_has_one_documented_line_per_tick_and_the_session_ends_on_end() {
 fn wall_push_stops_the_target_at_the_wall_and_throttles_the_message() {
     // Right arm only, stick up (z) for 6 s: 0.05 m/s from z 0.306 reaches z_max 0.45 after ~3 s.
     let r = run_script(
-        &[
-            r#"{"t":0.1,"press":"r1"}"#,
-            r#"{"t":0.2,"release":"r1"}"#,
-            r#"{"t":0.3,"axis":"right_y","value":1.0}"#,
-            r#"{"t":6.3,"axis":"right_y","value":0.0}"#,
-            r#"{"t":7.0,"end":true}"#,
-        ],
+        &Script::new()
+            .tap(0.1, "r1", 0.1)
+            .axis(0.3, "right_y", 1.0)
+            .axis(6.3, "right_y", 0.0)
+            .end(7.0),
         &[],
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
@@ -201,29 +188,22 @@ fn fallback_on_one_arm_while_the_other_keeps_moving() {
     // both and keep rolling while pushing forward: the right arm fails and falls back on its own while
     // the left one (far from any limit) keeps solving and moving.
     let r = run_script(
-        &[
-            r#"{"t":0.0,"press":"dpad_up"}"#,
-            r#"{"t":0.1,"release":"dpad_up"}"#,
-            r#"{"t":0.2,"press":"dpad_up"}"#,
-            r#"{"t":0.3,"release":"dpad_up"}"#,
-            r#"{"t":0.4,"press":"dpad_up"}"#,
-            r#"{"t":0.5,"release":"dpad_up"}"#,
-            r#"{"t":0.6,"press":"dpad_up"}"#,
-            r#"{"t":0.7,"release":"dpad_up"}"#,
-            r#"{"t":0.8,"press":"dpad_up"}"#,
-            r#"{"t":0.9,"release":"dpad_up"}"#,
-            r#"{"t":1.0,"press":"r1"}"#,
-            r#"{"t":1.1,"release":"r1"}"#,
-            r#"{"t":1.2,"axis":"right_x","value":1.0}"#,
-            r#"{"t":7.5,"press":"l1"}"#,
-            r#"{"t":7.52,"press":"r1"}"#,
-            r#"{"t":7.6,"release":"l1"}"#,
-            r#"{"t":7.6,"release":"r1"}"#,
-            r#"{"t":7.7,"axis":"left_y","value":1.0}"#,
-            r#"{"t":10.7,"axis":"left_y","value":0.0}"#,
-            r#"{"t":10.7,"axis":"right_x","value":0.0}"#,
-            r#"{"t":11.0,"end":true}"#,
-        ],
+        &Script::new()
+            .tap(0.0, "dpad_up", 0.1)
+            .tap(0.2, "dpad_up", 0.1)
+            .tap(0.4, "dpad_up", 0.1)
+            .tap(0.6, "dpad_up", 0.1)
+            .tap(0.8, "dpad_up", 0.1)
+            .tap(1.0, "r1", 0.1)
+            .axis(1.2, "right_x", 1.0)
+            .press(7.5, "l1")
+            .press(7.52, "r1")
+            .release(7.6, "l1")
+            .release(7.6, "r1")
+            .axis(7.7, "left_y", 1.0)
+            .axis(10.7, "left_y", 0.0)
+            .axis(10.7, "right_x", 0.0)
+            .end(11.0),
         &[],
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
@@ -274,13 +254,12 @@ fn fallback_on_one_arm_while_the_other_keeps_moving() {
 #[test]
 fn releasing_the_deadman_zeroes_the_base_on_the_same_tick() {
     let r = run_script(
-        &[
-            r#"{"t":0.5,"press":"l2"}"#,
-            r#"{"t":0.5,"axis":"right_y","value":1.0}"#,
-            r#"{"t":0.5,"axis":"right_x","value":0.6}"#,
-            r#"{"t":2.5,"release":"l2"}"#,
-            r#"{"t":3.5,"end":true}"#,
-        ],
+        &Script::new()
+            .press(0.5, "l2")
+            .axis(0.5, "right_y", 1.0)
+            .axis(0.5, "right_x", 0.6)
+            .release(2.5, "l2")
+            .end(3.5),
         &[],
     );
     assert_eq!(r.code, Some(0), "{}", r.stderr);
@@ -315,15 +294,13 @@ fn releasing_the_deadman_zeroes_the_base_on_the_same_tick() {
 
 /// Everything moving (both arms forward, base under the deadman), then the input goes away at 2.0 s.
 fn moving_then(event: &str) -> Run {
-    let ev = format!(r#"{{"t":2.0,"{event}":true}}"#);
     run_script(
-        &[
-            r#"{"t":0.2,"axis":"left_y","value":1.0}"#,
-            r#"{"t":0.2,"press":"l2"}"#,
-            r#"{"t":0.2,"axis":"right_y","value":1.0}"#,
-            &ev,
-            r#"{"t":3.5,"end":true}"#,
-        ],
+        &Script::new()
+            .axis(0.2, "left_y", 1.0)
+            .press(0.2, "l2")
+            .axis(0.2, "right_y", 1.0)
+            .event(2.0, event)
+            .end(3.5),
         &[],
     )
 }
@@ -387,22 +364,17 @@ fn a_stalled_link_holds_everything_within_the_staleness_window() {
 #[test]
 fn the_same_script_gives_the_same_trace() {
     let dir = tempfile::tempdir().unwrap();
-    let script = write_script(
-        dir.path(),
-        "s.jsonl",
-        &[
-            r#"{"t":0.1,"axis":"left_y","value":0.8}"#,
-            r#"{"t":0.5,"axis":"left_x","value":-0.6}"#,
-            r#"{"t":0.7,"press":"triangle"}"#,
-            r#"{"t":1.0,"release":"triangle"}"#,
-            r#"{"t":1.2,"press":"l2"}"#,
-            r#"{"t":1.2,"axis":"right_x","value":0.7}"#,
-            r#"{"t":2.0,"release":"l2"}"#,
-            r#"{"t":2.2,"press":"r2"}"#,
-            r#"{"t":2.2,"axis":"left_y","value":1.0}"#,
-            r#"{"t":3.0,"end":true}"#,
-        ],
-    );
+    let script = Script::new()
+        .axis(0.1, "left_y", 0.8)
+        .axis(0.5, "left_x", -0.6)
+        .tap(0.7, "triangle", 0.3)
+        .press(1.2, "l2")
+        .axis(1.2, "right_x", 0.7)
+        .release(2.0, "l2")
+        .press(2.2, "r2")
+        .axis(2.2, "left_y", 1.0)
+        .end(3.0)
+        .write(&dir.path().join("s.jsonl"));
     let a = run_file(&script, &dir.path().join("a.jsonl"), &[]);
     let b = run_file(&script, &dir.path().join("b.jsonl"), &[]);
     assert_eq!(a.code, Some(0), "{}", a.stderr);
@@ -413,11 +385,10 @@ fn the_same_script_gives_the_same_trace() {
 #[test]
 fn a_bad_script_line_is_a_clear_error_before_anything_moves() {
     let dir = tempfile::tempdir().unwrap();
-    let script = write_script(
-        dir.path(),
-        "bad.jsonl",
-        &[r#"{"t":0.1,"press":"r1"}"#, r#"{"t":0.2,"press":"r9"}"#],
-    );
+    let script = Script::new()
+        .press(0.1, "r1")
+        .press(0.2, "r9")
+        .write(&dir.path().join("bad.jsonl"));
     let trace = dir.path().join("t.jsonl");
     let r = run_file(&script, &trace, &[]);
     assert_eq!(r.code, Some(2));
@@ -436,10 +407,7 @@ fn a_bad_script_line_is_a_clear_error_before_anything_moves() {
 fn realtime_mode_runs_on_the_wall_clock() {
     let started = std::time::Instant::now();
     let r = run_script(
-        &[
-            r#"{"t":0.1,"axis":"left_y","value":1.0}"#,
-            r#"{"t":0.6,"end":true}"#,
-        ],
+        &Script::new().axis(0.1, "left_y", 1.0).end(0.6),
         &["--realtime"],
     );
     let took = started.elapsed().as_secs_f64();
@@ -456,16 +424,12 @@ fn realtime_mode_runs_on_the_wall_clock() {
 #[test]
 fn sigterm_stops_a_realtime_session_in_order() {
     let dir = tempfile::tempdir().unwrap();
-    let script = write_script(
-        dir.path(),
-        "long.jsonl",
-        &[
-            r#"{"t":0.1,"axis":"left_y","value":1.0}"#,
-            r#"{"t":60.0,"end":true}"#,
-        ],
-    );
+    let script = Script::new()
+        .axis(0.1, "left_y", 1.0)
+        .end(60.0)
+        .write(&dir.path().join("long.jsonl"));
     let trace = dir.path().join("t.jsonl");
-    let child = Command::new(env!("CARGO_BIN_EXE_untether"))
+    let child = untether_cmd()
         .args(["teleop", "--headless", "--realtime", "--script"])
         .arg(&script)
         .arg("--trace")
@@ -497,4 +461,29 @@ fn sigterm_stops_a_realtime_session_in_order() {
     for (n, v) in ticks.iter().enumerate() {
         assert_eq!(v["tick"].as_u64(), Some(n as u64));
     }
+}
+
+/// The builder writes exactly the lines the tests used to write by hand.
+#[test]
+fn script_lines_are_the_hand_written_ones() {
+    let s = Script::new()
+        .tap(0.1, "circle", 0.05)
+        .axis(0.3, "left_y", 0.6)
+        .tap(1.1, "circle", 0.05)
+        .axis(0.5, "left_x", -0.6)
+        .event(2.0, "disconnect")
+        .end(60.0);
+    assert_eq!(
+        s.lines(),
+        [
+            r#"{"t":0.1,"press":"circle"}"#,
+            r#"{"t":0.15,"release":"circle"}"#,
+            r#"{"t":0.3,"axis":"left_y","value":0.6}"#,
+            r#"{"t":1.1,"press":"circle"}"#,
+            r#"{"t":1.15,"release":"circle"}"#,
+            r#"{"t":0.5,"axis":"left_x","value":-0.6}"#,
+            r#"{"t":2.0,"disconnect":true}"#,
+            r#"{"t":60.0,"end":true}"#,
+        ]
+    );
 }

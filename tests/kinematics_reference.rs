@@ -1,16 +1,19 @@
 //! Cross-check against the real Modern Robotics library: `../shared/kinematics/vx300s_reference_public.json`
 //! (written by modern_robotics 1.1.1). Tolerances are the ones its README gives.
 
+mod support;
+
 use nalgebra::{Matrix4, Matrix6, Vector6};
 use serde_json::Value;
 use untether::kinematics::{self as kin, lie, ArmModel, IkTolerance};
 
 fn reference() -> Value {
-    let dir = std::env::var("UNTETHER_SHARED")
-        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared").to_string());
-    let path = format!("{dir}/kinematics/vx300s_reference_public.json");
+    let path = support::shared().join("kinematics/vx300s_reference_public.json");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| {
-        panic!("reference data {path} is missing ({e}); set UNTETHER_SHARED to the shared/ folder")
+        panic!(
+            "reference data {} is missing ({e}); set UNTETHER_SHARED to the shared/ folder",
+            path.display()
+        )
     });
     serde_json::from_str(&text).expect("reference JSON parses")
 }
@@ -218,8 +221,8 @@ fn unreachable_targets_fail() {
 /// Runs `untether kin <sub>` with `input` on stdin and returns its stdout lines.
 fn run_kin(sub: &str, input: &str) -> Vec<Value> {
     use std::io::Write;
-    use std::process::{Command, Stdio};
-    let mut child = Command::new(env!("CARGO_BIN_EXE_untether"))
+    use std::process::Stdio;
+    let mut child = support::untether_cmd()
         .args(["kin", sub])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())

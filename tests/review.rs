@@ -2,75 +2,16 @@
 //! wrote (`../shared/lerobot/golden*`) and on a corpus of broken copies built here, each breaking
 //! one SPEC §4 rule.
 
+mod support;
+
 use arrow_array::{Array, ArrayRef, Float32Array, Float64Array, Int64Array, RecordBatch};
 use arrow_schema::{Field, Schema};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
+use support::{golden, lerobot_validator, read_batches, temp_copy, untether_cmd, Script};
 use untether::dataset::check::{check, CheckOptions, Report};
 use untether::dataset::read::Dataset;
-
-fn shared() -> PathBuf {
-    // $UNTETHER_SHARED, else ../shared beside the clone (CI), else ../../shared (a git worktree).
-    let candidates = [
-        std::env::var_os("UNTETHER_SHARED").map(PathBuf::from),
-        Some(PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../shared"
-        ))),
-        Some(PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../shared"
-        ))),
-    ];
-    candidates
-        .into_iter()
-        .flatten()
-        .find(|p| p.join("lerobot/golden").is_dir())
-        .expect("shared/ with lerobot/golden beside the clone (or set UNTETHER_SHARED)")
-}
-
-fn golden(name: &str) -> PathBuf {
-    shared()
-        .join("lerobot")
-        .join(name)
-        .canonicalize()
-        .expect("golden dataset present")
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        let t = to.join(e.file_name());
-        if p.is_dir() {
-            copy_dir(&p, &t);
-        } else {
-            std::fs::copy(&p, &t).unwrap();
-            // The golden files are read-only; the copies must be editable.
-            let mut perm = std::fs::metadata(&t).unwrap().permissions();
-            #[allow(clippy::permissions_set_readonly_false)]
-            perm.set_readonly(false);
-            std::fs::set_permissions(&t, perm).unwrap();
-        }
-    }
-}
-
-fn temp_copy(name: &str) -> (tempfile::TempDir, PathBuf) {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path().join(name);
-    copy_dir(&golden(name), &dir);
-    (tmp, dir)
-}
-
-fn read_batches(path: &Path) -> (Arc<Schema>, Vec<RecordBatch>) {
-    let b = ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(path).unwrap()).unwrap();
-    let schema = b.schema().clone();
-    let batches = b.build().unwrap().map(|b| b.unwrap()).collect();
-    (schema, batches)
-}
 
 fn write_batches(path: &Path, batches: &[RecordBatch], keep_metadata_of: Option<&Schema>) {
     let schema = batches[0].schema();
@@ -549,8 +490,7 @@ fn broken_corpus_each_rule_named_and_no_panic() {
 
 #[test]
 fn check_cli_exit_codes_and_json() {
-    let bin = env!("CARGO_BIN_EXE_untether");
-    let ok = std::process::Command::new(bin)
+    let ok = untether_cmd()
         .args(["dataset", "check"])
         .arg(golden("golden"))
         .output()
@@ -564,7 +504,7 @@ fn check_cli_exit_codes_and_json() {
 
     let (_tmp, dir) = temp_copy("golden");
     rewrite(&dir.join("meta/tasks.parquet"), false, |b| b);
-    let bad = std::process::Command::new(bin)
+    let bad = untether_cmd()
         .args(["dataset", "check"])
         .arg(&dir)
         .output()
@@ -580,7 +520,7 @@ fn check_cli_exit_codes_and_json() {
         "{line}"
     );
 
-    let js = std::process::Command::new(bin)
+    let js = untether_cmd()
         .args(["dataset", "check", "--json"])
         .arg(&dir)
         .output()
@@ -867,29 +807,8 @@ fn review_shows_problems_of_broken_datasets_without_panicking() {
 // ---------------------------------------------------------------- delete round trip
 
 fn validator_ok(dir: &Path) -> (bool, String) {
-    let py = std::process::Command::new(shared().join("lerobot/setup-venv.sh"))
-        .output()
-        .unwrap();
-    let py = String::from_utf8_lossy(&py.stdout).trim().to_string();
-    let out = std::process::Command::new(py)
-        .arg(
-            golden("golden")
-                .parent()
-                .unwrap()
-                .join("validate_lerobot.py"),
-        )
-        .arg(dir)
-        .env("HF_HUB_OFFLINE", "1")
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&out.stdout).into_owned();
-    let last = text
-        .lines()
-        .rev()
-        .find(|l| l.contains("passed"))
-        .unwrap_or("")
-        .to_string();
-    (out.status.success() && last.contains(" 0 failed"), text)
+    let v = lerobot_validator(dir);
+    (v.success && v.summary.contains(" 0 failed"), v.text)
 }
 
 fn mad(a: &[u8], b: &[u8]) -> f64 {
@@ -1006,30 +925,20 @@ fn our_own_recording_checks_clean_and_reviews() {
     let tmp = tempfile::tempdir().unwrap();
     let script = tmp.path().join("take.jsonl");
     // Two takes on the simulated clock: both arms move, the gripper opens, the base drives.
-    std::fs::write(
-        &script,
-        [
-            r#"{"t":0.2,"press":"circle"}"#,
-            r#"{"t":0.3,"release":"circle"}"#,
-            r#"{"t":0.4,"axis":"left_y","value":1.0}"#,
-            r#"{"t":1.0,"press":"triangle"}"#,
-            r#"{"t":1.5,"release":"triangle"}"#,
-            r#"{"t":1.6,"axis":"left_y","value":0.0}"#,
-            r#"{"t":2.0,"press":"circle"}"#,
-            r#"{"t":2.1,"release":"circle"}"#,
-            r#"{"t":2.5,"press":"circle"}"#,
-            r#"{"t":2.6,"release":"circle"}"#,
-            r#"{"t":2.7,"press":"l2"}"#,
-            r#"{"t":2.7,"axis":"right_y","value":1.0}"#,
-            r#"{"t":3.5,"press":"circle"}"#,
-            r#"{"t":3.6,"release":"circle"}"#,
-            r#"{"t":4.0,"end":true}"#,
-        ]
-        .join("\n"),
-    )
-    .unwrap();
+    Script::new()
+        .tap(0.2, "circle", 0.1)
+        .axis(0.4, "left_y", 1.0)
+        .tap(1.0, "triangle", 0.5)
+        .axis(1.6, "left_y", 0.0)
+        .tap(2.0, "circle", 0.1)
+        .tap(2.5, "circle", 0.1)
+        .press(2.7, "l2")
+        .axis(2.7, "right_y", 1.0)
+        .tap(3.5, "circle", 0.1)
+        .end(4.0)
+        .write(&script);
     let dir = tmp.path().join("ours");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_untether"))
+    let out = untether_cmd()
         .args(["teleop", "--headless", "--script"])
         .arg(&script)
         .arg("--dataset")

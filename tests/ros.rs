@@ -3,38 +3,34 @@
 //! test re-executes this test binary through `netns-run.sh` (build outside, run inside), so a plain
 //! `cargo test` runs them and DDS never touches the real network. Each test uses its own domain id.
 
+mod support;
+
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
+use support::Script;
 use untether::robot::ros2::{Ros2Robot, RosConfig};
 use untether::robot::Robot;
 use untether::teleop::Side;
 
 const INSIDE: &str = "UNTETHER_ROS_NETNS_INSIDE";
 
-fn shared_dir() -> PathBuf {
-    match std::env::var("UNTETHER_SHARED") {
-        Ok(s) => PathBuf::from(s),
-        Err(_) => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared"),
-    }
-}
-
 fn kit() -> PathBuf {
-    shared_dir().join("ros")
+    support::shared().join("ros")
 }
 
-/// The venv python of the ROS kit (built by setup-venv.sh outside the namespace, once).
-fn python() -> String {
-    if let Ok(p) = std::env::var("UNTETHER_ROS_PY") {
-        return p;
+fn python() -> &'static std::path::Path {
+    support::ros_python()
+}
+
+/// The libtest name of test function `f` of this module: the module path without the crate
+/// (`ros::f` when this file is a module of a bigger test binary, plain `f` when it is its own).
+fn test_name(f: &str) -> String {
+    match module_path!().split_once("::") {
+        Some((_, module)) => format!("{module}::{f}"),
+        None => f.to_string(),
     }
-    let out = Command::new(kit().join("setup-venv.sh"))
-        .stderr(Stdio::inherit())
-        .output()
-        .expect("run ../shared/ros/setup-venv.sh");
-    assert!(out.status.success(), "setup-venv.sh failed");
-    String::from_utf8(out.stdout).unwrap().trim().to_string()
 }
 
 /// Outside the namespace: re-run test `name` inside a fresh one and assert it passed (returns
@@ -50,10 +46,15 @@ fn inside_netns_with(name: &str, envs: &[(&str, &str)]) -> bool {
     let py = python();
     let status = Command::new(kit().join("netns-run.sh"))
         .arg(std::env::current_exe().unwrap())
-        .args(["--exact", name, "--nocapture", "--test-threads=1"])
+        .args([
+            "--exact",
+            &test_name(name),
+            "--nocapture",
+            "--test-threads=1",
+        ])
         .envs(envs.iter().copied())
         .env(INSIDE, "1")
-        .env("UNTETHER_ROS_PY", &py)
+        .env("UNTETHER_ROS_PY", py)
         .env_remove("UNTETHER_ROS_DOMAIN_ID")
         .status()
         .expect("run ../shared/ros/netns-run.sh");
@@ -508,7 +509,7 @@ fn headless_with(
     let script_path = log_path("script", domain);
     write(&script_path, script);
     let trace = log_path("trace", domain);
-    let out = Command::new(env!("CARGO_BIN_EXE_untether"))
+    let out = support::untether_cmd()
         .args(["teleop", "--robot", "ros2", "--headless", "--realtime"])
         .arg("--ros-config")
         .arg(ros_config_file(domain, joy, cameras))
@@ -572,14 +573,15 @@ fn headless_teleop_drives_the_arms_and_the_base() {
         31,
         false,
         true,
-        r#"{"t":0.5,"axis":"left_y","value":1.0}
-{"t":2.5,"axis":"left_y","value":0.0}
-{"t":3.0,"press":"l2"}
-{"t":3.0,"axis":"right_y","value":1.0}
-{"t":5.0,"release":"l2"}
-{"t":5.0,"axis":"right_y","value":0.0}
-{"t":6.0,"end":true}
-"#,
+        &Script::new()
+            .axis(0.5, "left_y", 1.0)
+            .axis(2.5, "left_y", 0.0)
+            .press(3.0, "l2")
+            .axis(3.0, "right_y", 1.0)
+            .release(5.0, "l2")
+            .axis(5.0, "right_y", 0.0)
+            .end(6.0)
+            .text(),
     );
     let log = fake.stop();
     assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
@@ -639,13 +641,14 @@ fn joy_deadman_release_and_lost_publisher_stop_everything() {
     write(
         &joy_script,
         // joy_pub's clock starts when our subscription matches, a little before the loop runs.
-        r#"{"t":2.0,"press":"l2"}
-{"t":2.0,"axis":"right_y","value":1.0}
-{"t":3.5,"release":"l2"}
-{"t":4.0,"press":"l2"}
-{"t":4.0,"axis":"left_y","value":1.0}
-{"t":5.5,"disconnect":true}
-"#,
+        &Script::new()
+            .press(2.0, "l2")
+            .axis(2.0, "right_y", 1.0)
+            .release(3.5, "l2")
+            .press(4.0, "l2")
+            .axis(4.0, "left_y", 1.0)
+            .event(5.5, "disconnect")
+            .text(),
     );
     let joy_log = log_path("joy", 32);
     let mut joy = Command::new(python())
@@ -662,7 +665,7 @@ fn joy_deadman_release_and_lost_publisher_stop_everything() {
         32,
         true,
         false,
-        "{\"t\":0.0,\"disconnect\":true}\n{\"t\":10.0,\"end\":true}\n",
+        &Script::new().event(0.0, "disconnect").end(10.0).text(),
     );
     assert!(joy.wait().unwrap().success());
     let log = fake.stop();
@@ -793,11 +796,12 @@ fn paused_joint_states_hold_the_console() {
         33,
         false,
         false,
-        r#"{"t":0.5,"press":"l2"}
-{"t":0.5,"axis":"right_y","value":1.0}
-{"t":0.5,"axis":"left_y","value":1.0}
-{"t":7.0,"end":true}
-"#,
+        &Script::new()
+            .press(0.5, "l2")
+            .axis(0.5, "right_y", 1.0)
+            .axis(0.5, "left_y", 1.0)
+            .end(7.0)
+            .text(),
     );
     let paused = pauser.join().unwrap();
     let log = fake.stop();
@@ -872,7 +876,7 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
             .to_string()
     });
     if !inside_netns_with(name, &[("UNTETHER_ROS_TAKE_DIR", &dir)]) {
-        validate_outside(std::path::Path::new(&dir));
+        support::validate_with_lerobot(std::path::Path::new(&dir));
         let _ = std::fs::remove_dir_all(&dir);
         return;
     }
@@ -882,13 +886,12 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
         34,
         false,
         true,
-        r#"{"t":0.5,"press":"circle"}
-{"t":0.6,"release":"circle"}
-{"t":0.7,"axis":"left_y","value":1.0}
-{"t":3.5,"press":"circle"}
-{"t":3.6,"release":"circle"}
-{"t":4.5,"end":true}
-"#,
+        &Script::new()
+            .tap(0.5, "circle", 0.1)
+            .axis(0.7, "left_y", 1.0)
+            .tap(3.5, "circle", 0.1)
+            .end(4.5)
+            .text(),
         &[
             std::ffi::OsStr::new("--dataset"),
             std::ffi::OsStr::new(&dir),
@@ -913,36 +916,4 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
         assert_eq!(f["shape"][0], 120, "{key}: {f}");
         assert_eq!(f["shape"][1], 160, "{key}: {f}");
     }
-}
-
-/// The real lerobot validator (its venv from ../shared/lerobot/setup-venv.sh): 0 failed, 0 warnings.
-fn validate_outside(dir: &std::path::Path) {
-    let lerobot = shared_dir().join("lerobot");
-    let out = Command::new("bash")
-        .arg(lerobot.join("setup-venv.sh"))
-        .stderr(Stdio::inherit())
-        .output()
-        .expect("run ../shared/lerobot/setup-venv.sh");
-    assert!(out.status.success(), "lerobot setup-venv.sh failed");
-    let py = String::from_utf8(out.stdout).unwrap().trim().to_string();
-    let out = Command::new(py)
-        .arg(lerobot.join("validate_lerobot.py"))
-        .arg(dir)
-        .env("HF_HUB_OFFLINE", "1")
-        .env("HF_DATASETS_CACHE", dir.with_extension("hf-cache"))
-        .output()
-        .expect("run the validator");
-    let text =
-        String::from_utf8_lossy(&out.stdout).to_string() + &String::from_utf8_lossy(&out.stderr);
-    let summary = text
-        .lines()
-        .rev()
-        .find(|l| l.contains(" passed, "))
-        .unwrap_or("");
-    assert!(
-        out.status.success() && summary.contains(" 0 failed, 0 warnings"),
-        "validator on {}:\n{text}",
-        dir.display()
-    );
-    let _ = std::fs::remove_dir_all(dir.with_extension("hf-cache"));
 }

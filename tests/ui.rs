@@ -1,6 +1,8 @@
 //! The console's integration tests: the config corpus (valid / invalid keymaps and themes) and the
 //! screen snapshots. One test binary on purpose (each binary links the whole crate).
 
+mod support;
+
 use std::path::{Path, PathBuf};
 use untether::ui::config_file::ConfigFileError;
 use untether::ui::keymap::{load_keymap, Context, Keymap};
@@ -8,9 +10,7 @@ use untether::ui::theme::{load_theme, Theme};
 use untether::ui::Key;
 
 fn fixtures(kind: &str) -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(kind);
+    let dir = support::fixtures_dir(kind);
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -1,11 +1,14 @@
 //! Throughput of `untether kin fk|ik` over JSON lines: 10,000 lines through the real binary.
 
+#[path = "../support/mod.rs"]
+mod support;
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::io::Write;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 
 fn run(sub: &str, input: &[u8]) -> usize {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_untether"))
+    let mut child = support::untether_cmd()
         .args(["kin", sub])
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())

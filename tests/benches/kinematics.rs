@@ -1,16 +1,18 @@
 //! FK, Jacobian and IK on the reference cases (the small-noise IK cases of
 //! ../shared/kinematics/vx300s_reference_public.json). Compare with tests/crosscheck/mr_bench.py.
 
+#[path = "../support/mod.rs"]
+mod support;
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Matrix4, Vector6};
 use std::hint::black_box;
 use untether::kinematics::{self as kin, ArmModel, IkTolerance};
 
 fn load() -> serde_json::Value {
-    let dir = std::env::var("UNTETHER_SHARED")
-        .unwrap_or_else(|_| concat!(env!("CARGO_MANIFEST_DIR"), "/../shared").to_string());
-    let text = std::fs::read_to_string(format!("{dir}/kinematics/vx300s_reference_public.json"))
-        .expect("reference data (set UNTETHER_SHARED)");
+    let text =
+        std::fs::read_to_string(support::shared().join("kinematics/vx300s_reference_public.json"))
+            .expect("reference data (set UNTETHER_SHARED)");
     serde_json::from_str(&text).expect("json")
 }
 

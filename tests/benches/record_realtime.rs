@@ -17,6 +17,7 @@ use untether::input::script::ScriptDevice;
 use untether::kinematics::ArmModel;
 use untether::robot::sim::{CAMERAS, HEIGHT, WIDTH};
 use untether::robot::{CameraMode, SimRobot};
+use untether::runtime::stats::quantile;
 use untether::runtime::{
     self, RecorderCommand, RecorderSink, RecordingSnapshot, RuntimeParts, WallClock,
 };
@@ -82,13 +83,6 @@ fn cpu_s(who: i32) -> f64 {
     unsafe { libc::getrusage(who, &mut u) };
     let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
     t(u.ru_utime) + t(u.ru_stime)
-}
-
-fn quantile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
 fn script(path: &Path, seconds: f64) {
