@@ -101,14 +101,35 @@ impl Fake {
             log,
         }
     }
+    /// Sends `sig` (`"STOP"`, `"CONT"`, `"TERM"`) to the fake at once (no `kill` process to spawn,
+    /// so the moment is known to within a syscall on a busy machine).
     fn signal(&self, sig: &str) {
-        let ok = Command::new("kill")
-            .arg(format!("-{sig}"))
-            .arg(self.child.id().to_string())
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok, "kill -{sig}");
+        let n = match sig {
+            "STOP" => libc::SIGSTOP,
+            "CONT" => libc::SIGCONT,
+            "TERM" => libc::SIGTERM,
+            other => panic!("no signal {other}"),
+        };
+        // SAFETY: kill(2) on our own child's pid; no memory is involved.
+        let rc = unsafe { libc::kill(self.child.id() as i32, n) };
+        assert_eq!(rc, 0, "kill -{sig}");
+    }
+    /// What the fake has logged so far (complete lines only: it is still writing).
+    fn log_so_far(&self) -> Vec<serde_json::Value> {
+        std::fs::read_to_string(&self.log)
+            .unwrap_or_default()
+            .lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    }
+    /// Waits (up to 20 s, however busy the machine) until the fake's log satisfies `done`.
+    fn wait_log(&self, what: &str, done: impl Fn(&[serde_json::Value]) -> bool) {
+        support::wait_until(
+            what,
+            Duration::from_secs(20),
+            Duration::from_millis(5),
+            || done(&self.log_so_far()).then_some(()),
+        )
     }
     fn stop(mut self) -> Vec<serde_json::Value> {
         self.signal("TERM");
@@ -210,7 +231,46 @@ fn commands_arrive_in_rclpy_with_names_and_values() {
         "{msgs:?}"
     );
 
-    // A ramp on the left waist, 50 ticks at 50 Hz, gripper opening, base forward.
+    // Discovery first: hold at the measured pose until the fake has one of each command kind, so
+    // that nothing below is lost to a subscription that has not matched yet. Counting starts after.
+    let (g_topic, s_topic, b_topic) = (
+        "/follower_left/commands/joint_group",
+        "/follower_left/commands/joint_single",
+        "/mobile_base/cmd_vel",
+    );
+    let count = |log: &[serde_json::Value], topic: &str| records(log, topic).count();
+    support::wait_until(
+        "the fake to match our command publishers",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            robot.poll(now());
+            robot.command_arm(Side::Left, &left.q);
+            robot.command_gripper(Side::Left, left.gripper);
+            robot.command_base(0.0, 0.0);
+            let log = fake.log_so_far();
+            [g_topic, s_topic, b_topic]
+                .iter()
+                .all(|t| count(&log, t) > 0)
+                .then_some(())
+        },
+    );
+    // Ramp commands are told from the probes by content (a probe still in flight may land late).
+    let w0 = left.q[0];
+    let ramp_g = |r: &serde_json::Value| floats(&r["msg"]["cmd"])[0] > w0 + 0.003;
+    let ramp_s = |r: &serde_json::Value| r["msg"]["cmd"].as_f64().unwrap() > left.gripper + 0.001;
+    let ramp_b = |r: &serde_json::Value| r["msg"]["linear"]["x"].as_f64() == Some(0.05);
+    let ramps = |log: &[serde_json::Value]| {
+        (
+            records(log, g_topic).filter(|r| ramp_g(r)).count(),
+            records(log, s_topic).filter(|r| ramp_s(r)).count(),
+            records(log, b_topic).filter(|r| ramp_b(r)).count(),
+        )
+    };
+
+    // A ramp on the left waist, 50 ticks at 50 Hz, gripper opening, base forward. Each tick waits
+    // until rclpy has the tick's three commands: cmd_vel is keep-last 1, so on a busy machine a
+    // starved subscriber would otherwise keep only the newest of two; here every one must arrive.
     let mut sent = Vec::new();
     for k in 1..=50 {
         let mut q = left.q;
@@ -221,9 +281,23 @@ fn commands_arrive_in_rclpy_with_names_and_values() {
         robot.command_base(0.05, 0.1);
         sent.push(q);
         std::thread::sleep(Duration::from_millis(20));
+        fake.wait_log(&format!("ramp command {k} in the fake's log"), |log| {
+            let (g, s, b) = ramps(log);
+            g >= k && s >= k && b >= k
+        });
     }
-    std::thread::sleep(Duration::from_millis(700));
-    let st = robot.poll(now());
+    // The fake's joints follow at their velocity limit: wait for the waist to arrive (deadline).
+    let st = support::wait_until(
+        "the fake's waist to follow the ramp",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            let st = robot.poll(now());
+            let waist = st.arms[0].unwrap().q[0];
+            let moved = st.base.is_some_and(|b| b.x > 0.0);
+            ((waist - 0.3).abs() < 0.01 && moved).then_some(st)
+        },
+    );
     let waist = st.arms[0].unwrap().q[0];
     assert!(
         (waist - 0.3).abs() < 0.01,
@@ -236,10 +310,27 @@ fn commands_arrive_in_rclpy_with_names_and_values() {
     let base = st.base.expect("odometry");
     assert!(base.x > 0.0, "odometry integrated the twist: {base:?}");
     drop(robot);
+    // The hold sent on drop reaches both arms and the base before we stop the fake.
+    fake.wait_log("the hold sent on drop", |log| {
+        ramps(log).0 >= 51
+            && records(log, "/follower_right/commands/joint_group").count() >= 1
+            && records(log, b_topic)
+                .last()
+                .is_some_and(|r| r["msg"]["linear"]["x"].as_f64() == Some(0.0))
+    });
     let log = fake.stop();
+    // Where the ramp starts in each stream (everything before it is a discovery probe).
+    let g0 = records(&log, g_topic).position(ramp_g).unwrap();
+    let s0 = records(&log, s_topic).position(ramp_s).unwrap();
+    let b0 = records(&log, b_topic).position(ramp_b).unwrap();
+    assert!(records(&log, s_topic)
+        .take(s0)
+        .all(|r| (r["msg"]["cmd"].as_f64().unwrap() - left.gripper).abs() < 1e-6));
+    assert!(records(&log, b_topic)
+        .take(b0)
+        .all(|r| r["msg"]["linear"]["x"].as_f64() == Some(0.0)));
 
-    let group: Vec<&serde_json::Value> =
-        records(&log, "/follower_left/commands/joint_group").collect();
+    let group: Vec<&serde_json::Value> = records(&log, g_topic).collect();
     assert!(group.iter().all(|r| r["msg"]["name"] == "arm"));
     let cmds: Vec<Vec<f64>> = group.iter().map(|r| floats(&r["msg"]["cmd"])).collect();
     assert!(cmds.iter().all(|c| c.len() == 6));
@@ -247,7 +338,15 @@ fn commands_arrive_in_rclpy_with_names_and_values() {
         cmds.iter().all(|c| (c[0] - far[0]).abs() > 0.5),
         "the far command was sent"
     );
+    // The discovery probes were holds at the measured pose.
+    for c in &cmds[..g0] {
+        assert!(
+            c.iter().zip(&left.q).all(|(a, b)| (a - b).abs() < 1e-6),
+            "probe {c:?}"
+        );
+    }
     // Every ramp command arrived, in order, with float32 values; then the hold on drop.
+    let cmds = &cmds[g0..];
     assert!(cmds.len() >= 51, "{} joint_group commands", cmds.len());
     for (k, q) in sent.iter().enumerate() {
         for j in 0..6 {
@@ -264,12 +363,11 @@ fn commands_arrive_in_rclpy_with_names_and_values() {
         (hold[0] - waist).abs() < 0.01,
         "hold at the measured pose: {hold:?}"
     );
-    let single: Vec<&serde_json::Value> =
-        records(&log, "/follower_left/commands/joint_single").collect();
+    let single: Vec<&serde_json::Value> = records(&log, s_topic).skip(s0).collect();
     assert!(single.len() >= 50);
     assert!(single.iter().all(|r| r["msg"]["name"] == "gripper"));
     assert!((single[49]["msg"]["cmd"].as_f64().unwrap() - (0.6197 + 0.1)).abs() < 1e-5);
-    let twists: Vec<&serde_json::Value> = records(&log, "/mobile_base/cmd_vel").collect();
+    let twists: Vec<&serde_json::Value> = records(&log, b_topic).skip(b0).collect();
     assert!(twists.len() >= 50);
     assert_eq!(twists[0]["msg"]["linear"]["x"].as_f64(), Some(0.05f64));
     assert!((twists[0]["msg"]["angular"]["z"].as_f64().unwrap() - 0.1).abs() < 1e-12);
@@ -397,29 +495,53 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
     let mut robot = connect(config_no_cameras(24));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
-    for _ in 0..10 {
-        robot.poll(now());
-        robot.command_base(0.1, 0.0);
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    // Drive until the fake has at least 5 of the 0.1 m/s twists (cmd_vel is keep-last 1: a starved
+    // subscriber keeps only the newest), and for at least 10 ticks.
+    let mut ticks = 0;
+    support::wait_until(
+        "5 twists in the fake's log before the pause",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            robot.poll(now());
+            robot.command_base(0.1, 0.0);
+            ticks += 1;
+            let got = records(&fake.log_so_far(), "/mobile_base/cmd_vel").count();
+            (ticks >= 10 && got >= 5).then_some(())
+        },
+    );
     assert!(robot.stale(now()).is_none());
+    // The fake stops publishing somewhere between these two wall times.
+    let pausing = wall();
     fake.signal("STOP");
     let paused = wall();
-    let mut stale_after = None;
-    while wall() - paused < 0.6 {
+    // (wall time of the poll, stale?) for every poll while paused.
+    let mut polls: Vec<(f64, bool)> = Vec::new();
+    while wall() - paused < 0.6 || (!polls.iter().any(|p| p.1) && wall() - paused < 5.0) {
         robot.poll(now());
-        if stale_after.is_none() && robot.stale(now()).is_some() {
-            stale_after = Some(wall() - paused);
-        }
+        polls.push((wall(), robot.stale(now()).is_some()));
         robot.command_base(0.1, 0.0);
         std::thread::sleep(Duration::from_millis(20));
     }
     let resumed = wall();
     fake.signal("CONT");
-    let stale_after = stale_after.expect("stale while joint_states were paused");
+    let first = polls
+        .iter()
+        .position(|p| p.1)
+        .expect("stale while joint_states were paused");
+    // Stale set in between the last fresh poll and the first stale one: that interval, measured
+    // from the pause, must meet the 150..300 ms window (on a busy machine polls can be far apart).
+    let stale_at = polls[first].0;
+    let stale_after = stale_at - pausing;
+    let fresh_until = if first == 0 {
+        pausing
+    } else {
+        polls[first - 1].0
+    };
     assert!(
-        (0.15..0.3).contains(&stale_after),
-        "stale after {stale_after} s"
+        stale_after >= 0.15 && fresh_until - paused < 0.3,
+        "stale between {:.3} and {stale_after:.3} s after the pause",
+        fresh_until - paused
     );
     let msgs = robot.take_messages();
     assert!(
@@ -427,13 +549,24 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
             .any(|m| m.text.contains("ROBOT STALE") && m.text.contains("base stopped")),
         "{msgs:?}"
     );
-    std::thread::sleep(Duration::from_millis(400));
-    robot.poll(now());
+    // The fake runs again: fresh as soon as its joint_states arrive (however long that takes).
+    let mut msgs = Vec::new();
+    support::wait_until(
+        "the robot to be fresh again after the resume",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            robot.poll(now());
+            msgs.extend(robot.take_messages());
+            robot.stale(now()).is_none().then_some(())
+        },
+    );
     assert!(robot.stale(now()).is_none());
-    assert!(robot
-        .take_messages()
-        .iter()
-        .any(|m| m.text.contains("fresh again")));
+    msgs.extend(robot.take_messages());
+    assert!(
+        msgs.iter().any(|m| m.text.contains("fresh again")),
+        "{msgs:?}"
+    );
     drop(robot);
     let log = fake.stop();
     // Twists sent (source time) from the moment we called it stale until the resume are all zero.
@@ -445,7 +578,7 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
                 r["msg"]["linear"]["x"].as_f64().unwrap(),
             )
         })
-        .filter(|(src, _)| *src > paused + stale_after && *src < resumed)
+        .filter(|(src, _)| *src > stale_at && *src < resumed)
         .collect();
     assert!(!during.is_empty(), "no twist from the stale window arrived");
     assert!(during.iter().all(|(_, v)| *v == 0.0), "{during:?}");
@@ -531,17 +664,19 @@ fn headless_with(
     }
 }
 
+/// (source stamp: the wall time we sent it, command) of every joint_group command of `arm`.
 fn group_cmds(log: &[serde_json::Value], arm: &str) -> Vec<(f64, Vec<f64>)> {
     records(log, &format!("/follower_{arm}/commands/joint_group"))
-        .map(|r| (r["wall"].as_f64().unwrap(), floats(&r["msg"]["cmd"])))
+        .map(|r| (r["src"].as_f64().unwrap(), floats(&r["msg"]["cmd"])))
         .collect()
 }
 
+/// (source stamp: the wall time we sent it, linear.x, angular.z) of every cmd_vel twist.
 fn twists(log: &[serde_json::Value]) -> Vec<(f64, f64, f64)> {
     records(log, "/mobile_base/cmd_vel")
         .map(|r| {
             (
-                r["wall"].as_f64().unwrap(),
+                r["src"].as_f64().unwrap(),
                 r["msg"]["linear"]["x"].as_f64().unwrap(),
                 r["msg"]["angular"]["z"].as_f64().unwrap(),
             )
@@ -559,6 +694,35 @@ fn largest_step(cmds: &[(f64, Vec<f64>)]) -> f64 {
                 .fold(0.0, f64::max)
         })
         .fold(0.0, f64::max)
+}
+
+/// The tick that sent `cmds[0]` (the first command of `arm` rclpy received). The first command that
+/// differs from the start pose is found in the trace by value, which gives the offset between the
+/// trace's loop time and the senders' wall-clock source stamps; the tick whose time is nearest
+/// `cmds[0]`'s stamp is the answer.
+fn first_received_tick(ticks: &[&serde_json::Value], cmds: &[(f64, Vec<f64>)], arm: &str) -> usize {
+    let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+    let m = cmds
+        .iter()
+        .position(|c| !close(&c.1, &cmds[0].1))
+        .unwrap_or_else(|| panic!("{arm}: rclpy never saw the arm move"));
+    let q = |k: usize| floats(&ticks[k]["arms"][arm]["q"]);
+    let t = |k: usize| ticks[k]["t"].as_f64().unwrap();
+    let km = (0..ticks.len())
+        .find(|&k| close(&q(k), &cmds[m].1))
+        .unwrap_or_else(|| panic!("{arm}: command {:?} is in no tick of the trace", cmds[m].1));
+    let offset = cmds[m].0 - t(km);
+    let from = (0..=km)
+        .min_by(|&a, &b| {
+            let d = |k: usize| (t(k) + offset - cmds[0].0).abs();
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    assert!(
+        (t(from) + offset - cmds[0].0).abs() < 0.015,
+        "{arm}: no tick near the first command's stamp"
+    );
+    from
 }
 
 /// (a) Headless teleop on --robot ros2 drives both arms forward and then the base under the deadman;
@@ -586,15 +750,21 @@ fn headless_teleop_drives_the_arms_and_the_base() {
     let log = fake.stop();
     assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
     assert!(s.stderr.contains("DDS domain 31"), "{}", s.stderr);
-    let ticks = s.trace.iter().filter(|r| r.get("tick").is_some()).count();
+    let tick_lines: Vec<&serde_json::Value> =
+        s.trace.iter().filter(|r| r.get("tick").is_some()).collect();
+    let ticks = tick_lines.len();
     assert!(ticks >= 290, "{ticks} ticks");
     for arm in ["left", "right"] {
         let cmds = group_cmds(&log, arm);
-        // One command per tick, all of them reaching rclpy.
+        // One command per tick, all of them reaching rclpy, counted from the tick of the first
+        // command rclpy received (the ones before it went out while discovery was still matching).
+        let from = first_received_tick(&tick_lines, &cmds, arm);
+        eprintln!("{arm}: first command received from tick {from} of {ticks}");
         assert!(
-            cmds.len() + 5 >= ticks,
-            "{arm}: {} commands for {ticks} ticks",
-            cmds.len()
+            cmds.len() + 5 >= ticks - from,
+            "{arm}: {} commands for {} ticks (from tick {from}, the first one rclpy received)",
+            cmds.len(),
+            ticks - from
         );
         let first = &cmds[0].1;
         for (q, s0) in first.iter().zip(START) {
@@ -781,15 +951,10 @@ fn paused_joint_states_hold_the_console() {
         }
         std::thread::sleep(Duration::from_millis(1500));
         let t = wall();
-        Command::new("kill")
-            .args(["-STOP", &pid.to_string()])
-            .status()
-            .unwrap();
+        // SAFETY: kill(2) on the fake's pid (our child); no memory is involved.
+        assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGSTOP) }, 0);
         std::thread::sleep(Duration::from_millis(800));
-        Command::new("kill")
-            .args(["-CONT", &pid.to_string()])
-            .status()
-            .unwrap();
+        assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGCONT) }, 0);
         t
     });
     let s = headless(
