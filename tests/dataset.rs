@@ -81,18 +81,21 @@ fn take(rec: &mut Recorder, task: &str, k0: u64, n: u64) {
     rec.send(RecorderCommand::Stop);
 }
 
+/// Waits until the recorder has saved `episodes` episodes and is idle (a deadline, not a count of
+/// polls: encoding three cameras takes much longer on a busy machine).
 fn wait_saved(rec: &Recorder, episodes: usize) {
-    for _ in 0..2000 {
+    let t0 = std::time::Instant::now();
+    loop {
         let s = rec.snapshot();
         if s.episodes.len() == episodes && !s.active {
             return;
         }
+        assert!(
+            t0.elapsed().as_secs() < 120,
+            "recorder did not reach {episodes} episodes: {s:?}"
+        );
         std::thread::sleep(std::time::Duration::from_millis(5));
     }
-    panic!(
-        "recorder did not reach {episodes} episodes: {:?}",
-        rec.snapshot()
-    );
 }
 
 fn schema_of(path: &Path) -> Vec<(String, String)> {
@@ -375,7 +378,7 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
             break;
         }
         assert!(
-            t0.elapsed().as_secs() < 40,
+            t0.elapsed().as_secs() < 120,
             "the session never reached the second take"
         );
         std::thread::sleep(std::time::Duration::from_millis(50));
