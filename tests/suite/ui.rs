@@ -1,7 +1,7 @@
 //! The console's integration tests: the config corpus (valid / invalid keymaps and themes) and the
-//! screen snapshots. One test binary on purpose (each binary links the whole crate).
+//! screen snapshots.
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use untether::ui::config_file::ConfigFileError;

@@ -3,13 +3,13 @@
 //! test re-executes this test binary through `netns-run.sh` (build outside, run inside), so a plain
 //! `cargo test` runs them and DDS never touches the real network. Each test uses its own domain id.
 
-mod support;
+use crate::support;
 
+use crate::support::Script;
 use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
-use support::Script;
 use untether::robot::ros2::{Ros2Robot, RosConfig};
 use untether::robot::Robot;
 use untether::teleop::Side;

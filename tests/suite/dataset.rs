@@ -2,14 +2,12 @@
 //! trips (takes, discards, resume, labels, delete) checked by the real-library validator, delete on a
 //! copy of lerobot's golden dataset, crash repair.
 
-mod support;
-
-use std::path::Path;
-use std::sync::Arc;
-use support::{
+use crate::support::{
     copy_dir, golden, lerobot_py as py, untether_cmd as untether,
     validate_with_lerobot as validate, Script,
 };
+use std::path::Path;
+use std::sync::Arc;
 use untether::dataset::load::{read_batches, read_episodes, read_tasks};
 use untether::dataset::meta::Info;
 use untether::dataset::{delete_episodes, Recorder, RecorderConfig};

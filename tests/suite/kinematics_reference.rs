@@ -1,7 +1,7 @@
 //! Cross-check against the real Modern Robotics library: `../shared/kinematics/vx300s_reference_public.json`
 //! (written by modern_robotics 1.1.1). Tolerances are the ones its README gives.
 
-mod support;
+use crate::support;
 
 use nalgebra::{Matrix4, Matrix6, Vector6};
 use serde_json::Value;

@@ -3,11 +3,9 @@
 //! are the teleop core's (wall push, per-arm fallback, deadman release, stale and lost input), here
 //! with the real loop, the real input merge and the simulated arms' lag in between.
 
-mod support;
-
+use crate::support::{untether_cmd, Script};
 use serde_json::Value;
 use std::path::Path;
-use support::{untether_cmd, Script};
 
 struct Run {
     code: Option<i32>,

@@ -3,11 +3,11 @@
 //! pose change on screen, quits, and checks the terminal was restored. Also: a broken --keymap is a
 //! startup error naming file and line; a broken default-location keymap is shown in the console.
 
-mod support;
+use crate::support;
 
+use crate::support::Tmux;
 use std::process::Command;
 use std::time::{Duration, Instant};
-use support::Tmux;
 
 /// The left arm's EE position as printed on its panel ("EE   x +0.258 y +0.000 z +0.306 m").
 fn left_ee(screen: &str) -> [f64; 3] {

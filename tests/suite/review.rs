@@ -2,14 +2,12 @@
 //! wrote (`../shared/lerobot/golden*`) and on a corpus of broken copies built here, each breaking
 //! one SPEC §4 rule.
 
-mod support;
-
+use crate::support::{golden, lerobot_validator, read_batches, temp_copy, untether_cmd, Script};
 use arrow_array::{Array, ArrayRef, Float32Array, Float64Array, Int64Array, RecordBatch};
 use arrow_schema::{Field, Schema};
 use parquet::arrow::ArrowWriter;
 use std::path::Path;
 use std::sync::Arc;
-use support::{golden, lerobot_validator, read_batches, temp_copy, untether_cmd, Script};
 use untether::dataset::check::{check, CheckOptions, Report};
 use untether::dataset::read::Dataset;
 

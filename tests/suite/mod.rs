@@ -1,0 +1,10 @@
+//! The integration suites, one module per concern (each was its own test binary before).
+
+mod console_e2e;
+mod dataset;
+mod headless;
+mod kinematics_reference;
+mod review;
+mod ros;
+mod teleop_core;
+mod ui;
