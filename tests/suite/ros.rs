@@ -567,6 +567,17 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
         msgs.iter().any(|m| m.text.contains("fresh again")),
         "{msgs:?}"
     );
+    // cmd_vel is keep-last 1: let the resumed fake take the stale window's last twist before the
+    // hold sent on drop can replace it.
+    fake.wait_log(
+        "a twist from the stale window in the resumed fake's log",
+        |log| {
+            records(log, "/mobile_base/cmd_vel").any(|r| {
+                let src = r["src"].as_f64().unwrap();
+                src > stale_at && src < resumed
+            })
+        },
+    );
     drop(robot);
     let log = fake.stop();
     // Twists sent (source time) from the moment we called it stale until the resume are all zero.
