@@ -366,7 +366,7 @@ fn check(src: &Path) -> Vec<String> {
         if let Some(top) = f.module.first() {
             if floor_of(top).is_none() {
                 problems.push(format!(
-                    "{shown}: module `{top}` is on no floor: add it to FLOORS in tests/layering.rs and to docs/ARCHITECTURE.md"
+                    "{shown}: module `{top}` is on no floor: add it to FLOORS in tests/suite/layering.rs and to docs/ARCHITECTURE.md"
                 ));
             }
         }
@@ -554,7 +554,7 @@ fn the_source_keeps_the_floors_and_has_no_cycles() {
     let problems = check(&src);
     assert!(
         problems.is_empty(),
-        "{} layering problem(s) in src/ (rules: tests/layering.rs, docs/ARCHITECTURE.md):\n{}",
+        "{} layering problem(s) in src/ (rules: tests/suite/layering.rs, docs/ARCHITECTURE.md):\n{}",
         problems.len(),
         problems.join("\n")
     );

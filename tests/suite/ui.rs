@@ -1,5 +1,7 @@
 //! The console's integration tests: the config corpus (valid / invalid keymaps and themes) and the
-//! screen snapshots. One test binary on purpose (each binary links the whole crate).
+//! screen snapshots.
+
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use untether::config::ConfigError;
@@ -8,9 +10,7 @@ use untether::keymap::{load_keymap, Context, Keymap};
 use untether::ui::theme::{load_theme, Theme};
 
 fn fixtures(kind: &str) -> Vec<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(kind);
+    let dir = support::fixtures_dir(kind);
     let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().path())
