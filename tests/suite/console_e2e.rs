@@ -59,7 +59,10 @@ fn console_drives_an_arm_and_restores_the_terminal() {
         cfg.path().display()
     );
     let t = Tmux::start(120, 40, &script);
-    let s = t.wait_for("LEFT arm", Duration::from_secs(20));
+    let s = t.wait_for_all(
+        &["LEFT arm", "unknown action", "auto-repeat hold"],
+        Duration::from_secs(20),
+    );
     // The broken default-location keymap is reported with path and line, and the defaults run.
     assert!(
         s.contains("keymap.toml:3:") && s.contains("unknown action \"fly\""),
@@ -95,13 +98,14 @@ fn console_drives_an_arm_and_restores_the_terminal() {
 
     // Help overlay comes from the keymap.
     t.keys(&["?"]);
-    let s = t.wait_for("Help", Duration::from_secs(3));
+    let s = t.wait_for_all(&["Help", "arm forward (+x)"], Duration::from_secs(10));
     assert!(s.contains("arm forward (+x)"), "{s}");
     t.keys(&["?"]);
 
     // Quit: the terminal is back (main screen, cooked mode) and the exit status is 0.
     t.keys(&["C-c"]);
-    let s = t.wait_for("EXIT=", Duration::from_secs(10));
+    // `stty` prints after EXIT: wait for its line too.
+    let s = t.wait_for_all(&["EXIT=", "icanon"], Duration::from_secs(10));
     assert!(s.contains("EXIT=0"), "{s}");
     assert!(s.contains("loop period median"), "{s}");
     assert!(
@@ -162,7 +166,7 @@ fn sigterm_stops_the_loop_and_restores_the_terminal() {
         .status()
         .unwrap()
         .success());
-    let s = t.wait_for("EXIT=", Duration::from_secs(10));
+    let s = t.wait_for_all(&["EXIT=", "icanon"], Duration::from_secs(10));
     assert!(s.contains("EXIT=0"), "{s}");
     assert!(
         s.lines().any(|l| l.trim() == "icanon"),

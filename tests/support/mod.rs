@@ -296,10 +296,16 @@ impl Tmux {
 
     /// Waits until the screen contains `what`; returns that screen, or panics showing the last one.
     pub fn wait_for(&self, what: &str, timeout: Duration) -> String {
+        self.wait_for_all(&[what], timeout)
+    }
+
+    /// Waits until the screen contains every one of `what` (a frame reaches the terminal in pieces on
+    /// a busy machine, so one string seen says nothing of the rest of the frame).
+    pub fn wait_for_all(&self, what: &[&str], timeout: Duration) -> String {
         let t0 = Instant::now();
         loop {
             let s = self.screen();
-            if s.contains(what) {
+            if what.iter().all(|w| s.contains(w)) {
                 return s;
             }
             assert!(
