@@ -1117,3 +1117,17 @@ fn our_own_recording_checks_clean_and_reviews() {
     let metrics = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
     assert_eq!(metrics.len(), 2);
 }
+
+#[test]
+fn non_integer_fps_is_used_as_written() {
+    // info.json says 29.97: review shows and times with 29.97 (as check computes with it), not 30.
+    let (_tmp, dir) = temp_copy("golden");
+    edit_json(&dir.join("meta/info.json"), |v| v["fps"] = 29.97.into());
+    let (ds, app) = app_for(&dir);
+    assert_eq!(ds.fps(), 29.97);
+    assert_eq!(app.fps, 29.97);
+    let s = screen(&app, 120, 40);
+    assert!(s.contains("· 29.97 fps ·"), "{s}");
+    let e = &ds.episodes[0];
+    assert_eq!(e.duration_s(app.fps), e.length as f64 / 29.97);
+}

@@ -33,6 +33,8 @@ pub struct Dataset {
     /// task_index -> task string.
     pub tasks: BTreeMap<i64, String>,
     pub episodes: Vec<EpisodeMeta>,
+    /// fps as info.json writes it (see [`written_fps`]); `info.fps` is the whole-number model value.
+    pub fps: f64,
     /// Things that were odd but did not stop the reader (shown by review; `check` has the details).
     pub warnings: Vec<String>,
 }
@@ -76,7 +78,9 @@ impl Dataset {
                 "point at the dataset folder (the one holding meta/info.json)",
             ));
         }
-        let info = Info::parse(&info_path, &read_json(&info_path)?, Parse::Lenient)?;
+        let raw = read_json(&info_path)?;
+        let info = Info::parse(&info_path, &raw, Parse::Lenient)?;
+        let fps = written_fps(&raw);
         let mut warnings = Vec::new();
         let tasks = match read_tasks(&layout.tasks(), Parse::Lenient) {
             Ok(t) => t,
@@ -89,7 +93,7 @@ impl Dataset {
         let mut episodes = Vec::new();
         let mut from_meta = true;
         for p in &ep_files {
-            match read_episode_file(p, &info) {
+            match read_episode_file(p, &info, fps) {
                 Ok(mut e) => episodes.append(&mut e),
                 Err(e) => {
                     warnings.push(e.to_string());
@@ -105,7 +109,7 @@ impl Dataset {
             from_meta = false;
         }
         if !from_meta {
-            match episodes_from_data(root, &info, &tasks) {
+            match episodes_from_data(root, &info, fps, &tasks) {
                 Ok(e) if !e.is_empty() => episodes = e,
                 Ok(_) => {}
                 Err(e) => warnings.push(e.to_string()),
@@ -117,12 +121,14 @@ impl Dataset {
             info,
             tasks,
             episodes,
+            fps,
             warnings,
         })
     }
 
+    /// fps as written in info.json (29.97 stays 29.97): frame times, durations and playback use it.
     pub fn fps(&self) -> f64 {
-        self.info.fps as f64
+        self.fps
     }
 
     pub fn total_frames(&self) -> u64 {
@@ -413,6 +419,13 @@ fn row_mask(b: &RecordBatch, ep: &EpisodeMeta) -> Vec<bool> {
     }
 }
 
+/// info.json's `fps` as written, 0 when missing or not a number. The model's `Info::fps` is a whole
+/// number (what lerobot writes); review and check compute with this value, so a dataset with
+/// `"fps": 29.97` shows and checks as 29.97 fps, not 30.
+pub fn written_fps(raw: &Value) -> f64 {
+    raw.get("fps").and_then(Value::as_f64).unwrap_or(0.0)
+}
+
 /// `meta/tasks.parquet` -> task_index -> task.
 ///
 /// `Parse::Lenient` (review, check) takes any integer `task_index` and a utf8 `task` (or pandas'
@@ -488,7 +501,12 @@ fn read_tasks_strict(path: &Path) -> Result<BTreeMap<i64, String>, DatasetError>
 }
 
 /// The bookkeeping columns of one `meta/episodes/*/*.parquet` (never the stats columns).
-pub fn read_episode_file(path: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, DatasetError> {
+/// `fps` is info.json's as written ([`written_fps`]), for a missing `to_timestamp`.
+pub fn read_episode_file(
+    path: &Path,
+    info: &Info,
+    fps: f64,
+) -> Result<Vec<EpisodeMeta>, DatasetError> {
     let video_keys: Vec<&str> = info.videos().map(|f| f.key.as_str()).collect();
     let mut names: Vec<String> = [
         "episode_index",
@@ -514,7 +532,6 @@ pub fn read_episode_file(path: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, D
     }
     let refs: Vec<&str> = names.iter().map(String::as_str).collect();
     let batches = read_columns(path, &refs, None)?;
-    let fps = info.fps as f64;
     let mut out = Vec::new();
     for b in &batches {
         let n = b.num_rows();
@@ -589,6 +606,7 @@ pub fn read_episode_file(path: &Path, info: &Info) -> Result<Vec<EpisodeMeta>, D
 fn episodes_from_data(
     root: &Path,
     info: &Info,
+    fps: f64,
     tasks: &BTreeMap<i64, String>,
 ) -> Result<Vec<EpisodeMeta>, DatasetError> {
     // Indices stay i64 while rows are gathered (the data may hold anything), u64 at the end.
@@ -635,7 +653,7 @@ fn episodes_from_data(
         })
         .collect();
     // Videos without episodes metadata: assume lerobot's layout (one file, episodes in order).
-    let fps = (info.fps as f64).max(1.0);
+    let fps = fps.max(1.0);
     for f in info.videos() {
         let mut off = 0u64;
         for m in &mut eps {

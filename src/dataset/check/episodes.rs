@@ -108,7 +108,7 @@ pub(super) fn check_episodes(
                 eps.files.push(file.clone());
             }
         }
-        match read::read_episode_file(path, info) {
+        match read::read_episode_file(path, info, info.fps()) {
             Ok(mut m) => eps.meta.append(&mut m),
             Err(e) => rep.err("episodes-columns", file.clone(), e.to_string(), REGEN),
         }

@@ -221,7 +221,7 @@ impl InfoDoc {
     }
     /// fps as written (0 when missing): the checks compute with it even when it is not an integer.
     pub(super) fn fps(&self) -> f64 {
-        self.raw.get("fps").and_then(Value::as_f64).unwrap_or(0.0)
+        crate::dataset::read::written_fps(&self.raw)
     }
 }
 
