@@ -1131,3 +1131,32 @@ fn non_integer_fps_is_used_as_written() {
     let e = &ds.episodes[0];
     assert_eq!(e.duration_s(app.fps), e.length as f64 / 29.97);
 }
+
+#[test]
+fn negative_data_chunk_names_the_path_it_makes() {
+    // data/chunk_index -1 in the metadata: check says where it looked (chunk--01), as before, instead
+    // of clamping to chunk 0 and finding episode 0's rows there.
+    let (_tmp, dir) = temp_copy("golden");
+    rewrite(
+        &dir.join("meta/episodes/chunk-000/file-000.parquet"),
+        true,
+        |b| {
+            let v: Int64Array = ints(&b, "episode_index")
+                .iter()
+                .map(|&e| Some(if e == 0 { -1 } else { 0 }))
+                .collect();
+            replace_col(b, "data/chunk_index", Arc::new(v))
+        },
+    );
+    let rep = full_check(&dir);
+    let text: Vec<String> = rep.problems.iter().map(|p| p.to_string()).collect();
+    assert!(
+        rep.problems.iter().any(|p| p.rule == "data-episode-rows"
+            && p.file == "data/chunk--01/file-000.parquet"
+            && p.what.starts_with(
+                "episode 0: metadata says 20 rows in data/chunk--01/file-000.parquet"
+            )),
+        "{text:#?}"
+    );
+    exercise_reader(&dir);
+}

@@ -115,6 +115,9 @@ pub fn format_template(template: &str, video_key: &str, chunk: u64, file: u64) -
         match (name, value) {
             ("video_key", _) => out.push_str(video_key),
             (_, Some(v)) => {
+                // As int64 (what the parquet holds): the lenient reader keeps a negative index bit
+                // for bit in the u64 (see `meta::EpisodeMeta`), and its path shows it (`chunk--01`).
+                let v = v as i64;
                 let width: usize = fmt
                     .trim_start_matches('0')
                     .trim_end_matches('d')

@@ -7,7 +7,9 @@
 //! data parquet (image). Nothing here panics on malformed data: every failure is a [`DatasetError`]
 //! naming the file and what to do. This module never writes. It reads into the one model of `meta`
 //! (`Info` parsed with `Parse::Lenient`, `EpisodeMeta` without stats) through `columns` and `layout`;
-//! what review reads of an episode is an [`EpisodeSeries`].
+//! what review reads of an episode is an [`EpisodeSeries`]. Indices are kept as the file holds them,
+//! negative ones too (check reports them). `read_tasks` is the one tasks reader, with a strict mode
+//! for resume/delete (`load::tasks_in_order`).
 
 use arrow_array::cast::AsArray;
 use arrow_array::RecordBatch;
@@ -578,8 +580,8 @@ pub fn read_episode_file(
                 if let (Some(c), Some(fi), Some(ft)) = (c[r], fi[r], ft[r]) {
                     videos.push(VideoLoc {
                         key: k.to_string(),
-                        chunk: c.max(0.0) as u64,
-                        file: fi.max(0.0) as u64,
+                        chunk: c as i64 as u64,
+                        file: fi as i64 as u64,
                         from_timestamp: ft,
                         to_timestamp: tt[r].unwrap_or(ft + length as f64 / fps.max(1.0)),
                     });
@@ -590,8 +592,8 @@ pub fn read_episode_file(
                 episode_index: episode_index as u64,
                 tasks: tasks.get(r).cloned().unwrap_or_default(),
                 length,
-                data_chunk: dchunk[r].unwrap_or(0).max(0) as u64,
-                data_file: dfile[r].unwrap_or(0).max(0) as u64,
+                data_chunk: dchunk[r].unwrap_or(0) as u64,
+                data_file: dfile[r].unwrap_or(0) as u64,
                 dataset_from_index: from_index as u64,
                 dataset_to_index: to_index as u64,
                 videos,
