@@ -699,3 +699,21 @@ mod merge_tests {
         assert!(merge_ranges(&[(3, 3)]).is_empty());
     }
 }
+
+#[cfg(test)]
+mod probe_tests {
+    use super::probe;
+
+    #[test]
+    fn a_probe_error_names_the_file_and_says_what_to_do() {
+        // Delete's probe failures show ffprobe's last line (no multi-line dump) inside one message
+        // that still names the file and the fix.
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("seg.mp4");
+        std::fs::write(&p, b"not a video").unwrap();
+        let e = probe(&p).unwrap_err().to_string();
+        assert!(e.contains(&format!("probing {}", p.display())), "{e}");
+        assert!(e.contains("apt-get install ffmpeg"), "{e}");
+        assert!(!e.contains('\n'), "{e}");
+    }
+}
