@@ -1113,3 +1113,46 @@ fn review_migrates_an_old_review_json_once_and_only_writes_decisions() {
         "the new file is authoritative"
     );
 }
+
+#[test]
+fn non_integer_fps_is_used_as_written() {
+    // info.json says 29.97: review shows and times with 29.97 (as check computes with it), not 30.
+    let (_tmp, dir) = temp_copy("golden");
+    edit_json(&dir.join("meta/info.json"), |v| v["fps"] = 29.97.into());
+    let (ds, app) = app_for(&dir);
+    assert_eq!(ds.fps(), 29.97);
+    assert_eq!(app.fps, 29.97);
+    let s = screen(&app, 120, 40);
+    assert!(s.contains("· 29.97 fps ·"), "{s}");
+    let e = &ds.episodes[0];
+    assert_eq!(e.duration_s(app.fps), e.length as f64 / 29.97);
+}
+
+#[test]
+fn negative_data_chunk_names_the_path_it_makes() {
+    // data/chunk_index -1 in the metadata: check says where it looked (chunk--01), as before, instead
+    // of clamping to chunk 0 and finding episode 0's rows there.
+    let (_tmp, dir) = temp_copy("golden");
+    rewrite(
+        &dir.join("meta/episodes/chunk-000/file-000.parquet"),
+        true,
+        |b| {
+            let v: Int64Array = ints(&b, "episode_index")
+                .iter()
+                .map(|&e| Some(if e == 0 { -1 } else { 0 }))
+                .collect();
+            replace_col(b, "data/chunk_index", Arc::new(v))
+        },
+    );
+    let rep = full_check(&dir);
+    let text: Vec<String> = rep.problems.iter().map(|p| p.to_string()).collect();
+    assert!(
+        rep.problems.iter().any(|p| p.rule == "data-episode-rows"
+            && p.file == "data/chunk--01/file-000.parquet"
+            && p.what.starts_with(
+                "episode 0: metadata says 20 rows in data/chunk--01/file-000.parquet"
+            )),
+        "{text:#?}"
+    );
+    exercise_reader(&dir);
+}
