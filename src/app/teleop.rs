@@ -37,7 +37,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
     let remap = PadRemap::from_keymap(&keymap.value);
-    let session = Session::build(&args, &cfg, &arm, remap.clone(), Mode::CONSOLE)?;
+    let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
@@ -217,7 +217,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     };
     // A real robot lives on the wall clock: --robot ros2 implies --realtime.
     let realtime = args.realtime || args.robot == RobotKind::Ros2;
-    let mode = Mode {
+    let mode = SessionMode {
         default_dir: false,
         realtime,
     };
@@ -283,13 +283,13 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
 /// (the console); `realtime` is the wall clock (a simulated clock makes the recorder lossless and renders
 /// camera frames on demand).
 #[derive(Debug, Clone, Copy)]
-struct Mode {
+struct SessionMode {
     default_dir: bool,
     realtime: bool,
 }
 
-impl Mode {
-    const CONSOLE: Mode = Mode {
+impl SessionMode {
+    const CONSOLE: SessionMode = SessionMode {
         default_dir: true,
         realtime: true,
     };
@@ -310,7 +310,7 @@ impl Session {
         cfg: &TeleopConfig,
         arm: &ArmModel,
         remap: Option<PadRemap>,
-        mode: Mode,
+        mode: SessionMode,
     ) -> anyhow::Result<Session> {
         match args.robot {
             RobotKind::Sim => {

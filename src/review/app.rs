@@ -76,7 +76,7 @@ pub enum View {
 }
 
 #[derive(Debug, Clone)]
-pub enum Loaded<T> {
+pub enum Pending<T> {
     Loading,
     Ready(T),
     Failed(String),
@@ -85,7 +85,7 @@ pub enum Loaded<T> {
 #[derive(Debug, Clone)]
 pub struct Detail {
     pub episode: EpisodeMeta,
-    pub data: Loaded<EpisodeSeries>,
+    pub data: Pending<EpisodeSeries>,
     pub frame: usize,
     pub playing: bool,
     /// Index into `ReviewApp::signals`.
@@ -371,7 +371,7 @@ impl ReviewApp {
         let (feature, dim, camera) = keep_feature.unwrap_or((0, None, 0));
         self.detail = Some(Detail {
             episode: ep.clone(),
-            data: Loaded::Loading,
+            data: Pending::Loading,
             frame: 0,
             playing: false,
             feature: feature.min(self.signals.len().saturating_sub(1)),
@@ -743,8 +743,8 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
             if let Some(d) = app.detail.as_mut() {
                 if d.episode.episode_index == episode_index {
                     d.data = match result {
-                        Ok(x) => Loaded::Ready(x),
-                        Err(e) => Loaded::Failed(e),
+                        Ok(x) => Pending::Ready(x),
+                        Err(e) => Pending::Failed(e),
                     };
                 }
             }

@@ -2,7 +2,7 @@
 //! timeline, camera), overlays (help from the keymap, problems, prompts, confirm, progress).
 //! Styles come from theme roles only; key names come from the keymap only.
 
-use super::app::{Loaded, Mode, ReviewApp, View};
+use super::app::{Mode, Pending, ReviewApp, View};
 use crate::dataset::check::Severity;
 use crate::keymap::action::{Action, ReviewAction};
 use crate::keymap::Context;
@@ -331,7 +331,7 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
 
     // Values at the cursor.
     let values = match (&d.data, app.signals.get(d.feature)) {
-        (Loaded::Ready(data), Some(feat)) => match data.column(&feat.key) {
+        (Pending::Ready(data), Some(feat)) => match data.column(&feat.key) {
             Some(s) => {
                 let dims: Vec<usize> = match d.dim {
                     Some(x) => vec![x],
@@ -484,11 +484,11 @@ fn render_chart(f: &mut Frame, app: &ReviewApp, area: Rect) {
         .border_style(th.style(Role::Border))
         .title(Span::styled(title, th.style(Role::Title)));
     let data = match &d.data {
-        Loaded::Loading => {
+        Pending::Loading => {
             f.render_widget(Paragraph::new("loading…").block(block), area);
             return;
         }
-        Loaded::Failed(e) => {
+        Pending::Failed(e) => {
             f.render_widget(
                 Paragraph::new(Span::styled(e.clone(), th.style(Role::Halt)))
                     .wrap(Wrap { trim: true })
@@ -497,7 +497,7 @@ fn render_chart(f: &mut Frame, app: &ReviewApp, area: Rect) {
             );
             return;
         }
-        Loaded::Ready(x) => x,
+        Pending::Ready(x) => x,
     };
     let Some(s) = data.column(&feat.key) else {
         f.render_widget(

@@ -591,7 +591,7 @@ use ratatui::Terminal;
 use untether::dataset::sidecar::{Decision, Sidecar};
 use untether::keymap::action::Key;
 use untether::keymap::Keymap;
-use untether::review::app::{update, Effect, Loaded, Mode, Msg, ReviewApp, View};
+use untether::review::app::{update, Effect, Mode, Msg, Pending, ReviewApp, View};
 use untether::review::view::{render, Images};
 use untether::ui::Theme;
 
@@ -751,7 +751,7 @@ fn detail_view_loads_scrubs_plays_and_switches_features() {
     );
     execute(&ds, &mut app, fx);
     let d = app.detail.as_ref().unwrap();
-    assert!(matches!(&d.data, Loaded::Ready(x) if x.len == 25));
+    assert!(matches!(&d.data, Pending::Ready(x) if x.len == 25));
     assert!(matches!(&d.image, Some((0, _, Ok(f))) if f.width == 128));
     assert_eq!(app.signals[0].key, "observation.state");
 
