@@ -19,7 +19,7 @@ use crate::ui::Theme;
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use crossterm::event::{Event, KeyEventKind};
 use std::collections::{HashMap, VecDeque};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -159,6 +159,10 @@ pub fn run(
     let mut guard = TerminalGuard::enter()?;
     let out_dir = out.map(Path::to_path_buf);
     let mut dir = dir.to_path_buf();
+    // Where the dataset lives after a delete that succeeded (`--out`, or in place): set by the delete
+    // thread before it sends `DeleteDone(Ok)`, so the loop switches folders only once the new dataset
+    // exists. A failed delete leaves the notes (and retries) on the original.
+    let moved_to: Arc<std::sync::Mutex<Option<PathBuf>>> = Arc::default();
     let mut last = Instant::now();
     let result: anyhow::Result<()> = (|| {
         while !app.quit {
@@ -176,6 +180,11 @@ pub fn run(
             });
             last = now;
             for m in msgs {
+                if let Msg::DeleteDone(Ok(_)) = &m {
+                    if let Some(target) = moved_to.lock().ok().and_then(|mut t| t.take()) {
+                        dir = target;
+                    }
+                }
                 for fx in update(&mut app, m) {
                     match fx {
                         Effect::Quit => {}
@@ -203,6 +212,7 @@ pub fn run(
                             let jobs = job_tx.clone();
                             let src = dir.clone();
                             let out = out_dir.clone();
+                            let moved_to = moved_to.clone();
                             std::thread::spawn(move || {
                                 let mut last = Instant::now();
                                 let verify = DeleteOptions { verify: true };
@@ -230,6 +240,9 @@ pub fn run(
                                         let _ = jobs.send(Job::Reopen(d.clone()));
                                         let m = metrics::compute_all(&d, &mut |_| {});
                                         let episodes = d.episodes.clone();
+                                        if let Ok(mut t) = moved_to.lock() {
+                                            *t = Some(target.clone());
+                                        }
                                         let _ = tx.send(Msg::DeleteDone(Ok((eps, episodes))));
                                         let _ =
                                             tx.send(Msg::MetricsDone(m.map_err(|e| e.to_string())));
@@ -242,9 +255,6 @@ pub fn run(
                                 };
                                 let _ = msg;
                             });
-                            if let Some(o) = &out_dir {
-                                dir = o.clone();
-                            }
                         }
                     }
                 }
