@@ -15,6 +15,23 @@ use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use std::path::Path;
 
+/// The info.json keys lerobot 0.6.1 needs (check reports a missing one) and the ones it may have;
+/// anything else is kept as it is (`Info::extra`).
+pub const REQUIRED_INFO_KEYS: [&str; 11] = [
+    "codebase_version",
+    "fps",
+    "features",
+    "total_episodes",
+    "total_frames",
+    "total_tasks",
+    "chunks_size",
+    "data_files_size_in_mb",
+    "video_files_size_in_mb",
+    "data_path",
+    "video_path",
+];
+pub const OPTIONAL_INFO_KEYS: [&str; 2] = ["robot_type", "splits"];
+
 /// lerobot's defaults (DEFAULT_CHUNK_SIZE, DEFAULT_DATA_FILE_SIZE_IN_MB, DEFAULT_VIDEO_FILE_SIZE_IN_MB).
 pub const CHUNKS_SIZE: u64 = 1000;
 pub const DATA_FILES_SIZE_IN_MB: u64 = 100;
@@ -392,21 +409,6 @@ impl Info {
                 .and_then(|x| x.as_u64().or_else(|| x.as_f64().map(|f| f as u64)))
         };
         let text = |k: &str| obj.get(k).and_then(Value::as_str).map(str::to_string);
-        const KNOWN: [&str; 13] = [
-            "codebase_version",
-            "fps",
-            "features",
-            "total_episodes",
-            "total_frames",
-            "total_tasks",
-            "chunks_size",
-            "data_files_size_in_mb",
-            "video_files_size_in_mb",
-            "data_path",
-            "video_path",
-            "robot_type",
-            "splits",
-        ];
         Ok(Info {
             codebase_version: text("codebase_version").unwrap_or_default(),
             fps: obj
@@ -431,7 +433,10 @@ impl Info {
                 .unwrap_or_default(),
             extra: obj
                 .iter()
-                .filter(|(k, _)| !KNOWN.contains(&k.as_str()))
+                .filter(|(k, _)| {
+                    !REQUIRED_INFO_KEYS.contains(&k.as_str())
+                        && !OPTIONAL_INFO_KEYS.contains(&k.as_str())
+                })
                 .map(|(k, v)| (k.clone(), v.clone()))
                 .collect(),
         })

@@ -33,21 +33,9 @@ const CAMERAS: [&str; 3] = [
     "observation.images.cam_left_wrist",
     "observation.images.cam_right_wrist",
 ];
-const JOINTS: [&str; 7] = [
-    "waist",
-    "shoulder",
-    "elbow",
-    "forearm_roll",
-    "wrist_angle",
-    "wrist_rotate",
-    "gripper",
-];
-
+/// The joint names every recorded dataset carries (the recorder's, from the arm model).
 fn names() -> Vec<String> {
-    ["left", "right"]
-        .iter()
-        .flat_map(|s| JOINTS.iter().map(move |j| format!("{s}_{j}")))
-        .collect()
+    untether::recorder::features::joint_names(&untether::kinematics::ArmModel::vx300s())
 }
 
 fn fsl(values: Vec<f32>, n: i32) -> ArrayRef {

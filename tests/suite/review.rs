@@ -150,13 +150,16 @@ fn video_frames_match_the_image_dataset() {
         let fi = i
             .load_frame(&i.episodes[e], "observation.images.cam_high", f)
             .unwrap();
-        let mad: f64 = fv
-            .rgb
-            .iter()
-            .zip(&fi.rgb)
-            .map(|(a, b)| (*a as f64 - *b as f64).abs())
-            .sum::<f64>()
-            / fv.rgb.len() as f64;
+        // Mean absolute difference of two frames' pixels.
+        let mad_to = |other: &[u8]| -> f64 {
+            fv.rgb
+                .iter()
+                .zip(other)
+                .map(|(a, b)| (*a as f64 - *b as f64).abs())
+                .sum::<f64>()
+                / fv.rgb.len() as f64
+        };
+        let mad = mad_to(&fi.rgb);
         // A neighbouring frame must be clearly further away than the right one.
         let fn_ = i
             .load_frame(
@@ -165,13 +168,7 @@ fn video_frames_match_the_image_dataset() {
                 if f == 0 { 3 } else { f - 3 },
             )
             .unwrap();
-        let mad_other: f64 = fv
-            .rgb
-            .iter()
-            .zip(&fn_.rgb)
-            .map(|(a, b)| (*a as f64 - *b as f64).abs())
-            .sum::<f64>()
-            / fv.rgb.len() as f64;
+        let mad_other = mad_to(&fn_.rgb);
         assert!(
             mad < mad_other,
             "ep {e} frame {f}: {mad} vs neighbour {mad_other}"

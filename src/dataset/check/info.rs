@@ -2,27 +2,14 @@
 
 use super::InfoDoc;
 use super::Report;
-use crate::dataset::layout::{DEFAULT_FEATURES, INFO};
+use crate::dataset::layout::{CODEBASE_VERSION, DEFAULT_FEATURES, INFO};
+use crate::dataset::meta::REQUIRED_INFO_KEYS;
 use serde_json::Value;
-
-const REQUIRED_INFO_KEYS: [&str; 11] = [
-    "codebase_version",
-    "fps",
-    "features",
-    "total_episodes",
-    "total_frames",
-    "total_tasks",
-    "chunks_size",
-    "data_files_size_in_mb",
-    "video_files_size_in_mb",
-    "data_path",
-    "video_path",
-];
 
 pub(super) fn check_info(rep: &mut Report, info: &InfoDoc) {
     let f = INFO;
     let obj = info.raw.as_object();
-    if info.codebase_version != "v3.0" {
+    if info.codebase_version != CODEBASE_VERSION {
         rep.err(
             "info-version",
             f,
