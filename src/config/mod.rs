@@ -124,15 +124,48 @@ pub fn parse_toml<T: TomlFile>(text: &str, file: &str) -> Result<T, ConfigError>
             )
         })
     })?;
-    T::check(raw).map_err(|message| ConfigError::Invalid {
-        file: file.to_string(),
-        message,
-        fix: format!(
+    T::check(raw).map_err(|message| {
+        let fix = format!(
             "change that value in the {}; {} has working values",
             T::WHAT,
             T::SHIPPED
-        ),
+        );
+        match locate_key(text, &message) {
+            Some(offset) => ConfigError::at(file, text, offset, message, fix),
+            None => ConfigError::Invalid {
+                file: file.to_string(),
+                message,
+                fix,
+            },
+        }
     })
+}
+
+/// Where the key a check message starts with is written in `text` (`ik.eomg = 0: …`, `workspace: …`,
+/// `poses.home: …`, `limits.buffer for elbow …`): the byte offset of its value, found through toml's
+/// spanned document. None when the message names no key of the file (then the error has no position).
+fn locate_key(text: &str, message: &str) -> Option<usize> {
+    let end = message
+        .find(|c: char| !(c.is_alphanumeric() || c == '_' || c == '.'))
+        .unwrap_or(message.len());
+    let path = message[..end].trim_end_matches('.');
+    if path.is_empty() {
+        return None;
+    }
+    let doc = toml::de::DeTable::parse(text).ok()?;
+    let mut table = doc.get_ref();
+    let parts: Vec<&str> = path.split('.').collect();
+    for (i, part) in parts.iter().enumerate() {
+        let (_, value) = table.iter().find(|(k, _)| k.get_ref() == part)?;
+        if i + 1 == parts.len() {
+            return Some(value.span().start);
+        }
+        match value.get_ref() {
+            toml::de::DeValue::Table(t) => table = t,
+            _ => return Some(value.span().start),
+        }
+    }
+    None
 }
 
 /// Where a user file came from: that decides whether its errors are fatal.
@@ -303,9 +336,18 @@ mod tests {
             s.contains("fix: correct this line of the demo config"),
             "{s}"
         );
+        // A check error is located at the key it names.
         let e = parse_toml::<Demo>("rate_hz = 0.0\n", "d.toml").unwrap_err();
-        assert!(matches!(e, ConfigError::Invalid { .. }), "{e}");
-        assert!(e.to_string().contains("rate_hz = 0: must be"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("d.toml:1:11: rate_hz = 0: must be a positive number"),
+            "{e}"
+        );
+        assert!(
+            e.to_string()
+                .contains("fix: change that value in the demo config"),
+            "{e}"
+        );
         let e = load_toml::<Demo>(Path::new("/nonexistent/d.toml")).unwrap_err();
         assert!(
             e.to_string().starts_with("cannot read /nonexistent/d.toml"),
@@ -336,5 +378,20 @@ mod tests {
         std::fs::write(&f, "3").unwrap();
         let l = load_layered(None, Some(dir.path()), "n.toml", "n", 7, &parse).unwrap();
         assert_eq!((l.value, l.source), (3, Source::UserDefault(f)));
+    }
+
+    #[test]
+    fn check_errors_point_at_the_key_they_name() {
+        let text = "rate_hz = 50.0\n\n[ik]\neomg = 0.01\nev = -1.0\n";
+        assert_eq!(
+            locate_key(text, "rate_hz = -3: must be a positive number"),
+            Some(10)
+        );
+        let at = locate_key(text, "ik.ev = -1: must be a positive number").unwrap();
+        assert_eq!(line_col(text, at), (5, 6));
+        // A section named alone points at its table; an unknown key or prose has no position.
+        assert!(locate_key(text, "ik: need eomg < 1").is_some());
+        assert_eq!(locate_key(text, "workspace: need x_min < x_max"), None);
+        assert_eq!(locate_key(text, "screw axes are not unit vectors"), None);
     }
 }
