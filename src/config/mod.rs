@@ -48,18 +48,10 @@ impl ConfigError {
         fix: &dyn Fn(&str) -> String,
     ) -> Self {
         let message = err.message().trim().to_string();
-        let (line, column) = match err.span() {
-            Some(span) => line_col(text, span.start),
-            None => (1, 1),
-        };
+        // No span (rare in toml's errors): the top of the file.
+        let offset = err.span().map_or(0, |span| span.start);
         let fix = fix(&message);
-        ConfigError::Parse {
-            file: file.to_string(),
-            line,
-            column,
-            message,
-            fix,
-        }
+        ConfigError::at(file, text, offset, message, fix)
     }
 
     /// A located error at byte `offset` of `text` (for problems found after parsing, with a span).
