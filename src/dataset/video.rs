@@ -2,7 +2,8 @@
 //! pts of frame k = k/fps, yuv420p, GOP 2 like lerobot), stream-copy concatenation of finished
 //! segments into a dataset file, frame-exact re-encoding of kept episodes (delete), the one ffprobe call
 //! (`probe`), decoding one frame for review (`decode_video_frame`, `decode_png`), AV1 transcode.
-//! Every ffmpeg/ffprobe run of the crate goes through `ffmpeg_bin()`/`ffprobe_bin()`. The live
+//! Every ffmpeg/ffprobe run of the crate goes through `ffmpeg_bin()`/`ffprobe_bin()` and
+//! `tool_command()` (its own process group). The live
 //! per-camera encoder of a take is `crate::recorder::encoder`.
 
 use super::error::DatasetError;
@@ -21,6 +22,15 @@ pub fn ffmpeg_bin() -> String {
 /// The `ffprobe` to run: `$UNTETHER_FFPROBE` or `ffprobe` on PATH.
 pub fn ffprobe_bin() -> String {
     std::env::var("UNTETHER_FFPROBE").unwrap_or_else(|_| "ffprobe".into())
+}
+
+/// A command for ffmpeg or ffprobe, in a process group of its own: a terminal's Ctrl-C, `timeout` or a
+/// dropped SSH session signals untether's process group, and untether — not the signal — decides when
+/// an encoder stops (after the take is saved).
+pub fn tool_command(program: &str) -> Command {
+    let mut cmd = Command::new(program);
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    cmd
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -225,7 +235,7 @@ pub fn concat(ffmpeg: &str, inputs: &[&Path], out: &Path) -> Result<(), DatasetE
     }
     std::fs::write(&list, text).map_err(|e| DatasetError::io("write", &list, e))?;
     let r = run(
-        Command::new(ffmpeg)
+        tool_command(ffmpeg)
             .args([
                 "-hide_banner",
                 "-loglevel",
@@ -287,7 +297,7 @@ pub fn reencode_frames(
         ));
     }
     let filter = format!("select='{}',setpts=N/({fps}*TB)", terms.join("+"));
-    let mut cmd = Command::new(ffmpeg_bin());
+    let mut cmd = tool_command(&ffmpeg_bin());
     cmd.args(["-hide_banner", "-loglevel", "error", "-i"])
         .arg(src)
         .args(["-map", "0:v:0", "-vf", &filter, "-fps_mode", "passthrough"])
@@ -326,7 +336,7 @@ pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
 }
 
 fn probe_detail(path: &Path) -> Result<Probe, String> {
-    let out = Command::new(ffprobe_bin())
+    let out = tool_command(&ffprobe_bin())
         .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
         .arg("stream=codec_name,pix_fmt,width,height,time_base:packet=pts")
         .args(["-of", "json"])
@@ -414,7 +424,7 @@ pub fn decode_video_frame(path: &Path, t: f64, fps: f64) -> Result<Frame, Datase
     }
     let half = if fps > 0.0 { 0.5 / fps } else { 0.0 };
     let seek = (t - half).max(0.0);
-    let out = Command::new(ffmpeg_bin())
+    let out = tool_command(&ffmpeg_bin())
         .args(["-nostdin", "-v", "error", "-ss"])
         .arg(format!("{seek:.6}"))
         .arg("-i")
@@ -443,7 +453,7 @@ pub fn decode_video_frame(path: &Path, t: f64, fps: f64) -> Result<Frame, Datase
 
 /// Transcode a finished file to lerobot's AV1 settings (same frames, same timestamps) into `out`.
 pub fn transcode(src: &Path, out: &Path, cfg: &VideoConfig) -> Result<(), DatasetError> {
-    let mut cmd = Command::new(ffmpeg_bin());
+    let mut cmd = tool_command(&ffmpeg_bin());
     cmd.args(["-hide_banner", "-loglevel", "error", "-i"])
         .arg(src)
         .args(["-map", "0:v:0", "-fps_mode", "passthrough"])

@@ -5,13 +5,13 @@
 
 use super::RecorderError;
 use crate::dataset::stats::{FeatureStats, ImageHistogram};
-use crate::dataset::video::{ffmpeg_bin, VideoConfig};
+use crate::dataset::video::{ffmpeg_bin, tool_command, VideoConfig};
 use crate::dataset::DatasetError;
 use crate::robot::CameraFrame;
 use crossbeam_channel::{bounded, Receiver, Sender};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -45,7 +45,7 @@ impl CameraEncoder {
         cfg: &VideoConfig,
         total_lag: Arc<AtomicU64>,
     ) -> Result<CameraEncoder, RecorderError> {
-        let mut cmd = Command::new(ffmpeg_bin());
+        let mut cmd = tool_command(&ffmpeg_bin());
         cmd.args([
             "-hide_banner",
             "-loglevel",

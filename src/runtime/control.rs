@@ -44,7 +44,7 @@ pub enum RuntimeError {
     Thread(std::io::Error),
     #[error("the control loop thread ended before it started")]
     DiedAtStart,
-    #[error("cannot install the Ctrl-C / SIGTERM handler: {0}")]
+    #[error("cannot install the Ctrl-C / SIGTERM / SIGHUP handler: {0}")]
     Signal(std::io::Error),
 }
 
@@ -195,13 +195,17 @@ impl RuntimeHandle {
         self.stop.clone()
     }
 
-    /// Ctrl-C and SIGTERM stop the loop in order (hold, finalize). A second Ctrl-C while stopping
-    /// exits at once with status 130, for a loop that cannot stop.
+    /// Ctrl-C, SIGTERM and SIGHUP (a dropped SSH session, the likeliest end of a console session)
+    /// stop the loop in order (hold, finalize). A second Ctrl-C or SIGTERM while stopping exits at
+    /// once with status 130, for a loop that cannot stop; SIGHUP never does, because a hang-up
+    /// usually arrives twice (from the shell and from the terminal) and must not skip the hold.
     pub fn stop_on_signals(&self) -> Result<(), RuntimeError> {
-        use signal_hook::consts::{SIGINT, SIGTERM};
+        use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
         for sig in [SIGINT, SIGTERM] {
             signal_hook::flag::register_conditional_shutdown(sig, 130, self.stop.clone())
                 .map_err(RuntimeError::Signal)?;
+        }
+        for sig in [SIGINT, SIGTERM, SIGHUP] {
             signal_hook::flag::register(sig, self.stop.clone()).map_err(RuntimeError::Signal)?;
         }
         Ok(())

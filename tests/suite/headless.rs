@@ -485,3 +485,59 @@ fn script_lines_are_the_hand_written_ones() {
         ]
     );
 }
+
+/// A dropped SSH session: SIGHUP (twice, as shell and terminal both send one) to untether's whole
+/// process group while a take records. untether stops in order — exit 130, "stopped" — and the take
+/// is saved: the ffmpeg encoders run in their own group, so the hang-up does not kill them, and the
+/// dataset passes the real lerobot validator.
+#[test]
+fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
+    use std::os::unix::process::CommandExt;
+    let dir = tempfile::tempdir().unwrap();
+    let script = Script::new()
+        .tap(0.1, "circle", 0.05)
+        .axis(0.2, "left_y", 0.6)
+        .end(120.0)
+        .write(&dir.path().join("long.jsonl"));
+    let trace = dir.path().join("t.jsonl");
+    let dataset = dir.path().join("hup");
+    let child = untether_cmd()
+        .args(["teleop", "--headless", "--realtime", "--task", "hang up"])
+        .arg("--script")
+        .arg(&script)
+        .arg("--trace")
+        .arg(&trace)
+        .arg("--dataset")
+        .arg(&dataset)
+        .process_group(0)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // A second of the take on the wall clock (50 recorded ticks), then the hang-up.
+    crate::support::wait_until(
+        "50 recorded ticks in the trace",
+        std::time::Duration::from_secs(60),
+        std::time::Duration::from_millis(20),
+        || {
+            let raw = std::fs::read_to_string(&trace).ok()?;
+            let n = raw
+                .lines()
+                .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+                .filter(|v| v["recording"] == Value::Bool(true))
+                .count();
+            (n >= 50).then_some(())
+        },
+    );
+    let group = -(child.id() as i32);
+    for _ in 0..2 {
+        assert_eq!(unsafe { libc::kill(group, libc::SIGHUP) }, 0);
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("stopped"), "{stderr}");
+    let info = untether::dataset::meta::Info::load(&dataset).unwrap();
+    assert_eq!(info.total_episodes, 1, "{stderr}");
+    assert!(info.total_frames >= 50, "{} frames", info.total_frames);
+    crate::support::validate_with_lerobot(&dataset);
+}
