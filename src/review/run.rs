@@ -225,7 +225,7 @@ pub fn run(
                                     })
                                     .map(|report| report.dir)
                                     .map_err(|e| e.to_string());
-                                let msg = match r.and_then(|target| {
+                                match r.and_then(|target| {
                                     Dataset::open(&target)
                                         .map(|d| (target, d))
                                         .map_err(|e| e.to_string())
@@ -241,19 +241,16 @@ pub fn run(
                                         let m = metrics::compute_all(&d, &mut |_| {});
                                         let episodes = d.episodes.clone();
                                         if let Ok(mut t) = moved_to.lock() {
-                                            *t = Some(target.clone());
+                                            *t = Some(target);
                                         }
                                         let _ = tx.send(Msg::DeleteDone(Ok((eps, episodes))));
                                         let _ =
                                             tx.send(Msg::MetricsDone(m.map_err(|e| e.to_string())));
-                                        Some(target)
                                     }
                                     Err(e) => {
                                         let _ = tx.send(Msg::DeleteDone(Err(e)));
-                                        None
                                     }
-                                };
-                                let _ = msg;
+                                }
                             });
                         }
                     }

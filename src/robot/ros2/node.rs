@@ -507,16 +507,9 @@ fn on_image(shared: &Shared, cam: usize, name: &str, msg: &Image) {
 mod tests {
     use super::*;
 
+    /// The arm's joint names as the driver publishes them (from the arm model, not spelled again).
     fn names() -> [String; 6] {
-        [
-            "waist",
-            "shoulder",
-            "elbow",
-            "forearm_roll",
-            "wrist_angle",
-            "wrist_rotate",
-        ]
-        .map(String::from)
+        crate::kinematics::ArmModel::vx300s().joint_names
     }
 
     #[test]
