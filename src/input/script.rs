@@ -3,7 +3,7 @@
 //! never a surprise halfway through a session. Events apply on the first tick at or after their time.
 
 use crate::input::{DeviceState, DeviceStatus, InputDevice};
-use crate::teleop::{Axis, Button, CoreAction, InputSnapshot, PadState};
+use crate::teleop::{Axis, Button, CoreAction, InputSnapshot, PadState, Side};
 use serde_json::{Map, Value};
 use std::path::Path;
 
@@ -27,6 +27,29 @@ pub enum ScriptError {
         line: usize,
         message: String,
     },
+}
+
+/// A fault a headless script injects into the simulated robot (`{"t":1,"sim":"block","arm":"left"}`,
+/// docs/HEADLESS.md). The simulator acts on it; a real robot refuses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SimFault {
+    /// The arm stalls where it is, as against an obstacle.
+    Block(Side),
+    Unblock(Side),
+    /// Servos limp: shoulder and elbow fall under gravity while joint_states keep arriving.
+    TorqueOff(Side),
+    /// Torque back: the servos drive to their last received goal.
+    TorqueOn(Side),
+    /// joint_states stop (the robot goes stale) / resume.
+    StateStop,
+    StateResume,
+    /// An object stops the fingers at this normalised opening (0 closed … 1 open).
+    Grasp {
+        side: Side,
+        width: f64,
+    },
+    /// The object is gone: the fingers move freely again.
+    Release(Side),
 }
 
 #[derive(Debug, Clone, PartialEq)]

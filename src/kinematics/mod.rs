@@ -3,6 +3,7 @@
 //! Pure math: no I/O of its own (a description file is read by `config`), no clocks. The arm itself is
 //! data (`ArmModel`, from a robot description TOML).
 
+pub mod body;
 pub mod chain;
 pub mod ik;
 pub mod lie;

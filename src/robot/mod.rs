@@ -4,7 +4,8 @@
 
 pub mod ros2;
 
-use crate::teleop::Side;
+pub use crate::input::script::SimFault;
+use crate::teleop::{ArmCommand, Side};
 use std::sync::Arc;
 
 /// Measured state of one arm.
@@ -78,8 +79,9 @@ pub trait Robot: Send {
     fn cameras(&self) -> Vec<String>;
     /// Advance to `now` (the simulator integrates its physics here) and return the latest measured state.
     fn poll(&mut self, now: f64) -> RobotState;
-    /// Command the six arm joints (rad). Must not block.
-    fn command_arm(&mut self, side: Side, q: &[f64; 6]);
+    /// Command the six arm joints (rad). Must not block. Returns the joints actually sent to the arm
+    /// (after any backend limit), `None` when the command was refused: the recorded `action` is this.
+    fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]>;
     /// Command the gripper motor joint (rad). Must not block.
     fn command_gripper(&mut self, side: Side, g: f64);
     /// Command the base twist (m/s, rad/s). Must not block.
@@ -88,12 +90,25 @@ pub trait Robot: Send {
     fn latest_frames(&mut self) -> Vec<Arc<CameraFrame>>;
     /// Per-stream health (empty for a robot that has no streams to go stale).
     fn health(&self, now: f64) -> Vec<StreamHealth>;
-    /// Stop everything where it is: arms hold their measured pose, base zero. Called on every exit path.
-    fn hold(&mut self);
+    /// Stop everything where it is: arms and grippers keep their last *commanded* goals (a held object
+    /// stays held, a P-loop arm does not sag again), the measured pose only where nothing was commanded
+    /// yet; base zero. Called on every exit path. Returns what it commanded, per arm.
+    fn hold(&mut self) -> [Option<ArmCommand>; 2];
     /// Why the robot's measured state is stale right now (e.g. "joint_states silent for 0.25 s"),
     /// `None` when fresh. The runtime feeds this into `Feedback::robot_stale`: arms hold, base zero.
     fn stale(&self, _now: f64) -> Option<String> {
         None
+    }
+    /// Contacts the robot reports this instant (the simulator: `"left-right"`, `"left-table"`, …).
+    fn contacts(&self) -> Vec<String> {
+        Vec::new()
+    }
+    /// Inject a simulated fault (headless scripts); a real robot refuses.
+    fn inject(&mut self, fault: &SimFault) -> Result<(), String> {
+        Err(format!(
+            "the {} robot cannot simulate faults ({fault:?}); use --robot sim",
+            self.name()
+        ))
     }
     /// Operator messages from the backend since the last call (warnings, stale / recovered notices).
     fn take_messages(&mut self) -> Vec<crate::teleop::Message> {

@@ -16,7 +16,7 @@ pub use config::RosConfig;
 pub use node::NodeError;
 
 use crate::robot::{ArmReading, CameraFrame, Robot, RobotError, RobotState, StreamHealth};
-use crate::teleop::{Level, Message, Side};
+use crate::teleop::{ArmCommand, Level, Message, Side};
 use node::{Outgoing, Shared, STREAM_CAMERAS, STREAM_LEFT};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -387,7 +387,7 @@ impl Robot for Ros2Robot {
         RobotState { arms, base }
     }
 
-    fn command_arm(&mut self, side: Side, q: &[f64; 6]) {
+    fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]> {
         let arm = side.index();
         let Some(meas) = self.measured(arm) else {
             self.unmeasured += 1;
@@ -397,7 +397,7 @@ impl Robot for Ros2Robot {
                     side.upper()
                 ));
             }
-            return;
+            return None;
         };
         let cmd = match self.last_arm[arm] {
             None => {
@@ -418,7 +418,7 @@ impl Robot for Ros2Robot {
                             self.cfg.arms.joint_names[j]
                         ));
                     }
-                    return;
+                    return None;
                 }
                 *q
             }
@@ -439,6 +439,7 @@ impl Robot for Ros2Robot {
         };
         self.last_arm[arm] = Some(cmd);
         self.send(Outgoing::Arm { arm, q: cmd });
+        Some(cmd)
     }
 
     fn command_gripper(&mut self, side: Side, g: f64) {
@@ -509,17 +510,25 @@ impl Robot for Ros2Robot {
             .collect()
     }
 
-    fn hold(&mut self) {
+    fn hold(&mut self) -> [Option<ArmCommand>; 2] {
+        let mut held = [None, None];
         for side in Side::BOTH {
             let arm = side.index();
-            if let Some(m) = self.measured(arm) {
-                self.last_arm[arm] = Some(m.q);
-                self.last_gripper[arm] = Some(m.gripper);
-                self.send(Outgoing::Arm { arm, q: m.q });
-                self.send(Outgoing::Gripper { arm, g: m.gripper });
+            let m = self.measured(arm);
+            // The last commanded goals (a grasp stays a grasp); the measured pose only where nothing
+            // was commanded yet.
+            let q = self.last_arm[arm].or(m.map(|m| m.q));
+            let g = self.last_gripper[arm].or(m.map(|m| m.gripper));
+            if let (Some(q), Some(g)) = (q, g) {
+                self.last_arm[arm] = Some(q);
+                self.last_gripper[arm] = Some(g);
+                self.send(Outgoing::Arm { arm, q });
+                self.send(Outgoing::Gripper { arm, g });
+                held[arm] = Some(ArmCommand { q, gripper: g });
             }
         }
         self.send(Outgoing::Base { v: 0.0, w: 0.0 });
+        held
     }
 
     fn stale(&self, _now: f64) -> Option<String> {

@@ -11,7 +11,7 @@ pub use scene::{SceneRenderer, SceneState, CAMERAS, HEIGHT, WIDTH};
 
 use crate::kinematics::ArmModel;
 use crate::robot::{ArmReading, BaseState, CameraFrame, Robot, RobotState, StreamHealth};
-use crate::teleop::Side;
+use crate::teleop::{ArmCommand, Side};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -322,9 +322,12 @@ impl Robot for SimRobot {
         }
     }
 
-    fn command_arm(&mut self, side: Side, q: &[f64; 6]) {
+    fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]> {
         if q.iter().all(|x| x.is_finite()) {
             self.arms[side.index()].q_cmd = *q;
+            Some(*q)
+        } else {
+            None
         }
     }
 
@@ -369,13 +372,16 @@ impl Robot for SimRobot {
         Vec::new()
     }
 
-    fn hold(&mut self) {
-        for a in &mut self.arms {
-            a.q_cmd = a.q;
-            a.g_cmd = a.g;
-        }
+    fn hold(&mut self) -> [Option<ArmCommand>; 2] {
+        // The servos keep their last goals (as a Dynamixel does when nobody sends a new one).
         self.base.cmd = (0.0, 0.0);
         self.base.cmd_t = None;
+        self.arms.map(|a| {
+            Some(ArmCommand {
+                q: a.q_cmd,
+                gripper: a.g_cmd,
+            })
+        })
     }
 }
 
@@ -468,18 +474,22 @@ mod tests {
     }
 
     #[test]
-    fn hold_stops_where_the_arm_is() {
+    fn hold_keeps_the_commanded_goals_and_stops_the_base() {
         let mut r = sim();
         r.poll(0.0);
         let mut q = r.model.poses.home;
         q[0] = 1.0;
         r.command_arm(Side::Left, &q);
+        r.command_gripper(Side::Left, 0.7);
         r.command_base(0.2, 0.2);
         r.poll(0.1);
-        r.hold();
-        let at = r.poll(0.1).arms[0].unwrap().q;
+        let held = r.hold();
+        let left = held[0].unwrap();
+        assert_eq!((left.q, left.gripper), (q, 0.7));
+        assert_eq!(held[1].unwrap().q, r.model.poses.home);
+        // The arm goes on to its goal (it does not stop short where it happened to be).
         let later = r.poll(1.0);
-        assert!((later.arms[0].unwrap().q[0] - at[0]).abs() < 1e-12);
+        assert!((later.arms[0].unwrap().q[0] - 1.0).abs() < 1e-6);
         let b = later.base.unwrap();
         assert_eq!((b.v, b.w), (0.0, 0.0));
     }

@@ -340,7 +340,7 @@ fn run_thread(
     };
     let reason = match (reason, held) {
         (ExitReason::Panicked(s), _) => ExitReason::Panicked(s),
-        (r, Ok(())) => r,
+        (r, Ok(_)) => r,
         (_, Err(p)) => ExitReason::Panicked(format!("robot.hold(): {}", panic_text(&*p))),
     };
     LoopExit {
@@ -660,7 +660,7 @@ mod tests {
             }
             self.inner.poll(now)
         }
-        fn command_arm(&mut self, side: Side, q: &[f64; 6]) {
+        fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]> {
             self.inner.command_arm(side, q)
         }
         fn command_gripper(&mut self, side: Side, g: f64) {
@@ -675,7 +675,7 @@ mod tests {
         fn health(&self, now: f64) -> Vec<StreamHealth> {
             self.inner.health(now)
         }
-        fn hold(&mut self) {
+        fn hold(&mut self) -> [Option<crate::teleop::ArmCommand>; 2] {
             *self.holds.lock().unwrap() += 1;
             self.inner.hold()
         }

@@ -2,6 +2,7 @@
 //! Reading and error reporting are `config`'s; this file says what the keys mean and which values work.
 
 use crate::config::{self, ConfigError, TomlFile};
+use crate::kinematics::body::Mount;
 use serde::{Deserialize, Serialize};
 
 pub const DEFAULT_TELEOP_TOML: &str = include_str!("../config/teleop.toml");
@@ -24,6 +25,83 @@ pub struct TeleopConfig {
     pub base: BaseConfig,
     pub home: HomeConfig,
     pub exit: ExitConfig,
+    /// In Cartesian teleop no commanded joint moves faster than this (rad/s): the twist is scaled down
+    /// near singularities. Home/sleep moves keep the joints' own velocity limit.
+    #[serde(default = "default_max_joint_speed")]
+    pub max_joint_speed: f64,
+    #[serde(default)]
+    pub safety: SafetyConfig,
+    #[serde(default)]
+    pub collision: CollisionConfig,
+    #[serde(default)]
+    pub mounts: MountsConfig,
+}
+
+fn default_max_joint_speed() -> f64 {
+    1.5
+}
+
+/// Measured vs commanded: how far the command may lead the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// The commanded joints never lead the measured ones by more than this (rad, any joint).
+    pub max_lead_rad: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        SafetyConfig { max_lead_rad: 0.2 }
+    }
+}
+
+/// The inter-arm collision guard: each arm as capsules (`kinematics::body`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CollisionConfig {
+    /// The arm moving closer holds when the two arms' surfaces are closer than this (m).
+    pub min_clearance: f64,
+    /// Radius of every link capsule (m).
+    pub link_radius: f64,
+}
+
+impl Default for CollisionConfig {
+    fn default() -> Self {
+        CollisionConfig {
+            min_clearance: 0.03,
+            link_radius: 0.045,
+        }
+    }
+}
+
+/// Where the two arm bases sit on the robot (robot frame: x forward, y left).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MountsConfig {
+    pub left: Mount,
+    pub right: Mount,
+}
+
+impl Default for MountsConfig {
+    fn default() -> Self {
+        MountsConfig {
+            left: Mount {
+                xyz: [0.0, 0.30, 0.0],
+                yaw: 0.0,
+            },
+            right: Mount {
+                xyz: [0.0, -0.30, 0.0],
+                yaw: 0.0,
+            },
+        }
+    }
+}
+
+impl MountsConfig {
+    /// Mounts in arm order (left, right).
+    pub fn both(&self) -> [Mount; 2] {
+        [self.left, self.right]
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -31,6 +109,14 @@ pub struct TeleopConfig {
 pub struct InputConfig {
     pub deadzone: f64,
     pub staleness_s: f64,
+    /// A pad that reports "connected" but sends no event for this long (s) while a stick or the
+    /// deadman is off neutral counts as lost (a Bluetooth pad out of range or flat).
+    #[serde(default = "default_silent_pad_s")]
+    pub silent_pad_s: f64,
+}
+
+fn default_silent_pad_s() -> f64 {
+    0.5
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -59,7 +145,14 @@ pub struct WorkspaceConfig {
     pub z_max: f64,
     pub z_floor_retracted: f64,
     pub z_floor_extended: f64,
+    /// The table plane (m, arm base frame): the wrist centre and the finger tips stay above it.
+    #[serde(default = "default_table_z")]
+    pub table_z: f64,
     pub message_every_ticks: u32,
+}
+
+fn default_table_z() -> f64 {
+    -0.05
 }
 
 impl WorkspaceConfig {

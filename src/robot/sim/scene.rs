@@ -6,10 +6,9 @@
 //! Rendering is plain arithmetic on a byte buffer: the textured backgrounds are computed at half
 //! resolution and doubled, which keeps a frame around a millisecond (docs/BENCHMARKS.md).
 
-use crate::kinematics::lie::{matrix_exp6, vec_to_se3};
-use crate::kinematics::ArmModel;
+use crate::kinematics::{body, ArmModel};
 use crate::robot::CameraFrame;
-use nalgebra::{Vector3, Vector4, Vector6};
+use nalgebra::{Vector3, Vector6};
 use std::sync::Arc;
 
 pub const WIDTH: u32 = 640;
@@ -32,34 +31,11 @@ pub struct SceneState {
     pub base: [f64; 3],
 }
 
-/// Base, shoulder, elbow, wrist centre and EE positions (arm frame), from the model's screw axes:
-/// the point of joint i's axis moves with the joints before it.
+/// Base, shoulder, elbow, wrist centre and EE positions (arm frame): `kinematics::body`'s points as a
+/// polyline for drawing.
 pub fn arm_points(model: &ArmModel, q: &[f64; 6]) -> [[f64; 3]; 5] {
-    let axis_point = |j: usize| -> Vector3<f64> {
-        let s = model.slist.column(j);
-        let w = Vector3::new(s[0], s[1], s[2]);
-        let v = Vector3::new(s[3], s[4], s[5]);
-        w.cross(&v)
-    };
-    let mut t = nalgebra::Matrix4::identity();
-    let mut through = [nalgebra::Matrix4::identity(); 6];
-    for (j, tj) in through.iter_mut().enumerate() {
-        let s: Vector6<f64> = model.slist.column(j).into();
-        t *= matrix_exp6(&vec_to_se3(&(s * q[j])));
-        *tj = t;
-    }
-    let moved = |m: &nalgebra::Matrix4<f64>, p: Vector3<f64>| -> [f64; 3] {
-        let r = m * Vector4::new(p.x, p.y, p.z, 1.0);
-        [r.x, r.y, r.z]
-    };
-    let ee = through[5] * model.m;
-    [
-        [0.0, 0.0, 0.0],
-        moved(&through[0], axis_point(1)),
-        moved(&through[1], axis_point(2)),
-        moved(&through[3], axis_point(4)),
-        [ee[(0, 3)], ee[(1, 3)], ee[(2, 3)]],
-    ]
+    let p = body::arm_points(model, q, model.gripper.closed);
+    [p.base, p.shoulder, p.elbow, p.wrist, p.ee]
 }
 
 /// Colour of the world plane at (x, y): a grey tiled floor, a wooden table in front of the robot's
