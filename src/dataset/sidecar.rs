@@ -64,6 +64,10 @@ pub enum EpisodeFlag {
     /// A camera repeated its frame for more than half a second.
     #[serde(rename = "camera stall")]
     CameraStall,
+    /// Some frames were recorded while the robot's measured state was stale (frozen `observation.state`);
+    /// `EpisodeNotes::stale_frames` says which.
+    #[serde(rename = "robot stale")]
+    RobotStale,
     #[serde(rename = "marked for deletion")]
     MarkedForDeletion,
     #[serde(rename = "needs review")]
@@ -75,6 +79,7 @@ impl EpisodeFlag {
         match self {
             EpisodeFlag::Slow => "slow",
             EpisodeFlag::CameraStall => "camera stall",
+            EpisodeFlag::RobotStale => "robot stale",
             EpisodeFlag::MarkedForDeletion => "marked for deletion",
             EpisodeFlag::NeedsReview => "needs review",
         }
@@ -103,6 +108,9 @@ pub struct EpisodeNotes {
     pub rate_hz: Option<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub flags: Vec<EpisodeFlag>,
+    /// Frame ranges `[from, to)` (episode frame index) recorded while the robot's state was stale.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stale_frames: Vec<[u64; 2]>,
 }
 
 /// The stored form, which also reads the recorder's old `"marked_delete": true` (now `Decision::Delete`).
@@ -121,6 +129,8 @@ struct StoredNotes {
     rate_hz: Option<f64>,
     #[serde(default)]
     flags: Vec<EpisodeFlag>,
+    #[serde(default)]
+    stale_frames: Vec<[u64; 2]>,
 }
 
 impl From<StoredNotes> for EpisodeNotes {
@@ -135,6 +145,7 @@ impl From<StoredNotes> for EpisodeNotes {
             note: s.note,
             rate_hz: s.rate_hz,
             flags: s.flags,
+            stale_frames: s.stale_frames,
         }
     }
 }

@@ -333,6 +333,8 @@ struct Take {
     last_t: f64,
     /// Per camera: current run of ticks with an unchanged frame, and the longest run.
     stall_run: Vec<(u64, u64, u64)>,
+    /// Frame ranges [from, to) recorded while the robot's state was stale.
+    stale: Vec<[u64; 2]>,
 }
 
 struct Worker {
@@ -463,6 +465,7 @@ impl Worker {
             first_t: None,
             last_t: 0.0,
             stall_run: vec![(u64::MAX, 0, 0); n],
+            stale: Vec::new(),
         });
         Ok(())
     }
@@ -483,6 +486,13 @@ impl Worker {
             };
             if let Values::F32(v) = values {
                 v.extend_from_slice(src);
+            }
+        }
+        if rec.robot_stale {
+            let k = take.data.task_of_frame.len() as u64;
+            match take.stale.last_mut() {
+                Some(r) if r[1] == k => r[1] = k + 1,
+                _ => take.stale.push([k, k + 1]),
             }
         }
         take.data.task_of_frame.push(0);
@@ -584,11 +594,15 @@ impl Worker {
         if take.stall_run.iter().any(|r| r.2 as f64 > fps / 2.0) {
             flags.push(EpisodeFlag::CameraStall);
         }
+        if !take.stale.is_empty() {
+            flags.push(EpisodeFlag::RobotStale);
+        }
         self.sidecar.episodes.insert(
             ep,
             EpisodeNotes {
                 rate_hz: Some(rate),
                 flags,
+                stale_frames: take.stale,
                 ..Default::default()
             },
         );

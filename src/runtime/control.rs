@@ -15,8 +15,8 @@ use crate::runtime::{
 };
 use crate::teleop as core;
 use crate::teleop::{
-    Commands, CoreAction, Effect, Feedback, InputSnapshot, Level, Message, Side, TeleopConfig,
-    TeleopStatus,
+    ArmCommand, Commands, CoreAction, Effect, Feedback, InputSnapshot, Level, Message, Side,
+    TeleopConfig, TeleopStatus,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -97,11 +97,18 @@ pub struct TickView<'a> {
     pub robot: &'a RobotState,
     /// FK of the measured joints, per arm, when the robot reports them.
     pub ee_meas: [Option<[f64; 3]>; 2],
+    /// The joints the backend actually commanded this tick, per arm (`None`: refused or not sent).
+    pub sent: [Option<[f64; 6]>; 2],
+    /// Contacts the robot reports (the simulator: `"left-right"`, `"left-table"`, …).
+    pub contacts: &'a [String],
 }
 
 /// Sees every tick. Runs on the loop thread: must be quick and must not block (send to a thread).
 pub trait TickObserver: Send {
     fn on_tick(&mut self, tick: &TickView);
+    /// The exit hold: what `Robot::hold` commanded at loop time `t`, per arm. Called once on every exit
+    /// path, after the last tick and before `finish`.
+    fn on_hold(&mut self, _t: f64, _held: &[Option<ArmCommand>; 2]) {}
     /// Called after the loop ended and the robot was held; returns an error text if output was lost.
     fn finish(&mut self) -> Option<String> {
         None
@@ -323,6 +330,10 @@ fn run_thread(
     }));
     // Every exit path: hold the robot, finalize the recorder, flush the observer.
     let held = catch_unwind(AssertUnwindSafe(|| parts.robot.hold()));
+    if let (Ok(h), Some(o)) = (&held, parts.observer.as_mut()) {
+        let t = parts.clock.now();
+        let _ = catch_unwind(AssertUnwindSafe(|| o.on_hold(t, h)));
+    }
     if let Some(r) = &mut parts.recorder {
         let _ = catch_unwind(AssertUnwindSafe(|| r.send(RecorderCommand::Finalize)));
     }
@@ -418,6 +429,8 @@ fn run_loop(
     let mut slot: Option<Slot<Arc<ConsoleSnapshot>>> = None;
     let mut tick: u64 = 0;
     let mut warned_no_recorder = false;
+    // The last joints each arm was actually sent (the robot's goal until the next one arrives).
+    let mut last_sent: [Option<[f64; 6]>; 2] = [None; 2];
     let wall = parts.clock.is_wall();
     loop {
         sched.wait(parts.clock.as_mut());
@@ -456,9 +469,15 @@ fn run_loop(
 
         let (commands, mut status) = core::step(&mut state, &input, &feedback, now);
 
+        // What the backend actually sent (it may clamp or refuse): that is the recorded action.
+        let mut sent = [None; 2];
         for side in Side::BOTH {
-            let c = &commands.arms[side.index()];
-            parts.robot.command_arm(side, &c.q);
+            let i = side.index();
+            let c = &commands.arms[i];
+            sent[i] = parts.robot.command_arm(side, &c.q);
+            if let Some(q) = sent[i] {
+                last_sent[i] = Some(q);
+            }
             parts.robot.command_gripper(side, c.gripper);
         }
         parts.robot.command_base(commands.base.v, commands.base.w);
@@ -501,10 +520,14 @@ fn run_loop(
                 let frames = parts.robot.latest_frames();
                 r.send(RecorderCommand::Frame(Box::new(tick_record(
                     &parts.arm,
-                    tick,
-                    now,
-                    &robot_state,
-                    &commands,
+                    TickInputs {
+                        tick,
+                        t: now,
+                        state: &robot_state,
+                        commands: &commands,
+                        sent: last_sent,
+                        robot_stale: feedback.robot_stale,
+                    },
                     frames,
                 ))));
             }
@@ -518,6 +541,7 @@ fn run_loop(
         }
         let ee_meas = [0, 1].map(|i| feedback.q_meas[i].map(|q| ee_of(&parts.arm, &q)));
         if let Some(o) = &mut parts.observer {
+            let contacts = parts.robot.contacts();
             let mut all = commands.clone();
             all.messages.extend(runtime_msgs.iter().cloned());
             o.on_tick(&TickView {
@@ -528,6 +552,8 @@ fn run_loop(
                 commands: &all,
                 robot: &robot_state,
                 ee_meas,
+                sent,
+                contacts: &contacts,
             });
         }
 
@@ -577,34 +603,45 @@ fn run_loop(
     }
 }
 
-/// One dataset frame: measured state (6 joints + normalised gripper per arm), velocities, efforts,
-/// the commanded action in the same layout, base command and odometry, and the latest camera frames.
-fn tick_record(
-    arm: &ArmModel,
+/// What one dataset frame is made of, besides the camera frames.
+struct TickInputs<'a> {
     tick: u64,
     t: f64,
-    s: &RobotState,
-    c: &Commands,
-    frames: Vec<Arc<CameraFrame>>,
-) -> TickRecord {
+    state: &'a RobotState,
+    commands: &'a Commands,
+    /// The joints each arm was last actually sent (`None`: nothing sent yet: the robot holds where it is).
+    sent: [Option<[f64; 6]>; 2],
+    robot_stale: bool,
+}
+
+/// One dataset frame: measured state (6 joints, wrapped into the joint ranges like the command, and the
+/// normalised gripper per arm), velocities, efforts, the action the robot was actually sent in the same
+/// layout, base command and odometry, whether the robot's state was stale, and the latest camera frames.
+fn tick_record(arm: &ArmModel, k: TickInputs, frames: Vec<Arc<CameraFrame>>) -> TickRecord {
     let g = &arm.gripper;
     let span = g.open - g.closed;
+    let (s, c) = (k.state, k.commands);
     let mut rec = TickRecord {
-        t,
-        tick,
+        t: k.t,
+        tick: k.tick,
         state: [0.0; 14],
         velocity: [0.0; 14],
         effort: [0.0; 14],
         action: [0.0; 14],
         base_cmd: [c.base.v as f32, c.base.w as f32],
         base_odom: s.base.map_or([0.0; 2], |b| [b.v as f32, b.w as f32]),
+        robot_stale: k.robot_stale,
         frames,
     };
     for i in 0..2 {
         let o = 7 * i;
-        if let Some(a) = s.arms[i] {
+        let measured = s.arms[i].map(|a| {
+            let w = arm.limits.wrap(&Vector6::from_column_slice(&a.q));
+            std::array::from_fn::<f64, 6, _>(|j| w[j])
+        });
+        if let (Some(a), Some(q)) = (s.arms[i], measured) {
             for j in 0..6 {
-                rec.state[o + j] = a.q[j] as f32;
+                rec.state[o + j] = q[j] as f32;
                 rec.velocity[o + j] = a.dq[j] as f32;
                 rec.effort[o + j] = a.effort[j] as f32;
             }
@@ -612,8 +649,9 @@ fn tick_record(
             rec.velocity[o + 6] = (a.gripper_dq / span) as f32;
             rec.effort[o + 6] = a.gripper_effort as f32;
         }
+        let action = k.sent[i].or(measured).unwrap_or(c.arms[i].q);
         for j in 0..6 {
-            rec.action[o + j] = c.arms[i].q[j] as f32;
+            rec.action[o + j] = action[j] as f32;
         }
         rec.action[o + 6] = g.normalise(c.arms[i].gripper) as f32;
     }
@@ -675,7 +713,7 @@ mod tests {
         fn health(&self, now: f64) -> Vec<StreamHealth> {
             self.inner.health(now)
         }
-        fn hold(&mut self) -> [Option<crate::teleop::ArmCommand>; 2] {
+        fn hold(&mut self) -> [Option<ArmCommand>; 2] {
             *self.holds.lock().unwrap() += 1;
             self.inner.hold()
         }
@@ -795,6 +833,115 @@ mod tests {
         let exit = h.join();
         assert_eq!(exit.reason, ExitReason::Quit);
         assert!(exit.stats.ticks >= 2);
+    }
+
+    /// A robot that reports its waist as a 2π representative, clamps or refuses commands, and whose
+    /// state goes stale for a while: what the dataset needs to be told the truth about.
+    struct Liar {
+        inner: SimRobot,
+        /// Per command_arm call (two per tick, left then right): what was "sent".
+        sent: Arc<Mutex<Vec<Option<[f64; 6]>>>>,
+        stale_from: f64,
+        stale_to: f64,
+    }
+    impl Robot for Liar {
+        fn name(&self) -> &str {
+            "liar"
+        }
+        fn cameras(&self) -> Vec<String> {
+            Vec::new()
+        }
+        fn poll(&mut self, now: f64) -> RobotState {
+            let mut s = self.inner.poll(now);
+            for a in s.arms.iter_mut().flatten() {
+                a.q[0] += 2.0 * std::f64::consts::PI;
+            }
+            s
+        }
+        fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]> {
+            let mut sent = self.sent.lock().unwrap();
+            // Every third call refused, the others clamped (waist offset) as a backend might.
+            let out = (sent.len() % 3 != 2).then(|| {
+                let mut c = *q;
+                c[0] += 0.01;
+                c
+            });
+            sent.push(out);
+            if let Some(c) = out {
+                self.inner.command_arm(side, &c);
+            }
+            out
+        }
+        fn command_gripper(&mut self, side: Side, g: f64) {
+            self.inner.command_gripper(side, g)
+        }
+        fn command_base(&mut self, v: f64, w: f64) {
+            self.inner.command_base(v, w)
+        }
+        fn latest_frames(&mut self) -> Vec<Arc<CameraFrame>> {
+            Vec::new()
+        }
+        fn health(&self, _now: f64) -> Vec<StreamHealth> {
+            Vec::new()
+        }
+        fn hold(&mut self) -> [Option<ArmCommand>; 2] {
+            self.inner.hold()
+        }
+        fn stale(&self, now: f64) -> Option<String> {
+            (now >= self.stale_from && now < self.stale_to).then(|| "silent".to_string())
+        }
+    }
+
+    #[test]
+    fn the_recorded_action_is_what_was_sent_state_is_wrapped_and_stale_ticks_are_marked() {
+        let rec = Recorded::default();
+        let sent = Arc::new(Mutex::new(Vec::new()));
+        let robot = Liar {
+            inner: SimRobot::new(ArmModel::vx300s(), CameraMode::Off),
+            sent: sent.clone(),
+            stale_from: 0.4,
+            stale_to: 0.6,
+        };
+        let mut p = parts(
+            Box::new(robot),
+            "{\"t\":0.1,\"press\":\"circle\"}\n{\"t\":0.2,\"release\":\"circle\"}\n\
+             {\"t\":0.2,\"axis\":\"left_y\",\"value\":1.0}\n{\"t\":0.9,\"press\":\"circle\"}\n\
+             {\"t\":1.0,\"end\":true}",
+        );
+        p.recorder = Some(Box::new(rec.clone()));
+        let exit = spawn(p).unwrap().join();
+        assert_eq!(exit.reason, ExitReason::InputEnded);
+        let sent = sent.lock().unwrap().clone();
+        let cmds = rec.0.lock().unwrap().clone();
+        let frames: Vec<&TickRecord> = cmds
+            .iter()
+            .filter_map(|c| match c {
+                RecorderCommand::Frame(f) => Some(&**f),
+                _ => None,
+            })
+            .collect();
+        assert!(frames.len() > 30, "{} frames", frames.len());
+        let mut refused_seen = false;
+        for f in &frames {
+            for side in 0..2 {
+                // The last joints actually sent up to this tick, as the robot's goal.
+                let last = (0..=2 * f.tick as usize + side)
+                    .rev()
+                    .step_by(2)
+                    .find_map(|k| sent[k])
+                    .unwrap();
+                refused_seen |= sent[2 * f.tick as usize + side].is_none();
+                for j in 0..6 {
+                    assert_eq!(f.action[7 * side + j], last[j] as f32, "tick {}", f.tick);
+                }
+                // The measured waist was reported as a 2π representative: recorded wrapped.
+                assert!(f.state[7 * side].abs() < 0.2, "{}", f.state[7 * side]);
+            }
+            let stale = f.t >= 0.4 && f.t < 0.6;
+            assert_eq!(f.robot_stale, stale, "t = {}", f.t);
+        }
+        assert!(refused_seen);
+        assert!(frames.iter().filter(|f| f.robot_stale).count() >= 9);
     }
 
     #[test]

@@ -17,11 +17,13 @@ pub struct TickRecord {
     pub state: [f32; 14],
     pub velocity: [f32; 14],
     pub effort: [f32; 14],
-    /// Commanded, same layout as `state`.
+    /// What the robot was actually sent (after any backend clamp or refusal), same layout as `state`.
     pub action: [f32; 14],
     /// Base command (linear m/s, angular rad/s) and measured odometry twist.
     pub base_cmd: [f32; 2],
     pub base_odom: [f32; 2],
+    /// The robot's measured state was stale on this tick (frozen `state`): the take is flagged.
+    pub robot_stale: bool,
     /// The latest frame of each camera, in `Robot::cameras()` order.
     pub frames: Vec<Arc<CameraFrame>>,
 }

@@ -3,7 +3,7 @@
 //! loop never touches the disk.
 
 use crate::runtime::control::{TickObserver, TickView};
-use crate::teleop::Side;
+use crate::teleop::{ArmCommand, Side};
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -21,6 +21,8 @@ struct ArmLine {
     gripper_meas: Option<f64>,
     fallback: bool,
     at_wall: bool,
+    /// The joints the backend actually commanded this tick (`null`: refused or not sent).
+    sent: Option<[f64; 6]>,
 }
 
 #[derive(Debug, Serialize)]
@@ -39,7 +41,7 @@ struct BaseLine {
 }
 
 #[derive(Debug, Serialize)]
-struct TickLine {
+struct TickLine<'a> {
     tick: u64,
     t: f64,
     selected: &'static str,
@@ -48,6 +50,8 @@ struct TickLine {
     base: BaseLine,
     input_stale: bool,
     recording: bool,
+    /// Contacts the simulator reports (`["left-right"]`, `[]` when none).
+    contact: &'a [String],
 }
 
 #[derive(Debug, Serialize)]
@@ -73,6 +77,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
             gripper_meas: v.robot.arms[i].map(|s| s.gripper),
             fallback: a.fallback_active,
             at_wall: a.at_wall,
+            sent: v.sent[i],
         }
     };
     let line = TickLine {
@@ -93,6 +98,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         },
         input_stale: v.status.input_stale,
         recording: v.status.recording,
+        contact: v.contacts,
     };
     let mut out = Vec::with_capacity(1 + v.commands.messages.len());
     // Serialising plain numbers, strings and bools cannot fail; non-finite floats become null.
@@ -113,6 +119,42 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         );
     }
     out
+}
+
+#[derive(Debug, Serialize)]
+struct HeldArm {
+    q: [f64; 6],
+    gripper: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct HeldArms {
+    left: Option<HeldArm>,
+    right: Option<HeldArm>,
+}
+
+#[derive(Debug, Serialize)]
+struct HoldLine {
+    t: f64,
+    hold: HeldArms,
+}
+
+/// The last line of every trace: what the exit hold commanded (`null` for an arm it could not hold).
+pub fn format_hold(t: f64, held: &[Option<ArmCommand>; 2]) -> String {
+    let arm = |i: usize| {
+        held[i].map(|c| HeldArm {
+            q: c.q,
+            gripper: c.gripper,
+        })
+    };
+    let line = HoldLine {
+        t,
+        hold: HeldArms {
+            left: arm(0),
+            right: arm(1),
+        },
+    };
+    serde_json::to_string(&line).unwrap_or_default()
 }
 
 /// Writes the trace file from its own thread.
@@ -152,6 +194,12 @@ impl TickObserver for TraceWriter {
         if let Some(tx) = &self.tx {
             // If the writer died its error is reported by `finish`.
             let _ = tx.send(format_tick(tick));
+        }
+    }
+
+    fn on_hold(&mut self, t: f64, held: &[Option<ArmCommand>; 2]) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(vec![format_hold(t, held)]);
         }
     }
 

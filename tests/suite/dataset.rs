@@ -56,6 +56,7 @@ fn tick(k: u64) -> TickRecord {
         action: s(3.0),
         base_cmd: [0.1 * (k % 7) as f32, -0.05],
         base_odom: [0.09 * (k % 7) as f32, -0.04],
+        robot_stale: false,
         frames: (0..3).map(|c| frame(c, k)).collect(),
     }
 }
@@ -526,4 +527,32 @@ fn console_and_review_share_one_notes_file() {
         notes.get(1).unwrap().rate_hz.is_some(),
         "the recorder's rate is kept"
     );
+}
+
+#[test]
+fn frames_recorded_while_the_robot_is_stale_are_marked_and_the_episode_flagged() {
+    use untether::dataset::sidecar::{EpisodeFlag, Sidecar};
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("stale");
+    let (mut rec, _) = Recorder::start(config(&dir, "stack the cups")).unwrap();
+    // Episode 0: frames 5..9 and 14 recorded while the robot was stale. Episode 1: all fresh.
+    rec.send(RecorderCommand::Start { task: "".into() });
+    for k in 0..20u64 {
+        let mut t = tick(k);
+        t.robot_stale = (5..9).contains(&k) || k == 14;
+        rec.send(RecorderCommand::Frame(Box::new(t)));
+    }
+    rec.send(RecorderCommand::Stop);
+    wait_saved(&rec, 1);
+    take(&mut rec, "", 100, 10);
+    wait_saved(&rec, 2);
+    rec.finish();
+    let notes = Sidecar::load(&dir).unwrap();
+    let e0 = notes.get(0).unwrap();
+    assert!(e0.flags.contains(&EpisodeFlag::RobotStale), "{e0:?}");
+    assert_eq!(e0.stale_frames, vec![[5, 9], [14, 15]]);
+    let e1 = notes.get(1).unwrap();
+    assert!(!e1.flags.contains(&EpisodeFlag::RobotStale) && e1.stale_frames.is_empty());
+    // The flagged dataset still loads with the real lerobot.
+    validate(&dir);
 }

@@ -12,6 +12,8 @@ struct Run {
     stderr: String,
     ticks: Vec<Value>,
     messages: Vec<(f64, String)>,
+    /// The exit hold line (`{"t":T,"hold":{...}}`), the trace's last.
+    hold: Option<Value>,
     raw: String,
 }
 
@@ -33,10 +35,19 @@ fn run_file(script: &Path, trace: &Path, extra: &[&str]) -> Run {
     let raw = std::fs::read_to_string(trace).unwrap_or_default();
     let mut ticks = Vec::new();
     let mut messages = Vec::new();
-    for l in raw.lines() {
+    let mut hold = None;
+    let lines: Vec<&str> = raw.lines().collect();
+    for (n, l) in lines.iter().enumerate() {
         let v: Value =
             serde_json::from_str(l).unwrap_or_else(|e| panic!("bad trace line {l}: {e}"));
-        if let Some(m) = v.get("message") {
+        if v.get("hold").is_some() {
+            assert_eq!(
+                n + 1,
+                lines.len(),
+                "the exit hold is not the last line: {l}"
+            );
+            hold = Some(v);
+        } else if let Some(m) = v.get("message") {
             messages.push((v["t"].as_f64().unwrap(), m.as_str().unwrap().to_string()));
         } else {
             ticks.push(v);
@@ -47,6 +58,7 @@ fn run_file(script: &Path, trace: &Path, extra: &[&str]) -> Run {
         stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
         ticks,
         messages,
+        hold,
         raw,
     }
 }
@@ -107,6 +119,17 @@ fn the_trace_has_one_documented_line_per_tick_and_the_session_ends_on_end() {
     assert_eq!(r.ticks[0]["selected"], "both");
     assert_eq!(r.ticks[r.ticks.len() - 1]["selected"], "right");
     assert_eq!(f(&r.ticks[0]["speed"]), 0.5);
+    // Every exit ends in one line saying what the exit hold commanded: the last commanded goals.
+    let hold = r.hold.as_ref().expect("no exit hold line");
+    let last = r.ticks.last().unwrap();
+    for side in ["left", "right"] {
+        assert_eq!(hold["hold"][side]["q"], arm(last, side)["q"], "{hold}");
+        assert_eq!(hold["hold"][side]["gripper"], arm(last, side)["gripper"]);
+        // The simulator sends every command as it is.
+        assert_eq!(arm(last, side)["sent"], arm(last, side)["q"]);
+    }
+    assert!(t_of(hold) >= t_of(last));
+    assert_eq!(last["contact"], serde_json::json!([]));
     // At rest at home, the measured EE is the home EE (SPEC: ≈ (0.2585, 0, 0.3060)).
     let ee = vec3(&arm(&r.ticks[0], "left")["ee"]);
     assert!((ee[0] - 0.2585).abs() < 1e-3 && ee[1].abs() < 1e-9 && (ee[2] - 0.306).abs() < 1e-3);
@@ -243,9 +266,28 @@ fn fallback_on_one_arm_while_the_other_keeps_moving() {
         .any(|(_, m)| m == "IK fallback: right arm moving back toward reachable zone"));
     // While the right arm fails it holds its last good joints: commanded joints never leave the limits
     // and the measured EE stays close to the commanded one.
+    let model = untether::kinematics::ArmModel::vx300s();
     for v in &r.ticks[push..] {
-        let e = vec3(&arm(v, "right")["ee"]);
-        assert!(e.iter().all(|x| x.is_finite()));
+        for side in ["left", "right"] {
+            let q = q6(&arm(v, side)["q"]);
+            let qv = nalgebra::Vector6::from_column_slice(&q);
+            assert!(
+                model.limits.within_buffered(&qv),
+                "{side} commanded {q:?} at t = {}",
+                t_of(v)
+            );
+            let t = model.fk(&qv);
+            let e = vec3(&arm(v, side)["ee"]);
+            let gap = ((e[0] - t[(0, 3)]).powi(2)
+                + (e[1] - t[(1, 3)]).powi(2)
+                + (e[2] - t[(2, 3)]).powi(2))
+            .sqrt();
+            assert!(
+                gap < 0.02,
+                "{side} measured EE {gap} m from the commanded one at t = {}",
+                t_of(v)
+            );
+        }
     }
 }
 
