@@ -640,8 +640,8 @@ fn tick_record(arm: &ArmModel, k: TickInputs, frames: Vec<Arc<CameraFrame>>) -> 
             std::array::from_fn::<f64, 6, _>(|j| w[j])
         });
         if let (Some(a), Some(q)) = (s.arms[i], measured) {
-            for j in 0..6 {
-                rec.state[o + j] = q[j] as f32;
+            for (j, qj) in q.iter().enumerate() {
+                rec.state[o + j] = *qj as f32;
                 rec.velocity[o + j] = a.dq[j] as f32;
                 rec.effort[o + j] = a.effort[j] as f32;
             }
@@ -650,8 +650,8 @@ fn tick_record(arm: &ArmModel, k: TickInputs, frames: Vec<Arc<CameraFrame>>) -> 
             rec.effort[o + 6] = a.gripper_effort as f32;
         }
         let action = k.sent[i].or(measured).unwrap_or(c.arms[i].q);
-        for j in 0..6 {
-            rec.action[o + j] = action[j] as f32;
+        for (slot, x) in rec.action[o..o + 6].iter_mut().zip(action) {
+            *slot = x as f32;
         }
         rec.action[o + 6] = g.normalise(c.arms[i].gripper) as f32;
     }
