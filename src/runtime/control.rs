@@ -931,8 +931,8 @@ mod tests {
                     .find_map(|k| sent[k])
                     .unwrap();
                 refused_seen |= sent[2 * f.tick as usize + side].is_none();
-                for j in 0..6 {
-                    assert_eq!(f.action[7 * side + j], last[j] as f32, "tick {}", f.tick);
+                for (j, x) in last.iter().enumerate() {
+                    assert_eq!(f.action[7 * side + j], *x as f32, "tick {}", f.tick);
                 }
                 // The measured waist was reported as a 2π representative: recorded wrapped.
                 assert!(f.state[7 * side].abs() < 0.2, "{}", f.state[7 * side]);
