@@ -29,10 +29,6 @@ use std::time::{Duration, Instant};
 
 /// Operator messages kept for the console.
 pub const MESSAGE_LOG_LEN: usize = 300;
-/// Measured arm state older than this (s) counts as a stale robot: the core holds everything.
-pub const ROBOT_STALE_S: f64 = 0.2;
-/// How long `spawn` waits for the robot to report both arms before giving up (s).
-pub const FIRST_STATE_TIMEOUT_S: f64 = 5.0;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RuntimeError {
@@ -379,7 +375,7 @@ fn first_state(parts: &mut RuntimeParts) -> Result<RobotState, RuntimeError> {
             return Ok(s);
         }
         let waited_s = started.elapsed().as_secs_f64();
-        if waited_s > FIRST_STATE_TIMEOUT_S {
+        if waited_s > parts.cfg.safety.first_state_timeout_s {
             return Err(RuntimeError::NoArmState {
                 robot: parts.robot.name().to_string(),
                 waited_s,
@@ -445,7 +441,7 @@ fn run_loop(
             robot_stale: robot_state
                 .arms
                 .iter()
-                .any(|a| a.is_none_or(|a| now - a.stamp > ROBOT_STALE_S))
+                .any(|a| a.is_none_or(|a| now - a.stamp > parts.cfg.safety.robot_stale_s))
                 || parts.robot.stale(now).is_some(),
         };
         let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();

@@ -47,11 +47,20 @@ fn default_max_joint_speed() -> f64 {
 pub struct SafetyConfig {
     /// The commanded joints never lead the measured ones by more than this (rad, any joint).
     pub max_lead_rad: f64,
+    /// Measured arm state older than this (s) makes the robot stale: arms hold, base zero. (A backend
+    /// may also report stale on its own, e.g. ROS's `safety.stale_after_s`; either one holds.)
+    pub robot_stale_s: f64,
+    /// At start-up, wait this long (s) for both arms' first state before giving up.
+    pub first_state_timeout_s: f64,
 }
 
 impl Default for SafetyConfig {
     fn default() -> Self {
-        SafetyConfig { max_lead_rad: 0.2 }
+        SafetyConfig {
+            max_lead_rad: 0.2,
+            robot_stale_s: 0.2,
+            first_state_timeout_s: 5.0,
+        }
     }
 }
 

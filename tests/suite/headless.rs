@@ -7,17 +7,17 @@ use crate::support::{untether_cmd, Script};
 use serde_json::Value;
 use std::path::Path;
 
-struct Run {
-    code: Option<i32>,
-    stderr: String,
-    ticks: Vec<Value>,
-    messages: Vec<(f64, String)>,
+pub(crate) struct Run {
+    pub code: Option<i32>,
+    pub stderr: String,
+    pub ticks: Vec<Value>,
+    pub messages: Vec<(f64, String)>,
     /// The exit hold line (`{"t":T,"hold":{...}}`), the trace's last.
-    hold: Option<Value>,
-    raw: String,
+    pub hold: Option<Value>,
+    pub raw: String,
 }
 
-fn run_script(script: &Script, extra: &[&str]) -> Run {
+pub(crate) fn run_script(script: &Script, extra: &[&str]) -> Run {
     let dir = tempfile::tempdir().unwrap();
     let script = script.write(&dir.path().join("s.jsonl"));
     run_file(&script, &dir.path().join("t.jsonl"), extra)
@@ -63,24 +63,24 @@ fn run_file(script: &Path, trace: &Path, extra: &[&str]) -> Run {
     }
 }
 
-fn f(v: &Value) -> f64 {
+pub(crate) fn f(v: &Value) -> f64 {
     v.as_f64().unwrap()
 }
-fn vec3(v: &Value) -> [f64; 3] {
+pub(crate) fn vec3(v: &Value) -> [f64; 3] {
     let a = v.as_array().unwrap();
     [f(&a[0]), f(&a[1]), f(&a[2])]
 }
-fn q6(v: &Value) -> Vec<f64> {
+pub(crate) fn q6(v: &Value) -> Vec<f64> {
     v.as_array().unwrap().iter().map(f).collect()
 }
-fn t_of(v: &Value) -> f64 {
+pub(crate) fn t_of(v: &Value) -> f64 {
     f(&v["t"])
 }
-fn arm<'a>(tick: &'a Value, side: &str) -> &'a Value {
+pub(crate) fn arm<'a>(tick: &'a Value, side: &str) -> &'a Value {
     &tick["arms"][side]
 }
 /// The first tick at or after time t.
-fn at(run: &Run, t: f64) -> usize {
+pub(crate) fn at(run: &Run, t: f64) -> usize {
     run.ticks
         .iter()
         .position(|v| t_of(v) >= t - 1e-9)
