@@ -12,6 +12,9 @@ use crate::teleop::config::WorkspaceConfig;
 use crate::teleop::{CoreAction, TeleopConfig};
 use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
+/// The task text's length limit in the edit overlay (characters).
+const TASK_MAX_CHARS: usize = 200;
+
 /// A destructive action waiting for a yes (gitui's `ConfirmAction`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ConfirmAction {
@@ -131,6 +134,22 @@ impl Console {
         }
         let repeat = ev.kind == KeyEventKind::Repeat;
         let key = Key::from_event(&ev);
+        if self.overlay != Overlay::None && !repeat {
+            if let Some(effects) = self.always_on(&key, snap) {
+                // The stop key may be a character (Space): it still types into the task text.
+                let plain = !ev
+                    .modifiers
+                    .intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
+                if let (Overlay::EditTask(text), KeyCode::Char(c), true) =
+                    (&mut self.overlay, ev.code, plain)
+                {
+                    if text.chars().count() < TASK_MAX_CHARS {
+                        text.push(c);
+                    }
+                }
+                return effects;
+            }
+        }
         match self.overlay.clone() {
             Overlay::Help { scroll } => {
                 match self.lookup(&[Context::Record, Context::Teleop, Context::Confirm], &key) {
@@ -201,7 +220,7 @@ impl Console {
                     .intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
                 match ev.code {
                     KeyCode::Char(c) if plain => {
-                        if text.chars().count() < 200 {
+                        if text.chars().count() < TASK_MAX_CHARS {
                             text.push(c);
                         }
                         self.overlay = Overlay::EditTask(text);
@@ -241,6 +260,28 @@ impl Console {
                 };
                 self.run(action, ev.code, repeat, snap)
             }
+        }
+    }
+
+    /// Keys that work over every overlay, as on the main screen: the `[teleop]` stop key reaches the
+    /// core, and a Ctrl quit key (`<C-c>`: raw mode turns it into a key, not SIGINT) quits; in the
+    /// quit-while-recording question it answers yes. None for any other key.
+    fn always_on(&mut self, key: &Key, snap: &ConsoleSnapshot) -> Option<Vec<Effect>> {
+        match self.keymap.lookup(Context::Teleop, key).map(|b| b.run)? {
+            Action::Core(CoreAction::Hold) => Some(vec![Effect::Core(CoreAction::Hold)]),
+            Action::Quit if key.ctrl => {
+                let asked = matches!(
+                    self.overlay,
+                    Overlay::Confirm(ConfirmAction::QuitWhileRecording)
+                );
+                self.overlay = Overlay::None;
+                Some(if asked {
+                    vec![Effect::ReleaseAll, Effect::Quit]
+                } else {
+                    self.quit(snap)
+                })
+            }
+            _ => None,
         }
     }
 

@@ -670,6 +670,53 @@ mod screens {
         assert!(key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL).contains(&Effect::Quit));
     }
 
+    /// Review C7: raw mode turns Ctrl-C into a key, so every overlay must still quit on it, and the
+    /// stop key must still reach the core (the pad may be driving while the operator types).
+    #[test]
+    fn ctrl_c_and_stop_work_in_the_task_editor_and_the_quit_question() {
+        use untether::teleop::CoreAction;
+        use untether::ui::Overlay;
+        let mut c = console(&Theme::dark());
+        let s = idle();
+        key(&mut c, &s, KeyCode::Char('E'), KeyModifiers::SHIFT);
+        assert!(matches!(c.overlay, Overlay::EditTask(_)));
+        let before = match &c.overlay {
+            Overlay::EditTask(t) => t.clone(),
+            o => panic!("{o:?}"),
+        };
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char(' '), KeyModifiers::NONE),
+            vec![Effect::Core(CoreAction::Hold)],
+            "Space stops in the task editor"
+        );
+        key(&mut c, &s, KeyCode::Char('x'), KeyModifiers::NONE);
+        assert_eq!(
+            c.overlay,
+            Overlay::EditTask(format!("{before} x")),
+            "and still types a space"
+        );
+        let e = key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(e.contains(&Effect::Quit), "{e:?}");
+        assert_eq!(c.overlay, Overlay::None);
+
+        // While recording, Ctrl-C asks; in the question Space stops and Ctrl-C again quits.
+        let mut c = console(&Theme::dark());
+        let rec = busy();
+        key(&mut c, &rec, KeyCode::Char('E'), KeyModifiers::SHIFT);
+        let e = key(&mut c, &rec, KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(!e.contains(&Effect::Quit));
+        assert!(matches!(c.overlay, Overlay::Confirm(_)));
+        assert_eq!(
+            key(&mut c, &rec, KeyCode::Char(' '), KeyModifiers::NONE),
+            vec![Effect::Core(CoreAction::Hold)],
+            "Space stops in the quit question"
+        );
+        assert!(matches!(c.overlay, Overlay::Confirm(_)), "and keeps asking");
+        let e = key(&mut c, &rec, KeyCode::Char('c'), KeyModifiers::CONTROL);
+        assert!(e.contains(&Effect::Quit), "{e:?}");
+        assert_eq!(c.overlay, Overlay::None);
+    }
+
     #[test]
     fn keys_become_holds_core_actions_and_releases() {
         use untether::input::keyboard::HoldAction;
