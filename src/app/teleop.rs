@@ -36,7 +36,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let dir = crate::config::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let remap = PadRemap::from_keymap(&keymap.value);
+    let remap = PadRemap::from_keymap(&keymap.value, cfg.input.deadzone);
     let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
@@ -212,7 +212,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         RobotKind::Ros2 => {
             let dir = crate::config::config_dir();
             let keymap = crate::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
-            PadRemap::from_keymap(&keymap.value)
+            PadRemap::from_keymap(&keymap.value, cfg.input.deadzone)
         }
     };
     // A real robot lives on the wall clock: --robot ros2 implies --realtime.

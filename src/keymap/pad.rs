@@ -23,14 +23,19 @@ enum Target {
 #[derive(Debug, Clone, PartialEq)]
 pub struct PadRemap {
     bindings: Vec<(PadControl, Target)>,
+    /// An axis binding acts only beyond this raw deflection (the teleop `input.deadzone`): below it
+    /// the axis reads 0 and its `with` button is not held, so resting stick noise can neither hold
+    /// the deadman nor switch the left stick to pitch/yaw (review C6).
+    axis_threshold: f64,
 }
 
 /// A stick counts as "pressed" for a button-type target beyond this deflection.
 const AXIS_AS_BUTTON: f64 = 0.5;
 
 impl PadRemap {
-    /// From a resolved keymap; an empty `[gamepad]` section means identity (None).
-    pub fn from_keymap(k: &Keymap) -> Option<PadRemap> {
+    /// From a resolved keymap; an empty `[gamepad]` section means identity (None). `deadzone`: the
+    /// teleop `input.deadzone`, below which an axis binding does nothing.
+    pub fn from_keymap(k: &Keymap, deadzone: f64) -> Option<PadRemap> {
         let bindings: Vec<(PadControl, Target)> = k
             .section(Context::Gamepad)
             .iter()
@@ -44,7 +49,10 @@ impl PadRemap {
                 Some((on, t))
             })
             .collect();
-        (!bindings.is_empty()).then_some(PadRemap { bindings })
+        (!bindings.is_empty()).then_some(PadRemap {
+            bindings,
+            axis_threshold: deadzone,
+        })
     }
 
     /// The virtual pad for this physical state.
@@ -70,6 +78,11 @@ impl PadRemap {
                     }
                 }
                 Target::Axis { axis, value, with } => {
+                    // Inside the deadzone the core would read 0 anyway; here it also keeps the
+                    // `with` button from latching on noise.
+                    if !(v.abs() > self.axis_threshold) {
+                        continue;
+                    }
                     let x = (v * value).clamp(-1.0, 1.0);
                     let slot = &mut out.axes[axis.index()];
                     if x.abs() > slot.abs() {
@@ -88,10 +101,45 @@ impl PadRemap {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::teleop::TeleopConfig;
+
+    const DZ: f64 = 0.15;
+
+    #[test]
+    fn a_with_binding_latches_its_button_only_beyond_the_deadzone() {
+        // The keymap parser refuses `with` in [gamepad] today; the remap must still be safe if a
+        // binding with it is ever built (review C6: noise held the deadman).
+        let dz = TeleopConfig::default().input.deadzone;
+        let r = PadRemap {
+            bindings: vec![(
+                PadControl::Axis(Axis::RightY),
+                Target::Axis {
+                    axis: Axis::RightY,
+                    value: 1.0,
+                    with: Some(Button::L2),
+                },
+            )],
+            axis_threshold: dz,
+        };
+        let mut phys = PadState::default();
+        for noise in [0.004, -0.03, dz] {
+            phys.axes[Axis::RightY.index()] = noise;
+            let v = r.apply(&phys);
+            assert!(
+                !v.held(Button::L2),
+                "resting noise {noise} holds the deadman"
+            );
+            assert_eq!(v.axis(Axis::RightY), 0.0);
+        }
+        phys.axes[Axis::RightY.index()] = -0.4;
+        let v = r.apply(&phys);
+        assert!(v.held(Button::L2));
+        assert_eq!(v.axis(Axis::RightY), -0.4);
+    }
 
     #[test]
     fn default_keymap_is_the_identity_on_used_controls() {
-        let r = PadRemap::from_keymap(&Keymap::default_keymap()).expect("a [gamepad] section");
+        let r = PadRemap::from_keymap(&Keymap::default_keymap(), DZ).expect("a [gamepad] section");
         let mut phys = PadState {
             axes: [0.3, -0.7, 1.0, -0.2],
             ..PadState::default()
@@ -120,7 +168,7 @@ keymap = [
 ]
 "#;
         let k = Keymap::parse("user.toml", text, Some(&Keymap::default_keymap())).unwrap();
-        let r = PadRemap::from_keymap(&k).unwrap();
+        let r = PadRemap::from_keymap(&k, DZ).unwrap();
         let mut phys = PadState::default();
         phys.buttons.set(Button::Cross, true);
         phys.buttons.set(Button::R3, true);
