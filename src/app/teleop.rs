@@ -25,7 +25,7 @@ pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
 /// Config errors in files named on the command line stop here, before the terminal is touched; broken
 /// files in the default location are shown in the console, which then runs on the defaults.
 pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
-    use crate::input::keyboard::{HoldWindows, KeyboardDevice};
+    use crate::input::keyboard::KeyboardDevice;
     use crate::keymap;
     use crate::ui::{run, theme, Console};
     if args.script.is_some() {
@@ -39,7 +39,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let remap = PadRemap::from_keymap(&keymap.value, cfg.input.deadzone);
     let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
-    let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
+    let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
     parts.devices.push(Box::new(device));
     // A gamepad on this machine (none in containers: its status says "no gamepad").

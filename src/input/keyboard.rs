@@ -5,7 +5,9 @@
 //!
 //! Hold-to-move works two ways (SPEC §7):
 //! - key release events (terminals with the kitty keyboard protocol): a key is held from press to
-//!   release, and in any case no longer than `release_silence_s` after its last press/repeat event;
+//!   release, and in any case no longer than `release_silence_s` after its press, or
+//!   `repeated_silence_s` after its last repeat once the terminal has repeated it (a stalled link
+//!   stops the repeats, and the release may never come);
 //! - auto-repeat hold (tmux, GNOME Terminal, xterm, plain SSH): a first press holds `first_hold_s`
 //!   (longer than the autorepeat delay); once repeats arrive the key stays held while the gaps between
 //!   them stay under `repeat_gap_s`. A lone tap therefore moves for `first_hold_s`.
@@ -36,29 +38,8 @@ impl KeyMode {
     }
 }
 
-/// The windows of the hold logic (s).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HoldWindows {
-    /// Auto-repeat mode: a first press counts as held this long.
-    pub first_hold_s: f64,
-    /// Auto-repeat mode: once repeating, held while gaps between repeats stay below this.
-    pub repeat_gap_s: f64,
-    /// Release mode: a key with no event for this long counts as released (lost release event).
-    pub release_silence_s: f64,
-    /// The feeder (UI thread) must have shown life within this window for the device to vouch.
-    pub feeder_timeout_s: f64,
-}
-
-impl Default for HoldWindows {
-    fn default() -> Self {
-        HoldWindows {
-            first_hold_s: 0.6,
-            repeat_gap_s: 0.12,
-            release_silence_s: 1.0,
-            feeder_timeout_s: 0.25,
-        }
-    }
-}
+/// The windows of the hold logic live in the keymap's `[hold]` table.
+pub use crate::keymap::HoldWindows;
 
 /// What a held key does to the virtual pad.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -87,6 +68,8 @@ struct HeldKey {
     hold: HoldAction,
     pressed: f64,
     until: f64,
+    /// The terminal has sent a repeat event for this key (release-event terminals).
+    repeated: bool,
 }
 
 /// Pure hold logic: which keys count as held at a given time.
@@ -115,12 +98,13 @@ impl HoldTracker {
         match self.keys.iter_mut().find(|k| k.code == id) {
             Some(k) => {
                 k.hold = hold;
-                k.until = Self::refreshed_until(mode, &w, k.pressed, now);
+                k.until = Self::refreshed_until(mode, &w, k, now);
             }
             None => self.keys.push(HeldKey {
                 code: id,
                 hold,
                 pressed: now,
+                repeated: false,
                 until: now
                     + match mode {
                         KeyMode::ReleaseEvents => w.release_silence_s,
@@ -130,19 +114,23 @@ impl HoldTracker {
         }
     }
 
-    fn refreshed_until(mode: KeyMode, w: &HoldWindows, pressed: f64, now: f64) -> f64 {
+    fn refreshed_until(mode: KeyMode, w: &HoldWindows, k: &HeldKey, now: f64) -> f64 {
         match mode {
+            KeyMode::ReleaseEvents if k.repeated => now + w.repeated_silence_s,
             KeyMode::ReleaseEvents => now + w.release_silence_s,
-            KeyMode::AutoRepeat => (pressed + w.first_hold_s).max(now + w.repeat_gap_s),
+            KeyMode::AutoRepeat => (k.pressed + w.first_hold_s).max(now + w.repeat_gap_s),
         }
     }
 
-    /// An explicit repeat event (release-event terminals report these while a key is held).
+    /// An explicit repeat event (release-event terminals report these while a key is held). From
+    /// the first one on, the key's silence window is `repeated_silence_s`.
     pub fn repeat(&mut self, code: KeyCode, now: f64) {
         let id = key_id(code);
         let (mode, w) = (self.mode, self.windows);
+        self.keys.retain(|k| k.until > now);
         if let Some(k) = self.keys.iter_mut().find(|k| k.code == id) {
-            k.until = Self::refreshed_until(mode, &w, k.pressed, now);
+            k.repeated = true;
+            k.until = Self::refreshed_until(mode, &w, k, now);
         }
     }
 
@@ -407,11 +395,12 @@ mod tests {
     fn release_mode_holds_until_release() {
         let mut t = HoldTracker::new(KeyMode::ReleaseEvents, HoldWindows::default());
         t.press(W, FWD, 0.0);
-        t.repeat(W, 0.5);
-        t.repeat(W, 1.2);
-        assert_eq!(fwd(&mut t, 1.3), 1.0);
+        assert_eq!(fwd(&mut t, 0.9), 1.0, "no repeats yet: the long window");
+        t.repeat(W, 0.95);
+        t.repeat(W, 1.05);
+        assert_eq!(fwd(&mut t, 1.1), 1.0);
         t.release(KeyCode::Char('W'));
-        assert_eq!(fwd(&mut t, 1.3), 0.0, "release matches case-insensitively");
+        assert_eq!(fwd(&mut t, 1.1), 0.0, "release matches case-insensitively");
     }
 
     #[test]
@@ -420,6 +409,58 @@ mod tests {
         t.press(W, FWD, 0.0);
         assert_eq!(fwd(&mut t, 0.99), 1.0);
         assert_eq!(fwd(&mut t, 1.01), 0.0);
+    }
+
+    /// Review A11: over a stalled SSH link a release-event terminal sends nothing at all. A key that
+    /// has been repeating is released `repeated_silence_s` after its last repeat, not 1 s later.
+    #[test]
+    fn release_mode_a_repeating_key_is_released_soon_after_its_repeats_stop() {
+        let w = HoldWindows::default();
+        let base = HoldAction::Axis {
+            axis: Axis::RightY,
+            value: 1.0,
+            with: Some(Button::L2),
+        };
+        let mut t = HoldTracker::new(KeyMode::ReleaseEvents, w);
+        t.press(KeyCode::Up, base, 0.0);
+        // Before the first repeat (the terminal's autorepeat delay) the long window holds.
+        assert!(t.pad(0.45).held(Button::L2));
+        let mut now = 0.5;
+        while now < 2.0 {
+            t.repeat(KeyCode::Up, now);
+            assert!(t.pad(now + 0.03).held(Button::L2), "held at {now}");
+            now += 0.033;
+        }
+        let last = now - 0.033;
+        let pad = t.pad(last + w.repeated_silence_s - 0.005);
+        assert!(pad.held(Button::L2) && pad.axes[Axis::RightY.index()] == 1.0);
+        let pad = t.pad(last + w.repeated_silence_s + 0.005);
+        assert!(
+            !pad.held(Button::L2) && pad.axes == [0.0; 4],
+            "the deadman key is released {} s after its last repeat",
+            w.repeated_silence_s
+        );
+        // The window comes from the config, not from the code.
+        let w = HoldWindows {
+            repeated_silence_s: 0.3,
+            ..w
+        };
+        let mut t = HoldTracker::new(KeyMode::ReleaseEvents, w);
+        t.press(W, FWD, 0.0);
+        t.repeat(W, 0.5);
+        assert_eq!(fwd(&mut t, 0.79), 1.0);
+        assert_eq!(fwd(&mut t, 0.81), 0.0);
+    }
+
+    #[test]
+    fn release_mode_a_new_press_of_a_repeated_key_keeps_the_short_window() {
+        let w = HoldWindows::default();
+        let mut t = HoldTracker::new(KeyMode::ReleaseEvents, w);
+        t.press(W, FWD, 0.0);
+        t.repeat(W, 0.5);
+        t.press(W, FWD, 0.6); // the release got lost and the key went down again
+        assert_eq!(fwd(&mut t, 0.6 + w.repeated_silence_s - 0.005), 1.0);
+        assert_eq!(fwd(&mut t, 0.6 + w.repeated_silence_s + 0.005), 0.0);
     }
 
     #[test]

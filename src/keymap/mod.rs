@@ -90,10 +90,147 @@ pub struct Binding {
     pub desc: String,
 }
 
-/// The resolved keymap: bindings per context, in file order (the help lists them in this order).
+/// The resolved keymap: bindings per context, in file order (the help lists them in this order), and
+/// the keyboard's hold windows.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Keymap {
     sections: Vec<(Context, Vec<Binding>)>,
+    pub hold: HoldWindows,
+}
+
+/// How the keyboard turns key events into holds (s): the keymap's `[hold]` table (SPEC §7).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoldWindows {
+    /// Auto-repeat mode: a first press counts as held this long (longer than the autorepeat delay).
+    pub first_hold_s: f64,
+    /// Auto-repeat mode: once repeating, held while gaps between repeats stay below this.
+    pub repeat_gap_s: f64,
+    /// Release mode: a key with no event for this long counts as released (lost release event).
+    pub release_silence_s: f64,
+    /// Release mode, once the terminal has sent repeats for a key: it counts as released after this
+    /// long without a repeat or release (a stalled SSH link stops the repeats; SPEC §2's 150 ms).
+    pub repeated_silence_s: f64,
+    /// The feeder (UI thread) must have shown life within this window for the device to vouch.
+    pub feeder_timeout_s: f64,
+}
+
+impl HoldWindows {
+    /// Nothing holds and the keyboard never vouches: only for a broken embedded keymap, which a unit
+    /// test forbids.
+    const INERT: HoldWindows = HoldWindows {
+        first_hold_s: 0.0,
+        repeat_gap_s: 0.0,
+        release_silence_s: 0.0,
+        repeated_silence_s: 0.0,
+        feeder_timeout_s: 0.0,
+    };
+}
+
+impl Default for HoldWindows {
+    /// The shipped `[hold]` table (keymaps/default.toml).
+    fn default() -> Self {
+        Keymap::default_keymap().hold
+    }
+}
+
+/// The longest any hold window may be (s): a longer one would keep a key "held" after a lost
+/// release or a dead link for longer than any terminal's autorepeat delay needs.
+const HOLD_WINDOW_MAX_S: f64 = 1.0;
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawHold {
+    first_hold_s: Option<Spanned<f64>>,
+    repeat_gap_s: Option<Spanned<f64>>,
+    release_silence_s: Option<Spanned<f64>>,
+    repeated_silence_s: Option<Spanned<f64>>,
+    feeder_timeout_s: Option<Spanned<f64>>,
+}
+
+impl RawHold {
+    /// Layer over `base` (None: every key must be given) and check each value.
+    fn resolve(
+        &self,
+        path: &str,
+        text: &str,
+        base: Option<HoldWindows>,
+    ) -> Result<HoldWindows, ConfigError> {
+        let pick = |name: &str,
+                    raw: &Option<Spanned<f64>>,
+                    base: Option<f64>|
+         -> Result<f64, ConfigError> {
+            match (raw, base) {
+                (Some(v), _) => {
+                    let x = *v.get_ref();
+                    if x.is_finite() && x > 0.0 && x <= HOLD_WINDOW_MAX_S {
+                        Ok(x)
+                    } else {
+                        Err(at(
+                            path,
+                            text,
+                            v.span(),
+                            format!("[hold] {name} = {x}: must be in (0, {HOLD_WINDOW_MAX_S}] s"),
+                            "use a small positive number of seconds; keymaps/default.toml has the defaults"
+                                .into(),
+                        ))
+                    }
+                }
+                (None, Some(b)) => Ok(b),
+                (None, None) => Err(ConfigError::at(
+                    path,
+                    text,
+                    0,
+                    format!("[hold] {name} is missing"),
+                    format!("add {name} = <seconds> to the [hold] table"),
+                )),
+            }
+        };
+        let w = HoldWindows {
+            first_hold_s: pick(
+                "first_hold_s",
+                &self.first_hold_s,
+                base.map(|b| b.first_hold_s),
+            )?,
+            repeat_gap_s: pick(
+                "repeat_gap_s",
+                &self.repeat_gap_s,
+                base.map(|b| b.repeat_gap_s),
+            )?,
+            release_silence_s: pick(
+                "release_silence_s",
+                &self.release_silence_s,
+                base.map(|b| b.release_silence_s),
+            )?,
+            repeated_silence_s: pick(
+                "repeated_silence_s",
+                &self.repeated_silence_s,
+                base.map(|b| b.repeated_silence_s),
+            )?,
+            feeder_timeout_s: pick(
+                "feeder_timeout_s",
+                &self.feeder_timeout_s,
+                base.map(|b| b.feeder_timeout_s),
+            )?,
+        };
+        if w.repeated_silence_s > w.release_silence_s {
+            let span = self
+                .repeated_silence_s
+                .as_ref()
+                .map_or(0, |v| v.span().start);
+            return Err(ConfigError::at(
+                path,
+                text,
+                span,
+                format!(
+                    "[hold] repeated_silence_s = {} is longer than release_silence_s = {}",
+                    w.repeated_silence_s, w.release_silence_s
+                ),
+                "a key that is repeating must time out sooner, not later: lower repeated_silence_s"
+                    .into(),
+            ));
+        }
+        Ok(w)
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -122,6 +259,7 @@ struct RawKeymap {
     review: Option<RawSection>,
     confirm: Option<RawSection>,
     gamepad: Option<RawSection>,
+    hold: Option<RawHold>,
 }
 
 impl RawKeymap {
@@ -138,7 +276,9 @@ impl RawKeymap {
 
 fn keymap_fix(message: &str) -> String {
     if message.contains("unknown field") && message.contains("`teleop`") {
-        "sections are [teleop], [record], [review], [confirm] and [gamepad]".into()
+        "sections are [teleop], [record], [review], [confirm], [gamepad] and [hold]".into()
+    } else if message.contains("unknown field") && message.contains("`first_hold_s`") {
+        "[hold] holds first_hold_s, repeat_gap_s, release_silence_s, repeated_silence_s and feeder_timeout_s".into()
     } else if message.contains("unknown field") && message.contains("`replace`") {
         "a section holds only keymap = [ … ] and optionally replace = true".into()
     } else if message.contains("unknown field") || message.contains("missing field") {
@@ -264,6 +404,7 @@ impl Keymap {
             // Only reachable if the shipped file were broken; a unit test forbids that.
             Err(_) => Keymap {
                 sections: Vec::new(),
+                hold: HoldWindows::INERT,
             },
         }
     }
@@ -311,7 +452,11 @@ impl Keymap {
             bindings.retain(|b| b.run != Action::Noop);
             sections.push((ctx, bindings));
         }
-        Ok(Keymap { sections })
+        let hold = raw
+            .hold
+            .unwrap_or_default()
+            .resolve(path, text, base.map(|b| b.hold))?;
+        Ok(Keymap { sections, hold })
     }
 
     pub fn section(&self, ctx: Context) -> &[Binding] {
@@ -509,6 +654,40 @@ keymap = [
         assert!(s.starts_with("u.toml:3:"), "{s}");
         assert!(s.contains("unknown action \"fly\""), "{s}");
         assert!(s.contains("fix: write one of"), "{s}");
+    }
+
+    #[test]
+    fn hold_windows_layer_and_are_checked() {
+        let base = Keymap::default_keymap();
+        assert_eq!(base.hold, HoldWindows::default());
+        assert!(base.hold.repeated_silence_s < base.hold.release_silence_s);
+        let km = Keymap::parse("u.toml", "[hold]\nfirst_hold_s = 0.7\n", Some(&base)).unwrap();
+        assert_eq!(km.hold.first_hold_s, 0.7);
+        assert_eq!(km.hold.release_silence_s, base.hold.release_silence_s);
+        for (bad, says) in [
+            (
+                "[hold]\nrepeated_silence_s = 0.0\n",
+                "repeated_silence_s = 0",
+            ),
+            (
+                "[hold]\nrelease_silence_s = 30.0\n",
+                "release_silence_s = 30",
+            ),
+            (
+                "[hold]\nrepeated_silence_s = 0.9\nrelease_silence_s = 0.5\n",
+                "longer than",
+            ),
+            ("[hold]\nrelease_silence = 0.5\n", "unknown field"),
+        ] {
+            let e = Keymap::parse("u.toml", bad, Some(&base))
+                .unwrap_err()
+                .to_string();
+            assert!(e.starts_with("u.toml:") && e.contains(says), "{bad}: {e}");
+        }
+        let e = Keymap::parse("alone.toml", "[hold]\nfirst_hold_s = 0.6\n", None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("repeat_gap_s is missing"), "{e}");
     }
 
     #[test]

@@ -8,8 +8,8 @@ use super::view;
 use crate::input::keyboard::{KeyMode, KeyboardFeeder};
 use crate::runtime::{LoopCommand, RecorderCommand, RuntimeHandle};
 use crossterm::event::{
-    self, Event, KeyboardEnhancementFlags, PopKeyboardEnhancementFlags,
-    PushKeyboardEnhancementFlags,
+    self, DisableFocusChange, EnableFocusChange, Event, KeyboardEnhancementFlags,
+    PopKeyboardEnhancementFlags, PushKeyboardEnhancementFlags,
 };
 use crossterm::terminal::{self, EnterAlternateScreen, LeaveAlternateScreen};
 use crossterm::{cursor, execute};
@@ -25,12 +25,16 @@ pub const FRAME: Duration = Duration::from_millis(33);
 pub const QUIT_WAIT: Duration = Duration::from_secs(5);
 
 static ENHANCED: AtomicBool = AtomicBool::new(false);
+static FOCUS_EVENTS: AtomicBool = AtomicBool::new(false);
 
 /// Put the terminal back as it was. Safe to call more than once and from the panic hook.
 pub fn restore_terminal() {
     let mut out = io::stdout();
     if ENHANCED.swap(false, Ordering::SeqCst) {
         let _ = execute!(out, PopKeyboardEnhancementFlags);
+    }
+    if FOCUS_EVENTS.swap(false, Ordering::SeqCst) {
+        let _ = execute!(out, DisableFocusChange);
     }
     let _ = execute!(out, LeaveAlternateScreen, cursor::Show);
     let _ = terminal::disable_raw_mode();
@@ -43,8 +47,8 @@ pub struct TerminalGuard {
 }
 
 impl TerminalGuard {
-    /// Raw mode, alternate screen, key release events where the terminal offers them, a panic hook that
-    /// restores the terminal before the panic message prints.
+    /// Raw mode, alternate screen, key release events where the terminal offers them, focus reports,
+    /// a panic hook that restores the terminal before the panic message prints.
     pub fn enter() -> io::Result<TerminalGuard> {
         let previous = std::panic::take_hook();
         std::panic::set_hook(Box::new(move |info| {
@@ -66,6 +70,10 @@ impl TerminalGuard {
             )?;
             ENHANCED.store(true, Ordering::SeqCst);
         }
+        // Focus reports: leaving the terminal (alt-tab, another tmux pane) releases every held key,
+        // since a release-event terminal may never send the release (review A11).
+        execute!(out, EnableFocusChange)?;
+        FOCUS_EVENTS.store(true, Ordering::SeqCst);
         let terminal = Terminal::new(CrosstermBackend::new(out))?;
         Ok(TerminalGuard {
             terminal,
