@@ -48,7 +48,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
         .push(Box::new(crate::input::gamepad::GamepadDevice::start(
             crate::input::gamepad::GamepadConfig {
                 remap,
-                ..Default::default()
+                ..crate::input::gamepad::GamepadConfig::with_input(cfg.input)
             },
         )));
     parts.devices.extend(session.devices);

@@ -1,13 +1,17 @@
 //! Gamepads through gilrs: a DualShock 4 by its standard layout, any other pad (Xbox, 8BitDo, ...)
 //! through gilrs' SDL mappings (plus `SDL_GAMECONTROLLERCONFIG`), all resolved onto the virtual PS4
 //! pad. gilrs is polled on its own thread; a pad held steady sends no events, so the thread vouches
-//! for the state on every poll while the pad is connected, and a lost pad reads as `stamp: None` at
-//! once (all-released in the core). No /dev/input (containers, CI) means zero pads, not an error.
+//! for the state on every poll while the pad is connected and neutral. While a control is off neutral
+//! (L2 held or a stick beyond the deadzone) it vouches only if the pad sent an event within
+//! `input.silent_pad_s` (`SilentPadWatch`): a Bluetooth pad out of range or flat stays "connected"
+//! for seconds with its last state cached. A lost or silent pad reads as `stamp: None` at once
+//! (all-released in the core). No /dev/input (containers, CI) means zero pads, not an error.
 //! It may not touch the robot or teleop state.
 
 use super::{DeviceState, DeviceStatus, InputDevice};
 use crate::keymap::pad::PadRemap;
-use crate::teleop::{Button, ButtonSet, InputSnapshot, PadState};
+use crate::teleop::config::InputConfig;
+use crate::teleop::{Button, ButtonSet, InputSnapshot, PadState, TeleopConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -23,16 +27,90 @@ pub struct GamepadConfig {
     pub extra_mappings: String,
     /// Physical to virtual controls (the keymap's `[gamepad]` section); identity when None.
     pub remap: Option<PadRemap>,
+    /// The teleop `[input]` table: its deadzone says what "off neutral" is, its `silent_pad_s` how
+    /// long an off-neutral pad may go without an event.
+    pub input: InputConfig,
 }
 
-impl Default for GamepadConfig {
-    fn default() -> Self {
+impl GamepadConfig {
+    /// Defaults for the pad, with the session's teleop `[input]` table.
+    pub fn with_input(input: InputConfig) -> Self {
         GamepadConfig {
             trigger_threshold: 0.5,
             poll_interval: Duration::from_millis(4),
             extra_mappings: String::new(),
             remap: None,
+            input,
         }
+    }
+}
+
+impl Default for GamepadConfig {
+    fn default() -> Self {
+        Self::with_input(TeleopConfig::default().input)
+    }
+}
+
+/// Whether a pad that gilrs still calls "connected" is really being heard (review A4). evdev reports
+/// only changes, so a pad at rest sends nothing and is vouched for; but a hand on a stick or trigger
+/// jitters, so while the virtual pad is off neutral (L2 held or a stick beyond the deadzone) an event
+/// must arrive within `silent_pad_s`. A pad that falls silent off neutral stops vouching until its
+/// next event. Pure: fed with events and times (s).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SilentPadWatch {
+    silent_pad_s: f64,
+    deadzone: f64,
+    last_event: Option<f64>,
+    silent: bool,
+}
+
+impl SilentPadWatch {
+    pub fn new(input: &InputConfig) -> Self {
+        SilentPadWatch {
+            silent_pad_s: input.silent_pad_s,
+            deadzone: input.deadzone,
+            last_event: None,
+            silent: false,
+        }
+    }
+
+    /// The pad sent an event (a button or axis change) at `t`.
+    pub fn event(&mut self, t: f64) {
+        self.last_event = Some(t);
+        self.silent = false;
+    }
+
+    /// Another pad (or a reconnected one) drives from `t`: its arrival counts as its first event.
+    pub fn reset(&mut self, t: f64) {
+        self.last_event = Some(t);
+        self.silent = false;
+    }
+
+    /// Would the driving controls move anything (the same test the core's deadzone applies)?
+    pub fn off_neutral(&self, pad: &PadState) -> bool {
+        pad.held(Button::L2) || pad.axes.iter().any(|v| !(v.abs() <= self.deadzone))
+    }
+
+    /// Does the pad vouch for `pad` (its cached virtual state) at `t`?
+    pub fn vouches(&mut self, pad: &PadState, t: f64) -> bool {
+        if self.silent {
+            return false;
+        }
+        if !self.off_neutral(pad) {
+            return true;
+        }
+        let heard = self.last_event.is_some_and(|e| t - e <= self.silent_pad_s);
+        self.silent = !heard;
+        heard
+    }
+
+    /// Silent since its last event: not vouched for until the next one.
+    pub fn is_silent(&self) -> bool {
+        self.silent
+    }
+
+    pub fn silent_pad_s(&self) -> f64 {
+        self.silent_pad_s
     }
 }
 
@@ -114,8 +192,10 @@ pub fn pad_from_reading(r: &PadReading, trigger_threshold: f64) -> PadState {
 
 #[derive(Debug, Clone)]
 struct PadShared {
+    /// The virtual pad (after the remap).
     pad: PadState,
-    /// When the thread last read a connected pad (s since `epoch`); None = no pad / lost.
+    /// When the thread last read a connected, heard pad (s since `epoch`); None = no pad, lost or
+    /// silent.
     vouched: Option<f64>,
     state: DeviceState,
     detail: String,
@@ -123,7 +203,6 @@ struct PadShared {
 
 /// The gilrs gamepad as an input device.
 pub struct GamepadDevice {
-    remap: Option<PadRemap>,
     epoch: Instant,
     shared: Arc<Mutex<PadShared>>,
     stop: Arc<AtomicBool>,
@@ -133,7 +212,6 @@ pub struct GamepadDevice {
 impl GamepadDevice {
     /// Starts the gilrs thread. Never fails: without gamepad support the status says why.
     pub fn start(cfg: GamepadConfig) -> GamepadDevice {
-        let remap = cfg.remap.clone();
         let epoch = Instant::now();
         let shared = Arc::new(Mutex::new(PadShared {
             pad: PadState::default(),
@@ -156,7 +234,6 @@ impl GamepadDevice {
             }
         };
         GamepadDevice {
-            remap,
             epoch,
             shared,
             stop,
@@ -223,30 +300,58 @@ fn poll_thread(
     let mut active: Option<gilrs::GamepadId> = None;
     let mut ever_connected = false;
     let mut lost_name = String::new();
+    let mut watch = SilentPadWatch::new(&cfg.input);
+    // The pad the watch is timing (a switch of pads restarts it).
+    let mut watched: Option<gilrs::GamepadId> = None;
     while !stop.load(Ordering::Relaxed) {
+        let t = epoch.elapsed().as_secs_f64();
         while let Some(ev) = gilrs.next_event() {
             match ev.event {
                 gilrs::EventType::Disconnected if Some(ev.id) == active => {
                     lost_name = gilrs.gamepad(ev.id).name().to_string();
                     active = None;
                 }
-                gilrs::EventType::Connected | gilrs::EventType::Disconnected => {}
+                gilrs::EventType::Connected
+                | gilrs::EventType::Disconnected
+                | gilrs::EventType::Dropped => {}
                 // The pad the operator touches last is the one that drives.
-                _ => active = Some(ev.id),
+                _ => {
+                    active = Some(ev.id);
+                    if watched == Some(ev.id) {
+                        watch.event(t);
+                    }
+                }
             }
         }
         if active.is_none_or(|id| gilrs.connected_gamepad(id).is_none()) {
             active = gilrs.gamepads().next().map(|(id, _)| id);
         }
-        let t = epoch.elapsed().as_secs_f64();
+        if active != watched {
+            watch.reset(t);
+            watched = active;
+        }
         let mut s = lock(&shared);
         match active.and_then(|id| gilrs.connected_gamepad(id)) {
             Some(pad) => {
                 ever_connected = true;
-                s.pad = pad_from_reading(&read_pad(&pad), cfg.trigger_threshold);
-                s.vouched = Some(t);
-                s.state = DeviceState::Connected;
-                s.detail = format!("{} ({:?} mapping)", pad.name(), pad.mapping_source());
+                let phys = pad_from_reading(&read_pad(&pad), cfg.trigger_threshold);
+                s.pad = match &cfg.remap {
+                    Some(r) => r.apply(&phys),
+                    None => phys,
+                };
+                let heard = watch.vouches(&s.pad, t);
+                s.vouched = heard.then_some(t);
+                if heard {
+                    s.state = DeviceState::Connected;
+                    s.detail = format!("{} ({:?} mapping)", pad.name(), pad.mapping_source());
+                } else {
+                    s.state = DeviceState::Lost;
+                    s.detail = format!(
+                        "{} silent: no event for {} s with a control held (out of range or flat?)",
+                        pad.name(),
+                        watch.silent_pad_s()
+                    );
+                }
             }
             None => {
                 s.pad = PadState::default();
@@ -268,13 +373,9 @@ fn poll_thread(
 impl InputDevice for GamepadDevice {
     fn snapshot(&mut self, now: f64) -> InputSnapshot {
         let t = self.epoch.elapsed().as_secs_f64();
-        let (phys, vouched) = {
+        let (pad, vouched) = {
             let s = lock(&self.shared);
             (s.pad, s.vouched)
-        };
-        let pad = match &self.remap {
-            Some(r) => r.apply(&phys),
-            None => phys,
         };
         InputSnapshot {
             pad,
@@ -357,6 +458,71 @@ mod tests {
         r.triggers = [0.0, 0.0];
         r.l2 = true; // a pad with digital triggers
         assert!(pad_from_reading(&r, 0.5).held(Button::L2));
+    }
+
+    fn watch() -> SilentPadWatch {
+        SilentPadWatch::new(&TeleopConfig::default().input)
+    }
+
+    fn deadman_and_stick() -> PadState {
+        let mut p = PadState::default();
+        p.buttons.set(Button::L2, true);
+        p.axes[Axis::RightY.index()] = 1.0;
+        p
+    }
+
+    /// Review A4: L2 held, right stick forward, then the Bluetooth pad goes out of range. gilrs keeps
+    /// it "connected" with its last state; the watch stops vouching `silent_pad_s` after the last
+    /// event and stays silent until the pad sends again.
+    #[test]
+    fn an_off_neutral_pad_that_goes_silent_stops_vouching_until_its_next_event() {
+        let mut w = watch();
+        let silent = TeleopConfig::default().input.silent_pad_s;
+        let held = deadman_and_stick();
+        w.reset(0.0);
+        // The hand jitters: an event every 30 ms keeps the pad heard.
+        let mut t = 0.0;
+        while t < 2.0 {
+            w.event(t);
+            assert!(w.vouches(&held, t + 0.004), "heard at {t}");
+            t += 0.03;
+        }
+        let last = t - 0.03;
+        assert!(w.vouches(&held, last + silent - 0.01));
+        assert!(
+            !w.vouches(&held, last + silent + 0.01),
+            "silent pad still vouched for"
+        );
+        assert!(w.is_silent());
+        assert!(
+            !w.vouches(&held, last + silent + 5.0),
+            "stays silent without an event"
+        );
+        // The pad comes back (in range again): its next event re-arms it.
+        w.event(10.0);
+        assert!(w.vouches(&held, 10.004));
+    }
+
+    #[test]
+    fn a_pad_at_rest_is_vouched_for_without_events() {
+        let mut w = watch();
+        let dz = TeleopConfig::default().input.deadzone;
+        w.reset(0.0);
+        let mut rest = PadState {
+            axes: [dz * 0.9, -dz * 0.5, 0.0, dz],
+            ..Default::default()
+        };
+        rest.buttons.set(Button::Triangle, true); // not a driving control
+        assert!(!w.off_neutral(&rest));
+        assert!(w.vouches(&rest, 100.0), "resting noise inside the deadzone");
+        // A stick beyond the deadzone alone (no L2) is off neutral too.
+        let mut stick = PadState::default();
+        stick.axes[Axis::LeftX.index()] = -(dz + 0.01);
+        assert!(w.off_neutral(&stick));
+        assert!(!w.vouches(&stick, 100.0));
+        // A stick that never sent an event since the pad appeared is silent as well.
+        let mut fresh = watch();
+        assert!(!fresh.vouches(&deadman_and_stick(), 0.0));
     }
 
     #[test]
