@@ -5,7 +5,7 @@
 //! Every exit path — quit, stop, Ctrl-C / SIGTERM, the input script ending, a panic inside the tick —
 //! ends in `robot.hold()` and `RecorderCommand::Finalize`.
 
-use crate::input::{merge, InputDevice};
+use crate::input::{InputDevice, InputMerge};
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraFrame, Robot, RobotState};
 use crate::runtime::clock::{raise_loop_priority, Clock, LoopPriority, Scheduler};
@@ -399,7 +399,7 @@ fn run_loop(
     )
     .map_err(|e| RuntimeError::Core(e.to_string()))?;
     let dt = parts.cfg.dt();
-    let staleness = parts.cfg.input.staleness_s;
+    let mut merger = InputMerge::new(&parts.cfg.input);
     let mut sched = Scheduler::new(start, dt);
     let mut log: VecDeque<(f64, Message)> = VecDeque::with_capacity(MESSAGE_LOG_LEN);
     if let Some(p) = priority {
@@ -436,7 +436,7 @@ fn run_loop(
                 || parts.robot.stale(now).is_some(),
         };
         let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();
-        let mut input = merge(&snaps, now, staleness);
+        let mut input = merger.merge(&snaps, now);
 
         let mut quit = false;
         for cmd in rx.try_iter() {
