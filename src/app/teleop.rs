@@ -25,7 +25,7 @@ pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
 /// Config errors in files named on the command line stop here, before the terminal is touched; broken
 /// files in the default location are shown in the console, which then runs on the defaults.
 pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
-    use crate::input::keyboard::{HoldWindows, KeyboardDevice};
+    use crate::input::keyboard::KeyboardDevice;
     use crate::keymap;
     use crate::ui::{run, theme, Console};
     if args.script.is_some() {
@@ -36,10 +36,10 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let dir = crate::config::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let remap = PadRemap::from_keymap(&keymap.value);
+    let remap = PadRemap::from_keymap(&keymap.value, cfg.input.deadzone);
     let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
-    let (device, feeder) = KeyboardDevice::new(guard.key_mode, HoldWindows::default());
+    let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
     parts.devices.push(Box::new(device));
     // A gamepad on this machine (none in containers: its status says "no gamepad").
@@ -48,7 +48,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
         .push(Box::new(crate::input::gamepad::GamepadDevice::start(
             crate::input::gamepad::GamepadConfig {
                 remap,
-                ..Default::default()
+                ..crate::input::gamepad::GamepadConfig::with_input(cfg.input)
             },
         )));
     parts.devices.extend(session.devices);
@@ -212,7 +212,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         RobotKind::Ros2 => {
             let dir = crate::config::config_dir();
             let keymap = crate::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
-            PadRemap::from_keymap(&keymap.value)
+            PadRemap::from_keymap(&keymap.value, cfg.input.deadzone)
         }
     };
     // A real robot lives on the wall clock: --robot ros2 implies --realtime.
