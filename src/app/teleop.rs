@@ -7,6 +7,7 @@ use crate::input::script::ScriptDevice;
 use crate::input::InputDevice;
 use crate::keymap::pad::PadRemap;
 use crate::kinematics::ArmModel;
+use crate::robot::sim::SimParams;
 use crate::robot::{CameraMode, Robot, SimRobot};
 use crate::runtime::stats::quantile;
 use crate::runtime::trace::TraceWriter;
@@ -323,7 +324,12 @@ impl Session {
                     (Some(_), false) => CameraMode::OnDemand,
                 };
                 Ok(Session {
-                    robot: Box::new(SimRobot::new(arm.clone(), cameras)),
+                    // The sim's arms stand where the config's [mounts] put them (contacts, cameras).
+                    robot: Box::new(SimRobot::with_params(
+                        arm.clone(),
+                        cameras,
+                        SimParams::from_config(cfg),
+                    )),
                     recorder,
                     devices: Vec::new(),
                 })

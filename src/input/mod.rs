@@ -39,6 +39,12 @@ pub trait InputDevice: Send {
     fn ended(&self) -> bool {
         false
     }
+
+    /// Faults for the simulated robot that came due since the last call (headless scripts' `"sim"`
+    /// lines); the control loop hands each to `Robot::inject`. Live devices have none.
+    fn take_faults(&mut self) -> Vec<script::SimFault> {
+        Vec::new()
+    }
 }
 
 /// Merge the snapshots of every device polled this tick into the one the core sees.

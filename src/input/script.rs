@@ -67,6 +67,9 @@ pub enum ScriptEvent {
     Connect,
     /// End the session.
     End,
+    /// A fault for the simulated robot (`{"t":1,"sim":"block","arm":"left"}`), handed to the robot by
+    /// the control loop (`InputDevice::take_faults`).
+    Sim(SimFault),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -77,7 +80,7 @@ pub struct TimedEvent {
     pub line: usize,
 }
 
-const KINDS: [&str; 8] = [
+const KINDS: [&str; 9] = [
     "press",
     "release",
     "axis",
@@ -86,6 +89,27 @@ const KINDS: [&str; 8] = [
     "stall",
     "connect",
     "end",
+    "sim",
+];
+
+/// The faults a `"sim"` line names, and whether each takes an `"arm"`.
+const SIM_FAULTS: [(&str, bool); 8] = [
+    ("block", true),
+    ("unblock", true),
+    ("torque_off", true),
+    ("torque_on", true),
+    ("state_stop", false),
+    ("state_resume", false),
+    ("grasp", true),
+    ("release", true),
+];
+
+/// Keys that belong to one kind of event only.
+const ARGS: [(&str, &str); 4] = [
+    ("value", "axis"),
+    ("arg", "action"),
+    ("arm", "sim"),
+    ("width", "sim"),
 ];
 
 fn axis_names() -> String {
@@ -127,7 +151,7 @@ pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptErr
 
 fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEvent), String> {
     for key in obj.keys() {
-        if key != "t" && key != "value" && key != "arg" && !KINDS.contains(&key.as_str()) {
+        if key != "t" && !ARGS.iter().any(|(k, _)| k == key) && !KINDS.contains(&key.as_str()) {
             return Err(format!(
                 "unknown key \"{key}\" (expected \"t\" and one of {})",
                 KINDS.join(", ")
@@ -174,11 +198,11 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
             ))
         }
     };
-    if kind != "axis" && obj.contains_key("value") {
-        return Err("\"value\" belongs to an \"axis\" event".into());
-    }
-    if kind != "action" && obj.contains_key("arg") {
-        return Err("\"arg\" belongs to an \"action\" event".into());
+    for (key, owner) in ARGS {
+        if kind != owner && obj.contains_key(key) {
+            let a = if owner.starts_with('a') { "an" } else { "a" };
+            return Err(format!("\"{key}\" belongs to {a} \"{owner}\" event"));
+        }
     }
     let v = &obj[kind];
     let flag = |name: &str| -> Result<(), String> {
@@ -239,12 +263,89 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
             flag("connect")?;
             ScriptEvent::Connect
         }
+        "sim" => ScriptEvent::Sim(parse_sim(obj, v)?),
         _ => {
             flag("end")?;
             ScriptEvent::End
         }
     };
     Ok((t, event))
+}
+
+fn sim_fault_names() -> String {
+    SIM_FAULTS
+        .iter()
+        .map(|(n, _)| *n)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// `{"sim":"block","arm":"left"}`, `{"sim":"state_stop"}`, `{"sim":"grasp","arm":"left","width":0.4}`.
+fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
+    let name = v.as_str().ok_or_else(|| {
+        format!(
+            "\"sim\" takes a fault name ({}), got {v}",
+            sim_fault_names()
+        )
+    })?;
+    let Some(&(_, takes_arm)) = SIM_FAULTS.iter().find(|(n, _)| *n == name) else {
+        return Err(format!(
+            "unknown sim fault \"{name}\" (faults: {})",
+            sim_fault_names()
+        ));
+    };
+    let side = match (obj.get("arm"), takes_arm) {
+        (None, true) => {
+            return Err(format!(
+                "sim \"{name}\" needs an \"arm\": \"left\" or \"right\""
+            ))
+        }
+        (Some(_), false) => {
+            return Err(format!(
+                "sim \"{name}\" takes no \"arm\" (joint_states stop for the whole robot)"
+            ))
+        }
+        (None, false) => None,
+        (Some(a), true) => Some(match a.as_str() {
+            Some("left") => Side::Left,
+            Some("right") => Side::Right,
+            _ => {
+                return Err(format!(
+                    "unknown arm {a} for sim \"{name}\": \"left\" or \"right\""
+                ))
+            }
+        }),
+    };
+    if name != "grasp" && obj.contains_key("width") {
+        return Err(format!(
+            "\"width\" belongs to a sim \"grasp\" event, not \"{name}\""
+        ));
+    }
+    let arm = || side.unwrap_or(Side::Left);
+    Ok(match name {
+        "block" => SimFault::Block(arm()),
+        "unblock" => SimFault::Unblock(arm()),
+        "torque_off" => SimFault::TorqueOff(arm()),
+        "torque_on" => SimFault::TorqueOn(arm()),
+        "state_stop" => SimFault::StateStop,
+        "state_resume" => SimFault::StateResume,
+        "grasp" => {
+            let w = obj.get("width").ok_or_else(|| {
+                "sim \"grasp\" needs a \"width\": the object's normalised opening in [0, 1] (0 closed, 1 open)"
+                    .to_string()
+            })?;
+            let width = w
+                .as_f64()
+                .ok_or_else(|| format!("\"width\" must be a number in [0, 1], got {w}"))?;
+            if !(0.0..=1.0).contains(&width) {
+                return Err(format!(
+                    "\"width\" = {width} for sim \"grasp\": must be in [0, 1] (0 closed, 1 open)"
+                ));
+            }
+            SimFault::Grasp { side: arm(), width }
+        }
+        _ => SimFault::Release(arm()),
+    })
 }
 
 /// `{"action":"speed_up"}` or `{"action":{"action":"select_arm","arg":"left"}}` or
@@ -282,6 +383,8 @@ pub struct ScriptDevice {
     stalled_stamp: Option<f64>,
     end_at: f64,
     ended: bool,
+    /// Sim faults that came due, until the control loop takes them.
+    faults: Vec<SimFault>,
 }
 
 impl ScriptDevice {
@@ -312,6 +415,7 @@ impl ScriptDevice {
             stalled_stamp: None,
             end_at,
             ended: false,
+            faults: Vec::new(),
         }
     }
 }
@@ -341,6 +445,7 @@ impl InputDevice for ScriptDevice {
                     self.pad = PadState::default();
                 }
                 ScriptEvent::End => self.ended = true,
+                ScriptEvent::Sim(f) => self.faults.push(*f),
             }
             self.next += 1;
         }
@@ -374,6 +479,10 @@ impl InputDevice for ScriptDevice {
 
     fn ended(&self) -> bool {
         self.ended
+    }
+
+    fn take_faults(&mut self) -> Vec<SimFault> {
+        std::mem::take(&mut self.faults)
     }
 }
 
@@ -451,6 +560,85 @@ mod tests {
         assert!(e.contains("\"end\" takes true"), "{e}");
         let e = err_of("{\"t\":1,\"action\":\"fly\"}");
         assert!(e.contains("bad action"), "{e}");
+    }
+
+    #[test]
+    fn sim_fault_lines_parse_and_reach_take_faults_when_due() {
+        let text = r#"
+{"t":0.5,"sim":"block","arm":"left"}
+{"t":0.6,"sim":"unblock","arm":"left"}
+{"t":1,"sim":"torque_off","arm":"right"}
+{"t":1.5,"sim":"torque_on","arm":"right"}
+{"t":2,"sim":"state_stop"}
+{"t":2.5,"sim":"state_resume"}
+{"t":3,"sim":"grasp","arm":"left","width":0.4}
+{"t":3,"sim":"release","arm":"left"}
+"#;
+        let ev = parse_script(text, "s.jsonl").unwrap();
+        let faults: Vec<ScriptEvent> = ev.iter().map(|e| e.event.clone()).collect();
+        use SimFault::*;
+        assert_eq!(
+            faults,
+            [
+                Block(Side::Left),
+                Unblock(Side::Left),
+                TorqueOff(Side::Right),
+                TorqueOn(Side::Right),
+                StateStop,
+                StateResume,
+                Grasp {
+                    side: Side::Left,
+                    width: 0.4
+                },
+                Release(Side::Left),
+            ]
+            .map(ScriptEvent::Sim)
+        );
+        let mut d = ScriptDevice::from_events("s", ev);
+        d.snapshot(0.48);
+        assert!(d.take_faults().is_empty(), "not due yet");
+        d.snapshot(0.5);
+        assert_eq!(d.take_faults(), vec![Block(Side::Left)]);
+        assert!(d.take_faults().is_empty(), "taken once");
+        d.snapshot(1.0);
+        assert_eq!(
+            d.take_faults(),
+            vec![Unblock(Side::Left), TorqueOff(Side::Right)]
+        );
+    }
+
+    #[test]
+    fn bad_sim_lines_name_file_line_and_the_problem() {
+        let e =
+            err_of("{\"t\":0.5,\"press\":\"r1\"}\n{\"t\":1,\"sim\":\"explode\",\"arm\":\"left\"}");
+        assert!(
+            e.starts_with("s.jsonl:2: unknown sim fault \"explode\"") && e.contains("torque_off"),
+            "{e}"
+        );
+        let e = err_of("{\"t\":1,\"sim\":\"block\"}");
+        assert!(
+            e.starts_with("s.jsonl:1: sim \"block\" needs an \"arm\""),
+            "{e}"
+        );
+        let e = err_of("{\"t\":1,\"sim\":\"torque_off\",\"arm\":\"middle\"}");
+        assert!(e.contains("s.jsonl:1: unknown arm \"middle\""), "{e}");
+        let e = err_of("{\"t\":1,\"sim\":\"grasp\",\"arm\":\"left\",\"width\":1.4}");
+        assert!(
+            e.contains("s.jsonl:1: \"width\" = 1.4") && e.contains("[0, 1]"),
+            "{e}"
+        );
+        let e = err_of("{\"t\":1,\"sim\":\"grasp\",\"arm\":\"left\",\"width\":-0.1}");
+        assert!(e.contains("must be in [0, 1]"), "{e}");
+        let e = err_of("{\"t\":1,\"sim\":\"grasp\",\"arm\":\"left\"}");
+        assert!(e.contains("needs a \"width\""), "{e}");
+        let e = err_of("{\"t\":1,\"sim\":\"state_stop\",\"arm\":\"left\"}");
+        assert!(e.contains("takes no \"arm\""), "{e}");
+        let e = err_of("{\"t\":1,\"sim\":\"block\",\"arm\":\"left\",\"width\":0.5}");
+        assert!(e.contains("\"width\" belongs to a sim \"grasp\""), "{e}");
+        let e = err_of("{\"t\":1,\"press\":\"r1\",\"arm\":\"left\"}");
+        assert!(e.contains("\"arm\" belongs to a \"sim\" event"), "{e}");
+        let e = err_of("{\"t\":1,\"sim\":true}");
+        assert!(e.contains("\"sim\" takes a fault name"), "{e}");
     }
 
     #[test]

@@ -6,7 +6,8 @@
 //! Rendering is plain arithmetic on a byte buffer: the textured backgrounds are computed at half
 //! resolution and doubled, which keeps a frame around a millisecond (docs/BENCHMARKS.md).
 
-use crate::kinematics::{body, ArmModel};
+use crate::kinematics::body::{self, Mount};
+use crate::kinematics::ArmModel;
 use crate::robot::CameraFrame;
 use nalgebra::{Vector3, Vector6};
 use std::sync::Arc;
@@ -15,10 +16,8 @@ pub const WIDTH: u32 = 640;
 pub const HEIGHT: u32 = 480;
 pub const CAMERAS: [&str; 3] = ["cam_high", "cam_left_wrist", "cam_right_wrist"];
 
-/// Where the arm bases sit on the robot (m, robot frame: x forward, y left). Mobile ALOHA's arms are
-/// about 0.6 m apart.
-pub const ARM_MOUNT_Y: [f64; 2] = [0.3, -0.3];
-/// Height of the table surface in the arms' base frames (m): just below the lowest workspace floor.
+/// Height of the table surface (m, robot frame; the default mounts put the arm bases at z = 0): just
+/// below the lowest workspace floor.
 pub const TABLE_Z: f64 = -0.07;
 
 /// What the cameras see: a copy of the simulation at one instant.
@@ -78,23 +77,32 @@ const ARM_COLOR: [[u8; 3]; 2] = [[70, 130, 230], [235, 150, 50]];
 const TOP_SCALE: f64 = 480.0;
 const TOP_X0: f64 = -0.30;
 
-fn top_pixel(p: [f64; 3], side: usize) -> (f64, f64) {
-    let y = p[1] + ARM_MOUNT_Y[side];
-    (
-        WIDTH as f64 / 2.0 - y * TOP_SCALE,
-        HEIGHT as f64 - (p[0] - TOP_X0) * TOP_SCALE,
-    )
-}
-
 pub struct SceneRenderer {
     model: ArmModel,
+    /// Where each arm's base sits on the robot (left, right).
+    mounts: [Mount; 2],
 }
 
 impl SceneRenderer {
+    /// The arms on the default mounts (the teleop config's `[mounts]` defaults).
     pub fn new(model: &ArmModel) -> Self {
+        Self::with_mounts(model, crate::teleop::config::MountsConfig::default().both())
+    }
+
+    pub fn with_mounts(model: &ArmModel, mounts: [Mount; 2]) -> Self {
         SceneRenderer {
             model: model.clone(),
+            mounts,
         }
+    }
+
+    /// Top-view pixel of a point given in arm `side`'s base frame.
+    fn top_pixel(&self, p: [f64; 3], side: usize) -> (f64, f64) {
+        let r = self.mounts[side].to_robot(p);
+        (
+            WIDTH as f64 / 2.0 - r[1] * TOP_SCALE,
+            HEIGHT as f64 - (r[0] - TOP_X0) * TOP_SCALE,
+        )
     }
 
     /// All three cameras, in `CAMERAS` order.
@@ -132,7 +140,7 @@ impl SceneRenderer {
         }
         for (side, &color) in ARM_COLOR.iter().enumerate() {
             let pts = arm_points(&self.model, &s.q[side]);
-            let px: Vec<(f64, f64)> = pts.iter().map(|p| top_pixel(*p, side)).collect();
+            let px: Vec<(f64, f64)> = pts.iter().map(|p| self.top_pixel(*p, side)).collect();
             // The mount, then links shaded by height (brighter is higher).
             disc(&mut img, px[0], 12.0, [40, 40, 45]);
             for k in 0..4 {
@@ -152,7 +160,7 @@ impl SceneRenderer {
                 .normalise(s.gripper[side])
                 .clamp(0.0, 1.0);
             let t = self.model.fk(&Vector6::from_column_slice(&s.q[side]));
-            let (ty_x, ty_y) = (t[(0, 1)], t[(1, 1)]);
+            let (ty_x, ty_y) = (t[(0, 1)], t[(1, 1)]); // arm frame; top_pixel mounts it
             let half = 0.012 + 0.045 * open;
             let finger = [
                 (60.0 + 170.0 * (1.0 - open)) as u8,
@@ -165,7 +173,7 @@ impl SceneRenderer {
                     ee[1] + sign * half * ty_y,
                     ee[2],
                 ];
-                let q = top_pixel(p, side);
+                let q = self.top_pixel(p, side);
                 disc(&mut img, q, 5.0, finger);
             }
         }
@@ -175,9 +183,16 @@ impl SceneRenderer {
     pub fn render_wrist(&self, s: &SceneState, side: usize) -> Vec<u8> {
         let mut img = vec![0u8; (WIDTH * HEIGHT * 3) as usize];
         let t = self.model.fk(&Vector6::from_column_slice(&s.q[side]));
-        let col = |c: usize| Vector3::new(t[(0, c)], t[(1, c)], t[(2, c)]);
+        // The tool frame in the robot frame: the mount turns it about z and shifts it.
+        let mount = &self.mounts[side];
+        let (ms, mc) = mount.yaw.sin_cos();
+        let col = |c: usize| {
+            let (x, y) = (t[(0, c)], t[(1, c)]);
+            Vector3::new(mc * x - ms * y, ms * x + mc * y, t[(2, c)])
+        };
         let (tx, ty, tz) = (col(0), col(1), col(2));
-        let mut centre = Vector3::new(t[(0, 3)], t[(1, 3)] + ARM_MOUNT_Y[side], t[(2, 3)]);
+        let at = mount.to_robot([t[(0, 3)], t[(1, 3)], t[(2, 3)]]);
+        let mut centre = Vector3::new(at[0], at[1], at[2]);
         // Mounted on top of the gripper, looking forward and down at the fingers and the table.
         centre += -0.03 * tx + 0.06 * tz;
         let fwd = (tx - 0.9 * tz).normalize();
@@ -350,14 +365,14 @@ mod tests {
         assert_eq!(img.len(), (WIDTH * HEIGHT * 3) as usize);
         for (side, q) in s.q.iter().enumerate() {
             let ee = arm_points(&m, q)[4];
-            let px = top_pixel(ee, side);
+            let px = r.top_pixel(ee, side);
             assert!(
                 marker_pixels(&img, px, ARM_COLOR[side]) > 50,
                 "arm {side} EE marker missing at {px:?}"
             );
         }
         // Moving the arm moves the marker: the old place no longer shows it.
-        let old = top_pixel(arm_points(&m, &s.q[1])[4], 1);
+        let old = r.top_pixel(arm_points(&m, &s.q[1])[4], 1);
         s.q[1][0] = -0.5;
         let img = r.render_top(&s);
         assert!(marker_pixels(&img, old, ARM_COLOR[1]) < 10);
