@@ -364,6 +364,93 @@ fn a_stalled_link_holds_everything_within_the_staleness_window() {
     assert_all_hold_from(&r, stop);
 }
 
+/// The failure the safety review (A1) describes, made visible: the left arm is blocked (as against an
+/// obstacle) while the stick keeps pushing both arms forward. The simulated left arm stays where it was
+/// stopped, tick after tick, while the right one goes on moving. (What the core does with its command
+/// meanwhile is the core's business; this asserts the simulator.)
+#[test]
+fn a_blocked_arm_stays_put_in_the_trace_while_the_stick_pushes() {
+    let r = run_script(
+        &Script::new()
+            .axis(0.2, "left_y", 1.0)
+            .sim(1.0, "block", Some("left"))
+            .end(2.5),
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let meas = |k: usize, side| q6(&arm(&r.ticks[k], side)["q_meas"]);
+    let blocked = at(&r, 1.0);
+    assert_ne!(
+        meas(blocked, "left"),
+        meas(blocked - 5, "left"),
+        "moving before"
+    );
+    for k in blocked..r.ticks.len() {
+        assert_eq!(
+            meas(k, "left"),
+            meas(blocked, "left"),
+            "blocked left arm moved at {}",
+            t_of(&r.ticks[k])
+        );
+    }
+    // The right arm was not blocked: it keeps following the stick.
+    let k = at(&r, 2.0);
+    assert_ne!(meas(k, "right"), meas(k - 1, "right"));
+    let ee = |k: usize, side| vec3(&arm(&r.ticks[k], side)["ee"])[0];
+    assert!(ee(k, "right") > ee(blocked, "right") + 0.02);
+}
+
+/// Torque off drops the left arm's shoulder and elbow onto their rest while joint_states keep coming;
+/// stopping joint_states makes the robot stale (the core holds and says so) until they resume.
+#[test]
+fn script_faults_drop_an_arm_and_stop_the_joint_states() {
+    let r = run_script(
+        &Script::new()
+            .sim(0.3, "torque_off", Some("left"))
+            .sim(2.0, "state_stop", None)
+            .sim(2.5, "state_resume", None)
+            .end(3.0),
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let meas = |k: usize, side| q6(&arm(&r.ticks[k], side)["q_meas"]);
+    // Sim defaults: limp shoulder and elbow rest at (−1.70, 1.50).
+    let off = at(&r, 0.3);
+    let fallen = (off..r.ticks.len())
+        .find(|&k| {
+            let q = meas(k, "left");
+            (q[1] + 1.70).abs() < 0.01 && (q[2] - 1.50).abs() < 0.01
+        })
+        .expect("the limp arm reaches its rest");
+    assert!(t_of(&r.ticks[fallen]) - 0.3 <= 1.0 + 1e-9);
+    // joint_states keep arriving while it falls: a new reading every tick.
+    for k in off + 2..fallen {
+        assert_ne!(
+            meas(k, "left"),
+            meas(k - 1, "left"),
+            "at {}",
+            t_of(&r.ticks[k])
+        );
+    }
+    let (r0, r1) = (meas(off, "right"), meas(fallen, "right"));
+    assert!(
+        (0..6).all(|i| (r0[i] - r1[i]).abs() < 1e-3),
+        "the right arm holds: {r0:?} {r1:?}"
+    );
+    // joint_states stop at 2.0: the readings freeze and the core reports a stale robot at once.
+    let stop = at(&r, 2.0);
+    for k in stop..at(&r, 2.5) {
+        assert_eq!(meas(k, "left"), meas(stop, "left"));
+    }
+    let said = |what: &str, from: f64| {
+        r.messages
+            .iter()
+            .any(|(t, m)| m.starts_with(what) && *t >= from && *t <= from + 0.041)
+    };
+    assert!(said("Robot state stale", 2.0), "{:?}", r.messages);
+    assert!(said("Robot state back", 2.5), "{:?}", r.messages);
+}
+
 #[test]
 fn the_same_script_gives_the_same_trace() {
     let dir = tempfile::tempdir().unwrap();
@@ -487,6 +574,16 @@ fn script_lines_are_the_hand_written_ones() {
             r#"{"t":0.5,"axis":"left_x","value":-0.6}"#,
             r#"{"t":2.0,"disconnect":true}"#,
             r#"{"t":60.0,"end":true}"#,
+        ]
+    );
+    let s = Script::new()
+        .sim(1.0, "block", Some("left"))
+        .sim(2.0, "state_stop", None);
+    assert_eq!(
+        s.lines(),
+        [
+            r#"{"t":1.0,"sim":"block","arm":"left"}"#,
+            r#"{"t":2.0,"sim":"state_stop"}"#,
         ]
     );
 }

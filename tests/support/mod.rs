@@ -374,6 +374,11 @@ impl Script {
     pub fn end(self, t: f64) -> Script {
         self.event(t, "end")
     }
+    /// A fault for the simulated robot: `.sim(1.0, "block", Some("left"))`, `.sim(2.0, "state_stop", None)`.
+    pub fn sim(self, t: f64, fault: &str, arm: Option<&str>) -> Script {
+        let arm = arm.map_or(String::new(), |a| format!(",\"arm\":\"{a}\""));
+        self.push(t, &format!("\"sim\":\"{fault}\"{arm}"))
+    }
     /// A raw line, for what the builder does not spell (e.g. a deliberately bad one).
     pub fn raw(mut self, line: &str) -> Script {
         self.lines.push(line.to_string());

@@ -379,6 +379,30 @@ mod tests {
     }
 
     #[test]
+    fn the_top_view_draws_each_arm_on_its_mount_including_yaw() {
+        let m = ArmModel::vx300s();
+        let s = state(&m);
+        // The left arm turned to face +y, its base at x = 0.2 on the centre line.
+        let mut mounts = crate::teleop::config::MountsConfig::default().both();
+        mounts[0] = Mount {
+            xyz: [0.2, 0.0, 0.0],
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
+        let img = SceneRenderer::with_mounts(&m, mounts).render_top(&s);
+        // Home EE (0.2585, 0, 0.306) in the arm frame is (0.2, 0.2585) in the robot frame: pixel
+        // column 320 − 0.2585·480, row 480 − (0.2 + 0.30)·480.
+        let want = (320.0 - 0.2585 * TOP_SCALE, 480.0 - 0.5 * TOP_SCALE);
+        assert!(
+            marker_pixels(&img, want, ARM_COLOR[0]) > 50,
+            "not at {want:?}"
+        );
+        let default = SceneRenderer::new(&m);
+        let old = default.top_pixel(arm_points(&m, &s.q[0])[4], 0);
+        assert!(marker_pixels(&img, old, ARM_COLOR[0]) < 10);
+        assert!(marker_pixels(&default.render_top(&s), old, ARM_COLOR[0]) > 50);
+    }
+
+    #[test]
     fn the_wrist_view_shows_the_gripper_opening() {
         let m = ArmModel::vx300s();
         let r = SceneRenderer::new(&m);
