@@ -366,6 +366,26 @@ fn timing_summary(durations: &[f64]) -> String {
 mod tests {
     use super::*;
 
+    /// docs/robots/mobile-aloha.teleop.toml loads as a --config file, is the shipped defaults but for
+    /// the real robot's mounts (0.50 m apart, docs/ROBOT.md), and the simulator takes those mounts.
+    #[test]
+    fn the_mobile_aloha_config_parses_and_differs_from_the_defaults_only_in_its_mounts() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("docs/robots/mobile-aloha.teleop.toml");
+        let cfg = TeleopConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let m = cfg.mounts;
+        assert_eq!((m.left.xyz, m.left.yaw), ([0.0, 0.25, 0.0], 0.0));
+        assert_eq!((m.right.xyz, m.right.yaw), ([0.0, -0.25, 0.0], 0.0));
+        let mut same = cfg.clone();
+        same.mounts = TeleopConfig::default().mounts;
+        assert_eq!(
+            same,
+            TeleopConfig::default(),
+            "keep the file in step with src/config/teleop.toml"
+        );
+        assert_eq!(SimParams::from_config(&cfg).mounts, [m.left, m.right]);
+    }
+
     #[test]
     fn timing_summary_sorts_and_reports_milliseconds() {
         let s = timing_summary(&[0.003, 0.001, 0.002]);

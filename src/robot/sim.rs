@@ -721,6 +721,7 @@ mod tests {
         let t = run_left(&mut r, 0.0, 2.0, &home);
         let a = left(&r.poll(t));
         let sag: [f64; 6] = std::array::from_fn(|i| (home[i] - a.q[i]).abs());
+        eprintln!("sag at home (rad): {sag:.4?}");
         // Small (the core's tracking watchdog trips at 0.2 rad), but there: the elbow and wrist
         // carry the forearm and hand in front of them.
         assert!(sag.iter().all(|s| *s < 0.03), "{sag:?}");
@@ -738,6 +739,7 @@ mod tests {
         let t = run_left(&mut r, t, t + 2.0, &home);
         let loaded = left(&r.poll(t));
         let sag_loaded = (home[2] - loaded.q[2]).abs();
+        eprintln!("elbow sag with the payload: {sag_loaded:.4} rad");
         assert!(
             sag_loaded > sag[2] + 0.005 && sag_loaded < 0.05,
             "{sag_loaded} vs {sag:?}"
