@@ -78,7 +78,8 @@ pub struct SimParams {
     pub mounts: [Mount; 2],
     /// Link capsule radius (m), as the teleop config's `collision.link_radius`.
     pub link_radius: f64,
-    /// The table plane (m, robot frame).
+    /// The table plane (m, robot frame): the physical table, a little below the plane the teleop
+    /// core guards (`workspace.table_z`), so the guard acts before anything touches.
     pub table_z: f64,
     /// How far links may press into a contact before they stop (m): what "touching" reaches.
     pub contact_give: f64,
@@ -400,7 +401,7 @@ impl SimRobot {
     fn find_contacts(&self) -> Vec<String> {
         let bodies = [0, 1].map(|k| self.body(k, &self.arms[k].q));
         let mut out = Vec::new();
-        if physics::Penetration::of(&bodies[0], &bodies[1], self.params.table_z).arm > 0.0 {
+        if Penetration::of(&bodies[0], &bodies[1], self.params.table_z).arm > 0.0 {
             out.push("left-right".to_string());
         }
         for (k, name) in ["left", "right"].iter().enumerate() {
