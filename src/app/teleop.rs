@@ -158,6 +158,7 @@ fn recorder_for(
 /// config enables it.
 pub fn connect_ros2(
     args: &TeleopArgs,
+    arm: &ArmModel,
     remap: Option<PadRemap>,
 ) -> anyhow::Result<(crate::robot::ros2::Ros2Robot, Option<Box<dyn InputDevice>>)> {
     use crate::robot::ros2::{stderr_countdown, Ros2Robot, RosConfig};
@@ -169,7 +170,7 @@ pub fn connect_ros2(
             .as_ref()
             .map_or("embedded ros.toml".to_string(), |p| p.display().to_string())
     );
-    let robot = Ros2Robot::connect(cfg, &mut stderr_countdown)?;
+    let robot = Ros2Robot::connect(cfg, arm.limits.clone(), &mut stderr_countdown)?;
     let joy = robot
         .joy_device()
         .map(|j| Box::new(j.with_remap(remap)) as Box<dyn InputDevice>);
@@ -329,7 +330,7 @@ impl Session {
                 })
             }
             RobotKind::Ros2 => {
-                let (mut robot, joy) = connect_ros2(args, remap)?;
+                let (mut robot, joy) = connect_ros2(args, arm, remap)?;
                 let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
                 // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
                 let recorder =

@@ -53,8 +53,11 @@ pub struct StreamHealth {
     pub name: String,
     /// Seconds since the last message, `None` if none arrived yet.
     pub age_s: Option<f64>,
-    /// Messages per second over the last second or so.
+    /// Messages per second over the last second or so (accepted ones only).
     pub rate_hz: f64,
+    /// Messages that arrived but were refused (NaN, missing joints, bad image encoding); they do
+    /// not count for `age_s` or `rate_hz`.
+    pub rejected: u64,
 }
 
 /// Everything measured, as of the last `poll`.

@@ -6,9 +6,9 @@
 use crate::support;
 
 use crate::support::Script;
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 use untether::robot::ros2::{Ros2Robot, RosConfig};
 use untether::robot::Robot;
@@ -116,20 +116,11 @@ impl Fake {
     }
     /// What the fake has logged so far (complete lines only: it is still writing).
     fn log_so_far(&self) -> Vec<serde_json::Value> {
-        std::fs::read_to_string(&self.log)
-            .unwrap_or_default()
-            .lines()
-            .filter_map(|l| serde_json::from_str(l).ok())
-            .collect()
+        log_so_far(&self.log)
     }
     /// Waits (up to 20 s, however busy the machine) until the fake's log satisfies `done`.
     fn wait_log(&self, what: &str, done: impl Fn(&[serde_json::Value]) -> bool) {
-        support::wait_until(
-            what,
-            Duration::from_secs(20),
-            Duration::from_millis(5),
-            || done(&self.log_so_far()).then_some(()),
-        )
+        wait_log(&self.log, what, done)
     }
     fn stop(mut self) -> Vec<serde_json::Value> {
         self.signal("TERM");
@@ -140,6 +131,96 @@ impl Fake {
 
 impl Drop for Fake {
     /// A failed assertion must not leave the fake running (it would hold the namespace open).
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// A log still being written: its complete lines.
+fn log_so_far(p: &PathBuf) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(p)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect()
+}
+
+/// Waits (up to 20 s, however busy the machine) until the log at `p` satisfies `done`.
+fn wait_log(p: &PathBuf, what: &str, done: impl Fn(&[serde_json::Value]) -> bool) {
+    support::wait_until(
+        what,
+        Duration::from_secs(20),
+        Duration::from_millis(5),
+        || done(&log_so_far(p)).then_some(()),
+    )
+}
+
+/// `tests/support/fault_driver.py`: an rclpy arm driver whose joint_states the test breaks on
+/// command (NaN, silent, a moved pose, other names, best effort); it logs the commands it receives.
+struct Driver {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    log: PathBuf,
+}
+
+impl Driver {
+    fn start(domain: u16, extra: &[&str]) -> Driver {
+        let log = log_path("driver", domain);
+        let _ = std::fs::remove_file(&log);
+        let script =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/fault_driver.py");
+        let mut child = Command::new(python())
+            .arg(script)
+            .args(["--domain-id", &domain.to_string()])
+            .arg("--log")
+            .arg(&log)
+            .args(extra)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stdin = child.stdin.take().unwrap();
+        let mut stdout = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        stdout.read_line(&mut line).unwrap();
+        assert_eq!(line.trim(), "fault_driver ready");
+        Driver {
+            child,
+            stdin,
+            stdout,
+            log,
+        }
+    }
+    /// Sends one control line and returns once the driver has applied it.
+    fn control(&mut self, line: &str) {
+        writeln!(self.stdin, "{line}").unwrap();
+        self.stdin.flush().unwrap();
+        let want = format!("ack {line}");
+        loop {
+            let mut got = String::new();
+            let n = self.stdout.read_line(&mut got).unwrap();
+            assert!(n > 0, "fault_driver ended before acknowledging {line:?}");
+            if got.trim() == want {
+                return;
+            }
+        }
+    }
+    fn stop(mut self) -> Vec<serde_json::Value> {
+        // SAFETY: kill(2) on our own child's pid; no memory is involved.
+        assert_eq!(
+            unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) },
+            0
+        );
+        assert!(self.child.wait().unwrap().success());
+        read_log(&self.log)
+    }
+}
+
+impl Drop for Driver {
     fn drop(&mut self) {
         if let Ok(None) = self.child.try_wait() {
             let _ = self.child.kill();
@@ -180,8 +261,14 @@ fn config_no_cameras(domain: u16) -> RosConfig {
     cfg
 }
 
+/// The joint limits of the arm model the console uses (the backend wraps measurements into them).
+fn limits() -> untether::kinematics::JointLimits {
+    untether::kinematics::ArmModel::vx300s().limits
+}
+
 fn connect(cfg: RosConfig) -> Ros2Robot {
-    Ros2Robot::connect(cfg, &mut |p| eprintln!("{}", p.line())).expect("connect to fake_aloha")
+    Ros2Robot::connect(cfg, limits(), &mut |p| eprintln!("{}", p.line()))
+        .expect("connect to fake_aloha")
 }
 
 fn records<'a>(
@@ -467,7 +554,7 @@ fn startup_times_out_naming_the_silent_topics() {
     cfg.startup.timeout_s = 1.5;
     let mut lines = Vec::new();
     let t = Instant::now();
-    let err = match Ros2Robot::connect(cfg, &mut |p| lines.push(p.line())) {
+    let err = match Ros2Robot::connect(cfg, limits(), &mut |p| lines.push(p.line())) {
         Ok(_) => panic!("connected to nothing"),
         Err(e) => e.to_string(),
     };
@@ -601,6 +688,344 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
         before.len() >= 5 && before.iter().all(|v| *v == 0.1),
         "{before:?}"
     );
+}
+
+const GROUP_LEFT: &str = "/follower_left/commands/joint_group";
+const CMD_VEL: &str = "/mobile_base/cmd_vel";
+/// A pose the arm was moved to while nobody watched (waist, shoulder and elbow moved).
+const MOVED: [f64; 6] = [0.3, -0.6, 0.9, 0.0, -0.3, 0.0];
+
+fn near(a: &[f64], b: &[f64], tol: f64) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() <= tol)
+}
+
+/// Commands the measured start pose and a slow twist every 20 ms until `log` shows both arrived
+/// (discovery), so that what follows is not lost to a subscription that has not matched yet.
+fn until_matched(
+    robot: &mut Ros2Robot,
+    now: &dyn Fn() -> f64,
+    log: &dyn Fn() -> Vec<serde_json::Value>,
+) {
+    support::wait_until(
+        "the driver to match our publishers",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            robot.poll(now());
+            assert_eq!(
+                robot.command_arm(Side::Left, &START),
+                Some(START),
+                "the measured start pose was refused"
+            );
+            robot.command_base(0.1, 0.0);
+            let log = log();
+            (records(&log, GROUP_LEFT).count() > 0 && records(&log, CMD_VEL).count() > 0)
+                .then_some(())
+        },
+    );
+}
+
+/// One 50 Hz tick as a core would run it while it keeps its pre-outage command: poll, command the
+/// start pose and a 0.1 m/s twist. Returns (wall time, stale?, what command_arm sent).
+fn tick(
+    robot: &mut Ros2Robot,
+    now: f64,
+    msgs: &mut Vec<untether::teleop::Message>,
+) -> (f64, bool, Option<[f64; 6]>) {
+    robot.poll(now);
+    let stale = robot.stale(now).is_some();
+    let sent = robot.command_arm(Side::Left, &START);
+    robot.command_base(0.1, 0.0);
+    msgs.extend(robot.take_messages());
+    std::thread::sleep(Duration::from_millis(20));
+    (wall(), stale, sent)
+}
+
+/// Ticks until the robot went stale and then `after` s more (at most 10 s), asserting that no arm
+/// command is sent while stale; returns the wall times of the last fresh poll and the first stale one.
+fn tick_until_stale(
+    robot: &mut Ros2Robot,
+    now: &dyn Fn() -> f64,
+    after: f64,
+    msgs: &mut Vec<untether::teleop::Message>,
+) -> (f64, f64) {
+    let start = wall();
+    let mut fresh_until = start;
+    let mut stale_at = None;
+    loop {
+        let (t, stale, sent) = tick(robot, now(), msgs);
+        if stale {
+            stale_at.get_or_insert(t);
+            assert_eq!(sent, None, "an arm command was sent while stale");
+        } else {
+            assert!(stale_at.is_none(), "fresh again without new joint_states");
+            fresh_until = t;
+        }
+        if stale_at.is_some_and(|s| t - s >= after) {
+            return (fresh_until, stale_at.unwrap());
+        }
+        assert!(t - start < 10.0, "never stale after joint_states stopped");
+    }
+}
+
+/// Ticks with the pre-outage command until the robot is fresh again and for `ticks` fresh ticks;
+/// every command_arm of the pre-outage pose after that must be refused (returns the count).
+fn tick_after_resume(
+    robot: &mut Ros2Robot,
+    now: &dyn Fn() -> f64,
+    ticks: usize,
+    msgs: &mut Vec<untether::teleop::Message>,
+) -> usize {
+    let start = wall();
+    let mut fresh = 0;
+    while fresh < ticks {
+        let (t, stale, sent) = tick(robot, now(), msgs);
+        if !stale {
+            assert_eq!(
+                sent, None,
+                "the pre-outage command was sent to an arm measured elsewhere"
+            );
+            fresh += 1;
+        }
+        assert!(t - start < 20.0, "not fresh again after the resume");
+    }
+    fresh
+}
+
+fn count_msgs(msgs: &[untether::teleop::Message], needle: &str) -> usize {
+    msgs.iter().filter(|m| m.text.contains(needle)).count()
+}
+
+/// (a) The driver stops publishing joint_states (process alive): stale within the window, no arm
+/// command goes out (hold: the driver keeps its goal), every twist it gets is zero. (b) It resumes
+/// at a moved pose: the pre-outage command is refused by the re-armed first-command check, and what
+/// rclpy receives afterwards is near the new measured pose.
+#[test]
+fn silent_joint_states_hold_and_a_moved_resume_is_checked_again() {
+    if !inside_netns("silent_joint_states_hold_and_a_moved_resume_is_checked_again") {
+        return;
+    }
+    let mut drv = Driver::start(25, &[]);
+    let mut robot = connect(config_no_cameras(25));
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    let log = drv.log.clone();
+    until_matched(&mut robot, &now, &|| log_so_far(&log));
+
+    let mut msgs = Vec::new();
+    drv.control("silent");
+    let silent = wall();
+    let (fresh_until, stale_at) = tick_until_stale(&mut robot, &now, 0.6, &mut msgs);
+    let stale_after = stale_at - silent;
+    eprintln!(
+        "silent joint_states -> stale after {:.0} ms",
+        stale_after * 1e3
+    );
+    assert!(
+        stale_after >= 0.15 && fresh_until - silent < 0.3,
+        "stale between {:.3} and {stale_after:.3} s after joint_states stopped",
+        fresh_until - silent
+    );
+    assert_eq!(count_msgs(&msgs, "ROBOT STALE"), 1, "{msgs:?}");
+    // On the wire: from 50 ms after we called it stale (commands in flight), no arm command and
+    // only zero twists; and twists did keep coming (the base is told zero, not left alone).
+    wait_log(&log, "zero twists while stale", |l| {
+        records(l, CMD_VEL).any(|r| r["wall"].as_f64().unwrap() > stale_at + 0.3)
+    });
+    let wire = log_so_far(&log);
+    let late = |r: &&serde_json::Value| r["wall"].as_f64().unwrap() > stale_at + 0.05;
+    let twists: Vec<f64> = records(&wire, CMD_VEL)
+        .filter(late)
+        .map(|r| r["msg"]["linear"]["x"].as_f64().unwrap())
+        .collect();
+    assert!(twists.len() >= 5, "{twists:?}");
+    assert!(twists.iter().all(|v| *v == 0.0), "{twists:?}");
+    assert_eq!(
+        records(&wire, GROUP_LEFT).filter(late).count(),
+        0,
+        "arm commands reached the driver while its joint_states were silent"
+    );
+
+    // (b) The arm was moved while nobody watched; the stream resumes there.
+    let mut pose7 = MOVED.to_vec();
+    pose7.push(0.6197);
+    drv.control(&format!("pose {}", serde_json::to_string(&pose7).unwrap()));
+    let resumed = wall();
+    drv.control("publish");
+    tick_after_resume(&mut robot, &now, 25, &mut msgs);
+    assert_eq!(
+        count_msgs(&msgs, "LEFT arm: joint_states resumed after"),
+        1,
+        "{msgs:?}"
+    );
+    assert!(count_msgs(&msgs, "re-armed") >= 1, "{msgs:?}");
+    assert!(
+        count_msgs(&msgs, "LEFT arm: first command is") >= 1,
+        "no refusal message: {msgs:?}"
+    );
+    // A command that starts from the new measured pose goes through.
+    let m = robot.measured_pose()[0].unwrap().0;
+    assert!(near(&m, &MOVED, 1e-9), "{m:?}");
+    robot.poll(now());
+    assert_eq!(robot.command_arm(Side::Left, &m), Some(m));
+    wait_log(&log, "the command at the new pose", |l| {
+        records(l, GROUP_LEFT).any(|r| {
+            r["wall"].as_f64().unwrap() > resumed && near(&floats(&r["msg"]["cmd"]), &MOVED, 1e-6)
+        })
+    });
+    drop(robot);
+    let wire = drv.stop();
+    let after: Vec<Vec<f64>> = records(&wire, GROUP_LEFT)
+        .filter(|r| r["wall"].as_f64().unwrap() > resumed)
+        .map(|r| floats(&r["msg"]["cmd"]))
+        .collect();
+    assert!(!after.is_empty());
+    for c in &after {
+        assert!(
+            near(c, &MOVED, 0.1),
+            "rclpy got {c:?} after the resume, far from the measured {MOVED:?}"
+        );
+    }
+}
+
+/// (b) The real fake driver is stopped and restarted with the arm elsewhere (a new DDS participant):
+/// the next command goes through the first-command check again; rclpy receives no snap back to the
+/// pre-outage command, only commands near the new measured pose.
+#[test]
+fn a_restarted_driver_with_moved_joints_gets_no_pre_outage_command() {
+    if !inside_netns("a_restarted_driver_with_moved_joints_gets_no_pre_outage_command") {
+        return;
+    }
+    let fake = Fake::start(26, &["--cameras", "none"]);
+    let mut robot = connect(config_no_cameras(26));
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    until_matched(&mut robot, &now, &|| fake.log_so_far());
+    fake.stop();
+    let mut msgs = Vec::new();
+    tick_until_stale(&mut robot, &now, 0.3, &mut msgs);
+    let moved = serde_json::to_string(&MOVED.to_vec()).unwrap();
+    let fake = Fake::start(26, &["--cameras", "none", "--initial", &moved]);
+    tick_after_resume(&mut robot, &now, 25, &mut msgs);
+    assert!(
+        count_msgs(&msgs, "LEFT arm: joint_states resumed after") == 1
+            && count_msgs(&msgs, "LEFT arm: first command is") >= 1,
+        "{msgs:?}"
+    );
+    let m = robot.measured_pose()[0].unwrap().0;
+    robot.poll(now());
+    assert_eq!(robot.command_arm(Side::Left, &m), Some(m));
+    fake.wait_log("the command at the new pose", |l| {
+        records(l, GROUP_LEFT).count() > 0
+    });
+    drop(robot);
+    let log = fake.stop();
+    let cmds: Vec<Vec<f64>> = records(&log, GROUP_LEFT)
+        .map(|r| floats(&r["msg"]["cmd"]))
+        .collect();
+    assert!(!cmds.is_empty());
+    for c in &cmds {
+        assert!(
+            near(c, &MOVED, 0.1),
+            "the restarted driver got {c:?}, far from its measured {MOVED:?}"
+        );
+    }
+}
+
+/// (c) NaN joint_states at 100 Hz from a BEST_EFFORT publisher (which our best-effort reader
+/// matches): the robot is stale within the window, and the rejection is ONE message, not 50/s;
+/// health counts the rejects. Valid messages again: fresh, and the first-command check re-armed.
+#[test]
+fn nan_joint_states_make_the_robot_stale_with_one_message() {
+    if !inside_netns("nan_joint_states_make_the_robot_stale_with_one_message") {
+        return;
+    }
+    let mut drv = Driver::start(27, &["--reliability", "best_effort"]);
+    let mut robot = connect(config_no_cameras(27));
+    let t0 = Instant::now();
+    let now = || t0.elapsed().as_secs_f64();
+    let log = drv.log.clone();
+    until_matched(&mut robot, &now, &|| log_so_far(&log));
+    let mut msgs = Vec::new();
+    drv.control("nan");
+    let nan_at = wall();
+    let (fresh_until, stale_at) = tick_until_stale(&mut robot, &now, 2.0, &mut msgs);
+    let stale_after = stale_at - nan_at;
+    eprintln!(
+        "NaN joint_states -> stale after {:.0} ms",
+        stale_after * 1e3
+    );
+    assert!(
+        stale_after >= 0.15 && fresh_until - nan_at < 0.3,
+        "stale between {:.3} and {stale_after:.3} s after the NaN started",
+        fresh_until - nan_at
+    );
+    let h = robot.health(now());
+    let left = h
+        .iter()
+        .find(|s| s.name == "/follower_left/joint_states")
+        .unwrap();
+    eprintln!("health while NaN: {left:?}");
+    assert!(left.rejected >= 100, "{left:?}");
+    assert!(left.age_s.unwrap() > 1.5 && left.rate_hz == 0.0, "{left:?}");
+    let nan_msgs: Vec<_> = msgs
+        .iter()
+        .filter(|m| m.text.contains("no finite position"))
+        .collect();
+    assert_eq!(nan_msgs.len(), 1, "{msgs:?}");
+    assert!(nan_msgs[0].text.contains("/follower_left/joint_states"));
+    assert_eq!(count_msgs(&msgs, "ROBOT STALE"), 1, "{msgs:?}");
+    drv.control("ok");
+    // START again: the resume re-arms the check, and START is the measured pose, so it passes.
+    support::wait_until(
+        "fresh again after the NaN",
+        Duration::from_secs(20),
+        Duration::from_millis(20),
+        || {
+            robot.poll(now());
+            msgs.extend(robot.take_messages());
+            robot.stale(now()).is_none().then_some(())
+        },
+    );
+    assert_eq!(robot.command_arm(Side::Left, &START), Some(START));
+    msgs.extend(robot.take_messages());
+    assert_eq!(
+        count_msgs(&msgs, "joint_states resumed after"),
+        1,
+        "{msgs:?}"
+    );
+    drop(robot);
+    drv.stop();
+}
+
+/// joint_states that all arrive and are all rejected (another driver's joint names): the startup
+/// error gives the reason, not the DDS-domain hint.
+#[test]
+fn startup_names_why_joint_states_are_rejected() {
+    if !inside_netns("startup_names_why_joint_states_are_rejected") {
+        return;
+    }
+    let drv = Driver::start(
+        28,
+        &[
+            "--names",
+            "base_yaw,shoulder,elbow,forearm_roll,wrist_angle,wrist_rotate,gripper",
+        ],
+    );
+    let mut cfg = config_no_cameras(28);
+    cfg.startup.timeout_s = 5.0;
+    let err = match Ros2Robot::connect(cfg, limits(), &mut |_| {}) {
+        Ok(_) => panic!("connected to joint_states without a waist"),
+        Err(e) => e.to_string(),
+    };
+    eprintln!("{err}");
+    assert!(
+        err.contains("/follower_left/joint_states: messages arrive but are rejected")
+            && err.contains("joint \"waist\" missing"),
+        "{err}"
+    );
+    assert!(!err.contains("ROS_DOMAIN_ID"), "{err}");
+    drv.stop();
 }
 
 // ---- The whole program: headless teleop on --robot ros2 against the fake ----

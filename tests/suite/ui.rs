@@ -484,6 +484,7 @@ mod screens {
             name: "cam_high".into(),
             age_s: Some(0.02),
             rate_hz: 30.0,
+            rejected: 0,
         }];
         s.loop_stats.rate_hz = 49.2;
         s.loop_stats.period_worst = 0.0612;

@@ -18,6 +18,7 @@ pub struct RosConfig {
     pub node_namespace: String,
     pub startup: StartupConfig,
     pub safety: SafetyConfig,
+    pub reporting: ReportingConfig,
     pub arms: ArmsConfig,
     pub base: BaseTopics,
     pub cameras: CamerasConfig,
@@ -30,6 +31,7 @@ pub struct RosConfig {
 pub struct StartupConfig {
     pub timeout_s: f64,
     pub first_command_tolerance_rad: f64,
+    pub camera_wait_s: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -37,6 +39,15 @@ pub struct StartupConfig {
 pub struct SafetyConfig {
     pub stale_after_s: f64,
     pub max_step_rad: f64,
+    pub gripper_max_step_rad: f64,
+    pub rearm_tracking_error_rad: f64,
+    pub rearm_after_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportingConfig {
+    pub repeat_after_s: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -165,20 +176,57 @@ impl RosConfig {
                 self.node_namespace
             ));
         }
-        let pos = |name: &str, v: f64| {
-            if v > 0.0 && v.is_finite() {
-                Ok(())
-            } else {
-                Err(format!("{name} = {v}: must be a positive number"))
-            }
-        };
-        pos("startup.timeout_s", self.startup.timeout_s)?;
-        pos(
-            "startup.first_command_tolerance_rad",
-            self.startup.first_command_tolerance_rad,
-        )?;
-        pos("safety.stale_after_s", self.safety.stale_after_s)?;
-        pos("safety.max_step_rad", self.safety.max_step_rad)?;
+        // (key, value, lowest, highest, lowest excluded): every time and safety value has sane
+        // bounds, so a typo cannot switch a check off (staleness 15 s, a 2 rad step, ...).
+        let st = &self.startup;
+        let sf = &self.safety;
+        for (key, v, lo, hi, open_lo) in [
+            ("startup.timeout_s", st.timeout_s, 0.0, 600.0, true),
+            (
+                "startup.first_command_tolerance_rad",
+                st.first_command_tolerance_rad,
+                0.0,
+                0.5,
+                true,
+            ),
+            ("startup.camera_wait_s", st.camera_wait_s, 0.0, 60.0, false),
+            ("safety.stale_after_s", sf.stale_after_s, 0.02, 1.0, false),
+            ("safety.max_step_rad", sf.max_step_rad, 0.0, 0.2, true),
+            (
+                "safety.gripper_max_step_rad",
+                sf.gripper_max_step_rad,
+                0.0,
+                0.5,
+                true,
+            ),
+            (
+                "safety.rearm_tracking_error_rad",
+                sf.rearm_tracking_error_rad,
+                0.0,
+                1.0,
+                true,
+            ),
+            ("safety.rearm_after_s", sf.rearm_after_s, 0.0, 2.0, false),
+            (
+                "reporting.repeat_after_s",
+                self.reporting.repeat_after_s,
+                0.1,
+                600.0,
+                false,
+            ),
+        ] {
+            in_range(key, v, lo, hi, open_lo)?;
+        }
+        // A tracking error below the first-command tolerance or one step would re-arm an arm that
+        // is merely moving.
+        let floor = st.first_command_tolerance_rad.max(sf.max_step_rad);
+        if sf.rearm_tracking_error_rad <= floor {
+            return Err(format!(
+                "safety.rearm_tracking_error_rad = {}: must be above startup.first_command_tolerance_rad \
+                 and safety.max_step_rad (here {floor}), or a moving arm would count as not following",
+                sf.rearm_tracking_error_rad
+            ));
+        }
         for (i, ns) in self.arms.namespaces.iter().enumerate() {
             if !ns.starts_with('/') {
                 return Err(format!(
@@ -231,9 +279,11 @@ impl RosConfig {
         if self.joy.enabled {
             topic_name("joy.topic", &self.joy.topic)?;
         }
-        if !(-1.0..=1.0).contains(&self.joy.trigger_threshold) {
+        if !(-1.0..=0.0).contains(&self.joy.trigger_threshold) {
             return Err(format!(
-                "joy.trigger_threshold = {}: must be in [-1, 1] (triggers rest at +1, pressed -1)",
+                "joy.trigger_threshold = {}: must be in [-1, 0] (triggers rest at +1 and read -1 fully \
+                 pressed, but the joy node reports an untouched trigger as 0.0 until it is first moved: \
+                 a threshold above 0 would read an untouched L2 as a held deadman)",
                 self.joy.trigger_threshold
             ));
         }
@@ -251,6 +301,16 @@ impl RosConfig {
         }
         Ok(())
     }
+}
+
+/// `lo <= v <= hi` (or `lo < v` when `open_lo`), finite; the error names the key, value and range.
+fn in_range(key: &str, v: f64, lo: f64, hi: f64, open_lo: bool) -> Result<(), String> {
+    let above = if open_lo { v > lo } else { v >= lo };
+    if above && v <= hi && v.is_finite() {
+        return Ok(());
+    }
+    let open = if open_lo { '(' } else { '[' };
+    Err(format!("{key} = {v}: must be in {open}{lo}, {hi}]"))
 }
 
 /// A ROS name token: letters, digits and '_', not starting with a digit.
@@ -316,13 +376,16 @@ mod tests {
         );
         assert_eq!(c.qos.cameras.reliability, Reliability::BestEffort);
         assert_eq!(c.qos.cmd_vel.depth, 1);
+        // Keep-last 1 (A12): a link stall must not deliver a burst of stale setpoints.
         assert_eq!(
             c.qos.commands,
             StreamQos {
                 reliability: Reliability::Reliable,
-                depth: 10
+                depth: 1
             }
         );
+        // A best-effort reader matches reliable and best-effort driver publishers.
+        assert_eq!(c.qos.joint_states.reliability, Reliability::BestEffort);
         assert_eq!(c.cameras.names.len(), 3);
         assert!(!c.joy.enabled);
     }
@@ -376,5 +439,84 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/ros.toml"), "{e}");
+    }
+
+    /// Replaces `key = old` by `key = new` in the shipped file and returns the check's error.
+    fn error_with(old: &str, new: &str) -> String {
+        assert!(DEFAULT_ROS_TOML.contains(old), "{old}");
+        RosConfig::from_toml(&DEFAULT_ROS_TOML.replace(old, new), "my.toml")
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn safety_values_out_of_their_bounds_are_refused_naming_key_value_and_range() {
+        for (old, new, want) in [
+            (
+                "stale_after_s = 0.2",
+                "stale_after_s = 15.0",
+                "safety.stale_after_s = 15: must be in [0.02, 1]",
+            ),
+            (
+                "max_step_rad = 0.0628",
+                "max_step_rad = 2.0",
+                "safety.max_step_rad = 2: must be in (0, 0.2]",
+            ),
+            (
+                "gripper_max_step_rad = 0.1",
+                "gripper_max_step_rad = 0.0",
+                "safety.gripper_max_step_rad = 0: must be in (0, 0.5]",
+            ),
+            (
+                "first_command_tolerance_rad = 0.1",
+                "first_command_tolerance_rad = 3.0",
+                "startup.first_command_tolerance_rad = 3: must be in (0, 0.5]",
+            ),
+            (
+                "rearm_tracking_error_rad = 0.3",
+                "rearm_tracking_error_rad = 5.0",
+                "safety.rearm_tracking_error_rad = 5: must be in (0, 1]",
+            ),
+            (
+                "rearm_tracking_error_rad = 0.3",
+                "rearm_tracking_error_rad = 0.05",
+                "safety.rearm_tracking_error_rad = 0.05: must be above",
+            ),
+            (
+                "rearm_after_s = 0.2",
+                "rearm_after_s = nan",
+                "safety.rearm_after_s = NaN",
+            ),
+            (
+                "timeout_s = 15.0",
+                "timeout_s = -1.0",
+                "startup.timeout_s = -1: must be in (0, 600]",
+            ),
+            (
+                "repeat_after_s = 5.0",
+                "repeat_after_s = 0.0",
+                "reporting.repeat_after_s = 0: must be in [0.1, 600]",
+            ),
+        ] {
+            let e = error_with(old, new);
+            assert!(e.contains("my.toml") && e.contains(want), "{new}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_trigger_threshold_above_zero_is_refused_because_an_untouched_trigger_reads_zero() {
+        let e = error_with("trigger_threshold = 0.0", "trigger_threshold = 0.5");
+        assert!(
+            e.contains("joy.trigger_threshold = 0.5")
+                && e.contains("[-1, 0]")
+                && e.contains("untouched"),
+            "{e}"
+        );
+        let c = RosConfig::from_toml(
+            &DEFAULT_ROS_TOML.replace("trigger_threshold = 0.0", "trigger_threshold = -0.5"),
+            "my.toml",
+        )
+        .unwrap();
+        assert_eq!(c.joy.trigger_threshold, -0.5);
     }
 }

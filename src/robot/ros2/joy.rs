@@ -204,6 +204,16 @@ mod tests {
     }
 
     #[test]
+    fn an_untouched_trigger_is_not_a_held_deadman_at_the_highest_allowed_threshold() {
+        // The joy node reports a trigger as 0.0 until it is first moved; config allows [-1, 0].
+        let mut a = idle_axes();
+        a[AXIS_L2] = 0.0;
+        a[AXIS_R2] = 0.0;
+        let p = joy_to_pad(&a, &[0; 13], 0.0);
+        assert!(!p.held(Button::L2) && !p.held(Button::R2));
+    }
+
+    #[test]
     fn short_or_broken_messages_release_what_is_missing() {
         let p = joy_to_pad(&[f32::NAN], &[1], 0.0);
         assert_eq!(p.axes, [0.0; 4]);

@@ -25,6 +25,8 @@ use std::time::{Duration, Instant};
 const OUTBOX_CAP: usize = 256;
 /// Receipt times kept per stream for the rate estimate (s).
 const RATE_WINDOW_S: f64 = 1.0;
+/// Distinct problem texts remembered for de-duplication (the oldest is forgotten beyond this).
+const PROBLEM_KINDS: usize = 64;
 
 /// A command waiting for the DDS thread.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,12 +40,15 @@ pub(crate) enum Outgoing {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct StreamStats {
     pub topic: String,
+    /// Messages accepted (only these count for staleness, rate and camera seq).
     pub count: u64,
-    /// Receipt time of the last message (s since epoch).
+    /// Receipt time of the last accepted message (s since epoch).
     pub last: Option<f64>,
     recent: VecDeque<f64>,
-    /// Messages that arrived but could not be used (bad encoding, missing joints, ...).
+    /// Messages that arrived but could not be used (bad encoding, missing joints, NaN, ...), and
+    /// why the last one was refused.
     pub rejected: u64,
+    pub last_problem: Option<String>,
 }
 
 impl StreamStats {
@@ -53,6 +58,7 @@ impl StreamStats {
             ..Default::default()
         }
     }
+    /// An accepted message at `t`.
     fn hit(&mut self, t: f64) {
         self.count += 1;
         self.last = Some(t);
@@ -60,6 +66,11 @@ impl StreamStats {
         while self.recent.front().is_some_and(|&f| f < t - RATE_WINDOW_S) {
             self.recent.pop_front();
         }
+    }
+    /// A message that arrived and was refused (it does not make the stream fresh).
+    fn reject(&mut self, why: &str) {
+        self.rejected += 1;
+        self.last_problem = Some(why.to_string());
     }
     /// Messages per second over the last second, as of `t`.
     pub fn rate(&self, t: f64) -> f64 {
@@ -80,6 +91,76 @@ pub(crate) struct JoySample {
     pub received: f64,
 }
 
+/// Problems for the operator, de-duplicated over time: the same text is handed out at most once per
+/// `repeat_after_s`; repeats in between are counted and reported when the window ends.
+#[derive(Debug, Default)]
+pub(crate) struct Problems {
+    repeat_after_s: f64,
+    seen: Vec<Seen>,
+    ready: Vec<String>,
+}
+
+#[derive(Debug)]
+struct Seen {
+    text: String,
+    shown_at: f64,
+    suppressed: u64,
+}
+
+impl Problems {
+    pub fn new(repeat_after_s: f64) -> Problems {
+        Problems {
+            repeat_after_s,
+            ..Problems::default()
+        }
+    }
+
+    pub fn note(&mut self, text: String, t: f64) {
+        let window = self.repeat_after_s;
+        if let Some(s) = self.seen.iter_mut().find(|s| s.text == text) {
+            if t - s.shown_at < window {
+                s.suppressed += 1;
+            } else {
+                // A repeat after a quiet window: shown again (its suppressed count went out in `take`).
+                s.shown_at = t;
+                self.ready.push(text);
+            }
+            return;
+        }
+        if self.seen.len() >= PROBLEM_KINDS {
+            if let Some(i) = (0..self.seen.len())
+                .min_by(|&a, &b| self.seen[a].shown_at.total_cmp(&self.seen[b].shown_at))
+            {
+                self.seen.remove(i);
+            }
+        }
+        self.seen.push(Seen {
+            text: text.clone(),
+            shown_at: t,
+            suppressed: 0,
+        });
+        self.ready.push(text);
+    }
+
+    /// What to show as of `t`: new problems, and one line per problem whose window ended with
+    /// repeats ("... (repeated 250 times in 5.0 s)").
+    pub fn take(&mut self, t: f64) -> Vec<String> {
+        for s in &mut self.seen {
+            if s.suppressed > 0 && t - s.shown_at >= self.repeat_after_s {
+                self.ready.push(format!(
+                    "{} (repeated {} times in {:.1} s)",
+                    s.text,
+                    s.suppressed,
+                    t - s.shown_at
+                ));
+                s.shown_at = t;
+                s.suppressed = 0;
+            }
+        }
+        std::mem::take(&mut self.ready)
+    }
+}
+
 /// Latest values, written by the DDS thread. Arm/base/frame stamps are s since epoch.
 #[derive(Debug, Default)]
 pub(crate) struct Inbox {
@@ -89,8 +170,13 @@ pub(crate) struct Inbox {
     pub joy: Option<JoySample>,
     /// Index: STREAM_LEFT, STREAM_RIGHT, STREAM_ODOM, then cameras, then joy (when enabled).
     pub streams: Vec<StreamStats>,
-    /// Problems for the operator, not yet handed out (deduplicated per kind by the writer).
-    pub problems: Vec<String>,
+    /// Problems for the operator, de-duplicated over time.
+    pub problems: Problems,
+    /// Per arm: how many times an accepted joint_states message followed a gap longer than
+    /// `safety.stale_after_s` since the previous accepted one, and the last gap (s). The robot
+    /// re-arms its first-command check when this changes (the arm may have moved meanwhile).
+    pub gaps: [u64; 2],
+    pub last_gap_s: [f64; 2],
     /// Commands dropped because the DDS thread fell behind, and publish errors.
     pub dropped_commands: u64,
     pub publish_errors: u64,
@@ -104,6 +190,8 @@ pub(crate) const STREAM_CAMERAS: usize = 3;
 
 pub(crate) struct Shared {
     pub epoch: Instant,
+    /// A gap between accepted joint_states longer than this counts in `Inbox::gaps` (s).
+    pub stale_after_s: f64,
     pub inbox: Mutex<Inbox>,
     pub outbox: Mutex<VecDeque<Outgoing>>,
     pub joy_stream: Option<usize>,
@@ -127,9 +215,11 @@ impl Shared {
         });
         Shared {
             epoch: Instant::now(),
+            stale_after_s: cfg.safety.stale_after_s,
             inbox: Mutex::new(Inbox {
                 frames: vec![None; cfg.cameras.names.len()],
                 streams,
+                problems: Problems::new(cfg.reporting.repeat_after_s),
                 ..Inbox::default()
             }),
             outbox: Mutex::new(VecDeque::new()),
@@ -156,15 +246,9 @@ impl Shared {
         }
     }
 
-    fn take_outgoing(&self) -> Vec<Outgoing> {
+    pub(crate) fn take_outgoing(&self) -> Vec<Outgoing> {
         let mut out = self.outbox.lock().unwrap_or_else(|e| e.into_inner());
         out.drain(..).collect()
-    }
-}
-
-fn note_problem(inbox: &mut Inbox, text: String) {
-    if inbox.problems.len() < 32 && !inbox.problems.contains(&text) {
-        inbox.problems.push(text);
     }
 }
 
@@ -414,16 +498,24 @@ fn on_joint_state(
 ) {
     let t = shared.elapsed();
     let mut inbox = shared.inbox();
-    inbox.streams[STREAM_LEFT + arm].hit(t);
+    let stream = STREAM_LEFT + arm;
     match joint_state_to_arm(names, gripper, msg) {
         Ok(mut s) => {
+            if let Some(prev) = inbox.streams[stream].last {
+                if t - prev > shared.stale_after_s {
+                    inbox.gaps[arm] += 1;
+                    inbox.last_gap_s[arm] = t - prev;
+                }
+            }
+            inbox.streams[stream].hit(t);
             s.stamp = t;
             inbox.arms[arm] = Some(s);
         }
         Err(e) => {
-            inbox.streams[STREAM_LEFT + arm].rejected += 1;
-            let topic = inbox.streams[STREAM_LEFT + arm].topic.clone();
-            note_problem(&mut inbox, format!("{topic}: {e}"));
+            // Refused: the stream does not become fresh, the last good state stays.
+            inbox.streams[stream].reject(&e);
+            let text = format!("{}: {e}", inbox.streams[stream].topic);
+            inbox.problems.note(text, t);
         }
     }
 }
@@ -482,9 +574,9 @@ fn on_image(shared: &Shared, cam: usize, name: &str, msg: &Image) {
     let t = shared.elapsed();
     let mut inbox = shared.inbox();
     let stream = STREAM_CAMERAS + cam;
-    inbox.streams[stream].hit(t);
     match converted {
         Ok(rgb) => {
+            inbox.streams[stream].hit(t);
             let seq = inbox.streams[stream].count;
             inbox.frames[cam] = Some(Arc::new(CameraFrame {
                 camera: name.to_string(),
@@ -496,9 +588,9 @@ fn on_image(shared: &Shared, cam: usize, name: &str, msg: &Image) {
             }));
         }
         Err(e) => {
-            inbox.streams[stream].rejected += 1;
-            let topic = inbox.streams[stream].topic.clone();
-            note_problem(&mut inbox, format!("{topic}: {e}"));
+            inbox.streams[stream].reject(&e.to_string());
+            let text = format!("{}: {e}", inbox.streams[stream].topic);
+            inbox.problems.note(text, t);
         }
     }
 }
@@ -548,6 +640,80 @@ mod tests {
         };
         let e = joint_state_to_arm(&names(), "gripper", &msg).unwrap_err();
         assert!(e.contains("\"shoulder\" missing"), "{e}");
+    }
+
+    #[test]
+    fn the_same_problem_is_shown_once_per_window_with_the_count_of_repeats() {
+        let mut p = Problems::new(5.0);
+        // 100 Hz for 2 s: one line, and nothing more while the window lasts.
+        for i in 0..200 {
+            p.note(
+                "/x: joint \"waist\" has no finite position".into(),
+                i as f64 * 0.01,
+            );
+        }
+        p.note("/y: other".into(), 1.0);
+        let first = p.take(2.0);
+        assert_eq!(first.len(), 2, "{first:?}");
+        assert!(p.take(4.9).is_empty());
+        // The window ends: the repeats are reported once, with their count.
+        let later = p.take(5.0);
+        assert_eq!(later.len(), 1, "{later:?}");
+        assert!(
+            later[0].contains("repeated 199 times in 5.0 s"),
+            "{later:?}"
+        );
+        assert!(p.take(20.0).is_empty());
+        // A repeat after a quiet window is shown again at once.
+        p.note("/y: other".into(), 21.0);
+        assert_eq!(p.take(21.0), vec!["/y: other".to_string()]);
+    }
+
+    fn shared() -> Shared {
+        let mut cfg = RosConfig::default();
+        cfg.cameras.names.clear();
+        cfg.cameras.topics.clear();
+        Shared::new(&cfg)
+    }
+
+    fn good_state() -> JointState {
+        let mut names: Vec<String> = names().to_vec();
+        names.push("gripper".into());
+        JointState {
+            name: names,
+            position: vec![0.0, -0.96, 1.16, 0.0, -0.3, 0.0, 0.62],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn rejected_joint_states_do_not_make_the_stream_fresh() {
+        let s = shared();
+        let mut bad = good_state();
+        bad.position[0] = f64::NAN;
+        for _ in 0..50 {
+            on_joint_state(&s, 0, &names(), "gripper", &bad);
+        }
+        let inbox = s.inbox();
+        let st = &inbox.streams[STREAM_LEFT];
+        assert_eq!((st.count, st.last, st.rejected), (0, None, 50));
+        assert!(st.last_problem.as_ref().unwrap().contains("waist"));
+        assert!(inbox.arms[0].is_none());
+    }
+
+    #[test]
+    fn an_accepted_message_after_a_silence_counts_as_a_gap() {
+        let s = shared();
+        on_joint_state(&s, 0, &names(), "gripper", &good_state());
+        on_joint_state(&s, 0, &names(), "gripper", &good_state());
+        assert_eq!(s.inbox().gaps, [0, 0]);
+        // Back-date the last accepted message: the next one follows a 0.5 s gap.
+        let back = s.elapsed() - 0.5;
+        s.inbox().streams[STREAM_LEFT].last = Some(back);
+        on_joint_state(&s, 0, &names(), "gripper", &good_state());
+        let inbox = s.inbox();
+        assert_eq!(inbox.gaps, [1, 0]);
+        assert!(inbox.last_gap_s[0] >= 0.5);
     }
 
     #[test]

@@ -101,10 +101,14 @@ pub(super) fn draw_devices(frame: &mut Frame, r: Rect, c: &Console, snap: &Conso
             Some(a) if a > 0.5 => (Role::Halt, format!("{a:.1} s old")),
             Some(_) => (Role::Ok, format!("{:.0} Hz", h.rate_hz)),
         };
-        lines.push(Line::from(vec![
+        let mut spans = vec![
             styled(t, Role::Text, format!("{} ", h.name)),
             styled(t, role, age),
-        ]));
+        ];
+        if h.rejected > 0 {
+            spans.push(styled(t, Role::Halt, format!(" {} rejected", h.rejected)));
+        }
+        lines.push(Line::from(spans));
     }
     frame.render_widget(Paragraph::new(lines), inner);
 }
