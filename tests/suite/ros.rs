@@ -509,7 +509,6 @@ fn state_frames_and_health_from_the_fake() {
             b.seq
         );
     }
-    // Two calls without a new frame in between return the same seq (the recorder's stall check).
     let h = robot.health(now());
     let rate = |t: &str| h.iter().find(|s| s.name == t).unwrap().rate_hz;
     let age = |t: &str| h.iter().find(|s| s.name == t).unwrap().age_s.unwrap();
@@ -540,6 +539,34 @@ fn state_frames_and_health_from_the_fake() {
         );
     }
     assert!(robot.stale(now()).is_none());
+    // Calls without a new frame in between return the same seq and stamp (the recorder's stall
+    // check): freeze the fake, wait until a 100 ms interval brought no frame (in-flight ones are in),
+    // then every call over the next 300 ms returns those same frames.
+    fake.signal("STOP");
+    let mut prev: Option<Vec<u64>> = None;
+    let frozen = support::wait_until(
+        "camera frames to stop arriving",
+        Duration::from_secs(20),
+        Duration::from_millis(100),
+        || {
+            robot.poll(now());
+            let seqs: Vec<u64> = robot.latest_frames().iter().map(|f| f.seq).collect();
+            let settled = prev.as_ref() == Some(&seqs);
+            prev = Some(seqs);
+            settled.then(|| robot.latest_frames())
+        },
+    );
+    let until = Instant::now() + Duration::from_millis(300);
+    while Instant::now() < until {
+        robot.poll(now());
+        let again = robot.latest_frames();
+        assert_eq!(again.len(), frozen.len());
+        for (a, b) in frozen.iter().zip(&again) {
+            assert_eq!((a.seq, a.stamp), (b.seq, b.stamp), "{}", a.camera);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    fake.signal("CONT");
     drop(robot);
     fake.stop();
 }
@@ -1209,10 +1236,37 @@ fn headless_teleop_drives_the_arms_and_the_base() {
                 "{arm}: first command {first:?} far from the start pose"
             );
         }
-        let step = largest_step(&cmds);
+        // The core's own velocity guard, on the core's commands (the trace): no joint moves more
+        // than v·dt in a tick of length dt. (On what rclpy received this could never fail: the
+        // backend clamps every step to 0.0628 < π·0.02 anyway.)
+        let core: Vec<(f64, Vec<f64>)> = tick_lines
+            .iter()
+            .map(|r| (r["t"].as_f64().unwrap(), floats(&r["arms"][arm]["q"])))
+            .collect();
+        for w in core.windows(2) {
+            let dt = w[1].0 - w[0].0;
+            let step = largest_step(w);
+            assert!(
+                step <= VEL_LIMIT * dt + 1e-9,
+                "{arm}: the core's command jumped {step} rad in a {dt} s tick"
+            );
+        }
+        // And rclpy received the core's commands unchanged (float32) and in order, so the
+        // backend's clamp never had to act.
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-5);
+        let mut k = from;
+        for (_, c) in &cmds {
+            k = (k..core.len())
+                .find(|&i| close(&core[i].1, c))
+                .unwrap_or_else(|| {
+                    panic!("{arm}: rclpy got {c:?}, no command of the core from tick {k} on")
+                });
+        }
         assert!(
-            step <= VEL_LIMIT * 0.02 + 1e-4,
-            "{arm}: a command jumped {step} rad in one tick"
+            !s.trace.iter().any(|r| r["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("command step above"))),
+            "the backend had to clamp a command step"
         );
         let moved = cmds
             .iter()
@@ -1390,8 +1444,9 @@ fn paused_joint_states_hold_the_console() {
         // SAFETY: kill(2) on the fake's pid (our child); no memory is involved.
         assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGSTOP) }, 0);
         std::thread::sleep(Duration::from_millis(800));
+        let resumed = wall();
         assert_eq!(unsafe { libc::kill(pid as i32, libc::SIGCONT) }, 0);
-        t
+        (t, resumed)
     });
     let s = headless(
         33,
@@ -1404,7 +1459,7 @@ fn paused_joint_states_hold_the_console() {
             .end(7.0)
             .text(),
     );
-    let paused = pauser.join().unwrap();
+    let (paused, resumed) = pauser.join().unwrap();
     let log = fake.stop();
     assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
     let stale_msg = s.trace.iter().find(|r| {
@@ -1452,17 +1507,26 @@ fn paused_joint_states_hold_the_console() {
         before.iter().all(|v| *v > 0.01),
         "base not driving before the pause: {before:?}"
     );
-    // What the frozen fake got on resume (cmd_vel keep-last 1): a zero sent while stale.
-    // Whatever of it reaches the fake when it runs again (keep-last 1: often nothing) is zero: by
-    // source time, nothing sent from 250 ms into the pause until the resume moves the base.
-    let sent_stale: Vec<f64> = records(&log, "/mobile_base/cmd_vel")
+    // What the base gets when the fake runs again: the first twist it receives after the resume
+    // that was sent from 250 ms into the pause on (a stale-window one still queued, or one sent
+    // before our node saw fresh joint_states) is zero; it always exists (the session goes on).
+    let first_after = records(&log, "/mobile_base/cmd_vel")
+        .find(|r| {
+            r["wall"].as_f64().unwrap() > resumed && r["src"].as_f64().unwrap() > paused + 0.25
+        })
+        .expect("no twist reached the fake after the resume");
+    assert_eq!(
+        first_after["msg"]["linear"]["x"].as_f64(),
+        Some(0.0),
+        "the base got {first_after} when it ran again"
+    );
+    // And none of the twists sent while stale that did arrive moves the base.
+    assert!(records(&log, "/mobile_base/cmd_vel")
         .filter(|r| {
             let src = r["src"].as_f64().unwrap();
-            src > paused + 0.25 && src < paused + 0.8
+            src > paused + 0.25 && src < resumed
         })
-        .map(|r| r["msg"]["linear"]["x"].as_f64().unwrap())
-        .collect();
-    assert!(sent_stale.iter().all(|v| *v == 0.0), "{sent_stale:?}");
+        .all(|r| r["msg"]["linear"]["x"].as_f64() == Some(0.0)));
 }
 
 /// (c) A take recorded on --robot ros2 from the fake robot's three cameras (and its joints) passes
