@@ -22,7 +22,7 @@ pub enum Action {
     },
     /// While held: hold a virtual pad button (L2 deadman, R2 orientation, Triangle open, Cross close…).
     Hold(Button),
-    /// One shot: a teleop core action (arm selection, speed, recording, discard, home, sleep, stop).
+    /// One shot: a teleop core action (arm selection, speed, recording, discard, home, sleep, stop, resume).
     Core(CoreAction),
     /// Console: toggle the help overlay.
     Help,
@@ -126,7 +126,7 @@ pub struct ActionParseError {
 
 pub const ACTION_GRAMMAR: &str = "axis <left_x|left_y|right_x|right_y> <+1|-1> [with <button>], hold <button>, \
 select <left|right|both>, speed <up|down>, record, discard, home <selected|left|right|both>, \
-sleep <left|right|both>, stop, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
+sleep <left|right|both>, stop, resume, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems>, noop";
@@ -220,7 +220,8 @@ impl std::str::FromStr for Action {
                 };
                 Ok(Action::Core(CoreAction::Sleep(arms)))
             }
-            "stop" => simple(Action::Core(CoreAction::Hold)),
+            "stop" => simple(Action::Core(CoreAction::Stop)),
+            "resume" => simple(Action::Core(CoreAction::Resume)),
             "help" => simple(Action::Help),
             "quit" => simple(Action::Quit),
             "toggle_theme" => simple(Action::ToggleTheme),
@@ -288,7 +289,8 @@ impl fmt::Display for Action {
                 CoreAction::Home(a) => write!(f, "home {}", arms(a)),
                 CoreAction::HomeSelected => write!(f, "home selected"),
                 CoreAction::Sleep(a) => write!(f, "sleep {}", arms(a)),
-                CoreAction::Hold => write!(f, "stop"),
+                CoreAction::Stop => write!(f, "stop"),
+                CoreAction::Resume => write!(f, "resume"),
             },
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),
@@ -523,6 +525,7 @@ mod tests {
             "home both",
             "sleep left",
             "stop",
+            "resume",
             "help",
             "quit",
             "label failure",

@@ -63,6 +63,17 @@ fn min_jerk(tau: f64) -> f64 {
 /// The peak-speed factor of the minimum-jerk profile.
 const MIN_JERK_PEAK: f64 = 1.875;
 
+/// Announces the slow move back inside the buffered limits (start-up or a re-seed).
+pub fn recover_message(side: Side) -> Message {
+    Message {
+        level: Level::Warn,
+        text: format!(
+            "{} arm outside the buffered limits: moving back inside",
+            side.upper()
+        ),
+    }
+}
+
 /// Why IK did not give a usable solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum IkReject {
@@ -163,6 +174,12 @@ pub struct ArmState {
     /// Ticks of sustained wall contact (0 = not touching).
     pub wall_ticks: u32,
     pub motion: Option<JointMove>,
+    /// The robot's state went stale: re-seed from the measured joints before the next command.
+    pub reseed_pending: bool,
+    /// Ticks the arm has been blocked in a row (0 = not blocked), for the throttled message.
+    pub blocked_ticks: u32,
+    /// max_j |q − q_meas| after this tick's command (0 when unmeasured).
+    pub lead: f64,
     // Per-tick results for the status.
     pub ik: IkStatus,
     pub ik_iterations: usize,
@@ -177,6 +194,10 @@ pub struct ArmState {
 /// The per-arm inputs of one tick.
 pub struct ArmTick {
     pub dt: f64,
+    /// Measured joints (finite, wrapped into the URDF range); `None` when unmeasured or stale.
+    pub q_meas: Option<Vector6<f64>>,
+    /// A stick or the deadman is active: a running home/sleep move stops where it is.
+    pub cancel_move: bool,
     /// Input or robot stale: everything holds (joint moves pause).
     pub frozen: bool,
     pub selected: bool,
@@ -200,6 +221,9 @@ impl ArmState {
             fallback: false,
             wall_ticks: 0,
             motion: None,
+            reseed_pending: false,
+            blocked_ticks: 0,
+            lead: 0.0,
             ik: IkStatus::Hold,
             ik_iterations: 0,
             at_wall: false,
@@ -257,10 +281,30 @@ impl ArmState {
     /// Stops where the arm is: cancels a joint move and drops any pending target change. The new target
     /// is FK of the held joints, kept inside the box (FK may sit up to the IK tolerance outside it).
     pub fn hold(&mut self, cfg: &TeleopConfig, arm: &ArmModel) {
+        let moved = self.moved();
         self.motion = None;
+        self.settle(cfg, arm, moved);
+    }
+
+    /// A joint move has taken the arm away from where it started (so the target is stale).
+    fn moved(&self) -> bool {
+        matches!(self.motion, Some(mv) if mv.from != self.q)
+    }
+
+    /// Makes q_goal, target and good_target agree with the commanded joints: q_goal = q, target =
+    /// good_target = FK(q). The box clamp uses the old target as its reference, except during or after
+    /// a joint move (`from_fk`), where the old target is the pre-move pose: then FK(q) itself is the
+    /// reference, so a pose outside the box (asleep) is kept and may only move back toward it. Keeps a
+    /// running move.
+    fn settle(&mut self, cfg: &TeleopConfig, arm: &ArmModel, from_fk: bool) {
         self.q_goal = self.q;
-        let old = trans(&self.target);
-        self.target = arm.fk(&self.q);
+        let fk = arm.fk(&self.q);
+        let old = if from_fk {
+            trans(&fk)
+        } else {
+            trans(&self.target)
+        };
+        self.target = fk;
         let (p, _) = clamp_to_box(&cfg.workspace, &old, &trans(&self.target));
         self.target[(0, 3)] = p[0];
         self.target[(1, 3)] = p[1];
@@ -270,6 +314,80 @@ impl ArmState {
         self.fallback = false;
         self.consecutive_fails = 0;
         self.wall_ticks = 0;
+    }
+
+    /// Holds at the measured pose: the command, the goal and the target start again from `q_meas`
+    /// (a limp or pushed arm, or the first tick after a robot-state outage). A measured pose outside
+    /// the buffered limits starts the slow move back inside them.
+    fn reseed(
+        &mut self,
+        cfg: &TeleopConfig,
+        arm: &ArmModel,
+        q_meas: &Vector6<f64>,
+        why: &str,
+        out: &mut Vec<Message>,
+    ) {
+        self.motion = None;
+        self.q = Vector6::from_fn(|i, _| q_meas[i].clamp(arm.limits.lower[i], arm.limits.upper[i]));
+        self.settle(cfg, arm, true);
+        self.ik = IkStatus::Hold;
+        out.push(Message {
+            level: Level::Warn,
+            text: format!(
+                "{} arm {why}: holding at the measured pose",
+                self.side.upper()
+            ),
+        });
+        if !arm.limits.within_buffered(&self.q) {
+            let to = arm.limits.clamp_buffered(&self.q);
+            self.start_move(MoveKind::Recover, to, arm, cfg.home.duration_s);
+            out.push(recover_message(self.side));
+        }
+    }
+
+    /// The command for this tick, kept within `safety.max_lead_rad` of the measured joints. Returns the
+    /// command, whether the clamp held it, and whether the arm counts as blocked; updates `lead`.
+    fn track(
+        &mut self,
+        cfg: &TeleopConfig,
+        want: Vector6<f64>,
+        q_meas: Option<&Vector6<f64>>,
+    ) -> (Vector6<f64>, bool, bool) {
+        let Some(qm) = q_meas else {
+            self.lead = 0.0;
+            return (want, false, false);
+        };
+        let max_lead = cfg.safety.max_lead_rad;
+        let lead_of = |q: &Vector6<f64>| (q - qm).amax();
+        let lead_before = lead_of(&self.q);
+        // A lead the measured joint opened by moving away (within the divergence slack) may be kept or
+        // closed, never grown. A command that would lead further keeps the previous one (every joint:
+        // the step's direction is never bent, and the held command is inside the limits).
+        let clamped =
+            (0..6).any(|i| (want[i] - qm[i]).abs() > max_lead.max((self.q[i] - qm[i]).abs()));
+        let q = if clamped { self.q } else { want };
+        let lead_after = lead_of(&q);
+        // Measured stays put while the command keeps pulling away: blocked before the clamp is reached.
+        let blocked = clamped || (lead_after >= 0.5 * max_lead && lead_after > lead_before + 1e-12);
+        self.lead = lead_after;
+        (q, clamped, blocked)
+    }
+
+    fn note_blocked(&mut self, cfg: &TeleopConfig, blocked: bool, out: &mut Vec<Message>) {
+        if !blocked {
+            self.blocked_ticks = 0;
+            return;
+        }
+        if self
+            .blocked_ticks
+            .is_multiple_of(cfg.workspace.message_every_ticks.max(1))
+        {
+            out.push(Message {
+                level: Level::Warn,
+                text: format!("{} arm blocked: holding", self.side.upper()),
+            });
+        }
+        self.blocked_ticks = self.blocked_ticks.saturating_add(1);
     }
 
     /// One tick of this arm. Pushes operator messages into `out`.
@@ -283,23 +401,52 @@ impl ArmState {
         self.ik_iterations = 0;
         self.at_wall = false;
         let vel = &arm.limits.velocity;
+        // One command never steps further than the velocity limit over one nominal tick, however long
+        // the measured tick was (a loop stall must not become a jump).
+        let step_dt = t.dt.min(cfg.dt());
+        let q_meas = t.q_meas.as_ref();
+
+        if let Some(qm) = q_meas {
+            if self.reseed_pending {
+                self.reseed(cfg, arm, qm, "re-seeded after the robot-state outage", out);
+            } else if (0..6)
+                .any(|i| (self.q[i] - qm[i]).abs() > cfg.safety.max_lead_rad + vel[i] * cfg.dt())
+            {
+                // The command did not move away (it is clamped): the arm did. Torque off, a fall, a push.
+                self.reseed(cfg, arm, qm, "measured joints left the command", out);
+            }
+            self.reseed_pending = false;
+        }
 
         if t.frozen {
-            // Hold exactly where the last command left the arm; re-solve for the target afterwards.
-            if self.q_goal != self.q {
-                self.q_goal = self.q;
-                if self.motion.is_none() {
-                    self.ik_pending = true;
-                }
+            // Hold exactly where the last command left the arm, with a target that agrees with it.
+            if self.q_goal != self.q || self.target != self.good_target {
+                let moved = self.moved();
+                self.settle(cfg, arm, moved);
             }
             self.wall_ticks = 0;
+            self.blocked_ticks = 0;
             self.ik = if self.motion.is_some() {
                 IkStatus::Homing
             } else {
                 IkStatus::Hold
             };
+            self.lead = q_meas.map_or(0.0, |qm| (self.q - qm).amax());
             self.refresh_cache(arm, false);
             return;
+        }
+
+        if t.cancel_move
+            && matches!(self.motion, Some(mv) if matches!(mv.kind, MoveKind::Home | MoveKind::Sleep))
+        {
+            self.hold(cfg, arm);
+            out.push(Message {
+                level: Level::Info,
+                text: format!(
+                    "{} arm: move cancelled by the sticks, holding here",
+                    self.side.upper()
+                ),
+            });
         }
 
         if let Some(mut mv) = self.motion {
@@ -309,8 +456,10 @@ impl ArmState {
             } else {
                 mv.from + (mv.to - mv.from) * min_jerk(mv.elapsed / mv.duration)
             };
-            self.q = rate_limit(&self.q, &want, vel, t.dt);
+            let (q, _, blocked) = self.track(cfg, rate_limit(&self.q, &want, vel, step_dt), q_meas);
+            self.q = q;
             self.q_goal = self.q;
+            self.note_blocked(cfg, blocked, out);
             if mv.elapsed >= mv.duration && self.q == mv.to {
                 self.motion = None;
                 self.q_goal = mv.to;
@@ -333,6 +482,7 @@ impl ArmState {
             return;
         }
 
+        let saved = (self.target, self.good_target, self.q_goal, self.ik_pending);
         if t.selected && !t.twist.is_zero() && t.dt > 0.0 {
             self.integrate(cfg, &t.twist, t.dt, out);
         } else {
@@ -343,7 +493,15 @@ impl ArmState {
         if t.selected && self.ik_pending {
             self.solve(cfg, arm, out);
         }
-        self.q = rate_limit(&self.q, &self.q_goal, vel, t.dt);
+        let want = rate_limit(&self.q, &self.q_goal, vel, step_dt);
+        let (q, clamped, blocked) = self.track(cfg, want, q_meas);
+        if clamped {
+            // No wind-up: while the arm cannot follow, the target does not move on either.
+            (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+            self.ik = IkStatus::Hold;
+        }
+        self.q = q;
+        self.note_blocked(cfg, blocked, out);
         self.step_gripper(cfg, arm, t);
         self.refresh_cache(arm, false);
     }
@@ -569,6 +727,8 @@ impl ArmState {
             manipulability: self.manip,
             ik_iterations: self.ik_iterations,
             at_wall: self.at_wall,
+            lead: self.lead,
+            blocked: self.blocked_ticks > 0,
         }
     }
 }

@@ -2,9 +2,10 @@
 //! commands, effects, throttled operator messages and a status snapshot out. Pure: time is the `now`
 //! argument, no I/O. The per-arm work (target, box, IK, fallback, joint moves) lives in `arm.rs`.
 
-use super::arm::{ArmState, ArmTick, ArmTwist, MoveKind};
+use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, MoveKind};
 use super::config::TeleopConfig;
 use super::types::*;
+use crate::kinematics::body::{arm_capsules, clearance};
 use crate::kinematics::ArmModel;
 use nalgebra::Vector6;
 
@@ -52,8 +53,16 @@ pub struct TeleopState {
     quit_sent: bool,
     was_input_stale: bool,
     was_robot_stale: bool,
-    /// A Hold action arrived this tick: the base stays at zero until the next tick.
-    hold_now: bool,
+    /// A latched stop (Stop until Resume): arms hold, base zero, moves cancelled.
+    stopped: bool,
+    /// Per stick (left, right): L2 or R2 changed what the stick means while it was deflected, so it
+    /// drives nothing until it returns inside the deadzone.
+    stick_latched: [bool; 2],
+    prev_deadman: bool,
+    prev_orient: bool,
+    prev_stick_on: [bool; 2],
+    /// Messages from `new` (the start-up recovery move), sent with the first tick.
+    pending: Vec<Message>,
 }
 
 impl TeleopState {
@@ -73,7 +82,8 @@ impl TeleopState {
         if !now.is_finite() {
             return Err(TeleopError::BadTime(now));
         }
-        let seed = |side: Side| -> Result<ArmState, TeleopError> {
+        let mut pending = Vec::new();
+        let mut seed = |side: Side| -> Result<ArmState, TeleopError> {
             let raw = initial_q[side.index()];
             if raw.iter().any(|v| !v.is_finite()) {
                 return Err(TeleopError::NotFinite {
@@ -113,6 +123,7 @@ impl TeleopState {
             }
             let mut a = ArmState::new(side, &arm, q, g);
             if !arm.limits.within_buffered(&q) {
+                pending.push(recover_message(side));
                 let to = arm.limits.clamp_buffered(&q);
                 a.start_move(MoveKind::Recover, to, &arm, cfg.home.duration_s);
             }
@@ -134,7 +145,12 @@ impl TeleopState {
             quit_sent: false,
             was_input_stale: false,
             was_robot_stale: false,
-            hold_now: false,
+            stopped: false,
+            stick_latched: [false; 2],
+            prev_deadman: false,
+            prev_orient: false,
+            prev_stick_on: [false; 2],
+            pending,
         })
     }
 
@@ -168,6 +184,10 @@ impl TeleopState {
     pub fn base(&self) -> BaseCommand {
         self.base
     }
+    /// A latched stop is active.
+    pub fn stopped(&self) -> bool {
+        self.stopped
+    }
 
     fn adjust_speed(&mut self, up: bool) {
         let s = &self.cfg.speed;
@@ -193,6 +213,13 @@ impl TeleopState {
                     "{label} refused while recording: stop the episode first, then {}",
                     label.to_ascii_lowercase()
                 ),
+            });
+            return;
+        }
+        if self.stopped {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!("{label} refused while stopped: resume first"),
             });
             return;
         }
@@ -240,16 +267,29 @@ impl TeleopState {
             CoreAction::Home(sel) => self.start_pose_move(sel, MoveKind::Home, msgs),
             CoreAction::HomeSelected => self.start_pose_move(self.selected, MoveKind::Home, msgs),
             CoreAction::Sleep(sel) => self.start_pose_move(sel, MoveKind::Sleep, msgs),
-            CoreAction::Hold => {
+            CoreAction::Stop => {
                 for a in &mut self.arms {
                     a.hold(&self.cfg, &self.arm);
                 }
                 self.base = BaseCommand::default();
-                self.hold_now = true;
-                msgs.push(Message {
-                    level: Level::Info,
-                    text: "Hold: arms stopped, base zero".into(),
-                });
+                if !self.stopped {
+                    self.stopped = true;
+                    msgs.push(Message {
+                        level: Level::Warn,
+                        text: "Stopped: arms hold, base zero until resume".into(),
+                    });
+                }
+            }
+            CoreAction::Resume => {
+                if self.stopped {
+                    self.stopped = false;
+                    // Sticks still deflected at resume drive nothing until they are let go.
+                    self.stick_latched = [true; 2];
+                    msgs.push(Message {
+                        level: Level::Info,
+                        text: "Resumed".into(),
+                    });
+                }
             }
         }
     }
@@ -287,6 +327,39 @@ fn select_on_edges(current: ArmSelection, pressed: ButtonSet, held: ButtonSet) -
     }
 }
 
+/// Measured joints the core can use: finite, and a 2π representative outside the URDF range wrapped
+/// into it (as at start-up). Anything else counts as unmeasured.
+fn measured(arm: &ArmModel, q: Option<[f64; 6]>) -> Option<Vector6<f64>> {
+    let raw = Vector6::from_column_slice(&q?);
+    if raw.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let wrapped = arm.limits.wrap(&raw);
+    Some(Vector6::from_fn(|i, _| {
+        if raw[i] >= arm.limits.lower[i] && raw[i] <= arm.limits.upper[i] {
+            raw[i]
+        } else {
+            wrapped[i]
+        }
+    }))
+}
+
+/// Surface distance (m) between the two arms as capsules, for the commanded joints and grippers.
+fn arm_distance(state: &TeleopState) -> f64 {
+    let caps: [_; 2] = std::array::from_fn(|i| {
+        let a = &state.arms[i];
+        let q: [f64; 6] = a.q.into();
+        arm_capsules(
+            &state.arm,
+            &state.cfg.mounts.both()[i],
+            &q,
+            a.gripper,
+            state.cfg.collision.link_radius,
+        )
+    });
+    clearance(&caps[0], &caps[1]).0
+}
+
 /// Advances the core by one tick at time `now` (seconds, same clock as `input.stamp`).
 pub fn step(
     state: &mut TeleopState,
@@ -295,7 +368,7 @@ pub fn step(
     now: f64,
 ) -> (Commands, TeleopStatus) {
     let mut effects = Vec::new();
-    let mut msgs = Vec::new();
+    let mut msgs = std::mem::take(&mut state.pending);
 
     // Measured dt, with hiccups clamped and time going backwards treated as no time.
     let raw_dt = now - state.last_now;
@@ -317,7 +390,6 @@ pub fn step(
         _ => true,
     };
     let robot_stale = fb.robot_stale;
-    let frozen = input_stale || robot_stale;
 
     if input_stale != state.was_input_stale {
         msgs.push(Message {
@@ -350,6 +422,7 @@ pub fn step(
         state.was_robot_stale = robot_stale;
     }
 
+    let frozen = input_stale || robot_stale;
     // Stale data counts as all released and generates no edges.
     let pad = if frozen {
         PadState::default()
@@ -379,6 +452,9 @@ pub fn step(
                 Button::DpadDown => Some(CoreAction::SpeedDown),
                 Button::Circle => Some(CoreAction::ToggleRecording),
                 Button::Square => Some(CoreAction::DiscardTake),
+                Button::R3 => Some(CoreAction::Stop),
+                // While stopped, Options resumes instead of homing.
+                Button::Options if state.stopped => Some(CoreAction::Resume),
                 Button::Options => Some(CoreAction::HomeSelected),
                 Button::Share => Some(CoreAction::Home(ArmSelection::Both)),
                 _ => None,
@@ -388,7 +464,6 @@ pub fn step(
             }
         }
     }
-    state.hold_now = false;
     for a in actions.into_iter().chain(input.actions.iter().copied()) {
         state.apply_action(a, &mut effects, &mut msgs);
     }
@@ -414,46 +489,94 @@ pub fn step(
     // Sticks → per-arm twist.
     let cfg = &state.cfg;
     let dz = cfg.input.deadzone;
-    let lx = deadzone(pad.axis(Axis::LeftX), dz);
-    let ly = deadzone(pad.axis(Axis::LeftY), dz);
-    let rx = deadzone(pad.axis(Axis::RightX), dz);
-    let ry = deadzone(pad.axis(Axis::RightY), dz);
+    let mut lx = deadzone(pad.axis(Axis::LeftX), dz);
+    let mut ly = deadzone(pad.axis(Axis::LeftY), dz);
+    let mut rx = deadzone(pad.axis(Axis::RightX), dz);
+    let mut ry = deadzone(pad.axis(Axis::RightY), dz);
     let deadman = pad.held(Button::L2);
     let orient = pad.held(Button::R2);
+    // Mode latches: a stick whose meaning L2 (right stick: arm z/roll vs base) or R2 (left stick:
+    // x/y vs pitch/yaw) changed while it was deflected drives nothing until it is let go.
+    let left_on = lx != 0.0 || ly != 0.0;
+    let right_on = rx != 0.0 || ry != 0.0;
+    // (A stick deflected on the same tick as the button was not driving anything the old way.)
+    if orient != state.prev_orient && left_on && state.prev_stick_on[0] {
+        state.stick_latched[0] = true;
+    }
+    if deadman != state.prev_deadman && right_on && state.prev_stick_on[1] {
+        state.stick_latched[1] = true;
+    }
+    state.prev_orient = orient;
+    state.prev_deadman = deadman;
+    state.prev_stick_on = [left_on, right_on];
+    if !left_on {
+        state.stick_latched[0] = false;
+    }
+    if !right_on {
+        state.stick_latched[1] = false;
+    }
+    if state.stick_latched[0] {
+        (lx, ly) = (0.0, 0.0);
+    }
+    if state.stick_latched[1] {
+        (rx, ry) = (0.0, 0.0);
+    }
+    // Any deflection (latched or not) or the deadman stops a running home/sleep move.
+    let cancel_move = left_on || right_on || deadman;
     let lin = cfg.arm.linear_speed * state.speed;
     let ang = cfg.arm.angular_speed * state.speed;
     let mut twist = ArmTwist::default();
+    let mut v = [0.0; 3];
     if orient {
         twist.pitch = ang * ly;
         twist.yaw = ang * lx;
     } else {
-        twist.linear[0] = lin * ly;
-        twist.linear[1] = lin * lx;
+        v[0] = ly;
+        v[1] = lx;
     }
     if !deadman {
-        twist.linear[2] = lin * ry;
+        v[2] = ry;
         // Stick right (negative x) rolls clockwise as seen from behind the tool: +roll about tool x.
         twist.roll = -ang * rx;
     }
+    // A circular gate: a diagonal (two keys, or a stick corner) is never faster than full stick.
+    let norm = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let gate = if norm > 1.0 { 1.0 / norm } else { 1.0 };
+    twist.linear = v.map(|c| lin * c * gate);
     let gripper_dir = match (pad.held(Button::Triangle), pad.held(Button::Cross)) {
         (true, false) => 1.0,
         (false, true) => -1.0,
         _ => 0.0,
     };
 
+    let stopped = state.stopped;
     for side in Side::BOTH {
+        let i = side.index();
+        if robot_stale {
+            state.arms[i].reseed_pending = true;
+        }
+        let q_meas = if robot_stale {
+            None
+        } else {
+            measured(&state.arm, fb.q_meas[i])
+        };
         let t = ArmTick {
             dt,
-            frozen,
+            q_meas,
+            cancel_move,
+            frozen: frozen || stopped,
             selected: state.selected.includes(side),
             twist,
             gripper_dir,
         };
-        state.arms[side.index()].tick(cfg, &state.arm, &t, &mut msgs);
+        state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
     }
+    let arm_distance = arm_distance(state);
+    let cfg = &state.cfg;
 
     // Base: deadman, acceleration limits, exactly zero on release or staleness.
-    if deadman && !frozen && !state.hold_now {
+    let driving = deadman && !frozen && !stopped;
+    if driving {
         let b = &cfg.base;
         let vt = b.max_linear * state.speed * ry;
         let wt = b.max_angular * state.speed * rx;
@@ -486,10 +609,12 @@ pub fn step(
         base: BaseStatus {
             v: state.base.v,
             w: state.base.w,
-            deadman: deadman && !frozen && !state.hold_now,
+            deadman: driving,
         },
         input_stale,
         robot_stale,
+        stop: stopped,
+        arm_distance,
         recording: state.recording,
         ps_held_s,
     };

@@ -237,8 +237,12 @@ pub enum CoreAction {
     HomeSelected,
     /// Smooth joint-space move to the sleep pose.
     Sleep(ArmSelection),
-    /// Stop every arm where it is and zero the base (cancels home moves).
-    Hold,
+    /// Latched stop: every arm holds where it is, the base is zero, home/sleep moves are cancelled,
+    /// and nothing moves until `Resume` (scripts: `{"action":"stop"}`; `"hold"` is accepted too).
+    #[serde(alias = "hold")]
+    Stop,
+    /// Ends a latched stop (scripts: `{"action":"resume"}`).
+    Resume,
 }
 
 /// Everything the core sees from the operator on one tick.
@@ -361,6 +365,11 @@ pub struct ArmStatus {
     pub ik_iterations: usize,
     /// The wall(s) the target is pressed against this tick, if any.
     pub at_wall: bool,
+    /// How far the command leads the measured joints: max_j |q_cmd − q_meas| (rad; 0 when unmeasured).
+    /// Never above `safety.max_lead_rad` by more than one tick's step.
+    pub lead: f64,
+    /// The arm does not follow its command (pressed against something, held): it holds.
+    pub blocked: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -382,6 +391,10 @@ pub struct TeleopStatus {
     /// Input is stale or missing: everything holds.
     pub input_stale: bool,
     pub robot_stale: bool,
+    /// A latched stop is active (Stop until Resume): everything holds.
+    pub stop: bool,
+    /// Minimum distance (m) between the two arms' capsule surfaces for the commanded joints.
+    pub arm_distance: f64,
     pub recording: bool,
     /// Seconds PS has been held (0 when not held), for the console's exit countdown.
     pub ps_held_s: f64,

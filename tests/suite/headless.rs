@@ -277,13 +277,13 @@ fn releasing_the_deadman_zeroes_the_base_on_the_same_tick() {
         let dv = f(&w[1]["base"]["v"]) - f(&w[0]["base"]["v"]);
         assert!(dv <= 0.15 * 0.02 + 1e-9, "{dv}");
     }
-    // Under the deadman the right stick drives the base, not the arms; released, it drives the arms.
+    // Under the deadman the right stick drives the base, not the arms; released while still
+    // deflected, it drives nothing until it is let go (A6: the arms never start on the release).
     let z0 = vec3(&arm(&r.ticks[0], "right")["target"]);
-    assert!(r.ticks[..rel]
+    assert!(r
+        .ticks
         .iter()
         .all(|v| vec3(&arm(v, "right")["target"]) == z0));
-    let z_end = vec3(&arm(&r.ticks[r.ticks.len() - 1], "right")["target"]);
-    assert!(z_end[2] > z0[2] + 0.01, "{z_end:?}");
     // The simulated base really moved and then decelerates by itself.
     let vm = |k: usize| f(&r.ticks[k]["base"]["v_meas"]);
     assert!(vm(rel - 1) > 0.05);

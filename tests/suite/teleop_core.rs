@@ -127,7 +127,8 @@ fn pre_move(op: &mut Op, moves: &[PreMove]) {
         op.axis(axis, v);
         op.run(n);
     }
-    op.clear();
+    // Sticks let go before the next move (a stick held across an R2 change stays latched, A6).
+    op.clear().tick();
 }
 
 #[test]
@@ -245,8 +246,9 @@ fn retracting_along_the_floor_pushes_the_target_up() {
         assert!((p[2] - w.z_floor(p[0])).abs() < 1e-12 && s.arms[0].at_wall);
     }
     let p1 = op.tick().1.arms[0].target;
+    // The diagonal is gated to full-stick speed (D1): 0.05 m/s × 0.707 for 2 s in x.
     assert!(
-        p1[0] < p0[0] - 0.09 && p1[2] > p0[2] + 0.04,
+        p1[0] < p0[0] - 0.065 && p1[2] > p0[2] + 0.03,
         "{p0:?} -> {p1:?}"
     );
 }
@@ -590,12 +592,12 @@ fn share_homes_both_and_sleep_goes_outside_the_box() {
 }
 
 #[test]
-fn hold_action_cancels_a_home_move() {
+fn stop_action_cancels_a_home_move() {
     let start = [0.3, -0.5, 0.6, 0.2, 0.4, -0.5];
     let mut op = Op::new(start, start);
     op.actions.push(CoreAction::HomeSelected);
     op.run(50);
-    op.actions.push(CoreAction::Hold);
+    op.actions.push(CoreAction::Stop);
     let (_, c, s) = op.run(1);
     assert!(s.arms.iter().all(|a| a.ik == IkStatus::Hold));
     let q = c.arms[0].q;
@@ -683,8 +685,39 @@ fn deadman_hands_the_right_stick_to_the_base_and_release_stops_it_now() {
     let (c, s) = op.tick();
     assert_eq!((c.base.v, c.base.w), (0.0, 0.0));
     assert!(!s.base.deadman);
-    // Without the deadman the right stick moves the arms again.
+    // The still-deflected right stick does not turn into arm z/roll on release (A6)...
+    let q0 = op.st.commanded_q();
+    op.run(10);
+    assert_eq!(op.st.target(Side::Left)[2][3], z0, "release moved the arms");
+    assert_eq!(op.st.commanded_q(), q0);
+    // ...until it has been let go: then it moves the arms again.
+    op.axis(Axis::RightY, 0.0).axis(Axis::RightX, 0.0).tick();
+    op.axis(Axis::RightY, 1.0);
+    op.run(5);
     assert!(op.st.target(Side::Left)[2][3] > z0);
+}
+
+#[test]
+fn r2_latches_the_left_stick_until_it_is_let_go() {
+    let mut op = Op::home();
+    op.axis(Axis::LeftY, 1.0);
+    op.run(10);
+    let r0 = rot_of(&op.st.target(Side::Left));
+    let x0 = op.st.target(Side::Left)[0][3];
+    op.press(Button::R2);
+    op.run(10);
+    assert_eq!(
+        rot_of(&op.st.target(Side::Left)),
+        r0,
+        "R2 turned x into pitch"
+    );
+    op.release(Button::R2);
+    op.run(10);
+    assert_eq!(
+        op.st.target(Side::Left)[0][3],
+        x0,
+        "R2 release turned pitch into x"
+    );
 }
 
 #[test]
@@ -785,6 +818,19 @@ fn dls_solver_option_tracks_too() {
 
 // ---------------------------------------------------------------- properties
 
+/// How the simulated arm answers its command during a segment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Meas {
+    /// Follows with a first-order lag (τ = 50 ms), as the servos do.
+    Follow,
+    /// Blocked: the measured joints stay where they are.
+    Blocked,
+    /// Torque off: the shoulder and elbow sag toward a fallen pose at 1 rad/s, whatever is commanded.
+    Limp,
+    /// No joint_states at all.
+    Unmeasured,
+}
+
 /// One segment of operator behaviour: a pad state held for some ticks, maybe stale, with jittered dt.
 #[derive(Debug, Clone)]
 struct Segment {
@@ -793,17 +839,25 @@ struct Segment {
     ticks: usize,
     stale: bool,
     robot_stale: bool,
-    /// Send `CoreAction::Hold` on the segment's first tick.
+    /// Send `CoreAction::Stop` on the segment's first tick and `Resume` on its last.
     hold: bool,
+    /// Send `CoreAction::Sleep(Both)` on the first tick.
+    sleep: bool,
+    /// The input's stamp lies this far in the future (s; 0 = fresh).
+    future: f64,
+    /// The first tick's `now` is NaN.
+    bad_now: bool,
+    meas: Meas,
     dt: f64,
 }
 
 fn segment() -> impl Strategy<Value = Segment> {
     let axis = prop_oneof![
-        2 => Just(0.0),
-        1 => Just(1.0),
-        1 => Just(-1.0),
-        3 => -1.0f64..1.0,
+        8 => Just(0.0),
+        4 => Just(1.0),
+        4 => Just(-1.0),
+        1 => Just(f64::NAN),
+        12 => -1.0f64..1.0,
     ];
     // Buttons that matter for motion; PS is left out (it only quits).
     let pool = [
@@ -820,38 +874,68 @@ fn segment() -> impl Strategy<Value = Segment> {
         Button::Circle,
     ];
     let dt = prop_oneof![
-        8 => 0.015f64..0.025,
-        1 => Just(0.0),
-        1 => 0.05f64..0.5,
+        16 => 0.015f64..0.025,
+        2 => Just(0.0),
+        1 => -0.05f64..0.0,
+        2 => 0.05f64..0.5,
     ];
+    let meas = prop_oneof![
+        12 => Just(Meas::Follow),
+        3 => Just(Meas::Blocked),
+        1 => Just(Meas::Limp),
+        4 => Just(Meas::Unmeasured),
+    ];
+    let future = prop_oneof![9 => Just(0.0), 1 => 0.0f64..0.4];
     (
         [axis.clone(), axis.clone(), axis.clone(), axis],
         proptest::collection::vec(proptest::sample::select(pool.to_vec()), 0..3),
         1usize..60,
-        proptest::bool::weighted(0.08),
-        proptest::bool::weighted(0.04),
-        proptest::bool::weighted(0.03),
+        (
+            proptest::bool::weighted(0.08),
+            proptest::bool::weighted(0.04),
+        ),
+        (
+            proptest::bool::weighted(0.04),
+            proptest::bool::weighted(0.02),
+        ),
+        (future, proptest::bool::weighted(0.02)),
+        meas,
         dt,
     )
-        .prop_map(|(axes, bs, ticks, stale, robot_stale, hold, dt)| {
-            let mut set = ButtonSet::default();
-            for b in bs {
-                // Home buttons are rare: they take 4 s each.
-                if matches!(b, Button::Options | Button::Share) && ticks % 4 != 0 {
-                    continue;
-                }
-                set.set(b, true);
-            }
-            Segment {
+        .prop_map(
+            |(
                 axes,
-                buttons: set.0,
+                bs,
                 ticks,
-                stale,
-                robot_stale,
-                hold,
+                (stale, robot_stale),
+                (hold, sleep),
+                (future, bad_now),
+                meas,
                 dt,
-            }
-        })
+            )| {
+                let mut set = ButtonSet::default();
+                for b in bs {
+                    // Home buttons are rare: they take 4 s each.
+                    if matches!(b, Button::Options | Button::Share) && ticks % 4 != 0 {
+                        continue;
+                    }
+                    set.set(b, true);
+                }
+                Segment {
+                    axes,
+                    buttons: set.0,
+                    ticks,
+                    stale,
+                    robot_stale,
+                    hold,
+                    sleep,
+                    future,
+                    bad_now,
+                    meas,
+                    dt,
+                }
+            },
+        )
 }
 
 /// A start pose near home (random offsets), inside the buffered limits and the box.
@@ -872,6 +956,38 @@ fn inside_box(cfg: &TeleopConfig, q: &[f64; 6]) -> bool {
         && p[2] >= w.z_floor(p[0])
 }
 
+/// How far a target lies outside the box, per coordinate (0 inside).
+fn outside(w: &untether::teleop::config::WorkspaceConfig, p: &[f64; 3]) -> [f64; 3] {
+    [
+        (w.x_min - p[0]).max(p[0] - w.x_max).max(0.0),
+        (w.y_min - p[1]).max(p[1] - w.y_max).max(0.0),
+        (w.z_floor(p[0]) - p[2]).max(p[2] - w.z_max).max(0.0),
+    ]
+}
+
+/// The simulated measured joints after one tick of `dt` under the segment's model.
+fn measure(model: Meas, m: &mut [f64; 6], cmd: &[f64; 6], dt: f64, arm: &ArmModel) {
+    let dt = dt.max(0.0);
+    match model {
+        Meas::Follow | Meas::Unmeasured => {
+            let a = 1.0 - (-dt / 0.05).exp();
+            for j in 0..6 {
+                m[j] += (cmd[j] - m[j]) * a;
+            }
+        }
+        Meas::Blocked => {}
+        Meas::Limp => {
+            // Sag toward a pose inside the buffered limits (the arm rests on its own links).
+            let fallen = [m[0], -0.2, 0.3, m[3], m[4], m[5]];
+            for j in 1..3 {
+                let lim = (arm.limits.buffered_lower(j), arm.limits.buffered_upper(j));
+                let to = fallen[j].clamp(lim.0, lim.1);
+                m[j] += (to - m[j]).clamp(-dt, dt);
+            }
+        }
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, max_global_rejects: 4096, .. ProptestConfig::default() })]
 
@@ -889,44 +1005,94 @@ proptest! {
         prop_assume!(inside_box(&cfg, &ql) && inside_box(&cfg, &qr));
         let arm = ArmModel::vx300s();
         let mut st = TeleopState::new(cfg.clone(), arm.clone(), [ql, qr], [1.0, 1.0], 0.0).unwrap();
-        let mut now = 0.0;
+        let mut now: f64 = 0.0;
+        let mut last_t = 0.0;
         let mut prev_q = [ql, qr];
+        let mut meas = [ql, qr];
+        let mut prev_out = [[0.0; 3]; 2];
+        let mut prev_p = [[0.0; 3]; 2];
+        let mut prev_homing = [false; 2];
         let mut prev_base = (0.0, 0.0);
         let mut ticks = 0usize;
         let w = cfg.workspace;
+        let nominal = cfg.dt();
         for seg in &segs {
             for k in 0..seg.ticks {
-                let before = now;
                 now += seg.dt;
+                let at = if seg.bad_now && k == 0 { f64::NAN } else { now };
+                let fresh_stamp = now + seg.future;
                 let input = InputSnapshot {
                     pad: PadState { axes: seg.axes, buttons: ButtonSet(seg.buttons) },
-                    stamp: Some(if seg.stale { now - 0.3 } else { now }),
-                    actions: if seg.hold && k == 0 { vec![CoreAction::Hold] } else { vec![] },
+                    stamp: Some(if seg.stale { now - 0.3 } else { fresh_stamp }),
+                    actions: [
+                        (seg.sleep && k == 0).then_some(CoreAction::Sleep(ArmSelection::Both)),
+                        (seg.hold && k == 0).then_some(CoreAction::Stop),
+                        (seg.hold && k + 1 == seg.ticks).then_some(CoreAction::Resume),
+                    ]
+                    .into_iter()
+                    .flatten()
+                    .collect(),
                 };
-                let fb = Feedback { robot_stale: seg.robot_stale, ..Feedback::default() };
-                let (c, s) = step(&mut st, &input, &fb, now);
+                let q_meas = if seg.meas == Meas::Unmeasured { [None, None] } else { [Some(meas[0]), Some(meas[1])] };
+                let fb = Feedback { robot_stale: seg.robot_stale, q_meas, ..Feedback::default() };
+                let (c, s) = step(&mut st, &input, &fb, at);
                 ticks += 1;
-                let dt = (now - before).clamp(0.0, cfg.max_dt_s);
+                let reseeded = c.messages.iter().any(|m| m.text.contains("re-seeded") || m.text.contains("left the command"));
                 for i in 0..2 {
                     let q = Vector6::from_column_slice(&c.arms[i].q);
                     prop_assert!(arm.limits.within_buffered(&q), "tick {}: arm {} q {:?}", ticks, i, q);
-                    for j in 0..6 {
-                        let dq = (c.arms[i].q[j] - prev_q[i][j]).abs();
-                        prop_assert!(dq <= arm.limits.velocity[j] * dt + 1e-12,
-                            "tick {}: arm {} joint {} stepped {} in dt {}", ticks, i, j, dq, dt);
+                    if !reseeded {
+                        // Never more than one nominal tick at the velocity limit, whatever dt was (A12).
+                        for j in 0..6 {
+                            let dq = (c.arms[i].q[j] - prev_q[i][j]).abs();
+                            prop_assert!(dq <= arm.limits.velocity[j] * nominal + 1e-12,
+                                "tick {}: arm {} joint {} stepped {} (dt {})", ticks, i, j, dq, seg.dt);
+                        }
                     }
-                    let p = s.arms[i].target;
-                    prop_assert!(p[0] >= w.x_min - 1e-12 && p[0] <= w.x_max + 1e-12, "x {:?}", p);
-                    prop_assert!(p[1] >= w.y_min - 1e-12 && p[1] <= w.y_max + 1e-12, "y {:?}", p);
-                    prop_assert!(p[2] <= w.z_max + 1e-12 && p[2] >= w.z_floor(p[0]) - 1e-12, "z {:?}", p);
+                    if let (Some(m), false) = (q_meas[i], seg.robot_stale) {
+                        let lead = (0..6).map(|j| (c.arms[i].q[j] - m[j]).abs()).fold(0.0, f64::max);
+                        let slack = arm.limits.velocity.iter().fold(0.0f64, |a, v| a.max(*v)) * nominal;
+                        prop_assert!(lead <= cfg.safety.max_lead_rad + slack + 1e-9, "tick {}: arm {} leads by {}", ticks, i, lead);
+                        prop_assert!((s.arms[i].lead - lead).abs() < 1e-9);
+                    }
+                    // The target never moves further outside the box, except when a joint move
+                    // (which may leave the box, e.g. to sleep) hands over to Cartesian control.
+                    let homing = s.arms[i].ik == IkStatus::Homing;
+                    let out = outside(&w, &s.arms[i].target);
+                    if !homing && !prev_homing[i] && !reseeded {
+                        let p = s.arms[i].target;
+                        let why = format!("tick {}: arm {} target {:?} left the box (was {:?})", ticks, i, p, prev_p[i]);
+                        prop_assert!(out[0] <= prev_out[i][0] + 1e-12 && out[1] <= prev_out[i][1] + 1e-12, "{}", why);
+                        if p[2] < w.z_floor(p[0]) - 1e-12 {
+                            // Below the floor (asleep, or FK within the IK tolerance): may rise, never sink.
+                            prop_assert!(prev_out[i][2] > 0.0 && p[2] >= prev_p[i][2] - 1e-12, "{}", why);
+                        } else {
+                            prop_assert!(out[2] <= prev_out[i][2] + 1e-12, "{}", why);
+                        }
+                    }
+                    prev_p[i] = s.arms[i].target;
+                    prev_out[i] = out;
+                    prev_homing[i] = homing;
                     let g = c.arms[i].gripper;
                     prop_assert!((arm.gripper.closed..=arm.gripper.open).contains(&g));
                     prev_q[i] = c.arms[i].q;
+                    measure(seg.meas, &mut meas[i], &c.arms[i].q, seg.dt, &arm);
                 }
                 let (v, om) = (c.base.v, c.base.w);
                 let l2 = ButtonSet(seg.buttons).contains(Button::L2);
-                let held_off = seg.stale || seg.robot_stale || (seg.hold && k == 0);
+                let input_stale = seg.stale || !at.is_finite() || seg.future > cfg.input.staleness_s;
+                prop_assert_eq!(s.input_stale, input_stale);
+                prop_assert_eq!(s.stop, seg.hold && k + 1 < seg.ticks);
+                let held_off = input_stale || seg.robot_stale || s.stop;
                 let deadman = l2 && !held_off;
+                // The core integrates from the last finite clock reading (a NaN tick counts as none).
+                let dt = if at.is_finite() {
+                    let d = at - last_t;
+                    last_t = at;
+                    if d > 0.0 { d.min(cfg.max_dt_s) } else { 0.0 }
+                } else {
+                    0.0
+                };
                 if deadman {
                     prop_assert!((v - prev_base.0).abs() <= cfg.base.accel_linear * dt + 1e-12);
                     prop_assert!((om - prev_base.1).abs() <= cfg.base.accel_angular * dt + 1e-12);
@@ -934,7 +1100,7 @@ proptest! {
                     prop_assert!(v.abs() <= (cfg.base.max_linear * s.speed).max(prev_base.0.abs()) + 1e-12);
                     prop_assert!(om.abs() <= (cfg.base.max_angular * s.speed).max(prev_base.1.abs()) + 1e-12);
                 } else {
-                    // Released (or stale): exactly zero on this very tick.
+                    // Released (or stale, or stopped): exactly zero on this very tick.
                     prop_assert_eq!((v, om), (0.0, 0.0));
                 }
                 prop_assert_eq!(s.base.deadman, deadman);
@@ -944,4 +1110,257 @@ proptest! {
         }
         prop_assert!(ticks >= 1000, "only {} ticks", ticks);
     }
+}
+
+// ---------------------------------------------------------------- measured vs commanded (A1, A2, C4)
+
+fn max_dev(a: &[f64; 6], b: &[f64; 6]) -> f64 {
+    (0..6).map(|j| (a[j] - b[j]).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn a_blocked_arm_holds_within_the_lead_and_says_so() {
+    let cfg = TeleopConfig::default();
+    let max_lead = cfg.safety.max_lead_rad;
+    let mut op = Op::home();
+    for _ in 0..5 {
+        op.actions.push(CoreAction::SpeedUp);
+    }
+    op.fb.q_meas = [Some(HOME), Some(HOME)]; // held in place: the measured joints never move
+    op.axis(Axis::LeftY, 1.0);
+    let mut said_at = None;
+    let mut texts = Vec::new();
+    for i in 0..150 {
+        let (c, s) = op.tick();
+        for m in &c.messages {
+            texts.push(m.text.clone());
+            if m.text == "LEFT arm blocked: holding" && said_at.is_none() {
+                said_at = Some(i);
+            }
+        }
+        for a in 0..2 {
+            assert!(
+                max_dev(&c.arms[a].q, &HOME) <= max_lead + 1e-12,
+                "tick {i}: lead {}",
+                max_dev(&c.arms[a].q, &HOME)
+            );
+            assert!((s.arms[a].lead - max_dev(&c.arms[a].q, &HOME)).abs() < 1e-12);
+        }
+        // No wind-up: the target stays with the command.
+        let t = Vector3::from(s.arms[0].target);
+        assert!(
+            (t - Vector3::from(s.arms[0].ee_cmd)).norm() < 0.01,
+            "tick {i}: target ran away"
+        );
+    }
+    let at = said_at.expect("no blocked message");
+    assert!(
+        at as f64 * 0.02 <= 0.5,
+        "blocked message after {} s",
+        at as f64 * 0.02
+    );
+    assert!(
+        count(&texts, "LEFT arm blocked: holding") <= 4,
+        "not throttled: {texts:?}"
+    );
+    let (_, s) = op.tick();
+    assert!(s.arms[0].blocked && s.arms[1].blocked);
+    // Freed: the arm follows its command again and the block clears.
+    op.clear();
+    for _ in 0..20 {
+        let q = op.st.commanded_q();
+        op.fb.q_meas = [Some(q[0]), Some(q[1])];
+        op.tick();
+    }
+    let (_, s) = op.tick();
+    assert!(!s.arms[0].blocked);
+}
+
+#[test]
+fn a_limp_arm_is_re_seeded_at_the_measured_pose() {
+    let arm = ArmModel::vx300s();
+    let mut op = Op::home();
+    op.fb.q_meas = [Some(HOME), Some(HOME)];
+    op.run(5);
+    let mut fallen = HOME;
+    fallen[1] += 0.5; // torque off: the shoulder drops
+    fallen[2] -= 0.4;
+    op.fb.q_meas = [Some(fallen), Some(HOME)];
+    let (texts, c, s) = op.run(1);
+    assert!(max_dev(&c.arms[0].q, &fallen) < 1e-12, "{:?}", c.arms[0].q);
+    assert!(
+        count(&texts, "LEFT arm measured joints left the command") == 1,
+        "{texts:?}"
+    );
+    let fk = arm.fk(&Vector6::from_column_slice(&fallen));
+    let t = op.st.target(Side::Left);
+    assert!((pos_of(&t) - Vector3::new(fk[(0, 3)], fk[(1, 3)], fk[(2, 3)])).norm() < 1e-12);
+    assert_eq!(c.arms[1].q, HOME, "the other arm is untouched");
+    assert!(s.arms[0].lead < 1e-12);
+    // A nudge from there moves smoothly, no IK failure.
+    op.axis(Axis::LeftX, 0.5);
+    for _ in 0..20 {
+        let q = op.st.commanded_q();
+        op.fb.q_meas = [Some(q[0]), Some(q[1])];
+        let (c, s) = op.tick();
+        assert!(max_dev(&c.arms[0].q, &q[0]) < 0.07);
+        assert!(!matches!(s.arms[0].ik, IkStatus::Fail | IkStatus::Fallback));
+    }
+}
+
+#[test]
+fn after_a_robot_stale_period_the_command_starts_from_the_measured_pose() {
+    let mut op = Op::home();
+    op.fb.q_meas = [Some(HOME), Some(HOME)];
+    op.run(3);
+    op.fb.robot_stale = true;
+    op.run(10);
+    let mut moved = HOME;
+    moved[0] += 0.1; // someone moved the arm during the outage (less than the lead clamp)
+    op.fb.q_meas = [Some(moved), Some(HOME)];
+    op.fb.robot_stale = false;
+    op.axis(Axis::LeftY, 1.0);
+    let (texts, c, _) = op.run(1);
+    assert!(count(&texts, "LEFT arm re-seeded") == 1, "{texts:?}");
+    assert!(max_dev(&c.arms[0].q, &moved) < 0.07, "{:?}", c.arms[0].q);
+    assert!(
+        (c.arms[0].q[0] - moved[0]).abs() < 0.02,
+        "waist snapped back: {}",
+        c.arms[0].q[0]
+    );
+}
+
+#[test]
+fn a_freeze_while_the_goal_leads_recovers() {
+    // Review C4: near wrist_angle = 0 the IK goal leads the command; a stale tick resets the goal, and
+    // the target must agree with it, or the arm is stuck in a fallback that pulls toward itself.
+    let mut q = HOME;
+    q[4] = -0.05;
+    let mut op = Op::new(q, q);
+    op.press(Button::R2).axis(Axis::LeftX, 1.0);
+    op.run(6);
+    op.stale = true;
+    op.tick();
+    let t = pos_of(&op.st.target(Side::Left));
+    let arm = ArmModel::vx300s();
+    let fk = arm.fk(&Vector6::from_column_slice(&op.st.commanded_q()[0]));
+    assert!((t - Vector3::new(fk[(0, 3)], fk[(1, 3)], fk[(2, 3)])).norm() < 1e-9);
+    op.stale = false;
+    let mut ok = false;
+    for _ in 0..20 {
+        let (_, s) = op.tick();
+        if s.arms[0].ik == IkStatus::Ok {
+            ok = true;
+            break;
+        }
+    }
+    assert!(ok, "no IK success within 20 ticks after the freeze");
+}
+
+// ---------------------------------------------------------------- latched stop (A8), A9
+
+#[test]
+fn stop_latches_until_resume_and_pad_r3_options_drive_it() {
+    let mut op = Op::home();
+    op.actions.push(CoreAction::Stop);
+    op.press(Button::L2)
+        .axis(Axis::RightY, 1.0)
+        .axis(Axis::LeftY, 1.0);
+    let q0 = op.st.commanded_q();
+    for _ in 0..50 {
+        let (c, s) = op.tick();
+        assert!(s.stop);
+        assert_eq!((c.base.v, c.base.w), (0.0, 0.0));
+        assert_eq!([c.arms[0].q, c.arms[1].q], q0);
+    }
+    op.actions.push(CoreAction::Home(ArmSelection::Both));
+    let (texts, _, _) = op.run(1);
+    assert!(count(&texts, "refused while stopped") == 1, "{texts:?}");
+    op.actions.push(CoreAction::Resume);
+    let (_, s) = op.tick();
+    assert!(!s.stop);
+    // Sticks still deflected at resume drive nothing until let go.
+    op.run(10);
+    assert_eq!(op.st.commanded_q(), q0);
+    assert_eq!(op.st.base(), untether::teleop::BaseCommand::default());
+    // The pad: R3 stops, Options resumes (and does not home).
+    op.clear();
+    op.tap(Button::R3);
+    assert!(op.st.stopped());
+    op.press(Button::Options);
+    let (c, s) = op.tick();
+    assert!(!s.stop);
+    assert!(c
+        .messages
+        .iter()
+        .all(|m| !m.text.contains("moving to home")));
+    // Scripts spell them "stop" and "resume".
+    let a: CoreAction = serde_json::from_str(r#"{"action":"stop"}"#).unwrap();
+    assert_eq!(a, CoreAction::Stop);
+    let a: CoreAction = serde_json::from_str(r#"{"action":"resume"}"#).unwrap();
+    assert_eq!(a, CoreAction::Resume);
+    // The keyboard: Space stops, and some key resumes (the help shows it).
+    use untether::keymap::{action::Action, Context, Keymap};
+    let k = Keymap::default_keymap();
+    let stop = k.keys_for(Context::Teleop, &Action::Core(CoreAction::Stop));
+    assert!(stop.iter().any(|k| k.to_string() == "<Space>"), "{stop:?}");
+    assert!(!k
+        .keys_for(Context::Teleop, &Action::Core(CoreAction::Resume))
+        .is_empty());
+}
+
+#[test]
+fn a_stick_cancels_a_home_move_and_the_next_nudge_is_smooth() {
+    let start = [0.3, -0.5, 0.6, 0.2, 0.4, -0.5];
+    let mut op = Op::new(start, start);
+    op.actions.push(CoreAction::Home(ArmSelection::Both));
+    op.run(60);
+    op.axis(Axis::LeftX, 0.5);
+    let (texts, c, s) = op.run(1);
+    assert!(count(&texts, "move cancelled") == 2, "{texts:?}");
+    assert_ne!(s.arms[0].ik, IkStatus::Homing);
+    let q0 = c.arms[0].q;
+    for _ in 0..20 {
+        let (c, s) = op.tick();
+        assert!(max_dev(&c.arms[0].q, &q0) < 0.3);
+        assert!(
+            !matches!(s.arms[0].ik, IkStatus::Fail | IkStatus::Fallback),
+            "{:?}",
+            s.arms[0].ik
+        );
+    }
+    let (_, c, _) = op.run(1);
+    assert_ne!(c.arms[0].q, HOME);
+}
+
+#[test]
+fn stop_during_sleep_leaves_a_consistent_target() {
+    // Review §7 (A9): a hold during a sleep move must not leave a target that forces a jump.
+    let mut op = Op::home();
+    op.actions.push(CoreAction::Sleep(ArmSelection::Both));
+    op.run(120);
+    op.actions.push(CoreAction::Stop);
+    op.tick();
+    op.actions.push(CoreAction::Resume);
+    op.tick();
+    let q0 = op.st.commanded_q();
+    op.axis(Axis::LeftY, 0.3);
+    let (_, _, s) = op.run(10);
+    for i in 0..2 {
+        for j in 0..6 {
+            assert!(
+                (s.arms[i].q[j] - q0[i][j]).abs() < 0.05,
+                "arm {i} joint {j} lurched: {:?} -> {:?}",
+                q0[i],
+                s.arms[i].q
+            );
+        }
+    }
+    assert!(
+        s.arms
+            .iter()
+            .all(|a| a.ik != IkStatus::Fail && a.ik != IkStatus::Fallback),
+        "{:?}",
+        s.arms.map(|a| a.ik)
+    );
 }

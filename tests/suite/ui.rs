@@ -366,6 +366,8 @@ mod screens {
             manipulability: 0.0123,
             ik_iterations: 0,
             at_wall: false,
+            lead: 0.0,
+            blocked: false,
         }
     }
 
@@ -388,6 +390,8 @@ mod screens {
                 },
                 input_stale: false,
                 robot_stale: false,
+                stop: false,
+                arm_distance: 0.6,
                 recording: false,
                 ps_held_s: 0.0,
             },
