@@ -54,6 +54,48 @@ pub struct JointMove {
     elapsed: f64,
 }
 
+impl JointMove {
+    /// A move from `from` to `to`. Duration: `duration_s` for named poses (stretched so that the
+    /// minimum-jerk peak never exceeds the velocity limit); a recovery move runs at half the limit.
+    pub fn plan(
+        kind: MoveKind,
+        from: Vector6<f64>,
+        to: Vector6<f64>,
+        arm: &ArmModel,
+        duration_s: f64,
+    ) -> JointMove {
+        let mut needed: f64 = 0.0;
+        for i in 0..6 {
+            needed = needed.max(MIN_JERK_PEAK * (to[i] - from[i]).abs() / arm.limits.velocity[i]);
+        }
+        let duration = match kind {
+            MoveKind::Home | MoveKind::Sleep => duration_s.max(needed),
+            MoveKind::Recover => (2.0 * needed).max(0.5),
+        };
+        JointMove {
+            kind,
+            from,
+            to,
+            duration,
+            elapsed: 0.0,
+        }
+    }
+
+    /// Planned duration (s).
+    pub fn duration(&self) -> f64 {
+        self.duration
+    }
+
+    /// Where the planned path is `t` seconds after the start (the end pose after the end).
+    pub fn at(&self, t: f64) -> Vector6<f64> {
+        if t >= self.duration {
+            self.to
+        } else {
+            self.from + (self.to - self.from) * min_jerk((t / self.duration).max(0.0))
+        }
+    }
+}
+
 /// Minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵; peak ds/dτ is 1.875.
 fn min_jerk(tau: f64) -> f64 {
     let t = tau.clamp(0.0, 1.0);
@@ -180,6 +222,8 @@ pub struct ArmState {
     pub blocked_ticks: u32,
     /// max_j |q − q_meas| after this tick's command (0 when unmeasured).
     pub lead: f64,
+    /// This tick re-seeded the arm at its measured pose (a hold where it is, not a motion).
+    pub reseeded: bool,
     // Per-tick results for the status.
     pub ik: IkStatus,
     pub ik_iterations: usize,
@@ -224,6 +268,7 @@ impl ArmState {
             reseed_pending: false,
             blocked_ticks: 0,
             lead: 0.0,
+            reseeded: false,
             ik: IkStatus::Hold,
             ik_iterations: 0,
             at_wall: false,
@@ -248,8 +293,7 @@ impl ArmState {
         self.condition = c;
     }
 
-    /// Starts a joint-space move to `to`. Duration: `duration_s` for named poses (stretched so that the
-    /// minimum-jerk peak never exceeds the velocity limit); a recovery move runs at half the limit.
+    /// Starts a joint-space move to `to` (see [`JointMove::plan`]).
     pub fn start_move(
         &mut self,
         kind: MoveKind,
@@ -257,22 +301,7 @@ impl ArmState {
         arm: &ArmModel,
         duration_s: f64,
     ) {
-        let from = self.q;
-        let mut needed: f64 = 0.0;
-        for i in 0..6 {
-            needed = needed.max(MIN_JERK_PEAK * (to[i] - from[i]).abs() / arm.limits.velocity[i]);
-        }
-        let duration = match kind {
-            MoveKind::Home | MoveKind::Sleep => duration_s.max(needed),
-            MoveKind::Recover => (2.0 * needed).max(0.5),
-        };
-        self.motion = Some(JointMove {
-            kind,
-            from,
-            to,
-            duration,
-            elapsed: 0.0,
-        });
+        self.motion = Some(JointMove::plan(kind, self.q, to, arm, duration_s));
         self.fallback = false;
         self.consecutive_fails = 0;
         self.ik_pending = false;
@@ -328,6 +357,7 @@ impl ArmState {
         out: &mut Vec<Message>,
     ) {
         self.motion = None;
+        self.reseeded = true;
         self.q = Vector6::from_fn(|i, _| q_meas[i].clamp(arm.limits.lower[i], arm.limits.upper[i]));
         self.settle(cfg, arm, true);
         self.ik = IkStatus::Hold;
@@ -400,6 +430,7 @@ impl ArmState {
     ) {
         self.ik_iterations = 0;
         self.at_wall = false;
+        self.reseeded = false;
         let vel = &arm.limits.velocity;
         // One command never steps further than the velocity limit over one nominal tick, however long
         // the measured tick was (a loop stall must not become a jump).
@@ -451,11 +482,7 @@ impl ArmState {
 
         if let Some(mut mv) = self.motion {
             mv.elapsed += t.dt;
-            let want = if mv.elapsed >= mv.duration {
-                mv.to
-            } else {
-                mv.from + (mv.to - mv.from) * min_jerk(mv.elapsed / mv.duration)
-            };
+            let want = mv.at(mv.elapsed);
             let (q, _, blocked) = self.track(cfg, rate_limit(&self.q, &want, vel, step_dt), q_meas);
             self.q = q;
             self.q_goal = self.q;

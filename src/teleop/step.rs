@@ -2,7 +2,7 @@
 //! commands, effects, throttled operator messages and a status snapshot out. Pure: time is the `now`
 //! argument, no I/O. The per-arm work (target, box, IK, fallback, joint moves) lives in `arm.rs`.
 
-use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, MoveKind};
+use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, JointMove, MoveKind};
 use super::config::TeleopConfig;
 use super::types::*;
 use crate::kinematics::body::{arm_capsules, clearance};
@@ -61,6 +61,8 @@ pub struct TeleopState {
     prev_deadman: bool,
     prev_orient: bool,
     prev_stick_on: [bool; 2],
+    /// Ticks in a row the collision guard held an arm (for the throttled message).
+    too_close_ticks: u32,
     /// Messages from `new` (the start-up recovery move), sent with the first tick.
     pending: Vec<Message>,
 }
@@ -150,6 +152,7 @@ impl TeleopState {
             prev_deadman: false,
             prev_orient: false,
             prev_stick_on: [false; 2],
+            too_close_ticks: 0,
             pending,
         })
     }
@@ -229,6 +232,18 @@ impl TeleopState {
             self.arm.poses.home
         };
         let to = Vector6::from_column_slice(&pose);
+        if let Some(d) = self.path_clearance(which, kind, &to) {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "{label} refused: the arms would pass {:.0} mm apart on the way (less than \
+                     collision.min_clearance = {:.0} mm); move them apart first",
+                    d * 1000.0,
+                    self.cfg.collision.min_clearance * 1000.0
+                ),
+            });
+            return;
+        }
         for side in Side::BOTH {
             if which.includes(side) {
                 let a = &mut self.arms[side.index()];
@@ -243,6 +258,59 @@ impl TeleopState {
                 });
             }
         }
+    }
+
+    /// Samples the joint-space paths of both arms as they would run together (the selected arms on
+    /// their minimum-jerk paths, the others where they are) and returns the smallest clearance if it
+    /// falls below `collision.min_clearance` anywhere.
+    fn path_clearance(
+        &self,
+        which: ArmSelection,
+        kind: MoveKind,
+        to: &Vector6<f64>,
+    ) -> Option<f64> {
+        let moves: [Option<JointMove>; 2] = std::array::from_fn(|i| {
+            which.includes(Side::BOTH[i]).then(|| {
+                JointMove::plan(
+                    kind,
+                    self.arms[i].q,
+                    *to,
+                    &self.arm,
+                    self.cfg.home.duration_s,
+                )
+            })
+        });
+        let longest = moves
+            .iter()
+            .flatten()
+            .map(|m| m.duration())
+            .fold(0.0, f64::max);
+        // One sample per nominal tick: consecutive samples are at most one tick's motion apart.
+        let n = ((longest * self.cfg.rate_hz).ceil() as usize).max(1);
+        let mut worst = f64::INFINITY;
+        for k in 0..=n {
+            let t = longest * k as f64 / n as f64;
+            let q: [Vector6<f64>; 2] =
+                std::array::from_fn(|i| moves[i].map_or(self.arms[i].q, |m| m.at(t)));
+            worst = worst.min(self.clearance_at(&q));
+        }
+        (worst < self.cfg.collision.min_clearance).then_some(worst)
+    }
+
+    /// Surface distance (m) between the two arms as capsules at joints `q` (commanded grippers).
+    fn clearance_at(&self, q: &[Vector6<f64>; 2]) -> f64 {
+        let mounts = self.cfg.mounts.both();
+        let caps: [_; 2] = std::array::from_fn(|i| {
+            let qi: [f64; 6] = q[i].into();
+            arm_capsules(
+                &self.arm,
+                &mounts[i],
+                &qi,
+                self.arms[i].gripper,
+                self.cfg.collision.link_radius,
+            )
+        });
+        clearance(&caps[0], &caps[1]).0
     }
 
     fn apply_action(&mut self, a: CoreAction, fx: &mut Vec<Effect>, msgs: &mut Vec<Message>) {
@@ -344,20 +412,64 @@ fn measured(arm: &ArmModel, q: Option<[f64; 6]>) -> Option<Vector6<f64>> {
     }))
 }
 
-/// Surface distance (m) between the two arms as capsules, for the commanded joints and grippers.
-fn arm_distance(state: &TeleopState) -> f64 {
-    let caps: [_; 2] = std::array::from_fn(|i| {
-        let a = &state.arms[i];
-        let q: [f64; 6] = a.q.into();
-        arm_capsules(
-            &state.arm,
-            &state.cfg.mounts.both()[i],
-            &q,
-            a.gripper,
-            state.cfg.collision.link_radius,
-        )
+/// The inter-arm collision guard: when this tick's commands bring the arms' surfaces closer than
+/// `collision.min_clearance` (and closer than they were), the arm that moved closer keeps its previous
+/// state, command and target (both arms when both did, or when only the pair does). Returns the
+/// clearance of what is commanded.
+fn collision_guard(
+    state: &mut TeleopState,
+    before: &[ArmState; 2],
+    d_before: f64,
+    q_meas: &[Option<Vector6<f64>>; 2],
+    msgs: &mut Vec<Message>,
+) -> f64 {
+    let q_new = [state.arms[0].q, state.arms[1].q];
+    let d_new = state.clearance_at(&q_new);
+    let min = state.cfg.collision.min_clearance;
+    if !(d_new < min && d_new < d_before) {
+        state.too_close_ticks = 0;
+        return d_new;
+    }
+    // An arm re-seeded at its measured pose is where it is: holding its old command would not stop it.
+    let movable = [!state.arms[0].reseeded, !state.arms[1].reseeded];
+    let closer: [bool; 2] = std::array::from_fn(|i| {
+        let mut q = [before[0].q, before[1].q];
+        q[i] = q_new[i];
+        movable[i] && state.clearance_at(&q) < d_before
     });
-    clearance(&caps[0], &caps[1]).0
+    let hold = if closer[0] || closer[1] {
+        closer
+    } else {
+        movable
+    };
+    if hold == [false, false] {
+        state.too_close_ticks = 0;
+        return d_new;
+    }
+    for i in 0..2 {
+        if hold[i] {
+            let a = &mut state.arms[i];
+            *a = before[i].clone();
+            a.ik = IkStatus::Hold;
+            a.lead = q_meas[i].map_or(0.0, |qm| (a.q - qm).amax());
+        }
+    }
+    if state
+        .too_close_ticks
+        .is_multiple_of(state.cfg.workspace.message_every_ticks.max(1))
+    {
+        let who = match hold {
+            [true, true] => "both arms holding".to_string(),
+            [true, false] => "LEFT arm holding".to_string(),
+            _ => "RIGHT arm holding".to_string(),
+        };
+        msgs.push(Message {
+            level: Level::Warn,
+            text: format!("Arms too close: {who}"),
+        });
+    }
+    state.too_close_ticks = state.too_close_ticks.saturating_add(1);
+    state.clearance_at(&[state.arms[0].q, state.arms[1].q])
 }
 
 /// Advances the core by one tick at time `now` (seconds, same clock as `input.stamp`).
@@ -550,6 +662,9 @@ pub fn step(
     };
 
     let stopped = state.stopped;
+    let before = state.arms.clone();
+    let d_before = state.clearance_at(&[before[0].q, before[1].q]);
+    let mut q_meas_used = [None; 2];
     for side in Side::BOTH {
         let i = side.index();
         if robot_stale {
@@ -560,6 +675,7 @@ pub fn step(
         } else {
             measured(&state.arm, fb.q_meas[i])
         };
+        q_meas_used[i] = q_meas;
         let t = ArmTick {
             dt,
             q_meas,
@@ -571,7 +687,7 @@ pub fn step(
         };
         state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
     }
-    let arm_distance = arm_distance(state);
+    let arm_distance = collision_guard(state, &before, d_before, &q_meas_used, &mut msgs);
     let cfg = &state.cfg;
 
     // Base: deadman, acceleration limits, exactly zero on release or staleness.

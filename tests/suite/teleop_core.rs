@@ -160,8 +160,12 @@ fn each_wall_stops_the_target_with_a_throttled_message() {
             f64::NAN,
         ),
     ];
+    // The arms far apart: this test is about the box, not the collision guard.
+    let mut apart = cfg.clone();
+    apart.mounts.left.xyz[1] = 1.5;
+    apart.mounts.right.xyz[1] = -1.5;
     for (name, moves, (axis, defl), k, wall) in cases {
-        let mut op = Op::home();
+        let mut op = Op::with_cfg(apart.clone(), HOME, HOME);
         op.actions.push(CoreAction::SelectArm(ArmSelection::Right));
         pre_move(&mut op, &moves);
         op.axis(axis, defl);
@@ -1016,6 +1020,8 @@ proptest! {
         let mut ticks = 0usize;
         let w = cfg.workspace;
         let nominal = cfg.dt();
+        let min_clear = cfg.collision.min_clearance;
+        let mut clear_start = None;
         for seg in &segs {
             for k in 0..seg.ticks {
                 now += seg.dt;
@@ -1077,6 +1083,15 @@ proptest! {
                     prop_assert!((arm.gripper.closed..=arm.gripper.open).contains(&g));
                     prev_q[i] = c.arms[i].q;
                     measure(seg.meas, &mut meas[i], &c.arms[i].q, seg.dt, &arm);
+                }
+                // Starting clear, the arms never come closer than the clearance (unless a limp arm
+                // fell there: the core cannot stop a fall, it re-seeds where the arm is).
+                if reseeded {
+                    clear_start = Some(false);
+                }
+                let clear = *clear_start.get_or_insert(s.arm_distance >= min_clear);
+                if clear {
+                    prop_assert!(s.arm_distance >= min_clear - 1e-9, "tick {}: arms {} m apart", ticks, s.arm_distance);
                 }
                 let (v, om) = (c.base.v, c.base.w);
                 let l2 = ButtonSet(seg.buttons).contains(Button::L2);
@@ -1363,4 +1378,70 @@ fn stop_during_sleep_leaves_a_consistent_target() {
         "{:?}",
         s.arms.map(|a| a.ik)
     );
+}
+
+// ---------------------------------------------------------------- inter-arm collision (A3)
+
+#[test]
+fn an_arm_reaching_into_the_other_holds_at_the_clearance() {
+    let cfg = TeleopConfig::default();
+    let min = cfg.collision.min_clearance;
+    let mut op = Op::home();
+    for _ in 0..5 {
+        op.actions.push(CoreAction::SpeedUp);
+    }
+    op.actions.push(CoreAction::SelectArm(ArmSelection::Right));
+    op.axis(Axis::LeftX, 1.0); // the right arm moves left (+y), toward the left arm
+    let (_, s) = op.tick();
+    assert!(s.arm_distance > min, "{}", s.arm_distance);
+    let mut texts = Vec::new();
+    let mut closest = f64::INFINITY;
+    for _ in 0..400 {
+        let (c, s) = op.tick();
+        texts.extend(c.messages.iter().map(|m| m.text.clone()));
+        closest = closest.min(s.arm_distance);
+        assert!(
+            s.arm_distance >= min - 1e-9,
+            "arms {} m apart",
+            s.arm_distance
+        );
+        assert_eq!(c.arms[0].q, HOME, "the left arm was not asked to move");
+    }
+    assert!(closest < min + 0.01, "never got close: {closest}");
+    let n = count(&texts, "Arms too close: RIGHT arm holding");
+    assert!((1..=8).contains(&n), "{n}: {texts:?}");
+    // Moving away is never blocked.
+    op.axis(Axis::LeftX, -1.0);
+    let (_, _, s) = op.run(20);
+    assert!(s.arm_distance > closest + 0.01);
+}
+
+#[test]
+fn a_home_move_that_would_collide_is_refused() {
+    // Mounts 0.4 m apart and turned toward each other: at home the grippers meet in the middle.
+    // Started turned away from each other, the joint-space path to home must be refused up front.
+    let mut cfg = TeleopConfig::default();
+    cfg.mounts.left = untether::kinematics::body::Mount {
+        xyz: [0.0, 0.2, 0.0],
+        yaw: -0.6,
+    };
+    cfg.mounts.right = untether::kinematics::body::Mount {
+        xyz: [0.0, -0.2, 0.0],
+        yaw: 0.6,
+    };
+    let mut l = HOME;
+    l[0] = 1.0;
+    let mut r = HOME;
+    r[0] = -1.0;
+    let mut op = Op::with_cfg(cfg, l, r);
+    let (_, s) = op.tick();
+    assert!(s.arm_distance > 0.03, "{}", s.arm_distance);
+    op.actions.push(CoreAction::Home(ArmSelection::Both));
+    let (texts, c, s) = op.run(100);
+    assert!(
+        count(&texts, "Home refused: the arms would pass") == 1,
+        "{texts:?}"
+    );
+    assert_eq!([c.arms[0].q, c.arms[1].q], [l, r]);
+    assert!(s.arms.iter().all(|a| a.ik != IkStatus::Homing));
 }
