@@ -4,6 +4,7 @@
 
 use super::config::{IkSolverKind, TeleopConfig, WorkspaceConfig};
 use super::types::{ArmStatus, IkStatus, Level, Message, Side};
+use crate::kinematics::body::arm_points;
 use crate::kinematics::lie::{axis_angle, interpolate, rot, trans};
 use crate::kinematics::{ikin_dls, ikin_space, manipulability, ArmModel, DlsParams, IkTolerance};
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
@@ -122,6 +123,8 @@ enum IkReject {
     NoConvergence,
     JointLimit(usize),
     Jump(usize, f64),
+    /// The wrist centre or a finger tip would go below `workspace.table_z`.
+    Table,
 }
 
 /// Moves every joint from `from` toward `to`, scaled uniformly so that no joint exceeds its velocity
@@ -510,7 +513,9 @@ impl ArmState {
         }
 
         let saved = (self.target, self.good_target, self.q_goal, self.ik_pending);
-        if t.selected && !t.twist.is_zero() && t.dt > 0.0 {
+        let wall_ticks = self.wall_ticks;
+        let moving = t.selected && !t.twist.is_zero() && t.dt > 0.0;
+        if moving {
             self.integrate(cfg, &t.twist, t.dt, out);
         } else {
             self.wall_ticks = 0;
@@ -520,7 +525,36 @@ impl ArmState {
         if t.selected && self.ik_pending {
             self.solve(cfg, arm, out);
         }
-        let want = rate_limit(&self.q, &self.q_goal, vel, step_dt);
+        // Near a singularity a small twist needs fast joints: scale the twist down until no joint
+        // needs more than max_joint_speed (A7). Moving away needs slower joints, so it is never scaled.
+        let cap = cfg.max_joint_speed * step_dt;
+        let mut tries = 0;
+        while moving && self.ik == IkStatus::Ok && tries < 3 {
+            let need = (self.q_goal - self.q).amax();
+            if need <= cap || step_dt <= 0.0 {
+                break;
+            }
+            let scale = 0.9 * cap / need;
+            (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+            self.wall_ticks = wall_ticks;
+            let slower = ArmTwist {
+                linear: t.twist.linear.map(|v| v * scale),
+                roll: t.twist.roll * scale,
+                pitch: t.twist.pitch * scale,
+                yaw: t.twist.yaw * scale,
+            };
+            let mut scratch = Vec::new();
+            self.integrate(cfg, &slower, t.dt, &mut scratch);
+            self.solve(cfg, arm, &mut scratch);
+            tries += 1;
+            if self.ik != IkStatus::Ok {
+                // Even slower would not solve: hold this tick.
+                (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+                self.ik = IkStatus::Hold;
+            }
+        }
+        let cart_vel: [f64; 6] = std::array::from_fn(|i| vel[i].min(cfg.max_joint_speed));
+        let want = rate_limit(&self.q, &self.q_goal, &cart_vel, step_dt);
         let (q, clamped, blocked) = self.track(cfg, want, q_meas);
         if clamped {
             // No wind-up: while the arm cannot follow, the target does not move on either.
@@ -626,9 +660,20 @@ impl ArmState {
         if let Some(i) = arm.limits.first_violation(&q) {
             return (Err(IkReject::JointLimit(i)), sol.iterations);
         }
+        // Wrist centre and finger tips (commanded gripper) stay above the table, not only the EE point.
+        let qa: [f64; 6] = q.into();
+        let pts = arm_points(arm, &qa, self.gripper);
+        if pts
+            .low_points()
+            .iter()
+            .any(|p| p[2] < cfg.workspace.table_z)
+        {
+            return (Err(IkReject::Table), sol.iterations);
+        }
+        // The jump is measured from what the robot was told (q), not from the seed.
         let mut worst = (0, 0.0);
         for i in 0..6 {
-            let d = (q[i] - self.q_goal[i]).abs();
+            let d = (q[i] - self.q[i]).abs();
             if d > worst.1 {
                 worst = (i, d);
             }
@@ -679,6 +724,9 @@ impl ArmState {
                         IkReject::JointLimit(i) => format!(
                             "IK solution exceeds {} joint limit ({name} arm)",
                             arm.joint_names[i]
+                        ),
+                        IkReject::Table => format!(
+                            "IK solution puts the {name} arm's wrist or fingers below the table: holding"
                         ),
                         IkReject::Jump(i, d) => format!(
                             "IK solution jumps {d:.2} rad at {} ({name} arm): holding",
