@@ -306,6 +306,83 @@ impl TeleopConfig {
         pos("base.accel_angular", self.base.accel_angular)?;
         pos("home.duration_s", self.home.duration_s)?;
         pos("exit.ps_hold_s", self.exit.ps_hold_s)?;
+        self.validate_safety_bounds()
+    }
+
+    /// Upper bounds on the values that switch a safety rule off when they are merely large (a typo of
+    /// `staleness_s = 15` would disable the input watchdog). Each message names the key, quotes the
+    /// value and gives the allowed range.
+    fn validate_safety_bounds(&self) -> Result<(), String> {
+        // (key, value, low, high, low end open?)
+        let pi = std::f64::consts::PI;
+        let w = &self.workspace;
+        let checks: [(&str, f64, f64, f64, bool); 20] = [
+            ("input.staleness_s", self.input.staleness_s, 0.0, 1.0, true),
+            (
+                "input.silent_pad_s",
+                self.input.silent_pad_s,
+                0.0,
+                2.0,
+                true,
+            ),
+            ("max_dt_s", self.max_dt_s, 0.0, 0.25, true),
+            ("rate_hz", self.rate_hz, 10.0, 1000.0, false),
+            ("speed.max", self.speed.max, 0.0, 1.0, true),
+            ("arm.linear_speed", self.arm.linear_speed, 0.0, 0.5, true),
+            ("arm.angular_speed", self.arm.angular_speed, 0.0, 2.0, true),
+            ("base.max_linear", self.base.max_linear, 0.0, 1.0, true),
+            ("base.max_angular", self.base.max_angular, 0.0, 2.0, true),
+            ("base.accel_linear", self.base.accel_linear, 0.0, 2.0, true),
+            (
+                "base.accel_angular",
+                self.base.accel_angular,
+                0.0,
+                4.0,
+                true,
+            ),
+            ("ik.max_joint_jump", self.ik.max_joint_jump, 0.0, 1.0, true),
+            ("home.duration_s", self.home.duration_s, 1.0, 60.0, false),
+            ("max_joint_speed", self.max_joint_speed, 0.0, pi, true),
+            (
+                "safety.max_lead_rad",
+                self.safety.max_lead_rad,
+                0.0,
+                0.5,
+                true,
+            ),
+            (
+                "collision.min_clearance",
+                self.collision.min_clearance,
+                0.0,
+                0.2,
+                false,
+            ),
+            (
+                "collision.link_radius",
+                self.collision.link_radius,
+                0.0,
+                0.15,
+                true,
+            ),
+            ("workspace.x_max", w.x_max, 0.0, 1.0, true),
+            ("workspace.z_max", w.z_max, -0.5, 1.0, false),
+            ("workspace.table_z", w.table_z, -0.5, w.z_max, false),
+        ];
+        for (key, v, lo, hi, open) in checks {
+            let ok = v.is_finite() && (if open { v > lo } else { v >= lo }) && v <= hi;
+            if !ok {
+                let left = if open { '(' } else { '[' };
+                return Err(format!(
+                    "{key} = {v}: must be in {left}{lo}, {hi}] (a larger value weakens a safety rule)"
+                ));
+            }
+        }
+        if !(w.y_min >= -1.0 && w.y_max <= 1.0 && w.x_min >= 0.0) {
+            return Err(format!(
+                "workspace: need x_min >= 0 ({}) and -1 <= y_min ({}) < y_max ({}) <= 1 (m, arm base frame)",
+                w.x_min, w.y_min, w.y_max
+            ));
+        }
         Ok(())
     }
 }
@@ -331,6 +408,85 @@ mod tests {
         assert!((c.workspace.z_floor(0.10) - 0.20).abs() < 1e-12);
         assert!((c.workspace.z_floor(0.65) + 0.05).abs() < 1e-12);
         assert!((c.workspace.z_floor(0.375) - (0.20 - 0.4545 * 0.275)).abs() < 1e-4);
+    }
+
+    #[test]
+    fn safety_values_have_upper_bounds() {
+        let cases = [
+            (
+                "staleness_s = 0.15",
+                "staleness_s = 15",
+                "input.staleness_s = 15: must be in (0, 1]",
+            ),
+            (
+                "max_dt_s = 0.1",
+                "max_dt_s = 0.5",
+                "max_dt_s = 0.5: must be in (0, 0.25]",
+            ),
+            (
+                "max = 1.0",
+                "max = 10.0",
+                "speed.max = 10: must be in (0, 1]",
+            ),
+            (
+                "linear_speed = 0.1",
+                "linear_speed = 2.0",
+                "arm.linear_speed = 2: must be in (0, 0.5]",
+            ),
+            (
+                "max_joint_jump = 0.5",
+                "max_joint_jump = 3.0",
+                "ik.max_joint_jump = 3: must be in (0, 1]",
+            ),
+            (
+                "duration_s = 4.0",
+                "duration_s = 0.2",
+                "home.duration_s = 0.2: must be in [1, 60]",
+            ),
+            (
+                "max_joint_speed = 1.5",
+                "max_joint_speed = 9.0",
+                "max_joint_speed = 9: must be in (0, 3.14",
+            ),
+            (
+                "max_lead_rad = 0.2",
+                "max_lead_rad = 0.0",
+                "safety.max_lead_rad = 0: must be in (0, 0.5]",
+            ),
+            (
+                "min_clearance = 0.03",
+                "min_clearance = 0.5",
+                "collision.min_clearance = 0.5: must be in [0, 0.2]",
+            ),
+            (
+                "link_radius = 0.045",
+                "link_radius = 0.3",
+                "collision.link_radius = 0.3: must be in (0, 0.15]",
+            ),
+            (
+                "silent_pad_s = 0.5",
+                "silent_pad_s = 5.0",
+                "input.silent_pad_s = 5: must be in (0, 2]",
+            ),
+            (
+                "max_linear = 0.2",
+                "max_linear = 3.0",
+                "base.max_linear = 3: must be in (0, 1]",
+            ),
+            (
+                "table_z = -0.05",
+                "table_z = 0.9",
+                "workspace.table_z = 0.9: must be in [-0.5, 0.45]",
+            ),
+        ];
+        for (from, to, want) in cases {
+            assert!(DEFAULT_TELEOP_TOML.contains(from), "{from}");
+            let bad = DEFAULT_TELEOP_TOML.replacen(from, to, 1);
+            let e = TeleopConfig::from_toml(&bad, "t.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{to}: {e}");
+        }
     }
 
     #[test]
