@@ -800,7 +800,26 @@ fn status_reports_what_the_console_shows() {
     assert!((a.ee_cmd[0] - 0.2585).abs() < 1e-3 && (a.ee_cmd[2] - 0.3060).abs() < 1e-3);
     assert_eq!(a.ee_meas.map(|p| p[0]), Some(a.ee_cmd[0]));
     assert!(s.arms[1].ee_meas.is_none());
-    assert!(a.condition.is_finite() && a.condition > 1.0 && a.manipulability > 0.0);
+    // Condition number and manipulability of the space Jacobian at home, computed independently
+    // (eigenvalues of J Jᵀ = squared singular values); home is well away from any singularity.
+    let arm = ArmModel::vx300s();
+    let j = arm.jacobian(&Vector6::from_column_slice(&HOME));
+    let eig = (j * j.transpose()).symmetric_eigenvalues();
+    let (lo, hi) = (eig.min().sqrt(), eig.max().sqrt());
+    assert!(
+        (a.condition - hi / lo).abs() < 1e-6 * a.condition,
+        "{} vs {}",
+        a.condition,
+        hi / lo
+    );
+    assert!((a.manipulability - (j * j.transpose()).determinant().sqrt()).abs() < 1e-9);
+    assert!(
+        a.condition < 300.0,
+        "home flagged as near-singular: {}",
+        a.condition
+    );
+    assert_eq!((s.arms[0].lead, s.arms[1].lead), (0.0, 0.0));
+    assert!(!s.arms[0].blocked && !s.stop && s.arm_distance > 0.3);
     assert!((a.joint_margin[1] - (-0.96 - (-1.85005 + 0.08727))).abs() < 1e-3);
     assert!((a.workspace_margin[2] - (0.45 - 0.3060)).abs() < 1e-3);
     assert_eq!(s.speed, 0.5);
@@ -811,13 +830,38 @@ fn status_reports_what_the_console_shows() {
 fn dls_solver_option_tracks_too() {
     let mut cfg = TeleopConfig::default();
     cfg.ik.solver = untether::teleop::config::IkSolverKind::Dls;
-    let mut op = Op::with_cfg(cfg, HOME, HOME);
+    let arm = ArmModel::vx300s();
+    let eomg = cfg.ik.eomg;
+    let mut op = Op::with_cfg(cfg.clone(), HOME, HOME);
     op.axis(Axis::LeftY, 1.0).axis(Axis::RightX, 0.5);
-    let (_, _, s) = op.run(50);
-    assert_eq!(s.arms[0].ik, IkStatus::Ok);
+    let mut prev = op.st.commanded_q();
+    for i in 0..50 {
+        let (c, s) = op.tick();
+        for a in 0..2 {
+            let q = Vector6::from_column_slice(&c.arms[a].q);
+            assert!(arm.limits.within_buffered(&q), "tick {i}: {q:?}");
+            assert!(max_dev(&c.arms[a].q, &prev[a]) <= cfg.max_joint_speed * 0.02 + 1e-12);
+        }
+        prev = [c.arms[0].q, c.arms[1].q];
+        assert_eq!(s.arms[0].ik, IkStatus::Ok, "tick {i}");
+    }
+    let (_, s) = op.tick();
     let ee = s.arms[0].ee_cmd;
     let t = s.arms[0].target;
     assert!((Vector3::from(ee) - Vector3::from(t)).norm() < 2e-3);
+    // Orientation: the commanded pose's rotation is the target's (rolled 0.5 × 0.5 × 0.5 rad/s × 1 s)
+    // within the IK tolerance.
+    let fk = arm.fk(&Vector6::from_column_slice(&s.arms[0].q));
+    let r_cmd = fk.fixed_view::<3, 3>(0, 0).into_owned();
+    let r_tgt = rot_of(&op.st.target(Side::Left));
+    let err = ((r_cmd.transpose() * r_tgt).trace() - 1.0) / 2.0;
+    assert!(
+        err.clamp(-1.0, 1.0).acos() < 2.0 * eomg,
+        "orientation off by {}",
+        err.acos()
+    );
+    let roll = untether::teleop::arm::rpy(&r_tgt)[0];
+    assert!(roll.abs() > 0.05, "the roll stick did nothing: {roll}");
 }
 
 // ---------------------------------------------------------------- properties
