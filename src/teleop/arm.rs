@@ -4,6 +4,7 @@
 
 use super::config::{IkSolverKind, TeleopConfig, WorkspaceConfig};
 use super::types::{ArmStatus, IkStatus, Level, Message, Side};
+use crate::kinematics::body::arm_points;
 use crate::kinematics::lie::{axis_angle, interpolate, rot, trans};
 use crate::kinematics::{ikin_dls, ikin_space, manipulability, ArmModel, DlsParams, IkTolerance};
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
@@ -54,6 +55,48 @@ pub struct JointMove {
     elapsed: f64,
 }
 
+impl JointMove {
+    /// A move from `from` to `to`. Duration: `duration_s` for named poses (stretched so that the
+    /// minimum-jerk peak never exceeds the velocity limit); a recovery move runs at half the limit.
+    pub fn plan(
+        kind: MoveKind,
+        from: Vector6<f64>,
+        to: Vector6<f64>,
+        arm: &ArmModel,
+        duration_s: f64,
+    ) -> JointMove {
+        let mut needed: f64 = 0.0;
+        for i in 0..6 {
+            needed = needed.max(MIN_JERK_PEAK * (to[i] - from[i]).abs() / arm.limits.velocity[i]);
+        }
+        let duration = match kind {
+            MoveKind::Home | MoveKind::Sleep => duration_s.max(needed),
+            MoveKind::Recover => (2.0 * needed).max(0.5),
+        };
+        JointMove {
+            kind,
+            from,
+            to,
+            duration,
+            elapsed: 0.0,
+        }
+    }
+
+    /// Planned duration (s).
+    pub fn duration(&self) -> f64 {
+        self.duration
+    }
+
+    /// Where the planned path is `t` seconds after the start (the end pose after the end).
+    pub fn at(&self, t: f64) -> Vector6<f64> {
+        if t >= self.duration {
+            self.to
+        } else {
+            self.from + (self.to - self.from) * min_jerk((t / self.duration).max(0.0))
+        }
+    }
+}
+
 /// Minimum-jerk profile s(τ) = 10τ³ − 15τ⁴ + 6τ⁵; peak ds/dτ is 1.875.
 fn min_jerk(tau: f64) -> f64 {
     let t = tau.clamp(0.0, 1.0);
@@ -63,12 +106,25 @@ fn min_jerk(tau: f64) -> f64 {
 /// The peak-speed factor of the minimum-jerk profile.
 const MIN_JERK_PEAK: f64 = 1.875;
 
+/// Announces the slow move back inside the buffered limits (start-up or a re-seed).
+pub fn recover_message(side: Side) -> Message {
+    Message {
+        level: Level::Warn,
+        text: format!(
+            "{} arm outside the buffered limits: moving back inside",
+            side.upper()
+        ),
+    }
+}
+
 /// Why IK did not give a usable solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum IkReject {
     NoConvergence,
     JointLimit(usize),
     Jump(usize, f64),
+    /// The wrist centre or a finger tip would go below `workspace.table_z`.
+    Table,
 }
 
 /// Moves every joint from `from` toward `to`, scaled uniformly so that no joint exceeds its velocity
@@ -163,6 +219,14 @@ pub struct ArmState {
     /// Ticks of sustained wall contact (0 = not touching).
     pub wall_ticks: u32,
     pub motion: Option<JointMove>,
+    /// The robot's state went stale: re-seed from the measured joints before the next command.
+    pub reseed_pending: bool,
+    /// Ticks the arm has been blocked in a row (0 = not blocked), for the throttled message.
+    pub blocked_ticks: u32,
+    /// max_j |q − q_meas| after this tick's command (0 when unmeasured).
+    pub lead: f64,
+    /// This tick re-seeded the arm at its measured pose (a hold where it is, not a motion).
+    pub reseeded: bool,
     // Per-tick results for the status.
     pub ik: IkStatus,
     pub ik_iterations: usize,
@@ -177,6 +241,10 @@ pub struct ArmState {
 /// The per-arm inputs of one tick.
 pub struct ArmTick {
     pub dt: f64,
+    /// Measured joints (finite, wrapped into the URDF range); `None` when unmeasured or stale.
+    pub q_meas: Option<Vector6<f64>>,
+    /// A stick or the deadman is active: a running home/sleep move stops where it is.
+    pub cancel_move: bool,
     /// Input or robot stale: everything holds (joint moves pause).
     pub frozen: bool,
     pub selected: bool,
@@ -200,6 +268,10 @@ impl ArmState {
             fallback: false,
             wall_ticks: 0,
             motion: None,
+            reseed_pending: false,
+            blocked_ticks: 0,
+            lead: 0.0,
+            reseeded: false,
             ik: IkStatus::Hold,
             ik_iterations: 0,
             at_wall: false,
@@ -224,8 +296,7 @@ impl ArmState {
         self.condition = c;
     }
 
-    /// Starts a joint-space move to `to`. Duration: `duration_s` for named poses (stretched so that the
-    /// minimum-jerk peak never exceeds the velocity limit); a recovery move runs at half the limit.
+    /// Starts a joint-space move to `to` (see [`JointMove::plan`]).
     pub fn start_move(
         &mut self,
         kind: MoveKind,
@@ -233,22 +304,7 @@ impl ArmState {
         arm: &ArmModel,
         duration_s: f64,
     ) {
-        let from = self.q;
-        let mut needed: f64 = 0.0;
-        for i in 0..6 {
-            needed = needed.max(MIN_JERK_PEAK * (to[i] - from[i]).abs() / arm.limits.velocity[i]);
-        }
-        let duration = match kind {
-            MoveKind::Home | MoveKind::Sleep => duration_s.max(needed),
-            MoveKind::Recover => (2.0 * needed).max(0.5),
-        };
-        self.motion = Some(JointMove {
-            kind,
-            from,
-            to,
-            duration,
-            elapsed: 0.0,
-        });
+        self.motion = Some(JointMove::plan(kind, self.q, to, arm, duration_s));
         self.fallback = false;
         self.consecutive_fails = 0;
         self.ik_pending = false;
@@ -257,10 +313,30 @@ impl ArmState {
     /// Stops where the arm is: cancels a joint move and drops any pending target change. The new target
     /// is FK of the held joints, kept inside the box (FK may sit up to the IK tolerance outside it).
     pub fn hold(&mut self, cfg: &TeleopConfig, arm: &ArmModel) {
+        let moved = self.moved();
         self.motion = None;
+        self.settle(cfg, arm, moved);
+    }
+
+    /// A joint move has taken the arm away from where it started (so the target is stale).
+    fn moved(&self) -> bool {
+        matches!(self.motion, Some(mv) if mv.from != self.q)
+    }
+
+    /// Makes q_goal, target and good_target agree with the commanded joints: q_goal = q, target =
+    /// good_target = FK(q). The box clamp uses the old target as its reference, except during or after
+    /// a joint move (`from_fk`), where the old target is the pre-move pose: then FK(q) itself is the
+    /// reference, so a pose outside the box (asleep) is kept and may only move back toward it. Keeps a
+    /// running move.
+    fn settle(&mut self, cfg: &TeleopConfig, arm: &ArmModel, from_fk: bool) {
         self.q_goal = self.q;
-        let old = trans(&self.target);
-        self.target = arm.fk(&self.q);
+        let fk = arm.fk(&self.q);
+        let old = if from_fk {
+            trans(&fk)
+        } else {
+            trans(&self.target)
+        };
+        self.target = fk;
         let (p, _) = clamp_to_box(&cfg.workspace, &old, &trans(&self.target));
         self.target[(0, 3)] = p[0];
         self.target[(1, 3)] = p[1];
@@ -270,6 +346,81 @@ impl ArmState {
         self.fallback = false;
         self.consecutive_fails = 0;
         self.wall_ticks = 0;
+    }
+
+    /// Holds at the measured pose: the command, the goal and the target start again from `q_meas`
+    /// (a limp or pushed arm, or the first tick after a robot-state outage). A measured pose outside
+    /// the buffered limits starts the slow move back inside them.
+    fn reseed(
+        &mut self,
+        cfg: &TeleopConfig,
+        arm: &ArmModel,
+        q_meas: &Vector6<f64>,
+        why: &str,
+        out: &mut Vec<Message>,
+    ) {
+        self.motion = None;
+        self.reseeded = true;
+        self.q = Vector6::from_fn(|i, _| q_meas[i].clamp(arm.limits.lower[i], arm.limits.upper[i]));
+        self.settle(cfg, arm, true);
+        self.ik = IkStatus::Hold;
+        out.push(Message {
+            level: Level::Warn,
+            text: format!(
+                "{} arm {why}: holding at the measured pose",
+                self.side.upper()
+            ),
+        });
+        if !arm.limits.within_buffered(&self.q) {
+            let to = arm.limits.clamp_buffered(&self.q);
+            self.start_move(MoveKind::Recover, to, arm, cfg.home.duration_s);
+            out.push(recover_message(self.side));
+        }
+    }
+
+    /// The command for this tick, kept within `safety.max_lead_rad` of the measured joints. Returns the
+    /// command, whether the clamp held it, and whether the arm counts as blocked; updates `lead`.
+    fn track(
+        &mut self,
+        cfg: &TeleopConfig,
+        want: Vector6<f64>,
+        q_meas: Option<&Vector6<f64>>,
+    ) -> (Vector6<f64>, bool, bool) {
+        let Some(qm) = q_meas else {
+            self.lead = 0.0;
+            return (want, false, false);
+        };
+        let max_lead = cfg.safety.max_lead_rad;
+        let lead_of = |q: &Vector6<f64>| (q - qm).amax();
+        let lead_before = lead_of(&self.q);
+        // A lead the measured joint opened by moving away (within the divergence slack) may be kept or
+        // closed, never grown. A command that would lead further keeps the previous one (every joint:
+        // the step's direction is never bent, and the held command is inside the limits).
+        let clamped =
+            (0..6).any(|i| (want[i] - qm[i]).abs() > max_lead.max((self.q[i] - qm[i]).abs()));
+        let q = if clamped { self.q } else { want };
+        let lead_after = lead_of(&q);
+        // Measured stays put while the command keeps pulling away: blocked before the clamp is reached.
+        let blocked = clamped || (lead_after >= 0.5 * max_lead && lead_after > lead_before + 1e-12);
+        self.lead = lead_after;
+        (q, clamped, blocked)
+    }
+
+    fn note_blocked(&mut self, cfg: &TeleopConfig, blocked: bool, out: &mut Vec<Message>) {
+        if !blocked {
+            self.blocked_ticks = 0;
+            return;
+        }
+        if self
+            .blocked_ticks
+            .is_multiple_of(cfg.workspace.message_every_ticks.max(1))
+        {
+            out.push(Message {
+                level: Level::Warn,
+                text: format!("{} arm blocked: holding", self.side.upper()),
+            });
+        }
+        self.blocked_ticks = self.blocked_ticks.saturating_add(1);
     }
 
     /// One tick of this arm. Pushes operator messages into `out`.
@@ -282,35 +433,63 @@ impl ArmState {
     ) {
         self.ik_iterations = 0;
         self.at_wall = false;
+        self.reseeded = false;
         let vel = &arm.limits.velocity;
+        // One command never steps further than the velocity limit over one nominal tick, however long
+        // the measured tick was (a loop stall must not become a jump).
+        let step_dt = t.dt.min(cfg.dt());
+        let q_meas = t.q_meas.as_ref();
+
+        if let Some(qm) = q_meas {
+            if self.reseed_pending {
+                self.reseed(cfg, arm, qm, "re-seeded after the robot-state outage", out);
+            } else if (0..6)
+                .any(|i| (self.q[i] - qm[i]).abs() > cfg.safety.max_lead_rad + vel[i] * cfg.dt())
+            {
+                // The command did not move away (it is clamped): the arm did. Torque off, a fall, a push.
+                self.reseed(cfg, arm, qm, "measured joints left the command", out);
+            }
+            self.reseed_pending = false;
+        }
 
         if t.frozen {
-            // Hold exactly where the last command left the arm; re-solve for the target afterwards.
-            if self.q_goal != self.q {
-                self.q_goal = self.q;
-                if self.motion.is_none() {
-                    self.ik_pending = true;
-                }
+            // Hold exactly where the last command left the arm, with a target that agrees with it.
+            if self.q_goal != self.q || self.target != self.good_target {
+                let moved = self.moved();
+                self.settle(cfg, arm, moved);
             }
             self.wall_ticks = 0;
+            self.blocked_ticks = 0;
             self.ik = if self.motion.is_some() {
                 IkStatus::Homing
             } else {
                 IkStatus::Hold
             };
+            self.lead = q_meas.map_or(0.0, |qm| (self.q - qm).amax());
             self.refresh_cache(arm, false);
             return;
         }
 
+        if t.cancel_move
+            && matches!(self.motion, Some(mv) if matches!(mv.kind, MoveKind::Home | MoveKind::Sleep))
+        {
+            self.hold(cfg, arm);
+            out.push(Message {
+                level: Level::Info,
+                text: format!(
+                    "{} arm: move cancelled by the sticks, holding here",
+                    self.side.upper()
+                ),
+            });
+        }
+
         if let Some(mut mv) = self.motion {
             mv.elapsed += t.dt;
-            let want = if mv.elapsed >= mv.duration {
-                mv.to
-            } else {
-                mv.from + (mv.to - mv.from) * min_jerk(mv.elapsed / mv.duration)
-            };
-            self.q = rate_limit(&self.q, &want, vel, t.dt);
+            let want = mv.at(mv.elapsed);
+            let (q, _, blocked) = self.track(cfg, rate_limit(&self.q, &want, vel, step_dt), q_meas);
+            self.q = q;
             self.q_goal = self.q;
+            self.note_blocked(cfg, blocked, out);
             if mv.elapsed >= mv.duration && self.q == mv.to {
                 self.motion = None;
                 self.q_goal = mv.to;
@@ -333,7 +512,10 @@ impl ArmState {
             return;
         }
 
-        if t.selected && !t.twist.is_zero() && t.dt > 0.0 {
+        let saved = (self.target, self.good_target, self.q_goal, self.ik_pending);
+        let wall_ticks = self.wall_ticks;
+        let moving = t.selected && !t.twist.is_zero() && t.dt > 0.0;
+        if moving {
             self.integrate(cfg, &t.twist, t.dt, out);
         } else {
             self.wall_ticks = 0;
@@ -343,7 +525,44 @@ impl ArmState {
         if t.selected && self.ik_pending {
             self.solve(cfg, arm, out);
         }
-        self.q = rate_limit(&self.q, &self.q_goal, vel, t.dt);
+        // Near a singularity a small twist needs fast joints: scale the twist down until no joint
+        // needs more than max_joint_speed (A7). Moving away needs slower joints, so it is never scaled.
+        let cap = cfg.max_joint_speed * step_dt;
+        let mut tries = 0;
+        while moving && self.ik == IkStatus::Ok && tries < 3 {
+            let need = (self.q_goal - self.q).amax();
+            if need <= cap || step_dt <= 0.0 {
+                break;
+            }
+            let scale = 0.9 * cap / need;
+            (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+            self.wall_ticks = wall_ticks;
+            let slower = ArmTwist {
+                linear: t.twist.linear.map(|v| v * scale),
+                roll: t.twist.roll * scale,
+                pitch: t.twist.pitch * scale,
+                yaw: t.twist.yaw * scale,
+            };
+            let mut scratch = Vec::new();
+            self.integrate(cfg, &slower, t.dt, &mut scratch);
+            self.solve(cfg, arm, &mut scratch);
+            tries += 1;
+            if self.ik != IkStatus::Ok {
+                // Even slower would not solve: hold this tick.
+                (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+                self.ik = IkStatus::Hold;
+            }
+        }
+        let cart_vel: [f64; 6] = std::array::from_fn(|i| vel[i].min(cfg.max_joint_speed));
+        let want = rate_limit(&self.q, &self.q_goal, &cart_vel, step_dt);
+        let (q, clamped, blocked) = self.track(cfg, want, q_meas);
+        if clamped {
+            // No wind-up: while the arm cannot follow, the target does not move on either.
+            (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+            self.ik = IkStatus::Hold;
+        }
+        self.q = q;
+        self.note_blocked(cfg, blocked, out);
         self.step_gripper(cfg, arm, t);
         self.refresh_cache(arm, false);
     }
@@ -441,9 +660,20 @@ impl ArmState {
         if let Some(i) = arm.limits.first_violation(&q) {
             return (Err(IkReject::JointLimit(i)), sol.iterations);
         }
+        // Wrist centre and finger tips (commanded gripper) stay above the table, not only the EE point.
+        let qa: [f64; 6] = q.into();
+        let pts = arm_points(arm, &qa, self.gripper);
+        if pts
+            .low_points()
+            .iter()
+            .any(|p| p[2] < cfg.workspace.table_z)
+        {
+            return (Err(IkReject::Table), sol.iterations);
+        }
+        // The jump is measured from what the robot was told (q), not from the seed.
         let mut worst = (0, 0.0);
         for i in 0..6 {
-            let d = (q[i] - self.q_goal[i]).abs();
+            let d = (q[i] - self.q[i]).abs();
             if d > worst.1 {
                 worst = (i, d);
             }
@@ -494,6 +724,9 @@ impl ArmState {
                         IkReject::JointLimit(i) => format!(
                             "IK solution exceeds {} joint limit ({name} arm)",
                             arm.joint_names[i]
+                        ),
+                        IkReject::Table => format!(
+                            "IK solution puts the {name} arm's wrist or fingers below the table: holding"
                         ),
                         IkReject::Jump(i, d) => format!(
                             "IK solution jumps {d:.2} rad at {} ({name} arm): holding",
@@ -569,6 +802,8 @@ impl ArmState {
             manipulability: self.manip,
             ik_iterations: self.ik_iterations,
             at_wall: self.at_wall,
+            lead: self.lead,
+            blocked: self.blocked_ticks > 0,
         }
     }
 }
