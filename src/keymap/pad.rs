@@ -102,6 +102,8 @@ mod tests {
             Button::Ps,
             Button::DpadUp,
             Button::L1,
+            Button::R3, // the stop button must reach the core
+            Button::Options,
         ] {
             phys.buttons.set(b, true);
         }
