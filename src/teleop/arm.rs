@@ -525,16 +525,26 @@ impl ArmState {
         if t.selected && self.ik_pending {
             self.solve(cfg, arm, out);
         }
-        // Near a singularity a small twist needs fast joints: scale the twist down until no joint
-        // needs more than max_joint_speed (A7). Moving away needs slower joints, so it is never scaled.
-        let cap = cfg.max_joint_speed * step_dt;
+        // Near a singularity a small twist needs fast joints (A7). The measure is unit-consistent: the
+        // joint speed needed per unit of stick (the twist as a fraction f of full stick at full gain).
+        // Up to max_joint_speed per unit stick is normal; beyond it the twist is scaled down
+        // quadratically (need ≫ allowed gives a crawl, not a spin), and never above max_joint_speed.
+        // Moving away from the singularity needs less, so it is never held back.
+        // (Speeds over the measured dt: the per-command step cap below is applied separately.)
+        let cap = cfg.max_joint_speed * t.dt;
+        let lin = Vector3::from(t.twist.linear).norm() / cfg.arm.linear_speed;
+        let ang =
+            Vector3::new(t.twist.roll, t.twist.pitch, t.twist.yaw).norm() / cfg.arm.angular_speed;
+        let f = lin.max(ang).min(1.0);
+        let normal = f * cap;
         let mut tries = 0;
         while moving && self.ik == IkStatus::Ok && tries < 3 {
             let need = (self.q_goal - self.q).amax();
-            if need <= cap || step_dt <= 0.0 {
+            if need <= normal.min(cap) * 1.0001 {
                 break;
             }
-            let scale = 0.9 * cap / need;
+            let allowed = cap.min(normal * normal / need);
+            let scale = 0.95 * allowed / need;
             (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
             self.wall_ticks = wall_ticks;
             let slower = ArmTwist {

@@ -1138,6 +1138,9 @@ proptest! {
                     prop_assert!(s.arm_distance >= min_clear - 1e-9, "tick {}: arms {} m apart", ticks, s.arm_distance);
                 }
                 let (v, om) = (c.base.v, c.base.w);
+                if seg.hold && k == 0 {
+                    prev_base = (0.0, 0.0); // a stop zeroes the base at once (even if resumed on this tick)
+                }
                 let l2 = ButtonSet(seg.buttons).contains(Button::L2);
                 let input_stale = seg.stale || !at.is_finite() || seg.future > cfg.input.staleness_s;
                 prop_assert_eq!(s.input_stale, input_stale);
@@ -1513,9 +1516,11 @@ fn pitch_and_yaw_from_home_keep_every_joint_under_max_joint_speed() {
         }
         prev = [c.arms[0].q, c.arms[1].q];
     }
-    // The review's stricter sketch (forearm_roll < 0.5 rad after 1 s) needs a singularity-aware
-    // twist scaling; with the speed cap alone forearm_roll still turns about 1.3 rad here.
-    assert!(prev[0][3].abs() < cfg.max_joint_speed * 1.0 + 1e-9);
+    assert!(
+        prev[0][3].abs() < 0.5,
+        "forearm_roll spun to {}",
+        prev[0][3]
+    );
 }
 
 #[test]
