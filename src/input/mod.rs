@@ -60,7 +60,7 @@ pub trait InputDevice: Send {
 /// deadzone) and then goes stale or lost makes the whole merged input stale (stamp `None`: arms hold,
 /// base zero, home moves pause, "Input lost or stale") even while another device such as the keyboard
 /// is live: what the lost device drove must not continue on the other's word. That lasts until the
-/// device is live again, or until the operator presses stop (`CoreAction::Hold`) on a live device,
+/// device is live again, or until the operator presses stop (`CoreAction::Stop`) on a live device,
 /// which takes over. Devices are told apart by their position in `snaps` (fixed for a session).
 #[derive(Debug, Clone, PartialEq)]
 pub struct InputMerge {
@@ -123,7 +123,7 @@ impl InputMerge {
                 }
             }
         }
-        if out.actions.contains(&CoreAction::Hold) {
+        if out.actions.contains(&CoreAction::Stop) {
             self.holding.iter_mut().for_each(|h| *h = false);
         }
         if self.holding.iter().any(|h| *h) {
@@ -290,7 +290,7 @@ mod tests {
         now += dt;
         let (_, _, status, ..) = tick(Some(pad_at(last)), now);
         assert!(status.input_stale, "a keyboard key does not take over");
-        feeder.action(CoreAction::Hold);
+        feeder.action(CoreAction::Stop);
         now += dt;
         let (input, _, status, holding, _) = tick(Some(pad_at(last)), now);
         assert!(holding.is_empty(), "stop on a live device takes over");

@@ -92,6 +92,25 @@ impl JointLimits {
         }
         out
     }
+    /// A *measured* joint reading as the representative (x, x ± 2π) nearest the URDF range: a driver
+    /// that reports waist 6.28 reads 0.0, while a reading a few mrad past a hard limit (servos overshoot)
+    /// stays where it is — `wrap` would move an elbow at 1.61 to −4.67 and the core would command the
+    /// opposite limit.
+    pub fn wrap_measured(&self, q: &Vector6<f64>) -> Vector6<f64> {
+        let mut out = *q;
+        for i in 0..6 {
+            let dist = |x: f64| (self.lower[i] - x).max(x - self.upper[i]).max(0.0);
+            let base = (q[i] + PI).rem_euclid(2.0 * PI) - PI;
+            let mut best = q[i];
+            for x in [base - 2.0 * PI, base, base + 2.0 * PI] {
+                if dist(x) < dist(best) - 1e-12 {
+                    best = x;
+                }
+            }
+            out[i] = best;
+        }
+        out
+    }
     /// First joint outside the buffered range, if any.
     pub fn first_violation(&self, q: &Vector6<f64>) -> Option<usize> {
         (0..6).find(|&i| !(q[i] >= self.buffered_lower(i) && q[i] <= self.buffered_upper(i)))
@@ -227,6 +246,21 @@ impl TomlFile for ArmModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn measured_readings_wrap_to_the_nearest_representative() {
+        let l = ArmModel::vx300s().limits;
+        let q = Vector6::new(2.0 * PI + 0.1, -0.5, 1.6106, -2.0 * PI + 0.2, 0.3, 3.2);
+        let w = l.wrap_measured(&q);
+        assert!((w[0] - 0.1).abs() < 1e-12, "{}", w[0]);
+        assert_eq!(w[1], -0.5);
+        // Past the elbow's upper limit by 5 mrad: kept (wrap() would give -4.67).
+        assert_eq!(w[2], 1.6106);
+        assert!(l.wrap(&q)[2] < -4.0);
+        assert!((w[3] - 0.2).abs() < 1e-12);
+        // Just past +π on wrist_rotate: the representative just above -π is inside the range.
+        assert!((w[5] - (3.2 - 2.0 * PI)).abs() < 1e-12);
+    }
 
     #[test]
     fn embedded_description_parses_and_matches_spec() {

@@ -320,7 +320,9 @@ impl Ros2Robot {
     /// The measured joints in the URDF range (a waist reported as 6.28 is 0.0), as the core sees them.
     /// Joints already inside the URDF range are kept bit for bit.
     fn wrapped(&self, q: &[f64; 6]) -> [f64; 6] {
-        let w = self.limits.wrap(&nalgebra::Vector6::from_column_slice(q));
+        let w = self
+            .limits
+            .wrap_measured(&nalgebra::Vector6::from_column_slice(q));
         let l = &self.limits;
         std::array::from_fn(|j| {
             if q[j] >= l.lower[j] && q[j] <= l.upper[j] {

@@ -643,7 +643,7 @@ fn tick_record(arm: &ArmModel, k: TickInputs, frames: Vec<Arc<CameraFrame>>) -> 
     for i in 0..2 {
         let o = 7 * i;
         let measured = s.arms[i].map(|a| {
-            let w = arm.limits.wrap(&Vector6::from_column_slice(&a.q));
+            let w = arm.limits.wrap_measured(&Vector6::from_column_slice(&a.q));
             std::array::from_fn::<f64, 6, _>(|j| w[j])
         });
         if let (Some(a), Some(q)) = (s.arms[i], measured) {

@@ -23,6 +23,10 @@ struct ArmLine {
     at_wall: bool,
     /// The joints the backend actually commanded this tick (`null`: refused or not sent).
     sent: Option<[f64; 6]>,
+    /// max |q − q_meas| over the joints (rad, 0 when unmeasured).
+    lead: f64,
+    /// Held because the measured arm does not follow (against an obstacle).
+    blocked: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -52,6 +56,10 @@ struct TickLine<'a> {
     recording: bool,
     /// Contacts the simulator reports (`["left-right"]`, `[]` when none).
     contact: &'a [String],
+    /// Surface distance between the two arms' capsules at the commanded joints (m).
+    arm_distance: f64,
+    /// The latched stop is active.
+    stop: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -78,6 +86,8 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
             fallback: a.fallback_active,
             at_wall: a.at_wall,
             sent: v.sent[i],
+            lead: a.lead,
+            blocked: a.blocked,
         }
     };
     let line = TickLine {
@@ -99,6 +109,8 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         input_stale: v.status.input_stale,
         recording: v.status.recording,
         contact: v.contacts,
+        arm_distance: v.status.arm_distance,
+        stop: v.status.stop,
     };
     let mut out = Vec::with_capacity(1 + v.commands.messages.len());
     // Serialising plain numbers, strings and bools cannot fail; non-finite floats become null.

@@ -227,6 +227,15 @@ pub struct ArmState {
     pub lead: f64,
     /// This tick re-seeded the arm at its measured pose (a hold where it is, not a motion).
     pub reseeded: bool,
+    /// Blocked and backed off to where the arm is: the sticks drive this arm again only after they
+    /// return to neutral (pushing on would only press against the obstacle again).
+    pub blocked_latch: bool,
+    /// After the measured joints left the command (limp, falling, pushed): the command follows the
+    /// measured pose while it keeps moving, so torque back finds the goal where the arm came to rest.
+    /// Counts steady ticks; `None` when not following.
+    pub following: Option<u32>,
+    /// The measured joints of the previous tick.
+    last_meas: Option<Vector6<f64>>,
     // Per-tick results for the status.
     pub ik: IkStatus,
     pub ik_iterations: usize,
@@ -272,6 +281,9 @@ impl ArmState {
             blocked_ticks: 0,
             lead: 0.0,
             reseeded: false,
+            blocked_latch: false,
+            following: None,
+            last_meas: None,
             ik: IkStatus::Hold,
             ik_iterations: 0,
             at_wall: false,
@@ -378,6 +390,11 @@ impl ArmState {
         }
     }
 
+    /// A re-seed without the message (the arm is still falling after the first one).
+    fn reseed_quietly(&mut self, cfg: &TeleopConfig, arm: &ArmModel, q_meas: &Vector6<f64>) {
+        self.reseed(cfg, arm, q_meas, "", &mut Vec::new());
+    }
+
     /// The command for this tick, kept within `safety.max_lead_rad` of the measured joints. Returns the
     /// command, whether the clamp held it, and whether the arm counts as blocked; updates `lead`.
     fn track(
@@ -440,7 +457,10 @@ impl ArmState {
         let step_dt = t.dt.min(cfg.dt());
         let q_meas = t.q_meas.as_ref();
 
+        let last_meas = std::mem::replace(&mut self.last_meas, q_meas.copied());
         if let Some(qm) = q_meas {
+            // How far the measured arm moved since the last tick (while it falls, fast).
+            let moving_by = last_meas.map_or(0.0, |l| (qm - l).amax());
             if self.reseed_pending {
                 self.reseed(cfg, arm, qm, "re-seeded after the robot-state outage", out);
             } else if (0..6)
@@ -448,8 +468,21 @@ impl ArmState {
             {
                 // The command did not move away (it is clamped): the arm did. Torque off, a fall, a push.
                 self.reseed(cfg, arm, qm, "measured joints left the command", out);
+                self.following = Some(0);
+            } else if let Some(steady) = self.following {
+                // Still falling: hold where it is now (quietly); steady for a while: done.
+                if moving_by > cfg.safety.follow_motion_rad {
+                    self.reseed_quietly(cfg, arm, qm);
+                    self.following = Some(0);
+                } else if steady + 1 >= cfg.safety.follow_steady_ticks {
+                    self.following = None;
+                } else {
+                    self.following = Some(steady + 1);
+                }
             }
             self.reseed_pending = false;
+        } else {
+            self.following = None;
         }
 
         if t.frozen {
@@ -514,7 +547,15 @@ impl ArmState {
 
         let saved = (self.target, self.good_target, self.q_goal, self.ik_pending);
         let wall_ticks = self.wall_ticks;
-        let moving = t.selected && !t.twist.is_zero() && t.dt > 0.0;
+        let pushing = t.selected && !t.twist.is_zero();
+        if self.blocked_latch && !pushing {
+            self.blocked_latch = false;
+        }
+        if self.following.is_some() && pushing {
+            // The arm is still coming to rest after a fall: it holds where it is.
+            self.blocked_latch = true;
+        }
+        let moving = pushing && !self.blocked_latch && t.dt > 0.0;
         if moving {
             self.integrate(cfg, &t.twist, t.dt, out);
         } else {
@@ -566,13 +607,24 @@ impl ArmState {
         let cart_vel: [f64; 6] = std::array::from_fn(|i| vel[i].min(cfg.max_joint_speed));
         let want = rate_limit(&self.q, &self.q_goal, &cart_vel, step_dt);
         let (q, clamped, blocked) = self.track(cfg, want, q_meas);
+        self.q = q;
         if clamped {
-            // No wind-up: while the arm cannot follow, the target does not move on either.
+            // No wind-up: while the arm cannot follow, the target does not move on either. And no
+            // pressing on: the command backs off to where the arm is (so freeing it moves nothing) and
+            // this arm ignores the sticks until they are let go.
             (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
+            if let Some(qm) = q_meas {
+                if arm.limits.within_buffered(qm) {
+                    self.q = *qm;
+                    self.settle(cfg, arm, true);
+                    self.lead = 0.0;
+                    self.reseeded = true;
+                }
+            }
+            self.blocked_latch = true;
             self.ik = IkStatus::Hold;
         }
-        self.q = q;
-        self.note_blocked(cfg, blocked, out);
+        self.note_blocked(cfg, blocked || self.blocked_latch, out);
         self.step_gripper(cfg, arm, t);
         self.refresh_cache(arm, false);
     }
@@ -813,7 +865,7 @@ impl ArmState {
             ik_iterations: self.ik_iterations,
             at_wall: self.at_wall,
             lead: self.lead,
-            blocked: self.blocked_ticks > 0,
+            blocked: self.blocked_ticks > 0 || self.blocked_latch,
         }
     }
 }

@@ -52,6 +52,11 @@ pub struct SafetyConfig {
     pub robot_stale_s: f64,
     /// At start-up, wait this long (s) for both arms' first state before giving up.
     pub first_state_timeout_s: f64,
+    /// After the measured joints left the command (a limp or pushed arm), the command keeps following
+    /// the measured pose while any joint moves more than this per tick (rad)…
+    pub follow_motion_rad: f64,
+    /// …and stops following after this many ticks without such motion.
+    pub follow_steady_ticks: u32,
 }
 
 impl Default for SafetyConfig {
@@ -60,6 +65,8 @@ impl Default for SafetyConfig {
             max_lead_rad: 0.2,
             robot_stale_s: 0.2,
             first_state_timeout_s: 5.0,
+            follow_motion_rad: 0.005,
+            follow_steady_ticks: 10,
         }
     }
 }
@@ -325,7 +332,35 @@ impl TeleopConfig {
         // (key, value, low, high, low end open?)
         let pi = std::f64::consts::PI;
         let w = &self.workspace;
-        let checks: [(&str, f64, f64, f64, bool); 20] = [
+        let checks: [(&str, f64, f64, f64, bool); 24] = [
+            (
+                "safety.robot_stale_s",
+                self.safety.robot_stale_s,
+                0.0,
+                1.0,
+                true,
+            ),
+            (
+                "safety.first_state_timeout_s",
+                self.safety.first_state_timeout_s,
+                0.5,
+                120.0,
+                false,
+            ),
+            (
+                "safety.follow_motion_rad",
+                self.safety.follow_motion_rad,
+                0.0,
+                0.1,
+                true,
+            ),
+            (
+                "safety.follow_steady_ticks",
+                self.safety.follow_steady_ticks as f64,
+                1.0,
+                500.0,
+                false,
+            ),
             ("input.staleness_s", self.input.staleness_s, 0.0, 1.0, true),
             (
                 "input.silent_pad_s",

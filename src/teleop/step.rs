@@ -104,7 +104,7 @@ impl TeleopState {
             }
             let raw = Vector6::from_column_slice(&raw);
             // Only joints outside the URDF range are wrapped: valid readings are kept bit for bit.
-            let wrapped = arm.limits.wrap(&raw);
+            let wrapped = arm.limits.wrap_measured(&raw);
             let q = Vector6::from_fn(|i, _| {
                 if raw[i] >= arm.limits.lower[i] && raw[i] <= arm.limits.upper[i] {
                     raw[i]
@@ -402,7 +402,7 @@ fn measured(arm: &ArmModel, q: Option<[f64; 6]>) -> Option<Vector6<f64>> {
     if raw.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let wrapped = arm.limits.wrap(&raw);
+    let wrapped = arm.limits.wrap_measured(&raw);
     Some(Vector6::from_fn(|i, _| {
         if raw[i] >= arm.limits.lower[i] && raw[i] <= arm.limits.upper[i] {
             raw[i]

@@ -268,7 +268,7 @@ impl Console {
     /// quit-while-recording question it answers yes. None for any other key.
     fn always_on(&mut self, key: &Key, snap: &ConsoleSnapshot) -> Option<Vec<Effect>> {
         match self.keymap.lookup(Context::Teleop, key).map(|b| b.run)? {
-            Action::Core(CoreAction::Hold) => Some(vec![Effect::Core(CoreAction::Hold)]),
+            Action::Core(CoreAction::Stop) => Some(vec![Effect::Core(CoreAction::Stop)]),
             Action::Quit if key.ctrl => {
                 let asked = matches!(
                     self.overlay,

@@ -7,5 +7,6 @@ mod kinematics_reference;
 mod layering;
 mod review;
 mod ros;
+mod safety;
 mod teleop_core;
 mod ui;

@@ -1092,9 +1092,12 @@ proptest! {
                     let q = Vector6::from_column_slice(&c.arms[i].q);
                     prop_assert!(arm.limits.within_buffered(&q), "tick {}: arm {} q {:?}", ticks, i, q);
                     if !reseeded {
-                        // Never more than one nominal tick at the velocity limit, whatever dt was (A12).
+                        // Never more than one nominal tick at the velocity limit, whatever dt was (A12),
+                        // from the last command or from where the arm is (a blocked arm backs off to
+                        // its measured pose: that moves nothing).
                         for j in 0..6 {
-                            let dq = (c.arms[i].q[j] - prev_q[i][j]).abs();
+                            let from_meas = q_meas[i].map_or(f64::INFINITY, |m| (c.arms[i].q[j] - m[j]).abs());
+                            let dq = (c.arms[i].q[j] - prev_q[i][j]).abs().min(from_meas);
                             prop_assert!(dq <= arm.limits.velocity[j] * nominal + 1e-12,
                                 "tick {}: arm {} joint {} stepped {} (dt {})", ticks, i, j, dq, seg.dt);
                         }
@@ -1109,7 +1112,10 @@ proptest! {
                     // (which may leave the box, e.g. to sleep) hands over to Cartesian control.
                     let homing = s.arms[i].ik == IkStatus::Homing;
                     let out = outside(&w, &s.arms[i].target);
-                    if !homing && !prev_homing[i] && !reseeded {
+                    // (A blocked arm that backs off to its measured pose holds exactly there: the same as
+                    // a re-seed, its target is FK of where the arm is.)
+                    let at_meas = q_meas[i] == Some(c.arms[i].q);
+                    if !homing && !prev_homing[i] && !reseeded && !at_meas {
                         let p = s.arms[i].target;
                         let why = format!("tick {}: arm {} target {:?} left the box (was {:?})", ticks, i, p, prev_p[i]);
                         prop_assert!(out[0] <= prev_out[i][0] + 1e-12 && out[1] <= prev_out[i][1] + 1e-12, "{}", why);

@@ -532,6 +532,22 @@ mod screens {
         s
     }
 
+    /// The latched stop while the left arm is blocked (the safety states the operator must see).
+    pub fn stopped() -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.stop = true;
+        s.status.arms[0].blocked = true;
+        s.status.arms[0].lead = 0.19;
+        s.messages.push((
+            31.0,
+            Message {
+                level: Level::Warn,
+                text: "LEFT arm blocked: holding".into(),
+            },
+        ));
+        s
+    }
+
     fn console(theme: &Theme) -> Console {
         Console::new(
             Keymap::default_keymap(),
@@ -570,6 +586,7 @@ mod screens {
             ("main_idle", idle(), none),
             ("main_busy", busy(), Box::new(|_, _| {})),
             ("main_stale", stale(), Box::new(|_, _| {})),
+            ("main_stopped", stopped(), Box::new(|_, _| {})),
             (
                 "episodes_focused",
                 busy(),
@@ -691,7 +708,7 @@ mod screens {
         };
         assert_eq!(
             key(&mut c, &s, KeyCode::Char(' '), KeyModifiers::NONE),
-            vec![Effect::Core(CoreAction::Hold)],
+            vec![Effect::Core(CoreAction::Stop)],
             "Space stops in the task editor"
         );
         key(&mut c, &s, KeyCode::Char('x'), KeyModifiers::NONE);
@@ -713,7 +730,7 @@ mod screens {
         assert!(matches!(c.overlay, Overlay::Confirm(_)));
         assert_eq!(
             key(&mut c, &rec, KeyCode::Char(' '), KeyModifiers::NONE),
-            vec![Effect::Core(CoreAction::Hold)],
+            vec![Effect::Core(CoreAction::Stop)],
             "Space stops in the quit question"
         );
         assert!(matches!(c.overlay, Overlay::Confirm(_)), "and keeps asking");

@@ -5,6 +5,8 @@
 //! `src/` internals beyond the public API.
 #![allow(dead_code)] // each test file uses its own subset
 
+pub mod soak;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};

@@ -108,6 +108,9 @@ pub(super) fn draw_arm(
     if a.at_wall {
         ik.push(styled(t, Role::Halt, " AT WALL"));
     }
+    if a.blocked {
+        ik.push(styled(t, Role::Halt, " BLOCKED"));
+    }
     lines.push(Line::from(ik));
     if tall {
         lines.push(Line::from(vec![
@@ -115,6 +118,12 @@ pub(super) fn draw_arm(
             styled(t, Role::Text, a.ik_iterations.to_string()),
             dim(" manip "),
             styled(t, Role::Text, format!("{:.4}", a.manipulability)),
+            dim(" lead "),
+            styled(
+                t,
+                if a.blocked { Role::Halt } else { Role::Text },
+                format!("{:.2} rad", a.lead),
+            ),
             dim(" track err "),
             match a.ee_meas {
                 Some(m) => {

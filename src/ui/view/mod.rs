@@ -114,6 +114,23 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             spans.push(sep());
             spans.push(styled(t, Role::Halt, format!("{what}: holding")));
         }
+        if st.stop {
+            // The latched stop: say how to leave it (the keyboard key and the pad's Options).
+            let key = c
+                .keymap
+                .key_label(Context::Teleop, &Action::Core(CoreAction::Resume))
+                .unwrap_or_else(|| "?".into());
+            spans.push(sep());
+            spans.push(styled(
+                t,
+                Role::Halt,
+                if compact < 2 {
+                    format!("STOPPED: {key} or Options resumes")
+                } else {
+                    format!("STOPPED ({key})")
+                },
+            ));
+        }
         if st.ps_held_s > 0.0 {
             spans.push(sep());
             spans.push(styled(
