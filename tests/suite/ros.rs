@@ -1305,8 +1305,12 @@ fn joy_deadman_release_and_lost_publisher_stop_everything() {
             .press(2.0, "l2")
             .axis(2.0, "right_y", 1.0)
             .release(3.5, "l2")
+            // The stick goes back to centre before the deadman is taken again: a stick deflected
+            // while L2 changes drives nothing until it returns (mode latch, review A6).
+            .axis(3.7, "right_y", 0.0)
             .press(4.0, "l2")
             .axis(4.0, "left_y", 1.0)
+            .axis(4.1, "right_y", 1.0)
             .event(5.5, "disconnect")
             .text(),
     );
