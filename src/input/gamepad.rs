@@ -527,17 +527,27 @@ mod tests {
 
     #[test]
     fn no_pad_on_this_machine_is_a_status_not_an_error() {
-        // CI and containers have no /dev/input: gilrs starts with zero pads.
+        // CI and containers have no pad (often no /dev/input at all): gilrs starts with zero pads and
+        // the device says so. Only a machine with a pad actually plugged in (the status names it) is
+        // exempt; an empty /dev/input is checked like a missing one.
         let mut d = GamepadDevice::start(GamepadConfig::default());
-        std::thread::sleep(Duration::from_millis(50));
-        let s = d.snapshot(10.0);
-        if std::path::Path::new("/dev/input").exists() {
-            return; // a developer machine may have a pad plugged in
+        let t0 = Instant::now();
+        let mut st = d.status();
+        while st.detail.is_empty() && t0.elapsed() < Duration::from_secs(10) {
+            std::thread::sleep(Duration::from_millis(5));
+            st = d.status();
         }
+        if matches!(st.state, DeviceState::Connected | DeviceState::Idle) {
+            eprintln!(
+                "a gamepad is plugged in here ({}): nothing to check",
+                st.detail
+            );
+            return;
+        }
+        let s = d.snapshot(10.0);
         assert_eq!(s.stamp, None);
         assert_eq!(s.pad, PadState::default());
-        let st = d.status();
-        assert_eq!(st.state, DeviceState::Absent);
+        assert_eq!(st.state, DeviceState::Absent, "{st:?}");
         assert!(st.detail.contains("no gamepad"), "{}", st.detail);
     }
 }
