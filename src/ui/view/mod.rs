@@ -119,6 +119,15 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             let key = c
                 .keymap
                 .key_label(Context::Teleop, &Action::Core(CoreAction::Resume))
+                .map(|k| {
+                    // "R" reads like "r" (which moves the arm up): say the shift.
+                    let upper = k.len() == 1 && k.chars().all(|ch| ch.is_ascii_uppercase());
+                    if upper {
+                        format!("Shift-{k}")
+                    } else {
+                        k
+                    }
+                })
                 .unwrap_or_else(|| "?".into());
             spans.push(sep());
             spans.push(styled(
