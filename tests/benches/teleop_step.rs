@@ -20,7 +20,9 @@ fn bench(c: &mut Criterion) {
         0.0,
     )
     .expect("home pose is valid");
-    let fb = Feedback {
+    // The robot follows perfectly: the measured joints are last tick's command (a measurement stuck at
+    // home would be a blocked arm, which holds: no IK to measure).
+    let mut fb = Feedback {
         q_meas: [Some(HOME), Some(HOME)],
         gripper_meas: [Some(1.0), Some(1.0)],
         robot_stale: false,
@@ -28,6 +30,7 @@ fn bench(c: &mut Criterion) {
     let mut now = 0.0;
     let mut tick = 0u64;
     let mut orientation_phase = false;
+    let mut solving = [0u64; 2];
     c.bench_function("teleop_step_two_arms_moving", |b| {
         b.iter(|| {
             now += 0.02;
@@ -44,9 +47,11 @@ fn bench(c: &mut Criterion) {
             }
             let input = InputSnapshot {
                 pad: PadState {
+                    // Every stick passes through centre when R2 toggles (ph = 2πk): a stick
+                    // deflected while L2/R2 changes would be latched (review A6) and drive nothing.
                     axes: [
                         0.8 * ph.sin(),
-                        0.8 * ph.cos(),
+                        0.8 * (2.0 * ph).sin(),
                         0.6 * (2.0 * ph).sin(),
                         0.6 * ph.sin(),
                     ],
@@ -56,23 +61,47 @@ fn bench(c: &mut Criterion) {
                 actions: Vec::new(),
             };
             let out = step(&mut st, black_box(&input), black_box(&fb), now);
+            fb.q_meas = [Some(out.0.arms[0].q), Some(out.0.arms[1].q)];
+            solving[0] += 1;
+            if out.1.arms.iter().all(|a| a.ik == IkStatus::Ok) {
+                solving[1] += 1;
+            }
             black_box(out)
         })
     });
-    // Check that the benchmark measured what it claims: IK ran on both arms.
-    let input = InputSnapshot {
-        pad: PadState {
-            axes: [0.5, 0.5, 0.0, 0.0],
-            buttons: ButtonSet::default(),
-        },
-        stamp: Some(now + 0.02),
-        actions: Vec::new(),
-    };
-    let (_, s) = step(&mut st, &input, &fb, now + 0.02);
-    for a in &s.arms {
-        assert_eq!(a.ik, IkStatus::Ok, "IK did not run");
-        assert!(a.ik_iterations > 0);
+    println!(
+        "both arms solved IK on {:.1} % of the measured ticks",
+        100.0 * solving[1] as f64 / solving[0].max(1) as f64
+    );
+    // Check that the benchmark measured what it claims: IK ran on both arms, every tick of a stretch of
+    // the same input (sticks back to centre first, so no mode latch from the R2 phase holds them).
+    let mut ok_ticks = 0;
+    for k in 0..60 {
+        now += 0.02;
+        let axes = if k < 5 {
+            [0.0; 4]
+        } else {
+            [0.5, 0.5, 0.0, 0.0]
+        };
+        let input = InputSnapshot {
+            pad: PadState {
+                axes,
+                buttons: ButtonSet::default().with(Button::L2),
+            },
+            stamp: Some(now),
+            actions: Vec::new(),
+        };
+        let (c, s) = step(&mut st, &input, &fb, now);
+        fb.q_meas = [Some(c.arms[0].q), Some(c.arms[1].q)];
+        if k >= 10
+            && s.arms
+                .iter()
+                .all(|a| a.ik == IkStatus::Ok && a.ik_iterations > 0)
+        {
+            ok_ticks += 1;
+        }
     }
+    assert_eq!(ok_ticks, 50, "IK did not run on every tick");
 }
 
 /// The sustained-failure path: both arms rolled into the wrist_rotate limit and held there, so every
