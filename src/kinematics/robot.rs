@@ -95,7 +95,7 @@ impl JointLimits {
     /// A *measured* joint reading as the representative (x, x ± 2π) nearest the URDF range: a driver
     /// that reports waist 6.28 reads 0.0, while a reading a few mrad past a hard limit (servos overshoot)
     /// stays where it is — `wrap` would move an elbow at 1.61 to −4.67 and the core would command the
-    /// opposite limit.
+    /// opposite limit. A reading inside the range is returned bit for bit.
     pub fn wrap_measured(&self, q: &Vector6<f64>) -> Vector6<f64> {
         let mut out = *q;
         for i in 0..6 {

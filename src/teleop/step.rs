@@ -102,16 +102,8 @@ impl TeleopState {
                     value: vec![g],
                 });
             }
-            let raw = Vector6::from_column_slice(&raw);
             // Only joints outside the URDF range are wrapped: valid readings are kept bit for bit.
-            let wrapped = arm.limits.wrap_measured(&raw);
-            let q = Vector6::from_fn(|i, _| {
-                if raw[i] >= arm.limits.lower[i] && raw[i] <= arm.limits.upper[i] {
-                    raw[i]
-                } else {
-                    wrapped[i]
-                }
-            });
+            let q = arm.limits.wrap_measured(&Vector6::from_column_slice(&raw));
             for i in 0..6 {
                 if q[i] < arm.limits.lower[i] || q[i] > arm.limits.upper[i] {
                     return Err(TeleopError::OutsideLimits {
@@ -402,14 +394,7 @@ fn measured(arm: &ArmModel, q: Option<[f64; 6]>) -> Option<Vector6<f64>> {
     if raw.iter().any(|v| !v.is_finite()) {
         return None;
     }
-    let wrapped = arm.limits.wrap_measured(&raw);
-    Some(Vector6::from_fn(|i, _| {
-        if raw[i] >= arm.limits.lower[i] && raw[i] <= arm.limits.upper[i] {
-            raw[i]
-        } else {
-            wrapped[i]
-        }
-    }))
+    Some(arm.limits.wrap_measured(&raw))
 }
 
 /// The inter-arm collision guard: when this tick's commands bring the arms' surfaces closer than

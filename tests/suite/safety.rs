@@ -423,15 +423,3 @@ fn random_scripts_with_random_faults_never_break_a_safety_rule() {
     }
     assert!(ticks >= 100_000, "{ticks} ticks");
 }
-
-#[test]
-#[ignore]
-fn debug_soak_seed() {
-    let seed: u64 = std::env::var("SEED").unwrap().parse().unwrap();
-    let t: f64 = std::env::var("AT").unwrap().parse().unwrap();
-    for e in random_script(seed, 40.0) {
-        if (e.t - t).abs() < 3.0 {
-            println!("{:.2} {:?}", e.t, e.event);
-        }
-    }
-}

@@ -159,14 +159,7 @@ mod tests {
     #[test]
     fn table_and_arm_penetration() {
         let m = ArmModel::vx300s();
-        let left = Mount {
-            xyz: [0.0, 0.3, 0.0],
-            yaw: 0.0,
-        };
-        let right = Mount {
-            xyz: [0.0, -0.3, 0.0],
-            yaw: 0.0,
-        };
+        let [left, right] = crate::teleop::config::MountsConfig::default().both();
         let home = m.poses.home;
         let a = arm_body(&m, &left, &home, m.gripper.open, 0.045);
         let b = arm_body(&m, &right, &home, m.gripper.open, 0.045);
