@@ -37,7 +37,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let dir = crate::config::config_dir();
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
-    let remap = PadRemap::from_keymap(&keymap.value, cfg.input.deadzone);
+    let remap = PadRemap::from_keymap(&keymap.value, &cfg.input);
     let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
@@ -214,7 +214,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         RobotKind::Ros2 => {
             let dir = crate::config::config_dir();
             let keymap = crate::keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
-            PadRemap::from_keymap(&keymap.value, cfg.input.deadzone)
+            PadRemap::from_keymap(&keymap.value, &cfg.input)
         }
     };
     // A real robot lives on the wall clock: --robot ros2 implies --realtime.
@@ -366,6 +366,7 @@ fn timing_summary(durations: &[f64]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::teleop::config::DEFAULT_TELEOP_TOML;
 
     /// docs/robots/mobile-aloha.teleop.toml loads as a --config file, is the shipped defaults but for
     /// the real robot's mounts (0.50 m apart, docs/ROBOT.md), and the simulator takes those mounts.
@@ -385,6 +386,25 @@ mod tests {
             "keep the file in step with src/config/teleop.toml"
         );
         assert_eq!(SimParams::from_config(&cfg).mounts, [m.left, m.right]);
+        // Every key of the shipped defaults is written out in the file (a key left to its serde
+        // default would still compare equal above, but the file would no longer show it).
+        fn keys(t: &toml::Table, at: &str, out: &mut Vec<String>) {
+            for (k, v) in t {
+                let key = format!("{at}{k}");
+                match v {
+                    toml::Value::Table(inner) => keys(inner, &format!("{key}."), out),
+                    _ => out.push(key),
+                }
+            }
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        let (mut ours, mut shipped) = (Vec::new(), Vec::new());
+        keys(&text.parse().unwrap(), "", &mut ours);
+        keys(&DEFAULT_TELEOP_TOML.parse().unwrap(), "", &mut shipped);
+        assert_eq!(
+            ours, shipped,
+            "keep the file in step with src/config/teleop.toml"
+        );
     }
 
     #[test]

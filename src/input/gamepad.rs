@@ -36,7 +36,7 @@ impl GamepadConfig {
     /// Defaults for the pad, with the session's teleop `[input]` table.
     pub fn with_input(input: InputConfig) -> Self {
         GamepadConfig {
-            trigger_threshold: 0.5,
+            trigger_threshold: input.trigger_threshold,
             poll_interval: Duration::from_millis(4),
             extra_mappings: String::new(),
             remap: None,

@@ -3,6 +3,7 @@
 
 use super::{Context, Keymap, PadControl, Trigger};
 use crate::keymap::action::Action;
+use crate::teleop::config::InputConfig;
 use crate::teleop::{Axis, Button, PadState};
 
 /// What one physical control drives.
@@ -27,15 +28,14 @@ pub struct PadRemap {
     /// the axis reads 0 and its `with` button is not held, so resting stick noise can neither hold
     /// the deadman nor switch the left stick to pitch/yaw (review C6).
     axis_threshold: f64,
+    /// A stick bound to a button-type target presses it beyond this deflection (`input.axis_as_button`).
+    axis_as_button: f64,
 }
 
-/// A stick counts as "pressed" for a button-type target beyond this deflection.
-const AXIS_AS_BUTTON: f64 = 0.5;
-
 impl PadRemap {
-    /// From a resolved keymap; an empty `[gamepad]` section means identity (None). `deadzone`: the
-    /// teleop `input.deadzone`, below which an axis binding does nothing.
-    pub fn from_keymap(k: &Keymap, deadzone: f64) -> Option<PadRemap> {
+    /// From a resolved keymap; an empty `[gamepad]` section means identity (None). `input`: the teleop
+    /// `[input]` table (its deadzone, below which an axis binding does nothing, and `axis_as_button`).
+    pub fn from_keymap(k: &Keymap, input: &InputConfig) -> Option<PadRemap> {
         let bindings: Vec<(PadControl, Target)> = k
             .section(Context::Gamepad)
             .iter()
@@ -51,7 +51,8 @@ impl PadRemap {
             .collect();
         (!bindings.is_empty()).then_some(PadRemap {
             bindings,
-            axis_threshold: deadzone,
+            axis_threshold: input.deadzone,
+            axis_as_button: input.axis_as_button,
         })
     }
 
@@ -70,7 +71,7 @@ impl PadRemap {
         };
         for &(on, target) in &self.bindings {
             let v = level(phys, on);
-            let active = v.abs() > AXIS_AS_BUTTON;
+            let active = v.abs() > self.axis_as_button;
             match target {
                 Target::Hold(b) => {
                     if active {
@@ -105,6 +106,13 @@ mod tests {
 
     const DZ: f64 = 0.15;
 
+    fn input() -> InputConfig {
+        InputConfig {
+            deadzone: DZ,
+            ..TeleopConfig::default().input
+        }
+    }
+
     #[test]
     fn a_with_binding_latches_its_button_only_beyond_the_deadzone() {
         // The keymap parser refuses `with` in [gamepad] today; the remap must still be safe if a
@@ -120,6 +128,7 @@ mod tests {
                 },
             )],
             axis_threshold: dz,
+            axis_as_button: 0.5,
         };
         let mut phys = PadState::default();
         for noise in [0.004, -0.03, dz] {
@@ -139,7 +148,8 @@ mod tests {
 
     #[test]
     fn default_keymap_is_the_identity_on_used_controls() {
-        let r = PadRemap::from_keymap(&Keymap::default_keymap(), DZ).expect("a [gamepad] section");
+        let r = PadRemap::from_keymap(&Keymap::default_keymap(), &input())
+            .expect("a [gamepad] section");
         let mut phys = PadState {
             axes: [0.3, -0.7, 1.0, -0.2],
             ..PadState::default()
@@ -170,7 +180,7 @@ keymap = [
 ]
 "#;
         let k = Keymap::parse("user.toml", text, Some(&Keymap::default_keymap())).unwrap();
-        let r = PadRemap::from_keymap(&k, DZ).unwrap();
+        let r = PadRemap::from_keymap(&k, &input()).unwrap();
         let mut phys = PadState::default();
         phys.buttons.set(Button::Cross, true);
         phys.buttons.set(Button::R3, true);

@@ -129,6 +129,18 @@ pub struct InputConfig {
     /// deadman is off neutral counts as lost (a Bluetooth pad out of range or flat).
     #[serde(default = "default_silent_pad_s")]
     pub silent_pad_s: f64,
+    /// A gamepad's analog trigger (0 released … 1 fully pulled) counts as pressed beyond this: L2 is
+    /// the base deadman.
+    #[serde(default = "default_half")]
+    pub trigger_threshold: f64,
+    /// A stick bound to a button-type target in the keymap's `[gamepad]` presses it beyond this
+    /// deflection.
+    #[serde(default = "default_half")]
+    pub axis_as_button: f64,
+}
+
+fn default_half() -> f64 {
+    0.5
 }
 
 fn default_silent_pad_s() -> f64 {
@@ -332,7 +344,21 @@ impl TeleopConfig {
         // (key, value, low, high, low end open?)
         let pi = std::f64::consts::PI;
         let w = &self.workspace;
-        let checks: [(&str, f64, f64, f64, bool); 24] = [
+        let checks: [(&str, f64, f64, f64, bool); 26] = [
+            (
+                "input.trigger_threshold",
+                self.input.trigger_threshold,
+                0.1,
+                0.9,
+                false,
+            ),
+            (
+                "input.axis_as_button",
+                self.input.axis_as_button,
+                0.2,
+                0.95,
+                false,
+            ),
             (
                 "safety.robot_stale_s",
                 self.safety.robot_stale_s,
@@ -461,6 +487,21 @@ mod tests {
                 "staleness_s = 0.15",
                 "staleness_s = 15",
                 "input.staleness_s = 15: must be in (0, 1]",
+            ),
+            (
+                "trigger_threshold = 0.5",
+                "trigger_threshold = 0.0",
+                "input.trigger_threshold = 0: must be in [0.1, 0.9]",
+            ),
+            (
+                "axis_as_button = 0.5",
+                "axis_as_button = 1.0",
+                "input.axis_as_button = 1: must be in [0.2, 0.95]",
+            ),
+            (
+                "follow_steady_ticks = 10",
+                "follow_steady_ticks = 0",
+                "safety.follow_steady_ticks = 0: must be in [1, 500]",
             ),
             (
                 "max_dt_s = 0.1",
