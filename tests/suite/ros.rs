@@ -1511,12 +1511,16 @@ fn paused_joint_states_hold_the_console() {
         before.iter().all(|v| *v > 0.01),
         "base not driving before the pause: {before:?}"
     );
+    // By then the silence has been seen (see below).
+    const SEEN_S: f64 = 0.4;
     // What the base gets when the fake runs again: the first twist it receives after the resume
-    // that was sent from 250 ms into the pause on (a stale-window one still queued, or one sent
-    // before our node saw fresh joint_states) is zero; it always exists (the session goes on).
+    // that was sent once the silence had been seen (the 200 ms threshold plus a poll, 222-245 ms on a
+    // quiet machine; 400 ms leaves room for a loaded one, inside the 800 ms pause) is zero, whether a
+    // stale-window one still queued or one sent before our node saw fresh joint_states; it always
+    // exists (the session goes on).
     let first_after = records(&log, "/mobile_base/cmd_vel")
         .find(|r| {
-            r["wall"].as_f64().unwrap() > resumed && r["src"].as_f64().unwrap() > paused + 0.25
+            r["wall"].as_f64().unwrap() > resumed && r["src"].as_f64().unwrap() > paused + SEEN_S
         })
         .expect("no twist reached the fake after the resume");
     assert_eq!(
@@ -1528,7 +1532,7 @@ fn paused_joint_states_hold_the_console() {
     assert!(records(&log, "/mobile_base/cmd_vel")
         .filter(|r| {
             let src = r["src"].as_f64().unwrap();
-            src > paused + 0.25 && src < resumed
+            src > paused + SEEN_S && src < resumed
         })
         .all(|r| r["msg"]["linear"]["x"].as_f64() == Some(0.0)));
 }
