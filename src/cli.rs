@@ -56,6 +56,28 @@ Headless scripts and traces: docs/HEADLESS.md"
     /// Kinematics debugging over JSON lines (stdin -> stdout)
     #[command(subcommand)]
     Kin(KinCommand),
+    /// Tracker calibration fits over JSON lines (stdin -> stdout)
+    #[command(subcommand)]
+    Calib(CalibCommand),
+}
+
+#[derive(Debug, Clone, Subcommand)]
+pub enum CalibCommand {
+    /// Sphere fit (shoulder centre, arm radius) of straight-arm sweeps: lines {"p":[x,y,z]} ->
+    /// one line {"center":[3],"radius":r,"rms":m,"planarity":p,"ok":b,"reason":"…"}
+    #[command(
+        after_help = "Exit code 0 when the fit passes the quality gates (teleop config [calibration]), 1 when \
+it is refused (the reason says what to redo), 2 on bad input.\n\nExample:\n  \
+untether calib sphere < sweeps.jsonl"
+    )]
+    Sphere(CalibArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct CalibArgs {
+    /// Teleop config whose [calibration] gates apply (default: the shipped defaults)
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

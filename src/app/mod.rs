@@ -2,6 +2,7 @@
 //! input devices, recorder and UI (or the dataset tool) and turns results into output and exit codes.
 //! Only this module (and `main`) prints for a subcommand; the modules below return values and errors.
 
+pub mod calib;
 pub mod dataset;
 pub mod kin;
 pub mod review;
@@ -17,5 +18,6 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Some(Command::Review(args)) => review::run_review(args),
         Some(Command::Dataset(cmd)) => dataset::run_dataset(cmd),
         Some(Command::Kin(cmd)) => kin::run(cmd),
+        Some(Command::Calib(cmd)) => calib::run(cmd),
     }
 }

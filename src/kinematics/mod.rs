@@ -8,6 +8,7 @@ pub mod chain;
 pub mod ik;
 pub mod lie;
 pub mod robot;
+pub mod sphere;
 
 pub use chain::{fk_and_jacobian, fkin_space, jacobian_space, manipulability};
 pub use ik::{ikin_dls, ikin_space, space_error, DlsParams, IkSolution, IkTolerance};

@@ -3,6 +3,7 @@
 
 use crate::config::{self, ConfigError, TomlFile};
 use crate::kinematics::body::Mount;
+use crate::kinematics::sphere::SphereGates;
 use serde::{Deserialize, Serialize};
 
 pub const DEFAULT_TELEOP_TOML: &str = include_str!("../config/teleop.toml");
@@ -35,6 +36,9 @@ pub struct TeleopConfig {
     pub collision: CollisionConfig,
     #[serde(default)]
     pub mounts: MountsConfig,
+    /// The human-fixed tracker mapping's sphere-fit quality gates (SPEC §6).
+    #[serde(default)]
+    pub calibration: SphereGates,
 }
 
 fn default_max_joint_speed() -> f64 {
@@ -334,6 +338,31 @@ impl TeleopConfig {
         pos("base.accel_angular", self.base.accel_angular)?;
         pos("home.duration_s", self.home.duration_s)?;
         pos("exit.ps_hold_s", self.exit.ps_hold_s)?;
+        let c = &self.calibration;
+        if c.min_samples < 4 {
+            return Err(format!(
+                "calibration.min_samples = {}: must be at least 4 (a sphere has four unknowns)",
+                c.min_samples
+            ));
+        }
+        if !(c.max_rms_m > 0.0 && c.max_rms_m <= 0.1) {
+            return Err(format!(
+                "calibration.max_rms_m = {}: must be in (0, 0.1]",
+                c.max_rms_m
+            ));
+        }
+        if !(0.0..1.0).contains(&c.min_planarity) {
+            return Err(format!(
+                "calibration.min_planarity = {}: must be in [0, 1)",
+                c.min_planarity
+            ));
+        }
+        if !(c.radius_min_m > 0.0 && c.radius_min_m < c.radius_max_m && c.radius_max_m <= 2.0) {
+            return Err(format!(
+                "calibration: need 0 < radius_min_m ({}) < radius_max_m ({}) <= 2 m",
+                c.radius_min_m, c.radius_max_m
+            ));
+        }
         self.validate_safety_bounds()
     }
 

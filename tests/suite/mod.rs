@@ -1,5 +1,6 @@
 //! The integration suites, one module per concern (each was its own test binary before).
 
+mod calib;
 mod console_e2e;
 mod dataset;
 mod headless;
