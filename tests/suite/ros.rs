@@ -72,34 +72,56 @@ fn log_path(tag: &str, domain: u16) -> PathBuf {
     ))
 }
 
-struct Fake {
+/// A Python ROS 2 peer this test runs (the kit's `fake_aloha.py`, or `tests/support/fault_driver.py`):
+/// started once it printed its ready line, stopped with SIGTERM (its log then complete), killed if a
+/// failed assertion leaves it running (it would hold the namespace open).
+struct Peer {
     child: Child,
-    _stdout: BufReader<ChildStdout>,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
     log: PathBuf,
 }
 
-impl Fake {
-    fn start(domain: u16, extra: &[&str]) -> Fake {
-        let log = log_path("fake", domain);
+/// The kit's fake Mobile ALOHA driver.
+type Fake = Peer;
+/// `tests/support/fault_driver.py`: an rclpy arm driver whose joint_states the test breaks on
+/// command (NaN, silent, a moved pose, other names, best effort); it logs the commands it receives.
+type Driver = Peer;
+
+impl Peer {
+    fn start(program: &std::path::Path, tag: &str, domain: u16, extra: &[&str]) -> Peer {
+        let log = log_path(tag, domain);
         let _ = std::fs::remove_file(&log);
         let mut child = Command::new(python())
-            .arg(kit().join("fake_aloha.py"))
+            .arg(program)
             .args(["--domain-id", &domain.to_string()])
             .arg("--log")
             .arg(&log)
             .args(extra)
+            .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .spawn()
             .unwrap();
+        let stdin = child.stdin.take().unwrap();
         let mut stdout = BufReader::new(child.stdout.take().unwrap());
         let mut line = String::new();
         stdout.read_line(&mut line).unwrap();
-        assert_eq!(line.trim(), "fake_aloha ready");
-        Fake {
+        let name = program.file_stem().unwrap().to_string_lossy();
+        assert_eq!(line.trim(), format!("{name} ready"));
+        Peer {
             child,
-            _stdout: stdout,
+            stdin,
+            stdout,
             log,
         }
+    }
+    fn fake(domain: u16, extra: &[&str]) -> Fake {
+        Peer::start(&kit().join("fake_aloha.py"), "fake", domain, extra)
+    }
+    fn driver(domain: u16, extra: &[&str]) -> Driver {
+        let script =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/fault_driver.py");
+        Peer::start(&script, "driver", domain, extra)
     }
     /// Sends `sig` (`"STOP"`, `"CONT"`, `"TERM"`) to the fake at once (no `kill` process to spawn,
     /// so the moment is known to within a syscall on a busy machine).
@@ -122,6 +144,20 @@ impl Fake {
     fn wait_log(&self, what: &str, done: impl Fn(&[serde_json::Value]) -> bool) {
         wait_log(&self.log, what, done)
     }
+    /// Sends one control line and returns once the driver has applied it.
+    fn control(&mut self, line: &str) {
+        writeln!(self.stdin, "{line}").unwrap();
+        self.stdin.flush().unwrap();
+        let want = format!("ack {line}");
+        loop {
+            let mut got = String::new();
+            let n = self.stdout.read_line(&mut got).unwrap();
+            assert!(n > 0, "fault_driver ended before acknowledging {line:?}");
+            if got.trim() == want {
+                return;
+            }
+        }
+    }
     fn stop(mut self) -> Vec<serde_json::Value> {
         self.signal("TERM");
         assert!(self.child.wait().unwrap().success());
@@ -129,8 +165,7 @@ impl Fake {
     }
 }
 
-impl Drop for Fake {
-    /// A failed assertion must not leave the fake running (it would hold the namespace open).
+impl Drop for Peer {
     fn drop(&mut self) {
         if let Ok(None) = self.child.try_wait() {
             let _ = self.child.kill();
@@ -156,77 +191,6 @@ fn wait_log(p: &PathBuf, what: &str, done: impl Fn(&[serde_json::Value]) -> bool
         Duration::from_millis(5),
         || done(&log_so_far(p)).then_some(()),
     )
-}
-
-/// `tests/support/fault_driver.py`: an rclpy arm driver whose joint_states the test breaks on
-/// command (NaN, silent, a moved pose, other names, best effort); it logs the commands it receives.
-struct Driver {
-    child: Child,
-    stdin: ChildStdin,
-    stdout: BufReader<ChildStdout>,
-    log: PathBuf,
-}
-
-impl Driver {
-    fn start(domain: u16, extra: &[&str]) -> Driver {
-        let log = log_path("driver", domain);
-        let _ = std::fs::remove_file(&log);
-        let script =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/fault_driver.py");
-        let mut child = Command::new(python())
-            .arg(script)
-            .args(["--domain-id", &domain.to_string()])
-            .arg("--log")
-            .arg(&log)
-            .args(extra)
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let stdin = child.stdin.take().unwrap();
-        let mut stdout = BufReader::new(child.stdout.take().unwrap());
-        let mut line = String::new();
-        stdout.read_line(&mut line).unwrap();
-        assert_eq!(line.trim(), "fault_driver ready");
-        Driver {
-            child,
-            stdin,
-            stdout,
-            log,
-        }
-    }
-    /// Sends one control line and returns once the driver has applied it.
-    fn control(&mut self, line: &str) {
-        writeln!(self.stdin, "{line}").unwrap();
-        self.stdin.flush().unwrap();
-        let want = format!("ack {line}");
-        loop {
-            let mut got = String::new();
-            let n = self.stdout.read_line(&mut got).unwrap();
-            assert!(n > 0, "fault_driver ended before acknowledging {line:?}");
-            if got.trim() == want {
-                return;
-            }
-        }
-    }
-    fn stop(mut self) -> Vec<serde_json::Value> {
-        // SAFETY: kill(2) on our own child's pid; no memory is involved.
-        assert_eq!(
-            unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) },
-            0
-        );
-        assert!(self.child.wait().unwrap().success());
-        read_log(&self.log)
-    }
-}
-
-impl Drop for Driver {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-    }
 }
 
 fn read_log(p: &PathBuf) -> Vec<serde_json::Value> {
@@ -296,7 +260,7 @@ fn commands_arrive_in_rclpy_with_names_and_values() {
     if !inside_netns("commands_arrive_in_rclpy_with_names_and_values") {
         return;
     }
-    let fake = Fake::start(21, &["--cameras", "none"]);
+    let fake = Peer::fake(21, &["--cameras", "none"]);
     let mut robot = connect(config_no_cameras(21));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -477,7 +441,7 @@ fn state_frames_and_health_from_the_fake() {
     if !inside_netns("state_frames_and_health_from_the_fake") {
         return;
     }
-    let fake = Fake::start(22, &["--image-size", "320x240"]);
+    let fake = Peer::fake(22, &["--image-size", "320x240"]);
     let mut robot = connect(config(22));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -605,7 +569,7 @@ fn paused_joint_states_make_the_robot_stale_and_stop_the_base() {
     if !inside_netns("paused_joint_states_make_the_robot_stale_and_stop_the_base") {
         return;
     }
-    let fake = Fake::start(24, &["--cameras", "none"]);
+    let fake = Peer::fake(24, &["--cameras", "none"]);
     let mut robot = connect(config_no_cameras(24));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -832,7 +796,7 @@ fn silent_joint_states_hold_and_a_moved_resume_is_checked_again() {
     if !inside_netns("silent_joint_states_hold_and_a_moved_resume_is_checked_again") {
         return;
     }
-    let mut drv = Driver::start(25, &[]);
+    let mut drv = Peer::driver(25, &[]);
     let mut robot = connect(config_no_cameras(25));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -923,7 +887,7 @@ fn a_restarted_driver_with_moved_joints_gets_no_pre_outage_command() {
     if !inside_netns("a_restarted_driver_with_moved_joints_gets_no_pre_outage_command") {
         return;
     }
-    let fake = Fake::start(26, &["--cameras", "none"]);
+    let fake = Peer::fake(26, &["--cameras", "none"]);
     let mut robot = connect(config_no_cameras(26));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -932,7 +896,7 @@ fn a_restarted_driver_with_moved_joints_gets_no_pre_outage_command() {
     let mut msgs = Vec::new();
     tick_until_stale(&mut robot, &now, 0.3, &mut msgs);
     let moved = serde_json::to_string(&MOVED.to_vec()).unwrap();
-    let fake = Fake::start(26, &["--cameras", "none", "--initial", &moved]);
+    let fake = Peer::fake(26, &["--cameras", "none", "--initial", &moved]);
     tick_after_resume(&mut robot, &now, 25, &mut msgs);
     assert!(
         count_msgs(&msgs, "LEFT arm: joint_states resumed after") == 1
@@ -967,7 +931,7 @@ fn nan_joint_states_make_the_robot_stale_with_one_message() {
     if !inside_netns("nan_joint_states_make_the_robot_stale_with_one_message") {
         return;
     }
-    let mut drv = Driver::start(27, &["--reliability", "best_effort"]);
+    let mut drv = Peer::driver(27, &["--reliability", "best_effort"]);
     let mut robot = connect(config_no_cameras(27));
     let t0 = Instant::now();
     let now = || t0.elapsed().as_secs_f64();
@@ -1032,7 +996,7 @@ fn startup_names_why_joint_states_are_rejected() {
     if !inside_netns("startup_names_why_joint_states_are_rejected") {
         return;
     }
-    let drv = Driver::start(
+    let drv = Peer::driver(
         28,
         &[
             "--names",
@@ -1195,7 +1159,7 @@ fn headless_teleop_drives_the_arms_and_the_base() {
     if !inside_netns("headless_teleop_drives_the_arms_and_the_base") {
         return;
     }
-    let fake = Fake::start(31, &["--image-size", "64x48"]);
+    let fake = Peer::fake(31, &["--image-size", "64x48"]);
     let s = headless(
         31,
         false,
@@ -1296,7 +1260,7 @@ fn joy_deadman_release_and_lost_publisher_stop_everything() {
     if !inside_netns("joy_deadman_release_and_lost_publisher_stop_everything") {
         return;
     }
-    let fake = Fake::start(32, &["--cameras", "none"]);
+    let fake = Peer::fake(32, &["--cameras", "none"]);
     let joy_script = log_path("joy_script", 32);
     write(
         &joy_script,
@@ -1423,7 +1387,7 @@ fn paused_joint_states_hold_the_console() {
     if !inside_netns("paused_joint_states_hold_the_console") {
         return;
     }
-    let fake = Fake::start(33, &["--cameras", "none"]);
+    let fake = Peer::fake(33, &["--cameras", "none"]);
     let pid = fake.child.id();
     let fake_log = fake.log.clone();
     let pauser = std::thread::spawn(move || {
@@ -1554,7 +1518,7 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
         return;
     }
     let _ = std::fs::remove_dir_all(&dir);
-    let fake = Fake::start(34, &["--image-size", "160x120"]);
+    let fake = Peer::fake(34, &["--image-size", "160x120"]);
     let s = headless_with(
         34,
         false,
