@@ -759,6 +759,31 @@ fn tick_until_stale(
     }
 }
 
+/// Breaks the driver's joint_states with `control` and ticks until the robot has been stale for
+/// `after` s: stale no sooner than 150 ms and fresh no later than 300 ms after the break (the 200 ms
+/// threshold plus a poll). Returns when it went stale (wall clock, s).
+fn break_until_stale(
+    drv: &mut Driver,
+    robot: &mut Ros2Robot,
+    now: &dyn Fn() -> f64,
+    control: &str,
+    what: &str,
+    after: f64,
+    msgs: &mut Vec<untether::teleop::Message>,
+) -> f64 {
+    drv.control(control);
+    let broke = wall();
+    let (fresh_until, stale_at) = tick_until_stale(robot, now, after, msgs);
+    let stale_after = stale_at - broke;
+    eprintln!("{what} -> stale after {:.0} ms", stale_after * 1e3);
+    assert!(
+        stale_after >= 0.15 && fresh_until - broke < 0.3,
+        "stale between {:.3} and {stale_after:.3} s after {what}",
+        fresh_until - broke
+    );
+    stale_at
+}
+
 /// Ticks with the pre-outage command until the robot is fresh again and for `ticks` fresh ticks;
 /// every command_arm of the pre-outage pose after that must be refused (returns the count).
 fn tick_after_resume(
@@ -804,18 +829,14 @@ fn silent_joint_states_hold_and_a_moved_resume_is_checked_again() {
     until_matched(&mut robot, &now, &|| log_so_far(&log));
 
     let mut msgs = Vec::new();
-    drv.control("silent");
-    let silent = wall();
-    let (fresh_until, stale_at) = tick_until_stale(&mut robot, &now, 0.6, &mut msgs);
-    let stale_after = stale_at - silent;
-    eprintln!(
-        "silent joint_states -> stale after {:.0} ms",
-        stale_after * 1e3
-    );
-    assert!(
-        stale_after >= 0.15 && fresh_until - silent < 0.3,
-        "stale between {:.3} and {stale_after:.3} s after joint_states stopped",
-        fresh_until - silent
+    let stale_at = break_until_stale(
+        &mut drv,
+        &mut robot,
+        &now,
+        "silent",
+        "silent joint_states",
+        0.6,
+        &mut msgs,
     );
     assert_eq!(count_msgs(&msgs, "ROBOT STALE"), 1, "{msgs:?}");
     // On the wire: from 50 ms after we called it stale (commands in flight), no arm command and
@@ -938,18 +959,14 @@ fn nan_joint_states_make_the_robot_stale_with_one_message() {
     let log = drv.log.clone();
     until_matched(&mut robot, &now, &|| log_so_far(&log));
     let mut msgs = Vec::new();
-    drv.control("nan");
-    let nan_at = wall();
-    let (fresh_until, stale_at) = tick_until_stale(&mut robot, &now, 2.0, &mut msgs);
-    let stale_after = stale_at - nan_at;
-    eprintln!(
-        "NaN joint_states -> stale after {:.0} ms",
-        stale_after * 1e3
-    );
-    assert!(
-        stale_after >= 0.15 && fresh_until - nan_at < 0.3,
-        "stale between {:.3} and {stale_after:.3} s after the NaN started",
-        fresh_until - nan_at
+    break_until_stale(
+        &mut drv,
+        &mut robot,
+        &now,
+        "nan",
+        "NaN joint_states",
+        2.0,
+        &mut msgs,
     );
     let h = robot.health(now());
     let left = h
