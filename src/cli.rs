@@ -131,6 +131,32 @@ pub struct TeleopArgs {
     /// Theme: a name (dark, light) or a TOML file
     #[arg(long, value_name = "NAME|FILE", help_heading = "Console")]
     pub theme: Option<String>,
+    /// What drives the arms: the pad and keys (rate control), or 6-DoF trackers (pose control: L1 / R1
+    /// are clutches; sensors from the script's sensor lines, else ROS 2 PoseStamped topics)
+    #[arg(long, value_enum, default_value_t = InputKind::Pad, help_heading = "Input")]
+    pub input: InputKind,
+    /// Tracker mapping (with --input tracker; default: the config's tracker.mapping)
+    #[arg(long, value_enum, help_heading = "Input")]
+    pub mapping: Option<MappingKind>,
+    /// Whose calibration the human-fixed mapping uses and saves (default: $USER)
+    #[arg(long, value_name = "NAME", help_heading = "Input")]
+    pub operator: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum InputKind {
+    /// Gamepad sticks and keyboard keys
+    Pad,
+    /// 6-DoF trackers on the hands (SPEC §6)
+    Tracker,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MappingKind {
+    /// Clutch per arm: the EE follows the hand's motion since the clutch engaged
+    Reference,
+    /// The hand's place on the calibrated shoulder sphere maps onto the arm's reach
+    Human,
 }
 
 #[derive(Debug, Clone, Args)]

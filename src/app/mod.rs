@@ -5,6 +5,7 @@
 pub mod calib;
 pub mod dataset;
 pub mod kin;
+pub mod operator;
 pub mod review;
 pub mod teleop;
 

@@ -2,7 +2,8 @@
 //! script and trace) for a session, runs the control loop and prints the session summary. Wiring only:
 //! every decision is in the runtime and the teleop core.
 
-use crate::cli::{RobotKind, TeleopArgs};
+use super::operator;
+use crate::cli::{InputKind, MappingKind, RobotKind, TeleopArgs};
 use crate::input::script::ScriptDevice;
 use crate::input::InputDevice;
 use crate::keymap::pad::PadRemap;
@@ -12,7 +13,8 @@ use crate::robot::{CameraMode, Robot, SimRobot};
 use crate::runtime::stats::quantile;
 use crate::runtime::trace::TraceWriter;
 use crate::runtime::{self, ExitReason, RecorderSink, RuntimeParts, SimClock, WallClock};
-use crate::teleop::TeleopConfig;
+use crate::teleop::config::TrackerMapping;
+use crate::teleop::{ArmCalibration, InputMode, Side, TeleopConfig};
 use anyhow::Context;
 
 pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
@@ -38,6 +40,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let keymap = keymap::load_keymap(args.keymap.as_deref(), dir.as_deref())?;
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
     let remap = PadRemap::from_keymap(&keymap.value, &cfg.input);
+    let mut tracker = tracker_setup(&args, &cfg)?;
     let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
@@ -56,6 +59,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.recorder = session.recorder;
     parts.task = args.task.clone().unwrap_or_default();
     parts.keep_periods = true;
+    tracker.install(&mut parts);
     let handle = runtime::spawn(parts)?;
     handle.stop_on_signals()?;
     let mut console = Console::new(keymap.value, theme.value, guard.key_mode, &cfg).with_arm(&arm);
@@ -78,6 +82,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
             exit.stats.overruns
         );
     }
+    tracker.finish();
     ui.context("console terminal I/O failed")?;
     Ok(match exit.reason {
         ExitReason::Panicked(p) => {
@@ -86,6 +91,73 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
         }
         _ => 0,
     })
+}
+
+/// `--input` / `--mapping` / `--operator`: the input mode, the operator's saved calibration, and the
+/// thread that saves new ones (`None` in pad mode).
+pub struct TrackerSetup {
+    pub mode: InputMode,
+    pub calibration: [Option<ArmCalibration>; 2],
+    pub sink: Option<crossbeam_channel::Sender<(Side, ArmCalibration)>>,
+    pub saver: Option<std::thread::JoinHandle<Result<(), String>>>,
+    pub path: Option<std::path::PathBuf>,
+}
+
+pub fn tracker_setup(args: &TeleopArgs, cfg: &TeleopConfig) -> anyhow::Result<TrackerSetup> {
+    if args.input == InputKind::Pad {
+        if args.mapping.is_some() {
+            anyhow::bail!("--mapping is for tracker input: add --input tracker");
+        }
+        return Ok(TrackerSetup {
+            mode: InputMode::Pad,
+            calibration: [None; 2],
+            sink: None,
+            saver: None,
+            path: None,
+        });
+    }
+    let mapping = match args.mapping {
+        Some(MappingKind::Reference) => TrackerMapping::Reference,
+        Some(MappingKind::Human) => TrackerMapping::Human,
+        None => cfg.tracker.mapping,
+    };
+    let name = operator::operator_name(args.operator.as_deref())?;
+    let path = operator::operator_path(&crate::config::data_dir(), &name);
+    let file = operator::load(&path)?;
+    let calibration = file.arms();
+    let (sink, saver) = operator::spawn_saver(path.clone(), file)?;
+    Ok(TrackerSetup {
+        mode: InputMode::Tracker(mapping),
+        calibration,
+        sink: Some(sink),
+        saver: Some(saver),
+        path: Some(path),
+    })
+}
+
+impl TrackerSetup {
+    fn install(&mut self, parts: &mut RuntimeParts) {
+        parts.input_mode = self.mode;
+        parts.calibration = self.calibration;
+        parts.calibration_sink = self.sink.take();
+    }
+
+    /// After the session: a failed save is reported (the calibration was used, but is not on disk).
+    fn finish(self) {
+        if let (Some(t), Some(path)) = (self.saver, self.path) {
+            match t.join() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => eprintln!(
+                    "untether: the calibration was not saved to {}: {e}",
+                    path.display()
+                ),
+                Err(_) => eprintln!(
+                    "untether: the calibration saver failed; {} may be stale",
+                    path.display()
+                ),
+            }
+        }
+    }
 }
 
 /// The teleop config: the named file (fails loudly), else the embedded defaults.
@@ -223,8 +295,10 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         default_dir: false,
         realtime,
     };
+    let mut tracker = tracker_setup(&args, &cfg)?;
     let session = Session::build(&args, &cfg, &arm, remap, mode)?;
     let mut parts = RuntimeParts::new(session.robot, cfg, arm);
+    tracker.install(&mut parts);
     parts.devices.push(Box::new(device));
     parts.devices.extend(session.devices);
     parts.recorder = session.recorder;
@@ -243,6 +317,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let handle = runtime::spawn(parts)?;
     handle.stop_on_signals()?;
     let exit = handle.join();
+    tracker.finish();
     let s = &exit.stats;
     let mut summary = format!(
         "untether: headless session ended ({}) after {} ticks",

@@ -382,6 +382,7 @@ impl InputDevice for GamepadDevice {
             // A dead poll thread stops vouching, so its last stamp simply ages into staleness.
             stamp: vouched.map(|v| now - (t - v).max(0.0)),
             actions: Vec::new(),
+            tracker: None,
         }
     }
 

@@ -330,6 +330,7 @@ impl InputDevice for KeyboardDevice {
             pad,
             stamp: vouch.then_some(now),
             actions: if vouch { actions } else { Vec::new() },
+            tracker: None,
         }
     }
 

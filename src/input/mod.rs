@@ -6,6 +6,7 @@
 pub mod gamepad;
 pub mod keyboard;
 pub mod script;
+pub mod tracker;
 
 use crate::teleop::config::InputConfig;
 use crate::teleop::{CoreAction, InputSnapshot, PadState};
@@ -54,7 +55,9 @@ pub trait InputDevice: Send {
 /// buttons and sticks are ignored). Among live devices buttons are OR-ed and each axis takes the value
 /// of largest magnitude. The stamp is the freshest one reported (a stale one if no device is live, so
 /// the core sees staleness; `None` if no device reports one). One-shot actions are events that arrived
-/// since the last tick and are kept from every device, in device order.
+/// since the last tick and are kept from every device, in device order. Tracker sensors come from the
+/// first device that has them (one tracker source per session); their health is their own, so a
+/// tracker device never counts as driving the pad.
 ///
 /// One memory (review C3): a device that was *driving* (live, with a button held or a stick beyond the
 /// deadzone) and then goes stale or lost makes the whole merged input stale (stamp `None`: arms hold,
@@ -108,6 +111,9 @@ impl InputMerge {
                     self.holding[i] = true;
                 }
                 self.driving[i] = false;
+            }
+            if out.tracker.is_none() {
+                out.tracker = s.tracker;
             }
             let Some(stamp) = s.stamp else { continue };
             if out.stamp.is_none_or(|best| stamp > best) {
@@ -235,6 +241,7 @@ mod tests {
             pad: driving,
             stamp: Some(t),
             actions: Vec::new(),
+            tracker: None,
         };
         while now < 1.0 {
             now += dt;

@@ -461,6 +461,7 @@ impl InputDevice for ScriptDevice {
             pad: self.pad,
             stamp,
             actions,
+            tracker: None,
         }
     }
 

@@ -3,7 +3,8 @@
 //! either teleop core actions (sent to the loop) or console-only actions. Also the key grammar
 //! (`"w"`, `"W"`, `"<Up>"`, `"<C-c>"`, `"<Space>"`). No terminal, no robot.
 
-use crate::teleop::{ArmSelection, Axis, Button, CoreAction};
+use crate::teleop::config::TrackerMapping;
+use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Side};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::fmt;
 
@@ -140,6 +141,16 @@ fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     })
 }
 
+fn parse_side(s: &str) -> Result<Side, ActionParseError> {
+    match s {
+        "left" => Ok(Side::Left),
+        "right" => Ok(Side::Right),
+        _ => Err(ActionParseError {
+            message: format!("unknown arm \"{s}\" (use left or right)"),
+        }),
+    }
+}
+
 fn parse_arms(s: &str, allow_selected: bool) -> Result<Option<ArmSelection>, ActionParseError> {
     Ok(Some(match s {
         "left" => ArmSelection::Left,
@@ -222,6 +233,26 @@ impl std::str::FromStr for Action {
             }
             "stop" => simple(Action::Core(CoreAction::Stop)),
             "resume" => simple(Action::Core(CoreAction::Resume)),
+            "clutch" if words.len() == 2 => Ok(Action::Core(CoreAction::ToggleClutch(parse_side(
+                words[1],
+            )?))),
+            "forward_reset" => simple(Action::Core(CoreAction::ForwardReset)),
+            "mapping" if words.len() == 2 => {
+                Ok(Action::Core(CoreAction::SetMapping(match words[1] {
+                    "reference" => TrackerMapping::Reference,
+                    "human" => TrackerMapping::Human,
+                    w => {
+                        return Err(ActionParseError {
+                            message: format!("mapping takes reference or human, not \"{w}\""),
+                        })
+                    }
+                })))
+            }
+            "calibrate" if words.len() == 2 => match words[1] {
+                "accept" => Ok(Action::Core(CoreAction::CalibrateAccept)),
+                "cancel" => Ok(Action::Core(CoreAction::CalibrateCancel)),
+                w => Ok(Action::Core(CoreAction::Calibrate(parse_side(w)?))),
+            },
             "help" => simple(Action::Help),
             "quit" => simple(Action::Quit),
             "toggle_theme" => simple(Action::ToggleTheme),
@@ -260,7 +291,8 @@ impl std::str::FromStr for Action {
                     message: format!("unknown review command \"{}\"", words[1]),
                 }),
             "noop" => simple(Action::Noop),
-            "hold" | "select" | "speed" | "home" | "sleep" | "label" | "review" => Err(bad_arity()),
+            "hold" | "select" | "speed" | "home" | "sleep" | "label" | "review" | "clutch"
+            | "mapping" | "calibrate" => Err(bad_arity()),
             _ => Err(ActionParseError {
                 message: format!("unknown action \"{s}\""),
             }),
@@ -291,6 +323,12 @@ impl fmt::Display for Action {
                 CoreAction::Sleep(a) => write!(f, "sleep {}", arms(a)),
                 CoreAction::Stop => write!(f, "stop"),
                 CoreAction::Resume => write!(f, "resume"),
+                CoreAction::ToggleClutch(s) => write!(f, "clutch {}", s.name()),
+                CoreAction::ForwardReset => write!(f, "forward_reset"),
+                CoreAction::SetMapping(m) => write!(f, "mapping {}", m.name()),
+                CoreAction::Calibrate(s) => write!(f, "calibrate {}", s.name()),
+                CoreAction::CalibrateAccept => write!(f, "calibrate accept"),
+                CoreAction::CalibrateCancel => write!(f, "calibrate cancel"),
             },
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),
@@ -526,6 +564,12 @@ mod tests {
             "sleep left",
             "stop",
             "resume",
+            "clutch left",
+            "forward_reset",
+            "mapping human",
+            "calibrate right",
+            "calibrate accept",
+            "calibrate cancel",
             "help",
             "quit",
             "label failure",

@@ -15,8 +15,8 @@ use crate::runtime::{
 };
 use crate::teleop as core;
 use crate::teleop::{
-    ArmCommand, Commands, CoreAction, Effect, Feedback, InputSnapshot, Level, Message, Side,
-    TeleopConfig, TeleopStatus,
+    ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
+    Level, Message, Side, TeleopConfig, TeleopStatus,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -128,6 +128,12 @@ pub struct RuntimeParts {
     pub keep_periods: bool,
     /// On the wall clock, try to run the loop thread at real-time priority (default true).
     pub raise_priority: bool,
+    /// Pad (default) or a tracker mapping (`--input tracker`).
+    pub input_mode: InputMode,
+    /// The operator's saved human-mapping calibration per arm.
+    pub calibration: [Option<ArmCalibration>; 2],
+    /// Where accepted calibrations go to be saved (a channel to a thread off the loop).
+    pub calibration_sink: Option<Sender<(Side, ArmCalibration)>>,
 }
 
 impl RuntimeParts {
@@ -145,6 +151,9 @@ impl RuntimeParts {
             publish_frames: false,
             keep_periods: false,
             raise_priority: true,
+            input_mode: InputMode::Pad,
+            calibration: [None; 2],
+            calibration_sink: None,
         }
     }
 }
@@ -405,6 +414,10 @@ fn run_loop(
         start,
     )
     .map_err(|e| RuntimeError::Core(e.to_string()))?;
+    state.set_input_mode(parts.input_mode);
+    for side in Side::BOTH {
+        state.set_calibration(side, parts.calibration[side.index()]);
+    }
     let dt = parts.cfg.dt();
     let mut merger = InputMerge::new(&parts.cfg.input);
     let mut sched = Scheduler::new(start, dt);
@@ -500,6 +513,21 @@ fn run_loop(
                 Effect::DiscardEpisode => Some(RecorderCommand::Discard),
                 Effect::Quit => {
                     quit = true;
+                    None
+                }
+                Effect::SaveCalibration(side, cal) => {
+                    // try_send: a full or closed channel never holds up the loop.
+                    if let Some(tx) = &parts.calibration_sink {
+                        if tx.try_send((*side, *cal)).is_err() {
+                            runtime_msgs.push(Message {
+                                level: Level::Warn,
+                                text:
+                                    "the calibration could not be handed to the saver: it is used, \
+                                       but not saved"
+                                        .into(),
+                            });
+                        }
+                    }
                     None
                 }
             };

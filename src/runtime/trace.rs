@@ -3,8 +3,9 @@
 //! loop never touches the disk.
 
 use crate::runtime::control::{TickObserver, TickView};
-use crate::teleop::{ArmCommand, Side};
+use crate::teleop::{ArmCommand, SensorRole, Side};
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 use std::thread::JoinHandle;
@@ -27,6 +28,8 @@ struct ArmLine {
     lead: f64,
     /// Held because the measured arm does not follow (against an obstacle).
     blocked: bool,
+    /// Tracker mode: the clutch is engaged (the arm follows the hand).
+    clutch: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -60,6 +63,18 @@ struct TickLine<'a> {
     arm_distance: f64,
     /// The latched stop is active.
     stop: bool,
+    /// What drives the arms: "pad" or "tracker".
+    input: &'static str,
+    /// Tracker mode: every configured sensor's health, by role.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sensors: Option<BTreeMap<&'static str, SensorLine>>,
+}
+
+#[derive(Debug, Serialize)]
+struct SensorLine {
+    state: &'static str,
+    /// Seconds since its latest sample (`null` when never heard).
+    age: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -88,8 +103,25 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
             sent: v.sent[i],
             lead: a.lead,
             blocked: a.blocked,
+            clutch: a.clutch,
         }
     };
+    let sensors = v.status.tracker.as_ref().map(|tr| {
+        SensorRole::ALL
+            .into_iter()
+            .filter_map(|r| {
+                tr.sensors.get(r).map(|s| {
+                    (
+                        r.name(),
+                        SensorLine {
+                            state: s.state.name(),
+                            age: s.age.is_finite().then_some(s.age),
+                        },
+                    )
+                })
+            })
+            .collect()
+    });
     let line = TickLine {
         tick: v.tick,
         t: v.t,
@@ -111,6 +143,8 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         contact: v.contacts,
         arm_distance: v.status.arm_distance,
         stop: v.status.stop,
+        input: v.status.input_mode.source(),
+        sensors,
     };
     let mut out = Vec::with_capacity(1 + v.commands.messages.len());
     // Serialising plain numbers, strings and bools cannot fail; non-finite floats become null.

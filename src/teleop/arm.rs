@@ -18,11 +18,34 @@ pub struct ArmTwist {
     pub roll: f64,
     pub pitch: f64,
     pub yaw: f64,
+    /// Angular velocity in the arm's base frame (rad/s), applied after roll, pitch and yaw: the
+    /// tracker modes' rotation toward the hand's.
+    pub spin: [f64; 3],
 }
 
 impl ArmTwist {
     pub fn is_zero(&self) -> bool {
-        self.linear == [0.0; 3] && self.roll == 0.0 && self.pitch == 0.0 && self.yaw == 0.0
+        self.linear == [0.0; 3]
+            && self.roll == 0.0
+            && self.pitch == 0.0
+            && self.yaw == 0.0
+            && self.spin == [0.0; 3]
+    }
+
+    /// Every part times `k`.
+    pub fn scaled(&self, k: f64) -> ArmTwist {
+        ArmTwist {
+            linear: self.linear.map(|v| v * k),
+            roll: self.roll * k,
+            pitch: self.pitch * k,
+            yaw: self.yaw * k,
+            spin: self.spin.map(|v| v * k),
+        }
+    }
+
+    /// The angular speed (rad/s) of the whole twist.
+    fn angular_norm(&self) -> f64 {
+        Vector3::new(self.roll, self.pitch, self.yaw).norm() + Vector3::from(self.spin).norm()
     }
 }
 
@@ -260,6 +283,8 @@ pub struct ArmTick {
     pub twist: ArmTwist,
     /// +1 open, −1 close, 0 nothing.
     pub gripper_dir: f64,
+    /// Tracker mode: the gripper joint goal from the pinch (approached by `gripper.step` per tick).
+    pub gripper_to: Option<f64>,
 }
 
 impl ArmState {
@@ -574,8 +599,7 @@ impl ArmState {
         // (Speeds over the measured dt: the per-command step cap below is applied separately.)
         let cap = cfg.max_joint_speed * t.dt;
         let lin = Vector3::from(t.twist.linear).norm() / cfg.arm.linear_speed;
-        let ang =
-            Vector3::new(t.twist.roll, t.twist.pitch, t.twist.yaw).norm() / cfg.arm.angular_speed;
+        let ang = t.twist.angular_norm() / cfg.arm.angular_speed;
         let f = lin.max(ang).min(1.0);
         let normal = f * cap;
         let mut tries = 0;
@@ -588,12 +612,7 @@ impl ArmState {
             let scale = 0.95 * allowed / need;
             (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
             self.wall_ticks = wall_ticks;
-            let slower = ArmTwist {
-                linear: t.twist.linear.map(|v| v * scale),
-                roll: t.twist.roll * scale,
-                pitch: t.twist.pitch * scale,
-                yaw: t.twist.yaw * scale,
-            };
+            let slower = t.twist.scaled(scale);
             let mut scratch = Vec::new();
             self.integrate(cfg, &slower, t.dt, &mut scratch);
             self.solve(cfg, arm, &mut scratch);
@@ -630,7 +649,13 @@ impl ArmState {
     }
 
     fn step_gripper(&mut self, cfg: &TeleopConfig, arm: &ArmModel, t: &ArmTick) {
-        if t.selected && t.gripper_dir != 0.0 {
+        if let (true, Some(goal)) = (t.selected, t.gripper_to) {
+            let step = cfg.gripper.step;
+            let goal = arm.gripper.clamp(goal);
+            self.gripper = arm
+                .gripper
+                .clamp(self.gripper + (goal - self.gripper).clamp(-step, step));
+        } else if t.selected && t.gripper_dir != 0.0 {
             let g = arm.gripper;
             // "Open" means toward g.open, whichever way the motor counts.
             let dir = if g.open >= g.closed { 1.0 } else { -1.0 };
@@ -650,6 +675,10 @@ impl ArmState {
         }
         if tw.yaw != 0.0 {
             r_new = axis_angle(&Vector3::z(), tw.yaw * dt) * r_new;
+        }
+        let spin = Vector3::from(tw.spin) * dt;
+        if spin.norm() > 0.0 {
+            r_new = axis_angle(&spin.normalize(), spin.norm()) * r_new;
         }
         let r_new = orthonormalise(&r_new);
         let p_want = p + Vector3::from(tw.linear) * dt;
@@ -866,6 +895,8 @@ impl ArmState {
             at_wall: self.at_wall,
             lead: self.lead,
             blocked: self.blocked_ticks > 0 || self.blocked_latch,
+            clutch: false,
+            clutch_note: None,
         }
     }
 }

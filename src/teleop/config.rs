@@ -39,6 +39,161 @@ pub struct TeleopConfig {
     /// The human-fixed tracker mapping's sphere-fit quality gates (SPEC §6).
     #[serde(default)]
     pub calibration: SphereGates,
+    /// Pose teleoperation from 6-DoF trackers (SPEC §6): mapping, sensor health, frame.
+    #[serde(default)]
+    pub tracker: TrackerConfig,
+}
+
+/// How hand poses become EE targets (SPEC §6).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackerMapping {
+    #[default]
+    /// A clutch per arm (L1 / R1): on engage the hand and the arm's commanded EE are anchored, and the
+    /// EE follows the hand's motion since then (G4's usable mapping; the default).
+    Reference,
+    /// The hand's position relative to the calibrated shoulder sphere maps onto the arm's reach.
+    Human,
+}
+
+impl TrackerMapping {
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackerMapping::Reference => "reference",
+            TrackerMapping::Human => "human",
+        }
+    }
+}
+
+/// What a hand wears: two sensors (index + thumb: orientation from both, gripper from their distance)
+/// or one rigid body (`left_hand` / `right_hand`: orientation from the body, gripper from the pad).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HandSensors {
+    #[default]
+    Pair,
+    Body,
+}
+
+/// The fixed rotation tracker axes → robot axes ("TransformToRobo", G4 alg. 4.3): a signed axis
+/// permutation, then a yaw about robot z (the console's forward reset sets the yaw).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerFrameConfig {
+    /// For robot x, y and z: the tracker axis it is, with a sign ("x", "-y", …).
+    pub axes: [String; 3],
+    /// Rotation about robot z after the permutation (rad).
+    pub yaw: f64,
+}
+
+impl Default for TrackerFrameConfig {
+    fn default() -> Self {
+        TrackerFrameConfig {
+            axes: ["x".into(), "y".into(), "z".into()],
+            yaw: 0.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrackerConfig {
+    pub mapping: TrackerMapping,
+    pub hands: HandSensors,
+    /// EE motion per hand motion (reference mapping).
+    pub scale: f64,
+    /// The scale while the precision modifier (R2) is held.
+    pub precision_scale: f64,
+    /// Fastest the target follows the hand (m/s, rad/s): the engage ramp, and the human mapping's
+    /// approach to where the hand points.
+    pub max_linear_speed: f64,
+    pub max_angular_speed: f64,
+    /// Index–thumb distance (m) for a closed and a fully open gripper.
+    pub gripper_closed_m: f64,
+    pub gripper_open_m: f64,
+    /// Robot arm reach (m) the human mapping scales the calibrated arm radius onto.
+    pub robot_reach: f64,
+    /// Sensor health: older than this (s) is stale, silent longer than `lost_s` is lost.
+    pub stale_s: f64,
+    pub lost_s: f64,
+    /// This many bit-identical samples in a row are a frozen sensor.
+    pub frozen_samples: u32,
+    /// Hemisphere flip: z jumps to −z (within `flip_tolerance` m) with x and y continuous (within
+    /// `flip_tolerance`), detectable only where |z| ≥ `flip_min_z` (m).
+    pub flip_min_z: f64,
+    pub flip_tolerance: f64,
+    pub frame: TrackerFrameConfig,
+}
+
+impl Default for TrackerConfig {
+    fn default() -> Self {
+        TrackerConfig {
+            mapping: TrackerMapping::Reference,
+            hands: HandSensors::Pair,
+            scale: 1.0,
+            precision_scale: 0.5,
+            max_linear_speed: 0.5,
+            max_angular_speed: 2.0,
+            gripper_closed_m: 0.02,
+            gripper_open_m: 0.09,
+            robot_reach: 0.75,
+            stale_s: 0.15,
+            lost_s: 1.0,
+            frozen_samples: 12,
+            flip_min_z: 0.05,
+            flip_tolerance: 0.03,
+            frame: TrackerFrameConfig::default(),
+        }
+    }
+}
+
+impl TrackerFrameConfig {
+    /// The rotation tracker → robot: rows of the signed permutation, then Rz(yaw). An axis list that is
+    /// not a permutation of x, y, z (each once, optionally with "-") is refused with what to write.
+    pub fn rotation(&self) -> Result<nalgebra::Matrix3<f64>, String> {
+        let mut m = nalgebra::Matrix3::zeros();
+        let mut used = [false; 3];
+        for (row, a) in self.axes.iter().enumerate() {
+            let t = a.trim();
+            let (sign, name) = match t.strip_prefix('-') {
+                Some(rest) => (-1.0, rest),
+                None => (1.0, t.strip_prefix('+').unwrap_or(t)),
+            };
+            let col = match name {
+                "x" => 0,
+                "y" => 1,
+                "z" => 2,
+                _ => {
+                    return Err(format!(
+                        "tracker.frame.axes[{row}] = \"{a}\": must be one of x, y, z with an optional \"-\""
+                    ))
+                }
+            };
+            if used[col] {
+                return Err(format!(
+                    "tracker.frame.axes = {:?}: each tracker axis once (a signed permutation of x, y, z)",
+                    self.axes
+                ));
+            }
+            used[col] = true;
+            m[(row, col)] = sign;
+        }
+        if m.determinant() < 0.0 {
+            return Err(format!(
+                "tracker.frame.axes = {:?}: a mirror, not a rotation; flip the sign of one axis",
+                self.axes
+            ));
+        }
+        if !self.yaw.is_finite() {
+            return Err(format!(
+                "tracker.frame.yaw = {}: must be a number (rad)",
+                self.yaw
+            ));
+        }
+        let (s, c) = self.yaw.sin_cos();
+        let rz = nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+        Ok(rz * m)
+    }
 }
 
 fn default_max_joint_speed() -> f64 {
@@ -338,6 +493,34 @@ impl TeleopConfig {
         pos("base.accel_angular", self.base.accel_angular)?;
         pos("home.duration_s", self.home.duration_s)?;
         pos("exit.ps_hold_s", self.exit.ps_hold_s)?;
+        let tr = &self.tracker;
+        pos("tracker.scale", tr.scale)?;
+        pos("tracker.precision_scale", tr.precision_scale)?;
+        pos("tracker.max_linear_speed", tr.max_linear_speed)?;
+        pos("tracker.max_angular_speed", tr.max_angular_speed)?;
+        pos("tracker.robot_reach", tr.robot_reach)?;
+        pos("tracker.stale_s", tr.stale_s)?;
+        pos("tracker.flip_min_z", tr.flip_min_z)?;
+        pos("tracker.flip_tolerance", tr.flip_tolerance)?;
+        if !(tr.gripper_closed_m >= 0.0 && tr.gripper_open_m > tr.gripper_closed_m) {
+            return Err(format!(
+                "tracker.gripper_closed_m = {}, gripper_open_m = {}: need 0 <= closed < open (m, index–thumb distance)",
+                tr.gripper_closed_m, tr.gripper_open_m
+            ));
+        }
+        if !(tr.lost_s > tr.stale_s && tr.lost_s.is_finite()) {
+            return Err(format!(
+                "tracker.lost_s = {}: must be longer than tracker.stale_s ({})",
+                tr.lost_s, tr.stale_s
+            ));
+        }
+        if tr.frozen_samples < 2 {
+            return Err(format!(
+                "tracker.frozen_samples = {}: must be at least 2 (G4: 12)",
+                tr.frozen_samples
+            ));
+        }
+        tr.frame.rotation()?;
         let c = &self.calibration;
         if c.min_samples < 4 {
             return Err(format!(

@@ -5,6 +5,7 @@
 pub mod arm;
 pub mod config;
 pub mod step;
+pub mod tracker;
 pub mod types;
 
 pub use config::TeleopConfig;

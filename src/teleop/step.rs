@@ -3,11 +3,16 @@
 //! argument, no I/O. The per-arm work (target, box, IK, fallback, joint moves) lives in `arm.rs`.
 
 use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, JointMove, MoveKind};
-use super::config::TeleopConfig;
+use super::config::{TeleopConfig, TrackerFrameConfig, TrackerMapping};
+use super::tracker::{
+    body_frame, chase, forward_yaw, hand_from_body, hand_of, human_position, pinch_opening,
+    reference_target, rz, Anchor, Clutch, HandPose, Sweep,
+};
 use super::types::*;
 use crate::kinematics::body::{arm_capsules, clearance};
+use crate::kinematics::lie::{rot, rp_to_trans};
 use crate::kinematics::ArmModel;
-use nalgebra::Vector6;
+use nalgebra::{Matrix3, Vector3, Vector6};
 
 #[derive(Debug, thiserror::Error)]
 pub enum TeleopError {
@@ -65,6 +70,32 @@ pub struct TeleopState {
     too_close_ticks: u32,
     /// Messages from `new` (the start-up recovery move), sent with the first tick.
     pending: Vec<Message>,
+    /// Pose teleoperation (tracker modes).
+    pose: PoseState,
+}
+
+/// The tracker modes' part of the core state.
+#[derive(Debug, Clone)]
+struct PoseState {
+    mode: InputMode,
+    /// The signed axis permutation tracker → robot, and the yaw after it (the forward reset sets it).
+    perm: Matrix3<f64>,
+    frame_yaw: f64,
+    clutch: [Clutch; 2],
+    calibration: [Option<ArmCalibration>; 2],
+    sweep: Option<Sweep>,
+    /// The shoulder axis point of the arm (its base frame): the human mapping's sphere centre.
+    shoulder: Vector3<f64>,
+    /// The latest tracker snapshot, for the status.
+    sensors: Option<TrackerSnapshot>,
+}
+
+/// This tick's drive of one arm in a tracker mode.
+#[derive(Debug, Clone, Copy, Default)]
+struct PoseTick {
+    drive: bool,
+    twist: ArmTwist,
+    gripper_to: Option<f64>,
 }
 
 impl TeleopState {
@@ -124,7 +155,31 @@ impl TeleopState {
             Ok(a)
         };
         let arms = [seed(Side::Left)?, seed(Side::Right)?];
+        let perm = TrackerFrameConfig {
+            yaw: 0.0,
+            ..cfg.tracker.frame.clone()
+        }
+        .rotation()
+        .map_err(TeleopError::Config)?;
+        // A point on the shoulder joint's screw axis (ω, v): ω × v / |ω|².
+        let s = arm.slist.column(1);
+        let (w, v) = (
+            Vector3::new(s[0], s[1], s[2]),
+            Vector3::new(s[3], s[4], s[5]),
+        );
+        let shoulder = w.cross(&v) / w.norm_squared().max(1e-12);
+        let pose = PoseState {
+            mode: InputMode::Pad,
+            perm,
+            frame_yaw: cfg.tracker.frame.yaw,
+            clutch: Default::default(),
+            calibration: [None; 2],
+            sweep: None,
+            shoulder,
+            sensors: None,
+        };
         Ok(TeleopState {
+            pose,
             speed: cfg.speed.default,
             cfg,
             arm,
@@ -182,6 +237,293 @@ impl TeleopState {
     /// A latched stop is active.
     pub fn stopped(&self) -> bool {
         self.stopped
+    }
+
+    /// Pad (rate control) or a tracker mapping (pose control). Every clutch starts released.
+    pub fn set_input_mode(&mut self, mode: InputMode) {
+        self.pose.mode = mode;
+        self.pose.clutch = Default::default();
+    }
+    pub fn input_mode(&self) -> InputMode {
+        self.pose.mode
+    }
+    /// The operator's saved calibration for the human-fixed mapping.
+    pub fn set_calibration(&mut self, side: Side, cal: Option<ArmCalibration>) {
+        self.pose.calibration[side.index()] = cal;
+    }
+    pub fn calibration(&self, side: Side) -> Option<ArmCalibration> {
+        self.pose.calibration[side.index()]
+    }
+
+    fn tracker_rotation(&self) -> Matrix3<f64> {
+        rz(self.pose.frame_yaw) * self.pose.perm
+    }
+
+    /// The tracker modes' drive of both arms this tick: clutches, sensor health, mapping, the ramp
+    /// toward the mapped pose, the pinch gripper, the calibration sweep.
+    fn pose_drive(
+        &mut self,
+        snap: Option<&TrackerSnapshot>,
+        pad: &PadState,
+        hold_all: Option<ClutchHold>,
+        dt: f64,
+        msgs: &mut Vec<Message>,
+    ) -> [PoseTick; 2] {
+        let mut out = [PoseTick::default(); 2];
+        let InputMode::Tracker(mapping) = self.pose.mode else {
+            return out;
+        };
+        let cfg = &self.cfg;
+        let tr = &cfg.tracker;
+        let rs = self.tracker_rotation();
+        let k = if pad.held(Button::R2) {
+            tr.precision_scale
+        } else {
+            tr.scale
+        };
+        // The human mapping works in the chest sensor's frame when one is configured.
+        let chest: Result<Option<HandPose>, SensorState> =
+            match snap.and_then(|s| s.get(SensorRole::Chest)) {
+                None => Ok(None),
+                Some(c) if c.state == SensorState::Ok => Ok(Some(hand_from_body(c, &rs))),
+                Some(c) => Err(c.state),
+            };
+        if let Some(sw) = self.pose.sweep.as_mut() {
+            if let (Ok(hand), Ok(ch)) = (hand_of(sw.side, cfg, snap, &rs), &chest) {
+                sw.add(&body_frame(&hand, ch.as_ref()), cfg);
+            }
+        }
+        for side in Side::BOTH {
+            let i = side.index();
+            let button = if side == Side::Left {
+                Button::L1
+            } else {
+                Button::R1
+            };
+            let c = &mut self.pose.clutch[i];
+            let held = pad.held(button) || c.latched;
+            if !held {
+                *c = Clutch {
+                    latched: c.latched,
+                    ..Clutch::default()
+                };
+                continue;
+            }
+            if c.needs_release {
+                continue;
+            }
+            let arm = &self.arms[i];
+            let cal = self.pose.calibration[i];
+            let calibrating = self.pose.sweep.as_ref().is_some_and(|s| s.side == side);
+            let refuse = if let Some(why) = hold_all {
+                Some(why)
+            } else if calibrating {
+                Some(ClutchHold::Calibrating)
+            } else if arm.motion.is_some() {
+                Some(ClutchHold::Moving)
+            } else if arm.blocked_latch || arm.following.is_some() || arm.reseeded {
+                Some(ClutchHold::Blocked)
+            } else if mapping == TrackerMapping::Human && cal.is_none() {
+                Some(ClutchHold::NotCalibrated)
+            } else {
+                None
+            };
+            let hand = match (refuse, hand_of(side, cfg, snap, &rs), &chest) {
+                (Some(why), ..) => Err(why),
+                (None, Err((role, st)), _) => Err(ClutchHold::Sensor(role, st)),
+                (None, Ok(_), Err(st)) if mapping == TrackerMapping::Human => {
+                    Err(ClutchHold::Sensor(SensorRole::Chest, *st))
+                }
+                (None, Ok(h), _) => Ok(h),
+            };
+            let hand = match hand {
+                Ok(h) => h,
+                Err(why) => {
+                    msgs.push(Message {
+                        level: Level::Warn,
+                        text: format!(
+                            "{} arm holding: {why}; release its clutch and press it again",
+                            side.upper()
+                        ),
+                    });
+                    c.anchor = None;
+                    c.needs_release = true;
+                    c.why = Some(why);
+                    continue;
+                }
+            };
+            // Engage (or re-anchor after a scale or frame change): no jump, the target starts here.
+            let anchor = match c.anchor {
+                Some(a) if a.scale == k => a,
+                _ => {
+                    let a = Anchor {
+                        hand_p: hand.p,
+                        hand_r: hand.r,
+                        ee: arm.target,
+                        scale: k,
+                    };
+                    c.anchor = Some(a);
+                    a
+                }
+            };
+            let mount_yaw = cfg.mounts.both()[i].yaw;
+            let mut want = reference_target(&anchor, &hand, mount_yaw);
+            if let (TrackerMapping::Human, Some(cal)) = (mapping, cal) {
+                let ch = chest.as_ref().ok().and_then(|c| c.as_ref());
+                let p = human_position(
+                    &body_frame(&hand, ch),
+                    &cal,
+                    &self.pose.shoulder,
+                    tr.robot_reach,
+                    mount_yaw,
+                );
+                want = rp_to_trans(&rot(&want), &p);
+            }
+            let (linear, spin) = chase(
+                &arm.target,
+                &want,
+                dt,
+                tr.max_linear_speed,
+                tr.max_angular_speed,
+            );
+            let g = &self.arm.gripper;
+            out[i] = PoseTick {
+                drive: true,
+                twist: ArmTwist {
+                    linear,
+                    spin,
+                    ..ArmTwist::default()
+                },
+                gripper_to: hand.pinch.map(|d| {
+                    g.closed
+                        + (g.open - g.closed)
+                            * pinch_opening(d, tr.gripper_closed_m, tr.gripper_open_m)
+                }),
+            };
+        }
+        out
+    }
+
+    fn tracker_status(&self) -> Option<TrackerStatus> {
+        let InputMode::Tracker(_) = self.pose.mode else {
+            return None;
+        };
+        Some(TrackerStatus {
+            sensors: self.pose.sensors.unwrap_or_default(),
+            frame_yaw: self.pose.frame_yaw,
+            calibrated: [
+                self.pose.calibration[0].is_some(),
+                self.pose.calibration[1].is_some(),
+            ],
+            sweep: self.pose.sweep.as_ref().map(|s| s.status()),
+        })
+    }
+
+    /// The tracker-mode actions.
+    fn apply_pose_action(&mut self, a: CoreAction, fx: &mut Vec<Effect>, msgs: &mut Vec<Message>) {
+        let warn = |text: String| Message {
+            level: Level::Warn,
+            text,
+        };
+        let info = |text: String| Message {
+            level: Level::Info,
+            text,
+        };
+        let InputMode::Tracker(mapping) = self.pose.mode else {
+            msgs.push(warn(
+                "Clutch, forward reset and calibration are for tracker input (--input tracker)"
+                    .into(),
+            ));
+            return;
+        };
+        match a {
+            CoreAction::ToggleClutch(side) => {
+                let c = &mut self.pose.clutch[side.index()];
+                c.latched = !c.latched;
+                msgs.push(info(format!(
+                    "{} clutch {}",
+                    side.upper(),
+                    if c.latched { "latched on" } else { "released" }
+                )));
+            }
+            CoreAction::ForwardReset => {
+                let rs = self.tracker_rotation();
+                let snap = self.pose.sensors;
+                let hand = [Side::Right, Side::Left]
+                    .into_iter()
+                    .find_map(|s| hand_of(s, &self.cfg, snap.as_ref(), &rs).ok());
+                match hand.and_then(|h| forward_yaw(&h, self.pose.frame_yaw)) {
+                    Some(y) => {
+                        self.pose.frame_yaw = y;
+                        // Engaged arms re-anchor on this tick (the frame turned under them).
+                        for c in &mut self.pose.clutch {
+                            c.anchor = None;
+                        }
+                        msgs.push(info(format!(
+                            "Forward reset: tracker yaw {:.1}°",
+                            y.to_degrees()
+                        )));
+                    }
+                    None => msgs.push(warn(
+                        "Forward reset needs a healthy hand pointing forward (not up or down)"
+                            .into(),
+                    )),
+                }
+            }
+            CoreAction::SetMapping(m) if m != mapping => {
+                self.pose.mode = InputMode::Tracker(m);
+                for c in &mut self.pose.clutch {
+                    c.anchor = None;
+                    c.needs_release = true;
+                    c.why = Some(ClutchHold::MappingChanged);
+                }
+                let mut text = format!("Mapping: {}", self.pose.mode.name());
+                if m == TrackerMapping::Human {
+                    for side in Side::BOTH {
+                        if self.pose.calibration[side.index()].is_none() {
+                            text += &format!("; {} arm not calibrated yet", side.name());
+                        }
+                    }
+                }
+                msgs.push(info(text));
+            }
+            CoreAction::Calibrate(side) => {
+                self.pose.clutch[side.index()].anchor = None;
+                self.pose.sweep = Some(Sweep::new(side));
+                msgs.push(info(format!(
+                    "Calibrating the {} arm: hold it straight and sweep it up and down, then left and right",
+                    side.name()
+                )));
+            }
+            CoreAction::CalibrateAccept => match self.pose.sweep.take() {
+                None => msgs.push(warn("No calibration sweep to accept".into())),
+                Some(sw) => {
+                    let fit = sw.finish(&self.cfg);
+                    if fit.ok {
+                        let cal = ArmCalibration {
+                            center: fit.center,
+                            radius: fit.radius,
+                            rms: fit.rms,
+                        };
+                        self.pose.calibration[sw.side.index()] = Some(cal);
+                        fx.push(Effect::SaveCalibration(sw.side, cal));
+                        msgs.push(info(format!(
+                            "{} arm calibrated: radius {:.3} m, RMS {:.1} mm",
+                            sw.side.upper(),
+                            fit.radius,
+                            fit.rms * 1000.0
+                        )));
+                    } else {
+                        msgs.push(warn(format!("Calibration refused: {}", fit.reason)));
+                        self.pose.sweep = Some(sw);
+                    }
+                }
+            },
+            CoreAction::CalibrateCancel if self.pose.sweep.take().is_some() => {
+                msgs.push(info("Calibration cancelled".into()));
+            }
+            _ => {}
+        }
     }
 
     fn adjust_speed(&mut self, up: bool) {
@@ -340,6 +682,12 @@ impl TeleopState {
                     });
                 }
             }
+            CoreAction::ToggleClutch(_)
+            | CoreAction::ForwardReset
+            | CoreAction::SetMapping(_)
+            | CoreAction::Calibrate(_)
+            | CoreAction::CalibrateAccept
+            | CoreAction::CalibrateCancel => self.apply_pose_action(a, fx, msgs),
             CoreAction::Resume => {
                 if self.stopped {
                     self.stopped = false;
@@ -540,7 +888,12 @@ pub fn step(
     };
 
     // Pad edges become the same actions the keyboard sends, then the queued actions, in order.
-    state.selected = select_on_edges(state.selected, pressed, held);
+    if state.pose.mode == InputMode::Pad {
+        state.selected = select_on_edges(state.selected, pressed, held);
+    }
+    if input.tracker.is_some() {
+        state.pose.sensors = input.tracker;
+    }
     let mut actions: Vec<CoreAction> = Vec::new();
     if pressed.0 != 0 {
         for b in pressed.iter() {
@@ -647,6 +1000,18 @@ pub fn step(
     };
 
     let stopped = state.stopped;
+    let hold_all = if input_stale {
+        Some(ClutchHold::InputStale)
+    } else if robot_stale {
+        Some(ClutchHold::RobotStale)
+    } else if stopped {
+        Some(ClutchHold::Stopped)
+    } else {
+        None
+    };
+    let pose_ticks = state.pose_drive(input.tracker.as_ref(), &pad, hold_all, dt, &mut msgs);
+    let tracking = state.pose.mode != InputMode::Pad;
+    let cfg = &state.cfg;
     let before = state.arms.clone();
     let d_before = state.clearance_at(&[before[0].q, before[1].q]);
     let mut q_meas_used = [None; 2];
@@ -661,14 +1026,20 @@ pub fn step(
             measured(&state.arm, fb.q_meas[i])
         };
         q_meas_used[i] = q_meas;
+        let pt = pose_ticks[i];
         let t = ArmTick {
             dt,
             q_meas,
-            cancel_move,
+            cancel_move: if tracking { deadman } else { cancel_move },
             frozen: frozen || stopped,
-            selected: state.selected.includes(side),
-            twist,
+            selected: if tracking {
+                pt.drive
+            } else {
+                state.selected.includes(side)
+            },
+            twist: if tracking { pt.twist } else { twist },
             gripper_dir,
+            gripper_to: pt.gripper_to,
         };
         state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
     }
@@ -701,6 +1072,15 @@ pub fn step(
             fb.q_meas[i],
         )
     });
+    let mut arms_status = arms_status;
+    for (i, a) in arms_status.iter_mut().enumerate() {
+        let c = &state.pose.clutch[i];
+        a.clutch = c.anchor.is_some();
+        a.clutch_note = c.why;
+        if tracking {
+            a.selected = c.anchor.is_some();
+        }
+    }
     let status = TeleopStatus {
         tick: state.tick,
         t: now,
@@ -718,6 +1098,8 @@ pub fn step(
         arm_distance,
         recording: state.recording,
         ps_held_s,
+        input_mode: state.pose.mode,
+        tracker: state.tracker_status(),
     };
     (
         Commands {

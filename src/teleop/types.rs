@@ -2,6 +2,7 @@
 //! state, the time) and what goes out (commands, effects, operator messages, a status snapshot for the
 //! console). Plain data, serialisable, no behaviour beyond small helpers.
 
+use super::config::TrackerMapping;
 use serde::{Deserialize, Serialize};
 
 /// The two arms. Index 0 = left, 1 = right everywhere (arrays, state vectors, topics).
@@ -243,6 +244,18 @@ pub enum CoreAction {
     Stop,
     /// Ends a latched stop (scripts: `{"action":"resume"}`).
     Resume,
+    /// Tracker mode: toggles the arm's clutch latch (the keyboard's clutch; L1 / R1 held also engage).
+    ToggleClutch(Side),
+    /// Tracker mode: sets the tracker frame's yaw so the current hand heading is robot forward.
+    ForwardReset,
+    /// Tracker mode: switches the mapping (every clutch must be pressed again).
+    SetMapping(TrackerMapping),
+    /// Starts the human-fixed mapping's calibration sweep for this arm.
+    Calibrate(Side),
+    /// Accepts the sweep's fit (refused, with the reason, when a quality gate fails).
+    CalibrateAccept,
+    /// Drops the sweep.
+    CalibrateCancel,
 }
 
 /// Everything the core sees from the operator on one tick.
@@ -254,6 +267,135 @@ pub struct InputSnapshot {
     pub stamp: Option<f64>,
     /// One-shot actions since the last tick, in order.
     pub actions: Vec<CoreAction>,
+    /// 6-DoF tracker sensors (pose teleoperation, SPEC §6), when a tracker source is configured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<TrackerSnapshot>,
+}
+
+/// What a 6-DoF tracker sensor is strapped to (SPEC §6). A hand is either a pair (index + thumb) or a
+/// single rigid body (`left_hand` / `right_hand`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorRole {
+    LeftIndex,
+    LeftThumb,
+    RightIndex,
+    RightThumb,
+    Foot,
+    Chest,
+    LeftHand,
+    RightHand,
+}
+
+impl SensorRole {
+    pub const ALL: [SensorRole; 8] = [
+        SensorRole::LeftIndex,
+        SensorRole::LeftThumb,
+        SensorRole::RightIndex,
+        SensorRole::RightThumb,
+        SensorRole::Foot,
+        SensorRole::Chest,
+        SensorRole::LeftHand,
+        SensorRole::RightHand,
+    ];
+    pub fn index(self) -> usize {
+        self as usize
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorRole::LeftIndex => "left_index",
+            SensorRole::LeftThumb => "left_thumb",
+            SensorRole::RightIndex => "right_index",
+            SensorRole::RightThumb => "right_thumb",
+            SensorRole::Foot => "foot",
+            SensorRole::Chest => "chest",
+            SensorRole::LeftHand => "left_hand",
+            SensorRole::RightHand => "right_hand",
+        }
+    }
+    pub fn from_name(s: &str) -> Option<SensorRole> {
+        SensorRole::ALL.into_iter().find(|r| r.name() == s)
+    }
+    /// Every role name, comma separated (for error messages).
+    pub fn names() -> String {
+        SensorRole::ALL
+            .iter()
+            .map(|r| r.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+    /// The arm a hand sensor drives (`None` for foot and chest).
+    pub fn side(self) -> Option<Side> {
+        match self {
+            SensorRole::LeftIndex | SensorRole::LeftThumb | SensorRole::LeftHand => {
+                Some(Side::Left)
+            }
+            SensorRole::RightIndex | SensorRole::RightThumb | SensorRole::RightHand => {
+                Some(Side::Right)
+            }
+            SensorRole::Foot | SensorRole::Chest => None,
+        }
+    }
+}
+
+/// Health of one tracker sensor (SPEC §6, the faults G4 met). Anything but `Ok` holds what it drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorState {
+    Ok,
+    /// No sample for longer than `tracker.stale_s` (150 ms).
+    Stale,
+    /// `tracker.frozen_samples` (12) bit-identical samples in a row: a lost radio link.
+    Frozen,
+    /// z jumped to ≈ −z with x and y continuous: the magnetic hemisphere flipped.
+    Flipped,
+    /// Never heard, or silent for longer than `tracker.lost_s`.
+    Lost,
+}
+
+impl SensorState {
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorState::Ok => "ok",
+            SensorState::Stale => "stale",
+            SensorState::Frozen => "frozen",
+            SensorState::Flipped => "flipped",
+            SensorState::Lost => "lost",
+        }
+    }
+}
+
+/// The latest sample of one sensor and its health, as the core sees it on a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SensorReading {
+    /// Position (m) in the tracker frame, as the sensor reported it.
+    pub p: [f64; 3],
+    /// Orientation as a unit quaternion [x, y, z, w] in the tracker frame.
+    pub q: [f64; 4],
+    pub state: SensorState,
+    /// Seconds since the latest sample arrived (same clock as `now`; infinite when never heard).
+    pub age: f64,
+    /// Samples per second over the last second.
+    pub rate_hz: f64,
+    /// Samples received so far.
+    pub count: u64,
+}
+
+/// Every configured tracker sensor on one tick, indexed by `SensorRole::index()` (`None`: that role
+/// is not part of this source).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrackerSnapshot {
+    pub sensors: [Option<SensorReading>; 8],
+}
+
+impl TrackerSnapshot {
+    pub fn get(&self, role: SensorRole) -> Option<&SensorReading> {
+        self.sensors[role.index()].as_ref()
+    }
+    /// The reading when the role is configured and healthy.
+    pub fn ok(&self, role: SensorRole) -> Option<&SensorReading> {
+        self.get(role).filter(|r| r.state == SensorState::Ok)
+    }
 }
 
 /// What the robot reports, fed back into the core each tick (for status and for seeding).
@@ -283,7 +425,7 @@ pub struct BaseCommand {
 }
 
 /// Side effects the edge executes (the recorder, the app). Data, never I/O.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Effect {
     StartEpisode,
@@ -291,6 +433,109 @@ pub enum Effect {
     DiscardEpisode,
     /// PS held long enough: the program exits (holding the robot, finalising the dataset).
     Quit,
+    /// An accepted calibration: the edge saves it for the operator (off the control loop).
+    SaveCalibration(Side, ArmCalibration),
+}
+
+/// Why an arm in a tracker mode does not follow the hand although its clutch is held. The arm holds
+/// until the clutch is released and pressed again (it never resumes by itself).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClutchHold {
+    /// A sensor the hand needs is missing or bad.
+    Sensor(SensorRole, SensorState),
+    InputStale,
+    RobotStale,
+    Stopped,
+    /// This arm's calibration sweep is running.
+    Calibrating,
+    /// A home / sleep / recovery move is running.
+    Moving,
+    /// The arm was blocked or re-seeded at its measured pose.
+    Blocked,
+    /// The human mapping needs this arm's calibration first.
+    NotCalibrated,
+    /// The mapping changed while the clutch was held.
+    MappingChanged,
+}
+
+impl std::fmt::Display for ClutchHold {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ClutchHold::Sensor(r, s) => write!(f, "{} {}", r.name(), s.name()),
+            ClutchHold::InputStale => write!(f, "input stale"),
+            ClutchHold::RobotStale => write!(f, "robot state stale"),
+            ClutchHold::Stopped => write!(f, "stopped"),
+            ClutchHold::Calibrating => write!(f, "calibrating"),
+            ClutchHold::Moving => write!(f, "moving to a named pose"),
+            ClutchHold::Blocked => write!(f, "arm blocked or re-seeded"),
+            ClutchHold::NotCalibrated => write!(f, "not calibrated for the human mapping"),
+            ClutchHold::MappingChanged => write!(f, "mapping changed"),
+        }
+    }
+}
+
+/// What drives the arms in a session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputMode {
+    /// Sticks and keys (rate control).
+    Pad,
+    /// 6-DoF trackers (pose control) with this mapping.
+    Tracker(TrackerMapping),
+}
+
+impl InputMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            InputMode::Pad => "pad",
+            InputMode::Tracker(TrackerMapping::Reference) => "tracker reference",
+            InputMode::Tracker(TrackerMapping::Human) => "tracker human",
+        }
+    }
+    /// As the trace spells it: "pad" or "tracker".
+    pub fn source(self) -> &'static str {
+        match self {
+            InputMode::Pad => "pad",
+            InputMode::Tracker(_) => "tracker",
+        }
+    }
+}
+
+/// One calibrated arm of the operator for the human-fixed mapping: shoulder centre (m, body frame:
+/// the chest sensor's, or the robot frame without one), arm radius (m), and the fit's RMS residual.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArmCalibration {
+    pub center: [f64; 3],
+    pub radius: f64,
+    pub rms: f64,
+}
+
+/// A calibration sweep in progress, for the console.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SweepStatus {
+    pub side: Side,
+    pub samples: usize,
+    /// The latest fit over the samples so far (none before `calibration.min_samples`).
+    pub rms: Option<f64>,
+    pub radius: Option<f64>,
+    pub planarity: Option<f64>,
+    /// Every quality gate passes: it can be accepted.
+    pub ok: bool,
+    /// What the fit says, or what to do next.
+    pub reason: String,
+}
+
+/// Tracker mode status for the console and the trace.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackerStatus {
+    pub sensors: TrackerSnapshot,
+    /// The tracker frame's yaw (rad) now (the forward reset changes it).
+    pub frame_yaw: f64,
+    /// Per arm: calibrated for the human-fixed mapping.
+    pub calibrated: [bool; 2],
+    pub sweep: Option<SweepStatus>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -370,6 +615,11 @@ pub struct ArmStatus {
     pub lead: f64,
     /// The arm does not follow its command (pressed against something, held): it holds.
     pub blocked: bool,
+    /// Tracker mode: the clutch is engaged (the arm follows the hand).
+    pub clutch: bool,
+    /// Tracker mode: why the arm does not follow although its clutch is held (a sensor fault, a
+    /// block; release and press the clutch again).
+    pub clutch_note: Option<ClutchHold>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -398,6 +648,9 @@ pub struct TeleopStatus {
     pub recording: bool,
     /// Seconds PS has been held (0 when not held), for the console's exit countdown.
     pub ps_held_s: f64,
+    pub input_mode: InputMode,
+    /// Tracker mode only.
+    pub tracker: Option<TrackerStatus>,
 }
 
 /// The output of one control tick.

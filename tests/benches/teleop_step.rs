@@ -59,6 +59,7 @@ fn bench(c: &mut Criterion) {
                 },
                 stamp: Some(now),
                 actions: Vec::new(),
+                tracker: None,
             };
             let out = step(&mut st, black_box(&input), black_box(&fb), now);
             fb.q_meas = [Some(out.0.arms[0].q), Some(out.0.arms[1].q)];
@@ -90,6 +91,7 @@ fn bench(c: &mut Criterion) {
             },
             stamp: Some(now),
             actions: Vec::new(),
+            tracker: None,
         };
         let (c, s) = step(&mut st, &input, &fb, now);
         fb.q_meas = [Some(c.arms[0].q), Some(c.arms[1].q)];
@@ -126,6 +128,7 @@ fn bench_fallback(c: &mut Criterion) {
         },
         stamp: Some(t),
         actions: Vec::new(),
+        tracker: None,
     };
     for _ in 0..100 {
         now += 0.02;

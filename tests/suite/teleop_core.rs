@@ -76,6 +76,7 @@ impl Op {
                 Some(self.now)
             },
             actions: std::mem::take(&mut self.actions),
+            tracker: None,
         };
         step(&mut self.st, &input, &self.fb, self.now)
     }
@@ -1082,6 +1083,7 @@ proptest! {
                     .into_iter()
                     .flatten()
                     .collect(),
+                    tracker: None,
                 };
                 let q_meas = if seg.meas == Meas::Unmeasured { [None, None] } else { [Some(meas[0]), Some(meas[1])] };
                 let fb = Feedback { robot_stale: seg.robot_stale, q_meas, ..Feedback::default() };

@@ -368,6 +368,8 @@ mod screens {
             at_wall: false,
             lead: 0.0,
             blocked: false,
+            clutch: false,
+            clutch_note: None,
         }
     }
 
@@ -394,6 +396,8 @@ mod screens {
                 arm_distance: 0.6,
                 recording: false,
                 ps_held_s: 0.0,
+                input_mode: untether::teleop::InputMode::Pad,
+                tracker: None,
             },
             loop_stats: LoopStats {
                 ticks: 1500,

@@ -124,6 +124,7 @@ impl InputDevice for JoyDevice {
                     },
                     stamp: Some(now - age),
                     actions: Vec::new(),
+                    tracker: None,
                 }
             }
         }

@@ -1,0 +1,284 @@
+//! 6-DoF tracker sensors (SPEC §6): the latest sample of each sensor with its receipt time, and its
+//! health — the faults G4 met (§5.1.2): stale (no sample for `tracker.stale_s`), lost (silent for
+//! `tracker.lost_s`, or never heard), frozen (`tracker.frozen_samples` bit-identical samples in a row:
+//! a lost radio link keeps repeating the last pose) and flipped (z jumps to ≈ −z with x and y
+//! continuous: the magnetic hemisphere). Sources (headless scripts, ROS `PoseStamped`) push samples
+//! into a [`TrackerBank`]; the control loop reads a [`TrackerSnapshot`] once per tick.
+
+use crate::teleop::config::TrackerConfig;
+use crate::teleop::{SensorReading, SensorRole, SensorState, TrackerSnapshot};
+use std::collections::VecDeque;
+
+/// The thresholds of the health checks (from `[tracker]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HealthConfig {
+    pub stale_s: f64,
+    pub lost_s: f64,
+    pub frozen_samples: u32,
+    pub flip_min_z: f64,
+    pub flip_tolerance: f64,
+}
+
+impl HealthConfig {
+    pub fn from_config(t: &TrackerConfig) -> HealthConfig {
+        HealthConfig {
+            stale_s: t.stale_s,
+            lost_s: t.lost_s,
+            frozen_samples: t.frozen_samples,
+            flip_min_z: t.flip_min_z,
+            flip_tolerance: t.flip_tolerance,
+        }
+    }
+}
+
+impl Default for HealthConfig {
+    fn default() -> Self {
+        HealthConfig::from_config(&TrackerConfig::default())
+    }
+}
+
+/// One sensor: its latest sample and the running fault checks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorHealth {
+    cfg: HealthConfig,
+    /// Receipt time, position, orientation [x, y, z, w] of the latest accepted sample.
+    last: Option<(f64, [f64; 3], [f64; 4])>,
+    count: u64,
+    /// Samples refused (not finite, or not a rotation).
+    rejected: u64,
+    /// Length of the current run of bit-identical samples (1 = the latest differs from the one before).
+    identical: u32,
+    flipped: bool,
+    /// Receipt times within the last second, for the rate.
+    recent: VecDeque<f64>,
+}
+
+impl SensorHealth {
+    pub fn new(cfg: HealthConfig) -> SensorHealth {
+        SensorHealth {
+            cfg,
+            last: None,
+            count: 0,
+            rejected: 0,
+            identical: 0,
+            flipped: false,
+            recent: VecDeque::new(),
+        }
+    }
+
+    /// A sample that arrived at `t` (the loop's clock). A non-finite position or a quaternion far from
+    /// unit length is refused (counted, not used); a good quaternion is normalised.
+    pub fn push(&mut self, t: f64, p: [f64; 3], q: [f64; 4]) {
+        let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !t.is_finite() || p.iter().any(|v| !v.is_finite()) || !(0.5..=1.5).contains(&n) {
+            self.rejected += 1;
+            return;
+        }
+        let q = q.map(|v| v / n);
+        if let Some((_, p0, q0)) = self.last {
+            let same = p.iter().zip(p0).all(|(a, b)| a.to_bits() == b.to_bits())
+                && q.iter().zip(q0).all(|(a, b)| a.to_bits() == b.to_bits());
+            self.identical = if same {
+                self.identical.saturating_add(1)
+            } else {
+                1
+            };
+            // A hemisphere flip (or the flip back): z changes sign in one sample while x and y stay.
+            let tol = self.cfg.flip_tolerance;
+            let sign_jump = p0[2].abs() >= self.cfg.flip_min_z
+                && (p[2] + p0[2]).abs() <= tol
+                && (p[0] - p0[0]).abs() <= tol
+                && (p[1] - p0[1]).abs() <= tol;
+            if sign_jump {
+                self.flipped = !self.flipped;
+            }
+        } else {
+            self.identical = 1;
+        }
+        self.last = Some((t, p, q));
+        self.count += 1;
+        self.recent.push_back(t);
+        while self.recent.front().is_some_and(|&f| f <= t - 1.0) {
+            self.recent.pop_front();
+        }
+    }
+
+    /// The state at `now`: lost, stale, flipped, frozen, else ok (in that order).
+    pub fn state(&self, now: f64) -> SensorState {
+        let Some((t, ..)) = self.last else {
+            return SensorState::Lost;
+        };
+        let age = now - t;
+        if !(age <= self.cfg.lost_s) {
+            SensorState::Lost
+        } else if age > self.cfg.stale_s {
+            SensorState::Stale
+        } else if self.flipped {
+            SensorState::Flipped
+        } else if self.identical >= self.cfg.frozen_samples {
+            SensorState::Frozen
+        } else {
+            SensorState::Ok
+        }
+    }
+
+    pub fn reading(&self, now: f64) -> SensorReading {
+        let (p, q, age) = match self.last {
+            Some((t, p, q)) => (p, q, (now - t).max(0.0)),
+            None => ([0.0; 3], [0.0, 0.0, 0.0, 1.0], f64::INFINITY),
+        };
+        let rate_hz = self.recent.iter().filter(|&&t| t > now - 1.0).count() as f64;
+        SensorReading {
+            p,
+            q,
+            state: self.state(now),
+            age,
+            rate_hz,
+            count: self.count,
+        }
+    }
+
+    /// Samples refused as malformed so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+/// The sensors of one source, by role (a role not configured reads as `None` in the snapshot).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrackerBank {
+    sensors: [Option<SensorHealth>; 8],
+}
+
+impl TrackerBank {
+    pub fn new(roles: &[SensorRole], cfg: HealthConfig) -> TrackerBank {
+        let mut sensors: [Option<SensorHealth>; 8] = Default::default();
+        for r in roles {
+            sensors[r.index()] = Some(SensorHealth::new(cfg));
+        }
+        TrackerBank { sensors }
+    }
+
+    /// The roles this bank tracks, in `SensorRole::ALL` order.
+    pub fn roles(&self) -> Vec<SensorRole> {
+        SensorRole::ALL
+            .into_iter()
+            .filter(|r| self.sensors[r.index()].is_some())
+            .collect()
+    }
+
+    /// A sample for `role` (ignored when the role is not tracked).
+    pub fn push(&mut self, role: SensorRole, t: f64, p: [f64; 3], q: [f64; 4]) {
+        if let Some(h) = self.sensors[role.index()].as_mut() {
+            h.push(t, p, q);
+        }
+    }
+
+    pub fn sensor(&self, role: SensorRole) -> Option<&SensorHealth> {
+        self.sensors[role.index()].as_ref()
+    }
+
+    pub fn snapshot(&self, now: f64) -> TrackerSnapshot {
+        TrackerSnapshot {
+            sensors: std::array::from_fn(|i| self.sensors[i].as_ref().map(|h| h.reading(now))),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const Q: [f64; 4] = [0.0, 0.0, 0.0, 1.0];
+
+    fn feed(h: &mut SensorHealth, from: usize, n: usize, f: impl Fn(usize) -> [f64; 3]) -> f64 {
+        let mut t = 0.0;
+        for k in from..from + n {
+            t = k as f64 / 120.0;
+            h.push(t, f(k), Q);
+        }
+        t
+    }
+
+    #[test]
+    fn a_moving_sensor_is_ok_then_stale_then_lost() {
+        let mut h = SensorHealth::new(HealthConfig::default());
+        assert_eq!(h.state(0.0), SensorState::Lost, "never heard");
+        let t = feed(&mut h, 0, 240, |k| [0.3, 0.0, 1.0 + k as f64 * 1e-4]);
+        let r = h.reading(t);
+        assert_eq!(r.state, SensorState::Ok);
+        assert!((r.rate_hz - 120.0).abs() <= 1.0, "{}", r.rate_hz);
+        assert_eq!(h.state(t + 0.149), SensorState::Ok);
+        assert_eq!(h.state(t + 0.151), SensorState::Stale);
+        assert_eq!(h.state(t + 1.01), SensorState::Lost);
+    }
+
+    #[test]
+    fn twelve_identical_samples_are_frozen_eleven_are_not() {
+        let mut h = SensorHealth::new(HealthConfig::default());
+        let t = feed(&mut h, 0, 10, |k| [0.3, 0.0, 1.0 + k as f64 * 1e-4]);
+        // The last distinct sample starts the run: 10 more identical ones make 11.
+        let t = feed(&mut h, 10, 10, |_| [0.3, 0.0, 1.0 + 9e-4]).max(t);
+        assert_eq!(h.state(t), SensorState::Ok);
+        h.push(t + 1.0 / 120.0, [0.3, 0.0, 1.0 + 9e-4], Q);
+        assert_eq!(h.state(t + 1.0 / 120.0), SensorState::Frozen);
+        // Moving again ends it.
+        h.push(t + 2.0 / 120.0, [0.3, 0.0, 1.001], Q);
+        assert_eq!(h.state(t + 2.0 / 120.0), SensorState::Ok);
+    }
+
+    #[test]
+    fn a_hemisphere_flip_is_detected_and_so_is_the_flip_back() {
+        let mut h = SensorHealth::new(HealthConfig::default());
+        let t = feed(&mut h, 0, 60, |k| [0.3, 0.1, 0.5 + k as f64 * 1e-4]);
+        let z = 0.5 + 59.0 * 1e-4;
+        h.push(t + 0.008, [0.3, 0.1, -z], Q);
+        assert_eq!(h.state(t + 0.008), SensorState::Flipped);
+        h.push(t + 0.016, [0.3005, 0.1, -z - 1e-4], Q);
+        assert_eq!(h.state(t + 0.016), SensorState::Flipped, "still flipped");
+        h.push(t + 0.024, [0.301, 0.1, z + 2e-4], Q);
+        assert_eq!(h.state(t + 0.024), SensorState::Ok, "flipped back");
+        // Near z = 0 a sign change is ordinary motion, not a flip.
+        let mut h = SensorHealth::new(HealthConfig::default());
+        h.push(0.0, [0.3, 0.1, 0.01], Q);
+        h.push(0.008, [0.3, 0.1, -0.01], Q);
+        assert_eq!(h.state(0.008), SensorState::Ok);
+        // A z jump with x moving far is not a flip either (it would be a jump: not a hemisphere).
+        let mut h = SensorHealth::new(HealthConfig::default());
+        h.push(0.0, [0.3, 0.1, 0.5], Q);
+        h.push(0.008, [0.5, 0.1, -0.5], Q);
+        assert_eq!(h.state(0.008), SensorState::Ok);
+    }
+
+    #[test]
+    fn malformed_samples_are_refused_and_the_quaternion_normalised() {
+        let mut h = SensorHealth::new(HealthConfig::default());
+        h.push(0.0, [f64::NAN, 0.0, 0.0], Q);
+        h.push(0.0, [0.0; 3], [0.0; 4]);
+        assert_eq!((h.rejected(), h.reading(0.0).count), (2, 0));
+        h.push(0.0, [0.0; 3], [0.0, 0.0, 0.0, 1.2]);
+        let r = h.reading(0.0);
+        assert_eq!((r.count, r.q), (1, Q));
+    }
+
+    #[test]
+    fn a_bank_reports_only_its_roles() {
+        let mut b = TrackerBank::new(
+            &[SensorRole::RightIndex, SensorRole::RightThumb],
+            HealthConfig::default(),
+        );
+        b.push(SensorRole::RightIndex, 0.0, [0.3, 0.0, 1.0], Q);
+        b.push(SensorRole::Foot, 0.0, [0.3, 0.0, 1.0], Q);
+        let s = b.snapshot(0.01);
+        assert_eq!(s.ok(SensorRole::RightIndex).map(|r| r.count), Some(1));
+        assert_eq!(
+            s.get(SensorRole::RightThumb).map(|r| r.state),
+            Some(SensorState::Lost)
+        );
+        assert!(s.get(SensorRole::Foot).is_none());
+        assert_eq!(
+            b.roles(),
+            vec![SensorRole::RightIndex, SensorRole::RightThumb]
+        );
+    }
+}
