@@ -285,6 +285,8 @@ pub struct ArmTick {
     pub gripper_dir: f64,
     /// Tracker mode: the gripper joint goal from the pinch (approached by `gripper.step` per tick).
     pub gripper_to: Option<f64>,
+    /// The twist chases a tracker pose (it may exceed full stick), not a stick.
+    pub pose: bool,
 }
 
 impl ArmState {
@@ -598,9 +600,16 @@ impl ArmState {
         // Moving away from the singularity needs less, so it is never held back.
         // (Speeds over the measured dt: the per-command step cap below is applied separately.)
         let cap = cfg.max_joint_speed * t.dt;
+        // A tracker's twist can exceed full stick (f > 1). Then `normal` exceeds `cap`, and away from
+        // singularities the twist is scaled linearly to what the joints can do (the IK step stays ≤ cap,
+        // so the goal never runs ahead of the command); near one, the crawl still applies.
         let lin = Vector3::from(t.twist.linear).norm() / cfg.arm.linear_speed;
         let ang = t.twist.angular_norm() / cfg.arm.angular_speed;
-        let f = lin.max(ang).min(1.0);
+        let f = if t.pose {
+            lin.max(ang)
+        } else {
+            lin.max(ang).min(1.0)
+        };
         let normal = f * cap;
         let mut tries = 0;
         while moving && self.ik == IkStatus::Ok && tries < 3 {

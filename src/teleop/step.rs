@@ -93,6 +93,8 @@ struct PoseState {
 /// This tick's drive of one arm in a tracker mode.
 #[derive(Debug, Clone, Copy, Default)]
 struct PoseTick {
+    /// The engagement ended this tick (released, or a fault): the arm stops where it is commanded.
+    hold: bool,
     drive: bool,
     twist: ArmTwist,
     gripper_to: Option<f64>,
@@ -303,6 +305,7 @@ impl TeleopState {
             let c = &mut self.pose.clutch[i];
             let held = pad.held(button) || c.latched;
             if !held {
+                out[i].hold = c.anchor.is_some();
                 *c = Clutch {
                     latched: c.latched,
                     ..Clutch::default()
@@ -346,7 +349,7 @@ impl TeleopState {
                             side.upper()
                         ),
                     });
-                    c.anchor = None;
+                    out[i].hold = c.anchor.take().is_some();
                     c.needs_release = true;
                     c.why = Some(why);
                     continue;
@@ -388,6 +391,7 @@ impl TeleopState {
             );
             let g = &self.arm.gripper;
             out[i] = PoseTick {
+                hold: false,
                 drive: true,
                 twist: ArmTwist {
                     linear,
@@ -1027,6 +1031,9 @@ pub fn step(
         };
         q_meas_used[i] = q_meas;
         let pt = pose_ticks[i];
+        if pt.hold {
+            state.arms[i].hold(cfg, &state.arm);
+        }
         let t = ArmTick {
             dt,
             q_meas,
@@ -1040,6 +1047,7 @@ pub fn step(
             twist: if tracking { pt.twist } else { twist },
             gripper_dir,
             gripper_to: pt.gripper_to,
+            pose: tracking,
         };
         state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
     }

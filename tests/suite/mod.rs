@@ -10,4 +10,5 @@ mod review;
 mod ros;
 mod safety;
 mod teleop_core;
+mod tracker;
 mod ui;
