@@ -86,6 +86,8 @@ pub struct Console {
     pub base_max: [f64; 2],
     /// The arm's gripper range, for the gripper gauge (`with_arm`; the vx300s by default).
     pub gripper: GripperRange,
+    /// The calibration's quality gates, shown beside the live fit.
+    pub sphere_gates: crate::kinematics::sphere::SphereGates,
 }
 
 impl Console {
@@ -103,6 +105,7 @@ impl Console {
             joint_half_range: default_joint_half_range(),
             base_max: [cfg.base.max_linear, cfg.base.max_angular],
             gripper: ArmModel::vx300s().gripper,
+            sphere_gates: cfg.calibration,
         }
     }
 

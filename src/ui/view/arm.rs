@@ -26,7 +26,19 @@ pub(super) fn draw_arm(
     let a: &ArmStatus = &snap.status.arms[side.index()];
     let name = format!("{} arm", side.upper());
     let mut title_spans = vec![title(t, &name)];
-    if a.selected {
+    let tracker = snap.status.tracker.as_ref();
+    if tracker.is_some() {
+        // Tracker mode: the clutch, or why the arm does not follow although the clutch is held.
+        match (a.clutch, a.clutch_note) {
+            (true, _) => title_spans.push(styled(t, Role::Selection, " CLUTCH ")),
+            (false, Some(why)) => title_spans.push(styled(
+                t,
+                Role::Halt,
+                format!(" HOLD: {why} (release the clutch) "),
+            )),
+            (false, None) => title_spans.push(styled(t, Role::Dim, " clutch off ")),
+        }
+    } else if a.selected {
         title_spans.push(styled(t, Role::Selection, " SELECTED "));
     } else {
         title_spans.push(styled(t, Role::Dim, " not selected "));
@@ -38,6 +50,15 @@ pub(super) fn draw_arm(
     let dim = |s: &str| styled(t, Role::Dim, s.to_string());
     let num = |v: f64| styled(t, Role::Text, format!("{v:+.3}"));
     let mut lines: Vec<Line> = Vec::new();
+    if let Some(tr) = tracker {
+        lines.push(Line::from(sensor_spans(
+            c,
+            tr,
+            side,
+            snap.status.input_mode,
+            w,
+        )));
+    }
     let ee = a.ee_meas.unwrap_or(a.ee_cmd);
     lines.push(Line::from(vec![
         dim(if a.ee_meas.is_some() {
@@ -195,6 +216,58 @@ pub(super) fn draw_arm(
     s.push(styled(t, Role::Text, format!(" {:>3.0}% open", g * 100.0)));
     lines.push(Line::from(s));
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// One line: the hand's sensors (state, rate) and, for the human mapping, the calibration.
+fn sensor_spans<'a>(
+    c: &Console,
+    tr: &TrackerStatus,
+    side: Side,
+    mode: InputMode,
+    w: usize,
+) -> Vec<Span<'a>> {
+    let t = &c.theme;
+    let mut spans = vec![styled(t, Role::Dim, "hand ")];
+    let mine: Vec<SensorRole> = SensorRole::ALL
+        .into_iter()
+        .filter(|r| r.side() == Some(side) && tr.sensors.get(*r).is_some())
+        .collect();
+    if mine.is_empty() {
+        let none = SensorRole::ALL.iter().all(|r| tr.sensors.get(*r).is_none());
+        spans.push(styled(
+            t,
+            Role::Halt,
+            if none {
+                "no tracker data (no PoseStamped source)"
+            } else {
+                "no sensor for this hand"
+            },
+        ));
+    }
+    for r in mine {
+        let Some(s) = tr.sensors.get(r) else { continue };
+        let short = r.name().split('_').nth(1).unwrap_or(r.name());
+        spans.push(styled(t, Role::Dim, format!("{short} ")));
+        let (role, text) = match s.state {
+            SensorState::Ok => (Role::Ok, format!("ok {:.0}Hz", s.rate_hz)),
+            SensorState::Stale => (Role::Halt, format!("STALE {:.2}s", s.age)),
+            other => (Role::Halt, other.name().to_uppercase()),
+        };
+        spans.push(styled(t, role, text));
+        spans.push(styled(t, Role::Dim, "  "));
+    }
+    if let InputMode::Tracker(crate::teleop::config::TrackerMapping::Human) = mode {
+        spans.push(if tr.calibrated[side.index()] {
+            styled(t, Role::Ok, "calibrated")
+        } else {
+            styled(t, Role::Warn, "NOT CALIBRATED")
+        });
+    }
+    // Keep to the panel's width (drop trailing spans).
+    while line_width(&spans) > w && spans.len() > 2 {
+        spans.pop();
+    }
+    spans
 }
 
 pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {

@@ -22,7 +22,10 @@ use crate::input::DeviceState;
 use crate::keymap::action::Action;
 use crate::keymap::{Binding, Context, Trigger};
 use crate::runtime::ConsoleSnapshot;
-use crate::teleop::{ArmSelection, ArmStatus, Axis, Button, CoreAction, IkStatus, Level, Side};
+use crate::teleop::{
+    ArmSelection, ArmStatus, Axis, Button, CoreAction, IkStatus, InputMode, Level, SensorRole,
+    SensorState, Side, SweepStatus, TrackerStatus,
+};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Clear, Paragraph, Wrap};
@@ -81,6 +84,12 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
         Overlay::Confirm(what) => draw_confirm(frame, area, c, what.question()),
         Overlay::EditTask(text) => draw_edit_task(frame, area, c, text),
         Overlay::Notice => draw_notice(frame, area, c),
+    }
+    if let (Overlay::None, Some(sw)) = (
+        &c.overlay,
+        snap.status.tracker.as_ref().and_then(|t| t.sweep.as_ref()),
+    ) {
+        draw_sweep(frame, area, c, sw);
     }
 }
 
@@ -149,12 +158,16 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             ));
         }
         spans.push(sep());
-        spans.push(styled(
-            t,
-            Role::Text,
-            if compact < 2 { "arms " } else { "" },
-        ));
-        spans.push(styled(t, Role::Accent, st.selected.name().to_uppercase()));
+        if st.input_mode == InputMode::Pad {
+            spans.push(styled(
+                t,
+                Role::Text,
+                if compact < 2 { "arms " } else { "" },
+            ));
+            spans.push(styled(t, Role::Accent, st.selected.name().to_uppercase()));
+        } else {
+            spans.push(styled(t, Role::Accent, st.input_mode.name().to_uppercase()));
+        }
         spans.push(sep());
         spans.push(styled(
             t,
@@ -259,6 +272,53 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             ),
             (Context::Teleop, vec![Action::Help], "help"),
             (Context::Teleop, vec![Action::Quit], "quit"),
+        ],
+        (Overlay::None, Focus::Teleop) if snap.status.input_mode != InputMode::Pad => vec![
+            (Context::Teleop, vec![Action::Help], "help"),
+            (
+                Context::Teleop,
+                vec![
+                    Action::Core(CoreAction::ToggleClutch(Side::Left)),
+                    Action::Core(CoreAction::ToggleClutch(Side::Right)),
+                ],
+                "clutch (or L1/R1)",
+            ),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::ForwardReset)],
+                "forward",
+            ),
+            (
+                Context::Teleop,
+                vec![
+                    Action::Core(CoreAction::Calibrate(Side::Left)),
+                    Action::Core(CoreAction::Calibrate(Side::Right)),
+                ],
+                "calibrate",
+            ),
+            (
+                Context::Teleop,
+                vec![
+                    Action::Core(CoreAction::SetMapping(
+                        crate::teleop::config::TrackerMapping::Reference,
+                    )),
+                    Action::Core(CoreAction::SetMapping(
+                        crate::teleop::config::TrackerMapping::Human,
+                    )),
+                ],
+                "mapping",
+            ),
+            (
+                Context::Record,
+                vec![Action::Core(CoreAction::ToggleRecording)],
+                rec_label,
+            ),
+            (Context::Teleop, vec![Action::Quit], "quit"),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::Stop)],
+                "stop",
+            ),
         ],
         (Overlay::None, Focus::Teleop) => vec![
             (Context::Teleop, vec![Action::Help], "help"),

@@ -162,3 +162,71 @@ pub(super) fn draw_notice(frame: &mut Frame, area: Rect, c: &Console) {
     frame.render_widget(block, r);
     frame.render_widget(Paragraph::new(lines), inner);
 }
+
+/// The calibration sweep (human-fixed mapping): what to do, the live fit against its gates, the keys.
+pub(super) fn draw_sweep(frame: &mut Frame, area: Rect, c: &Console, sw: &SweepStatus) {
+    let t = &c.theme;
+    let r = centered(area, 64, 8);
+    frame.render_widget(Clear, r);
+    let name = format!("Calibrating the {} arm", sw.side.name());
+    let block = panel(t, Line::from(title(t, &name)), true);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let g = &c.sphere_gates;
+    let dim = |s: String| styled(t, Role::Dim, s);
+    let gate = |ok: bool, text: String| styled(t, if ok { Role::Ok } else { Role::Warn }, text);
+    let mut lines = vec![
+        Line::from(plain(
+            "Keep the arm straight; sweep it up and down, then left and right.",
+        )),
+        Line::from(vec![
+            dim("samples ".into()),
+            gate(sw.samples >= g.min_samples, format!("{}", sw.samples)),
+            dim(format!(" (at least {})", g.min_samples)),
+        ]),
+    ];
+    match (sw.rms, sw.radius, sw.planarity) {
+        (Some(rms), Some(radius), Some(pl)) => {
+            lines.push(Line::from(vec![
+                dim("residual ".into()),
+                gate(rms <= g.max_rms_m, format!("{:.1} mm", rms * 1e3)),
+                dim(format!(" (≤ {:.0})", g.max_rms_m * 1e3)),
+                dim("  radius ".into()),
+                gate(
+                    (g.radius_min_m..=g.radius_max_m).contains(&radius),
+                    format!("{radius:.3} m"),
+                ),
+                dim(format!(" ({:.2}–{:.2})", g.radius_min_m, g.radius_max_m)),
+            ]));
+            lines.push(Line::from(vec![
+                dim("second plane ".into()),
+                gate(pl >= g.min_planarity, format!("{pl:.3}")),
+                dim(format!(" (≥ {:.2})", g.min_planarity)),
+            ]));
+        }
+        _ => {}
+    }
+    if sw.rms.is_some() {
+        lines.push(Line::from(styled(
+            t,
+            if sw.ok { Role::Ok } else { Role::Warn },
+            if sw.ok {
+                "every gate passes: accept to save it".to_string()
+            } else {
+                sw.reason.clone()
+            },
+        )));
+    }
+    let keys = |a: CoreAction| {
+        c.keymap
+            .key_label(Context::Teleop, &Action::Core(a))
+            .unwrap_or_else(|| "(unbound)".into())
+    };
+    lines.push(Line::from(vec![
+        styled(t, Role::Accent, keys(CoreAction::CalibrateAccept)),
+        dim(" accept   ".into()),
+        styled(t, Role::Accent, keys(CoreAction::CalibrateCancel)),
+        dim(" cancel".into()),
+    ]));
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
+}
