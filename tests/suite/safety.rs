@@ -4,7 +4,7 @@
 //! loop, every tick checked (`support::soak`).
 
 use super::headless::{arm, at, f, q6, run_script, t_of, vec3, Run};
-use crate::support::soak::{random_script, run_soak};
+use crate::support::soak::{random_script, random_tracker_script, run_soak, run_soak_in};
 use crate::support::Script;
 use serde_json::Value;
 use untether::kinematics::ArmModel;
@@ -422,4 +422,39 @@ fn random_scripts_with_random_faults_never_break_a_safety_rule() {
         ticks += r.ticks;
     }
     assert!(ticks >= 100_000, "{ticks} ticks");
+}
+
+/// Issue 11: every safety rule of the soak also holds when trackers drive the arms — random clutches,
+/// hands wandering faster than the ramp, and sensors going lost, frozen and flipped at random, in both
+/// mappings, with the same simulated faults (blocked and limp arms, stale joint states).
+#[test]
+fn random_tracker_sessions_with_random_sensor_faults_never_break_a_safety_rule() {
+    use untether::teleop::config::TrackerMapping;
+    use untether::teleop::InputMode;
+    let mut ticks = 0;
+    let mut engaged = 0;
+    for seed in 1..=32u64 {
+        let mapping = if seed % 2 == 0 {
+            TrackerMapping::Human
+        } else {
+            TrackerMapping::Reference
+        };
+        let r = run_soak_in(
+            random_tracker_script(seed, 40.0),
+            InputMode::Tracker(mapping),
+            seed,
+        );
+        assert!(
+            r.violations.is_empty(),
+            "seed {seed} ({mapping:?}): {:#?}",
+            r.violations
+        );
+        ticks += r.ticks;
+        engaged += r.clutch_ticks;
+    }
+    assert!(ticks >= 60_000, "{ticks} ticks");
+    assert!(
+        engaged >= 3_000,
+        "the arms followed the hands for only {engaged} ticks"
+    );
 }

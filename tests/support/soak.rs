@@ -7,12 +7,18 @@
 
 use std::sync::{Arc, Mutex};
 use untether::input::script::{ScriptDevice, ScriptEvent, SimFault, TimedEvent};
+use untether::input::tracker::{HealthConfig, TrackerBank};
+use untether::input::{DeviceState, DeviceStatus, InputDevice};
 use untether::kinematics::body::{arm_capsules, clearance};
 use untether::kinematics::ArmModel;
 use untether::robot::sim::SimParams;
 use untether::robot::{CameraMode, SimRobot};
 use untether::runtime::{spawn, ExitReason, RuntimeParts, SimClock, TickObserver, TickView};
-use untether::teleop::{ArmSelection, Axis, Button, CoreAction, Side, TeleopConfig};
+use untether::teleop::config::TrackerMapping;
+use untether::teleop::{
+    ArmCalibration, ArmSelection, Axis, Button, CoreAction, InputMode, InputSnapshot, SensorRole,
+    Side, TeleopConfig,
+};
 
 /// A small deterministic generator (xorshift64*): a failing seed reproduces exactly.
 pub struct Rng(u64);
@@ -135,6 +141,8 @@ pub struct SoakReport {
     pub arm_contacts: u64,
     /// Broken rules, each with the tick and the numbers (empty when all held).
     pub violations: Vec<String>,
+    /// Ticks on which a tracker clutch was engaged (an arm followed a hand).
+    pub clutch_ticks: u64,
 }
 
 struct Checker {
@@ -157,6 +165,9 @@ impl TickObserver for Checker {
         let report = self.report.clone();
         let mut r = report.lock().unwrap();
         r.ticks += 1;
+        if v.status.arms.iter().any(|a| a.clutch) {
+            r.clutch_ticks += 1;
+        }
         let q = [v.commands.arms[0].q, v.commands.arms[1].q];
         let lim = &self.arm.limits;
         // Inside the buffered limits; the one exception is an arm that is itself outside them (it fell
@@ -272,8 +283,165 @@ impl TickObserver for Checker {
     }
 }
 
+/// Random 6-DoF hands for the tracker-mode soak: each hand wanders (up to ~0.8 m/s, faster than the
+/// ramp, turning, pinching) at 120 Hz, and each sensor now and then goes lost, freezes (bit-identical
+/// repeats) or flips its hemisphere (z negated) for a while — the faults G4 met, through the real
+/// health checks (`input::tracker`).
+pub struct TrackerWalk {
+    rng: Rng,
+    bank: TrackerBank,
+    next_k: u64,
+    /// Per hand: position, heading, pinch, velocity.
+    hands: [([f64; 3], f64, f64, [f64; 3]); 2],
+    /// Per sensor (index, thumb of each hand): the fault and until when (sample number).
+    faults: [(u8, u64); 4],
+    frozen: [Option<([f64; 3], [f64; 4])>; 4],
+}
+
+const PAIR: [SensorRole; 4] = [
+    SensorRole::LeftIndex,
+    SensorRole::LeftThumb,
+    SensorRole::RightIndex,
+    SensorRole::RightThumb,
+];
+
+impl TrackerWalk {
+    pub fn new(seed: u64, cfg: &TeleopConfig) -> TrackerWalk {
+        TrackerWalk {
+            rng: Rng::new(seed ^ 0x5eed),
+            bank: TrackerBank::new(&PAIR, HealthConfig::from_config(&cfg.tracker)),
+            next_k: 0,
+            hands: [
+                ([0.3, 0.2, 1.1], 0.0, 0.05, [0.0; 3]),
+                ([0.3, -0.2, 1.1], 0.0, 0.05, [0.0; 3]),
+            ],
+            faults: [(0, 0); 4],
+            frozen: [None; 4],
+        }
+    }
+
+    fn sample(&mut self, k: u64) {
+        let t = k as f64 / 120.0;
+        let dt = 1.0 / 120.0;
+        for (h, hand) in self.hands.iter_mut().enumerate() {
+            // A random walk in velocity, pulled back toward the start (the operator stays in front).
+            let home = [0.3, if h == 0 { 0.2 } else { -0.2 }, 1.1];
+            for a in 0..3 {
+                let kick = (self.rng.unit() - 0.5) * 12.0 * dt;
+                hand.3[a] = (hand.3[a] + kick - (hand.0[a] - home[a]) * 2.0 * dt).clamp(-0.8, 0.8);
+                hand.0[a] += hand.3[a] * dt;
+            }
+            hand.1 += (self.rng.unit() - 0.5) * 0.2;
+            hand.2 = (hand.2 + (self.rng.unit() - 0.5) * 0.004).clamp(0.0, 0.12);
+        }
+        for (i, role) in PAIR.iter().enumerate() {
+            let (fault, until) = self.faults[i];
+            if k >= until {
+                // ~one fault per 20 s per sensor, lasting 0.05–1.5 s.
+                self.faults[i] = if self.rng.below(2400) == 0 {
+                    (
+                        1 + self.rng.below(3) as u8,
+                        k + 6 + self.rng.below(180) as u64,
+                    )
+                } else {
+                    (0, 0)
+                };
+                self.frozen[i] = None;
+            }
+            let hand = &self.hands[i / 2];
+            let (sy, cy) = (hand.1 * 0.5).sin_cos();
+            let q = [0.0, 0.0, sy, cy];
+            let off = if i % 2 == 0 {
+                hand.2 / 2.0
+            } else {
+                -hand.2 / 2.0
+            };
+            let (s, c) = hand.1.sin_cos();
+            let mut p = [hand.0[0] - s * off, hand.0[1] + c * off, hand.0[2]];
+            match fault {
+                1 => continue, // lost
+                2 => {
+                    let f = *self.frozen[i].get_or_insert((p, q));
+                    self.bank.push(*role, t, f.0, f.1);
+                    continue;
+                }
+                3 => p[2] = -p[2],
+                _ => {}
+            }
+            self.bank.push(*role, t, p, q);
+        }
+    }
+}
+
+impl InputDevice for TrackerWalk {
+    fn snapshot(&mut self, now: f64) -> InputSnapshot {
+        while self.next_k as f64 / 120.0 <= now + 1e-9 {
+            self.sample(self.next_k);
+            self.next_k += 1;
+        }
+        InputSnapshot {
+            tracker: Some(self.bank.snapshot(now)),
+            ..Default::default()
+        }
+    }
+    fn status(&self) -> DeviceStatus {
+        DeviceStatus {
+            name: "tracker walk".into(),
+            state: DeviceState::Connected,
+            detail: String::new(),
+        }
+    }
+}
+
+/// A random script for the tracker modes: [`random_script`] plus clutch presses and releases (L1 / R1)
+/// about every second, so the hands drive the arms much of the time.
+pub fn random_tracker_script(seed: u64, seconds: f64) -> Vec<TimedEvent> {
+    let mut r = Rng::new(seed ^ 0xc1c7);
+    // Three in four lost links and home / sleep moves dropped: each of them rightly ends an engagement.
+    let mut events: Vec<TimedEvent> = random_script(seed, seconds)
+        .into_iter()
+        .filter(|e| {
+            let ends = matches!(
+                e.event,
+                ScriptEvent::Disconnect
+                    | ScriptEvent::Stall
+                    | ScriptEvent::Action(CoreAction::Home(_) | CoreAction::Sleep(_))
+            );
+            !ends || r.below(4) == 0
+        })
+        .collect();
+    let mut t = 0.0;
+    let mut line = 100_000;
+    while t < seconds {
+        t += 0.2 + 1.5 * r.unit();
+        let b = r.pick(&[Button::L1, Button::R1]);
+        line += 1;
+        events.push(TimedEvent {
+            t,
+            event: if r.below(3) == 0 {
+                ScriptEvent::Release(b)
+            } else {
+                ScriptEvent::Press(b)
+            },
+            line,
+        });
+    }
+    // The end stays last.
+    events.sort_by(|a, b| {
+        let end = |e: &TimedEvent| e.event == ScriptEvent::End;
+        end(a).cmp(&end(b)).then(a.t.total_cmp(&b.t))
+    });
+    events
+}
+
 /// Run one script through the real loop on the simulated robot and clock; every tick is checked.
 pub fn run_soak(events: Vec<TimedEvent>) -> SoakReport {
+    run_soak_in(events, InputMode::Pad, 0)
+}
+
+/// The same in a tracker mode: the script's L1 / R1 are the clutches, the hands are a
+/// [`TrackerWalk`] of this seed (the human mapping with a plausible operator calibration).
+pub fn run_soak_in(events: Vec<TimedEvent>, mode: InputMode, seed: u64) -> SoakReport {
     // The real Mobile ALOHA's arm spacing (0.50 m, docs/robots/): the workspaces overlap most there.
     let mut cfg = TeleopConfig::default();
     cfg.mounts.left.xyz[1] = 0.25;
@@ -289,6 +457,19 @@ pub fn run_soak(events: Vec<TimedEvent>) -> SoakReport {
     p.raise_priority = false;
     p.devices
         .push(Box::new(ScriptDevice::from_events("soak", events)));
+    if let InputMode::Tracker(mapping) = mode {
+        p.input_mode = mode;
+        p.devices.push(Box::new(TrackerWalk::new(seed, &cfg)));
+        if mapping == TrackerMapping::Human {
+            p.calibration = [[0.0, 0.2, 1.1], [0.0, -0.2, 1.1]].map(|c| {
+                Some(ArmCalibration {
+                    center: [c[0] - 0.3, c[1], c[2]],
+                    radius: 0.4,
+                    rms: 0.003,
+                })
+            });
+        }
+    }
     p.observer = Some(Box::new(Checker {
         cfg,
         arm,
