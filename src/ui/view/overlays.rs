@@ -185,8 +185,8 @@ pub(super) fn draw_sweep(frame: &mut Frame, area: Rect, c: &Console, sw: &SweepS
             dim(format!(" (at least {})", g.min_samples)),
         ]),
     ];
-    match (sw.rms, sw.radius, sw.planarity) {
-        (Some(rms), Some(radius), Some(pl)) => {
+    if let (Some(rms), Some(radius), Some(pl)) = (sw.rms, sw.radius, sw.planarity) {
+        {
             lines.push(Line::from(vec![
                 dim("residual ".into()),
                 gate(rms <= g.max_rms_m, format!("{:.1} mm", rms * 1e3)),
@@ -204,7 +204,6 @@ pub(super) fn draw_sweep(frame: &mut Frame, area: Rect, c: &Console, sw: &SweepS
                 dim(format!(" (≥ {:.2})", g.min_planarity)),
             ]));
         }
-        _ => {}
     }
     if sw.rms.is_some() {
         lines.push(Line::from(styled(
