@@ -320,6 +320,8 @@ impl TrackerWalk {
         }
     }
 
+    // Three coordinates of position and velocity together read best as one index.
+    #[allow(clippy::needless_range_loop)]
     fn sample(&mut self, k: u64) {
         let t = k as f64 / 120.0;
         let dt = 1.0 / 120.0;
