@@ -552,6 +552,86 @@ mod screens {
         s
     }
 
+    /// Tracker mode (reference mapping): the left clutch engaged, the right arm held by a frozen index
+    /// sensor until its clutch is pressed again.
+    pub fn tracker() -> ConsoleSnapshot {
+        use untether::teleop::config::TrackerMapping;
+        use untether::teleop::{
+            ClutchHold, InputMode, SensorReading, SensorRole, SensorState, TrackerSnapshot,
+            TrackerStatus,
+        };
+        let mut s = idle();
+        s.status.input_mode = InputMode::Tracker(TrackerMapping::Reference);
+        let mut sensors = TrackerSnapshot::default();
+        for (role, state, rate) in [
+            (SensorRole::LeftIndex, SensorState::Ok, 120.0),
+            (SensorRole::LeftThumb, SensorState::Ok, 119.0),
+            (SensorRole::RightIndex, SensorState::Frozen, 120.0),
+            (SensorRole::RightThumb, SensorState::Ok, 120.0),
+        ] {
+            sensors.sensors[role.index()] = Some(SensorReading {
+                p: [0.3, 0.2, 1.1],
+                q: [0.0, 0.0, 0.0, 1.0],
+                state,
+                age: 0.004,
+                rate_hz: rate,
+                count: 3600,
+            });
+        }
+        s.status.tracker = Some(TrackerStatus {
+            sensors,
+            frame_yaw: 0.0,
+            calibrated: [false, false],
+            sweep: None,
+        });
+        s.status.arms[0].clutch = true;
+        s.status.arms[0].selected = true;
+        s.status.arms[0].ik = IkStatus::Ok;
+        s.status.arms[1].selected = false;
+        s.status.arms[1].clutch_note = Some(ClutchHold::Sensor(
+            SensorRole::RightIndex,
+            SensorState::Frozen,
+        ));
+        s.devices.push(DeviceStatus {
+            name: "trackers".into(),
+            state: DeviceState::Connected,
+            detail: "4 sensors, 120 Hz".into(),
+        });
+        s.messages.push((
+            31.0,
+            Message {
+                level: Level::Warn,
+                text:
+                    "RIGHT arm holding: right_index frozen; release its clutch and press it again"
+                        .into(),
+            },
+        ));
+        s
+    }
+
+    /// The human mapping's calibration sweep of the right arm, one plane swept so far.
+    pub fn sweep() -> ConsoleSnapshot {
+        use untether::teleop::config::TrackerMapping;
+        use untether::teleop::{InputMode, SweepStatus};
+        let mut s = tracker();
+        s.status.input_mode = InputMode::Tracker(TrackerMapping::Human);
+        s.status.arms[0].clutch = false;
+        s.status.arms[1].clutch_note = None;
+        if let Some(t) = s.status.tracker.as_mut() {
+            t.calibrated = [true, false];
+            t.sweep = Some(SweepStatus {
+                side: untether::teleop::Side::Right,
+                samples: 64,
+                rms: Some(0.0031),
+                radius: Some(0.612),
+                planarity: Some(0.004),
+                ok: false,
+                reason: "the samples lie in one plane: sweep a second plane (e.g. left and right after up and down)".into(),
+            });
+        }
+        s
+    }
+
     fn console(theme: &Theme) -> Console {
         Console::new(
             Keymap::default_keymap(),
@@ -591,6 +671,8 @@ mod screens {
             ("main_busy", busy(), Box::new(|_, _| {})),
             ("main_stale", stale(), Box::new(|_, _| {})),
             ("main_stopped", stopped(), Box::new(|_, _| {})),
+            ("tracker_clutch", tracker(), Box::new(|_, _| {})),
+            ("tracker_sweep", sweep(), Box::new(|_, _| {})),
             (
                 "episodes_focused",
                 busy(),

@@ -227,7 +227,15 @@ fn sensor_spans<'a>(
     w: usize,
 ) -> Vec<Span<'a>> {
     let t = &c.theme;
-    let mut spans = vec![styled(t, Role::Dim, "hand ")];
+    let mut spans = Vec::new();
+    if let InputMode::Tracker(crate::teleop::config::TrackerMapping::Human) = mode {
+        spans.push(if tr.calibrated[side.index()] {
+            styled(t, Role::Ok, "calibrated ")
+        } else {
+            styled(t, Role::Warn, "NOT CALIBRATED ")
+        });
+    }
+    spans.push(styled(t, Role::Dim, "hand "));
     let mine: Vec<SensorRole> = SensorRole::ALL
         .into_iter()
         .filter(|r| r.side() == Some(side) && tr.sensors.get(*r).is_some())
@@ -255,13 +263,6 @@ fn sensor_spans<'a>(
         };
         spans.push(styled(t, role, text));
         spans.push(styled(t, Role::Dim, "  "));
-    }
-    if let InputMode::Tracker(crate::teleop::config::TrackerMapping::Human) = mode {
-        spans.push(if tr.calibrated[side.index()] {
-            styled(t, Role::Ok, "calibrated")
-        } else {
-            styled(t, Role::Warn, "NOT CALIBRATED")
-        });
     }
     // Keep to the panel's width (drop trailing spans).
     while line_width(&spans) > w && spans.len() > 2 {

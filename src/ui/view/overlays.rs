@@ -166,7 +166,7 @@ pub(super) fn draw_notice(frame: &mut Frame, area: Rect, c: &Console) {
 /// The calibration sweep (human-fixed mapping): what to do, the live fit against its gates, the keys.
 pub(super) fn draw_sweep(frame: &mut Frame, area: Rect, c: &Console, sw: &SweepStatus) {
     let t = &c.theme;
-    let r = centered(area, 64, 8);
+    let r = centered(area, 64, 9);
     frame.render_widget(Clear, r);
     let name = format!("Calibrating the {} arm", sw.side.name());
     let block = panel(t, Line::from(title(t, &name)), true);
@@ -177,7 +177,7 @@ pub(super) fn draw_sweep(frame: &mut Frame, area: Rect, c: &Console, sw: &SweepS
     let gate = |ok: bool, text: String| styled(t, if ok { Role::Ok } else { Role::Warn }, text);
     let mut lines = vec![
         Line::from(plain(
-            "Keep the arm straight; sweep it up and down, then left and right.",
+            "Straight arm: sweep up and down, then left and right.",
         )),
         Line::from(vec![
             dim("samples ".into()),
