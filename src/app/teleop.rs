@@ -279,7 +279,8 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     };
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
-    let device = ScriptDevice::load(script)?;
+    let health = crate::input::tracker::HealthConfig::from_config(&cfg.tracker);
+    let device = ScriptDevice::load_with(script, health)?;
     let remap = match args.robot {
         RobotKind::Sim => None,
         // The keymap's [gamepad] section also remaps /joy.

@@ -1,9 +1,14 @@
 //! A scripted virtual gamepad for headless sessions: JSON lines of timed events (docs/HEADLESS.md).
 //! The whole file is parsed and checked up front, so a bad line is a startup error naming `file:line`,
 //! never a surprise halfway through a session. Events apply on the first tick at or after their time.
+//! Tracker lines (`"sensor"`, `"wrench"`: pose_pub.py's format) are parsed and played by `sensors`.
 
+pub mod sensors;
+
+use crate::input::tracker::HealthConfig;
 use crate::input::{DeviceState, DeviceStatus, InputDevice};
 use crate::teleop::{Axis, Button, CoreAction, InputSnapshot, PadState, Side};
+use sensors::{TrackerPlayer, TrackerScript, SENSOR_RATE_HZ};
 use serde_json::{Map, Value};
 use std::path::Path;
 
@@ -120,9 +125,24 @@ fn axis_names() -> String {
         .join(", ")
 }
 
-/// Parse a whole script. `path` is only used in messages.
+/// A whole script: the pad's events in time order and the tracker lines.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ParsedScript {
+    pub events: Vec<TimedEvent>,
+    pub tracker: TrackerScript,
+}
+
+/// Parse a whole script's pad events (its tracker lines are checked, then left out: see
+/// [`parse_script_file`]). `path` is only used in messages.
 pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptError> {
+    parse_script_file(text, path).map(|s| s.events)
+}
+
+/// Parse a whole script, pad events and tracker lines. Tracker lines need their own `"t"` and are
+/// sorted by (t, line) as pose_pub.py sorts them; they do not take part in the pad events' time order.
+pub fn parse_script_file(text: &str, path: &str) -> Result<ParsedScript, ScriptError> {
     let mut out = Vec::new();
+    let mut tracker = TrackerScript::default();
     let mut last_t = 0.0f64;
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
@@ -142,11 +162,19 @@ pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptErr
                 "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {trimmed}"
             )));
         };
+        if sensors::is_tracker_line(&obj) {
+            tracker.add(line, sensors::parse_line(&obj, line).map_err(err)?);
+            continue;
+        }
         let (t, event) = parse_event(&obj, last_t).map_err(err)?;
         last_t = t;
         out.push(TimedEvent { t, event, line });
     }
-    Ok(out)
+    tracker.finish();
+    Ok(ParsedScript {
+        events: out,
+        tracker,
+    })
 }
 
 fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEvent), String> {
@@ -385,27 +413,54 @@ pub struct ScriptDevice {
     ended: bool,
     /// Sim faults that came due, until the control loop takes them.
     faults: Vec<SimFault>,
+    /// The tracker sensors, when the script names any.
+    tracker: Option<TrackerPlayer>,
+    /// Wrench lines (kept, not played yet).
+    wrenches: usize,
 }
 
 impl ScriptDevice {
+    /// [`ScriptDevice::load_with`] the default `[tracker]` health thresholds.
     pub fn load(path: &Path) -> Result<Self, ScriptError> {
+        Self::load_with(path, HealthConfig::default())
+    }
+
+    /// Loads a script; its tracker sensors (if any) report their health with `health`
+    /// (`HealthConfig::from_config(&cfg.tracker)`).
+    pub fn load_with(path: &Path, health: HealthConfig) -> Result<Self, ScriptError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScriptError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        let events = parse_script(&text, &path.display().to_string())?;
+        let script = parse_script_file(&text, &path.display().to_string())?;
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| path.display().to_string());
-        Ok(Self::from_events(&format!("script {name}"), events))
+        Ok(Self::from_script(&format!("script {name}"), script, health))
     }
 
+    /// A pad-only script.
     pub fn from_events(name: &str, events: Vec<TimedEvent>) -> Self {
+        let script = ParsedScript {
+            events,
+            tracker: TrackerScript::default(),
+        };
+        Self::from_script(name, script, HealthConfig::default())
+    }
+
+    pub fn from_script(name: &str, script: ParsedScript, health: HealthConfig) -> Self {
+        let ParsedScript { events, tracker } = script;
+        // pose_pub.py: the end line, else 1 s after the last event of any kind.
         let end_at = match events.iter().find(|e| e.event == ScriptEvent::End) {
             Some(e) => e.t,
-            None => events.last().map_or(0.0, |e| e.t) + LINGER_S,
+            None => {
+                let last = events.last().map_or(0.0, |e| e.t);
+                last.max(tracker.last_t().unwrap_or(0.0)) + LINGER_S
+            }
         };
+        let wrenches = tracker.wrenches().len();
+        let tracker = (!tracker.roles().is_empty()).then(|| TrackerPlayer::new(tracker, health));
         ScriptDevice {
             name: name.to_string(),
             events,
@@ -416,6 +471,8 @@ impl ScriptDevice {
             end_at,
             ended: false,
             faults: Vec::new(),
+            tracker,
+            wrenches,
         }
     }
 }
@@ -457,11 +514,15 @@ impl InputDevice for ScriptDevice {
             Link::Stalled => self.stalled_stamp,
             Link::Lost => None,
         };
+        let tracker = self.tracker.as_mut().map(|p| {
+            p.advance(now);
+            p.snapshot(now)
+        });
         InputSnapshot {
             pad: self.pad,
             stamp,
             actions,
-            tracker: None,
+            tracker,
         }
     }
 
@@ -471,10 +532,20 @@ impl InputDevice for ScriptDevice {
             Link::Stalled => (DeviceState::Idle, "stalled"),
             Link::Lost => (DeviceState::Lost, "disconnected"),
         };
+        let mut detail = format!("{what}, event {} of {}", self.next, self.events.len());
+        if let Some(p) = &self.tracker {
+            let n = p.script().roles().len();
+            let s = if n == 1 { "" } else { "s" };
+            detail += &format!(", {n} sensor{s} at {SENSOR_RATE_HZ} Hz");
+        }
+        if self.wrenches > 0 {
+            let s = if self.wrenches == 1 { "" } else { "s" };
+            detail += &format!(", {} wrench line{s} ignored", self.wrenches);
+        }
         DeviceStatus {
             name: self.name.clone(),
             state,
-            detail: format!("{what}, event {} of {}", self.next, self.events.len()),
+            detail,
         }
     }
 
@@ -670,5 +741,66 @@ mod tests {
         assert!(!d.ended());
         d.snapshot(0.12 + LINGER_S);
         assert!(d.ended());
+    }
+
+    #[test]
+    fn tracker_lines_play_at_120_hz_beside_the_pad_and_count_for_the_end() {
+        use crate::teleop::{SensorRole, SensorState};
+        // Per-sensor blocks out of time order (pose_pub accepts them); the pad keeps its order.
+        let text = r#"
+{"t":0.5,"press":"l1"}
+{"t":2.0,"sensor":"foot","p":[0.1,0.2,0.3]}
+{"t":0.0,"sensor":"right_index","p":[0.3,-0.2,1.1]}
+{"t":1.0,"sensor":"right_index","p":[0.4,-0.2,1.1]}
+{"t":0.6,"release":"l1"}
+{"t":1.5,"sensor":"right_index","lost":true}
+{"t":0.2,"wrench":"/follower_right/ft/wrench","force":[0,0,-6.5]}
+"#;
+        let s = parse_script_file(text, "s.jsonl").unwrap();
+        assert_eq!(s.events.len(), 2);
+        assert_eq!(
+            s.tracker.roles(),
+            vec![SensorRole::RightIndex, SensorRole::Foot]
+        );
+        let mut d = ScriptDevice::from_script("s", s, HealthConfig::default());
+        let snap = d.snapshot(0.5);
+        let tr = snap.tracker.unwrap();
+        let ri = tr.get(SensorRole::RightIndex).unwrap();
+        assert_eq!((ri.count, ri.state), (61, SensorState::Ok), "k = 0 ..= 60");
+        assert!((ri.p[0] - 0.35).abs() < 0.003, "{:?}", ri.p);
+        assert_eq!(
+            tr.get(SensorRole::Foot).unwrap().count,
+            61,
+            "held before its first keyframe"
+        );
+        assert!(tr.get(SensorRole::LeftIndex).is_none());
+        assert!(snap.pad.held(Button::L1));
+        assert_eq!(
+            d.status().detail,
+            "connected, event 1 of 2, 2 sensors at 120 Hz, 1 wrench line ignored"
+        );
+        d.snapshot(2.0 + LINGER_S - 0.02);
+        assert!(!d.ended(), "the last sensor line is at 2.0");
+        let snap = d.snapshot(2.0 + LINGER_S);
+        assert!(d.ended());
+        let tr = snap.tracker.unwrap();
+        assert_eq!(
+            tr.get(SensorRole::RightIndex).unwrap().state,
+            SensorState::Lost
+        );
+        assert_eq!(tr.get(SensorRole::Foot).unwrap().state, SensorState::Ok);
+        // A pad-only script has no tracker.
+        let mut d = ScriptDevice::from_events(
+            "s",
+            parse_script("{\"t\":0,\"press\":\"r1\"}", "s").unwrap(),
+        );
+        assert!(d.snapshot(0.0).tracker.is_none());
+        // A bad tracker line names file:line like any other.
+        let e =
+            err_of("{\"t\":0,\"press\":\"r1\"}\n\n{\"t\":0,\"sensor\":\"elbow\",\"p\":[0,0,0]}");
+        assert!(
+            e.starts_with("s.jsonl:3: unknown sensor \"elbow\" (sensors: left_index"),
+            "{e}"
+        );
     }
 }
