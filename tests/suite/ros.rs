@@ -1571,3 +1571,211 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
         assert_eq!(f["shape"][1], 160, "{key}: {f}");
     }
 }
+
+// ---------------------------------------------------------------- tracker scripts vs pose_pub.py
+
+impl Peer {
+    /// Waits (up to 30 s) for a peer that ends by itself (pose_pub at its script's end); its log.
+    fn wait_exit(mut self) -> Vec<serde_json::Value> {
+        let status = support::wait_until(
+            "the peer to exit",
+            Duration::from_secs(30),
+            Duration::from_millis(10),
+            || self.child.try_wait().unwrap(),
+        );
+        assert!(status.success(), "exit {status:?}");
+        read_log(&self.log)
+    }
+}
+
+/// One script, played by the real `pose_pub.py --noise 0` and by our headless playback, gives the same
+/// poses: keyframes (position and a slerp the short way round), a lost gap, a bit-identical freeze
+/// and a hemisphere flip. pose_pub samples at its loop time `now`, which its log does not hold: its
+/// loop iteration k (one line per sensor not lost, in sorted name order) ran at some `now` after the
+/// last record of iteration k − 1 and before the first record of iteration k, so each iteration
+/// must match our model (flags folded up to t, then the scripted pose, flipped or frozen) at one t
+/// of that window, within 1e-4.
+#[test]
+fn tracker_script_plays_like_pose_pub() {
+    use untether::input::script::sensors::{flip, TrackerPlayer, TrackerScript};
+    use untether::input::tracker::HealthConfig;
+    use untether::teleop::SensorRole;
+    if !inside_netns("tracker_script_plays_like_pose_pub") {
+        return;
+    }
+    let text = r#"
+# right_index moves and turns (45° about z, then on to 90° given as −q: slerp the short way), is lost
+# from 1.2 to 1.5 s; foot stands still, freezes at 0.3 s, moves from 0.6 s, thaws at 1.0 s, flips 1.2–1.5 s
+{"t":0.0,"sensor":"right_index","p":[0.30,-0.20,1.10],"q":[0,0,0,1]}
+{"t":1.0,"sensor":"right_index","p":[0.40,-0.10,1.00],"q":[0,0,0.3826834323650898,0.9238795325112867]}
+{"t":1.9,"sensor":"right_index","p":[0.35,-0.10,0.90],"q":[0,0,-0.7071067811865476,-0.7071067811865476]}
+{"t":1.2,"sensor":"right_index","lost":true}
+{"t":1.5,"sensor":"right_index","found":true}
+{"t":0.0,"sensor":"foot","p":[0.10,0.20,0.30],"q":[0.1,0.2,0.3,0.9273618495495703]}
+{"t":0.6,"sensor":"foot","p":[0.10,0.20,0.30],"q":[0.1,0.2,0.3,0.9273618495495703]}
+{"t":1.8,"sensor":"foot","p":[0.20,0.25,0.40],"q":[0,0,0,1]}
+{"t":0.3,"sensor":"foot","freeze":true}
+{"t":1.0,"sensor":"foot","freeze":false}
+{"t":1.2,"sensor":"foot","flip":true}
+{"t":1.5,"sensor":"foot","flip":false}
+{"t":2.0,"end":true}
+"#;
+    let path = log_path("tracker_script", 41).with_extension("script.jsonl");
+    write(&path, text);
+    let parsed = untether::input::script::parse_script_file(text, "s").unwrap();
+    let script: TrackerScript = parsed.tracker;
+    let (ri, foot) = (SensorRole::RightIndex, SensorRole::Foot);
+
+    // Our playback at 120 Hz, without noise.
+    let mut ours = TrackerPlayer::new(script.clone(), HealthConfig::default()).with_noise(0.0);
+    let mut our_samples = Vec::new();
+    while ours.next_t() < 2.0 {
+        our_samples.push(ours.next_sample());
+    }
+    let our_frozen: Vec<_> = our_samples
+        .iter()
+        .filter(|(t, _)| (0.3..1.0).contains(t))
+        .map(|(_, o)| o[foot.index()].unwrap())
+        .collect();
+    assert_eq!(our_frozen.len(), 84);
+    assert!(
+        our_frozen.iter().all(|f| *f == our_frozen[0]),
+        "bit-identical"
+    );
+    let our_gap: Vec<f64> = our_samples
+        .iter()
+        .filter(|(_, o)| o[ri.index()].is_none())
+        .map(|(t, _)| *t)
+        .collect();
+    assert_eq!(our_gap.len(), 36, "1.2 ≤ t < 1.5");
+    assert!(our_gap.iter().all(|t| (1.2..1.5).contains(t)));
+
+    // What a sensor publishes at t in our reading of the script (the frozen pose: ours).
+    let model = |role: SensorRole, t: f64| -> Option<([f64; 3], [f64; 4])> {
+        let f = script.flags_at(role, t);
+        if f.lost {
+            return None;
+        }
+        if f.frozen && role == foot {
+            return Some(our_frozen[0]);
+        }
+        let pose = script.sample(role, t)?;
+        Some(if f.flipped { flip(pose) } else { pose })
+    };
+
+    let peer = Peer::start(
+        &kit().join("pose_pub.py"),
+        "pose_pub",
+        41,
+        &[path.to_str().unwrap(), "--no-wait", "--noise", "0"],
+    );
+    let log = peer.wait_exit();
+    let start = log
+        .iter()
+        .find(|r| r["event"] == "start")
+        .and_then(|r| r["mono"].as_f64())
+        .expect("a start record");
+    // Iterations: each starts at a script event or a foot line (foot always publishes, first by name).
+    struct Iter {
+        lo: f64,
+        hi: f64,
+        lines: Vec<(SensorRole, [f64; 3], [f64; 4])>,
+    }
+    let mut iters: Vec<Iter> = Vec::new();
+    // The record before this one (its mono), and whether it was a script event.
+    let (mut last_mono, mut after_script) = (start, false);
+    for r in &log {
+        let Some(mono) = r["mono"].as_f64() else {
+            continue;
+        };
+        let t = mono - start;
+        let script_event = r["event"] == "script";
+        if (script_event || r["topic"] == "/tracker/foot/pose") && !after_script {
+            iters.push(Iter {
+                lo: last_mono - start,
+                hi: t,
+                lines: Vec::new(),
+            });
+        }
+        if let Some(topic) = r["topic"].as_str() {
+            let name = topic
+                .trim_start_matches("/tracker/")
+                .trim_end_matches("/pose");
+            let role = SensorRole::from_name(name).unwrap();
+            let it = iters.last_mut().expect("foot publishes first");
+            it.lines.push((
+                role,
+                floats(&r["p"]).try_into().unwrap(),
+                floats(&r["q"]).try_into().unwrap(),
+            ));
+        }
+        after_script = script_event;
+        last_mono = mono;
+    }
+    assert!(
+        iters.len() > 180,
+        "about 240 iterations in 2 s, got {}",
+        iters.len()
+    );
+
+    let matches = |it: &Iter, t: f64| -> bool {
+        [foot, ri].iter().all(|&role| {
+            let got = it.lines.iter().find(|l| l.0 == role);
+            match (model(role, t), got) {
+                (None, None) => true,
+                (Some((p, q)), Some((_, gp, gq))) => near(&p, gp, 1e-4) && near(&q, gq, 1e-4),
+                _ => false,
+            }
+        })
+    };
+    let (mut frozen_lines, mut flipped_lines, mut lost_iters) = (Vec::new(), 0, 0);
+    let mut widest = 0.0f64;
+    for it in &iters {
+        let n = 200;
+        let ok = (0..=n).any(|i| matches(it, it.lo + (it.hi - it.lo) * i as f64 / n as f64));
+        assert!(
+            ok,
+            "pose_pub at t in [{:.4}, {:.4}] published {:?}; ours: foot {:?}, right_index {:?}",
+            it.lo,
+            it.hi,
+            it.lines,
+            model(foot, it.hi),
+            model(ri, it.hi)
+        );
+        if !it.lines.iter().any(|l| l.0 == ri) {
+            lost_iters += 1;
+        }
+        for (role, p, q) in &it.lines {
+            let plain = script.sample(*role, it.hi).unwrap();
+            if *role == foot && it.lo > 0.31 && it.hi < 0.99 {
+                frozen_lines.push((*p, *q));
+                if it.lo > 0.7 {
+                    assert!(
+                        !near(&plain.0, p, 1e-3),
+                        "the foot moves on, the freeze holds"
+                    );
+                }
+            }
+            if *role == foot && it.lo > 1.21 && it.hi < 1.49 {
+                assert!(p[2] < -0.3, "z negated while flipped: {p:?}");
+                assert!((p[2] + plain.0[2]).abs() < 2e-3 && (q[0] + plain.1[0]).abs() < 2e-3);
+                flipped_lines += 1;
+            }
+            widest = widest.max(it.hi - it.lo);
+        }
+    }
+    // The freeze is bit-identical in pose_pub too (and equal to ours, checked above within 1e-4).
+    assert!(
+        frozen_lines.len() > 60,
+        "{} frozen lines",
+        frozen_lines.len()
+    );
+    assert!(frozen_lines.iter().all(|f| *f == frozen_lines[0]));
+    assert!(flipped_lines > 25, "{flipped_lines} flipped lines");
+    // The same lost gap: 0.3 s, 36 samples at 120 Hz (pose_pub's loop may lose a tick or two).
+    assert!(
+        (30..=37).contains(&lost_iters),
+        "{lost_iters} iterations without right_index"
+    );
+    let _ = std::fs::remove_file(&path);
+}
