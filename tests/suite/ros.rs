@@ -1777,5 +1777,11 @@ fn tracker_script_plays_like_pose_pub() {
         (30..=37).contains(&lost_iters),
         "{lost_iters} iterations without right_index"
     );
+    eprintln!(
+        "pose_pub: {} iterations (widest window {:.2} ms), {} frozen, {flipped_lines} flipped, {lost_iters} without right_index",
+        iters.len(),
+        widest * 1e3,
+        frozen_lines.len()
+    );
     let _ = std::fs::remove_file(&path);
 }
