@@ -18,13 +18,26 @@ pub(crate) struct Run {
 }
 
 pub(crate) fn run_script(script: &Script, extra: &[&str]) -> Run {
+    run_script_env(script, extra, &[])
+}
+
+/// The same with extra environment variables (e.g. `XDG_DATA_HOME` for the operator files).
+pub(crate) fn run_script_env(script: &Script, extra: &[&str], env: &[(&str, &Path)]) -> Run {
     let dir = tempfile::tempdir().unwrap();
     let script = script.write(&dir.path().join("s.jsonl"));
-    run_file(&script, &dir.path().join("t.jsonl"), extra)
+    run_file_env(&script, &dir.path().join("t.jsonl"), extra, env)
 }
 
 fn run_file(script: &Path, trace: &Path, extra: &[&str]) -> Run {
-    let out = untether_cmd()
+    run_file_env(script, trace, extra, &[])
+}
+
+fn run_file_env(script: &Path, trace: &Path, extra: &[&str], env: &[(&str, &Path)]) -> Run {
+    let mut cmd = untether_cmd();
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let out = cmd
         .args(["teleop", "--headless", "--script"])
         .arg(script)
         .arg("--trace")

@@ -459,3 +459,278 @@ fn in_pad_mode_the_trackers_drive_nothing_and_l1_selects() {
     assert_eq!(rig.st.commanded_q(), q0);
     assert!(s.tracker.is_none() && !s.arms[0].clutch);
 }
+
+/// The real binary, headless, with tracker lines in the script (pose_pub.py's format): the trace's
+/// `input`, per-arm `clutch` and `sensors.<role>` fields, and what the arm did.
+mod headless_runs {
+    use super::super::headless::{arm, at, q6, run_script, run_script_env, t_of, vec3, Run};
+    use crate::support::Script;
+    use serde_json::Value;
+
+    /// Keyframes of a hand pair at `p` (index +y, thumb −y of it, 6 cm apart, identity orientation).
+    fn hand(s: Script, side: &str, t: f64, p: [f64; 3]) -> Script {
+        let line = |role: &str, dy: f64| {
+            format!(
+                "{{\"t\":{t},\"sensor\":\"{side}_{role}\",\"p\":[{},{},{}],\"q\":[0,0,0,1]}}",
+                p[0],
+                p[1] + dy,
+                p[2]
+            )
+        };
+        s.raw(&line("index", 0.03)).raw(&line("thumb", -0.03))
+    }
+
+    fn target_at(r: &Run, t: f64) -> [f64; 3] {
+        vec3(&arm(&r.ticks[at(r, t)], "right")["target"])
+    }
+
+    fn delta(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+        [b[0] - a[0], b[1] - a[1], b[2] - a[2]]
+    }
+
+    fn near(d: [f64; 3], want: [f64; 3], tol: f64) -> bool {
+        (0..3).all(|i| (d[i] - want[i]).abs() <= tol)
+    }
+
+    fn state<'a>(tick: &'a Value, role: &str) -> &'a str {
+        tick["sensors"][role]["state"].as_str().unwrap_or("absent")
+    }
+
+    #[test]
+    fn a_hand_trace_moves_the_ee_under_the_clutch_freezes_on_release_and_reengages_without_a_jump()
+    {
+        let mut s = Script::new();
+        for (t, p) in [
+            (0.0, [0.30, -0.20, 1.10]),
+            (1.0, [0.30, -0.20, 1.10]),
+            (2.0, [0.38, -0.20, 1.07]), // engaged: +8 cm x, −3 cm z
+            (4.5, [0.38, -0.20, 1.07]),
+            (5.5, [0.38, -0.15, 1.07]), // released: +5 cm y
+            (6.5, [0.38, -0.15, 1.07]),
+            (7.5, [0.38, -0.15, 1.12]), // engaged again: +5 cm z
+        ] {
+            s = hand(s, "right", t, p);
+        }
+        let s = s
+            .press(0.5, "r1")
+            .release(4.0, "r1")
+            .press(6.0, "r1")
+            .end(9.0);
+        let r = run_script(&s, &["--input", "tracker"]);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        let t0 = r.ticks[at(&r, 0.2)].clone();
+        assert_eq!(t0["input"], "tracker");
+        assert_eq!(state(&t0, "right_index"), "ok");
+        assert_eq!(state(&t0, "right_thumb"), "ok");
+        assert_eq!(arm(&r.ticks[at(&r, 1.5)], "right")["clutch"], true);
+        assert_eq!(arm(&r.ticks[at(&r, 1.5)], "left")["clutch"], false);
+        let d = delta(target_at(&r, 0.9), target_at(&r, 3.9));
+        assert!(
+            near(d, [0.08, 0.0, -0.03], 0.003),
+            "engaged: target moved {d:?}"
+        );
+        let ee = |t: f64| vec3(&arm(&r.ticks[at(&r, t)], "right")["ee"]);
+        let d_ee = delta(ee(0.9), ee(3.9));
+        assert!(
+            near(d_ee, [0.08, 0.0, -0.03], 0.01),
+            "measured EE moved {d_ee:?}"
+        );
+        // Released from 4.0: the commanded joints stand still while the hand moves 5 cm.
+        let q_rel = q6(&arm(&r.ticks[at(&r, 4.02)], "right")["q"]);
+        for k in at(&r, 4.02)..at(&r, 5.98) {
+            assert_eq!(
+                q6(&arm(&r.ticks[k], "right")["q"]),
+                q_rel,
+                "moved while released at t = {}",
+                t_of(&r.ticks[k])
+            );
+            assert_eq!(arm(&r.ticks[k], "right")["clutch"], false);
+        }
+        // Re-engaged at 6.0 with the hand 5 cm away from where it was: no jump (only the noise).
+        let before = target_at(&r, 5.98);
+        for k in at(&r, 6.0)..at(&r, 6.48) {
+            let d = delta(before, vec3(&arm(&r.ticks[k], "right")["target"]));
+            assert!(near(d, [0.0; 3], 0.003), "jump on re-engage: {d:?}");
+        }
+        let d = delta(target_at(&r, 6.48), target_at(&r, 8.5));
+        assert!(near(d, [0.0, 0.0, 0.05], 0.003), "after re-engage {d:?}");
+    }
+
+    /// The first tick a fault shows in the trace, and the command holds from that tick on.
+    fn held_from_detection(r: &Run, role: &str, fault: &str, until: f64) -> f64 {
+        let k = r
+            .ticks
+            .iter()
+            .position(|t| state(t, role) == fault)
+            .unwrap_or_else(|| panic!("{role} never {fault}"));
+        let q = q6(&arm(&r.ticks[k - 1], "right")["q"]);
+        for tick in &r.ticks[k..at(r, until)] {
+            assert_eq!(
+                q6(&arm(tick, "right")["q"]),
+                q,
+                "{fault}: moved at t = {} (detected at {})",
+                t_of(tick),
+                t_of(&r.ticks[k])
+            );
+            assert_eq!(arm(tick, "right")["clutch"], false);
+        }
+        t_of(&r.ticks[k])
+    }
+
+    #[test]
+    fn frozen_flipped_lost_and_stale_sensors_hold_the_arm_from_the_tick_they_are_seen() {
+        for (fault, on, off, state_seen) in [
+            (
+                "freeze",
+                "{\"t\":2.0,\"sensor\":\"right_index\",\"freeze\":true}",
+                "{\"t\":3.0,\"sensor\":\"right_index\",\"freeze\":false}",
+                "frozen",
+            ),
+            (
+                "flip",
+                "{\"t\":2.0,\"sensor\":\"right_index\",\"flip\":true}",
+                "{\"t\":3.0,\"sensor\":\"right_index\",\"flip\":false}",
+                "flipped",
+            ),
+            (
+                "lost",
+                "{\"t\":2.0,\"sensor\":\"right_thumb\",\"lost\":true}",
+                "{\"t\":3.5,\"sensor\":\"right_thumb\",\"found\":true}",
+                "stale",
+            ),
+        ] {
+            // The hand keeps moving forward from 1 s to 6 s; the clutch is held from 0.5 s to 4.5 s.
+            let mut s = hand(Script::new(), "right", 0.0, [0.30, -0.2, 1.1]);
+            s = hand(s, "right", 1.0, [0.30, -0.2, 1.1]);
+            s = hand(s, "right", 6.0, [0.40, -0.2, 1.1]);
+            let s = s
+                .raw(on)
+                .raw(off)
+                .press(0.5, "r1")
+                .release(4.5, "r1")
+                .press(5.0, "r1")
+                .end(6.5);
+            let r = run_script(&s, &["--input", "tracker"]);
+            assert_eq!(r.code, Some(0), "{}", r.stderr);
+            let role = if fault == "lost" {
+                "right_thumb"
+            } else {
+                "right_index"
+            };
+            let seen = held_from_detection(&r, role, state_seen, 4.5);
+            assert!(seen < 2.0 + 0.2, "{fault}: seen at {seen}");
+            if fault == "lost" {
+                // …and it goes on to lost after 1 s without samples.
+                assert_eq!(state(&r.ticks[at(&r, 3.1)], role), "lost");
+            }
+            let said = r
+                .messages
+                .iter()
+                .any(|(_, m)| m.starts_with(&format!("RIGHT arm holding: {role} {state_seen}")));
+            assert!(said, "{fault}: {:?}", r.messages);
+            // Pressed again at 5.0 (the sensor is fine by then): it follows again, without a jump.
+            let before = target_at(&r, 4.98);
+            let d = delta(before, target_at(&r, 5.06));
+            assert!(near(d, [0.0; 3], 0.003), "{fault}: jump {d:?}");
+            assert!(
+                target_at(&r, 6.4)[0] > before[0] + 0.01,
+                "{fault}: follows again"
+            );
+        }
+    }
+
+    /// The calibration flow headless: a straight-arm sweep in two planes, accepted, saved for the
+    /// operator; a second session with `--mapping human` loads it and maps the hand onto the reach.
+    #[test]
+    fn a_calibration_is_saved_for_the_operator_and_used_by_the_next_session() {
+        let data = tempfile::tempdir().unwrap();
+        let env = [("XDG_DATA_HOME", data.path())];
+        let (c, radius) = ([0.0, -0.2, 1.4], 0.62);
+        let mut s = Script::new().raw("{\"t\":0.3,\"action\":\"calibrate\",\"arg\":\"right\"}");
+        let mut t = 0.0;
+        // Each plane from straight ahead: up to +0.8 rad, down to −0.8, back ahead (the arm stays on
+        // its sphere between the planes, as a straight arm does).
+        let path: Vec<f64> = (0..=20)
+            .map(|k| 0.04 * k as f64)
+            .chain((0..=40).map(|k| 0.8 - 0.04 * k as f64))
+            .chain((0..=20).map(|k| -0.8 + 0.04 * k as f64))
+            .collect();
+        for plane in 0..2 {
+            for &a in &path {
+                let u = if plane == 0 {
+                    [a.cos(), 0.0, a.sin()]
+                } else {
+                    [a.cos(), a.sin(), 0.0]
+                };
+                let p = [
+                    c[0] + radius * u[0],
+                    c[1] + radius * u[1],
+                    c[2] + radius * u[2],
+                ];
+                s = hand(s, "right", 0.5 + t, p);
+                t += 0.05;
+            }
+        }
+        let s = s
+            .raw(&format!(
+                "{{\"t\":{},\"action\":\"calibrate_accept\"}}",
+                0.6 + t
+            ))
+            .end(1.0 + t);
+        let r = run_script_env(&s, &["--input", "tracker", "--operator", "ada"], &env);
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        assert!(
+            r.messages
+                .iter()
+                .any(|(_, m)| m.starts_with("RIGHT arm calibrated")),
+            "{:?}",
+            r.messages
+        );
+        let file = data.path().join("untether/operators/ada.toml");
+        let saved: toml::Table = std::fs::read_to_string(&file)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()))
+            .parse()
+            .unwrap();
+        let right = saved["right"].as_table().unwrap();
+        let center: Vec<f64> = right["center"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_float().unwrap())
+            .collect();
+        let rad = right["radius"].as_float().unwrap();
+        assert!(
+            (0..3).all(|i| (center[i] - c[i]).abs() < 0.005) && (rad - radius).abs() < 0.005,
+            "{center:?} {rad}"
+        );
+        assert!(saved.get("left").is_none());
+
+        // Next session, human mapping: the hand at u = (0.5, 0, 0.1) → shoulder + 0.75·u.
+        let u = [0.5, 0.0, 0.1];
+        let p = [c[0] + radius * u[0], c[1], c[2] + radius * u[2]];
+        let s = hand(Script::new(), "right", 0.0, p)
+            .press(0.5, "r1")
+            .end(3.0);
+        let r = run_script_env(
+            &s,
+            &[
+                "--input",
+                "tracker",
+                "--mapping",
+                "human",
+                "--operator",
+                "ada",
+            ],
+            &env,
+        );
+        assert_eq!(r.code, Some(0), "{}", r.stderr);
+        let want = [0.375, 0.0, 0.12705 + 0.075];
+        let got = target_at(&r, 2.9);
+        assert!(near(got, want, 0.005), "{got:?} vs {want:?}");
+        assert!(
+            !r.messages.iter().any(|(_, m)| m.contains("not calibrated")),
+            "{:?}",
+            r.messages
+        );
+    }
+}
