@@ -670,9 +670,10 @@ fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // A second of the take on the wall clock (50 recorded ticks), then the hang-up.
+    // Two seconds of the take on the wall clock (100 recorded ticks), then the hang-up: a loaded machine
+    // may drop some frames (the recorder never holds up the loop), and 50 must remain.
     crate::support::wait_until(
-        "50 recorded ticks in the trace",
+        "100 recorded ticks in the trace",
         std::time::Duration::from_secs(60),
         std::time::Duration::from_millis(20),
         || {
@@ -682,7 +683,7 @@ fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
                 .filter_map(|l| serde_json::from_str::<Value>(l).ok())
                 .filter(|v| v["recording"] == Value::Bool(true))
                 .count();
-            (n >= 50).then_some(())
+            (n >= 100).then_some(())
         },
     );
     let group = -(child.id() as i32);
