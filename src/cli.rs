@@ -214,7 +214,7 @@ pub enum DatasetCommand {
 pub enum KinCommand {
     /// Forward kinematics: lines {"q":[6]} -> {"T":[[4x4]]}
     Fk(KinArgs),
-    /// Inverse kinematics: lines {"T":[[4x4]],"q0":[6],"solver":"newton"|"dls"} -> {"q":[6],"ok":b,"iterations":n}
+    /// Inverse kinematics: lines {"T":[[4x4]],"q0":[6],"solver":"newton"|"dls"|"g4"} -> {"q":[6],"ok":b,"iterations":n}
     Ik(KinArgs),
 }
 

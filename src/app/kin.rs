@@ -1,10 +1,13 @@
 //! `untether kin fk|ik`: kinematics over JSON lines, for tests, cross-checks and debugging.
 //! One output line per input line, in order; a bad line gets `{"error":"…"}` and the rest continue.
-//! For the default (newton) solver, `q` is the raw Newton result exactly as Modern Robotics returns it.
+//! For the default (newton) solver, `q` is the raw Newton result exactly as Modern Robotics returns it;
+//! "dls" and "g4" (G4's task-space solver, the defaults of `[ik.g4]`) home toward the arm's home pose.
 //! The I/O edge of `kinematics` (which stays pure math): stdin, stdout and the description file.
 
 use crate::cli::KinCommand;
-use crate::kinematics::{ikin_dls, ikin_space, ArmModel, DlsParams, IkTolerance};
+use crate::kinematics::{
+    ikin_dls, ikin_g4, ikin_space, ArmModel, DlsParams, G4Params, IkTolerance,
+};
 use nalgebra::{Matrix4, Vector6};
 use serde::Deserialize;
 use serde_json::json;
@@ -22,6 +25,7 @@ enum Solver {
     #[default]
     Newton,
     Dls,
+    G4,
 }
 
 #[derive(Deserialize)]
@@ -53,6 +57,7 @@ pub fn ik_line(
     line: &str,
     tol: &IkTolerance,
     dls: &DlsParams,
+    g4: &G4Params,
 ) -> serde_json::Value {
     match serde_json::from_str::<IkLine>(line) {
         Ok(l) => {
@@ -64,12 +69,13 @@ pub fn ik_line(
             let sol = match l.solver {
                 Solver::Newton => ikin_space(&arm.slist, &arm.m, &t, &q0, tol),
                 Solver::Dls => ikin_dls(&arm.slist, &arm.m, &t, &q0, tol, dls),
+                Solver::G4 => ikin_g4(&arm.slist, &arm.m, &t, &q0, tol, g4),
             };
             let q: Vec<f64> = sol.q.iter().copied().collect();
             json!({ "q": q, "ok": sol.ok, "iterations": sol.iterations })
         }
         Err(e) => json!({
-            "error": format!("expected {{\"T\":[[4x4]],\"q0\":[6],\"solver\":\"newton\"|\"dls\"}}: {e}")
+            "error": format!("expected {{\"T\":[[4x4]],\"q0\":[6],\"solver\":\"newton\"|\"dls\"|\"g4\"}}: {e}")
         }),
     }
 }
@@ -89,6 +95,10 @@ pub fn run(cmd: KinCommand) -> anyhow::Result<i32> {
         home: arm.poses.home,
         ..DlsParams::default()
     };
+    let g4 = G4Params {
+        home: arm.poses.home,
+        ..G4Params::default()
+    };
     let stdin = std::io::stdin();
     let mut out = BufWriter::with_capacity(1 << 16, std::io::stdout().lock());
     for line in stdin.lock().lines() {
@@ -96,7 +106,7 @@ pub fn run(cmd: KinCommand) -> anyhow::Result<i32> {
         let v = if is_fk {
             fk_line(&arm, &line)
         } else {
-            ik_line(&arm, &line, &tol, &dls)
+            ik_line(&arm, &line, &tol, &dls, &g4)
         };
         serde_json::to_writer(&mut out, &v)?;
         out.write_all(b"\n")?;
@@ -120,6 +130,7 @@ mod tests {
             "{\"T\":[[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,2]],\"q0\":[0,0,0,0,0,0]}",
             &tol,
             &DlsParams::default(),
+            &G4Params::default(),
         );
         assert!(e["error"].as_str().unwrap().contains("last row"));
     }
@@ -129,7 +140,35 @@ mod tests {
         let arm = ArmModel::vx300s();
         let t = fk_line(&arm, "{\"q\":[0.1,-0.5,0.6,0.1,0.3,-0.2]}");
         let line = format!("{{\"T\":{},\"q0\":[0,-0.4,0.5,0,0.2,0]}}", t["T"]);
-        let r = ik_line(&arm, &line, &IkTolerance::default(), &DlsParams::default());
+        let (tol, dls, g4) = (
+            IkTolerance::default(),
+            DlsParams::default(),
+            G4Params::default(),
+        );
+        let r = ik_line(&arm, &line, &tol, &dls, &g4);
         assert_eq!(r["ok"], true, "{r}");
+        // The same target through G4's solver: a pose within the tolerances (not necessarily the
+        // same joints).
+        let g4_line = line.replacen('}', ",\"solver\":\"g4\"}", 1);
+        let g = ik_line(&arm, &g4_line, &tol, &dls, &g4);
+        assert_eq!(g["ok"], true, "{g}");
+        let q: Vec<f64> = serde_json::from_value(g["q"].clone()).unwrap();
+        let e = crate::kinematics::ee_pose_error(
+            &arm.slist,
+            &arm.m,
+            &arm.fk(&Vector6::from_column_slice(&[
+                0.1, -0.5, 0.6, 0.1, 0.3, -0.2,
+            ])),
+            &Vector6::from_column_slice(&q),
+        );
+        assert!(e.fixed_rows::<3>(0).norm() <= tol.eomg && e.fixed_rows::<3>(3).norm() <= tol.ev);
+        let bad = ik_line(
+            &arm,
+            &line.replacen('}', ",\"solver\":\"g5\"}", 1),
+            &tol,
+            &dls,
+            &g4,
+        );
+        assert!(bad["error"].as_str().unwrap().contains("\"g4\""), "{bad}");
     }
 }

@@ -6,7 +6,9 @@ use super::config::{IkSolverKind, TeleopConfig, WorkspaceConfig};
 use super::types::{ArmStatus, IkStatus, Level, Message, Side};
 use crate::kinematics::body::arm_points;
 use crate::kinematics::lie::{axis_angle, interpolate, rot, trans};
-use crate::kinematics::{ikin_dls, ikin_space, manipulability, ArmModel, DlsParams, IkTolerance};
+use crate::kinematics::{
+    ikin_dls, ikin_g4, ikin_space, manipulability, ArmModel, DlsParams, IkTolerance,
+};
 use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
 
 /// What the sticks ask of one arm this tick (already deadzoned and scaled to m/s and rad/s).
@@ -727,6 +729,10 @@ impl ArmState {
                     ..DlsParams::default()
                 };
                 ikin_dls(&arm.slist, &arm.m, &self.target, &self.q_goal, tol, &p)
+            }
+            IkSolverKind::G4 => {
+                let p = cfg.ik.g4.params(arm.poses.home);
+                ikin_g4(&arm.slist, &arm.m, &self.target, &self.q_goal, tol, &p)
             }
         };
         let mut sol = solve(&tol);

@@ -4,6 +4,7 @@
 use crate::config::{self, ConfigError, TomlFile};
 use crate::kinematics::body::Mount;
 use crate::kinematics::sphere::SphereGates;
+use crate::kinematics::G4Params;
 use serde::{Deserialize, Serialize};
 
 pub const DEFAULT_TELEOP_TOML: &str = include_str!("../config/teleop.toml");
@@ -354,8 +355,13 @@ impl WorkspaceConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum IkSolverKind {
+    /// Modern Robotics' Newton–Raphson IKinSpace.
     Newton,
+    /// Damped least squares on the space twist with null-space homing.
     Dls,
+    /// G4's task-space regularised least squares over stacked tasks (EE position, EE orientation,
+    /// homing), `[ik.g4]`.
+    G4,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -368,6 +374,45 @@ pub struct IkConfig {
     /// A solution further than this (rad, any joint) from the seed is rejected as a branch jump.
     #[serde(default = "default_max_joint_jump")]
     pub max_joint_jump: f64,
+    /// The parameters of `solver = "g4"`.
+    #[serde(default)]
+    pub g4: IkG4Config,
+}
+
+/// `[ik.g4]`: G4's task precisions and joint regularisation (`kinematics::G4Params` without the home
+/// pose, which is the arm's own). Precisions in 1/m² (position) and 1/rad², all positive and finite.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IkG4Config {
+    pub position_precision: f64,
+    pub orientation_precision: f64,
+    pub homing_precision: f64,
+    pub joint_regularisation: [f64; 6],
+}
+
+impl Default for IkG4Config {
+    fn default() -> Self {
+        let p = G4Params::default();
+        IkG4Config {
+            position_precision: p.position_precision,
+            orientation_precision: p.orientation_precision,
+            homing_precision: p.homing_precision,
+            joint_regularisation: p.joint_regularisation,
+        }
+    }
+}
+
+impl IkG4Config {
+    /// The solver's parameters, homing toward `home` (the arm's home pose).
+    pub fn params(&self, home: [f64; 6]) -> G4Params {
+        G4Params {
+            position_precision: self.position_precision,
+            orientation_precision: self.orientation_precision,
+            homing_precision: self.homing_precision,
+            joint_regularisation: self.joint_regularisation,
+            home,
+        }
+    }
 }
 
 fn default_max_dt_s() -> f64 {
@@ -479,6 +524,13 @@ impl TeleopConfig {
         pos("ik.max_joint_jump", self.ik.max_joint_jump)?;
         if self.ik.max_iterations == 0 {
             return Err("ik.max_iterations = 0: must be at least 1".into());
+        }
+        let g4 = &self.ik.g4;
+        pos("ik.g4.position_precision", g4.position_precision)?;
+        pos("ik.g4.orientation_precision", g4.orientation_precision)?;
+        pos("ik.g4.homing_precision", g4.homing_precision)?;
+        for (i, w) in g4.joint_regularisation.iter().enumerate() {
+            pos(&format!("ik.g4.joint_regularisation[{i}]"), *w)?;
         }
         if !(self.fallback.factor > 0.0 && self.fallback.factor <= 1.0) {
             return Err(format!(
@@ -690,6 +742,55 @@ mod tests {
         assert!((c.workspace.z_floor(0.10) - 0.20).abs() < 1e-12);
         assert!((c.workspace.z_floor(0.65) + 0.05).abs() < 1e-12);
         assert!((c.workspace.z_floor(0.375) - (0.20 - 0.4545 * 0.275)).abs() < 1e-4);
+        // [ik.g4] is the solver's own default (kin uses that one).
+        assert_eq!(c.ik.g4, IkG4Config::default());
+        assert_eq!(c.ik.g4.params([0.5; 6]).home, [0.5; 6]);
+    }
+
+    #[test]
+    fn the_g4_solver_and_its_parameters_are_read_and_checked() {
+        let g4 = DEFAULT_TELEOP_TOML.replacen("solver = \"newton\"", "solver = \"g4\"", 1);
+        let c = TeleopConfig::from_toml(&g4, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.ik.solver, IkSolverKind::G4);
+        for (from, to, want) in [
+            (
+                "position_precision = 1.0e4",
+                "position_precision = 0.0",
+                "ik.g4.position_precision = 0: must be a positive number",
+            ),
+            (
+                "orientation_precision = 1.0e3",
+                "orientation_precision = -1.0",
+                "ik.g4.orientation_precision = -1: must be a positive number",
+            ),
+            (
+                "homing_precision = 1.0e-3",
+                "homing_precision = inf",
+                "ik.g4.homing_precision = inf: must be a positive number",
+            ),
+            (
+                "joint_regularisation = [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]",
+                "joint_regularisation = [1.0, 1.0, nan, 1.0, 1.0, 1.0]",
+                "ik.g4.joint_regularisation[2] = NaN: must be a positive number",
+            ),
+        ] {
+            assert!(DEFAULT_TELEOP_TOML.contains(from), "{from}");
+            let bad = DEFAULT_TELEOP_TOML.replacen(from, to, 1);
+            let e = TeleopConfig::from_toml(&bad, "t.toml")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{to}: {e}");
+        }
+        // A user file written before [ik.g4] existed still loads, with the defaults.
+        let start = DEFAULT_TELEOP_TOML.find("\n[ik.g4]").unwrap();
+        let end = DEFAULT_TELEOP_TOML.find("\n[fallback]").unwrap();
+        let old = format!(
+            "{}{}",
+            &DEFAULT_TELEOP_TOML[..start],
+            &DEFAULT_TELEOP_TOML[end..]
+        );
+        let c = TeleopConfig::from_toml(&old, "t.toml").unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(c.ik.g4, IkG4Config::default());
     }
 
     #[test]

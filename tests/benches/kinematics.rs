@@ -68,6 +68,87 @@ fn bench(c: &mut Criterion) {
             }
         })
     });
+    // The three solvers per call on the same targets and seeds (cycling through the small-noise
+    // cases; DLS and G4 with their defaults, homing toward the arm's home pose).
+    let dls = kin::DlsParams {
+        home: arm.poses.home,
+        ..kin::DlsParams::default()
+    };
+    let g4 = kin::G4Params {
+        home: arm.poses.home,
+        ..kin::G4Params::default()
+    };
+    let mut k = 0;
+    let mut next = || {
+        k = (k + 1) % ik.len();
+        &ik[k]
+    };
+    c.bench_function("ik_per_call/newton", |b| {
+        b.iter(|| {
+            let (t, q0) = next();
+            black_box(kin::ikin_space(
+                &arm.slist,
+                &arm.m,
+                black_box(t),
+                black_box(q0),
+                &tol,
+            ))
+        })
+    });
+    c.bench_function("ik_per_call/dls", |b| {
+        b.iter(|| {
+            let (t, q0) = next();
+            black_box(kin::ikin_dls(
+                &arm.slist,
+                &arm.m,
+                black_box(t),
+                black_box(q0),
+                &tol,
+                &dls,
+            ))
+        })
+    });
+    c.bench_function("ik_per_call/g4", |b| {
+        b.iter(|| {
+            let (t, q0) = next();
+            black_box(kin::ikin_g4(
+                &arm.slist,
+                &arm.m,
+                black_box(t),
+                black_box(q0),
+                &tol,
+                &g4,
+            ))
+        })
+    });
+    // What each one costs per call in updates (criterion times one call; this says how many updates
+    // that call made on average over the same cases).
+    for (name, iters) in [
+        (
+            "newton",
+            ik.iter()
+                .map(|(t, q0)| kin::ikin_space(&arm.slist, &arm.m, t, q0, &tol).iterations)
+                .sum::<usize>(),
+        ),
+        (
+            "dls",
+            ik.iter()
+                .map(|(t, q0)| kin::ikin_dls(&arm.slist, &arm.m, t, q0, &tol, &dls).iterations)
+                .sum(),
+        ),
+        (
+            "g4",
+            ik.iter()
+                .map(|(t, q0)| kin::ikin_g4(&arm.slist, &arm.m, t, q0, &tol, &g4).iterations)
+                .sum(),
+        ),
+    ] {
+        println!(
+            "ik_per_call/{name}: {:.2} updates per call on {} cases",
+            iters as f64 / ik.len() as f64,
+            ik.len()
+        );
+    }
     let j = arm.jacobian(&fk_q[0]);
     c.bench_function("condition_number", |b| {
         b.iter(|| black_box(kin::manipulability(black_box(&j))))

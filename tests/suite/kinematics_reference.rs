@@ -196,6 +196,68 @@ fn dls_solver_converges_on_small_noise_cases() {
     );
 }
 
+/// Rotation angle and position distance of FK(q) from `target` (trace formula, independent of the
+/// solvers' own error measures).
+fn pose_distance(arm: &ArmModel, q: &Vector6<f64>, target: &Matrix4<f64>) -> (f64, f64) {
+    let t = arm.fk(q);
+    let r = t.fixed_view::<3, 3>(0, 0).transpose() * target.fixed_view::<3, 3>(0, 0);
+    let angle = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+    (
+        angle,
+        (t.fixed_view::<3, 1>(0, 3) - target.fixed_view::<3, 1>(0, 3)).norm(),
+    )
+}
+
+/// G4's task-space solver reaches the poses the library's Newton reaches (the same poses within the
+/// tolerances, not necessarily the same joints), from the same seeds, and fails where it fails.
+#[test]
+fn g4_reaches_the_poses_the_library_reaches() {
+    let r = reference();
+    let arm = ArmModel::vx300s();
+    let tol = IkTolerance::default();
+    let p = kin::G4Params {
+        home: arm.poses.home,
+        ..kin::G4Params::default()
+    };
+    let mut tally = std::collections::BTreeMap::<String, (usize, usize)>::new();
+    for c in r["ik_cases"].as_array().unwrap() {
+        let t = m4(&c["T_target"]);
+        let sol = kin::ikin_g4(&arm.slist, &arm.m, &t, &v6(&c["thetalist0"]), &tol, &p);
+        let id = c["id"].as_str().unwrap();
+        let noise = c["noise"].as_str().unwrap().to_string();
+        if noise == "unreachable" {
+            assert!(!sol.ok, "{id}: unreachable, yet g4 reported success");
+            continue;
+        }
+        if sol.ok {
+            let (w, v) = pose_distance(&arm, &sol.q, &t);
+            assert!(
+                w <= tol.eomg + 1e-12 && v <= tol.ev + 1e-12,
+                "{id}: reported success {w} rad, {v} m off"
+            );
+        }
+        if c["success"] == true {
+            let e = tally.entry(noise).or_default();
+            e.0 += 1;
+            e.1 += usize::from(sol.ok);
+        }
+    }
+    // Measured: small 99 of 99, zero 2 of 2, large (σ 0.8 rad seeds) 19 of 24: G4's bounded updates
+    // need more than 20 of them from far seeds, where Newton's full steps get there.
+    let (n, ok) = tally["small"];
+    assert!(
+        ok * 100 >= n * 98,
+        "small noise: g4 reached {ok} of the library's {n}"
+    );
+    let (n, ok) = tally["large"];
+    assert!(
+        ok * 4 >= n * 3,
+        "large noise: g4 reached {ok} of the library's {n}"
+    );
+    let (n, ok) = tally["zero"];
+    assert_eq!(ok, n, "theta0 = q_true");
+}
+
 #[test]
 fn unreachable_targets_fail() {
     let r = reference();
@@ -285,8 +347,16 @@ fn kin_cli_ik_returns_the_raw_newton_result() {
     }
     input += "{\"T\":[[1,0,0,0.3],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]],\"q0\":[0,0,0,0,0,0],\"solver\":\"dls\"}\n";
     input += "{\"T\":[[1,0,0,0.3]],\"q0\":[0,0,0,0,0,0]}\n";
+    let g4_case = cases
+        .iter()
+        .find(|c| c["noise"] == "small" && c["success"] == true)
+        .unwrap();
+    input += &format!(
+        "{{\"T\":{},\"q0\":{},\"solver\":\"g4\"}}\n",
+        g4_case["T_target"], g4_case["thetalist0"]
+    );
     let out = run_kin("ik", &input);
-    assert_eq!(out.len(), cases.len() + 2);
+    assert_eq!(out.len(), cases.len() + 3);
     for (c, o) in cases.iter().zip(&out) {
         assert_eq!(o["ok"], c["success"], "{}", c["id"]);
         assert_eq!(o["iterations"], c["iterations"], "{}", c["id"]);
@@ -305,4 +375,12 @@ fn kin_cli_ik_returns_the_raw_newton_result() {
         .as_str()
         .unwrap()
         .contains("T"));
+    let g4 = &out[cases.len() + 2];
+    assert_eq!(g4["ok"], true, "{g4}");
+    let (w, v) = pose_distance(
+        &ArmModel::vx300s(),
+        &v6(&g4["q"]),
+        &m4(&g4_case["T_target"]),
+    );
+    assert!(w <= 0.01 && v <= 0.001, "g4 line: {w} rad, {v} m off");
 }

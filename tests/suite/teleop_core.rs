@@ -865,6 +865,94 @@ fn dls_solver_option_tracks_too() {
     assert!(roll.abs() > 0.05, "the roll stick did nothing: {roll}");
 }
 
+#[test]
+fn g4_solver_moves_the_ee_like_newton_and_never_leaves_the_limits() {
+    let mut cfg = TeleopConfig::default();
+    cfg.ik.solver = untether::teleop::config::IkSolverKind::G4;
+    let arm = ArmModel::vx300s();
+    let cap = cfg.max_joint_speed * cfg.dt() + 1e-12;
+    let mut g4 = Op::with_cfg(cfg.clone(), HOME, HOME);
+    let mut newton = Op::home();
+    // (left x, left y, right x, right y), R2 held, ticks. The fourth segment drives both arms forward
+    // and up into the edge of their reach (IK failures, fallback), the last one back out.
+    let script: [([f64; 4], bool, usize); 5] = [
+        ([0.0, 1.0, 0.5, 0.0], false, 60),
+        ([0.7, 0.0, 0.0, -0.8], false, 60),
+        ([0.5, 0.6, 0.0, 0.0], true, 40),
+        ([0.0, 1.0, 0.0, 1.0], false, 300),
+        ([0.0, -1.0, 0.0, -1.0], false, 150),
+    ];
+    let mut prev = [HOME, HOME];
+    let (mut worst_ee, mut g4_failed) = (0.0f64, 0);
+    for (k, (axes, r2, ticks)) in script.iter().enumerate() {
+        // The sticks go neutral for three ticks while R2 changes (no mode latch), then deflect.
+        for op in [&mut g4, &mut newton] {
+            op.pad.axes = [0.0; 4];
+            if *r2 {
+                op.press(Button::R2);
+            } else {
+                op.release(Button::R2);
+            }
+        }
+        for i in 0..*ticks {
+            if i == 3 {
+                g4.pad.axes = *axes;
+                newton.pad.axes = *axes;
+            }
+            let (c, s) = g4.tick();
+            let (_, sn) = newton.tick();
+            for a in 0..2 {
+                let q = Vector6::from_column_slice(&c.arms[a].q);
+                assert!(
+                    arm.limits.within_buffered(&q),
+                    "segment {k} tick {i}: {q:?}"
+                );
+                assert!(
+                    max_dev(&c.arms[a].q, &prev[a]) <= cap,
+                    "segment {k} tick {i}"
+                );
+                if s.arms[a].ik != IkStatus::Ok {
+                    g4_failed += 1;
+                }
+            }
+            prev = [c.arms[0].q, c.arms[1].q];
+            if k < 3 && i >= 3 {
+                // Inside the reach both solvers track every tick and command the same EE pose
+                // within the IK tolerances.
+                for a in 0..2 {
+                    assert_eq!(
+                        (s.arms[a].ik, sn.arms[a].ik),
+                        (IkStatus::Ok, IkStatus::Ok),
+                        "segment {k} tick {i}"
+                    );
+                    assert_eq!(s.arms[a].target, sn.arms[a].target);
+                    let d =
+                        (Vector3::from(s.arms[a].ee_cmd) - Vector3::from(sn.arms[a].ee_cmd)).norm();
+                    worst_ee = worst_ee.max(d);
+                    let (rg, rn) = (
+                        arm.fk(&Vector6::from_column_slice(&s.arms[a].q)),
+                        arm.fk(&Vector6::from_column_slice(&sn.arms[a].q)),
+                    );
+                    let r = rg.fixed_view::<3, 3>(0, 0).transpose() * rn.fixed_view::<3, 3>(0, 0);
+                    let angle = ((r.trace() - 1.0) / 2.0).clamp(-1.0, 1.0).acos();
+                    assert!(
+                        angle < 2.0 * cfg.ik.eomg,
+                        "segment {k} tick {i}: {angle} rad"
+                    );
+                }
+            }
+        }
+    }
+    // Measured: 32 µm at worst.
+    assert!(worst_ee < 0.2 * cfg.ik.ev, "EE {worst_ee} m apart");
+    assert!(g4_failed > 0, "the reach segment never reached the edge");
+    // Back inside, g4 tracks again.
+    let (_, s) = g4.tick();
+    assert_eq!(s.arms[0].ik, IkStatus::Ok);
+    let d = (Vector3::from(s.arms[0].ee_cmd) - Vector3::from(s.arms[0].target)).norm();
+    assert!(d < 2e-3, "EE {d} m from the target");
+}
+
 // ---------------------------------------------------------------- properties
 
 /// How the simulated arm answers its command during a segment.
@@ -1045,12 +1133,16 @@ proptest! {
         ql in start_pose(),
         qr in start_pose(),
         segs in proptest::collection::vec(segment(), 60..90),
-        dls in proptest::bool::weighted(0.25),
+        solver in 0..8u8,
     ) {
+        use untether::teleop::config::IkSolverKind;
         let mut cfg = TeleopConfig::default();
-        if dls {
-            cfg.ik.solver = untether::teleop::config::IkSolverKind::Dls;
-        }
+        // A quarter of the sessions on DLS, a quarter on G4, the rest on Newton.
+        cfg.ik.solver = match solver {
+            0 | 1 => IkSolverKind::Dls,
+            2 | 3 => IkSolverKind::G4,
+            _ => IkSolverKind::Newton,
+        };
         prop_assume!(inside_box(&cfg, &ql) && inside_box(&cfg, &qr));
         let arm = ArmModel::vx300s();
         let mut st = TeleopState::new(cfg.clone(), arm.clone(), [ql, qr], [1.0, 1.0], 0.0).unwrap();
