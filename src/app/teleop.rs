@@ -5,6 +5,7 @@
 use super::operator;
 use crate::cli::{InputKind, MappingKind, RobotKind, TeleopArgs};
 use crate::input::script::ScriptDevice;
+use crate::input::tracker::HealthConfig;
 use crate::input::InputDevice;
 use crate::keymap::pad::PadRemap;
 use crate::kinematics::ArmModel;
@@ -228,12 +229,13 @@ fn recorder_for(
 
 /// `--robot ros2`: the ROS config (`--ros-config FILE`, else the embedded defaults), then connect,
 /// counting down on stderr until both arms report joint states. Also the `/joy` device when the
-/// config enables it.
+/// config enables it, and with `tracker` the ROS tracker device on the same node.
 pub fn connect_ros2(
     args: &TeleopArgs,
     arm: &ArmModel,
     remap: Option<PadRemap>,
-) -> anyhow::Result<(crate::robot::ros2::Ros2Robot, Option<Box<dyn InputDevice>>)> {
+    tracker: Option<HealthConfig>,
+) -> anyhow::Result<(crate::robot::ros2::Ros2Robot, Vec<Box<dyn InputDevice>>)> {
     use crate::robot::ros2::{stderr_countdown, Ros2Robot, RosConfig};
     let cfg = RosConfig::load_or_default(args.ros_config.as_deref())?;
     eprintln!(
@@ -243,11 +245,23 @@ pub fn connect_ros2(
             .as_ref()
             .map_or("embedded ros.toml".to_string(), |p| p.display().to_string())
     );
-    let robot = Ros2Robot::connect(cfg, arm.limits.clone(), &mut stderr_countdown)?;
-    let joy = robot
-        .joy_device()
-        .map(|j| Box::new(j.with_remap(remap)) as Box<dyn InputDevice>);
-    Ok((robot, joy))
+    let robot =
+        Ros2Robot::connect_with_tracker(cfg, arm.limits.clone(), tracker, &mut stderr_countdown)?;
+    let mut devices: Vec<Box<dyn InputDevice>> = Vec::new();
+    if let Some(j) = robot.joy_device() {
+        devices.push(Box::new(j.with_remap(remap)));
+    }
+    if let Some(t) = robot.tracker_device() {
+        devices.push(Box::new(t));
+    }
+    Ok((robot, devices))
+}
+
+/// The ROS 2 tracker source's health thresholds when this session reads its sensors from ROS 2
+/// PoseStamped topics: `--input tracker` and no sensor lines in the script (today: no script sensor
+/// lines exist, so always with `--input tracker`).
+fn ros_tracker(args: &TeleopArgs, cfg: &TeleopConfig) -> Option<HealthConfig> {
+    (args.input == InputKind::Tracker).then(|| HealthConfig::from_config(&cfg.tracker))
 }
 
 /// The ROS cameras as the recorder needs them (name, width, height), from their first frames. When
@@ -399,6 +413,15 @@ impl Session {
                     (Some(_), true) => CameraMode::Thread { hz: cfg.rate_hz },
                     (Some(_), false) => CameraMode::OnDemand,
                 };
+                // A tracker against the simulated robot: the poses on a ROS 2 node of their own.
+                let mut devices: Vec<Box<dyn InputDevice>> = Vec::new();
+                if let Some(health) = ros_tracker(args, cfg) {
+                    let ros =
+                        crate::robot::ros2::RosConfig::load_or_default(args.ros_config.as_deref())?;
+                    devices.push(Box::new(crate::robot::ros2::tracker::TrackerDevice::start(
+                        &ros, health,
+                    )?));
+                }
                 Ok(Session {
                     // The sim's arms stand where the config's [mounts] put them (contacts, cameras).
                     robot: Box::new(SimRobot::with_params(
@@ -407,11 +430,11 @@ impl Session {
                         SimParams::from_config(cfg),
                     )),
                     recorder,
-                    devices: Vec::new(),
+                    devices,
                 })
             }
             RobotKind::Ros2 => {
-                let (mut robot, joy) = connect_ros2(args, arm, remap)?;
+                let (mut robot, devices) = connect_ros2(args, arm, remap, ros_tracker(args, cfg))?;
                 let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
                 // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
                 let recorder =
@@ -419,7 +442,7 @@ impl Session {
                 Ok(Session {
                     robot: Box::new(robot),
                     recorder,
-                    devices: joy.into_iter().collect(),
+                    devices,
                 })
             }
         }

@@ -13,10 +13,12 @@ pub mod config;
 pub mod joy;
 pub mod msgs;
 mod node;
+pub mod tracker;
 
 pub use config::RosConfig;
 pub use node::NodeError;
 
+use crate::input::tracker::HealthConfig;
 use crate::kinematics::JointLimits;
 use crate::robot::{ArmReading, CameraFrame, Robot, RobotError, RobotState, StreamHealth};
 use crate::teleop::{ArmCommand, Level, Message, Side};
@@ -106,7 +108,20 @@ impl Ros2Robot {
         limits: JointLimits,
         progress: &mut dyn FnMut(&StartupProgress),
     ) -> Result<Ros2Robot, RobotError> {
-        let shared = Arc::new(Shared::new(&cfg));
+        Self::connect_with_tracker(cfg, limits, None, progress)
+    }
+
+    /// `connect`, and with `tracker` (`--input tracker`) the `[tracker]` pose topics subscribed on
+    /// the same node, for `tracker_device()`.
+    pub fn connect_with_tracker(
+        cfg: RosConfig,
+        limits: JointLimits,
+        tracker: Option<HealthConfig>,
+        progress: &mut dyn FnMut(&StartupProgress),
+    ) -> Result<Ros2Robot, RobotError> {
+        let mut shared = Shared::new(&cfg);
+        shared.tracker = tracker.map(|h| Arc::new(node::Feed::new(&cfg, h)));
+        let shared = Arc::new(shared);
         let (wake_tx, wake_rx) = smol::channel::bounded(1);
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let thread = {
@@ -277,6 +292,11 @@ impl Ros2Robot {
     pub fn measured_pose(&self) -> [Option<([f64; 6], f64)>; 2] {
         let inbox = self.shared.inbox();
         [0, 1].map(|a| inbox.arms[a].map(|s| (s.q, s.gripper)))
+    }
+
+    /// The tracker input device fed by this robot's node (when connected with a tracker).
+    pub fn tracker_device(&self) -> Option<tracker::TrackerDevice> {
+        self.shared.tracker.clone().map(tracker::TrackerDevice::new)
     }
 
     /// The `/joy` input device fed by this robot's node (when `joy.enabled`).

@@ -1571,3 +1571,353 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
         assert_eq!(f["shape"][1], 160, "{key}: {f}");
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// The tracker source: geometry_msgs/PoseStamped per sensor role from the kit's pose_pub.py.
+
+use untether::input::tracker::HealthConfig;
+use untether::input::InputDevice;
+use untether::robot::ros2::tracker::TrackerDevice;
+use untether::teleop::{SensorRole, SensorState, TrackerSnapshot};
+
+const HANDS: [SensorRole; 4] = [
+    SensorRole::LeftIndex,
+    SensorRole::LeftThumb,
+    SensorRole::RightIndex,
+    SensorRole::RightThumb,
+];
+
+impl Peer {
+    /// `pose_pub.py SCRIPT` with `extra` options (it starts once our subscription matched).
+    fn pose_pub(domain: u16, script: &std::path::Path, extra: &[&str]) -> Peer {
+        let mut args = vec![script.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        Peer::start(&kit().join("pose_pub.py"), "pose", domain, &args)
+    }
+    /// Waits (up to 30 s) for a peer that ends by itself; asserts exit 0 and returns its log.
+    fn finish(mut self) -> Vec<serde_json::Value> {
+        let status = support::wait_until(
+            "the peer to exit",
+            Duration::from_secs(30),
+            Duration::from_millis(20),
+            || self.child.try_wait().unwrap(),
+        );
+        assert!(status.success(), "{status}");
+        read_log(&self.log)
+    }
+}
+
+/// One snapshot poll: our wall clock, then per role (state, count, p, receipt wall time).
+struct Poll {
+    wall: f64,
+    sensors: Vec<(SensorRole, SensorState, u64, [f64; 3], f64, f64)>,
+}
+
+fn poll(dev: &mut TrackerDevice) -> Poll {
+    let snap: TrackerSnapshot = dev.snapshot(0.0).tracker.expect("a tracker snapshot");
+    let wall = wall();
+    let sensors = HANDS
+        .iter()
+        .map(|&r| {
+            let x = snap.get(r).expect("configured role");
+            (r, x.state, x.count, x.p, wall - x.age, x.rate_hz)
+        })
+        .collect();
+    Poll { wall, sensors }
+}
+
+fn topic_of(role: SensorRole) -> String {
+    format!("/tracker/{}/pose", role.name())
+}
+
+/// pose_pub's published positions per topic: exact p (bits) -> publish wall time.
+fn published(log: &[serde_json::Value]) -> std::collections::HashMap<(String, [u64; 3]), f64> {
+    log.iter()
+        .filter(|r| r.get("p").is_some())
+        .map(|r| {
+            let p = floats(&r["p"]);
+            let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
+            (
+                (r["topic"].as_str().unwrap().to_string(), key),
+                r["wall"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// The wall time of pose_pub's script event for `role` of `kind` (lost, found, freeze, flip) and `on`.
+fn event_wall(log: &[serde_json::Value], role: SensorRole, kind: &str, on: bool) -> f64 {
+    log.iter()
+        .find(|r| {
+            r["event"] == "script"
+                && r["action"]["kind"] == kind
+                && r["action"]["sensor"] == role.name()
+                && r["action"]["on"] == on
+        })
+        .unwrap_or_else(|| panic!("no {kind} {on} event for {}", role.name()))["wall"]
+        .as_f64()
+        .unwrap()
+}
+
+fn quantile_of(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// pose_pub plays four hand sensors at 120 Hz (best effort, the default): every role arrives at
+/// ≈ 120 Hz with exactly the published positions; a lost sensor is stale within 150 ms (+ one poll)
+/// of its last message and lost after 1 s, then ok again when found; a frozen one is frozen, a
+/// flipped one flipped. Also measures publish → receipt latency.
+#[test]
+fn tracker_poses_arrive_with_rate_values_and_health() {
+    if !inside_netns("tracker_poses_arrive_with_rate_values_and_health") {
+        return;
+    }
+    let domain = 41;
+    let script = log_path("pose_script", domain);
+    write(
+        &script,
+        r#"{"t":0.0,"sensor":"left_index","p":[0.30,0.20,1.00],"q":[0,0,0,1]}
+{"t":0.0,"sensor":"left_thumb","p":[0.32,0.22,0.98],"q":[0,0,0,1]}
+{"t":0.0,"sensor":"right_index","p":[0.3,-0.2,1.1],"q":[0,0,0,1]}
+{"t":0.0,"sensor":"right_thumb","p":[0.32,-0.22,1.08],"q":[0,0,0,1]}
+{"t":7.5,"sensor":"right_index","p":[0.4,-0.1,1.0],"q":[0,0,0.3826834,0.9238795]}
+{"t":2.0,"sensor":"right_index","lost":true}
+{"t":3.5,"sensor":"right_index","found":true}
+{"t":4.0,"sensor":"left_index","freeze":true}
+{"t":5.0,"sensor":"left_index","freeze":false}
+{"t":5.5,"sensor":"left_thumb","flip":true}
+{"t":6.5,"sensor":"left_thumb","flip":false}
+{"t":7.5,"end":true}
+"#,
+    );
+    let mut dev = TrackerDevice::start(&config(domain), HealthConfig::default())
+        .expect("start the tracker node");
+    let mut pubr = Peer::pose_pub(domain, &script, &[]);
+    let mut polls = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(40);
+    // Poll about every millisecond until pose_pub has played its script and exited.
+    while Instant::now() < deadline && pubr.child.try_wait().unwrap().is_none() {
+        polls.push(poll(&mut dev));
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let log = pubr.finish();
+    let start = log.iter().find(|r| r["event"] == "start").unwrap()["wall"]
+        .as_f64()
+        .unwrap();
+    let pubs = published(&log);
+    let last = polls.last().unwrap();
+    eprintln!("{}", dev.status().detail);
+
+    // Every role seen, and (nearly) every message: loopback best effort drops next to nothing.
+    for (i, &r) in HANDS.iter().enumerate() {
+        let sent = records(&log, &topic_of(r)).count() as u64;
+        let got = last.sensors[i].2;
+        eprintln!("{}: received {got} of {sent}", r.name());
+        assert!(
+            got > 0 && got * 100 >= sent * 95,
+            "{}: {got} of {sent}",
+            r.name()
+        );
+    }
+
+    // Rate ≈ 120 Hz (±15 %) in steady state (1.2 .. 1.9 s into the script, every role publishing).
+    for (i, &r) in HANDS.iter().enumerate() {
+        let mut rates: Vec<f64> = polls
+            .iter()
+            .filter(|p| p.wall > start + 1.2 && p.wall < start + 1.9)
+            .map(|p| p.sensors[i].5)
+            .collect();
+        assert!(!rates.is_empty());
+        let median = quantile_of(&mut rates, 0.5);
+        assert!((median - 120.0).abs() <= 18.0, "{}: {median} Hz", r.name());
+    }
+
+    // Every position we saw is one pose_pub published on that role's topic, bit for bit; and the
+    // delivery latency (publish wall → receipt wall) of each distinct sample seen.
+    let mut latencies = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for p in &polls {
+        for &(r, _, count, pos, receipt, _) in &p.sensors {
+            if count == 0 || !seen.insert((r, count)) {
+                continue;
+            }
+            let key = (topic_of(r), pos.map(f64::to_bits));
+            let sent = pubs
+                .get(&key)
+                .unwrap_or_else(|| panic!("{}: {pos:?} was never published", r.name()));
+            latencies.push(receipt - sent);
+        }
+    }
+    let n = latencies.len();
+    let median = quantile_of(&mut latencies, 0.5);
+    let p99 = quantile_of(&mut latencies, 0.99);
+    let worst = latencies.last().copied().unwrap();
+    eprintln!(
+        "tracker latency publish -> receipt over {n} samples: min {:.3} ms, median {:.3} ms, p99 {:.3} ms, worst {:.3} ms",
+        latencies[0] * 1e3,
+        median * 1e3,
+        p99 * 1e3,
+        worst * 1e3
+    );
+    assert!(n > 1000, "{n} samples matched");
+    assert!(median < 0.01, "median latency {median} s");
+
+    // States of one role over time: (poll wall, state).
+    let states = |r: SensorRole| -> Vec<(f64, SensorState)> {
+        let i = HANDS.iter().position(|&h| h == r).unwrap();
+        polls.iter().map(|p| (p.wall, p.sensors[i].1)).collect()
+    };
+    // The first poll after `from` in state `s`, and the poll before it.
+    let first = |v: &[(f64, SensorState)], from: f64, s: SensorState| -> (f64, f64) {
+        let k = v
+            .iter()
+            .position(|&(w, st)| w > from && st == s)
+            .unwrap_or_else(|| panic!("never {s:?} after {from}"));
+        (v[k].0, v[k.saturating_sub(1)].0)
+    };
+
+    // Lost: stale within 150 ms of the last message (+ one poll), lost after 1 s, ok when found.
+    let ri = states(SensorRole::RightIndex);
+    let lost_at = event_wall(&log, SensorRole::RightIndex, "lost", true);
+    let last_msg = records(&log, &topic_of(SensorRole::RightIndex))
+        .map(|r| r["wall"].as_f64().unwrap())
+        .filter(|&w| w < lost_at)
+        .fold(f64::MIN, f64::max);
+    let (stale, before) = first(&ri, lost_at, SensorState::Stale);
+    let poll_gap = stale - before;
+    eprintln!(
+        "right_index: stale {:.1} ms after its last message (poll gap {:.1} ms)",
+        (stale - last_msg) * 1e3,
+        poll_gap * 1e3
+    );
+    assert!(stale - last_msg >= 0.150, "stale too early");
+    assert!(
+        stale - last_msg <= 0.150 + poll_gap + 0.005,
+        "stale {} s after the last message",
+        stale - last_msg
+    );
+    let (lost, before) = first(&ri, lost_at, SensorState::Lost);
+    assert!(lost - last_msg >= 1.0, "lost too early");
+    assert!(lost - last_msg <= 1.0 + (lost - before) + 0.005);
+    assert!(
+        ri.iter()
+            .filter(|&&(w, _)| w > stale && w < lost)
+            .all(|&(_, s)| s == SensorState::Stale),
+        "stale until lost"
+    );
+    let found = event_wall(&log, SensorRole::RightIndex, "found", true);
+    first(&ri, found, SensorState::Ok);
+
+    // Freeze: bit-identical samples → frozen within 12 samples (+ slack), ok after.
+    let li = states(SensorRole::LeftIndex);
+    let freeze = event_wall(&log, SensorRole::LeftIndex, "freeze", true);
+    let (frozen, _) = first(&li, freeze, SensorState::Frozen);
+    assert!(frozen - freeze < 0.3, "frozen after {} s", frozen - freeze);
+    assert!(li
+        .iter()
+        .filter(|&&(w, _)| w < freeze)
+        .all(|&(_, s)| s != SensorState::Frozen));
+    first(
+        &li,
+        event_wall(&log, SensorRole::LeftIndex, "freeze", false),
+        SensorState::Ok,
+    );
+
+    // Flip: the hemisphere flip is flipped at once, and ok after the flip back.
+    let lt = states(SensorRole::LeftThumb);
+    let flip = event_wall(&log, SensorRole::LeftThumb, "flip", true);
+    let (flipped, _) = first(&lt, flip, SensorState::Flipped);
+    assert!(flipped - flip < 0.1, "flipped after {} s", flipped - flip);
+    assert!(lt
+        .iter()
+        .filter(|&&(w, _)| w < flip)
+        .all(|&(_, s)| s != SensorState::Flipped));
+    first(
+        &lt,
+        event_wall(&log, SensorRole::LeftThumb, "flip", false),
+        SensorState::Ok,
+    );
+
+    // The other right-hand sensor stays ok meanwhile (the faults are per sensor).
+    let rt = states(SensorRole::RightThumb);
+    let window: Vec<_> = rt
+        .iter()
+        .filter(|&&(w, _)| w > start + 1.0 && w < lost_at + 3.0)
+        .collect();
+    let ok = window
+        .iter()
+        .filter(|&&&(_, s)| s == SensorState::Ok)
+        .count();
+    assert!(
+        ok * 100 >= window.len() * 98,
+        "right_thumb ok in {ok} of {} polls",
+        window.len()
+    );
+}
+
+/// With `--robot ros2` the tracker rides on the robot's node: a reliable-QoS publisher
+/// (`pose_pub --qos reliable`) is matched by our best-effort reader and every role arrives with the
+/// published values.
+#[test]
+fn tracker_on_the_robot_node_receives_a_reliable_publisher() {
+    if !inside_netns("tracker_on_the_robot_node_receives_a_reliable_publisher") {
+        return;
+    }
+    let domain = 42;
+    let fake = Peer::fake(domain, &["--cameras", "none"]);
+    let robot = Ros2Robot::connect_with_tracker(
+        config_no_cameras(domain),
+        limits(),
+        Some(HealthConfig::default()),
+        &mut |p| eprintln!("{}", p.line()),
+    )
+    .expect("connect to fake_aloha");
+    let mut dev = robot.tracker_device().expect("a tracker device");
+    let script = log_path("pose_script", domain);
+    write(
+        &script,
+        r#"{"t":0.0,"sensor":"left_index","p":[0.30,0.20,1.00]}
+{"t":0.0,"sensor":"left_thumb","p":[0.32,0.22,0.98]}
+{"t":0.0,"sensor":"right_index","p":[0.3,-0.2,1.1]}
+{"t":0.0,"sensor":"right_thumb","p":[0.32,-0.22,1.08]}
+{"t":1.5,"end":true}
+"#,
+    );
+    let mut pubr = Peer::pose_pub(domain, &script, &["--qos", "reliable"]);
+    let mut polls = Vec::new();
+    support::wait_until(
+        "pose_pub to play its script",
+        Duration::from_secs(30),
+        Duration::from_millis(2),
+        || {
+            polls.push(poll(&mut dev));
+            pubr.child.try_wait().unwrap().map(|_| ())
+        },
+    );
+    let log = pubr.finish();
+    let pubs = published(&log);
+    assert!(log
+        .iter()
+        .any(|r| r["event"] == "start" && r["subscribers"].as_u64().unwrap_or(0) > 0));
+    for (i, &r) in HANDS.iter().enumerate() {
+        let sent = records(&log, &topic_of(r)).count() as u64;
+        let got = polls.last().unwrap().sensors[i].2;
+        eprintln!(
+            "{}: received {got} of {sent} (reliable publisher)",
+            r.name()
+        );
+        assert!(got * 100 >= sent * 90, "{}: {got} of {sent}", r.name());
+        assert!(polls.iter().any(|p| p.sensors[i].1 == SensorState::Ok));
+        for p in &polls {
+            let (_, _, count, pos, ..) = p.sensors[i];
+            if count > 0 {
+                assert!(pubs.contains_key(&(topic_of(r), pos.map(f64::to_bits))));
+            }
+        }
+    }
+    let st = dev.status();
+    assert!(st.detail.starts_with("trackers "), "{st:?}");
+    drop(robot);
+    fake.stop();
+}

@@ -2,7 +2,9 @@
 //! (defaults embedded from `src/config/ros.toml`). Loading and validation only; no DDS here.
 
 use crate::config::{self, ConfigError, TomlFile};
+use crate::teleop::SensorRole;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
 
 pub const DEFAULT_ROS_TOML: &str = include_str!("../../config/ros.toml");
@@ -23,6 +25,9 @@ pub struct RosConfig {
     pub base: BaseTopics,
     pub cameras: CamerasConfig,
     pub joy: JoyConfig,
+    /// Absent in ros.toml files written before the tracker source: the shipped defaults.
+    #[serde(default)]
+    pub tracker: TrackerTopics,
     pub qos: QosConfig,
 }
 
@@ -87,6 +92,93 @@ pub struct JoyConfig {
     pub trigger_threshold: f64,
 }
 
+/// `[tracker]`: one `geometry_msgs/PoseStamped` topic per sensor role (`--input tracker`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackerTopics {
+    /// A role's topic is `<prefix>/<role>/pose` unless `topics` names another.
+    pub prefix: String,
+    /// `SensorRole` names (`left_index`, `foot`, ...).
+    pub roles: Vec<String>,
+    /// Per-role topic overrides, e.g. `{ foot = "/vrpn/Foot/pose" }`.
+    #[serde(default)]
+    pub topics: BTreeMap<String, String>,
+}
+
+impl Default for TrackerTopics {
+    fn default() -> Self {
+        RosConfig::default().tracker
+    }
+}
+
+impl TrackerTopics {
+    /// Each configured role with its topic, in the order of `roles` (names not valid as roles are
+    /// skipped: `RosConfig::validate` refuses them first).
+    pub fn role_topics(&self) -> Vec<(SensorRole, String)> {
+        self.roles
+            .iter()
+            .filter_map(|name| {
+                let role = SensorRole::from_name(name)?;
+                let topic = match self.topics.get(name) {
+                    Some(t) => t.clone(),
+                    None => format!("{}/{name}/pose", self.prefix.trim_end_matches('/')),
+                };
+                Some((role, topic))
+            })
+            .collect()
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        // A trailing '/' is allowed ("/g4/" reads "/g4/<role>/pose").
+        topic_name("tracker.prefix", self.prefix.trim_end_matches('/')).map_err(|e| {
+            e.replace(
+                &format!("{:?}", self.prefix.trim_end_matches('/')),
+                &format!("{:?}", self.prefix),
+            )
+        })?;
+        if self.roles.is_empty() {
+            return Err(format!(
+                "tracker.roles is empty: name at least one sensor role ({})",
+                SensorRole::names()
+            ));
+        }
+        for (i, name) in self.roles.iter().enumerate() {
+            if SensorRole::from_name(name).is_none() {
+                return Err(format!(
+                    "tracker.roles[{i}] = {name:?}: not a sensor role; use one of {}",
+                    SensorRole::names()
+                ));
+            }
+            if self.roles[..i].contains(name) {
+                return Err(format!(
+                    "tracker.roles[{i}] = {name:?}: listed twice; each role has one sensor"
+                ));
+            }
+        }
+        for (name, topic) in &self.topics {
+            if !self.roles.contains(name) {
+                return Err(format!(
+                    "tracker.topics.{name} = {topic:?}: {name:?} is not in tracker.roles ({}); add \
+                     it there or remove the override",
+                    self.roles.join(", ")
+                ));
+            }
+            topic_name(&format!("tracker.topics.{name}"), topic)?;
+        }
+        let all = self.role_topics();
+        for (i, (role, topic)) in all.iter().enumerate() {
+            if let Some((other, _)) = all[..i].iter().find(|(_, t)| t == topic) {
+                return Err(format!(
+                    "tracker: roles {} and {} both read {topic:?}; give each role its own topic",
+                    other.name(),
+                    role.name()
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Reliability {
@@ -110,6 +202,13 @@ pub struct QosConfig {
     pub odom: StreamQos,
     pub cameras: StreamQos,
     pub joy: StreamQos,
+    /// Absent in ros.toml files written before the tracker source: best effort, keep last 5.
+    #[serde(default = "tracker_qos")]
+    pub tracker: StreamQos,
+}
+
+fn tracker_qos() -> StreamQos {
+    RosConfig::default().qos.tracker
 }
 
 impl Default for RosConfig {
@@ -287,6 +386,7 @@ impl RosConfig {
                 self.joy.trigger_threshold
             ));
         }
+        self.tracker.validate()?;
         for (key, q) in [
             ("qos.commands", self.qos.commands),
             ("qos.cmd_vel", self.qos.cmd_vel),
@@ -294,6 +394,7 @@ impl RosConfig {
             ("qos.odom", self.qos.odom),
             ("qos.cameras", self.qos.cameras),
             ("qos.joy", self.qos.joy),
+            ("qos.tracker", self.qos.tracker),
         ] {
             if q.depth == 0 || q.depth > 10_000 {
                 return Err(format!("{key}.depth = {}: must be 1..=10000", q.depth));
@@ -518,5 +619,106 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c.joy.trigger_threshold, -0.5);
+    }
+
+    #[test]
+    fn tracker_topics_default_to_prefix_role_pose_with_overrides() {
+        let c = RosConfig::default();
+        let t: Vec<(SensorRole, String)> = c.tracker.role_topics();
+        assert_eq!(
+            t,
+            vec![
+                (
+                    SensorRole::LeftIndex,
+                    "/tracker/left_index/pose".to_string()
+                ),
+                (
+                    SensorRole::LeftThumb,
+                    "/tracker/left_thumb/pose".to_string()
+                ),
+                (
+                    SensorRole::RightIndex,
+                    "/tracker/right_index/pose".to_string()
+                ),
+                (
+                    SensorRole::RightThumb,
+                    "/tracker/right_thumb/pose".to_string()
+                ),
+            ]
+        );
+        assert_eq!(c.qos.tracker.reliability, Reliability::BestEffort);
+        let c = RosConfig::from_toml(
+            &DEFAULT_ROS_TOML
+                .replace(
+                    "roles = [\"left_index\", \"left_thumb\", \"right_index\", \"right_thumb\"]",
+                    "roles = [\"right_index\", \"foot\"]",
+                )
+                .replace("topics = {}", "topics = { foot = \"/vrpn/Foot/pose\" }")
+                .replace("prefix = \"/tracker\"", "prefix = \"/g4/\""),
+            "my.toml",
+        )
+        .unwrap();
+        assert_eq!(
+            c.tracker.role_topics(),
+            vec![
+                (SensorRole::RightIndex, "/g4/right_index/pose".to_string()),
+                (SensorRole::Foot, "/vrpn/Foot/pose".to_string()),
+            ]
+        );
+    }
+
+    #[test]
+    fn a_ros_toml_without_the_tracker_sections_still_loads() {
+        let start = DEFAULT_ROS_TOML.find("[tracker]").unwrap();
+        let end = DEFAULT_ROS_TOML.find("# QoS per stream.").unwrap();
+        let old = DEFAULT_ROS_TOML[..start].to_string() + &DEFAULT_ROS_TOML[end..];
+        let old = &old[..old.find("\n# Best effort, keep last 5").unwrap()];
+        assert!(!old.contains("tracker"), "{old}");
+        let c = RosConfig::from_toml(old, "old.toml").unwrap();
+        assert_eq!(c.tracker, RosConfig::default().tracker);
+        assert_eq!(c.qos.tracker, RosConfig::default().qos.tracker);
+    }
+
+    #[test]
+    fn bad_tracker_roles_and_topics_are_refused_naming_file_and_value() {
+        let roles = "roles = [\"left_index\", \"left_thumb\", \"right_index\", \"right_thumb\"]";
+        for (old, new, want) in [
+            (
+                roles,
+                "roles = [\"left_index\", \"right_pinky\"]",
+                "tracker.roles[1] = \"right_pinky\": not a sensor role; use one of left_index",
+            ),
+            (
+                roles,
+                "roles = [\"foot\", \"foot\"]",
+                "tracker.roles[1] = \"foot\": listed twice",
+            ),
+            (roles, "roles = []", "tracker.roles is empty"),
+            (
+                "topics = {}",
+                "topics = { chest = \"/vrpn/Chest/pose\" }",
+                "tracker.topics.chest = \"/vrpn/Chest/pose\": \"chest\" is not in tracker.roles",
+            ),
+            (
+                "topics = {}",
+                "topics = { left_index = \"vrpn/Foot\" }",
+                "tracker.topics.left_index = \"vrpn/Foot\": topic names must be absolute",
+            ),
+            (
+                "topics = {}",
+                "topics = { left_thumb = \"/tracker/left_index/pose\" }",
+                "roles left_index and left_thumb both read \"/tracker/left_index/pose\"",
+            ),
+            (
+                "prefix = \"/tracker\"",
+                "prefix = \"tracker\"",
+                "tracker.prefix = \"tracker\": topic names must be absolute",
+            ),
+        ] {
+            let e = error_with(old, new);
+            assert!(e.contains("my.toml") && e.contains(want), "{new}: {e}");
+        }
+        let e = error_with(roles, "roles = [\"foot\"]\ncolour = 1");
+        assert!(e.contains("colour"), "{e}");
     }
 }

@@ -71,6 +71,13 @@ pub struct Pose {
     pub orientation: Quaternion,
 }
 
+/// geometry_msgs/PoseStamped (a tracker sensor's pose: vrpn_mocap, a Polhemus bridge, a VR bridge).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PoseStamped {
+    pub header: Header,
+    pub pose: Pose,
+}
+
 /// float64[36] as 6x6: serde derives arrays only up to 32; the CDR bytes are identical.
 pub type Covariance = [[f64; 6]; 6];
 

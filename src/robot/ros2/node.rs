@@ -7,13 +7,17 @@
 
 use super::config::{Reliability, RosConfig, StreamQos};
 use super::msgs::{
-    self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, Odometry, Twist,
+    self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, Odometry, PoseStamped,
+    Twist,
 };
+use crate::input::tracker::{HealthConfig, TrackerBank};
 use crate::robot::{ArmReading, BaseState, CameraFrame};
+use crate::teleop::{SensorRole, TrackerSnapshot};
 use futures::StreamExt;
 use ros2_client::qos::{History, Reliability as DdsReliability, WhenFull};
 use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+    Subscription,
 };
 use std::collections::VecDeque;
 use std::future::Future;
@@ -195,6 +199,8 @@ pub(crate) struct Shared {
     pub inbox: Mutex<Inbox>,
     pub outbox: Mutex<VecDeque<Outgoing>>,
     pub joy_stream: Option<usize>,
+    /// The tracker's poses, when `--input tracker` subscribes them on this node.
+    pub tracker: Option<Arc<Feed>>,
 }
 
 impl Shared {
@@ -224,6 +230,7 @@ impl Shared {
             }),
             outbox: Mutex::new(VecDeque::new()),
             joy_stream,
+            tracker: None,
         }
     }
 
@@ -388,6 +395,10 @@ fn run_inner(
     } else {
         None
     };
+    let tracker_subs = match &shared.tracker {
+        Some(feed) => subscribe_poses(&mut node, feed, q.tracker)?,
+        None => Vec::new(),
+    };
     let spinner = node.spinner().map_err(|e| start_err(format!("{e:?}")))?;
     let _ = ready.send(Ok(()));
 
@@ -443,6 +454,10 @@ fn run_inner(
         })));
     }
 
+    if let Some(feed) = &shared.tracker {
+        tasks.extend(pose_tasks(&tracker_subs, feed));
+    }
+
     let publisher = async {
         // Ends when the robot drops its sender; what was queued before that is still published.
         loop {
@@ -486,6 +501,163 @@ fn run_inner(
     };
     let subscriptions = futures::future::join_all(tasks);
     smol::block_on(futures::future::select(Box::pin(publisher), subscriptions));
+    Ok(())
+}
+
+/// What the DDS side writes and the device reads. Times are s since `epoch` (monotonic).
+pub(crate) struct Feed {
+    epoch: Instant,
+    bank: Mutex<TrackerBank>,
+    /// Each role with its topic, in `[tracker] roles` order.
+    pub topics: Vec<(SensorRole, String)>,
+    /// Set when a node of our own stops (error text, or "" for a normal stop).
+    stopped: Mutex<Option<String>>,
+}
+
+impl Feed {
+    pub(crate) fn new(cfg: &RosConfig, health: HealthConfig) -> Feed {
+        let topics = cfg.tracker.role_topics();
+        let roles: Vec<SensorRole> = topics.iter().map(|(r, _)| *r).collect();
+        Feed {
+            epoch: Instant::now(),
+            bank: Mutex::new(TrackerBank::new(&roles, health)),
+            topics,
+            stopped: Mutex::new(None),
+        }
+    }
+
+    fn elapsed(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
+
+    /// A poisoned lock only means a panic elsewhere while holding it; the plain data is still usable.
+    pub fn bank(&self) -> MutexGuard<'_, TrackerBank> {
+        self.bank.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// One message for `role`, dated on receipt. Malformed poses are counted by the bank, not used.
+    pub(crate) fn on_pose(&self, role: SensorRole, msg: &PoseStamped) {
+        let (p, o) = (msg.pose.position, msg.pose.orientation);
+        let t = self.elapsed();
+        self.bank()
+            .push(role, t, [p.x, p.y, p.z], [o.x, o.y, o.z, o.w]);
+    }
+
+    /// What stopped a node of the tracker's own (None: running, or on the robot's node).
+    pub fn stopped(&self) -> Option<String> {
+        self.stopped
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
+    }
+
+    /// The bank as of now (on the feed's clock: only ages and rates leave it, so no mapping).
+    pub fn snapshot(&self) -> TrackerSnapshot {
+        let t = self.elapsed();
+        self.bank().snapshot(t)
+    }
+}
+
+pub(crate) type PoseSubs = Vec<(SensorRole, Subscription<PoseStamped>)>;
+
+/// Creates one subscription per configured role on `node`.
+pub(crate) fn subscribe_poses(
+    node: &mut Node,
+    feed: &Feed,
+    q: StreamQos,
+) -> Result<PoseSubs, NodeError> {
+    let mut subs = Vec::new();
+    for (role, t) in &feed.topics {
+        let err = |e: String| NodeError::Topic {
+            topic: t.clone(),
+            message: e,
+        };
+        let name = Name::parse(t).map_err(|e| err(format!("{e:?}")))?;
+        let topic = node
+            .create_topic(
+                &name,
+                MessageTypeName::new("geometry_msgs", "PoseStamped"),
+                &qos(q),
+            )
+            .map_err(|e| err(format!("{e:?}")))?;
+        let sub = node
+            .create_subscription::<PoseStamped>(&topic, None)
+            .map_err(|e| err(format!("{e:?}")))?;
+        subs.push((*role, sub));
+    }
+    Ok(subs)
+}
+
+/// One task per subscription: every sample into the bank.
+pub(crate) fn pose_tasks<'a>(subs: &'a PoseSubs, feed: &Arc<Feed>) -> Vec<Task<'a>> {
+    subs.iter()
+        .map(|(role, sub)| {
+            let (role, feed) = (*role, feed.clone());
+            Box::pin(sub.async_stream().for_each(move |r| {
+                if let Ok((msg, _)) = r {
+                    feed.on_pose(role, &msg);
+                }
+                async {}
+            })) as Task<'a>
+        })
+        .collect()
+}
+
+/// The tracker's own node (no robot: `--robot sim`) until `stop`'s sender is dropped; `ready` gets
+/// Ok once the subscriptions exist, or the error that prevented them.
+pub(crate) fn run_tracker(
+    cfg: &RosConfig,
+    feed: &Arc<Feed>,
+    stop: smol::channel::Receiver<()>,
+    ready: std::sync::mpsc::Sender<Result<(), NodeError>>,
+) {
+    let text = match run_own_tracker(cfg, feed, stop, &ready) {
+        Ok(()) => String::new(),
+        Err(e) => {
+            let t = e.to_string();
+            let _ = ready.send(Err(e));
+            t
+        }
+    };
+    *feed.stopped.lock().unwrap_or_else(|e| e.into_inner()) = Some(text);
+}
+
+fn run_own_tracker(
+    cfg: &RosConfig,
+    feed: &Arc<Feed>,
+    stop: smol::channel::Receiver<()>,
+    ready: &std::sync::mpsc::Sender<Result<(), NodeError>>,
+) -> Result<(), NodeError> {
+    let domain = cfg.domain_id;
+    let start_err = |message: String| NodeError::Start { domain, message };
+    let context = Context::with_options(ContextOptions::new().domain_id(domain))
+        .map_err(|e| start_err(format!("{e:?}")))?;
+    let name = format!("{}_tracker", cfg.node_name);
+    let node_name = NodeName::new(&cfg.node_namespace, &name)
+        .map_err(|e| start_err(format!("node name {name:?}: {e:?}")))?;
+    let mut node = context
+        .new_node(
+            node_name,
+            NodeOptions::new()
+                .enable_rosout(false)
+                .start_parameter_services(false),
+        )
+        .map_err(|e| start_err(format!("{e:?}")))?;
+    let subs = subscribe_poses(&mut node, feed, cfg.qos.tracker)?;
+    let spinner = node.spinner().map_err(|e| start_err(format!("{e:?}")))?;
+    let _ = ready.send(Ok(()));
+    let mut all = pose_tasks(&subs, feed);
+    all.push(Box::pin(async move {
+        let _ = spinner.spin().await;
+    }));
+    let stopped = Box::pin(async move {
+        // Ends when the device drops its sender.
+        let _ = stop.recv().await;
+    });
+    smol::block_on(futures::future::select(
+        stopped,
+        futures::future::join_all(all),
+    ));
     Ok(())
 }
 
