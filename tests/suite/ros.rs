@@ -1630,19 +1630,21 @@ fn topic_of(role: SensorRole) -> String {
     format!("/tracker/{}/pose", role.name())
 }
 
-/// pose_pub's published positions per topic: exact p (bits) -> publish wall time.
-fn published(log: &[serde_json::Value]) -> std::collections::HashMap<(String, [u64; 3]), f64> {
-    log.iter()
-        .filter(|r| r.get("p").is_some())
-        .map(|r| {
-            let p = floats(&r["p"]);
-            let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
-            (
-                (r["topic"].as_str().unwrap().to_string(), key),
-                r["wall"].as_f64().unwrap(),
-            )
-        })
-        .collect()
+/// pose_pub's published positions per topic: exact p (bits) -> (publish wall time, how many times
+/// it was published: a frozen sensor repeats one pose, whose publish time is then ambiguous).
+type Published = std::collections::HashMap<(String, [u64; 3]), (f64, u32)>;
+
+fn published(log: &[serde_json::Value]) -> Published {
+    let mut out = Published::new();
+    for r in log.iter().filter(|r| r.get("p").is_some()) {
+        let p = floats(&r["p"]);
+        let key = [p[0].to_bits(), p[1].to_bits(), p[2].to_bits()];
+        let e = out
+            .entry((r["topic"].as_str().unwrap().to_string(), key))
+            .or_insert((r["wall"].as_f64().unwrap(), 0));
+        e.1 += 1;
+    }
+    out
 }
 
 /// The wall time of pose_pub's script event for `role` of `kind` (lost, found, freeze, flip) and `on`.
@@ -1743,10 +1745,12 @@ fn tracker_poses_arrive_with_rate_values_and_health() {
                 continue;
             }
             let key = (topic_of(r), pos.map(f64::to_bits));
-            let sent = pubs
+            let &(sent, times) = pubs
                 .get(&key)
                 .unwrap_or_else(|| panic!("{}: {pos:?} was never published", r.name()));
-            latencies.push(receipt - sent);
+            if times == 1 {
+                latencies.push(receipt - sent);
+            }
         }
     }
     let n = latencies.len();
