@@ -2,11 +2,11 @@
 //! sensor role (`[tracker]` in ros.toml), as vrpn_mocap or a Polhemus / VR bridge publishes them. Read
 //! best effort, keep last (a best-effort reader matches reliable and best-effort publishers alike).
 //!
-//! Every sample is pushed, on the DDS thread, into one shared [`TrackerBank`] with its receipt time
-//! (the health checks need every sample: a frozen run is counted sample by sample); the lock is held
-//! for one push. The control loop's [`TrackerDevice::snapshot`] takes the same lock once per tick for
-//! the bank's snapshot and never waits on the network. Like `/joy`, the header stamp is not trusted:
-//! ages are receipt ages, so a dead publisher goes stale and then lost by itself.
+//! Every sample is pushed, on the DDS thread (`node::Feed`), into one shared `TrackerBank`
+//! (`crate::input::tracker`) with its receipt time: the health checks need every sample (a frozen
+//! run is counted sample by sample). The lock is held for one push; the control loop's
+//! `snapshot` takes it once per tick and never waits on the network. Like `/joy`, the header stamp
+//! is not trusted: ages are receipt ages, so a dead publisher goes stale and then lost by itself.
 //!
 //! The subscriptions live either on the ROS 2 robot's node (`Ros2Robot::tracker_device`, for
 //! `--robot ros2`) or on a node of their own ([`TrackerDevice::start`], e.g. a VR source against
