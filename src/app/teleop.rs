@@ -258,10 +258,10 @@ pub fn connect_ros2(
 }
 
 /// The ROS 2 tracker source's health thresholds when this session reads its sensors from ROS 2
-/// PoseStamped topics: `--input tracker` and no sensor lines in the script (today: no script sensor
-/// lines exist, so always with `--input tracker`).
-fn ros_tracker(args: &TeleopArgs, cfg: &TeleopConfig) -> Option<HealthConfig> {
-    (args.input == InputKind::Tracker).then(|| HealthConfig::from_config(&cfg.tracker))
+/// PoseStamped topics: `--input tracker` and no sensor lines in the script.
+fn ros_tracker(args: &TeleopArgs, cfg: &TeleopConfig, mode: SessionMode) -> Option<HealthConfig> {
+    (args.input == InputKind::Tracker && !mode.script_trackers)
+        .then(|| HealthConfig::from_config(&cfg.tracker))
 }
 
 /// The ROS cameras as the recorder needs them (name, width, height), from their first frames. When
@@ -309,7 +309,13 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let mode = SessionMode {
         default_dir: false,
         realtime,
+        script_trackers: device.has_tracker(),
     };
+    if device.has_tracker() && args.input != InputKind::Tracker {
+        eprintln!(
+            "untether: the script has tracker sensor lines, which drive nothing without --input tracker"
+        );
+    }
     let mut tracker = tracker_setup(&args, &cfg)?;
     let session = Session::build(&args, &cfg, &arm, remap, mode)?;
     let mut parts = RuntimeParts::new(session.robot, cfg, arm);
@@ -378,12 +384,15 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
 struct SessionMode {
     default_dir: bool,
     realtime: bool,
+    /// The script plays the tracker sensors (no ROS 2 tracker source then).
+    script_trackers: bool,
 }
 
 impl SessionMode {
     const CONSOLE: SessionMode = SessionMode {
         default_dir: true,
         realtime: true,
+        script_trackers: false,
     };
 }
 
@@ -416,7 +425,7 @@ impl Session {
                 };
                 // A tracker against the simulated robot: the poses on a ROS 2 node of their own.
                 let mut devices: Vec<Box<dyn InputDevice>> = Vec::new();
-                if let Some(health) = ros_tracker(args, cfg) {
+                if let Some(health) = ros_tracker(args, cfg, mode) {
                     let ros =
                         crate::robot::ros2::RosConfig::load_or_default(args.ros_config.as_deref())?;
                     devices.push(Box::new(crate::robot::ros2::tracker::TrackerDevice::start(
@@ -435,7 +444,8 @@ impl Session {
                 })
             }
             RobotKind::Ros2 => {
-                let (mut robot, devices) = connect_ros2(args, arm, remap, ros_tracker(args, cfg))?;
+                let (mut robot, devices) =
+                    connect_ros2(args, arm, remap, ros_tracker(args, cfg, mode))?;
                 let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
                 // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
                 let recorder =

@@ -440,6 +440,11 @@ impl ScriptDevice {
         Ok(Self::from_script(&format!("script {name}"), script, health))
     }
 
+    /// The script plays tracker sensors (it has sensor lines).
+    pub fn has_tracker(&self) -> bool {
+        self.tracker.is_some()
+    }
+
     /// A pad-only script.
     pub fn from_events(name: &str, events: Vec<TimedEvent>) -> Self {
         let script = ParsedScript {

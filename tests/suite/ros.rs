@@ -2139,3 +2139,137 @@ fn tracker_on_the_robot_node_receives_a_reliable_publisher() {
     drop(robot);
     fake.stop();
 }
+
+/// Issue 11, the real peer end to end: `pose_pub.py` (rclpy) publishes a scripted right hand as
+/// PoseStamped, untether on `--robot ros2 --input tracker` (R1, the clutch, held from the headless
+/// script) drives the fake robot with it: no jump on engage, the EE follows the hand's steps (±4 cm
+/// in x) in the commands rclpy receives, and the latency from a tracker message to the first joint
+/// command that follows it is measured (pose_pub's publish wall time → the fake's receipt wall time).
+#[test]
+fn a_pose_pub_hand_trace_drives_the_fake_robot_through_the_clutch() {
+    if !inside_netns("a_pose_pub_hand_trace_drives_the_fake_robot_through_the_clutch") {
+        return;
+    }
+    let model = untether::kinematics::ArmModel::vx300s();
+    let fk_x = |q: &[f64]| model.fk(&nalgebra::Vector6::from_column_slice(&q[..6]))[(0, 3)];
+    let fake = Peer::fake(45, &["--cameras", "none"]);
+    // The hand: still, then steps of +4 cm / −4 cm in x every 1.5 s from 5 s (pose_pub's clock
+    // starts when our subscription matched, before untether's loop runs).
+    let mut lines = Vec::new();
+    let mut key = |t: f64, x: f64| {
+        for (role, dy) in [("index", 0.03), ("thumb", -0.03)] {
+            lines.push(format!(
+                "{{\"t\":{t:.3},\"sensor\":\"right_{role}\",\"p\":[{x},{},1.1],\"q\":[0,0,0,1]}}",
+                -0.2 + dy
+            ));
+        }
+    };
+    key(0.0, 0.30);
+    let steps = [0.34, 0.30, 0.34, 0.30, 0.34];
+    let mut x = 0.30;
+    for (i, &to) in steps.iter().enumerate() {
+        let t = 5.0 + 1.5 * i as f64;
+        key(t, x);
+        key(t + 0.005, to);
+        x = to;
+    }
+    lines.push("{\"t\":13.5,\"end\":true}".into());
+    let hand = log_path("hand", 45).with_extension("jsonl");
+    write(&hand, &(lines.join("\n") + "\n"));
+    let pose = Peer::pose_pub(45, &hand, &[]);
+    let s = headless_with(
+        45,
+        false,
+        false,
+        &Script::new().press(0.5, "r1").end(15.0).text(),
+        &["--input".as_ref(), "tracker".as_ref()],
+    );
+    let plog = pose.finish();
+    let log = fake.stop();
+    assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
+    let ticks: Vec<&serde_json::Value> =
+        s.trace.iter().filter(|r| r.get("tick").is_some()).collect();
+    assert!(
+        ticks.iter().any(|t| t["arms"]["right"]["clutch"] == true),
+        "never engaged"
+    );
+    assert!(ticks.iter().all(|t| t["input"] == "tracker"));
+    // The commands rclpy received for the right arm, with its receipt wall time.
+    let cmds: Vec<(f64, Vec<f64>)> = records(&log, "/follower_right/commands/joint_group")
+        .map(|r| (r["wall"].as_f64().unwrap(), floats(&r["msg"]["cmd"])))
+        .collect();
+    assert!(cmds.len() > 300, "{} commands", cmds.len());
+    let x0 = fk_x(&cmds[0].1);
+    // The steps as published: the first message of right_index past each step's midpoint.
+    let index_msgs: Vec<(f64, f64)> = plog
+        .iter()
+        .filter(|r| r["topic"] == "/tracker/right_index/pose")
+        .map(|r| (r["wall"].as_f64().unwrap(), r["p"][0].as_f64().unwrap()))
+        .collect();
+    let mut latencies = Vec::new();
+    let mut level = 0.30;
+    let mut from = 0;
+    for &to in &steps {
+        let k = (from..index_msgs.len())
+            .find(|&k| (index_msgs[k].1 - level).abs() > 0.02)
+            .unwrap_or_else(|| panic!("pose_pub never stepped to {to}"));
+        let published = index_msgs[k].0;
+        from = k;
+        // The EE (FK of what rclpy received) 2 mm toward the step, and where it settles.
+        let dir = (to - level).signum();
+        let before = cmds
+            .iter()
+            .rev()
+            .find(|c| c.0 < published)
+            .map(|c| fk_x(&c.1))
+            .expect("a command before the step");
+        let reply = cmds
+            .iter()
+            .find(|c| c.0 > published && (fk_x(&c.1) - before) * dir > 0.002)
+            .unwrap_or_else(|| panic!("the arm did not follow the step to {to}"));
+        latencies.push(reply.0 - published);
+        let settled = cmds
+            .iter()
+            .filter(|c| c.0 > published + 1.0 && c.0 < published + 1.4)
+            .map(|c| fk_x(&c.1))
+            .last()
+            .expect("commands after the step");
+        assert!(
+            ((settled - before) - (to - level)).abs() < 0.006,
+            "step to {to}: the EE moved {:.4} m for a {:.3} m hand step",
+            settled - before,
+            to - level
+        );
+        level = to;
+    }
+    // Engaged at 0.5 s with the hand still: the EE stays where it was (the sensors' 0.5 mm noise
+    // moves it by about that; a 6 cm index-thumb pair turns it by up to ~1°, which is not a jump).
+    let engaged = ticks
+        .iter()
+        .position(|t| t["arms"]["right"]["clutch"] == true)
+        .unwrap();
+    let ee = |t: &serde_json::Value| {
+        let q = floats(&t["arms"]["right"]["q"]);
+        let m = model.fk(&nalgebra::Vector6::from_column_slice(&q));
+        [m[(0, 3)], m[(1, 3)], m[(2, 3)]]
+    };
+    let at_engage = ee(ticks[engaged - 1]);
+    for t in &ticks[engaged..(engaged + 50).min(ticks.len())] {
+        let p = ee(t);
+        assert!(
+            (0..3).all(|i| (p[i] - at_engage[i]).abs() < 0.003),
+            "jump on engage: EE {p:?} vs {at_engage:?}"
+        );
+    }
+    latencies.sort_by(f64::total_cmp);
+    eprintln!(
+        "tracker message → joint command at the robot: median {:.1} ms, worst {:.1} ms over {} steps (EE from x = {x0:.3})",
+        latencies[latencies.len() / 2] * 1e3,
+        latencies[latencies.len() - 1] * 1e3,
+        latencies.len()
+    );
+    assert!(
+        latencies.iter().all(|l| *l > 0.0 && *l < 0.2),
+        "latencies {latencies:?}"
+    );
+}
