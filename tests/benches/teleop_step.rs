@@ -152,5 +152,98 @@ fn bench_fallback(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench, bench_fallback);
+/// Tracker mode (reference mapping): both clutches held, both hands (index + thumb pairs) circling
+/// and turning, so both arms follow by IK every tick; the tracker snapshot is built as the script and
+/// ROS sources build it (health through `input::tracker::TrackerBank`, 120 Hz samples).
+fn bench_tracker(c: &mut Criterion) {
+    use untether::input::tracker::{HealthConfig, TrackerBank};
+    use untether::teleop::config::TrackerMapping;
+    use untether::teleop::{InputMode, SensorRole};
+    let mut st = TeleopState::new(
+        TeleopConfig::default(),
+        ArmModel::vx300s(),
+        [HOME, HOME],
+        [1.0; 2],
+        0.0,
+    )
+    .expect("home pose is valid");
+    st.set_input_mode(InputMode::Tracker(TrackerMapping::Reference));
+    let roles = [
+        SensorRole::LeftIndex,
+        SensorRole::LeftThumb,
+        SensorRole::RightIndex,
+        SensorRole::RightThumb,
+    ];
+    let mut bank = TrackerBank::new(&roles, HealthConfig::default());
+    let mut fb = Feedback {
+        q_meas: [Some(HOME), Some(HOME)],
+        gripper_meas: [Some(1.0), Some(1.0)],
+        robot_stale: false,
+    };
+    let mut now = 0.0;
+    let mut k = 0u64;
+    let mut following = [0u64; 2];
+    let mut tick = |st: &mut TeleopState, fb: &mut Feedback, now: f64, bank: &mut TrackerBank| {
+        // The samples of this tick (120 Hz), hands on 4 cm circles turning ±0.3 rad.
+        while k as f64 / 120.0 <= now {
+            let t = k as f64 / 120.0;
+            let ph = t * std::f64::consts::TAU / 3.0;
+            for (i, role) in roles.iter().enumerate() {
+                let side = if i < 2 { 0.2 } else { -0.2 };
+                let yaw = 0.3 * ph.sin();
+                let (s, c) = (yaw / 2.0).sin_cos();
+                let off = if i % 2 == 0 { 0.03 } else { -0.03 };
+                let p = [
+                    0.3 + 0.04 * ph.cos() - yaw.sin() * off,
+                    side + 0.04 * ph.sin() + yaw.cos() * off,
+                    1.1 + 0.02 * ph.sin(),
+                ];
+                bank.push(*role, t, p, [0.0, 0.0, s, c]);
+            }
+            k += 1;
+        }
+        let input = InputSnapshot {
+            pad: PadState {
+                axes: [0.0; 4],
+                buttons: ButtonSet::default().with(Button::L1).with(Button::R1),
+            },
+            stamp: Some(now),
+            actions: Vec::new(),
+            tracker: Some(bank.snapshot(now)),
+        };
+        let out = step(st, black_box(&input), black_box(fb), now);
+        fb.q_meas = [Some(out.0.arms[0].q), Some(out.0.arms[1].q)];
+        out
+    };
+    for _ in 0..50 {
+        now += 0.02;
+        tick(&mut st, &mut fb, now, &mut bank);
+    }
+    c.bench_function("teleop_step_tracker_two_arms_following", |b| {
+        b.iter(|| {
+            now += 0.02;
+            let out = tick(&mut st, &mut fb, now, &mut bank);
+            following[0] += 1;
+            if out
+                .1
+                .arms
+                .iter()
+                .all(|a| a.clutch && a.ik == IkStatus::Ok)
+            {
+                following[1] += 1;
+            }
+            black_box(out)
+        })
+    });
+    println!(
+        "both arms engaged and solved IK on {:.1} % of the measured ticks",
+        100.0 * following[1] as f64 / following[0].max(1) as f64
+    );
+    assert!(
+        following[1] * 10 >= following[0] * 9,
+        "the tracker benchmark must measure following arms"
+    );
+}
+
+criterion_group!(benches, bench, bench_fallback, bench_tracker);
 criterion_main!(benches);

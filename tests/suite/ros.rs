@@ -2230,9 +2230,9 @@ fn a_pose_pub_hand_trace_drives_the_fake_robot_through_the_clutch() {
         latencies.push(reply.0 - published);
         let settled = cmds
             .iter()
-            .filter(|c| c.0 > published + 1.0 && c.0 < published + 1.4)
+            .rev()
+            .find(|c| c.0 > published + 1.0 && c.0 < published + 1.4)
             .map(|c| fk_x(&c.1))
-            .last()
             .expect("commands after the step");
         assert!(
             ((settled - before) - (to - level)).abs() < 0.006,
