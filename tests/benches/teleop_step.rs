@@ -224,12 +224,7 @@ fn bench_tracker(c: &mut Criterion) {
             now += 0.02;
             let out = tick(&mut st, &mut fb, now, &mut bank);
             following[0] += 1;
-            if out
-                .1
-                .arms
-                .iter()
-                .all(|a| a.clutch && a.ik == IkStatus::Ok)
-            {
+            if out.1.arms.iter().all(|a| a.clutch && a.ik == IkStatus::Ok) {
                 following[1] += 1;
             }
             black_box(out)

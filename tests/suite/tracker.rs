@@ -343,6 +343,78 @@ fn the_keyboard_clutch_latches_and_a_stop_ends_the_engagement() {
     assert!(s.arms[0].clutch, "toggled off and on again: engaged");
 }
 
+/// One rigid body per hand (`hands = "body"`): the body's pose drives the arm (orientation from the
+/// body itself), the gripper comes from the pad (triangle opens).
+#[test]
+fn a_single_body_tracker_per_hand_drives_the_arm_and_the_pad_drives_its_gripper() {
+    let mut cfg = TeleopConfig::default();
+    cfg.tracker.hands = untether::teleop::config::HandSensors::Body;
+    let mut st = TeleopState::new(cfg, ArmModel::vx300s(), [HOME; 2], [1.0; 2], 0.0).unwrap();
+    st.set_input_mode(InputMode::Tracker(TrackerMapping::Reference));
+    let body = |p: [f64; 3], yaw: f64| {
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        let mut s = TrackerSnapshot::default();
+        s.sensors[SensorRole::RightHand.index()] = Some(SensorReading {
+            p,
+            q: [q.i, q.j, q.k, q.w],
+            state: SensorState::Ok,
+            age: 0.004,
+            rate_hz: 100.0,
+            count: 1,
+        });
+        s
+    };
+    let mut pad = PadState::default();
+    pad.buttons.set(Button::R1, true);
+    let mut now = 0.0;
+    let mut go = |st: &mut TeleopState, p: [f64; 3], yaw: f64, pad: PadState| {
+        now += 0.02;
+        let input = InputSnapshot {
+            pad,
+            stamp: Some(now),
+            actions: Vec::new(),
+            tracker: Some(body(p, yaw)),
+        };
+        step(st, &input, &Feedback::default(), now)
+    };
+    go(&mut st, [0.3, -0.2, 1.1], 0.0, pad);
+    let q0 = st.commanded_q()[1];
+    let e0 = ArmModel::vx300s().fk(&Vector6::from_column_slice(&q0));
+    for k in 1..=50 {
+        let s = k as f64 / 50.0;
+        go(&mut st, [0.3 + 0.05 * s, -0.2, 1.1], 0.2 * s, pad);
+    }
+    let mut open = pad;
+    open.buttons.set(Button::Triangle, true);
+    let mut last = (
+        Commands {
+            arms: [untether::teleop::ArmCommand {
+                q: HOME,
+                gripper: 0.0,
+            }; 2],
+            base: Default::default(),
+            effects: vec![],
+            messages: vec![],
+        },
+        None,
+    );
+    for _ in 0..40 {
+        let (c, s) = go(&mut st, [0.35, -0.2, 1.1], 0.2, open);
+        last = (c, Some(s));
+    }
+    let e1 = ArmModel::vx300s().fk(&Vector6::from_column_slice(&st.commanded_q()[1]));
+    let d = trans(&e1) - trans(&e0);
+    assert!((d - Vector3::new(0.05, 0.0, 0.0)).norm() < 0.003, "{d:?}");
+    let want_r = *Rotation3::from_axis_angle(&Vector3::z_axis(), 0.2).matrix() * rot(&e0);
+    assert!(angle_between(&rot(&e1), &want_r) < 0.01);
+    let g = ArmModel::vx300s().gripper;
+    assert!(
+        (last.0.arms[1].gripper - g.open).abs() < 1e-9,
+        "triangle opened the gripper"
+    );
+    assert!(last.1.unwrap().arms[1].clutch);
+}
+
 /// Points on a sphere (centre c, radius r) swept in two planes, as a straight arm does.
 fn two_plane_sweep(c: Vector3<f64>, r: f64) -> Vec<Vector3<f64>> {
     let mut pts = Vec::new();
