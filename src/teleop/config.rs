@@ -735,6 +735,16 @@ impl TomlFile for TeleopConfig {
 mod tests {
     use super::*;
 
+    /// The shipped defaults with `from` replaced by `to` are refused with a message containing `want`.
+    fn assert_refused(from: &str, to: &str, want: &str) {
+        assert!(DEFAULT_TELEOP_TOML.contains(from), "{from}");
+        let bad = DEFAULT_TELEOP_TOML.replacen(from, to, 1);
+        let e = TeleopConfig::from_toml(&bad, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{to}: {e}");
+    }
+
     #[test]
     fn embedded_defaults_parse() {
         let c = TeleopConfig::default();
@@ -774,12 +784,7 @@ mod tests {
                 "ik.g4.joint_regularisation[2] = NaN: must be a positive number",
             ),
         ] {
-            assert!(DEFAULT_TELEOP_TOML.contains(from), "{from}");
-            let bad = DEFAULT_TELEOP_TOML.replacen(from, to, 1);
-            let e = TeleopConfig::from_toml(&bad, "t.toml")
-                .unwrap_err()
-                .to_string();
-            assert!(e.contains(want), "{to}: {e}");
+            assert_refused(from, to, want);
         }
         // A user file written before [ik.g4] existed still loads, with the defaults.
         let start = DEFAULT_TELEOP_TOML.find("\n[ik.g4]").unwrap();
@@ -796,6 +801,46 @@ mod tests {
     #[test]
     fn safety_values_have_upper_bounds() {
         let cases = [
+            (
+                "axes = [\"x\", \"y\", \"z\"]",
+                "axes = [\"x\", \"y\", \"-z\"]",
+                "a mirror, not a rotation",
+            ),
+            (
+                "axes = [\"x\", \"y\", \"z\"]",
+                "axes = [\"x\", \"x\", \"z\"]",
+                "each tracker axis once",
+            ),
+            (
+                "axes = [\"x\", \"y\", \"z\"]",
+                "axes = [\"x\", \"up\", \"z\"]",
+                "tracker.frame.axes[1] = \"up\"",
+            ),
+            (
+                "gripper_open_m = 0.09",
+                "gripper_open_m = 0.01",
+                "need 0 <= closed < open",
+            ),
+            (
+                "lost_s = 1.0",
+                "lost_s = 0.1",
+                "tracker.lost_s = 0.1: must be longer than tracker.stale_s",
+            ),
+            (
+                "frozen_samples = 12",
+                "frozen_samples = 1",
+                "tracker.frozen_samples = 1: must be at least 2",
+            ),
+            (
+                "max_linear_speed = 0.5",
+                "max_linear_speed = 0.0",
+                "tracker.max_linear_speed = 0: must be a positive number",
+            ),
+            (
+                "\nmapping = \"reference\"",
+                "\nmapping = \"sideways\"",
+                "unknown variant `sideways`",
+            ),
             (
                 "staleness_s = 0.15",
                 "staleness_s = 15",
@@ -878,12 +923,7 @@ mod tests {
             ),
         ];
         for (from, to, want) in cases {
-            assert!(DEFAULT_TELEOP_TOML.contains(from), "{from}");
-            let bad = DEFAULT_TELEOP_TOML.replacen(from, to, 1);
-            let e = TeleopConfig::from_toml(&bad, "t.toml")
-                .unwrap_err()
-                .to_string();
-            assert!(e.contains(want), "{to}: {e}");
+            assert_refused(from, to, want);
         }
     }
 

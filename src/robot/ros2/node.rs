@@ -307,6 +307,26 @@ pub(crate) fn run(
     shared.inbox().stopped = Some(text);
 }
 
+/// A context on the configured domain and a node `name` in the configured namespace (no rosout, no
+/// parameter services). The context must live as long as the node.
+fn start_node(cfg: &RosConfig, name: &str) -> Result<(Context, Node), NodeError> {
+    let domain = cfg.domain_id;
+    let start_err = |message: String| NodeError::Start { domain, message };
+    let context = Context::with_options(ContextOptions::new().domain_id(domain))
+        .map_err(|e| start_err(format!("{e:?}")))?;
+    let node_name = NodeName::new(&cfg.node_namespace, name)
+        .map_err(|e| start_err(format!("node name {name:?}: {e:?}")))?;
+    let node = context
+        .new_node(
+            node_name,
+            NodeOptions::new()
+                .enable_rosout(false)
+                .start_parameter_services(false),
+        )
+        .map_err(|e| start_err(format!("{e:?}")))?;
+    Ok((context, node))
+}
+
 fn run_inner(
     cfg: &RosConfig,
     shared: &Arc<Shared>,
@@ -315,18 +335,7 @@ fn run_inner(
 ) -> Result<(), NodeError> {
     let domain = cfg.domain_id;
     let start_err = |e: String| NodeError::Start { domain, message: e };
-    let context = Context::with_options(ContextOptions::new().domain_id(domain))
-        .map_err(|e| start_err(format!("{e:?}")))?;
-    let node_name = NodeName::new(&cfg.node_namespace, &cfg.node_name)
-        .map_err(|e| start_err(format!("node name {:?}: {e:?}", cfg.node_name)))?;
-    let mut node = context
-        .new_node(
-            node_name,
-            NodeOptions::new()
-                .enable_rosout(false)
-                .start_parameter_services(false),
-        )
-        .map_err(|e| start_err(format!("{e:?}")))?;
+    let (_context, mut node) = start_node(cfg, &cfg.node_name)?;
 
     // One macro-free helper per direction keeps the create calls readable.
     macro_rules! topic {
@@ -630,19 +639,7 @@ fn run_own_tracker(
 ) -> Result<(), NodeError> {
     let domain = cfg.domain_id;
     let start_err = |message: String| NodeError::Start { domain, message };
-    let context = Context::with_options(ContextOptions::new().domain_id(domain))
-        .map_err(|e| start_err(format!("{e:?}")))?;
-    let name = format!("{}_tracker", cfg.node_name);
-    let node_name = NodeName::new(&cfg.node_namespace, &name)
-        .map_err(|e| start_err(format!("node name {name:?}: {e:?}")))?;
-    let mut node = context
-        .new_node(
-            node_name,
-            NodeOptions::new()
-                .enable_rosout(false)
-                .start_parameter_services(false),
-        )
-        .map_err(|e| start_err(format!("{e:?}")))?;
+    let (_context, mut node) = start_node(cfg, &format!("{}_tracker", cfg.node_name))?;
     let subs = subscribe_poses(&mut node, feed, cfg.qos.tracker)?;
     let spinner = node.spinner().map_err(|e| start_err(format!("{e:?}")))?;
     let _ = ready.send(Ok(()));
