@@ -2,7 +2,7 @@
 //! `$XDG_DATA_HOME/untether/operators/<name>.toml`, read at session start and written (atomically, by a
 //! thread of its own: never by the control loop) when the operator accepts a sweep in the console.
 
-use crate::teleop::{ArmCalibration, Side};
+use crate::teleop::{ArmCalibration, Effect, Side, StencilPoints};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -14,17 +14,24 @@ pub struct OperatorFile {
     pub left: Option<ArmCalibration>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub right: Option<ArmCalibration>,
+    /// The Drive mode stencil's 7 points (robot frame, m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stencil: Option<StencilPoints>,
 }
 
 impl OperatorFile {
     pub fn arms(&self) -> [Option<ArmCalibration>; 2] {
         [self.left, self.right]
     }
-    fn set(&mut self, side: Side, cal: ArmCalibration) {
-        match side {
-            Side::Left => self.left = Some(cal),
-            Side::Right => self.right = Some(cal),
+    /// Takes a save effect into the file; false for effects that are not calibrations.
+    fn apply(&mut self, e: &Effect) -> bool {
+        match *e {
+            Effect::SaveCalibration(Side::Left, cal) => self.left = Some(cal),
+            Effect::SaveCalibration(Side::Right, cal) => self.right = Some(cal),
+            Effect::SaveStencil(p) => self.stencil = Some(p),
+            _ => return false,
         }
+        true
     }
 }
 
@@ -92,7 +99,8 @@ pub fn save(path: &Path, file: &OperatorFile) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let text = format!(
         "# untether operator calibration: the human-fixed tracker mapping's shoulder sphere per arm\n\
-         # (centre m and radius m in the body frame, RMS residual m). Written by the console.\n{}",
+         # (centre m and radius m in the body frame, RMS residual m) and the Drive mode stencil's 7\n\
+         # points (robot frame, m). Written by the console.\n{}",
         toml::to_string(file).context("cannot format the calibration")?
     );
     let tmp = path.with_extension("toml.tmp");
@@ -103,7 +111,7 @@ pub fn save(path: &Path, file: &OperatorFile) -> anyhow::Result<()> {
 
 /// The saver's inbox and thread (the thread's result is the first failure, if any).
 pub type Saver = (
-    crossbeam_channel::Sender<(Side, ArmCalibration)>,
+    crossbeam_channel::Sender<Effect>,
     std::thread::JoinHandle<Result<(), String>>,
 );
 
@@ -111,13 +119,15 @@ pub type Saver = (
 /// sender for the runtime and the thread, which ends when the sender is dropped and reports the first
 /// failure.
 pub fn spawn_saver(path: PathBuf, mut file: OperatorFile) -> anyhow::Result<Saver> {
-    let (tx, rx) = crossbeam_channel::bounded::<(Side, ArmCalibration)>(8);
+    let (tx, rx) = crossbeam_channel::bounded::<Effect>(8);
     let thread = std::thread::Builder::new()
         .name("calibration-saver".into())
         .spawn(move || {
             let mut first_error = None;
-            for (side, cal) in rx {
-                file.set(side, cal);
+            for e in rx {
+                if !file.apply(&e) {
+                    continue;
+                }
                 if let Err(e) = save(&path, &file) {
                     first_error.get_or_insert(format!("{e:#}"));
                 }
@@ -143,11 +153,16 @@ mod tests {
             rms: 0.004,
         };
         let (tx, th) = spawn_saver(path.clone(), OperatorFile::default()).unwrap();
-        tx.send((Side::Right, cal)).unwrap();
+        tx.send(Effect::SaveCalibration(Side::Right, cal)).unwrap();
+        let stencil = StencilPoints {
+            points: [[0.5, 0.0, 0.8]; 7],
+        };
+        tx.send(Effect::SaveStencil(stencil)).unwrap();
         drop(tx);
         th.join().unwrap().unwrap();
         let back = load(&path).unwrap();
         assert_eq!(back.arms(), [None, Some(cal)]);
+        assert_eq!(back.stencil, Some(stencil));
         std::fs::write(&path, "[right]\ncenter = [0, 0]\nradius = 0.6\nrms = 0.0\n").unwrap();
         let e = format!("{:#}", load(&path).unwrap_err());
         assert!(

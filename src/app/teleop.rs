@@ -15,7 +15,7 @@ use crate::runtime::stats::quantile;
 use crate::runtime::trace::TraceWriter;
 use crate::runtime::{self, ExitReason, RecorderSink, RuntimeParts, SimClock, WallClock};
 use crate::teleop::config::TrackerMapping;
-use crate::teleop::{ArmCalibration, InputMode, Side, TeleopConfig};
+use crate::teleop::{ArmCalibration, InputMode, TeleopConfig};
 use anyhow::Context;
 
 pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
@@ -99,7 +99,8 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
 pub struct TrackerSetup {
     pub mode: InputMode,
     pub calibration: [Option<ArmCalibration>; 2],
-    pub sink: Option<crossbeam_channel::Sender<(Side, ArmCalibration)>>,
+    pub stencil: Option<crate::teleop::StencilPoints>,
+    pub sink: Option<crossbeam_channel::Sender<crate::teleop::Effect>>,
     pub saver: Option<std::thread::JoinHandle<Result<(), String>>>,
     pub path: Option<std::path::PathBuf>,
 }
@@ -112,6 +113,7 @@ pub fn tracker_setup(args: &TeleopArgs, cfg: &TeleopConfig) -> anyhow::Result<Tr
         return Ok(TrackerSetup {
             mode: InputMode::Pad,
             calibration: [None; 2],
+            stencil: None,
             sink: None,
             saver: None,
             path: None,
@@ -126,10 +128,12 @@ pub fn tracker_setup(args: &TeleopArgs, cfg: &TeleopConfig) -> anyhow::Result<Tr
     let path = operator::operator_path(&crate::config::data_dir(), &name);
     let file = operator::load(&path)?;
     let calibration = file.arms();
+    let stencil = file.stencil;
     let (sink, saver) = operator::spawn_saver(path.clone(), file)?;
     Ok(TrackerSetup {
         mode: InputMode::Tracker(mapping),
         calibration,
+        stencil,
         sink: Some(sink),
         saver: Some(saver),
         path: Some(path),
@@ -140,6 +144,7 @@ impl TrackerSetup {
     fn install(&mut self, parts: &mut RuntimeParts) {
         parts.input_mode = self.mode;
         parts.calibration = self.calibration;
+        parts.stencil = self.stencil;
         parts.calibration_sink = self.sink.take();
     }
 

@@ -9,7 +9,7 @@ pub mod script;
 pub mod tracker;
 
 use crate::teleop::config::InputConfig;
-use crate::teleop::{CoreAction, InputSnapshot, PadState};
+use crate::teleop::{CoreAction, InputSnapshot, PadState, TapCommand};
 
 /// Connection state of a device, for the console's device list.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -47,6 +47,10 @@ pub trait InputDevice: Send {
     fn take_faults(&mut self) -> Vec<script::SimFault> {
         Vec::new()
     }
+
+    /// The core's tap-detector routine commands (record / test), for a device that carries the foot
+    /// sensor; others ignore them.
+    fn tap(&mut self, _cmd: TapCommand) {}
 }
 
 /// Merges the snapshots of every device polled each tick into the one the core sees.

@@ -181,6 +181,7 @@ impl TrackerBank {
     pub fn snapshot(&self, now: f64) -> TrackerSnapshot {
         TrackerSnapshot {
             sensors: std::array::from_fn(|i| self.sensors[i].as_ref().map(|h| h.reading(now))),
+            tap: None,
         }
     }
 }

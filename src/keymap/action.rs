@@ -3,7 +3,7 @@
 //! either teleop core actions (sent to the loop) or console-only actions. Also the key grammar
 //! (`"w"`, `"W"`, `"<Up>"`, `"<C-c>"`, `"<Space>"`). No terminal, no robot.
 
-use crate::teleop::config::TrackerMapping;
+use crate::teleop::config::{DriveMapping, TrackerMapping};
 use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Side};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::fmt;
@@ -248,6 +248,26 @@ impl std::str::FromStr for Action {
                     }
                 })))
             }
+            "drive" if words.len() == 2 => match words[1] {
+                "toggle" => Ok(Action::Core(CoreAction::ToggleDrive)),
+                "stencil" => Ok(Action::Core(CoreAction::SetDriveMapping(
+                    DriveMapping::Stencil,
+                ))),
+                "thumbs_up" => Ok(Action::Core(CoreAction::SetDriveMapping(
+                    DriveMapping::ThumbsUp,
+                ))),
+                w => Err(ActionParseError {
+                    message: format!("drive takes toggle, stencil or thumbs_up, not \"{w}\""),
+                }),
+            },
+            "stencil_calibrate" => simple(Action::Core(CoreAction::StencilCalibrate)),
+            "tap" if words.len() == 2 => match words[1] {
+                "record" => Ok(Action::Core(CoreAction::TapRecord)),
+                "test" => Ok(Action::Core(CoreAction::TapTest)),
+                w => Err(ActionParseError {
+                    message: format!("tap takes record or test, not \"{w}\""),
+                }),
+            },
             "calibrate" if words.len() == 2 => match words[1] {
                 "accept" => Ok(Action::Core(CoreAction::CalibrateAccept)),
                 "cancel" => Ok(Action::Core(CoreAction::CalibrateCancel)),
@@ -292,7 +312,7 @@ impl std::str::FromStr for Action {
                 }),
             "noop" => simple(Action::Noop),
             "hold" | "select" | "speed" | "home" | "sleep" | "label" | "review" | "clutch"
-            | "mapping" | "calibrate" => Err(bad_arity()),
+            | "mapping" | "calibrate" | "drive" | "tap" => Err(bad_arity()),
             _ => Err(ActionParseError {
                 message: format!("unknown action \"{s}\""),
             }),
@@ -329,6 +349,11 @@ impl fmt::Display for Action {
                 CoreAction::Calibrate(s) => write!(f, "calibrate {}", s.name()),
                 CoreAction::CalibrateAccept => write!(f, "calibrate accept"),
                 CoreAction::CalibrateCancel => write!(f, "calibrate cancel"),
+                CoreAction::ToggleDrive => write!(f, "drive toggle"),
+                CoreAction::SetDriveMapping(m) => write!(f, "drive {}", m.name()),
+                CoreAction::StencilCalibrate => write!(f, "stencil_calibrate"),
+                CoreAction::TapRecord => write!(f, "tap record"),
+                CoreAction::TapTest => write!(f, "tap test"),
             },
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),
@@ -570,6 +595,12 @@ mod tests {
             "calibrate right",
             "calibrate accept",
             "calibrate cancel",
+            "drive toggle",
+            "drive stencil",
+            "drive thumbs_up",
+            "stencil_calibrate",
+            "tap record",
+            "tap test",
             "help",
             "quit",
             "label failure",

@@ -16,7 +16,7 @@ use crate::runtime::{
 use crate::teleop as core;
 use crate::teleop::{
     ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
-    Level, Message, Side, TeleopConfig, TeleopStatus,
+    Level, Message, Side, StencilPoints, TeleopConfig, TeleopStatus,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -132,8 +132,11 @@ pub struct RuntimeParts {
     pub input_mode: InputMode,
     /// The operator's saved human-mapping calibration per arm.
     pub calibration: [Option<ArmCalibration>; 2],
-    /// Where accepted calibrations go to be saved (a channel to a thread off the loop).
-    pub calibration_sink: Option<Sender<(Side, ArmCalibration)>>,
+    /// The operator's saved stencil (Drive mode).
+    pub stencil: Option<StencilPoints>,
+    /// Where accepted calibrations (`Effect::SaveCalibration`, `Effect::SaveStencil`) go to be saved
+    /// (a channel to a thread off the loop).
+    pub calibration_sink: Option<Sender<Effect>>,
 }
 
 impl RuntimeParts {
@@ -153,6 +156,7 @@ impl RuntimeParts {
             raise_priority: true,
             input_mode: InputMode::Pad,
             calibration: [None; 2],
+            stencil: None,
             calibration_sink: None,
         }
     }
@@ -418,6 +422,11 @@ fn run_loop(
     for side in Side::BOTH {
         state.set_calibration(side, parts.calibration[side.index()]);
     }
+    if let Err(why) = state.set_stencil(parts.stencil) {
+        return Err(RuntimeError::Core(format!(
+            "the operator's saved stencil: {why}; calibrate it again in the console (S)"
+        )));
+    }
     let dt = parts.cfg.dt();
     let mut merger = InputMerge::new(&parts.cfg.input);
     let mut sched = Scheduler::new(start, dt);
@@ -515,10 +524,16 @@ fn run_loop(
                     quit = true;
                     None
                 }
-                Effect::SaveCalibration(side, cal) => {
+                Effect::Tap(cmd) => {
+                    for d in parts.devices.iter_mut() {
+                        d.tap(*cmd);
+                    }
+                    None
+                }
+                Effect::SaveCalibration(..) | Effect::SaveStencil(_) => {
                     // try_send: a full or closed channel never holds up the loop.
                     if let Some(tx) = &parts.calibration_sink {
-                        if tx.try_send((*side, *cal)).is_err() {
+                        if tx.try_send(e.clone()).is_err() {
                             runtime_msgs.push(Message {
                                 level: Level::Warn,
                                 text:

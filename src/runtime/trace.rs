@@ -68,6 +68,30 @@ struct TickLine<'a> {
     /// Tracker mode: every configured sensor's health, by role.
     #[serde(skip_serializing_if = "Option::is_none")]
     sensors: Option<BTreeMap<&'static str, SensorLine>>,
+    /// "arm" or "drive" (SPEC §6).
+    mode: &'static str,
+    /// Drive mode with tracker input: the gesture's command and whether it passed the persistence.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    drive: Option<DriveLine>,
+    /// A foot sensor's tap detector: the live score, the routine, detections so far.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tap: Option<TapLine>,
+}
+
+#[derive(Debug, Serialize)]
+struct DriveLine {
+    mapping: &'static str,
+    v: f64,
+    w: f64,
+    zone: Option<crate::teleop::StencilZone>,
+    active: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct TapLine {
+    score: f64,
+    routine: crate::teleop::TapRoutine,
+    detections: u64,
 }
 
 #[derive(Debug, Serialize)]
@@ -145,6 +169,24 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         stop: v.status.stop,
         input: v.status.input_mode.source(),
         sensors,
+        mode: v.status.mode.name(),
+        drive: v.status.drive.as_ref().map(|d| DriveLine {
+            mapping: d.mapping.name(),
+            v: d.v,
+            w: d.w,
+            zone: d.zone,
+            active: d.active,
+        }),
+        tap: v
+            .status
+            .tracker
+            .as_ref()
+            .and_then(|t| t.sensors.tap)
+            .map(|t| TapLine {
+                score: t.score,
+                routine: t.routine,
+                detections: t.detections,
+            }),
     };
     let mut out = Vec::with_capacity(1 + v.commands.messages.len());
     // Serialising plain numbers, strings and bools cannot fail; non-finite floats become null.

@@ -43,6 +43,113 @@ pub struct TeleopConfig {
     /// Pose teleoperation from 6-DoF trackers (SPEC §6): mapping, sensor health, frame.
     #[serde(default)]
     pub tracker: TrackerConfig,
+    /// Drive mode (SPEC §6 "Driving"): the base from hand gestures, through the base chain.
+    #[serde(default)]
+    pub drive: DriveConfig,
+    /// The foot double-tap that toggles Arm ↔ Drive (SPEC §6 "Tap gesture").
+    #[serde(default)]
+    pub gesture: GestureConfig,
+}
+
+/// How the hand drives the base in Drive mode.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveMapping {
+    /// Pointing on a printed control board, calibrated with 7 points (G4's usable one; the default).
+    #[default]
+    Stencil,
+    /// A thumbs-up fist: tilt forward/back drives, turning it about vertical turns.
+    ThumbsUp,
+}
+
+impl DriveMapping {
+    pub fn name(self) -> &'static str {
+        match self {
+            DriveMapping::Stencil => "stencil",
+            DriveMapping::ThumbsUp => "thumbs_up",
+        }
+    }
+}
+
+/// Which hand drives in Drive mode.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveHand {
+    Left,
+    #[default]
+    Right,
+}
+
+/// `[drive]`: Drive mode's gesture mappings (SPEC §6 "Driving").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DriveConfig {
+    pub mapping: DriveMapping,
+    /// The hand that drives ("left" or "right").
+    pub hand: DriveHand,
+    /// A gesture command must hold this long (s) before the base moves (G4: unintended commands
+    /// "while concentrating on opening a door").
+    pub persistence_s: f64,
+    /// Thumbs-up: tilt of the thumb from vertical (deg) below which nothing moves, and at which the
+    /// base reaches full speed; the same for the fist's turn about vertical since Drive was entered.
+    pub tilt_deadband_deg: f64,
+    pub tilt_full_deg: f64,
+    pub yaw_deadband_deg: f64,
+    pub yaw_full_deg: f64,
+    /// Stencil: the fingertip counts only within this distance (m) of the stencil plane.
+    pub plane_tolerance_m: f64,
+    /// Stencil: the black centre, as a fraction of each half axis (nothing moves inside it).
+    pub centre_fraction: f64,
+    /// Stencil: the foot is on a turn spot within this horizontal distance (m) of it.
+    pub foot_spot_radius_m: f64,
+}
+
+impl DriveConfig {
+    pub fn hand_name(&self) -> &'static str {
+        match self.hand {
+            DriveHand::Left => "left",
+            DriveHand::Right => "right",
+        }
+    }
+}
+
+impl Default for DriveConfig {
+    fn default() -> Self {
+        DriveConfig {
+            mapping: DriveMapping::Stencil,
+            hand: DriveHand::Right,
+            persistence_s: 0.3,
+            tilt_deadband_deg: 10.0,
+            tilt_full_deg: 40.0,
+            yaw_deadband_deg: 10.0,
+            yaw_full_deg: 45.0,
+            plane_tolerance_m: 0.03,
+            centre_fraction: 0.25,
+            foot_spot_radius_m: 0.10,
+        }
+    }
+}
+
+/// `[gesture]`: the foot-tap matched filter (SPEC §6 "Tap gesture").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GestureConfig {
+    /// Detection needs a score (normalised scalar product, 0..1) of at least this.
+    pub threshold: f64,
+    /// …and a window whose z spans at least this (m): a still foot never taps.
+    pub min_peak_to_peak_m: f64,
+    /// …and this long (s) since the last detection.
+    pub refractory_s: f64,
+}
+
+impl Default for GestureConfig {
+    fn default() -> Self {
+        GestureConfig {
+            threshold: 0.85,
+            min_peak_to_peak_m: 0.01,
+            refractory_s: 1.0,
+        }
+    }
 }
 
 /// How hand poses become EE targets (SPEC §6).
@@ -573,6 +680,7 @@ impl TeleopConfig {
             ));
         }
         tr.frame.rotation()?;
+        self.validate_drive()?;
         let c = &self.calibration;
         if c.min_samples < 4 {
             return Err(format!(
@@ -599,6 +707,39 @@ impl TeleopConfig {
             ));
         }
         self.validate_safety_bounds()
+    }
+
+    fn validate_drive(&self) -> Result<(), String> {
+        let d = &self.drive;
+        let range = |key: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("{key} = {v}: must be in [{lo}, {hi}]"))
+            }
+        };
+        range("drive.persistence_s", d.persistence_s, 0.0, 2.0)?;
+        range("drive.tilt_deadband_deg", d.tilt_deadband_deg, 0.0, 45.0)?;
+        range("drive.yaw_deadband_deg", d.yaw_deadband_deg, 0.0, 90.0)?;
+        if !(d.tilt_full_deg > d.tilt_deadband_deg && d.tilt_full_deg <= 90.0) {
+            return Err(format!(
+                "drive.tilt_full_deg = {}: must be above drive.tilt_deadband_deg ({}) and at most 90",
+                d.tilt_full_deg, d.tilt_deadband_deg
+            ));
+        }
+        if !(d.yaw_full_deg > d.yaw_deadband_deg && d.yaw_full_deg <= 180.0) {
+            return Err(format!(
+                "drive.yaw_full_deg = {}: must be above drive.yaw_deadband_deg ({}) and at most 180",
+                d.yaw_full_deg, d.yaw_deadband_deg
+            ));
+        }
+        range("drive.plane_tolerance_m", d.plane_tolerance_m, 0.005, 0.2)?;
+        range("drive.centre_fraction", d.centre_fraction, 0.0, 0.9)?;
+        range("drive.foot_spot_radius_m", d.foot_spot_radius_m, 0.02, 0.5)?;
+        let g = &self.gesture;
+        range("gesture.threshold", g.threshold, 0.5, 1.0)?;
+        range("gesture.min_peak_to_peak_m", g.min_peak_to_peak_m, 0.0, 0.2)?;
+        range("gesture.refractory_s", g.refractory_s, 0.2, 10.0)
     }
 
     /// Upper bounds on the values that switch a safety rule off when they are merely large (a typo of

@@ -4,6 +4,7 @@
 
 use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, JointMove, MoveKind};
 use super::config::{TeleopConfig, TrackerFrameConfig, TrackerMapping};
+use super::drive::{DriveCommand, DriveState, GestureDrive};
 use super::tracker::{
     body_frame, chase, forward_yaw, hand_from_body, hand_of, human_position, pinch_opening,
     reference_target, rz, Anchor, Clutch, HandPose, Sweep,
@@ -72,6 +73,8 @@ pub struct TeleopState {
     pending: Vec<Message>,
     /// Pose teleoperation (tracker modes).
     pose: PoseState,
+    /// Arm / Drive mode, the gesture drive, the stencil, the tap routines.
+    drive: DriveState,
 }
 
 /// The tracker modes' part of the core state.
@@ -182,6 +185,7 @@ impl TeleopState {
         };
         Ok(TeleopState {
             pose,
+            drive: DriveState::new(&cfg.drive),
             speed: cfg.speed.default,
             cfg,
             arm,
@@ -257,6 +261,120 @@ impl TeleopState {
         self.pose.calibration[side.index()]
     }
 
+    /// Arm or Drive.
+    pub fn mode(&self) -> OperateMode {
+        self.drive.mode
+    }
+
+    /// The operator's stencil (from their profile); refused, with the reason, when it is not a board.
+    pub fn set_stencil(&mut self, p: Option<StencilPoints>) -> Result<(), String> {
+        self.drive.set_stencil(p, &self.cfg.drive)
+    }
+
+    pub fn stencil(&self) -> Option<StencilPoints> {
+        self.drive.stencil()
+    }
+
+    fn set_mode(&mut self, mode: OperateMode, why: &str, msgs: &mut Vec<Message>) {
+        if mode == self.drive.mode {
+            return;
+        }
+        self.drive.set_mode(mode);
+        // Either way the base stops at once and every arm holds where it is commanded: entering
+        // Drive ends the clutches, leaving it must not carry a base command into arm mode.
+        self.base = BaseCommand::default();
+        for (i, c) in self.pose.clutch.iter_mut().enumerate() {
+            if c.anchor.take().is_some() {
+                self.arms[i].hold(&self.cfg, &self.arm);
+            }
+            if mode == OperateMode::Drive {
+                c.needs_release = true;
+                c.why = Some(ClutchHold::Driving);
+            }
+        }
+        let text = match mode {
+            OperateMode::Drive => format!(
+                "Drive mode ({why}): arms hold; hold L2 and drive with the {} {}",
+                self.cfg.drive.hand_name(),
+                match self.drive.mapping {
+                    super::config::DriveMapping::Stencil => "hand on the stencil",
+                    super::config::DriveMapping::ThumbsUp => "thumbs-up",
+                }
+            ),
+            OperateMode::Arm => format!("Arm mode ({why}): press a clutch to move an arm"),
+        };
+        msgs.push(Message {
+            level: Level::Info,
+            text,
+        });
+    }
+
+    /// The tap detector's report: a new detection toggles the mode, a record/test outcome is told.
+    fn take_tap(&mut self, tap: Option<&TapStatus>, msgs: &mut Vec<Message>) {
+        let Some(tap) = tap else {
+            return;
+        };
+        let seen = *self.drive.tap_seen.get_or_insert(tap.detections);
+        if tap.detections > seen {
+            self.drive.tap_seen = Some(tap.detections);
+            if !self.stopped {
+                let to = match self.drive.mode {
+                    OperateMode::Arm => OperateMode::Drive,
+                    OperateMode::Drive => OperateMode::Arm,
+                };
+                self.set_mode(to, &format!("foot tap, score {:.2}", tap.score), msgs);
+            }
+        }
+        if tap.outcome_seq != self.drive.outcome_seen {
+            self.drive.outcome_seen = tap.outcome_seq;
+            let (level, text) = match tap.outcome {
+                Some(TapOutcome::Recorded { samples, seconds }) => (
+                    Level::Info,
+                    format!(
+                        "Tap template recorded ({seconds:.2} s, {samples} samples): test it with D-pad right or P"
+                    ),
+                ),
+                Some(TapOutcome::Refused { why }) => {
+                    (Level::Warn, format!("Tap template refused: {why}"))
+                }
+                Some(TapOutcome::Tested { best, passed: true }) => (
+                    Level::Info,
+                    format!("Tap test passed (score {best:.2}): the tap now toggles Arm ↔ Drive"),
+                ),
+                Some(TapOutcome::Tested { best, passed: false }) => (
+                    Level::Warn,
+                    format!(
+                        "Tap test failed (best score {best:.2} < {:.2}): tap as you recorded, or record again",
+                        self.cfg.gesture.threshold
+                    ),
+                ),
+                None => return,
+            };
+            msgs.push(Message { level, text });
+        }
+    }
+
+    /// The record / test routines: held (D-pad left / right) or latched (keys); an edge is an effect.
+    fn tap_routines(&mut self, pad: &PadState, fx: &mut Vec<Effect>) {
+        if !matches!(self.pose.mode, InputMode::Tracker(_)) {
+            return;
+        }
+        let want = [
+            pad.held(Button::DpadLeft) || self.drive.tap_latch[0],
+            pad.held(Button::DpadRight) || self.drive.tap_latch[1],
+        ];
+        let cmds = [
+            (TapCommand::StartRecord, TapCommand::StopRecord),
+            (TapCommand::StartTest, TapCommand::StopTest),
+        ];
+        for k in 0..2 {
+            if want[k] != self.drive.tap_on[k] {
+                self.drive.tap_on[k] = want[k];
+                fx.push(Effect::Tap(if want[k] { cmds[k].0 } else { cmds[k].1 }));
+            }
+        }
+    }
+
     fn tracker_rotation(&self) -> Matrix3<f64> {
         rz(self.pose.frame_yaw) * self.pose.perm
     }
@@ -320,7 +438,9 @@ impl TeleopState {
             let calibrating = self.pose.sweep.as_ref().is_some_and(|s| s.side == side);
             let refuse = if let Some(why) = hold_all {
                 Some(why)
-            } else if calibrating {
+            } else if self.drive.mode == OperateMode::Drive {
+                Some(ClutchHold::Driving)
+            } else if calibrating || self.drive.calibrating() {
                 Some(ClutchHold::Calibrating)
             } else if arm.motion.is_some() {
                 Some(ClutchHold::Moving)
@@ -420,6 +540,8 @@ impl TeleopState {
                 self.pose.calibration[1].is_some(),
             ],
             sweep: self.pose.sweep.as_ref().map(|s| s.status()),
+            stencil: self.drive.stencil().is_some(),
+            stencil_calib: self.drive.calib_status(),
         })
     }
 
@@ -686,6 +808,71 @@ impl TeleopState {
                     });
                 }
             }
+            CoreAction::ToggleDrive => {
+                let to = match self.drive.mode {
+                    OperateMode::Arm => OperateMode::Drive,
+                    OperateMode::Drive => OperateMode::Arm,
+                };
+                self.set_mode(to, "button", msgs);
+            }
+            CoreAction::SetDriveMapping(m) => {
+                self.drive.set_mapping(m);
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: format!("Drive mapping: {}", m.name()),
+                });
+            }
+            CoreAction::CalibrateAccept if self.drive.calibrating() => {
+                let rs = self.tracker_rotation();
+                let (m, done) = self
+                    .drive
+                    .take_point(&self.cfg, self.pose.sensors.as_ref(), &rs);
+                msgs.push(m);
+                if let Some(p) = done {
+                    fx.push(Effect::SaveStencil(p));
+                }
+            }
+            CoreAction::CalibrateCancel if self.drive.calibrating() => {
+                self.drive.cancel_calibration();
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: "Stencil calibration cancelled".into(),
+                });
+            }
+            CoreAction::StencilCalibrate | CoreAction::TapRecord | CoreAction::TapTest
+                if !matches!(self.pose.mode, InputMode::Tracker(_)) =>
+            {
+                msgs.push(Message {
+                    level: Level::Warn,
+                    text: "The stencil and the foot tap are for tracker input (--input tracker)"
+                        .into(),
+                });
+            }
+            CoreAction::StencilCalibrate => {
+                self.pose.sweep = None;
+                for (i, c) in self.pose.clutch.iter_mut().enumerate() {
+                    if c.anchor.take().is_some() {
+                        self.arms[i].hold(&self.cfg, &self.arm);
+                    }
+                }
+                self.drive.start_calibration();
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: format!(
+                        "Stencil calibration: touch {} with the {} index finger and press v (or Triangle); x cancels",
+                        STENCIL_POINTS[0],
+                        self.cfg.drive.hand_name()
+                    ),
+                });
+            }
+            CoreAction::TapRecord | CoreAction::TapTest => {
+                let k = usize::from(a == CoreAction::TapTest);
+                self.drive.tap_latch[k] = !self.drive.tap_latch[k];
+                // One routine at a time.
+                if self.drive.tap_latch[k] {
+                    self.drive.tap_latch[1 - k] = false;
+                }
+            }
             CoreAction::ToggleClutch(_)
             | CoreAction::ForwardReset
             | CoreAction::SetMapping(_)
@@ -911,6 +1098,8 @@ pub fn step(
                 Button::Options if state.stopped => Some(CoreAction::Resume),
                 Button::Options => Some(CoreAction::HomeSelected),
                 Button::Share => Some(CoreAction::Home(ArmSelection::Both)),
+                Button::L3 => Some(CoreAction::ToggleDrive),
+                Button::Triangle if state.drive.calibrating() => Some(CoreAction::CalibrateAccept),
                 _ => None,
             };
             if let Some(a) = a {
@@ -921,6 +1110,11 @@ pub fn step(
     for a in actions.into_iter().chain(input.actions.iter().copied()) {
         state.apply_action(a, &mut effects, &mut msgs);
     }
+    state.take_tap(
+        input.tracker.as_ref().and_then(|t| t.tap.as_ref()),
+        &mut msgs,
+    );
+    state.tap_routines(&pad, &mut effects);
 
     // PS held long enough quits, once.
     let mut ps_held_s = 0.0;
@@ -1042,7 +1236,7 @@ pub fn step(
             selected: if tracking {
                 pt.drive
             } else {
-                state.selected.includes(side)
+                state.selected.includes(side) && state.drive.mode == OperateMode::Arm
             },
             twist: if tracking { pt.twist } else { twist },
             gripper_dir,
@@ -1054,12 +1248,32 @@ pub fn step(
     let arm_distance = collision_guard(state, &before, d_before, &q_meas_used, &mut msgs);
     let cfg = &state.cfg;
 
+    // Drive mode's gesture (tracker input): the hand on the stencil or a thumbs-up, gated by the
+    // persistence. The sticks (L2 + right stick) still drive and win over the gesture.
+    let rs = state.tracker_rotation();
+    let gesture = if tracking && !frozen {
+        state.drive.tick(cfg, input.tracker.as_ref(), &rs, dt)
+    } else {
+        state.drive.tick(cfg, None, &rs, dt);
+        GestureDrive::Off
+    };
+    let stick = rx != 0.0 || ry != 0.0;
+    let gesture_drives = tracking && state.drive.mode == OperateMode::Drive && !stick;
+    let cfg = &state.cfg;
+
     // Base: deadman, acceleration limits, exactly zero on release or staleness.
     let driving = deadman && !frozen && !stopped;
-    if driving {
+    if driving && gesture_drives && gesture == GestureDrive::Off {
+        // Nothing a gesture can drive with (off the board, a bad sensor): stop at once.
+        state.base = BaseCommand::default();
+    } else if driving {
+        let (fv, fw) = match gesture {
+            GestureDrive::Command(DriveCommand { v, w }) if gesture_drives => (v, w),
+            _ => (ry, rx),
+        };
         let b = &cfg.base;
-        let vt = b.max_linear * state.speed * ry;
-        let wt = b.max_angular * state.speed * rx;
+        let vt = b.max_linear * state.speed * fv;
+        let wt = b.max_angular * state.speed * fw;
         let dv = b.accel_linear * dt;
         let dw = b.accel_angular * dt;
         state.base.v += (vt - state.base.v).clamp(-dv, dv);
@@ -1107,6 +1321,8 @@ pub fn step(
         recording: state.recording,
         ps_held_s,
         input_mode: state.pose.mode,
+        mode: state.drive.mode,
+        drive: state.drive.status(),
         tracker: state.tracker_status(),
     };
     (

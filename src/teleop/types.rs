@@ -2,7 +2,7 @@
 //! state, the time) and what goes out (commands, effects, operator messages, a status snapshot for the
 //! console). Plain data, serialisable, no behaviour beyond small helpers.
 
-use super::config::TrackerMapping;
+use super::config::{DriveMapping, TrackerMapping};
 use serde::{Deserialize, Serialize};
 
 /// The two arms. Index 0 = left, 1 = right everywhere (arrays, state vectors, topics).
@@ -256,6 +256,17 @@ pub enum CoreAction {
     CalibrateAccept,
     /// Drops the sweep.
     CalibrateCancel,
+    /// Arm ↔ Drive mode (the foot double-tap does the same; L3 on the pad).
+    ToggleDrive,
+    /// Drive mode's mapping: the stencil or the thumbs-up gesture.
+    SetDriveMapping(DriveMapping),
+    /// Starts the stencil's 7-point calibration (`CalibrateAccept` takes each point,
+    /// `CalibrateCancel` drops it).
+    StencilCalibrate,
+    /// Starts / stops recording the tap template (the keyboard's latch; D-pad left held does the same).
+    TapRecord,
+    /// Starts / stops testing the tap template (D-pad right held does the same).
+    TapTest,
 }
 
 /// Everything the core sees from the operator on one tick.
@@ -386,6 +397,171 @@ pub struct SensorReading {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrackerSnapshot {
     pub sensors: [Option<SensorReading>; 8],
+    /// The foot-tap detector, run by the tracker source at the sensor rate (none without a foot).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tap: Option<TapStatus>,
+}
+
+/// What the tap detector does now.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TapRoutine {
+    /// No template yet: record one.
+    #[default]
+    NoTemplate,
+    /// Capturing the template (the record button is held).
+    Recording,
+    /// Scoring the operator's taps against the template (the test button is held).
+    Testing,
+    /// Detecting continuously.
+    Operational,
+}
+
+/// The outcome of a record or test routine, told once (the core turns it into a message).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum TapOutcome {
+    Recorded {
+        samples: usize,
+        seconds: f64,
+    },
+    /// The recording was refused: too short, too long, flat (the foot hardly moved) or the foot
+    /// sensor went bad while recording.
+    Refused {
+        why: TapRefusal,
+    },
+    Tested {
+        best: f64,
+        passed: bool,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TapRefusal {
+    TooShort,
+    TooLong,
+    Flat,
+    FootBad,
+}
+
+impl std::fmt::Display for TapRefusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(match self {
+            TapRefusal::TooShort => "too short: hold the record button through both taps",
+            TapRefusal::TooLong => "too long: release the record button right after the second tap",
+            TapRefusal::Flat => {
+                "the foot hardly moved: tap twice, firmly, lifting the foot a few cm"
+            }
+            TapRefusal::FootBad => "the foot sensor was not healthy: check it and record again",
+        })
+    }
+}
+
+/// The foot-tap detector's state for the core, the console and the trace.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TapStatus {
+    pub routine: TapRoutine,
+    /// The latest matched-filter score (0..1), live.
+    pub score: f64,
+    /// Detections since the start (the core toggles the mode on each new one).
+    pub detections: u64,
+    /// When the last one was detected (s, the loop clock).
+    pub last_detection: Option<f64>,
+    /// Samples in the template (0: none).
+    pub template_samples: usize,
+    /// False while the foot sensor is stale, frozen, flipped or lost: nothing is detected.
+    pub enabled: bool,
+    /// The latest record/test outcome and its sequence number (1, 2, …; 0 = none yet).
+    pub outcome: Option<TapOutcome>,
+    pub outcome_seq: u64,
+}
+
+/// What the core asks the tap detector to do (an effect the runtime hands to the tracker source).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TapCommand {
+    StartRecord,
+    StopRecord,
+    StartTest,
+    StopTest,
+}
+
+/// Arm teleoperation or driving the base (SPEC §6 "Driving"): in Drive mode the arms hold.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OperateMode {
+    #[default]
+    Arm,
+    Drive,
+}
+
+impl OperateMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            OperateMode::Arm => "arm",
+            OperateMode::Drive => "drive",
+        }
+    }
+}
+
+/// A calibrated stencil (SPEC §6): seven points in the robot frame, in [`STENCIL_POINTS`] order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StencilPoints {
+    pub points: [[f64; 3]; 7],
+}
+
+/// The stencil calibration's points, in order: what to point at, and with what.
+pub const STENCIL_POINTS: [&str; 7] = [
+    "the black centre (hand)",
+    "the forward bound (hand)",
+    "the back bound (hand)",
+    "the left bound (hand)",
+    "the right bound (hand)",
+    "the turn-left spot (foot)",
+    "the turn-right spot (foot)",
+];
+
+/// Which part of the stencil the fingertip is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StencilZone {
+    /// Black: nothing moves.
+    Centre,
+    /// Grey: one axis (forward/back, or turning).
+    Band,
+    /// White: both.
+    Corner,
+    /// Above or below the board by more than `drive.plane_tolerance_m`: it does not count.
+    Off,
+}
+
+/// Drive mode now, for the console and the trace.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriveStatus {
+    pub mapping: DriveMapping,
+    /// The gesture's command (fractions of full speed, −1..1): forward and turn-left positive.
+    pub v: f64,
+    pub w: f64,
+    /// The stencil zone under the fingertip (stencil only).
+    pub zone: Option<StencilZone>,
+    /// How long (s) the current command has persisted, against `drive.persistence_s`.
+    pub persisted_s: f64,
+    /// The command passed the persistence gate (the base may move while the deadman is held).
+    pub active: bool,
+    /// Why nothing drives (no calibration, a bad sensor, …).
+    pub note: Option<String>,
+}
+
+/// The stencil calibration in progress.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StencilCalibStatus {
+    /// The point to take next (0-based, of `STENCIL_POINTS`).
+    pub step: usize,
+    /// The sensor that takes it, where it is now (robot frame), when it is healthy.
+    pub at: Option<[f64; 3]>,
+    pub note: Option<String>,
 }
 
 impl TrackerSnapshot {
@@ -435,6 +611,10 @@ pub enum Effect {
     Quit,
     /// An accepted calibration: the edge saves it for the operator (off the control loop).
     SaveCalibration(Side, ArmCalibration),
+    /// A calibrated stencil: the edge saves it for the operator.
+    SaveStencil(StencilPoints),
+    /// The tap detector's routines (the edge hands it to the tracker source).
+    Tap(TapCommand),
 }
 
 /// Why an arm in a tracker mode does not follow the hand although its clutch is held. The arm holds
@@ -457,6 +637,8 @@ pub enum ClutchHold {
     NotCalibrated,
     /// The mapping changed while the clutch was held.
     MappingChanged,
+    /// Drive mode: the arms hold while the base is driven.
+    Driving,
 }
 
 impl std::fmt::Display for ClutchHold {
@@ -471,6 +653,7 @@ impl std::fmt::Display for ClutchHold {
             ClutchHold::Blocked => write!(f, "arm blocked or re-seeded"),
             ClutchHold::NotCalibrated => write!(f, "not calibrated for the human mapping"),
             ClutchHold::MappingChanged => write!(f, "mapping changed"),
+            ClutchHold::Driving => write!(f, "drive mode"),
         }
     }
 }
@@ -536,6 +719,9 @@ pub struct TrackerStatus {
     /// Per arm: calibrated for the human-fixed mapping.
     pub calibrated: [bool; 2],
     pub sweep: Option<SweepStatus>,
+    /// The operator's stencil is calibrated.
+    pub stencil: bool,
+    pub stencil_calib: Option<StencilCalibStatus>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -649,6 +835,10 @@ pub struct TeleopStatus {
     /// Seconds PS has been held (0 when not held), for the console's exit countdown.
     pub ps_held_s: f64,
     pub input_mode: InputMode,
+    /// Arm or Drive (SPEC §6).
+    pub mode: OperateMode,
+    /// Drive mode's gesture command (tracker input, Drive mode).
+    pub drive: Option<DriveStatus>,
     /// Tracker mode only.
     pub tracker: Option<TrackerStatus>,
 }

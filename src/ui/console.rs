@@ -88,6 +88,9 @@ pub struct Console {
     pub gripper: GripperRange,
     /// The calibration's quality gates, shown beside the live fit.
     pub sphere_gates: crate::kinematics::sphere::SphereGates,
+    /// Drive mode's persistence (s) and the tap detector's threshold, shown beside the live values.
+    pub drive_persistence_s: f64,
+    pub tap_threshold: f64,
 }
 
 impl Console {
@@ -106,6 +109,8 @@ impl Console {
             base_max: [cfg.base.max_linear, cfg.base.max_angular],
             gripper: ArmModel::vx300s().gripper,
             sphere_gates: cfg.calibration,
+            drive_persistence_s: cfg.drive.persistence_s,
+            tap_threshold: cfg.gesture.threshold,
         }
     }
 

@@ -9,7 +9,7 @@ use untether::kinematics::ArmModel;
 use untether::teleop::config::TrackerMapping;
 use untether::teleop::{
     step, Button, ClutchHold, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
-    PadState, SensorReading, SensorRole, SensorState, Side, TeleopConfig, TeleopState,
+    PadState, SensorReading, SensorRole, SensorState, Side, TapStatus, TeleopConfig, TeleopState,
     TeleopStatus, TrackerSnapshot,
 };
 
@@ -60,6 +60,8 @@ struct Rig {
     actions: Vec<CoreAction>,
     count: u64,
     chest: Option<SensorReading>,
+    foot: Option<SensorReading>,
+    tap: Option<TapStatus>,
 }
 
 impl Rig {
@@ -81,6 +83,8 @@ impl Rig {
             actions: Vec::new(),
             count: 0,
             chest: None,
+            foot: None,
+            tap: None,
         }
     }
     fn snapshot(&mut self) -> TrackerSnapshot {
@@ -93,6 +97,11 @@ impl Rig {
         s.sensors[SensorRole::RightIndex.index()] = Some(ri);
         s.sensors[SensorRole::RightThumb.index()] = Some(rt);
         s.sensors[SensorRole::Chest.index()] = self.chest;
+        s.sensors[SensorRole::Foot.index()] = self.foot.map(|mut f| {
+            f.count = self.count;
+            f
+        });
+        s.tap = self.tap;
         s
     }
     fn tick(&mut self) -> (Commands, TeleopStatus) {
@@ -534,6 +543,8 @@ fn in_pad_mode_the_trackers_drive_nothing_and_l1_selects() {
 
 /// The real binary, headless, with tracker lines in the script (pose_pub.py's format): the trace's
 /// `input`, per-arm `clutch` and `sensors.<role>` fields, and what the arm did.
+mod drive;
+
 mod headless_runs {
     use super::super::headless::{arm, at, q6, run_script, run_script_env, t_of, vec3, Run};
     use crate::support::Script;

@@ -397,6 +397,8 @@ mod screens {
                 recording: false,
                 ps_held_s: 0.0,
                 input_mode: untether::teleop::InputMode::Pad,
+                mode: untether::teleop::OperateMode::Arm,
+                drive: None,
                 tracker: None,
             },
             loop_stats: LoopStats {
@@ -583,6 +585,8 @@ mod screens {
             frame_yaw: 0.0,
             calibrated: [false, false],
             sweep: None,
+            stencil: false,
+            stencil_calib: None,
         });
         s.status.arms[0].clutch = true;
         s.status.arms[0].selected = true;
@@ -632,6 +636,75 @@ mod screens {
         s
     }
 
+    /// Drive mode on the stencil: the right fingertip on the forward band, past the persistence,
+    /// the deadman held; the foot's tap detector operational.
+    pub fn drive() -> ConsoleSnapshot {
+        use untether::teleop::config::DriveMapping;
+        use untether::teleop::{
+            DriveStatus, OperateMode, SensorReading, SensorRole, SensorState, StencilZone,
+            TapRoutine, TapStatus,
+        };
+        let mut s = tracker();
+        s.status.mode = OperateMode::Drive;
+        s.status.base.v = 0.074;
+        s.status.base.deadman = true;
+        for a in &mut s.status.arms {
+            a.clutch = false;
+            a.selected = false;
+            a.clutch_note = Some(untether::teleop::ClutchHold::Driving);
+        }
+        s.status.drive = Some(DriveStatus {
+            mapping: DriveMapping::Stencil,
+            v: 0.74,
+            w: 0.0,
+            zone: Some(StencilZone::Band),
+            persisted_s: 1.2,
+            active: true,
+            note: None,
+        });
+        if let Some(t) = s.status.tracker.as_mut() {
+            t.stencil = true;
+            t.sensors.sensors[SensorRole::RightIndex.index()]
+                .as_mut()
+                .unwrap()
+                .state = SensorState::Ok;
+            t.sensors.sensors[SensorRole::Foot.index()] = Some(SensorReading {
+                p: [0.0, 0.0, 0.02],
+                q: [0.0, 0.0, 0.0, 1.0],
+                state: SensorState::Ok,
+                age: 0.004,
+                rate_hz: 120.0,
+                count: 3600,
+            });
+            t.sensors.tap = Some(TapStatus {
+                routine: TapRoutine::Operational,
+                score: 0.31,
+                detections: 1,
+                last_detection: Some(28.2),
+                template_samples: 150,
+                enabled: true,
+                outcome: None,
+                outcome_seq: 2,
+            });
+        }
+        s
+    }
+
+    /// The stencil's 7-point calibration at its fourth point.
+    pub fn stencil_calib() -> ConsoleSnapshot {
+        use untether::teleop::StencilCalibStatus;
+        let mut s = tracker();
+        s.status.arms[1].clutch_note = None;
+        if let Some(t) = s.status.tracker.as_mut() {
+            t.stencil_calib = Some(StencilCalibStatus {
+                step: 3,
+                at: Some([0.512, 0.148, 0.803]),
+                note: None,
+            });
+        }
+        s
+    }
+
     fn console(theme: &Theme) -> Console {
         Console::new(
             Keymap::default_keymap(),
@@ -673,6 +746,12 @@ mod screens {
             ("main_stopped", stopped(), Box::new(|_, _| {})),
             ("tracker_clutch", tracker(), Box::new(|_, _| {})),
             ("tracker_sweep", sweep(), Box::new(|_, _| {})),
+            ("tracker_drive", drive(), Box::new(|_, _| {})),
+            (
+                "tracker_stencil_calib",
+                stencil_calib(),
+                Box::new(|_, _| {}),
+            ),
             (
                 "episodes_focused",
                 busy(),

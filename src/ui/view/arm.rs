@@ -31,6 +31,9 @@ pub(super) fn draw_arm(
         // Tracker mode: the clutch, or why the arm does not follow although the clutch is held.
         match (a.clutch, a.clutch_note) {
             (true, _) => title_spans.push(styled(t, Role::Selection, " CLUTCH ")),
+            (false, Some(ClutchHold::Driving)) => {
+                title_spans.push(styled(t, Role::Warn, " HOLD: drive mode "))
+            }
             (false, Some(why)) => title_spans.push(styled(
                 t,
                 Role::Halt,
@@ -273,35 +276,185 @@ fn sensor_spans<'a>(
 
 pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     let t = &c.theme;
-    let b = &snap.status.base;
-    let block = panel(t, Line::from(title(t, "Base")), b.deadman);
+    let st = &snap.status;
+    let b = &st.base;
+    let drive = st.mode == OperateMode::Drive;
+    let mut title_spans = vec![title(t, "Base")];
+    if drive {
+        title_spans.push(styled(t, Role::Warn, " DRIVE MODE "));
+    }
+    let block = panel(t, Line::from(title_spans), b.deadman || drive);
     let inner = block.inner(r);
     frame.render_widget(block, r);
     let dim = |s: &str| styled(t, Role::Dim, s.to_string());
-    let mut lines = vec![
-        Line::from(vec![
-            dim("v "),
-            styled(t, Role::Text, format!("{:+.3}", b.v)),
-            dim(" m/s"),
-        ]),
-        Line::from(vec![
-            dim("w "),
-            styled(t, Role::Text, format!("{:+.3}", b.w)),
-            dim(" rad/s"),
-        ]),
-    ];
-    lines.push(if b.deadman {
+    let deadman = if b.deadman {
         Line::from(vec![
             dim("deadman "),
             styled(t, Role::Warn, "HELD: base live"),
         ])
     } else {
         Line::from(vec![dim("deadman "), styled(t, Role::Ok, "released")])
-    });
+    };
+    let tracker = st.tracker.as_ref();
+    if tracker.is_none() && !drive {
+        let lines = vec![
+            Line::from(vec![
+                dim("v "),
+                styled(t, Role::Text, format!("{:+.3}", b.v)),
+                dim(" m/s"),
+            ]),
+            Line::from(vec![
+                dim("w "),
+                styled(t, Role::Text, format!("{:+.3}", b.w)),
+                dim(" rad/s"),
+            ]),
+            deadman,
+            Line::from(dim(&format!(
+                "limit {:.2} m/s {:.2} rad/s",
+                c.base_max[0] * st.speed,
+                c.base_max[1] * st.speed
+            ))),
+        ];
+        frame.render_widget(Paragraph::new(lines), inner);
+        return;
+    }
+    // Tracker input, or Drive mode: v and w share a line, then the deadman, the gesture, the tap.
+    let narrow = inner.width < 34;
+    let mut lines = vec![
+        Line::from(vec![
+            dim("v "),
+            styled(t, Role::Text, format!("{:+.3}", b.v)),
+            dim(if narrow { "  w " } else { " m/s  w " }),
+            styled(t, Role::Text, format!("{:+.3}", b.w)),
+            dim(if narrow { "" } else { " rad/s" }),
+        ]),
+        deadman,
+    ];
+    if let Some(d) = &st.drive {
+        let name = match d.mapping {
+            DriveMapping::Stencil => "stencil",
+            DriveMapping::ThumbsUp => "thumbs-up",
+        };
+        match &d.note {
+            Some(note) => lines.push(Line::from(vec![
+                dim(&format!("{name} ")),
+                styled(
+                    t,
+                    Role::Warn,
+                    ellipsize(note, (inner.width as usize).saturating_sub(name.len() + 1)),
+                ),
+            ])),
+            None => {
+                let mut spans = if narrow {
+                    Vec::new()
+                } else {
+                    vec![dim(&format!("{name} "))]
+                };
+                if let Some(z) = d.zone {
+                    spans.push(styled(
+                        t,
+                        Role::Accent,
+                        match z {
+                            StencilZone::Centre => "centre ",
+                            StencilZone::Band => "band ",
+                            StencilZone::Corner => "corner ",
+                            StencilZone::Off => "off ",
+                        },
+                    ));
+                }
+                spans.push(dim(if narrow { "v" } else { "fwd " }));
+                spans.push(styled(t, Role::Text, format!("{:+.2}", d.v)));
+                spans.push(dim(if narrow { " w" } else { " turn " }));
+                spans.push(styled(t, Role::Text, format!("{:+.2}", d.w)));
+                if d.active {
+                    spans.push(styled(t, Role::Warn, " LIVE"));
+                } else if d.v != 0.0 || d.w != 0.0 {
+                    spans.push(dim(&format!(
+                        " {:.1}/{:.1} s",
+                        d.persisted_s, c.drive_persistence_s
+                    )));
+                }
+                lines.push(Line::from(spans));
+            }
+        }
+    }
+    if let Some(tr) = tracker {
+        lines.push(Line::from(tap_spans(c, tr, inner.width as usize)));
+    }
     lines.push(Line::from(dim(&format!(
         "limit {:.2} m/s {:.2} rad/s",
-        c.base_max[0] * snap.status.speed,
-        c.base_max[1] * snap.status.speed
+        c.base_max[0] * st.speed,
+        c.base_max[1] * st.speed
     ))));
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// The foot and its tap detector: health, live score against the threshold, the routine.
+fn tap_spans(c: &Console, tr: &TrackerStatus, width: usize) -> Vec<Span<'static>> {
+    let t = &c.theme;
+    let dim = |s: String| styled(t, Role::Dim, s);
+    let key = |a: CoreAction| {
+        c.keymap
+            .key_label(Context::Teleop, &Action::Core(a))
+            .unwrap_or_else(|| "?".into())
+    };
+    let Some(foot) = tr.sensors.get(SensorRole::Foot) else {
+        return vec![dim(format!(
+            "no foot: {} or L3 toggles Drive",
+            key(CoreAction::ToggleDrive)
+        ))];
+    };
+    let mut spans = vec![dim("foot ".into())];
+    if foot.state != SensorState::Ok {
+        spans.push(styled(t, Role::Halt, format!("{} ", foot.state.name())));
+        spans.push(dim("tap off".into()));
+        return spans;
+    }
+    let Some(tap) = tr.sensors.tap else {
+        spans.push(styled(t, Role::Ok, "ok"));
+        return spans;
+    };
+    spans.push(dim("tap ".into()));
+    match tap.routine {
+        TapRoutine::NoTemplate => spans.push(styled(
+            t,
+            Role::Warn,
+            format!(
+                "none: hold D-pad left ({}), tap twice",
+                key(CoreAction::TapRecord)
+            ),
+        )),
+        TapRoutine::Recording => spans.push(styled(t, Role::Recording, " RECORDING: tap twice ")),
+        TapRoutine::Testing => {
+            spans.push(styled(t, Role::Warn, "TESTING "));
+            spans.push(styled(t, Role::Text, format!("{:.2}", tap.score)));
+        }
+        TapRoutine::Operational => {
+            let hit = tap.score >= c.tap_threshold;
+            spans.push(styled(
+                t,
+                if hit { Role::Ok } else { Role::Text },
+                format!("{:.2}", tap.score),
+            ));
+            spans.push(dim(format!(" / {:.2}", c.tap_threshold)));
+            if tap.detections > 0 {
+                spans.push(dim(format!(" · {} taps", tap.detections)));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let mut used = 0;
+    for s in spans {
+        let w = s.content.chars().count();
+        if used + w > width {
+            let room = width.saturating_sub(used);
+            if room > 1 {
+                out.push(Span::styled(ellipsize(&s.content, room), s.style));
+            }
+            break;
+        }
+        used += w;
+        out.push(s);
+    }
+    out
 }

@@ -22,9 +22,11 @@ use crate::input::DeviceState;
 use crate::keymap::action::Action;
 use crate::keymap::{Binding, Context, Trigger};
 use crate::runtime::ConsoleSnapshot;
+use crate::teleop::config::DriveMapping;
 use crate::teleop::{
-    ArmSelection, ArmStatus, Axis, Button, CoreAction, IkStatus, InputMode, Level, SensorRole,
-    SensorState, Side, SweepStatus, TrackerStatus,
+    ArmSelection, ArmStatus, Axis, Button, ClutchHold, CoreAction, IkStatus, InputMode, Level,
+    OperateMode, SensorRole, SensorState, Side, StencilCalibStatus, StencilZone, SweepStatus,
+    TapRoutine, TrackerStatus, STENCIL_POINTS,
 };
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};
@@ -90,6 +92,15 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
         snap.status.tracker.as_ref().and_then(|t| t.sweep.as_ref()),
     ) {
         draw_sweep(frame, area, c, sw);
+    }
+    if let (Overlay::None, Some(sc)) = (
+        &c.overlay,
+        snap.status
+            .tracker
+            .as_ref()
+            .and_then(|t| t.stencil_calib.as_ref()),
+    ) {
+        draw_stencil_calib(frame, area, c, sc);
     }
 }
 
@@ -167,6 +178,12 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             spans.push(styled(t, Role::Accent, st.selected.name().to_uppercase()));
         } else {
             spans.push(styled(t, Role::Accent, st.input_mode.name().to_uppercase()));
+        }
+        if st.mode == OperateMode::Drive {
+            spans.push(sep());
+            spans.push(styled(t, Role::Warn, " DRIVE: arms hold "));
+        } else if st.input_mode != InputMode::Pad {
+            spans.push(styled(t, Role::Dim, " · arm mode"));
         }
         spans.push(sep());
         spans.push(styled(
@@ -273,6 +290,30 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             (Context::Teleop, vec![Action::Help], "help"),
             (Context::Teleop, vec![Action::Quit], "quit"),
         ],
+        (Overlay::None, Focus::Teleop) if snap.status.mode == OperateMode::Drive => vec![
+            (Context::Teleop, vec![Action::Help], "help"),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::ToggleDrive)],
+                "arm mode (or tap, L3)",
+            ),
+            (
+                Context::Teleop,
+                vec![Action::Hold(Button::L2)],
+                "deadman (or L2)",
+            ),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::StencilCalibrate)],
+                "stencil",
+            ),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::Stop)],
+                "stop",
+            ),
+            (Context::Teleop, vec![Action::Quit], "quit"),
+        ],
         (Overlay::None, Focus::Teleop) if snap.status.input_mode != InputMode::Pad => vec![
             (Context::Teleop, vec![Action::Help], "help"),
             (
@@ -282,6 +323,11 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
                     Action::Core(CoreAction::ToggleClutch(Side::Right)),
                 ],
                 "clutch (or L1/R1)",
+            ),
+            (
+                Context::Teleop,
+                vec![Action::Core(CoreAction::ToggleDrive)],
+                "drive",
             ),
             (
                 Context::Teleop,

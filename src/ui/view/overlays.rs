@@ -229,3 +229,63 @@ pub(super) fn draw_sweep(frame: &mut Frame, area: Rect, c: &Console, sw: &SweepS
     ]));
     frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
 }
+
+pub(super) fn draw_stencil_calib(
+    frame: &mut Frame,
+    area: Rect,
+    c: &Console,
+    sc: &StencilCalibStatus,
+) {
+    let t = &c.theme;
+    let r = centered(area, 64, 8);
+    frame.render_widget(Clear, r);
+    let step = sc.step.min(STENCIL_POINTS.len() - 1);
+    let name = format!("Stencil calibration: point {} of 7", step + 1);
+    let block = panel(t, Line::from(title(t, &name)), true);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let dim = |s: String| styled(t, Role::Dim, s);
+    let what = if step >= 5 {
+        "Put the foot on".to_string()
+    } else {
+        "Touch the board at".to_string()
+    };
+    let mut lines = vec![Line::from(vec![
+        plain(format!("{what} ")),
+        styled(t, Role::Accent, STENCIL_POINTS[step]),
+    ])];
+    lines.push(match sc.at {
+        Some(p) => Line::from(vec![
+            dim("sensor at ".into()),
+            styled(
+                t,
+                Role::Text,
+                format!("x {:+.3} y {:+.3} z {:+.3} m", p[0], p[1], p[2]),
+            ),
+        ]),
+        None => Line::from(styled(
+            t,
+            Role::Halt,
+            "the sensor for this point is not healthy",
+        )),
+    });
+    if let Some(note) = &sc.note {
+        lines.push(Line::from(styled(
+            t,
+            Role::Warn,
+            format!("refused: {note}"),
+        )));
+    }
+    let keys = |a: CoreAction| {
+        c.keymap
+            .key_label(Context::Teleop, &Action::Core(a))
+            .unwrap_or_else(|| "(unbound)".into())
+    };
+    lines.push(Line::from(vec![
+        styled(t, Role::Accent, keys(CoreAction::CalibrateAccept)),
+        dim(" or Triangle take the point   ".into()),
+        styled(t, Role::Accent, keys(CoreAction::CalibrateCancel)),
+        dim(" cancel".into()),
+    ]));
+    frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
+}
