@@ -59,6 +59,34 @@ Headless scripts and traces: docs/HEADLESS.md"
     /// Tracker calibration fits over JSON lines (stdin -> stdout)
     #[command(subcommand)]
     Calib(CalibCommand),
+    /// Tracker gestures over JSON lines (stdin -> stdout)
+    #[command(subcommand)]
+    Gesture(GestureCommand),
+}
+
+#[derive(Debug, Clone, Subcommand)]
+pub enum GestureCommand {
+    /// G4's foot tap (a matched filter): foot samples {"t":s,"p":[x,y,z],"q":[x,y,z,w]} on stdin ->
+    /// one line {"t":s,"score":c} per detected tap, flushed at once
+    #[command(
+        after_help = "The template FILE holds the recorded tap in the same line format (blank lines and `#` \
+comments allowed); it is trimmed to the motion and refused when flat, too short or too long. A bad stdin \
+line is reported on stderr with its line number and skipped (the stream keeps running; a gap of more than \
+3 sample periods drops the filter's window). Exit code 0 at the end of input, 2 when the template or the \
+threshold is refused.\n\nExample:\n  \
+untether gesture tap --template tap.jsonl < foot.jsonl"
+    )]
+    Tap(GestureTapArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+pub struct GestureTapArgs {
+    /// The recorded tap: JSON lines {"t":s,"p":[x,y,z],"q":[x,y,z,w]}
+    #[arg(long, value_name = "FILE")]
+    pub template: PathBuf,
+    /// Minimum score 0 < x ≤ 1 for a tap (default 0.85)
+    #[arg(long, value_name = "X")]
+    pub threshold: Option<f64>,
 }
 
 #[derive(Debug, Clone, Subcommand)]

@@ -4,6 +4,7 @@
 
 pub mod calib;
 pub mod dataset;
+pub mod gesture;
 pub mod kin;
 pub mod operator;
 pub mod review;
@@ -20,5 +21,6 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Some(Command::Dataset(cmd)) => dataset::run_dataset(cmd),
         Some(Command::Kin(cmd)) => kin::run(cmd),
         Some(Command::Calib(cmd)) => calib::run(cmd),
+        Some(Command::Gesture(cmd)) => gesture::run(cmd),
     }
 }

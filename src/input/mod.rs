@@ -4,6 +4,7 @@
 //! merges them (`merge`). Local devices only: no ROS, no UI; the keymap's pad section comes from `keymap`.
 
 pub mod gamepad;
+pub mod gesture;
 pub mod keyboard;
 pub mod script;
 pub mod tracker;

@@ -5,6 +5,7 @@
 //! `src/` internals beyond the public API.
 #![allow(dead_code)] // each test file uses its own subset
 
+pub mod foot;
 pub mod soak;
 
 use std::path::{Path, PathBuf};
