@@ -47,6 +47,12 @@ pub trait InputDevice: Send {
     fn take_faults(&mut self) -> Vec<script::SimFault> {
         Vec::new()
     }
+
+    /// The wrist F/T samples this device plays per arm at `now` (headless scripts' `"wrench"` lines);
+    /// the runtime puts them into `Feedback::wrench` where the robot has none. Live devices have none.
+    fn wrench(&self, _now: f64) -> [Option<crate::teleop::WrenchReading>; 2] {
+        [None, None]
+    }
 }
 
 /// Merges the snapshots of every device polled each tick into the one the core sees.

@@ -7,8 +7,8 @@ pub mod sensors;
 
 use crate::input::tracker::HealthConfig;
 use crate::input::{DeviceState, DeviceStatus, InputDevice};
-use crate::teleop::{Axis, Button, CoreAction, InputSnapshot, PadState, Side};
-use sensors::{TrackerPlayer, TrackerScript, SENSOR_RATE_HZ};
+use crate::teleop::{Axis, Button, CoreAction, InputSnapshot, PadState, Side, WrenchReading};
+use sensors::{TrackerPlayer, TrackerScript, WrenchSample, SENSOR_RATE_HZ};
 use serde_json::{Map, Value};
 use std::path::Path;
 
@@ -415,8 +415,42 @@ pub struct ScriptDevice {
     faults: Vec<SimFault>,
     /// The tracker sensors, when the script names any.
     tracker: Option<TrackerPlayer>,
-    /// Wrench lines (kept, not played yet).
-    wrenches: usize,
+    /// Wrench lines per arm (left, right), sorted by time, played as pose_pub plays them.
+    wrenches: [Vec<WrenchSample>; 2],
+    /// Wrench lines on a topic that is no arm's (1-based line, topic): `load_with` refuses them.
+    unknown_wrench: Vec<(usize, String)>,
+}
+
+/// The wrist F/T topics per arm (left, right): ros.toml's default `/follower_<side>/ft/wrench`.
+pub const DEFAULT_WRENCH_TOPICS: [&str; 2] =
+    ["/follower_left/ft/wrench", "/follower_right/ft/wrench"];
+
+/// pose_pub's playback of one topic's wrench lines at `t`: nothing before the first, linear between two,
+/// the last held after it (pose_pub keeps publishing it, so the sample is always fresh).
+pub fn wrench_at(samples: &[WrenchSample], t: f64) -> Option<WrenchReading> {
+    let first = samples.first()?;
+    if t + TIME_EPS < first.t {
+        return None;
+    }
+    let reading = |f: [f64; 3], tq: [f64; 3]| WrenchReading {
+        force: f,
+        torque: tq,
+        age_s: 0.0,
+    };
+    for w in samples.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        if a.t <= t && t <= b.t {
+            let s = if b.t > a.t {
+                (t - a.t) / (b.t - a.t)
+            } else {
+                1.0
+            };
+            let lerp = |x: [f64; 3], y: [f64; 3]| std::array::from_fn(|i| x[i] + s * (y[i] - x[i]));
+            return Some(reading(lerp(a.force, b.force), lerp(a.torque, b.torque)));
+        }
+    }
+    let last = samples.last()?;
+    Some(reading(last.force, last.torque))
 }
 
 impl ScriptDevice {
@@ -437,7 +471,18 @@ impl ScriptDevice {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| path.display().to_string());
-        Ok(Self::from_script(&format!("script {name}"), script, health))
+        let d = Self::from_script(&format!("script {name}"), script, health);
+        if let Some((line, topic)) = d.unknown_wrench.first() {
+            return Err(ScriptError::Line {
+                path: path.display().to_string(),
+                line: *line,
+                message: format!(
+                    "wrench topic {topic:?} is no arm's F/T topic; use {} (left) or {} (right)",
+                    DEFAULT_WRENCH_TOPICS[0], DEFAULT_WRENCH_TOPICS[1]
+                ),
+            });
+        }
+        Ok(d)
     }
 
     /// The script plays tracker sensors (it has sensor lines).
@@ -464,7 +509,14 @@ impl ScriptDevice {
                 last.max(tracker.last_t().unwrap_or(0.0)) + LINGER_S
             }
         };
-        let wrenches = tracker.wrenches().len();
+        let mut wrenches: [Vec<WrenchSample>; 2] = Default::default();
+        let mut unknown_wrench = Vec::new();
+        for w in tracker.wrenches() {
+            match DEFAULT_WRENCH_TOPICS.iter().position(|t| *t == w.topic) {
+                Some(i) => wrenches[i].push(w.clone()),
+                None => unknown_wrench.push((w.line, w.topic.clone())),
+            }
+        }
         let tracker = (!tracker.roles().is_empty()).then(|| TrackerPlayer::new(tracker, health));
         ScriptDevice {
             name: name.to_string(),
@@ -478,6 +530,7 @@ impl ScriptDevice {
             faults: Vec::new(),
             tracker,
             wrenches,
+            unknown_wrench,
         }
     }
 }
@@ -543,9 +596,10 @@ impl InputDevice for ScriptDevice {
             let s = if n == 1 { "" } else { "s" };
             detail += &format!(", {n} sensor{s} at {SENSOR_RATE_HZ} Hz");
         }
-        if self.wrenches > 0 {
-            let s = if self.wrenches == 1 { "" } else { "s" };
-            detail += &format!(", {} wrench line{s} ignored", self.wrenches);
+        let n = self.wrenches[0].len() + self.wrenches[1].len();
+        if n > 0 {
+            let s = if n == 1 { "" } else { "s" };
+            detail += &format!(", {n} wrench line{s}");
         }
         DeviceStatus {
             name: self.name.clone(),
@@ -556,6 +610,10 @@ impl InputDevice for ScriptDevice {
 
     fn ended(&self) -> bool {
         self.ended
+    }
+
+    fn wrench(&self, now: f64) -> [Option<WrenchReading>; 2] {
+        [0, 1].map(|i| wrench_at(&self.wrenches[i], now))
     }
 
     fn take_faults(&mut self) -> Vec<SimFault> {
@@ -782,7 +840,7 @@ mod tests {
         assert!(snap.pad.held(Button::L1));
         assert_eq!(
             d.status().detail,
-            "connected, event 1 of 2, 2 sensors at 120 Hz, 1 wrench line ignored"
+            "connected, event 1 of 2, 2 sensors at 120 Hz, 1 wrench line"
         );
         d.snapshot(2.0 + LINGER_S - 0.02);
         assert!(!d.ended(), "the last sensor line is at 2.0");

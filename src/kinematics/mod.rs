@@ -6,6 +6,7 @@
 
 pub mod body;
 pub mod chain;
+pub mod gravity;
 pub mod ik;
 pub mod lie;
 pub mod robot;

@@ -60,11 +60,23 @@ pub struct StreamHealth {
     pub rejected: u64,
 }
 
+/// The latest wrist force/torque sample of one arm (`geometry_msgs/WrenchStamped`, sensor frame,
+/// offset- and gravity-compensated by its driver).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct WrenchState {
+    pub force: [f64; 3],
+    pub torque: [f64; 3],
+    /// When it was received (s, the caller's clock as passed to `poll`).
+    pub stamp: f64,
+}
+
 /// Everything measured, as of the last `poll`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RobotState {
     pub arms: [Option<ArmReading>; 2],
     pub base: Option<BaseState>,
+    /// Per arm: the F/T sensor's latest sample, `None` without a sensor (or none received yet).
+    pub wrench: [Option<WrenchState>; 2],
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -580,7 +580,11 @@ impl Robot for Ros2Robot {
             }
             _ => {}
         }
-        RobotState { arms, base }
+        RobotState {
+            arms,
+            base,
+            wrench: [None, None],
+        }
     }
 
     fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]> {

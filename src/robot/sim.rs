@@ -101,11 +101,7 @@ impl Default for SimParams {
             arm_tau: 0.025,
             stiffness: [150.0, 250.0, 200.0, 60.0, 60.0, 40.0],
             torque_limit: [12.0, 24.0, 20.0, 6.0, 6.0, 4.0],
-            masses: ArmMasses {
-                upper_arm: 0.8,
-                forearm: 0.65,
-                hand: 0.6,
-            },
+            masses: crate::kinematics::gravity::VX300S_MASSES,
             payload_kg: 0.3,
             limp_rest: [-1.70, 1.50],
             limp_tau: 0.15,
@@ -561,6 +557,7 @@ impl Robot for SimRobot {
                 theta: self.base.theta,
                 stamp: now,
             }),
+            wrench: [None, None],
         }
     }
 

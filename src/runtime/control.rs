@@ -16,7 +16,7 @@ use crate::runtime::{
 use crate::teleop as core;
 use crate::teleop::{
     ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
-    Level, Message, Side, TeleopConfig, TeleopStatus,
+    JointEffort, Level, Message, Side, TeleopConfig, TeleopStatus, WrenchReading,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -448,6 +448,12 @@ fn run_loop(
         stats.tick_started(if wall { now } else { sched.deadline() - dt });
 
         let robot_state = parts.robot.poll(now);
+        // The wrist F/T per arm: the robot's sensor, else a headless script's wrench lines.
+        let script_wrench = parts
+            .devices
+            .iter()
+            .map(|d| d.wrench(now))
+            .fold([None, None], |acc, w| [acc[0].or(w[0]), acc[1].or(w[1])]);
         let feedback = Feedback {
             q_meas: [0, 1].map(|i| robot_state.arms[i].map(|a| a.q)),
             gripper_meas: [0, 1].map(|i| robot_state.arms[i].map(|a| a.gripper)),
@@ -456,6 +462,21 @@ fn run_loop(
                 .iter()
                 .any(|a| a.is_none_or(|a| now - a.stamp > parts.cfg.safety.robot_stale_s))
                 || parts.robot.stale(now).is_some(),
+            wrench: [0, 1].map(|i| {
+                robot_state.wrench[i]
+                    .map(|w| WrenchReading {
+                        force: w.force,
+                        torque: w.torque,
+                        age_s: now - w.stamp,
+                    })
+                    .or(script_wrench[i])
+            }),
+            effort: [0, 1].map(|i| {
+                robot_state.arms[i].map(|a| JointEffort {
+                    effort: a.effort,
+                    dq: a.dq,
+                })
+            }),
         };
         let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();
         let mut input = merger.merge(&snaps, now);

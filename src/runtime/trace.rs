@@ -30,6 +30,11 @@ struct ArmLine {
     blocked: bool,
     /// Tracker mode: the clutch is engaged (the arm follows the hand).
     clutch: bool,
+    /// The push along the approach axis (N; `null` without a fresh force source) and whether it is
+    /// above `force.f_max`; the force limit's retreat along the approach axis (m).
+    force: Option<f64>,
+    force_limited: bool,
+    retreat: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -104,6 +109,9 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
             lead: a.lead,
             blocked: a.blocked,
             clutch: a.clutch,
+            force: a.force,
+            force_limited: a.force_limited,
+            retreat: a.retreat,
         }
     };
     let sensors = v.status.tracker.as_ref().map(|tr| {

@@ -3,6 +3,7 @@
 //! guard every command passes through. Pure: no I/O, no clock; the caller passes dt and the flags.
 
 use super::config::{IkSolverKind, TeleopConfig, WorkspaceConfig};
+use super::force::{approach_axis, ForceLimiter};
 use super::types::{ArmStatus, IkStatus, Level, Message, Side};
 use crate::kinematics::body::arm_points;
 use crate::kinematics::lie::{axis_angle, interpolate, rot, trans};
@@ -261,6 +262,8 @@ pub struct ArmState {
     pub following: Option<u32>,
     /// The measured joints of the previous tick.
     last_meas: Option<Vector6<f64>>,
+    /// The force limit: its integral and the retreat along the approach axis (`teleop::force`).
+    pub force: ForceLimiter,
     // Per-tick results for the status.
     pub ik: IkStatus,
     pub ik_iterations: usize,
@@ -289,6 +292,9 @@ pub struct ArmTick {
     pub gripper_to: Option<f64>,
     /// The twist chases a tracker pose (it may exceed full stick), not a stick.
     pub pose: bool,
+    /// The tracker's chase already aims at the retreated target (`force.retreat` is in the twist):
+    /// the retreat counts as applied; otherwise the arm adds the change of the retreat to the twist.
+    pub retreat_in_twist: bool,
 }
 
 impl ArmState {
@@ -313,6 +319,7 @@ impl ArmState {
             blocked_latch: false,
             following: None,
             last_meas: None,
+            force: ForceLimiter::default(),
             ik: IkStatus::Hold,
             ik_iterations: 0,
             at_wall: false,
@@ -346,6 +353,7 @@ impl ArmState {
         duration_s: f64,
     ) {
         self.motion = Some(JointMove::plan(kind, self.q, to, arm, duration_s));
+        self.force.reset();
         self.fallback = false;
         self.consecutive_fails = 0;
         self.ik_pending = false;
@@ -357,6 +365,7 @@ impl ArmState {
         let moved = self.moved();
         self.motion = None;
         self.settle(cfg, arm, moved);
+        self.force.reset();
     }
 
     /// A joint move has taken the arm away from where it started (so the target is stale).
@@ -402,6 +411,7 @@ impl ArmState {
     ) {
         self.motion = None;
         self.reseeded = true;
+        self.force.reset();
         self.q = Vector6::from_fn(|i, _| q_meas[i].clamp(arm.limits.lower[i], arm.limits.upper[i]));
         self.settle(cfg, arm, true);
         self.ik = IkStatus::Hold;
@@ -584,15 +594,31 @@ impl ArmState {
             // The arm is still coming to rest after a fall: it holds where it is.
             self.blocked_latch = true;
         }
-        let moving = pushing && !self.blocked_latch && t.dt > 0.0;
+        let driven = pushing && !self.blocked_latch && t.dt > 0.0;
+        // The force limit: the change of the retreat moves the target along −(approach axis), through
+        // the box, IK and every guard below, whether or not the operator drives this arm.
+        let retreat_step = self.force.retreat - self.force.applied;
+        let retreating =
+            !t.retreat_in_twist && retreat_step != 0.0 && t.dt > 0.0 && self.following.is_none();
+        if t.retreat_in_twist && pushing {
+            self.force.applied = self.force.retreat;
+        }
+        let mut twist = if driven { t.twist } else { ArmTwist::default() };
+        if retreating {
+            let ax = approach_axis(&rot(&self.target));
+            for (k, a) in ax.iter().enumerate() {
+                twist.linear[k] -= retreat_step * a / t.dt;
+            }
+        }
+        let moving = driven || retreating;
         if moving {
-            self.integrate(cfg, &t.twist, t.dt, out);
+            self.integrate(cfg, &twist, t.dt, out);
         } else {
             self.wall_ticks = 0;
         }
 
         self.ik = IkStatus::Hold;
-        if t.selected && self.ik_pending {
+        if (t.selected || retreating) && self.ik_pending {
             self.solve(cfg, arm, out);
         }
         // Near a singularity a small twist needs fast joints (A7). The measure is unit-consistent: the
@@ -605,8 +631,8 @@ impl ArmState {
         // A tracker's twist can exceed full stick (f > 1). Then `normal` exceeds `cap`, and away from
         // singularities the twist is scaled linearly to what the joints can do (the IK step stays ≤ cap,
         // so the goal never runs ahead of the command); near one, the crawl still applies.
-        let lin = Vector3::from(t.twist.linear).norm() / cfg.arm.linear_speed;
-        let ang = t.twist.angular_norm() / cfg.arm.angular_speed;
+        let lin = Vector3::from(twist.linear).norm() / cfg.arm.linear_speed;
+        let ang = twist.angular_norm() / cfg.arm.angular_speed;
         let f = if t.pose {
             lin.max(ang)
         } else {
@@ -614,6 +640,7 @@ impl ArmState {
         };
         let normal = f * cap;
         let mut tries = 0;
+        let mut scaled_by = 1.0;
         while moving && self.ik == IkStatus::Ok && tries < 3 {
             let need = (self.q_goal - self.q).amax();
             if need <= normal.min(cap) * 1.0001 {
@@ -623,7 +650,8 @@ impl ArmState {
             let scale = 0.95 * allowed / need;
             (self.target, self.good_target, self.q_goal, self.ik_pending) = saved;
             self.wall_ticks = wall_ticks;
-            let slower = t.twist.scaled(scale);
+            let slower = twist.scaled(scale);
+            scaled_by *= scale;
             let mut scratch = Vec::new();
             self.integrate(cfg, &slower, t.dt, &mut scratch);
             self.solve(cfg, arm, &mut scratch);
@@ -653,6 +681,10 @@ impl ArmState {
             }
             self.blocked_latch = true;
             self.ik = IkStatus::Hold;
+        }
+        // The retreat counts as applied once the target carrying it was accepted (clear of the walls).
+        if retreating && !self.reseeded && self.ik == IkStatus::Ok && !self.at_wall {
+            self.force.applied += retreat_step * scaled_by;
         }
         self.note_blocked(cfg, blocked || self.blocked_latch, out);
         self.step_gripper(cfg, arm, t);
@@ -912,6 +944,10 @@ impl ArmState {
             blocked: self.blocked_ticks > 0 || self.blocked_latch,
             clutch: false,
             clutch_note: None,
+            force: self.force.force.map(|(f, _)| f),
+            force_source: self.force.force.map(|(_, s)| s),
+            force_limited: self.force.limited,
+            retreat: self.force.applied,
         }
     }
 }

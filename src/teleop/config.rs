@@ -43,6 +43,69 @@ pub struct TeleopConfig {
     /// Pose teleoperation from 6-DoF trackers (SPEC §6): mapping, sensor health, frame.
     #[serde(default)]
     pub tracker: TrackerConfig,
+    /// The gripper force limit (SPEC §6, `teleop::force`).
+    #[serde(default)]
+    pub force: ForceConfig,
+}
+
+/// The force limit's largest stable gain (m per N·s), see `ForceConfig::gain`.
+pub const MAX_FORCE_GAIN: f64 = 0.002;
+
+/// Where the force limit takes its force from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForceSourceKind {
+    /// The F/T sensor while it is fresh, else the effort estimate.
+    Auto,
+    /// The F/T sensor only (the default: the estimate is opt-in, see docs/TELEOP.md).
+    #[default]
+    Wrench,
+    Effort,
+    /// No force limit.
+    Off,
+}
+
+/// The force limit (`teleop::force` has the law; docs/TELEOP.md the rules).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceConfig {
+    pub source: ForceSourceKind,
+    /// The F/T sensor's signed axis along the approach direction ("x", "-z", …): the push is this component.
+    pub sensor_axis: String,
+    /// The force (N) above which the arm retreats (G4: 6 N).
+    pub f_max: f64,
+    /// ξ's decay per second (γ; per tick γ^dt), in (0, 1].
+    pub decay: f64,
+    /// Retreat per unit of ξ (m per N·s).
+    pub gain: f64,
+    /// ξ's clamp (N·s), the retreat's (m) and its rate limit (m/s).
+    pub xi_max: f64,
+    pub max_retreat: f64,
+    pub max_retreat_speed: f64,
+    /// A wrench older than this (s) is no force source.
+    pub stale_s: f64,
+    /// The effort estimate is refused where J's smallest singular value is below this (near a singularity).
+    pub min_singular: f64,
+    /// The effort estimate only at rest: every joint slower than this (rad/s).
+    pub rest_speed: f64,
+}
+
+impl Default for ForceConfig {
+    fn default() -> Self {
+        ForceConfig {
+            source: ForceSourceKind::Wrench,
+            sensor_axis: "-z".to_string(),
+            f_max: 6.0,
+            decay: 0.8,
+            gain: 0.0015,
+            xi_max: 35.0,
+            max_retreat: 0.05,
+            max_retreat_speed: 0.05,
+            stale_s: 0.1,
+            min_singular: 0.02,
+            rest_speed: 0.05,
+        }
+    }
 }
 
 /// How hand poses become EE targets (SPEC §6).
@@ -573,6 +636,41 @@ impl TeleopConfig {
             ));
         }
         tr.frame.rotation()?;
+        let f = &self.force;
+        if crate::teleop::force::parse_axis(&f.sensor_axis).is_none() {
+            return Err(format!(
+                "force.sensor_axis = \"{}\": must be one of x, y, z with an optional \"-\" (the F/T axis along the approach direction)",
+                f.sensor_axis
+            ));
+        }
+        pos("force.f_max", f.f_max)?;
+        if !(f.decay > 0.0 && f.decay <= 1.0) {
+            return Err(format!(
+                "force.decay = {}: must be in (0, 1] (ξ's remaining fraction after one second)",
+                f.decay
+            ));
+        }
+        pos("force.gain", f.gain)?;
+        pos("force.xi_max", f.xi_max)?;
+        pos("force.max_retreat", f.max_retreat)?;
+        pos("force.max_retreat_speed", f.max_retreat_speed)?;
+        pos("force.stale_s", f.stale_s)?;
+        pos("force.min_singular", f.min_singular)?;
+        pos("force.rest_speed", f.rest_speed)?;
+        if f.max_retreat > 0.2 {
+            return Err(format!(
+                "force.max_retreat = {}: at most 0.2 m (a retreat is a small correction)",
+                f.max_retreat
+            ));
+        }
+        // Tested free of oscillation against contacts up to 5000 N/m behind a 50 ms servo lag
+        // (teleop::force tests) up to this gain; beyond it a stiff contact overshoots.
+        if f.gain > MAX_FORCE_GAIN {
+            return Err(format!(
+                "force.gain = {}: at most {MAX_FORCE_GAIN} m/(N·s) (a higher gain oscillates against a stiff contact)",
+                f.gain
+            ));
+        }
         let c = &self.calibration;
         if c.min_samples < 4 {
             return Err(format!(
@@ -743,6 +841,50 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains(want), "{to}: {e}");
+    }
+
+    #[test]
+    fn the_force_limit_keys_are_checked() {
+        assert_eq!(TeleopConfig::default().force, ForceConfig::default());
+        for (from, to, want) in [
+            (
+                "sensor_axis = \"-z\"",
+                "sensor_axis = \"down\"",
+                "force.sensor_axis = \"down\": must be one of x, y, z",
+            ),
+            (
+                "f_max = 6.0",
+                "f_max = 0.0",
+                "force.f_max = 0: must be a positive number",
+            ),
+            (
+                "decay = 0.8",
+                "decay = 1.5",
+                "force.decay = 1.5: must be in (0, 1]",
+            ),
+            (
+                "gain = 0.0015",
+                "gain = 0.01",
+                "force.gain = 0.01: at most 0.002",
+            ),
+            (
+                "max_retreat = 0.05",
+                "max_retreat = 0.5",
+                "force.max_retreat = 0.5: at most 0.2 m",
+            ),
+            (
+                "stale_s = 0.1 ",
+                "stale_s = -1.0 ",
+                "force.stale_s = -1: must be a positive number",
+            ),
+            (
+                "\nsource = \"wrench\"",
+                "\nsource = \"magic\"",
+                "unknown variant `magic`",
+            ),
+        ] {
+            assert_refused(from, to, want);
+        }
     }
 
     #[test]

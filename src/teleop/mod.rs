@@ -4,6 +4,7 @@
 
 pub mod arm;
 pub mod config;
+pub mod force;
 pub mod step;
 pub mod tracker;
 pub mod types;

@@ -3,13 +3,15 @@
 //! argument, no I/O. The per-arm work (target, box, IK, fallback, joint moves) lives in `arm.rs`.
 
 use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, JointMove, MoveKind};
-use super::config::{TeleopConfig, TrackerFrameConfig, TrackerMapping};
+use super::config::{ForceSourceKind, TeleopConfig, TrackerFrameConfig, TrackerMapping};
+use super::force::{approach_axis, effort_force, pull_back, wrench_force};
 use super::tracker::{
     body_frame, chase, forward_yaw, hand_from_body, hand_of, human_position, pinch_opening,
     reference_target, rz, Anchor, Clutch, HandPose, Sweep,
 };
 use super::types::*;
 use crate::kinematics::body::{arm_capsules, clearance};
+use crate::kinematics::gravity::VX300S_MASSES;
 use crate::kinematics::lie::{rot, rp_to_trans};
 use crate::kinematics::ArmModel;
 use nalgebra::{Matrix3, Vector3, Vector6};
@@ -362,7 +364,8 @@ impl TeleopState {
                     let a = Anchor {
                         hand_p: hand.p,
                         hand_r: hand.r,
-                        ee: arm.target,
+                        // The operator's target: the arm's, without the force limit's retreat.
+                        ee: pull_back(&arm.target, -arm.force.applied),
                         scale: k,
                     };
                     c.anchor = Some(a);
@@ -382,6 +385,8 @@ impl TeleopState {
                 );
                 want = rp_to_trans(&rot(&want), &p);
             }
+            // The force limit's retreat is an offset from the operator's target.
+            let want = pull_back(&want, arm.force.retreat);
             let (linear, spin) = chase(
                 &arm.target,
                 &want,
@@ -406,6 +411,44 @@ impl TeleopState {
             };
         }
         out
+    }
+
+    /// This tick's push of arm `i` along its approach axis (N) and its source, as `[force] source`
+    /// says: the F/T sample while fresh, the effort estimate at rest; `None` without a fresh source.
+    fn force_of(&self, i: usize, fb: &Feedback) -> Option<(f64, ForceSource)> {
+        let f = &self.cfg.force;
+        let wrench = || {
+            fb.wrench[i]
+                .filter(|w| w.age_s.is_finite() && w.age_s <= f.stale_s)
+                .and_then(|w| wrench_force(f, &w.force))
+                .map(|x| (x, ForceSource::Wrench))
+        };
+        let effort = || {
+            if fb.robot_stale {
+                return None;
+            }
+            let (q, e) = (fb.q_meas[i]?, fb.effort[i]?);
+            if e.dq.iter().any(|v| !(v.abs() <= f.rest_speed)) {
+                return None;
+            }
+            let t = self.arm.fk(&Vector6::from_column_slice(&q));
+            let ax = approach_axis(&rot(&t));
+            effort_force(
+                &self.arm,
+                &VX300S_MASSES,
+                &q,
+                &e.effort,
+                &ax,
+                f.min_singular,
+            )
+            .map(|x| (x, ForceSource::Effort))
+        };
+        match f.source {
+            ForceSourceKind::Off => None,
+            ForceSourceKind::Wrench => wrench(),
+            ForceSourceKind::Effort => effort(),
+            ForceSourceKind::Auto => wrench().or_else(effort),
+        }
     }
 
     fn tracker_status(&self) -> Option<TrackerStatus> {
@@ -1013,6 +1056,11 @@ pub fn step(
     } else {
         None
     };
+    // The force limit first: the tracker's chase aims at the retreated target.
+    for i in 0..2 {
+        let f = state.force_of(i, fb);
+        state.arms[i].force.update(&state.cfg.force, f, dt);
+    }
     let pose_ticks = state.pose_drive(input.tracker.as_ref(), &pad, hold_all, dt, &mut msgs);
     let tracking = state.pose.mode != InputMode::Pad;
     let cfg = &state.cfg;
@@ -1048,6 +1096,7 @@ pub fn step(
             gripper_dir,
             gripper_to: pt.gripper_to,
             pose: tracking,
+            retreat_in_twist: tracking && pt.drive,
         };
         state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
     }

@@ -406,6 +406,49 @@ pub struct Feedback {
     pub gripper_meas: [Option<f64>; 2],
     /// Set when the robot's state stream is stale (e.g. joint_states older than 200 ms): arms hold, base zero.
     pub robot_stale: bool,
+    /// The latest wrist F/T sample per arm and its age (s) now: the robot's `WrenchStamped`, or a
+    /// headless script's wrench lines (the runtime takes the robot's first).
+    #[serde(default)]
+    pub wrench: [Option<WrenchReading>; 2],
+    /// Measured joint efforts and speeds, for the effort-based force estimate.
+    #[serde(default)]
+    pub effort: [Option<JointEffort>; 2],
+}
+
+/// Measured joint torques (N·m) and speeds (rad/s) of one arm.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointEffort {
+    pub effort: [f64; 6],
+    pub dq: [f64; 6],
+}
+
+/// One wrist force/torque sample (sensor frame, offset- and gravity-compensated by its driver).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct WrenchReading {
+    pub force: [f64; 3],
+    pub torque: [f64; 3],
+    /// How old the sample is now (s): older than `force.stale_s` is no force source.
+    pub age_s: f64,
+}
+
+/// Where this tick's force came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForceSource {
+    /// A wrist F/T sensor (`WrenchStamped`, or a script's wrench lines).
+    Wrench,
+    /// Estimated from the joint efforts.
+    Effort,
+}
+
+impl ForceSource {
+    /// Short name for the console and the trace.
+    pub fn name(self) -> &'static str {
+        match self {
+            ForceSource::Wrench => "ft",
+            ForceSource::Effort => "effort",
+        }
+    }
 }
 
 /// A command to one arm for this tick.
@@ -620,6 +663,17 @@ pub struct ArmStatus {
     /// Tracker mode: why the arm does not follow although its clutch is held (a sensor fault, a
     /// block; release and press the clutch again).
     pub clutch_note: Option<ClutchHold>,
+    /// The push along the approach axis (N) and where it came from; `None` without a fresh source.
+    #[serde(default)]
+    pub force: Option<f64>,
+    #[serde(default)]
+    pub force_source: Option<ForceSource>,
+    /// The force is above `force.f_max` this tick.
+    #[serde(default)]
+    pub force_limited: bool,
+    /// How far the force limit has pulled the target back along the approach axis (m, ≥ 0).
+    #[serde(default)]
+    pub retreat: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -88,6 +88,8 @@ pub struct Console {
     pub gripper: GripperRange,
     /// The calibration's quality gates, shown beside the live fit.
     pub sphere_gates: crate::kinematics::sphere::SphereGates,
+    /// The force limit's threshold (N), shown beside the measured force.
+    pub force_max: f64,
 }
 
 impl Console {
@@ -101,6 +103,7 @@ impl Console {
             key_mode,
             notices: Vec::new(),
             workspace: cfg.workspace,
+            force_max: cfg.force.f_max,
             rate_hz: cfg.rate_hz,
             joint_half_range: default_joint_half_range(),
             base_max: [cfg.base.max_linear, cfg.base.max_angular],

@@ -26,6 +26,7 @@ fn bench(c: &mut Criterion) {
         q_meas: [Some(HOME), Some(HOME)],
         gripper_meas: [Some(1.0), Some(1.0)],
         robot_stale: false,
+        ..Feedback::default()
     };
     let mut now = 0.0;
     let mut tick = 0u64;
@@ -179,6 +180,7 @@ fn bench_tracker(c: &mut Criterion) {
         q_meas: [Some(HOME), Some(HOME)],
         gripper_meas: [Some(1.0), Some(1.0)],
         robot_stale: false,
+        ..Feedback::default()
     };
     let mut now = 0.0;
     let mut k = 0u64;

@@ -370,6 +370,10 @@ mod screens {
             blocked: false,
             clutch: false,
             clutch_note: None,
+            force: None,
+            force_source: None,
+            force_limited: false,
+            retreat: 0.0,
         }
     }
 

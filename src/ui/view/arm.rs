@@ -14,6 +14,45 @@ fn ik_role(ik: IkStatus) -> Role {
     }
 }
 
+/// "force 4.2 N (ft) · limit 6 N", or "force 7.9 N (ft) LIMITED −12 mm" while it retreats.
+fn force_spans(c: &Console, a: &ArmStatus) -> Vec<Span<'static>> {
+    let t = &c.theme;
+    let mut s = vec![styled(t, Role::Dim, "force ".to_string())];
+    match (a.force, a.force_source) {
+        (Some(f), Some(src)) => {
+            let role = if a.force_limited {
+                Role::Halt
+            } else if f > 0.8 * c.force_max {
+                Role::Warn
+            } else {
+                Role::Text
+            };
+            s.push(styled(t, role, format!("{f:.1} N")));
+            s.push(styled(t, Role::Dim, format!(" ({})", src.name())));
+        }
+        _ => s.push(styled(t, Role::Dim, "no source".to_string())),
+    }
+    if a.force_limited || a.retreat >= 0.0005 {
+        let what = if a.force_limited {
+            "LIMITED"
+        } else {
+            "retreat"
+        };
+        s.push(styled(
+            t,
+            Role::Halt,
+            format!(" {what} −{:.0} mm", a.retreat * 1e3),
+        ));
+    } else {
+        s.push(styled(
+            t,
+            Role::Dim,
+            format!(" · limit {:.0} N", c.force_max),
+        ));
+    }
+    s
+}
+
 pub(super) fn draw_arm(
     frame: &mut Frame,
     r: Rect,
@@ -133,6 +172,10 @@ pub(super) fn draw_arm(
         ik.push(styled(t, Role::Halt, " BLOCKED"));
     }
     lines.push(Line::from(ik));
+    // The force limit: only for an arm with a force source (or a retreat still held).
+    if a.force.is_some() || a.retreat > 0.0 {
+        lines.push(Line::from(force_spans(c, a)));
+    }
     if tall {
         lines.push(Line::from(vec![
             dim("     iters "),
