@@ -55,6 +55,9 @@ pub enum SimFault {
     },
     /// The object is gone: the fingers move freely again.
     Release(Side),
+    /// An external force (N, the arm's base frame) on the gripper's EE point from now on, as a surface
+    /// or a hand pushing back; `[0, 0, 0]` removes it. The servos' effort reflects it through Jᵀ.
+    Push { side: Side, force: [f64; 3] },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -98,7 +101,7 @@ const KINDS: [&str; 9] = [
 ];
 
 /// The faults a `"sim"` line names, and whether each takes an `"arm"`.
-const SIM_FAULTS: [(&str, bool); 8] = [
+const SIM_FAULTS: [(&str, bool); 9] = [
     ("block", true),
     ("unblock", true),
     ("torque_off", true),
@@ -107,14 +110,16 @@ const SIM_FAULTS: [(&str, bool); 8] = [
     ("state_resume", false),
     ("grasp", true),
     ("release", true),
+    ("push", true),
 ];
 
 /// Keys that belong to one kind of event only.
-const ARGS: [(&str, &str); 4] = [
+const ARGS: [(&str, &str); 5] = [
     ("value", "axis"),
     ("arg", "action"),
     ("arm", "sim"),
     ("width", "sim"),
+    ("force", "sim"),
 ];
 
 fn axis_names() -> String {
@@ -349,8 +354,27 @@ fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
             "\"width\" belongs to a sim \"grasp\" event, not \"{name}\""
         ));
     }
+    if name != "push" && obj.contains_key("force") {
+        return Err(format!(
+            "\"force\" belongs to a sim \"push\" event, not \"{name}\""
+        ));
+    }
     let arm = || side.unwrap_or(Side::Left);
     Ok(match name {
+        "push" => {
+            let bad = || {
+                "sim \"push\" needs a \"force\": [fx, fy, fz] in N (the arm's base frame), finite".to_string()
+            };
+            let f = obj.get("force").and_then(|f| f.as_array()).ok_or_else(bad)?;
+            let v: Vec<f64> = f.iter().filter_map(|x| x.as_f64()).collect();
+            if v.len() != 3 || f.len() != 3 || v.iter().any(|x| !x.is_finite()) {
+                return Err(bad());
+            }
+            SimFault::Push {
+                side: arm(),
+                force: [v[0], v[1], v[2]],
+            }
+        }
         "block" => SimFault::Block(arm()),
         "unblock" => SimFault::Unblock(arm()),
         "torque_off" => SimFault::TorqueOff(arm()),

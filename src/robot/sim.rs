@@ -145,6 +145,8 @@ struct SimArm {
     blocked: bool,
     limp: bool,
     grasp: Option<f64>,
+    /// An external force on the EE point (N, arm base frame): a `push` fault.
+    push: [f64; 3],
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -204,6 +206,7 @@ impl SimRobot {
             blocked: false,
             limp: false,
             grasp: None,
+            push: [0.0; 3],
         };
         let mut robot = SimRobot {
             renderer: None,
@@ -303,8 +306,27 @@ impl SimRobot {
         }
         let servo = self.servo_torque(a);
         let grav = self.gravity(a);
+        let ext = self.push_torque(a);
         std::array::from_fn(|i| {
-            ((servo[i] + grav[i]) / (p.stiffness[i] * p.arm_tau)).clamp(-vlim[i], vlim[i])
+            ((servo[i] + grav[i] + ext[i]) / (p.stiffness[i] * p.arm_tau)).clamp(-vlim[i], vlim[i])
+        })
+    }
+
+    /// The joint torques of the external force on the EE point: Jᵀ of the point (a point p moves at
+    /// v + ω × p per unit joint rate), so at rest the servos hold it and their effort shows it.
+    fn push_torque(&self, a: &SimArm) -> [f64; 6] {
+        if a.push == [0.0; 3] {
+            return [0.0; 6];
+        }
+        let q = nalgebra::Vector6::from_column_slice(&a.q);
+        let t = self.model.fk(&q);
+        let p = nalgebra::Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+        let f = nalgebra::Vector3::from(a.push);
+        let js = self.model.jacobian(&q);
+        std::array::from_fn(|j| {
+            let w = nalgebra::Vector3::new(js[(0, j)], js[(1, j)], js[(2, j)]);
+            let v = nalgebra::Vector3::new(js[(3, j)], js[(4, j)], js[(5, j)]);
+            f.dot(&(v + w.cross(&p)))
         })
     }
 
@@ -650,6 +672,12 @@ impl Robot for SimRobot {
                 self.arms[side.index()].grasp = Some(width);
             }
             SimFault::Release(side) => self.arms[side.index()].grasp = None,
+            SimFault::Push { side, force } => {
+                if force.iter().any(|f| !f.is_finite()) {
+                    return Err(format!("sim push force {force:?}: must be finite (N)"));
+                }
+                self.arms[side.index()].push = force;
+            }
         }
         Ok(())
     }

@@ -22,7 +22,7 @@
 use super::config::{ForceConfig, ForceSourceKind};
 use crate::kinematics::gravity::{gravity_torque, ArmMasses};
 use crate::kinematics::ArmModel;
-use nalgebra::{Matrix3, Matrix4, Vector6};
+use nalgebra::{Matrix3, Matrix4, Vector3, Vector6};
 
 pub use super::types::ForceSource;
 
@@ -43,11 +43,11 @@ pub fn wrench_force(cfg: &ForceConfig, force: &[f64; 3]) -> Option<f64> {
     f.is_finite().then_some(f)
 }
 
-/// F (N, positive = pushing) estimated from the joint efforts: the external wrench
-/// W = (Jᵀ)⁺ (τ_meas − τ_model), τ_model the torque the servos must give to hold the arm against
+/// F (N, positive = pushing) estimated from the joint efforts: the external force at the EE point
+/// f = (J_vᵀ)⁺ (τ_meas − τ_model) (J_v the EE point's linear Jacobian), τ_model the torque the servos must give to hold the arm against
 /// gravity (the shared `kinematics::gravity` model, no payload), then the force the gripper exerts,
 /// projected on the approach axis `approach` (base frame, unit). `None` near a singularity (the smallest
-/// singular value of J below `min_singular`), or with non-finite inputs. The model holds at rest: while
+/// singular value of J_v below `min_singular`, m/rad), or with non-finite inputs. The model holds at rest: while
 /// the arm moves the servos also give the motion's torque, and a payload's weight reads as a push down.
 pub fn effort_force(
     arm: &ArmModel,
@@ -63,14 +63,25 @@ pub fn effort_force(
     let grav = gravity_torque(arm, masses, q, 0.0);
     // At rest: servo + gravity + external = 0, so the external joint torque is −(servo + gravity).
     let tau_ext = Vector6::from_fn(|i, _| -(effort[i] + grav[i]));
-    let j = arm.jacobian(&Vector6::from_column_slice(q));
-    let svd = j.transpose().svd(true, true);
+    // The contact is taken at the EE point (ee_gripper_link, between the finger tips) with no moment of
+    // its own: τ_ext = J_vᵀ f, J_v the EE point's linear Jacobian (rows v + ω × p), 6 equations for
+    // the 3 force components, solved by least squares. Its singular values (m/rad) measure how well
+    // the joints see a force at the gripper; they vanish at a singularity.
+    let qv = Vector6::from_column_slice(q);
+    let t = arm.fk(&qv);
+    let p = Vector3::new(t[(0, 3)], t[(1, 3)], t[(2, 3)]);
+    let j = arm.jacobian(&qv);
+    let jv_t = nalgebra::Matrix6x3::from_fn(|c, k| {
+        let w = Vector3::new(j[(0, c)], j[(1, c)], j[(2, c)]);
+        let v = Vector3::new(j[(3, c)], j[(4, c)], j[(5, c)]) + w.cross(&p);
+        v[k]
+    });
+    let svd = jv_t.svd(true, true);
     if svd.singular_values.min() < min_singular {
         return None;
     }
-    // The space wrench on the arm (moment, force): the force part does not depend on the point.
     let w = svd.solve(&tau_ext, 1e-9).ok()?;
-    let f_on_arm = [w[3], w[4], w[5]];
+    let f_on_arm = [w[0], w[1], w[2]];
     let f = -(f_on_arm[0] * approach[0] + f_on_arm[1] * approach[1] + f_on_arm[2] * approach[2]);
     f.is_finite().then_some(f)
 }

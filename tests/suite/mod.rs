@@ -3,6 +3,7 @@
 mod calib;
 mod console_e2e;
 mod dataset;
+mod force;
 mod headless;
 mod kinematics_reference;
 mod layering;
