@@ -1,7 +1,10 @@
 //! Per-operator calibration of the human-fixed tracker mapping (SPEC §6): one TOML file per operator,
 //! `$XDG_DATA_HOME/untether/operators/<name>.toml`, read at session start and written (atomically, by a
 //! thread of its own: never by the control loop) when the operator accepts a sweep in the console.
+//! The operator's foot-tap template (a tested one) sits beside it, `<name>.tap.jsonl`, in the
+//! `untether gesture tap --template` format.
 
+use crate::input::gesture::{FootSample, TapConfig, TapTemplate};
 use crate::teleop::{ArmCalibration, Effect, Side, StencilPoints};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
@@ -61,6 +64,45 @@ pub fn operator_name(arg: Option<&str>) -> anyhow::Result<String> {
 
 pub fn operator_path(data_dir: &Path, name: &str) -> PathBuf {
     data_dir.join("operators").join(format!("{name}.toml"))
+}
+
+/// The tap template beside the operator file: `<name>.tap.jsonl`.
+pub fn tap_path(operator_file: &Path) -> PathBuf {
+    operator_file.with_extension("tap.jsonl")
+}
+
+/// The operator's saved tap template, or none when there is none yet. A broken file is an error that
+/// names it (and its line) and says what to do.
+pub fn load_tap(path: &Path, cfg: &TapConfig) -> anyhow::Result<Option<TapTemplate>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    TapTemplate::from_json_lines(&text, &path.display().to_string(), cfg)
+        .map(Some)
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "{e}; delete the file and record the tap again in the console (p, then P)"
+            )
+        })
+}
+
+/// Writes the tap template atomically.
+pub fn save_tap(path: &Path, samples: &[[f64; 3]]) -> anyhow::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let t = TapTemplate {
+        samples: samples
+            .iter()
+            .map(|&[t, z, o]| FootSample { t, z, o })
+            .collect(),
+    };
+    let tmp = path.with_extension("jsonl.tmp");
+    std::fs::write(&tmp, t.to_json_lines())
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot replace {}", path.display()))?;
+    Ok(())
 }
 
 /// The saved calibration, or none when the file does not exist yet. A broken file is an error that
@@ -125,6 +167,12 @@ pub fn spawn_saver(path: PathBuf, mut file: OperatorFile) -> anyhow::Result<Save
         .spawn(move || {
             let mut first_error = None;
             for e in rx {
+                if let Effect::SaveTapTemplate(samples) = &e {
+                    if let Err(e) = save_tap(&tap_path(&path), samples) {
+                        first_error.get_or_insert(format!("{e:#}"));
+                    }
+                    continue;
+                }
                 if !file.apply(&e) {
                     continue;
                 }

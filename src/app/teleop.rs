@@ -100,6 +100,11 @@ pub struct TrackerSetup {
     pub mode: InputMode,
     pub calibration: [Option<ArmCalibration>; 2],
     pub stencil: Option<crate::teleop::StencilPoints>,
+    /// The foot-tap detector's tunables and the operator's saved template (tracker mode).
+    pub tap: Option<(
+        crate::input::gesture::TapConfig,
+        Option<crate::input::gesture::TapTemplate>,
+    )>,
     pub sink: Option<crossbeam_channel::Sender<crate::teleop::Effect>>,
     pub saver: Option<std::thread::JoinHandle<Result<(), String>>>,
     pub path: Option<std::path::PathBuf>,
@@ -114,6 +119,7 @@ pub fn tracker_setup(args: &TeleopArgs, cfg: &TeleopConfig) -> anyhow::Result<Tr
             mode: InputMode::Pad,
             calibration: [None; 2],
             stencil: None,
+            tap: None,
             sink: None,
             saver: None,
             path: None,
@@ -129,11 +135,14 @@ pub fn tracker_setup(args: &TeleopArgs, cfg: &TeleopConfig) -> anyhow::Result<Tr
     let file = operator::load(&path)?;
     let calibration = file.arms();
     let stencil = file.stencil;
+    let tap_cfg = crate::input::tracker::FootTap::config(&cfg.gesture);
+    let template = operator::load_tap(&operator::tap_path(&path), &tap_cfg)?;
     let (sink, saver) = operator::spawn_saver(path.clone(), file)?;
     Ok(TrackerSetup {
         mode: InputMode::Tracker(mapping),
         calibration,
         stencil,
+        tap: Some((tap_cfg, template)),
         sink: Some(sink),
         saver: Some(saver),
         path: Some(path),
@@ -145,6 +154,7 @@ impl TrackerSetup {
         parts.input_mode = self.mode;
         parts.calibration = self.calibration;
         parts.stencil = self.stencil;
+        parts.tap = self.tap.take();
         parts.calibration_sink = self.sink.take();
     }
 

@@ -27,6 +27,8 @@
 //! window then has to refill with fresh samples (one template length) before anything can fire. A
 //! sample whose time does not increase is ignored.
 
+use crate::teleop::TapRefusal;
+
 /// Intervals measured before the live period is known: their mean (receipt-time jitter averages out:
 /// ±2 ms over 32 periods of 8.3 ms is ±1.5 %), unless one is over `max_gap_periods` times their median
 /// (a gap: the measurement starts again).
@@ -165,6 +167,25 @@ fn continuous_x(q: [f64; 4], prev: Option<[f64; 4]>) -> ([f64; 4], bool) {
     (q, true)
 }
 
+/// Why a recording was refused: its kind (for the core's message) and the full text (what to redo).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refusal {
+    pub kind: TapRefusal,
+    pub text: String,
+}
+
+impl Refusal {
+    fn new(kind: TapRefusal, text: String) -> Refusal {
+        Refusal { kind, text }
+    }
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(&self.text)
+    }
+}
+
 /// A recorded gesture: the samples the filter compares against, trimmed to the motion plus
 /// `template_margin_s` of quiet each side, times starting at 0.
 #[derive(Debug, Clone, PartialEq)]
@@ -183,36 +204,45 @@ impl TapTemplate {
         raw: &[(f64, [f64; 3], [f64; 4])],
         cfg: &TapConfig,
     ) -> Result<TapTemplate, String> {
-        cfg.validate()?;
+        Self::classified(raw, cfg).map_err(|r| r.text)
+    }
+
+    /// `from_samples` with the kind of refusal, for the console's message.
+    pub fn classified(
+        raw: &[(f64, [f64; 3], [f64; 4])],
+        cfg: &TapConfig,
+    ) -> Result<TapTemplate, Refusal> {
+        cfg.validate()
+            .map_err(|e| Refusal::new(TapRefusal::FootBad, e))?;
         if raw.len() < cfg.min_template_samples {
-            return Err(format!(
+            return Err(Refusal::new(TapRefusal::TooShort, format!(
                 "the recording has {} foot samples, at least {} are needed: {REDO} (is the foot sensor publishing?)",
                 raw.len(),
                 cfg.min_template_samples
-            ));
+            )));
         }
         let mut samples = Vec::with_capacity(raw.len());
         let mut prev: Option<[f64; 4]> = None;
         for (i, &(t, p, q)) in raw.iter().enumerate() {
             if !t.is_finite() || p.iter().chain(&q).any(|v| !v.is_finite()) {
-                return Err(format!(
-                    "sample {} of the recording is not finite: {REDO}",
-                    i + 1
+                return Err(Refusal::new(
+                    TapRefusal::FootBad,
+                    format!("sample {} of the recording is not finite: {REDO}", i + 1),
                 ));
             }
             let (q, ok) = continuous_x(q, prev);
             if !ok {
-                return Err(format!(
+                return Err(Refusal::new(TapRefusal::FootBad, format!(
                     "sample {} of the recording has a quaternion {q:?} far from unit length: {REDO}",
                     i + 1
-                ));
+                )));
             }
             if let Some(last) = samples.last().map(|s: &FootSample| s.t) {
                 if t <= last {
-                    return Err(format!(
+                    return Err(Refusal::new(TapRefusal::FootBad, format!(
                         "sample {} of the recording is at t = {t} s, not after the one before ({last} s): times must increase",
                         i + 1
-                    ));
+                    )));
                 }
             }
             prev = Some(q);
@@ -226,7 +256,7 @@ impl TapTemplate {
     }
 
     /// The validation and trimming of `from_samples` on samples already reduced to (t, z, o).
-    fn trimmed(samples: Vec<FootSample>, cfg: &TapConfig) -> Result<TapTemplate, String> {
+    fn trimmed(samples: Vec<FootSample>, cfg: &TapConfig) -> Result<TapTemplate, Refusal> {
         let (lo, hi) = samples
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), s| {
@@ -234,11 +264,11 @@ impl TapTemplate {
             });
         let pp = hi - lo;
         if pp < cfg.min_peak_to_peak_m.max(1e-9) {
-            return Err(format!(
+            return Err(Refusal::new(TapRefusal::Flat, format!(
                 "the foot hardly moved while recording (z peak-to-peak {:.1} mm, at least {:.1} mm needed): {REDO}",
                 pp * 1e3,
                 cfg.min_peak_to_peak_m * 1e3
-            ));
+            )));
         }
         // The motion: where z leaves the resting floor (the lowest fifth of its range).
         let moving = |s: &FootSample| s.z - lo > 0.2 * pp;
@@ -262,17 +292,17 @@ impl TapTemplate {
             .collect();
         let dur = kept.last().map_or(0.0, |s| s.t);
         if dur > cfg.max_template_s {
-            return Err(format!(
+            return Err(Refusal::new(TapRefusal::TooLong, format!(
                 "the motion in the recording lasts {dur:.2} s, at most {} s is allowed: tap twice, quickly and firmly, and keep the foot still before and after",
                 cfg.max_template_s
-            ));
+            )));
         }
         if kept.len() < cfg.min_template_samples {
-            return Err(format!(
+            return Err(Refusal::new(TapRefusal::TooShort, format!(
                 "the motion in the recording is only {} samples long, at least {} are needed: {REDO}",
                 kept.len(),
                 cfg.min_template_samples
-            ));
+            )));
         }
         Ok(TapTemplate { samples: kept })
     }
@@ -705,19 +735,22 @@ impl TapRoutine {
 
     /// The record button went up: the new template (the routine then waits for a test), or why it was
     /// refused (the previous template and phase stay).
-    pub fn finish_record(&mut self, _t: f64) -> Result<TapTemplate, String> {
+    pub fn finish_record(&mut self, _t: f64) -> Result<TapTemplate, Refusal> {
         if !matches!(self.phase, TapPhase::Recording { .. }) {
-            return Err("not recording: hold the record button while tapping".to_string());
+            return Err(Refusal::new(
+                TapRefusal::TooShort,
+                "not recording: hold the record button while tapping".to_string(),
+            ));
         }
         let raw = std::mem::take(&mut self.recording);
         let result = if self.spoilt {
-            Err("the foot sensor dropped out (stale, lost, frozen or flipped) while recording: check it, then record again".to_string())
+            Err(Refusal::new(TapRefusal::FootBad, "the foot sensor dropped out (stale, lost, frozen or flipped) while recording: check it, then record again".to_string()))
         } else if raw.len() >= MAX_RECORD_SAMPLES {
-            Err(format!(
+            Err(Refusal::new(TapRefusal::TooLong, format!(
                 "the record button was held for more than {MAX_RECORD_SAMPLES} samples: hold it only while you tap twice"
-            ))
+            )))
         } else {
-            TapTemplate::from_samples(&raw, &self.cfg)
+            TapTemplate::classified(&raw, &self.cfg)
         };
         match &result {
             Ok(tpl) => {
@@ -1144,7 +1177,11 @@ mod tests {
         // A recording without a tap is refused and changes nothing.
         r.start_record(0.0);
         feed(&mut r, &trace(0.0, 1.0, RATE, |_| 0.0));
-        assert!(r.finish_record(1.0).unwrap_err().contains("hardly moved"));
+        assert!(r
+            .finish_record(1.0)
+            .unwrap_err()
+            .text
+            .contains("hardly moved"));
         assert_eq!(r.phase(), TapPhase::NoTemplate);
         // Record a double tap.
         r.start_record(1.0);
@@ -1198,7 +1235,11 @@ mod tests {
         );
         r.reset();
         feed(&mut r, &trace(10.9, 0.6, RATE, |_| 0.0));
-        assert!(r.finish_record(11.5).unwrap_err().contains("dropped out"));
+        assert!(r
+            .finish_record(11.5)
+            .unwrap_err()
+            .text
+            .contains("dropped out"));
         assert_eq!(r.phase(), TapPhase::Operational);
         // A saved, tested template is operational at once.
         let mut r = TapRoutine::with_template(cfg, template(), true);

@@ -51,7 +51,22 @@ pub trait InputDevice: Send {
 
     /// The core's tap-detector routine commands (record / test), for a device that carries the foot
     /// sensor; others ignore them.
-    fn tap(&mut self, _cmd: TapCommand) {}
+    fn tap(&mut self, _cmd: TapCommand, _now: f64) {}
+
+    /// Runs the foot-tap detector (with a saved, tested template, operational at once) on the foot
+    /// sensor of a device that carries one; others ignore it.
+    fn tap_setup(&mut self, _cfg: gesture::TapConfig, _template: Option<gesture::TapTemplate>) {}
+
+    /// A tap template that just passed its test, once (the app saves it in the operator file).
+    fn take_tap_template(&mut self) -> Option<gesture::TapTemplate> {
+        None
+    }
+
+    /// The wrist F/T samples this device plays per arm at `now` (headless scripts' `"wrench"` lines);
+    /// the runtime puts them into `Feedback::wrench` where the robot has none. Live devices have none.
+    fn wrench(&self, _now: f64) -> [Option<crate::teleop::WrenchReading>; 2] {
+        [None, None]
+    }
 }
 
 /// Merges the snapshots of every device polled each tick into the one the core sees.

@@ -5,8 +5,12 @@
 //! continuous: the magnetic hemisphere). Sources (headless scripts, ROS `PoseStamped`) push samples
 //! into a [`TrackerBank`]; the control loop reads a [`TrackerSnapshot`] once per tick.
 
-use crate::teleop::config::TrackerConfig;
-use crate::teleop::{SensorReading, SensorRole, SensorState, TrackerSnapshot};
+use crate::input::gesture::{TapConfig, TapPhase, TapRoutine, TapTemplate};
+use crate::teleop::config::{GestureConfig, TrackerConfig};
+use crate::teleop::{
+    SensorReading, SensorRole, SensorState, TapCommand, TapOutcome, TapRefusal, TapStatus,
+    TrackerSnapshot,
+};
 use std::collections::VecDeque;
 
 /// The thresholds of the health checks (from `[tracker]`).
@@ -144,10 +148,133 @@ impl SensorHealth {
     }
 }
 
-/// The sensors of one source, by role (a role not configured reads as `None` in the snapshot).
+/// The foot-tap detector (`input::gesture`) run on the foot's samples as they arrive (at the sensor
+/// rate, off the control loop's budget: on the DDS thread for ROS, in the script player for scripts).
+/// While the foot sensor is not healthy (a gap longer than `stale_s`, frozen, flipped) every sample
+/// resets the detector: nothing fires, a recording in progress is spoilt.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FootTap {
+    routine: TapRoutine,
+    status: TapStatus,
+    /// A template that just passed its test, for the operator file (taken by `take_template`).
+    passed: Option<TapTemplate>,
+    healthy: bool,
+}
+
+impl FootTap {
+    /// The gesture's tunables from `[gesture]` (the rest are `TapConfig`'s defaults).
+    pub fn config(g: &GestureConfig) -> TapConfig {
+        TapConfig {
+            threshold: g.threshold,
+            min_peak_to_peak_m: g.min_peak_to_peak_m,
+            refractory_s: g.refractory_s,
+            ..TapConfig::default()
+        }
+    }
+
+    /// A detector; with a saved (tested) template it is operational at once.
+    pub fn new(cfg: TapConfig, template: Option<TapTemplate>) -> FootTap {
+        let routine = match template {
+            Some(t) => TapRoutine::with_template(cfg, t, true),
+            None => TapRoutine::new(cfg),
+        };
+        let mut f = FootTap {
+            routine,
+            status: TapStatus::default(),
+            passed: None,
+            healthy: false,
+        };
+        f.refresh();
+        f
+    }
+
+    fn refresh(&mut self) {
+        self.status.routine = match self.routine.phase() {
+            TapPhase::NoTemplate => crate::teleop::TapRoutine::NoTemplate,
+            TapPhase::Recording { .. } => crate::teleop::TapRoutine::Recording,
+            TapPhase::Untested => crate::teleop::TapRoutine::Untested,
+            TapPhase::Testing { .. } => crate::teleop::TapRoutine::Testing,
+            TapPhase::Operational => crate::teleop::TapRoutine::Operational,
+        };
+        self.status.score = match self.routine.phase() {
+            // The test shows the best score so far: what decides it.
+            TapPhase::Testing { best, .. } => best,
+            _ => self.routine.score(),
+        };
+        self.status.template_samples = self.routine.template().map_or(0, |t| t.samples.len());
+    }
+
+    fn outcome(&mut self, o: TapOutcome) {
+        self.status.outcome = Some(o);
+        self.status.outcome_seq += 1;
+    }
+
+    /// One foot sample; `healthy` = the foot sensor is fresh and ok after it.
+    fn push(&mut self, t: f64, p: [f64; 3], q: [f64; 4], healthy: bool) {
+        self.healthy = healthy;
+        if !healthy {
+            self.routine.reset();
+        } else if let Some(ev) = self.routine.push(t, p, q) {
+            self.status.detections += 1;
+            self.status.last_detection = Some(ev.t);
+            self.status.score = ev.score;
+        }
+        self.refresh();
+    }
+
+    /// A record / test command at `now`.
+    pub fn command(&mut self, cmd: TapCommand, now: f64) {
+        match cmd {
+            TapCommand::StartRecord => self.routine.start_record(now),
+            TapCommand::StopRecord => match self.routine.finish_record(now) {
+                Ok(t) => self.outcome(TapOutcome::Recorded {
+                    samples: t.samples.len(),
+                    seconds: t.duration(),
+                }),
+                Err(r) => self.outcome(TapOutcome::Refused { why: r.kind }),
+            },
+            TapCommand::StartTest => {
+                if self.routine.start_test(now).is_err() {
+                    self.outcome(TapOutcome::Refused {
+                        why: TapRefusal::NoTemplate,
+                    });
+                }
+            }
+            TapCommand::StopTest => {
+                if let Ok(r) = self.routine.finish_test(now) {
+                    if r.passed {
+                        self.passed = self.routine.template().cloned();
+                    }
+                    self.outcome(TapOutcome::Tested {
+                        best: r.best_score,
+                        passed: r.passed,
+                    });
+                }
+            }
+        }
+        self.refresh();
+    }
+
+    /// The status, `enabled` as of `foot_ok` (the foot's state now).
+    pub fn status(&self, foot_ok: bool) -> TapStatus {
+        TapStatus {
+            enabled: foot_ok && self.healthy && self.status.template_samples > 0,
+            ..self.status
+        }
+    }
+
+    /// The template that last passed its test, once (to save it in the operator file).
+    pub fn take_template(&mut self) -> Option<TapTemplate> {
+        self.passed.take()
+    }
+}
+
+/// The sensors of one source, by role (a role not configured reads as `None` in the snapshot), and
+/// the foot-tap detector when the foot is one of them and a `[gesture]` was given (`with_tap`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackerBank {
     sensors: [Option<SensorHealth>; 8],
+    tap: Option<FootTap>,
 }
 
 impl TrackerBank {
@@ -156,7 +283,26 @@ impl TrackerBank {
         for r in roles {
             sensors[r.index()] = Some(SensorHealth::new(cfg));
         }
-        TrackerBank { sensors }
+        TrackerBank { sensors, tap: None }
+    }
+
+    /// Runs the foot-tap detector on the foot's samples (no foot role: nothing to run).
+    pub fn set_tap(&mut self, cfg: TapConfig, template: Option<TapTemplate>) {
+        if self.sensors[SensorRole::Foot.index()].is_some() {
+            self.tap = Some(FootTap::new(cfg, template));
+        }
+    }
+
+    /// A record / test command for the tap detector (ignored without one).
+    pub fn tap_command(&mut self, cmd: TapCommand, now: f64) {
+        if let Some(t) = self.tap.as_mut() {
+            t.command(cmd, now);
+        }
+    }
+
+    /// The template that last passed its test, once.
+    pub fn take_tap_template(&mut self) -> Option<TapTemplate> {
+        self.tap.as_mut().and_then(FootTap::take_template)
     }
 
     /// The roles this bank tracks, in `SensorRole::ALL` order.
@@ -170,7 +316,16 @@ impl TrackerBank {
     /// A sample for `role` (ignored when the role is not tracked).
     pub fn push(&mut self, role: SensorRole, t: f64, p: [f64; 3], q: [f64; 4]) {
         if let Some(h) = self.sensors[role.index()].as_mut() {
+            // A gap longer than stale_s before this sample: the window would span it.
+            let gap = h.last.is_none_or(|(t0, ..)| !(t - t0 <= h.cfg.stale_s));
+            let rejected = h.rejected;
             h.push(t, p, q);
+            if role == SensorRole::Foot {
+                if let Some(tap) = self.tap.as_mut() {
+                    let healthy = !gap && h.rejected == rejected && h.state(t) == SensorState::Ok;
+                    tap.push(t, p, q, healthy);
+                }
+            }
         }
     }
 
@@ -181,7 +336,10 @@ impl TrackerBank {
     pub fn snapshot(&self, now: f64) -> TrackerSnapshot {
         TrackerSnapshot {
             sensors: std::array::from_fn(|i| self.sensors[i].as_ref().map(|h| h.reading(now))),
-            tap: None,
+            tap: self.tap.as_ref().map(|t| {
+                let foot = self.sensors[SensorRole::Foot.index()].as_ref();
+                t.status(foot.is_some_and(|h| h.state(now) == SensorState::Ok))
+            }),
         }
     }
 }

@@ -492,8 +492,14 @@ impl Robot for Ros2Robot {
     fn poll(&mut self, now: f64) -> RobotState {
         let off = self.offset(now);
         self.poll_offset = off;
-        let (arms, base, dropped, publish_errors, problems, stopped) = {
+        let (arms, base, wrench, dropped, publish_errors, problems, stopped) = {
             let mut inbox = self.shared.inbox();
+            let wrench = inbox.wrench.map(|w| {
+                w.map(|mut w| {
+                    w.stamp += off;
+                    w
+                })
+            });
             let arms = inbox.arms.map(|a| {
                 a.map(|mut s| {
                     s.stamp += off;
@@ -509,6 +515,7 @@ impl Robot for Ros2Robot {
             (
                 arms,
                 base,
+                wrench,
                 inbox.dropped_commands,
                 inbox.publish_errors,
                 problems,
@@ -580,7 +587,7 @@ impl Robot for Ros2Robot {
             }
             _ => {}
         }
-        RobotState { arms, base }
+        RobotState { arms, base, wrench }
     }
 
     fn command_arm(&mut self, side: Side, q: &[f64; 6]) -> Option<[f64; 6]> {

@@ -5,6 +5,7 @@
 //! Every exit path — quit, stop, Ctrl-C / SIGTERM, the input script ending, a panic inside the tick —
 //! ends in `robot.hold()` and `RecorderCommand::Finalize`.
 
+use crate::input::gesture::{TapConfig, TapTemplate};
 use crate::input::{InputDevice, InputMerge};
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraFrame, Robot, RobotState};
@@ -16,7 +17,7 @@ use crate::runtime::{
 use crate::teleop as core;
 use crate::teleop::{
     ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
-    Level, Message, Side, StencilPoints, TeleopConfig, TeleopStatus,
+    JointEffort, Level, Message, Side, StencilPoints, TeleopConfig, TeleopStatus, WrenchReading,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -137,6 +138,9 @@ pub struct RuntimeParts {
     /// Where accepted calibrations (`Effect::SaveCalibration`, `Effect::SaveStencil`) go to be saved
     /// (a channel to a thread off the loop).
     pub calibration_sink: Option<Sender<Effect>>,
+    /// Tracker mode: the foot-tap detector's tunables and the operator's saved (tested) template, for
+    /// every device that carries the foot sensor (`InputDevice::tap_setup`).
+    pub tap: Option<(TapConfig, Option<TapTemplate>)>,
 }
 
 impl RuntimeParts {
@@ -158,11 +162,26 @@ impl RuntimeParts {
             calibration: [None; 2],
             stencil: None,
             calibration_sink: None,
+            tap: None,
         }
     }
 }
 
 type Slot<T> = Arc<Mutex<T>>;
+
+/// Hands an accepted calibration, stencil or tap template to the operator file's saver. try_send: a
+/// full or closed channel never holds up the loop (the operator is told it is used but not saved).
+fn to_saver(sink: &Option<Sender<Effect>>, e: Effect, msgs: &mut Vec<Message>) {
+    if let Some(tx) = sink {
+        if tx.try_send(e).is_err() {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: "the calibration could not be handed to the saver: it is used, but not saved"
+                    .into(),
+            });
+        }
+    }
+}
 
 /// The running loop. Dropping the handle stops the loop and waits for it (the robot is held).
 pub struct RuntimeHandle {
@@ -427,6 +446,11 @@ fn run_loop(
             "the operator's saved stencil: {why}; calibrate it again in the console (S)"
         )));
     }
+    if let Some((cfg, template)) = &parts.tap {
+        for d in parts.devices.iter_mut() {
+            d.tap_setup(*cfg, template.clone());
+        }
+    }
     let dt = parts.cfg.dt();
     let mut merger = InputMerge::new(&parts.cfg.input);
     let mut sched = Scheduler::new(start, dt);
@@ -457,6 +481,12 @@ fn run_loop(
         stats.tick_started(if wall { now } else { sched.deadline() - dt });
 
         let robot_state = parts.robot.poll(now);
+        // The wrist F/T per arm: the robot's sensor, else a headless script's wrench lines.
+        let script_wrench = parts
+            .devices
+            .iter()
+            .map(|d| d.wrench(now))
+            .fold([None, None], |acc, w| [acc[0].or(w[0]), acc[1].or(w[1])]);
         let feedback = Feedback {
             q_meas: [0, 1].map(|i| robot_state.arms[i].map(|a| a.q)),
             gripper_meas: [0, 1].map(|i| robot_state.arms[i].map(|a| a.gripper)),
@@ -465,6 +495,21 @@ fn run_loop(
                 .iter()
                 .any(|a| a.is_none_or(|a| now - a.stamp > parts.cfg.safety.robot_stale_s))
                 || parts.robot.stale(now).is_some(),
+            wrench: [0, 1].map(|i| {
+                robot_state.wrench[i]
+                    .map(|w| WrenchReading {
+                        force: w.force,
+                        torque: w.torque,
+                        age_s: now - w.stamp,
+                    })
+                    .or(script_wrench[i])
+            }),
+            effort: [0, 1].map(|i| {
+                robot_state.arms[i].map(|a| JointEffort {
+                    effort: a.effort,
+                    dq: a.dq,
+                })
+            }),
         };
         let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();
         let mut input = merger.merge(&snaps, now);
@@ -513,6 +558,7 @@ fn run_loop(
                 }
             }
         }
+        let mut tap_saves = Vec::new();
         for e in &commands.effects {
             let rc = match e {
                 Effect::StartEpisode => Some(RecorderCommand::Start {
@@ -526,23 +572,22 @@ fn run_loop(
                 }
                 Effect::Tap(cmd) => {
                     for d in parts.devices.iter_mut() {
-                        d.tap(*cmd);
+                        d.tap(*cmd, now);
+                    }
+                    // A test that passed leaves its template to save.
+                    for d in parts.devices.iter_mut() {
+                        if let Some(t) = d.take_tap_template() {
+                            tap_saves.push(Effect::SaveTapTemplate(
+                                t.samples.iter().map(|s| [s.t, s.z, s.o]).collect(),
+                            ));
+                        }
                     }
                     None
                 }
-                Effect::SaveCalibration(..) | Effect::SaveStencil(_) => {
-                    // try_send: a full or closed channel never holds up the loop.
-                    if let Some(tx) = &parts.calibration_sink {
-                        if tx.try_send(e.clone()).is_err() {
-                            runtime_msgs.push(Message {
-                                level: Level::Warn,
-                                text:
-                                    "the calibration could not be handed to the saver: it is used, \
-                                       but not saved"
-                                        .into(),
-                            });
-                        }
-                    }
+                Effect::SaveCalibration(..)
+                | Effect::SaveStencil(_)
+                | Effect::SaveTapTemplate(_) => {
+                    to_saver(&parts.calibration_sink, e.clone(), &mut runtime_msgs);
                     None
                 }
             };
@@ -559,6 +604,9 @@ fn run_loop(
                 }
                 _ => {}
             }
+        }
+        for e in tap_saves {
+            to_saver(&parts.calibration_sink, e, &mut runtime_msgs);
         }
         if parts.recorder.is_none() && state.recording() {
             // No recorder, so no take started: the core must not refuse Home/Sleep "while recording".

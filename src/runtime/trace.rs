@@ -30,6 +30,11 @@ struct ArmLine {
     blocked: bool,
     /// Tracker mode: the clutch is engaged (the arm follows the hand).
     clutch: bool,
+    /// The push along the approach axis (N; `null` without a fresh force source) and whether it is
+    /// above `force.f_max`; the force limit's retreat along the approach axis (m).
+    force: Option<f64>,
+    force_limited: bool,
+    retreat: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -92,6 +97,8 @@ struct TapLine {
     score: f64,
     routine: crate::teleop::TapRoutine,
     detections: u64,
+    /// False while the foot sensor is unhealthy (or there is no template): nothing is detected.
+    enabled: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -128,6 +135,9 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
             lead: a.lead,
             blocked: a.blocked,
             clutch: a.clutch,
+            force: a.force,
+            force_limited: a.force_limited,
+            retreat: a.retreat,
         }
     };
     let sensors = v.status.tracker.as_ref().map(|tr| {
@@ -186,6 +196,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
                 score: t.score,
                 routine: t.routine,
                 detections: t.detections,
+                enabled: t.enabled,
             }),
     };
     let mut out = Vec::with_capacity(1 + v.commands.messages.len());

@@ -5,6 +5,7 @@
 pub mod arm;
 pub mod config;
 pub mod drive;
+pub mod force;
 pub mod step;
 pub mod tracker;
 pub mod types;

@@ -411,6 +411,8 @@ pub enum TapRoutine {
     NoTemplate,
     /// Capturing the template (the record button is held).
     Recording,
+    /// A template was recorded (or a test failed): test it before it toggles anything.
+    Untested,
     /// Scoring the operator's taps against the template (the test button is held).
     Testing,
     /// Detecting continuously.
@@ -443,6 +445,8 @@ pub enum TapRefusal {
     TooLong,
     Flat,
     FootBad,
+    /// A test without a template.
+    NoTemplate,
 }
 
 impl std::fmt::Display for TapRefusal {
@@ -454,6 +458,9 @@ impl std::fmt::Display for TapRefusal {
                 "the foot hardly moved: tap twice, firmly, lifting the foot a few cm"
             }
             TapRefusal::FootBad => "the foot sensor was not healthy: check it and record again",
+            TapRefusal::NoTemplate => {
+                "no template to test: record one first (hold D-pad left, or p, and tap twice)"
+            }
         })
     }
 }
@@ -582,6 +589,49 @@ pub struct Feedback {
     pub gripper_meas: [Option<f64>; 2],
     /// Set when the robot's state stream is stale (e.g. joint_states older than 200 ms): arms hold, base zero.
     pub robot_stale: bool,
+    /// The latest wrist F/T sample per arm and its age (s) now: the robot's `WrenchStamped`, or a
+    /// headless script's wrench lines (the runtime takes the robot's first).
+    #[serde(default)]
+    pub wrench: [Option<WrenchReading>; 2],
+    /// Measured joint efforts and speeds, for the effort-based force estimate.
+    #[serde(default)]
+    pub effort: [Option<JointEffort>; 2],
+}
+
+/// Measured joint torques (N·m) and speeds (rad/s) of one arm.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointEffort {
+    pub effort: [f64; 6],
+    pub dq: [f64; 6],
+}
+
+/// One wrist force/torque sample (sensor frame, offset- and gravity-compensated by its driver).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct WrenchReading {
+    pub force: [f64; 3],
+    pub torque: [f64; 3],
+    /// How old the sample is now (s): older than `force.stale_s` is no force source.
+    pub age_s: f64,
+}
+
+/// Where this tick's force came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ForceSource {
+    /// A wrist F/T sensor (`WrenchStamped`, or a script's wrench lines).
+    Wrench,
+    /// Estimated from the joint efforts.
+    Effort,
+}
+
+impl ForceSource {
+    /// Short name for the console and the trace.
+    pub fn name(self) -> &'static str {
+        match self {
+            ForceSource::Wrench => "ft",
+            ForceSource::Effort => "effort",
+        }
+    }
 }
 
 /// A command to one arm for this tick.
@@ -613,6 +663,9 @@ pub enum Effect {
     SaveCalibration(Side, ArmCalibration),
     /// A calibrated stencil: the edge saves it for the operator.
     SaveStencil(StencilPoints),
+    /// A foot-tap template passed its test (the runtime emits it for the device that ran it): its
+    /// samples (t s, z m, quaternion x), for the operator's `<name>.tap.jsonl`.
+    SaveTapTemplate(Vec<[f64; 3]>),
     /// The tap detector's routines (the edge hands it to the tracker source).
     Tap(TapCommand),
 }
@@ -806,6 +859,17 @@ pub struct ArmStatus {
     /// Tracker mode: why the arm does not follow although its clutch is held (a sensor fault, a
     /// block; release and press the clutch again).
     pub clutch_note: Option<ClutchHold>,
+    /// The push along the approach axis (N) and where it came from; `None` without a fresh source.
+    #[serde(default)]
+    pub force: Option<f64>,
+    #[serde(default)]
+    pub force_source: Option<ForceSource>,
+    /// The force is above `force.f_max` this tick.
+    #[serde(default)]
+    pub force_limited: bool,
+    /// How far the force limit has pulled the target back along the approach axis (m, ≥ 0).
+    #[serde(default)]
+    pub retreat: f64,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -91,6 +91,8 @@ pub struct Console {
     /// Drive mode's persistence (s) and the tap detector's threshold, shown beside the live values.
     pub drive_persistence_s: f64,
     pub tap_threshold: f64,
+    /// The force limit's threshold (N), shown beside the measured force.
+    pub force_max: f64,
 }
 
 impl Console {
@@ -104,6 +106,7 @@ impl Console {
             key_mode,
             notices: Vec::new(),
             workspace: cfg.workspace,
+            force_max: cfg.force.f_max,
             rate_hz: cfg.rate_hz,
             joint_half_range: default_joint_half_range(),
             base_max: [cfg.base.max_linear, cfg.base.max_angular],

@@ -2273,3 +2273,152 @@ fn a_pose_pub_hand_trace_drives_the_fake_robot_through_the_clutch() {
         "latencies {latencies:?}"
     );
 }
+
+/// Issue 12, the real peer: `pose_pub.py` (rclpy) plays a wrist F/T sensor on
+/// `/follower_left/ft/wrench` (a 12 N push along the approach axis for 2.5 s) and then a foot double
+/// tap on `/tracker/foot/pose`; untether on `--robot ros2 --input tracker` with the operator's saved
+/// tap template. The trace shows the force, `force_limited` and the retreat while the push lasts, the
+/// commands rclpy receives pull the left EE back along its approach axis, and the tap toggles `mode`
+/// to `drive` once.
+#[test]
+fn pose_pub_plays_a_wrench_and_a_foot_tap_against_the_ros2_robot() {
+    if !inside_netns("pose_pub_plays_a_wrench_and_a_foot_tap_against_the_ros2_robot") {
+        return;
+    }
+    use crate::support::foot::{FootGen, Style};
+    use untether::input::gesture::TapConfig;
+    let style = Style {
+        interval_s: 0.25,
+        duty: 0.75,
+        amp_m: 0.035,
+        second_ratio: 0.95,
+        pitch_per_m: 7.0,
+    };
+    let data = log_path("xdg", 46);
+    let _ = std::fs::remove_dir_all(&data);
+    let ops = data.join("untether/operators");
+    std::fs::create_dir_all(&ops).unwrap();
+    let tpl = FootGen::new(21)
+        .record(style, &TapConfig::default())
+        .unwrap();
+    write(&ops.join("peer.tap.jsonl"), &tpl.to_json_lines());
+    // pose_pub's script: the foot still, the push from 3 to 5.5 s, the tap at 8.5 s.
+    let mut g = FootGen::new(22);
+    g.stand(8.5);
+    let (tap_start, _) = g.double_tap(style);
+    g.stand(3.0);
+    let mut lines: Vec<String> = g
+        .samples()
+        .iter()
+        .map(|(t, p, q)| {
+            format!(
+                "{{\"t\":{t:.6},\"sensor\":\"foot\",\"p\":[{:.6},{:.6},{:.6}],\"q\":[{:.7},{:.7},{:.7},{:.7}]}}",
+                p[0], p[1], p[2], q[0], q[1], q[2], q[3]
+            )
+        })
+        .collect();
+    for (t, fz) in [
+        (0.0, 0.0),
+        (3.0, 0.0),
+        (3.2, -12.0),
+        (5.5, -12.0),
+        (5.6, 0.0),
+    ] {
+        lines.push(format!(
+            "{{\"t\":{t},\"wrench\":\"/follower_left/ft/wrench\",\"force\":[0,0,{fz}],\"torque\":[0,0,0]}}"
+        ));
+    }
+    lines.push(format!("{{\"t\":{:.3},\"end\":true}}", g.now()));
+    let script = log_path("foot_wrench", 46).with_extension("jsonl");
+    write(&script, &(lines.join("\n") + "\n"));
+    // The ROS config with the foot among the tracker roles.
+    let cfg = ros_config_file(46, false, false);
+    let text = std::fs::read_to_string(&cfg).unwrap().replace(
+        "roles = [\"left_index\", \"left_thumb\", \"right_index\", \"right_thumb\"]",
+        "roles = [\"left_index\", \"left_thumb\", \"right_index\", \"right_thumb\", \"foot\"]",
+    );
+    assert!(text.contains("\"foot\"]"));
+    write(&cfg, &text);
+    let fake = Peer::fake(46, &["--cameras", "none"]);
+    let pose = Peer::pose_pub(46, &script, &[]);
+    let trace = log_path("trace", 46);
+    let untether_script = log_path("script", 46);
+    write(&untether_script, &Script::new().end(g.now() + 2.0).text());
+    let out = support::untether_cmd()
+        .env("XDG_DATA_HOME", &data)
+        .args(["teleop", "--robot", "ros2", "--headless", "--realtime"])
+        .args(["--input", "tracker", "--operator", "peer"])
+        .arg("--ros-config")
+        .arg(&cfg)
+        .arg("--script")
+        .arg(&untether_script)
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let plog = pose.finish();
+    let log = fake.stop();
+    assert!(out.status.success(), "exit {:?}: {stderr}", out.status);
+    let trace = read_log(&trace);
+    let ticks: Vec<&serde_json::Value> = trace.iter().filter(|r| r.get("tick").is_some()).collect();
+    let left = |t: &serde_json::Value| t["arms"]["left"].clone();
+    // The force as published reached the core: 12 N at its peak, limited, with a retreat.
+    let peak = ticks
+        .iter()
+        .filter_map(|t| left(t)["force"].as_f64())
+        .fold(0.0, f64::max);
+    assert!((peak - 12.0).abs() < 0.1, "peak force {peak}");
+    assert!(ticks.iter().any(|t| left(t)["force_limited"] == true));
+    let retreat = ticks
+        .iter()
+        .filter_map(|t| left(t)["retreat"].as_f64())
+        .fold(0.0, f64::max);
+    assert!(retreat > 0.003, "retreat {retreat}");
+    // The right arm has a sensor topic but no publisher: no force, never limited.
+    assert!(ticks.iter().all(|t| t["arms"]["right"]["force"].is_null()));
+    // The commands rclpy received: the left EE moved back along its approach axis.
+    let model = untether::kinematics::ArmModel::vx300s();
+    let cmds: Vec<Vec<f64>> = records(&log, "/follower_left/commands/joint_group")
+        .map(|r| floats(&r["msg"]["cmd"]))
+        .collect();
+    assert!(cmds.len() > 100, "{} commands", cmds.len());
+    let fk = |q: &[f64]| model.fk(&nalgebra::Vector6::from_column_slice(&q[..6]));
+    let t0 = fk(&cmds[0]);
+    let approach = nalgebra::Vector3::new(t0[(0, 0)], t0[(1, 0)], t0[(2, 0)]);
+    let back = cmds
+        .iter()
+        .map(|q| {
+            let t = fk(q);
+            -(nalgebra::Vector3::new(
+                t[(0, 3)] - t0[(0, 3)],
+                t[(1, 3)] - t0[(1, 3)],
+                t[(2, 3)] - t0[(2, 3)],
+            ))
+            .dot(&approach)
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        back > 0.0025 && back <= retreat + 0.001,
+        "EE back {back} m, retreat {retreat}"
+    );
+    // The tap: one detection, Arm → Drive once.
+    let modes: Vec<&str> = ticks.iter().map(|t| t["mode"].as_str().unwrap()).collect();
+    let first_drive = modes.iter().position(|m| *m == "drive");
+    assert!(
+        first_drive.is_some(),
+        "the tap never toggled Drive: {stderr}"
+    );
+    assert!(modes[first_drive.unwrap()..].iter().all(|m| *m == "drive"));
+    let last = ticks.last().unwrap();
+    assert_eq!(last["tap"]["detections"], 1, "{last}");
+    let published_foot = plog
+        .iter()
+        .filter(|r| r["topic"] == "/tracker/foot/pose")
+        .count();
+    eprintln!(
+        "pose_pub: {published_foot} foot poses; force peak {peak:.2} N, retreat {:.1} mm, EE back {:.1} mm; tap at {tap_start:.2} s of pose_pub's clock",
+        retreat * 1e3,
+        back * 1e3
+    );
+}

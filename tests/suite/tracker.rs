@@ -544,6 +544,7 @@ fn in_pad_mode_the_trackers_drive_nothing_and_l1_selects() {
 /// The real binary, headless, with tracker lines in the script (pose_pub.py's format): the trace's
 /// `input`, per-arm `clutch` and `sensors.<role>` fields, and what the arm did.
 mod drive;
+mod tap;
 
 mod headless_runs {
     use super::super::headless::{arm, at, q6, run_script, run_script_env, t_of, vec3, Run};

@@ -507,6 +507,10 @@ impl TrackerPlayer {
         }
     }
 
+    pub fn bank_mut(&mut self) -> &mut TrackerBank {
+        &mut self.bank
+    }
+
     pub fn bank(&self) -> &TrackerBank {
         &self.bank
     }

@@ -63,6 +63,10 @@ pub struct ArmsConfig {
     pub joint_group_topic: String,
     pub joint_single_topic: String,
     pub joint_states_topic: String,
+    /// The wrist F/T sensor's geometry_msgs/WrenchStamped (relative to the namespace, or absolute;
+    /// "" = no sensor). Absent in ros.toml files written before the force limit: "ft/wrench".
+    #[serde(default = "wrench_topic")]
+    pub wrench_topic: String,
     pub group_name: String,
     pub gripper_name: String,
     pub joint_names: [String; 6],
@@ -205,10 +209,21 @@ pub struct QosConfig {
     /// Absent in ros.toml files written before the tracker source: best effort, keep last 5.
     #[serde(default = "tracker_qos")]
     pub tracker: StreamQos,
+    /// Absent in ros.toml files written before the force limit: best effort, keep last 5.
+    #[serde(default = "wrench_qos")]
+    pub wrench: StreamQos,
 }
 
 fn tracker_qos() -> StreamQos {
     RosConfig::default().qos.tracker
+}
+
+fn wrench_qos() -> StreamQos {
+    RosConfig::default().qos.wrench
+}
+
+fn wrench_topic() -> String {
+    "ft/wrench".to_string()
 }
 
 impl Default for RosConfig {
@@ -337,7 +352,11 @@ impl RosConfig {
             ("arms.joint_group_topic", &self.arms.joint_group_topic),
             ("arms.joint_single_topic", &self.arms.joint_single_topic),
             ("arms.joint_states_topic", &self.arms.joint_states_topic),
+            ("arms.wrench_topic", &self.arms.wrench_topic),
         ] {
+            if t.is_empty() && key == "arms.wrench_topic" {
+                continue;
+            }
             for arm in 0..2 {
                 topic_name(key, &self.arm_topic(arm, t))?;
             }
@@ -395,6 +414,7 @@ impl RosConfig {
             ("qos.cameras", self.qos.cameras),
             ("qos.joy", self.qos.joy),
             ("qos.tracker", self.qos.tracker),
+            ("qos.wrench", self.qos.wrench),
         ] {
             if q.depth == 0 || q.depth > 10_000 {
                 return Err(format!("{key}.depth = {}: must be 1..=10000", q.depth));

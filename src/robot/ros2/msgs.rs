@@ -78,6 +78,21 @@ pub struct PoseStamped {
     pub pose: Pose,
 }
 
+/// geometry_msgs/Wrench.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Wrench {
+    pub force: Vector3,
+    pub torque: Vector3,
+}
+
+/// geometry_msgs/WrenchStamped (a wrist force/torque sensor, offset- and gravity-compensated by its
+/// driver).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct WrenchStamped {
+    pub header: Header,
+    pub wrench: Wrench,
+}
+
 /// float64[36] as 6x6: serde derives arrays only up to 32; the CDR bytes are identical.
 pub type Covariance = [[f64; 6]; 6];
 

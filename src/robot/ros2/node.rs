@@ -8,10 +8,10 @@
 use super::config::{Reliability, RosConfig, StreamQos};
 use super::msgs::{
     self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, Odometry, PoseStamped,
-    Twist,
+    Twist, WrenchStamped,
 };
 use crate::input::tracker::{HealthConfig, TrackerBank};
-use crate::robot::{ArmReading, BaseState, CameraFrame};
+use crate::robot::{ArmReading, BaseState, CameraFrame, WrenchState};
 use crate::teleop::{SensorRole, TrackerSnapshot};
 use futures::StreamExt;
 use ros2_client::qos::{History, Reliability as DdsReliability, WhenFull};
@@ -170,6 +170,10 @@ impl Problems {
 pub(crate) struct Inbox {
     pub arms: [Option<ArmReading>; 2],
     pub base: Option<BaseState>,
+    /// Per arm: the wrist F/T sensor's latest finite sample (stamp: s since the epoch).
+    pub wrench: [Option<WrenchState>; 2],
+    /// Per arm: F/T samples refused as not finite.
+    pub wrench_rejected: [u64; 2],
     pub frames: Vec<Option<Arc<CameraFrame>>>,
     pub joy: Option<JoySample>,
     /// Index: STREAM_LEFT, STREAM_RIGHT, STREAM_ODOM, then cameras, then joy (when enabled).
@@ -371,6 +375,19 @@ fn run_inner(
                 .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
         );
     }
+    let mut wrench_subs = Vec::new();
+    for arm in 0..2 {
+        if cfg.arms.wrench_topic.is_empty() {
+            continue;
+        }
+        let t = cfg.arm_topic(arm, &cfg.arms.wrench_topic);
+        let topic = topic!(&t, "geometry_msgs", "WrenchStamped", q.wrench);
+        wrench_subs.push((
+            arm,
+            node.create_subscription::<WrenchStamped>(&topic, None)
+                .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+        ));
+    }
     let (cmd_vel_pub, odom_sub) = if cfg.base.enabled {
         let t = &cfg.base.cmd_vel_topic;
         let topic = topic!(t, "geometry_msgs", "Twist", q.cmd_vel);
@@ -423,6 +440,15 @@ fn run_inner(
         tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
             if let Ok((msg, _)) = r {
                 on_joint_state(&shared, arm, &names, &gripper, &msg);
+            }
+            async {}
+        })));
+    }
+    for (arm, sub) in &wrench_subs {
+        let (shared, arm) = (shared.clone(), *arm);
+        tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
+            if let Ok((msg, _)) = r {
+                on_wrench(&shared, arm, &msg);
             }
             async {}
         })));
@@ -535,7 +561,7 @@ impl Feed {
         }
     }
 
-    fn elapsed(&self) -> f64 {
+    pub(crate) fn elapsed(&self) -> f64 {
         self.epoch.elapsed().as_secs_f64()
     }
 
@@ -595,6 +621,25 @@ pub(crate) fn subscribe_poses(
         subs.push((*role, sub));
     }
     Ok(subs)
+}
+
+/// One F/T sample of `arm`, dated on receipt; a non-finite one is counted, not used (the force limit
+/// then sees the previous sample age and, past `force.stale_s`, no force source).
+fn on_wrench(shared: &Shared, arm: usize, msg: &WrenchStamped) {
+    let (f, m) = (msg.wrench.force, msg.wrench.torque);
+    let force = [f.x, f.y, f.z];
+    let torque = [m.x, m.y, m.z];
+    let t = shared.elapsed();
+    let mut inbox = shared.inbox();
+    if force.iter().chain(&torque).all(|v| v.is_finite()) {
+        inbox.wrench[arm] = Some(WrenchState {
+            force,
+            torque,
+            stamp: t,
+        });
+    } else {
+        inbox.wrench_rejected[arm] += 1;
+    }
 }
 
 /// One task per subscription: every sample into the bank.

@@ -111,6 +111,24 @@ impl TrackerDevice {
 }
 
 impl InputDevice for TrackerDevice {
+    fn tap(&mut self, cmd: crate::teleop::TapCommand, _now: f64) {
+        // The bank's times are the feed's receipt clock.
+        let t = self.feed.elapsed();
+        self.feed.bank().tap_command(cmd, t);
+    }
+
+    fn tap_setup(
+        &mut self,
+        cfg: crate::input::gesture::TapConfig,
+        template: Option<crate::input::gesture::TapTemplate>,
+    ) {
+        self.feed.bank().set_tap(cfg, template);
+    }
+
+    fn take_tap_template(&mut self) -> Option<crate::input::gesture::TapTemplate> {
+        self.feed.bank().take_tap_template()
+    }
+
     fn snapshot(&mut self, _now: f64) -> InputSnapshot {
         let s = self.feed.snapshot();
         self.last = Some(s);
