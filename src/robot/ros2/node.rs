@@ -172,8 +172,6 @@ pub(crate) struct Inbox {
     pub base: Option<BaseState>,
     /// Per arm: the wrist F/T sensor's latest finite sample (stamp: s since the epoch).
     pub wrench: [Option<WrenchState>; 2],
-    /// Per arm: F/T samples refused as not finite.
-    pub wrench_rejected: [u64; 2],
     pub frames: Vec<Option<Arc<CameraFrame>>>,
     pub joy: Option<JoySample>,
     /// Index: STREAM_LEFT, STREAM_RIGHT, STREAM_ODOM, then cameras, then joy (when enabled).
@@ -386,6 +384,7 @@ fn run_inner(
             arm,
             node.create_subscription::<WrenchStamped>(&topic, None)
                 .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+            t,
         ));
     }
     let (cmd_vel_pub, odom_sub) = if cfg.base.enabled {
@@ -444,11 +443,11 @@ fn run_inner(
             async {}
         })));
     }
-    for (arm, sub) in &wrench_subs {
+    for (arm, sub, topic) in &wrench_subs {
         let (shared, arm) = (shared.clone(), *arm);
         tasks.push(Box::pin(sub.async_stream().for_each(move |r| {
             if let Ok((msg, _)) = r {
-                on_wrench(&shared, arm, &msg);
+                on_wrench(&shared, arm, topic, &msg);
             }
             async {}
         })));
@@ -625,7 +624,7 @@ pub(crate) fn subscribe_poses(
 
 /// One F/T sample of `arm`, dated on receipt; a non-finite one is counted, not used (the force limit
 /// then sees the previous sample age and, past `force.stale_s`, no force source).
-fn on_wrench(shared: &Shared, arm: usize, msg: &WrenchStamped) {
+fn on_wrench(shared: &Shared, arm: usize, topic: &str, msg: &WrenchStamped) {
     let (f, m) = (msg.wrench.force, msg.wrench.torque);
     let force = [f.x, f.y, f.z];
     let torque = [m.x, m.y, m.z];
@@ -638,7 +637,12 @@ fn on_wrench(shared: &Shared, arm: usize, msg: &WrenchStamped) {
             stamp: t,
         });
     } else {
-        inbox.wrench_rejected[arm] += 1;
+        // Refused: the last good sample ages out (older than force.stale_s is no force source).
+        let text = format!(
+            "{topic}: WrenchStamped with a non-finite value refused: the force limit gets no \
+             sample from it; check the F/T driver"
+        );
+        inbox.problems.note(text, t);
     }
 }
 
@@ -913,6 +917,32 @@ mod tests {
         assert_eq!((st.count, st.last, st.rejected), (0, None, 50));
         assert!(st.last_problem.as_ref().unwrap().contains("waist"));
         assert!(inbox.arms[0].is_none());
+    }
+
+    #[test]
+    fn a_non_finite_wrench_is_refused_and_told_once() {
+        use super::super::msgs::WrenchStamped;
+        let s = shared();
+        let mut w = WrenchStamped::default();
+        w.wrench.force.z = -6.5;
+        on_wrench(&s, 1, "/follower_right/ft/wrench", &w);
+        let good = s.inbox().wrench[1].unwrap();
+        assert_eq!(good.force, [0.0, 0.0, -6.5]);
+        w.wrench.torque.x = f64::NAN;
+        for _ in 0..20 {
+            on_wrench(&s, 1, "/follower_right/ft/wrench", &w);
+        }
+        let mut inbox = s.inbox();
+        assert_eq!(
+            inbox.wrench[1].unwrap().stamp,
+            good.stamp,
+            "the good sample stays (and ages)"
+        );
+        let told = inbox.problems.take(s.elapsed());
+        assert_eq!(told.len(), 1, "{told:?}");
+        assert!(told[0].starts_with(
+            "/follower_right/ft/wrench: WrenchStamped with a non-finite value refused"
+        ));
     }
 
     #[test]
