@@ -519,7 +519,7 @@ impl DriveState {
                     thumbs_up(&thumb_direction(&hand), h, h0, d).map_err(str::to_string)
                 }
                 DriveMapping::Stencil => match &self.stencil {
-                    None => Err("no stencil calibration: press S and take its 7 points".into()),
+                    None => Err("not calibrated: press S".into()),
                     Some((_, st)) => {
                         let foot = snap
                             .and_then(|s| s.ok(SensorRole::Foot))

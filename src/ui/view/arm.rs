@@ -322,13 +322,14 @@ pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleS
     let st = &snap.status;
     let b = &st.base;
     let drive = st.mode == OperateMode::Drive;
+    let focused = b.deadman || drive;
+    let inner = ratatui::widgets::Block::bordered().inner(r);
+    let narrow = inner.width < 34;
     let mut title_spans = vec![title(t, "Base")];
     if drive {
-        title_spans.push(styled(t, Role::Warn, " DRIVE MODE "));
+        let text = if narrow { " DRIVE " } else { " DRIVE MODE " };
+        title_spans.push(styled(t, Role::Warn, text));
     }
-    let block = panel(t, Line::from(title_spans), b.deadman || drive);
-    let inner = block.inner(r);
-    frame.render_widget(block, r);
     let dim = |s: &str| styled(t, Role::Dim, s.to_string());
     let deadman = if b.deadman {
         Line::from(vec![
@@ -358,11 +359,11 @@ pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleS
                 c.base_max[1] * st.speed
             ))),
         ];
+        frame.render_widget(panel(t, Line::from(title_spans), focused), r);
         frame.render_widget(Paragraph::new(lines), inner);
         return;
     }
     // Tracker input, or Drive mode: v and w share a line, then the deadman, the gesture, the tap.
-    let narrow = inner.width < 34;
     let mut lines = vec![
         Line::from(vec![
             dim("v "),
@@ -379,14 +380,18 @@ pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleS
             DriveMapping::ThumbsUp => "thumbs-up",
         };
         match &d.note {
-            Some(note) => lines.push(Line::from(vec![
-                dim(&format!("{name} ")),
-                styled(
-                    t,
-                    Role::Warn,
-                    ellipsize(note, (inner.width as usize).saturating_sub(name.len() + 1)),
-                ),
-            ])),
+            Some(note) => {
+                let name = if narrow {
+                    String::new()
+                } else {
+                    format!("{name} ")
+                };
+                let room = (inner.width as usize).saturating_sub(name.len());
+                lines.push(Line::from(vec![
+                    dim(&name),
+                    styled(t, Role::Warn, ellipsize(note, room)),
+                ]))
+            }
             None => {
                 let mut spans = if narrow {
                     Vec::new()
@@ -424,11 +429,21 @@ pub(super) fn draw_base(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleS
     if let Some(tr) = tracker {
         lines.push(Line::from(tap_spans(c, tr, inner.width as usize)));
     }
+    // Too short for every line (80x24): the deadman goes into the title, the gesture and the foot stay.
+    if lines.len() > inner.height as usize {
+        lines.remove(1);
+        title_spans.push(if b.deadman {
+            styled(t, Role::Warn, " DEADMAN ")
+        } else {
+            dim(" deadman off ")
+        });
+    }
     lines.push(Line::from(dim(&format!(
         "limit {:.2} m/s {:.2} rad/s",
         c.base_max[0] * st.speed,
         c.base_max[1] * st.speed
     ))));
+    frame.render_widget(panel(t, Line::from(title_spans), focused), r);
     frame.render_widget(Paragraph::new(lines), inner);
 }
 
@@ -462,19 +477,21 @@ fn tap_spans(c: &Console, tr: &TrackerStatus, width: usize) -> Vec<Span<'static>
         TapRoutine::NoTemplate => spans.push(styled(
             t,
             Role::Warn,
-            format!(
-                "none: hold D-pad left ({}), tap twice",
-                key(CoreAction::TapRecord)
-            ),
+            if width < 34 {
+                format!("no template ({})", key(CoreAction::TapRecord))
+            } else {
+                format!("no template: {} + tap twice", key(CoreAction::TapRecord))
+            },
         )),
         TapRoutine::Recording => spans.push(styled(t, Role::Recording, " RECORDING: tap twice ")),
         TapRoutine::Untested => spans.push(styled(
             t,
             Role::Warn,
-            format!(
-                "untested: hold D-pad right ({}), tap twice",
-                key(CoreAction::TapTest)
-            ),
+            if width < 34 {
+                format!("untested ({})", key(CoreAction::TapTest))
+            } else {
+                format!("untested: {} + tap twice", key(CoreAction::TapTest))
+            },
         )),
         TapRoutine::Testing => {
             spans.push(styled(t, Role::Warn, "TESTING "));
@@ -489,7 +506,8 @@ fn tap_spans(c: &Console, tr: &TrackerStatus, width: usize) -> Vec<Span<'static>
             ));
             spans.push(dim(format!(" / {:.2}", c.tap_threshold)));
             if tap.detections > 0 {
-                spans.push(dim(format!(" · {} taps", tap.detections)));
+                let s = if tap.detections == 1 { "" } else { "s" };
+                spans.push(dim(format!(" · {} tap{s}", tap.detections)));
             }
         }
     }

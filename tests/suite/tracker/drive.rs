@@ -376,7 +376,12 @@ fn without_a_stencil_drive_mode_says_how_to_calibrate_and_does_not_move() {
     let out = drive_for(&mut rig, [0.68, 0.0, 0.80], 1.0);
     assert!(out.iter().all(|b| *b == (0.0, 0.0)));
     let (_, s) = rig.tick();
-    assert!(s.drive.unwrap().note.unwrap().contains("press S"));
+    assert!(s
+        .drive
+        .unwrap()
+        .note
+        .unwrap()
+        .contains("not calibrated: press S"));
     // The sticks (L2 + right stick) still drive the base in Drive mode.
     rig.pad.axes[Axis::RightY.index()] = 1.0;
     let (c, _) = rig.ticks(20);
