@@ -9,7 +9,7 @@
 use crate::suite::headless::run_script;
 use crate::support::Script;
 use nalgebra::{Vector3, Vector6};
-use untether::kinematics::gravity::VX300S_MASSES;
+use untether::kinematics::gravity::{ArmMasses, VX300S_MASSES};
 use untether::kinematics::ArmModel;
 use untether::robot::{CameraMode, Robot, SimFault, SimRobot};
 use untether::teleop::force::{approach_axis, effort_force};
@@ -251,18 +251,27 @@ fn the_effort_estimate_on_the_simulator_against_known_pushes() {
         }
         s.arms[0].unwrap()
     };
-    let estimate = |a: &untether::robot::ArmReading| {
+    let estimate_with = |a: &untether::robot::ArmReading, masses: &ArmMasses| {
         let (_, ax) = ee(&model, &a.q);
         effort_force(
             &model,
-            &VX300S_MASSES,
+            masses,
             &a.q,
             &a.effort,
             &[ax[0], ax[1], ax[2]],
             min_sv,
         )
     };
+    let estimate = |a: &untether::robot::ArmReading| estimate_with(a, &VX300S_MASSES);
+    // The same pushes against a gravity model whose link masses are 10 % heavier than the arm's (a real
+    // arm's masses are known to about that): how much of the estimate is the model.
+    let heavy = ArmMasses {
+        upper_arm: VX300S_MASSES.upper_arm * 1.1,
+        forearm: VX300S_MASSES.forearm * 1.1,
+        hand: VX300S_MASSES.hand * 1.1,
+    };
     let mut errs = Vec::new();
+    let mut heavy_errs = Vec::new();
     for q in &poses {
         for push in [0.0, 3.0, 6.0, 10.0] {
             let mut sim = SimRobot::new(model.clone(), CameraMode::Off);
@@ -279,6 +288,7 @@ fn the_effort_estimate_on_the_simulator_against_known_pushes() {
             let a = settle(&mut sim, q, &mut t, 1.0);
             let got = estimate(&a).unwrap_or_else(|| panic!("no estimate at {q:?}"));
             errs.push(got - push);
+            heavy_errs.push(estimate_with(&a, &heavy).unwrap() - push);
         }
     }
     let n = errs.len() as f64;
@@ -289,6 +299,16 @@ fn the_effort_estimate_on_the_simulator_against_known_pushes() {
         poses.len()
     );
     assert!(rms < 0.3 && bias.abs() < 0.3, "bias {bias}, rms {rms}");
+    let worst_heavy = heavy_errs.iter().fold(0.0_f64, |m, e| m.max(e.abs()));
+    let rms_heavy = (heavy_errs.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    eprintln!(
+        "with the model's link masses 10 % heavy: RMS {rms_heavy:.2} N, worst {worst_heavy:.2} N"
+    );
+    // A wrong mass model is a force error of its own (the estimate is only as good as the model).
+    assert!(
+        rms_heavy > rms,
+        "the mass model matters: {rms_heavy} vs {rms}"
+    );
 
     // What breaks it. A payload (0.3 kg object grasped) reads as a push along gravity.
     let mut sim = SimRobot::new(model.clone(), CameraMode::Off);
@@ -323,13 +343,20 @@ fn the_effort_estimate_on_the_simulator_against_known_pushes() {
         "moving (waist 0.5 rad, shoulder 0.3 rad sine at 0.8 Hz), no push: |estimate| up to {worst:.1} N"
     );
     assert!(worst > 0.5, "motion does bias the estimate");
-    // Near the stretched-out singularity the estimate is refused.
-    let stretched = [0.0, 0.0, -0.06, 0.0, 0.06, 0.0];
+    // Where the joints cannot see a force at the gripper the estimate is refused: bent back with the
+    // EE point over the waist axis and the wrist straight, no joint feels a sideways push (the
+    // smallest singular value of J_v is ≈ 0 here).
+    let over_waist = [0.0, -0.48, -0.91, 0.0, 0.0, 0.0];
     let mut sim = SimRobot::new(model.clone(), CameraMode::Off);
     let mut t = 0.0;
-    let a = settle(&mut sim, &stretched, &mut t, 0.5);
-    let near = estimate(&a);
-    eprintln!("stretched (elbow ≈ singular): estimate {near:?}");
+    let a = settle(&mut sim, &over_waist, &mut t, 1.5);
+    let (p, _) = ee(&model, &a.q);
+    assert!(
+        p[0].hypot(p[1]) < 0.01,
+        "the EE is over the waist axis: {p:?} at {:?}",
+        a.q
+    );
+    assert_eq!(estimate(&a), None, "refused at a singularity");
 }
 
 /// A headless script with wrench lines (pose_pub's format) on the simulator: the trace's `force` is
