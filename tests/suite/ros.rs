@@ -1496,18 +1496,21 @@ fn paused_joint_states_hold_the_console() {
     const SEEN_S: f64 = 0.4;
     // What the base gets when the fake runs again: the first twist it receives after the resume
     // that was sent once the silence had been seen (the 200 ms threshold plus a poll, 222-245 ms on a
-    // quiet machine; 400 ms leaves room for a loaded one, inside the 800 ms pause) is zero, whether a
-    // stale-window one still queued or one sent before our node saw fresh joint_states; it always
-    // exists (the session goes on).
+    // quiet machine; 400 ms leaves room for a loaded one, inside the 800 ms pause) is a stale-window
+    // zero still queued, or — keep-last 1 keeps only the newest sample, and our node may see the
+    // fake's fresh joint_states first — the ramp starting again from zero: never the pre-pause speed.
+    // It always exists (the session goes on).
     let first_after = records(&log, "/mobile_base/cmd_vel")
         .find(|r| {
             r["wall"].as_f64().unwrap() > resumed && r["src"].as_f64().unwrap() > paused + SEEN_S
         })
         .expect("no twist reached the fake after the resume");
-    assert_eq!(
-        first_after["msg"]["linear"]["x"].as_f64(),
-        Some(0.0),
-        "the base got {first_after} when it ran again"
+    let v_first = first_after["msg"]["linear"]["x"].as_f64().unwrap();
+    // accel_linear 0.15 m/s² · 20 ms = 0.003 m/s per tick: five ticks of ramp at most.
+    let pre_pause = before.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        (0.0..=0.015).contains(&v_first) && v_first < pre_pause / 5.0,
+        "the base got {first_after} when it ran again (before the pause: {pre_pause} m/s)"
     );
     // And none of the twists sent while stale that did arrive moves the base.
     assert!(records(&log, "/mobile_base/cmd_vel")
