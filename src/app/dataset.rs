@@ -75,12 +75,16 @@ fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Resul
     };
     let r = delete_episodes(dir, episodes, out, DeleteOptions::default(), &mut progress)?;
     eprintln!();
+    for n in &r.notes {
+        eprintln!("note: {n}");
+    }
     println!(
-        "deleted episodes {:?}: {} now holds {} episodes, {} frames ({} video files re-encoded, {} kept as they were)",
+        "deleted episodes {:?}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were)",
         r.deleted,
         r.dir.display(),
         r.episodes,
         r.frames,
+        r.cut_files,
         r.reencoded_files,
         r.copied_files
     );

@@ -13,7 +13,7 @@ use super::meta::EpisodeFrames;
 use super::meta::{EpisodeMeta, Info, VideoLoc};
 use super::repair;
 use super::sidecar::Sidecar;
-use super::video::{probe, reencode_frames, VideoConfig};
+use super::video::{copy_ranges, probe, reencode_frames, VideoConfig, SVT_MIN_SIDE};
 use super::write::DatasetWriter;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -26,10 +26,15 @@ pub struct DeleteReport {
     pub deleted: Vec<u64>,
     pub episodes: u64,
     pub frames: u64,
-    /// Video files re-encoded because they mixed kept and deleted episodes.
+    /// Video files that mixed kept and deleted episodes, cut by copying the kept packets (no decode,
+    /// frames bit-identical).
+    pub cut_files: u64,
+    /// Video files re-encoded because a kept run did not start on a keyframe.
     pub reencoded_files: u64,
     /// Video files carried over unchanged.
     pub copied_files: u64,
+    /// What the operator should know: a file re-encoded, and with which encoder and why.
+    pub notes: Vec<String>,
 }
 
 /// How to delete.
@@ -103,7 +108,7 @@ pub fn delete_locked(
         std::fs::remove_dir_all(&build).map_err(|e| DatasetError::io("remove", &build, e))?;
     }
     let result = build_without(dir, &build, &info, &tasks, &eps, &deleted, progress);
-    let (episodes_left, frames, reencoded, copied) = match result {
+    let (episodes_left, frames, counts) = match result {
         Ok(v) => v,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&build);
@@ -121,8 +126,10 @@ pub fn delete_locked(
         deleted,
         episodes: episodes_left,
         frames,
-        reencoded_files: reencoded,
-        copied_files: copied,
+        cut_files: counts.cut,
+        reencoded_files: counts.reencoded,
+        copied_files: counts.copied,
+        notes: counts.notes,
     })
 }
 
@@ -194,7 +201,16 @@ fn swap_into_place(build: &Path, target: &Path, replace: bool) -> Result<(), Dat
     std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove the old copy", &old, e))
 }
 
-/// Write the kept episodes of `src` into `dst`: (episodes, frames, re-encoded files, copied files).
+/// What happened to the video files of a rebuild.
+#[derive(Debug, Clone, Default)]
+struct FileCounts {
+    cut: u64,
+    reencoded: u64,
+    copied: u64,
+    notes: Vec<String>,
+}
+
+/// Write the kept episodes of `src` into `dst`: (episodes, frames, what happened to the video files).
 fn build_without(
     src: &Path,
     dst: &Path,
@@ -203,7 +219,7 @@ fn build_without(
     eps: &[EpisodeMeta],
     deleted: &[u64],
     progress: &mut dyn FnMut(f64),
-) -> Result<(u64, u64, u64, u64), DatasetError> {
+) -> Result<(u64, u64, FileCounts), DatasetError> {
     let kept: Vec<&EpisodeMeta> = eps
         .iter()
         .filter(|e| !deleted.contains(&e.episode_index))
@@ -220,7 +236,7 @@ fn build_without(
 
     // Videos first, file by file: old episode index -> its new location per camera.
     let mut locs: HashMap<u64, Vec<VideoLoc>> = HashMap::new();
-    let (mut reencoded, mut copied) = (0u64, 0u64);
+    let mut counts = FileCounts::default();
     let video_keys = info.features.video_keys();
     let files_total: usize = video_keys
         .iter()
@@ -284,14 +300,35 @@ fn build_without(
                         ..l
                     });
                 }
-                copied += 1;
+                counts.copied += 1;
             } else {
                 let ranges: Vec<(u64, u64)> = keep
                     .iter()
                     .map(|e| (start_of(e), start_of(e) + e.length))
                     .collect();
                 let want: u64 = keep.iter().map(|e| e.length).sum();
-                reencode_frames(&path, &ranges, &seg, info.fps, &cfg)?;
+                // Lossless where the kept runs start on keyframes (every episode start does); else
+                // re-encode with the file's own codec.
+                let src_probe = probe(&path)?;
+                if copy_ranges(&path, &src_probe, &ranges, &seg)? {
+                    counts.cut += 1;
+                } else {
+                    let cfg = cfg.for_source(&src_probe);
+                    reencode_frames(&path, &ranges, &seg, info.fps, &cfg)?;
+                    counts.reencoded += 1;
+                    let why = if cfg.encoder() == "libaom-av1" {
+                        format!(
+                            " with libaom-av1: libsvtav1 needs frames of at least {SVT_MIN_SIDE} px, these are {}x{}",
+                            src_probe.width, src_probe.height
+                        )
+                    } else {
+                        format!(" with {}", cfg.encoder())
+                    };
+                    counts.notes.push(format!(
+                        "{}: a kept episode does not start on a keyframe, so the file was re-encoded{why}",
+                        path.display()
+                    ));
+                }
                 let got = probe(&seg)?.frames();
                 if got != want {
                     return Err(DatasetError::Ffmpeg {
@@ -311,7 +348,6 @@ fn build_without(
                     });
                     offset += e.length;
                 }
-                reencoded += 1;
             }
         }
     }
@@ -361,7 +397,7 @@ fn build_without(
     let written = w.finish()?;
     let _ = std::fs::remove_dir_all(&staging);
     let frames = written.last().map(|e| e.dataset_to_index).unwrap_or(0);
-    Ok((written.len() as u64, frames, reencoded, copied))
+    Ok((written.len() as u64, frames, counts))
 }
 
 /// The frames of one source data file, keyed by (chunk, file).

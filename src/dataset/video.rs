@@ -68,7 +68,14 @@ pub struct VideoConfig {
     pub preset: String,
     pub g: u32,
     pub threads: u32,
+    /// The frame size (width, height) when known: AV1 below 64 px on a side is encoded with libaom
+    /// (libsvtav1 refuses such frames).
+    #[serde(skip)]
+    pub frame: Option<(u64, u64)>,
 }
+
+/// libsvtav1's smallest frame side (px).
+pub const SVT_MIN_SIDE: u64 = 64;
 
 impl Default for VideoConfig {
     fn default() -> Self {
@@ -84,6 +91,7 @@ impl VideoConfig {
             preset: "ultrafast".into(),
             g: 2,
             threads: 1,
+            frame: None,
         }
     }
     /// lerobot 0.6.1's settings (libsvtav1, crf 30, preset 12, g 2).
@@ -94,6 +102,7 @@ impl VideoConfig {
             preset: "12".into(),
             g: 2,
             threads: 0,
+            frame: None,
         }
     }
 
@@ -153,6 +162,31 @@ impl VideoConfig {
         c
     }
 
+    /// These settings for re-encoding `src`: its own codec (what ffprobe reads, whatever the info
+    /// label says; the label's codec if ffprobe names one we do not encode) and its frame size.
+    pub fn for_source(&self, src: &Probe) -> VideoConfig {
+        let mut c = match VideoCodec::from_canonical(&src.codec) {
+            Some(codec) if codec != self.codec => match codec {
+                VideoCodec::H264 => VideoConfig::h264(),
+                VideoCodec::Av1 => VideoConfig::av1(),
+            },
+            _ => self.clone(),
+        };
+        c.frame = Some((src.width, src.height));
+        c
+    }
+
+    /// The ffmpeg encoder these settings use.
+    pub fn encoder(&self) -> &'static str {
+        match self.codec {
+            VideoCodec::H264 => "libx264",
+            VideoCodec::Av1 if self.frame.is_some_and(|(w, h)| w.min(h) < SVT_MIN_SIDE) => {
+                "libaom-av1"
+            }
+            VideoCodec::Av1 => "libsvtav1",
+        }
+    }
+
     /// Encoder arguments (after the input).
     pub fn encoder_args(&self, fps: Option<u32>) -> Vec<String> {
         let mut a: Vec<String> = Vec::new();
@@ -165,6 +199,21 @@ impl VideoConfig {
                 push(&self.preset);
                 push("-bf");
                 push("0");
+            }
+            VideoCodec::Av1 if self.encoder() == "libaom-av1" => {
+                // libaom's fastest speed, constant quality (-b:v 0 makes -crf a pure quality target).
+                for x in [
+                    "-c:v",
+                    "libaom-av1",
+                    "-cpu-used",
+                    "8",
+                    "-row-mt",
+                    "1",
+                    "-b:v",
+                    "0",
+                ] {
+                    push(x);
+                }
             }
             VideoCodec::Av1 => {
                 push("-c:v");
@@ -307,6 +356,79 @@ pub fn reencode_frames(
     run(&mut cmd, &format!("re-encoding {}", src.display())).map(|_| ())
 }
 
+/// Copy the frames `ranges` (half-open frame ranges, in order) of `src` into `out` packet for packet,
+/// without decoding: possible when every run of kept frames starts on a keyframe (an episode start
+/// in a LeRobot v3.0 file always does: each episode is its own encode) and nothing is reordered across
+/// a cut. `Ok(false)` when the cut needs a re-encode (a run starts inside a GOP, or the copy did not
+/// give exactly the kept frames); then `out` is removed and the caller re-encodes. The copied packets
+/// are the source's bytes: decoded, the kept frames are bit-identical. Timestamps restart at 0 and run
+/// on without gaps (ffmpeg's concat demuxer, one `inpoint`/`outpoint` pair per run).
+pub fn copy_ranges(
+    src: &Path,
+    src_probe: &Probe,
+    ranges: &[(u64, u64)],
+    out: &Path,
+) -> Result<bool, DatasetError> {
+    let runs = merge_ranges(ranges);
+    let n = src_probe.pts.len() as u64;
+    if runs.is_empty()
+        || runs
+            .iter()
+            .any(|&(a, b)| b > n || !src_probe.key[a as usize])
+    {
+        return Ok(false);
+    }
+    let abs = std::fs::canonicalize(src).map_err(|e| DatasetError::io("find", src, e))?;
+    let quoted = abs.display().to_string().replace('\'', r"'\''");
+    let mut text = String::new();
+    for &(a, b) in &runs {
+        text.push_str(&format!(
+            "file '{quoted}'\ninpoint {:.6}\n",
+            src_probe.pts[a as usize]
+        ));
+        if b < n {
+            text.push_str(&format!("outpoint {:.6}\n", src_probe.pts[b as usize]));
+        }
+    }
+    let list = tmp_sibling(out, "runs.txt");
+    std::fs::write(&list, text).map_err(|e| DatasetError::io("write", &list, e))?;
+    let r = run(
+        tool_command(&ffmpeg_bin())
+            .args([
+                "-hide_banner",
+                "-loglevel",
+                "error",
+                "-f",
+                "concat",
+                "-safe",
+                "0",
+                "-i",
+            ])
+            .arg(&list)
+            .args([
+                "-map",
+                "0:v:0",
+                "-c",
+                "copy",
+                "-avoid_negative_ts",
+                "make_zero",
+            ])
+            .args(["-f", "mp4", "-y"])
+            .arg(out),
+        &format!("copying the kept frames of {}", src.display()),
+    );
+    let _ = std::fs::remove_file(&list);
+    r?;
+    let want: u64 = runs.iter().map(|(a, b)| b - a).sum();
+    let got = probe(out)?;
+    let starts_at_zero = got.pts.first().is_some_and(|t| t.abs() < 1e-6);
+    if got.frames() != want || !starts_at_zero {
+        let _ = std::fs::remove_file(out);
+        return Ok(false);
+    }
+    Ok(true)
+}
+
 /// What ffprobe says about a video file.
 #[derive(Debug, Clone, Default)]
 pub struct Probe {
@@ -316,6 +438,8 @@ pub struct Probe {
     pub height: u64,
     /// Presentation times of every packet, sorted, in seconds.
     pub pts: Vec<f64>,
+    /// Per entry of `pts`: the packet is a keyframe (a GOP starts there).
+    pub key: Vec<bool>,
 }
 
 impl Probe {
@@ -338,7 +462,7 @@ pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
 fn probe_detail(path: &Path) -> Result<Probe, String> {
     let out = tool_command(&ffprobe_bin())
         .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-        .arg("stream=codec_name,pix_fmt,width,height,time_base:packet=pts")
+        .arg("stream=codec_name,pix_fmt,width,height,time_base:packet=pts,flags")
         .args(["-of", "json"])
         .arg(path)
         .output()
@@ -358,17 +482,24 @@ fn probe_detail(path: &Path) -> Result<Probe, String> {
         .and_then(|s| s.split_once('/'))
         .and_then(|(a, b)| Some(a.parse::<f64>().ok()? / b.parse::<f64>().ok()?))
         .unwrap_or(0.0);
-    let mut pts: Vec<f64> = v
+    let mut packets: Vec<(f64, bool)> = v
         .get("packets")
         .and_then(Value::as_array)
         .map(|a| {
             a.iter()
-                .filter_map(|p| p.get("pts").and_then(Value::as_i64))
-                .map(|p| p as f64 * tb)
+                .filter_map(|p| {
+                    let pts = p.get("pts").and_then(Value::as_i64)?;
+                    let key = p
+                        .get("flags")
+                        .and_then(Value::as_str)
+                        .is_some_and(|f| f.starts_with('K'));
+                    Some((pts as f64 * tb, key))
+                })
                 .collect()
         })
         .unwrap_or_default();
-    pts.sort_by(f64::total_cmp);
+    packets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (pts, key) = packets.into_iter().unzip();
     Ok(Probe {
         codec: st
             .get("codec_name")
@@ -383,6 +514,7 @@ fn probe_detail(path: &Path) -> Result<Probe, String> {
         width: st.get("width").and_then(Value::as_u64).unwrap_or(0),
         height: st.get("height").and_then(Value::as_u64).unwrap_or(0),
         pts,
+        key,
     })
 }
 

@@ -192,7 +192,10 @@ fn recording_round_trip_with_discards_resume_labels_and_delete() {
         seen.push(p)
     })
     .unwrap();
-    assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 66, 3));
+    assert_eq!(
+        (r.episodes, r.frames, r.cut_files, r.reencoded_files),
+        (2, 66, 3, 0)
+    );
     assert_eq!(seen.last(), Some(&1.0));
     let info = Info::load(&dir).unwrap();
     assert_eq!(
@@ -328,7 +331,10 @@ fn delete_from_a_copy_of_lerobots_golden_dataset() {
         &mut |_| {},
     )
     .unwrap();
-    assert_eq!((r.episodes, r.frames, r.reencoded_files), (2, 50, 1));
+    assert_eq!(
+        (r.episodes, r.frames, r.cut_files, r.reencoded_files),
+        (2, 50, 1, 0)
+    );
     // The original is untouched (apart from untether's lock folder).
     assert_eq!(Info::load(&src).unwrap().total_episodes, 3);
     let info = Info::load(&out).unwrap();

@@ -3,6 +3,7 @@
 mod calib;
 mod console_e2e;
 mod dataset;
+mod dataset_edit;
 mod force;
 mod gesture;
 mod headless;
