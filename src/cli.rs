@@ -212,13 +212,18 @@ pub enum DatasetCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Structural and consistency checks: exit 0 when clean, 1 with one line per problem
+    /// Structural and consistency checks: exit 0 when clean, 1 with one line per problem. Errors are
+    /// what the real lerobot loader fails on or reads wrongly; warnings what it reads correctly but
+    /// lerobot would not write (a codec label, an integer width, float32 timestamps, extra keys)
     Check {
         /// The dataset folder (the one holding meta/info.json)
         dir: PathBuf,
         /// One JSON object per problem instead of text
         #[arg(long)]
         json: bool,
+        /// Warnings fail too (exit 1): for datasets that must be exactly what lerobot writes
+        #[arg(long)]
+        strict: bool,
     },
     /// Delete episodes, rewriting the dataset (built beside it, swapped in only on success)
     Delete {

@@ -8,7 +8,7 @@ use std::path::Path;
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
     match cmd {
-        DatasetCommand::Check { dir, json } => run_check(&dir, json),
+        DatasetCommand::Check { dir, json, strict } => run_check(&dir, json, strict),
         DatasetCommand::Info { dir, json } => run_info(&dir, json),
         DatasetCommand::Delete { dir, episodes, out } => {
             run_delete(&dir, &episodes, out.as_deref())
@@ -34,6 +34,11 @@ fn run_info(dir: &Path, json: bool) -> anyhow::Result<i32> {
 
 /// Render a report as lines of text (one per problem) plus a summary.
 pub fn render_text(rep: &Report) -> String {
+    render_text_with(rep, false)
+}
+
+/// `render_text`; with `strict`, warnings make it FAIL too.
+fn render_text_with(rep: &Report, strict: bool) -> String {
     let mut out = String::new();
     for p in &rep.problems {
         out.push_str(&p.to_string());
@@ -41,24 +46,34 @@ pub fn render_text(rep: &Report) -> String {
     }
     let warnings = rep.problems.len() - rep.errors();
     out.push_str(&format!(
-        "{}: {} episodes, {} frames, {} error(s), {warnings} warning(s)\n",
-        if rep.is_clean() { "ok" } else { "FAIL" },
+        "{}: {} episodes, {} frames, {} error(s), {warnings} warning(s){}\n",
+        if passes(rep, strict) { "ok" } else { "FAIL" },
         rep.episodes,
         rep.frames,
-        rep.errors()
+        rep.errors(),
+        if strict {
+            " (--strict: warnings fail)"
+        } else {
+            ""
+        }
     ));
     out
 }
 
-/// `untether dataset check DIR [--json]`: prints the report, returns the exit code (0 clean, 1 not).
-fn run_check(dir: &Path, json: bool) -> anyhow::Result<i32> {
+fn passes(rep: &Report, strict: bool) -> bool {
+    rep.is_clean() && (!strict || rep.problems.is_empty())
+}
+
+/// `untether dataset check DIR [--json] [--strict]`: prints the report, returns the exit code (0 clean,
+/// 1 not; with `--strict` a warning is not clean either).
+fn run_check(dir: &Path, json: bool, strict: bool) -> anyhow::Result<i32> {
     let rep = check(dir, CheckOptions::default());
     if json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {
-        print!("{}", render_text(&rep));
+        print!("{}", render_text_with(&rep, strict));
     }
-    Ok(if rep.is_clean() { 0 } else { 1 })
+    Ok(if passes(&rep, strict) { 0 } else { 1 })
 }
 
 /// The `dataset delete` subcommand: progress on stderr, the result on stdout.

@@ -3,12 +3,14 @@
 //! one SPEC §4 rule.
 
 use crate::support::{golden, lerobot_validator, read_batches, temp_copy, untether_cmd, Script};
-use arrow_array::{Array, ArrayRef, Float32Array, Float64Array, Int64Array, RecordBatch};
+use arrow_array::{
+    Array, ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch,
+};
 use arrow_schema::{Field, Schema};
 use parquet::arrow::ArrowWriter;
 use std::path::Path;
 use std::sync::Arc;
-use untether::dataset::check::{check, CheckOptions, Report};
+use untether::dataset::check::{check, CheckOptions, Report, Severity};
 use untether::dataset::read::Dataset;
 
 fn write_batches(path: &Path, batches: &[RecordBatch], keep_metadata_of: Option<&Schema>) {
@@ -395,17 +397,6 @@ fn cases() -> Vec<Case> {
             },
         },
         Case {
-            name: "video codec name not canonical",
-            rule: "video-codec",
-            base: "golden",
-            breaker: |d| {
-                edit_json(&d.join("meta/info.json"), |v| {
-                    v["features"]["observation.images.cam_high"]["info"]["video.codec"] =
-                        "libsvtav1".into()
-                })
-            },
-        },
-        Case {
             name: "per-episode stats stale",
             rule: "episodes-stats",
             base: "golden_image",
@@ -533,6 +524,115 @@ fn broken_corpus_each_rule_named_and_no_panic() {
             assert!(!line.contains('\n'), "one line per problem: {line}");
         }
         exercise_reader(&dir);
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+/// What the real loader reads correctly but lerobot would not write: a warning, never an error, and the
+/// real lerobot validator loads the same copy with 0 failed (check agrees with the loader).
+fn loads_fine_cases() -> Vec<Case> {
+    fn narrow_col(d: &Path, name: &'static str) {
+        rewrite(
+            &d.join("meta/episodes/chunk-000/file-000.parquet"),
+            false,
+            |b| {
+                let col = b.column_by_name(name).unwrap().clone();
+                let narrow: ArrayRef = if let Some(a) = col.as_any().downcast_ref::<Int64Array>() {
+                    Arc::new(
+                        a.iter()
+                            .map(|x| x.map(|x| x as i32))
+                            .collect::<Int32Array>(),
+                    )
+                } else {
+                    let a = col.as_any().downcast_ref::<Float64Array>().unwrap();
+                    Arc::new(
+                        a.iter()
+                            .map(|x| x.map(|x| x as f32))
+                            .collect::<Float32Array>(),
+                    )
+                };
+                replace_col(b, name, narrow)
+            },
+        )
+    }
+    vec![
+        Case {
+            name: "video codec name not canonical (libsvtav1)",
+            rule: "video-codec",
+            base: "golden",
+            breaker: |d| {
+                edit_json(&d.join("meta/info.json"), |v| {
+                    v["features"]["observation.images.cam_high"]["info"]["video.codec"] =
+                        "libsvtav1".into()
+                })
+            },
+        },
+        Case {
+            name: "an AV1 file labelled h264",
+            rule: "video-codec",
+            base: "golden",
+            breaker: |d| {
+                edit_json(&d.join("meta/info.json"), |v| {
+                    v["features"]["observation.images.cam_high"]["info"]["video.codec"] =
+                        "h264".into()
+                })
+            },
+        },
+        Case {
+            name: "int32 episode_index in the episodes metadata",
+            rule: "episodes-column-width",
+            base: "golden",
+            breaker: |d| narrow_col(d, "episode_index"),
+        },
+        Case {
+            name: "float32 video timestamps in the episodes metadata",
+            rule: "episodes-column-width",
+            base: "golden",
+            breaker: |d| narrow_col(d, "videos/observation.images.cam_high/from_timestamp"),
+        },
+    ]
+}
+
+#[test]
+fn what_loads_correctly_is_a_warning_and_the_real_loader_agrees() {
+    let mut failures = Vec::new();
+    for c in loads_fine_cases() {
+        let (_tmp, dir) = temp_copy(c.base);
+        (c.breaker)(&dir);
+        let rep = full_check(&dir);
+        let warned = rep
+            .problems
+            .iter()
+            .any(|p| p.rule == c.rule && p.severity == Severity::Warning);
+        if !warned || !rep.is_clean() {
+            failures.push(format!(
+                "{}: expected only a {} warning, got {:#?}",
+                c.name, c.rule, rep.problems
+            ));
+        }
+        let v = lerobot_validator(&dir);
+        if !(v.success && v.summary.contains(" 0 failed")) {
+            failures.push(format!("{}: the real loader fails it:\n{}", c.name, v.text));
+        }
+        // --strict turns the warning into a failure.
+        let strict = untether_cmd()
+            .args(["dataset", "check", "--strict"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        let plain = untether_cmd()
+            .args(["dataset", "check"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        if (plain.status.code(), strict.status.code()) != (Some(0), Some(1)) {
+            failures.push(format!(
+                "{}: exit {:?} plain, {:?} --strict",
+                c.name,
+                plain.status.code(),
+                strict.status.code()
+            ));
+        }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n\n"));
 }

@@ -66,17 +66,34 @@ pub(super) fn check_episodes(
             match schema.field_with_name(name) {
                 Err(_) => missing.push(name.clone()),
                 Ok(fld) => {
+                    let dt = fld.data_type();
                     let ok = match *ty {
-                        "int64" => fld.data_type() == &DataType::Int64,
-                        "float64" => fld.data_type() == &DataType::Float64,
-                        _ => match fld.data_type() {
+                        "int64" => dt == &DataType::Int64,
+                        "float64" => dt == &DataType::Float64,
+                        _ => match dt {
                             DataType::List(c) | DataType::LargeList(c) => {
                                 matches!(c.data_type(), DataType::Utf8 | DataType::LargeUtf8)
                             }
                             _ => false,
                         },
                     };
-                    if !ok {
+                    // Another integer width for an integer, a narrower float for a float: the real
+                    // loader (pandas) reads it correctly, so it is only not what lerobot writes.
+                    let loads = match *ty {
+                        "int64" => dt.is_integer(),
+                        "float64" => dt.is_floating(),
+                        _ => false,
+                    };
+                    if !ok && loads {
+                        rep.warn(
+                            "episodes-column-width",
+                            file.clone(),
+                            format!(
+                                "column '{name}' is {dt}, lerobot writes {ty} (it loads correctly)"
+                            ),
+                            "rewrite the metadata with lerobot's types if other tools need them",
+                        );
+                    } else if !ok {
                         rep.err(
                             "episodes-column-type",
                             file.clone(),

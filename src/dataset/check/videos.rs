@@ -153,11 +153,12 @@ pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &
                 .and_then(Value::as_str);
             if let Some(d) = declared {
                 if d != probe.codec {
-                    rep.err(
+                    // The loader decodes the file's own codec whatever the label says.
+                    rep.warn(
                         "video-codec",
                         INFO,
                         format!(
-                            "'{}' declares video.codec {d:?} but {file} is {:?}",
+                            "'{}' declares video.codec {d:?} but {file} is {:?} (it loads correctly)",
                             feat.key, probe.codec
                         ),
                         format!("set video.codec to the canonical name {:?}", probe.codec),
