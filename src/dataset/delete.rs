@@ -201,6 +201,78 @@ fn swap_into_place(build: &Path, target: &Path, replace: bool) -> Result<(), Dat
     std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove the old copy", &old, e))
 }
 
+/// One source video file of a rebuild: what to keep of it and where the segment goes.
+struct FileJob<'a> {
+    key: String,
+    path: PathBuf,
+    seg: PathBuf,
+    /// Every episode of the file is kept: link or copy it as it is.
+    untouched: bool,
+    /// The kept episodes' frame ranges, in file order.
+    ranges: Vec<(u64, u64)>,
+    keep: Vec<&'a EpisodeMeta>,
+    cfg: VideoConfig,
+}
+
+enum How {
+    Untouched,
+    Copied,
+    /// Re-encoded, and what to tell the operator.
+    Reencoded(String),
+}
+
+struct Cut {
+    frames: u64,
+    how: How,
+}
+
+/// Make `job`'s segment: the file as it is, its kept packets copied, or (only where a kept run starts
+/// inside a GOP) its kept frames re-encoded with its own codec.
+fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
+    let (path, seg) = (&job.path, &job.seg);
+    if job.untouched {
+        if std::fs::hard_link(path, seg).is_err() {
+            std::fs::copy(path, seg).map_err(|e| DatasetError::io("copy", path, e))?;
+        }
+        return Ok(Cut {
+            frames: probe(seg)?.frames(),
+            how: How::Untouched,
+        });
+    }
+    let want: u64 = job.keep.iter().map(|e| e.length).sum();
+    let src_probe = probe(path)?;
+    if let Some(frames) = copy_ranges(path, &src_probe, &job.ranges, seg)? {
+        return Ok(Cut {
+            frames,
+            how: How::Copied,
+        });
+    }
+    let cfg = job.cfg.for_source(&src_probe);
+    reencode_frames(path, &job.ranges, seg, fps, &cfg)?;
+    let got = probe(seg)?.frames();
+    if got != want {
+        return Err(DatasetError::Ffmpeg {
+            what: format!("cutting {}", path.display()),
+            detail: format!("kept {got} frames, expected {want}"),
+        });
+    }
+    let why = if cfg.encoder() == "libaom-av1" {
+        format!(
+            " with libaom-av1: libsvtav1 needs frames of at least {SVT_MIN_SIDE} px, these are {}x{}",
+            src_probe.width, src_probe.height
+        )
+    } else {
+        format!(" with {}", cfg.encoder())
+    };
+    Ok(Cut {
+        frames: got,
+        how: How::Reencoded(format!(
+            "{}: a kept episode does not start on a keyframe, so the file was re-encoded{why}",
+            path.display()
+        )),
+    })
+}
+
 /// What happened to the video files of a rebuild.
 #[derive(Debug, Clone, Default)]
 struct FileCounts {
@@ -234,21 +306,12 @@ fn build_without(
     std::fs::create_dir_all(&staging)
         .map_err(|e| DatasetError::io("create folder", &staging, e))?;
 
-    // Videos first, file by file: old episode index -> its new location per camera.
+    // Videos first, file by file: old episode index -> its new location per camera. The cuts (ffprobe,
+    // the packet copy or a re-encode) run two at a time; the segments are then placed in order.
     let mut locs: HashMap<u64, Vec<VideoLoc>> = HashMap::new();
     let mut counts = FileCounts::default();
     let video_keys = info.features.video_keys();
-    let files_total: usize = video_keys
-        .iter()
-        .map(|k| {
-            eps.iter()
-                .filter_map(|e| e.video(k).map(|l| (l.chunk, l.file)))
-                .collect::<std::collections::BTreeSet<_>>()
-                .len()
-        })
-        .sum::<usize>()
-        .max(1);
-    let mut files_done = 0usize;
+    let mut jobs: Vec<FileJob> = Vec::new();
     for key in &video_keys {
         let cfg =
             VideoConfig::from_info_block(info.features.get(key).and_then(|f| f.info.as_ref()));
@@ -264,91 +327,122 @@ fn build_without(
             by_file.entry((l.chunk, l.file)).or_default().push(e);
         }
         for ((chunk, file), mut in_file) in by_file {
-            files_done += 1;
-            progress(0.8 * files_done as f64 / files_total as f64);
             in_file.sort_by(|a, b| {
                 let fa = a.video(key).map(|l| l.from_timestamp).unwrap_or(0.0);
                 let fb = b.video(key).map(|l| l.from_timestamp).unwrap_or(0.0);
                 fa.total_cmp(&fb)
             });
-            let keep: Vec<&&EpisodeMeta> = in_file
-                .iter()
+            let whole = in_file.len();
+            let keep: Vec<&EpisodeMeta> = in_file
+                .into_iter()
                 .filter(|e| !deleted.contains(&e.episode_index))
                 .collect();
             if keep.is_empty() {
                 continue;
             }
-            let path = src.join(info.video_file(key, chunk, file));
-            let seg = staging.join(format!("{}-{chunk}-{file}.mp4", key.replace('/', "_")));
             let start_of = |e: &EpisodeMeta| -> u64 {
                 e.video(key)
                     .map(|l| (l.from_timestamp * fps).round() as u64)
                     .unwrap_or(0)
             };
-            if keep.len() == in_file.len() {
-                // Untouched file: link (or copy) it; timestamps stay as they were.
-                if std::fs::hard_link(&path, &seg).is_err() {
-                    std::fs::copy(&path, &seg).map_err(|e| DatasetError::io("copy", &path, e))?;
+            jobs.push(FileJob {
+                key: key.clone(),
+                path: src.join(info.video_file(key, chunk, file)),
+                seg: staging.join(format!("{}-{chunk}-{file}.mp4", key.replace('/', "_"))),
+                untouched: keep.len() == whole,
+                ranges: keep
+                    .iter()
+                    .map(|e| (start_of(e), start_of(e) + e.length))
+                    .collect(),
+                keep,
+                cfg: cfg.clone(),
+            });
+        }
+    }
+    let n_jobs = jobs.len().max(1);
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Result<Cut, DatasetError>> = {
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let slots: Vec<std::sync::Mutex<Option<Result<Cut, DatasetError>>>> =
+            jobs.iter().map(|_| std::sync::Mutex::new(None)).collect();
+        std::thread::scope(|sc| {
+            for _ in 0..2.min(jobs.len()) {
+                sc.spawn(|| loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(job) = jobs.get(i) else { break };
+                    let r = cut(job, info.fps);
+                    let failed = r.is_err();
+                    *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
+                    done.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if failed {
+                        // The others finish their file; no new one starts.
+                        next.store(usize::MAX / 2, std::sync::atomic::Ordering::Relaxed);
+                    }
+                });
+            }
+            // Progress from this thread while the workers cut.
+            loop {
+                let d = done.load(std::sync::atomic::Ordering::Relaxed);
+                progress(0.7 * d as f64 / n_jobs as f64);
+                if d >= jobs.len()
+                    || next.load(std::sync::atomic::Ordering::Relaxed) >= usize::MAX / 2
+                {
+                    break;
                 }
-                let frames = probe(&seg)?.frames();
-                let (c, f, _) = w.add_video_segment(key, &seg, frames, true)?;
-                for e in keep {
-                    let l = e.video(key).cloned().unwrap_or_else(|| empty_loc(key));
+                std::thread::sleep(std::time::Duration::from_millis(50));
+            }
+        });
+        slots
+            .into_iter()
+            .map(|m| {
+                m.into_inner()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .unwrap_or_else(|| {
+                        Err(DatasetError::invalid(
+                            src,
+                            "a video cut did not run (an earlier one failed)",
+                            "see the first error",
+                        ))
+                    })
+            })
+            .collect()
+    };
+    for (k, (job, r)) in jobs.iter().zip(results).enumerate() {
+        progress(0.7 + 0.1 * k as f64 / n_jobs as f64);
+        let c = r?;
+        let (ch, f, _) = w.add_video_segment(&job.key, &job.seg, c.frames, true)?;
+        match c.how {
+            How::Untouched => {
+                counts.copied += 1;
+                for e in &job.keep {
+                    let l = e
+                        .video(&job.key)
+                        .cloned()
+                        .unwrap_or_else(|| empty_loc(&job.key));
                     locs.entry(e.episode_index).or_default().push(VideoLoc {
-                        chunk: c,
+                        chunk: ch,
                         file: f,
                         ..l
                     });
                 }
-                counts.copied += 1;
-            } else {
-                let ranges: Vec<(u64, u64)> = keep
-                    .iter()
-                    .map(|e| (start_of(e), start_of(e) + e.length))
-                    .collect();
-                let want: u64 = keep.iter().map(|e| e.length).sum();
-                // Lossless where the kept runs start on keyframes (every episode start does); else
-                // re-encode with the file's own codec.
-                let src_probe = probe(&path)?;
-                if copy_ranges(&path, &src_probe, &ranges, &seg)? {
-                    counts.cut += 1;
-                } else {
-                    let cfg = cfg.for_source(&src_probe);
-                    reencode_frames(&path, &ranges, &seg, info.fps, &cfg)?;
-                    counts.reencoded += 1;
-                    let why = if cfg.encoder() == "libaom-av1" {
-                        format!(
-                            " with libaom-av1: libsvtav1 needs frames of at least {SVT_MIN_SIDE} px, these are {}x{}",
-                            src_probe.width, src_probe.height
-                        )
-                    } else {
-                        format!(" with {}", cfg.encoder())
-                    };
-                    counts.notes.push(format!(
-                        "{}: a kept episode does not start on a keyframe, so the file was re-encoded{why}",
-                        path.display()
-                    ));
-                }
-                let got = probe(&seg)?.frames();
-                if got != want {
-                    return Err(DatasetError::Ffmpeg {
-                        what: format!("cutting {}", path.display()),
-                        detail: format!("kept {got} frames, expected {want}"),
-                    });
-                }
-                let (c, f, _) = w.add_video_segment(key, &seg, want, true)?;
-                let mut offset = 0u64;
-                for e in keep {
-                    locs.entry(e.episode_index).or_default().push(VideoLoc {
-                        key: key.clone(),
-                        chunk: c,
-                        file: f,
-                        from_timestamp: offset as f64 / fps,
-                        to_timestamp: (offset + e.length) as f64 / fps,
-                    });
-                    offset += e.length;
-                }
+                continue;
             }
+            How::Copied => counts.cut += 1,
+            How::Reencoded(note) => {
+                counts.reencoded += 1;
+                counts.notes.push(note);
+            }
+        }
+        let mut offset = 0u64;
+        for e in &job.keep {
+            locs.entry(e.episode_index).or_default().push(VideoLoc {
+                key: job.key.clone(),
+                chunk: ch,
+                file: f,
+                from_timestamp: offset as f64 / fps,
+                to_timestamp: (offset + e.length) as f64 / fps,
+            });
+            offset += e.length;
         }
     }
 

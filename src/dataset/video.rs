@@ -359,8 +359,9 @@ pub fn reencode_frames(
 /// Copy the frames `ranges` (half-open frame ranges, in order) of `src` into `out` packet for packet,
 /// without decoding: possible when every run of kept frames starts on a keyframe (an episode start
 /// in a LeRobot v3.0 file always does: each episode is its own encode) and nothing is reordered across
-/// a cut. `Ok(false)` when the cut needs a re-encode (a run starts inside a GOP, or the copy did not
-/// give exactly the kept frames); then `out` is removed and the caller re-encodes. The copied packets
+/// a cut. `Ok(Some(frames))` when copied; `Ok(None)` when the cut needs a re-encode (a run starts
+/// inside a GOP, or the copy did not give exactly the kept frames); then `out` is removed and the
+/// caller re-encodes. The copied packets
 /// are the source's bytes: decoded, the kept frames are bit-identical. Timestamps restart at 0 and run
 /// on without gaps (ffmpeg's concat demuxer, one `inpoint`/`outpoint` pair per run).
 pub fn copy_ranges(
@@ -368,7 +369,7 @@ pub fn copy_ranges(
     src_probe: &Probe,
     ranges: &[(u64, u64)],
     out: &Path,
-) -> Result<bool, DatasetError> {
+) -> Result<Option<u64>, DatasetError> {
     let runs = merge_ranges(ranges);
     let n = src_probe.pts.len() as u64;
     if runs.is_empty()
@@ -376,7 +377,7 @@ pub fn copy_ranges(
             .iter()
             .any(|&(a, b)| b > n || !src_probe.key[a as usize])
     {
-        return Ok(false);
+        return Ok(None);
     }
     let abs = std::fs::canonicalize(src).map_err(|e| DatasetError::io("find", src, e))?;
     let quoted = abs.display().to_string().replace('\'', r"'\''");
@@ -424,9 +425,9 @@ pub fn copy_ranges(
     let starts_at_zero = got.pts.first().is_some_and(|t| t.abs() < 1e-6);
     if got.frames() != want || !starts_at_zero {
         let _ = std::fs::remove_file(out);
-        return Ok(false);
+        return Ok(None);
     }
-    Ok(true)
+    Ok(Some(want))
 }
 
 /// What ffprobe says about a video file.
