@@ -142,7 +142,20 @@ pub fn run_console(
             last_draw = Some(Instant::now());
         }
         let wait = last_draw.map_or(Duration::ZERO, |t| FRAME.saturating_sub(t.elapsed()));
-        if event::poll(wait)? {
+        // Wait on the terminal ourselves first: crossterm's reader spins forever on a hung-up tty
+        // (its read loop only ends on WouldBlock), so a closed SSH session or terminal would leave the
+        // console burning a core instead of exiting. A hang-up ends the console like a quit.
+        let ready = match tty_wait(wait) {
+            TtyWait::HungUp => {
+                feeder.release_all();
+                handle.stop();
+                return Ok(());
+            }
+            TtyWait::Timeout => false,
+            TtyWait::Input => true,
+            TtyWait::NotATty => event::poll(wait)?,
+        };
+        if ready && event::poll(Duration::ZERO)? {
             // Drain everything that is queued: holds must not lag behind the keys.
             loop {
                 match event::read()? {
@@ -164,6 +177,45 @@ pub fn run_console(
         }
         if stop.load(Ordering::SeqCst) && quit_at.is_none() {
             quit_at = Some(Instant::now());
+        }
+    }
+}
+
+/// What the terminal did while the console waited.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TtyWait {
+    Input,
+    Timeout,
+    /// The terminal is gone (a closed SSH session or window): POLLHUP, POLLERR or POLLNVAL.
+    HungUp,
+    /// Standard input is not a terminal: crossterm reads /dev/tty itself, so wait through it.
+    NotATty,
+}
+
+/// Wait up to `wait` for input on the terminal (standard input).
+fn tty_wait(wait: Duration) -> TtyWait {
+    // SAFETY: isatty and poll on fd 0 with one pollfd on the stack; no memory is shared.
+    unsafe {
+        if libc::isatty(0) != 1 {
+            return TtyWait::NotATty;
+        }
+        let mut fd = libc::pollfd {
+            fd: 0,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ms = wait.as_millis().min(i32::MAX as u128) as i32;
+        let n = libc::poll(&mut fd, 1, ms);
+        if n < 0 {
+            // EINTR (a signal, e.g. SIGWINCH): the caller's loop comes straight back.
+            return TtyWait::Timeout;
+        }
+        if fd.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+            TtyWait::HungUp
+        } else if fd.revents & libc::POLLIN != 0 {
+            TtyWait::Input
+        } else {
+            TtyWait::Timeout
         }
     }
 }

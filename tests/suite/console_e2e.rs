@@ -6,6 +6,7 @@
 use crate::support;
 
 use crate::support::Tmux;
+use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -173,4 +174,69 @@ fn sigterm_stops_the_loop_and_restores_the_terminal() {
         "terminal left in raw mode: {s}"
     );
     assert_eq!(t.display("#{alternate_on}"), "0");
+}
+
+/// The terminal goes away under a recording console (a closed SSH session or window: tmux's server is
+/// killed, the pty hangs up): the console exits by itself (not spinning on the dead terminal), the
+/// robot was held, and the take it was recording is saved and loadable.
+#[test]
+fn a_hung_up_terminal_ends_the_console_and_saves_the_take() {
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    let script = format!(
+        "XDG_CONFIG_HOME={0} XDG_DATA_HOME={0}/data {bin} teleop --dataset {1} --task 'reach'",
+        tmp.path().display(),
+        ds.display()
+    );
+    let t = Tmux::start(100, 30, &script);
+    t.wait_for("LEFT arm", Duration::from_secs(20));
+    let shell = t.display("#{pane_pid}");
+    let pid = {
+        // The pane runs `sh -c …`, or untether itself when the shell execs it.
+        let out = Command::new("pgrep")
+            .args(["-P", shell.trim(), "untether"])
+            .output()
+            .unwrap();
+        let child = String::from_utf8_lossy(&out.stdout).trim().to_string();
+        if child.is_empty() {
+            shell.trim().to_string()
+        } else {
+            child
+        }
+    };
+    t.keys(&["Enter"]);
+    t.wait_for("REC", Duration::from_secs(20));
+    t.keys(&["w"]);
+    // A take with some frames in it: the header's take clock has passed half a second.
+    let take_s = |screen: &str| -> f64 {
+        screen
+            .split("● REC 00:")
+            .nth(1)
+            .and_then(|r| r.get(..4))
+            .and_then(|x| x.parse().ok())
+            .unwrap_or(0.0)
+    };
+    let t0 = Instant::now();
+    while take_s(&t.screen()) < 0.5 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "the take clock did not reach 0.5 s:\n{}",
+            t.screen()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    drop(t); // kill-server: the pty hangs up
+    let alive = |pid: &str| Path::new(&format!("/proc/{pid}")).exists();
+    let t0 = Instant::now();
+    while alive(&pid) {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "untether ({pid}) is still running 20 s after its terminal hung up"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let info = untether::dataset::meta::Info::load(&ds).unwrap();
+    assert_eq!(info.total_episodes, 1, "the take was saved");
+    crate::support::validate_with_lerobot(&ds);
 }
