@@ -50,7 +50,7 @@ Headless scripts and traces: docs/HEADLESS.md"
     Teleop(TeleopArgs),
     /// Review and triage a LeRobot v3.0 dataset in the terminal
     Review(ReviewArgs),
-    /// Dataset tools: info, check, delete episodes
+    /// Dataset tools: info, check, and edits (delete, trim, split, tasks, remove-feature)
     #[command(subcommand)]
     Dataset(DatasetCommand),
     /// Kinematics debugging over JSON lines (stdin -> stdout)
@@ -232,6 +232,96 @@ pub enum DatasetCommand {
         /// Episode indices to delete, e.g. 1,3,7
         #[arg(long, value_delimiter = ',', required = true, value_name = "LIST")]
         episodes: Vec<u64>,
+        /// Write the result here and leave DIR untouched
+        #[arg(long, value_name = "NEW_DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Trim one episode: keep --start..--end (seconds), or cut its idle head and tail (--auto)
+    Trim {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+        /// The episode to trim
+        #[arg(long)]
+        episode: u64,
+        /// Keep from this time (seconds from the episode's start; default: its start)
+        #[arg(long, value_name = "S", conflicts_with = "auto")]
+        start: Option<f64>,
+        /// Keep up to this time (seconds from the episode's start; default: its end)
+        #[arg(long, value_name = "S", conflicts_with = "auto")]
+        end: Option<f64>,
+        /// Cut the idle head and tail: the frames before the state first moves and after it last
+        /// moves (faster than --idle-speed for at least 0.2 s), keeping --margin on each side
+        #[arg(long)]
+        auto: bool,
+        /// Stillness threshold for --auto (state units per second, e.g. rad/s)
+        #[arg(long, default_value_t = 0.05, value_name = "X")]
+        idle_speed: f64,
+        /// Seconds kept before the first and after the last motion with --auto
+        #[arg(long, default_value_t = 0.2, value_name = "S")]
+        margin: f64,
+        /// Only print what would be cut
+        #[arg(long)]
+        dry_run: bool,
+        /// Write the result here and leave DIR untouched
+        #[arg(long, value_name = "NEW_DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Split into datasets of chosen episodes: --parts train=0,2,3 val=1,4 writes OUT/train, OUT/val
+    Split {
+        /// The dataset folder (the one holding meta/info.json); left untouched
+        dir: PathBuf,
+        /// NAME=EPISODES pairs; episodes as a list and ranges, e.g. train=0-39,45 val=40-44
+        #[arg(long, num_args = 1.., required = true, value_name = "NAME=LIST")]
+        parts: Vec<String>,
+        /// The folder the parts are written into (OUT/NAME each; created if missing)
+        #[arg(long, value_name = "OUT")]
+        out_root: PathBuf,
+    },
+    /// Merge datasets into a new one: merge OUT SRC1 SRC2 ... (same robot, fps, features and video format)
+    Merge {
+        /// The new dataset folder (must not exist, or be empty)
+        out: PathBuf,
+        /// The datasets to merge, in order (their episodes follow each other); left untouched
+        #[arg(required = true, num_args = 2..)]
+        sources: Vec<PathBuf>,
+    },
+    /// Recompute every statistic from the data and the decoded frames (per episode and pooled)
+    Stats {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+        /// Write the result here and leave DIR untouched
+        #[arg(long, value_name = "NEW_DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Change task texts: --set TEXT [--episodes LIST], or --replace OLD=NEW
+    Tasks {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+        /// The new task of every frame of the chosen episodes
+        #[arg(
+            long,
+            value_name = "TEXT",
+            required_unless_present = "replace",
+            conflicts_with = "replace"
+        )]
+        set: Option<String>,
+        /// The episodes --set applies to (default: all), e.g. 0,3-5
+        #[arg(long, value_name = "LIST", requires = "set")]
+        episodes: Option<String>,
+        /// Rename one task everywhere it appears: OLD=NEW (exact text)
+        #[arg(long, value_name = "OLD=NEW")]
+        replace: Option<String>,
+        /// Write the result here and leave DIR untouched
+        #[arg(long, value_name = "NEW_DIR")]
+        out: Option<PathBuf>,
+    },
+    /// Remove a feature (a camera or a signal) from every episode
+    RemoveFeature {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+        /// The feature's key, e.g. observation.images.cam_low (repeat for several)
+        #[arg(long = "feature", required = true, value_name = "KEY")]
+        features: Vec<String>,
         /// Write the result here and leave DIR untouched
         #[arg(long, value_name = "NEW_DIR")]
         out: Option<PathBuf>,

@@ -1,8 +1,9 @@
-//! `untether dataset info|check|delete|transcode`: the printing and exit codes of the dataset
+//! `untether dataset info|check|delete|trim|split|tasks|remove-feature|transcode`: the printing and exit codes of the dataset
 //! subcommands, over the `dataset` library (which never prints).
 
 use crate::cli::DatasetCommand;
 use crate::dataset::check::{check, CheckOptions, Report};
+use crate::dataset::edit::{self, EditOptions, EditReport, TaskEdit, Trim};
 use crate::dataset::{delete_episodes, info, video, DeleteOptions};
 use std::path::Path;
 
@@ -12,6 +13,44 @@ pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
         DatasetCommand::Info { dir, json } => run_info(&dir, json),
         DatasetCommand::Delete { dir, episodes, out } => {
             run_delete(&dir, &episodes, out.as_deref())
+        }
+        DatasetCommand::Trim {
+            dir,
+            episode,
+            start,
+            end,
+            auto,
+            idle_speed,
+            margin,
+            dry_run,
+            out,
+        } => run_trim(
+            &dir,
+            episode,
+            start,
+            end,
+            auto,
+            idle_speed,
+            margin,
+            dry_run,
+            out.as_deref(),
+        ),
+        DatasetCommand::Split {
+            dir,
+            parts,
+            out_root,
+        } => run_split(&dir, &parts, &out_root),
+        DatasetCommand::Merge { out, sources } => run_merge(&out, &sources),
+        DatasetCommand::Stats { dir, out } => run_stats(&dir, out.as_deref()),
+        DatasetCommand::Tasks {
+            dir,
+            set,
+            episodes,
+            replace,
+            out,
+        } => run_tasks(&dir, set, episodes, replace, out.as_deref()),
+        DatasetCommand::RemoveFeature { dir, features, out } => {
+            run_remove_feature(&dir, &features, out.as_deref())
         }
         DatasetCommand::Transcode { dir } => {
             let n = video::transcode_dataset(&dir, &mut |_| {})?;
@@ -104,4 +143,231 @@ fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Resul
         r.copied_files
     );
     Ok(0)
+}
+
+/// A progress line on stderr ("trimming…  40 %"), redrawn every 10 %.
+fn progress_line(verb: &'static str) -> impl FnMut(f64) {
+    use std::io::Write;
+    let mut last = -1i64;
+    move |p: f64| {
+        let pct = (p * 100.0) as i64;
+        if pct / 10 != last / 10 {
+            last = pct;
+            eprint!("\r{verb}… {pct:>3} %");
+            let _ = std::io::stderr().flush();
+        }
+    }
+}
+
+/// "0,2,5-7" -> [0, 2, 5, 6, 7]: episode lists with ranges, for every edit command.
+pub fn parse_episode_list(text: &str) -> anyhow::Result<Vec<u64>> {
+    let mut out = Vec::new();
+    for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+        let num = |s: &str| -> anyhow::Result<u64> {
+            s.trim().parse::<u64>().map_err(|_| {
+                anyhow::anyhow!(
+                    "{s:?} in the episode list {text:?} is not an episode index; write e.g. 0,2,5-7"
+                )
+            })
+        };
+        match item.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (num(a)?, num(b)?);
+                if a > b {
+                    anyhow::bail!(
+                        "the range {item:?} in {text:?} runs backwards; write the smaller index first"
+                    );
+                }
+                out.extend(a..=b);
+            }
+            None => out.push(num(item)?),
+        }
+    }
+    if out.is_empty() {
+        anyhow::bail!("the episode list {text:?} names no episode; write e.g. 0,2,5-7");
+    }
+    Ok(out)
+}
+
+/// The line every edit prints: where the result is and what happened to the video files.
+fn print_edit(what: &str, r: &EditReport) {
+    eprintln!();
+    for n in &r.notes {
+        eprintln!("note: {n}");
+    }
+    println!(
+        "{what}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were; checked: no errors)",
+        r.dir.display(),
+        r.episodes,
+        r.frames,
+        r.cut_files,
+        r.reencoded_files,
+        r.copied_files
+    );
+}
+
+/// Every edit from the command line checks its result before it replaces anything.
+const CLI_EDIT: EditOptions = EditOptions { verify: true };
+
+#[allow(clippy::too_many_arguments)]
+fn run_trim(
+    dir: &Path,
+    episode: u64,
+    start: Option<f64>,
+    end: Option<f64>,
+    auto: bool,
+    idle_speed: f64,
+    margin: f64,
+    dry_run: bool,
+    out: Option<&Path>,
+) -> anyhow::Result<i32> {
+    let how = if auto {
+        Trim::Auto {
+            idle_speed,
+            margin_s: margin,
+        }
+    } else {
+        if start.is_none() && end.is_none() {
+            anyhow::bail!(
+                "say what to keep: --start S and/or --end S (seconds from the episode's start), or --auto"
+            );
+        }
+        Trim::Times {
+            start_s: start,
+            end_s: end,
+        }
+    };
+    let fps = crate::dataset::Info::load(dir)?.fps as f64;
+    let c = edit::trim_preview(dir, episode, how)?;
+    if (c.start, c.end) == (0, c.length) {
+        let why = if auto {
+            "it moves from its first frame to its last"
+        } else {
+            "the times cover the whole episode"
+        };
+        println!("episode {episode}: nothing to cut ({why}); the dataset is unchanged");
+        return Ok(0);
+    }
+    if dry_run {
+        println!("would trim {}", c.describe(fps));
+        return Ok(0);
+    }
+    let (c, r) = edit::trim_episode(
+        dir,
+        episode,
+        how,
+        out,
+        CLI_EDIT,
+        &mut progress_line("trimming"),
+    )?;
+    print_edit(&format!("trimmed {}", c.describe(fps)), &r);
+    Ok(0)
+}
+
+fn run_split(dir: &Path, parts: &[String], out_root: &Path) -> anyhow::Result<i32> {
+    let mut named = Vec::new();
+    for p in parts {
+        let Some((name, list)) = p.split_once('=') else {
+            anyhow::bail!("--parts {p:?}: write NAME=EPISODES, e.g. train=0-39 val=40-44");
+        };
+        named.push((name.trim().to_string(), parse_episode_list(list)?));
+    }
+    let reps = edit::split(
+        dir,
+        &named,
+        out_root,
+        CLI_EDIT,
+        &mut progress_line("splitting"),
+    )?;
+    for ((name, _), r) in named.iter().zip(&reps) {
+        print_edit(&format!("part {name}"), r);
+    }
+    Ok(0)
+}
+
+fn run_merge(out: &Path, sources: &[std::path::PathBuf]) -> anyhow::Result<i32> {
+    let r = edit::merge(out, sources, CLI_EDIT, &mut progress_line("merging"))?;
+    print_edit(&format!("merged {} datasets", sources.len()), &r);
+    Ok(0)
+}
+
+fn run_stats(dir: &Path, out: Option<&Path>) -> anyhow::Result<i32> {
+    let (r, changes) =
+        edit::recompute_stats(dir, out, CLI_EDIT, &mut progress_line("recomputing"))?;
+    print_edit("statistics recomputed", &r);
+    if changes.is_empty() {
+        println!("meta/stats.json: no pooled statistic moved by more than 1e-4 (relative)");
+    }
+    for c in &changes {
+        println!(
+            "meta/stats.json: {} {} was {} now {}",
+            c.feature, c.stat, c.before, c.after
+        );
+    }
+    Ok(0)
+}
+
+fn run_tasks(
+    dir: &Path,
+    set: Option<String>,
+    episodes: Option<String>,
+    replace: Option<String>,
+    out: Option<&Path>,
+) -> anyhow::Result<i32> {
+    let e = match (set, replace) {
+        (Some(text), None) => TaskEdit::Set {
+            text,
+            episodes: episodes.as_deref().map(parse_episode_list).transpose()?,
+        },
+        (None, Some(r)) => {
+            let Some((old, new)) = r.split_once('=') else {
+                anyhow::bail!(
+                    "--replace {r:?}: write OLD=NEW, e.g. --replace 'pick tube=pick up the tube'"
+                );
+            };
+            TaskEdit::Replace {
+                old: old.to_string(),
+                new: new.to_string(),
+            }
+        }
+        _ => anyhow::bail!("give either --set TEXT or --replace OLD=NEW"),
+    };
+    let r = edit::edit_tasks(dir, &e, out, CLI_EDIT, &mut progress_line("retitling"))?;
+    let what = match &e {
+        TaskEdit::Set {
+            text,
+            episodes: None,
+        } => format!("task of every episode set to {text:?}"),
+        TaskEdit::Set {
+            text,
+            episodes: Some(l),
+        } => format!("task of episodes {l:?} set to {text:?}"),
+        TaskEdit::Replace { old, new } => format!("task {old:?} renamed {new:?}"),
+    };
+    print_edit(&what, &r);
+    Ok(0)
+}
+
+fn run_remove_feature(dir: &Path, keys: &[String], out: Option<&Path>) -> anyhow::Result<i32> {
+    let r = edit::remove_features(dir, keys, out, CLI_EDIT, &mut progress_line("removing"))?;
+    print_edit(&format!("removed {keys:?}"), &r);
+    Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_episode_list;
+
+    #[test]
+    fn episode_lists_take_ranges_and_name_what_is_wrong() {
+        assert_eq!(parse_episode_list("0,2,5-7").unwrap(), vec![0, 2, 5, 6, 7]);
+        assert_eq!(parse_episode_list(" 3 ").unwrap(), vec![3]);
+        let e = parse_episode_list("1,x").unwrap_err().to_string();
+        assert!(e.contains("\"x\"") && e.contains("0,2,5-7"), "{e}");
+        assert!(parse_episode_list("7-5")
+            .unwrap_err()
+            .to_string()
+            .contains("backwards"));
+        assert!(parse_episode_list(",").is_err());
+    }
 }

@@ -40,7 +40,7 @@ pub enum DatasetError {
         existing: String,
         ours: String,
     },
-    #[error("{}: no episode {episode} (the dataset has {total} episodes, 0..{total})", dir.display())]
+    #[error("{}: no episode {episode} (the dataset has {total} episodes: 0 to {})", dir.display(), total.saturating_sub(1))]
     NoSuchEpisode {
         dir: PathBuf,
         episode: u64,

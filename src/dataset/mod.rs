@@ -12,7 +12,7 @@
 pub mod check;
 pub mod columns;
 pub mod commit;
-pub mod delete;
+pub mod edit;
 pub mod encode;
 pub mod error;
 pub mod info;
@@ -27,7 +27,7 @@ pub mod stats;
 pub mod video;
 pub mod write;
 
-pub use delete::{delete_episodes, DeleteOptions, DeleteReport};
+pub use edit::{delete_episodes, DeleteOptions, DeleteReport, EditOptions, EditReport};
 pub use error::DatasetError;
 pub use layout::{Layout, STATE_DIR};
 pub use meta::{EpisodeMeta, Feature, Info};

@@ -453,6 +453,38 @@ impl Probe {
 /// Run ffprobe on `path` (packets only, no decoding: fast): codec, pixel format, size and the pts of
 /// every packet (their number is the frame count). A failure is `DatasetError::Ffmpeg` whose `detail`
 /// is ffprobe's last message line.
+/// A video file's first stream as (codec, pix_fmt, width, height), without reading its packets.
+pub fn stream_format(path: &Path) -> Result<(String, String, u64, u64), DatasetError> {
+    let err = |detail: String| DatasetError::Ffmpeg {
+        what: format!("probing {}", path.display()),
+        detail,
+    };
+    let out = tool_command(&ffprobe_bin())
+        .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+        .arg("stream=codec_name,pix_fmt,width,height")
+        .args(["-of", "json"])
+        .arg(path)
+        .output()
+        .map_err(|e| err(format!("cannot run ffprobe: {e}")))?;
+    if !out.status.success() {
+        let msg = String::from_utf8_lossy(&out.stderr);
+        return Err(err(msg
+            .lines()
+            .last()
+            .unwrap_or("ffprobe failed")
+            .to_string()));
+    }
+    let v: Value =
+        serde_json::from_slice(&out.stdout).map_err(|e| err(format!("ffprobe output: {e}")))?;
+    let st = v
+        .get("streams")
+        .and_then(|s| s.get(0))
+        .ok_or_else(|| err("no video stream".into()))?;
+    let s = |k: &str| st.get(k).and_then(Value::as_str).unwrap_or("?").to_string();
+    let n = |k: &str| st.get(k).and_then(Value::as_u64).unwrap_or(0);
+    Ok((s("codec_name"), s("pix_fmt"), n("width"), n("height")))
+}
+
 pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
     probe_detail(path).map_err(|detail| DatasetError::Ffmpeg {
         what: format!("probing {}", path.display()),
@@ -685,4 +717,90 @@ mod probe_tests {
         assert!(e.contains("apt-get install ffmpeg"), "{e}");
         assert!(!e.contains('\n'), "{e}");
     }
+}
+
+/// The pixel histogram of frames `from..to` of `src` (`width` x `height`), decoded once, streamed
+/// (never all in memory), sampled like the recorder's (every 4th pixel): the statistics of a trimmed
+/// episode's camera.
+pub fn range_histogram(
+    src: &Path,
+    from: u64,
+    to: u64,
+    width: u64,
+    height: u64,
+) -> Result<super::stats::ImageHistogram, DatasetError> {
+    use std::io::Read;
+    let what = format!("decoding frames {from}..{to} of {}", src.display());
+    let p = probe(src)?;
+    let Some(&t0) = p.pts.get(from as usize) else {
+        return Err(DatasetError::Ffmpeg {
+            what,
+            detail: format!("the file has {} frames", p.frames()),
+        });
+    };
+    // Accurate input seek: decoding starts at the keyframe before and drops frames before `ss`; half
+    // a frame before the first kept pts keeps exactly frames `from..`.
+    let half = p
+        .pts
+        .get(from as usize + 1)
+        .map(|t1| (t1 - t0) / 2.0)
+        .unwrap_or(0.0);
+    let ss = (t0 - half).max(0.0);
+    let n = to.saturating_sub(from);
+    let mut child = tool_command(&ffmpeg_bin())
+        .args([
+            "-hide_banner",
+            "-loglevel",
+            "error",
+            "-ss",
+            &format!("{ss:.6}"),
+            "-i",
+        ])
+        .arg(src)
+        .args(["-map", "0:v:0", "-frames:v", &n.to_string()])
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| DatasetError::Ffmpeg {
+            what: what.clone(),
+            detail: e.to_string(),
+        })?;
+    let mut hist = super::stats::ImageHistogram::default();
+    let size = (width * height * 3) as usize;
+    let mut buf = vec![0u8; size];
+    let mut read_err = None;
+    if let Some(mut out) = child.stdout.take() {
+        for _ in 0..n {
+            match out.read_exact(&mut buf) {
+                Ok(()) => hist.add_frame(&buf, width as usize, height as usize, 4),
+                Err(e) => {
+                    read_err = Some(e.to_string());
+                    break;
+                }
+            }
+        }
+    }
+    let done = child.wait_with_output().map_err(|e| DatasetError::Ffmpeg {
+        what: what.clone(),
+        detail: e.to_string(),
+    })?;
+    if !done.status.success() || hist.frames != n {
+        let msg = String::from_utf8_lossy(&done.stderr).trim().to_string();
+        return Err(DatasetError::Ffmpeg {
+            what,
+            detail: format!(
+                "decoded {} of {n} frames{}{}",
+                hist.frames,
+                read_err.map(|e| format!(" ({e})")).unwrap_or_default(),
+                if msg.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {msg}")
+                }
+            ),
+        });
+    }
+    Ok(hist)
 }

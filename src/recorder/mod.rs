@@ -664,7 +664,7 @@ impl Worker {
                 s.snapshot.task = format!("deleting episodes… {:.0} %", p * 100.0);
             }
         };
-        crate::dataset::delete::delete_locked(
+        crate::dataset::edit::delete_locked(
             &self.cfg.dir,
             &marked,
             None,

@@ -167,3 +167,667 @@ fn a_cut_inside_a_gop_is_re_encoded_with_the_files_codec_even_below_64_px() {
     );
     validate(&out);
 }
+
+// ------------------------------------------------------------------ trim, tasks, remove, split
+
+use untether::dataset::edit::{self, EditOptions, TaskEdit, Trim};
+use untether::dataset::load::{read_data_file, tasks_in_order};
+
+const CHECKED: EditOptions = EditOptions { verify: true };
+
+/// The data rows of episode `ep` (every value column, flattened, in feature order) and its tasks.
+fn rows_of(dir: &Path, ep: u64) -> (Vec<(String, Vec<f64>)>, Vec<String>) {
+    let info = Info::load(dir).unwrap();
+    let tasks = tasks_in_order(dir).unwrap();
+    let eps = read_episodes(dir, &info).unwrap();
+    let e = &eps[ep as usize];
+    let data = read_data_file(
+        &dir.join(info.data_file(e.data_chunk, e.data_file)),
+        &info,
+        &tasks,
+    )
+    .unwrap();
+    let d = &data.iter().find(|(i, _)| *i == ep).unwrap().1;
+    let task_of: Vec<String> = d
+        .task_of_frame
+        .iter()
+        .map(|&t| d.tasks[t as usize].clone())
+        .collect();
+    (
+        d.columns
+            .iter()
+            .map(|(k, _, v)| (k.clone(), v.as_f64()))
+            .collect(),
+        task_of,
+    )
+}
+
+/// Every frame of `ep`'s camera in the dataset at `dir`, decoded from wherever its location says.
+fn episode_frames(dir: &Path, ep: u64) -> Vec<Vec<u8>> {
+    let info = Info::load(dir).unwrap();
+    let e = &read_episodes(dir, &info).unwrap()[ep as usize];
+    let l = e.video(CAM).unwrap();
+    let all = decoded_frames(&dir.join(info.video_file(CAM, l.chunk, l.file)));
+    let a = (l.from_timestamp * info.fps as f64).round() as usize;
+    all[a..a + e.length as usize].to_vec()
+}
+
+/// Trimming on a keyframe (lerobot's AV1 has one every 2 frames): the kept frames are copied packet for
+/// packet, their values and decoded pixels equal the source's, the other episodes are untouched, and
+/// the real lerobot validator passes (its per-episode image stats against the decoded frames included).
+#[test]
+fn a_trim_on_a_keyframe_keeps_the_frames_bit_identical() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let out = tmp.path().join("trimmed");
+    let before = episode_frames(&src, 1);
+    let (rows, _) = rows_of(&src, 1);
+    let (c, r) = edit::trim_episode(
+        &src,
+        1,
+        Trim::Times {
+            start_s: Some(0.04),
+            end_s: Some(0.40),
+        },
+        Some(&out),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!((c.start, c.end, c.length), (2, 20, 25));
+    assert_eq!((r.cut_files, r.reencoded_files), (1, 0), "{r:?}");
+    assert_eq!((r.episodes, r.frames), (3, 75 - 7));
+    let after = episode_frames(&out, 1);
+    assert!(after == before[2..20], "the kept frames changed");
+    let (trimmed, _) = rows_of(&out, 1);
+    for ((k, a), (_, b)) in rows.iter().zip(&trimmed) {
+        let w = a.len() / 25;
+        assert_eq!(&a[2 * w..20 * w], &b[..], "{k}");
+    }
+    for ep in [0, 2] {
+        assert!(
+            episode_frames(&out, ep) == episode_frames(&src, ep),
+            "episode {ep}"
+        );
+        assert_eq!(rows_of(&out, ep), rows_of(&src, ep), "episode {ep}");
+    }
+    validate(&out);
+}
+
+/// A head trim inside a GOP: only that episode is re-encoded (into a file of its own), the others are
+/// still copied bit-identical, the report names the episode; the result loads in lerobot.
+#[test]
+fn a_trim_inside_a_gop_re_encodes_only_that_episode() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let out = tmp.path().join("trimmed");
+    let (c, r) = edit::trim_episode(
+        &src,
+        1,
+        Trim::Times {
+            start_s: Some(0.02),
+            end_s: None,
+        },
+        Some(&out),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!((c.start, c.end), (1, 25));
+    assert_eq!((r.cut_files, r.reencoded_files), (1, 1), "{r:?}");
+    assert!(r.notes[0].contains("episode(s) 1 "), "{}", r.notes[0]);
+    for ep in [0, 2] {
+        assert!(
+            episode_frames(&out, ep) == episode_frames(&src, ep),
+            "episode {ep}"
+        );
+    }
+    let info = Info::load(&out).unwrap();
+    let eps = read_episodes(&out, &info).unwrap();
+    assert_ne!(
+        eps[1].video(CAM).unwrap().file,
+        eps[0].video(CAM).unwrap().file
+    );
+    assert_eq!(episode_frames(&out, 1).len(), 24);
+    validate(&out);
+}
+
+/// `--auto`: the idle head and tail of a recorded take (the arm still, then moving, then still) are
+/// found from the state, widened by the margin; `--dry-run` only prints; the trim itself loads.
+#[test]
+fn auto_trim_cuts_the_idle_head_and_tail_of_a_take() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("take");
+    // 1 s still, 1 s pushing the left stick, 1 s still (headless, simulated robot).
+    let script = tmp.path().join("s.jsonl");
+    std::fs::write(
+        &script,
+        concat!(
+            "{\"t\":0.0,\"action\":\"toggle_recording\"}\n",
+            "{\"t\":1.0,\"axis\":\"left_y\",\"value\":1.0}\n",
+            "{\"t\":2.0,\"axis\":\"left_y\",\"value\":0.0}\n",
+            "{\"t\":3.0,\"action\":\"toggle_recording\"}\n",
+            "{\"t\":3.5,\"end\":true}\n",
+        ),
+    )
+    .unwrap();
+    let st = crate::support::untether_cmd()
+        .args(["teleop", "--headless", "--script"])
+        .arg(&script)
+        .arg("--dataset")
+        .arg(&ds)
+        .args(["--task", "reach"])
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let info = Info::load(&ds).unwrap();
+    assert_eq!(info.total_episodes, 1);
+    let len = read_episodes(&ds, &info).unwrap()[0].length;
+    let fps = info.fps as f64;
+    let how = Trim::Auto {
+        idle_speed: 0.05,
+        margin_s: 0.2,
+    };
+    let c = edit::trim_preview(&ds, 0, how).unwrap();
+    // Moving from about 1 s to a little after 2 s (the stop ramps down): the cut keeps 0.2 s before.
+    let (start_s, end_s) = (c.start as f64 / fps, c.end as f64 / fps);
+    assert!((0.6..=1.0).contains(&start_s), "{c:?} at {fps} fps");
+    assert!((2.0..=2.8).contains(&end_s), "{c:?}");
+    assert!(c.end < len, "{c:?}");
+    // The dry run changes nothing.
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "trim"])
+        .arg(&ds)
+        .args(["--episode", "0", "--auto", "--dry-run"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.starts_with("would trim episode 0: cut"),
+        "{text}"
+    );
+    assert_eq!(
+        read_episodes(&ds, &Info::load(&ds).unwrap()).unwrap()[0].length,
+        len
+    );
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "trim"])
+        .arg(&ds)
+        .args(["--episode", "0", "--auto"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let e = &read_episodes(&ds, &Info::load(&ds).unwrap()).unwrap()[0];
+    assert_eq!(e.length, c.end - c.start);
+    validate(&ds);
+}
+
+/// Task edits: --set on chosen episodes and --replace; the frames' task_index, the episodes' tasks and
+/// tasks.parquet agree, the unused task is gone, the videos are linked as they were, and lerobot
+/// resolves the new task strings.
+#[test]
+fn tasks_can_be_set_per_episode_and_renamed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let old = tasks_in_order(&src).unwrap();
+    assert_eq!(old.len(), 1);
+    let r = edit::edit_tasks(
+        &src,
+        &TaskEdit::Set {
+            text: "stack the cups".into(),
+            episodes: Some(vec![0, 2]),
+        },
+        None,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!((r.copied_files, r.cut_files, r.reencoded_files), (1, 0, 0));
+    assert_eq!(
+        tasks_in_order(&src).unwrap(),
+        vec!["stack the cups".to_string(), old[0].clone()]
+    );
+    assert!(rows_of(&src, 0).1.iter().all(|t| t == "stack the cups"));
+    assert!(rows_of(&src, 1).1.iter().all(|t| *t == old[0]));
+    validate(&src);
+    edit::edit_tasks(
+        &src,
+        &TaskEdit::Replace {
+            old: old[0].clone(),
+            new: "pick up the red tube".into(),
+        },
+        None,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(rows_of(&src, 1)
+        .1
+        .iter()
+        .all(|t| t == "pick up the red tube"));
+    let eps = read_episodes(&src, &Info::load(&src).unwrap()).unwrap();
+    assert_eq!(eps[1].tasks, vec!["pick up the red tube".to_string()]);
+    assert_eq!(eps[2].tasks, vec!["stack the cups".to_string()]);
+    validate(&src);
+    // What lerobot's loader returns for a frame of episode 1.
+    let py = crate::support::lerobot_py(&format!(
+        "from lerobot.datasets.lerobot_dataset import LeRobotDataset\nds = LeRobotDataset('local/x', root={:?})\nprint(ds[25]['task'])",
+        src.display().to_string()
+    ));
+    assert_eq!(py.trim().lines().last(), Some("pick up the red tube"));
+    // Bad input names what is there.
+    let e = edit::edit_tasks(
+        &src,
+        &TaskEdit::Replace {
+            old: "nope".into(),
+            new: "x".into(),
+        },
+        None,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("\"stack the cups\""), "{e}");
+}
+
+/// Removing a signal and the camera: gone from info, data, stats and the episodes' columns; the other
+/// values unchanged; a default feature or an unknown key is refused with the features listed.
+#[test]
+fn a_feature_can_be_removed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let out = tmp.path().join("no-velocity");
+    edit::remove_features(
+        &src,
+        &["observation.velocity".to_string()],
+        Some(&out),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    let info = Info::load(&out).unwrap();
+    assert!(info.features.get("observation.velocity").is_none());
+    let stats = std::fs::read_to_string(out.join("meta/stats.json")).unwrap();
+    assert!(!stats.contains("observation.velocity"));
+    let (before, _) = rows_of(&src, 1);
+    let (after, _) = rows_of(&out, 1);
+    let kept: Vec<_> = before
+        .into_iter()
+        .filter(|(k, _)| k != "observation.velocity")
+        .collect();
+    assert_eq!(after, kept);
+    validate(&out);
+    let no_cam = tmp.path().join("no-cam");
+    edit::remove_features(
+        &out,
+        &[CAM.to_string()],
+        Some(&no_cam),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(Info::load(&no_cam)
+        .unwrap()
+        .features
+        .video_keys()
+        .is_empty());
+    assert!(
+        !no_cam.join("videos").exists()
+            || std::fs::read_dir(no_cam.join("videos"))
+                .unwrap()
+                .next()
+                .is_none()
+    );
+    validate(&no_cam);
+    let e = edit::remove_features(&src, &["timestamp".to_string()], None, CHECKED, &mut |_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("five features"), "{e}");
+    let e = edit::remove_features(
+        &src,
+        &["observation.velo".to_string()],
+        None,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("observation.velocity"), "{e}");
+}
+
+/// Split: two datasets of the chosen episodes, each loadable, with the episodes' frames and values as
+/// they were; an episode in two parts or out of range is refused before anything is written.
+#[test]
+fn a_split_writes_each_part_and_leaves_the_source() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let root = tmp.path().join("parts");
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "split"])
+        .arg(&src)
+        .args(["--parts", "train=0,2", "val=1", "--out-root"])
+        .arg(&root)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let train = root.join("train");
+    let val = root.join("val");
+    assert_eq!(Info::load(&train).unwrap().total_episodes, 2);
+    assert_eq!(Info::load(&val).unwrap().total_episodes, 1);
+    assert!(episode_frames(&val, 0) == episode_frames(&src, 1));
+    assert!(episode_frames(&train, 1) == episode_frames(&src, 2));
+    assert_eq!(rows_of(&val, 0), rows_of(&src, 1));
+    validate(&train);
+    validate(&val);
+    assert_eq!(Info::load(&src).unwrap().total_episodes, 3);
+    let again = crate::support::untether_cmd()
+        .args(["dataset", "split"])
+        .arg(&src)
+        .args(["--parts", "a=0,1", "b=1", "--out-root"])
+        .arg(tmp.path().join("p2"))
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("episode 1 is in both"));
+    assert!(!tmp.path().join("p2").join("a").exists());
+}
+
+/// kill -9 in the middle of an edit: the original is untouched (every file byte for byte) and still
+/// loads; the next edit clears the half-built copy.
+#[test]
+fn an_edit_killed_mid_way_leaves_the_original_untouched() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let snapshot = |dir: &Path| -> Vec<(std::path::PathBuf, Vec<u8>)> {
+        let mut v = Vec::new();
+        let mut stack = vec![dir.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    v.push((p.clone(), std::fs::read(&p).unwrap()));
+                }
+            }
+        }
+        v.sort();
+        v
+    };
+    let before = snapshot(&src);
+    let build = tmp.path().join(".golden.untether-edit-new");
+    let mut killed_mid_way = false;
+    // Kill as soon as the half-built copy appears; a run that finished first is retried.
+    for _ in 0..5 {
+        let mut child = crate::support::untether_cmd()
+            .args(["dataset", "trim"])
+            .arg(&src)
+            .args(["--episode", "1", "--start", "0.02"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let t0 = std::time::Instant::now();
+        while !build.exists() && t0.elapsed() < std::time::Duration::from_secs(30) {
+            if child.try_wait().unwrap().is_some() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        let _ = child.kill();
+        let st = child.wait().unwrap();
+        if !st.success() {
+            killed_mid_way = true;
+            break;
+        }
+        // It finished before the kill: start again from the original.
+        std::fs::remove_dir_all(&src).unwrap();
+        copy_dir(&golden("golden"), &src);
+    }
+    assert!(
+        killed_mid_way,
+        "every run finished before it could be killed"
+    );
+    let lock = src.join(untether::dataset::STATE_DIR);
+    let after: Vec<_> = snapshot(&src)
+        .into_iter()
+        .filter(|(p, _)| !p.starts_with(&lock))
+        .collect();
+    let before: Vec<_> = before
+        .into_iter()
+        .filter(|(p, _)| !p.starts_with(&lock))
+        .collect();
+    assert!(after == before, "the original changed");
+    validate(&src);
+    // The next edit starts from a clean slate.
+    edit::trim_episode(
+        &src,
+        1,
+        Trim::Times {
+            start_s: Some(0.04),
+            end_s: None,
+        },
+        None,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(!build.exists());
+    validate(&src);
+}
+
+/// Split lerobot's golden dataset into two (one with its task renamed), merge them back: the merged
+/// episodes' values and decoded frames equal the originals, tasks are unified by text, the pooled
+/// statistics equal what lerobot computed for the whole dataset, and the real loader reads it.
+#[test]
+fn a_merge_puts_split_parts_back_together() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let root = tmp.path().join("parts");
+    edit::split(
+        &src,
+        &[("a".into(), vec![0, 2]), ("b".into(), vec![1])],
+        &root,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    let (a, b) = (root.join("a"), root.join("b"));
+    let merged = tmp.path().join("merged");
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "merge"])
+        .args([&merged, &a, &b])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("3 episodes"));
+    let info = Info::load(&merged).unwrap();
+    assert_eq!((info.total_episodes, info.total_tasks), (3, 1));
+    for (m, s) in [(0, 0), (1, 2), (2, 1)] {
+        assert_eq!(rows_of(&merged, m), rows_of(&src, s), "episode {m}");
+        assert!(
+            episode_frames(&merged, m) == episode_frames(&src, s),
+            "episode {m}"
+        );
+    }
+    // Pooled statistics: the same episodes as the original, so lerobot's numbers for it.
+    let stats = |d: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(d.join("meta/stats.json")).unwrap()).unwrap()
+    };
+    let (ours, theirs) = (stats(&merged), stats(&src));
+    for key in ["action", "observation.state"] {
+        for s in ["mean", "min", "max", "std"] {
+            let x: Vec<f64> = serde_json::from_value(ours[key][s].clone()).unwrap();
+            let y: Vec<f64> = serde_json::from_value(theirs[key][s].clone()).unwrap();
+            assert_eq!(x.len(), y.len());
+            for (p, q) in x.iter().zip(&y) {
+                assert!(
+                    (p - q).abs() <= 1e-4 * q.abs().max(1.0),
+                    "{key} {s}: {x:?} vs {y:?}"
+                );
+            }
+        }
+    }
+    validate(&merged);
+
+    // A renamed task in one part: two tasks, each episode under its own.
+    edit::edit_tasks(
+        &b,
+        &TaskEdit::Set {
+            text: "fold the towel".into(),
+            episodes: None,
+        },
+        None,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    let merged2 = tmp.path().join("merged2");
+    edit::merge(&merged2, &[b.clone(), a.clone()], CHECKED, &mut |_| {}).unwrap();
+    assert_eq!(Info::load(&merged2).unwrap().total_tasks, 2);
+    assert_eq!(rows_of(&merged2, 0).1[0], "fold the towel");
+    assert_eq!(rows_of(&merged2, 1).1, rows_of(&src, 0).1);
+    validate(&merged2);
+}
+
+/// Datasets that differ are refused with every difference named, and nothing is written.
+#[test]
+fn a_merge_of_different_datasets_names_what_differs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let a = tmp.path().join("a");
+    copy_dir(&golden("golden"), &a);
+    let b = tmp.path().join("b");
+    edit::remove_features(
+        &a,
+        &["observation.state".into()],
+        Some(&b),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    let mut info: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(b.join("meta/info.json")).unwrap()).unwrap();
+    info["fps"] = serde_json::json!(info["fps"].as_u64().unwrap() * 2);
+    std::fs::write(b.join("meta/info.json"), info.to_string()).unwrap();
+    let merged = tmp.path().join("merged");
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "merge"])
+        .args([&merged, &a, &b])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("2 difference(s)"), "{err}");
+    assert!(err.contains("fps: "), "{err}");
+    assert!(err.contains("feature \"observation.state\" is in"), "{err}");
+    assert!(!merged.exists());
+    // The same dataset twice, and too few sources, are refused too.
+    let twice = edit::merge(&merged, &[a.clone(), a.clone()], CHECKED, &mut |_| {}).unwrap_err();
+    assert!(twice.to_string().contains("named twice"), "{twice}");
+    assert!(edit::merge(&merged, std::slice::from_ref(&a), CHECKED, &mut |_| {}).is_err());
+}
+
+/// Statistics broken by hand (a zeroed mean, a camera's removed) are recomputed from the data and the
+/// decoded frames: back to what lerobot computed, the change is reported, and the real loader's
+/// per-episode image check passes.
+#[test]
+fn stats_are_recomputed_from_the_data_and_the_frames() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let path = src.join("meta/stats.json");
+    let good: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let mut bad = good.clone();
+    let n = good["action"]["mean"].as_array().unwrap().len();
+    bad["action"]["mean"] = serde_json::json!(vec![0.0; n]);
+    bad.as_object_mut().unwrap().remove(CAM);
+    std::fs::write(&path, bad.to_string()).unwrap();
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "stats"])
+        .arg(&src)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("action mean was 0 now"), "{text}");
+    assert!(text.contains(&format!("{CAM} mean")), "{text}");
+    let now: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    for key in ["action", CAM] {
+        // A camera's min and max depend on which pixels are sampled (lerobot downsizes sampled frames,
+        // we read every 4th pixel of every frame): its mean and std are compared.
+        let which: &[&str] = if key == CAM {
+            &["mean", "std"]
+        } else {
+            &["mean", "std", "min", "max"]
+        };
+        for &s in which {
+            let flat = |v: &serde_json::Value| -> Vec<f64> {
+                serde_json::to_string(v)
+                    .unwrap()
+                    .split(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == 'e'))
+                    .filter_map(|t| t.parse().ok())
+                    .collect()
+            };
+            let (x, y) = (flat(&now[key][s]), flat(&good[key][s]));
+            assert_eq!(x.len(), y.len(), "{key} {s}");
+            // The camera's: lerobot samples and downsizes frames, we read every 4th pixel of all.
+            let tol = if key == CAM { 0.02 } else { 1e-4 };
+            for (p, q) in x.iter().zip(&y) {
+                assert!(
+                    (p - q).abs() <= tol * q.abs().max(1.0),
+                    "{key} {s}: {x:?} vs {y:?}"
+                );
+            }
+        }
+    }
+    validate(&src);
+}
+
+/// An image (PNG-in-parquet) dataset: an edit that would keep the images is refused up front, naming
+/// the dataset's info.json and the way out; dropping the image feature works and loads.
+#[test]
+fn an_image_dataset_is_refused_by_name_and_its_images_can_be_dropped() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("img");
+    copy_dir(&golden("golden_image"), &src);
+    let e = delete_episodes(&src, &[0], None, DeleteOptions::default(), &mut |_| {}).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("img/meta/info.json") && msg.contains("PNG"),
+        "{msg}"
+    );
+    assert!(msg.contains("remove-feature"), "{msg}");
+    assert_eq!(Info::load(&src).unwrap().total_episodes, 3);
+    let out = tmp.path().join("no-images");
+    edit::remove_features(&src, &[CAM.into()], Some(&out), CHECKED, &mut |_| {}).unwrap();
+    assert_eq!(rows_of(&out, 1), rows_of(&src, 1));
+    validate(&out);
+}

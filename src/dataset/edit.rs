@@ -1,0 +1,1570 @@
+//! Every dataset edit is one rebuild, never an edit in place. A `Plan` names the episodes of the new
+//! dataset (which source episode, which of its frames, under which task) and the features it drops;
+//! `rebuild` writes a complete new dataset beside the original (renumbered episode_index / index /
+//! task_index, statistics recomputed and re-pooled, video files copied packet for packet where every
+//! kept run starts on a keyframe, re-encoded with the file's own codec only where one does not,
+//! untouched files linked), and only when it is complete (and, with `EditOptions::verify`, passes
+//! `check`) does it replace the original (or land at `--out`), all under the dataset lock. A failure
+//! at any point leaves the original as it was. delete, trim, split, retitle and remove-feature are
+//! plans over this one path; the CLI, the console's recorder and review use it.
+
+use super::check::{self, CheckOptions, Severity};
+use super::error::DatasetError;
+use super::layout::{Layout, DEFAULT_FEATURES, STATE_DIR};
+use super::load::{read_data_file, read_episodes, tasks_in_order};
+use super::meta::{EpisodeFrames, EpisodeMeta, Features, Info, Values, VideoLoc};
+use super::repair;
+use super::sidecar::Sidecar;
+use super::stats::FeatureStats;
+use super::video::{
+    copy_ranges, probe, range_histogram, reencode_frames, stream_format, VideoConfig, SVT_MIN_SIDE,
+};
+use super::write::DatasetWriter;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+/// What an edit did.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+pub struct EditReport {
+    /// Where the result is (the original folder, or `--out`).
+    pub dir: PathBuf,
+    /// Source episodes left out (delete, split).
+    pub deleted: Vec<u64>,
+    pub episodes: u64,
+    pub frames: u64,
+    /// Video files that lost frames, cut by copying the kept packets (no decode, frames
+    /// bit-identical).
+    pub cut_files: u64,
+    /// Video files re-encoded because a kept run did not start on a keyframe.
+    pub reencoded_files: u64,
+    /// Video files carried over unchanged.
+    pub copied_files: u64,
+    /// What the operator should know: a file re-encoded, and with which encoder and why.
+    pub notes: Vec<String>,
+}
+
+/// `dataset delete`'s report (the same fields).
+pub type DeleteReport = EditReport;
+
+/// How to edit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EditOptions {
+    /// Run `check` (with videos) on the rebuilt dataset and refuse the swap unless it is clean.
+    pub verify: bool,
+}
+
+/// `delete_episodes`' options (the same).
+pub type DeleteOptions = EditOptions;
+
+/// One episode of the new dataset.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Take {
+    /// The source dataset (an index into the sources; 0 for every edit but merge).
+    pub source: usize,
+    /// The source episode.
+    pub episode: u64,
+    /// The frames kept, relative to the episode's first frame (half-open); `None`: all of them.
+    pub frames: Option<(u64, u64)>,
+    /// A task for every frame, replacing the source's.
+    pub task: Option<String>,
+}
+
+impl Take {
+    pub fn whole(episode: u64) -> Take {
+        Take {
+            source: 0,
+            episode,
+            frames: None,
+            task: None,
+        }
+    }
+}
+
+/// What the new dataset holds, in order.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Plan {
+    pub takes: Vec<Take>,
+    /// Features left out of the new dataset (never a default one).
+    pub drop_features: Vec<String>,
+    /// Task texts renamed everywhere (old, new).
+    pub rename_tasks: Vec<(String, String)>,
+    /// Recompute every camera's statistics from its decoded frames (not only the trimmed ones').
+    pub restat_videos: bool,
+}
+
+/// A dataset as the rebuild reads it.
+struct Source {
+    dir: PathBuf,
+    info: Info,
+    tasks: Vec<String>,
+    eps: Vec<EpisodeMeta>,
+}
+
+impl Source {
+    fn load(dir: &Path) -> Result<Source, DatasetError> {
+        let info = Info::load(dir)?;
+        let tasks = tasks_in_order(dir)?;
+        let eps = read_episodes(dir, &info)?;
+        Ok(Source {
+            dir: dir.to_path_buf(),
+            info,
+            tasks,
+            eps,
+        })
+    }
+}
+
+/// Delete `episodes` from the dataset in `dir`, holding its lock throughout. With `out`, the result is
+/// written there and `dir` is left untouched; without, `dir` is replaced once the new dataset is
+/// complete. `progress` gets 0..1.
+pub fn delete_episodes(
+    dir: &Path,
+    episodes: &[u64],
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    delete_locked(dir, episodes, out, opts, progress)
+}
+
+/// `delete_episodes` for a caller that already holds the dataset's lock (the recorder).
+pub fn delete_locked(
+    dir: &Path,
+    episodes: &[u64],
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    let src = Source::load(dir)?;
+    let total = src.eps.len() as u64;
+    let mut deleted: Vec<u64> = episodes.to_vec();
+    deleted.sort_unstable();
+    deleted.dedup();
+    if let Some(&bad) = deleted.iter().find(|&&e| e >= total) {
+        return Err(DatasetError::NoSuchEpisode {
+            dir: dir.to_path_buf(),
+            episode: bad,
+            total,
+        });
+    }
+    if deleted.len() as u64 == total {
+        return Err(DatasetError::invalid(
+            dir,
+            "deleting every episode would leave no dataset",
+            "delete the folder itself instead",
+        ));
+    }
+    let plan = Plan {
+        takes: (0..total)
+            .filter(|e| !deleted.contains(e))
+            .map(Take::whole)
+            .collect(),
+        ..Plan::default()
+    };
+    let mut r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    r.deleted = deleted;
+    Ok(r)
+}
+
+/// Apply `plan` to the dataset in `dir`, holding its lock: the result at `out`, or in place.
+pub fn apply(
+    dir: &Path,
+    plan: &Plan,
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    apply_locked(std::slice::from_ref(&src), plan, out, opts, progress)
+}
+
+/// Apply `plan` over `srcs` (one source for every edit but merge; the result's info is the first
+/// source's).
+fn apply_locked(
+    srcs: &[Source],
+    plan: &Plan,
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    validate_plan(srcs, plan)?;
+    let src = &srcs[0];
+    if let Some(o) = out {
+        refuse_nonempty_out(o)?;
+    }
+    let dir = src.dir.as_path();
+    let final_dir = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| dir.to_path_buf());
+    let build = sibling(&final_dir, "untether-edit-new");
+    if build.exists() {
+        std::fs::remove_dir_all(&build).map_err(|e| DatasetError::io("remove", &build, e))?;
+    }
+    let (episodes, frames, counts) = match rebuild(srcs, &build, plan, progress) {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&build);
+            return Err(e);
+        }
+    };
+    let swapped = finish_build(srcs, &build, &final_dir, plan, out.is_none(), opts);
+    if swapped.is_err() {
+        let _ = std::fs::remove_dir_all(&build);
+    }
+    let _new_lock = swapped?;
+    progress(1.0);
+    let kept: Vec<u64> = plan
+        .takes
+        .iter()
+        .filter(|t| t.source == 0)
+        .map(|t| t.episode)
+        .collect();
+    Ok(EditReport {
+        dir: final_dir,
+        deleted: (0..src.eps.len() as u64)
+            .filter(|e| !kept.contains(e))
+            .collect(),
+        episodes,
+        frames,
+        cut_files: counts.cut,
+        reencoded_files: counts.reencoded,
+        copied_files: counts.copied,
+        notes: counts.notes,
+    })
+}
+
+/// Refuse a plan that names what is not there or would leave nothing.
+fn validate_plan(srcs: &[Source], plan: &Plan) -> Result<(), DatasetError> {
+    let src = &srcs[0];
+    let dir = src.dir.as_path();
+    if plan.takes.is_empty() {
+        return Err(DatasetError::invalid(
+            dir,
+            "the edit would leave no episode",
+            "keep at least one episode (or delete the folder itself)",
+        ));
+    }
+    let mut seen = std::collections::HashSet::new();
+    for t in &plan.takes {
+        let Some(src) = srcs.get(t.source) else {
+            return Err(DatasetError::invalid(
+                dir,
+                format!("an edit names source {} of {}", t.source, srcs.len()),
+                "report this bug",
+            ));
+        };
+        let dir = src.dir.as_path();
+        if !seen.insert((t.source, t.episode)) {
+            return Err(DatasetError::invalid(
+                dir,
+                format!("episode {} is named twice", t.episode),
+                "name each episode once",
+            ));
+        }
+        let Some(e) = src.eps.get(t.episode as usize) else {
+            return Err(DatasetError::NoSuchEpisode {
+                dir: dir.to_path_buf(),
+                episode: t.episode,
+                total: src.eps.len() as u64,
+            });
+        };
+        if let Some((a, b)) = t.frames {
+            if a >= b || b > e.length {
+                return Err(DatasetError::invalid(
+                    dir,
+                    format!(
+                        "episode {} has frames 0..{}; frames {a}..{b} would be empty or beyond its end",
+                        t.episode, e.length
+                    ),
+                    "pick a start before the end, both within the episode",
+                ));
+            }
+        }
+        if t.task.as_deref().is_some_and(|s| s.trim().is_empty()) {
+            return Err(DatasetError::invalid(
+                dir,
+                "the new task text is empty",
+                "give the task a text (language-conditioned policies train on it)",
+            ));
+        }
+    }
+    for s in srcs {
+        let images: Vec<String> = s
+            .info
+            .features
+            .iter()
+            .filter(|(k, f)| f.dtype == "image" && !plan.drop_features.iter().any(|d| d == k))
+            .map(|(k, _)| k.to_string())
+            .collect();
+        if !images.is_empty() {
+            return Err(DatasetError::invalid(
+                &Layout::new(&s.dir).info_json(),
+                format!(
+                    "{} stored as PNG images in the parquet files; edits of image datasets are not supported yet",
+                    images.join(", ")
+                ),
+                "edit it with lerobot's own tools, or drop the image features (`untether dataset remove-feature --feature KEY --out NEW_DIR`)",
+            ));
+        }
+    }
+    for key in &plan.drop_features {
+        if DEFAULT_FEATURES.contains(&key.as_str()) {
+            return Err(DatasetError::invalid(
+                dir,
+                format!("{key:?} is one of the five features every LeRobot dataset has"),
+                "remove one of the dataset's own features instead",
+            ));
+        }
+        if src.info.features.get(key).is_none() {
+            return Err(DatasetError::invalid(
+                dir,
+                format!(
+                    "there is no feature {key:?}; the features are: {}",
+                    src.info
+                        .features
+                        .keys()
+                        .into_iter()
+                        .filter(|k| !DEFAULT_FEATURES.contains(&k.as_str()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                "pass one of these names",
+            ));
+        }
+    }
+    for (old, new) in &plan.rename_tasks {
+        if !src.tasks.contains(old) {
+            return Err(DatasetError::invalid(
+                dir,
+                format!(
+                    "no episode has the task {old:?}; the tasks are: {}",
+                    src.tasks
+                        .iter()
+                        .map(|t| format!("{t:?}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                "pass one of these texts exactly",
+            ));
+        }
+        if new.trim().is_empty() {
+            return Err(DatasetError::invalid(
+                dir,
+                "the new task text is empty",
+                "give the task a text (language-conditioned policies train on it)",
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn refuse_nonempty_out(o: &Path) -> Result<(), DatasetError> {
+    if o.exists()
+        && std::fs::read_dir(o)
+            .map(|mut d| d.next().is_some())
+            .unwrap_or(true)
+    {
+        return Err(DatasetError::invalid(
+            o,
+            "the --out folder already exists and is not empty",
+            "pass a new folder for the result",
+        ));
+    }
+    Ok(())
+}
+
+/// Carry the notes over, verify if asked, and swap `build` into place. The rebuilt dataset is locked
+/// before it replaces the original, so it is never unlocked while this edit runs.
+fn finish_build(
+    srcs: &[Source],
+    build: &Path,
+    final_dir: &Path,
+    plan: &Plan,
+    replace: bool,
+    opts: EditOptions,
+) -> Result<repair::DatasetLock, DatasetError> {
+    // The notes travel with their episodes.
+    let src = &srcs[0];
+    let olds = srcs
+        .iter()
+        .map(|s| Sidecar::load(&s.dir))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut sidecar = Sidecar {
+        episodes: BTreeMap::new(),
+        ..olds[0].clone()
+    };
+    for (i, t) in plan.takes.iter().enumerate() {
+        if let Some(n) = olds[t.source].episodes.get(&t.episode) {
+            sidecar.episodes.insert(i as u64, n.clone());
+        }
+    }
+    sidecar.save_if_needed(build)?;
+    if opts.verify {
+        let rep = check::check(build, CheckOptions::default());
+        if !rep.is_clean() {
+            let first = rep
+                .problems
+                .iter()
+                .find(|p| p.severity == Severity::Error)
+                .map(|p| p.to_string())
+                .unwrap_or_default();
+            return Err(DatasetError::invalid(
+                &src.dir,
+                format!(
+                    "the rewritten dataset failed the check ({} error(s), e.g. {first})",
+                    rep.errors()
+                ),
+                "nothing was changed",
+            ));
+        }
+    }
+    let lock = repair::lock(build)?;
+    swap_into_place(build, final_dir, replace)?;
+    Ok(lock)
+}
+
+fn sibling(dir: &Path, tag: &str) -> PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dataset".into());
+    dir.with_file_name(format!(".{name}.{tag}"))
+}
+
+fn swap_into_place(build: &Path, target: &Path, replace: bool) -> Result<(), DatasetError> {
+    if !replace {
+        if target.exists() {
+            // An empty --out folder: replace it.
+            std::fs::remove_dir(target).map_err(|e| DatasetError::io("replace", target, e))?;
+        }
+        if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent)
+                .map_err(|e| DatasetError::io("create folder", parent, e))?;
+        }
+        return std::fs::rename(build, target)
+            .map_err(|e| DatasetError::io("move into place", target, e));
+    }
+    let old = sibling(target, "untether-edit-old");
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove", &old, e))?;
+    }
+    std::fs::rename(target, &old).map_err(|e| DatasetError::io("move aside", target, e))?;
+    if let Err(e) = std::fs::rename(build, target) {
+        // Put the original back: nothing is lost.
+        let _ = std::fs::rename(&old, target);
+        return Err(DatasetError::io("move into place", target, e));
+    }
+    std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove the old copy", &old, e))
+}
+
+/// One kept run of a video file: the take (index into the plan) and its frames in the file.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    take: usize,
+    episode: u64,
+    from: u64,
+    to: u64,
+    /// Its visual statistics are recomputed from the kept frames (trimmed, or asked for).
+    restat: bool,
+}
+
+/// One source video file of a rebuild: what to keep of it and where the segments go.
+struct FileJob {
+    key: String,
+    path: PathBuf,
+    /// The segments' stem in the staging folder.
+    seg: PathBuf,
+    /// Every frame of the file is kept, in order: link or copy it as it is.
+    untouched: bool,
+    /// The kept runs, in file order.
+    runs: Vec<Run>,
+    cfg: VideoConfig,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum How {
+    Untouched,
+    Copied,
+    /// Re-encoded, and what to tell the operator.
+    Reencoded(String),
+}
+
+/// One segment made of a source file: a new video file of the result holding `runs` (indices into
+/// the job's runs), in order.
+struct Piece {
+    seg: PathBuf,
+    frames: u64,
+    runs: Vec<usize>,
+    how: How,
+}
+
+struct Cut {
+    pieces: Vec<Piece>,
+    /// Recomputed statistics of the trimmed runs: (take, stats).
+    stats: Vec<(usize, FeatureStats)>,
+}
+
+/// Make `job`'s segments: the file as it is; else the runs that start on a keyframe copied packet for
+/// packet (no decode), and only the runs that start inside a GOP (a trimmed head) re-encoded with the
+/// file's own codec, into a file of their own.
+fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
+    let path = &job.path;
+    let seg = |tag: &str| PathBuf::from(format!("{}.{tag}.mp4", job.seg.display()));
+    let src_probe = probe(path)?;
+    let mut stats = Vec::new();
+    for r in job.runs.iter().filter(|r| r.restat) {
+        let h = range_histogram(path, r.from, r.to, src_probe.width, src_probe.height)?;
+        stats.push((r.take, h.stats()));
+    }
+    if job.untouched {
+        let s = seg("whole");
+        if std::fs::hard_link(path, &s).is_err() {
+            std::fs::copy(path, &s).map_err(|e| DatasetError::io("copy", path, e))?;
+        }
+        return Ok(Cut {
+            pieces: vec![Piece {
+                frames: src_probe.frames(),
+                seg: s,
+                runs: (0..job.runs.len()).collect(),
+                how: How::Untouched,
+            }],
+            stats,
+        });
+    }
+    let on_key = |r: &Run| src_probe.key.get(r.from as usize).copied().unwrap_or(false);
+    let mut pieces = Vec::new();
+    let copyable: Vec<usize> = (0..job.runs.len())
+        .filter(|&i| on_key(&job.runs[i]))
+        .collect();
+    let mut rest: Vec<usize> = (0..job.runs.len())
+        .filter(|&i| !on_key(&job.runs[i]))
+        .collect();
+    if !copyable.is_empty() {
+        let ranges: Vec<(u64, u64)> = copyable
+            .iter()
+            .map(|&i| (job.runs[i].from, job.runs[i].to))
+            .collect();
+        let s = seg("copy");
+        match copy_ranges(path, &src_probe, &ranges, &s)? {
+            Some(frames) => pieces.push(Piece {
+                seg: s,
+                frames,
+                runs: copyable,
+                how: How::Copied,
+            }),
+            // The copy did not give exactly the kept frames: re-encode them all.
+            None => rest = (0..job.runs.len()).collect(),
+        }
+    }
+    if !rest.is_empty() {
+        let ranges: Vec<(u64, u64)> = rest
+            .iter()
+            .map(|&i| (job.runs[i].from, job.runs[i].to))
+            .collect();
+        let want: u64 = ranges.iter().map(|(a, b)| b - a).sum();
+        let cfg = job.cfg.for_source(&src_probe);
+        let s = seg("encode");
+        reencode_frames(path, &ranges, &s, fps, &cfg)?;
+        let got = probe(&s)?.frames();
+        if got != want {
+            return Err(DatasetError::Ffmpeg {
+                what: format!("cutting {}", path.display()),
+                detail: format!("kept {got} frames, expected {want}"),
+            });
+        }
+        let why = if cfg.encoder() == "libaom-av1" {
+            format!(
+                " with libaom-av1: libsvtav1 needs frames of at least {SVT_MIN_SIDE} px, these are {}x{}",
+                src_probe.width, src_probe.height
+            )
+        } else {
+            format!(" with {}", cfg.encoder())
+        };
+        let eps: Vec<String> = rest
+            .iter()
+            .map(|&i| job.runs[i].episode.to_string())
+            .collect();
+        let others = if pieces.is_empty() {
+            String::new()
+        } else {
+            "; the other episodes were copied without re-encoding".to_string()
+        };
+        pieces.push(Piece {
+            seg: s,
+            frames: got,
+            runs: rest,
+            how: How::Reencoded(format!(
+                "{}: the kept frames of episode(s) {} do not start on a keyframe, so they were re-encoded{why}{others}",
+                path.display(),
+                eps.join(", ")
+            )),
+        });
+    }
+    Ok(Cut { pieces, stats })
+}
+
+/// What happened to the video files of a rebuild.
+#[derive(Debug, Clone, Default)]
+struct FileCounts {
+    cut: u64,
+    reencoded: u64,
+    copied: u64,
+    notes: Vec<String>,
+}
+
+/// The task rename of `plan` applied to `t`.
+fn renamed(plan: &Plan, t: &str) -> String {
+    plan.rename_tasks
+        .iter()
+        .find(|(old, _)| old == t)
+        .map(|(_, new)| new.clone())
+        .unwrap_or_else(|| t.to_string())
+}
+
+/// The rows `a..b` of `d` (frames), without the dropped columns, under the plan's tasks.
+fn edit_frames(d: &EpisodeFrames, take: &Take, plan: &Plan) -> EpisodeFrames {
+    let (a, b) = take.frames.unwrap_or((0, d.len() as u64));
+    let (a, b) = (a as usize, b as usize);
+    let columns = d
+        .columns
+        .iter()
+        .filter(|(k, _, _)| !plan.drop_features.contains(k))
+        .map(|(k, w, v)| {
+            let (s, e) = (a * w, b * w);
+            let v = match v {
+                Values::F32(x) => Values::F32(x[s..e].to_vec()),
+                Values::F64(x) => Values::F64(x[s..e].to_vec()),
+                Values::I64(x) => Values::I64(x[s..e].to_vec()),
+            };
+            (k.clone(), *w, v)
+        })
+        .collect();
+    match &take.task {
+        Some(t) => EpisodeFrames {
+            columns,
+            tasks: vec![t.clone()],
+            task_of_frame: vec![0; b - a],
+        },
+        None => EpisodeFrames {
+            columns,
+            tasks: d.tasks.iter().map(|t| renamed(plan, t)).collect(),
+            task_of_frame: d.task_of_frame[a..b].to_vec(),
+        },
+    }
+}
+
+/// Write the plan's episodes of `src` into `dst`: (episodes, frames, what happened to the video files).
+fn rebuild(
+    srcs: &[Source],
+    dst: &Path,
+    plan: &Plan,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(u64, u64, FileCounts), DatasetError> {
+    let info = &srcs[0].info;
+    let mut new_info = info.clone();
+    new_info.features = info
+        .features
+        .iter()
+        .filter(|(k, _)| !plan.drop_features.iter().any(|d| d == k))
+        .map(|(k, f)| (k.to_string(), f.clone()))
+        .collect::<Features>();
+    if new_info.features.video_keys().is_empty() {
+        // As lerobot writes a dataset without videos.
+        new_info.video_path = None;
+    }
+    new_info.set_totals(0, 0, 0);
+    let mut w = DatasetWriter::create(dst, new_info.clone(), false)?;
+    std::fs::create_dir_all(dst.join(STATE_DIR))
+        .map_err(|e| DatasetError::io("create folder", dst, e))?;
+    let fps = info.fps as f64;
+    let staging = dst.join(STATE_DIR).join("edit");
+    std::fs::create_dir_all(&staging)
+        .map_err(|e| DatasetError::io("create folder", &staging, e))?;
+
+    // Videos first, file by file: take -> its new location per camera. The cuts (ffprobe, the packet
+    // copy or a re-encode) run two at a time; the segments are then placed in order.
+    let mut locs: HashMap<usize, Vec<VideoLoc>> = HashMap::new();
+    let mut visual: HashMap<usize, Vec<(String, FeatureStats)>> = HashMap::new();
+    let mut counts = FileCounts::default();
+    let video_keys = new_info.features.video_keys();
+    let mut jobs: Vec<FileJob> = Vec::new();
+    for (si, src) in srcs.iter().enumerate() {
+        let info = &src.info;
+        for key in &video_keys {
+            let cfg =
+                VideoConfig::from_info_block(info.features.get(key).and_then(|f| f.info.as_ref()));
+            // Every source episode by file, in file order, and the takes that use each.
+            let mut by_file: BTreeMap<(u64, u64), Vec<&EpisodeMeta>> = BTreeMap::new();
+            for e in &src.eps {
+                let l = e.video(key).ok_or_else(|| {
+                    DatasetError::invalid(
+                        &Layout::new(&src.dir).episodes_dir(),
+                        format!("episode {} has no location for {key}", e.episode_index),
+                        "run `untether dataset check`",
+                    )
+                })?;
+                by_file.entry((l.chunk, l.file)).or_default().push(e);
+            }
+            let start_of = |e: &EpisodeMeta| -> u64 {
+                e.video(key)
+                    .map(|l| (l.from_timestamp * fps).round() as u64)
+                    .unwrap_or(0)
+            };
+            for ((chunk, file), mut in_file) in by_file {
+                in_file.sort_by_key(|e| start_of(e));
+                let mut runs = Vec::new();
+                for e in &in_file {
+                    for (ti, t) in plan.takes.iter().enumerate() {
+                        if t.source != si || t.episode != e.episode_index {
+                            continue;
+                        }
+                        let (a, b) = t.frames.unwrap_or((0, e.length));
+                        runs.push(Run {
+                            take: ti,
+                            episode: e.episode_index,
+                            from: start_of(e) + a,
+                            to: start_of(e) + b,
+                            restat: plan.restat_videos
+                                || t.frames.is_some_and(|f| f != (0, e.length)),
+                        });
+                    }
+                }
+                if runs.is_empty() {
+                    continue;
+                }
+                // In the new dataset the runs follow the plan's order; a file's segment holds its runs in
+                // file order, which is the plan's order for every edit but a reordering one.
+                let whole = in_file
+                    .iter()
+                    .map(|e| (start_of(e), start_of(e) + e.length));
+                let untouched =
+                    runs.len() == in_file.len() && runs.iter().map(|r| (r.from, r.to)).eq(whole);
+                jobs.push(FileJob {
+                    key: key.clone(),
+                    path: src.dir.join(info.video_file(key, chunk, file)),
+                    seg: staging.join(format!("{si}-{}-{chunk}-{file}", key.replace('/', "_"))),
+                    untouched,
+                    runs,
+                    cfg: cfg.clone(),
+                });
+            }
+        }
+    }
+    let results = run_jobs(&jobs, info.fps, &srcs[0].dir, progress);
+    let n_jobs = jobs.len().max(1);
+    for (k, (job, r)) in jobs.iter().zip(results).enumerate() {
+        progress(0.7 + 0.1 * k as f64 / n_jobs as f64);
+        let c = r?;
+        for (take, s) in c.stats {
+            visual.entry(take).or_default().push((job.key.clone(), s));
+        }
+        let hows: Vec<&How> = c.pieces.iter().map(|p| &p.how).collect();
+        if hows.contains(&&How::Untouched) {
+            counts.copied += 1;
+        }
+        if hows.contains(&&How::Copied) {
+            counts.cut += 1;
+        }
+        if hows.iter().any(|h| matches!(h, How::Reencoded(_))) {
+            counts.reencoded += 1;
+        }
+        for piece in c.pieces {
+            let (ch, f, _) = w.add_video_segment(&job.key, &piece.seg, piece.frames, true)?;
+            let mut offset = 0u64;
+            for &i in &piece.runs {
+                let r = job.runs[i];
+                let from = match piece.how {
+                    // Linked as it is: the episode's own timestamps still hold.
+                    How::Untouched => r.from,
+                    _ => offset,
+                };
+                locs.entry(r.take).or_default().push(VideoLoc {
+                    key: job.key.clone(),
+                    chunk: ch,
+                    file: f,
+                    from_timestamp: from as f64 / fps,
+                    to_timestamp: (from + r.to - r.from) as f64 / fps,
+                });
+                offset += r.to - r.from;
+            }
+            if let How::Reencoded(note) = piece.how {
+                counts.notes.push(note);
+            }
+        }
+    }
+
+    // Then the frames, take by take in order, renumbered by the writer.
+    let mut cache: Option<CachedFile> = None;
+    let n_takes = plan.takes.len();
+    for (n, t) in plan.takes.iter().enumerate() {
+        progress(0.8 + 0.2 * n as f64 / n_takes as f64);
+        let src = &srcs[t.source];
+        let info = &src.info;
+        let e = &src.eps[t.episode as usize];
+        let key = (t.source, e.data_chunk, e.data_file);
+        if cache.as_ref().map(|c| c.0) != Some(key) {
+            let path = src.dir.join(info.data_file(e.data_chunk, e.data_file));
+            cache = Some((key, read_data_file(&path, info, &src.tasks)?));
+        }
+        let rows = cache
+            .as_ref()
+            .and_then(|c| c.1.iter().find(|(i, _)| *i == e.episode_index))
+            .map(|(_, d)| d)
+            .ok_or_else(|| {
+                DatasetError::invalid(
+                    &src.dir.join(info.data_file(e.data_chunk, e.data_file)),
+                    format!("episode {} has no rows in its data file", e.episode_index),
+                    "run `untether dataset check`",
+                )
+            })?;
+        if rows.len() as u64 != e.length {
+            return Err(DatasetError::invalid(
+                &src.dir.join(info.data_file(e.data_chunk, e.data_file)),
+                format!(
+                    "episode {} has {} rows but length {}",
+                    e.episode_index,
+                    rows.len(),
+                    e.length
+                ),
+                "run `untether dataset check`",
+            ));
+        }
+        let rows = edit_frames(rows, t, plan);
+        let mut stats: Vec<(String, FeatureStats)> = visual.remove(&n).unwrap_or_default();
+        for (k, s) in &e.stats {
+            let is_visual = new_info.features.get(k).is_some_and(|f| f.is_visual());
+            if is_visual && !stats.iter().any(|(sk, _)| sk == k) {
+                stats.push((k.clone(), s.clone()));
+            }
+        }
+        stats.sort_by_key(|(k, _)| new_info.features.keys().iter().position(|x| x == k));
+        let mut v = locs.remove(&n).unwrap_or_default();
+        v.sort_by_key(|l| video_keys.iter().position(|k| *k == l.key));
+        w.add_episode(&rows, v, stats)?;
+    }
+    let written = w.finish()?;
+    let _ = std::fs::remove_dir_all(&staging);
+    let frames = written.last().map(|e| e.dataset_to_index).unwrap_or(0);
+    Ok((written.len() as u64, frames, counts))
+}
+
+/// Run the cuts two at a time (ffprobe, ffmpeg and the disk overlap), reporting progress from this
+/// thread. After a failure no new cut starts.
+fn run_jobs(
+    jobs: &[FileJob],
+    fps: u32,
+    src: &Path,
+    progress: &mut dyn FnMut(f64),
+) -> Vec<Result<Cut, DatasetError>> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    const STOPPED: usize = usize::MAX / 2;
+    let n_jobs = jobs.len().max(1);
+    let done = AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let slots: Vec<Mutex<Option<Result<Cut, DatasetError>>>> =
+        jobs.iter().map(|_| Mutex::new(None)).collect();
+    std::thread::scope(|sc| {
+        for _ in 0..2.min(jobs.len()) {
+            sc.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(job) = jobs.get(i) else { break };
+                let r = cut(job, fps);
+                let failed = r.is_err();
+                *slots[i].lock().unwrap_or_else(|p| p.into_inner()) = Some(r);
+                done.fetch_add(1, Ordering::Relaxed);
+                if failed {
+                    // The others finish their file; no new one starts.
+                    next.store(STOPPED, Ordering::Relaxed);
+                }
+            });
+        }
+        loop {
+            let d = done.load(Ordering::Relaxed);
+            progress(0.7 * d as f64 / n_jobs as f64);
+            if d >= jobs.len() || next.load(Ordering::Relaxed) >= STOPPED {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+    });
+    slots
+        .into_iter()
+        .map(|m| {
+            m.into_inner()
+                .unwrap_or_else(|p| p.into_inner())
+                .unwrap_or_else(|| {
+                    Err(DatasetError::invalid(
+                        src,
+                        "a video cut did not run (an earlier one failed)",
+                        "see the first error",
+                    ))
+                })
+        })
+        .collect()
+}
+
+/// The frames of one source data file, keyed by (source, chunk, file).
+type CachedFile = ((usize, u64, u64), Vec<(u64, EpisodeFrames)>);
+
+/// Where `dataset trim` cuts an episode, in frames of the episode (half-open `start..end`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct TrimCut {
+    pub episode: u64,
+    pub length: u64,
+    pub start: u64,
+    pub end: u64,
+}
+
+impl TrimCut {
+    /// "episode 3: cut 1.20 s of 8.00 s at the head and 0.50 s at the tail, keeps frames 60..375".
+    pub fn describe(&self, fps: f64) -> String {
+        let s = |f: u64| f as f64 / fps;
+        format!(
+            "episode {}: cut {:.2} s at the head and {:.2} s at the tail of {:.2} s, keeps frames {}..{} ({:.2} s)",
+            self.episode,
+            s(self.start),
+            s(self.length - self.end),
+            s(self.length),
+            self.start,
+            self.end,
+            s(self.end - self.start)
+        )
+    }
+}
+
+/// Motion shorter than this is not the start of a task: a servo settling after power-up, a bump.
+pub const MIN_MOTION_S: f64 = 0.2;
+
+/// The idle head and tail of an episode: the frames before the first and after the last sustained
+/// motion (any dimension of `key`, the state, moving at `idle_speed` or faster for at least
+/// `MIN_MOTION_S`), widened by `margin_s` on each side so that the start of a motion is never clipped.
+/// `None` when the episode never moves that long.
+pub fn idle_cut(
+    rows: &EpisodeFrames,
+    key: &str,
+    fps: f64,
+    idle_speed: f64,
+    margin_s: f64,
+) -> Option<(u64, u64)> {
+    let (_, w, v) = rows.columns.iter().find(|(k, _, _)| k == key)?;
+    let x = v.as_f64();
+    let n = rows.len();
+    let w = *w;
+    if n < 2 || w == 0 || x.len() != n * w {
+        return None;
+    }
+    // Step i moves frame i to i + 1.
+    let moving: Vec<bool> = (0..n - 1)
+        .map(|i| (0..w).any(|d| ((x[(i + 1) * w + d] - x[i * w + d]) * fps).abs() >= idle_speed))
+        .collect();
+    let min_run = ((MIN_MOTION_S * fps).round() as usize).max(1);
+    let mut runs = Vec::new();
+    let mut i = 0;
+    while i < moving.len() {
+        if moving[i] {
+            let a = i;
+            while i < moving.len() && moving[i] {
+                i += 1;
+            }
+            if i - a >= min_run {
+                runs.push((a, i));
+            }
+        } else {
+            i += 1;
+        }
+    }
+    let first = runs.first()?.0;
+    let last = runs.last()?.1; // the frame the last moving step ends on
+    let margin = (margin_s * fps).round() as usize;
+    Some((
+        first.saturating_sub(margin) as u64,
+        (last + 1 + margin).min(n) as u64,
+    ))
+}
+
+/// How to trim one episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Trim {
+    /// Keep `start_s..end_s` (seconds from the episode's start; `None`: from the start / to the end).
+    Times {
+        start_s: Option<f64>,
+        end_s: Option<f64>,
+    },
+    /// Cut the idle head and tail (the state slower than `idle_speed` everywhere), keeping `margin_s`.
+    Auto { idle_speed: f64, margin_s: f64 },
+}
+
+/// Where `trim` would cut `episode` of the dataset in `dir` (the preview; nothing is changed).
+pub fn trim_preview(dir: &Path, episode: u64, how: Trim) -> Result<TrimCut, DatasetError> {
+    let src = Source::load(dir)?;
+    trim_cut(&src, episode, how)
+}
+
+fn trim_cut(src: &Source, episode: u64, how: Trim) -> Result<TrimCut, DatasetError> {
+    let total = src.eps.len() as u64;
+    let e = src
+        .eps
+        .get(episode as usize)
+        .ok_or_else(|| DatasetError::NoSuchEpisode {
+            dir: src.dir.clone(),
+            episode,
+            total,
+        })?;
+    let fps = src.info.fps as f64;
+    let (start, end) = match how {
+        Trim::Times { start_s, end_s } => {
+            let len_s = e.length as f64 / fps;
+            let frame = |s: f64, what: &str| -> Result<u64, DatasetError> {
+                if !s.is_finite() || s < 0.0 || s > len_s + 0.5 / fps {
+                    return Err(DatasetError::invalid(
+                        &src.dir,
+                        format!(
+                            "--{what} {s} is not a time in episode {episode}, which is {len_s:.2} s long"
+                        ),
+                        "give seconds from the episode's start, e.g. --start 1.5",
+                    ));
+                }
+                Ok(((s * fps).round() as u64).min(e.length))
+            };
+            let a = start_s.map(|s| frame(s, "start")).transpose()?.unwrap_or(0);
+            let b = end_s
+                .map(|s| frame(s, "end"))
+                .transpose()?
+                .unwrap_or(e.length);
+            if a >= b {
+                return Err(DatasetError::invalid(
+                    &src.dir,
+                    format!(
+                        "episode {episode} is {:.2} s long; keeping {:.2} s..{:.2} s leaves no frame",
+                        e.length as f64 / fps,
+                        a as f64 / fps,
+                        b as f64 / fps
+                    ),
+                    "pick a --start before the --end, both within the episode",
+                ));
+            }
+            (a, b)
+        }
+        Trim::Auto {
+            idle_speed,
+            margin_s,
+        } => {
+            let path = src.dir.join(src.info.data_file(e.data_chunk, e.data_file));
+            let data = read_data_file(&path, &src.info, &src.tasks)?;
+            let rows = data
+                .iter()
+                .find(|(i, _)| *i == episode)
+                .map(|(_, d)| d)
+                .ok_or_else(|| {
+                    DatasetError::invalid(
+                        &path,
+                        format!("episode {episode} has no rows in its data file"),
+                        "run `untether dataset check`",
+                    )
+                })?;
+            let key = state_key(&src.info).ok_or_else(|| {
+                DatasetError::invalid(
+                    &src.dir,
+                    "the dataset has no observation.state to measure stillness on",
+                    "trim with --start/--end instead",
+                )
+            })?;
+            idle_cut(rows, &key, fps, idle_speed, margin_s).ok_or_else(|| {
+                DatasetError::invalid(
+                    &src.dir,
+                    format!(
+                        "episode {episode} never moves faster than {idle_speed} per second: it is idle from start to end"
+                    ),
+                    "delete it instead, or trim with --start/--end",
+                )
+            })?
+        }
+    };
+    Ok(TrimCut {
+        episode,
+        length: e.length,
+        start,
+        end,
+    })
+}
+
+/// The state feature stillness is measured on: `observation.state`, else the first signal whose key
+/// ends in `.state`.
+fn state_key(info: &Info) -> Option<String> {
+    if info.features.get("observation.state").is_some() {
+        return Some("observation.state".into());
+    }
+    info.features
+        .value_keys()
+        .into_iter()
+        .find(|k| k.ends_with(".state"))
+}
+
+/// Trim one episode (`how`), keeping every other episode as it is.
+pub fn trim_episode(
+    dir: &Path,
+    episode: u64,
+    how: Trim,
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(TrimCut, EditReport), DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    let c = trim_cut(&src, episode, how)?;
+    let plan = Plan {
+        takes: (0..src.eps.len() as u64)
+            .map(|e| Take {
+                frames: (e == episode).then_some((c.start, c.end)),
+                ..Take::whole(e)
+            })
+            .collect(),
+        ..Plan::default()
+    };
+    let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    Ok((c, r))
+}
+
+/// Which episodes get a new task text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TaskEdit {
+    /// Every frame of these episodes (all, when `None`) gets `text`.
+    Set {
+        text: String,
+        episodes: Option<Vec<u64>>,
+    },
+    /// The task `old` becomes `new` wherever it appears.
+    Replace { old: String, new: String },
+}
+
+/// Change task texts; frames and videos are kept as they are (video files are linked).
+pub fn edit_tasks(
+    dir: &Path,
+    edit: &TaskEdit,
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    let n = src.eps.len() as u64;
+    let plan = match edit {
+        TaskEdit::Set { text, episodes } => {
+            if let Some(&bad) = episodes.iter().flatten().find(|&&e| e >= n) {
+                return Err(DatasetError::NoSuchEpisode {
+                    dir: dir.to_path_buf(),
+                    episode: bad,
+                    total: n,
+                });
+            }
+            Plan {
+                takes: (0..n)
+                    .map(|e| Take {
+                        task: episodes
+                            .as_ref()
+                            .is_none_or(|l| l.contains(&e))
+                            .then(|| text.clone()),
+                        ..Take::whole(e)
+                    })
+                    .collect(),
+                ..Plan::default()
+            }
+        }
+        TaskEdit::Replace { old, new } => Plan {
+            takes: (0..n).map(Take::whole).collect(),
+            rename_tasks: vec![(old.clone(), new.clone())],
+            ..Plan::default()
+        },
+    };
+    apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)
+}
+
+/// Remove features (a camera or a signal) from every episode.
+pub fn remove_features(
+    dir: &Path,
+    keys: &[String],
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    let plan = Plan {
+        takes: (0..src.eps.len() as u64).map(Take::whole).collect(),
+        drop_features: keys.to_vec(),
+        ..Plan::default()
+    };
+    apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)
+}
+
+/// Split the dataset into parts (name, episodes), each written to `out_root/name` once it is complete;
+/// the original is never touched. Every name and episode is checked before the first part is built.
+pub fn split(
+    dir: &Path,
+    parts: &[(String, Vec<u64>)],
+    out_root: &Path,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Vec<EditReport>, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    let n = src.eps.len() as u64;
+    let mut seen: HashMap<u64, &str> = HashMap::new();
+    for (name, eps) in parts {
+        if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
+            return Err(DatasetError::invalid(
+                dir,
+                format!("{name:?} cannot be a part's folder name"),
+                "name each part with a plain folder name, e.g. train=0,1,2",
+            ));
+        }
+        for &e in eps {
+            if e >= n {
+                return Err(DatasetError::NoSuchEpisode {
+                    dir: dir.to_path_buf(),
+                    episode: e,
+                    total: n,
+                });
+            }
+            if let Some(other) = seen.insert(e, name) {
+                if other != name {
+                    return Err(DatasetError::invalid(
+                        dir,
+                        format!("episode {e} is in both {other:?} and {name:?}"),
+                        "put each episode in one part",
+                    ));
+                }
+            }
+        }
+        refuse_nonempty_out(&out_root.join(name))?;
+    }
+    let mut reports = Vec::new();
+    let k = parts.len().max(1) as f64;
+    for (i, (name, eps)) in parts.iter().enumerate() {
+        let mut eps = eps.clone();
+        eps.sort_unstable();
+        eps.dedup();
+        let plan = Plan {
+            takes: eps.into_iter().map(Take::whole).collect(),
+            ..Plan::default()
+        };
+        let mut sub = |p: f64| progress((i as f64 + p) / k);
+        reports.push(apply_locked(
+            std::slice::from_ref(&src),
+            &plan,
+            Some(&out_root.join(name)),
+            opts,
+            &mut sub,
+        )?);
+    }
+    Ok(reports)
+}
+
+/// One feature whose pooled statistics `recompute_stats` changed: the largest relative change of its
+/// mean, std, min or max.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StatChange {
+    pub feature: String,
+    pub stat: String,
+    pub before: f64,
+    pub after: f64,
+}
+
+/// Recompute every statistic from the data and the decoded frames (per episode, then pooled), frames
+/// and videos kept as they are (linked). Returns the report and the pooled statistics that moved by
+/// more than 1e-4 (relative) or were missing.
+pub fn recompute_stats(
+    dir: &Path,
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(EditReport, Vec<StatChange>), DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    let read = |d: &Path| -> serde_json::Value {
+        std::fs::read(Layout::new(d).stats())
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or(serde_json::Value::Null)
+    };
+    let before = read(dir);
+    let plan = Plan {
+        takes: (0..src.eps.len() as u64).map(Take::whole).collect(),
+        restat_videos: true,
+        ..Plan::default()
+    };
+    let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    let after = read(&r.dir);
+    let mut changes = Vec::new();
+    let nums = |v: &serde_json::Value| -> Vec<f64> {
+        fn flat(v: &serde_json::Value, out: &mut Vec<f64>) {
+            match v {
+                serde_json::Value::Array(a) => a.iter().for_each(|x| flat(x, out)),
+                serde_json::Value::Number(n) => out.extend(n.as_f64()),
+                _ => {}
+            }
+        }
+        let mut out = Vec::new();
+        flat(v, &mut out);
+        out
+    };
+    if let Some(feats) = after.as_object() {
+        for (k, a) in feats {
+            for stat in ["mean", "std", "min", "max"] {
+                let x = nums(&a[stat]);
+                let y = nums(&before[k][stat]);
+                let worst = if x.len() != y.len() {
+                    Some((f64::NAN, x.first().copied().unwrap_or(f64::NAN)))
+                } else {
+                    x.iter()
+                        .zip(&y)
+                        .filter(|(p, q)| (*p - *q).abs() > 1e-4 * q.abs().max(1e-3))
+                        .max_by(|(p, q), (u, v)| (*p - *q).abs().total_cmp(&(*u - *v).abs()))
+                        .map(|(p, q)| (*q, *p))
+                };
+                if let Some((b, a)) = worst {
+                    changes.push(StatChange {
+                        feature: k.clone(),
+                        stat: stat.into(),
+                        before: b,
+                        after: a,
+                    });
+                }
+            }
+        }
+    }
+    Ok((r, changes))
+}
+
+/// What keeps `other` from being merged into `first`: fps, robot type, features (present, dtype,
+/// shape, names), the video features' format (as info.json says and as the first file is). Empty:
+/// they merge.
+fn merge_differences(first: &Source, other: &Source) -> Result<Vec<String>, DatasetError> {
+    let (a, b) = (&first.info, &other.info);
+    let (na, nb) = (first.dir.display(), other.dir.display());
+    let mut d = Vec::new();
+    if a.fps != b.fps {
+        d.push(format!("fps: {} in {na}, {} in {nb}", a.fps, b.fps));
+    }
+    if a.robot_type != b.robot_type {
+        d.push(format!(
+            "robot_type: {:?} in {na}, {:?} in {nb}",
+            a.robot_type, b.robot_type
+        ));
+    }
+    let (ka, kb) = (a.features.keys(), b.features.keys());
+    for k in ka.iter().filter(|k| !kb.contains(k)) {
+        d.push(format!("feature {k:?} is in {na} but not in {nb}"));
+    }
+    for k in kb.iter().filter(|k| !ka.contains(k)) {
+        d.push(format!("feature {k:?} is in {nb} but not in {na}"));
+    }
+    for k in ka.iter().filter(|k| kb.contains(k)) {
+        let (Some(fa), Some(fb)) = (a.features.get(k), b.features.get(k)) else {
+            continue;
+        };
+        if fa.dtype != fb.dtype {
+            d.push(format!(
+                "{k}: dtype {} in {na}, {} in {nb}",
+                fa.dtype, fb.dtype
+            ));
+        }
+        if fa.shape != fb.shape {
+            d.push(format!(
+                "{k}: shape {:?} in {na}, {:?} in {nb}",
+                fa.shape, fb.shape
+            ));
+        }
+        if fa.names != fb.names {
+            d.push(format!(
+                "{k}: names {} in {na}, {} in {nb}",
+                fa.names, fb.names
+            ));
+        }
+        if fa.is_video() && fb.is_video() {
+            for field in [
+                "video.codec",
+                "video.pix_fmt",
+                "video.height",
+                "video.width",
+            ] {
+                let va = fa.info.as_ref().and_then(|i| i.get(field));
+                let vb = fb.info.as_ref().and_then(|i| i.get(field));
+                if va != vb {
+                    d.push(format!(
+                        "{k}: {field} {} in {na}, {} in {nb} (info.json)",
+                        va.map(|v| v.to_string()).unwrap_or("missing".into()),
+                        vb.map(|v| v.to_string()).unwrap_or("missing".into())
+                    ));
+                }
+            }
+            let file = |s: &Source| -> Result<Option<(String, String, u64, u64)>, DatasetError> {
+                let Some(l) = s.eps.first().and_then(|e| e.video(k)) else {
+                    return Ok(None);
+                };
+                stream_format(&s.dir.join(s.info.video_file(k, l.chunk, l.file))).map(Some)
+            };
+            if let (Some(x), Some(y)) = (file(first)?, file(other)?) {
+                if x != y {
+                    d.push(format!(
+                        "{k}: the video files are {} {} {}x{} in {na}, {} {} {}x{} in {nb}",
+                        x.0, x.1, x.2, x.3, y.0, y.1, y.2, y.3
+                    ));
+                }
+            }
+        }
+    }
+    Ok(d)
+}
+
+/// Merge `sources` (in order) into a new dataset at `out`: every episode of each, renumbered, tasks
+/// unified by text, statistics re-pooled, video files copied as they are. The sources must agree on
+/// fps, robot type and features (names, shapes, dtypes, video formats); the error lists every
+/// difference. The sources are locked and never changed.
+pub fn merge(
+    out: &Path,
+    sources: &[PathBuf],
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    if sources.len() < 2 {
+        return Err(DatasetError::invalid(
+            out,
+            "merge needs at least two source datasets",
+            "name the datasets to merge after the output folder",
+        ));
+    }
+    let mut seen = Vec::new();
+    for s in sources {
+        let c = std::fs::canonicalize(s).map_err(|e| DatasetError::io("open", s, e))?;
+        if seen.contains(&c) {
+            return Err(DatasetError::invalid(
+                s,
+                "this dataset is named twice",
+                "name each source once",
+            ));
+        }
+        seen.push(c);
+    }
+    if let Ok(o) = std::fs::canonicalize(out) {
+        if seen.contains(&o) {
+            return Err(DatasetError::invalid(
+                out,
+                "the output folder is one of the sources",
+                "merge into a new folder",
+            ));
+        }
+    }
+    refuse_nonempty_out(out)?;
+    let _locks = sources
+        .iter()
+        .map(|s| repair::lock(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let srcs = sources
+        .iter()
+        .map(|s| Source::load(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut diffs = Vec::new();
+    for other in &srcs[1..] {
+        diffs.extend(merge_differences(&srcs[0], other)?);
+    }
+    if !diffs.is_empty() {
+        return Err(DatasetError::invalid(
+            &srcs[0].dir,
+            format!(
+                "the datasets cannot be merged: {} difference(s): {}",
+                diffs.len(),
+                diffs.join("; ")
+            ),
+            "merge datasets recorded with the same robot, fps, features and video settings (`untether dataset remove-feature` drops an extra camera)",
+        ));
+    }
+    let plan = Plan {
+        takes: srcs
+            .iter()
+            .enumerate()
+            .flat_map(|(si, s)| {
+                (0..s.eps.len() as u64).map(move |e| Take {
+                    source: si,
+                    ..Take::whole(e)
+                })
+            })
+            .collect(),
+        ..Plan::default()
+    };
+    let mut r = apply_locked(&srcs, &plan, Some(out), opts, progress)?;
+    r.deleted.clear();
+    Ok(r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(xs: &[f64]) -> EpisodeFrames {
+        EpisodeFrames {
+            columns: vec![(
+                "observation.state".into(),
+                2,
+                Values::F32(xs.iter().flat_map(|&x| [x as f32, 0.0]).collect()),
+            )],
+            tasks: vec!["t".into()],
+            task_of_frame: vec![0; xs.len()],
+        }
+    }
+
+    #[test]
+    fn idle_cut_keeps_the_motion_and_the_margin() {
+        // At 50 fps: 10 frames still, a 3-step twitch (a servo settling), still, 12 frames moving 0.1
+        // per frame (5 units/s), 10 still.
+        let mut xs = vec![0.0; 10];
+        xs.extend([0.05, 0.1, 0.12]);
+        xs.extend(std::iter::repeat_n(0.12, 7));
+        for i in 1..=12 {
+            xs.push(0.12 + 0.1 * i as f64);
+        }
+        let end = *xs.last().unwrap();
+        xs.extend(std::iter::repeat_n(end, 10));
+        assert_eq!(xs.len(), 42);
+        let r = rows(&xs);
+        let cut = |speed: f64, margin: f64| idle_cut(&r, "observation.state", 50.0, speed, margin);
+        // The twitch (3 steps < 0.2 s) is not motion; the first real move is from frame 19 to 20, the
+        // last from 30 to 31.
+        assert_eq!(cut(0.05, 0.0), Some((19, 32)));
+        // 0.1 s of margin = 5 frames each side, clipped at the ends.
+        assert_eq!(cut(0.05, 0.1), Some((14, 37)));
+        assert_eq!(cut(0.05, 1.0), Some((0, 42)));
+        // Slower than the threshold everywhere: idle from start to end.
+        assert_eq!(cut(10.0, 0.0), None);
+        assert_eq!(idle_cut(&r, "no.such", 50.0, 0.05, 0.0), None);
+    }
+
+    #[test]
+    fn edit_frames_slices_every_column_and_retitles() {
+        let r = rows(&[0.0, 1.0, 2.0, 3.0]);
+        let take = Take {
+            source: 0,
+            episode: 0,
+            frames: Some((1, 3)),
+            task: Some("new".into()),
+        };
+        let e = edit_frames(&r, &take, &Plan::default());
+        assert_eq!(e.columns[0].2, Values::F32(vec![1.0, 0.0, 2.0, 0.0]));
+        assert_eq!(
+            (e.tasks, e.task_of_frame),
+            (vec!["new".to_string()], vec![0, 0])
+        );
+        let plan = Plan {
+            rename_tasks: vec![("t".into(), "u".into())],
+            drop_features: vec!["observation.state".into()],
+            ..Plan::default()
+        };
+        let e = edit_frames(&r, &Take::whole(0), &plan);
+        assert!(e.columns.is_empty());
+        assert_eq!(e.tasks, vec!["u".to_string()]);
+        assert_eq!(e.len(), 4);
+    }
+}
