@@ -293,6 +293,17 @@ pub enum DatasetCommand {
         #[arg(long, value_name = "NEW_DIR")]
         out: Option<PathBuf>,
     },
+    /// Repair a dataset another writer left broken: keep the longest prefix of whole episodes, say what was dropped
+    Repair {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+        /// Only say what would be kept and dropped
+        #[arg(long)]
+        dry_run: bool,
+        /// Write the result here and leave DIR untouched
+        #[arg(long, value_name = "NEW_DIR")]
+        out: Option<PathBuf>,
+    },
     /// Change task texts: --set TEXT [--episodes LIST], or --replace OLD=NEW
     Tasks {
         /// The dataset folder (the one holding meta/info.json)

@@ -42,6 +42,7 @@ pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
         } => run_split(&dir, &parts, &out_root),
         DatasetCommand::Merge { out, sources } => run_merge(&out, &sources),
         DatasetCommand::Stats { dir, out } => run_stats(&dir, out.as_deref()),
+        DatasetCommand::Repair { dir, dry_run, out } => run_repair(&dir, dry_run, out.as_deref()),
         DatasetCommand::Tasks {
             dir,
             set,
@@ -303,6 +304,35 @@ fn run_stats(dir: &Path, out: Option<&Path>) -> anyhow::Result<i32> {
             "meta/stats.json: {} {} was {} now {}",
             c.feature, c.stat, c.before, c.after
         );
+    }
+    Ok(0)
+}
+
+fn run_repair(dir: &Path, dry_run: bool, out: Option<&Path>) -> anyhow::Result<i32> {
+    let (f, r) =
+        edit::repair_dataset(dir, out, dry_run, CLI_EDIT, &mut progress_line("repairing"))?;
+    for a in &f.rolled {
+        println!("{a}");
+    }
+    for (e, why) in &f.dropped {
+        println!("episode {e}: dropped: {why}");
+    }
+    match r {
+        Some(r) => print_edit(
+            &format!("repaired (kept episodes 0..{} of {})", f.keep, f.episodes),
+            &r,
+        ),
+        None if f.dropped.is_empty() => println!(
+            "{}: all {} episodes are whole and check finds nothing to repair; unchanged",
+            dir.display(),
+            f.episodes
+        ),
+        None => println!(
+            "dry run: would keep episodes 0..{} of {} and drop {}; nothing changed",
+            f.keep,
+            f.episodes,
+            f.dropped.len()
+        ),
     }
     Ok(0)
 }

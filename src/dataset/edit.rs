@@ -1263,6 +1263,144 @@ pub fn split(
     Ok(reports)
 }
 
+/// What `repair_dataset` found: the episodes it keeps (a verified prefix) and why each dropped one was
+/// dropped.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RepairFinding {
+    pub episodes: u64,
+    pub keep: u64,
+    /// (episode, why), for the first bad episode and every one after it.
+    pub dropped: Vec<(u64, String)>,
+    /// What untether's own crash repair did first (a journal rolled forward, temp files removed).
+    pub rolled: Vec<String>,
+}
+
+/// A data file's rows per episode, or why it does not read.
+type RowCounts = Result<HashMap<u64, u64>, String>;
+
+/// Why episode `e` of `src` cannot be trusted, if it cannot: its rows missing or not `length` of them,
+/// a video file that does not open, or its frames beyond the file's end.
+fn episode_fault(
+    src: &Source,
+    e: &EpisodeMeta,
+    data: &mut HashMap<(u64, u64), RowCounts>,
+    videos: &mut HashMap<PathBuf, Result<u64, String>>,
+) -> Option<String> {
+    let info = &src.info;
+    let rel = info.data_file(e.data_chunk, e.data_file);
+    let rows = data.entry((e.data_chunk, e.data_file)).or_insert_with(|| {
+        read_data_file(&src.dir.join(&rel), info, &src.tasks)
+            .map(|v| v.into_iter().map(|(i, d)| (i, d.len() as u64)).collect())
+            .map_err(|e| e.to_string())
+    });
+    match rows {
+        Err(why) => return Some(format!("its data file does not read: {why}")),
+        Ok(m) => match m.get(&e.episode_index) {
+            None => return Some(format!("{} has no rows of it", rel)),
+            Some(&n) if n != e.length => {
+                return Some(format!("{} has {n} of its {} rows", rel, e.length))
+            }
+            _ => {}
+        },
+    }
+    let fps = info.fps as f64;
+    for key in info.features.video_keys() {
+        let Some(l) = e.video(&key) else {
+            return Some(format!("no location for {key}"));
+        };
+        let rel = info.video_file(&key, l.chunk, l.file);
+        let path = src.dir.join(&rel);
+        let frames = videos
+            .entry(path.clone())
+            .or_insert_with(|| probe(&path).map(|p| p.frames()).map_err(|e| e.to_string()));
+        let to = (l.to_timestamp * fps).round() as u64;
+        let from = (l.from_timestamp * fps).round() as u64;
+        match frames {
+            Err(why) => return Some(format!("{} does not open: {why}", rel)),
+            Ok(n) if to > *n => {
+                return Some(format!(
+                    "its {key} frames {from}..{to} run past the end of {} ({n} frames)",
+                    rel
+                ))
+            }
+            Ok(_) if to.saturating_sub(from) != e.length => {
+                return Some(format!(
+                    "its {key} run holds {} frames, not its {}",
+                    to.saturating_sub(from),
+                    e.length
+                ))
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// Repair a dataset another writer left broken (a crash mid-episode: rows or video frames missing, a
+/// video file that does not open, totals and statistics that disagree): keep the longest prefix of
+/// episodes whose rows and frames are all there, rebuilt as a consistent dataset (totals, stats, task
+/// list); the report names every dropped episode and why. `dry_run` only finds. Datasets whose
+/// info.json, tasks or episodes metadata do not read are refused with the reason.
+pub fn repair_dataset(
+    dir: &Path,
+    out: Option<&Path>,
+    dry_run: bool,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(RepairFinding, Option<EditReport>), DatasetError> {
+    let _lock = repair::lock(dir)?;
+    let rolled = if dry_run {
+        Vec::new()
+    } else {
+        repair::repair(dir)?.actions
+    };
+    let src = Source::load(dir)?;
+    let mut data = HashMap::new();
+    let mut videos = HashMap::new();
+    let mut dropped = Vec::new();
+    let mut keep = src.eps.len() as u64;
+    for e in &src.eps {
+        if let Some(why) = episode_fault(&src, e, &mut data, &mut videos) {
+            keep = e.episode_index;
+            dropped.push((e.episode_index, why));
+            break;
+        }
+    }
+    for e in src.eps.iter().skip(keep as usize + 1) {
+        let why = episode_fault(&src, e, &mut data, &mut videos)
+            .unwrap_or_else(|| "it follows a dropped episode (the prefix ends there)".into());
+        dropped.push((e.episode_index, why));
+    }
+    let finding = RepairFinding {
+        episodes: src.eps.len() as u64,
+        keep,
+        dropped,
+        rolled,
+    };
+    if keep == 0 {
+        return Err(DatasetError::invalid(
+            dir,
+            format!(
+                "not one episode is whole: episode 0: {}",
+                finding.dropped.first().map(|d| d.1.as_str()).unwrap_or("?")
+            ),
+            "nothing can be kept; the folder holds no usable recording",
+        ));
+    }
+    // A whole dataset is rebuilt only when check finds something to repair.
+    let clean =
+        keep == src.eps.len() as u64 && check::check(dir, CheckOptions::default()).is_clean();
+    if dry_run || clean {
+        return Ok((finding, None));
+    }
+    let plan = Plan {
+        takes: (0..keep).map(Take::whole).collect(),
+        ..Plan::default()
+    };
+    let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    Ok((finding, Some(r)))
+}
+
 /// One feature whose pooled statistics `recompute_stats` changed: the largest relative change of its
 /// mean, std, min or max.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]

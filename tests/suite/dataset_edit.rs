@@ -831,3 +831,101 @@ fn an_image_dataset_is_refused_by_name_and_its_images_can_be_dropped() {
     assert_eq!(rows_of(&out, 1), rows_of(&src, 1));
     validate(&out);
 }
+
+/// A dataset another writer crashed mid-episode (the data file ends half-way through episode 1): repair
+/// keeps the whole episode 0, names why 1 and 2 are dropped, and the result loads; a dry run changes
+/// nothing and a whole dataset is left as it is.
+#[test]
+fn repair_keeps_the_longest_whole_prefix_and_says_what_it_dropped() {
+    use parquet::arrow::ArrowWriter;
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("crashed");
+    copy_dir(&golden("golden"), &src);
+    let whole = untether_out(&["dataset", "repair"], &src);
+    assert!(whole.contains("all 3 episodes are whole"), "{whole}");
+
+    let info = Info::load(&src).unwrap();
+    let eps = read_episodes(&src, &info).unwrap();
+    let data = src.join(info.data_file(0, 0));
+    let (schema, batches) = crate::support::read_batches(&data);
+    assert_eq!(batches.len(), 1);
+    let keep = (eps[0].length + eps[1].length / 2) as usize;
+    let f = std::fs::File::create(&data).unwrap();
+    let mut w = ArrowWriter::try_new(f, schema, None).unwrap();
+    w.write(&batches[0].slice(0, keep)).unwrap();
+    w.close().unwrap();
+    let before = std::fs::read(&data).unwrap();
+
+    let dry = untether_out(&["dataset", "repair", "--dry-run"], &src);
+    assert!(dry.contains("would keep episodes 0..1 of 3"), "{dry}");
+    assert!(
+        dry.contains(&format!(
+            "episode 1: dropped: data/chunk-000/file-000.parquet has {} of its {} rows",
+            eps[1].length / 2,
+            eps[1].length
+        )),
+        "{dry}"
+    );
+    assert!(
+        dry.contains("episode 2: dropped: data/chunk-000/file-000.parquet has no rows of it"),
+        "{dry}"
+    );
+    assert_eq!(std::fs::read(&data).unwrap(), before);
+
+    let fixed = untether_out(&["dataset", "repair"], &src);
+    assert!(fixed.contains("kept episodes 0..1 of 3"), "{fixed}");
+    assert_eq!(Info::load(&src).unwrap().total_episodes, 1);
+    let orig = golden("golden");
+    assert_eq!(rows_of(&src, 0), rows_of(&orig, 0));
+    assert!(episode_frames(&src, 0) == episode_frames(&orig, 0));
+    validate(&src);
+
+    // A video file cut short (a writer killed mid-file): the episodes past its end are dropped, the
+    // result at --out is cut without re-encoding and loads.
+    let short = tmp.path().join("short");
+    copy_dir(&orig, &short);
+    let mp4 = video(&short);
+    let len = std::fs::metadata(&mp4).unwrap().len();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&mp4)
+        .unwrap()
+        .set_len(len * 6 / 10)
+        .unwrap();
+    let fixed_at = tmp.path().join("short-fixed");
+    let out = crate::support::untether_cmd()
+        .args(["dataset", "repair"])
+        .arg(&short)
+        .arg("--out")
+        .arg(&fixed_at)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("run past the end of videos/"), "{text}");
+    let kept = Info::load(&fixed_at).unwrap().total_episodes;
+    assert!((1..3).contains(&kept), "{text}");
+    for e in 0..kept {
+        assert!(episode_frames(&fixed_at, e) == episode_frames(&orig, e));
+    }
+    validate(&fixed_at);
+}
+
+/// Runs `untether ARGS DIR`, asserts success, returns stdout.
+fn untether_out(args: &[&str], dir: &Path) -> String {
+    let out = crate::support::untether_cmd()
+        .args(args)
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}

@@ -4,7 +4,7 @@
 
 use crate::support::{golden, lerobot_validator, read_batches, temp_copy, untether_cmd, Script};
 use arrow_array::{
-    Array, ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch,
+    Array, ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch, StringArray,
 };
 use arrow_schema::{Field, Schema};
 use parquet::arrow::ArrowWriter;
@@ -589,6 +589,44 @@ fn loads_fine_cases() -> Vec<Case> {
             rule: "episodes-column-width",
             base: "golden",
             breaker: |d| narrow_col(d, "videos/observation.images.cam_high/from_timestamp"),
+        },
+        Case {
+            name: "a key lerobot does not write in info.json",
+            rule: "info-extra-keys",
+            base: "golden",
+            breaker: |d| edit_json(&d.join("meta/info.json"), |v| v["operator"] = "ada".into()),
+        },
+        Case {
+            name: "an empty task string",
+            rule: "tasks-empty",
+            base: "golden",
+            breaker: |d| {
+                rewrite(&d.join("meta/tasks.parquet"), true, |b| {
+                    let i = b.schema().index_of("task").unwrap();
+                    let mut cols = b.columns().to_vec();
+                    cols[i] = Arc::new(StringArray::from(vec![""; b.num_rows()]));
+                    RecordBatch::try_new(b.schema(), cols).unwrap()
+                });
+                // ... and the episodes' task lists with it.
+                let eps = d.join("meta/episodes/chunk-000/file-000.parquet");
+                rewrite(&eps, true, |b| {
+                    use arrow_array::builder::{ListBuilder, StringBuilder};
+                    let i = b.schema().index_of("tasks").unwrap();
+                    let arrow_schema::DataType::List(inner) =
+                        b.schema().field(i).data_type().clone()
+                    else {
+                        panic!("tasks is not a list")
+                    };
+                    let mut l = ListBuilder::new(StringBuilder::new()).with_field(inner);
+                    for _ in 0..b.num_rows() {
+                        l.values().append_value("");
+                        l.append(true);
+                    }
+                    let mut cols = b.columns().to_vec();
+                    cols[i] = Arc::new(l.finish());
+                    RecordBatch::try_new(b.schema(), cols).unwrap()
+                });
+            },
         },
     ]
 }

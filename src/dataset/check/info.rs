@@ -3,7 +3,7 @@
 use super::InfoDoc;
 use super::Report;
 use crate::dataset::layout::{CODEBASE_VERSION, DEFAULT_FEATURES, INFO};
-use crate::dataset::meta::REQUIRED_INFO_KEYS;
+use crate::dataset::meta::{OPTIONAL_INFO_KEYS, REQUIRED_INFO_KEYS};
 use serde_json::Value;
 
 pub(super) fn check_info(rep: &mut Report, info: &InfoDoc) {
@@ -31,6 +31,22 @@ pub(super) fn check_info(rep: &mut Report, info: &InfoDoc) {
             f,
             format!("missing keys {missing:?}"),
             "add them as lerobot writes them",
+        );
+    }
+    let extra: Vec<&str> = obj
+        .map(|o| {
+            o.keys()
+                .map(String::as_str)
+                .filter(|k| !REQUIRED_INFO_KEYS.contains(k) && !OPTIONAL_INFO_KEYS.contains(k))
+                .collect()
+        })
+        .unwrap_or_default();
+    if !extra.is_empty() {
+        rep.warn(
+            "info-extra-keys",
+            f,
+            format!("keys lerobot does not write: {extra:?} (the loader ignores them)"),
+            "nothing to do unless a tool of yours relies on them; untether keeps them as they are",
         );
     }
     let fps_ok = obj

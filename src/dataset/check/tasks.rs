@@ -63,6 +63,18 @@ pub(super) fn check_tasks(rep: &mut Report, root: &Path, info: &InfoDoc) -> BTre
         Ok(t) => tasks = t,
         Err(e) => rep.err("tasks-columns", f, e.to_string(), "rewrite tasks.parquet"),
     }
+    for (i, t) in &tasks {
+        if t.trim().is_empty() {
+            rep.warn(
+                "tasks-empty",
+                f,
+                format!(
+                    "task {i} is {t:?}: its episodes train a language-conditioned policy on an empty prompt"
+                ),
+                "give them a text: `untether dataset tasks DIR --replace \"\"=TEXT` (or --set TEXT --episodes LIST)",
+            );
+        }
+    }
     let n: usize = batches.iter().map(|b| b.num_rows()).sum();
     let idx: Vec<i64> = tasks.keys().copied().collect();
     if idx != (0..n as i64).collect::<Vec<_>>() {
