@@ -48,6 +48,8 @@ pub enum Flag {
     Frozen,
     /// Action→state lag far from the other episodes'.
     Lag,
+    /// The recorded teleop telemetry says something went wrong (see `EpisodeMetrics::teleop`).
+    Teleop,
 }
 
 impl Flag {
@@ -60,6 +62,7 @@ impl Flag {
             Flag::Duplicated => "dup",
             Flag::Frozen => "frz",
             Flag::Lag => "lag",
+            Flag::Teleop => "tele",
         }
     }
 }
@@ -83,7 +86,92 @@ pub struct EpisodeMetrics {
     pub frozen_frames: u64,
     /// Lag (s) at which the action velocity best correlates with the state velocity.
     pub lag_s: Option<f64>,
+    /// What the teleop telemetry (`observation.teleop`, when recorded) says about the take: "left IK
+    /// fallback 14 times", "robot stale 0.40 s at 12.30 s", ...; empty without it.
+    pub teleop: Vec<String>,
     pub flags: Vec<Flag>,
+}
+
+/// The telemetry feature untether records with every take.
+pub const TELEOP_KEY: &str = "observation.teleop";
+
+/// Findings of one episode's teleop telemetry (`names` are the feature's value names): fallbacks,
+/// stale robot or input, blocked arms, time at a workspace wall, the latched stop. Runs shorter than
+/// these are not reported: stale or blocked 0.1 s, at a wall 0.5 s in total.
+pub fn teleop_findings(s: &Series, names: &[String], fps: f64) -> Vec<String> {
+    let dt = if fps > 0.0 { 1.0 / fps } else { 0.02 };
+    let n = s.len();
+    let col = |name: &str| -> Option<Vec<bool>> {
+        let d = names.iter().position(|x| x == name)?;
+        Some(
+            (0..n)
+                .map(|r| s.get(r, d).is_some_and(|v| v > 0.5))
+                .collect(),
+        )
+    };
+    // Longest run of `true`: (frames, first frame).
+    let longest = |v: &[bool]| -> (usize, usize) {
+        let (mut best, mut at, mut run) = (0, 0, 0);
+        for (i, &x) in v.iter().enumerate() {
+            run = if x { run + 1 } else { 0 };
+            if run > best {
+                best = run;
+                at = i + 1 - run;
+            }
+        }
+        (best, at)
+    };
+    let mut out = Vec::new();
+    for side in ["left", "right"] {
+        if let Some(v) = col(&format!("{side}_fallback")) {
+            let starts = (0..n).filter(|&i| v[i] && (i == 0 || !v[i - 1])).count();
+            if starts > 0 {
+                let first = v.iter().position(|&x| x).unwrap_or(0);
+                out.push(format!(
+                    "{side} IK fallback {starts} time{} (first at {:.2} s)",
+                    if starts == 1 { "" } else { "s" },
+                    first as f64 * dt
+                ));
+            }
+        }
+        if let Some(v) = col(&format!("{side}_blocked")) {
+            let (len, at) = longest(&v);
+            if len as f64 * dt >= 0.1 {
+                out.push(format!(
+                    "{side} arm blocked {:.2} s at {:.2} s",
+                    len as f64 * dt,
+                    at as f64 * dt
+                ));
+            }
+        }
+        if let Some(v) = col(&format!("{side}_at_wall")) {
+            let total = v.iter().filter(|&&x| x).count() as f64 * dt;
+            if total >= 0.5 {
+                out.push(format!("{side} arm at a workspace wall {total:.2} s"));
+            }
+        }
+    }
+    for (name, what) in [
+        ("robot_stale", "robot stale"),
+        ("input_stale", "input stale"),
+    ] {
+        if let Some(v) = col(name) {
+            let (len, at) = longest(&v);
+            if len as f64 * dt >= 0.1 {
+                out.push(format!(
+                    "{what} {:.2} s at {:.2} s",
+                    len as f64 * dt,
+                    at as f64 * dt
+                ));
+            }
+        }
+    }
+    if let Some(v) = col("stop") {
+        if let Some(first) = v.iter().position(|&x| x) {
+            out.push(format!("stop latched at {:.2} s", first as f64 * dt));
+        }
+    }
+    out
 }
 
 /// Key of the state vector: `observation.state`, else the first vector feature.
@@ -308,6 +396,9 @@ pub fn flag_outliers(all: &mut [EpisodeMetrics], cfg: &MetricsConfig) {
         if out(&lag[i]) {
             flags.push(Flag::Lag);
         }
+        if !m.teleop.is_empty() {
+            flags.push(Flag::Teleop);
+        }
         m.flags = flags;
     }
 }
@@ -337,6 +428,10 @@ pub fn compute_all_with(
     if ds.info.feature("action").is_some() {
         cols.push("action");
     }
+    let teleop_names = ds.info.feature(TELEOP_KEY).map(|f| f.dim_names());
+    if teleop_names.is_some() {
+        cols.push(TELEOP_KEY);
+    }
     let fps = ds.fps();
     let mut out = Vec::with_capacity(ds.episodes.len());
     ds.scan_episodes(
@@ -344,14 +439,11 @@ pub fn compute_all_with(
         progress,
         &mut |_ep: &EpisodeMeta, data: EpisodeSeries| {
             let state = skey.as_deref().and_then(|k| data.column(k));
-            out.push(compute_episode(
-                &data,
-                state,
-                data.column("action"),
-                &grippers,
-                fps,
-                cfg,
-            ));
+            let mut m = compute_episode(&data, state, data.column("action"), &grippers, fps, cfg);
+            if let (Some(names), Some(t)) = (&teleop_names, data.column(TELEOP_KEY)) {
+                m.teleop = teleop_findings(t, names, fps);
+            }
+            out.push(m);
         },
     )?;
     flag_outliers(&mut out, cfg);
@@ -486,5 +578,49 @@ mod tests {
         flag_outliers(&mut all, &MetricsConfig::default());
         assert_eq!(all[5].flags, vec![Flag::Duration]);
         assert!(all[..5].iter().all(|m| m.flags.is_empty()));
+    }
+
+    #[test]
+    fn teleop_findings_name_what_happened_and_when() {
+        let names: Vec<String> = [
+            "left_fallback",
+            "left_blocked",
+            "left_at_wall",
+            "robot_stale",
+            "stop",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let n = 1000;
+        let mut values = vec![0.0f32; n * 5];
+        let mut set = |r: std::ops::Range<usize>, d: usize| {
+            for i in r {
+                values[i * 5 + d] = 1.0;
+            }
+        };
+        set(100..103, 0);
+        set(200..201, 0);
+        set(615..635, 3);
+        set(700..805, 2);
+        set(300..302, 1); // 0.04 s blocked: below the 0.1 s floor
+        let s = Series { dim: 5, values };
+        assert_eq!(
+            teleop_findings(&s, &names, 50.0),
+            vec![
+                "left IK fallback 2 times (first at 2.00 s)".to_string(),
+                "left arm at a workspace wall 2.10 s".to_string(),
+                "robot stale 0.40 s at 12.30 s".to_string(),
+            ]
+        );
+        assert!(teleop_findings(
+            &Series {
+                dim: 5,
+                values: vec![0.0; 50]
+            },
+            &names,
+            50.0
+        )
+        .is_empty());
     }
 }

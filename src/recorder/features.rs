@@ -63,6 +63,10 @@ pub fn robot_features(
             "observation.base_odom".to_string(),
             float_feature(vec!["linear_x".into(), "angular_z".into()]),
         ),
+        (
+            TELEOP_KEY.to_string(),
+            float_feature(crate::runtime::record::teleop_names()),
+        ),
     ];
     for (name, w, h) in cameras {
         f.push((camera_key(name), video_feature(*w, *h, fps, video)));
@@ -73,6 +77,10 @@ pub fn robot_features(
     }
     f.into_iter().collect()
 }
+
+/// The teleop telemetry feature (`runtime::record::teleop_names`); datasets recorded before it existed
+/// are appended to without it.
+pub const TELEOP_KEY: &str = "observation.teleop";
 
 pub fn camera_key(camera: &str) -> String {
     format!("observation.images.{camera}")

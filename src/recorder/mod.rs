@@ -140,9 +140,18 @@ impl Recorder {
         let lock = repair::lock(&dir)?;
         let report = repair::repair(&dir)?;
         drop_undo(&dir);
-        let ours = cfg.info();
+        let mut ours = cfg.info();
         let writer = if dir.join("meta/info.json").exists() {
             let mut w = DatasetWriter::open(&dir)?;
+            if w.info.features.get(features::TELEOP_KEY).is_none() {
+                // Recorded before the telemetry existed: appended to as it is.
+                ours.features = ours
+                    .features
+                    .iter()
+                    .filter(|(k, _)| *k != features::TELEOP_KEY)
+                    .map(|(k, f)| (k.to_string(), f.clone()))
+                    .collect();
+            }
             check_compatible(&dir, &w.info, &ours)?;
             adopt_video_settings(&mut w, &ours);
             w
@@ -482,6 +491,7 @@ impl Worker {
                 "action" => &rec.action,
                 "observation.base_cmd" => &rec.base_cmd,
                 "observation.base_odom" => &rec.base_odom,
+                features::TELEOP_KEY => &rec.teleop,
                 _ => &[],
             };
             if let Values::F32(v) = values {

@@ -273,10 +273,21 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
     let Some(d) = app.detail.as_ref() else {
         return;
     };
-    let chunks = Layout::default()
+    let e = &d.episode;
+    // What the recorded teleop telemetry says about this take (datasets without it: nothing).
+    let findings: &[String] = app
+        .episodes
+        .iter()
+        .position(|x| x.episode_index == e.episode_index)
+        .and_then(|r| app.metrics.get(r))
+        .and_then(|m| m.as_ref())
+        .map(|m| m.teleop.as_slice())
+        .unwrap_or(&[]);
+    let all = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
             Constraint::Length(1),
+            Constraint::Length(u16::from(!findings.is_empty())),
             Constraint::Min(6),
             Constraint::Length(1),
             Constraint::Length(1),
@@ -284,7 +295,17 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
             Constraint::Length(1),
         ])
         .split(area);
-    let e = &d.episode;
+    let tele_area = all[1];
+    let chunks = [all[0], all[2], all[3], all[4], all[5], all[6]];
+    if !findings.is_empty() {
+        f.render_widget(
+            Paragraph::new(Span::styled(
+                format!(" teleop: {}", findings.join(" · ")),
+                th.style(Role::Warn),
+            )),
+            tele_area,
+        );
+    }
     let notes = app.sidecar.get(e.episode_i64());
     let mut head = vec![
         Span::styled(

@@ -625,6 +625,7 @@ fn run_loop(
                         commands: &commands,
                         sent: last_sent,
                         robot_stale: feedback.robot_stale,
+                        status: &status,
                     },
                     frames,
                 ))));
@@ -710,6 +711,7 @@ struct TickInputs<'a> {
     /// The joints each arm was last actually sent (`None`: nothing sent yet: the robot holds where it is).
     sent: [Option<[f64; 6]>; 2],
     robot_stale: bool,
+    status: &'a TeleopStatus,
 }
 
 /// One dataset frame: measured state (6 joints, wrapped into the joint ranges like the command, and the
@@ -729,6 +731,7 @@ fn tick_record(arm: &ArmModel, k: TickInputs, frames: Vec<Arc<CameraFrame>>) -> 
         base_cmd: [c.base.v as f32, c.base.w as f32],
         base_odom: s.base.map_or([0.0; 2], |b| [b.v as f32, b.w as f32]),
         robot_stale: k.robot_stale,
+        teleop: super::record::teleop_vector(k.status),
         frames,
     };
     for i in 0..2 {

@@ -57,6 +57,7 @@ fn tick(k: u64) -> TickRecord {
         base_cmd: [0.1 * (k % 7) as f32, -0.05],
         base_odom: [0.09 * (k % 7) as f32, -0.04],
         robot_stale: false,
+        teleop: std::array::from_fn(|j| ((k + j as u64) % 5) as f32 * 0.25),
         frames: (0..3).map(|c| frame(c, k)).collect(),
     }
 }

@@ -1291,3 +1291,72 @@ fn negative_data_chunk_names_the_path_it_makes() {
     );
     exercise_reader(&dir);
 }
+
+/// Every take records `observation.teleop` (named values, loadable by the real lerobot); review reads
+/// what happened from it: a blocked arm and a stale robot, each with its length and time, flagged.
+#[test]
+fn the_teleop_telemetry_is_recorded_and_review_flags_the_take_from_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds_dir = tmp.path().join("take");
+    let script = Script::new()
+        .raw("{\"t\":0.0,\"action\":\"toggle_recording\"}")
+        .axis(0.3, "left_y", 1.0)
+        .sim(1.0, "block", Some("left"))
+        .sim(1.6, "unblock", Some("left"))
+        .axis(1.8, "left_y", 0.0)
+        .sim(2.0, "state_stop", None)
+        .sim(2.4, "state_resume", None)
+        .raw("{\"t\":3.0,\"action\":\"toggle_recording\"}")
+        .end(3.3)
+        .write(&tmp.path().join("s.jsonl"));
+    let out = untether_cmd()
+        .args(["teleop", "--headless", "--script"])
+        .arg(&script)
+        .arg("--dataset")
+        .arg(&ds_dir)
+        .args(["--task", "reach"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ds = Dataset::open(&ds_dir).unwrap();
+    let f = ds
+        .info
+        .feature("observation.teleop")
+        .expect("telemetry feature");
+    let names = f.dim_names();
+    assert_eq!(names.len(), 20);
+    assert_eq!(
+        (names[0].as_str(), names[7].as_str(), names[19].as_str()),
+        ("left_ik", "right_ik", "mode")
+    );
+    let m = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
+    let t = &m[0].teleop;
+    let secs = |prefix: &str| -> (f64, f64) {
+        let line = t
+            .iter()
+            .find(|l| l.starts_with(prefix))
+            .unwrap_or_else(|| panic!("no {prefix:?} in {t:?}"));
+        let nums: Vec<f64> = line.split(' ').filter_map(|w| w.parse().ok()).collect();
+        (nums[0], nums[1])
+    };
+    let (len, at) = secs("left arm blocked ");
+    assert!(
+        (0.2..=0.7).contains(&len) && (0.9..=1.5).contains(&at),
+        "{t:?}"
+    );
+    let (len, at) = secs("robot stale ");
+    assert!(
+        (0.1..=0.5).contains(&len) && (1.95..=2.4).contains(&at),
+        "{t:?}"
+    );
+    assert!(!t.iter().any(|l| l.starts_with("right")), "{t:?}");
+    assert!(m[0]
+        .flags
+        .contains(&untether::dataset::metrics::Flag::Teleop));
+    let v = lerobot_validator(&ds_dir);
+    assert!(v.success && v.summary.contains(" 0 failed"), "{}", v.text);
+}
