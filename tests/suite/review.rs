@@ -1360,3 +1360,52 @@ fn the_teleop_telemetry_is_recorded_and_review_flags_the_take_from_it() {
     let v = lerobot_validator(&ds_dir);
     assert!(v.success && v.summary.contains(" 0 failed"), "{}", v.text);
 }
+
+/// A dataset recorded before the telemetry existed (here: with it removed) is appended to as it is: no
+/// feature added, the new take loads, review reads it as before.
+#[test]
+fn a_dataset_without_telemetry_is_appended_to_without_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds_dir = tmp.path().join("old");
+    let script = Script::new()
+        .raw("{\"t\":0.0,\"action\":\"toggle_recording\"}")
+        .axis(0.2, "left_y", 1.0)
+        .raw("{\"t\":0.8,\"action\":\"toggle_recording\"}")
+        .end(1.0)
+        .write(&tmp.path().join("s.jsonl"));
+    let record = || {
+        let out = untether_cmd()
+            .args(["teleop", "--headless", "--script"])
+            .arg(&script)
+            .arg("--dataset")
+            .arg(&ds_dir)
+            .args(["--task", "reach"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    record();
+    let out = untether_cmd()
+        .args(["dataset", "remove-feature"])
+        .arg(&ds_dir)
+        .args(["--feature", "observation.teleop"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    record();
+    let ds = Dataset::open(&ds_dir).unwrap();
+    assert_eq!(ds.episodes.len(), 2);
+    assert!(ds.info.feature("observation.teleop").is_none());
+    let m = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).unwrap();
+    assert!(m.iter().all(|m| m.teleop.is_empty()));
+    let v = lerobot_validator(&ds_dir);
+    assert!(v.success && v.summary.contains(" 0 failed"), "{}", v.text);
+}
