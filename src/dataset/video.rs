@@ -450,9 +450,6 @@ impl Probe {
     }
 }
 
-/// Run ffprobe on `path` (packets only, no decoding: fast): codec, pixel format, size and the pts of
-/// every packet (their number is the frame count). A failure is `DatasetError::Ffmpeg` whose `detail`
-/// is ffprobe's last message line.
 /// A video file's first stream as (codec, pix_fmt, width, height), without reading its packets.
 pub fn stream_format(path: &Path) -> Result<(String, String, u64, u64), DatasetError> {
     let err = |detail: String| DatasetError::Ffmpeg {
@@ -485,6 +482,9 @@ pub fn stream_format(path: &Path) -> Result<(String, String, u64, u64), DatasetE
     Ok((s("codec_name"), s("pix_fmt"), n("width"), n("height")))
 }
 
+/// Run ffprobe on `path` (packets only, no decoding: fast): codec, pixel format, size and the pts of
+/// every packet (their number is the frame count). A failure is `DatasetError::Ffmpeg` whose `detail`
+/// is ffprobe's last message line.
 pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
     probe_detail(path).map_err(|detail| DatasetError::Ffmpeg {
         what: format!("probing {}", path.display()),

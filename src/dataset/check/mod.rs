@@ -269,10 +269,20 @@ pub fn check(root: &Path, opts: CheckOptions) -> Report {
     info::check_info(&mut rep, &info);
     let tasks = tasks::check_tasks(&mut rep, root, &info);
     let eps = episodes::check_episodes(&mut rep, root, &info, &tasks);
-    let data = data::check_data(&mut rep, root, &info, &eps, &tasks);
+    // The video files are probed (ffprobe, its own processes) while the data is decoded here.
+    let files = if opts.videos {
+        videos::video_files(root, &info, &eps)
+    } else {
+        Vec::new()
+    };
+    let (data, probes) = std::thread::scope(|sc| {
+        let probes = sc.spawn(|| videos::probe_all(&files));
+        let data = data::check_data(&mut rep, root, &info, &eps, &tasks);
+        (data, probes.join().unwrap_or_default())
+    });
     stats::check_stats(&mut rep, root, &info, &eps, &data);
     if opts.videos {
-        videos::check_videos(&mut rep, root, &info, &eps);
+        videos::check_videos(&mut rep, root, &info, &eps, &probes);
     }
     rep.episodes = eps.rows.len();
     rep.frames = data.rows;

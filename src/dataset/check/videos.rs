@@ -11,7 +11,57 @@ use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &Episodes) {
+/// Every video file the episodes reference (that exists), probed two at a time: check runs this
+/// beside the data rules, so ffprobe's packet listing of long files overlaps the parquet decoding.
+pub(super) fn video_files(root: &Path, info: &InfoDoc, eps: &Episodes) -> Vec<std::path::PathBuf> {
+    let template = info.video_path.clone().unwrap_or_else(|| VIDEO_PATH.into());
+    let mut files = std::collections::BTreeSet::new();
+    for feat in info.videos() {
+        for m in &eps.meta {
+            if let Some(v) = m.video(&feat.key) {
+                let p = root.join(format_template(&template, &feat.key, v.chunk, v.file));
+                if p.exists() {
+                    files.insert(p);
+                }
+            }
+        }
+    }
+    files.into_iter().collect()
+}
+
+/// ffprobe's verdict on each file (the error as its last message line).
+pub(super) type Probes =
+    std::collections::HashMap<std::path::PathBuf, Result<video::Probe, String>>;
+
+pub(super) fn probe_all(files: &[std::path::PathBuf]) -> Probes {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let out = std::sync::Mutex::new(Probes::new());
+    std::thread::scope(|sc| {
+        for _ in 0..2.min(files.len()) {
+            sc.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(f) = files.get(i) else { break };
+                let r = video::probe(f).map_err(|e| match e {
+                    DatasetError::Ffmpeg { detail, .. } => detail,
+                    other => other.to_string(),
+                });
+                out.lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .insert(f.clone(), r);
+            });
+        }
+    });
+    out.into_inner().unwrap_or_else(|p| p.into_inner())
+}
+
+pub(super) fn check_videos(
+    rep: &mut Report,
+    root: &Path,
+    info: &InfoDoc,
+    eps: &Episodes,
+    probes: &Probes,
+) {
     let fps = info.fps().max(1.0);
     let template = info.video_path.clone().unwrap_or_else(|| VIDEO_PATH.into());
     for feat in info.videos() {
@@ -82,13 +132,16 @@ pub(super) fn check_videos(rep: &mut Report, root: &Path, info: &InfoDoc, eps: &
                 }
                 end = end.max(start + m.length as i64);
             }
-            let probe = match video::probe(&path) {
+            let probed = match probes.get(&path) {
+                Some(r) => r.clone(),
+                None => video::probe(&path).map_err(|e| match e {
+                    DatasetError::Ffmpeg { detail, .. } => detail,
+                    other => other.to_string(),
+                }),
+            };
+            let probe = match probed {
                 Ok(p) => p,
                 Err(e) => {
-                    let e = match e {
-                        DatasetError::Ffmpeg { detail, .. } => detail,
-                        other => other.to_string(),
-                    };
                     rep.err(
                         "video-unreadable",
                         file,
