@@ -167,6 +167,52 @@ pub fn delete_locked(
     Ok(r)
 }
 
+/// Review's apply: delete `episodes` and trim others (`trims`: source episode, frames `[from, to)`)
+/// in one rebuild.
+pub fn delete_and_trim(
+    dir: &Path,
+    episodes: &[u64],
+    trims: &[(u64, [u64; 2])],
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    if trims.is_empty() {
+        return delete_episodes(dir, episodes, out, opts, progress);
+    }
+    let _lock = repair::lock(dir)?;
+    let src = Source::load(dir)?;
+    let n = src.eps.len() as u64;
+    if let Some(&bad) = episodes.iter().find(|&&e| e >= n) {
+        return Err(DatasetError::NoSuchEpisode {
+            dir: dir.to_path_buf(),
+            episode: bad,
+            total: n,
+        });
+    }
+    let plan = Plan {
+        takes: (0..n)
+            .filter(|e| !episodes.contains(e))
+            .map(|e| Take {
+                frames: trims
+                    .iter()
+                    .find(|(t, _)| *t == e)
+                    .map(|(_, [a, b])| (*a, *b)),
+                ..Take::whole(e)
+            })
+            .collect(),
+        ..Plan::default()
+    };
+    let mut r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    r.deleted = {
+        let mut d = episodes.to_vec();
+        d.sort_unstable();
+        d.dedup();
+        d
+    };
+    Ok(r)
+}
+
 /// Apply `plan` to the dataset in `dir`, holding its lock: the result at `out`, or in place.
 pub fn apply(
     dir: &Path,
@@ -397,7 +443,11 @@ fn finish_build(
     };
     for (i, t) in plan.takes.iter().enumerate() {
         if let Some(n) = olds[t.source].episodes.get(&t.episode) {
-            sidecar.episodes.insert(i as u64, n.clone());
+            let mut n = n.clone();
+            if let Some((a, b)) = t.frames {
+                n.trimmed_to(a, b);
+            }
+            sidecar.episodes.insert(i as u64, n);
         }
     }
     sidecar.save_if_needed(build)?;

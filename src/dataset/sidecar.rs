@@ -111,6 +111,9 @@ pub struct EpisodeNotes {
     /// Frame ranges `[from, to)` (episode frame index) recorded while the robot's state was stale.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stale_frames: Vec<[u64; 2]>,
+    /// Review's trim mark: keep frames `[from, to)` of the episode when the marks are applied.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trim: Option<[u64; 2]>,
 }
 
 /// The stored form, which also reads the recorder's old `"marked_delete": true` (now `Decision::Delete`).
@@ -131,6 +134,8 @@ struct StoredNotes {
     flags: Vec<EpisodeFlag>,
     #[serde(default)]
     stale_frames: Vec<[u64; 2]>,
+    #[serde(default)]
+    trim: Option<[u64; 2]>,
 }
 
 impl From<StoredNotes> for EpisodeNotes {
@@ -146,6 +151,7 @@ impl From<StoredNotes> for EpisodeNotes {
             rate_hz: s.rate_hz,
             flags: s.flags,
             stale_frames: s.stale_frames,
+            trim: s.trim,
         }
     }
 }
@@ -157,6 +163,21 @@ impl EpisodeNotes {
             && self.note.is_empty()
             && self.rate_hz.is_none()
             && self.flags.is_empty()
+            && self.trim.is_none()
+    }
+
+    /// The episode now holds only frames `a..b` of what it was: the trim mark is done, the stale
+    /// ranges move with the frames.
+    pub fn trimmed_to(&mut self, a: u64, b: u64) {
+        self.trim = None;
+        self.stale_frames = self
+            .stale_frames
+            .iter()
+            .filter_map(|&[f, t]| {
+                let (f, t) = (f.max(a), t.min(b));
+                (f < t).then_some([f - a, t - a])
+            })
+            .collect();
     }
 
     pub fn set_label(&mut self, label: EpisodeLabel) {
@@ -301,6 +322,24 @@ impl Sidecar {
             .filter(|(_, n)| n.marked_delete())
             .map(|(&e, _)| e)
             .collect()
+    }
+
+    /// Episodes with a trim mark that are not marked for deletion: (episode, [from, to)).
+    pub fn to_trim(&self) -> Vec<(u64, [u64; 2])> {
+        self.episodes
+            .iter()
+            .filter(|(_, n)| !n.marked_delete())
+            .filter_map(|(&e, n)| n.trim.map(|t| (e, t)))
+            .collect()
+    }
+
+    /// After `trims` were applied (old episode indices): each episode's notes follow its frames.
+    pub fn apply_trims(&mut self, trims: &[(u64, [u64; 2])]) {
+        for &(e, [a, b]) in trims {
+            if let Some(n) = self.episodes.get_mut(&e) {
+                n.trimmed_to(a, b);
+            }
+        }
     }
 
     /// After `deleted` episodes were removed and the rest renumbered 0..: move the notes of the kept

@@ -77,10 +77,14 @@ pub enum ReviewAction {
     JumpForward,
     JumpBack,
     Problems,
+    /// Detail view: the trim mark starts at the cursor's frame.
+    TrimStart,
+    /// Detail view: the trim mark ends at (and keeps) the cursor's frame.
+    TrimEnd,
 }
 
 impl ReviewAction {
-    pub const ALL: [ReviewAction; 16] = [
+    pub const ALL: [ReviewAction; 18] = [
         ReviewAction::Open,
         ReviewAction::Sort,
         ReviewAction::Reverse,
@@ -97,6 +101,8 @@ impl ReviewAction {
         ReviewAction::JumpForward,
         ReviewAction::JumpBack,
         ReviewAction::Problems,
+        ReviewAction::TrimStart,
+        ReviewAction::TrimEnd,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -116,6 +122,8 @@ impl ReviewAction {
             ReviewAction::JumpForward => "jump_forward",
             ReviewAction::JumpBack => "jump_back",
             ReviewAction::Problems => "problems",
+            ReviewAction::TrimStart => "trim_start",
+            ReviewAction::TrimEnd => "trim_end",
         }
     }
 }
@@ -130,7 +138,8 @@ select <left|right|both>, speed <up|down>, record, discard, home <selected|left|
 sleep <left|right|both>, stop, resume, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
-needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems>, noop";
+needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
+trim_start|trim_end>, noop";
 
 fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     Button::from_name(s).ok_or_else(|| ActionParseError {

@@ -63,8 +63,8 @@ pub enum Mode {
         episode: i64,
         text: String,
     },
-    /// Asking before deleting these episodes.
-    ConfirmDelete(Vec<u64>),
+    /// Asking before deleting these episodes and trimming these (episode, frames `[from, to)`).
+    ConfirmDelete(Vec<u64>, Vec<(u64, [u64; 2])>),
     /// The rewrite runs: progress 0..1.
     Applying(f64),
 }
@@ -109,7 +109,8 @@ pub enum Effect {
         frame: usize,
     },
     SaveSidecar(Sidecar),
-    ApplyDeletions(Vec<u64>),
+    /// Delete these episodes and trim these, in one rebuild.
+    ApplyDeletions(Vec<u64>, Vec<(u64, [u64; 2])>),
     Quit,
 }
 
@@ -135,7 +136,8 @@ pub enum Msg {
     },
     DeleteProgress(f64),
     /// The rewrite finished: the new episode list (or why it failed; the original is untouched).
-    DeleteDone(Result<(Vec<u64>, Vec<EpisodeMeta>), String>),
+    /// The apply finished: (deleted, trimmed, the new episodes) or why it failed.
+    DeleteDone(Result<Applied, String>),
 }
 
 pub struct ReviewApp {
@@ -493,13 +495,14 @@ impl ReviewApp {
             Action::MarkDelete => self.decide(Decision::Delete),
             Action::ApplyDeletions => {
                 let del = self.sidecar.to_delete();
-                if del.is_empty() {
-                    self.status = "no episode is marked for deletion".into();
+                let trims = self.sidecar.to_trim();
+                if del.is_empty() && trims.is_empty() {
+                    self.status = "no episode is marked for deletion or trimming".into();
                 } else if del.len() >= self.episodes.len() {
                     self.status =
                         "every episode is marked: a dataset must keep at least one".into();
                 } else {
-                    self.mode = Mode::ConfirmDelete(del);
+                    self.mode = Mode::ConfirmDelete(del, trims);
                 }
                 vec![]
             }
@@ -590,6 +593,33 @@ impl ReviewApp {
                 self.mode = Mode::Problems;
                 vec![]
             }
+            ReviewAction::TrimStart | ReviewAction::TrimEnd if in_detail => {
+                let Some(d) = self.detail.as_ref() else {
+                    return vec![];
+                };
+                let (e, len, f) = (d.episode.episode_index, d.episode.length, d.frame as u64);
+                let [a, b] = self.sidecar.get(e).and_then(|n| n.trim).unwrap_or([0, len]);
+                let [a, b] = if r == ReviewAction::TrimStart {
+                    [f.min(b.saturating_sub(1)), b]
+                } else {
+                    [a, (f + 1).max(a + 1).min(len)]
+                };
+                let whole = [a, b] == [0, len];
+                self.sidecar
+                    .edit(e, |n| n.trim = (!whole).then_some([a, b]));
+                let fps = self.fps.max(1.0);
+                self.status = if whole {
+                    "trim mark cleared: the whole episode is kept".into()
+                } else {
+                    format!(
+                        "trim: keep frames {a}..{b} ({:.2}–{:.2} s of {:.2} s); applied with the deletions",
+                        a as f64 / fps,
+                        b as f64 / fps,
+                        len as f64 / fps
+                    )
+                };
+                vec![Effect::SaveSidecar(self.sidecar.clone())]
+            }
             _ => vec![],
         }
     }
@@ -672,6 +702,9 @@ impl ReviewApp {
     }
 }
 
+/// A finished apply: the episodes deleted, those trimmed (episode, frames kept), the new episodes.
+pub type Applied = (Vec<u64>, Vec<(u64, [u64; 2])>, Vec<EpisodeMeta>);
+
 /// The review state machine.
 pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
     match msg {
@@ -681,13 +714,17 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
                 app.mode = Mode::Normal;
                 vec![]
             }
-            Mode::ConfirmDelete(del) => {
-                let del = del.clone();
+            Mode::ConfirmDelete(del, trims) => {
+                let (del, trims) = (del.clone(), trims.clone());
                 match app.keymap.lookup(Context::Confirm, &key).map(|b| b.run) {
                     Some(Action::ConfirmYes) => {
                         app.mode = Mode::Applying(0.0);
-                        app.status = format!("deleting {} episode(s)…", del.len());
-                        vec![Effect::ApplyDeletions(del)]
+                        app.status = format!(
+                            "deleting {} and trimming {} episode(s)…",
+                            del.len(),
+                            trims.len()
+                        );
+                        vec![Effect::ApplyDeletions(del, trims)]
                     }
                     Some(Action::ConfirmNo) => {
                         app.mode = Mode::Normal;
@@ -772,11 +809,13 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
         Msg::DeleteDone(r) => {
             app.mode = Mode::Normal;
             match r {
-                Ok((deleted, episodes)) => {
+                Ok((deleted, trimmed, episodes)) => {
+                    app.sidecar.apply_trims(&trimmed);
                     app.sidecar.renumber_after_delete(&deleted);
                     app.status = format!(
-                        "deleted {} episode(s); {} remain (checked before the swap)",
+                        "deleted {} and trimmed {} episode(s); {} remain (checked before the swap)",
                         deleted.len(),
+                        trimmed.len(),
                         episodes.len()
                     );
                     app.metrics = vec![None; episodes.len()];

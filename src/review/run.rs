@@ -11,7 +11,7 @@ use crate::dataset::metrics;
 use crate::dataset::read::Dataset;
 use crate::dataset::sidecar::Sidecar;
 use crate::dataset::video::Frame;
-use crate::dataset::{delete_episodes, DeleteOptions};
+use crate::dataset::{edit, DeleteOptions};
 use crate::keymap::action::Key;
 use crate::keymap::Keymap;
 use crate::ui::run::TerminalGuard;
@@ -207,7 +207,7 @@ pub fn run(
                                 app.status = e.to_string();
                             }
                         }
-                        Effect::ApplyDeletions(eps) => {
+                        Effect::ApplyDeletions(eps, trims) => {
                             let tx = tx.clone();
                             let jobs = job_tx.clone();
                             let src = dir.clone();
@@ -216,15 +216,21 @@ pub fn run(
                             std::thread::spawn(move || {
                                 let mut last = Instant::now();
                                 let verify = DeleteOptions { verify: true };
-                                let r =
-                                    delete_episodes(&src, &eps, out.as_deref(), verify, &mut |p| {
+                                let r = edit::delete_and_trim(
+                                    &src,
+                                    &eps,
+                                    &trims,
+                                    out.as_deref(),
+                                    verify,
+                                    &mut |p| {
                                         if last.elapsed() > Duration::from_millis(100) {
                                             last = Instant::now();
                                             let _ = tx.send(Msg::DeleteProgress(p));
                                         }
-                                    })
-                                    .map(|report| report.dir)
-                                    .map_err(|e| e.to_string());
+                                    },
+                                )
+                                .map(|report| report.dir)
+                                .map_err(|e| e.to_string());
                                 match r.and_then(|target| {
                                     Dataset::open(&target)
                                         .map(|d| (target, d))
@@ -243,7 +249,8 @@ pub fn run(
                                         if let Ok(mut t) = moved_to.lock() {
                                             *t = Some(target);
                                         }
-                                        let _ = tx.send(Msg::DeleteDone(Ok((eps, episodes))));
+                                        let _ =
+                                            tx.send(Msg::DeleteDone(Ok((eps, trims, episodes))));
                                         let _ =
                                             tx.send(Msg::MetricsDone(m.map_err(|e| e.to_string())));
                                     }

@@ -163,7 +163,16 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 Cell::from(e.episode_i64().to_string()),
                 Cell::from(e.length.to_string()),
                 Cell::from(format!("{:.1}", e.duration_s(app.fps))),
-                Cell::from(decision.map(|d| d.label()).unwrap_or("")).style(match decision {
+                Cell::from(format!(
+                    "{}{}",
+                    decision.map(|d| d.label()).unwrap_or(""),
+                    if n.is_some_and(|n| n.trim.is_some()) {
+                        " ✂"
+                    } else {
+                        ""
+                    }
+                ))
+                .style(match decision {
                     Some(crate::dataset::sidecar::Decision::Delete) => th.style(Role::Halt),
                     Some(crate::dataset::sidecar::Decision::NeedsReview) => th.style(Role::Warn),
                     Some(crate::dataset::sidecar::Decision::Keep) => th.style(Role::Ok),
@@ -328,6 +337,13 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
             th.style(Role::Warn),
         ));
     }
+    if let Some([a, b]) = notes.and_then(|n| n.trim) {
+        let fps = app.fps.max(1.0);
+        head.push(Span::styled(
+            format!(" trim: keep {:.2}–{:.2} s ", a as f64 / fps, b as f64 / fps),
+            th.style(Role::Warn),
+        ));
+    }
     if let Some(n) = notes.filter(|n| !n.note.is_empty()) {
         head.push(Span::styled(
             format!(" “{}”", n.note),
@@ -412,6 +428,8 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
                 (Action::NextCamera, "camera"),
                 (Action::Review(ReviewAction::Keep), "keep"),
                 (Action::MarkDelete, "delete"),
+                (Action::Review(ReviewAction::TrimStart), "trim from"),
+                (Action::Review(ReviewAction::TrimEnd), "to"),
                 (Action::Back, "back"),
                 (Action::Help, "help"),
             ],
@@ -712,7 +730,7 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 r,
             );
         }
-        Mode::ConfirmDelete(del) => {
+        Mode::ConfirmDelete(del, trims) => {
             let yes = app
                 .keymap
                 .key_label(Context::Confirm, &Action::ConfirmYes)
@@ -726,15 +744,32 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 .map(|e| e.to_string())
                 .collect::<Vec<_>>()
                 .join(", ");
+            let fps = app.fps.max(1.0);
+            let trim_list = trims
+                .iter()
+                .map(|(e, [a, b])| {
+                    format!("{e} to {:.2}–{:.2} s", *a as f64 / fps, *b as f64 / fps)
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
+            let question = match (del.is_empty(), trims.is_empty()) {
+                (false, true) => format!("Delete {} episode(s): {list}?", del.len()),
+                (true, false) => format!("Trim {} episode(s): {trim_list}?", trims.len()),
+                _ => format!(
+                    "Delete {} episode(s): {list}; trim {}: {trim_list}?",
+                    del.len(),
+                    trims.len()
+                ),
+            };
             let text = vec![
-                Line::from(format!("Delete {} episode(s): {list}?", del.len())),
+                Line::from(question),
                 Line::from(Span::styled(
                     "A new dataset is written beside this one, checked, then swapped in.",
                     th.style(Role::Dim),
                 )),
                 Line::from(vec![
                     Span::styled(yes, th.style(Role::Key)),
-                    Span::raw(" delete   "),
+                    Span::raw(" apply   "),
                     Span::styled(no, th.style(Role::Key)),
                     Span::raw(" cancel"),
                 ]),
@@ -744,7 +779,7 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
             f.render_widget(
                 Paragraph::new(text)
                     .wrap(Wrap { trim: true })
-                    .block(overlay_block(app, " delete episodes ")),
+                    .block(overlay_block(app, " apply the marks ")),
                 r,
             );
         }

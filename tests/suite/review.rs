@@ -859,11 +859,14 @@ fn triage_flow_decisions_notes_filter_sort_confirm() {
 
     // Apply: asks first; "n" cancels; "y" emits the rewrite of exactly the marked episodes.
     key(&mut app, "D");
-    assert_eq!(app.mode, Mode::ConfirmDelete(vec![1]));
+    assert_eq!(app.mode, Mode::ConfirmDelete(vec![1], vec![]));
     assert!(key(&mut app, "n").is_empty());
     assert_eq!(app.mode, Mode::Normal);
     key(&mut app, "D");
-    assert_eq!(key(&mut app, "y"), vec![Effect::ApplyDeletions(vec![1])]);
+    assert_eq!(
+        key(&mut app, "y"),
+        vec![Effect::ApplyDeletions(vec![1], vec![])]
+    );
     assert!(matches!(app.mode, Mode::Applying(_)));
     // Keys wait while the rewrite runs.
     assert!(key(&mut app, "q").is_empty());
@@ -1053,7 +1056,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
         key(&mut app, "d");
         key(&mut app, "D");
         let fx = key(&mut app, "y");
-        assert_eq!(fx, vec![Effect::ApplyDeletions(vec![1])]);
+        assert_eq!(fx, vec![Effect::ApplyDeletions(vec![1], vec![])]);
         let mut progress = Vec::new();
         let target = review_delete(&dir, &[1], &mut |p| progress.push(p)).unwrap();
         assert_eq!(target, dir);
@@ -1061,7 +1064,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
         let new = Dataset::open(&dir).unwrap();
         update(
             &mut app,
-            Msg::DeleteDone(Ok((vec![1], new.episodes.clone()))),
+            Msg::DeleteDone(Ok((vec![1], vec![], new.episodes.clone()))),
         );
         assert_eq!(app.episodes.len(), 2);
         assert!(
@@ -1408,4 +1411,74 @@ fn a_dataset_without_telemetry_is_appended_to_without_it() {
     assert!(m.iter().all(|m| m.teleop.is_empty()));
     let v = lerobot_validator(&ds_dir);
     assert!(v.success && v.summary.contains(" 0 failed"), "{}", v.text);
+}
+
+/// Trim marks from the detail view ({ and } at the cursor) go out with the deletions in one rebuild:
+/// the trimmed episode keeps exactly the marked frames (values equal, video frames decoded equal), the
+/// deleted one is gone, the marks are cleared, and the real loader reads the result.
+#[test]
+fn trim_marks_in_the_detail_view_are_applied_with_the_deletions() {
+    let (_tmp, dir) = temp_copy("golden");
+    let orig = Dataset::open(&golden("golden")).unwrap();
+    let (ds, mut app) = app_for(&dir);
+    key(&mut app, "d"); // episode 0: delete
+    key(&mut app, "j");
+    let fx = key(&mut app, "<Enter>");
+    execute(&ds, &mut app, fx);
+    for _ in 0..4 {
+        let fx = key(&mut app, "l");
+        execute(&ds, &mut app, fx);
+    }
+    key(&mut app, "{");
+    assert_eq!(app.sidecar.get(1u64).and_then(|n| n.trim), Some([4, 25]));
+    for _ in 0..11 {
+        let fx = key(&mut app, "l");
+        execute(&ds, &mut app, fx);
+    }
+    key(&mut app, "}");
+    assert_eq!(app.sidecar.get(1u64).and_then(|n| n.trim), Some([4, 16]));
+    assert!(app.status.contains("keep frames 4..16"), "{}", app.status);
+    key(&mut app, "<Esc>");
+    key(&mut app, "D");
+    assert_eq!(app.mode, Mode::ConfirmDelete(vec![0], vec![(1, [4, 16])]));
+    let fx = key(&mut app, "y");
+    assert_eq!(
+        fx,
+        vec![Effect::ApplyDeletions(vec![0], vec![(1, [4, 16])])]
+    );
+
+    let verify = untether::dataset::DeleteOptions { verify: true };
+    let r = untether::dataset::edit::delete_and_trim(
+        &dir,
+        &[0],
+        &[(1, [4, 16])],
+        None,
+        verify,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!((r.episodes, r.reencoded_files), (2, 0), "{r:?}");
+    let new = Dataset::open(&dir).unwrap();
+    assert_eq!(new.episodes[0].length, 12);
+    let (a, b) = (
+        new.load_episode(&new.episodes[0]).unwrap(),
+        orig.load_episode(&orig.episodes[1]).unwrap(),
+    );
+    let s = |d: &untether::dataset::read::EpisodeSeries| {
+        d.column("observation.state").unwrap().values.clone()
+    };
+    assert_eq!(s(&a), s(&b)[4 * 14..16 * 14].to_vec());
+    let cam = "observation.images.cam_high";
+    for f in [0usize, 5, 11] {
+        let x = new.load_frame(&new.episodes[0], cam, f).unwrap();
+        let y = orig.load_frame(&orig.episodes[1], cam, f + 4).unwrap();
+        assert!(x == y, "frame {f}");
+    }
+    update(
+        &mut app,
+        Msg::DeleteDone(Ok((vec![0], vec![(1, [4, 16])], new.episodes.clone()))),
+    );
+    assert!(app.sidecar.to_trim().is_empty() && app.sidecar.to_delete().is_empty());
+    let (ok, text) = validator_ok(&dir);
+    assert!(ok, "real validator:\n{text}");
 }
