@@ -4,7 +4,7 @@
 use crate::cli::DatasetCommand;
 use crate::dataset::check::{check, CheckOptions, Report};
 use crate::dataset::edit::{self, EditOptions, EditReport, TaskEdit, Trim};
-use crate::dataset::{delete_episodes, info, video, DeleteOptions};
+use crate::dataset::{delete_episodes, info, video};
 use std::path::Path;
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
@@ -118,23 +118,13 @@ fn run_check(dir: &Path, json: bool, strict: bool) -> anyhow::Result<i32> {
 
 /// The `dataset delete` subcommand: progress on stderr, the result on stdout.
 fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Result<i32> {
-    use std::io::Write;
-    let mut last = -1i64;
-    let mut progress = |p: f64| {
-        let pct = (p * 100.0) as i64;
-        if pct / 10 != last / 10 {
-            last = pct;
-            eprint!("\rdeleting… {pct:>3} %");
-            let _ = std::io::stderr().flush();
-        }
-    };
-    let r = delete_episodes(dir, episodes, out, DeleteOptions::default(), &mut progress)?;
+    let r = delete_episodes(dir, episodes, out, CLI_EDIT, &mut progress_line("deleting"))?;
     eprintln!();
     for n in &r.notes {
         eprintln!("note: {n}");
     }
     println!(
-        "deleted episodes {:?}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were)",
+        "deleted episodes {:?}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were; checked: no errors)",
         r.deleted,
         r.dir.display(),
         r.episodes,
@@ -146,15 +136,20 @@ fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Resul
     Ok(0)
 }
 
-/// A progress line on stderr ("trimming…  40 %"), redrawn every 10 %.
+/// A progress bar on stderr ("trimming… [████████░░░░░░░░░░░░]  40 %"), redrawn every 5 %.
 fn progress_line(verb: &'static str) -> impl FnMut(f64) {
     use std::io::Write;
     let mut last = -1i64;
     move |p: f64| {
-        let pct = (p * 100.0) as i64;
-        if pct / 10 != last / 10 {
+        let pct = (p.clamp(0.0, 1.0) * 100.0) as i64;
+        if pct / 5 != last / 5 {
             last = pct;
-            eprint!("\r{verb}… {pct:>3} %");
+            let full = (pct / 5) as usize;
+            eprint!(
+                "\r{verb}… [{}{}] {pct:>3} %",
+                "█".repeat(full),
+                "░".repeat(20 - full)
+            );
             let _ = std::io::stderr().flush();
         }
     }

@@ -1041,7 +1041,7 @@ fn delete_round_trip_through_review_passes_the_real_validator() {
             .unwrap()
             .flatten()
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.contains("untether-new"))
+            .filter(|n| n.contains("untether-edit"))
             .collect();
         assert!(
             leftovers.is_empty(),
