@@ -136,6 +136,31 @@ pub fn delete_locked(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
+    delete_and_trim_locked(dir, episodes, &[], out, opts, progress)
+}
+
+/// Review's apply: delete `episodes` and trim others (`trims`: source episode, frames `[from, to)`)
+/// in one rebuild.
+pub fn delete_and_trim(
+    dir: &Path,
+    episodes: &[u64],
+    trims: &[(u64, [u64; 2])],
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
+    let _lock = repair::lock(dir)?;
+    delete_and_trim_locked(dir, episodes, trims, out, opts, progress)
+}
+
+fn delete_and_trim_locked(
+    dir: &Path,
+    episodes: &[u64],
+    trims: &[(u64, [u64; 2])],
+    out: Option<&Path>,
+    opts: EditOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EditReport, DatasetError> {
     let src = Source::load(dir)?;
     let total = src.eps.len() as u64;
     let mut deleted: Vec<u64> = episodes.to_vec();
@@ -158,41 +183,6 @@ pub fn delete_locked(
     let plan = Plan {
         takes: (0..total)
             .filter(|e| !deleted.contains(e))
-            .map(Take::whole)
-            .collect(),
-        ..Plan::default()
-    };
-    let mut r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
-    r.deleted = deleted;
-    Ok(r)
-}
-
-/// Review's apply: delete `episodes` and trim others (`trims`: source episode, frames `[from, to)`)
-/// in one rebuild.
-pub fn delete_and_trim(
-    dir: &Path,
-    episodes: &[u64],
-    trims: &[(u64, [u64; 2])],
-    out: Option<&Path>,
-    opts: EditOptions,
-    progress: &mut dyn FnMut(f64),
-) -> Result<EditReport, DatasetError> {
-    if trims.is_empty() {
-        return delete_episodes(dir, episodes, out, opts, progress);
-    }
-    let _lock = repair::lock(dir)?;
-    let src = Source::load(dir)?;
-    let n = src.eps.len() as u64;
-    if let Some(&bad) = episodes.iter().find(|&&e| e >= n) {
-        return Err(DatasetError::NoSuchEpisode {
-            dir: dir.to_path_buf(),
-            episode: bad,
-            total: n,
-        });
-    }
-    let plan = Plan {
-        takes: (0..n)
-            .filter(|e| !episodes.contains(e))
             .map(|e| Take {
                 frames: trims
                     .iter()
@@ -204,12 +194,7 @@ pub fn delete_and_trim(
         ..Plan::default()
     };
     let mut r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
-    r.deleted = {
-        let mut d = episodes.to_vec();
-        d.sort_unstable();
-        d.dedup();
-        d
-    };
+    r.deleted = deleted;
     Ok(r)
 }
 
