@@ -452,34 +452,40 @@ impl Probe {
 
 /// A video file's first stream as (codec, pix_fmt, width, height), without reading its packets.
 pub fn stream_format(path: &Path) -> Result<(String, String, u64, u64), DatasetError> {
-    let err = |detail: String| DatasetError::Ffmpeg {
-        what: format!("probing {}", path.display()),
-        detail,
-    };
-    let out = tool_command(&ffprobe_bin())
-        .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-        .arg("stream=codec_name,pix_fmt,width,height")
-        .args(["-of", "json"])
-        .arg(path)
-        .output()
-        .map_err(|e| err(format!("cannot run ffprobe: {e}")))?;
-    if !out.status.success() {
-        let msg = String::from_utf8_lossy(&out.stderr);
-        return Err(err(msg
-            .lines()
-            .last()
-            .unwrap_or("ffprobe failed")
-            .to_string()));
-    }
-    let v: Value =
-        serde_json::from_slice(&out.stdout).map_err(|e| err(format!("ffprobe output: {e}")))?;
-    let st = v
-        .get("streams")
-        .and_then(|s| s.get(0))
-        .ok_or_else(|| err("no video stream".into()))?;
+    let (_, st) =
+        ffprobe_json(path, "stream=codec_name,pix_fmt,width,height").map_err(|detail| {
+            DatasetError::Ffmpeg {
+                what: format!("probing {}", path.display()),
+                detail,
+            }
+        })?;
     let s = |k: &str| st.get(k).and_then(Value::as_str).unwrap_or("?").to_string();
     let n = |k: &str| st.get(k).and_then(Value::as_u64).unwrap_or(0);
     Ok((s("codec_name"), s("pix_fmt"), n("width"), n("height")))
+}
+
+/// ffprobe's JSON for `entries` of the first video stream: (the whole document, that stream), or
+/// ffprobe's last message line.
+fn ffprobe_json(path: &Path, entries: &str) -> Result<(Value, Value), String> {
+    let out = tool_command(&ffprobe_bin())
+        .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+        .arg(entries)
+        .args(["-of", "json"])
+        .arg(path)
+        .output()
+        .map_err(|e| format!("cannot run ffprobe: {e}"))?;
+    if !out.status.success() {
+        let msg = String::from_utf8_lossy(&out.stderr);
+        return Err(msg.lines().last().unwrap_or("ffprobe failed").to_string());
+    }
+    let v: Value =
+        serde_json::from_slice(&out.stdout).map_err(|e| format!("ffprobe output: {e}"))?;
+    let st = v
+        .get("streams")
+        .and_then(|s| s.get(0))
+        .cloned()
+        .ok_or_else(|| "no video stream".to_string())?;
+    Ok((v, st))
 }
 
 /// Run ffprobe on `path` (packets only, no decoding: fast): codec, pixel format, size and the pts of
@@ -493,22 +499,11 @@ pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
 }
 
 fn probe_detail(path: &Path) -> Result<Probe, String> {
-    let out = tool_command(&ffprobe_bin())
-        .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-        .arg("stream=codec_name,pix_fmt,width,height,time_base:packet=pts,flags")
-        .args(["-of", "json"])
-        .arg(path)
-        .output()
-        .map_err(|e| format!("cannot run ffprobe: {e}"))?;
-    if !out.status.success() {
-        let msg = String::from_utf8_lossy(&out.stderr);
-        return Err(msg.lines().last().unwrap_or("ffprobe failed").to_string());
-    }
-    let v: Value =
-        serde_json::from_slice(&out.stdout).map_err(|e| format!("ffprobe output: {e}"))?;
-    let Some(st) = v.get("streams").and_then(|s| s.get(0)) else {
-        return Err("no video stream".into());
-    };
+    let (v, st) = ffprobe_json(
+        path,
+        "stream=codec_name,pix_fmt,width,height,time_base:packet=pts,flags",
+    )?;
+    let st = &st;
     let tb = st
         .get("time_base")
         .and_then(Value::as_str)

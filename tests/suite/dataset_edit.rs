@@ -313,19 +313,7 @@ fn auto_trim_cuts_the_idle_head_and_tail_of_a_take() {
         ),
     )
     .unwrap();
-    let st = crate::support::untether_cmd()
-        .args(["teleop", "--headless", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&ds)
-        .args(["--task", "reach"])
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    crate::support::record_headless(&script, &ds, "reach");
     let info = Info::load(&ds).unwrap();
     assert_eq!(info.total_episodes, 1);
     let len = read_episodes(&ds, &info).unwrap()[0].length;

@@ -1140,19 +1140,7 @@ fn our_own_recording_checks_clean_and_reviews() {
         .end(4.0)
         .write(&script);
     let dir = tmp.path().join("ours");
-    let out = untether_cmd()
-        .args(["teleop", "--headless", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&dir)
-        .args(["--task", "pick up the tube"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::support::record_headless(&script, &dir, "pick up the tube");
 
     let rep = full_check(&dir);
     assert!(rep.problems.is_empty(), "{:#?}", rep.problems);
@@ -1312,19 +1300,7 @@ fn the_teleop_telemetry_is_recorded_and_review_flags_the_take_from_it() {
         .raw("{\"t\":3.0,\"action\":\"toggle_recording\"}")
         .end(3.3)
         .write(&tmp.path().join("s.jsonl"));
-    let out = untether_cmd()
-        .args(["teleop", "--headless", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&ds_dir)
-        .args(["--task", "reach"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    crate::support::record_headless(&script, &ds_dir, "reach");
     let ds = Dataset::open(&ds_dir).unwrap();
     let f = ds
         .info
@@ -1376,21 +1352,7 @@ fn a_dataset_without_telemetry_is_appended_to_without_it() {
         .raw("{\"t\":0.8,\"action\":\"toggle_recording\"}")
         .end(1.0)
         .write(&tmp.path().join("s.jsonl"));
-    let record = || {
-        let out = untether_cmd()
-            .args(["teleop", "--headless", "--script"])
-            .arg(&script)
-            .arg("--dataset")
-            .arg(&ds_dir)
-            .args(["--task", "reach"])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    };
+    let record = || crate::support::record_headless(&script, &ds_dir, "reach");
     record();
     let out = untether_cmd()
         .args(["dataset", "remove-feature"])

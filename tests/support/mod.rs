@@ -210,6 +210,24 @@ pub fn untether_output(args: &[&str]) -> Output {
     untether_cmd().args(args).output().expect("run untether")
 }
 
+/// Records into the dataset `dir` what the headless `script` plays on the simulated robot, under
+/// `task`; panics with untether's stderr unless it succeeds.
+pub fn record_headless(script: &Path, dir: &Path, task: &str) {
+    let out = untether_cmd()
+        .args(["teleop", "--headless", "--script"])
+        .arg(script)
+        .arg("--dataset")
+        .arg(dir)
+        .args(["--task", task])
+        .output()
+        .expect("run untether");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 // ---------------------------------------------------------------- waiting
 
 /// Polls `f` every `every` until it returns `Some`, or panics after `timeout` naming `what`.
