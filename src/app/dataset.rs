@@ -306,7 +306,7 @@ fn run_stats(dir: &Path, out: Option<&Path>) -> anyhow::Result<i32> {
 fn run_repair(dir: &Path, dry_run: bool, out: Option<&Path>) -> anyhow::Result<i32> {
     let (f, r) =
         edit::repair_dataset(dir, out, dry_run, CLI_EDIT, &mut progress_line("repairing"))?;
-    for a in &f.rolled {
+    for a in f.rolled.iter().chain(&f.salvaged) {
         println!("{a}");
     }
     for (e, why) in &f.dropped {

@@ -40,6 +40,23 @@ pub fn sync_path(path: &Path) -> Result<(), DatasetError> {
         .map_err(|e| DatasetError::io("sync", path, e))
 }
 
+/// Every file and folder under `dir` (and `dir`) on disk: before a rebuilt dataset replaces its
+/// original, so that a power cut after the swap cannot leave names without their data.
+pub fn sync_tree(dir: &Path) -> Result<(), DatasetError> {
+    let rd = std::fs::read_dir(dir).map_err(|e| DatasetError::io("read folder", dir, e))?;
+    for e in rd {
+        let e = e.map_err(|e| DatasetError::io("read folder", dir, e))?;
+        let p = e.path();
+        let ft = e.file_type().map_err(|e| DatasetError::io("read", &p, e))?;
+        if ft.is_dir() {
+            sync_tree(&p)?;
+        } else if ft.is_file() {
+            sync_path(&p)?;
+        }
+    }
+    sync_path(dir)
+}
+
 /// A staged file: written at `tmp`, renamed to `target` on commit.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Staged {

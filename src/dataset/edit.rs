@@ -94,7 +94,10 @@ pub struct Plan {
 
 /// A dataset as the rebuild reads it.
 struct Source {
+    /// Where the files are read from.
     dir: PathBuf,
+    /// The dataset folder an in-place edit replaces (`dir`, but for a salvaged twin).
+    home: PathBuf,
     info: Info,
     tasks: Vec<String>,
     eps: Vec<EpisodeMeta>,
@@ -107,6 +110,7 @@ impl Source {
         let eps = read_episodes(dir, &info)?;
         Ok(Source {
             dir: dir.to_path_buf(),
+            home: dir.to_path_buf(),
             info,
             tasks,
             eps,
@@ -225,7 +229,7 @@ fn apply_locked(
     if let Some(o) = out {
         refuse_nonempty_out(o)?;
     }
-    let dir = src.dir.as_path();
+    let dir = src.home.as_path();
     let final_dir = out
         .map(Path::to_path_buf)
         .unwrap_or_else(|| dir.to_path_buf());
@@ -269,7 +273,7 @@ fn apply_locked(
 /// Refuse a plan that names what is not there or would leave nothing.
 fn validate_plan(srcs: &[Source], plan: &Plan) -> Result<(), DatasetError> {
     let src = &srcs[0];
-    let dir = src.dir.as_path();
+    let dir = src.home.as_path();
     if plan.takes.is_empty() {
         return Err(DatasetError::invalid(
             dir,
@@ -286,7 +290,7 @@ fn validate_plan(srcs: &[Source], plan: &Plan) -> Result<(), DatasetError> {
                 "report this bug",
             ));
         };
-        let dir = src.dir.as_path();
+        let dir = src.home.as_path();
         if !seen.insert((t.source, t.episode)) {
             return Err(DatasetError::invalid(
                 dir,
@@ -318,25 +322,6 @@ fn validate_plan(srcs: &[Source], plan: &Plan) -> Result<(), DatasetError> {
                 dir,
                 "the new task text is empty",
                 "give the task a text (language-conditioned policies train on it)",
-            ));
-        }
-    }
-    for s in srcs {
-        let images: Vec<String> = s
-            .info
-            .features
-            .iter()
-            .filter(|(k, f)| f.dtype == "image" && !plan.drop_features.iter().any(|d| d == k))
-            .map(|(k, _)| k.to_string())
-            .collect();
-        if !images.is_empty() {
-            return Err(DatasetError::invalid(
-                &Layout::new(&s.dir).info_json(),
-                format!(
-                    "{} stored as PNG images in the parquet files; edits of image datasets are not supported yet",
-                    images.join(", ")
-                ),
-                "edit it with lerobot's own tools, or drop the image features (`untether dataset remove-feature --feature KEY --out NEW_DIR`)",
             ));
         }
     }
@@ -420,7 +405,7 @@ fn finish_build(
     let src = &srcs[0];
     let olds = srcs
         .iter()
-        .map(|s| Sidecar::load(&s.dir))
+        .map(|s| Sidecar::load(&s.home))
         .collect::<Result<Vec<_>, _>>()?;
     let mut sidecar = Sidecar {
         episodes: BTreeMap::new(),
@@ -446,7 +431,7 @@ fn finish_build(
                 .map(|p| p.to_string())
                 .unwrap_or_default();
             return Err(DatasetError::invalid(
-                &src.dir,
+                &src.home,
                 format!(
                     "the rewritten dataset failed the check ({} error(s), e.g. {first})",
                     rep.errors()
@@ -454,6 +439,10 @@ fn finish_build(
                 "nothing was changed",
             ));
         }
+    }
+    if replace {
+        // The original goes once the new one is in place: the new one must be on disk first.
+        crate::dataset::commit::sync_tree(build)?;
     }
     let lock = repair::lock(build)?;
     swap_into_place(build, final_dir, replace)?;
@@ -553,7 +542,11 @@ fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
         let h = range_histogram(path, r.from, r.to, src_probe.width, src_probe.height)?;
         stats.push((r.take, h.stats()));
     }
-    if job.untouched {
+    // Kept whole only when the runs are all the file holds (a crashed writer may have left the frames
+    // of an episode it never saved at the end: those are cut off).
+    let whole = job.runs.first().map(|r| r.from) == Some(0)
+        && job.runs.last().map(|r| r.to) == Some(src_probe.frames());
+    if job.untouched && whole {
         let s = seg("whole");
         if std::fs::hard_link(path, &s).is_err() {
             std::fs::copy(path, &s).map_err(|e| DatasetError::io("copy", path, e))?;
@@ -676,16 +669,24 @@ fn edit_frames(d: &EpisodeFrames, take: &Take, plan: &Plan) -> EpisodeFrames {
             (k.clone(), *w, v)
         })
         .collect();
+    let images = d
+        .images
+        .iter()
+        .filter(|(k, _)| !plan.drop_features.contains(k))
+        .map(|(k, cells)| (k.clone(), cells[a..b].to_vec()))
+        .collect();
     match &take.task {
         Some(t) => EpisodeFrames {
             columns,
             tasks: vec![t.clone()],
             task_of_frame: vec![0; b - a],
+            images,
         },
         None => EpisodeFrames {
             columns,
             tasks: d.tasks.iter().map(|t| renamed(plan, t)).collect(),
             task_of_frame: d.task_of_frame[a..b].to_vec(),
+            images,
         },
     }
 }
@@ -868,6 +869,13 @@ fn rebuild(
         }
         let rows = edit_frames(rows, t, plan);
         let mut stats: Vec<(String, FeatureStats)> = visual.remove(&n).unwrap_or_default();
+        if plan.restat_videos || t.frames.is_some_and(|f| f != (0, e.length)) {
+            // Image features: recomputed from the kept PNGs, as the video runs from their frames.
+            let path = src.dir.join(info.data_file(e.data_chunk, e.data_file));
+            for (k, cells) in &rows.images {
+                stats.push((k.clone(), image_stats(&path, cells)?));
+            }
+        }
         for (k, s) in &e.stats {
             let is_visual = new_info.features.get(k).is_some_and(|f| f.is_visual());
             if is_visual && !stats.iter().any(|(sk, _)| sk == k) {
@@ -883,6 +891,26 @@ fn rebuild(
     let _ = std::fs::remove_dir_all(&staging);
     let frames = written.last().map(|e| e.dataset_to_index).unwrap_or(0);
     Ok((written.len() as u64, frames, counts))
+}
+
+/// The visual statistics of PNG frames (sampled as a video run's are).
+fn image_stats(
+    path: &Path,
+    cells: &[crate::dataset::meta::ImageCell],
+) -> Result<FeatureStats, DatasetError> {
+    let mut h = crate::dataset::stats::ImageHistogram::default();
+    for c in cells {
+        let bytes = c.bytes.as_deref().ok_or_else(|| {
+            DatasetError::invalid(
+                path,
+                "an image cell holds no bytes",
+                "run `untether dataset check`",
+            )
+        })?;
+        let f = crate::dataset::video::decode_png(path, bytes)?;
+        h.add_frame(&f.rgb, f.width as usize, f.height as usize, 4);
+    }
+    Ok(h.stats())
 }
 
 /// Run the cuts two at a time (ffprobe, ffmpeg and the disk overlap), reporting progress from this
@@ -1308,6 +1336,204 @@ pub struct RepairFinding {
     pub dropped: Vec<(u64, String)>,
     /// What untether's own crash repair did first (a journal rolled forward, temp files removed).
     pub rolled: Vec<String>,
+    /// What was salvaged of a dataset another writer never finalized (data files without a footer,
+    /// episodes metadata rebuilt from the data and the videos).
+    pub salvaged: Vec<String>,
+}
+
+/// A crashed dataset's readable twin beside it (`.DIR.untether-salvage`), removed when dropped.
+struct Shadow(PathBuf);
+
+impl Drop for Shadow {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The source of a dataset another writer never finalized — lerobot 0.6.1 keeps the data file's
+/// parquet writer open across episodes and buffers the episodes metadata, so a crash leaves data files
+/// without a footer and no episodes metadata: the data files salvaged (`salvage::footerless`) into a
+/// twin beside the dataset (the rest linked), and the episodes rebuilt from the data rows and the video
+/// files (each camera's files hold the episodes end to end, in order) when their metadata does not
+/// read. `None` when the dataset needs neither.
+fn salvage_source(dir: &Path) -> Result<Option<(Source, Shadow, Vec<String>)>, DatasetError> {
+    use crate::dataset::layout::{chunk_file_of, parquet_files};
+    use crate::dataset::salvage;
+    let info = Info::load(dir)?;
+    let lay = Layout::new(dir);
+    let data_files = parquet_files(&lay.data_dir());
+    let eps = read_episodes(dir, &info).and_then(|e| {
+        if e.is_empty() && !data_files.is_empty() {
+            Err(DatasetError::invalid(
+                &lay.episodes_dir(),
+                "is missing (lerobot writes it when recording ends)",
+                "",
+            ))
+        } else {
+            Ok(e)
+        }
+    });
+    if eps.is_ok() && !data_files.iter().any(|p| salvage::is_footerless(p)) {
+        return Ok(None);
+    }
+    let tasks = tasks_in_order(dir)?;
+    let shadow = Shadow(sibling(dir, "untether-salvage"));
+    let sh = shadow.0.clone();
+    if sh.exists() {
+        std::fs::remove_dir_all(&sh).map_err(|e| DatasetError::io("remove", &sh, e))?;
+    }
+    let io = |what: &'static str, p: &Path| {
+        let p = p.to_path_buf();
+        move |e| DatasetError::io(what, &p, e)
+    };
+    std::fs::create_dir_all(sh.join("meta")).map_err(io("create folder", &sh))?;
+    let videos = lay.videos_dir();
+    if videos.exists() {
+        let abs = std::fs::canonicalize(&videos).map_err(io("find", &videos))?;
+        std::os::unix::fs::symlink(&abs, sh.join("videos")).map_err(io("link", &sh))?;
+    }
+    let schema = crate::dataset::encode::data_schema(&info, &lay.info_json())?;
+    let mut notes = Vec::new();
+    for f in &data_files {
+        let rel = f.strip_prefix(dir).unwrap_or(f);
+        let target = sh.join(rel);
+        if let Some(parent) = target.parent() {
+            std::fs::create_dir_all(parent).map_err(io("create folder", parent))?;
+        }
+        if !salvage::is_footerless(f) {
+            if std::fs::hard_link(f, &target).is_err() {
+                std::fs::copy(f, &target).map_err(io("copy", f))?;
+            }
+            continue;
+        }
+        match salvage::footerless(f, &schema, &target) {
+            Ok(s) => notes.push(format!(
+                "{}: no footer (its writer never closed it): {} row group(s), {} rows salvaged{}",
+                rel.display(),
+                s.row_groups,
+                s.rows,
+                if s.dropped_bytes > 0 {
+                    format!(
+                        "; {} bytes of a half-written row group after them left out",
+                        s.dropped_bytes
+                    )
+                } else {
+                    String::new()
+                }
+            )),
+            Err(why) => notes.push(format!(
+                "{}: no footer, and nothing could be salvaged: {why}",
+                rel.display()
+            )),
+        }
+    }
+    let eps = match eps {
+        Ok(eps) => eps,
+        Err(e) => {
+            let why = match &e {
+                DatasetError::Invalid { problem, .. } => problem.clone(),
+                other => other.to_string(),
+            };
+            notes.push(format!(
+                "meta/episodes {why}: rebuilt from the data rows and the video files"
+            ));
+            let mut eps: Vec<EpisodeMeta> = Vec::new();
+            let mut next = 0u64;
+            'files: for f in parquet_files(&Layout::new(&sh).data_dir()) {
+                let (chunk, file) = chunk_file_of(&f);
+                let rows = match read_data_file(&f, &info, &tasks) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        notes.push(format!(
+                            "{} does not read ({e}): the episodes from it on are left out",
+                            f.display()
+                        ));
+                        break;
+                    }
+                };
+                for (ep, d) in rows {
+                    if ep != eps.len() as u64 {
+                        notes.push(format!(
+                            "episode {ep} comes where episode {} should: the episodes from there on are left out",
+                            eps.len()
+                        ));
+                        break 'files;
+                    }
+                    let n = d.len() as u64;
+                    eps.push(EpisodeMeta {
+                        episode_index: ep,
+                        tasks: d.tasks,
+                        length: n,
+                        data_chunk: chunk,
+                        data_file: file,
+                        dataset_from_index: next,
+                        dataset_to_index: next + n,
+                        videos: Vec::new(),
+                        stats: Vec::new(),
+                        meta_chunk: 0,
+                        meta_file: 0,
+                    });
+                    next += n;
+                }
+            }
+            let fps = info.fps.max(1) as f64;
+            for key in info.features.video_keys() {
+                let files =
+                    crate::dataset::layout::chunk_files(&sh.join("videos").join(&key), "mp4");
+                let (mut fi, mut used) = (0usize, 0u64);
+                let mut frames: HashMap<usize, Option<u64>> = HashMap::new();
+                let mut keep = eps.len();
+                for (i, e) in eps.iter_mut().enumerate() {
+                    let placed = loop {
+                        let Some(f) = files.get(fi) else { break None };
+                        let Some(n) = *frames
+                            .entry(fi)
+                            .or_insert_with(|| probe(f).ok().map(|p| p.frames()))
+                        else {
+                            break None;
+                        };
+                        if used + e.length <= n {
+                            break Some((f, used));
+                        }
+                        if used == n {
+                            fi += 1;
+                            used = 0;
+                            continue;
+                        }
+                        break None;
+                    };
+                    let Some((f, from)) = placed else {
+                        keep = i;
+                        break;
+                    };
+                    let (chunk, file) = chunk_file_of(f);
+                    e.videos.push(VideoLoc {
+                        key: key.clone(),
+                        chunk,
+                        file,
+                        from_timestamp: from as f64 / fps,
+                        to_timestamp: (from + e.length) as f64 / fps,
+                    });
+                    used += e.length;
+                }
+                if keep < eps.len() {
+                    notes.push(format!(
+                        "{key}: the video files hold the frames of episodes 0..{keep} only; the rest are left out"
+                    ));
+                    eps.truncate(keep);
+                }
+            }
+            eps
+        }
+    };
+    let src = Source {
+        dir: sh,
+        home: dir.to_path_buf(),
+        info,
+        tasks,
+        eps,
+    };
+    Ok(Some((src, shadow, notes)))
 }
 
 /// A data file's rows per episode, or why it does not read.
@@ -1389,7 +1615,10 @@ pub fn repair_dataset(
     } else {
         repair::repair(dir)?.actions
     };
-    let src = Source::load(dir)?;
+    let (src, _shadow, salvaged) = match salvage_source(dir)? {
+        Some((src, shadow, notes)) => (src, Some(shadow), notes),
+        None => (Source::load(dir)?, None, Vec::new()),
+    };
     let mut data = HashMap::new();
     let mut videos = HashMap::new();
     let mut dropped = Vec::new();
@@ -1411,27 +1640,35 @@ pub fn repair_dataset(
         keep,
         dropped,
         rolled,
+        salvaged,
     };
     if keep == 0 {
+        let why = finding
+            .dropped
+            .first()
+            .map(|d| format!("episode 0: {}", d.1))
+            .unwrap_or_else(|| format!("no episode was found ({})", finding.salvaged.join("; ")));
         return Err(DatasetError::invalid(
             dir,
-            format!(
-                "not one episode is whole: episode 0: {}",
-                finding.dropped.first().map(|d| d.1.as_str()).unwrap_or("?")
-            ),
+            format!("not one episode is whole: {why}"),
             "nothing can be kept; the folder holds no usable recording",
         ));
     }
     // A whole dataset is rebuilt only when check finds something to repair.
-    let clean =
-        keep == src.eps.len() as u64 && check::check(dir, CheckOptions::default()).is_clean();
+    let salvaging = _shadow.is_some();
+    let clean = !salvaging
+        && keep == src.eps.len() as u64
+        && check::check(dir, CheckOptions::default()).is_clean();
     if dry_run || clean {
         return Ok((finding, None));
     }
     let plan = Plan {
         takes: (0..keep).map(Take::whole).collect(),
+        // Salvaged episodes have no statistics of their own: all recomputed, the cameras' from frames.
+        restat_videos: salvaging,
         ..Plan::default()
     };
+    // A salvaged twin's rebuild replaces (or sits beside) the crashed dataset: `src.home`.
     let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
     Ok((finding, Some(r)))
 }
@@ -1686,6 +1923,7 @@ mod tests {
             )],
             tasks: vec!["t".into()],
             task_of_frame: vec![0; xs.len()],
+            images: Vec::new(),
         }
     }
 

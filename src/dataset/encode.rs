@@ -7,13 +7,14 @@
 
 use super::columns::{element, writable_type};
 use super::error::DatasetError;
-use super::meta::{EpisodeFrames, EpisodeMeta, Info, Values, VideoLoc};
+use super::meta::{EpisodeFrames, EpisodeMeta, ImageCell, Info, Values, VideoLoc};
 use super::stats::FeatureStats;
 use arrow_array::builder::{Float64Builder, Int64Builder, ListBuilder, StringBuilder};
 use arrow_array::{
-    ArrayRef, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch, StringArray,
+    ArrayRef, BinaryArray, FixedSizeListArray, Float32Array, Float64Array, Int64Array, RecordBatch,
+    StringArray, StructArray,
 };
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
 use parquet::arrow::arrow_writer::{compute_leaves, ArrowWriter};
 use parquet::basic::Compression;
 use parquet::column::writer::ColumnCloseResult;
@@ -45,11 +46,20 @@ pub fn data_schema(info: &Info, path: &Path) -> Result<SchemaRef, DatasetError> 
         let Some(f) = info.features.get(&key) else {
             continue;
         };
+        if f.dtype == "image" {
+            // As lerobot stores a camera of PNG frames (datasets' `Image` feature).
+            fields.push(Field::new(&key, image_type(), true));
+            hf.push(format!("\"{key}\": {{\"_type\": \"Image\"}}"));
+            continue;
+        }
         let dt = writable_type(&f.dtype, &f.shape).ok_or_else(|| {
             DatasetError::invalid(
                 path,
-                format!("feature {key:?} ({} {:?}) cannot be written", f.dtype, f.shape),
-                "untether writes 1-D float32/float64/int64 features and videos (no PNG image features)",
+                format!(
+                    "feature {key:?} ({} {:?}) cannot be written",
+                    f.dtype, f.shape
+                ),
+                "untether writes 1-D float32/float64/int64 features, videos and PNG images",
             )
         })?;
         fields.push(Field::new(&key, dt, true));
@@ -62,6 +72,28 @@ pub fn data_schema(info: &Info, path: &Path) -> Result<SchemaRef, DatasetError> 
     );
     let md: HashMap<String, String> = [("huggingface".to_string(), meta)].into();
     Ok(Arc::new(Schema::new(fields).with_metadata(md)))
+}
+
+/// The column type of an image feature: `struct<bytes: binary, path: string>`.
+fn image_type() -> DataType {
+    DataType::Struct(Fields::from(vec![
+        Field::new("bytes", DataType::Binary, true),
+        Field::new("path", DataType::Utf8, true),
+    ]))
+}
+
+/// The image column of `cells`.
+fn image_array(cells: &[ImageCell]) -> Result<ArrayRef, arrow_schema::ArrowError> {
+    let bytes = BinaryArray::from_iter(cells.iter().map(|c| c.bytes.as_deref()));
+    let paths = StringArray::from_iter(cells.iter().map(|c| c.path.as_deref()));
+    let DataType::Struct(fields) = image_type() else {
+        unreachable!("image_type is a struct")
+    };
+    Ok(Arc::new(StructArray::try_new(
+        fields,
+        vec![Arc::new(bytes), Arc::new(paths)],
+        None,
+    )?))
 }
 
 fn fingerprint(s: &str) -> u64 {
@@ -141,6 +173,22 @@ pub fn episode_batch(
                     .collect::<Vec<_>>(),
             )),
             "task_index" => Arc::new(Int64Array::from(task_index.to_vec())),
+            _ if matches!(field.data_type(), DataType::Struct(_)) => {
+                let cells = data
+                    .images
+                    .iter()
+                    .find(|(k, _)| k == name)
+                    .map(|(_, c)| c)
+                    .filter(|c| c.len() == n)
+                    .ok_or_else(|| {
+                        DatasetError::invalid(
+                            path,
+                            format!("episode has no {n} image cells for {name:?}"),
+                            "report this bug",
+                        )
+                    })?;
+                image_array(cells).map_err(|e| DatasetError::arrow(path, e))?
+            }
             _ => {
                 let (_, w, v) =
                     data.columns

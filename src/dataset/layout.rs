@@ -134,6 +134,11 @@ pub fn format_template(template: &str, video_key: &str, chunk: u64, file: u64) -
 
 /// Files matching `dir/*/*.parquet`, sorted by path (lerobot's order).
 pub fn parquet_files(dir: &Path) -> Vec<PathBuf> {
+    chunk_files(dir, "parquet")
+}
+
+/// Files matching `dir/*/*.EXT` (a chunk folder's files), sorted by path.
+pub fn chunk_files(dir: &Path, ext: &str) -> Vec<PathBuf> {
     let mut out = Vec::new();
     let Ok(chunks) = std::fs::read_dir(dir) else {
         return out;
@@ -146,7 +151,7 @@ pub fn parquet_files(dir: &Path) -> Vec<PathBuf> {
         if let Ok(files) = std::fs::read_dir(&p) {
             for f in files.flatten() {
                 let fp = f.path();
-                if fp.extension().and_then(|e| e.to_str()) == Some("parquet") {
+                if fp.extension().and_then(|e| e.to_str()) == Some(ext) {
                     out.push(fp);
                 }
             }

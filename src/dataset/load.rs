@@ -3,14 +3,15 @@
 //! deviation is an error (the lenient reader for review and check is `read`).
 
 use super::columns::{
-    column, flat_numbers, read_batches, strict_floats as floats, strict_ints as ints,
+    binary_at, column, flat_numbers, read_batches, strict_floats as floats, strict_ints as ints,
 };
 use super::error::DatasetError;
 use super::layout::{parquet_files, Layout};
-use super::meta::{EpisodeFrames, EpisodeMeta, Info, Parse, Values, VideoLoc};
+use super::meta::{EpisodeFrames, EpisodeMeta, ImageCell, Info, Parse, Values, VideoLoc};
 use super::read::read_tasks;
 use super::stats::{FeatureStats, QUANTILES};
 use arrow_array::cast::AsArray;
+use arrow_array::Array;
 use arrow_schema::DataType;
 use std::path::Path;
 
@@ -184,6 +185,27 @@ pub fn read_data_file(
             };
             cols.push((key, w, v));
         }
+        // Image features: the PNG bytes and file names, carried as they are.
+        let mut images: Vec<(String, Vec<ImageCell>)> = Vec::new();
+        for (key, f) in info.features.iter() {
+            if f.dtype != "image" {
+                continue;
+            }
+            let a = column(&b, key, path)?;
+            let names = a
+                .as_struct_opt()
+                .and_then(|s| s.column_by_name("path").cloned());
+            let cells = (0..b.num_rows())
+                .map(|r| ImageCell {
+                    bytes: binary_at(a.as_ref(), r),
+                    path: names
+                        .as_ref()
+                        .and_then(|n| n.as_string_opt::<i32>())
+                        .and_then(|n| (!n.is_null(r)).then(|| n.value(r).to_string())),
+                })
+                .collect();
+            images.push((key.to_string(), cells));
+        }
         for row in 0..b.num_rows() {
             let e = ep[row] as u64;
             if out.last().map(|(i, _)| *i) != Some(e) {
@@ -198,6 +220,10 @@ pub fn read_data_file(
                             };
                             (k.clone(), *w, empty)
                         })
+                        .collect(),
+                    images: images
+                        .iter()
+                        .map(|(k, _)| (k.clone(), Vec::new()))
                         .collect(),
                     ..Default::default()
                 };
@@ -214,6 +240,9 @@ pub fn read_data_file(
                     (Values::I64(a), Values::I64(b)) => a.extend_from_slice(&b[r]),
                     _ => {}
                 }
+            }
+            for ((_, dst), (_, src)) in d.images.iter_mut().zip(images.iter_mut()) {
+                dst.push(std::mem::take(&mut src[row]));
             }
             let t = tasks
                 .get(task[row].max(0) as usize)

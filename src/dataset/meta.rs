@@ -589,6 +589,15 @@ pub struct EpisodeFrames {
     pub columns: Vec<(String, usize, Values)>,
     pub tasks: Vec<String>,
     pub task_of_frame: Vec<u32>,
+    /// Image features (PNG in the data parquet), one cell per frame: edits carry them as they are.
+    pub images: Vec<(String, Vec<ImageCell>)>,
+}
+
+/// One frame of an image feature as lerobot stores it: the PNG bytes and the file name they came from.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ImageCell {
+    pub bytes: Option<Vec<u8>>,
+    pub path: Option<String>,
 }
 
 impl EpisodeFrames {
@@ -617,8 +626,7 @@ impl EpisodeFrames {
         }
         Ok(EpisodeFrames {
             columns,
-            tasks: Vec::new(),
-            task_of_frame: Vec::new(),
+            ..Default::default()
         })
     }
 
@@ -631,7 +639,13 @@ impl EpisodeFrames {
     /// Bytes this episode takes uncompressed (for the file size caps).
     pub fn approx_bytes(&self) -> u64 {
         let per_frame: usize = self.columns.iter().map(|(_, w, _)| w * 4).sum::<usize>() + 5 * 8;
-        (per_frame * self.len()) as u64
+        let images: usize = self
+            .images
+            .iter()
+            .flat_map(|(_, cells)| cells.iter())
+            .map(|c| c.bytes.as_ref().map_or(0, Vec::len) + c.path.as_ref().map_or(0, String::len))
+            .sum();
+        (per_frame * self.len() + images) as u64
     }
 }
 

@@ -2,7 +2,7 @@
 //! access (`columns`), the typed model (`meta`), the bytes of each file (`encode`), the writer's
 //! chunk/file placement (`write`), the durable commit (`commit`), lock and crash repair (`repair`),
 //! per-episode notes (`sidecar`), strict reads for resume/delete (`load`), the lenient reader for
-//! review (`read`), ffmpeg/ffprobe (`video`), statistics, metrics, checks, `dataset info`'s summary
+//! review (`read`), ffmpeg/ffprobe (`video`), MP4 sample tables (`mp4`), statistics, metrics, checks, `dataset info`'s summary
 //! and the safe delete.
 //! This file holds module declarations and re-exports only. Files point down to layout, error,
 //! columns, meta and commit; nothing here imports `runtime`, `robot` or the recorder
@@ -20,8 +20,10 @@ pub mod layout;
 pub mod load;
 pub mod meta;
 pub mod metrics;
+pub mod mp4;
 pub mod read;
 pub mod repair;
+pub mod salvage;
 pub mod sidecar;
 pub mod stats;
 pub mod video;

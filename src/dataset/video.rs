@@ -379,6 +379,12 @@ pub fn copy_ranges(
     {
         return Ok(None);
     }
+    // Our own cut first: the sample bytes copied by the kernel, the tables rebuilt (`mp4`); ffmpeg's
+    // concat demuxer for the files it does not take.
+    let want: u64 = runs.iter().map(|(a, b)| b - a).sum();
+    if super::mp4::copy_runs(src, &runs, out).is_ok_and(|n| n == want) {
+        return Ok(Some(want));
+    }
     let abs = std::fs::canonicalize(src).map_err(|e| DatasetError::io("find", src, e))?;
     let quoted = abs.display().to_string().replace('\'', r"'\''");
     let mut text = String::new();
@@ -420,7 +426,6 @@ pub fn copy_ranges(
     );
     let _ = std::fs::remove_file(&list);
     r?;
-    let want: u64 = runs.iter().map(|(a, b)| b - a).sum();
     let got = probe(out)?;
     let starts_at_zero = got.pts.first().is_some_and(|t| t.abs() < 1e-6);
     if got.frames() != want || !starts_at_zero {
@@ -491,7 +496,38 @@ fn ffprobe_json(path: &Path, entries: &str) -> Result<(Value, Value), String> {
 /// Run ffprobe on `path` (packets only, no decoding: fast): codec, pixel format, size and the pts of
 /// every packet (their number is the frame count). A failure is `DatasetError::Ffmpeg` whose `detail`
 /// is ffprobe's last message line.
+///
+/// The packets come from the file's own sample tables (`mp4`: milliseconds), the stream format from
+/// the sample entry (AV1) or ffprobe's header read (0.1 s); a file those tables do not describe whole goes to ffprobe's packet
+/// listing, whose message names what is wrong.
 pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
+    let from_tables = super::mp4::read_samples(path)
+        .ok()
+        .and_then(|(moov, samples)| {
+            let (codec, pix_fmt, width, height) = super::mp4::video_track(&moov)
+                .ok()
+                .and_then(super::mp4::stream_format)
+                .or_else(|| stream_format(path).ok())?;
+            let mut packets: Vec<(f64, bool)> = samples.iter().map(|s| (s.pts, s.key)).collect();
+            packets.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let (pts, key) = packets.into_iter().unzip();
+            Some(Probe {
+                codec,
+                pix_fmt,
+                width,
+                height,
+                pts,
+                key,
+            })
+        });
+    match from_tables {
+        Some(p) => Ok(p),
+        None => probe_ffprobe(path),
+    }
+}
+
+/// `probe` by ffprobe's packet listing alone (1.4 s for a 55-minute file).
+pub fn probe_ffprobe(path: &Path) -> Result<Probe, DatasetError> {
     probe_detail(path).map_err(|detail| DatasetError::Ffmpeg {
         what: format!("probing {}", path.display()),
         detail,

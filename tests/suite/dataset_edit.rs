@@ -8,7 +8,7 @@ use crate::support::{copy_dir, golden, validate_with_lerobot as validate};
 use std::path::Path;
 use std::process::Command;
 use untether::dataset::load::read_episodes;
-use untether::dataset::meta::Info;
+use untether::dataset::meta::{Info, Parse};
 use untether::dataset::video::probe;
 use untether::dataset::{delete_episodes, DeleteOptions};
 
@@ -18,30 +18,10 @@ const CAM: &str = "observation.images.cam_high";
 /// is `out[k]`.
 fn decoded_frames(path: &Path) -> Vec<Vec<u8>> {
     let p = probe(path).unwrap();
-    let out = Command::new("ffmpeg")
-        .args(["-v", "error", "-i"])
-        .arg(path)
-        .args([
-            "-map",
-            "0:v:0",
-            "-fps_mode",
-            "passthrough",
-            "-f",
-            "rawvideo",
-            "-pix_fmt",
-        ])
-        .arg("yuv420p")
-        .arg("-")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = crate::support::decode_raw(path, "yuv420p");
     let size = (p.width * p.height * 3 / 2) as usize;
-    assert_eq!(out.stdout.len() % size, 0);
-    let frames: Vec<Vec<u8>> = out.stdout.chunks(size).map(<[u8]>::to_vec).collect();
+    assert_eq!(out.len() % size, 0);
+    let frames: Vec<Vec<u8>> = out.chunks(size).map(<[u8]>::to_vec).collect();
     assert_eq!(frames.len() as u64, p.frames(), "{}", path.display());
     frames
 }
@@ -799,25 +779,124 @@ fn stats_are_recomputed_from_the_data_and_the_frames() {
     validate(&src);
 }
 
-/// An image (PNG-in-parquet) dataset: an edit that would keep the images is refused up front, naming
-/// the dataset's info.json and the way out; dropping the image feature works and loads.
+/// The PNG cells (bytes, file name) of every frame of episode `ep`, straight from the data parquet.
+fn pngs(dir: &Path, ep: u64) -> Vec<(Option<Vec<u8>>, Option<String>)> {
+    let info = Info::load(dir).unwrap();
+    let eps = read_episodes(dir, &info).unwrap();
+    let e = &eps[ep as usize];
+    let tasks_file = untether::dataset::Layout::new(dir).tasks();
+    let tasks: Vec<String> = untether::dataset::read::read_tasks(&tasks_file, Parse::Strict)
+        .unwrap()
+        .into_values()
+        .collect();
+    let path = dir.join(info.data_file(e.data_chunk, e.data_file));
+    let rows = untether::dataset::load::read_data_file(&path, &info, &tasks).unwrap();
+    let (_, d) = rows.into_iter().find(|(i, _)| *i == ep).unwrap();
+    let (_, cells) = d.images.into_iter().find(|(k, _)| k == CAM).unwrap();
+    cells.into_iter().map(|c| (c.bytes, c.path)).collect()
+}
+
+/// An image (PNG-in-parquet) dataset, as lerobot wrote it: every edit keeps the PNG bytes of the kept
+/// frames byte for byte, recomputes the image statistics of a trimmed episode from its PNGs, and the
+/// result passes the real lerobot validator.
 #[test]
-fn an_image_dataset_is_refused_by_name_and_its_images_can_be_dropped() {
+fn every_edit_of_an_image_dataset_keeps_its_pngs_byte_for_byte() {
     let tmp = tempfile::tempdir().unwrap();
     let src = tmp.path().join("img");
     copy_dir(&golden("golden_image"), &src);
-    let e = delete_episodes(&src, &[0], None, DeleteOptions::default(), &mut |_| {}).unwrap_err();
-    let msg = e.to_string();
-    assert!(
-        msg.contains("img/meta/info.json") && msg.contains("PNG"),
-        "{msg}"
+    let n = |d: &Path| Info::load(d).unwrap().total_episodes;
+    assert_eq!(n(&src), 3);
+
+    let del = tmp.path().join("del");
+    delete_episodes(
+        &src,
+        &[1],
+        Some(&del),
+        DeleteOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(n(&del), 2);
+    assert_eq!(pngs(&del, 0), pngs(&src, 0));
+    assert_eq!(pngs(&del, 1), pngs(&src, 2));
+    assert_eq!(rows_of(&del, 1), rows_of(&src, 2));
+    validate(&del);
+
+    let trim = tmp.path().join("trim");
+    let how = edit::Trim::Times {
+        start_s: Some(0.1),
+        end_s: Some(0.4),
+    };
+    let (cut, _) = edit::trim_episode(&src, 2, how, Some(&trim), CHECKED, &mut |_| {}).unwrap();
+    let (a, b) = (cut.start as usize, cut.end as usize);
+    assert_eq!((a, b), (5, 20));
+    assert_eq!(pngs(&trim, 2), pngs(&src, 2)[a..b].to_vec());
+    let eps = |d: &Path| read_episodes(d, &Info::load(d).unwrap()).unwrap();
+    let (old, new) = (&eps(&src)[2], &eps(&trim)[2]);
+    let stat = |e: &untether::dataset::EpisodeMeta| {
+        e.stats
+            .iter()
+            .find(|(k, _)| k == CAM)
+            .map(|(_, s)| s.count)
+            .unwrap()
+    };
+    assert_eq!(
+        stat(new),
+        15,
+        "the trimmed episode's image stats count its kept frames"
     );
-    assert!(msg.contains("remove-feature"), "{msg}");
-    assert_eq!(Info::load(&src).unwrap().total_episodes, 3);
+    assert_eq!(stat(old), old.length);
+    validate(&trim);
+
+    let parts = tmp.path().join("parts");
+    edit::split(
+        &src,
+        &[("a".into(), vec![0, 2]), ("b".into(), vec![1])],
+        &parts,
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(pngs(&parts.join("b"), 0), pngs(&src, 1));
+    let merged = tmp.path().join("merged");
+    edit::merge(
+        &merged,
+        &[parts.join("b"), parts.join("a")],
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    for (m, s) in [(0, 1), (1, 0), (2, 2)] {
+        assert_eq!(pngs(&merged, m), pngs(&src, s), "merged episode {m}");
+    }
+    validate(&merged);
+
+    let retitled = tmp.path().join("retitled");
+    let set = edit::TaskEdit::Set {
+        text: "put the tube back".into(),
+        episodes: Some(vec![0]),
+    };
+    edit::edit_tasks(&src, &set, Some(&retitled), CHECKED, &mut |_| {}).unwrap();
+    assert_eq!(pngs(&retitled, 0), pngs(&src, 0));
+    validate(&retitled);
+
+    let slim = tmp.path().join("slim");
+    let drop = vec!["observation.velocity".to_string()];
+    edit::remove_features(&src, &drop, Some(&slim), CHECKED, &mut |_| {}).unwrap();
+    assert_eq!(pngs(&slim, 1), pngs(&src, 1));
+    validate(&slim);
+
+    let restat = tmp.path().join("restat");
+    edit::recompute_stats(&src, Some(&restat), CHECKED, &mut |_| {}).unwrap();
+    assert_eq!(pngs(&restat, 2), pngs(&src, 2));
+    validate(&restat);
+
+    // And the images themselves can go.
     let out = tmp.path().join("no-images");
     edit::remove_features(&src, &[CAM.into()], Some(&out), CHECKED, &mut |_| {}).unwrap();
     assert_eq!(rows_of(&out, 1), rows_of(&src, 1));
     validate(&out);
+    assert_eq!(n(&src), 3, "the source is untouched");
 }
 
 /// A dataset another writer crashed mid-episode (the data file ends half-way through episode 1): repair
@@ -916,4 +995,101 @@ fn untether_out(args: &[&str], dir: &Path) -> String {
         String::from_utf8_lossy(&out.stderr)
     );
     String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A recording the real lerobot 0.6.1 never finalized (`tests/crosscheck/lerobot_crash.py`: three
+/// episodes saved, then the process dies): its data file has no footer and there is no episodes
+/// metadata, so neither lerobot nor any parquet reader opens it. `dataset repair` salvages the row
+/// groups, rebuilds the episodes from the rows and the video file, and the result loads in the real
+/// lerobot with every value as recorded; a row group the crash cut short is left out, and said.
+#[test]
+fn repair_salvages_a_recording_lerobot_never_finalized() {
+    let tmp = tempfile::tempdir().unwrap();
+    for image in [false, true] {
+        let crashed = tmp
+            .path()
+            .join(if image { "crashed-png" } else { "crashed" });
+        let mut cmd = Command::new(crate::support::lerobot_python());
+        cmd.arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/crosscheck/lerobot_crash.py"))
+            .arg(&crashed)
+            .env("HF_HUB_OFFLINE", "1")
+            .env("HF_DATASETS_CACHE", tmp.path().join("hf-cache"));
+        if image {
+            cmd.arg("--image");
+        }
+        let out = cmd.output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let info = Info::load(&crashed).unwrap();
+        let data = crashed.join(info.data_file(0, 0));
+        assert!(
+            untether::dataset::salvage::is_footerless(&data),
+            "lerobot left a footer: the crash did not happen as expected"
+        );
+        assert!(!crashed.join("meta/episodes").exists());
+
+        let text = untether_out(&["dataset", "repair"], &crashed);
+        assert!(text.contains("no footer"), "{text}");
+        assert!(text.contains("rebuilt from the data rows"), "{text}");
+        assert!(text.contains("3 row group(s), 75 rows salvaged"), "{text}");
+        let info = Info::load(&crashed).unwrap();
+        assert_eq!(
+            (info.total_episodes, info.total_frames, info.total_tasks),
+            (3, 75, 2)
+        );
+        for e in 0..3u64 {
+            let (cols, tasks) = rows_of(&crashed, e);
+            let state = &cols
+                .iter()
+                .find(|(k, _)| k == "observation.state")
+                .unwrap()
+                .1;
+            for f in 0..25usize {
+                for j in 0..14usize {
+                    let want = (j as f32 * 0.1 + f as f32 * 0.01 + e as f32) as f64;
+                    assert!(
+                        (state[f * 14 + j] - want).abs() < 1e-5,
+                        "episode {e} frame {f}"
+                    );
+                }
+            }
+            let task = if e % 2 == 0 {
+                "pick up the tube"
+            } else {
+                "put the tube back"
+            };
+            assert!(tasks.iter().all(|t| t == task), "{tasks:?}");
+        }
+        validate(&crashed);
+        assert!(
+            !tmp.path()
+                .join(format!(
+                    ".{}.untether-salvage",
+                    crashed.file_name().unwrap().to_string_lossy()
+                ))
+                .exists(),
+            "the salvage twin is removed"
+        );
+    }
+
+    // Killed in the middle of writing the third episode's row group: two episodes come back.
+    let crashed = tmp.path().join("cut");
+    let out = Command::new(crate::support::lerobot_python())
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/crosscheck/lerobot_crash.py"))
+        .arg(&crashed)
+        .env("HF_HUB_OFFLINE", "1")
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let data = crashed.join(Info::load(&crashed).unwrap().data_file(0, 0));
+    let bytes = std::fs::read(&data).unwrap();
+    std::fs::write(&data, &bytes[..bytes.len() - bytes.len() / 6]).unwrap();
+    let text = untether_out(&["dataset", "repair"], &crashed);
+    assert!(text.contains("2 row group(s), 50 rows salvaged"), "{text}");
+    assert!(text.contains("half-written row group"), "{text}");
+    assert_eq!(Info::load(&crashed).unwrap().total_episodes, 2);
+    validate(&crashed);
 }

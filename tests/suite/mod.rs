@@ -9,6 +9,7 @@ mod gesture;
 mod headless;
 mod kinematics_reference;
 mod layering;
+mod mp4;
 mod review;
 mod ros;
 mod safety;

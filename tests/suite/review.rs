@@ -1027,28 +1027,7 @@ fn review_delete(
 /// (rewrite beside, our check, then in place), and compare with the original.
 #[test]
 fn delete_round_trip_through_review_passes_the_real_validator() {
-    // dataset::delete does not rewrite PNG image features yet: that must fail cleanly, untouched.
-    {
-        let (_tmp, dir) = temp_copy("golden_image");
-        let e = review_delete(&dir, &[1], &mut |_| {}).unwrap_err();
-        assert!(e.contains("image"), "{e}");
-        assert!(
-            full_check(&dir).problems.is_empty(),
-            "the original is untouched"
-        );
-        assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 3);
-        let leftovers: Vec<_> = std::fs::read_dir(dir.parent().unwrap())
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.contains("untether-edit"))
-            .collect();
-        assert!(
-            leftovers.is_empty(),
-            "staging folder removed: {leftovers:?}"
-        );
-    }
-    for name in ["golden"] {
+    for name in ["golden", "golden_image"] {
         let (_tmp, dir) = temp_copy(name);
         let orig = Dataset::open(&golden(name)).unwrap();
         let (_, mut app) = app_for(&dir);

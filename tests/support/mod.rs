@@ -198,6 +198,34 @@ pub fn lerobot_py(code: &str) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// Every frame of the video file `path` decoded by ffmpeg to raw `pix_fmt` bytes, frames one after the
+/// other in presentation order (no frame dropped or doubled: `-fps_mode passthrough`).
+pub fn decode_raw(path: &Path, pix_fmt: &str) -> Vec<u8> {
+    let out = Command::new(untether::dataset::video::ffmpeg_bin())
+        .args(["-v", "error", "-i"])
+        .arg(path)
+        .args([
+            "-map",
+            "0:v:0",
+            "-fps_mode",
+            "passthrough",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+        ])
+        .arg(pix_fmt)
+        .arg("-")
+        .output()
+        .expect("run ffmpeg");
+    assert!(
+        out.status.success(),
+        "ffmpeg cannot decode {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
 // ---------------------------------------------------------------- the binary
 
 /// The built `untether` binary.

@@ -1,0 +1,578 @@
+//! The sample tables of an MP4's video track, read from its `moov` box (mp4-atom decodes the boxes):
+//! the frame count, every frame's presentation time and which frames are keyframes, in milliseconds
+//! where ffprobe's packet listing of a 55-minute file takes 1.4 s. Files this reader does not take
+//! (fragmented, no moov, sample data past the end of the file, more than one sample description)
+//! are `Err`, and the caller asks ffprobe, whose message then names what is wrong.
+//!
+//! `copy_runs` writes the frames of kept runs into a new file without ffmpeg: the sample bytes are
+//! copied by the kernel (`copy_file_range`), the sample tables are rebuilt for the kept samples and
+//! every other box of the source (the sample description with its codec configuration, colour and
+//! aspect boxes) is carried over byte for byte.
+
+use mp4_atom::{
+    Atom, Co64, Ctts, CttsEntry, Decode, Elst, Encode, FourCC, Header, Mdhd, Moov, Mvhd, ReadFrom,
+    Stco, Stsc, StscEntry, Stss, Stsz, StszSamples, Stts, SttsEntry, Tkhd, Trak,
+};
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::path::Path;
+
+/// One sample (a frame) of the video track, in decode order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Byte offset of its data in the file.
+    pub offset: u64,
+    pub size: u32,
+    /// Its decode duration and composition offset, in the track's timescale.
+    pub duration: u32,
+    pub cts: i64,
+    /// Presentation time in seconds, with the track's edit list applied (as ffmpeg presents it).
+    pub pts: f64,
+    pub key: bool,
+}
+
+/// The `moov` box of `path` and the file's length. Boxes before and after it are skipped, never
+/// read (the `mdat` holds the frames).
+pub fn read_moov(path: &Path) -> Result<(Moov, u64), String> {
+    read_top(path).map(|t| (t.moov, t.len))
+}
+
+/// What `copy_runs` needs of a source file's top level.
+struct Top {
+    moov: Moov,
+    /// The boxes as they are in the file, headers included.
+    moov_raw: Vec<u8>,
+    ftyp_raw: Vec<u8>,
+    len: u64,
+}
+
+fn read_top(path: &Path) -> Result<Top, String> {
+    let mut f = std::fs::File::open(path).map_err(|e| e.to_string())?;
+    let len = f.metadata().map_err(|e| e.to_string())?.len();
+    let mut pos = 0u64;
+    let mut ftyp_raw = Vec::new();
+    while pos < len {
+        f.seek(SeekFrom::Start(pos)).map_err(|e| e.to_string())?;
+        let h = Header::read_from(&mut f).map_err(|e| format!("box at byte {pos}: {e}"))?;
+        let head = f.stream_position().map_err(|e| e.to_string())? - pos;
+        let body = match h.size {
+            Some(s) => s as u64,
+            None => len - pos - head,
+        };
+        if pos + head + body > len {
+            return Err(format!(
+                "the {} box at byte {pos} runs past the end of the file",
+                h.kind
+            ));
+        }
+        if h.kind == FourCC::new(b"ftyp") && body < 4096 {
+            f.seek(SeekFrom::Start(pos)).map_err(|e| e.to_string())?;
+            ftyp_raw = vec![0u8; (head + body) as usize];
+            f.read_exact(&mut ftyp_raw).map_err(|e| e.to_string())?;
+        }
+        if h.kind == Moov::KIND {
+            f.seek(SeekFrom::Start(pos)).map_err(|e| e.to_string())?;
+            let mut raw = vec![0u8; (head + body) as usize];
+            f.read_exact(&mut raw).map_err(|e| e.to_string())?;
+            let mut b: &[u8] = &raw[head as usize..];
+            let moov = Moov::decode_body(&mut b).map_err(|e| format!("moov: {e}"))?;
+            return Ok(Top {
+                moov,
+                moov_raw: raw,
+                ftyp_raw,
+                len,
+            });
+        }
+        if h.kind == FourCC::new(b"moof") {
+            return Err("a fragmented MP4".into());
+        }
+        pos += head + body;
+    }
+    Err("no moov box".into())
+}
+
+/// The first video track of `moov`.
+pub fn video_track(moov: &Moov) -> Result<&Trak, String> {
+    moov.trak
+        .iter()
+        .find(|t| t.mdia.hdlr.handler == FourCC::new(b"vide"))
+        .ok_or_else(|| "no video track".to_string())
+}
+
+/// The samples of `trak` in decode order; `Err` when a table is inconsistent or a sample's data lies
+/// past `file_len`.
+pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<Sample>, String> {
+    let stbl = &trak.mdia.minf.stbl;
+    let timescale = trak.mdia.mdhd.timescale.max(1) as f64;
+    if stbl.stsd.codecs.len() != 1 {
+        return Err("more than one sample description".into());
+    }
+    let sizes: Vec<u32> = match &stbl.stsz.samples {
+        StszSamples::Identical { count, size } => vec![*size; *count as usize],
+        StszSamples::Different { sizes } => sizes.clone(),
+    };
+    let n = sizes.len();
+    // Chunk offsets, then each chunk's sample count from the stsc runs.
+    let chunks: Vec<u64> = match (&stbl.co64, &stbl.stco) {
+        (Some(c), _) => c.entries.clone(),
+        (None, Some(c)) => c.entries.iter().map(|&o| o as u64).collect(),
+        (None, None) => return Err("no chunk offsets".into()),
+    };
+    let mut offsets = Vec::with_capacity(n);
+    let runs = &stbl.stsc.entries;
+    for (ri, r) in runs.iter().enumerate() {
+        let first = r.first_chunk.max(1) as usize - 1;
+        let end = runs
+            .get(ri + 1)
+            .map(|x| x.first_chunk.max(1) as usize - 1)
+            .unwrap_or(chunks.len())
+            .min(chunks.len());
+        for &chunk in chunks.iter().take(end).skip(first) {
+            let mut at = chunk;
+            for _ in 0..r.samples_per_chunk {
+                let i = offsets.len();
+                let Some(&s) = sizes.get(i) else { break };
+                offsets.push(at);
+                at += s as u64;
+            }
+        }
+    }
+    if offsets.len() != n {
+        return Err(format!(
+            "the chunk tables place {} of {n} samples",
+            offsets.len()
+        ));
+    }
+    // Decode times from stts; composition offsets from ctts.
+    let mut dts = Vec::with_capacity(n);
+    let mut durations = Vec::with_capacity(n);
+    let mut t = 0u64;
+    for e in &stbl.stts.entries {
+        for _ in 0..e.sample_count {
+            dts.push(t);
+            durations.push(e.sample_delta);
+            t += e.sample_delta as u64;
+        }
+    }
+    if dts.len() != n {
+        return Err(format!("the time table has {} of {n} samples", dts.len()));
+    }
+    let mut cts = vec![0i64; n];
+    if let Some(c) = &stbl.ctts {
+        let mut i = 0usize;
+        for e in &c.entries {
+            for _ in 0..e.sample_count {
+                if let Some(x) = cts.get_mut(i) {
+                    *x = e.sample_offset;
+                }
+                i += 1;
+            }
+        }
+    }
+    // The edit list, as ffmpeg applies it: an empty edit delays the track, the first real edit's
+    // media time is the track's start.
+    let mut shift = 0f64;
+    if let Some(elst) = trak.edts.as_ref().and_then(|e| e.elst.as_ref()) {
+        for e in &elst.entries {
+            match e.media_time {
+                None => shift += e.segment_duration as f64 / movie_timescale.max(1) as f64,
+                Some(m) => {
+                    shift -= m as f64 / timescale;
+                    break;
+                }
+            }
+        }
+    }
+    let mut key = vec![stbl.stss.is_none(); n];
+    if let Some(s) = &stbl.stss {
+        for &k in &s.entries {
+            if let Some(x) = key.get_mut((k as usize).wrapping_sub(1)) {
+                *x = true;
+            }
+        }
+    }
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let end = offsets[i] + sizes[i] as u64;
+        if end > file_len {
+            return Err(format!(
+                "frame {i}'s data ends at byte {end}, past the end of the file ({file_len} bytes)"
+            ));
+        }
+        out.push(Sample {
+            offset: offsets[i],
+            size: sizes[i],
+            duration: durations[i],
+            cts: cts[i],
+            pts: (dts[i] as i64 + cts[i]) as f64 / timescale + shift,
+            key: key[i],
+        });
+    }
+    Ok(out)
+}
+
+/// (codec, pix_fmt, width, height) of `trak` as ffprobe names them, for the codecs whose sample entry
+/// says all of it (AV1); `None` for the others (H.264/HEVC keep the range and depth in the bitstream).
+pub fn stream_format(trak: &Trak) -> Option<(String, String, u64, u64)> {
+    match trak.mdia.minf.stbl.stsd.codecs.first()? {
+        mp4_atom::Codec::Av01(a) => {
+            let c = &a.av1c;
+            let bits = match (c.high_bitdepth, c.twelve_bit) {
+                (false, _) => "",
+                (true, false) => "10le",
+                (true, true) => "12le",
+            };
+            let pix = if c.monochrome {
+                format!("gray{bits}")
+            } else {
+                let sub = match (c.chroma_subsampling_x, c.chroma_subsampling_y) {
+                    (true, true) => "420",
+                    (true, false) => "422",
+                    (false, false) => "444",
+                    (false, true) => return None,
+                };
+                format!("yuv{sub}p{bits}")
+            };
+            Some((
+                "av1".into(),
+                pix,
+                a.visual.width as u64,
+                a.visual.height as u64,
+            ))
+        }
+        _ => None,
+    }
+}
+
+/// The video track's samples of the file at `path`, and the `moov` they came from.
+pub fn read_samples(path: &Path) -> Result<(Moov, Vec<Sample>), String> {
+    let (moov, len) = read_moov(path)?;
+    let s = samples(video_track(&moov)?, moov.mvhd.timescale, len)?;
+    Ok((moov, s))
+}
+
+/// Sample-table boxes that describe samples one by one and that `copy_runs` cannot carry over a cut.
+const PER_SAMPLE: [&[u8; 4]; 8] = [
+    b"sbgp", b"subs", b"saiz", b"saio", b"stps", b"stsh", b"padb", b"stdp",
+];
+
+/// Write `out`: the frames `runs` (half-open presentation-order frame ranges of `src`, in order, each
+/// starting on a keyframe) as one MP4 (ftyp, moov, mdat) whose timestamps start at 0 and run on
+/// without gaps. The samples' bytes are the source's. `Err` (nothing left at `out`) when the source is
+/// not a file this can cut (more than one track, per-sample side tables, an open GOP across a cut):
+/// the caller then asks ffmpeg. Returns the number of frames written.
+pub fn copy_runs(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, String> {
+    let r = copy_runs_inner(src, runs, out);
+    if r.is_err() {
+        let _ = std::fs::remove_file(out);
+    }
+    r
+}
+
+fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, String> {
+    let top = read_top(src)?;
+    if top.moov.trak.len() != 1 || top.moov.mvex.is_some() || top.ftyp_raw.is_empty() {
+        return Err("not a single-track, unfragmented MP4".into());
+    }
+    let trak = video_track(&top.moov)?;
+    let stbl = &trak.mdia.minf.stbl;
+    if !(stbl.sbgp.is_empty()
+        && stbl.subs.is_empty()
+        && stbl.saiz.is_empty()
+        && stbl.saio.is_empty())
+    {
+        return Err("per-sample side tables".into());
+    }
+    let all = samples(trak, top.moov.mvhd.timescale, top.len)?;
+    // Presentation rank of each decode-order sample.
+    let mut order: Vec<usize> = (0..all.len()).collect();
+    order.sort_by(|&a, &b| all[a].pts.total_cmp(&all[b].pts));
+    let mut rank = vec![0u64; all.len()];
+    for (r, &i) in order.iter().enumerate() {
+        rank[i] = r as u64;
+    }
+    // Each run is a contiguous decode range (a closed GOP sequence) starting on a keyframe.
+    let mut kept: Vec<usize> = Vec::new();
+    let mut chunk_lens: Vec<u32> = Vec::new();
+    for &(a, b) in runs {
+        if b <= a || b > all.len() as u64 {
+            return Err(format!("frames {a}..{b} are not in the file"));
+        }
+        let idx: Vec<usize> = (0..all.len())
+            .filter(|&i| (a..b).contains(&rank[i]))
+            .collect();
+        let (lo, hi) = (idx[0], idx[idx.len() - 1]);
+        if hi - lo + 1 != idx.len() || !all[lo].key {
+            return Err(format!("frames {a}..{b} are not a whole run of GOPs"));
+        }
+        kept.extend(lo..=hi);
+        chunk_lens.push(idx.len() as u32);
+    }
+    let ks: Vec<&Sample> = kept.iter().map(|&i| &all[i]).collect();
+
+    // The new tables.
+    let mut stts: Vec<SttsEntry> = Vec::new();
+    for s in &ks {
+        match stts.last_mut() {
+            Some(e) if e.sample_delta == s.duration => e.sample_count += 1,
+            _ => stts.push(SttsEntry {
+                sample_count: 1,
+                sample_delta: s.duration,
+            }),
+        }
+    }
+    let ctts = stbl.ctts.as_ref().map(|_| {
+        let mut v: Vec<CttsEntry> = Vec::new();
+        for s in &ks {
+            match v.last_mut() {
+                Some(e) if e.sample_offset == s.cts => e.sample_count += 1,
+                _ => v.push(CttsEntry {
+                    sample_count: 1,
+                    sample_offset: s.cts,
+                }),
+            }
+        }
+        Ctts { entries: v }
+    });
+    let stss = stbl.stss.as_ref().map(|_| Stss {
+        entries: (0..ks.len())
+            .filter(|&i| ks[i].key)
+            .map(|i| i as u32 + 1)
+            .collect(),
+    });
+    let stsz = Stsz {
+        samples: StszSamples::Different {
+            sizes: ks.iter().map(|s| s.size).collect(),
+        },
+    };
+    let mut stsc: Vec<StscEntry> = Vec::new();
+    for (c, &n) in chunk_lens.iter().enumerate() {
+        if stsc.last().map(|e| e.samples_per_chunk) != Some(n) {
+            stsc.push(StscEntry {
+                first_chunk: c as u32 + 1,
+                samples_per_chunk: n,
+                sample_description_index: 1,
+            });
+        }
+    }
+    let media: u64 = ks.iter().map(|s| s.duration as u64).sum();
+    let movie = (media as u128 * top.moov.mvhd.timescale as u128
+        / trak.mdia.mdhd.timescale.max(1) as u128) as u64;
+    let data: u64 = ks.iter().map(|s| s.size as u64).sum();
+    let big = data + top.ftyp_raw.len() as u64 + top.moov_raw.len() as u64 + 1024 > u32::MAX as u64;
+    let mdat_head: u64 = if big { 16 } else { 8 };
+
+    // The moov with placeholder offsets, to learn its size; then with the real ones.
+    let tables = |offsets: &[u64]| -> Result<Vec<u8>, String> {
+        let mut t = Vec::new();
+        let enc = |r: mp4_atom::Result<()>| r.map_err(|e| format!("encoding the tables: {e}"));
+        enc(Stts {
+            entries: stts.clone(),
+        }
+        .encode(&mut t))?;
+        if let Some(c) = &ctts {
+            enc(c.encode(&mut t))?;
+        }
+        if let Some(k) = &stss {
+            enc(k.encode(&mut t))?;
+        }
+        enc(stsz.encode(&mut t))?;
+        enc(Stsc {
+            entries: stsc.clone(),
+        }
+        .encode(&mut t))?;
+        if big {
+            enc(Co64 {
+                entries: offsets.to_vec(),
+            }
+            .encode(&mut t))?;
+        } else {
+            let entries = offsets.iter().map(|&o| o as u32).collect();
+            enc(Stco { entries }.encode(&mut t))?;
+        }
+        Ok(t)
+    };
+    let edit = Edit {
+        media,
+        movie,
+        tables: tables(&vec![0; chunk_lens.len()])?,
+    };
+    let moov_len = rewrite(&top.moov_raw, &edit)?.len() as u64;
+    let mut at = top.ftyp_raw.len() as u64 + moov_len + mdat_head;
+    let mut offsets = Vec::with_capacity(chunk_lens.len());
+    let mut i = 0usize;
+    for &n in &chunk_lens {
+        offsets.push(at);
+        at += ks[i..i + n as usize]
+            .iter()
+            .map(|s| s.size as u64)
+            .sum::<u64>();
+        i += n as usize;
+    }
+    let edit = Edit {
+        tables: tables(&offsets)?,
+        ..edit
+    };
+    let moov = rewrite(&top.moov_raw, &edit)?;
+    if moov.len() as u64 != moov_len {
+        return Err("the moov changed size between passes".into());
+    }
+
+    // ftyp, moov, mdat: the kept bytes in contiguous blocks, copied in the kernel.
+    let io = |e: std::io::Error| format!("writing {}: {e}", out.display());
+    let mut o = std::fs::File::create(out).map_err(io)?;
+    o.write_all(&top.ftyp_raw).map_err(io)?;
+    o.write_all(&moov).map_err(io)?;
+    if big {
+        o.write_all(&1u32.to_be_bytes()).map_err(io)?;
+        o.write_all(b"mdat").map_err(io)?;
+        o.write_all(&(data + 16).to_be_bytes()).map_err(io)?;
+    } else {
+        o.write_all(&((data + 8) as u32).to_be_bytes())
+            .map_err(io)?;
+        o.write_all(b"mdat").map_err(io)?;
+    }
+    let mut f = std::fs::File::open(src).map_err(|e| e.to_string())?;
+    let mut blocks: Vec<(u64, u64)> = Vec::new();
+    for s in &ks {
+        match blocks.last_mut() {
+            Some((o, l)) if *o + *l == s.offset => *l += s.size as u64,
+            _ => blocks.push((s.offset, s.size as u64)),
+        }
+    }
+    for (off, len) in blocks {
+        f.seek(SeekFrom::Start(off)).map_err(|e| e.to_string())?;
+        let n = std::io::copy(&mut (&mut f).take(len), &mut o).map_err(io)?;
+        if n != len {
+            return Err(format!("{} ended inside a frame", src.display()));
+        }
+    }
+    drop(o);
+    // Read it back as any reader would: the frames, keyframes and times we meant.
+    let (_, got) = read_samples(out)?;
+    let mut pts: Vec<f64> = got.iter().map(|s| s.pts).collect();
+    pts.sort_by(f64::total_cmp);
+    if got.len() != ks.len() || pts.first().is_some_and(|t| t.abs() > 1e-6) {
+        return Err(format!(
+            "the copy reads back as {} frames starting at {:?} s",
+            got.len(),
+            pts.first()
+        ));
+    }
+    Ok(ks.len() as u64)
+}
+
+/// What `rewrite` puts into the moov: the new durations and the encoded sample tables.
+struct Edit {
+    /// In the track's and the movie's timescale.
+    media: u64,
+    movie: u64,
+    tables: Vec<u8>,
+}
+
+/// The boxes of `raw` (a run of whole boxes) with the sample tables replaced and the durations set,
+/// everything else as it was.
+fn rewrite(raw: &[u8], edit: &Edit) -> Result<Vec<u8>, String> {
+    let mut out = Vec::with_capacity(raw.len());
+    let mut pos = 0usize;
+    while pos < raw.len() {
+        let mut b = &raw[pos..];
+        let h = Header::decode(&mut b).map_err(|e| format!("moov: {e}"))?;
+        let head = raw.len() - pos - b.len();
+        let size = h.size.unwrap_or(raw.len() - pos - head);
+        let end = pos + head + size;
+        if end > raw.len() {
+            return Err(format!("moov: the {} box runs past its parent", h.kind));
+        }
+        let whole = &raw[pos..end];
+        let body = &raw[pos + head..end];
+        let kind = h.kind;
+        let enc = |r: mp4_atom::Result<()>| r.map_err(|e| format!("moov: {e}"));
+        if kind == FourCC::new(b"moov")
+            || kind == FourCC::new(b"trak")
+            || kind == FourCC::new(b"mdia")
+            || kind == FourCC::new(b"minf")
+            || kind == FourCC::new(b"edts")
+        {
+            let inner = rewrite(body, edit)?;
+            boxed(&mut out, kind, &inner);
+        } else if kind == FourCC::new(b"stbl") {
+            // The sample description first, then the new tables, then what else was there.
+            let mut inner = Vec::new();
+            let mut rest = Vec::new();
+            let mut q = 0usize;
+            while q < body.len() {
+                let mut c = &body[q..];
+                let ch = Header::decode(&mut c).map_err(|e| format!("stbl: {e}"))?;
+                let chead = body.len() - q - c.len();
+                let cend = q + chead + ch.size.unwrap_or(body.len() - q - chead);
+                if cend > body.len() {
+                    return Err("stbl: a box runs past its parent".into());
+                }
+                let k = &ch.kind;
+                let kb: [u8; 4] = (*k).into();
+                if kb == *b"stsd" {
+                    inner.extend_from_slice(&body[q..cend]);
+                } else if PER_SAMPLE.iter().any(|p| **p == kb) {
+                    return Err(format!("stbl: a {k} box"));
+                } else if !matches!(
+                    &kb,
+                    b"stts"
+                        | b"ctts"
+                        | b"stss"
+                        | b"stsz"
+                        | b"stz2"
+                        | b"stsc"
+                        | b"stco"
+                        | b"co64"
+                        | b"cslg"
+                        | b"sdtp"
+                ) {
+                    rest.extend_from_slice(&body[q..cend]);
+                }
+                q = cend;
+            }
+            inner.extend_from_slice(&edit.tables);
+            inner.extend_from_slice(&rest);
+            boxed(&mut out, kind, &inner);
+        } else if kind == Mvhd::KIND {
+            let mut m = Mvhd::decode(&mut &whole[..]).map_err(|e| format!("mvhd: {e}"))?;
+            m.duration = edit.movie;
+            enc(m.encode(&mut out))?;
+        } else if kind == Tkhd::KIND {
+            let mut t = Tkhd::decode(&mut &whole[..]).map_err(|e| format!("tkhd: {e}"))?;
+            t.duration = edit.movie;
+            enc(t.encode(&mut out))?;
+        } else if kind == Mdhd::KIND {
+            let mut m = Mdhd::decode(&mut &whole[..]).map_err(|e| format!("mdhd: {e}"))?;
+            m.duration = edit.media;
+            enc(m.encode(&mut out))?;
+        } else if kind == Elst::KIND {
+            // No delay before the first frame; the one real edit spans the kept frames.
+            let mut l = Elst::decode(&mut &whole[..]).map_err(|e| format!("elst: {e}"))?;
+            l.entries.retain(|e| e.media_time.is_some());
+            l.entries.truncate(1);
+            for e in &mut l.entries {
+                e.segment_duration = edit.movie;
+            }
+            enc(l.encode(&mut out))?;
+        } else {
+            out.extend_from_slice(whole);
+        }
+        pos = end;
+    }
+    Ok(out)
+}
+
+/// A box of `kind` around `body`, appended to `out`.
+fn boxed(out: &mut Vec<u8>, kind: FourCC, body: &[u8]) {
+    let size = body.len() as u64 + 8;
+    if size > u32::MAX as u64 {
+        out.extend_from_slice(&1u32.to_be_bytes());
+        out.extend_from_slice(&<[u8; 4]>::from(kind));
+        out.extend_from_slice(&(size + 8).to_be_bytes());
+    } else {
+        out.extend_from_slice(&(size as u32).to_be_bytes());
+        out.extend_from_slice(&<[u8; 4]>::from(kind));
+    }
+    out.extend_from_slice(body);
+}
