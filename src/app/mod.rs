@@ -3,6 +3,7 @@
 //! Only this module (and `main`) prints for a subcommand; the modules below return values and errors.
 
 pub mod calib;
+pub mod cues;
 pub mod dataset;
 pub mod gesture;
 pub mod kin;

@@ -47,23 +47,44 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
     parts.devices.push(Box::new(device));
+    // Cues off the screen: rumble on the pad, the bell in this terminal, speech (`[cues]`).
+    let (rumble_tx, rumble_rx) = crossbeam_channel::bounded(8);
+    let bell = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let (cues, cue_thread) = crate::app::cues::spawn_player(
+        cfg.cues.clone(),
+        crate::app::cues::CueSinks {
+            rumble: Some(Box::new(move |p| {
+                let _ = rumble_tx.try_send(p);
+            })),
+            bell: Some(bell.clone()),
+        },
+    )
+    .context("cannot start the cue thread")?;
+    parts.cues = Some(cues);
     // A gamepad on this machine (none in containers: its status says "no gamepad").
-    parts
-        .devices
-        .push(Box::new(crate::input::gamepad::GamepadDevice::start(
+    parts.devices.push(Box::new(
+        crate::input::gamepad::GamepadDevice::start_with_rumble(
             crate::input::gamepad::GamepadConfig {
                 remap,
                 ..crate::input::gamepad::GamepadConfig::with_input(cfg.input)
             },
-        )));
+            Some(rumble_rx),
+        ),
+    ));
     parts.devices.extend(session.devices);
     parts.recorder = session.recorder;
     parts.task = args.task.clone().unwrap_or_default();
+    parts.require_task = true;
     parts.keep_periods = true;
     tracker.install(&mut parts);
     let handle = runtime::spawn(parts)?;
     handle.stop_on_signals()?;
+    let before = SavedSoFar::of(&handle.snapshot().recording);
     let mut console = Console::new(keymap.value, theme.value, guard.key_mode, &cfg).with_arm(&arm);
+    console.bell = Some(bell);
+    if let Some(p) = crate::app::cues::speech_problem(&cfg.cues) {
+        console.add_notice(p);
+    }
     for w in [keymap.warning, theme.warning].into_iter().flatten() {
         console.notices.push(format!(
             "{w}\n  (running on the defaults until the file is fixed)"
@@ -84,6 +105,11 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
         );
     }
     tracker.finish();
+    if let Some(line) = before.summary() {
+        eprintln!("untether: {line}");
+    }
+    // The loop (the cue sender's owner) is gone: the player drains and ends.
+    let _ = cue_thread.join();
     ui.context("console terminal I/O failed")?;
     Ok(match exit.reason {
         ExitReason::Panicked(p) => {
@@ -92,6 +118,52 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
         }
         _ => 0,
     })
+}
+
+/// What the dataset held when the session started, to say at the end what the session saved.
+struct SavedSoFar {
+    dir: Option<std::path::PathBuf>,
+    episodes: u64,
+    frames: u64,
+}
+
+impl SavedSoFar {
+    fn of(rec: &crate::runtime::RecordingSnapshot) -> SavedSoFar {
+        SavedSoFar {
+            dir: rec.dataset.as_ref().map(std::path::PathBuf::from),
+            episodes: rec.episodes.len() as u64,
+            frames: rec.episodes.iter().map(|e| e.length).sum(),
+        }
+    }
+
+    /// "3 episodes, 1.4 min saved to DIR (12 episodes in all)" (seconds below a minute), read from the dataset on disk after
+    /// the loop finalized it; "nothing recorded" when the session saved no take.
+    fn summary(&self) -> Option<String> {
+        let dir = self.dir.as_ref()?;
+        let info = match crate::dataset::Info::load(dir) {
+            Ok(i) => i,
+            Err(_) if self.episodes == 0 => return Some("nothing recorded".into()),
+            Err(e) => return Some(format!("cannot read what was saved: {e}")),
+        };
+        let n = info.total_episodes.saturating_sub(self.episodes);
+        let frames = info.total_frames.saturating_sub(self.frames);
+        let secs = frames as f64 / info.fps.max(1) as f64;
+        let took = if secs < 60.0 {
+            format!("{secs:.1} s")
+        } else {
+            format!("{:.1} min", secs / 60.0)
+        };
+        let all = if self.episodes > 0 {
+            format!(" ({} episodes in all)", info.total_episodes)
+        } else {
+            String::new()
+        };
+        Some(format!(
+            "{n} episode{}, {took} saved to {}{all}",
+            if n == 1 { "" } else { "s" },
+            dir.display()
+        ))
+    }
 }
 
 /// `--input` / `--mapping` / `--operator`: the input mode, the operator's saved calibration, and the

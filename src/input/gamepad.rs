@@ -11,6 +11,7 @@
 use super::{DeviceState, DeviceStatus, InputDevice};
 use crate::keymap::pad::PadRemap;
 use crate::teleop::config::InputConfig;
+use crate::teleop::cues::{motor_effects, Pulse};
 use crate::teleop::{Button, ButtonSet, InputSnapshot, PadState, TeleopConfig};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -212,6 +213,15 @@ pub struct GamepadDevice {
 impl GamepadDevice {
     /// Starts the gilrs thread. Never fails: without gamepad support the status says why.
     pub fn start(cfg: GamepadConfig) -> GamepadDevice {
+        Self::start_with_rumble(cfg, None)
+    }
+
+    /// `start`, and the thread plays the rumble patterns that arrive on `rumble` on the active pad
+    /// (force feedback, where the pad and its driver have it; others feel nothing).
+    pub fn start_with_rumble(
+        cfg: GamepadConfig,
+        rumble: Option<crossbeam_channel::Receiver<&'static [Pulse]>>,
+    ) -> GamepadDevice {
         let epoch = Instant::now();
         let shared = Arc::new(Mutex::new(PadShared {
             pad: PadState::default(),
@@ -224,7 +234,7 @@ impl GamepadDevice {
             let (shared, stop) = (shared.clone(), stop.clone());
             std::thread::Builder::new()
                 .name("gamepad".into())
-                .spawn(move || poll_thread(cfg, epoch, shared, stop))
+                .spawn(move || poll_thread(cfg, epoch, shared, stop, rumble))
         };
         let thread = match thread {
             Ok(t) => Some(t),
@@ -275,12 +285,59 @@ fn read_pad(pad: &gilrs::Gamepad<'_>) -> PadReading {
     }
 }
 
+/// Play `pattern` once on pad `id` through gilrs force feedback; `None` where the pad has none.
+fn play_rumble(
+    gilrs: &mut gilrs::Gilrs,
+    id: gilrs::GamepadId,
+    pattern: &[Pulse],
+) -> Option<(gilrs::ff::Effect, Instant)> {
+    use gilrs::ff::{BaseEffect, BaseEffectType, EffectBuilder, Repeat, Replay, Ticks};
+    if !gilrs.connected_gamepad(id)?.is_ff_supported() {
+        return None;
+    }
+    let (motors, total_ms) = motor_effects(pattern);
+    let mut b = EffectBuilder::new();
+    for m in motors {
+        let kind = if m.strong {
+            BaseEffectType::Strong {
+                magnitude: m.magnitude,
+            }
+        } else {
+            BaseEffectType::Weak {
+                magnitude: m.magnitude,
+            }
+        };
+        b.add_effect(BaseEffect {
+            kind,
+            scheduling: Replay {
+                after: Ticks::from_ms(m.after_ms),
+                play_for: Ticks::from_ms(m.play_ms),
+                with_delay: Ticks::from_ms(0),
+            },
+            envelope: Default::default(),
+        });
+    }
+    let effect = b
+        .gamepads(&[id])
+        .repeat(Repeat::For(Ticks::from_ms(total_ms)))
+        .finish(gilrs)
+        .ok()?;
+    effect.play().ok()?;
+    Some((
+        effect,
+        Instant::now() + Duration::from_millis(total_ms as u64 + 200),
+    ))
+}
+
 fn poll_thread(
     cfg: GamepadConfig,
     epoch: Instant,
     shared: Arc<Mutex<PadShared>>,
     stop: Arc<AtomicBool>,
+    rumble: Option<crossbeam_channel::Receiver<&'static [Pulse]>>,
 ) {
+    // Effects still playing (gilrs stops an effect when it is dropped), with when they end.
+    let mut playing: Vec<(gilrs::ff::Effect, Instant)> = Vec::new();
     // No default filters: their deadzone would stack on the core's (SPEC §2: ONE deadzone).
     let built = gilrs::GilrsBuilder::new()
         .with_default_filters(false)
@@ -366,6 +423,17 @@ fn poll_thread(
             }
         }
         drop(s);
+        if let Some(rx) = &rumble {
+            while let Ok(pattern) = rx.try_recv() {
+                if let Some(id) = active {
+                    if let Some(e) = play_rumble(&mut gilrs, id, pattern) {
+                        playing.push(e);
+                    }
+                }
+            }
+            let now = Instant::now();
+            playing.retain(|(_, until)| *until > now);
+        }
         std::thread::sleep(cfg.poll_interval);
     }
 }

@@ -15,6 +15,7 @@ use crate::runtime::{
     ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord,
 };
 use crate::teleop as core;
+use crate::teleop::cues::{Cue, CueEvent, CueWatch};
 use crate::teleop::{
     ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
     JointEffort, Level, Message, Side, StencilPoints, TeleopConfig, TeleopStatus, WrenchReading,
@@ -141,6 +142,12 @@ pub struct RuntimeParts {
     /// Tracker mode: the foot-tap detector's tunables and the operator's saved (tested) template, for
     /// every device that carries the foot sensor (`InputDevice::tap_setup`).
     pub tap: Option<(TapConfig, Option<TapTemplate>)>,
+    /// Where the cues of each tick go (`teleop::cues`: found on the loop, microseconds; played off it
+    /// by a thread). try_send: a full channel drops a cue, never a tick.
+    pub cues: Option<Sender<CueEvent>>,
+    /// Refuse to start a take without a task (the console: an empty task trains language-conditioned
+    /// policies on empty prompts). Headless scripts may record without one.
+    pub require_task: bool,
 }
 
 impl RuntimeParts {
@@ -163,6 +170,8 @@ impl RuntimeParts {
             stencil: None,
             calibration_sink: None,
             tap: None,
+            cues: None,
+            require_task: false,
         }
     }
 }
@@ -471,6 +480,9 @@ fn run_loop(
     let mut slot: Option<Slot<Arc<ConsoleSnapshot>>> = None;
     let mut tick: u64 = 0;
     let mut warned_no_recorder = false;
+    let mut cue_watch = CueWatch::default();
+    // The episode index of the take in progress (for "recording episode 12", "episode 12 saved").
+    let mut take_episode: Option<u64> = None;
     // The last joints each arm was actually sent (the robot's goal until the next one arrives).
     let mut last_sent: [Option<[f64; 6]>; 2] = [None; 2];
     let wall = parts.clock.is_wall();
@@ -561,6 +573,20 @@ fn run_loop(
         let mut tap_saves = Vec::new();
         for e in &commands.effects {
             let rc = match e {
+                Effect::StartEpisode
+                    if parts.require_task
+                        && parts.recorder.is_some()
+                        && parts.task.trim().is_empty() =>
+                {
+                    // No take without a task: the core's recording flag goes back down below.
+                    state.set_recording(false);
+                    status.recording = false;
+                    runtime_msgs.push(Message {
+                        level: Level::Warn,
+                        text: "Not recording: the take has no task; press E to give it one (an empty task trains language-conditioned policies on empty prompts)".into(),
+                    });
+                    None
+                }
                 Effect::StartEpisode => Some(RecorderCommand::Start {
                     task: parts.task.clone(),
                 }),
@@ -654,6 +680,29 @@ fn run_loop(
                 sent,
                 contacts: &contacts,
             });
+        }
+
+        if let Some(tx) = &parts.cues {
+            let cfg = &parts.cfg.cues;
+            let mut events = cue_watch.status(cfg, &status);
+            for e in &commands.effects {
+                let saved = match e {
+                    Effect::StopEpisode => true,
+                    Effect::DiscardEpisode => false,
+                    _ => continue,
+                };
+                events.extend(cue_watch.take(cfg, saved, take_episode, now));
+            }
+            for mut ev in events {
+                if ev.cue == Cue::RecordingStarted {
+                    take_episode = parts
+                        .recorder
+                        .as_ref()
+                        .map(|r| r.snapshot().episodes.len() as u64);
+                    ev.episode = take_episode;
+                }
+                let _ = tx.try_send(ev);
+            }
         }
 
         let ended = parts.devices.iter().any(|d| d.ended());
@@ -892,6 +941,34 @@ mod tests {
         assert!((0..6).all(|i| (f.action[i] - f.state[i]).abs() < 0.03));
         assert!(cmds.contains(&RecorderCommand::Stop));
         assert_eq!(cmds.last(), Some(&RecorderCommand::Finalize));
+    }
+
+    #[test]
+    fn a_console_take_without_a_task_is_refused_and_says_why() {
+        let rec = Recorded::default();
+        let robot = SimRobot::new(ArmModel::vx300s(), CameraMode::Off);
+        let mut p = parts(
+            Box::new(robot),
+            "{\"t\":0.1,\"press\":\"circle\"}\n{\"t\":0.2,\"release\":\"circle\"}\n{\"t\":0.5,\"end\":true}",
+        );
+        p.require_task = true;
+        p.recorder = Some(Box::new(rec.clone()));
+        let flags = Arc::new(Mutex::new(Vec::new()));
+        p.observer = Some(Box::new(RecordingFlag(flags.clone())));
+        let h = spawn(p).unwrap();
+        let exit = h.join();
+        assert_eq!(exit.reason, ExitReason::InputEnded);
+        let cmds = rec.0.lock().unwrap().clone();
+        assert!(
+            !cmds
+                .iter()
+                .any(|c| matches!(c, RecorderCommand::Start { .. } | RecorderCommand::Frame(_))),
+            "{cmds:?}"
+        );
+        assert!(
+            flags.lock().unwrap().iter().all(|r| !r),
+            "the core never reports recording"
+        );
     }
 
     /// The core's recording flag, tick by tick.

@@ -268,6 +268,8 @@ pub struct ArmState {
     pub ik: IkStatus,
     pub ik_iterations: usize,
     pub at_wall: bool,
+    /// This tick's twist was slowed down near a singularity.
+    pub slowed: bool,
     // Cached kinematics of `q` (recomputed only when q changes).
     cached_q: Vector6<f64>,
     ee_cmd: [f64; 3],
@@ -323,6 +325,7 @@ impl ArmState {
             ik: IkStatus::Hold,
             ik_iterations: 0,
             at_wall: false,
+            slowed: false,
             cached_q: q,
             ee_cmd: [0.0; 3],
             condition: 0.0,
@@ -409,6 +412,7 @@ impl ArmState {
         why: &str,
         out: &mut Vec<Message>,
     ) {
+        self.slowed = false;
         self.motion = None;
         self.reseeded = true;
         self.force.reset();
@@ -662,6 +666,7 @@ impl ArmState {
                 self.ik = IkStatus::Hold;
             }
         }
+        self.slowed = scaled_by < 0.999;
         let cart_vel: [f64; 6] = std::array::from_fn(|i| vel[i].min(cfg.max_joint_speed));
         let want = rate_limit(&self.q, &self.q_goal, &cart_vel, step_dt);
         let (q, clamped, blocked) = self.track(cfg, want, q_meas);
@@ -940,6 +945,7 @@ impl ArmState {
             manipulability: self.manip,
             ik_iterations: self.ik_iterations,
             at_wall: self.at_wall,
+            slowed: self.slowed,
             lead: self.lead,
             blocked: self.blocked_ticks > 0 || self.blocked_latch,
             clutch: false,

@@ -52,6 +52,9 @@ pub struct TeleopConfig {
     /// The gripper force limit (SPEC §6, `teleop::force`).
     #[serde(default)]
     pub force: ForceConfig,
+    /// Cues off the screen: rumble, bell, speech (`teleop::cues`).
+    #[serde(default)]
+    pub cues: CueConfig,
 }
 
 /// How the hand drives the base in Drive mode.
@@ -676,6 +679,12 @@ impl TeleopConfig {
             }
         };
         pos("rate_hz", self.rate_hz)?;
+        if !(self.cues.refractory_s >= 0.0 && self.cues.refractory_s.is_finite()) {
+            return Err(format!(
+                "cues.refractory_s = {}: must be a number of seconds, 0 or more",
+                self.cues.refractory_s
+            ));
+        }
         pos("max_dt_s", self.max_dt_s)?;
         if !(0.0..1.0).contains(&self.input.deadzone) {
             return Err(format!(
@@ -984,6 +993,89 @@ impl TomlFile for TeleopConfig {
     fn check(raw: TeleopConfig) -> Result<TeleopConfig, String> {
         raw.validate()?;
         Ok(raw)
+    }
+}
+
+/// An event worth a cue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Cue {
+    /// An arm's target pressed against a workspace wall.
+    LimitContact,
+    /// An arm's IK fell back toward its last good pose.
+    IkFallback,
+    /// An arm does not follow its command (pressed against something, held).
+    Blocked,
+    /// Input lost or stale: everything holds.
+    InputStale,
+    /// Near a singularity the twist was slowed down.
+    Singularity,
+    RecordingStarted,
+    TakeSaved,
+    TakeDiscarded,
+}
+
+impl Cue {
+    pub const ALL: [Cue; 8] = [
+        Cue::LimitContact,
+        Cue::IkFallback,
+        Cue::Blocked,
+        Cue::InputStale,
+        Cue::Singularity,
+        Cue::RecordingStarted,
+        Cue::TakeSaved,
+        Cue::TakeDiscarded,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Cue::LimitContact => "limit_contact",
+            Cue::IkFallback => "ik_fallback",
+            Cue::Blocked => "blocked",
+            Cue::InputStale => "input_stale",
+            Cue::Singularity => "singularity",
+            Cue::RecordingStarted => "recording_started",
+            Cue::TakeSaved => "take_saved",
+            Cue::TakeDiscarded => "take_discarded",
+        }
+    }
+}
+
+/// `[cues]` of the teleop config: which channels, which events.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CueConfig {
+    /// Rumble patterns on the gamepad (gilrs force feedback), where the pad has motors.
+    pub rumble: bool,
+    /// The terminal bell (heard over SSH) for the events in `bell_on`.
+    pub bell: bool,
+    pub bell_on: Vec<Cue>,
+    /// Spoken prompts through `speech_command` (e.g. espeak-ng), when it is installed.
+    pub speech: bool,
+    pub speech_command: String,
+    /// Events that give no cue at all.
+    pub off: Vec<Cue>,
+    /// The same event (of the same arm) cues again only after this long (s).
+    pub refractory_s: f64,
+}
+
+impl Default for CueConfig {
+    fn default() -> Self {
+        CueConfig {
+            rumble: true,
+            bell: true,
+            bell_on: vec![
+                Cue::Blocked,
+                Cue::InputStale,
+                Cue::RecordingStarted,
+                Cue::TakeSaved,
+                Cue::TakeDiscarded,
+            ],
+            speech: false,
+            speech_command: "espeak-ng".into(),
+            off: Vec::new(),
+            refractory_s: 1.5,
+        }
     }
 }
 

@@ -870,6 +870,9 @@ pub struct ArmStatus {
     /// How far the force limit has pulled the target back along the approach axis (m, ≥ 0).
     #[serde(default)]
     pub retreat: f64,
+    /// The twist was slowed down near a singularity this tick.
+    #[serde(default)]
+    pub slowed: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -78,6 +78,11 @@ pub struct Console {
     pub key_mode: KeyMode,
     /// Config problems found at startup (broken user files): shown pinned above the message log.
     pub notices: Vec<String>,
+    /// Bells the cue player asked for (`app::cues`); the run loop rings one BEL between frames
+    /// whenever it grows.
+    pub bell: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
+    /// The task editor was opened by the record key (no task yet): Enter sets the task and records.
+    record_after_task: bool,
     /// For gauge scaling and the loop-rate colour.
     pub workspace: WorkspaceConfig,
     pub rate_hz: f64,
@@ -105,6 +110,8 @@ impl Console {
             episode_cursor: 0,
             key_mode,
             notices: Vec::new(),
+            bell: None,
+            record_after_task: false,
             workspace: cfg.workspace,
             force_max: cfg.force.f_max,
             rate_hz: cfg.rate_hz,
@@ -115,6 +122,11 @@ impl Console {
             drive_persistence_s: cfg.drive.persistence_s,
             tap_threshold: cfg.gesture.threshold,
         }
+    }
+
+    /// The task editor is open because the record key needs a task first.
+    pub fn records_after_task(&self) -> bool {
+        self.record_after_task && matches!(self.overlay, Overlay::EditTask(_))
     }
 
     /// Gauges scaled for this arm (the one the session drives, e.g. from `--robot-description`).
@@ -247,15 +259,22 @@ impl Console {
                 match self.lookup(&[Context::Confirm], &key) {
                     Some(Action::ConfirmYes) => {
                         self.overlay = Overlay::None;
+                        let record = std::mem::take(&mut self.record_after_task);
                         let t = text.trim().to_string();
                         if t.is_empty() {
                             Vec::new()
+                        } else if record {
+                            vec![
+                                Effect::SetTask(t),
+                                Effect::Core(CoreAction::ToggleRecording),
+                            ]
                         } else {
                             vec![Effect::SetTask(t)]
                         }
                     }
                     Some(Action::ConfirmNo) => {
                         self.overlay = Overlay::None;
+                        self.record_after_task = false;
                         Vec::new()
                     }
                     _ => Vec::new(),
@@ -337,6 +356,17 @@ impl Console {
                 ) =>
             {
                 Vec::new()
+            }
+            // The first take of a session without a task asks for one (the runtime refuses a take
+            // without a task, as an empty task trains language-conditioned policies on empty prompts).
+            Action::Core(CoreAction::ToggleRecording)
+                if !is_recording(snap)
+                    && snap.recording.dataset.is_some()
+                    && snap.recording.task.trim().is_empty() =>
+            {
+                self.overlay = Overlay::EditTask(String::new());
+                self.record_after_task = true;
+                vec![Effect::ReleaseAll]
             }
             Action::Core(c) => vec![Effect::Core(c)],
             Action::Help => {

@@ -122,6 +122,7 @@ pub fn run_console(
     let mut last_draw: Option<Instant> = None;
     let mut quit_at: Option<Instant> = None;
     let stop = handle.stop_flag();
+    let mut bells_rung = 0u64;
     loop {
         feeder.heartbeat();
         console.key_mode = feeder.mode();
@@ -140,6 +141,18 @@ pub fn run_console(
             let snap = handle.snapshot();
             guard.terminal.draw(|f| view::draw(f, console, &snap))?;
             last_draw = Some(Instant::now());
+            // The cue player's bells, between frames (a BEL inside an escape sequence could end it).
+            let bells = console
+                .bell
+                .as_ref()
+                .map_or(0, |b| b.load(std::sync::atomic::Ordering::Relaxed));
+            if bells != bells_rung {
+                bells_rung = bells;
+                use std::io::Write;
+                let out = guard.terminal.backend_mut();
+                out.write_all(b"\x07")?;
+                out.flush()?;
+            }
         }
         let wait = last_draw.map_or(Duration::ZERO, |t| FRAME.saturating_sub(t.elapsed()));
         // Wait on the terminal ourselves first: crossterm's reader spins forever on a hung-up tty

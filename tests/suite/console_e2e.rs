@@ -108,6 +108,8 @@ fn console_drives_an_arm_and_restores_the_terminal() {
     // `stty` prints after EXIT: wait for its line too.
     let s = t.wait_for_all(&["EXIT=", "icanon"], Duration::from_secs(10));
     assert!(s.contains("EXIT=0"), "{s}");
+    // The exit says what the session saved: here nothing (the unused default folder is removed).
+    assert!(s.contains("untether: nothing recorded"), "{s}");
     assert!(s.contains("loop period median"), "{s}");
     assert!(
         s.lines().any(|l| l.trim() == "icanon"),
@@ -169,6 +171,8 @@ fn sigterm_stops_the_loop_and_restores_the_terminal() {
         .success());
     let s = t.wait_for_all(&["EXIT=", "icanon"], Duration::from_secs(10));
     assert!(s.contains("EXIT=0"), "{s}");
+    // The exit says what the session saved: here nothing (the unused default folder is removed).
+    assert!(s.contains("untether: nothing recorded"), "{s}");
     assert!(
         s.lines().any(|l| l.trim() == "icanon"),
         "terminal left in raw mode: {s}"

@@ -2,6 +2,7 @@
 
 mod calib;
 mod console_e2e;
+mod cues;
 mod dataset;
 mod dataset_edit;
 mod force;

@@ -374,6 +374,7 @@ mod screens {
             force_source: None,
             force_limited: false,
             retreat: 0.0,
+            slowed: false,
         }
     }
 
@@ -985,5 +986,46 @@ mod screens {
             .map(|l| l.to_string() + "\n")
             .collect();
         assert!(text.contains("<F7>  park both arms now"), "{text}");
+    }
+
+    /// The first take of a session without a task asks for one (UX B2): the record key opens the task
+    /// editor, Enter sets the task and starts the take; Esc starts nothing; with a task it records at
+    /// once.
+    #[test]
+    fn the_record_key_asks_for_a_task_first() {
+        use untether::teleop::CoreAction;
+        let mut s = idle();
+        s.recording.dataset = Some("/data/untether/20261223-2200".into());
+        s.recording.task = String::new();
+        let mut c = console(&Theme::dark());
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
+            vec![Effect::ReleaseAll]
+        );
+        let screen = draw(&c, &s, 120, 40);
+        assert!(screen.contains("The take needs a task"), "{screen}");
+        assert!(screen.contains("record"), "{screen}");
+        for ch in "wipe".chars() {
+            key(&mut c, &s, KeyCode::Char(ch), KeyModifiers::NONE);
+        }
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
+            vec![
+                Effect::SetTask("wipe".into()),
+                Effect::Core(CoreAction::ToggleRecording)
+            ]
+        );
+        // Cancelled: nothing starts, and the next editor is the plain one.
+        key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE);
+        assert!(key(&mut c, &s, KeyCode::Esc, KeyModifiers::NONE).is_empty());
+        key(&mut c, &s, KeyCode::Char('E'), KeyModifiers::SHIFT);
+        assert!(!c.records_after_task());
+        key(&mut c, &s, KeyCode::Esc, KeyModifiers::NONE);
+        // With a task the key records at once.
+        s.recording.task = "wipe".into();
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
+            vec![Effect::Core(CoreAction::ToggleRecording)]
+        );
     }
 }

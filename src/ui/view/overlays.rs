@@ -90,7 +90,13 @@ pub(super) fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &
     let t = &c.theme;
     let r = centered(area, area.width.saturating_sub(6).min(90), 6);
     frame.render_widget(Clear, r);
-    let block = panel(t, Line::from(title(t, "Task of the next episodes")), true);
+    let record = c.records_after_task();
+    let heading = if record {
+        "The take needs a task: what is the robot doing?"
+    } else {
+        "Task of the next episodes"
+    };
+    let block = panel(t, Line::from(title(t, heading)), true);
     let inner = block.inner(r);
     frame.render_widget(block, r);
     let label = |a: Action| edit_keys(c, a);
@@ -109,7 +115,7 @@ pub(super) fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &
         Line::from(""),
         Line::from(vec![
             styled(t, Role::Key, label(Action::ConfirmYes)),
-            styled(t, Role::Dim, " save   "),
+            styled(t, Role::Dim, if record { " record   " } else { " save   " }),
             styled(t, Role::Key, label(Action::ConfirmNo)),
             styled(t, Role::Dim, " cancel"),
         ]),
