@@ -48,13 +48,18 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
     parts.devices.push(Box::new(device));
     // Cues off the screen: rumble on the pad, the bell in this terminal, speech (`[cues]`).
+    // The pad may be on this machine (gilrs) or on the robot (the joy node's feedback): both rumble.
     let (rumble_tx, rumble_rx) = crossbeam_channel::bounded(8);
     let bell = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let mut pad_on_robot = session.pad_rumble;
     let (cues, cue_thread) = crate::app::cues::spawn_player(
         cfg.cues.clone(),
         crate::app::cues::CueSinks {
             rumble: Some(Box::new(move |p| {
                 let _ = rumble_tx.try_send(p);
+                if let Some(r) = &mut pad_on_robot {
+                    r(p);
+                }
             })),
             bell: Some(bell.clone()),
         },
@@ -405,7 +410,31 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     }
     let mut tracker = tracker_setup(&args, &cfg)?;
     let session = Session::build(&args, &cfg, &arm, remap, mode)?;
+    // The pad on the robot (ROS joy feedback) rumbles the cues of a headless session too; the bell
+    // and speech are the console's.
+    let cue_player = match session.pad_rumble {
+        Some(r) if cfg.cues.rumble => {
+            let cues_cfg = crate::teleop::cues::CueConfig {
+                bell: false,
+                speech: false,
+                ..cfg.cues.clone()
+            };
+            let sinks = crate::app::cues::CueSinks {
+                rumble: Some(r),
+                bell: None,
+            };
+            Some(
+                crate::app::cues::spawn_player(cues_cfg, sinks)
+                    .context("cannot start the cue thread")?,
+            )
+        }
+        _ => None,
+    };
     let mut parts = RuntimeParts::new(session.robot, cfg, arm);
+    let cue_thread = cue_player.map(|(tx, h)| {
+        parts.cues = Some(tx);
+        h
+    });
     tracker.install(&mut parts);
     parts.devices.push(Box::new(device));
     parts.devices.extend(session.devices);
@@ -426,6 +455,9 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     handle.stop_on_signals()?;
     let exit = handle.join();
     tracker.finish();
+    if let Some(h) = cue_thread {
+        let _ = h.join();
+    }
     let s = &exit.stats;
     let mut summary = format!(
         "untether: headless session ended ({}) after {} ticks",
@@ -488,7 +520,11 @@ struct Session {
     robot: Box<dyn Robot>,
     recorder: Option<Box<dyn RecorderSink>>,
     devices: Vec<Box<dyn InputDevice>>,
+    /// The pad on the robot (ROS joy node feedback), where rumble cues also go.
+    pad_rumble: Option<RumbleSink>,
 }
+
+type RumbleSink = Box<dyn FnMut(&'static [crate::teleop::cues::Pulse]) + Send>;
 
 impl Session {
     /// `--robot sim|ros2` and `--dataset`. ROS connects here (with its countdown on stderr), before the
@@ -528,6 +564,7 @@ impl Session {
                     )),
                     recorder,
                     devices,
+                    pad_rumble: None,
                 })
             }
             RobotKind::Ros2 => {
@@ -538,6 +575,7 @@ impl Session {
                 let recorder =
                     recorder_for(args, cfg.rate_hz, mode.default_dir, false, Some(cams))?;
                 Ok(Session {
+                    pad_rumble: robot.pad_rumble(),
                     robot: Box::new(robot),
                     recorder,
                     devices,

@@ -21,6 +21,7 @@ pub use node::NodeError;
 use crate::input::tracker::HealthConfig;
 use crate::kinematics::JointLimits;
 use crate::robot::{ArmReading, CameraFrame, Robot, RobotError, RobotState, StreamHealth};
+use crate::teleop::cues::Pulse;
 use crate::teleop::{ArmCommand, Level, Message, Side};
 use node::{Outgoing, Shared, STREAM_CAMERAS, STREAM_LEFT};
 use std::sync::Arc;
@@ -297,6 +298,15 @@ impl Ros2Robot {
     /// The tracker input device fed by this robot's node (when connected with a tracker).
     pub fn tracker_device(&self) -> Option<tracker::TrackerDevice> {
         self.shared.tracker.clone().map(tracker::TrackerDevice::new)
+    }
+
+    /// Where the cue player sends rumble patterns for the pad on the robot (when the joy node has a
+    /// feedback topic): the DDS thread plays them; a full queue drops the pattern, never blocks.
+    pub fn pad_rumble(&self) -> Option<Box<dyn FnMut(&'static [Pulse]) + Send>> {
+        let tx = self.shared.feedback.as_ref()?.0.clone();
+        Some(Box::new(move |p| {
+            let _ = tx.try_send(p);
+        }))
     }
 
     /// The `/joy` input device fed by this robot's node (when `joy.enabled`).

@@ -91,6 +91,18 @@ pub fn motor_effects(pattern: &[Pulse]) -> (Vec<MotorEffect>, u32) {
     (out, at)
 }
 
+/// `pattern` for a pad with one rumble motor behind a joy node (ROS `joy/set_feedback`): the
+/// intensity to set and how long to keep it (ms), in order; each pulse is the stronger of its two
+/// motors and ends with an explicit 0 (the node keeps a rumble going for up to 1 s).
+pub fn one_motor_steps(pattern: &[Pulse]) -> Vec<(f32, u32)> {
+    let mut out = Vec::new();
+    for p in pattern {
+        out.push((p.strong.max(p.weak).clamp(0.0, 1.0), p.on_ms));
+        out.push((0.0, p.off_ms));
+    }
+    out
+}
+
 /// One cue to give: the event, the arm it is about, the episode of a take event.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CueEvent {
@@ -260,6 +272,34 @@ mod tests {
                 },
             ]
         );
+    }
+
+    #[test]
+    fn one_motor_steps_end_every_pulse_and_keep_the_patterns_apart() {
+        let steps = one_motor_steps(Cue::InputStale.pattern());
+        assert_eq!(
+            steps,
+            vec![
+                (0.5, 50),
+                (0.0, 60),
+                (0.5, 50),
+                (0.0, 60),
+                (0.5, 50),
+                (0.0, 0)
+            ]
+        );
+        // On a one-motor pad the strong/weak split is gone: timing and intensity must still differ.
+        for (i, a) in Cue::ALL.iter().enumerate() {
+            for b in &Cue::ALL[i + 1..] {
+                assert_ne!(
+                    one_motor_steps(a.pattern()),
+                    one_motor_steps(b.pattern()),
+                    "{} and {} feel the same through a joy node",
+                    a.name(),
+                    b.name()
+                );
+            }
+        }
     }
 
     #[test]

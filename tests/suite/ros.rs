@@ -1083,13 +1083,28 @@ fn headless_with(
     script: &str,
     extra: &[&std::ffi::OsStr],
 ) -> Session {
+    headless_on(
+        domain,
+        &ros_config_file(domain, joy, cameras),
+        script,
+        extra,
+    )
+}
+
+/// A headless `--robot ros2` session with the ROS config file `ros_config`.
+fn headless_on(
+    domain: u16,
+    ros_config: &std::path::Path,
+    script: &str,
+    extra: &[&std::ffi::OsStr],
+) -> Session {
     let script_path = log_path("script", domain);
     write(&script_path, script);
     let trace = log_path("trace", domain);
     let out = support::untether_cmd()
         .args(["teleop", "--robot", "ros2", "--headless", "--realtime"])
         .arg("--ros-config")
-        .arg(ros_config_file(domain, joy, cameras))
+        .arg(ros_config)
         .arg("--script")
         .arg(&script_path)
         .arg("--trace")
@@ -1395,6 +1410,129 @@ fn joy_deadman_release_and_lost_publisher_stop_everything() {
             .any(|r| r["event"] == "base_watchdog_stop" && r["wall"].as_f64().unwrap() < s.ended),
         "the base stopped by its own watchdog: we never sent zero"
     );
+}
+
+/// Cues reach the pad on the robot: a real rclpy subscriber on the joy node's feedback topic (as the
+/// ROS 2 joy node takes it: sensor_msgs/JoyFeedback, and as ROS 1's joy_linux does: JoyFeedbackArray
+/// on another topic) gets the input-lost pattern, pulse by pulse and each pulse ended by a 0, once
+/// the /joy publisher goes silent.
+#[test]
+fn cues_rumble_the_pad_through_the_joy_nodes_feedback_topic() {
+    if !inside_netns("cues_rumble_the_pad_through_the_joy_nodes_feedback_topic") {
+        return;
+    }
+    let domain = 47;
+    let sub_script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/joy_feedback_sub.py");
+    let want =
+        untether::teleop::cues::one_motor_steps(untether::teleop::cues::Cue::InputStale.pattern());
+    for (ty, topic) in [
+        ("JoyFeedback", "/mobile_base/joy/set_feedback"),
+        ("JoyFeedbackArray", "/pad/set_feedback"),
+    ] {
+        let fake = Peer::fake(domain, &["--cameras", "none"]);
+        let sub = Peer::start(
+            &sub_script,
+            "feedback",
+            domain,
+            &["--type", ty, "--topic", topic],
+        );
+        let cfg = ros_config_file(domain, true, false);
+        let text = std::fs::read_to_string(&cfg).unwrap();
+        let text = text
+            .replace(
+                "feedback_topic = \"/mobile_base/joy/set_feedback\"",
+                &format!("feedback_topic = \"{topic}\""),
+            )
+            .replace(
+                "feedback_type = \"JoyFeedback\"",
+                &format!("feedback_type = \"{ty}\""),
+            );
+        assert!(text.contains(&format!("feedback_type = \"{ty}\"")));
+        write(&cfg, &text);
+        let joy_script = log_path("joy_script", domain);
+        write(
+            &joy_script,
+            &Script::new()
+                .axis(0.5, "left_x", 0.0)
+                .event(2.0, "disconnect")
+                .text(),
+        );
+        let joy_log = log_path("joy", domain);
+        let mut joy = Command::new(python())
+            .arg(kit().join("joy_pub.py"))
+            .arg(&joy_script)
+            .args(["--domain-id", &domain.to_string()])
+            .args(["--linger", "3", "--wait-timeout", "30"])
+            .arg("--log")
+            .arg(&joy_log)
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap();
+        let s = headless_on(
+            domain,
+            &cfg,
+            &Script::new().event(0.0, "disconnect").end(7.0).text(),
+            &[],
+        );
+        assert!(joy.wait().unwrap().success());
+        assert!(s.status.success(), "exit {:?}: {}", s.status, s.stderr);
+        fake.stop();
+        let got = sub.stop();
+        let last_joy = read_log(&joy_log)
+            .iter()
+            .filter(|r| r.get("pub").is_some())
+            .filter_map(|r| r["wall"].as_f64())
+            .fold(0.0, f64::max);
+        assert!(last_joy > 0.0, "joy_pub published nothing");
+        // (wall, intensity) of every rumble message after the pad was lost.
+        let after: Vec<(f64, f64)> = got
+            .iter()
+            .filter(|r| r["wall"].as_f64().unwrap() > last_joy)
+            .map(|r| {
+                let f = r["feedback"].as_array().unwrap();
+                assert_eq!(f.len(), 1, "{ty}: one rumble entry per message: {r}");
+                assert_eq!(f[0]["type"], 1, "{ty}: TYPE_RUMBLE: {r}");
+                assert_eq!(f[0]["id"], 0, "{ty}: the joy node's one rumble id: {r}");
+                (
+                    r["wall"].as_f64().unwrap(),
+                    f[0]["intensity"].as_f64().unwrap(),
+                )
+            })
+            .collect();
+        eprintln!("{ty} on {topic}: {after:?}");
+        assert!(
+            after.len() >= want.len(),
+            "{ty}: {} feedback messages after the pad was lost, want the {}-step input-lost pattern",
+            after.len(),
+            want.len()
+        );
+        let first = &after[..want.len()];
+        for (i, ((_, got), (want_i, _))) in first.iter().zip(&want).enumerate() {
+            assert!(
+                (got - f64::from(*want_i)).abs() < 1e-6,
+                "{ty}: step {i}: intensity {got}, want {want_i}"
+            );
+        }
+        // Each pulse lasts its on-time (the timer never fires early), and the whole pattern is short.
+        for (i, w) in first.windows(2).enumerate() {
+            let held_ms = (w[1].0 - w[0].0) * 1e3;
+            assert!(
+                held_ms >= f64::from(want[i].1) - 2.0,
+                "{ty}: step {i} held {held_ms:.1} ms, want {} ms",
+                want[i].1
+            );
+        }
+        let cue_delay = first[0].0 - last_joy;
+        let span = first[want.len() - 1].0 - first[0].0;
+        eprintln!(
+            "{ty}: last /joy -> first rumble {:.0} ms, pattern {:.0} ms",
+            cue_delay * 1e3,
+            span * 1e3
+        );
+        assert!(cue_delay < 1.0, "{ty}: the cue came {cue_delay:.2} s late");
+        assert!(span < 1.0, "{ty}: the pattern took {span:.2} s");
+    }
 }
 
 /// (b) Paused joint_states during a drive (the fake frozen): the console says the robot is stale,

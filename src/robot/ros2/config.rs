@@ -94,6 +94,36 @@ pub struct JoyConfig {
     pub enabled: bool,
     pub topic: String,
     pub trigger_threshold: f64,
+    /// Where the cues' rumble goes when the pad is on the robot (`[cues] rumble`): the joy node's
+    /// feedback topic; "" sends none. Absent in older files: the joy topic + `/set_feedback`.
+    #[serde(default)]
+    pub feedback_topic: Option<String>,
+    /// The feedback topic's message type. Absent in older files: `JoyFeedback`.
+    #[serde(default)]
+    pub feedback_type: FeedbackType,
+}
+
+/// The message the joy node's feedback topic takes: the ROS 2 joy node subscribes
+/// `sensor_msgs/JoyFeedback`, ROS 1's joy_linux (and bridges made for it) `sensor_msgs/JoyFeedbackArray`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FeedbackType {
+    #[default]
+    JoyFeedback,
+    JoyFeedbackArray,
+}
+
+impl JoyConfig {
+    /// The feedback topic rumble cues are published on, when there is one (joy on, topic not "").
+    pub fn feedback(&self) -> Option<String> {
+        if !self.enabled {
+            return None;
+        }
+        match &self.feedback_topic {
+            Some(t) if t.is_empty() => None,
+            Some(t) => Some(t.clone()),
+            None => Some(format!("{}/set_feedback", self.topic.trim_end_matches('/'))),
+        }
+    }
 }
 
 /// `[tracker]`: one `geometry_msgs/PoseStamped` topic per sensor role (`--input tracker`).
@@ -397,6 +427,9 @@ impl RosConfig {
         if self.joy.enabled {
             topic_name("joy.topic", &self.joy.topic)?;
         }
+        if let Some(t) = self.joy.feedback() {
+            topic_name("joy.feedback_topic", &t)?;
+        }
         if !(-1.0..=0.0).contains(&self.joy.trigger_threshold) {
             return Err(format!(
                 "joy.trigger_threshold = {}: must be in [-1, 0] (triggers rest at +1 and read -1 fully \
@@ -639,6 +672,56 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c.joy.trigger_threshold, -0.5);
+    }
+
+    #[test]
+    fn joy_feedback_goes_to_the_joy_nodes_topic_and_older_files_get_the_default() {
+        let on = DEFAULT_ROS_TOML.replace(
+            "[joy]\n# Read the pad from sensor_msgs/Joy (the way AG did: the joy node runs on the robot).\nenabled = false",
+            "[joy]\nenabled = true",
+        );
+        let c = RosConfig::from_toml(&on, "my.toml").unwrap();
+        assert_eq!(
+            c.joy.feedback().as_deref(),
+            Some("/mobile_base/joy/set_feedback")
+        );
+        assert_eq!(c.joy.feedback_type, FeedbackType::JoyFeedback);
+        // A file written before the feedback keys: the joy topic + /set_feedback.
+        let old = on
+            .replace("feedback_topic = \"/mobile_base/joy/set_feedback\"\n", "")
+            .replace("feedback_type = \"JoyFeedback\"\n", "")
+            .replace("topic = \"/mobile_base/joy\"", "topic = \"/pad/joy\"");
+        let c = RosConfig::from_toml(&old, "old.toml").unwrap();
+        assert_eq!(c.joy.feedback().as_deref(), Some("/pad/joy/set_feedback"));
+        let none = on.replace(
+            "feedback_topic = \"/mobile_base/joy/set_feedback\"",
+            "feedback_topic = \"\"",
+        );
+        assert_eq!(
+            RosConfig::from_toml(&none, "my.toml")
+                .unwrap()
+                .joy
+                .feedback(),
+            None
+        );
+        // Joy off: no feedback whatever the topic says.
+        assert_eq!(RosConfig::default().joy.feedback(), None);
+        let bad = on.replace(
+            "feedback_topic = \"/mobile_base/joy/set_feedback\"",
+            "feedback_topic = \"set feedback\"",
+        );
+        let e = RosConfig::from_toml(&bad, "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("joy.feedback_topic"), "{e}");
+        let bad = on.replace(
+            "feedback_type = \"JoyFeedback\"",
+            "feedback_type = \"Rumble\"",
+        );
+        let e = RosConfig::from_toml(&bad, "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("my.toml") && e.contains("Rumble"), "{e}");
     }
 
     #[test]

@@ -147,6 +147,39 @@ pub struct Joy {
     pub buttons: Vec<i32>,
 }
 
+/// sensor_msgs/JoyFeedback: what the ROS 2 joy node's `joy/set_feedback` takes (type 1 = rumble, id 0,
+/// intensity 0..=1; it plays each message for up to 1 s, so a pattern sends its own zeros).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct JoyFeedback {
+    #[serde(rename = "type")]
+    pub kind: u8,
+    pub id: u8,
+    pub intensity: f32,
+}
+
+impl JoyFeedback {
+    pub const TYPE_RUMBLE: u8 = 1;
+
+    /// The one rumble motor the joy node drives, at `intensity` (clamped to 0..=1, NaN as 0).
+    pub fn rumble(intensity: f32) -> JoyFeedback {
+        JoyFeedback {
+            kind: Self::TYPE_RUMBLE,
+            id: 0,
+            intensity: if intensity.is_finite() {
+                intensity.clamp(0.0, 1.0)
+            } else {
+                0.0
+            },
+        }
+    }
+}
+
+/// sensor_msgs/JoyFeedbackArray: what ROS 1's joy_linux (and bridges written for it) take.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JoyFeedbackArray {
+    pub array: Vec<JoyFeedback>,
+}
+
 /// interbotix_xs_msgs/JointGroupCommand.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct JointGroupCommand {

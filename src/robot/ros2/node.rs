@@ -5,13 +5,14 @@
 //! Times in here are seconds since `Shared::epoch` (a monotonic `Instant`); the robot maps them onto
 //! the caller's clock.
 
-use super::config::{Reliability, RosConfig, StreamQos};
+use super::config::{FeedbackType, Reliability, RosConfig, StreamQos};
 use super::msgs::{
-    self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, Odometry, PoseStamped,
-    Twist, WrenchStamped,
+    self, Image, JointGroupCommand, JointSingleCommand, JointState, Joy, JoyFeedback,
+    JoyFeedbackArray, Odometry, PoseStamped, Twist, WrenchStamped,
 };
 use crate::input::tracker::{HealthConfig, TrackerBank};
 use crate::robot::{ArmReading, BaseState, CameraFrame, WrenchState};
+use crate::teleop::cues::Pulse;
 use crate::teleop::{SensorRole, TrackerSnapshot};
 use futures::StreamExt;
 use ros2_client::qos::{History, Reliability as DdsReliability, WhenFull};
@@ -203,7 +204,16 @@ pub(crate) struct Shared {
     pub joy_stream: Option<usize>,
     /// The tracker's poses, when `--input tracker` subscribes them on this node.
     pub tracker: Option<Arc<Feed>>,
+    /// Rumble patterns for the pad on the robot (`joy.feedback()`): the cue player sends, the DDS
+    /// thread plays them on the joy node's feedback topic.
+    pub feedback: Option<FeedbackQueue>,
 }
+
+/// The rumble patterns waiting for the DDS thread (both ends: the robot hands out senders).
+pub(crate) type FeedbackQueue = (
+    smol::channel::Sender<&'static [Pulse]>,
+    smol::channel::Receiver<&'static [Pulse]>,
+);
 
 impl Shared {
     pub fn new(cfg: &RosConfig) -> Shared {
@@ -233,6 +243,8 @@ impl Shared {
             outbox: Mutex::new(VecDeque::new()),
             joy_stream,
             tracker: None,
+            // A few patterns queue at most: a cue that cannot be played soon is worth nothing.
+            feedback: cfg.joy.feedback().map(|_| smol::channel::bounded(4)),
         }
     }
 
@@ -420,6 +432,24 @@ fn run_inner(
     } else {
         None
     };
+    let feedback_pub = match (cfg.joy.feedback(), &shared.feedback) {
+        (Some(t), Some((_, rx))) => {
+            let (pkg, ty) = ("sensor_msgs", feedback_type_name(cfg.joy.feedback_type));
+            let topic = topic!(&t, pkg, ty, q.joy);
+            let p = match cfg.joy.feedback_type {
+                FeedbackType::JoyFeedback => FeedbackPub::One(
+                    node.create_publisher::<JoyFeedback>(&topic, None)
+                        .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+                ),
+                FeedbackType::JoyFeedbackArray => FeedbackPub::Array(
+                    node.create_publisher::<JoyFeedbackArray>(&topic, None)
+                        .map_err(|e| topic_err(&t)(format!("{e:?}")))?,
+                ),
+            };
+            Some((p, rx.clone()))
+        }
+        _ => None,
+    };
     let tracker_subs = match &shared.tracker {
         Some(feed) => subscribe_poses(&mut node, feed, q.tracker)?,
         None => Vec::new(),
@@ -490,6 +520,16 @@ fn run_inner(
 
     if let Some(feed) = &shared.tracker {
         tasks.extend(pose_tasks(&tracker_subs, feed));
+    }
+    if let Some((p, rx)) = &feedback_pub {
+        let shared = shared.clone();
+        tasks.push(Box::pin(async move {
+            while let Ok(pattern) = rx.recv().await {
+                if !play_feedback(p, pattern).await {
+                    shared.inbox().publish_errors += 1;
+                }
+            }
+        }));
     }
 
     let publisher = async {
@@ -810,6 +850,42 @@ fn on_image(shared: &Shared, cam: usize, name: &str, msg: &Image) {
             let text = format!("{}: {e}", inbox.streams[stream].topic);
             inbox.problems.note(text, t);
         }
+    }
+}
+
+/// The feedback topic's publisher, of the type the joy node takes.
+enum FeedbackPub {
+    One(ros2_client::Publisher<JoyFeedback>),
+    Array(ros2_client::Publisher<JoyFeedbackArray>),
+}
+
+fn feedback_type_name(t: FeedbackType) -> &'static str {
+    match t {
+        FeedbackType::JoyFeedback => "JoyFeedback",
+        FeedbackType::JoyFeedbackArray => "JoyFeedbackArray",
+    }
+}
+
+/// One rumble pattern as the joy node plays it (`cues::one_motor_steps`). False if a publish failed.
+async fn play_feedback(p: &FeedbackPub, pattern: &[Pulse]) -> bool {
+    let mut ok = true;
+    for (intensity, hold_ms) in crate::teleop::cues::one_motor_steps(pattern) {
+        ok &= publish_rumble(p, intensity).await;
+        if hold_ms > 0 {
+            smol::Timer::after(Duration::from_millis(u64::from(hold_ms))).await;
+        }
+    }
+    ok
+}
+
+async fn publish_rumble(p: &FeedbackPub, intensity: f32) -> bool {
+    let f = JoyFeedback::rumble(intensity);
+    match p {
+        FeedbackPub::One(p) => p.async_publish(f).await.is_ok(),
+        FeedbackPub::Array(p) => p
+            .async_publish(JoyFeedbackArray { array: vec![f] })
+            .await
+            .is_ok(),
     }
 }
 
