@@ -198,6 +198,8 @@ pub struct RuntimeHandle {
     frames: Slot<Vec<Arc<CameraFrame>>>,
     tx: Sender<LoopCommand>,
     stop: Arc<AtomicBool>,
+    /// Set once the loop's exit hold was sent to the robot (a forced exit waits for it).
+    held: Arc<AtomicBool>,
     thread: Option<JoinHandle<LoopExit>>,
 }
 
@@ -245,13 +247,30 @@ impl RuntimeHandle {
     /// usually arrives twice (from the shell and from the terminal) and must not skip the hold.
     pub fn stop_on_signals(&self) -> Result<(), RuntimeError> {
         use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
-        for sig in [SIGINT, SIGTERM] {
-            signal_hook::flag::register_conditional_shutdown(sig, 130, self.stop.clone())
-                .map_err(RuntimeError::Signal)?;
-        }
-        for sig in [SIGINT, SIGTERM, SIGHUP] {
-            signal_hook::flag::register(sig, self.stop.clone()).map_err(RuntimeError::Signal)?;
-        }
+        // The first signal stops the loop in order (hold, finalize). A second one (`timeout` and a
+        // terminal both send two) changes nothing: it may not skip the hold. A third forces the exit,
+        // once the hold was sent (or after 2 s without it: the loop is stuck).
+        let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
+            .map_err(RuntimeError::Signal)?;
+        let (stop, held) = (self.stop.clone(), self.held.clone());
+        std::thread::Builder::new()
+            .name("untether-signals".into())
+            .spawn(move || {
+                let mut n = 0u32;
+                for _ in signals.forever() {
+                    n += 1;
+                    stop.store(true, Ordering::SeqCst);
+                    if n >= 3 {
+                        let t0 = Instant::now();
+                        while !held.load(Ordering::SeqCst) && t0.elapsed() < Duration::from_secs(2)
+                        {
+                            std::thread::sleep(Duration::from_millis(5));
+                        }
+                        force_exit();
+                    }
+                }
+            })
+            .map_err(RuntimeError::Thread)?;
         Ok(())
     }
 
@@ -306,16 +325,27 @@ fn panic_text(e: &(dyn std::any::Any + Send)) -> String {
     }
 }
 
+/// The third signal: out now (130, as a signal exit), the hold already sent.
+#[expect(
+    clippy::exit,
+    reason = "the operator asked three times; the hold was sent first"
+)]
+fn force_exit() -> ! {
+    std::process::exit(130)
+}
+
 /// Start the control loop on its own thread. Returns once the first tick has run and published its
 /// snapshot, or with the error that kept the loop from starting (no robot state, core refused).
 pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
     let (tx, rx) = crossbeam_channel::unbounded();
     let (init_tx, init_rx) = crossbeam_channel::bounded(1);
     let stop = Arc::new(AtomicBool::new(false));
+    let held = Arc::new(AtomicBool::new(false));
     let frames: Slot<Vec<Arc<CameraFrame>>> = Arc::new(Mutex::new(Vec::new()));
     let shared = Shared {
         frames: frames.clone(),
         stop: stop.clone(),
+        held: held.clone(),
     };
     let thread = std::thread::Builder::new()
         .name("control-loop".into())
@@ -327,6 +357,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
             frames,
             tx,
             stop,
+            held,
             thread: Some(thread),
         }),
         Ok(Err(e)) => {
@@ -343,6 +374,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
 struct Shared {
     frames: Slot<Vec<Arc<CameraFrame>>>,
     stop: Arc<AtomicBool>,
+    held: Arc<AtomicBool>,
 }
 
 type InitResult = Result<Slot<Arc<ConsoleSnapshot>>, RuntimeError>;
@@ -371,6 +403,8 @@ fn run_thread(
         let t = parts.clock.now();
         let _ = catch_unwind(AssertUnwindSafe(|| o.on_hold(t, h)));
     }
+    // A third signal may end the process from here on: the robot has its hold.
+    shared.held.store(true, Ordering::SeqCst);
     if let Some(r) = &mut parts.recorder {
         let _ = catch_unwind(AssertUnwindSafe(|| r.send(RecorderCommand::Finalize)));
     }
