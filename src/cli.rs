@@ -62,6 +62,53 @@ Headless scripts and traces: docs/HEADLESS.md"
     /// Tracker gestures over JSON lines (stdin -> stdout)
     #[command(subcommand)]
     Gesture(GestureCommand),
+    /// Config files: print the shipped ones (every key with its default) or the effective teleop config
+    #[command(subcommand)]
+    Config(ConfigCommand),
+    /// Print a shell completion script
+    #[command(after_help = "Examples:\n  \
+untether completions bash > ~/.local/share/bash-completion/completions/untether\n  \
+untether completions zsh > ~/.zfunc/_untether\n  \
+untether completions fish > ~/.config/fish/completions/untether.fish")]
+    Completions {
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+}
+
+#[derive(Debug, Clone, Subcommand)]
+pub enum ConfigCommand {
+    /// Print a shipped config file with its comments: a starting point for a user file
+    #[command(
+        after_help = "A user file needs only the keys it changes (teleop: --config FILE or \
+$XDG_CONFIG_HOME/untether/teleop.toml; keymap.toml and theme.toml in the same folder; ros: --ros-config \
+FILE).\n\nExamples:\n  \
+untether config print teleop > ~/.config/untether/teleop.toml\n  \
+untether config print teleop --effective --config my.toml"
+    )]
+    Print {
+        #[arg(value_enum)]
+        kind: ConfigKind,
+        /// teleop: print the values in use (the defaults with --config FILE or the user file over
+        /// them), not the shipped file
+        #[arg(long)]
+        effective: bool,
+        /// With --effective: the teleop config file to layer over the defaults
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
+    },
+    /// Where untether looks for user config files, and which exist
+    Paths,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ConfigKind {
+    Teleop,
+    Keymap,
+    Theme,
+    ThemeLight,
+    Ros,
+    Arm,
 }
 
 #[derive(Debug, Clone, Subcommand)]

@@ -3,6 +3,7 @@
 //! Only this module (and `main`) prints for a subcommand; the modules below return values and errors.
 
 pub mod calib;
+pub mod config;
 pub mod cues;
 pub mod dataset;
 pub mod gesture;
@@ -23,5 +24,12 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Some(Command::Kin(cmd)) => kin::run(cmd),
         Some(Command::Calib(cmd)) => calib::run(cmd),
         Some(Command::Gesture(cmd)) => gesture::run(cmd),
+        Some(Command::Config(cmd)) => config::run(cmd),
+        Some(Command::Completions { shell }) => {
+            use clap::CommandFactory;
+            let mut cmd = Cli::command();
+            clap_complete::generate(shell, &mut cmd, "untether", &mut std::io::stdout());
+            Ok(0)
+        }
     }
 }

@@ -254,10 +254,17 @@ impl TrackerSetup {
 }
 
 /// The teleop config: the named file (fails loudly), else the embedded defaults.
+/// `--config FILE`, else `$XDG_CONFIG_HOME/untether/teleop.toml` when it exists, else the embedded
+/// defaults; a file needs only the keys it changes. A broken file in the default location is an error
+/// too (not a fallback to the defaults): it may hold tighter limits than the defaults.
 pub fn load_teleop_config(args: &TeleopArgs) -> anyhow::Result<TeleopConfig> {
-    Ok(match &args.config {
-        Some(p) => TeleopConfig::load(p)?,
-        None => TeleopConfig::default(),
+    let user = crate::config::config_dir()
+        .map(|d| d.join("teleop.toml"))
+        .filter(|p| p.exists());
+    Ok(match (&args.config, user) {
+        (Some(p), _) => TeleopConfig::load(p)?,
+        (None, Some(p)) => TeleopConfig::load(&p)?,
+        (None, None) => TeleopConfig::default(),
     })
 }
 

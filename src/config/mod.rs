@@ -133,6 +133,71 @@ pub fn parse_toml<T: TomlFile>(text: &str, file: &str) -> Result<T, ConfigError>
     })
 }
 
+/// Parse `text` as overrides of the embedded `defaults` (a user file may give only the keys it
+/// changes): tables merge key by key, every other value replaces the default's. Syntax errors point
+/// into `text`; unknown keys and wrong types are refused as in a full file.
+pub fn parse_toml_over<T: TomlFile>(
+    defaults: &str,
+    text: &str,
+    file: &str,
+) -> Result<T, ConfigError> {
+    let fix = || {
+        format!(
+            "correct this key of the {}; {} lists every key with its default",
+            T::WHAT,
+            T::SHIPPED
+        )
+    };
+    let user: toml::Table =
+        toml::from_str(text).map_err(|e| ConfigError::from_toml(file, text, &e, &|_| fix()))?;
+    let mut merged: toml::Table = toml::from_str(defaults).map_err(|e| ConfigError::Invalid {
+        file: format!("<embedded {}>", T::WHAT),
+        message: e.to_string(),
+        fix: "this is a build defect: report it".into(),
+    })?;
+    merge_tables(&mut merged, user);
+    let raw: T::Raw = toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e: toml::de::Error| {
+            let message = e.message().trim().to_string();
+            match locate_key(text, &message) {
+                Some(offset) => ConfigError::at(file, text, offset, message, fix()),
+                None => ConfigError::Invalid {
+                    file: file.to_string(),
+                    message,
+                    fix: fix(),
+                },
+            }
+        })?;
+    T::check(raw).map_err(|message| {
+        let fix = format!(
+            "change that value in the {}; {} has working values",
+            T::WHAT,
+            T::SHIPPED
+        );
+        match locate_key(text, &message) {
+            Some(offset) => ConfigError::at(file, text, offset, message, fix),
+            None => ConfigError::Invalid {
+                file: file.to_string(),
+                message,
+                fix,
+            },
+        }
+    })
+}
+
+/// `over` into `base`: a table into a table key by key, anything else replaces.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 /// Where the key a check message starts with is written in `text` (`ik.eomg = 0: …`, `workspace: …`,
 /// `poses.home: …`, `limits.buffer for elbow …`): the byte offset of its value, found through toml's
 /// spanned document. None when the message names no key of the file (then the error has no position).
