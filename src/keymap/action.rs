@@ -134,7 +134,7 @@ pub struct ActionParseError {
 }
 
 pub const ACTION_GRAMMAR: &str = "axis <left_x|left_y|right_x|right_y> <+1|-1> [with <button>], hold <button>, \
-select <left|right|both>, speed <up|down>, record, discard, home <selected|left|right|both>, \
+select <left|right|both>, speed <up|down>, record, discard, rerecord, pause, home <selected|left|right|both>, \
 sleep <left|right|both>, stop, resume, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
@@ -229,6 +229,8 @@ impl std::str::FromStr for Action {
             },
             "record" => simple(Action::Core(CoreAction::ToggleRecording)),
             "discard" => simple(Action::Core(CoreAction::DiscardTake)),
+            "rerecord" => simple(Action::Core(CoreAction::Rerecord)),
+            "pause" => simple(Action::Core(CoreAction::TogglePause)),
             "home" if words.len() == 2 => Ok(Action::Core(match parse_arms(words[1], true)? {
                 None => CoreAction::HomeSelected,
                 Some(a) => CoreAction::Home(a),
@@ -347,6 +349,8 @@ impl fmt::Display for Action {
                 CoreAction::SpeedDown => write!(f, "speed down"),
                 CoreAction::ToggleRecording => write!(f, "record"),
                 CoreAction::DiscardTake => write!(f, "discard"),
+                CoreAction::Rerecord => write!(f, "rerecord"),
+                CoreAction::TogglePause => write!(f, "pause"),
                 CoreAction::Home(a) => write!(f, "home {}", arms(a)),
                 CoreAction::HomeSelected => write!(f, "home selected"),
                 CoreAction::Sleep(a) => write!(f, "sleep {}", arms(a)),

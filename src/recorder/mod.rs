@@ -183,6 +183,8 @@ impl Recorder {
             queued: queued.clone(),
             dropped: dropped.clone(),
             encode_lag: encode_lag.clone(),
+            free_bytes: None,
+            free_read: None,
             _lock: lock,
         };
         worker.publish(None, true);
@@ -358,6 +360,9 @@ struct Worker {
     dropped: Arc<AtomicU64>,
     /// Frames pushed to the encoders and not yet written to ffmpeg (all cameras).
     encode_lag: Arc<AtomicU64>,
+    /// The dataset filesystem's free space and when it was read.
+    free_bytes: Option<u64>,
+    free_read: Option<std::time::Instant>,
     _lock: DatasetLock,
 }
 
@@ -725,8 +730,18 @@ impl Worker {
             None => (false, 0, 0.0, 0),
         };
         let queued = self.queued.load(Ordering::Relaxed) as u64;
+        // One statvfs a second, on this thread (never the loop's).
+        if self
+            .free_read
+            .is_none_or(|t| t.elapsed().as_secs_f64() >= 1.0)
+        {
+            self.free_read = Some(std::time::Instant::now());
+            self.free_bytes = fs4::available_space(&self.cfg.dir).ok();
+        }
+        let free_bytes = self.free_bytes;
         if let Ok(mut s) = self.shared.lock() {
             let snap = &mut s.snapshot;
+            snap.free_bytes = free_bytes;
             snap.task = self.cfg.task.clone();
             snap.active = active;
             snap.take_frames = frames;

@@ -54,6 +54,9 @@ pub struct RecordingSnapshot {
     pub episodes: Vec<EpisodeRow>,
     /// Last recorder error, shown until the next success.
     pub error: Option<String>,
+    /// Free space on the dataset's filesystem (bytes), measured by the recorder thread about once a
+    /// second; `None` before the first reading or when it cannot be read.
+    pub free_bytes: Option<u64>,
 }
 
 /// Everything the console draws, published by the loop after every tick (the UI keeps only the latest).

@@ -28,6 +28,9 @@ struct ArmLine {
     lead: f64,
     /// Held because the measured arm does not follow (against an obstacle).
     blocked: bool,
+    /// At the sleep pose: the sticks do nothing until Home (only written when true).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    asleep: bool,
     /// Tracker mode: the clutch is engaged (the arm follows the hand).
     clutch: bool,
     /// The push along the approach axis (N; `null` without a fresh force source) and whether it is
@@ -62,6 +65,9 @@ struct TickLine<'a> {
     base: BaseLine,
     input_stale: bool,
     recording: bool,
+    /// The session's rhythm (`[recording]`): phase, seconds left, paused; absent when it is off.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rhythm: Option<crate::teleop::rhythm::RhythmStatus>,
     /// Contacts the simulator reports (`["left-right"]`, `[]` when none).
     contact: &'a [String],
     /// Surface distance between the two arms' capsules at the commanded joints (m).
@@ -134,6 +140,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
             sent: v.sent[i],
             lead: a.lead,
             blocked: a.blocked,
+            asleep: a.asleep,
             clutch: a.clutch,
             force: a.force,
             force_limited: a.force_limited,
@@ -174,6 +181,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         },
         input_stale: v.status.input_stale,
         recording: v.status.recording,
+        rhythm: v.status.rhythm,
         contact: v.contacts,
         arm_distance: v.status.arm_distance,
         stop: v.status.stop,

@@ -270,6 +270,11 @@ pub struct ArmState {
     pub at_wall: bool,
     /// This tick's twist was slowed down near a singularity.
     pub slowed: bool,
+    /// A sleep move reached the sleep pose: Cartesian input is refused (the pose is outside the box,
+    /// where IK toward the sticks' target cannot succeed) until a Home move starts.
+    pub asleep: bool,
+    /// The sticks pushed while asleep: said once per push.
+    asleep_said: bool,
     // Cached kinematics of `q` (recomputed only when q changes).
     cached_q: Vector6<f64>,
     ee_cmd: [f64; 3],
@@ -326,6 +331,8 @@ impl ArmState {
             ik_iterations: 0,
             at_wall: false,
             slowed: false,
+            asleep: false,
+            asleep_said: false,
             cached_q: q,
             ee_cmd: [0.0; 3],
             condition: 0.0,
@@ -356,6 +363,7 @@ impl ArmState {
         duration_s: f64,
     ) {
         self.motion = Some(JointMove::plan(kind, self.q, to, arm, duration_s));
+        self.asleep = false;
         self.force.reset();
         self.fallback = false;
         self.consecutive_fails = 0;
@@ -574,6 +582,7 @@ impl ArmState {
                 self.ik_pending = false;
                 self.consecutive_fails = 0;
                 self.fallback = false;
+                self.asleep = mv.kind == MoveKind::Sleep;
                 out.push(Message {
                     level: Level::Info,
                     text: format!("{} arm reached {}", self.side.upper(), mv.kind.name()),
@@ -588,9 +597,29 @@ impl ArmState {
             return;
         }
 
+        let pushing = t.selected && !t.twist.is_zero();
+        if self.asleep {
+            // At the sleep pose the sticks' target would leave IK failing against the box forever:
+            // the arm holds and says how out, once per push; the gripper still works.
+            if pushing && !self.asleep_said {
+                out.push(Message {
+                    level: Level::Warn,
+                    text: format!(
+                        "{} arm asleep: Home it first (h, or Options on the pad)",
+                        self.side.upper()
+                    ),
+                });
+            }
+            self.asleep_said = pushing;
+            self.ik = IkStatus::Hold;
+            self.wall_ticks = 0;
+            self.step_gripper(cfg, arm, t);
+            self.lead = q_meas.map_or(0.0, |qm| (self.q - qm).amax());
+            self.refresh_cache(arm, false);
+            return;
+        }
         let saved = (self.target, self.good_target, self.q_goal, self.ik_pending);
         let wall_ticks = self.wall_ticks;
-        let pushing = t.selected && !t.twist.is_zero();
         if self.blocked_latch && !pushing {
             self.blocked_latch = false;
         }
@@ -946,6 +975,7 @@ impl ArmState {
             ik_iterations: self.ik_iterations,
             at_wall: self.at_wall,
             slowed: self.slowed,
+            asleep: self.asleep,
             lead: self.lead,
             blocked: self.blocked_ticks > 0 || self.blocked_latch,
             clutch: false,

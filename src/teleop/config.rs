@@ -55,6 +55,9 @@ pub struct TeleopConfig {
     /// Cues off the screen: rumble, bell, speech (`teleop::cues`).
     #[serde(default)]
     pub cues: CueConfig,
+    /// The session's rhythm: episode time limit and reset phase (`teleop::rhythm`).
+    #[serde(default)]
+    pub recording: super::rhythm::RhythmConfig,
 }
 
 /// How the hand drives the base in Drive mode.
@@ -661,12 +664,15 @@ impl TeleopConfig {
         1.0 / self.rate_hz
     }
 
+    /// A user file: only the keys it changes are needed, the rest are the embedded defaults.
     pub fn load(path: &std::path::Path) -> Result<Self, ConfigError> {
-        config::load_toml(path)
+        let text = config::read_file(path)?;
+        Self::from_toml(&text, &path.display().to_string())
     }
 
+    /// `text` over the embedded defaults (a full file, or any part of one).
     pub fn from_toml(text: &str, path: &str) -> Result<Self, ConfigError> {
-        config::parse_toml(text, path)
+        config::parse_toml_over(DEFAULT_TELEOP_TOML, text, path)
     }
 
     /// Checks ranges; the message names the key, quotes the value and says what is allowed.
@@ -679,6 +685,7 @@ impl TeleopConfig {
             }
         };
         pos("rate_hz", self.rate_hz)?;
+        self.recording.validate()?;
         if !(self.cues.refractory_s >= 0.0 && self.cues.refractory_s.is_finite()) {
             return Err(format!(
                 "cues.refractory_s = {}: must be a number of seconds, 0 or more",

@@ -7,6 +7,7 @@ pub mod config;
 pub mod cues;
 pub mod drive;
 pub mod force;
+pub mod rhythm;
 pub mod step;
 pub mod tracker;
 pub mod types;

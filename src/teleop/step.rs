@@ -6,6 +6,7 @@ use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, JointMove, MoveKi
 use super::config::{ForceSourceKind, TeleopConfig, TrackerFrameConfig, TrackerMapping};
 use super::drive::{DriveCommand, DriveState, GestureDrive};
 use super::force::{approach_axis, effort_force, pull_back, wrench_force};
+use super::rhythm::Ask;
 use super::tracker::{
     body_frame, chase, forward_yaw, hand_from_body, hand_of, human_position, pinch_opening,
     reference_target, rz, Anchor, Clutch, HandPose, Sweep,
@@ -53,6 +54,8 @@ pub struct TeleopState {
     speed: f64,
     selected: ArmSelection,
     recording: bool,
+    /// The episode limit and reset phase between takes (`[recording]`).
+    rhythm: super::rhythm::Rhythm,
     base: BaseCommand,
     /// Buttons of the last fresh snapshot; `None` right after stale input (the first fresh snapshot
     /// then only latches, so a button held across an outage never fires).
@@ -196,6 +199,7 @@ impl TeleopState {
             last_now: now,
             selected: ArmSelection::Both,
             recording: false,
+            rhythm: super::rhythm::Rhythm::default(),
             base: BaseCommand::default(),
             prev_buttons: Some(ButtonSet::default()),
             ps_since: None,
@@ -226,6 +230,10 @@ impl TeleopState {
     /// calls this; a recorder that fails to start a take is not wired back yet (its state is asynchronous).
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
+        if !on {
+            // No take after all: no reset countdown either.
+            self.rhythm.cancel();
+        }
     }
     pub fn config(&self) -> &TeleopConfig {
         &self.cfg
@@ -825,15 +833,49 @@ impl TeleopState {
                 if self.recording {
                     self.recording = false;
                     fx.push(Effect::StopEpisode);
+                    self.rhythm.take_ended(&self.cfg.recording, self.last_now);
                 } else {
                     self.recording = true;
                     fx.push(Effect::StartEpisode);
+                    self.rhythm.take_started(self.last_now);
                 }
             }
             CoreAction::DiscardTake => {
-                // The recorder says what it actually discarded; the core only asks.
+                // The recorder says what it actually discarded; the core only asks. A discarded take
+                // goes through the reset phase like any other: the next take re-records its index.
+                if self.recording {
+                    self.rhythm.take_ended(&self.cfg.recording, self.last_now);
+                }
                 self.recording = false;
                 fx.push(Effect::DiscardEpisode);
+            }
+            CoreAction::Rerecord => {
+                // One press: this take (or the last saved episode, while it can still be undone) is
+                // discarded and the same episode index records again, now.
+                let what = if self.recording {
+                    "the take"
+                } else {
+                    "the last episode"
+                };
+                fx.push(Effect::DiscardEpisode);
+                fx.push(Effect::StartEpisode);
+                self.recording = true;
+                self.rhythm.take_started(self.last_now);
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: format!("Re-record: {what} discarded, recording again"),
+                });
+            }
+            CoreAction::TogglePause => {
+                let paused = self.rhythm.toggle_pause(self.last_now);
+                msgs.push(Message {
+                    level: Level::Info,
+                    text: if paused {
+                        "Session paused: no take stops or starts on its own until resumed".into()
+                    } else {
+                        "Session resumed".into()
+                    },
+                });
             }
             CoreAction::Home(sel) => self.start_pose_move(sel, MoveKind::Home, msgs),
             CoreAction::HomeSelected => self.start_pose_move(self.selected, MoveKind::Home, msgs),
@@ -1135,6 +1177,15 @@ pub fn step(
                 Button::DpadUp => Some(CoreAction::SpeedUp),
                 Button::DpadDown => Some(CoreAction::SpeedDown),
                 Button::Circle => Some(CoreAction::ToggleRecording),
+                // In a session with an episode limit and no reset phase, Square re-records in one
+                // press; with a reset phase, the discarded take records again when the reset is over.
+                Button::Square
+                    if state.recording
+                        && state.cfg.recording.episode_s > 0.0
+                        && state.cfg.recording.reset_s == 0.0 =>
+                {
+                    Some(CoreAction::Rerecord)
+                }
                 Button::Square => Some(CoreAction::DiscardTake),
                 Button::R3 => Some(CoreAction::Stop),
                 // While stopped, Options resumes instead of homing.
@@ -1352,6 +1403,39 @@ pub fn step(
             a.selected = c.anchor.is_some();
         }
     }
+    // The rhythm: the episode limit stops a take, the end of the reset phase starts the next one
+    // (only on live input, never while stopped).
+    let rcfg = state.cfg.recording;
+    let live = !frozen && !stopped;
+    match state.rhythm.tick(&rcfg, now, state.recording, live) {
+        Some(Ask::StopTake) => {
+            state.recording = false;
+            effects.push(Effect::StopEpisode);
+            state.rhythm.take_ended(&rcfg, now);
+            msgs.push(Message {
+                level: Level::Info,
+                text: if rcfg.reset_s > 0.0 {
+                    format!(
+                        "Episode limit {} s: take saved; reset the scene, the next take starts in {} s",
+                        rcfg.episode_s, rcfg.reset_s
+                    )
+                } else {
+                    format!("Episode limit {} s: take saved", rcfg.episode_s)
+                },
+            });
+        }
+        Some(Ask::StartTake) => {
+            state.recording = true;
+            effects.push(Effect::StartEpisode);
+            state.rhythm.take_started(now);
+            msgs.push(Message {
+                level: Level::Info,
+                text: "Reset over: recording the next take".into(),
+            });
+        }
+        None => {}
+    }
+    let rhythm = rcfg.active().then(|| state.rhythm.status(&rcfg, now));
     let status = TeleopStatus {
         tick: state.tick,
         t: now,
@@ -1368,6 +1452,7 @@ pub fn step(
         stop: stopped,
         arm_distance,
         recording: state.recording,
+        rhythm,
         ps_held_s,
         input_mode: state.pose.mode,
         mode: state.drive.mode,

@@ -232,6 +232,13 @@ pub enum CoreAction {
     SpeedDown,
     ToggleRecording,
     DiscardTake,
+    /// Discard the take (or the last saved episode, while it can be undone) and record the same
+    /// episode index again at once (scripts: `{"action":"rerecord"}`).
+    Rerecord,
+    /// Pause / resume the session's rhythm: no take stops at the limit or starts after the reset
+    /// (scripts: `{"action":"pause"}`).
+    #[serde(rename = "pause")]
+    TogglePause,
     /// Smooth joint-space move of the given arm(s) to the home pose.
     Home(ArmSelection),
     /// Home whatever is selected (the Options button).
@@ -873,6 +880,9 @@ pub struct ArmStatus {
     /// The twist was slowed down near a singularity this tick.
     #[serde(default)]
     pub slowed: bool,
+    /// At the sleep pose (outside the Cartesian box): the sticks do nothing until Home.
+    #[serde(default)]
+    pub asleep: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -899,6 +909,8 @@ pub struct TeleopStatus {
     /// Minimum distance (m) between the two arms' capsule surfaces for the commanded joints.
     pub arm_distance: f64,
     pub recording: bool,
+    /// The episode limit / reset countdown, when `[recording]` sets either.
+    pub rhythm: Option<super::rhythm::RhythmStatus>,
     /// Seconds PS has been held (0 when not held), for the console's exit countdown.
     pub ps_held_s: f64,
     pub input_mode: InputMode,

@@ -98,6 +98,8 @@ pub struct Console {
     pub tap_threshold: f64,
     /// The force limit's threshold (N), shown beside the measured force.
     pub force_max: f64,
+    /// `[recording] episode_s` (0 = none), shown beside the take's time.
+    pub episode_limit_s: f64,
 }
 
 impl Console {
@@ -121,6 +123,7 @@ impl Console {
             sphere_gates: cfg.calibration,
             drive_persistence_s: cfg.drive.persistence_s,
             tap_threshold: cfg.gesture.threshold,
+            episode_limit_s: cfg.recording.episode_s,
         }
     }
 

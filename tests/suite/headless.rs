@@ -643,12 +643,13 @@ fn script_lines_are_the_hand_written_ones() {
     );
 }
 
-/// A dropped SSH session: SIGHUP (twice, as shell and terminal both send one) to untether's whole
-/// process group while a take records. untether stops in order — exit 130, "stopped" — and the take
-/// is saved: the ffmpeg encoders run in their own group, so the hang-up does not kill them, and the
-/// dataset passes the real lerobot validator.
-#[test]
-fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
+/// A realtime take into a fresh dataset, signalled by `send` once 100 ticks were recorded; returns
+/// the exit code, stderr, the dataset and the trace.
+fn signalled_take(
+    tag: &str,
+    wrap: &[&str],
+    send: impl Fn(&std::process::Child),
+) -> (Option<i32>, String, tempfile::TempDir) {
     use std::os::unix::process::CommandExt;
     let dir = tempfile::tempdir().unwrap();
     let script = Script::new()
@@ -657,9 +658,18 @@ fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
         .end(120.0)
         .write(&dir.path().join("long.jsonl"));
     let trace = dir.path().join("t.jsonl");
-    let dataset = dir.path().join("hup");
-    let child = untether_cmd()
-        .args(["teleop", "--headless", "--realtime", "--task", "hang up"])
+    let dataset = dir.path().join("ds");
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let mut cmd = match wrap.split_first() {
+        Some((w, rest)) => {
+            let mut c = std::process::Command::new(w);
+            c.args(rest).arg(bin);
+            c
+        }
+        None => std::process::Command::new(bin),
+    };
+    let child = cmd
+        .args(["teleop", "--headless", "--realtime", "--task", tag])
         .arg("--script")
         .arg(&script)
         .arg("--trace")
@@ -670,8 +680,7 @@ fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    // Two seconds of the take on the wall clock (100 recorded ticks), then the hang-up: a loaded machine
-    // may drop some frames (the recorder never holds up the loop), and 50 must remain.
+    // Two seconds of the take on the wall clock (100 recorded ticks), then the signals.
     crate::support::wait_until(
         "100 recorded ticks in the trace",
         std::time::Duration::from_secs(60),
@@ -686,16 +695,164 @@ fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
             (n >= 100).then_some(())
         },
     );
-    let group = -(child.id() as i32);
-    for _ in 0..2 {
-        assert_eq!(unsafe { libc::kill(group, libc::SIGHUP) }, 0);
-    }
+    send(&child);
     let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(130), "{stderr}");
-    assert!(stderr.contains("stopped"), "{stderr}");
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+        dir,
+    )
+}
+
+/// The take is saved whole and loads in lerobot; the trace ends with the exit hold.
+fn assert_saved_in_order(stderr: &str, dir: &Path) {
+    let dataset = dir.join("ds");
     let info = untether::dataset::meta::Info::load(&dataset).unwrap();
     assert_eq!(info.total_episodes, 1, "{stderr}");
-    assert!(info.total_frames >= 50, "{} frames", info.total_frames);
+    // 100 ticks were recorded before the signal; a machine running several of these at once drops
+    // frames (the recorder never holds up the loop), but a take of a few frames is no saved take.
+    assert!(info.total_frames >= 20, "{} frames", info.total_frames);
+    let raw = std::fs::read_to_string(dir.join("t.jsonl")).unwrap();
+    let last = raw.lines().last().unwrap();
+    assert!(
+        last.contains("\"hold\""),
+        "the trace does not end with the hold: {last}"
+    );
     crate::support::validate_with_lerobot(&dataset);
+}
+
+fn kill(pid: i32, sig: i32) {
+    // SAFETY: kill(2) on our own child (or its group); no memory is involved.
+    assert_eq!(unsafe { libc::kill(pid, sig) }, 0);
+}
+
+/// A dropped SSH session: SIGHUP (twice, as shell and terminal both send one) to untether's whole
+/// process group while a take records. untether stops in order — exit 130, "stopped" — and the take
+/// is saved: the ffmpeg encoders run in their own group, so the hang-up does not kill them, and the
+/// dataset passes the real lerobot validator.
+#[test]
+fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
+    let (code, stderr, dir) = signalled_take("hang up", &[], |c| {
+        for _ in 0..2 {
+            kill(-(c.id() as i32), libc::SIGHUP);
+        }
+    });
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(stderr.contains("stopped"), "{stderr}");
+    assert_saved_in_order(&stderr, dir.path());
+}
+
+/// RELIABILITY D2: the terminal's Ctrl-C is SIGINT to the whole foreground group; it used to kill the
+/// encoders with untether and lose the take.
+#[test]
+fn ctrl_c_to_the_process_group_saves_the_take() {
+    let (code, stderr, dir) =
+        signalled_take("ctrl c", &[], |c| kill(-(c.id() as i32), libc::SIGINT));
+    assert_eq!(code, Some(130), "{stderr}");
+    assert_saved_in_order(&stderr, dir.path());
+}
+
+/// RELIABILITY D3: a second SIGTERM during the orderly stop used to exit at once (no hold, no
+/// summary, the take lost); now it changes nothing.
+#[test]
+fn a_second_sigterm_does_not_skip_the_hold_or_the_take() {
+    let (code, stderr, dir) = signalled_take("term twice", &[], |c| {
+        kill(c.id() as i32, libc::SIGTERM);
+        kill(c.id() as i32, libc::SIGTERM);
+    });
+    assert_eq!(code, Some(130), "{stderr}");
+    assert!(stderr.contains("headless session ended"), "{stderr}");
+    assert_saved_in_order(&stderr, dir.path());
+}
+
+/// `timeout` signals the child and then its group (two signals): the take is still saved in order.
+#[test]
+fn timeout_ends_a_take_in_order() {
+    // timeout starts the clock itself: 4 s covers the start and the 100 ticks the helper waits for.
+    let (code, stderr, dir) = signalled_take("timeout", &["timeout", "6"], |_| {});
+    assert_eq!(
+        code,
+        Some(124),
+        "timeout's own code for a timed-out command: {stderr}"
+    );
+    assert_saved_in_order(&stderr, dir.path());
+}
+
+/// Three signals force the exit (130) once the hold was sent, leaving a dataset that loads.
+#[test]
+fn a_third_signal_forces_the_exit_and_the_dataset_still_loads() {
+    let (code, stderr, dir) = signalled_take("three", &[], |c| {
+        for _ in 0..3 {
+            kill(c.id() as i32, libc::SIGTERM);
+        }
+    });
+    assert_eq!(code, Some(130), "{stderr}");
+    // The take being saved may be cut short by the forced exit; the next session repairs what was
+    // left (a kill -9 case) and records on.
+    let dataset = dir.path().join("ds");
+    let script = Script::new()
+        .tap(0.1, "circle", 0.05)
+        .tap(0.6, "circle", 0.05)
+        .end(1.0)
+        .write(&dir.path().join("short.jsonl"));
+    crate::support::record_headless(&script, &dataset, "after");
+    let info = untether::dataset::meta::Info::load(&dataset).unwrap();
+    assert!(info.total_episodes >= 1);
+    crate::support::validate_with_lerobot(&dataset);
+}
+
+/// UX S1: after Sleep, a forward push left the arm in IK fallback forever (the sleep pose is outside
+/// the box). Now the arm is asleep: the sticks do nothing, one message says Home first, and after Home
+/// the same push moves the arm with no fallback.
+#[test]
+fn a_sleeping_arm_ignores_the_sticks_until_home_and_says_so_once() {
+    let r = run_script(
+        &Script::new()
+            .raw(r#"{"t":0.0,"action":"sleep","arg":"both"}"#)
+            .axis(6.0, "left_y", 1.0)
+            .axis(6.6, "left_y", 0.0)
+            .axis(6.8, "left_y", 1.0)
+            .axis(7.0, "left_y", 0.0)
+            .raw(r#"{"t":7.5,"action":"home","arg":"both"}"#)
+            .axis(13.0, "left_y", 0.5)
+            .axis(13.5, "left_y", 0.0)
+            .end(14.0),
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let asleep_from = r
+        .ticks
+        .iter()
+        .position(|t| arm(t, "left")["asleep"] == true)
+        .expect("the arm never reached the sleep pose");
+    assert!(t_of(&r.ticks[asleep_from]) < 6.0);
+    let (a, b) = (asleep_from, at(&r, 7.4));
+    for t in &r.ticks[a..b] {
+        for side in ["left", "right"] {
+            assert_eq!(arm(t, side)["asleep"], true, "{side} at {}", t_of(t));
+            assert_eq!(arm(t, side)["fallback"], false, "{side} at {}", t_of(t));
+        }
+        assert_eq!(q6(&arm(t, "left")["q"]), q6(&arm(&r.ticks[a], "left")["q"]));
+    }
+    let said: Vec<&(f64, String)> = r
+        .messages
+        .iter()
+        .filter(|m| m.1.contains("asleep: Home it first"))
+        .collect();
+    // Two pushes of the left stick (both arms are selected): once per arm per push.
+    assert_eq!(said.len(), 4, "{said:?}");
+    // After Home the push moves the arm, no fallback.
+    let (c, d) = (at(&r, 12.9), at(&r, 13.6));
+    assert!(r.ticks[c..d]
+        .iter()
+        .all(|t| arm(t, "left").get("asleep").is_none()));
+    assert!(r.ticks[c..d]
+        .iter()
+        .all(|t| arm(t, "left")["fallback"] == false));
+    let x0 = vec3(&arm(&r.ticks[c], "left")["target"])[0];
+    let x1 = vec3(&arm(&r.ticks[d], "left")["target"])[0];
+    assert!(
+        x1 > x0 + 0.01,
+        "the arm did not move forward after Home: {x0} -> {x1}"
+    );
 }

@@ -1,6 +1,7 @@
 //! The integration suites, one module per concern (each was its own test binary before).
 
 mod calib;
+mod config_files;
 mod console_e2e;
 mod cues;
 mod dataset;
@@ -12,6 +13,7 @@ mod kinematics_reference;
 mod layering;
 mod mp4;
 mod review;
+mod rhythm;
 mod ros;
 mod safety;
 mod teleop_core;

@@ -375,6 +375,7 @@ mod screens {
             force_limited: false,
             retreat: 0.0,
             slowed: false,
+            asleep: false,
         }
     }
 
@@ -400,6 +401,7 @@ mod screens {
                 stop: false,
                 arm_distance: 0.6,
                 recording: false,
+                rhythm: None,
                 ps_held_s: 0.0,
                 input_mode: untether::teleop::InputMode::Pad,
                 mode: untether::teleop::OperateMode::Arm,
@@ -1027,5 +1029,37 @@ mod screens {
             key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
             vec![Effect::Core(CoreAction::ToggleRecording)]
         );
+    }
+
+    #[test]
+    fn repeated_messages_show_once_with_their_count() {
+        let c = console(&Theme::dark());
+        let mut s = idle();
+        let msg = |t: f64, text: &str| {
+            (
+                t,
+                Message {
+                    level: Level::Warn,
+                    text: text.into(),
+                },
+            )
+        };
+        s.messages = vec![
+            msg(1.0, "Input lost or stale: arms hold, base stopped"),
+            msg(1.5, "Input back"),
+            msg(2.0, "left arm at the z floor"),
+            msg(2.5, "left arm at the z floor"),
+            msg(3.0, "left arm at the z floor"),
+        ];
+        let screen = draw(&c, &s, 120, 40);
+        assert!(screen.contains("left arm at the z floor ×3"), "{screen}");
+        assert_eq!(
+            screen.matches("left arm at the z floor").count(),
+            1,
+            "{screen}"
+        );
+        // The newest repeat's time, and the older messages still below the run.
+        assert!(screen.contains("3.0s"), "{screen}");
+        assert!(screen.contains("Input back"), "{screen}");
     }
 }

@@ -137,34 +137,48 @@ pub(super) fn draw_arm(
         styled(t, Role::Text, format!("{:+.2}", rpy[2])),
         dim(" rad"),
     ]));
-    let mut ik = vec![
-        dim("IK "),
-        styled(t, ik_role(a.ik), a.ik.name().to_uppercase()),
-        dim(" fails "),
-        styled(
-            t,
-            if a.consecutive_fails > 0 {
-                Role::Warn
-            } else {
-                Role::Text
-            },
-            a.consecutive_fails.to_string(),
-        ),
-        dim(" cond "),
-        styled(
-            t,
-            if a.condition > CONDITION_WARN || !a.condition.is_finite() {
-                Role::Warn
-            } else {
-                Role::Text
-            },
-            if a.condition.is_finite() {
-                format!("{:.0}", a.condition)
-            } else {
-                "inf".into()
-            },
-        ),
-    ];
+    let home_key = c
+        .keymap
+        .key_label(Context::Teleop, &Action::Core(CoreAction::HomeSelected))
+        .unwrap_or_else(|| "Options".into());
+    let mut ik = if a.asleep {
+        // The sticks do nothing here (the sleep pose is outside the box): say what does.
+        vec![
+            styled(t, Role::Warn, "ASLEEP"),
+            dim(" home first: "),
+            styled(t, Role::Key, home_key),
+            dim(" / Options"),
+        ]
+    } else {
+        vec![
+            dim("IK "),
+            styled(t, ik_role(a.ik), a.ik.name().to_uppercase()),
+            dim(" fails "),
+            styled(
+                t,
+                if a.consecutive_fails > 0 {
+                    Role::Warn
+                } else {
+                    Role::Text
+                },
+                a.consecutive_fails.to_string(),
+            ),
+            dim(" cond "),
+            styled(
+                t,
+                if a.condition > CONDITION_WARN || !a.condition.is_finite() {
+                    Role::Warn
+                } else {
+                    Role::Text
+                },
+                if a.condition.is_finite() {
+                    format!("{:.0}", a.condition)
+                } else {
+                    "inf".into()
+                },
+            ),
+        ]
+    };
     if a.fallback_active && a.ik != IkStatus::Fallback {
         ik.push(styled(t, Role::Halt, " FALLBACK"));
     }

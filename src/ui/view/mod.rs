@@ -23,6 +23,7 @@ use crate::keymap::action::Action;
 use crate::keymap::{Binding, Context, Trigger};
 use crate::runtime::ConsoleSnapshot;
 use crate::teleop::config::DriveMapping;
+use crate::teleop::rhythm::PhaseKind;
 use crate::teleop::{
     ArmSelection, ArmStatus, Axis, Button, ClutchHold, CoreAction, IkStatus, InputMode, Level,
     OperateMode, SensorRole, SensorState, Side, StencilCalibStatus, StencilZone, SweepStatus,
@@ -86,6 +87,11 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
         Overlay::Confirm(what) => draw_confirm(frame, area, c, what.question()),
         Overlay::EditTask(text) => draw_edit_task(frame, area, c, text),
         Overlay::Notice => draw_notice(frame, area, c),
+    }
+    if let (Overlay::None, Some(rs)) = (&c.overlay, snap.status.rhythm.as_ref()) {
+        if rs.phase == crate::teleop::rhythm::PhaseKind::Reset {
+            draw_countdown(frame, arms, c, rs);
+        }
     }
     if let (Overlay::None, Some(sw)) = (
         &c.overlay,
@@ -192,12 +198,34 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             if compact < 2 { "speed " } else { "" },
         ));
         spans.push(styled(t, Role::Accent, format!("{:.0}%", st.speed * 100.0)));
+        let rhythm = st.rhythm.as_ref();
+        let limit = rhythm
+            .and_then(|_| (c.episode_limit_s > 0.0).then_some(c.episode_limit_s))
+            .filter(|_| compact < 2);
         if recording {
             spans.push(sep());
             spans.push(styled(
                 t,
                 Role::Recording,
-                format!(" ● REC {} ", fmt_dur(snap.recording.take_s)),
+                match limit {
+                    Some(l) => format!(
+                        " ● REC {} / {} ",
+                        fmt_dur(snap.recording.take_s),
+                        fmt_dur(l)
+                    ),
+                    None => format!(" ● REC {} ", fmt_dur(snap.recording.take_s)),
+                },
+            ));
+        } else if let Some(rs) = rhythm.filter(|r| r.phase == PhaseKind::Reset) {
+            spans.push(sep());
+            spans.push(styled(
+                t,
+                Role::Warn,
+                format!(
+                    "RESET {:.0} s{}",
+                    rs.left_s.unwrap_or(0.0).ceil(),
+                    if rs.paused { " (paused)" } else { "" }
+                ),
             ));
         } else if compact == 0 {
             spans.push(sep());

@@ -295,3 +295,59 @@ pub(super) fn draw_stencil_calib(
     ]));
     frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
 }
+
+/// The reset phase between takes (`[recording]`): the seconds left, large enough to read from the
+/// robot, over the arm panels; teleop stays live underneath (nothing is recorded).
+pub(super) fn draw_countdown(
+    frame: &mut Frame,
+    area: Rect,
+    c: &Console,
+    rs: &crate::teleop::rhythm::RhythmStatus,
+) {
+    use tui_big_text::{BigText, PixelSize};
+    let t = &c.theme;
+    let r = centered(area, 46.min(area.width), 9.min(area.height));
+    frame.render_widget(Clear, r);
+    let name = if rs.paused {
+        "Reset: paused"
+    } else {
+        "Reset the scene"
+    };
+    let block = panel(t, Line::from(title(t, name)), true);
+    let inner = block.inner(r);
+    frame.render_widget(block, r);
+    let [big, info] = Layout::vertical([Constraint::Length(4), Constraint::Min(1)]).areas(inner);
+    let secs = rs.left_s.unwrap_or(0.0).ceil() as u64;
+    let text = BigText::builder()
+        .pixel_size(PixelSize::Quadrant)
+        .style(t.style(if rs.paused { Role::Dim } else { Role::Warn }))
+        .lines(vec![Line::from(format!("{secs} s"))])
+        .centered()
+        .build();
+    frame.render_widget(text, big);
+    let key = |a: CoreAction| {
+        c.keymap
+            .key_label(Context::Record, &Action::Core(a))
+            .unwrap_or_else(|| "(unbound)".into())
+    };
+    let dim = |s: String| styled(t, Role::Dim, s);
+    let lines = vec![
+        Line::from(dim(if rs.paused {
+            "no take starts until the session is resumed".into()
+        } else {
+            "the next take starts on its own".into()
+        })),
+        Line::from(vec![
+            styled(t, Role::Accent, key(CoreAction::ToggleRecording)),
+            dim(" start now  ".into()),
+            styled(t, Role::Accent, key(CoreAction::TogglePause)),
+            dim(if rs.paused { " resume" } else { " pause" }.into()),
+        ]),
+    ];
+    frame.render_widget(
+        Paragraph::new(lines)
+            .alignment(ratatui::layout::Alignment::Center)
+            .wrap(Wrap { trim: true }),
+        info,
+    );
+}

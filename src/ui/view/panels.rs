@@ -3,6 +3,19 @@
 
 use super::*;
 
+/// Free space below this shows as a warning (about 10 min of three 640x480 cameras).
+const LOW_DISK_BYTES: u64 = 2_000_000_000;
+
+/// "41.2 GB", "812 MB".
+fn fmt_bytes(b: u64) -> String {
+    let b = b as f64;
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else {
+        format!("{:.0} MB", b / 1e6)
+    }
+}
+
 pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {
     let t = &c.theme;
     let rec = &snap.recording;
@@ -46,16 +59,38 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
         lines.push(Line::from(styled(t, Role::Halt, ellipsize(e, w))));
     } else {
         let n = rec.episodes.len();
+        // The folder's own name (the unique part of a long path) fits the narrow panel.
+        let folder = rec.dataset.as_deref().map(|d| {
+            std::path::Path::new(d.trim_end_matches('/'))
+                .file_name()
+                .map_or(d.to_string(), |f| f.to_string_lossy().into_owned())
+        });
         let mut s = vec![dim(&format!(
-            "{n} episode{}",
-            if n == 1 { "" } else { "s" }
+            "{n} episode{}{}",
+            if n == 1 { "" } else { "s" },
+            folder.map_or(String::new(), |f| format!(" in {f}"))
         ))];
+        if let Some(free) = rec.free_bytes {
+            s.push(styled(
+                t,
+                if free < LOW_DISK_BYTES {
+                    Role::Warn
+                } else {
+                    Role::Dim
+                },
+                format!(" · {} free", fmt_bytes(free)),
+            ));
+        }
         if rec.encode_lag_frames > 0 {
             s.push(styled(
                 t,
                 Role::Warn,
                 format!(" · lag {} fr", rec.encode_lag_frames),
             ));
+        }
+        if line_width(&s) > w {
+            // Narrow: the count, the free space and the backlog matter more than the folder's name.
+            s[0] = dim(&format!("{n} episode{}", if n == 1 { "" } else { "s" }));
         }
         lines.push(Line::from(s));
     }
@@ -207,14 +242,19 @@ pub(super) fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &Cons
     lines.truncate(notice_room.min(h));
     let room = h - lines.len();
     let mut rows: Vec<Line> = Vec::new();
-    for (at, m) in snap.messages.iter().rev() {
+    for (at, m, repeats) in collapse_repeats(&snap.messages) {
         let (role, mark) = match m.level {
             Level::Info => (Role::Text, " "),
             Level::Warn => (Role::Warn, "!"),
             Level::Error => (Role::Halt, "✖"),
         };
         let stamp = format!("{at:>6.1}s {mark} ");
-        let body = wrap_rows(&m.text, w.saturating_sub(stamp.chars().count()), 0);
+        let text = if repeats > 1 {
+            format!("{} ×{repeats}", m.text)
+        } else {
+            m.text.clone()
+        };
+        let body = wrap_rows(&text, w.saturating_sub(stamp.chars().count()), 0);
         if rows.len() + body.len() > room {
             break;
         }
@@ -238,4 +278,19 @@ pub(super) fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &Cons
         lines.push(Line::from(styled(t, Role::Dim, "no messages")));
     }
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// The messages newest first, a run of the same message (text and level) as one entry: the time of
+/// its newest repeat and how many there were ("Input lost ×12").
+pub(super) fn collapse_repeats(
+    messages: &[(f64, crate::teleop::Message)],
+) -> Vec<(f64, &crate::teleop::Message, usize)> {
+    let mut out: Vec<(f64, &crate::teleop::Message, usize)> = Vec::new();
+    for (at, m) in messages.iter().rev() {
+        match out.last_mut() {
+            Some((_, last, n)) if last.text == m.text && last.level == m.level => *n += 1,
+            _ => out.push((*at, m, 1)),
+        }
+    }
+    out
 }
