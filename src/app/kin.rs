@@ -1,5 +1,7 @@
 //! `untether kin fk|ik`: kinematics over JSON lines, for tests, cross-checks and debugging.
-//! One output line per input line, in order; a bad line gets `{"error":"…"}` and the rest continue.
+//! One output line per input line, in order, flushed as soon as no further input line is waiting (a
+//! client may send one line and wait for its answer); a bad line (invalid JSON or UTF-8) gets
+//! `{"error":"…"}` and the rest continue.
 //! For the default (newton) solver, `q` is the raw Newton result exactly as Modern Robotics returns it;
 //! "dls" and "g4" (G4's task-space solver, the defaults of `[ik.g4]`) home toward the arm's home pose.
 //! The I/O edge of `kinematics` (which stays pure math): stdin, stdout and the description file.
@@ -11,7 +13,7 @@ use crate::kinematics::{
 use nalgebra::{Matrix4, Vector6};
 use serde::Deserialize;
 use serde_json::json;
-use std::io::{BufRead, BufWriter, Write};
+use std::io::{BufRead, BufReader, BufWriter, Write};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -99,20 +101,36 @@ pub fn run(cmd: KinCommand) -> anyhow::Result<i32> {
         home: arm.poses.home,
         ..G4Params::default()
     };
-    let stdin = std::io::stdin();
+    // One reader over the raw bytes: a line that is not UTF-8 gets an error line instead of ending the
+    // stream. Output is flushed whenever no complete input line is buffered, so a line-by-line client
+    // gets each answer at once and piped bulk input still writes in large blocks.
+    let mut input = BufReader::with_capacity(1 << 16, std::io::stdin().lock());
     let mut out = BufWriter::with_capacity(1 << 16, std::io::stdout().lock());
-    for line in stdin.lock().lines() {
-        let line = line?;
-        let v = if is_fk {
-            fk_line(&arm, &line)
-        } else {
-            ik_line(&arm, &line, &tol, &dls, &g4)
+    let mut buf = Vec::new();
+    loop {
+        buf.clear();
+        if input.read_until(b'\n', &mut buf)? == 0 {
+            break;
+        }
+        let v = match std::str::from_utf8(trim_newline(&buf)) {
+            Ok(line) if is_fk => fk_line(&arm, line),
+            Ok(line) => ik_line(&arm, line, &tol, &dls, &g4),
+            Err(e) => json!({ "error": format!("the line is not valid UTF-8: {e}") }),
         };
         serde_json::to_writer(&mut out, &v)?;
         out.write_all(b"\n")?;
+        if !input.buffer().contains(&b'\n') {
+            out.flush()?;
+        }
     }
     out.flush()?;
     Ok(0)
+}
+
+/// The line without its `\n` or `\r\n`, as `lines()` gives it.
+fn trim_newline(line: &[u8]) -> &[u8] {
+    let line = line.strip_suffix(b"\n").unwrap_or(line);
+    line.strip_suffix(b"\r").unwrap_or(line)
 }
 
 #[cfg(test)]

@@ -8,6 +8,7 @@ mod dataset_edit;
 mod force;
 mod gesture;
 mod headless;
+mod kin_cli;
 mod kinematics_reference;
 mod layering;
 mod mp4;
