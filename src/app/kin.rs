@@ -1,14 +1,16 @@
 //! `untether kin fk|ik`: kinematics over JSON lines, for tests, cross-checks and debugging.
 //! One output line per input line, in order, flushed as soon as no further input line is waiting (a
-//! client may send one line and wait for its answer); a bad line (invalid JSON or UTF-8) gets
-//! `{"error":"…"}` and the rest continue.
+//! client may send one line and wait for its answer); a bad line (invalid JSON or UTF-8, a T that is not
+//! a rigid transform, a non-finite FK) gets `{"error":"…"}` and the rest continue. An IK that fails
+//! (no convergence, or an error that is not finite) answers `"ok":false` with a `"reason"`.
 //! For the default (newton) solver, `q` is the raw Newton result exactly as Modern Robotics returns it;
 //! "dls" and "g4" (G4's task-space solver, the defaults of `[ik.g4]`) home toward the arm's home pose.
 //! The I/O edge of `kinematics` (which stays pure math): stdin, stdout and the description file.
 
 use crate::cli::KinCommand;
+use crate::kinematics::lie::{check_se3, SE3_TOLERANCE};
 use crate::kinematics::{
-    ikin_dls, ikin_g4, ikin_space, ArmModel, DlsParams, G4Params, IkTolerance,
+    ikin_dls, ikin_g4, ikin_space, ArmModel, DlsParams, G4Params, IkSolution, IkTolerance,
 };
 use nalgebra::{Matrix4, Vector6};
 use serde::Deserialize;
@@ -45,6 +47,9 @@ pub fn fk_line(arm: &ArmModel, line: &str) -> serde_json::Value {
     match serde_json::from_str::<FkLine>(line) {
         Ok(l) => {
             let t = arm.fk(&Vector6::from_column_slice(&l.q));
+            if t.iter().any(|v| !v.is_finite()) {
+                return json!({ "error": "FK is not finite for this q: joint angles are radians, and angles this large overflow" });
+            }
             let rows: Vec<[f64; 4]> = (0..4)
                 .map(|r| [t[(r, 0)], t[(r, 1)], t[(r, 2)], t[(r, 3)]])
                 .collect();
@@ -64,8 +69,8 @@ pub fn ik_line(
     match serde_json::from_str::<IkLine>(line) {
         Ok(l) => {
             let t = Matrix4::from_fn(|r, c| l.t[r][c]);
-            if (0..3).any(|c| t[(3, c)] != 0.0) || t[(3, 3)] != 1.0 {
-                return json!({ "error": "T: the last row of a homogeneous transform must be [0,0,0,1]" });
+            if let Err(e) = check_se3(&t, SE3_TOLERANCE) {
+                return json!({ "error": format!("T is not a rigid transform: {e}") });
             }
             let q0 = Vector6::from_column_slice(&l.q0);
             let sol = match l.solver {
@@ -73,13 +78,37 @@ pub fn ik_line(
                 Solver::Dls => ikin_dls(&arm.slist, &arm.m, &t, &q0, tol, dls),
                 Solver::G4 => ikin_g4(&arm.slist, &arm.m, &t, &q0, tol, g4),
             };
-            let q: Vec<f64> = sol.q.iter().copied().collect();
-            json!({ "q": q, "ok": sol.ok, "iterations": sol.iterations })
+            ik_answer(&sol, tol)
         }
         Err(e) => json!({
             "error": format!("expected {{\"T\":[[4x4]],\"q0\":[6],\"solver\":\"newton\"|\"dls\"|\"g4\"}}: {e}")
         }),
     }
+}
+
+/// One IK answer: `q` (the raw solver output, left out when not finite), `ok`, `iterations`, and for a
+/// failure the `reason`. Only a finite, converged solution is `ok`.
+fn ik_answer(sol: &IkSolution, tol: &IkTolerance) -> serde_json::Value {
+    let q_finite = sol.q.iter().all(|v| v.is_finite());
+    let err_finite = sol.err_omg.is_finite() && sol.err_v.is_finite();
+    let mut v = json!({ "ok": sol.ok && q_finite && err_finite, "iterations": sol.iterations });
+    if q_finite {
+        v["q"] = json!(sol.q.iter().copied().collect::<Vec<f64>>());
+    }
+    if v["ok"] != true {
+        v["reason"] = json!(if !q_finite {
+            "the solver diverged: q is not finite".to_string()
+        } else if !err_finite {
+            "the pose error is not finite: FK of q0 or the target overflows (angles in rad, positions in m)"
+                .to_string()
+        } else {
+            format!(
+                "no convergence in {} iterations: error {:.3e} rad, {:.3e} m (tolerances {} rad, {} m)",
+                sol.iterations, sol.err_omg, sol.err_v, tol.eomg, tol.ev
+            )
+        });
+    }
+    v
 }
 
 /// Streams stdin to stdout.

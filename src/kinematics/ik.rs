@@ -135,8 +135,13 @@ fn iterate(
     let mut vs = measure(&tsb, target);
     let (mut ew, mut ev) = err_norms(&vs);
     let mut i = 0;
-    let mut err = ew > tol.eomg || ev > tol.ev;
-    while err && i < tol.max_iterations {
+    // Written as "within" rather than "err > tol": a NaN error (FK of a huge q, an overflowing target)
+    // is never within the tolerances, so it can never be reported as converged.
+    let within = |ew: f64, ev: f64| ew <= tol.eomg && ev <= tol.ev;
+    let mut converged = within(ew, ev);
+    // A non-finite error stops the loop: no update can recover from it, and a NaN Jacobian is no input
+    // for an SVD.
+    while !converged && ew.is_finite() && ev.is_finite() && i < tol.max_iterations {
         let Some(dq) = update(&q, &tsb, &js, &vs) else {
             break;
         };
@@ -145,11 +150,11 @@ fn iterate(
         (tsb, js) = fk_and_jacobian(m, slist, &q);
         vs = measure(&tsb, target);
         (ew, ev) = err_norms(&vs);
-        err = ew > tol.eomg || ev > tol.ev;
+        converged = within(ew, ev);
     }
     IkSolution {
         q,
-        ok: !err && q.iter().all(|v| v.is_finite()),
+        ok: converged && q.iter().all(|v| v.is_finite()),
         iterations: i,
         err_omg: ew,
         err_v: ev,
@@ -343,6 +348,35 @@ mod tests {
         G4Params {
             home: arm.poses.home,
             ..G4Params::default()
+        }
+    }
+
+    /// A NaN error compares false with `>`: it must still never count as converged (the review's
+    /// `q0 = 1e308` came back as `iterations 0, ok: true`), for any solver.
+    #[test]
+    fn a_nan_error_never_converges() {
+        let arm = ArmModel::vx300s();
+        let tol = IkTolerance::default();
+        let target = arm.fk(&Vector6::new(0.0, -0.5, 0.6, 0.0, 0.3, 0.0));
+        let huge = Vector6::new(1e308, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let far = {
+            let mut t = target;
+            t[(0, 3)] = 1e308;
+            t
+        };
+        let dls = DlsParams {
+            home: arm.poses.home,
+            ..DlsParams::default()
+        };
+        for (t, q0) in [(target, huge), (far, Vector6::zeros())] {
+            let sols = [
+                ikin_space(&arm.slist, &arm.m, &t, &q0, &tol),
+                ikin_dls(&arm.slist, &arm.m, &t, &q0, &tol, &dls),
+                ikin_g4(&arm.slist, &arm.m, &t, &q0, &tol, &params(&arm)),
+            ];
+            for sol in sols {
+                assert!(!sol.ok, "{sol:?}");
+            }
         }
     }
 

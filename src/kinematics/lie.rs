@@ -182,6 +182,55 @@ pub fn project_to_so3(r: &Matrix3<f64>) -> Matrix3<f64> {
     }
 }
 
+/// How far `RᵀR` may be from `I` (largest entry) for a matrix to count as a rotation: enough for a
+/// rotation printed with 7 significant digits, far below any real distortion.
+pub const SE3_TOLERANCE: f64 = 1e-6;
+
+/// Why a 4×4 matrix is not a rigid transform (SE(3)), in words a user can act on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NotSe3 {
+    #[error("entry [{row}][{col}] is not finite")]
+    NonFinite { row: usize, col: usize },
+    #[error("the last row must be 0 0 0 1, got {0:?}")]
+    LastRow([f64; 4]),
+    #[error(
+        "the rotation block is not orthonormal (|RᵀR−I| = {defect:.3e}, allowed {allowed:.0e})"
+    )]
+    NotOrthonormal { defect: f64, allowed: f64 },
+    #[error("the rotation block has det = {0:.3}: a reflection, not a rotation")]
+    Reflection(f64),
+}
+
+/// Checks that `t` is a homogeneous rigid transform: finite, last row `0 0 0 1`, an orthonormal rotation
+/// block (largest entry of |RᵀR − I| at most `tolerance`) with det +1.
+pub fn check_se3(t: &Matrix4<f64>, tolerance: f64) -> Result<(), NotSe3> {
+    for row in 0..4 {
+        for col in 0..4 {
+            if !t[(row, col)].is_finite() {
+                return Err(NotSe3::NonFinite { row, col });
+            }
+        }
+    }
+    let last = [t[(3, 0)], t[(3, 1)], t[(3, 2)], t[(3, 3)]];
+    if last != [0.0, 0.0, 0.0, 1.0] {
+        return Err(NotSe3::LastRow(last));
+    }
+    let r = rot(t);
+    // Entries of 1e300 overflow RᵀR to infinity: still a defect, and `!(d <= tol)` catches a NaN too.
+    let defect = (r.transpose() * r - Matrix3::identity()).abs().max();
+    if !(defect <= tolerance) {
+        return Err(NotSe3::NotOrthonormal {
+            defect,
+            allowed: tolerance,
+        });
+    }
+    let det = r.determinant();
+    if det < 0.0 {
+        return Err(NotSe3::Reflection(det));
+    }
+    Ok(())
+}
+
 /// Rotation about a unit axis by angle (Rodrigues).
 pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     matrix_exp3(&vec_to_so3(&(axis * angle)))
@@ -194,6 +243,48 @@ mod tests {
 
     fn twist() -> impl Strategy<Value = Vector6<f64>> {
         proptest::array::uniform6(-3.0f64..3.0).prop_map(|a| Vector6::from_column_slice(&a))
+    }
+
+    #[test]
+    fn check_se3_names_what_is_wrong() {
+        let good = rp_to_trans(
+            &axis_angle(&Vector3::new(0.0, 0.6, 0.8), 1.1),
+            &Vector3::new(0.3, 0.0, 0.2),
+        );
+        assert_eq!(check_se3(&good, SE3_TOLERANCE), Ok(()));
+        let mut zero = good;
+        zero.fixed_view_mut::<3, 3>(0, 0).fill(0.0);
+        assert!(matches!(
+            check_se3(&zero, SE3_TOLERANCE),
+            Err(NotSe3::NotOrthonormal { .. })
+        ));
+        let twice = rp_to_trans(&(Matrix3::identity() * 2.0), &Vector3::zeros());
+        let e = check_se3(&twice, SE3_TOLERANCE).unwrap_err().to_string();
+        assert!(
+            e.contains("not orthonormal") && e.contains("3.000e0"),
+            "{e}"
+        );
+        let mirror = rp_to_trans(
+            &Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0)),
+            &Vector3::zeros(),
+        );
+        let e = check_se3(&mirror, SE3_TOLERANCE).unwrap_err().to_string();
+        assert!(e.contains("det = -1"), "{e}");
+        let huge = rp_to_trans(&(Matrix3::identity() * 1e300), &Vector3::zeros());
+        let e = check_se3(&huge, SE3_TOLERANCE).unwrap_err().to_string();
+        assert!(e.contains("not orthonormal") && e.contains("inf"), "{e}");
+        let mut row = good;
+        row[(3, 3)] = 2.0;
+        assert!(check_se3(&row, SE3_TOLERANCE)
+            .unwrap_err()
+            .to_string()
+            .contains("last row"));
+        let mut nan = good;
+        nan[(1, 3)] = f64::NAN;
+        assert_eq!(
+            check_se3(&nan, SE3_TOLERANCE),
+            Err(NotSe3::NonFinite { row: 1, col: 3 })
+        );
     }
 
     proptest! {

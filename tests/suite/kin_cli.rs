@@ -1,5 +1,6 @@
 //! `untether kin` as a stream: answers line by line while stdin stays open, one output line per input
-//! line whatever the bytes.
+//! line whatever the bytes, and errors (never `ok:true` or `null`s) for inputs that are not a rigid
+//! transform or overflow.
 
 use crate::support;
 
@@ -88,5 +89,62 @@ fn kin_answers_a_line_that_is_not_utf8_and_goes_on() {
         ik[0]["error"].as_str().unwrap().contains("UTF-8"),
         "{}",
         ik[0]
+    );
+}
+
+#[test]
+fn kin_rejects_what_is_not_a_rigid_transform_and_never_says_ok_on_nan() {
+    // The review's kin_bad.txt (lines 1 and 2 for ik, line 3 for fk), plus the other non-rotations it
+    // found answered with ok:true.
+    let q0 = "\"q0\":[0,-0.9,1.1,0,-0.3,0]";
+    let lines = [
+        (
+            format!("{{\"T\":[[0,0,0,0],[0,0,0,0],[0,0,0,0],[0,0,0,1]],{q0}}}"),
+            "not orthonormal",
+        ),
+        (
+            format!("{{\"T\":[[2,0,0,0.3],[0,2,0,0],[0,0,2,0.3],[0,0,0,1]],{q0}}}"),
+            "not orthonormal",
+        ),
+        (
+            format!("{{\"T\":[[1,0,0,0.3],[0,1,0,0],[0,0,-1,0.3],[0,0,0,1]],{q0}}}"),
+            "det = -1",
+        ),
+        (
+            format!("{{\"T\":[[1e300,0,0,0.3],[0,1e300,0,0],[0,0,1e300,0.3],[0,0,0,1]],{q0}}}"),
+            "not orthonormal",
+        ),
+        (
+            format!("{{\"T\":[[1,0,0,0.3],[0,1,0,0],[0,0,1,0.3],[0,0,1,1]],{q0}}}"),
+            "last row",
+        ),
+    ];
+    let input: String = lines.iter().map(|(l, _)| format!("{l}\n")).collect();
+    let out = run_kin_bytes("ik", input.as_bytes());
+    assert_eq!(out.len(), lines.len());
+    for ((line, want), o) in lines.iter().zip(&out) {
+        let e = o["error"].as_str().unwrap_or_default();
+        assert!(e.contains(want), "{line} -> {o} (want {want:?})");
+    }
+
+    let nan = [
+        "{\"T\":[[1,0,0,0.3],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]],\"q0\":[1e308,0,0,0,0,0]}",
+        "{\"T\":[[1,0,0,1e308],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]],\"q0\":[0,-0.9,1.1,0,-0.3,0]}",
+        "{\"T\":[[1,0,0,1e308],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]],\"q0\":[0,-0.9,1.1,0,-0.3,0],\"solver\":\"dls\"}",
+        "{\"T\":[[1,0,0,1e308],[0,1,0,0],[0,0,1,0.3],[0,0,0,1]],\"q0\":[0,-0.9,1.1,0,-0.3,0],\"solver\":\"g4\"}",
+    ];
+    let out = run_kin_bytes("ik", format!("{}\n", nan.join("\n")).as_bytes());
+    assert_eq!(out.len(), nan.len());
+    for (line, o) in nan.iter().zip(&out) {
+        assert_eq!(o["ok"], false, "{line} -> {o}");
+        assert!(o["reason"].is_string(), "{line} -> {o}");
+        assert!(!o.to_string().contains("null"), "{line} -> {o}");
+    }
+
+    let fk = run_kin_bytes("fk", b"{\"q\":[1e308,0,0,0,0,0]}\n");
+    assert!(
+        fk[0]["error"].as_str().unwrap().contains("not finite"),
+        "{}",
+        fk[0]
     );
 }
