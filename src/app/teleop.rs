@@ -378,6 +378,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let Some(script) = &args.script else {
         anyhow::bail!("--headless needs --script FILE (see docs/HEADLESS.md)");
     };
+    refuse_trace_over_an_input(&args)?;
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
     let health = crate::input::tracker::HealthConfig::from_config(&cfg.tracker);
@@ -462,6 +463,53 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
             1
         }
     })
+}
+
+/// Creating the trace truncates its file: refuse a `--trace` that is one of the session's own input files
+/// (the same path, or the same file through a symlink or a hard link), before anything is opened.
+fn refuse_trace_over_an_input(args: &TeleopArgs) -> anyhow::Result<()> {
+    let Some(trace) = &args.trace else {
+        return Ok(());
+    };
+    let theme = args.theme.as_ref().map(std::path::PathBuf::from);
+    let inputs = [
+        ("--script", args.script.as_ref()),
+        ("--config", args.config.as_ref()),
+        ("--robot-description", args.robot_description.as_ref()),
+        ("--ros-config", args.ros_config.as_ref()),
+        ("--keymap", args.keymap.as_ref()),
+        ("--theme", theme.as_ref()),
+    ];
+    for (flag, input) in inputs {
+        if let Some(input) = input {
+            if same_file(trace, input) {
+                anyhow::bail!(
+                    "--trace {} is the same file as {flag} {}: writing the trace would overwrite it; \
+                     give --trace another path",
+                    trace.display(),
+                    input.display()
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Whether two paths name one file: equal device and inode when both exist (symlinks followed, hard
+/// links included), else equal canonical paths of their folders and equal names.
+fn same_file(a: &std::path::Path, b: &std::path::Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    if let (Ok(ma), Ok(mb)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+        return ma.dev() == mb.dev() && ma.ino() == mb.ino();
+    }
+    let canonical = |p: &std::path::Path| {
+        let dir = match p.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => std::path::Path::new("."),
+        };
+        Some((std::fs::canonicalize(dir).ok()?, p.file_name()?.to_owned()))
+    };
+    a == b || matches!((canonical(a), canonical(b)), (Some(x), Some(y)) if x == y)
 }
 
 /// How a session runs: `default_dir` records into a new timestamped folder when no `--dataset` is given

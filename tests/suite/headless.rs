@@ -699,3 +699,72 @@ fn sighup_to_the_process_group_saves_the_take_and_stops_in_order() {
     assert!(info.total_frames >= 50, "{} frames", info.total_frames);
     crate::support::validate_with_lerobot(&dataset);
 }
+
+#[test]
+fn a_trace_that_is_one_of_the_inputs_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = Script::new()
+        .press(0.1, "r1")
+        .end(0.5)
+        .write(&dir.path().join("s.jsonl"));
+    let original = std::fs::read(&script).unwrap();
+    std::os::unix::fs::symlink(&script, dir.path().join("link.jsonl")).unwrap();
+    std::fs::hard_link(&script, dir.path().join("hard.jsonl")).unwrap();
+    std::fs::create_dir(dir.path().join("sub")).unwrap();
+    let config = dir.path().join("teleop.toml");
+    std::fs::write(&config, untether::teleop::config::DEFAULT_TELEOP_TOML).unwrap();
+    let config_before = std::fs::read(&config).unwrap();
+    let run = |trace: &Path, extra: &[&std::ffi::OsStr]| {
+        untether_cmd()
+            .current_dir(dir.path())
+            .args(["teleop", "--headless", "--script"])
+            .arg(&script)
+            .arg("--trace")
+            .arg(trace)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    for trace in [
+        script.clone(),
+        Path::new("s.jsonl").to_path_buf(),
+        dir.path().join("sub/../s.jsonl"),
+        dir.path().join("link.jsonl"),
+        dir.path().join("hard.jsonl"),
+    ] {
+        let out = run(&trace, &[]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && out.status.code() != Some(101),
+            "--trace {}: {:?} {stderr}",
+            trace.display(),
+            out.status
+        );
+        assert!(
+            stderr.contains("--trace")
+                && stderr.contains("--script")
+                && stderr.contains(&*trace.to_string_lossy()),
+            "{stderr}"
+        );
+        assert_eq!(
+            std::fs::read(&script).unwrap(),
+            original,
+            "--trace {}",
+            trace.display()
+        );
+    }
+    let out = run(&config, &["--config".as_ref(), config.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("--config"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read(&config).unwrap(), config_before);
+    // Another path still works.
+    let ok = run(&dir.path().join("t.jsonl"), &[]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+}
