@@ -135,6 +135,16 @@ pub struct TeleopArgs {
         help_heading = "Headless sessions"
     )]
     pub trace: Option<PathBuf>,
+    /// The longest session a script may ask for: a script with an event later than this (s) is
+    /// refused before the session starts
+    #[arg(
+        long,
+        value_name = "S",
+        default_value_t = 86_400.0,
+        requires = "headless",
+        help_heading = "Headless sessions"
+    )]
+    pub max_session_s: f64,
     /// Run on the wall clock instead of the simulated one (prints the measured loop period)
     #[arg(long, requires = "headless", help_heading = "Headless sessions")]
     pub realtime: bool,

@@ -382,7 +382,13 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
     let health = crate::input::tracker::HealthConfig::from_config(&cfg.tracker);
-    let device = ScriptDevice::load_with(script, health)?;
+    if !(args.max_session_s.is_finite() && args.max_session_s > 0.0) {
+        anyhow::bail!(
+            "--max-session-s {}: must be a positive number of seconds",
+            args.max_session_s
+        );
+    }
+    let device = ScriptDevice::load_with(script, health, args.max_session_s)?;
     let remap = match args.robot {
         RobotKind::Sim => None,
         // The keymap's [gamepad] section also remaps /joy.

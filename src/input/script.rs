@@ -16,6 +16,10 @@ use std::path::Path;
 /// robot settles and the trace shows it.
 pub const LINGER_S: f64 = 1.0;
 
+/// The longest session a script may ask for unless `--max-session-s` says otherwise: 24 h. A script time
+/// past it (`{"t":1e308,...}`) would run on the simulated clock without end.
+pub const DEFAULT_MAX_SESSION_S: f64 = 86_400.0;
+
 /// Ticks land on `k·dt` in floating point; an event at t = 0.5 must apply on the tick at 0.5.
 const TIME_EPS: f64 = 1e-9;
 
@@ -125,6 +129,16 @@ const ARGS: [(&str, &str); 5] = [
     ("force", "sim"),
 ];
 
+/// A number as a message shows it: plain for everyday sizes, in exponent form for huge or tiny ones
+/// (`1e308`, not 309 digits).
+fn compact(x: f64) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 fn axis_names() -> String {
     Axis::ALL
         .iter()
@@ -146,9 +160,20 @@ pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptErr
     parse_script_file(text, path).map(|s| s.events)
 }
 
-/// Parse a whole script, pad events and tracker lines. Tracker lines need their own `"t"` and are
-/// sorted by (t, line) as pose_pub.py sorts them; they do not take part in the pad events' time order.
+/// Parse a whole script, pad events and tracker lines, for a session of at most
+/// [`DEFAULT_MAX_SESSION_S`]. Tracker lines need their own `"t"` and are sorted by (t, line) as
+/// pose_pub.py sorts them; they do not take part in the pad events' time order.
 pub fn parse_script_file(text: &str, path: &str) -> Result<ParsedScript, ScriptError> {
+    parse_script_within(text, path, DEFAULT_MAX_SESSION_S)
+}
+
+/// [`parse_script_file`] for a session of at most `max_session_s` seconds: a line whose `"t"` is later
+/// is an error naming it.
+pub fn parse_script_within(
+    text: &str,
+    path: &str,
+    max_session_s: f64,
+) -> Result<ParsedScript, ScriptError> {
     let mut out = Vec::new();
     let mut tracker = TrackerScript::default();
     let mut last_t = 0.0f64;
@@ -170,6 +195,15 @@ pub fn parse_script_file(text: &str, path: &str) -> Result<ParsedScript, ScriptE
                 "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {trimmed}"
             )));
         };
+        if let Some(t) = obj.get("t").and_then(Value::as_f64) {
+            if t > max_session_s {
+                return Err(err(format!(
+                    "\"t\" = {} s is past the maximum session length of {} s (--max-session-s)",
+                    compact(t),
+                    compact(max_session_s)
+                )));
+            }
+        }
         if sensors::is_tracker_line(&obj) {
             tracker.add(line, sensors::parse_line(&obj, line).map_err(err)?);
             continue;
@@ -201,11 +235,13 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
                 .as_f64()
                 .ok_or_else(|| format!("\"t\" must be a number of seconds, got {v}"))?;
             if !(t.is_finite() && t >= 0.0) {
-                return Err(format!("\"t\" = {t}: must be a time ≥ 0 s"));
+                return Err(format!("\"t\" = {}: must be a time ≥ 0 s", compact(t)));
             }
             if t < last_t {
                 return Err(format!(
-                    "\"t\" = {t} is earlier than the previous event's t = {last_t}: keep events in time order"
+                    "\"t\" = {} is earlier than the previous event's t = {}: keep events in time order",
+                    compact(t),
+                    compact(last_t)
                 ));
             }
             t
@@ -487,17 +523,21 @@ pub fn wrench_at(samples: &[WrenchSample], t: f64) -> Option<WrenchReading> {
 impl ScriptDevice {
     /// [`ScriptDevice::load_with`] the default `[tracker]` health thresholds.
     pub fn load(path: &Path) -> Result<Self, ScriptError> {
-        Self::load_with(path, HealthConfig::default())
+        Self::load_with(path, HealthConfig::default(), DEFAULT_MAX_SESSION_S)
     }
 
-    /// Loads a script; its tracker sensors (if any) report their health with `health`
-    /// (`HealthConfig::from_config(&cfg.tracker)`).
-    pub fn load_with(path: &Path, health: HealthConfig) -> Result<Self, ScriptError> {
+    /// Loads a script for a session of at most `max_session_s` seconds; its tracker sensors (if any)
+    /// report their health with `health` (`HealthConfig::from_config(&cfg.tracker)`).
+    pub fn load_with(
+        path: &Path,
+        health: HealthConfig,
+        max_session_s: f64,
+    ) -> Result<Self, ScriptError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScriptError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        let script = parse_script_file(&text, &path.display().to_string())?;
+        let script = parse_script_within(&text, &path.display().to_string(), max_session_s)?;
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -679,6 +719,33 @@ mod tests {
 
     fn err_of(text: &str) -> String {
         parse_script(text, "s.jsonl").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_time_past_the_maximum_session_length_is_refused_with_its_line() {
+        let e = err_of("{\"t\":0.5,\"press\":\"r1\"}\n{\"t\":1e308,\"press\":\"r1\"}");
+        assert_eq!(
+            e,
+            "s.jsonl:2: \"t\" = 1e308 s is past the maximum session length of 86400 s (--max-session-s)"
+        );
+        // Tracker lines too, and a shorter limit.
+        let text = "{\"t\":20,\"sensor\":\"foot\",\"p\":[0,0,0.5]}";
+        let e = parse_script_within(text, "s.jsonl", 10.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("s.jsonl:1: \"t\" = 20 s is past") && e.contains("of 10 s"),
+            "{e}"
+        );
+        assert!(parse_script_within("{\"t\":10,\"end\":true}", "s", 10.0).is_ok());
+        // Negative and out-of-range times were refused before: still, and compactly.
+        assert_eq!(
+            err_of("{\"t\":-1e300,\"press\":\"r1\"}"),
+            "s.jsonl:1: \"t\" = -1e300: must be a time ≥ 0 s"
+        );
+        assert!(
+            err_of("{\"t\":1e309,\"press\":\"r1\"}").starts_with("s.jsonl:1: not a JSON object")
+        );
     }
 
     #[test]

@@ -768,3 +768,39 @@ fn a_trace_that_is_one_of_the_inputs_is_refused_and_the_input_kept() {
         String::from_utf8_lossy(&ok.stderr)
     );
 }
+
+#[test]
+fn a_script_longer_than_the_maximum_session_is_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("t.jsonl");
+    // The review's huge_t.jsonl: it ran without end on the simulated clock.
+    let huge = Script::new()
+        .raw("{\"t\":1e308,\"press\":\"r1\"}")
+        .write(&dir.path().join("huge.jsonl"));
+    let r = run_file(&huge, &trace, &[]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "huge.jsonl:1: \"t\" = 1e308 s is past the maximum session length of 86400 s"
+        ),
+        "{}",
+        r.stderr
+    );
+    assert!(!trace.exists(), "the session must not start");
+    let short = Script::new()
+        .press(0.1, "r1")
+        .end(2.0)
+        .write(&dir.path().join("short.jsonl"));
+    let r = run_file(&short, &trace, &["--max-session-s", "1.5"]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("short.jsonl:2:") && r.stderr.contains("1.5 s"),
+        "{}",
+        r.stderr
+    );
+    let r = run_file(&short, &trace, &["--max-session-s", "2"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let r = run_file(&short, &trace, &["--max-session-s", "0"]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("--max-session-s"), "{}", r.stderr);
+}
