@@ -139,6 +139,23 @@ fn compact(x: f64) -> String {
     }
 }
 
+/// At most this many characters of what the user wrote are echoed back in a message.
+const ECHO_CHARS: usize = 40;
+
+/// Text from the script as a message quotes it: cut after [`ECHO_CHARS`] characters (a 20 MB button
+/// name must not become 20 MB of stderr).
+pub(crate) fn echo(text: &str) -> String {
+    match text.char_indices().nth(ECHO_CHARS) {
+        Some((end, _)) => format!("{}…", &text[..end]),
+        None => text.to_string(),
+    }
+}
+
+/// A JSON value as a message quotes it: [`echo`] of its JSON text.
+pub(crate) fn echo_value(v: &Value) -> String {
+    echo(&v.to_string())
+}
+
 fn axis_names() -> String {
     Axis::ALL
         .iter()
@@ -177,6 +194,8 @@ pub fn parse_script_within(
     let mut out = Vec::new();
     let mut tracker = TrackerScript::default();
     let mut last_t = 0.0f64;
+    // Editors on Windows start a UTF-8 file with a byte-order mark; it is no part of the first line.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
         let trimmed = raw.trim();
@@ -192,7 +211,8 @@ pub fn parse_script_within(
             serde_json::from_str(trimmed).map_err(|e| err(format!("not a JSON object: {e}")))?;
         let Value::Object(obj) = value else {
             return Err(err(format!(
-                "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {trimmed}"
+                "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {}",
+                echo(trimmed)
             )));
         };
         if let Some(t) = obj.get("t").and_then(Value::as_f64) {
@@ -223,7 +243,8 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
     for key in obj.keys() {
         if key != "t" && !ARGS.iter().any(|(k, _)| k == key) && !KINDS.contains(&key.as_str()) {
             return Err(format!(
-                "unknown key \"{key}\" (expected \"t\" and one of {})",
+                "unknown key \"{}\" (expected \"t\" and one of {})",
+                echo(key),
                 KINDS.join(", ")
             ));
         }
@@ -231,9 +252,9 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
     let t = match obj.get("t") {
         None => last_t,
         Some(v) => {
-            let t = v
-                .as_f64()
-                .ok_or_else(|| format!("\"t\" must be a number of seconds, got {v}"))?;
+            let t = v.as_f64().ok_or_else(|| {
+                format!("\"t\" must be a number of seconds, got {}", echo_value(v))
+            })?;
             if !(t.is_finite() && t >= 0.0) {
                 return Err(format!("\"t\" = {}: must be a time ≥ 0 s", compact(t)));
             }
@@ -281,15 +302,20 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
         if v == &Value::Bool(true) {
             Ok(())
         } else {
-            Err(format!("\"{name}\" takes true, got {v}"))
+            Err(format!("\"{name}\" takes true, got {}", echo_value(v)))
         }
     };
     let button = |v: &Value| -> Result<Button, String> {
         let name = v
             .as_str()
-            .ok_or_else(|| format!("\"{kind}\" takes a button name, got {v}"))?;
-        Button::from_name(name)
-            .ok_or_else(|| format!("unknown button \"{name}\" (buttons: {})", Button::names()))
+            .ok_or_else(|| format!("\"{kind}\" takes a button name, got {}", echo_value(v)))?;
+        Button::from_name(name).ok_or_else(|| {
+            format!(
+                "unknown button \"{}\" (buttons: {})",
+                echo(name),
+                Button::names()
+            )
+        })
     };
     let event = match kind {
         "press" => ScriptEvent::Press(button(v)?),
@@ -297,19 +323,26 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
         "axis" => {
             let name = v
                 .as_str()
-                .ok_or_else(|| format!("\"axis\" takes an axis name, got {v}"))?;
-            let axis = Axis::from_name(name)
-                .ok_or_else(|| format!("unknown axis \"{name}\" (axes: {})", axis_names()))?;
+                .ok_or_else(|| format!("\"axis\" takes an axis name, got {}", echo_value(v)))?;
+            let axis = Axis::from_name(name).ok_or_else(|| {
+                format!("unknown axis \"{}\" (axes: {})", echo(name), axis_names())
+            })?;
             let value = obj
                 .get("value")
                 .ok_or_else(|| {
                     format!("axis \"{name}\" needs a \"value\" in [-1, 1] (+1 = left / up)")
                 })?
                 .as_f64()
-                .ok_or_else(|| format!("\"value\" must be a number, got {}", obj["value"]))?;
+                .ok_or_else(|| {
+                    format!(
+                        "\"value\" must be a number, got {}",
+                        echo_value(&obj["value"])
+                    )
+                })?;
             if !(-1.0..=1.0).contains(&value) {
                 return Err(format!(
-                    "\"value\" = {value} for axis \"{name}\": must be in [-1, 1]"
+                    "\"value\" = {} for axis \"{name}\": must be in [-1, 1]",
+                    compact(value)
                 ));
             }
             ScriptEvent::Axis(axis, value)
@@ -318,7 +351,8 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
             let action: CoreAction = serde_json::from_value(Value::Object(obj_action(obj)))
                 .map_err(|e| {
                     format!(
-                        "bad action {v}: {e} (e.g. \"speed_up\", or {{\"action\":\"select_arm\",\"arg\":\"left\"}})"
+                        "bad action {}: {e} (e.g. \"speed_up\", or {{\"action\":\"select_arm\",\"arg\":\"left\"}})",
+                        echo_value(v)
                     )
                 })?;
             ScriptEvent::Action(action)
@@ -356,13 +390,15 @@ fn sim_fault_names() -> String {
 fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
     let name = v.as_str().ok_or_else(|| {
         format!(
-            "\"sim\" takes a fault name ({}), got {v}",
-            sim_fault_names()
+            "\"sim\" takes a fault name ({}), got {}",
+            sim_fault_names(),
+            echo_value(v)
         )
     })?;
     let Some(&(_, takes_arm)) = SIM_FAULTS.iter().find(|(n, _)| *n == name) else {
         return Err(format!(
-            "unknown sim fault \"{name}\" (faults: {})",
+            "unknown sim fault \"{}\" (faults: {})",
+            echo(name),
             sim_fault_names()
         ));
     };
@@ -383,7 +419,8 @@ fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
             Some("right") => Side::Right,
             _ => {
                 return Err(format!(
-                    "unknown arm {a} for sim \"{name}\": \"left\" or \"right\""
+                    "unknown arm {} for sim \"{name}\": \"left\" or \"right\"",
+                    echo_value(a)
                 ))
             }
         }),
@@ -429,12 +466,16 @@ fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
                 "sim \"grasp\" needs a \"width\": the object's normalised opening in [0, 1] (0 closed, 1 open)"
                     .to_string()
             })?;
-            let width = w
-                .as_f64()
-                .ok_or_else(|| format!("\"width\" must be a number in [0, 1], got {w}"))?;
+            let width = w.as_f64().ok_or_else(|| {
+                format!(
+                    "\"width\" must be a number in [0, 1], got {}",
+                    echo_value(w)
+                )
+            })?;
             if !(0.0..=1.0).contains(&width) {
                 return Err(format!(
-                    "\"width\" = {width} for sim \"grasp\": must be in [0, 1] (0 closed, 1 open)"
+                    "\"width\" = {} for sim \"grasp\": must be in [0, 1] (0 closed, 1 open)",
+                    compact(width)
                 ));
             }
             SimFault::Grasp { side: arm(), width }
@@ -533,9 +574,21 @@ impl ScriptDevice {
         health: HealthConfig,
         max_session_s: f64,
     ) -> Result<Self, ScriptError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScriptError::Io {
+        let bytes = std::fs::read(path).map_err(|source| ScriptError::Io {
             path: path.display().to_string(),
             source,
+        })?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+            let line_start = valid.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+            ScriptError::Line {
+                path: path.display().to_string(),
+                line: valid.iter().filter(|b| **b == b'\n').count() + 1,
+                message: format!(
+                    "not valid UTF-8 (byte {} of the line); save the script as UTF-8",
+                    valid.len() - line_start + 1
+                ),
+            }
         })?;
         let script = parse_script_within(&text, &path.display().to_string(), max_session_s)?;
         let name = path
@@ -548,8 +601,10 @@ impl ScriptDevice {
                 path: path.display().to_string(),
                 line: *line,
                 message: format!(
-                    "wrench topic {topic:?} is no arm's F/T topic; use {} (left) or {} (right)",
-                    DEFAULT_WRENCH_TOPICS[0], DEFAULT_WRENCH_TOPICS[1]
+                    "wrench topic \"{}\" is no arm's F/T topic; use {} (left) or {} (right)",
+                    echo(topic),
+                    DEFAULT_WRENCH_TOPICS[0],
+                    DEFAULT_WRENCH_TOPICS[1]
                 ),
             });
         }
@@ -745,6 +800,63 @@ mod tests {
         );
         assert!(
             err_of("{\"t\":1e309,\"press\":\"r1\"}").starts_with("s.jsonl:1: not a JSON object")
+        );
+    }
+
+    #[test]
+    fn messages_quote_the_script_briefly() {
+        // A byte-order mark is no part of the first line.
+        let ev = parse_script("\u{feff}{\"t\":0.5,\"press\":\"r1\"}\n", "s.jsonl").unwrap();
+        assert_eq!(ev[0].event, ScriptEvent::Press(Button::R1));
+        // A huge name is cut after 40 characters.
+        let long = "r".repeat(100_000);
+        let e = err_of(&format!("{{\"t\":0,\"press\":\"{long}\"}}"));
+        assert!(
+            e.starts_with(&format!(
+                "s.jsonl:1: unknown button \"{}…\"",
+                "r".repeat(40)
+            )),
+            "{}",
+            &e[..80]
+        );
+        assert!(e.len() < 400, "{} bytes", e.len());
+        for text in [
+            format!("{{\"t\":0,\"axis\":\"{long}\",\"value\":0}}"),
+            format!("{{\"t\":0,\"{long}\":true}}"),
+            format!("{{\"t\":0,\"sim\":\"{long}\"}}"),
+            format!("{{\"t\":0,\"sensor\":\"{long}\",\"p\":[0,0,0]}}"),
+            format!("[\"{long}\"]"),
+            format!("{{\"t\":\"{long}\",\"press\":\"r1\"}}"),
+        ] {
+            let e = err_of(&text);
+            assert!(
+                e.len() < 400 && e.contains('…'),
+                "{}",
+                &e[..e.len().min(200)]
+            );
+        }
+        // A huge value is shown in exponent form.
+        assert_eq!(
+            err_of("{\"t\":0,\"axis\":\"left_y\",\"value\":1e308}"),
+            "s.jsonl:1: \"value\" = 1e308 for axis \"left_y\": must be in [-1, 1]"
+        );
+    }
+
+    #[test]
+    fn a_script_that_is_not_utf8_names_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.jsonl");
+        std::fs::write(
+            &path,
+            b"{\"t\":0,\"press\":\"r1\"}\n{\"t\":1,\"press\":\"\xff\"}\n",
+        )
+        .unwrap();
+        let e = ScriptDevice::load(&path).unwrap_err().to_string();
+        assert!(
+            e.ends_with(
+                "s.jsonl:2: not valid UTF-8 (byte 17 of the line); save the script as UTF-8"
+            ),
+            "{e}"
         );
     }
 

@@ -5,6 +5,7 @@
 //! (parsed and kept; nothing consumes them yet). Playback samples every sensor at 120 Hz
 //! (t_k = k / 120) into a [`TrackerBank`], so the health checks see what a G4 bridge would deliver.
 
+use super::{echo, echo_value};
 use crate::input::tracker::{HealthConfig, TrackerBank};
 use crate::teleop::{SensorRole, TrackerSnapshot};
 use rand_distr::{Distribution, Normal};
@@ -86,7 +87,7 @@ fn vec<const N: usize>(v: Option<&Value>, what: &str) -> Result<[f64; N], String
     let bad = || {
         format!(
             "\"{what}\" must be a list of {N} finite numbers, got {}",
-            v.map_or("nothing".to_string(), |v| v.to_string())
+            v.map_or("nothing".to_string(), echo_value)
         )
     };
     let Some(Value::Array(a)) = v else {
@@ -116,7 +117,8 @@ pub fn parse_line(obj: &Map<String, Value>, line: usize) -> Result<TrackerLine, 
     for key in obj.keys() {
         if !keys.contains(&key.as_str()) {
             return Err(format!(
-                "unknown key \"{key}\" in a {kind} line (expected {})",
+                "unknown key \"{}\" in a {kind} line (expected {})",
+                echo(key),
                 keys.join(", ")
             ));
         }
@@ -130,14 +132,20 @@ pub fn parse_line(obj: &Map<String, Value>, line: usize) -> Result<TrackerLine, 
         Some(v) => v
             .as_f64()
             .filter(|t| t.is_finite() && *t >= 0.0)
-            .ok_or_else(|| format!("\"t\" must be a number of seconds ≥ 0, got {v}"))?,
+            .ok_or_else(|| {
+                format!(
+                    "\"t\" must be a number of seconds ≥ 0, got {}",
+                    echo_value(v)
+                )
+            })?,
     };
     if kind == "wrench" {
         let topic = match &obj["wrench"] {
             Value::String(s) if s.starts_with('/') => s.clone(),
             v => {
                 return Err(format!(
-                    "\"wrench\" must be an absolute topic name like \"/follower_right/ft/wrench\", got {v}"
+                    "\"wrench\" must be an absolute topic name like \"/follower_right/ft/wrench\", got {}",
+                    echo_value(v)
                 ))
             }
         };
@@ -155,12 +163,18 @@ pub fn parse_line(obj: &Map<String, Value>, line: usize) -> Result<TrackerLine, 
         }));
     }
     let role = match &obj["sensor"] {
-        Value::String(s) => SensorRole::from_name(s)
-            .ok_or_else(|| format!("unknown sensor \"{s}\" (sensors: {})", SensorRole::names()))?,
+        Value::String(s) => SensorRole::from_name(s).ok_or_else(|| {
+            format!(
+                "unknown sensor \"{}\" (sensors: {})",
+                echo(s),
+                SensorRole::names()
+            )
+        })?,
         v => {
             return Err(format!(
-                "\"sensor\" takes a sensor name ({}), got {v}",
-                SensorRole::names()
+                "\"sensor\" takes a sensor name ({}), got {}",
+                SensorRole::names(),
+                echo_value(v)
             ))
         }
     };
@@ -216,9 +230,12 @@ pub fn parse_line(obj: &Map<String, Value>, line: usize) -> Result<TrackerLine, 
             ))
         }
     };
-    let on = obj[name]
-        .as_bool()
-        .ok_or_else(|| format!("\"{name}\" takes true or false, got {}", obj[name]))?;
+    let on = obj[name].as_bool().ok_or_else(|| {
+        format!(
+            "\"{name}\" takes true or false, got {}",
+            echo_value(&obj[name])
+        )
+    })?;
     let flag = match name {
         "lost" => SensorFlag::Lost(on),
         "found" => SensorFlag::Lost(!on),
