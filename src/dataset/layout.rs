@@ -90,16 +90,48 @@ impl Layout {
     }
 }
 
-/// Expand lerobot's path templates: `{chunk_index:03d}`, `{file_index:03d}`, `{video_key}` (any
-/// zero-padded width; unknown placeholders are kept as they are).
+/// The widest zero-padding a path template may ask for (`{chunk_index:03d}` is 3): an index has at
+/// most 20 digits, and a width past what `format!` takes would panic.
+pub const MAX_TEMPLATE_WIDTH: usize = 32;
+
+/// A path template that cannot be expanded.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "path template {template:?}: {{{key}}} asks for width {width}, more than {MAX_TEMPLATE_WIDTH}"
+)]
+pub struct TemplateError {
+    pub template: String,
+    pub key: String,
+    /// As written (it may not even fit a usize).
+    pub width: String,
+}
+
+/// Checks that every placeholder of `template` can be expanded (see [`try_format_template`]).
+pub fn check_template(template: &str) -> Result<(), TemplateError> {
+    try_format_template(template, "", 0, 0).map(|_| ())
+}
+
+/// [`try_format_template`] for a template already checked ([`check_template`]; `Info` checks its
+/// templates when parsed): one that fails comes back unexpanded, a path that does not exist.
 pub fn format_template(template: &str, video_key: &str, chunk: u64, file: u64) -> String {
+    try_format_template(template, video_key, chunk, file).unwrap_or_else(|_| template.to_string())
+}
+
+/// Expand lerobot's path templates: `{chunk_index:03d}`, `{file_index:03d}`, `{video_key}` (any
+/// zero-padded width up to [`MAX_TEMPLATE_WIDTH`]; unknown placeholders are kept as they are).
+pub fn try_format_template(
+    template: &str,
+    video_key: &str,
+    chunk: u64,
+    file: u64,
+) -> Result<String, TemplateError> {
     let mut out = String::new();
     let mut rest = template;
     while let Some(open) = rest.find('{') {
         out.push_str(&rest[..open]);
         let Some(close) = rest[open..].find('}') else {
             out.push_str(&rest[open..]);
-            return out;
+            return Ok(out);
         };
         let inner = &rest[open + 1..open + close];
         let (name, fmt) = match inner.split_once(':') {
@@ -117,11 +149,19 @@ pub fn format_template(template: &str, video_key: &str, chunk: u64, file: u64) -
                 // As int64 (what the parquet holds): the lenient reader keeps a negative index bit
                 // for bit in the u64 (see `meta::EpisodeMeta`), and its path shows it (`chunk--01`).
                 let v = v as i64;
-                let width: usize = fmt
-                    .trim_start_matches('0')
-                    .trim_end_matches('d')
-                    .parse()
-                    .unwrap_or(0);
+                let digits = fmt.trim_start_matches('0').trim_end_matches('d');
+                let width = match digits.parse::<usize>() {
+                    Ok(w) if w <= MAX_TEMPLATE_WIDTH => w,
+                    // Not a number at all (`{chunk_index:x}`): no padding, as before.
+                    Err(_) if !digits.bytes().all(|b| b.is_ascii_digit()) || digits.is_empty() => 0,
+                    _ => {
+                        return Err(TemplateError {
+                            template: template.to_string(),
+                            key: name.to_string(),
+                            width: digits.to_string(),
+                        })
+                    }
+                };
                 out.push_str(&format!("{v:0width$}"));
             }
             _ => out.push_str(&rest[open..=open + close]),
@@ -129,7 +169,7 @@ pub fn format_template(template: &str, video_key: &str, chunk: u64, file: u64) -
         rest = &rest[open + close + 1..];
     }
     out.push_str(rest);
-    out
+    Ok(out)
 }
 
 /// Files matching `dir/*/*.parquet`, sorted by path (lerobot's order).
@@ -190,6 +230,27 @@ mod tests {
             "data/chunk-000/file-012.parquet"
         );
         assert_eq!(format_template("a{unknown}b{", "", 0, 0), "a{unknown}b{");
+        // A width past the bound is an error naming the template and the key, never a panic.
+        let huge = "data/chunk-{chunk_index:0999999999d}/file-{file_index:03d}.parquet";
+        let e = try_format_template(huge, "", 0, 0).unwrap_err();
+        assert_eq!(
+            (e.key.as_str(), e.width.as_str()),
+            ("chunk_index", "999999999")
+        );
+        assert!(
+            e.to_string().contains(huge) && e.to_string().contains("{chunk_index}"),
+            "{e}"
+        );
+        let too_long = "{file_index:099999999999999999999999999d}";
+        assert_eq!(check_template(too_long).unwrap_err().key, "file_index");
+        assert_eq!(format_template(huge, "", 0, 0), huge);
+        assert_eq!(
+            try_format_template("{file_index:032d}", "", 7, 7)
+                .unwrap()
+                .len(),
+            32
+        );
+        assert!(check_template("{file_index:033d}").is_err());
     }
 
     #[test]

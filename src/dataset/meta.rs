@@ -7,7 +7,8 @@
 
 use super::error::DatasetError;
 use super::layout::{
-    format_template, Layout, CODEBASE_VERSION, DATA_PATH, DEFAULT_FEATURES, VIDEO_PATH,
+    check_template, format_template, Layout, CODEBASE_VERSION, DATA_PATH, DEFAULT_FEATURES,
+    VIDEO_PATH,
 };
 use super::stats::FeatureStats;
 use serde::de::{MapAccess, Visitor};
@@ -349,12 +350,30 @@ impl Info {
                 "set the dataset's real frame rate",
             ));
         }
+        info.check_templates(path)?;
         for k in DEFAULT_FEATURES {
             if info.features.get(k).is_none() {
                 return Err(DatasetError::invalid(
                     path,
                     format!("feature {k:?} is missing"),
                     "every lerobot dataset declares timestamp, frame_index, episode_index, index and task_index",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// `data_path` and `video_path` can be expanded (a width like `{chunk_index:0999999999d}` cannot).
+    fn check_templates(&self, path: &Path) -> Result<(), DatasetError> {
+        for (key, template, default) in [
+            ("data_path", Some(&self.data_path), DATA_PATH),
+            ("video_path", self.video_path.as_ref(), VIDEO_PATH),
+        ] {
+            if let Some(Err(e)) = template.map(|t| check_template(t)) {
+                return Err(DatasetError::invalid(
+                    path,
+                    format!("{key}: {e}"),
+                    format!("set {key} to lerobot's \"{default}\""),
                 ));
             }
         }
@@ -409,7 +428,7 @@ impl Info {
                 .and_then(|x| x.as_u64().or_else(|| x.as_f64().map(|f| f as u64)))
         };
         let text = |k: &str| obj.get(k).and_then(Value::as_str).map(str::to_string);
-        Ok(Info {
+        let info = Info {
             codebase_version: text("codebase_version").unwrap_or_default(),
             fps: obj
                 .get("fps")
@@ -439,7 +458,9 @@ impl Info {
                 })
                 .map(|(k, v)| (k.clone(), v.clone()))
                 .collect(),
-        })
+        };
+        info.check_templates(path)?;
+        Ok(info)
     }
 
     pub fn feature(&self, key: &str) -> Option<&Feature> {

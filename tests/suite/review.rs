@@ -1423,3 +1423,55 @@ fn trim_marks_in_the_detail_view_are_applied_with_the_deletions() {
     let (ok, text) = validator_ok(&dir);
     assert!(ok, "real validator:\n{text}");
 }
+
+#[test]
+fn a_path_template_with_a_huge_width_is_an_error_not_a_panic() {
+    // The review's v_info_data_path_huge_width: `format!("{v:0width$}")` panicked past u16::MAX.
+    for (key, template) in [
+        (
+            "data_path",
+            "data/chunk-{chunk_index:0999999999d}/file-{file_index:03d}.parquet",
+        ),
+        (
+            "video_path",
+            "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:070000d}.mp4",
+        ),
+    ] {
+        let (_tmp, dir) = temp_copy("golden");
+        let info_path = dir.join("meta/info.json");
+        let mut info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&info_path).unwrap()).unwrap();
+        info[key] = template.into();
+        std::fs::write(&info_path, serde_json::to_string_pretty(&info).unwrap()).unwrap();
+        let placeholder = if key == "data_path" {
+            "chunk_index"
+        } else {
+            "file_index"
+        };
+        for sub in ["check", "info"] {
+            let out = untether_cmd()
+                .args(["dataset", sub])
+                .arg(&dir)
+                .output()
+                .unwrap();
+            let text = format!(
+                "{}{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            assert!(
+                !out.status.success() && out.status.code() != Some(101),
+                "dataset {sub} with {key} {template}: {:?}\n{text}",
+                out.status
+            );
+            assert!(
+                text.contains(key) && text.contains(template) && text.contains(placeholder),
+                "dataset {sub}: {text}"
+            );
+            assert!(!text.contains("panicked"), "{text}");
+        }
+        // The reader review opens on says the same.
+        let e = Dataset::open(&dir).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains(placeholder), "{e}");
+    }
+}
