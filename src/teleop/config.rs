@@ -873,7 +873,7 @@ impl TeleopConfig {
         // (key, value, low, high, low end open?)
         let pi = std::f64::consts::PI;
         let w = &self.workspace;
-        let checks: [(&str, f64, f64, f64, bool); 26] = [
+        let checks: [(&str, f64, f64, f64, bool); 34] = [
             (
                 "input.trigger_threshold",
                 self.input.trigger_threshold,
@@ -966,13 +966,58 @@ impl TeleopConfig {
             ("workspace.x_max", w.x_max, 0.0, 1.0, true),
             ("workspace.z_max", w.z_max, -0.5, 1.0, false),
             ("workspace.table_z", w.table_z, -0.5, w.z_max, false),
+            // Without these a floor of -1e308 or a speed step of 1e308 was accepted (D14).
+            (
+                "workspace.z_floor_retracted",
+                w.z_floor_retracted,
+                -1.0,
+                1.0,
+                false,
+            ),
+            (
+                "workspace.z_floor_extended",
+                w.z_floor_extended,
+                -1.0,
+                1.0,
+                false,
+            ),
+            ("speed.step", self.speed.step, 0.0, 1.0, true),
+            ("gripper.step", self.gripper.step, 0.0, 0.5, true),
+            // A tolerance this loose accepts an IK answer far from the target.
+            ("ik.eomg", self.ik.eomg, 0.0, 0.5, true),
+            ("ik.ev", self.ik.ev, 0.0, 0.05, true),
+            // Every update costs an FK and a Jacobian inside the 50 Hz tick.
+            (
+                "ik.max_iterations",
+                self.ik.max_iterations as f64,
+                1.0,
+                1000.0,
+                false,
+            ),
+            (
+                "tracker.gripper_open_m",
+                self.tracker.gripper_open_m,
+                0.0,
+                0.5,
+                true,
+            ),
         ];
         for (key, v, lo, hi, open) in checks {
             let ok = v.is_finite() && (if open { v > lo } else { v >= lo }) && v <= hi;
             if !ok {
                 let left = if open { '(' } else { '[' };
+                // rate_hz = 1e-9 passed the old "positive" check and the loop then waited ~30 years per
+                // tick, deaf to SIGTERM: too small is as wrong as too large.
+                let why = if v > hi {
+                    " (a larger value weakens a safety rule)"
+                } else if key == "rate_hz" {
+                    " Hz (the control loop's rate; a slower loop reacts too late and stops late)"
+                } else {
+                    ""
+                };
                 return Err(format!(
-                    "{key} = {v}: must be in {left}{lo}, {hi}] (a larger value weakens a safety rule)"
+                    "{key} = {}: must be in {left}{lo}, {hi}]{why}",
+                    compact(v)
                 ));
             }
         }
@@ -983,6 +1028,16 @@ impl TeleopConfig {
             ));
         }
         Ok(())
+    }
+}
+
+/// A number as a config message quotes it: exponent form when huge or tiny (`1e-9`, not
+/// `0.000000001`).
+fn compact(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
     }
 }
 
@@ -1091,6 +1146,69 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains(want), "{to}: {e}");
+    }
+
+    #[test]
+    fn numbers_outside_their_sane_range_are_refused() {
+        for (from, to, want) in [
+            (
+                "rate_hz = 50.0",
+                "rate_hz = 1e-9",
+                "rate_hz = 1e-9: must be in [10, 1000] Hz",
+            ),
+            (
+                "rate_hz = 50.0",
+                "rate_hz = 1e9",
+                "rate_hz = 1e9: must be in [10, 1000] (a larger value",
+            ),
+            (
+                "rate_hz = 50.0",
+                "rate_hz = nan",
+                "rate_hz = NaN: must be a positive number",
+            ),
+            (
+                "z_floor_retracted = 0.20",
+                "z_floor_retracted = -1e308",
+                "workspace.z_floor_retracted = -1e308: must be in [-1, 1]",
+            ),
+            (
+                "z_floor_extended = -0.05",
+                "z_floor_extended = -inf",
+                "workspace.z_floor_extended = -inf: must be in [-1, 1]",
+            ),
+            (
+                "step = 0.1",
+                "step = 1e308",
+                "speed.step = 1e308: must be in (0, 1]",
+            ),
+            (
+                "step = 0.05",
+                "step = 3.0",
+                "gripper.step = 3: must be in (0, 0.5]",
+            ),
+            (
+                "eomg = 0.01",
+                "eomg = 10.0",
+                "ik.eomg = 10: must be in (0, 0.5]",
+            ),
+            (
+                "ev = 0.001",
+                "ev = 1e300",
+                "ik.ev = 1e300: must be in (0, 0.05]",
+            ),
+            (
+                "max_iterations = 20",
+                "max_iterations = 100000000",
+                "ik.max_iterations = 1e8: must be in [1, 1000]",
+            ),
+            (
+                "gripper_open_m = 0.09",
+                "gripper_open_m = inf",
+                "tracker.gripper_open_m = inf: must be in (0, 0.5]",
+            ),
+        ] {
+            assert_refused(from, to, want);
+        }
     }
 
     #[test]

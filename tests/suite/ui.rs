@@ -1,4 +1,4 @@
-//! The console's integration tests: the config corpus (valid / invalid keymaps and themes) and the
+//! The console's integration tests: the config corpus (valid / invalid keymaps, themes and teleop configs) and the
 //! screen snapshots.
 
 use crate::support;
@@ -26,8 +26,10 @@ fn load(path: &Path) -> Result<(), ConfigError> {
         load_keymap(Some(path), None).map(|_| ())
     } else if name.starts_with("theme-") {
         load_theme(Some(path.to_str().unwrap()), None).map(|_| ())
+    } else if name.starts_with("teleop-") {
+        untether::teleop::TeleopConfig::load(path).map(|_| ())
     } else {
-        panic!("fixture {name} must start with keymap- or theme-")
+        panic!("fixture {name} must start with keymap-, theme- or teleop-")
     }
 }
 
@@ -132,6 +134,18 @@ const INVALID: &[(&str, usize, &str, &str)] = &[
         1,
         "unknown field `drive`",
         "sections are [teleop], [record]",
+    ),
+    (
+        "teleop-floor-huge.toml",
+        47,
+        "workspace.z_floor_retracted = -1e308: must be in [-1, 1]",
+        "change that value in the teleop config",
+    ),
+    (
+        "teleop-rate-tiny.toml",
+        5,
+        "rate_hz = 1e-9: must be in [10, 1000] Hz",
+        "change that value in the teleop config",
     ),
     (
         "theme-bad-extends.toml",
