@@ -446,6 +446,7 @@ fn run_loop(
         start,
     )
     .map_err(|e| RuntimeError::Core(e.to_string()))?;
+    state.set_has_recorder(parts.recorder.is_some());
     state.set_input_mode(parts.input_mode);
     for side in Side::BOTH {
         state.set_calibration(side, parts.calibration[side.index()]);
@@ -633,11 +634,6 @@ fn run_loop(
         }
         for e in tap_saves {
             to_saver(&parts.calibration_sink, e, &mut runtime_msgs);
-        }
-        if parts.recorder.is_none() && state.recording() {
-            // No recorder, so no take started: the core must not refuse Home/Sleep "while recording".
-            state.set_recording(false);
-            status.recording = false;
         }
         if status.recording {
             if let Some(r) = &mut parts.recorder {

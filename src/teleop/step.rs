@@ -53,6 +53,8 @@ pub struct TeleopState {
     speed: f64,
     selected: ArmSelection,
     recording: bool,
+    /// Whether a recorder takes the episodes (the runtime says; true until it does).
+    has_recorder: bool,
     base: BaseCommand,
     /// Buttons of the last fresh snapshot; `None` right after stale input (the first fresh snapshot
     /// then only latches, so a button held across an outage never fires).
@@ -196,6 +198,7 @@ impl TeleopState {
             last_now: now,
             selected: ArmSelection::Both,
             recording: false,
+            has_recorder: true,
             base: BaseCommand::default(),
             prev_buttons: Some(ButtonSet::default()),
             ps_since: None,
@@ -222,10 +225,19 @@ impl TeleopState {
     pub fn recording(&self) -> bool {
         self.recording
     }
-    /// No recorder took the episode (none is configured): keep the core's flag truthful. The runtime
-    /// calls this; a recorder that fails to start a take is not wired back yet (its state is asynchronous).
+    /// The take did not start (the runtime refused it: no task): keep the core's flag truthful. A
+    /// recorder that fails to start a take is not wired back yet (its state is asynchronous).
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
+    }
+    /// Whether a recorder takes the episodes. Without one the record toggle still asks (the runtime
+    /// answers that nothing is recorded) but never enters the recording state, so Home and Sleep are
+    /// not refused "while recording", not even on the same tick.
+    pub fn set_has_recorder(&mut self, yes: bool) {
+        self.has_recorder = yes;
+        if !yes {
+            self.recording = false;
+        }
     }
     pub fn config(&self) -> &TeleopConfig {
         &self.cfg
@@ -826,7 +838,7 @@ impl TeleopState {
                     self.recording = false;
                     fx.push(Effect::StopEpisode);
                 } else {
-                    self.recording = true;
+                    self.recording = self.has_recorder;
                     fx.push(Effect::StartEpisode);
                 }
             }

@@ -804,3 +804,48 @@ fn a_script_longer_than_the_maximum_session_is_refused_at_once() {
     assert_eq!(r.code, Some(2), "{}", r.stderr);
     assert!(r.stderr.contains("--max-session-s"), "{}", r.stderr);
 }
+
+#[test]
+fn without_a_dataset_the_record_button_never_blocks_home_or_sleep() {
+    // The review's circle_no_dataset.jsonl, plus the record toggle and Home / Sleep on one tick.
+    let r = run_script(
+        &Script::new()
+            .press(1.0, "circle")
+            .release(1.2, "circle")
+            .raw("{\"t\":1.5,\"action\":\"home\",\"arg\":\"both\"}")
+            .press(6.0, "circle")
+            .raw("{\"t\":6.0,\"action\":\"home\",\"arg\":\"both\"}")
+            .release(6.2, "circle")
+            .raw("{\"t\":6.5,\"action\":\"toggle_recording\"}")
+            .raw("{\"t\":6.5,\"action\":\"sleep\",\"arg\":\"left\"}")
+            .end(7.0),
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(
+        r.ticks.iter().all(|t| t["recording"] == false),
+        "a tick says recording:true"
+    );
+    let texts: Vec<&str> = r.messages.iter().map(|(_, m)| m.as_str()).collect();
+    assert!(texts.iter().all(|m| !m.contains("refused")), "{texts:?}");
+    assert_eq!(
+        texts
+            .iter()
+            .filter(|m| m.contains("no dataset configured"))
+            .count(),
+        1,
+        "{texts:?}"
+    );
+    assert!(
+        texts
+            .iter()
+            .filter(|m| m.contains("moving to home"))
+            .count()
+            >= 4,
+        "{texts:?}"
+    );
+    assert!(
+        texts.iter().any(|m| m.contains("moving to sleep")),
+        "{texts:?}"
+    );
+}

@@ -644,6 +644,36 @@ fn ps_hold_quits_once() {
 }
 
 #[test]
+fn without_a_recorder_the_record_toggle_never_blocks_home() {
+    let start = [0.3, -0.5, 0.6, 0.2, 0.4, -0.5];
+    let mut op = Op::new(start, start);
+    op.st.set_has_recorder(false);
+    // Circle and Home on the same tick: the toggle asks (the runtime says nothing is recorded) but
+    // the core does not enter the recording state, so Home is not refused.
+    op.press(Button::Circle);
+    op.actions.push(CoreAction::Home(ArmSelection::Both));
+    let (c, s) = op.tick();
+    op.release(Button::Circle);
+    assert_eq!(c.effects, vec![Effect::StartEpisode]);
+    assert!(!op.st.recording() && !s.recording);
+    assert!(
+        c.messages.iter().all(|m| !m.text.contains("refused")),
+        "{:?}",
+        c.messages
+    );
+    assert!(s.arms.iter().all(|a| a.ik == IkStatus::Homing));
+    op.actions.push(CoreAction::ToggleRecording);
+    op.actions.push(CoreAction::Sleep(ArmSelection::Left));
+    let (c, s) = op.tick();
+    assert_eq!(
+        c.effects,
+        vec![Effect::StartEpisode],
+        "still not recording: it asks again"
+    );
+    assert!(!s.recording && c.messages.iter().all(|m| !m.text.contains("refused")));
+}
+
+#[test]
 fn circle_toggles_recording_and_square_discards() {
     let mut op = Op::home();
     assert_eq!(op.tap(Button::Circle).effects, vec![Effect::StartEpisode]);
