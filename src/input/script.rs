@@ -16,6 +16,10 @@ use std::path::Path;
 /// robot settles and the trace shows it.
 pub const LINGER_S: f64 = 1.0;
 
+/// The longest session a script may ask for unless `--max-session-s` says otherwise: 24 h. A script time
+/// past it (`{"t":1e308,...}`) would run on the simulated clock without end.
+pub const DEFAULT_MAX_SESSION_S: f64 = 86_400.0;
+
 /// Ticks land on `k·dt` in floating point; an event at t = 0.5 must apply on the tick at 0.5.
 const TIME_EPS: f64 = 1e-9;
 
@@ -125,6 +129,33 @@ const ARGS: [(&str, &str); 5] = [
     ("force", "sim"),
 ];
 
+/// A number as a message shows it: plain for everyday sizes, in exponent form for huge or tiny ones
+/// (`1e308`, not 309 digits).
+fn compact(x: f64) -> String {
+    if x != 0.0 && !(1e-4..1e6).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// At most this many characters of what the user wrote are echoed back in a message.
+const ECHO_CHARS: usize = 40;
+
+/// Text from the script as a message quotes it: cut after [`ECHO_CHARS`] characters (a 20 MB button
+/// name must not become 20 MB of stderr).
+pub(crate) fn echo(text: &str) -> String {
+    match text.char_indices().nth(ECHO_CHARS) {
+        Some((end, _)) => format!("{}…", &text[..end]),
+        None => text.to_string(),
+    }
+}
+
+/// A JSON value as a message quotes it: [`echo`] of its JSON text.
+pub(crate) fn echo_value(v: &Value) -> String {
+    echo(&v.to_string())
+}
+
 fn axis_names() -> String {
     Axis::ALL
         .iter()
@@ -146,12 +177,25 @@ pub fn parse_script(text: &str, path: &str) -> Result<Vec<TimedEvent>, ScriptErr
     parse_script_file(text, path).map(|s| s.events)
 }
 
-/// Parse a whole script, pad events and tracker lines. Tracker lines need their own `"t"` and are
-/// sorted by (t, line) as pose_pub.py sorts them; they do not take part in the pad events' time order.
+/// Parse a whole script, pad events and tracker lines, for a session of at most
+/// [`DEFAULT_MAX_SESSION_S`]. Tracker lines need their own `"t"` and are sorted by (t, line) as
+/// pose_pub.py sorts them; they do not take part in the pad events' time order.
 pub fn parse_script_file(text: &str, path: &str) -> Result<ParsedScript, ScriptError> {
+    parse_script_within(text, path, DEFAULT_MAX_SESSION_S)
+}
+
+/// [`parse_script_file`] for a session of at most `max_session_s` seconds: a line whose `"t"` is later
+/// is an error naming it.
+pub fn parse_script_within(
+    text: &str,
+    path: &str,
+    max_session_s: f64,
+) -> Result<ParsedScript, ScriptError> {
     let mut out = Vec::new();
     let mut tracker = TrackerScript::default();
     let mut last_t = 0.0f64;
+    // Editors on Windows start a UTF-8 file with a byte-order mark; it is no part of the first line.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     for (i, raw) in text.lines().enumerate() {
         let line = i + 1;
         let trimmed = raw.trim();
@@ -167,9 +211,19 @@ pub fn parse_script_file(text: &str, path: &str) -> Result<ParsedScript, ScriptE
             serde_json::from_str(trimmed).map_err(|e| err(format!("not a JSON object: {e}")))?;
         let Value::Object(obj) = value else {
             return Err(err(format!(
-                "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {trimmed}"
+                "expected a JSON object like {{\"t\":0.5,\"press\":\"r1\"}}, got {}",
+                echo(trimmed)
             )));
         };
+        if let Some(t) = obj.get("t").and_then(Value::as_f64) {
+            if t > max_session_s {
+                return Err(err(format!(
+                    "\"t\" = {} s is past the maximum session length of {} s (--max-session-s)",
+                    compact(t),
+                    compact(max_session_s)
+                )));
+            }
+        }
         if sensors::is_tracker_line(&obj) {
             tracker.add(line, sensors::parse_line(&obj, line).map_err(err)?);
             continue;
@@ -189,7 +243,8 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
     for key in obj.keys() {
         if key != "t" && !ARGS.iter().any(|(k, _)| k == key) && !KINDS.contains(&key.as_str()) {
             return Err(format!(
-                "unknown key \"{key}\" (expected \"t\" and one of {})",
+                "unknown key \"{}\" (expected \"t\" and one of {})",
+                echo(key),
                 KINDS.join(", ")
             ));
         }
@@ -197,15 +252,17 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
     let t = match obj.get("t") {
         None => last_t,
         Some(v) => {
-            let t = v
-                .as_f64()
-                .ok_or_else(|| format!("\"t\" must be a number of seconds, got {v}"))?;
+            let t = v.as_f64().ok_or_else(|| {
+                format!("\"t\" must be a number of seconds, got {}", echo_value(v))
+            })?;
             if !(t.is_finite() && t >= 0.0) {
-                return Err(format!("\"t\" = {t}: must be a time ≥ 0 s"));
+                return Err(format!("\"t\" = {}: must be a time ≥ 0 s", compact(t)));
             }
             if t < last_t {
                 return Err(format!(
-                    "\"t\" = {t} is earlier than the previous event's t = {last_t}: keep events in time order"
+                    "\"t\" = {} is earlier than the previous event's t = {}: keep events in time order",
+                    compact(t),
+                    compact(last_t)
                 ));
             }
             t
@@ -245,15 +302,20 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
         if v == &Value::Bool(true) {
             Ok(())
         } else {
-            Err(format!("\"{name}\" takes true, got {v}"))
+            Err(format!("\"{name}\" takes true, got {}", echo_value(v)))
         }
     };
     let button = |v: &Value| -> Result<Button, String> {
         let name = v
             .as_str()
-            .ok_or_else(|| format!("\"{kind}\" takes a button name, got {v}"))?;
-        Button::from_name(name)
-            .ok_or_else(|| format!("unknown button \"{name}\" (buttons: {})", Button::names()))
+            .ok_or_else(|| format!("\"{kind}\" takes a button name, got {}", echo_value(v)))?;
+        Button::from_name(name).ok_or_else(|| {
+            format!(
+                "unknown button \"{}\" (buttons: {})",
+                echo(name),
+                Button::names()
+            )
+        })
     };
     let event = match kind {
         "press" => ScriptEvent::Press(button(v)?),
@@ -261,19 +323,26 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
         "axis" => {
             let name = v
                 .as_str()
-                .ok_or_else(|| format!("\"axis\" takes an axis name, got {v}"))?;
-            let axis = Axis::from_name(name)
-                .ok_or_else(|| format!("unknown axis \"{name}\" (axes: {})", axis_names()))?;
+                .ok_or_else(|| format!("\"axis\" takes an axis name, got {}", echo_value(v)))?;
+            let axis = Axis::from_name(name).ok_or_else(|| {
+                format!("unknown axis \"{}\" (axes: {})", echo(name), axis_names())
+            })?;
             let value = obj
                 .get("value")
                 .ok_or_else(|| {
                     format!("axis \"{name}\" needs a \"value\" in [-1, 1] (+1 = left / up)")
                 })?
                 .as_f64()
-                .ok_or_else(|| format!("\"value\" must be a number, got {}", obj["value"]))?;
+                .ok_or_else(|| {
+                    format!(
+                        "\"value\" must be a number, got {}",
+                        echo_value(&obj["value"])
+                    )
+                })?;
             if !(-1.0..=1.0).contains(&value) {
                 return Err(format!(
-                    "\"value\" = {value} for axis \"{name}\": must be in [-1, 1]"
+                    "\"value\" = {} for axis \"{name}\": must be in [-1, 1]",
+                    compact(value)
                 ));
             }
             ScriptEvent::Axis(axis, value)
@@ -282,7 +351,8 @@ fn parse_event(obj: &Map<String, Value>, last_t: f64) -> Result<(f64, ScriptEven
             let action: CoreAction = serde_json::from_value(Value::Object(obj_action(obj)))
                 .map_err(|e| {
                     format!(
-                        "bad action {v}: {e} (e.g. \"speed_up\", or {{\"action\":\"select_arm\",\"arg\":\"left\"}})"
+                        "bad action {}: {e} (e.g. \"speed_up\", or {{\"action\":\"select_arm\",\"arg\":\"left\"}})",
+                        echo_value(v)
                     )
                 })?;
             ScriptEvent::Action(action)
@@ -320,13 +390,15 @@ fn sim_fault_names() -> String {
 fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
     let name = v.as_str().ok_or_else(|| {
         format!(
-            "\"sim\" takes a fault name ({}), got {v}",
-            sim_fault_names()
+            "\"sim\" takes a fault name ({}), got {}",
+            sim_fault_names(),
+            echo_value(v)
         )
     })?;
     let Some(&(_, takes_arm)) = SIM_FAULTS.iter().find(|(n, _)| *n == name) else {
         return Err(format!(
-            "unknown sim fault \"{name}\" (faults: {})",
+            "unknown sim fault \"{}\" (faults: {})",
+            echo(name),
             sim_fault_names()
         ));
     };
@@ -347,7 +419,8 @@ fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
             Some("right") => Side::Right,
             _ => {
                 return Err(format!(
-                    "unknown arm {a} for sim \"{name}\": \"left\" or \"right\""
+                    "unknown arm {} for sim \"{name}\": \"left\" or \"right\"",
+                    echo_value(a)
                 ))
             }
         }),
@@ -393,12 +466,16 @@ fn parse_sim(obj: &Map<String, Value>, v: &Value) -> Result<SimFault, String> {
                 "sim \"grasp\" needs a \"width\": the object's normalised opening in [0, 1] (0 closed, 1 open)"
                     .to_string()
             })?;
-            let width = w
-                .as_f64()
-                .ok_or_else(|| format!("\"width\" must be a number in [0, 1], got {w}"))?;
+            let width = w.as_f64().ok_or_else(|| {
+                format!(
+                    "\"width\" must be a number in [0, 1], got {}",
+                    echo_value(w)
+                )
+            })?;
             if !(0.0..=1.0).contains(&width) {
                 return Err(format!(
-                    "\"width\" = {width} for sim \"grasp\": must be in [0, 1] (0 closed, 1 open)"
+                    "\"width\" = {} for sim \"grasp\": must be in [0, 1] (0 closed, 1 open)",
+                    compact(width)
                 ));
             }
             SimFault::Grasp { side: arm(), width }
@@ -487,17 +564,33 @@ pub fn wrench_at(samples: &[WrenchSample], t: f64) -> Option<WrenchReading> {
 impl ScriptDevice {
     /// [`ScriptDevice::load_with`] the default `[tracker]` health thresholds.
     pub fn load(path: &Path) -> Result<Self, ScriptError> {
-        Self::load_with(path, HealthConfig::default())
+        Self::load_with(path, HealthConfig::default(), DEFAULT_MAX_SESSION_S)
     }
 
-    /// Loads a script; its tracker sensors (if any) report their health with `health`
-    /// (`HealthConfig::from_config(&cfg.tracker)`).
-    pub fn load_with(path: &Path, health: HealthConfig) -> Result<Self, ScriptError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScriptError::Io {
+    /// Loads a script for a session of at most `max_session_s` seconds; its tracker sensors (if any)
+    /// report their health with `health` (`HealthConfig::from_config(&cfg.tracker)`).
+    pub fn load_with(
+        path: &Path,
+        health: HealthConfig,
+        max_session_s: f64,
+    ) -> Result<Self, ScriptError> {
+        let bytes = std::fs::read(path).map_err(|source| ScriptError::Io {
             path: path.display().to_string(),
             source,
         })?;
-        let script = parse_script_file(&text, &path.display().to_string())?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+            let line_start = valid.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);
+            ScriptError::Line {
+                path: path.display().to_string(),
+                line: valid.iter().filter(|b| **b == b'\n').count() + 1,
+                message: format!(
+                    "not valid UTF-8 (byte {} of the line); save the script as UTF-8",
+                    valid.len() - line_start + 1
+                ),
+            }
+        })?;
+        let script = parse_script_within(&text, &path.display().to_string(), max_session_s)?;
         let name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
@@ -508,8 +601,10 @@ impl ScriptDevice {
                 path: path.display().to_string(),
                 line: *line,
                 message: format!(
-                    "wrench topic {topic:?} is no arm's F/T topic; use {} (left) or {} (right)",
-                    DEFAULT_WRENCH_TOPICS[0], DEFAULT_WRENCH_TOPICS[1]
+                    "wrench topic \"{}\" is no arm's F/T topic; use {} (left) or {} (right)",
+                    echo(topic),
+                    DEFAULT_WRENCH_TOPICS[0],
+                    DEFAULT_WRENCH_TOPICS[1]
                 ),
             });
         }
@@ -679,6 +774,90 @@ mod tests {
 
     fn err_of(text: &str) -> String {
         parse_script(text, "s.jsonl").unwrap_err().to_string()
+    }
+
+    #[test]
+    fn a_time_past_the_maximum_session_length_is_refused_with_its_line() {
+        let e = err_of("{\"t\":0.5,\"press\":\"r1\"}\n{\"t\":1e308,\"press\":\"r1\"}");
+        assert_eq!(
+            e,
+            "s.jsonl:2: \"t\" = 1e308 s is past the maximum session length of 86400 s (--max-session-s)"
+        );
+        // Tracker lines too, and a shorter limit.
+        let text = "{\"t\":20,\"sensor\":\"foot\",\"p\":[0,0,0.5]}";
+        let e = parse_script_within(text, "s.jsonl", 10.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("s.jsonl:1: \"t\" = 20 s is past") && e.contains("of 10 s"),
+            "{e}"
+        );
+        assert!(parse_script_within("{\"t\":10,\"end\":true}", "s", 10.0).is_ok());
+        // Negative and out-of-range times were refused before: still, and compactly.
+        assert_eq!(
+            err_of("{\"t\":-1e300,\"press\":\"r1\"}"),
+            "s.jsonl:1: \"t\" = -1e300: must be a time ≥ 0 s"
+        );
+        assert!(
+            err_of("{\"t\":1e309,\"press\":\"r1\"}").starts_with("s.jsonl:1: not a JSON object")
+        );
+    }
+
+    #[test]
+    fn messages_quote_the_script_briefly() {
+        // A byte-order mark is no part of the first line.
+        let ev = parse_script("\u{feff}{\"t\":0.5,\"press\":\"r1\"}\n", "s.jsonl").unwrap();
+        assert_eq!(ev[0].event, ScriptEvent::Press(Button::R1));
+        // A huge name is cut after 40 characters.
+        let long = "r".repeat(100_000);
+        let e = err_of(&format!("{{\"t\":0,\"press\":\"{long}\"}}"));
+        assert!(
+            e.starts_with(&format!(
+                "s.jsonl:1: unknown button \"{}…\"",
+                "r".repeat(40)
+            )),
+            "{}",
+            &e[..80]
+        );
+        assert!(e.len() < 400, "{} bytes", e.len());
+        for text in [
+            format!("{{\"t\":0,\"axis\":\"{long}\",\"value\":0}}"),
+            format!("{{\"t\":0,\"{long}\":true}}"),
+            format!("{{\"t\":0,\"sim\":\"{long}\"}}"),
+            format!("{{\"t\":0,\"sensor\":\"{long}\",\"p\":[0,0,0]}}"),
+            format!("[\"{long}\"]"),
+            format!("{{\"t\":\"{long}\",\"press\":\"r1\"}}"),
+        ] {
+            let e = err_of(&text);
+            assert!(
+                e.len() < 400 && e.contains('…'),
+                "{}",
+                &e[..e.len().min(200)]
+            );
+        }
+        // A huge value is shown in exponent form.
+        assert_eq!(
+            err_of("{\"t\":0,\"axis\":\"left_y\",\"value\":1e308}"),
+            "s.jsonl:1: \"value\" = 1e308 for axis \"left_y\": must be in [-1, 1]"
+        );
+    }
+
+    #[test]
+    fn a_script_that_is_not_utf8_names_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("s.jsonl");
+        std::fs::write(
+            &path,
+            b"{\"t\":0,\"press\":\"r1\"}\n{\"t\":1,\"press\":\"\xff\"}\n",
+        )
+        .unwrap();
+        let e = ScriptDevice::load(&path).unwrap_err().to_string();
+        assert!(
+            e.ends_with(
+                "s.jsonl:2: not valid UTF-8 (byte 17 of the line); save the script as UTF-8"
+            ),
+            "{e}"
+        );
     }
 
     #[test]

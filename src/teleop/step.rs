@@ -56,6 +56,8 @@ pub struct TeleopState {
     recording: bool,
     /// The episode limit and reset phase between takes (`[recording]`).
     rhythm: super::rhythm::Rhythm,
+    /// Whether a recorder takes the episodes (the runtime says; true until it does).
+    has_recorder: bool,
     base: BaseCommand,
     /// Buttons of the last fresh snapshot; `None` right after stale input (the first fresh snapshot
     /// then only latches, so a button held across an outage never fires).
@@ -200,6 +202,7 @@ impl TeleopState {
             selected: ArmSelection::Both,
             recording: false,
             rhythm: super::rhythm::Rhythm::default(),
+            has_recorder: true,
             base: BaseCommand::default(),
             prev_buttons: Some(ButtonSet::default()),
             ps_since: None,
@@ -226,13 +229,22 @@ impl TeleopState {
     pub fn recording(&self) -> bool {
         self.recording
     }
-    /// No recorder took the episode (none is configured): keep the core's flag truthful. The runtime
-    /// calls this; a recorder that fails to start a take is not wired back yet (its state is asynchronous).
+    /// The take did not start (the runtime refused it: no task): keep the core's flag truthful. A
+    /// recorder that fails to start a take is not wired back yet (its state is asynchronous).
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
         if !on {
             // No take after all: no reset countdown either.
             self.rhythm.cancel();
+        }
+    }
+    /// Whether a recorder takes the episodes. Without one the record toggle still asks (the runtime
+    /// answers that nothing is recorded) but never enters the recording state, so Home and Sleep are
+    /// not refused "while recording", not even on the same tick.
+    pub fn set_has_recorder(&mut self, yes: bool) {
+        self.has_recorder = yes;
+        if !yes {
+            self.recording = false;
         }
     }
     pub fn config(&self) -> &TeleopConfig {
@@ -835,7 +847,7 @@ impl TeleopState {
                     fx.push(Effect::StopEpisode);
                     self.rhythm.take_ended(&self.cfg.recording, self.last_now);
                 } else {
-                    self.recording = true;
+                    self.recording = self.has_recorder;
                     fx.push(Effect::StartEpisode);
                     self.rhythm.take_started(self.last_now);
                 }
@@ -859,7 +871,7 @@ impl TeleopState {
                 };
                 fx.push(Effect::DiscardEpisode);
                 fx.push(Effect::StartEpisode);
-                self.recording = true;
+                self.recording = self.has_recorder;
                 self.rhythm.take_started(self.last_now);
                 msgs.push(Message {
                     level: Level::Info,
@@ -1425,7 +1437,7 @@ pub fn step(
             });
         }
         Some(Ask::StartTake) => {
-            state.recording = true;
+            state.recording = state.has_recorder;
             effects.push(Effect::StartEpisode);
             state.rhythm.take_started(now);
             msgs.push(Message {

@@ -856,3 +856,153 @@ fn a_sleeping_arm_ignores_the_sticks_until_home_and_says_so_once() {
         "the arm did not move forward after Home: {x0} -> {x1}"
     );
 }
+
+#[test]
+fn a_trace_that_is_one_of_the_inputs_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = Script::new()
+        .press(0.1, "r1")
+        .end(0.5)
+        .write(&dir.path().join("s.jsonl"));
+    let original = std::fs::read(&script).unwrap();
+    std::os::unix::fs::symlink(&script, dir.path().join("link.jsonl")).unwrap();
+    std::fs::hard_link(&script, dir.path().join("hard.jsonl")).unwrap();
+    std::fs::create_dir(dir.path().join("sub")).unwrap();
+    let config = dir.path().join("teleop.toml");
+    std::fs::write(&config, untether::teleop::config::DEFAULT_TELEOP_TOML).unwrap();
+    let config_before = std::fs::read(&config).unwrap();
+    let run = |trace: &Path, extra: &[&std::ffi::OsStr]| {
+        untether_cmd()
+            .current_dir(dir.path())
+            .args(["teleop", "--headless", "--script"])
+            .arg(&script)
+            .arg("--trace")
+            .arg(trace)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    for trace in [
+        script.clone(),
+        Path::new("s.jsonl").to_path_buf(),
+        dir.path().join("sub/../s.jsonl"),
+        dir.path().join("link.jsonl"),
+        dir.path().join("hard.jsonl"),
+    ] {
+        let out = run(&trace, &[]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && out.status.code() != Some(101),
+            "--trace {}: {:?} {stderr}",
+            trace.display(),
+            out.status
+        );
+        assert!(
+            stderr.contains("--trace")
+                && stderr.contains("--script")
+                && stderr.contains(&*trace.to_string_lossy()),
+            "{stderr}"
+        );
+        assert_eq!(
+            std::fs::read(&script).unwrap(),
+            original,
+            "--trace {}",
+            trace.display()
+        );
+    }
+    let out = run(&config, &["--config".as_ref(), config.as_os_str()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && stderr.contains("--config"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read(&config).unwrap(), config_before);
+    // Another path still works.
+    let ok = run(&dir.path().join("t.jsonl"), &[]);
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+}
+
+#[test]
+fn a_script_longer_than_the_maximum_session_is_refused_at_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = dir.path().join("t.jsonl");
+    // The review's huge_t.jsonl: it ran without end on the simulated clock.
+    let huge = Script::new()
+        .raw("{\"t\":1e308,\"press\":\"r1\"}")
+        .write(&dir.path().join("huge.jsonl"));
+    let r = run_file(&huge, &trace, &[]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains(
+            "huge.jsonl:1: \"t\" = 1e308 s is past the maximum session length of 86400 s"
+        ),
+        "{}",
+        r.stderr
+    );
+    assert!(!trace.exists(), "the session must not start");
+    let short = Script::new()
+        .press(0.1, "r1")
+        .end(2.0)
+        .write(&dir.path().join("short.jsonl"));
+    let r = run_file(&short, &trace, &["--max-session-s", "1.5"]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(
+        r.stderr.contains("short.jsonl:2:") && r.stderr.contains("1.5 s"),
+        "{}",
+        r.stderr
+    );
+    let r = run_file(&short, &trace, &["--max-session-s", "2"]);
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    let r = run_file(&short, &trace, &["--max-session-s", "0"]);
+    assert_eq!(r.code, Some(2), "{}", r.stderr);
+    assert!(r.stderr.contains("--max-session-s"), "{}", r.stderr);
+}
+
+#[test]
+fn without_a_dataset_the_record_button_never_blocks_home_or_sleep() {
+    // The review's circle_no_dataset.jsonl, plus the record toggle and Home / Sleep on one tick.
+    let r = run_script(
+        &Script::new()
+            .press(1.0, "circle")
+            .release(1.2, "circle")
+            .raw("{\"t\":1.5,\"action\":\"home\",\"arg\":\"both\"}")
+            .press(6.0, "circle")
+            .raw("{\"t\":6.0,\"action\":\"home\",\"arg\":\"both\"}")
+            .release(6.2, "circle")
+            .raw("{\"t\":6.5,\"action\":\"toggle_recording\"}")
+            .raw("{\"t\":6.5,\"action\":\"sleep\",\"arg\":\"left\"}")
+            .end(7.0),
+        &[],
+    );
+    assert_eq!(r.code, Some(0), "{}", r.stderr);
+    assert!(
+        r.ticks.iter().all(|t| t["recording"] == false),
+        "a tick says recording:true"
+    );
+    let texts: Vec<&str> = r.messages.iter().map(|(_, m)| m.as_str()).collect();
+    assert!(texts.iter().all(|m| !m.contains("refused")), "{texts:?}");
+    assert_eq!(
+        texts
+            .iter()
+            .filter(|m| m.contains("no dataset configured"))
+            .count(),
+        1,
+        "{texts:?}"
+    );
+    assert!(
+        texts
+            .iter()
+            .filter(|m| m.contains("moving to home"))
+            .count()
+            >= 4,
+        "{texts:?}"
+    );
+    assert!(
+        texts.iter().any(|m| m.contains("moving to sleep")),
+        "{texts:?}"
+    );
+}

@@ -9,6 +9,7 @@ mod dataset_edit;
 mod force;
 mod gesture;
 mod headless;
+mod kin_cli;
 mod kinematics_reference;
 mod layering;
 mod mp4;

@@ -583,13 +583,25 @@ fn share_homes_both_and_sleep_goes_outside_the_box() {
     assert!(s.arms.iter().all(|a| a.ik == IkStatus::Hold));
     let sleep = ArmModel::vx300s().poses.sleep;
     assert_eq!(op.st.commanded_q(), [sleep, sleep]);
-    // Asleep, the EE is behind x_min; sticks may only bring it toward the box, never further back.
+    // Asleep, the EE is behind x_min: the sticks do nothing at all (no IK toward a target the box
+    // keeps out of reach: UX S1), and one message says Home first.
     let x0 = op.st.target(Side::Left)[0][3];
     assert!(x0 < TeleopConfig::default().workspace.x_min);
-    op.axis(Axis::LeftY, -1.0);
-    let (texts, _, _) = op.run(20);
-    assert_eq!(op.st.target(Side::Left)[0][3], x0);
-    assert_eq!(count(&texts, "LEFT arm hit workspace limit"), 1);
+    assert!(s.arms.iter().all(|a| a.asleep));
+    for dir in [-1.0, 1.0] {
+        op.axis(Axis::LeftY, dir);
+        let (texts, _, s) = op.run(20);
+        assert_eq!(op.st.target(Side::Left)[0][3], x0);
+        assert_eq!(op.st.commanded_q(), [sleep, sleep]);
+        assert!(s
+            .arms
+            .iter()
+            .all(|a| !a.fallback_active && a.ik == IkStatus::Hold));
+        assert_eq!(count(&texts, "LEFT arm asleep: Home it first"), 1);
+        assert_eq!(count(&texts, "LEFT arm hit workspace limit"), 0);
+        op.axis(Axis::LeftY, 0.0);
+        op.run(2);
+    }
     op.clear();
     op.tap(Button::Share);
     op.run(260);
@@ -641,6 +653,36 @@ fn ps_hold_quits_once() {
     op.press(Button::Ps);
     let (_, c, _) = op.run(50);
     assert!(c.effects.is_empty());
+}
+
+#[test]
+fn without_a_recorder_the_record_toggle_never_blocks_home() {
+    let start = [0.3, -0.5, 0.6, 0.2, 0.4, -0.5];
+    let mut op = Op::new(start, start);
+    op.st.set_has_recorder(false);
+    // Circle and Home on the same tick: the toggle asks (the runtime says nothing is recorded) but
+    // the core does not enter the recording state, so Home is not refused.
+    op.press(Button::Circle);
+    op.actions.push(CoreAction::Home(ArmSelection::Both));
+    let (c, s) = op.tick();
+    op.release(Button::Circle);
+    assert_eq!(c.effects, vec![Effect::StartEpisode]);
+    assert!(!op.st.recording() && !s.recording);
+    assert!(
+        c.messages.iter().all(|m| !m.text.contains("refused")),
+        "{:?}",
+        c.messages
+    );
+    assert!(s.arms.iter().all(|a| a.ik == IkStatus::Homing));
+    op.actions.push(CoreAction::ToggleRecording);
+    op.actions.push(CoreAction::Sleep(ArmSelection::Left));
+    let (c, s) = op.tick();
+    assert_eq!(
+        c.effects,
+        vec![Effect::StartEpisode],
+        "still not recording: it asks again"
+    );
+    assert!(!s.recording && c.messages.iter().all(|m| !m.text.contains("refused")));
 }
 
 #[test]
