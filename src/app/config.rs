@@ -2,9 +2,7 @@
 //! config, and where user files are looked for.
 
 use crate::cli::{ConfigCommand, ConfigKind};
-use crate::teleop::TeleopConfig;
 use anyhow::Context;
-use std::path::PathBuf;
 
 pub fn run(cmd: ConfigCommand) -> anyhow::Result<i32> {
     match cmd {
@@ -19,10 +17,7 @@ pub fn run(cmd: ConfigCommand) -> anyhow::Result<i32> {
                     "--effective prints the teleop config only (the others are used as shipped, or as \
                      the user file says)"
                 );
-                let cfg = match config.or_else(user_teleop) {
-                    Some(p) => TeleopConfig::load(&p)?,
-                    None => TeleopConfig::default(),
-                };
+                let cfg = super::teleop::teleop_config_from(config.as_deref())?;
                 let text = toml::to_string(&cfg).context("cannot print the teleop config")?;
                 print!("{text}");
             } else {
@@ -59,12 +54,6 @@ pub fn run(cmd: ConfigCommand) -> anyhow::Result<i32> {
             Ok(0)
         }
     }
-}
-
-fn user_teleop() -> Option<PathBuf> {
-    crate::config::config_dir()
-        .map(|d| d.join("teleop.toml"))
-        .filter(|p| p.exists())
 }
 
 /// The embedded text of a shipped file.

@@ -258,13 +258,17 @@ impl TrackerSetup {
 /// defaults; a file needs only the keys it changes. A broken file in the default location is an error
 /// too (not a fallback to the defaults): it may hold tighter limits than the defaults.
 pub fn load_teleop_config(args: &TeleopArgs) -> anyhow::Result<TeleopConfig> {
+    teleop_config_from(args.config.as_deref())
+}
+
+/// `explicit`, else the user file, else the embedded defaults (`load_teleop_config`).
+pub fn teleop_config_from(explicit: Option<&std::path::Path>) -> anyhow::Result<TeleopConfig> {
     let user = crate::config::config_dir()
         .map(|d| d.join("teleop.toml"))
         .filter(|p| p.exists());
-    Ok(match (&args.config, user) {
-        (Some(p), _) => TeleopConfig::load(p)?,
-        (None, Some(p)) => TeleopConfig::load(&p)?,
-        (None, None) => TeleopConfig::default(),
+    Ok(match explicit.map(std::path::Path::to_path_buf).or(user) {
+        Some(p) => TeleopConfig::load(&p)?,
+        None => TeleopConfig::default(),
     })
 }
 

@@ -116,21 +116,7 @@ pub fn parse_toml<T: TomlFile>(text: &str, file: &str) -> Result<T, ConfigError>
             )
         })
     })?;
-    T::check(raw).map_err(|message| {
-        let fix = format!(
-            "change that value in the {}; {} has working values",
-            T::WHAT,
-            T::SHIPPED
-        );
-        match locate_key(text, &message) {
-            Some(offset) => ConfigError::at(file, text, offset, message, fix),
-            None => ConfigError::Invalid {
-                file: file.to_string(),
-                message,
-                fix,
-            },
-        }
-    })
+    check_raw(raw, text, file)
 }
 
 /// Parse `text` as overrides of the embedded `defaults` (a user file may give only the keys it
@@ -158,32 +144,32 @@ pub fn parse_toml_over<T: TomlFile>(
     merge_tables(&mut merged, user);
     let raw: T::Raw = toml::Value::Table(merged)
         .try_into()
-        .map_err(|e: toml::de::Error| {
-            let message = e.message().trim().to_string();
-            match locate_key(text, &message) {
-                Some(offset) => ConfigError::at(file, text, offset, message, fix()),
-                None => ConfigError::Invalid {
-                    file: file.to_string(),
-                    message,
-                    fix: fix(),
-                },
-            }
-        })?;
+        .map_err(|e: toml::de::Error| located(text, file, e.message().trim().to_string(), fix()))?;
+    check_raw(raw, text, file)
+}
+
+/// `T::check` of a parsed file, its message placed at the key it names.
+fn check_raw<T: TomlFile>(raw: T::Raw, text: &str, file: &str) -> Result<T, ConfigError> {
     T::check(raw).map_err(|message| {
         let fix = format!(
             "change that value in the {}; {} has working values",
             T::WHAT,
             T::SHIPPED
         );
-        match locate_key(text, &message) {
-            Some(offset) => ConfigError::at(file, text, offset, message, fix),
-            None => ConfigError::Invalid {
-                file: file.to_string(),
-                message,
-                fix,
-            },
-        }
+        located(text, file, message, fix)
     })
+}
+
+/// An error about the key `message` starts with: at its value in `text` when it is written there.
+fn located(text: &str, file: &str, message: String, fix: String) -> ConfigError {
+    match locate_key(text, &message) {
+        Some(offset) => ConfigError::at(file, text, offset, message, fix),
+        None => ConfigError::Invalid {
+            file: file.to_string(),
+            message,
+            fix,
+        },
+    }
 }
 
 /// `over` into `base`: a table into a table key by key, anything else replaces.
