@@ -335,14 +335,11 @@ impl ReviewApp {
     }
 
     fn decide(&mut self, d: Decision) -> Vec<Effect> {
-        let Some(e) = self.selected_episode().map(EpisodeMeta::episode_i64) else {
+        // The episode on screen: the open one in the detail view, else the highlighted row (never a
+        // detail left open behind the table).
+        let Some(e) = self.current_episode_index() else {
             return vec![];
         };
-        let e = self
-            .detail
-            .as_ref()
-            .map(|x| x.episode.episode_i64())
-            .unwrap_or(e);
         self.sidecar.edit(e, |n| {
             n.decision = if n.decision == Some(d) { None } else { Some(d) };
         });

@@ -1475,3 +1475,62 @@ fn a_path_template_with_a_huge_width_is_an_error_not_a_panic() {
         assert!(e.contains(key) && e.contains(placeholder), "{e}");
     }
 }
+
+/// B1 (UX-2026-12): a decision goes to the episode on screen — the open one in the detail view, the
+/// highlighted row in the table — through every view transition (open, back, move, filter, sort).
+#[test]
+fn every_decision_acts_on_the_highlighted_row_after_every_view_transition() {
+    let (ds, mut app) = analysed(&golden("golden"));
+    let decision = |app: &ReviewApp, e: i64| app.sidecar.get(e).and_then(|n| n.decision);
+    // Row 1 opened, kept from the detail view.
+    key(&mut app, "j");
+    let fx = key(&mut app, "<Enter>");
+    execute(&ds, &mut app, fx);
+    key(&mut app, "a");
+    assert_eq!(decision(&app, 1), Some(Decision::Keep));
+    // Back to the table, down to row 2: delete hits row 2, not the episode that was open.
+    key(&mut app, "<Esc>");
+    key(&mut app, "j");
+    assert_eq!(app.selected_episode().unwrap().episode_index, 2);
+    key(&mut app, "d");
+    assert_eq!(decision(&app, 2), Some(Decision::Delete));
+    assert_eq!(decision(&app, 1), Some(Decision::Keep), "episode 1 changed");
+    assert!(app.status.starts_with("episode 2:"), "{}", app.status);
+    // Up to row 0 and needs-review; then sorted by length descending (row 0 is episode 2).
+    key(&mut app, "k");
+    key(&mut app, "k");
+    key(&mut app, "r");
+    assert_eq!(decision(&app, 0), Some(Decision::NeedsReview));
+    key(&mut app, "o");
+    key(&mut app, "O");
+    key(&mut app, "g");
+    let top = app.selected_episode().unwrap().episode_index as i64;
+    key(&mut app, "a");
+    assert_eq!(
+        decision(&app, top),
+        Some(Decision::Keep),
+        "sorted top row {top}"
+    );
+    // A note on episode 1 (row 1 again after sorting back by index is not needed: move to it).
+    while app.selected_episode().unwrap().episode_index != 1 {
+        key(&mut app, "j");
+    }
+    key(&mut app, "n");
+    typed(&mut app, "wobbly grasp");
+    key(&mut app, "<Enter>");
+    // Open another episode, go back, filter to the one noted row: that row is the one decided.
+    key(&mut app, "g");
+    let fx = key(&mut app, "<Enter>");
+    execute(&ds, &mut app, fx);
+    key(&mut app, "<Esc>");
+    key(&mut app, "/");
+    typed(&mut app, "wobbly");
+    key(&mut app, "<Enter>");
+    assert_eq!(app.visible.len(), 1);
+    let before: Vec<_> = (0..3).map(|i| decision(&app, i)).collect();
+    key(&mut app, "d");
+    assert_eq!(decision(&app, 1), Some(Decision::Delete));
+    for i in [0, 2] {
+        assert_eq!(decision(&app, i), before[i as usize], "episode {i} changed");
+    }
+}
