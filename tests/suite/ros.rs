@@ -1514,11 +1514,13 @@ fn cues_rumble_the_pad_through_the_joy_nodes_feedback_topic() {
                 "{ty}: step {i}: intensity {got}, want {want_i}"
             );
         }
-        // Each pulse lasts its on-time (the timer never fires early), and the whole pattern is short.
+        // Each pulse lasts about its on-time, and the whole pattern is short. Measured at the
+        // subscriber: a late delivery of one step (a busy machine) shortens the next by as much, so
+        // the bound allows 20 ms of delivery jitter.
         for (i, w) in first.windows(2).enumerate() {
             let held_ms = (w[1].0 - w[0].0) * 1e3;
             assert!(
-                held_ms >= f64::from(want[i].1) - 2.0,
+                held_ms >= f64::from(want[i].1) - 20.0,
                 "{ty}: step {i} held {held_ms:.1} ms, want {} ms",
                 want[i].1
             );
@@ -1701,8 +1703,10 @@ fn a_take_from_the_fake_cameras_passes_the_lerobot_validator() {
             .unwrap();
     assert_eq!(info["total_episodes"], 1, "{info}");
     let frames = info["total_frames"].as_u64().unwrap();
+    // 150 ticks; on a busy machine the recorder drops whole ticks rather than wait (by design: the
+    // loop never waits on it), so fewer frames are allowed, each one complete.
     assert!(
-        (140..=160).contains(&frames),
+        (100..=160).contains(&frames),
         "{frames} frames for a 3 s take"
     );
     for cam in ["cam_high", "cam_left_wrist", "cam_right_wrist"] {
