@@ -62,6 +62,19 @@ Headless scripts and traces: docs/HEADLESS.md"
     /// Tracker gestures over JSON lines (stdin -> stdout)
     #[command(subcommand)]
     Gesture(GestureCommand),
+    /// Re-run a recorded take through the core on the simulator from its raw input log
+    #[command(
+        long_about = "Re-run a recorded take through the same control loop and core on the simulator, \
+from the operator's raw input that the recording session logged beside the dataset (.untether/inputs/). \
+The session is replayed from its first tick with its logged loop times, so a take recorded on the \
+simulator is reproduced bit for bit; with --teleop-config (layered over the session's own config) it \
+reports how the commanded joints would have differed.",
+        after_help = "Examples:\n  \
+untether resim ~/data/tubes --episode 3\n  \
+untether resim ~/data/tubes --episode 3 --teleop-config tight.toml --trace t.jsonl\n  \
+untether resim ~/data/tubes --episode 3 --script-out take3.jsonl"
+    )]
+    Resim(ResimArgs),
     /// Config files: print the shipped ones (every key with its default) or the effective teleop config
     #[command(subcommand)]
     Config(ConfigCommand),
@@ -74,6 +87,33 @@ untether completions fish > ~/.config/fish/completions/untether.fish")]
         #[arg(value_enum)]
         shell: clap_complete::Shell,
     },
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ResimArgs {
+    /// The dataset folder (the one holding meta/info.json)
+    pub dir: PathBuf,
+    /// The episode to re-run
+    #[arg(long)]
+    pub episode: u64,
+    /// A teleop config file layered over the session's own (e.g. tighter [safety] limits)
+    #[arg(long, value_name = "FILE")]
+    pub teleop_config: Option<PathBuf>,
+    /// A keymap whose [gamepad] remap is applied to the logged pad (the pad the core saw)
+    #[arg(long, value_name = "FILE")]
+    pub keymap: Option<PathBuf>,
+    /// Write the re-run's trace (the headless format), one line per recorded frame
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<PathBuf>,
+    /// Write a headless script that plays the session up to the take's last frame
+    #[arg(long, value_name = "FILE")]
+    pub script_out: Option<PathBuf>,
+    /// The comparison as JSON
+    #[arg(long)]
+    pub json: bool,
+    /// Exit 1 unless every frame is reproduced bit for bit
+    #[arg(long)]
+    pub expect_exact: bool,
 }
 
 #[derive(Debug, Clone, Subcommand)]

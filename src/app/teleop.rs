@@ -78,6 +78,8 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     ));
     parts.devices.extend(session.devices);
     parts.recorder = session.recorder;
+    parts.input_log = session.input_log.as_ref().and_then(|l| l.sender());
+    let input_log = session.input_log;
     parts.task = args.task.clone().unwrap_or_default();
     parts.require_task = true;
     parts.keep_periods = true;
@@ -110,8 +112,12 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
         );
     }
     tracker.finish();
+    finish_input_log(input_log);
     if let Some(line) = before.summary() {
         eprintln!("untether: {line}");
+    }
+    for p in &exit.recorder_problems {
+        eprintln!("untether: error: {p}");
     }
     // The loop (the cue sender's owner) is gone: the player drains and ends.
     let _ = cue_thread.join();
@@ -121,8 +127,23 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
             eprintln!("untether: the control loop panicked ({p}); the robot was held");
             1
         }
+        // A take lost or refused (a full disk): the session did not do what it was asked.
+        _ if !exit.recorder_problems.is_empty() => 1,
         _ => 0,
     })
+}
+
+/// The input log's last lines reach the disk; a failure is said (the takes themselves are saved).
+fn finish_input_log(log: Option<crate::runtime::inputlog::InputLogWriter>) {
+    if let Some(l) = log {
+        let path = l.path.clone();
+        if let Err(e) = l.finish() {
+            eprintln!(
+                "untether: warning: the input log {} is incomplete ({e}); `untether resim` cannot replay the takes after that point",
+                path.display()
+            );
+        }
+    }
 }
 
 /// What the dataset held when the session started, to say at the end what the session saved.
@@ -282,14 +303,20 @@ pub fn load_arm(args: &TeleopArgs) -> anyhow::Result<ArmModel> {
 /// The recorder for `--dataset` (the console without `--dataset` records into a new timestamped folder
 /// under `$XDG_DATA_HOME/untether/datasets/`). `lossless`: a simulated-clock session waits for the
 /// recorder instead of dropping ticks (its clock does not run away).
+type RecorderParts = (
+    Option<Box<dyn RecorderSink>>,
+    Option<crate::runtime::inputlog::InputLogWriter>,
+);
+
 fn recorder_for(
     args: &TeleopArgs,
-    fps: f64,
-    default_dir: bool,
+    teleop: &TeleopConfig,
+    mode: SessionMode,
     lossless: bool,
     ros_cameras: Option<Vec<(String, u32, u32)>>,
-) -> anyhow::Result<Option<Box<dyn RecorderSink>>> {
-    use crate::recorder::{reserve_default_dataset_dir, Recorder, RecorderConfig};
+) -> anyhow::Result<RecorderParts> {
+    use crate::recorder::{reserve_default_dataset_dir, utc_stamp, Recorder, RecorderConfig};
+    let default_dir = mode.default_dir;
     let dir = match (&args.dataset, default_dir) {
         (Some(d), _) => d.clone(),
         (None, true) => {
@@ -299,7 +326,7 @@ fn recorder_for(
                 .unwrap_or(0);
             reserve_default_dataset_dir(now)?
         }
-        (None, false) => return Ok(None),
+        (None, false) => return Ok((None, None)),
     };
     let cameras = match args.robot {
         RobotKind::Sim => crate::robot::sim::CAMERAS
@@ -318,16 +345,53 @@ fn recorder_for(
         },
     };
     let mut cfg = RecorderConfig::new(&dir, cameras, args.task.as_deref().unwrap_or(""));
-    cfg.fps = fps.round() as u32;
+    cfg.fps = teleop.rate_hz.round() as u32;
+    (cfg.min_free_bytes, cfg.warn_free_bytes) = teleop.recording.disk_bytes();
     cfg.lossless = lossless;
     cfg.remove_if_unused = args.dataset.is_none();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let log_name = format!("{}-{}.jsonl", utc_stamp(now), std::process::id());
+    cfg.input_log = Some(log_name.clone());
     let (rec, report) =
         Recorder::start(cfg).with_context(|| format!("cannot record into {}", dir.display()))?;
     eprintln!("untether: recording into {}", dir.display());
     if !report.is_empty() {
         eprintln!("untether: {}: {report}", dir.display());
     }
-    Ok(Some(Box::new(rec)))
+    // The operator's raw input beside the dataset (the loader never reads .untether/): `untether resim`.
+    let header = crate::runtime::inputlog::LogHeader {
+        untether_input_log: crate::runtime::inputlog::FORMAT,
+        version: env!("CARGO_PKG_VERSION").into(),
+        robot: match args.robot {
+            RobotKind::Sim => "sim".into(),
+            RobotKind::Ros2 => "ros2".into(),
+        },
+        clock: if mode.realtime { "wall" } else { "sim" }.into(),
+        input_mode: match args.input {
+            InputKind::Pad => "pad".into(),
+            InputKind::Tracker => "tracker".into(),
+        },
+        teleop_config: toml::to_string(teleop)
+            .context("cannot write the teleop config into the input log")?,
+        robot_description: match &args.robot_description {
+            Some(p) => Some(
+                std::fs::read_to_string(p)
+                    .with_context(|| format!("cannot read {}", p.display()))?,
+            ),
+            None => None,
+        },
+        task: args.task.clone().unwrap_or_default(),
+    };
+    let log_path = dir
+        .join(crate::dataset::STATE_DIR)
+        .join(crate::runtime::inputlog::INPUTS_DIR)
+        .join(&log_name);
+    let log = crate::runtime::inputlog::InputLogWriter::create(&log_path, &header)
+        .with_context(|| format!("cannot create the input log {}", log_path.display()))?;
+    Ok((Some(Box::new(rec)), Some(log)))
 }
 
 /// `--robot ros2`: the ROS config (`--ros-config FILE`, else the embedded defaults), then connect,
@@ -457,6 +521,8 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.devices.push(Box::new(device));
     parts.devices.extend(session.devices);
     parts.recorder = session.recorder;
+    parts.input_log = session.input_log.as_ref().and_then(|l| l.sender());
+    let input_log = session.input_log;
     parts.task = args.task.clone().unwrap_or_default();
     parts.keep_periods = realtime;
     parts.clock = if realtime {
@@ -473,6 +539,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     handle.stop_on_signals()?;
     let exit = handle.join();
     tracker.finish();
+    finish_input_log(input_log);
     if let Some(h) = cue_thread {
         let _ = h.join();
     }
@@ -501,10 +568,15 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         summary += &format!("; compute per tick {}", timing_summary(c));
     }
     eprintln!("{summary}");
+    for p in &exit.recorder_problems {
+        eprintln!("untether: error: {p}");
+    }
     if let Some(e) = exit.observer_error {
         anyhow::bail!(e);
     }
     Ok(match exit.reason {
+        // A take lost or refused (a full disk): the session did not do what it was asked.
+        ExitReason::Quit | ExitReason::InputEnded if !exit.recorder_problems.is_empty() => 1,
         ExitReason::Quit | ExitReason::InputEnded => 0,
         ExitReason::Stopped => 130,
         ExitReason::Panicked(p) => {
@@ -584,6 +656,8 @@ impl SessionMode {
 struct Session {
     robot: Box<dyn Robot>,
     recorder: Option<Box<dyn RecorderSink>>,
+    /// The raw input log beside the recorder's dataset (`runtime::inputlog`).
+    input_log: Option<crate::runtime::inputlog::InputLogWriter>,
     devices: Vec<Box<dyn InputDevice>>,
     /// The pad on the robot (ROS joy node feedback), where rumble cues also go.
     pad_rumble: Option<RumbleSink>,
@@ -603,8 +677,7 @@ impl Session {
     ) -> anyhow::Result<Session> {
         match args.robot {
             RobotKind::Sim => {
-                let recorder =
-                    recorder_for(args, cfg.rate_hz, mode.default_dir, !mode.realtime, None)?;
+                let (recorder, input_log) = recorder_for(args, cfg, mode, !mode.realtime, None)?;
                 // Cameras only matter when someone records them; live sessions render off the loop thread.
                 let cameras = match (&recorder, mode.realtime) {
                     (None, _) => CameraMode::Off,
@@ -628,6 +701,7 @@ impl Session {
                         SimParams::from_config(cfg),
                     )),
                     recorder,
+                    input_log,
                     devices,
                     pad_rumble: None,
                 })
@@ -637,12 +711,12 @@ impl Session {
                     connect_ros2(args, arm, remap, ros_tracker(args, cfg, mode))?;
                 let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
                 // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
-                let recorder =
-                    recorder_for(args, cfg.rate_hz, mode.default_dir, false, Some(cams))?;
+                let (recorder, input_log) = recorder_for(args, cfg, mode, false, Some(cams))?;
                 Ok(Session {
                     pad_rumble: robot.pad_rumble(),
                     robot: Box::new(robot),
                     recorder,
+                    input_log,
                     devices,
                 })
             }

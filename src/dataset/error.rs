@@ -54,6 +54,9 @@ pub enum DatasetError {
     Locked { dir: PathBuf, lock: PathBuf },
     #[error("recorder: {0}")]
     Recorder(String),
+    /// ENOSPC (or a write that failed because the filesystem is full), wherever it happened.
+    #[error("no space left on the disk holding {} ({detail}); free space there or record into a --dataset folder on another disk", path.display())]
+    DiskFull { path: PathBuf, detail: String },
     // The lenient reader's failures (review and check): same texts as before the fold.
     #[error("{path}: cannot read it ({message}); check that the file exists and is readable")]
     Unreadable { path: PathBuf, message: String },
@@ -71,6 +74,12 @@ pub enum DatasetError {
 
 impl DatasetError {
     pub(crate) fn io(action: &'static str, path: &Path, source: std::io::Error) -> Self {
+        if is_enospc(&source) {
+            return DatasetError::DiskFull {
+                path: path.to_path_buf(),
+                detail: format!("cannot {action} it: {source}"),
+            };
+        }
         DatasetError::Io {
             action,
             path: path.to_path_buf(),
@@ -109,10 +118,108 @@ impl DatasetError {
         }
     }
 
+    /// Whether this failure is a full disk: ENOSPC or EDQUOT itself, or an error text that carries it
+    /// (parquet and ffmpeg report the OS error as text).
+    pub fn is_disk_full(&self) -> bool {
+        match self {
+            DatasetError::DiskFull { .. } => true,
+            DatasetError::Io { source, .. } => is_enospc(source),
+            other => text_says_disk_full(&other.to_string()),
+        }
+    }
+
+    /// The same failure as [`DatasetError::DiskFull`] naming the disk of `dataset` when it is one (the
+    /// file it happened on goes into the detail, relative to the dataset), else itself.
+    pub fn or_disk_full(self, dataset: &Path) -> Self {
+        if !self.is_disk_full() {
+            return self;
+        }
+        let detail = match self {
+            DatasetError::DiskFull { path, detail } if path == dataset => detail,
+            DatasetError::DiskFull { path, detail } => format!(
+                "{}: {detail}",
+                path.strip_prefix(dataset).unwrap_or(&path).display()
+            ),
+            other => other.to_string(),
+        };
+        DatasetError::DiskFull {
+            path: dataset.to_path_buf(),
+            detail,
+        }
+    }
+
     pub(crate) fn arrow(path: &Path, source: arrow_schema::ArrowError) -> Self {
         DatasetError::Arrow {
             path: path.to_path_buf(),
             source,
         }
+    }
+}
+
+/// ENOSPC (28) or EDQUOT (122): nothing more can be written there.
+pub fn is_enospc(e: &std::io::Error) -> bool {
+    e.kind() == std::io::ErrorKind::StorageFull
+        || e.kind() == std::io::ErrorKind::QuotaExceeded
+        || matches!(e.raw_os_error(), Some(28) | Some(122))
+}
+
+/// An error text (ffmpeg's stderr, a parquet error) that reports a full disk.
+pub fn text_says_disk_full(text: &str) -> bool {
+    let t = text.to_ascii_lowercase();
+    t.contains("no space left on device")
+        || t.contains("os error 28")
+        || t.contains("disk quota exceeded")
+        || t.contains("os error 122")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_disk_is_recognised_from_the_os_error_and_from_texts() {
+        let e = DatasetError::io(
+            "write",
+            Path::new("/d/x"),
+            std::io::Error::from_raw_os_error(28),
+        );
+        assert!(matches!(e, DatasetError::DiskFull { .. }), "{e}");
+        assert!(
+            e.to_string()
+                .contains("no space left on the disk holding /d/x"),
+            "{e}"
+        );
+        let other = DatasetError::io(
+            "write",
+            Path::new("/d/x"),
+            std::io::Error::from_raw_os_error(5),
+        );
+        assert!(!other.is_disk_full(), "{other}");
+        let ff = DatasetError::Ffmpeg {
+            what: "encoding /d/take/cam.mp4".into(),
+            detail: "Broken pipe [out#0/mp4] Error writing trailer: No space left on device".into(),
+        };
+        assert!(ff.is_disk_full());
+        let named = ff.or_disk_full(Path::new("/d"));
+        assert!(matches!(named, DatasetError::DiskFull { .. }), "{named}");
+        let deep = DatasetError::io(
+            "write",
+            Path::new("/d/videos/f.mp4.tmp"),
+            std::io::Error::from_raw_os_error(28),
+        )
+        .or_disk_full(Path::new("/d"));
+        assert_eq!(
+            deep.to_string(),
+            "no space left on the disk holding /d (videos/f.mp4.tmp: cannot write it: No space left on device (os error 28)); free space there or record into a --dataset folder on another disk"
+        );
+        let not = DatasetError::Ffmpeg {
+            what: "encoding".into(),
+            detail: "Broken pipe".into(),
+        };
+        assert!(!not.is_disk_full());
+        assert!(matches!(
+            not.or_disk_full(Path::new("/d")),
+            DatasetError::Ffmpeg { .. }
+        ));
     }
 }

@@ -114,6 +114,38 @@ pub struct EpisodeNotes {
     /// Review's trim mark: keep frames `[from, to)` of the episode when the marks are applied.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trim: Option<[u64; 2]>,
+    /// Where the operator's raw input of this take is (`untether resim`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub input: Option<InputRef>,
+}
+
+/// An episode's place in its session's input log (`.untether/inputs/LOG`, `runtime::inputlog`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct InputRef {
+    /// The log's file name in `.untether/inputs/`.
+    pub log: String,
+    /// The control ticks of the episode's frames, in order, as runs `[from, to)` (a tick the recorder
+    /// dropped is a gap between runs).
+    pub ticks: Vec<[u64; 2]>,
+}
+
+impl InputRef {
+    /// The tick of every frame, in order.
+    pub fn frame_ticks(&self) -> Vec<u64> {
+        self.ticks.iter().flat_map(|&[a, b]| a..b).collect()
+    }
+
+    /// Runs of the given ticks (in order).
+    pub fn runs_of(ticks: &[u64]) -> Vec<[u64; 2]> {
+        let mut runs: Vec<[u64; 2]> = Vec::new();
+        for &k in ticks {
+            match runs.last_mut() {
+                Some(r) if r[1] == k => r[1] = k + 1,
+                _ => runs.push([k, k + 1]),
+            }
+        }
+        runs
+    }
 }
 
 /// The stored form, which also reads the recorder's old `"marked_delete": true` (now `Decision::Delete`).
@@ -136,6 +168,8 @@ struct StoredNotes {
     stale_frames: Vec<[u64; 2]>,
     #[serde(default)]
     trim: Option<[u64; 2]>,
+    #[serde(default)]
+    input: Option<InputRef>,
 }
 
 impl From<StoredNotes> for EpisodeNotes {
@@ -152,6 +186,7 @@ impl From<StoredNotes> for EpisodeNotes {
             flags: s.flags,
             stale_frames: s.stale_frames,
             trim: s.trim,
+            input: s.input,
         }
     }
 }
@@ -164,6 +199,7 @@ impl EpisodeNotes {
             && self.rate_hz.is_none()
             && self.flags.is_empty()
             && self.trim.is_none()
+            && self.input.is_none()
     }
 
     /// The episode now holds only frames `a..b` of what it was: the trim mark is done, the stale
@@ -178,6 +214,11 @@ impl EpisodeNotes {
                 (f < t).then_some([f - a, t - a])
             })
             .collect();
+        if let Some(input) = &mut self.input {
+            let ticks = input.frame_ticks();
+            let (a, b) = ((a as usize).min(ticks.len()), (b as usize).min(ticks.len()));
+            input.ticks = InputRef::runs_of(&ticks[a..b.max(a)]);
+        }
     }
 
     pub fn set_label(&mut self, label: EpisodeLabel) {

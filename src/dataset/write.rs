@@ -144,6 +144,61 @@ impl DatasetWriter {
         &self.root
     }
 
+    /// Bytes the durable commit of the next episode needs on disk beyond what is already there:
+    /// `segments` (key, bytes of the finished segment so far) and `data_bytes` (its frames' raw size).
+    /// An append rewrites the current file as a `.tmp` (its size plus the new part); a new video file
+    /// is a rename of the segment (no space); the metadata files are rewritten whole. An upper bound.
+    pub fn commit_need(&self, segments: &[(String, u64)], data_bytes: u64) -> u64 {
+        let cap = self.info.video_files_size_in_mb * 1024 * 1024;
+        let video: u64 = segments
+            .iter()
+            .map(
+                |(key, seg)| match self.videos.iter().find(|t| &t.key == key) {
+                    Some(t) if t.current.is_some() && t.bytes.saturating_add(*seg) < cap => {
+                        t.bytes + seg
+                    }
+                    _ => 0,
+                },
+            )
+            .sum();
+        let data_cap = self.info.data_files_size_in_mb * 1024 * 1024;
+        let data = if self.data_current.is_some() && self.data_bytes + data_bytes < data_cap {
+            self.data_bytes + data_bytes
+        } else {
+            data_bytes
+        };
+        let meta: u64 = [
+            Layout::new(&self.root).info_json(),
+            self.root.join(STATS),
+            self.root.join(TASKS),
+        ]
+        .iter()
+        .map(|p| file_len(p))
+        .sum::<u64>()
+            + self
+                .episodes
+                .last()
+                .map(|e| {
+                    file_len(&self.root.join(format_template(
+                        EPISODES_PATH,
+                        "",
+                        e.meta_chunk,
+                        e.meta_file,
+                    )))
+                })
+                .unwrap_or(0);
+        // Headroom for the episode's own rows in the metadata and the filesystem's rounding.
+        video + data + 2 * meta + (1 << 20)
+    }
+
+    /// After a failed save: remove the staged `.tmp` files (the dataset on disk is still the last
+    /// commit; the caller reopens the writer from it).
+    pub fn discard_staged(&mut self) {
+        for s in self.staged.drain(..) {
+            let _ = std::fs::remove_file(&s.tmp);
+        }
+    }
+
     pub fn total_frames(&self) -> u64 {
         self.episodes
             .last()

@@ -39,8 +39,8 @@ pub enum ScriptError {
 }
 
 /// A fault a headless script injects into the simulated robot (`{"t":1,"sim":"block","arm":"left"}`,
-/// docs/HEADLESS.md). The simulator acts on it; a real robot refuses.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// docs/HEADLESS.md). The simulator acts on it; a real robot refuses. (Serde: the input log's form.)
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum SimFault {
     /// The arm stalls where it is, as against an obstacle.
     Block(Side),

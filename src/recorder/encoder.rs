@@ -12,7 +12,7 @@ use crossbeam_channel::{bounded, Receiver, Sender};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
@@ -30,6 +30,9 @@ pub struct CameraEncoder {
     thread: Option<JoinHandle<Result<Segment, RecorderError>>>,
     queued: Arc<AtomicU64>,
     child: Arc<std::sync::Mutex<Option<Child>>>,
+    /// Set by the writer thread when ffmpeg stopped taking frames (it died: a full disk, a crash).
+    failed: Arc<AtomicBool>,
+    out: PathBuf,
 }
 
 /// Frames of this many ticks may wait per camera before the recorder waits (bounded memory).
@@ -74,13 +77,15 @@ impl CameraEncoder {
         let (tx, rx) = bounded::<Arc<CameraFrame>>(CAMERA_QUEUE);
         let queued = total_lag;
         let child = Arc::new(std::sync::Mutex::new(Some(child)));
+        let failed = Arc::new(AtomicBool::new(false));
         let thread = {
             let queued = queued.clone();
             let child = child.clone();
             let out = out.to_path_buf();
+            let failed = failed.clone();
             std::thread::Builder::new()
                 .name("untether-video".into())
-                .spawn(move || writer_thread(rx, stdin, child, queued, out, width, height))
+                .spawn(move || writer_thread(rx, stdin, child, queued, failed, out, width, height))
                 .map_err(|e| RecorderError::Session(format!("cannot start a video thread: {e}")))?
         };
         Ok(CameraEncoder {
@@ -88,6 +93,8 @@ impl CameraEncoder {
             thread: Some(thread),
             queued,
             child,
+            failed,
+            out: out.to_path_buf(),
         })
     }
 
@@ -100,6 +107,16 @@ impl CameraEncoder {
         self.queued.fetch_add(1, Ordering::Relaxed);
         tx.send(frame)
             .map_err(|_| RecorderError::Session("the video writer thread stopped".into()))
+    }
+
+    /// ffmpeg stopped taking frames: the take cannot be saved ([`CameraEncoder::finish`] says why).
+    pub fn failed(&self) -> bool {
+        self.failed.load(Ordering::Relaxed)
+    }
+
+    /// Bytes of the segment ffmpeg has written so far.
+    pub fn bytes_so_far(&self) -> u64 {
+        std::fs::metadata(&self.out).map(|m| m.len()).unwrap_or(0)
     }
 
     /// Frames waiting to be encoded (the counter shared by the encoders of a recorder).
@@ -142,11 +159,13 @@ impl Drop for CameraEncoder {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn writer_thread(
     rx: Receiver<Arc<CameraFrame>>,
     mut stdin: std::process::ChildStdin,
     child: Arc<std::sync::Mutex<Option<Child>>>,
     queued: Arc<AtomicU64>,
+    failed: Arc<AtomicBool>,
     out: PathBuf,
     width: u32,
     height: u32,
@@ -167,6 +186,7 @@ fn writer_thread(
         if pipe_error.is_none() {
             if let Err(e) = stdin.write_all(px) {
                 pipe_error = Some(e.to_string());
+                failed.store(true, Ordering::Relaxed);
             }
         }
         frames += 1;
@@ -182,13 +202,30 @@ fn writer_thread(
         detail: e.to_string(),
     })?;
     if !res.status.success() || pipe_error.is_some() {
-        return Err(RecorderError::Dataset(DatasetError::Ffmpeg {
+        let stderr = String::from_utf8_lossy(&res.stderr);
+        let detail = match &pipe_error {
+            Some(p) => format!("{p}; {}", stderr.trim()),
+            None => stderr.trim().to_string(),
+        };
+        let e = DatasetError::Ffmpeg {
             what: format!("encoding {}", out.display()),
-            detail: format!(
-                "{} {}",
-                pipe_error.unwrap_or_default(),
-                String::from_utf8_lossy(&res.stderr).trim()
-            ),
+            detail,
+        };
+        // ffmpeg's "No space left on device", or a dead pipe on a disk with no room left: say it plainly.
+        let full = e.is_disk_full()
+            || fs4::available_space(out.parent().unwrap_or(&out)).is_ok_and(|b| b < 1 << 20);
+        return Err(RecorderError::Dataset(if full {
+            // out is DATASET/.untether/take/CAM.mp4: name the dataset's disk.
+            let dataset = out.ancestors().nth(3).unwrap_or(&out).to_path_buf();
+            DatasetError::DiskFull {
+                path: dataset,
+                detail: format!(
+                    "ffmpeg could not write {}",
+                    out.file_name().unwrap_or_default().to_string_lossy()
+                ),
+            }
+        } else {
+            e
         }));
     }
     Ok(Segment {

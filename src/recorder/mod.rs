@@ -15,13 +15,15 @@ use crate::dataset::commit::{can_undo, drop_undo, undo_last_commit};
 use crate::dataset::layout::TAKE_DIR;
 use crate::dataset::meta::{EpisodeFrames, Info, Values, VideoLoc};
 use crate::dataset::repair::{self, DatasetLock, RepairReport};
-use crate::dataset::sidecar::{EpisodeFlag, EpisodeNotes, Sidecar};
+use crate::dataset::sidecar::{EpisodeFlag, EpisodeNotes, InputRef, Sidecar};
 use crate::dataset::video::VideoConfig;
 use crate::dataset::write::DatasetWriter;
 use crate::dataset::{DatasetError, DeleteOptions, STATE_DIR};
 use crate::kinematics::ArmModel;
 use crate::robot::CameraFrame;
-use crate::runtime::{EpisodeRow, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord};
+use crate::runtime::{
+    EpisodeRow, Level, RecorderCommand, RecorderNotice, RecorderSink, RecordingSnapshot, TickRecord,
+};
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use encoder::{CameraEncoder, Segment};
 use features::{camera_key, robot_features};
@@ -60,6 +62,13 @@ pub struct RecorderConfig {
     pub lossless: bool,
     /// Remove the folder at the end if no episode was ever saved into it (the console's default folder).
     pub remove_if_unused: bool,
+    /// The disk margin: a take stops (saved) when the free space less what saving it needs falls
+    /// below this, and none starts below it (`[recording] min_free_mb`).
+    pub min_free_bytes: u64,
+    /// Below this much free space the recorder warns once per take (`[recording] warn_free_mb`).
+    pub warn_free_bytes: u64,
+    /// The session's input log (file name in `.untether/inputs/`): each episode notes its ticks there.
+    pub input_log: Option<String>,
 }
 
 impl RecorderConfig {
@@ -75,6 +84,9 @@ impl RecorderConfig {
             max_queued_frames: 25,
             lossless: false,
             remove_if_unused: false,
+            min_free_bytes: 256 << 20,
+            warn_free_bytes: 2 << 30,
+            input_log: None,
         }
     }
 
@@ -104,10 +116,18 @@ pub struct RecorderStats {
 struct Shared {
     snapshot: RecordingSnapshot,
     stats: RecorderStats,
+    /// For the loop (`take_notices`).
+    notices: Vec<RecorderNotice>,
+    /// What this session lost or could not do, for the exit (`finish`).
+    problems: Vec<String>,
 }
 
 pub struct Recorder {
     tx: Sender<RecorderCommand>,
+    /// `Start`s sent, and answered by the thread (started or refused): a lossless session waits for
+    /// the answer, so a refusal reaches the core on the tick that asked.
+    starts_sent: u64,
+    starts_answered: Arc<AtomicU64>,
     encode_lag: Arc<AtomicU64>,
     queued: Arc<AtomicUsize>,
     dropped: Arc<AtomicU64>,
@@ -166,6 +186,8 @@ impl Recorder {
                 ..Default::default()
             },
             stats: RecorderStats::default(),
+            notices: Vec::new(),
+            problems: Vec::new(),
         }));
         let (tx, rx) = unbounded();
         let queued = Arc::new(AtomicUsize::new(0));
@@ -173,7 +195,9 @@ impl Recorder {
         let max_queued = cfg.max_queued_frames.max(1);
         let lossless = cfg.lossless;
         let encode_lag = Arc::new(AtomicU64::new(0));
+        let starts_answered = Arc::new(AtomicU64::new(0));
         let mut worker = Worker {
+            starts_answered: starts_answered.clone(),
             cfg,
             writer,
             sidecar,
@@ -185,6 +209,9 @@ impl Recorder {
             encode_lag: encode_lag.clone(),
             free_bytes: None,
             free_read: None,
+            takes: 0,
+            warned_low: false,
+            disk_read: None,
             _lock: lock,
         };
         worker.publish(None, true);
@@ -197,6 +224,8 @@ impl Recorder {
         Ok((
             Recorder {
                 tx,
+                starts_sent: 0,
+                starts_answered,
                 encode_lag,
                 queued,
                 dropped,
@@ -254,7 +283,32 @@ impl RecorderSink for Recorder {
             }
             self.queued.fetch_add(1, Ordering::Relaxed);
         }
+        let start = matches!(cmd, RecorderCommand::Start { .. });
         let _ = self.tx.send(cmd);
+        if start {
+            self.starts_sent += 1;
+            while self.lossless
+                && self.starts_answered.load(Ordering::Acquire) < self.starts_sent
+                && self.thread.as_ref().is_some_and(|t| !t.is_finished())
+            {
+                std::thread::sleep(std::time::Duration::from_micros(200));
+            }
+        }
+    }
+
+    fn take_notices(&mut self) -> Vec<RecorderNotice> {
+        self.shared
+            .lock()
+            .map(|mut s| std::mem::take(&mut s.notices))
+            .unwrap_or_default()
+    }
+
+    fn finish(&mut self) -> Vec<String> {
+        self.shutdown();
+        self.shared
+            .lock()
+            .map(|s| s.problems.clone())
+            .unwrap_or_default()
     }
 
     fn snapshot(&self) -> RecordingSnapshot {
@@ -335,6 +389,8 @@ fn adopt_video_settings(w: &mut DatasetWriter, ours: &Info) {
 }
 
 struct Take {
+    /// The n-th `Start` received (the loop's count too).
+    id: u64,
     task: String,
     dir: PathBuf,
     encoders: Vec<CameraEncoder>,
@@ -346,6 +402,8 @@ struct Take {
     stall_run: Vec<(u64, u64, u64)>,
     /// Frame ranges [from, to) recorded while the robot's state was stale.
     stale: Vec<[u64; 2]>,
+    /// The control ticks of the frames, as runs [from, to).
+    ticks: Vec<[u64; 2]>,
 }
 
 struct Worker {
@@ -363,7 +421,30 @@ struct Worker {
     /// The dataset filesystem's free space and when it was read.
     free_bytes: Option<u64>,
     free_read: Option<std::time::Instant>,
+    /// `Start` commands received.
+    takes: u64,
+    /// The low-disk warning was given for this take.
+    warned_low: bool,
+    /// When the disk was last measured during a take.
+    disk_read: Option<Instant>,
+    /// `Start`s answered (see `Recorder::starts_answered`).
+    starts_answered: Arc<AtomicU64>,
     _lock: DatasetLock,
+}
+
+/// How often a take measures the disk's free space (a statvfs: microseconds).
+const DISK_EVERY_S: f64 = 0.2;
+
+/// "812 MB", "3.4 GB", "96 KB".
+fn size(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.0} MB", b / 1e6)
+    } else {
+        format!("{:.0} KB", b / 1e3)
+    }
 }
 
 impl Worker {
@@ -375,7 +456,38 @@ impl Worker {
             if is_frame {
                 self.queued.fetch_sub(1, Ordering::Relaxed);
             }
-            let result = self.handle(cmd);
+            let starting = matches!(cmd, RecorderCommand::Start { .. });
+            if starting {
+                self.takes += 1;
+            }
+            // A take that a stop fails to save is lost: say how much.
+            let saving = matches!(cmd, RecorderCommand::Stop | RecorderCommand::Finalize)
+                .then(|| self.take.as_ref().map(|t| (t.id, take_secs(t))))
+                .flatten();
+            let result = self.handle(cmd).map_err(|e| match e {
+                RecorderError::Dataset(d) => RecorderError::Dataset(d.or_disk_full(&self.cfg.dir)),
+                other => other,
+            });
+            if let Err(e) = &result {
+                if starting {
+                    let text = format!("the take did not start: {e}");
+                    self.tell(Level::Error, text.clone(), Some(self.takes));
+                    self.lost(text);
+                } else if let Some((id, secs)) = saving {
+                    let text = format!("the take of {secs:.1} s was lost: {e}");
+                    self.tell(Level::Error, text.clone(), Some(id));
+                    self.lost(text);
+                } else if !is_frame {
+                    self.tell(Level::Error, e.to_string(), None);
+                }
+            }
+            if starting {
+                // Any refusal is in the notices already.
+                self.starts_answered.fetch_add(1, Ordering::Release);
+            }
+            if is_frame {
+                self.watch_take();
+            }
             // The last error stays until the next command that succeeds (frames do not count).
             let error = match result {
                 Err(e) => Some(Some(e.to_string())),
@@ -438,9 +550,34 @@ impl Worker {
     }
 
     fn start_take(&mut self, task: String) -> Result<(), RecorderError> {
-        if self.take.is_some() {
+        if let Some(t) = self.take.as_mut() {
+            // The loop counts this start as the take in progress.
+            t.id = self.takes;
             return Ok(());
         }
+        // Room for the margin and for saving at least an empty take (appends rewrite files).
+        if let Ok(free) = fs4::available_space(&self.cfg.dir) {
+            let segs: Vec<(String, u64)> = self
+                .cfg
+                .cameras
+                .iter()
+                .map(|(n, _, _)| (camera_key(n), 0))
+                .collect();
+            let need = self.writer.commit_need(&segs, 0) + self.cfg.min_free_bytes;
+            if free < need {
+                return Err(DatasetError::DiskFull {
+                    path: self.cfg.dir.clone(),
+                    detail: format!(
+                        "{} free, and a take needs {}: the margin recording.min_free_mb plus what saving it takes",
+                        size(free),
+                        size(need)
+                    ),
+                }
+                .into());
+            }
+        }
+        self.warned_low = false;
+        self.disk_read = None;
         let task = if task.trim().is_empty() {
             self.cfg.task.clone()
         } else {
@@ -471,6 +608,7 @@ impl Worker {
         data.tasks = vec![task.clone()];
         let n = self.cfg.cameras.len();
         self.take = Some(Take {
+            id: self.takes,
             task,
             dir,
             encoders,
@@ -480,6 +618,7 @@ impl Worker {
             last_t: 0.0,
             stall_run: vec![(u64::MAX, 0, 0); n],
             stale: Vec::new(),
+            ticks: Vec::new(),
         });
         Ok(())
     }
@@ -511,6 +650,10 @@ impl Worker {
             }
         }
         take.data.task_of_frame.push(0);
+        match take.ticks.last_mut() {
+            Some(r) if r[1] == rec.tick => r[1] = rec.tick + 1,
+            _ => take.ticks.push([rec.tick, rec.tick + 1]),
+        }
         take.first_t.get_or_insert(rec.t);
         take.last_t = rec.t;
         for (i, enc) in take.encoders.iter().enumerate() {
@@ -550,6 +693,152 @@ impl Worker {
         let Some(take) = self.take.take() else {
             return Ok(());
         };
+        let dir = take.dir.clone();
+        let result = self.save_take(take);
+        if result.is_err() {
+            self.recover_from_failed_save(&dir);
+        }
+        result
+    }
+
+    /// A save failed half way (a full disk): no `.tmp` file or take folder stays behind, any journaled
+    /// commit is finished, and the writer starts again from what is on disk (the last saved episode).
+    fn recover_from_failed_save(&mut self, take_dir: &Path) {
+        let _ = std::fs::remove_dir_all(take_dir);
+        self.writer.discard_staged();
+        let dir = self.cfg.dir.clone();
+        if let Err(e) = repair::repair(&dir) {
+            self.tell(
+                Level::Error,
+                format!("cleaning up after the failed save: {e}"),
+                None,
+            );
+        }
+        match DatasetWriter::open_or_new(&dir, self.cfg.info()) {
+            Ok(mut w) => {
+                adopt_video_settings(&mut w, &self.cfg.info());
+                self.writer = w;
+            }
+            Err(e) => self.tell(
+                Level::Error,
+                format!("reopening the dataset after the failed save: {e}"),
+                None,
+            ),
+        }
+        self.undoable = false;
+    }
+
+    /// During a take: a dead encoder loses it (said at once, not at the stop); a disk about to be too
+    /// full to save it stops and saves it; a low disk is said once.
+    fn watch_take(&mut self) {
+        let Some(take) = self.take.as_ref() else {
+            return;
+        };
+        if take.encoders.iter().any(|e| e.failed()) {
+            let Some(take) = self.take.take() else {
+                return;
+            };
+            let (id, secs) = (take.id, take_secs(&take));
+            let mut why: Option<RecorderError> = None;
+            for enc in take.encoders {
+                if let Err(e) = enc.finish() {
+                    why = why.or(Some(e));
+                }
+            }
+            let _ = std::fs::remove_dir_all(&take.dir);
+            let why = why.map_or_else(|| "the video encoder stopped".into(), |e| e.to_string());
+            let text = format!("the take of {secs:.1} s was lost: {why}");
+            self.tell(Level::Error, text.clone(), Some(id));
+            self.lost(text);
+            return;
+        }
+        if self
+            .disk_read
+            .is_some_and(|t| t.elapsed().as_secs_f64() < DISK_EVERY_S)
+        {
+            return;
+        }
+        self.disk_read = Some(Instant::now());
+        let Ok(free) = fs4::available_space(&self.cfg.dir) else {
+            return;
+        };
+        let segs: Vec<(String, u64)> = self
+            .cfg
+            .cameras
+            .iter()
+            .zip(&take.encoders)
+            .map(|((n, _, _), e)| (camera_key(n), e.bytes_so_far()))
+            .collect();
+        let written: u64 = segs.iter().map(|(_, b)| b).sum::<u64>() + take.data.approx_bytes() / 3;
+        let need = self.writer.commit_need(&segs, take.data.approx_bytes() / 3);
+        let secs = take_secs(take);
+        let id = take.id;
+        if free < self.cfg.min_free_bytes.saturating_add(need) {
+            let dir = self.cfg.dir.display().to_string();
+            match self.stop_take() {
+                Ok(()) => {
+                    let ep = self.writer.episodes.len().saturating_sub(1);
+                    let text = format!(
+                        "the disk is nearly full ({} free on {dir}): the take was stopped at {secs:.1} s and saved as episode {ep}; free space (or lower recording.min_free_mb) before the next take",
+                        size(free)
+                    );
+                    self.tell(Level::Warn, text.clone(), Some(id));
+                    // Saved, but shorter than asked: the session's exit says so too.
+                    self.lost(text);
+                }
+                Err(e) => {
+                    let text = format!("the take of {secs:.1} s was lost: {e}");
+                    self.tell(Level::Error, text.clone(), Some(id));
+                    self.lost(text);
+                }
+            }
+        } else if free < self.cfg.warn_free_bytes && !self.warned_low {
+            self.warned_low = true;
+            let rate = if secs > 0.5 {
+                written as f64 / secs
+            } else {
+                0.0
+            };
+            let left = free.saturating_sub(self.cfg.min_free_bytes.saturating_add(need));
+            let minutes = if rate > 0.0 {
+                format!(
+                    ": about {:.0} min of recording left",
+                    left as f64 / rate / 60.0
+                )
+            } else {
+                String::new()
+            };
+            self.tell(
+                Level::Warn,
+                format!(
+                    "only {} free on {}{minutes}; the take stops and is saved at the margin (recording.min_free_mb)",
+                    size(free),
+                    self.cfg.dir.display()
+                ),
+                None,
+            );
+        }
+    }
+
+    /// A notice for the loop (shown in the console's messages and the trace).
+    fn tell(&mut self, level: Level, text: String, ended_take: Option<u64>) {
+        if let Ok(mut s) = self.shared.lock() {
+            s.notices.push(RecorderNotice {
+                level,
+                text,
+                ended_take,
+            });
+        }
+    }
+
+    /// Something the session lost, for its exit.
+    fn lost(&mut self, text: String) {
+        if let Ok(mut s) = self.shared.lock() {
+            s.problems.push(text);
+        }
+    }
+
+    fn save_take(&mut self, take: Take) -> Result<(), RecorderError> {
         let t0 = Instant::now();
         let frames = take.data.len() as u64;
         let mut segments: Vec<Segment> = Vec::new();
@@ -561,7 +850,6 @@ impl Worker {
             }
         }
         if let Some(e) = first_err {
-            let _ = std::fs::remove_dir_all(&take.dir);
             return Err(e);
         }
         if frames == 0 {
@@ -618,6 +906,10 @@ impl Worker {
                 rate_hz: Some(rate),
                 flags,
                 stale_frames: take.stale,
+                input: self.cfg.input_log.clone().map(|log| InputRef {
+                    log,
+                    ticks: take.ticks,
+                }),
                 ..Default::default()
             },
         );
@@ -757,6 +1049,11 @@ impl Worker {
             s.stats.dropped_frames = self.dropped.load(Ordering::Relaxed);
         }
     }
+}
+
+/// Seconds recorded so far.
+fn take_secs(t: &Take) -> f64 {
+    t.last_t - t.first_t.unwrap_or(t.last_t)
 }
 
 /// The default folder for a session without `--dataset`: `$XDG_DATA_HOME/untether/datasets/<timestamp>`.

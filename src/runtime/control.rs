@@ -82,6 +82,9 @@ pub struct LoopExit {
     pub observer_error: Option<String>,
     /// How the loop thread was scheduled (`None` on a simulated clock, or when not asked to raise it).
     pub priority: Option<LoopPriority>,
+    /// What the recorder lost or failed to save in this session (a full disk, a failed commit), one
+    /// line each; empty when every take was saved or there was no recorder.
+    pub recorder_problems: Vec<String>,
 }
 
 /// What one tick did, for observers such as the headless trace writer.
@@ -123,6 +126,8 @@ pub struct RuntimeParts {
     pub clock: Box<dyn Clock>,
     /// Language task for episodes the core starts.
     pub task: String,
+    /// The raw input log (`runtime::inputlog`): one line per tick, sent (never blocking) to its writer.
+    pub input_log: Option<Sender<super::inputlog::LogTick>>,
     pub observer: Option<Box<dyn TickObserver>>,
     /// Copy the robot's latest camera frames into the handle every tick (`RuntimeHandle::frames`).
     pub publish_frames: bool,
@@ -161,6 +166,7 @@ impl RuntimeParts {
             arm,
             clock: Box::new(crate::runtime::clock::WallClock::new()),
             task: String::new(),
+            input_log: None,
             observer: None,
             publish_frames: false,
             keep_periods: false,
@@ -293,6 +299,7 @@ impl RuntimeHandle {
                 compute: None,
                 observer_error: None,
                 priority: None,
+                recorder_problems: Vec::new(),
             };
         };
         t.join().unwrap_or_else(|e| LoopExit {
@@ -302,6 +309,7 @@ impl RuntimeHandle {
             compute: None,
             observer_error: None,
             priority: None,
+            recorder_problems: Vec::new(),
         })
     }
 }
@@ -405,9 +413,11 @@ fn run_thread(
     }
     // A third signal may end the process from here on: the robot has its hold.
     shared.held.store(true, Ordering::SeqCst);
-    if let Some(r) = &mut parts.recorder {
-        let _ = catch_unwind(AssertUnwindSafe(|| r.send(RecorderCommand::Finalize)));
-    }
+    let recorder_problems = match &mut parts.recorder {
+        Some(r) => catch_unwind(AssertUnwindSafe(|| r.finish()))
+            .unwrap_or_else(|p| vec![format!("the recorder panicked: {}", panic_text(&*p))]),
+        None => Vec::new(),
+    };
     let observer_error = parts
         .observer
         .as_mut()
@@ -432,6 +442,7 @@ fn run_thread(
         compute: stats.all_compute().map(|p| p.to_vec()),
         observer_error,
         priority,
+        recorder_problems,
     }
 }
 
@@ -518,6 +529,9 @@ fn run_loop(
     let mut cue_watch = CueWatch::default();
     // The episode index of the take in progress (for "recording episode 12", "episode 12 saved").
     let mut take_episode: Option<u64> = None;
+    // Takes started (`Start` sent), to match the recorder's notices to the take they end.
+    let mut takes_sent: u64 = 0;
+    let mut input_log = super::inputlog::LogState::default();
     // The last joints each arm was actually sent (the robot's goal until the next one arrives).
     let mut last_sent: [Option<[f64; 6]>; 2] = [None; 2];
     let wall = parts.clock.is_wall();
@@ -594,9 +608,13 @@ fn run_loop(
 
         // The backend's own notices (ROS: stale / recovered streams, refused commands).
         let mut runtime_msgs = parts.robot.take_messages();
+        // The runtime took the core out of recording this tick (for the input log's replay).
+        let mut rec_off = false;
+        let mut faults = Vec::new();
         // Faults a headless script injects (docs/HEADLESS.md); a robot that cannot simulate them says so.
         for d in parts.devices.iter_mut() {
             for fault in d.take_faults() {
+                faults.push(fault);
                 if let Err(text) = parts.robot.inject(&fault) {
                     runtime_msgs.push(Message {
                         level: Level::Warn,
@@ -616,6 +634,7 @@ fn run_loop(
                     // No take without a task: the core's recording flag goes back down below.
                     state.set_recording(false);
                     status.recording = false;
+                    rec_off = true;
                     runtime_msgs.push(Message {
                         level: Level::Warn,
                         text: "Not recording: the take has no task; press E to give it one (an empty task trains language-conditioned policies on empty prompts)".into(),
@@ -653,7 +672,12 @@ fn run_loop(
                 }
             };
             match (rc, &mut parts.recorder) {
-                (Some(rc), Some(r)) => r.send(rc),
+                (Some(rc), Some(r)) => {
+                    if matches!(rc, RecorderCommand::Start { .. }) {
+                        takes_sent += 1;
+                    }
+                    r.send(rc)
+                }
                 (Some(_), None) if !warned_no_recorder => {
                     warned_no_recorder = true;
                     runtime_msgs.push(Message {
@@ -668,6 +692,24 @@ fn run_loop(
         }
         for e in tap_saves {
             to_saver(&parts.calibration_sink, e, &mut runtime_msgs);
+        }
+        // The recorder's own news: a take it had to end (a full disk, a dead encoder) takes the core out
+        // of recording at once, so nothing shows ● REC while nothing is written.
+        if let Some(r) = &mut parts.recorder {
+            for n in r.take_notices() {
+                if n.ended_take == Some(takes_sent) && status.recording {
+                    state.set_recording(false);
+                    status.recording = false;
+                    rec_off = true;
+                }
+                runtime_msgs.push(Message {
+                    level: n.level,
+                    text: n.text,
+                });
+            }
+        }
+        if let Some(tx) = &parts.input_log {
+            let _ = tx.send(input_log.line(tick, now, &input, faults, script_wrench, rec_off));
         }
         if status.recording {
             if let Some(r) = &mut parts.recorder {

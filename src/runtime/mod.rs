@@ -6,6 +6,7 @@
 
 pub mod clock;
 pub mod control;
+pub mod inputlog;
 pub mod record;
 pub mod snapshot;
 pub mod stats;

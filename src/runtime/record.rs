@@ -5,6 +5,8 @@
 use crate::dataset::sidecar::EpisodeLabel;
 use crate::robot::CameraFrame;
 use crate::runtime::RecordingSnapshot;
+/// A notice's severity (the recorder names it through the runtime, its port).
+pub use crate::teleop::Level;
 use crate::teleop::{ArmSelection, IkStatus, OperateMode, TeleopStatus};
 use std::sync::Arc;
 
@@ -148,9 +150,30 @@ pub enum RecorderCommand {
     Finalize,
 }
 
+/// What the recorder tells the loop on its own, between commands: an error the operator must see (a
+/// full disk, a failed save), and whether it ended a take the core still believes is running.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderNotice {
+    pub level: Level,
+    pub text: String,
+    /// The take this ended (or refused to start): the n-th `Start` the recorder received, from 1. The
+    /// loop lowers the core's recording flag unless it has sent a newer `Start` since.
+    pub ended_take: Option<u64>,
+}
+
 pub trait RecorderSink: Send {
     /// Never blocks.
     fn send(&mut self, cmd: RecorderCommand);
     /// The recorder's state for the console.
     fn snapshot(&self) -> RecordingSnapshot;
+    /// Notices since the last call. Never blocks.
+    fn take_notices(&mut self) -> Vec<RecorderNotice> {
+        Vec::new()
+    }
+    /// The end of the session (after the robot's hold): save any take, close every file and wait for
+    /// that. Returns what the session lost or failed to save, one line each (empty: all saved).
+    fn finish(&mut self) -> Vec<String> {
+        self.send(RecorderCommand::Finalize);
+        Vec::new()
+    }
 }

@@ -16,6 +16,12 @@ pub struct RhythmConfig {
     /// After each take, this long to reset the scene (s); the next take then starts on its own.
     /// 0 = no reset phase: the next take is started by hand.
     pub reset_s: f64,
+    /// The recorder's disk margin (MB): a take stops (saved) when the free space of the dataset's disk,
+    /// less what saving it needs, falls below this, and none starts below it. Read by the recorder,
+    /// not the core.
+    pub min_free_mb: f64,
+    /// Below this much free space (MB) the recorder warns once per take.
+    pub warn_free_mb: f64,
 }
 
 impl Default for RhythmConfig {
@@ -23,12 +29,16 @@ impl Default for RhythmConfig {
         RhythmConfig {
             episode_s: 0.0,
             reset_s: 0.0,
+            min_free_mb: 256.0,
+            warn_free_mb: 2048.0,
         }
     }
 }
 
 /// Longest episode limit or reset phase accepted (s): a day.
 const MAX_S: f64 = 86_400.0;
+/// Largest disk margin accepted (MB): a petabyte would be a typo.
+const MAX_FREE_MB: f64 = 1.0e7;
 
 impl RhythmConfig {
     pub fn validate(&self) -> Result<(), String> {
@@ -47,7 +57,26 @@ impl RhythmConfig {
                 ));
             }
         }
+        for (key, v) in [
+            ("recording.min_free_mb", self.min_free_mb),
+            ("recording.warn_free_mb", self.warn_free_mb),
+        ] {
+            if !(v.is_finite() && (0.0..=MAX_FREE_MB).contains(&v)) {
+                return Err(format!(
+                    "{key} = {v}: must be a number of megabytes from 0 to {MAX_FREE_MB}"
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The disk margin and warning level in bytes.
+    pub fn disk_bytes(&self) -> (u64, u64) {
+        let b = |mb: f64| (mb * 1024.0 * 1024.0) as u64;
+        (
+            b(self.min_free_mb),
+            b(self.warn_free_mb.max(self.min_free_mb)),
+        )
     }
 
     /// The rhythm does anything at all.
@@ -206,7 +235,11 @@ mod tests {
     use super::*;
 
     fn cfg(episode_s: f64, reset_s: f64) -> RhythmConfig {
-        RhythmConfig { episode_s, reset_s }
+        RhythmConfig {
+            episode_s,
+            reset_s,
+            ..Default::default()
+        }
     }
 
     #[test]
