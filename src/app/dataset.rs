@@ -1,13 +1,102 @@
 //! `untether dataset info|check|delete|trim|split|tasks|remove-feature|transcode`: the printing and exit codes of the dataset
-//! subcommands, over the `dataset` library (which never prints).
+//! subcommands, over the `dataset` library (which never prints). Every subcommand first finishes an
+//! interrupted edit beside the datasets it names (`swap::recover_swap`) and says so; an edit stops
+//! cleanly on SIGINT, SIGTERM or SIGHUP (exit 130, the original untouched, the unfinished copy gone).
 
 use crate::cli::DatasetCommand;
 use crate::dataset::check::{check, CheckOptions, Report};
 use crate::dataset::edit::{self, EditOptions, EditReport, TaskEdit, Trim};
-use crate::dataset::{delete_episodes, info, video};
-use std::path::Path;
+use crate::dataset::swap::{canonical_dir, recover_swap};
+use crate::dataset::{delete_episodes, info, video, DatasetError};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
+    let (sources, edits, in_place) = named(&cmd);
+    for dir in &sources {
+        if let Some(m) = recover_swap(dir)? {
+            eprintln!("untether: {m}");
+        }
+    }
+    // A shell whose working folder is inside a dataset that gets replaced is left in the old copy.
+    let cwd_inside = in_place.and_then(|d| {
+        let d = canonical_dir(&d).ok()?;
+        let cwd = std::env::current_dir().ok()?.canonicalize().ok()?;
+        cwd.starts_with(&d).then_some(d)
+    });
+    if edits {
+        stop_edits_on_signals()?;
+    }
+    match run_command(cmd) {
+        Err(e) if matches!(e.downcast_ref(), Some(DatasetError::Cancelled { .. })) => {
+            eprintln!("\nuntether: {e}");
+            Ok(130)
+        }
+        Ok(0) => {
+            if let Some(d) = cwd_inside {
+                eprintln!(
+                    "note: this shell's working folder was inside {0}, which the edit replaced: run `cd {0}` to see the new dataset",
+                    d.display()
+                );
+            }
+            Ok(0)
+        }
+        r => r,
+    }
+}
+
+/// The datasets `cmd` reads (recovered before it runs), whether it is an edit (stopped by signals),
+/// and the folder it replaces in place, if any.
+fn named(cmd: &DatasetCommand) -> (Vec<PathBuf>, bool, Option<PathBuf>) {
+    use DatasetCommand as C;
+    let in_place = |dir: &PathBuf, out: &Option<PathBuf>| out.is_none().then(|| dir.clone());
+    match cmd {
+        C::Check { dir, .. } | C::Info { dir, .. } => (vec![dir.clone()], false, None),
+        C::Split { dir, .. } => (vec![dir.clone()], true, None),
+        C::Merge { sources, .. } => (sources.clone(), true, None),
+        C::Transcode { dir } => (vec![dir.clone()], false, None),
+        C::Delete { dir, out, .. }
+        | C::Trim { dir, out, .. }
+        | C::Stats { dir, out }
+        | C::Tasks { dir, out, .. }
+        | C::RemoveFeature { dir, out, .. } => (vec![dir.clone()], true, in_place(dir, out)),
+        C::Repair {
+            dir, dry_run, out, ..
+        } => (
+            vec![dir.clone()],
+            true,
+            (!dry_run).then(|| in_place(dir, out)).flatten(),
+        ),
+    }
+}
+
+/// Set by the first SIGINT, SIGTERM or SIGHUP during an edit; the edit looks at it between files.
+static STOP_EDIT: AtomicBool = AtomicBool::new(false);
+
+/// From here on a signal stops the edit at its next file instead of killing the process (which would
+/// leave the unfinished copy for the next open to remove). Once the swap has started it finishes.
+fn stop_edits_on_signals() -> anyhow::Result<()> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
+        .map_err(|e| anyhow::anyhow!("cannot install the signal handler for the edit: {e}"))?;
+    std::thread::Builder::new()
+        .name("untether-edit-signals".into())
+        .spawn(move || {
+            for _ in signals.forever() {
+                if !STOP_EDIT.swap(true, Ordering::SeqCst) {
+                    use std::io::Write;
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "\nuntether: stopping the edit at the next file (the dataset stays as it was, unless it is already being replaced: then that finishes)"
+                    );
+                }
+            }
+        })
+        .map_err(|e| anyhow::anyhow!("cannot start the signal thread: {e}"))?;
+    Ok(())
+}
+
+fn run_command(cmd: DatasetCommand) -> anyhow::Result<i32> {
     match cmd {
         DatasetCommand::Check { dir, json, strict } => run_check(&dir, json, strict),
         DatasetCommand::Info { dir, json } => run_info(&dir, json),
@@ -202,8 +291,12 @@ fn print_edit(what: &str, r: &EditReport) {
     );
 }
 
-/// Every edit from the command line checks its result before it replaces anything.
-const CLI_EDIT: EditOptions = EditOptions { verify: true };
+/// Every edit from the command line checks its result before it replaces anything, and stops on a
+/// signal (`stop_edits_on_signals`).
+const CLI_EDIT: EditOptions = EditOptions {
+    verify: true,
+    cancel: Some(&STOP_EDIT),
+};
 
 #[allow(clippy::too_many_arguments)]
 fn run_trim(

@@ -4,9 +4,12 @@
 //! task_index, statistics recomputed and re-pooled, video files copied packet for packet where every
 //! kept run starts on a keyframe, re-encoded with the file's own codec only where one does not,
 //! untouched files linked), and only when it is complete (and, with `EditOptions::verify`, passes
-//! `check`) does it replace the original (or land at `--out`), all under the dataset lock. A failure
-//! at any point leaves the original as it was. delete, trim, split, retitle and remove-feature are
-//! plans over this one path; the CLI, the console's recorder and review use it.
+//! `check`) does it replace the original (or land at `--out`), all under the dataset lock. The
+//! replacement is `swap::swap_into_place` (journaled, finished by the next opener after a crash);
+//! paths are made canonical first, so the staging folder always sits in the dataset's real parent. A
+//! failure, a signal (`EditOptions::cancel`) or a kill at any point leaves the original as it was.
+//! delete, trim, split, retitle and remove-feature are plans over this one path; the CLI, the
+//! console's recorder and review use it.
 
 use super::check::{self, CheckOptions, Severity};
 use super::error::DatasetError;
@@ -16,12 +19,14 @@ use super::meta::{EpisodeFrames, EpisodeMeta, Features, Info, Values, VideoLoc};
 use super::repair;
 use super::sidecar::Sidecar;
 use super::stats::FeatureStats;
+use super::swap::{self, canonical_dir, sibling};
 use super::video::{
     copy_ranges, probe, range_histogram, reencode_frames, stream_format, VideoConfig, SVT_MIN_SIDE,
 };
 use super::write::DatasetWriter;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// What an edit did.
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
@@ -47,10 +52,39 @@ pub struct EditReport {
 pub type DeleteReport = EditReport;
 
 /// How to edit.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default)]
 pub struct EditOptions {
     /// Run `check` (with videos) on the rebuilt dataset and refuse the swap unless it is clean.
     pub verify: bool,
+    /// Set (by a signal handler) to stop the edit: it is looked at between files, and for the last
+    /// time just before the swap; once the swap starts it runs to the end. A stopped edit removes its
+    /// unfinished copy and returns `DatasetError::Cancelled`, the original untouched.
+    pub cancel: Option<&'static AtomicBool>,
+}
+
+impl PartialEq for EditOptions {
+    fn eq(&self, other: &Self) -> bool {
+        self.verify == other.verify
+            && match (self.cancel, other.cancel) {
+                (Some(a), Some(b)) => std::ptr::eq(a, b),
+                (None, None) => true,
+                _ => false,
+            }
+    }
+}
+
+impl Eq for EditOptions {}
+
+impl EditOptions {
+    /// Stop here if the edit was asked to stop (`dir`: the dataset being edited, for the message).
+    fn go_on(&self, dir: &Path) -> Result<(), DatasetError> {
+        match self.cancel {
+            Some(c) if c.load(Ordering::SeqCst) => Err(DatasetError::Cancelled {
+                dir: dir.to_path_buf(),
+            }),
+            _ => Ok(()),
+        }
+    }
 }
 
 /// `delete_episodes`' options (the same).
@@ -128,8 +162,9 @@ pub fn delete_episodes(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let _lock = repair::lock(dir)?;
-    delete_locked(dir, episodes, out, opts, progress)
+    let (dir, lock) = open_source(dir)?;
+    let r = delete_locked(&dir, episodes, out, opts, progress)?;
+    Ok(noted(&lock, r))
 }
 
 /// `delete_episodes` for a caller that already holds the dataset's lock (the recorder).
@@ -153,8 +188,9 @@ pub fn delete_and_trim(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let _lock = repair::lock(dir)?;
-    delete_and_trim_locked(dir, episodes, trims, out, opts, progress)
+    let (dir, lock) = open_source(dir)?;
+    let r = delete_and_trim_locked(&dir, episodes, trims, out, opts, progress)?;
+    Ok(noted(&lock, r))
 }
 
 fn delete_and_trim_locked(
@@ -165,6 +201,7 @@ fn delete_and_trim_locked(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
+    let dir = &canonical_dir(dir)?;
     let src = Source::load(dir)?;
     let total = src.eps.len() as u64;
     let mut deleted: Vec<u64> = episodes.to_vec();
@@ -210,9 +247,27 @@ pub fn apply(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let _lock = repair::lock(dir)?;
-    let src = Source::load(dir)?;
-    apply_locked(std::slice::from_ref(&src), plan, out, opts, progress)
+    let (dir, lock) = open_source(dir)?;
+    let src = Source::load(&dir)?;
+    let r = apply_locked(std::slice::from_ref(&src), plan, out, opts, progress)?;
+    Ok(noted(&lock, r))
+}
+
+/// The dataset an edit reads, by its canonical path (so that the staging folder lands in its real
+/// parent whatever `.`, `..` or symlink named it), locked once any interrupted swap beside it is
+/// finished (`swap::recover_swap`, inside `repair::lock`).
+fn open_source(dir: &Path) -> Result<(PathBuf, repair::DatasetLock), DatasetError> {
+    let dir = canonical_dir(dir)?;
+    let lock = repair::lock(&dir)?;
+    Ok((dir, lock))
+}
+
+/// `r` with what the lock's recovery did first, if anything.
+fn noted(lock: &repair::DatasetLock, mut r: EditReport) -> EditReport {
+    if let Some(m) = &lock.recovered {
+        r.notes.insert(0, m.clone());
+    }
+    r
 }
 
 /// Apply `plan` over `srcs` (one source for every edit but merge; the result's info is the first
@@ -226,25 +281,63 @@ fn apply_locked(
 ) -> Result<EditReport, DatasetError> {
     validate_plan(srcs, plan)?;
     let src = &srcs[0];
-    if let Some(o) = out {
-        refuse_nonempty_out(o)?;
-    }
     let dir = src.home.as_path();
-    let final_dir = out
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| dir.to_path_buf());
-    let build = sibling(&final_dir, "untether-edit-new");
+    let out = out.map(canonical_dir).transpose()?;
+    if let Some(o) = &out {
+        if let Some(s) = srcs.iter().find(|s| o.starts_with(&s.home)) {
+            return Err(DatasetError::invalid(
+                o,
+                format!(
+                    "the --out folder is the dataset {} or inside it",
+                    s.home.display()
+                ),
+                "pass a folder outside the dataset for the result",
+            ));
+        }
+        refuse_nonempty_out(o)?;
+    } else {
+        let old = sibling(dir, swap::OLD_TAG);
+        if old.symlink_metadata().is_ok() {
+            return Err(DatasetError::invalid(
+                &old,
+                format!(
+                    "is left over from an earlier edit of {} and untether cannot tell whether it is the only copy of something",
+                    dir.display()
+                ),
+                "check it (`untether dataset check`), keep what you need and remove it, then run the edit again; nothing was changed",
+            ));
+        }
+    }
+    let final_dir = out.clone().unwrap_or_else(|| dir.to_path_buf());
+    let build = sibling(&final_dir, swap::NEW_TAG);
     if build.exists() {
         std::fs::remove_dir_all(&build).map_err(|e| DatasetError::io("remove", &build, e))?;
     }
-    let (episodes, frames, counts) = match rebuild(srcs, &build, plan, progress) {
+    // Locked from the start: an opener that finds it (`swap::recover_swap`) leaves a live build alone.
+    std::fs::create_dir_all(&build).map_err(|e| DatasetError::io("create folder", &build, e))?;
+    let build_lock = match repair::lock_only(&build) {
+        Ok(l) => l,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&build);
+            return Err(e);
+        }
+    };
+    let (episodes, frames, counts) = match rebuild(srcs, &build, plan, &opts, progress) {
         Ok(v) => v,
         Err(e) => {
             let _ = std::fs::remove_dir_all(&build);
             return Err(e);
         }
     };
-    let swapped = finish_build(srcs, &build, &final_dir, plan, out.is_none(), opts);
+    let swapped = finish_build(
+        srcs,
+        &build,
+        &final_dir,
+        plan,
+        out.is_none(),
+        opts,
+        build_lock,
+    );
     if swapped.is_err() {
         let _ = std::fs::remove_dir_all(&build);
     }
@@ -391,8 +484,9 @@ fn refuse_nonempty_out(o: &Path) -> Result<(), DatasetError> {
     Ok(())
 }
 
-/// Carry the notes over, verify if asked, and swap `build` into place. The rebuilt dataset is locked
-/// before it replaces the original, so it is never unlocked while this edit runs.
+/// Carry the notes over, verify if asked, and swap `build` into place (journaled: `swap`). The rebuilt
+/// dataset is locked (`lock`) from the start of its build, so it is never unlocked while this edit
+/// runs.
 fn finish_build(
     srcs: &[Source],
     build: &Path,
@@ -400,6 +494,7 @@ fn finish_build(
     plan: &Plan,
     replace: bool,
     opts: EditOptions,
+    lock: repair::DatasetLock,
 ) -> Result<repair::DatasetLock, DatasetError> {
     // The notes travel with their episodes.
     let src = &srcs[0];
@@ -421,6 +516,7 @@ fn finish_build(
         }
     }
     sidecar.save_if_needed(build)?;
+    opts.go_on(&src.home)?;
     if opts.verify {
         let rep = check::check(build, CheckOptions::default());
         if !rep.is_clean() {
@@ -443,44 +539,27 @@ fn finish_build(
     if replace {
         // The original goes once the new one is in place: the new one must be on disk first.
         crate::dataset::commit::sync_tree(build)?;
+        // The last look at a signal: from here the swap runs to the end (or a crash is recovered).
+        opts.go_on(&src.home)?;
+        swap::swap_into_place(build, final_dir, opts.verify)?;
+    } else {
+        opts.go_on(&src.home)?;
+        move_to_out(build, final_dir)?;
     }
-    let lock = repair::lock(build)?;
-    swap_into_place(build, final_dir, replace)?;
     Ok(lock)
 }
 
-fn sibling(dir: &Path, tag: &str) -> PathBuf {
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".into());
-    dir.with_file_name(format!(".{name}.{tag}"))
-}
-
-fn swap_into_place(build: &Path, target: &Path, replace: bool) -> Result<(), DatasetError> {
-    if !replace {
-        if target.exists() {
-            // An empty --out folder: replace it.
-            std::fs::remove_dir(target).map_err(|e| DatasetError::io("replace", target, e))?;
-        }
-        if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent)
-                .map_err(|e| DatasetError::io("create folder", parent, e))?;
-        }
-        return std::fs::rename(build, target)
-            .map_err(|e| DatasetError::io("move into place", target, e));
+/// `--out`: the new dataset is renamed to the (new or empty) folder; nothing is replaced.
+fn move_to_out(build: &Path, target: &Path) -> Result<(), DatasetError> {
+    if target.exists() {
+        // An empty --out folder: replace it.
+        std::fs::remove_dir(target).map_err(|e| DatasetError::io("replace", target, e))?;
     }
-    let old = sibling(target, "untether-edit-old");
-    if old.exists() {
-        std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove", &old, e))?;
+    if let Some(parent) = target.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .map_err(|e| DatasetError::io("create folder", parent, e))?;
     }
-    std::fs::rename(target, &old).map_err(|e| DatasetError::io("move aside", target, e))?;
-    if let Err(e) = std::fs::rename(build, target) {
-        // Put the original back: nothing is lost.
-        let _ = std::fs::rename(&old, target);
-        return Err(DatasetError::io("move into place", target, e));
-    }
-    std::fs::remove_dir_all(&old).map_err(|e| DatasetError::io("remove the old copy", &old, e))
+    std::fs::rename(build, target).map_err(|e| DatasetError::io("move into place", target, e))
 }
 
 /// One kept run of a video file: the take (index into the plan) and its frames in the file.
@@ -696,8 +775,10 @@ fn rebuild(
     srcs: &[Source],
     dst: &Path,
     plan: &Plan,
+    opts: &EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(u64, u64, FileCounts), DatasetError> {
+    let home = srcs[0].home.as_path();
     let info = &srcs[0].info;
     let mut new_info = info.clone();
     new_info.features = info
@@ -788,7 +869,11 @@ fn rebuild(
             }
         }
     }
-    let results = run_jobs(&jobs, info.fps, &srcs[0].dir, progress);
+    let results = run_jobs(&jobs, info.fps, &srcs[0].dir, opts.cancel, progress);
+    // A stop asked for while the cuts ran wins over the "did not run" of the cuts it skipped.
+    opts.go_on(home)?;
+    swap::pause_for_signal("edit-pause-after-cuts", opts.cancel);
+    opts.go_on(home)?;
     let n_jobs = jobs.len().max(1);
     for (k, (job, r)) in jobs.iter().zip(results).enumerate() {
         progress(0.7 + 0.1 * k as f64 / n_jobs as f64);
@@ -835,6 +920,7 @@ fn rebuild(
     let mut cache: Option<CachedFile> = None;
     let n_takes = plan.takes.len();
     for (n, t) in plan.takes.iter().enumerate() {
+        opts.go_on(home)?;
         progress(0.8 + 0.2 * n as f64 / n_takes as f64);
         let src = &srcs[t.source];
         let info = &src.info;
@@ -919,9 +1005,11 @@ fn run_jobs(
     jobs: &[FileJob],
     fps: u32,
     src: &Path,
+    cancel: Option<&AtomicBool>,
     progress: &mut dyn FnMut(f64),
 ) -> Vec<Result<Cut, DatasetError>> {
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    let stop_asked = || cancel.is_some_and(|c| c.load(Ordering::SeqCst));
+    use std::sync::atomic::AtomicUsize;
     use std::sync::Mutex;
     const STOPPED: usize = usize::MAX / 2;
     let n_jobs = jobs.len().max(1);
@@ -932,6 +1020,9 @@ fn run_jobs(
     std::thread::scope(|sc| {
         for _ in 0..2.min(jobs.len()) {
             sc.spawn(|| loop {
+                if stop_asked() {
+                    break;
+                }
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(job) = jobs.get(i) else { break };
                 let r = cut(job, fps);
@@ -947,6 +1038,10 @@ fn run_jobs(
         loop {
             let d = done.load(Ordering::Relaxed);
             progress(0.7 * d as f64 / n_jobs as f64);
+            if stop_asked() {
+                // The cuts under way finish their file; no new one starts.
+                next.store(STOPPED, Ordering::Relaxed);
+            }
             if d >= jobs.len() || next.load(Ordering::Relaxed) >= STOPPED {
                 break;
             }
@@ -1175,8 +1270,8 @@ pub fn trim_episode(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(TrimCut, EditReport), DatasetError> {
-    let _lock = repair::lock(dir)?;
-    let src = Source::load(dir)?;
+    let (dir, lock) = open_source(dir)?;
+    let src = Source::load(&dir)?;
     let c = trim_cut(&src, episode, how)?;
     let plan = Plan {
         takes: (0..src.eps.len() as u64)
@@ -1188,7 +1283,7 @@ pub fn trim_episode(
         ..Plan::default()
     };
     let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
-    Ok((c, r))
+    Ok((c, noted(&lock, r)))
 }
 
 /// Which episodes get a new task text.
@@ -1211,7 +1306,8 @@ pub fn edit_tasks(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let _lock = repair::lock(dir)?;
+    let (dir, lock) = open_source(dir)?;
+    let dir = dir.as_path();
     let src = Source::load(dir)?;
     let n = src.eps.len() as u64;
     let plan = match edit {
@@ -1242,7 +1338,8 @@ pub fn edit_tasks(
             ..Plan::default()
         },
     };
-    apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)
+    let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    Ok(noted(&lock, r))
 }
 
 /// Remove features (a camera or a signal) from every episode.
@@ -1253,14 +1350,15 @@ pub fn remove_features(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let _lock = repair::lock(dir)?;
-    let src = Source::load(dir)?;
+    let (dir, lock) = open_source(dir)?;
+    let src = Source::load(&dir)?;
     let plan = Plan {
         takes: (0..src.eps.len() as u64).map(Take::whole).collect(),
         drop_features: keys.to_vec(),
         ..Plan::default()
     };
-    apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)
+    let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    Ok(noted(&lock, r))
 }
 
 /// Split the dataset into parts (name, episodes), each written to `out_root/name` once it is complete;
@@ -1272,7 +1370,9 @@ pub fn split(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Vec<EditReport>, DatasetError> {
-    let _lock = repair::lock(dir)?;
+    let (dir, lock) = open_source(dir)?;
+    let dir = dir.as_path();
+    let out_root = &canonical_dir(out_root)?;
     let src = Source::load(dir)?;
     let n = src.eps.len() as u64;
     let mut seen: HashMap<u64, &str> = HashMap::new();
@@ -1322,6 +1422,9 @@ pub fn split(
             opts,
             &mut sub,
         )?);
+    }
+    if let Some(first) = reports.first_mut() {
+        *first = noted(&lock, std::mem::take(first));
     }
     Ok(reports)
 }
@@ -1377,7 +1480,7 @@ fn salvage_source(dir: &Path) -> Result<Option<(Source, Shadow, Vec<String>)>, D
         return Ok(None);
     }
     let tasks = tasks_in_order(dir)?;
-    let shadow = Shadow(sibling(dir, "untether-salvage"));
+    let shadow = Shadow(sibling(dir, swap::SALVAGE_TAG));
     let sh = shadow.0.clone();
     if sh.exists() {
         std::fs::remove_dir_all(&sh).map_err(|e| DatasetError::io("remove", &sh, e))?;
@@ -1609,12 +1712,12 @@ pub fn repair_dataset(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(RepairFinding, Option<EditReport>), DatasetError> {
-    let _lock = repair::lock(dir)?;
-    let rolled = if dry_run {
-        Vec::new()
-    } else {
-        repair::repair(dir)?.actions
-    };
+    let (dir, lock) = open_source(dir)?;
+    let dir = dir.as_path();
+    let mut rolled: Vec<String> = lock.recovered.iter().cloned().collect();
+    if !dry_run {
+        rolled.extend(repair::repair(dir)?.actions);
+    }
     let (src, _shadow, salvaged) = match salvage_source(dir)? {
         Some((src, shadow, notes)) => (src, Some(shadow), notes),
         None => (Source::load(dir)?, None, Vec::new()),
@@ -1692,7 +1795,8 @@ pub fn recompute_stats(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(EditReport, Vec<StatChange>), DatasetError> {
-    let _lock = repair::lock(dir)?;
+    let (dir, lock) = open_source(dir)?;
+    let dir = dir.as_path();
     let src = Source::load(dir)?;
     let read = |d: &Path| -> serde_json::Value {
         std::fs::read(Layout::new(d).stats())
@@ -1707,6 +1811,7 @@ pub fn recompute_stats(
         ..Plan::default()
     };
     let r = apply_locked(std::slice::from_ref(&src), &plan, out, opts, progress)?;
+    let r = noted(&lock, r);
     let after = read(&r.dir);
     let mut changes = Vec::new();
     let nums = |v: &serde_json::Value| -> Vec<f64> {
@@ -1847,9 +1952,10 @@ pub fn merge(
             "name the datasets to merge after the output folder",
         ));
     }
+    let out = &canonical_dir(out)?;
     let mut seen = Vec::new();
     for s in sources {
-        let c = std::fs::canonicalize(s).map_err(|e| DatasetError::io("open", s, e))?;
+        let c = canonical_dir(s)?;
         if seen.contains(&c) {
             return Err(DatasetError::invalid(
                 s,
@@ -1859,21 +1965,19 @@ pub fn merge(
         }
         seen.push(c);
     }
-    if let Ok(o) = std::fs::canonicalize(out) {
-        if seen.contains(&o) {
-            return Err(DatasetError::invalid(
-                out,
-                "the output folder is one of the sources",
-                "merge into a new folder",
-            ));
-        }
+    if seen.contains(out) {
+        return Err(DatasetError::invalid(
+            out,
+            "the output folder is one of the sources",
+            "merge into a new folder",
+        ));
     }
     refuse_nonempty_out(out)?;
-    let _locks = sources
+    let locks = seen
         .iter()
         .map(|s| repair::lock(s))
         .collect::<Result<Vec<_>, _>>()?;
-    let srcs = sources
+    let srcs = seen
         .iter()
         .map(|s| Source::load(s))
         .collect::<Result<Vec<_>, _>>()?;
@@ -1907,6 +2011,9 @@ pub fn merge(
     };
     let mut r = apply_locked(&srcs, &plan, Some(out), opts, progress)?;
     r.deleted.clear();
+    for l in locks.iter().rev() {
+        r = noted(l, r);
+    }
     Ok(r)
 }
 

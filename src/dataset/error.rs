@@ -52,6 +52,8 @@ pub enum DatasetError {
     Ffmpeg { what: String, detail: String },
     #[error("{} is in use by another untether process (lock {}); close that session first", dir.display(), lock.display())]
     Locked { dir: PathBuf, lock: PathBuf },
+    #[error("{}: the edit was stopped by a signal before it replaced anything; the dataset is as it was and the unfinished copy was removed", dir.display())]
+    Cancelled { dir: PathBuf },
     #[error("recorder: {0}")]
     Recorder(String),
     // The lenient reader's failures (review and check): same texts as before the fold.

@@ -1,7 +1,7 @@
 //! The LeRobot v3.0 file-format library: paths (`layout`), the one error (`error`), arrow/parquet
 //! access (`columns`), the typed model (`meta`), the bytes of each file (`encode`), the writer's
 //! chunk/file placement (`write`), the durable commit (`commit`), lock and crash repair (`repair`),
-//! per-episode notes (`sidecar`), strict reads for resume/delete (`load`), the lenient reader for
+//! per-episode notes (`sidecar`), the journaled in-place swap of an edit and its recovery (`swap`), strict reads for resume/delete (`load`), the lenient reader for
 //! review (`read`), ffmpeg/ffprobe (`video`), MP4 sample tables (`mp4`), statistics, metrics, checks, `dataset info`'s summary
 //! and the safe delete.
 //! This file holds module declarations and re-exports only. Files point down to layout, error,
@@ -26,6 +26,7 @@ pub mod repair;
 pub mod salvage;
 pub mod sidecar;
 pub mod stats;
+pub mod swap;
 pub mod video;
 pub mod write;
 

@@ -1,8 +1,9 @@
 //! Leftovers of a crash or kill -9, found and repaired when a dataset is opened: an interrupted save is
 //! rolled forward from its journal (or an interrupted undo from its own), the unfinished take and stray
 //! temp files are removed. The dataset ends at its last complete episode; the report says what was done.
-//! Also the per-dataset lock (one untether process per dataset). The commit transaction itself
-//! lives in `commit`, the notes file in `sidecar`.
+//! Also the per-dataset lock (one untether process per dataset), which first finishes an edit's
+//! interrupted swap (`swap::recover_swap`): every process that locks a dataset goes through it. The
+//! commit transaction itself lives in `commit`, the notes file in `sidecar`, the swap in `swap`.
 
 use super::commit::{read_journal, remove_new_files, run_renames};
 use super::error::DatasetError;
@@ -39,9 +40,20 @@ impl std::fmt::Display for RepairReport {
 #[derive(Debug)]
 pub struct DatasetLock {
     _file: File,
+    /// What finishing an interrupted edit's swap did before the lock was taken (`swap::recover_swap`).
+    pub recovered: Option<String>,
 }
 
+/// Finish whatever an interrupted edit left beside `dir` (`swap::recover_swap`), then lock it.
 pub fn lock(dir: &Path) -> Result<DatasetLock, DatasetError> {
+    let recovered = super::swap::recover_swap(dir)?;
+    let mut l = lock_only(dir)?;
+    l.recovered = recovered;
+    Ok(l)
+}
+
+/// The lock alone, for a folder no crash can have left anything beside (an edit's own staging folder).
+pub fn lock_only(dir: &Path) -> Result<DatasetLock, DatasetError> {
     let state = Layout::new(dir).state_dir();
     std::fs::create_dir_all(&state).map_err(|e| DatasetError::io("create folder", &state, e))?;
     let path = state.join(LOCK);
@@ -53,7 +65,10 @@ pub fn lock(dir: &Path) -> Result<DatasetLock, DatasetError> {
         .map_err(|e| DatasetError::io("open", &path, e))?;
     // flock(2) underneath: the kernel releases it when the process dies.
     match file.try_lock() {
-        Ok(()) => Ok(DatasetLock { _file: file }),
+        Ok(()) => Ok(DatasetLock {
+            _file: file,
+            recovered: None,
+        }),
         Err(std::fs::TryLockError::WouldBlock) => Err(DatasetError::Locked {
             dir: dir.to_path_buf(),
             lock: path,

@@ -121,6 +121,9 @@ impl Recorder {
     /// Open (repairing leftovers of a crash) or create the dataset and start the recorder thread.
     pub fn start(cfg: RecorderConfig) -> Result<(Recorder, RepairReport), RecorderError> {
         let dir = cfg.dir.clone();
+        // An edit interrupted between its renames leaves the dataset beside `dir`: put it back before
+        // anything creates a fresh one there.
+        let recovered = crate::dataset::swap::recover_swap(&dir)?;
         std::fs::create_dir_all(&dir).map_err(|e| DatasetError::io("create folder", &dir, e))?;
         let is_dataset = dir.join("meta/info.json").exists();
         if !is_dataset {
@@ -138,7 +141,8 @@ impl Recorder {
             }
         }
         let lock = repair::lock(&dir)?;
-        let report = repair::repair(&dir)?;
+        let mut report = repair::repair(&dir)?;
+        report.actions.splice(0..0, recovered);
         drop_undo(&dir);
         let mut ours = cfg.info();
         let writer = if dir.join("meta/info.json").exists() {

@@ -215,7 +215,10 @@ pub fn run(
                             let moved_to = moved_to.clone();
                             std::thread::spawn(move || {
                                 let mut last = Instant::now();
-                                let verify = DeleteOptions { verify: true };
+                                let verify = DeleteOptions {
+                                    verify: true,
+                                    cancel: None,
+                                };
                                 let r = edit::delete_and_trim(
                                     &src,
                                     &eps,

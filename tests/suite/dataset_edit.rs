@@ -153,7 +153,10 @@ fn a_cut_inside_a_gop_is_re_encoded_with_the_files_codec_even_below_64_px() {
 use untether::dataset::edit::{self, EditOptions, TaskEdit, Trim};
 use untether::dataset::load::{read_data_file, tasks_in_order};
 
-const CHECKED: EditOptions = EditOptions { verify: true };
+const CHECKED: EditOptions = EditOptions {
+    verify: true,
+    cancel: None,
+};
 
 /// The data rows of episode `ep` (every value column, flattened, in feature order) and its tasks.
 fn rows_of(dir: &Path, ep: u64) -> (Vec<(String, Vec<f64>)>, Vec<String>) {

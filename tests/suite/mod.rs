@@ -17,6 +17,7 @@ mod review;
 mod rhythm;
 mod ros;
 mod safety;
+mod swap;
 mod teleop_core;
 mod tracker;
 mod ui;

@@ -1017,7 +1017,10 @@ fn review_delete(
     episodes: &[u64],
     progress: &mut dyn FnMut(f64),
 ) -> Result<std::path::PathBuf, String> {
-    let verify = untether::dataset::DeleteOptions { verify: true };
+    let verify = untether::dataset::DeleteOptions {
+        verify: true,
+        cancel: None,
+    };
     untether::dataset::delete_episodes(dir, episodes, None, verify, progress)
         .map(|r| r.dir)
         .map_err(|e| e.to_string())
@@ -1388,7 +1391,10 @@ fn trim_marks_in_the_detail_view_are_applied_with_the_deletions() {
         vec![Effect::ApplyDeletions(vec![0], vec![(1, [4, 16])])]
     );
 
-    let verify = untether::dataset::DeleteOptions { verify: true };
+    let verify = untether::dataset::DeleteOptions {
+        verify: true,
+        cancel: None,
+    };
     let r = untether::dataset::edit::delete_and_trim(
         &dir,
         &[0],
