@@ -5,11 +5,10 @@
 
 use crate::cli::DatasetCommand;
 use crate::dataset::check::{check, CheckOptions, Report};
-use crate::dataset::edit::{self, EditOptions, EditReport, TaskEdit, Trim};
+use crate::dataset::edit::{self, EditOptions, EditReport, EditStop, TaskEdit, Trim};
 use crate::dataset::swap::{canonical_dir, recover_swap};
 use crate::dataset::{delete_episodes, info, video, DatasetError};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
     let (sources, edits, in_place) = named(&cmd);
@@ -70,11 +69,12 @@ fn named(cmd: &DatasetCommand) -> (Vec<PathBuf>, bool, Option<PathBuf>) {
     }
 }
 
-/// Set by the first SIGINT, SIGTERM or SIGHUP during an edit; the edit looks at it between files.
-static STOP_EDIT: AtomicBool = AtomicBool::new(false);
+/// Asked by the first SIGINT, SIGTERM or SIGHUP during an edit; the edit looks at it between files.
+static STOP_EDIT: EditStop = EditStop::new();
 
 /// From here on a signal stops the edit at its next file instead of killing the process (which would
 /// leave the unfinished copy for the next open to remove). Once the swap has started it finishes.
+/// Before the edit writes anything (reading, checking the sources, a dry run) the process just ends.
 fn stop_edits_on_signals() -> anyhow::Result<()> {
     use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
     let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
@@ -82,9 +82,17 @@ fn stop_edits_on_signals() -> anyhow::Result<()> {
     std::thread::Builder::new()
         .name("untether-edit-signals".into())
         .spawn(move || {
+            use std::io::Write;
             for _ in signals.forever() {
-                if !STOP_EDIT.swap(true, Ordering::SeqCst) {
-                    use std::io::Write;
+                let again = STOP_EDIT.requested();
+                if STOP_EDIT.request() {
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "\nuntether: stopped by a signal before the edit wrote anything; nothing was changed"
+                    );
+                    std::process::exit(130);
+                }
+                if !again {
                     let _ = writeln!(
                         std::io::stderr(),
                         "\nuntether: stopping the edit at the next file (the dataset stays as it was, unless it is already being replaced: then that finishes)"

@@ -59,7 +59,36 @@ pub struct EditOptions {
     /// Set (by a signal handler) to stop the edit: it is looked at between files, and for the last
     /// time just before the swap; once the swap starts it runs to the end. A stopped edit removes its
     /// unfinished copy and returns `DatasetError::Cancelled`, the original untouched.
-    pub cancel: Option<&'static AtomicBool>,
+    pub cancel: Option<&'static EditStop>,
+}
+
+/// How a signal handler stops an edit (`EditOptions::cancel`): it asks, and ends the process itself
+/// only while the edit has nothing to clean up (before its staging folder exists).
+#[derive(Debug, Default)]
+pub struct EditStop {
+    requested: AtomicBool,
+    /// The edit has begun its staging folder (or swap): it must stop itself, cleaning up.
+    building: AtomicBool,
+}
+
+impl EditStop {
+    pub const fn new() -> EditStop {
+        EditStop {
+            requested: AtomicBool::new(false),
+            building: AtomicBool::new(false),
+        }
+    }
+
+    /// Ask the edit to stop. `true`: nothing has been written yet, so the caller may end the process
+    /// right away; `false`: the edit stops at its next file (or finishes its swap) by itself.
+    pub fn request(&self) -> bool {
+        self.requested.store(true, Ordering::SeqCst);
+        !self.building.load(Ordering::SeqCst)
+    }
+
+    pub fn requested(&self) -> bool {
+        self.requested.load(Ordering::SeqCst)
+    }
 }
 
 impl PartialEq for EditOptions {
@@ -79,11 +108,24 @@ impl EditOptions {
     /// Stop here if the edit was asked to stop (`dir`: the dataset being edited, for the message).
     fn go_on(&self, dir: &Path) -> Result<(), DatasetError> {
         match self.cancel {
-            Some(c) if c.load(Ordering::SeqCst) => Err(DatasetError::Cancelled {
+            Some(c) if c.requested() => Err(DatasetError::Cancelled {
                 dir: dir.to_path_buf(),
             }),
             _ => Ok(()),
         }
+    }
+
+    /// From here the edit writes (its staging folder): a signal no longer ends the process, it asks
+    /// the edit to stop. Checked after the mark, so a signal just before it is not lost.
+    fn start_building(&self, dir: &Path) -> Result<(), DatasetError> {
+        if let Some(c) = self.cancel {
+            c.building.store(true, Ordering::SeqCst);
+        }
+        self.go_on(dir)
+    }
+
+    fn stop_asked(&self) -> bool {
+        self.cancel.is_some_and(|c| c.requested())
     }
 }
 
@@ -313,6 +355,7 @@ fn apply_locked(
     if build.exists() {
         std::fs::remove_dir_all(&build).map_err(|e| DatasetError::io("remove", &build, e))?;
     }
+    opts.start_building(dir)?;
     // Locked from the start: an opener that finds it (`swap::recover_swap`) leaves a live build alone.
     std::fs::create_dir_all(&build).map_err(|e| DatasetError::io("create folder", &build, e))?;
     let build_lock = match repair::lock_only(&build) {
@@ -869,10 +912,10 @@ fn rebuild(
             }
         }
     }
-    let results = run_jobs(&jobs, info.fps, &srcs[0].dir, opts.cancel, progress);
+    let results = run_jobs(&jobs, info.fps, &srcs[0].dir, opts, progress);
     // A stop asked for while the cuts ran wins over the "did not run" of the cuts it skipped.
     opts.go_on(home)?;
-    swap::pause_for_signal("edit-pause-after-cuts", opts.cancel);
+    swap::pause_for_signal("edit-pause-after-cuts", &|| opts.stop_asked());
     opts.go_on(home)?;
     let n_jobs = jobs.len().max(1);
     for (k, (job, r)) in jobs.iter().zip(results).enumerate() {
@@ -1005,10 +1048,10 @@ fn run_jobs(
     jobs: &[FileJob],
     fps: u32,
     src: &Path,
-    cancel: Option<&AtomicBool>,
+    opts: &EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Vec<Result<Cut, DatasetError>> {
-    let stop_asked = || cancel.is_some_and(|c| c.load(Ordering::SeqCst));
+    let stop_asked = || opts.stop_asked();
     use std::sync::atomic::AtomicUsize;
     use std::sync::Mutex;
     const STOPPED: usize = usize::MAX / 2;

@@ -43,6 +43,19 @@ pub fn sibling(dir: &Path, tag: &str) -> PathBuf {
 /// part through the file system, the rest (an `--out` that does not exist yet, maybe with parents that
 /// do not either) appended. Refuses `/`, which has no parent to build beside.
 pub fn canonical_dir(path: &Path) -> Result<PathBuf, DatasetError> {
+    let out = resolve(path)?;
+    if out.parent().is_none() {
+        return Err(DatasetError::invalid(
+            path,
+            "is the root folder /, which cannot be a dataset folder (an edit builds its new copy beside the dataset, in its parent)",
+            "keep the dataset in a folder of its own, e.g. /data/my_dataset",
+        ));
+    }
+    Ok(out)
+}
+
+/// `canonical_dir` without the refusal of `/`.
+fn resolve(path: &Path) -> Result<PathBuf, DatasetError> {
     if path.as_os_str().is_empty() {
         return Err(DatasetError::invalid(
             path,
@@ -78,13 +91,6 @@ pub fn canonical_dir(path: &Path) -> Result<PathBuf, DatasetError> {
                 }
             }
         }
-    }
-    if out.parent().is_none() {
-        return Err(DatasetError::invalid(
-            path,
-            "is the root folder /, which cannot be a dataset folder (an edit builds its new copy beside the dataset, in its parent)",
-            "keep the dataset in a folder of its own, e.g. /data/my_dataset",
-        ));
     }
     Ok(out)
 }
@@ -153,14 +159,16 @@ fn lock_parent(parent: &Path) -> Result<ParentLock, DatasetError> {
             Err(std::fs::TryLockError::WouldBlock) if t0.elapsed() < PARENT_WAIT => {
                 std::thread::sleep(Duration::from_millis(20));
             }
-            Err(std::fs::TryLockError::WouldBlock) => return Err(DatasetError::invalid(
-                parent,
-                format!(
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(DatasetError::invalid(
+                    parent,
+                    format!(
                     "another untether process has been replacing a dataset in this folder for {} s",
                     PARENT_WAIT.as_secs()
                 ),
-                "wait for it to finish (or end it), then run again",
-            )),
+                    "wait for it to finish (or end it), then run again",
+                ))
+            }
             Err(std::fs::TryLockError::Error(e)) => {
                 return Err(DatasetError::io("lock folder", parent, e))
             }
@@ -205,17 +213,16 @@ pub(crate) fn fault(point: &str) {
     }
 }
 
-/// Test hook: with `UNTETHER_FAULT=<point>` the edit waits at that point (up to 60 s) until `cancel`
-/// is set, so that a test can signal it at a known moment. The one point is `edit-pause-after-cuts`
-/// (the staging folder holds the cut videos, no frame written yet). Unset in normal use.
-pub(crate) fn pause_for_signal(point: &str, cancel: Option<&std::sync::atomic::AtomicBool>) {
+/// Test hook: with `UNTETHER_FAULT=<point>` the edit waits at that point (up to 60 s) until
+/// `stopped()` (a signal asked it to stop), so that a test can signal it at a known moment. The one
+/// point is `edit-pause-after-cuts` (the staging folder holds the cut videos, no frame written yet).
+/// Unset in normal use.
+pub(crate) fn pause_for_signal(point: &str, stopped: &dyn Fn() -> bool) {
     if std::env::var_os("UNTETHER_FAULT").is_none_or(|v| v != point) {
         return;
     }
     let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_secs(60)
-        && !cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::SeqCst))
-    {
+    while t0.elapsed() < Duration::from_secs(60) && !stopped() {
         std::thread::sleep(Duration::from_millis(10));
     }
 }
@@ -347,7 +354,11 @@ fn rename_into(from: &Path, target: &Path) -> Result<(), DatasetError> {
 /// - anything else (OLD beside DIR without J, all three, NEW alone without J): nothing is changed and
 ///   the message says what to look at; an in-place edit of DIR refuses until it is settled.
 pub fn recover_swap(dir: &Path) -> Result<Option<String>, DatasetError> {
-    let target = canonical_dir(dir)?;
+    let target = resolve(dir)?;
+    if target.parent().is_none() {
+        // Nothing can be beside `/` (the edits refuse it themselves).
+        return Ok(None);
+    }
     let new = sibling(&target, NEW_TAG);
     let old = sibling(&target, OLD_TAG);
     let journal = sibling(&target, JOURNAL_TAG);

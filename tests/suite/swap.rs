@@ -499,3 +499,32 @@ fn a_signal_mid_edit_stops_it_and_leaves_the_original() {
     assert!(leftovers(tmp.path()).is_empty());
     assert_eq!(snapshot(&ds), before);
 }
+
+/// In process: an edit asked to stop before it starts returns `Cancelled` without writing anything;
+/// from its first write on, a stop is the edit's to carry out (`request` says the process must not
+/// just end).
+#[test]
+fn a_stop_asked_before_the_edit_writes_leaves_nothing() {
+    static STOP: edit::EditStop = edit::EditStop::new();
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    copy_dir(&golden("golden"), &ds);
+    let before = snapshot(&ds);
+    assert!(
+        STOP.request(),
+        "nothing written yet: the process may end at once"
+    );
+    let opts = EditOptions {
+        cancel: Some(&STOP),
+        ..CHECKED
+    };
+    let e = edit::delete_episodes(&ds, &[1], None, opts, &mut |_| {}).unwrap_err();
+    assert!(
+        matches!(e, untether::dataset::DatasetError::Cancelled { .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("stopped by a signal"), "{e}");
+    assert!(!STOP.request(), "the edit had begun: it stops itself");
+    assert!(leftovers(tmp.path()).is_empty());
+    assert_eq!(snapshot(&ds), before);
+}
