@@ -4,7 +4,7 @@
 //! (`"w"`, `"W"`, `"<Up>"`, `"<C-c>"`, `"<Space>"`). No terminal, no robot.
 
 use crate::teleop::config::{DriveMapping, TrackerMapping};
-use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Side};
+use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Coupling, Side};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::fmt;
 
@@ -135,7 +135,7 @@ pub struct ActionParseError {
 
 pub const ACTION_GRAMMAR: &str = "axis <left_x|left_y|right_x|right_y> <+1|-1> [with <button>], hold <button>, \
 select <left|right|both>, speed <up|down>, record, discard, rerecord, pause, home <selected|left|right|both>, \
-sleep <left|right|both>, stop, resume, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
+sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
@@ -271,6 +271,17 @@ impl std::str::FromStr for Action {
                     message: format!("drive takes toggle, stencil or thumbs_up, not \"{w}\""),
                 }),
             },
+            "coupling" if words.len() == 2 => Ok(Action::Core(match words[1] {
+                "none" => CoreAction::Coupling(Coupling::None),
+                "rigid" => CoreAction::Coupling(Coupling::Rigid),
+                "mirror" => CoreAction::Coupling(Coupling::Mirror),
+                "next" => CoreAction::CouplingNext,
+                w => {
+                    return Err(ActionParseError {
+                        message: format!("coupling takes none, rigid, mirror or next, not \"{w}\""),
+                    })
+                }
+            })),
             "stencil_calibrate" => simple(Action::Core(CoreAction::StencilCalibrate)),
             "tap" if words.len() == 2 => match words[1] {
                 "record" => Ok(Action::Core(CoreAction::TapRecord)),
@@ -323,7 +334,7 @@ impl std::str::FromStr for Action {
                 }),
             "noop" => simple(Action::Noop),
             "hold" | "select" | "speed" | "home" | "sleep" | "label" | "review" | "clutch"
-            | "mapping" | "calibrate" | "drive" | "tap" => Err(bad_arity()),
+            | "mapping" | "calibrate" | "drive" | "tap" | "coupling" => Err(bad_arity()),
             _ => Err(ActionParseError {
                 message: format!("unknown action \"{s}\""),
             }),
@@ -367,6 +378,8 @@ impl fmt::Display for Action {
                 CoreAction::StencilCalibrate => write!(f, "stencil_calibrate"),
                 CoreAction::TapRecord => write!(f, "tap record"),
                 CoreAction::TapTest => write!(f, "tap test"),
+                CoreAction::Coupling(c) => write!(f, "coupling {}", c.name()),
+                CoreAction::CouplingNext => write!(f, "coupling next"),
             },
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),

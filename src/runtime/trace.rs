@@ -81,6 +81,8 @@ struct TickLine<'a> {
     sensors: Option<BTreeMap<&'static str, SensorLine>>,
     /// "arm" or "drive" (SPEC §6).
     mode: &'static str,
+    /// Two arms from one pad: "none", "rigid" or "mirror" (docs/TELEOP.md).
+    coupling: &'static str,
     /// Drive mode with tracker input: the gesture's command and whether it passed the persistence.
     #[serde(skip_serializing_if = "Option::is_none")]
     drive: Option<DriveLine>,
@@ -188,6 +190,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         input: v.status.input_mode.source(),
         sensors,
         mode: v.status.mode.name(),
+        coupling: v.status.coupling.mode.name(),
         drive: v.status.drive.as_ref().map(|d| DriveLine {
             mapping: d.mapping.name(),
             v: d.v,

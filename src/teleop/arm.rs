@@ -187,6 +187,40 @@ fn orthonormalise(r: &Matrix3<f64>) -> Matrix3<f64> {
     Matrix3::from_columns(&[x, y, z])
 }
 
+/// The pose `t` moved by the twist `tw` over `dt`, before the workspace box: roll and pitch about
+/// the pose's own x and y, yaw about the frame's z, then `spin` and `linear` in the frame. The arm
+/// integrates its target with it, and the two-arm coupling its midpoint frame (`teleop::coupling`).
+pub fn advance(t: &Matrix4<f64>, tw: &ArmTwist, dt: f64) -> Matrix4<f64> {
+    let (r, p) = advance_parts(t, tw, dt);
+    let mut out = Matrix4::identity();
+    out.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    out[(0, 3)] = p[0];
+    out[(1, 3)] = p[1];
+    out[(2, 3)] = p[2];
+    out
+}
+
+fn advance_parts(t: &Matrix4<f64>, tw: &ArmTwist, dt: f64) -> (Matrix3<f64>, Vector3<f64>) {
+    let mut r_new = rot(t);
+    if tw.roll != 0.0 {
+        r_new *= axis_angle(&Vector3::x(), tw.roll * dt);
+    }
+    if tw.pitch != 0.0 {
+        r_new *= axis_angle(&Vector3::y(), tw.pitch * dt);
+    }
+    if tw.yaw != 0.0 {
+        r_new = axis_angle(&Vector3::z(), tw.yaw * dt) * r_new;
+    }
+    let spin = Vector3::from(tw.spin) * dt;
+    if spin.norm() > 0.0 {
+        r_new = axis_angle(&spin.normalize(), spin.norm()) * r_new;
+    }
+    (
+        orthonormalise(&r_new),
+        trans(t) + Vector3::from(tw.linear) * dt,
+    )
+}
+
 /// Roll/pitch/yaw (ZYX) of a rotation, for display only.
 pub fn rpy(r: &Matrix3<f64>) -> [f64; 3] {
     let roll = r[(2, 1)].atan2(r[(2, 2)]);
@@ -270,6 +304,10 @@ pub struct ArmState {
     pub at_wall: bool,
     /// This tick's twist was slowed down near a singularity.
     pub slowed: bool,
+    /// The factor the singularity scaling applied to this tick's twist (1: none).
+    pub slowed_by: f64,
+    /// This tick's IK takes one update past the tolerance (`ArmTick::refine_ik`).
+    refine_ik: bool,
     /// A sleep move reached the sleep pose: Cartesian input is refused (the pose is outside the box,
     /// where IK toward the sticks' target cannot succeed) until a Home move starts.
     pub asleep: bool,
@@ -283,6 +321,7 @@ pub struct ArmState {
 }
 
 /// The per-arm inputs of one tick.
+#[derive(Debug, Clone, Copy)]
 pub struct ArmTick {
     pub dt: f64,
     /// Measured joints (finite, wrapped into the URDF range); `None` when unmeasured or stale.
@@ -299,6 +338,12 @@ pub struct ArmTick {
     pub gripper_to: Option<f64>,
     /// The twist chases a tracker pose (it may exceed full stick), not a stick.
     pub pose: bool,
+    /// The fraction of full stick the twist stands for when the caller already slowed it down near a
+    /// singularity by the factor this arm's own scaling asked for (the coupling slows both arms
+    /// alike); `None`: measured from the twist.
+    pub stick_fraction: Option<f64>,
+    /// Coupled arms: IK takes one update past its tolerance, so two arms' errors stay small together.
+    pub refine_ik: bool,
     /// The tracker's chase already aims at the retreated target (`force.retreat` is in the twist):
     /// the retreat counts as applied; otherwise the arm adds the change of the retreat to the twist.
     pub retreat_in_twist: bool,
@@ -331,6 +376,8 @@ impl ArmState {
             ik_iterations: 0,
             at_wall: false,
             slowed: false,
+            slowed_by: 1.0,
+            refine_ik: false,
             asleep: false,
             asleep_said: false,
             cached_q: q,
@@ -421,6 +468,7 @@ impl ArmState {
         out: &mut Vec<Message>,
     ) {
         self.slowed = false;
+        self.slowed_by = 1.0;
         self.motion = None;
         self.reseeded = true;
         self.force.reset();
@@ -502,6 +550,7 @@ impl ArmState {
         self.ik_iterations = 0;
         self.at_wall = false;
         self.reseeded = false;
+        self.refine_ik = t.refine_ik;
         let vel = &arm.limits.velocity;
         // One command never steps further than the velocity limit over one nominal tick, however long
         // the measured tick was (a loop stall must not become a jump).
@@ -666,10 +715,10 @@ impl ArmState {
         // so the goal never runs ahead of the command); near one, the crawl still applies.
         let lin = Vector3::from(twist.linear).norm() / cfg.arm.linear_speed;
         let ang = twist.angular_norm() / cfg.arm.angular_speed;
-        let f = if t.pose {
-            lin.max(ang)
-        } else {
-            lin.max(ang).min(1.0)
+        let f = match t.stick_fraction {
+            Some(f) => f,
+            None if t.pose => lin.max(ang),
+            None => lin.max(ang).min(1.0),
         };
         let normal = f * cap;
         let mut tries = 0;
@@ -696,6 +745,7 @@ impl ArmState {
             }
         }
         self.slowed = scaled_by < 0.999;
+        self.slowed_by = scaled_by;
         let cart_vel: [f64; 6] = std::array::from_fn(|i| vel[i].min(cfg.max_joint_speed));
         let want = rate_limit(&self.q, &self.q_goal, &cart_vel, step_dt);
         let (q, clamped, blocked) = self.track(cfg, want, q_meas);
@@ -741,24 +791,8 @@ impl ArmState {
     }
 
     fn integrate(&mut self, cfg: &TeleopConfig, tw: &ArmTwist, dt: f64, out: &mut Vec<Message>) {
-        let r = rot(&self.target);
         let p = trans(&self.target);
-        let mut r_new = r;
-        if tw.roll != 0.0 {
-            r_new *= axis_angle(&Vector3::x(), tw.roll * dt);
-        }
-        if tw.pitch != 0.0 {
-            r_new *= axis_angle(&Vector3::y(), tw.pitch * dt);
-        }
-        if tw.yaw != 0.0 {
-            r_new = axis_angle(&Vector3::z(), tw.yaw * dt) * r_new;
-        }
-        let spin = Vector3::from(tw.spin) * dt;
-        if spin.norm() > 0.0 {
-            r_new = axis_angle(&spin.normalize(), spin.norm()) * r_new;
-        }
-        let r_new = orthonormalise(&r_new);
-        let p_want = p + Vector3::from(tw.linear) * dt;
+        let (r_new, p_want) = advance_parts(&self.target, tw, dt);
         let (p_new, hit) = clamp_to_box(&cfg.workspace, &p, &p_want);
         if hit {
             if self
@@ -796,33 +830,56 @@ impl ArmState {
             ev: cfg.ik.ev,
             max_iterations: cfg.ik.max_iterations,
         };
-        let solve = |tol: &IkTolerance| match cfg.ik.solver {
-            IkSolverKind::Newton => ikin_space(&arm.slist, &arm.m, &self.target, &self.q_goal, tol),
+        let solve_from = |seed: &Vector6<f64>, tol: &IkTolerance| match cfg.ik.solver {
+            IkSolverKind::Newton => ikin_space(&arm.slist, &arm.m, &self.target, seed, tol),
             IkSolverKind::Dls => {
                 let p = DlsParams {
                     home: arm.poses.home,
                     ..DlsParams::default()
                 };
-                ikin_dls(&arm.slist, &arm.m, &self.target, &self.q_goal, tol, &p)
+                ikin_dls(&arm.slist, &arm.m, &self.target, seed, tol, &p)
             }
             IkSolverKind::G4 => {
                 let p = cfg.ik.g4.params(arm.poses.home);
-                ikin_g4(&arm.slist, &arm.m, &self.target, &self.q_goal, tol, &p)
+                ikin_g4(&arm.slist, &arm.m, &self.target, seed, tol, &p)
             }
         };
-        let mut sol = solve(&tol);
+        let one_update = IkTolerance {
+            eomg: 0.0,
+            ev: 0.0,
+            max_iterations: 1,
+        };
+        let mut sol = solve_from(&self.q_goal, &tol);
         if sol.ok && sol.iterations == 0 {
             // The new target is already within tolerance of the seed. Still take one update, so slow
             // sticks move the arm every tick instead of in 1 mm / 0.01 rad stair-steps.
-            let one = solve(&IkTolerance {
-                eomg: 0.0,
-                ev: 0.0,
-                max_iterations: 1,
-            });
+            let one = solve_from(&self.q_goal, &one_update);
             if one.err_omg <= tol.eomg && one.err_v <= tol.ev && one.q.iter().all(|v| v.is_finite())
             {
                 sol = one;
                 sol.ok = true;
+            }
+        }
+        if sol.ok && self.refine_ik {
+            // Coupled arms: updates past the tolerance, so the pair's relative pose is held well
+            // inside it (the tolerance is on the spatial twist: a 0.01 rad error at 0.5 m lets the
+            // EE point sit mm off; Newton's error shrinks quadratically).
+            let one = solve_from(
+                &sol.q,
+                &IkTolerance {
+                    eomg: 1e-6,
+                    ev: 1e-7,
+                    max_iterations: 3,
+                },
+            );
+            if one.err_omg <= sol.err_omg
+                && one.err_v <= sol.err_v
+                && one.q.iter().all(|v| v.is_finite())
+            {
+                let iterations = sol.iterations + one.iterations;
+                sol = one;
+                sol.ok = true;
+                sol.iterations = iterations;
             }
         }
         if !sol.ok {

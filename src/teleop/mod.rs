@@ -4,6 +4,7 @@
 
 pub mod arm;
 pub mod config;
+pub mod coupling;
 pub mod cues;
 pub mod drive;
 pub mod force;

@@ -4,6 +4,7 @@
 
 use super::arm::{recover_message, ArmState, ArmTick, ArmTwist, JointMove, MoveKind};
 use super::config::{ForceSourceKind, TeleopConfig, TrackerFrameConfig, TrackerMapping};
+use super::coupling::{coupled_tick, CoupledTick, CouplingState};
 use super::drive::{DriveCommand, DriveState, GestureDrive};
 use super::force::{approach_axis, effort_force, pull_back, wrench_force};
 use super::rhythm::Ask;
@@ -82,6 +83,8 @@ pub struct TeleopState {
     pose: PoseState,
     /// Arm / Drive mode, the gesture drive, the stencil, the tap routines.
     drive: DriveState,
+    /// Two arms from one pad: none, rigid or mirror (`teleop::coupling`).
+    coupling: CouplingState,
 }
 
 /// The tracker modes' part of the core state.
@@ -216,6 +219,7 @@ impl TeleopState {
             prev_stick_on: [false; 2],
             too_close_ticks: 0,
             pending,
+            coupling: CouplingState::default(),
         })
     }
 
@@ -267,10 +271,80 @@ impl TeleopState {
         self.stopped
     }
 
-    /// Pad (rate control) or a tracker mapping (pose control). Every clutch starts released.
+    /// Pad (rate control) or a tracker mapping (pose control). Every clutch starts released; a
+    /// tracker drives each arm from its own hand, so the two-arm coupling is off.
     pub fn set_input_mode(&mut self, mode: InputMode) {
         self.pose.mode = mode;
         self.pose.clutch = Default::default();
+        if mode != InputMode::Pad {
+            self.coupling = CouplingState::default();
+        }
+    }
+
+    /// Two arms from one pad: none, rigid or mirror.
+    pub fn coupling(&self) -> Coupling {
+        self.coupling.mode
+    }
+
+    /// Enters a coupling (or leaves it): refused for tracker input, and while an arm is asleep or in
+    /// a joint move. Both arms hold where they are commanded first; rigid keeps the relative pose as
+    /// it is, mirror eases the right arm into the mirror of the left.
+    fn set_coupling(&mut self, to: Coupling, msgs: &mut Vec<Message>) {
+        if to == self.coupling.mode {
+            return;
+        }
+        let warn = |text: String| Message {
+            level: Level::Warn,
+            text,
+        };
+        if to != Coupling::None {
+            if self.pose.mode != InputMode::Pad {
+                msgs.push(warn(format!(
+                    "Coupling {} refused: it is for pad input (a tracker drives each arm from its own hand)",
+                    to.name()
+                )));
+                return;
+            }
+            for a in &self.arms {
+                let why = if a.asleep {
+                    Some("is asleep: Home it first")
+                } else if a.motion.is_some() {
+                    Some("is in a joint move: wait for it to end")
+                } else {
+                    None
+                };
+                if let Some(why) = why {
+                    msgs.push(warn(format!(
+                        "Coupling {} refused: the {} arm {why}",
+                        to.name(),
+                        a.side.name()
+                    )));
+                    return;
+                }
+            }
+        }
+        for a in &mut self.arms {
+            a.hold(&self.cfg, &self.arm);
+        }
+        self.coupling.enter(to, &self.cfg, &self.arms);
+        let text = match to {
+            Coupling::None => "Coupling off: the sticks drive the selected arm(s)".to_string(),
+            Coupling::Rigid => {
+                "Coupling rigid: both grippers move as one body about their midpoint, their relative pose held"
+                    .to_string()
+            }
+            Coupling::Mirror if self.coupling.easing => {
+                "Coupling mirror: easing the right arm into the mirror of the left; then the pad drives the left arm"
+                    .to_string()
+            }
+            Coupling::Mirror => {
+                "Coupling mirror: the pad drives the left arm, the right arm mirrors it".to_string()
+            }
+        };
+        msgs.push(Message {
+            level: Level::Info,
+            text,
+        });
     }
     pub fn input_mode(&self) -> InputMode {
         self.pose.mode
@@ -749,6 +823,17 @@ impl TeleopState {
             });
             return;
         }
+        if self.coupling.mode != Coupling::None {
+            // A joint-space move of each arm on its own would break the coupled grip.
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "{label} refused while coupled ({}): set the coupling to none first (u, or L1+R1 and D-pad right)",
+                    self.coupling.mode.name()
+                ),
+            });
+            return;
+        }
         let pose = if kind == MoveKind::Sleep {
             self.arm.poses.sleep
         } else {
@@ -976,6 +1061,8 @@ impl TeleopState {
             | CoreAction::Calibrate(_)
             | CoreAction::CalibrateAccept
             | CoreAction::CalibrateCancel => self.apply_pose_action(a, fx, msgs),
+            CoreAction::Coupling(to) => self.set_coupling(to, msgs),
+            CoreAction::CouplingNext => self.set_coupling(self.coupling.mode.next(), msgs),
             CoreAction::Resume => {
                 if self.stopped {
                     self.stopped = false;
@@ -1036,20 +1123,21 @@ fn measured(arm: &ArmModel, q: Option<[f64; 6]>) -> Option<Vector6<f64>> {
 /// The inter-arm collision guard: when this tick's commands bring the arms' surfaces closer than
 /// `collision.min_clearance` (and closer than they were), the arm that moved closer keeps its previous
 /// state, command and target (both arms when both did, or when only the pair does). Returns the
-/// clearance of what is commanded.
+/// clearance of what is commanded, and whether an arm was held. Coupled arms hold together: when one
+/// must stop, both do, so the coupling is never broken.
 fn collision_guard(
     state: &mut TeleopState,
     before: &[ArmState; 2],
     d_before: f64,
     q_meas: &[Option<Vector6<f64>>; 2],
     msgs: &mut Vec<Message>,
-) -> f64 {
+) -> (f64, bool) {
     let q_new = [state.arms[0].q, state.arms[1].q];
     let d_new = state.clearance_at(&q_new);
     let min = state.cfg.collision.min_clearance;
     if !(d_new < min && d_new < d_before) {
         state.too_close_ticks = 0;
-        return d_new;
+        return (d_new, false);
     }
     // An arm re-seeded at its measured pose is where it is: holding its old command would not stop it.
     let movable = [!state.arms[0].reseeded, !state.arms[1].reseeded];
@@ -1058,14 +1146,15 @@ fn collision_guard(
         q[i] = q_new[i];
         movable[i] && state.clearance_at(&q) < d_before
     });
-    let hold = if closer[0] || closer[1] {
+    let coupled = state.pose.mode == InputMode::Pad && state.coupling.mode != Coupling::None;
+    let hold = if (closer[0] || closer[1]) && !coupled {
         closer
     } else {
         movable
     };
     if hold == [false, false] {
         state.too_close_ticks = 0;
-        return d_new;
+        return (d_new, false);
     }
     for i in 0..2 {
         if hold[i] {
@@ -1090,7 +1179,10 @@ fn collision_guard(
         });
     }
     state.too_close_ticks = state.too_close_ticks.saturating_add(1);
-    state.clearance_at(&[state.arms[0].q, state.arms[1].q])
+    (
+        state.clearance_at(&[state.arms[0].q, state.arms[1].q]),
+        true,
+    )
 }
 
 /// Advances the core by one tick at time `now` (seconds, same clock as `input.stamp`).
@@ -1205,6 +1297,15 @@ pub fn step(
                 Button::Options => Some(CoreAction::HomeSelected),
                 Button::Share => Some(CoreAction::Home(ArmSelection::Both)),
                 Button::L3 => Some(CoreAction::ToggleDrive),
+                // L1 + R1 held (the "both" chord) and D-pad right: the next coupling (pad input only;
+                // D-pad right alone is the tap test in tracker mode).
+                Button::DpadRight
+                    if state.pose.mode == InputMode::Pad
+                        && held.contains(Button::L1)
+                        && held.contains(Button::R1) =>
+                {
+                    Some(CoreAction::CouplingNext)
+                }
                 Button::Triangle if state.drive.calibrating() => Some(CoreAction::CalibrateAccept),
                 _ => None,
             };
@@ -1324,6 +1425,9 @@ pub fn step(
     let before = state.arms.clone();
     let d_before = state.clearance_at(&[before[0].q, before[1].q]);
     let mut q_meas_used = [None; 2];
+    // Pad input with a coupling: both arms' ticks run together (`teleop::coupling`).
+    let coupled = !tracking && state.coupling.mode != Coupling::None;
+    let mut coupled_ticks: [Option<ArmTick>; 2] = [None; 2];
     for side in Side::BOTH {
         let i = side.index();
         if robot_stale {
@@ -1354,10 +1458,38 @@ pub fn step(
             gripper_to: pt.gripper_to,
             pose: tracking,
             retreat_in_twist: tracking && pt.drive,
+            stick_fraction: None,
+            refine_ik: false,
         };
-        state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
+        if coupled {
+            coupled_ticks[i] = Some(t);
+        } else {
+            state.arms[i].tick(cfg, &state.arm, &t, &mut msgs);
+        }
     }
-    let arm_distance = collision_guard(state, &before, d_before, &q_meas_used, &mut msgs);
+    if let [Some(l), Some(r)] = coupled_ticks {
+        let input = CoupledTick {
+            ticks: [l, r],
+            twist,
+            live: !frozen && !stopped && state.drive.mode == OperateMode::Arm,
+            ease: (lin, ang),
+        };
+        coupled_tick(
+            &mut state.coupling,
+            &mut state.arms,
+            &state.cfg,
+            &state.arm,
+            &input,
+            &mut msgs,
+        );
+    }
+    let (arm_distance, guard_held) =
+        collision_guard(state, &before, d_before, &q_meas_used, &mut msgs);
+    if !tracking {
+        state
+            .coupling
+            .finish(&state.cfg, &state.arms, guard_held, &mut msgs);
+    }
     let cfg = &state.cfg;
 
     // Drive mode's gesture (tracker input): the hand on the stencil or a thumbs-up, gated by the
@@ -1407,7 +1539,12 @@ pub fn step(
         )
     });
     let mut arms_status = arms_status;
+    let coupling = state.coupling.status();
     for (i, a) in arms_status.iter_mut().enumerate() {
+        if coupling.mode != Coupling::None {
+            // Coupled: the pad drives both arms, whatever the selection.
+            a.selected = true;
+        }
         let c = &state.pose.clutch[i];
         a.clutch = c.anchor.is_some();
         a.clutch_note = c.why;
@@ -1470,6 +1607,7 @@ pub fn step(
         mode: state.drive.mode,
         drive: state.drive.status(),
         tracker: state.tracker_status(),
+        coupling,
     };
     (
         Commands {

@@ -274,6 +274,51 @@ pub enum CoreAction {
     TapRecord,
     /// Starts / stops testing the tap template (D-pad right held does the same).
     TapTest,
+    /// Two-arm coupling from one pad: none, rigid or mirror (scripts:
+    /// `{"action":"coupling","arg":"rigid"}`; docs/TELEOP.md "Two arms from one pad").
+    Coupling(Coupling),
+    /// The next coupling: none → rigid → mirror → none (`u`; L1 + R1 held and D-pad right on the pad).
+    CouplingNext,
+}
+
+/// How one pad drives the two arms: each selected arm on its own (`none`), both end effectors as
+/// one rigid body about their midpoint frame (`rigid`), or the right arm as the mirror image of the
+/// left across the robot's sagittal plane (`mirror`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Coupling {
+    #[default]
+    None,
+    Rigid,
+    Mirror,
+}
+
+impl Coupling {
+    pub fn name(self) -> &'static str {
+        match self {
+            Coupling::None => "none",
+            Coupling::Rigid => "rigid",
+            Coupling::Mirror => "mirror",
+        }
+    }
+    /// none → rigid → mirror → none.
+    pub fn next(self) -> Coupling {
+        match self {
+            Coupling::None => Coupling::Rigid,
+            Coupling::Rigid => Coupling::Mirror,
+            Coupling::Mirror => Coupling::None,
+        }
+    }
+}
+
+/// The coupling this tick, for the console and the trace.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct CouplingStatus {
+    pub mode: Coupling,
+    /// Mirror: the right arm is still easing toward the mirror of the left (the left holds).
+    pub easing: bool,
+    /// The pair held this tick because one arm could not follow (both hold, the coupling is kept).
+    pub holding: bool,
 }
 
 /// Everything the core sees from the operator on one tick.
@@ -920,6 +965,9 @@ pub struct TeleopStatus {
     pub drive: Option<DriveStatus>,
     /// Tracker mode only.
     pub tracker: Option<TrackerStatus>,
+    /// Two arms from one pad: none, rigid or mirror.
+    #[serde(default)]
+    pub coupling: CouplingStatus,
 }
 
 /// The output of one control tick.

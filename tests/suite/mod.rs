@@ -3,6 +3,7 @@
 mod calib;
 mod config_files;
 mod console_e2e;
+mod coupling;
 mod cues;
 mod dataset;
 mod dataset_edit;

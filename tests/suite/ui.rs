@@ -421,6 +421,7 @@ mod screens {
                 mode: untether::teleop::OperateMode::Arm,
                 drive: None,
                 tracker: None,
+                coupling: Default::default(),
             },
             loop_stats: LoopStats {
                 ticks: 1500,
@@ -457,6 +458,17 @@ mod screens {
                 },
             )],
         }
+    }
+
+    /// Two arms from one pad: rigid, or mirror while the right arm eases into the mirror pose.
+    pub fn coupled(mode: untether::teleop::Coupling, easing: bool) -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.coupling = untether::teleop::CouplingStatus {
+            mode,
+            easing,
+            holding: false,
+        };
+        s
     }
 
     /// Recording, the left arm pressed against the x wall, the right arm in IK fallback, base moving.
@@ -765,6 +777,16 @@ mod screens {
             ("main_busy", busy(), Box::new(|_, _| {})),
             ("main_stale", stale(), Box::new(|_, _| {})),
             ("main_stopped", stopped(), Box::new(|_, _| {})),
+            (
+                "coupled_rigid",
+                coupled(untether::teleop::Coupling::Rigid, false),
+                Box::new(|_, _| {}),
+            ),
+            (
+                "coupled_mirror_easing",
+                coupled(untether::teleop::Coupling::Mirror, true),
+                Box::new(|_, _| {}),
+            ),
             ("tracker_clutch", tracker(), Box::new(|_, _| {})),
             ("tracker_sweep", sweep(), Box::new(|_, _| {})),
             ("tracker_drive", drive(), Box::new(|_, _| {})),

@@ -80,6 +80,16 @@ pub(super) fn draw_arm(
             )),
             (false, None) => title_spans.push(styled(t, Role::Dim, " clutch off ")),
         }
+    } else if snap.status.coupling.mode != Coupling::None {
+        // Coupled: both arms move together; say how.
+        let cp = snap.status.coupling;
+        let text = match (cp.mode, side) {
+            (Coupling::Mirror, Side::Left) => " MIRROR: pad ",
+            (Coupling::Mirror, _) if cp.easing => " MIRROR: easing in ",
+            (Coupling::Mirror, _) => " MIRROR: follows ",
+            _ => " RIGID ",
+        };
+        title_spans.push(styled(t, Role::Selection, text));
     } else if a.selected {
         title_spans.push(styled(t, Role::Selection, " SELECTED "));
     } else {

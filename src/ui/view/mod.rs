@@ -25,9 +25,9 @@ use crate::runtime::ConsoleSnapshot;
 use crate::teleop::config::DriveMapping;
 use crate::teleop::rhythm::PhaseKind;
 use crate::teleop::{
-    ArmSelection, ArmStatus, Axis, Button, ClutchHold, CoreAction, IkStatus, InputMode, Level,
-    OperateMode, SensorRole, SensorState, Side, StencilCalibStatus, StencilZone, SweepStatus,
-    TapRoutine, TrackerStatus, STENCIL_POINTS,
+    ArmSelection, ArmStatus, Axis, Button, ClutchHold, CoreAction, Coupling, IkStatus, InputMode,
+    Level, OperateMode, SensorRole, SensorState, Side, StencilCalibStatus, StencilZone,
+    SweepStatus, TapRoutine, TrackerStatus, STENCIL_POINTS,
 };
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};
@@ -182,6 +182,25 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
                 if compact < 2 { "arms " } else { "" },
             ));
             spans.push(styled(t, Role::Accent, st.selected.name().to_uppercase()));
+            let cp = st.coupling;
+            if cp.mode != Coupling::None {
+                let word = cp.mode.name().to_uppercase();
+                spans.push(styled(
+                    t,
+                    if cp.holding || cp.easing {
+                        Role::Warn
+                    } else {
+                        Role::Selection
+                    },
+                    if cp.easing {
+                        format!(" {word} easing ")
+                    } else if cp.holding {
+                        format!(" {word} hold ")
+                    } else {
+                        format!(" {word} ")
+                    },
+                ));
+            }
         } else {
             spans.push(styled(t, Role::Accent, st.input_mode.name().to_uppercase()));
         }
