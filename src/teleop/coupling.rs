@@ -42,9 +42,9 @@ pub fn to_base(m: &Mount, t: &Matrix4<f64>) -> Matrix4<f64> {
 }
 
 /// The reflection across the sagittal plane: the x–z plane of the robot frame through the point
-/// midway between the two mounts. Position p → c + S(p − c), rotation R → S R S with S = diag(1, −1,
-/// 1) (a proper rotation again: the mirrored tool frame has its y axis, across the fingers, flipped,
-/// which the symmetric gripper does not tell apart).
+/// midway between the two mounts. Position p → c + S(p − c), rotation R → S R S with
+/// S = diag(1, −1, 1): a proper rotation again (the mirrored tool frame has its y axis, across the
+/// fingers, flipped, which the symmetric gripper does not tell apart).
 pub fn mirror(mounts: &[Mount; 2], t: &Matrix4<f64>) -> Matrix4<f64> {
     let yc = 0.5 * (mounts[0].xyz[1] + mounts[1].xyz[1]);
     let s = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0));

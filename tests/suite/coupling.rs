@@ -185,10 +185,9 @@ fn rigid_roll_turns_both_grippers_about_their_midpoint() {
     // with them: the left one rose by 0.3 m · sin θ, the right one sank as much.
     let turn = |i: usize| {
         let r = p0[i].fixed_view::<3, 3>(0, 0).transpose() * p[i].fixed_view::<3, 3>(0, 0);
-        let w = untether::kinematics::lie::so3_to_vec(&untether::kinematics::lie::matrix_log3(
+        untether::kinematics::lie::so3_to_vec(&untether::kinematics::lie::matrix_log3(
             &r.into_owned(),
-        ));
-        w
+        ))
     };
     let (wl, wr) = (turn(0), turn(1));
     let theta = wl.norm();
