@@ -299,9 +299,9 @@ pub struct CoupledTick {
     pub ease: (f64, f64),
 }
 
-/// One tick of both arms under the coupling. Tries the wanted targets at the full twist, then at
-/// 1/2, 1/4 and 1/8 of it (a wall or a singularity is approached, not jumped to); keeps the first
-/// trial that both arms follow exactly. If none does, both arms hold (an arm whose lead clamp backed
+/// One tick of both arms under the coupling. Tries the wanted targets at the full twist, then
+/// slowed by the slower arm's singularity factor or halved toward a wall (at most six trials); keeps
+/// the first trial that both arms follow exactly. If none does, both arms hold (an arm whose lead clamp backed
 /// it off to its measured pose keeps that back-off: no pressing on), with a throttled message.
 pub fn coupled_tick(
     st: &mut CouplingState,
