@@ -281,6 +281,10 @@ pub enum DatasetCommand {
         /// Warnings fail too (exit 1): for datasets that must be exactly what lerobot writes
         #[arg(long)]
         strict: bool,
+        /// Skip decoding every video and PNG frame (the slow part): videos are only probed and PNG
+        /// headers read, so a damaged frame can pass; the summary says so
+        #[arg(long)]
+        quick: bool,
     },
     /// Delete episodes, rewriting the dataset (built beside it, swapped in only on success)
     Delete {

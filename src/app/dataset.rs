@@ -9,7 +9,12 @@ use std::path::Path;
 
 pub fn run_dataset(cmd: DatasetCommand) -> anyhow::Result<i32> {
     match cmd {
-        DatasetCommand::Check { dir, json, strict } => run_check(&dir, json, strict),
+        DatasetCommand::Check {
+            dir,
+            json,
+            strict,
+            quick,
+        } => run_check(&dir, json, strict, quick),
         DatasetCommand::Info { dir, json } => run_info(&dir, json),
         DatasetCommand::Delete { dir, episodes, out } => {
             run_delete(&dir, &episodes, out.as_deref())
@@ -86,7 +91,7 @@ fn render_text_with(rep: &Report, strict: bool) -> String {
     }
     let warnings = rep.problems.len() - rep.errors();
     out.push_str(&format!(
-        "{}: {} episodes, {} frames, {} error(s), {warnings} warning(s){}\n",
+        "{}: {} episodes, {} frames, {} error(s), {warnings} warning(s){}{}\n",
         if passes(rep, strict) { "ok" } else { "FAIL" },
         rep.episodes,
         rep.frames,
@@ -95,6 +100,11 @@ fn render_text_with(rep: &Report, strict: bool) -> String {
             " (--strict: warnings fail)"
         } else {
             ""
+        },
+        if rep.decoded {
+            ""
+        } else {
+            " (--quick: video and PNG frames were not decoded; run without --quick to decode them)"
         }
     ));
     out
@@ -104,10 +114,15 @@ fn passes(rep: &Report, strict: bool) -> bool {
     rep.is_clean() && (!strict || rep.problems.is_empty())
 }
 
-/// `untether dataset check DIR [--json] [--strict]`: prints the report, returns the exit code (0 clean,
-/// 1 not; with `--strict` a warning is not clean either).
-fn run_check(dir: &Path, json: bool, strict: bool) -> anyhow::Result<i32> {
-    let rep = check(dir, CheckOptions::default());
+/// `untether dataset check DIR [--json] [--strict] [--quick]`: prints the report, returns the exit code
+/// (0 clean, 1 not; with `--strict` a warning is not clean either).
+fn run_check(dir: &Path, json: bool, strict: bool, quick: bool) -> anyhow::Result<i32> {
+    let opts = if quick {
+        CheckOptions::default()
+    } else {
+        CheckOptions::full()
+    };
+    let rep = check(dir, opts);
     if json {
         println!("{}", serde_json::to_string_pretty(&rep)?);
     } else {

@@ -582,6 +582,90 @@ fn probe_detail(path: &Path) -> Result<Probe, String> {
     })
 }
 
+/// Whether the ffmpeg on PATH has libaom's AV1 decoder: unknown until the first AV1 decode tries it.
+/// libaom reports a damaged AV1 frame ("Corrupt frame detected") where Debian 12's dav1d decodes the
+/// damage into wrong pixels without a word (and lerobot's PyAV, a newer dav1d, fails): `check`
+/// decodes AV1 with it when it is there. Asking `ffmpeg -decoders` up front would cost one more
+/// ffmpeg start (about a second here).
+static LIBAOM: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+const LIBAOM_UNKNOWN: u8 = 0;
+const LIBAOM_YES: u8 = 1;
+const LIBAOM_NO: u8 = 2;
+
+/// Decode every frame of the first video stream of `path` (ffmpeg to the null muxer) and return how
+/// many frames came out. `Err` holds ffmpeg's first complaints when anything did not decode cleanly:
+/// any message at the `error` level fails the file, as the loader's decoder would fail on it (or
+/// hand out wrong pixels). `codec` is the stream's codec as probed ("av1", "h264", ...).
+pub fn decode_all(path: &Path, codec: &str) -> Result<u64, String> {
+    use std::sync::atomic::Ordering;
+    let try_libaom = codec == "av1" && LIBAOM.load(Ordering::Relaxed) != LIBAOM_NO;
+    let out = run_decode(path, try_libaom)?;
+    if try_libaom {
+        let missing = out.1.iter().any(|l| l.contains("libaom-av1"))
+            && out
+                .1
+                .iter()
+                .any(|l| l.contains("Unknown decoder") || l.contains("not found"));
+        if missing {
+            LIBAOM.store(LIBAOM_NO, Ordering::Relaxed);
+            return finish_decode(run_decode(path, false)?);
+        }
+        if LIBAOM.load(Ordering::Relaxed) == LIBAOM_UNKNOWN {
+            LIBAOM.store(LIBAOM_YES, Ordering::Relaxed);
+        }
+    }
+    finish_decode(out)
+}
+
+/// (frames decoded, error lines without ffmpeg's component addresses, exited 0).
+fn run_decode(path: &Path, libaom: bool) -> Result<(u64, Vec<String>, bool), String> {
+    let mut cmd = tool_command(&ffmpeg_bin());
+    cmd.args(["-nostdin", "-hide_banner", "-v", "error", "-nostats"]);
+    if libaom {
+        cmd.args(["-c:v", "libaom-av1"]);
+    }
+    cmd.arg("-i")
+        .arg(path)
+        .args(["-map", "0:v:0", "-f", "null", "-progress", "pipe:1", "-"]);
+    let out = cmd
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| format!("cannot run ffmpeg: {e}"))?;
+    let frames = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| l.strip_prefix("frame="))
+        .filter_map(|n| n.trim().parse::<u64>().ok())
+        .last()
+        .unwrap_or(0);
+    let complaints: Vec<String> = String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("Last message repeated"))
+        // ffmpeg prefixes its component's address ("[libaom-av1 @ 0x55…] "): not worth showing.
+        .map(|l| match (l.starts_with('['), l.find("] ")) {
+            (true, Some(i)) => l[i + 2..].to_string(),
+            _ => l.to_string(),
+        })
+        .collect();
+    Ok((frames, complaints, out.status.success()))
+}
+
+fn finish_decode((frames, complaints, ok): (u64, Vec<String>, bool)) -> Result<u64, String> {
+    if ok && complaints.is_empty() {
+        return Ok(frames);
+    }
+    let mut shown: Vec<String> = Vec::new();
+    for c in complaints {
+        if !shown.contains(&c) && shown.len() < 2 {
+            shown.push(c);
+        }
+    }
+    if shown.is_empty() {
+        shown.push("ffmpeg exited with an error".into());
+    }
+    Err(format!("{} (after {frames} frames)", shown.join("; ")))
+}
+
 /// A decoded RGB frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {

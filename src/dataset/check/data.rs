@@ -1,11 +1,14 @@
-//! data file rules: schema against info.json, indices, timestamps, episode rows and their files.
+//! data file rules: schema against info.json, every column decoded (image bytes too: each PNG frame
+//! decoded and its size and channels compared with the feature's shape), indices, timestamps,
+//! episode rows and their files.
 
 use super::episodes::Episodes;
+use super::images;
 use super::InfoDoc;
 use super::{read_all, rel, Report, TS_TOL};
-use crate::dataset::columns::{arrow_type, series, Series};
+use crate::dataset::columns::{series, Series};
 use crate::dataset::layout::{format_template, parquet_files, Layout, DATA_DIR, INFO};
-use crate::dataset::meta::FeatureKind;
+use crate::dataset::meta::{Feature, FeatureKind};
 use arrow_schema::DataType;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -24,12 +27,135 @@ pub(super) struct Data {
     pub(super) incomplete: bool,
 }
 
-pub(super) fn same_type(a: &DataType, b: &DataType) -> bool {
-    match (a, b) {
-        (DataType::FixedSizeList(x, n), DataType::FixedSizeList(y, m)) => {
-            n == m && x.data_type() == y.data_type()
+/// The element type of a numeric dtype as Hugging Face `datasets` builds it.
+fn declared_element(dtype: &str) -> Option<DataType> {
+    Some(match dtype {
+        "float16" => DataType::Float16,
+        "float32" => DataType::Float32,
+        "float64" => DataType::Float64,
+        "int8" => DataType::Int8,
+        "int16" => DataType::Int16,
+        "int32" => DataType::Int32,
+        "int64" => DataType::Int64,
+        "uint8" => DataType::UInt8,
+        "uint16" => DataType::UInt16,
+        "uint32" => DataType::UInt32,
+        "uint64" => DataType::UInt64,
+        "bool" => DataType::Boolean,
+        _ => return None,
+    })
+}
+
+/// The loader casts a column of type `got` to the declared `want` exactly (every value survives).
+fn widens_exactly(got: &DataType, want: &DataType) -> bool {
+    use DataType::*;
+    matches!(
+        (got, want),
+        (Float16, Float32 | Float64)
+            | (Float32, Float64)
+            | (Int8, Int16 | Int32 | Int64 | Float32 | Float64)
+            | (Int16, Int32 | Int64 | Float32 | Float64)
+            | (Int32, Int64 | Float64)
+            | (
+                UInt8,
+                UInt16 | UInt32 | UInt64 | Int16 | Int32 | Int64 | Float32 | Float64
+            )
+            | (UInt16, UInt32 | UInt64 | Int32 | Int64 | Float32 | Float64)
+            | (UInt32, UInt64 | Int64 | Float64)
+    )
+}
+
+/// A numeric column against its declaration. lerobot builds the column's type from info.json (shape
+/// [n] a list of n, [1] a scalar, more dimensions a nested array) and casts the data to it: a cast
+/// that fails (another width, a flat list for a 2-D shape) fails the loader; one that loses values
+/// (float32 data declared float16) returns silently wrong data; one that widens exactly loads.
+fn check_numeric_column(rep: &mut Report, file: &str, feat: &Feature, got: &DataType) {
+    let Some(want_el) = declared_element(&feat.dtype) else {
+        return; // an unknown dtype is an info-features error
+    };
+    let (got_el, got_width) = match got {
+        DataType::FixedSizeList(c, n) => (c.data_type().clone(), Some(*n as usize)),
+        DataType::List(c) | DataType::LargeList(c) => (c.data_type().clone(), None),
+        other => (other.clone(), Some(1)),
+    };
+    let is_list = !matches!(got_width, Some(1)) || matches!(got, DataType::FixedSizeList(..));
+    let bad = |rep: &mut Report, what: String| {
+        rep.err(
+            "data-types",
+            file.to_string(),
+            what,
+            "write the column with the declared dtype/shape ([n] → FixedSizeList<Float32>[n], [1] → scalar) or fix info.json",
+        )
+    };
+    match feat.shape.as_slice() {
+        [] | [1] if is_list => {
+            return bad(
+                rep,
+                format!(
+                    "column '{}' is {got} but info.json declares a scalar {} {:?}",
+                    feat.key, feat.dtype, feat.shape
+                ),
+            )
         }
-        _ => a == b,
+        [] | [1] => {}
+        [n] if got_width == Some(*n) || (got_width.is_none() && is_list) => {
+            if got_width.is_none() {
+                rep.warn(
+                    "data-types",
+                    file.to_string(),
+                    format!(
+                        "column '{}' is {got}; lerobot writes fixed_size_list",
+                        feat.key
+                    ),
+                    "write [n] features as FixedSizeList<Float32>[n]",
+                );
+            }
+        }
+        [_] => {
+            return bad(
+                rep,
+                format!(
+                    "column '{}' is {got} but info.json declares {} {:?}",
+                    feat.key, feat.dtype, feat.shape
+                ),
+            )
+        }
+        shape => {
+            // lerobot never writes more than one dimension as a flat list; the cast fails.
+            if !matches!(got_el, DataType::FixedSizeList(..) | DataType::List(_)) {
+                return bad(
+                    rep,
+                    format!(
+                        "column '{}' is a flat {got} but info.json declares shape {shape:?} (the loader builds a {}-D array and cannot cast to it)",
+                        feat.key,
+                        shape.len()
+                    ),
+                );
+            }
+            return;
+        }
+    }
+    if got_el == want_el {
+        return;
+    }
+    if widens_exactly(&got_el, &want_el) {
+        rep.warn(
+            "data-dtype-width",
+            file.to_string(),
+            format!(
+                "column '{}' holds {got_el}, info.json declares {}: the loader widens every value exactly (lerobot writes the declared type)",
+                feat.key, feat.dtype
+            ),
+            "declare the dtype the column holds, or rewrite the column with the declared one",
+        );
+    } else {
+        bad(
+            rep,
+            format!(
+                "column '{}' holds {got_el} but info.json declares {}: the loader's cast fails or changes the values",
+                feat.key, feat.dtype
+            ),
+        );
     }
 }
 
@@ -39,6 +165,7 @@ pub(super) fn check_data(
     info: &InfoDoc,
     eps: &Episodes,
     tasks: &BTreeMap<i64, String>,
+    decode: bool,
 ) -> Data {
     let mut data = Data::default();
     let files = parquet_files(&Layout::new(root).data_dir());
@@ -51,17 +178,10 @@ pub(super) fn check_data(
         );
         return data;
     }
-    let image_keys: Vec<&str> = info
-        .features
-        .as_slice()
-        .iter()
-        .filter(|f| f.kind() == FeatureKind::Image)
-        .map(|f| f.key.as_str())
-        .collect();
     for path in &files {
         let file = rel(root, path);
-        let Some((schema, batches)) = read_all(rep, "data-unreadable", root, path, &image_keys)
-        else {
+        // Every column, the images' too: a page that does not decode fails the loader wherever it is.
+        let Some((schema, batches)) = read_all(rep, "data-unreadable", root, path, &[]) else {
             data.incomplete = true;
             continue;
         };
@@ -90,31 +210,7 @@ pub(super) fn check_data(
                     "data columns must be exactly the non-video features of info.json",
                 ),
                 (FeatureKind::Numeric { .. }, Some(fld)) => {
-                    if let Some(want) = arrow_type(&feat.dtype, &feat.shape) {
-                        let got = fld.data_type();
-                        let list_ok = matches!((got, &want), (DataType::List(c), DataType::FixedSizeList(w, _)) if c.data_type() == w.data_type());
-                        if list_ok {
-                            rep.warn(
-                                "data-types",
-                                file.clone(),
-                                format!(
-                                    "column '{}' is {got}; lerobot writes fixed_size_list",
-                                    feat.key
-                                ),
-                                "write [n] features as FixedSizeList<Float32>[n]",
-                            );
-                        } else if !same_type(got, &want) {
-                            rep.err(
-                                "data-types",
-                                file.clone(),
-                                format!(
-                                    "column '{}' is {got} but info.json declares {} {:?}",
-                                    feat.key, feat.dtype, feat.shape
-                                ),
-                                "write the column with the declared dtype/shape ([n] → FixedSizeList<Float32>[n], [1] → scalar) or fix info.json",
-                            );
-                        }
-                    }
+                    check_numeric_column(rep, &file, feat, fld.data_type());
                 }
                 (FeatureKind::Image, Some(fld)) => {
                     if !matches!(
@@ -144,6 +240,14 @@ pub(super) fn check_data(
                     "declare it as a feature in info.json or drop the column",
                 );
             }
+        }
+        for feat in info
+            .features
+            .as_slice()
+            .iter()
+            .filter(|f| f.kind() == FeatureKind::Image)
+        {
+            images::check_images(rep, &file, feat, &batches, decode);
         }
         let fidx = data.files.len() as u32;
         data.files.push(file.clone());

@@ -190,6 +190,20 @@ pub(super) fn check_episodes(
             }
         }
         match row.get("tasks") {
+            // The loader reads every frame's task from task_index, but the episode's own list is what
+            // lerobot's tools (and the validator) trust: an empty or null list disagrees with its frames.
+            Some(Value::Array(a)) if a.is_empty() => rep.err(
+                "episodes-tasks",
+                file.clone(),
+                format!("episode {e} has no tasks ([]), but its frames have a task_index"),
+                "set the episode's tasks to the task(s) its frames use: `untether dataset tasks DIR --set TEXT --episodes N`",
+            ),
+            Some(Value::Null) => rep.err(
+                "episodes-tasks",
+                file.clone(),
+                format!("episode {e} has tasks null, not a list of strings"),
+                "set the episode's tasks to the task(s) its frames use: `untether dataset tasks DIR --set TEXT --episodes N`",
+            ),
             Some(Value::Array(a)) if a.iter().all(Value::is_string) => {
                 for t in a.iter().filter_map(Value::as_str) {
                     if !tasks.is_empty() && !tasks.values().any(|x| x == t) {

@@ -1,8 +1,10 @@
 //! `untether dataset check`: the SPEC §4 rules that make the real lerobot loader fail, or —
 //! worse — load silently wrong data. Each broken rule becomes one [`Problem`] naming the file,
-//! what is wrong and how to fix it. Reads everything (data, episodes stats, ffprobe of every
-//! video) but never writes, and never panics on malformed input: an unreadable file is a problem
-//! like any other.
+//! what is wrong and how to fix it. Reads everything (every page of every parquet, every PNG frame
+//! and every video frame decoded, unless `CheckOptions::decode` is off: `--quick`) but never
+//! writes, and never panics on malformed input: an unreadable file is a problem like any other.
+//! Errors are what lerobot fails on or reads wrongly; warnings what it reads correctly but does not
+//! write (the corpus test `tests/suite/check_corpus.rs` holds check to the real loader's verdict).
 //!
 //! This file holds the report types, the entry point and the helpers every rule family shares; each
 //! family has its own file (`info`, `tasks`, `episodes`, `data`, `stats`, `videos`), in the order
@@ -10,6 +12,7 @@
 
 mod data;
 mod episodes;
+mod images;
 mod info;
 mod stats;
 mod tasks;
@@ -65,6 +68,9 @@ pub struct Report {
     pub problems: Vec<Problem>,
     pub episodes: usize,
     pub frames: usize,
+    /// Every video frame and every PNG frame was decoded (false with `--quick`: a damaged frame
+    /// can then pass).
+    pub decoded: bool,
 }
 
 impl Report {
@@ -127,13 +133,31 @@ impl Report {
 
 #[derive(Debug, Clone, Copy)]
 pub struct CheckOptions {
-    /// Probe every video with ffprobe (frame counts, pts, codec). On by default.
+    /// Probe every video (sample tables or ffprobe: frame counts, pts, codec). On by default.
     pub videos: bool,
+    /// Decode every video frame (ffmpeg) and every PNG frame of image features: what `dataset check`
+    /// does unless `--quick`. Off by default: the edit commands verify their result and review checks
+    /// in the background without it (an edit copies packets it has read; decoding three 55-minute
+    /// videos would take minutes), and only the PNG headers are read.
+    pub decode: bool,
 }
 
 impl Default for CheckOptions {
     fn default() -> Self {
-        CheckOptions { videos: true }
+        CheckOptions {
+            videos: true,
+            decode: false,
+        }
+    }
+}
+
+impl CheckOptions {
+    /// Everything, every frame decoded (`untether dataset check` without `--quick`).
+    pub fn full() -> Self {
+        CheckOptions {
+            decode: true,
+            ..CheckOptions::default()
+        }
     }
 }
 
@@ -227,7 +251,10 @@ impl InfoDoc {
 
 /// Check the dataset at `root`.
 pub fn check(root: &Path, opts: CheckOptions) -> Report {
-    let mut rep = Report::default();
+    let mut rep = Report {
+        decoded: opts.decode && opts.videos,
+        ..Report::default()
+    };
     let info_path = Layout::new(root).info_json();
     let info_file = INFO;
     let raw = match std::fs::read_to_string(&info_path) {
@@ -275,14 +302,14 @@ pub fn check(root: &Path, opts: CheckOptions) -> Report {
     } else {
         Vec::new()
     };
-    let (data, probes) = std::thread::scope(|sc| {
-        let probes = sc.spawn(|| videos::probe_all(&files));
-        let data = data::check_data(&mut rep, root, &info, &eps, &tasks);
-        (data, probes.join().unwrap_or_default())
+    let (data, scans) = std::thread::scope(|sc| {
+        let scans = sc.spawn(|| videos::scan_all(&files, opts.decode));
+        let data = data::check_data(&mut rep, root, &info, &eps, &tasks, opts.decode);
+        (data, scans.join().unwrap_or_default())
     });
     stats::check_stats(&mut rep, root, &info, &eps, &data);
     if opts.videos {
-        videos::check_videos(&mut rep, root, &info, &eps, &probes);
+        videos::check_videos(&mut rep, root, &info, &eps, &scans, opts.decode);
     }
     rep.episodes = eps.rows.len();
     rep.frames = data.rows;

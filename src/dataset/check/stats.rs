@@ -124,13 +124,25 @@ pub(super) fn check_stats(
     let path = root.join(f);
     let recompute = "recompute the stats from the data (population std, pooled over episodes)";
     let bookkeeping = ["index", "episode_index", "task_index"];
-    match std::fs::read_to_string(&path) {
-        Err(_) => rep.warn(
+    // Read as bytes: a file that is not UTF-8 exists (lerobot fails on it with UnicodeDecodeError).
+    let text = match std::fs::read(&path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(None),
+        Err(e) => Err(Some(format!("cannot be read ({e})"))),
+        Ok(bytes) => String::from_utf8(bytes).map_err(|e| {
+            Some(format!(
+                "is not valid UTF-8 (byte {} is not; lerobot fails to load the dataset)",
+                e.utf8_error().valid_up_to()
+            ))
+        }),
+    };
+    match text {
+        Err(None) => rep.warn(
             "stats-missing",
             f,
             "does not exist (lerobot loads, but policies need it to normalise)",
             recompute,
         ),
+        Err(Some(what)) => rep.err("stats-json", f, what, recompute),
         Ok(text) => match serde_json::from_str::<Value>(&text) {
             Err(e) => rep.err(
                 "stats-json",

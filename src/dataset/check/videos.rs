@@ -6,7 +6,7 @@ use super::Report;
 use crate::dataset::error::DatasetError;
 use crate::dataset::layout::{format_template, INFO, VIDEO_PATH};
 use crate::dataset::meta::EpisodeMeta;
-use crate::dataset::video;
+use crate::dataset::{mp4, video};
 use serde_json::Value;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -29,23 +29,52 @@ pub(super) fn video_files(root: &Path, info: &InfoDoc, eps: &Episodes) -> Vec<st
     files.into_iter().collect()
 }
 
-/// ffprobe's verdict on each file (the error as its last message line).
-pub(super) type Probes =
-    std::collections::HashMap<std::path::PathBuf, Result<video::Probe, String>>;
+/// What check learnt of one video file: ffprobe's verdict (the error as its last message line), the
+/// sample table's complaint when it points past the end of the file (a truncated file), and with
+/// `decode` the full decode's frame count or ffmpeg's complaint.
+#[derive(Debug, Clone)]
+pub(super) struct Scan {
+    probe: Result<video::Probe, String>,
+    truncated: Option<String>,
+    decoded: Option<Result<u64, String>>,
+}
 
-pub(super) fn probe_all(files: &[std::path::PathBuf]) -> Probes {
+pub(super) type Scans = std::collections::HashMap<std::path::PathBuf, Scan>;
+
+fn scan(path: &Path, decode: bool) -> Scan {
+    let probe = video::probe(path).map_err(|e| match e {
+        DatasetError::Ffmpeg { detail, .. } => detail,
+        other => other.to_string(),
+    });
+    // `probe` falls back to ffprobe's packet list when the sample table does not add up; a table
+    // whose last frames lie past the end of the file is a truncated file whatever ffprobe says.
+    let truncated = match mp4::read_samples(path) {
+        Err(e) if e.contains("past the end of the file") => Some(e),
+        _ => None,
+    };
+    let decoded = match (&probe, decode) {
+        (Ok(p), true) => Some(video::decode_all(path, &p.codec)),
+        _ => None,
+    };
+    Scan {
+        probe,
+        truncated,
+        decoded,
+    }
+}
+
+/// Scan every file, two at a time: check runs this beside the data rules, so ffprobe's packet listing
+/// and the decodes overlap the parquet decoding.
+pub(super) fn scan_all(files: &[std::path::PathBuf], decode: bool) -> Scans {
     use std::sync::atomic::{AtomicUsize, Ordering};
     let next = AtomicUsize::new(0);
-    let out = std::sync::Mutex::new(Probes::new());
+    let out = std::sync::Mutex::new(Scans::new());
     std::thread::scope(|sc| {
         for _ in 0..2.min(files.len()) {
             sc.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(f) = files.get(i) else { break };
-                let r = video::probe(f).map_err(|e| match e {
-                    DatasetError::Ffmpeg { detail, .. } => detail,
-                    other => other.to_string(),
-                });
+                let r = scan(f, decode);
                 out.lock()
                     .unwrap_or_else(|p| p.into_inner())
                     .insert(f.clone(), r);
@@ -60,7 +89,8 @@ pub(super) fn check_videos(
     root: &Path,
     info: &InfoDoc,
     eps: &Episodes,
-    probes: &Probes,
+    scans: &Scans,
+    decode: bool,
 ) {
     let fps = info.fps().max(1.0);
     let template = info.video_path.clone().unwrap_or_else(|| VIDEO_PATH.into());
@@ -132,14 +162,34 @@ pub(super) fn check_videos(
                 }
                 end = end.max(start + m.length as i64);
             }
-            let probed = match probes.get(&path) {
+            let scanned = match scans.get(&path) {
                 Some(r) => r.clone(),
-                None => video::probe(&path).map_err(|e| match e {
-                    DatasetError::Ffmpeg { detail, .. } => detail,
-                    other => other.to_string(),
-                }),
+                None => scan(&path, decode),
             };
-            let probe = match probed {
+            if let Some(t) = &scanned.truncated {
+                rep.err(
+                    "video-truncated",
+                    file.clone(),
+                    format!("is truncated: {t}"),
+                    "restore the video file from a backup (its last frames are missing)",
+                );
+            }
+            match &scanned.decoded {
+                Some(Err(e)) => rep.err(
+                    "video-decode",
+                    file.clone(),
+                    format!("does not decode cleanly: {e}"),
+                    "restore the video file from a backup or re-encode it from the source frames",
+                ),
+                Some(Ok(n)) if (*n as i64) < end => rep.err(
+                    "video-decode",
+                    file.clone(),
+                    format!("decodes to {n} frames but the episodes reference {end}"),
+                    "restore the video file from a backup or re-encode it from the source frames",
+                ),
+                _ => {}
+            }
+            let probe = match scanned.probe {
                 Ok(p) => p,
                 Err(e) => {
                     rep.err(
