@@ -1,6 +1,7 @@
 //! The integration suites, one module per concern (each was its own test binary before).
 
 mod calib;
+mod check_corpus;
 mod config_files;
 mod console_e2e;
 mod cues;
