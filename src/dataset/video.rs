@@ -635,7 +635,7 @@ fn run_decode(path: &Path, libaom: bool) -> Result<(u64, Vec<String>, bool), Str
         .lines()
         .filter_map(|l| l.strip_prefix("frame="))
         .filter_map(|n| n.trim().parse::<u64>().ok())
-        .last()
+        .next_back()
         .unwrap_or(0);
     let complaints: Vec<String> = String::from_utf8_lossy(&out.stderr)
         .lines()
