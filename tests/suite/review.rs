@@ -319,12 +319,14 @@ fn cases() -> Vec<Case> {
             },
         },
         Case {
-            name: "column type differs from feature dtype",
+            // float32 data declared float16: the loader narrows every value (float64 would widen them
+            // exactly, a warning: `data-dtype-width`, checked against lerobot in check_corpus.rs).
+            name: "column type the loader narrows (float32 data declared float16)",
             rule: "data-types",
             base: "golden",
             breaker: |d| {
                 edit_json(&d.join("meta/info.json"), |v| {
-                    v["features"]["observation.velocity"]["dtype"] = "float64".into()
+                    v["features"]["observation.velocity"]["dtype"] = "float16".into()
                 })
             },
         },
