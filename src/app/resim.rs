@@ -10,13 +10,12 @@
 use crate::cli::ResimArgs;
 use crate::dataset::read::Dataset;
 use crate::dataset::sidecar::{InputRef, Sidecar};
-use crate::dataset::STATE_DIR;
 use crate::input::script::SimFault;
 use crate::input::{DeviceState, DeviceStatus, InputDevice};
 use crate::kinematics::ArmModel;
 use crate::robot::sim::{SimParams, SimRobot};
 use crate::robot::CameraMode;
-use crate::runtime::inputlog::{read_log, InputLog, LogTick, INPUTS_DIR};
+use crate::runtime::inputlog::{read_log, InputLog, LogTick};
 use crate::runtime::trace::format_tick;
 use crate::runtime::{
     Clock, ExitReason, RecorderCommand, RecorderNotice, RecorderSink, RecordingSnapshot,
@@ -272,7 +271,7 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
             args.dir.display()
         );
     };
-    let log_path = args.dir.join(STATE_DIR).join(INPUTS_DIR).join(&input.log);
+    let log_path = input.path(&args.dir);
     if input.log.contains('/') || input.log.contains("..") {
         anyhow::bail!(
             "episode {}: input log name {:?} is not a file name",
@@ -562,5 +561,5 @@ fn fault_line(t: f64, f: &SimFault) -> Option<serde_json::Value> {
 
 /// `Path` of an episode's input log, for tests and tools.
 pub fn log_path(dir: &Path, input: &InputRef) -> std::path::PathBuf {
-    dir.join(STATE_DIR).join(INPUTS_DIR).join(&input.log)
+    input.path(dir)
 }

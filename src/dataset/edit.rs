@@ -17,7 +17,7 @@ use super::layout::{Layout, DEFAULT_FEATURES, STATE_DIR};
 use super::load::{read_data_file, read_episodes, tasks_in_order};
 use super::meta::{EpisodeFrames, EpisodeMeta, Features, Info, Values, VideoLoc};
 use super::repair;
-use super::sidecar::Sidecar;
+use super::sidecar::{InputRef, Sidecar};
 use super::stats::FeatureStats;
 use super::swap::{self, canonical_dir, sibling};
 use super::video::{
@@ -555,6 +555,10 @@ fn finish_build(
             if let Some((a, b)) = t.frames {
                 n.trimmed_to(a, b);
             }
+            // The session's input log goes with the take (`untether resim`).
+            if let Some(input) = &n.input {
+                copy_input_log(&srcs[t.source].home, build, input)?;
+            }
             sidecar.episodes.insert(i as u64, n);
         }
     }
@@ -590,6 +594,23 @@ fn finish_build(
         move_to_out(build, final_dir)?;
     }
     Ok(lock)
+}
+
+/// One session's input log into the build (once: several takes share a log). A hard link where the
+/// file system allows it (the logs are never changed once written), else a copy; a log that is gone
+/// is left out (resim then says so for that episode).
+fn copy_input_log(src: &Path, build: &Path, input: &InputRef) -> Result<(), DatasetError> {
+    let (from, to) = (input.path(src), input.path(build));
+    if to.exists() || !from.is_file() {
+        return Ok(());
+    }
+    if let Some(parent) = to.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| DatasetError::io("create", parent, e))?;
+    }
+    if std::fs::hard_link(&from, &to).is_err() {
+        std::fs::copy(&from, &to).map_err(|e| DatasetError::io("copy", &from, e))?;
+    }
+    Ok(())
 }
 
 /// `--out`: the new dataset is renamed to the (new or empty) folder; nothing is replaced.

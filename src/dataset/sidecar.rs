@@ -106,6 +106,12 @@ pub struct EpisodeNotes {
     /// Measured recording rate (frames per second of wall time).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f64>,
+    /// Frames that came over 1.5 periods after the one before (late or dropped ticks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub late_frames: Option<u64>,
+    /// The longest time between two frames (ms).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_gap_ms: Option<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub flags: Vec<EpisodeFlag>,
     /// Frame ranges `[from, to)` (episode frame index) recorded while the robot's state was stale.
@@ -129,7 +135,15 @@ pub struct InputRef {
     pub ticks: Vec<[u64; 2]>,
 }
 
+/// Folder of the sessions' input logs inside the dataset's state folder (`.untether/inputs/`).
+pub const INPUTS_DIR: &str = "inputs";
+
 impl InputRef {
+    /// The log file inside dataset `dir`.
+    pub fn path(&self, dir: &Path) -> PathBuf {
+        dir.join(STATE_DIR).join(INPUTS_DIR).join(&self.log)
+    }
+
     /// The tick of every frame, in order.
     pub fn frame_ticks(&self) -> Vec<u64> {
         self.ticks.iter().flat_map(|&[a, b]| a..b).collect()
@@ -163,6 +177,10 @@ struct StoredNotes {
     #[serde(default)]
     rate_hz: Option<f64>,
     #[serde(default)]
+    late_frames: Option<u64>,
+    #[serde(default)]
+    max_gap_ms: Option<f64>,
+    #[serde(default)]
     flags: Vec<EpisodeFlag>,
     #[serde(default)]
     stale_frames: Vec<[u64; 2]>,
@@ -183,6 +201,8 @@ impl From<StoredNotes> for EpisodeNotes {
             decision,
             note: s.note,
             rate_hz: s.rate_hz,
+            late_frames: s.late_frames,
+            max_gap_ms: s.max_gap_ms,
             flags: s.flags,
             stale_frames: s.stale_frames,
             trim: s.trim,
@@ -197,6 +217,8 @@ impl EpisodeNotes {
             && self.label.is_empty()
             && self.note.is_empty()
             && self.rate_hz.is_none()
+            && self.late_frames.is_none()
+            && self.max_gap_ms.is_none()
             && self.flags.is_empty()
             && self.trim.is_none()
             && self.input.is_none()

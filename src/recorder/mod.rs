@@ -69,6 +69,10 @@ pub struct RecorderConfig {
     pub warn_free_bytes: u64,
     /// The session's input log (file name in `.untether/inputs/`): each episode notes its ticks there.
     pub input_log: Option<String>,
+    /// A take below this rate is flagged `slow` (0 = 90 % of `fps`; `[recording] min_rate_hz`).
+    pub min_rate_hz: f64,
+    /// A slow take is not saved (`[recording] refuse_slow`).
+    pub refuse_slow: bool,
 }
 
 impl RecorderConfig {
@@ -87,6 +91,17 @@ impl RecorderConfig {
             min_free_bytes: 256 << 20,
             warn_free_bytes: 2 << 30,
             input_log: None,
+            min_rate_hz: 0.0,
+            refuse_slow: false,
+        }
+    }
+
+    /// The rate below which a take is slow.
+    pub fn slow_below_hz(&self) -> f64 {
+        if self.min_rate_hz > 0.0 {
+            self.min_rate_hz
+        } else {
+            0.9 * self.fps as f64
         }
     }
 
@@ -408,6 +423,49 @@ struct Take {
     stale: Vec<[u64; 2]>,
     /// The control ticks of the frames, as runs [from, to).
     ticks: Vec<[u64; 2]>,
+    /// Frames that came more than 1.5 periods after the one before (a late tick or a dropped one).
+    late: u64,
+    /// The longest time between two frames (s).
+    max_gap_s: f64,
+}
+
+/// How well a take kept time: its rate over its own span, the frames that came late (over 1.5
+/// periods after the one before), the longest gap, the longest run of a repeated camera frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TakeHealth {
+    rate_hz: f64,
+    late: u64,
+    max_gap_s: f64,
+    camera_repeat_s: f64,
+}
+
+impl TakeHealth {
+    fn of(take: &Take, fps: f64) -> TakeHealth {
+        let frames = take.data.len() as u64;
+        let span = take.last_t - take.first_t.unwrap_or(take.last_t);
+        TakeHealth {
+            rate_hz: if frames >= 2 && span > 0.0 {
+                (frames - 1) as f64 / span
+            } else {
+                fps
+            },
+            late: take.late,
+            max_gap_s: take.max_gap_s,
+            camera_repeat_s: take.stall_run.iter().map(|r| r.2).max().unwrap_or(0) as f64
+                / fps.max(1.0),
+        }
+    }
+
+    fn summary(&self) -> String {
+        format!(
+            "{:.1} Hz, {} late frame{}, longest gap {:.0} ms, longest camera repeat {:.2} s",
+            self.rate_hz,
+            self.late,
+            if self.late == 1 { "" } else { "s" },
+            self.max_gap_s * 1e3,
+            self.camera_repeat_s
+        )
+    }
 }
 
 struct Worker {
@@ -623,6 +681,8 @@ impl Worker {
             stall_run: vec![(u64::MAX, 0, 0); n],
             stale: Vec::new(),
             ticks: Vec::new(),
+            late: 0,
+            max_gap_s: 0.0,
         });
         Ok(())
     }
@@ -657,6 +717,13 @@ impl Worker {
         match take.ticks.last_mut() {
             Some(r) if r[1] == rec.tick => r[1] = rec.tick + 1,
             _ => take.ticks.push([rec.tick, rec.tick + 1]),
+        }
+        if take.first_t.is_some() {
+            let gap = rec.t - take.last_t;
+            if gap > 1.5 / self.cfg.fps.max(1) as f64 {
+                take.late += 1;
+            }
+            take.max_gap_s = take.max_gap_s.max(gap);
         }
         take.first_t.get_or_insert(rec.t);
         take.last_t = rec.t;
@@ -845,6 +912,7 @@ impl Worker {
     fn save_take(&mut self, take: Take) -> Result<(), RecorderError> {
         let t0 = Instant::now();
         let frames = take.data.len() as u64;
+        let health = TakeHealth::of(&take, self.cfg.fps as f64);
         let mut segments: Vec<Segment> = Vec::new();
         let mut first_err = None;
         for enc in take.encoders {
@@ -861,6 +929,19 @@ impl Worker {
             return Ok(());
         }
         let fps = self.cfg.fps as f64;
+        let floor = self.cfg.slow_below_hz();
+        if self.cfg.refuse_slow && health.rate_hz < floor {
+            let _ = std::fs::remove_dir_all(&take.dir);
+            let n = self.writer.episodes.len();
+            let text = format!(
+                "take not saved: it ran at {} (below {floor:.1} Hz, recording.min_rate_hz); nothing was written, record episode {n} again",
+                health.summary()
+            );
+            // Told now, and listed at the exit: the session did not record what it was asked.
+            self.tell(Level::Warn, text.clone(), Some(take.id));
+            self.lost(text);
+            return Ok(());
+        }
         let mut locs = Vec::new();
         let mut visual = Vec::new();
         for ((name, _, _), seg) in self.cfg.cameras.iter().zip(segments) {
@@ -888,15 +969,18 @@ impl Worker {
             .add_episode(&take.data, locs, visual)?
             .episode_index;
         let _ = std::fs::remove_dir_all(&take.dir);
-        let span = take.last_t - take.first_t.unwrap_or(take.last_t);
-        let rate = if frames >= 2 && span > 0.0 {
-            (frames - 1) as f64 / span
-        } else {
-            fps
-        };
+        let rate = health.rate_hz;
         let mut flags = Vec::new();
-        if rate < 0.9 * fps {
+        if rate < floor {
             flags.push(EpisodeFlag::Slow);
+            self.tell(
+                Level::Warn,
+                format!(
+                    "episode {ep} is slow: {} (below {floor:.1} Hz); it is flagged for review",
+                    health.summary()
+                ),
+                None,
+            );
         }
         if take.stall_run.iter().any(|r| r.2 as f64 > fps / 2.0) {
             flags.push(EpisodeFlag::CameraStall);
@@ -908,6 +992,8 @@ impl Worker {
             ep,
             EpisodeNotes {
                 rate_hz: Some(rate),
+                late_frames: Some(health.late),
+                max_gap_ms: Some((health.max_gap_s * 1e3).round()),
                 flags,
                 stale_frames: take.stale,
                 input: self.cfg.input_log.clone().map(|log| InputRef {
@@ -948,6 +1034,16 @@ impl Worker {
         self.sidecar.episodes.remove(&last);
         self.sidecar.save(&self.cfg.dir)?;
         self.undoable = false;
+        let n = self.writer.episodes.len();
+        self.tell(
+            Level::Warn,
+            format!(
+                "episode {last} discarded: {} holds {n} episode{} again",
+                self.cfg.dir.display(),
+                if n == 1 { "" } else { "s" }
+            ),
+            None,
+        );
         Ok(())
     }
 

@@ -331,6 +331,23 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
             th.style(Role::Dim),
         ),
     ];
+    // The take's timing health as the recorder measured it (our recordings only).
+    if let Some(n) = notes.filter(|n| n.rate_hz.is_some()) {
+        let mut t = format!(" {:.1} Hz", n.rate_hz.unwrap_or_default());
+        if let Some(l) = n.late_frames.filter(|&l| l > 0) {
+            t.push_str(&format!(" · {l} late"));
+        }
+        if let Some(g) = n.max_gap_ms.filter(|&g| g > 1.5e3 / app.fps.max(1.0)) {
+            t.push_str(&format!(" · gap {g:.0} ms"));
+        }
+        let slow = n
+            .flags
+            .contains(&crate::dataset::sidecar::EpisodeFlag::Slow);
+        head.push(Span::styled(
+            format!("{t} "),
+            th.style(if slow { Role::Warn } else { Role::Dim }),
+        ));
+    }
     if let Some(dec) = notes.and_then(|n| n.decision) {
         head.push(Span::styled(
             format!(" {} ", dec.label()),

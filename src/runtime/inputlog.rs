@@ -19,7 +19,7 @@ use std::time::Duration;
 /// The log format's version (the header's `untether_input_log`).
 pub const FORMAT: u32 = 1;
 /// Folder of the logs inside the dataset's state folder.
-pub const INPUTS_DIR: &str = "inputs";
+pub use crate::dataset::sidecar::INPUTS_DIR;
 
 /// The first line of a log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -22,6 +22,12 @@ pub struct RhythmConfig {
     pub min_free_mb: f64,
     /// Below this much free space (MB) the recorder warns once per take.
     pub warn_free_mb: f64,
+    /// A take recorded below this rate (frames per second of its own span) is flagged `slow`; 0 = 90 %
+    /// of the dataset's fps. Read by the recorder.
+    pub min_rate_hz: f64,
+    /// A slow take is not saved (the recorder says why) instead of being saved with the flag, as
+    /// Trossen's collector refuses takes below 30 Hz.
+    pub refuse_slow: bool,
 }
 
 impl Default for RhythmConfig {
@@ -31,6 +37,8 @@ impl Default for RhythmConfig {
             reset_s: 0.0,
             min_free_mb: 256.0,
             warn_free_mb: 2048.0,
+            min_rate_hz: 0.0,
+            refuse_slow: false,
         }
     }
 }
@@ -39,6 +47,8 @@ impl Default for RhythmConfig {
 const MAX_S: f64 = 86_400.0;
 /// Largest disk margin accepted (MB): a petabyte would be a typo.
 const MAX_FREE_MB: f64 = 1.0e7;
+/// Largest take rate floor accepted (Hz): the loop's own bound.
+const MAX_RATE_HZ: f64 = 1000.0;
 
 impl RhythmConfig {
     pub fn validate(&self) -> Result<(), String> {
@@ -66,6 +76,12 @@ impl RhythmConfig {
                     "{key} = {v}: must be a number of megabytes from 0 to {MAX_FREE_MB}"
                 ));
             }
+        }
+        if !(self.min_rate_hz.is_finite() && (0.0..=MAX_RATE_HZ).contains(&self.min_rate_hz)) {
+            return Err(format!(
+                "recording.min_rate_hz = {}: must be 0 (90 % of the dataset's fps) or a rate in Hz up to {MAX_RATE_HZ}",
+                self.min_rate_hz
+            ));
         }
         Ok(())
     }

@@ -204,3 +204,31 @@ fn an_episode_without_an_input_log_gets_a_clear_error() {
     assert_eq!(code, 2);
     assert!(err.contains("no episode 9"), "{err}");
 }
+
+#[test]
+fn a_take_still_re_runs_exactly_after_an_edit_removed_the_take_before_it() {
+    let work = tempfile::tempdir().unwrap();
+    let ds = record(work.path(), &session_script(), false);
+    let before = actions(&ds, 1);
+    let out = support::untether_cmd()
+        .args(["dataset", "delete"])
+        .arg(&ds)
+        .args(["--episodes", "0"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(actions(&ds, 0), before);
+    // The log travelled with the take into the rebuilt dataset.
+    let input = Sidecar::load(&ds).unwrap().episodes[&0]
+        .input
+        .clone()
+        .expect("the kept take keeps its input ref");
+    assert!(input.path(&ds).is_file());
+    let (code, out, err) = resim(&ds, &["--episode", "0", "--expect-exact"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("reproduced exactly"), "{out}");
+}

@@ -270,3 +270,135 @@ fn the_console_counts_the_reset_down_large_and_pauses_and_rerecords() {
     // bounded queue), never more than that.
     assert!((30..=51).contains(&lens[0]), "{lens:?}");
 }
+
+/// Two short takes on the simulated clock.
+fn two_short_takes() -> Script {
+    Script::new()
+        .tap(0.2, "circle", 0.05)
+        .axis(0.3, "left_y", 0.6)
+        .tap(1.2, "circle", 0.05)
+        .tap(1.6, "circle", 0.05)
+        .tap(2.6, "circle", 0.05)
+        .end(3.0)
+}
+
+/// A layered config with only the take rate floor.
+fn rate_floor(dir: &Path, min_rate_hz: f64, refuse: bool) -> PathBuf {
+    let p = dir.join("rate.toml");
+    std::fs::write(
+        &p,
+        format!("[recording]\nmin_rate_hz = {min_rate_hz:?}\nrefuse_slow = {refuse}\n"),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn every_take_notes_its_timing_health_and_a_fast_take_is_not_flagged() {
+    let work = tempfile::tempdir().unwrap();
+    let trace = run(work.path(), None, &two_short_takes());
+    let ds = work.path().join("ds");
+    assert_eq!(episode_lengths(&ds).len(), 2);
+    let notes = untether::dataset::sidecar::Sidecar::load(&ds).unwrap();
+    for ep in [0u64, 1] {
+        let n = &notes.episodes[&ep];
+        // The simulated clock keeps perfect time: 50 Hz, nothing late, one period between frames.
+        assert!((n.rate_hz.unwrap() - 50.0).abs() < 1e-6, "{n:?}");
+        assert_eq!(n.late_frames, Some(0), "{n:?}");
+        assert_eq!(n.max_gap_ms, Some(20.0), "{n:?}");
+        assert!(n.flags.is_empty(), "{n:?}");
+    }
+    assert!(
+        !messages(&trace).iter().any(|m| m.contains("slow")),
+        "{:?}",
+        messages(&trace)
+    );
+}
+
+#[test]
+fn a_take_below_the_rate_floor_is_flagged_and_told() {
+    let work = tempfile::tempdir().unwrap();
+    // A floor above the loop's own rate: every take is slow.
+    let cfg = rate_floor(work.path(), 60.0, false);
+    let trace = run(work.path(), Some(&cfg), &two_short_takes());
+    let ds = work.path().join("ds");
+    assert_eq!(episode_lengths(&ds).len(), 2);
+    let notes = untether::dataset::sidecar::Sidecar::load(&ds).unwrap();
+    for ep in [0u64, 1] {
+        assert!(
+            notes.episodes[&ep]
+                .flags
+                .contains(&untether::dataset::sidecar::EpisodeFlag::Slow),
+            "{:?}",
+            notes.episodes[&ep]
+        );
+    }
+    let msgs = messages(&trace);
+    assert!(
+        msgs.iter()
+            .any(|m| m.contains("episode 0 is slow: 50.0 Hz") && m.contains("below 60.0 Hz")),
+        "{msgs:?}"
+    );
+}
+
+#[test]
+fn a_slow_take_is_refused_with_a_message_when_configured_and_nothing_is_written() {
+    let work = tempfile::tempdir().unwrap();
+    let cfg = rate_floor(work.path(), 60.0, true);
+    let s = two_short_takes().write(&work.path().join("script.jsonl"));
+    let trace = work.path().join("trace.jsonl");
+    let ds = work.path().join("ds");
+    let out = support::untether_cmd()
+        .args(["teleop", "--headless", "--task", "pick", "--script"])
+        .arg(&s)
+        .arg("--dataset")
+        .arg(&ds)
+        .arg("--trace")
+        .arg(&trace)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    // The session did not record what it was asked: every refused take is listed, exit 1.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let listed = err
+        .lines()
+        .filter(|l| {
+            l.starts_with("untether: error: take not saved: it ran at 50.0 Hz")
+                && l.contains("record episode 0 again")
+        })
+        .count();
+    assert_eq!(listed, 2, "{err}");
+    // The first is told in the session itself (the trace's messages).
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let msgs = messages(&lines);
+    assert!(
+        msgs.iter().any(|m| m.contains("take not saved")),
+        "{msgs:?}"
+    );
+    // No episode, no take folder left behind.
+    let n = if ds.join("meta/info.json").is_file() {
+        episode_lengths(&ds).len()
+    } else {
+        0
+    };
+    assert_eq!(n, 0);
+    assert!(!ds.join(".untether/take").exists());
+    // A bad floor is a clear config error naming the key.
+    let bad = rate_floor(work.path(), -1.0, true);
+    let out = support::untether_cmd()
+        .args(["teleop", "--headless", "--config"])
+        .arg(&bad)
+        .arg("--script")
+        .arg(&s)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("recording.min_rate_hz = -1"), "{err}");
+}
