@@ -75,6 +75,15 @@ untether resim ~/data/tubes --episode 3 --teleop-config tight.toml --trace t.jso
 untether resim ~/data/tubes --episode 3 --script-out take3.jsonl"
     )]
     Resim(ResimArgs),
+    /// Replay a recorded episode's joint commands on the simulator or, with --robot ros2, the robot
+    #[command(
+        long_about = "Replay a recorded episode's joint commands (its `action`) through the same control loop and safety chain as teleop: the arms ease in from where they are to the episode's first frame, play every frame at the dataset's fps, then go to rest (--end). Stop (Space in the console, R3 on the pad, {\"action\":\"stop\"} in a script), stale input or robot state, a stick, a blocked arm or the collision guard ends it where the arms are commanded. An episode whose joints leave the buffered limits is refused before anything moves.",
+        after_help = "Examples:
+  untether replay ~/data/tubes --episode 3
+  untether replay ~/data/tubes --episode 3 --headless --trace replay.jsonl
+  untether replay ~/data/tubes --episode 3 --robot ros2 --end home"
+    )]
+    Replay(ReplayArgs),
     /// Config files: print the shipped ones (every key with its default) or the effective teleop config
     #[command(subcommand)]
     Config(ConfigCommand),
@@ -114,6 +123,57 @@ pub struct ResimArgs {
     /// Exit 1 unless every frame is reproduced bit for bit
     #[arg(long)]
     pub expect_exact: bool,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayArgs {
+    /// The dataset folder (the one holding meta/info.json)
+    pub dir: PathBuf,
+    /// The episode to replay
+    #[arg(long)]
+    pub episode: u64,
+    /// Where the arms go after the last frame
+    #[arg(long, value_enum, default_value_t = ReplayEndArg::Sleep)]
+    pub end: ReplayEndArg,
+    /// Which robot to drive
+    #[arg(long, value_enum, default_value_t = RobotKind::Sim)]
+    pub robot: RobotKind,
+    /// Run without the TUI; ends once the arms are at rest (or when --script ends)
+    #[arg(long)]
+    pub headless: bool,
+    /// A headless script played alongside (e.g. a stop at 2 s: {"t":2,"action":"stop"})
+    #[arg(long, value_name = "FILE", requires = "headless")]
+    pub script: Option<PathBuf>,
+    /// Write one JSON line per control tick (the headless trace, with a `replay` field)
+    #[arg(long, value_name = "FILE", requires = "headless")]
+    pub trace: Option<PathBuf>,
+    /// Run on the wall clock instead of the simulated one
+    #[arg(long, requires = "headless")]
+    pub realtime: bool,
+    /// Teleop config TOML (limits, collision clearance, home duration)
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Arm description TOML (default: the embedded vx300s)
+    #[arg(long, value_name = "FILE")]
+    pub robot_description: Option<PathBuf>,
+    /// ROS 2 config TOML for --robot ros2
+    #[arg(long, value_name = "FILE")]
+    pub ros_config: Option<PathBuf>,
+    /// Keymap TOML, layered over the default keymap
+    #[arg(long, value_name = "FILE")]
+    pub keymap: Option<PathBuf>,
+    /// Theme: a name (dark, light) or a TOML file
+    #[arg(long, value_name = "NAME|FILE")]
+    pub theme: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ReplayEndArg {
+    /// The arms' rest pose
+    Sleep,
+    Home,
+    /// Stay at the last frame
+    Hold,
 }
 
 #[derive(Debug, Clone, Subcommand)]
@@ -266,6 +326,9 @@ pub struct TeleopArgs {
     /// Whose calibration the human-fixed mapping uses and saves (default: $USER)
     #[arg(long, value_name = "NAME", help_heading = "Input")]
     pub operator: Option<String>,
+    /// `untether replay`: the episode the core replays (not a command-line flag of teleop).
+    #[arg(skip)]
+    pub replay: Option<crate::teleop::replay::ReplayPlan>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -9,6 +9,7 @@ pub mod dataset;
 pub mod gesture;
 pub mod kin;
 pub mod operator;
+pub mod replay;
 pub mod resim;
 pub mod review;
 pub mod teleop;
@@ -26,6 +27,7 @@ pub fn run(cli: Cli) -> anyhow::Result<i32> {
         Some(Command::Calib(cmd)) => calib::run(cmd),
         Some(Command::Gesture(cmd)) => gesture::run(cmd),
         Some(Command::Resim(args)) => resim::run(args),
+        Some(Command::Replay(args)) => replay::run(args),
         Some(Command::Config(cmd)) => config::run(cmd),
         Some(Command::Completions { shell }) => {
             use clap::CommandFactory;

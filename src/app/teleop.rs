@@ -81,6 +81,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.input_log = session.input_log.as_ref().and_then(|l| l.sender());
     let input_log = session.input_log;
     parts.task = args.task.clone().unwrap_or_default();
+    parts.replay = args.replay.clone();
     parts.require_task = true;
     parts.keep_periods = true;
     tracker.install(&mut parts);
@@ -316,7 +317,8 @@ fn recorder_for(
     ros_cameras: Option<Vec<(String, u32, u32)>>,
 ) -> anyhow::Result<RecorderParts> {
     use crate::recorder::{reserve_default_dataset_dir, utc_stamp, Recorder, RecorderConfig};
-    let default_dir = mode.default_dir;
+    // A replay records nothing.
+    let default_dir = mode.default_dir && args.replay.is_none();
     let dir = match (&args.dataset, default_dir) {
         (Some(d), _) => d.clone(),
         (None, true) => {
@@ -347,6 +349,8 @@ fn recorder_for(
     let mut cfg = RecorderConfig::new(&dir, cameras, args.task.as_deref().unwrap_or(""));
     cfg.fps = teleop.rate_hz.round() as u32;
     (cfg.min_free_bytes, cfg.warn_free_bytes) = teleop.recording.disk_bytes();
+    cfg.min_rate_hz = teleop.recording.min_rate_hz;
+    cfg.refuse_slow = teleop.recording.refuse_slow;
     cfg.lossless = lossless;
     cfg.remove_if_unused = args.dataset.is_none();
     let now = std::time::SystemTime::now()
@@ -455,9 +459,9 @@ fn ros2_cameras(
 /// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
 /// without the TUI, driven by a script, on a simulated clock unless `--realtime`.
 pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
-    let Some(script) = &args.script else {
+    if args.script.is_none() && args.replay.is_none() {
         anyhow::bail!("--headless needs --script FILE (see docs/HEADLESS.md)");
-    };
+    }
     refuse_trace_over_an_input(&args)?;
     let cfg = load_teleop_config(&args)?;
     let arm = load_arm(&args)?;
@@ -468,7 +472,23 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
             args.max_session_s
         );
     }
-    let device = ScriptDevice::load_with(script, health, args.max_session_s)?;
+    let device = match &args.script {
+        Some(script) => ScriptDevice::load_with(script, health, args.max_session_s)?,
+        // A replay without a script: an idle pad until the replay is over (the core quits then),
+        // bounded by the replay's own length.
+        None => {
+            let len = args.replay.as_ref().map_or(0.0, |p| p.duration_s());
+            let t = len + 4.0 * cfg.home.duration_s + 60.0;
+            ScriptDevice::from_events(
+                "replay",
+                vec![crate::input::script::TimedEvent {
+                    t,
+                    event: crate::input::script::ScriptEvent::End,
+                    line: 0,
+                }],
+            )
+        }
+    };
     let remap = match args.robot {
         RobotKind::Sim => None,
         // The keymap's [gamepad] section also remaps /joy.
@@ -524,6 +544,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.input_log = session.input_log.as_ref().and_then(|l| l.sender());
     let input_log = session.input_log;
     parts.task = args.task.clone().unwrap_or_default();
+    parts.replay = args.replay.clone();
     parts.keep_periods = realtime;
     parts.clock = if realtime {
         Box::new(WallClock::new())

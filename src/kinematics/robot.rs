@@ -46,6 +46,10 @@ impl GripperRange {
     pub fn normalise(&self, g: f64) -> f64 {
         (g - self.closed) / (self.open - self.closed)
     }
+    /// The motor joint of a normalised opening (the inverse of `normalise`).
+    pub fn denormalise(&self, n: f64) -> f64 {
+        self.closed + n * (self.open - self.closed)
+    }
     pub fn clamp(&self, g: f64) -> f64 {
         g.clamp(self.closed.min(self.open), self.closed.max(self.open))
     }

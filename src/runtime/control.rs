@@ -153,6 +153,8 @@ pub struct RuntimeParts {
     /// Refuse to start a take without a task (the console: an empty task trains language-conditioned
     /// policies on empty prompts). Headless scripts may record without one.
     pub require_task: bool,
+    /// `untether replay`: the episode the core replays from the first tick (`teleop::replay`).
+    pub replay: Option<crate::teleop::replay::ReplayPlan>,
 }
 
 impl RuntimeParts {
@@ -178,6 +180,7 @@ impl RuntimeParts {
             tap: None,
             cues: None,
             require_task: false,
+            replay: None,
         }
     }
 }
@@ -500,6 +503,11 @@ fn run_loop(
         return Err(RuntimeError::Core(format!(
             "the operator's saved stencil: {why}; calibrate it again in the console (S)"
         )));
+    }
+    if let Some(plan) = parts.replay.take() {
+        state
+            .start_replay(plan)
+            .map_err(|e| RuntimeError::Core(format!("replay refused: {e}")))?;
     }
     if let Some((cfg, template)) = &parts.tap {
         for d in parts.devices.iter_mut() {

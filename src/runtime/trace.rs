@@ -89,6 +89,9 @@ struct TickLine<'a> {
     /// A foot sensor's tap detector: the live score, the routine, detections so far.
     #[serde(skip_serializing_if = "Option::is_none")]
     tap: Option<TapLine>,
+    /// `untether replay`: the episode, phase ("easein", "play", "rest"), the frame commanded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    replay: Option<crate::teleop::replay::ReplayStatus>,
 }
 
 #[derive(Debug, Serialize)]
@@ -191,6 +194,7 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         sensors,
         mode: v.status.mode.name(),
         coupling: v.status.coupling.mode.name(),
+        replay: v.status.replay,
         drive: v.status.drive.as_ref().map(|d| DriveLine {
             mapping: d.mapping.name(),
             v: d.v,

@@ -59,6 +59,8 @@ pub enum MoveKind {
     Sleep,
     /// Bringing joints that started outside the buffered limits back inside them.
     Recover,
+    /// Easing in to the first frame of a replayed episode (`teleop::replay`).
+    Replay,
 }
 
 impl MoveKind {
@@ -67,6 +69,7 @@ impl MoveKind {
             MoveKind::Home => "home",
             MoveKind::Sleep => "sleep",
             MoveKind::Recover => "the buffered joint limits",
+            MoveKind::Replay => "the replay's first frame",
         }
     }
 }
@@ -96,7 +99,7 @@ impl JointMove {
             needed = needed.max(MIN_JERK_PEAK * (to[i] - from[i]).abs() / arm.limits.velocity[i]);
         }
         let duration = match kind {
-            MoveKind::Home | MoveKind::Sleep => duration_s.max(needed),
+            MoveKind::Home | MoveKind::Sleep | MoveKind::Replay => duration_s.max(needed),
             MoveKind::Recover => (2.0 * needed).max(0.5),
         };
         JointMove {
@@ -347,6 +350,9 @@ pub struct ArmTick {
     /// The tracker's chase already aims at the retreated target (`force.retreat` is in the twist):
     /// the retreat counts as applied; otherwise the arm adds the change of the retreat to the twist.
     pub retreat_in_twist: bool,
+    /// A replayed frame's joints (`teleop::replay`): the command goes there, rate-limited and kept
+    /// within the lead of the measured joints like every command; the twist is ignored.
+    pub follow: Option<Vector6<f64>>,
 }
 
 impl ArmState {
@@ -604,7 +610,7 @@ impl ArmState {
         }
 
         if t.cancel_move
-            && matches!(self.motion, Some(mv) if matches!(mv.kind, MoveKind::Home | MoveKind::Sleep))
+            && matches!(self.motion, Some(mv) if matches!(mv.kind, MoveKind::Home | MoveKind::Sleep | MoveKind::Replay))
         {
             self.hold(cfg, arm);
             out.push(Message {
@@ -641,6 +647,23 @@ impl ArmState {
                 self.motion = Some(mv);
                 self.ik = IkStatus::Homing;
             }
+            self.step_gripper(cfg, arm, t);
+            self.refresh_cache(arm, false);
+            return;
+        }
+
+        if let Some(want) = t.follow {
+            // A replayed frame: a joint command like a move's, then the pose agrees with it.
+            let (q, _, blocked) = self.track(cfg, rate_limit(&self.q, &want, vel, step_dt), q_meas);
+            self.q = q;
+            self.q_goal = q;
+            self.target = arm.fk(&q);
+            self.good_target = self.target;
+            self.ik_pending = false;
+            self.asleep = false;
+            self.wall_ticks = 0;
+            self.note_blocked(cfg, blocked, out);
+            self.ik = IkStatus::Homing;
             self.step_gripper(cfg, arm, t);
             self.refresh_cache(arm, false);
             return;

@@ -8,6 +8,7 @@ pub mod coupling;
 pub mod cues;
 pub mod drive;
 pub mod force;
+pub mod replay;
 pub mod rhythm;
 pub mod step;
 pub mod tracker;

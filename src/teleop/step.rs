@@ -7,6 +7,7 @@ use super::config::{ForceSourceKind, TeleopConfig, TrackerFrameConfig, TrackerMa
 use super::coupling::{coupled_tick, CoupledTick, CouplingState};
 use super::drive::{DriveCommand, DriveState, GestureDrive};
 use super::force::{approach_axis, effort_force, pull_back, wrench_force};
+use super::replay::{ReplayEnd, ReplayPhase, ReplayPlan, ReplayRun};
 use super::rhythm::Ask;
 use super::tracker::{
     body_frame, chase, forward_yaw, hand_from_body, hand_of, human_position, pinch_opening,
@@ -42,6 +43,172 @@ pub enum TeleopError {
     },
     #[error("start time {0} is not a finite number")]
     BadTime(f64),
+}
+
+/// What may end a replay this tick.
+#[derive(Debug, Clone, Copy)]
+struct ReplayStop {
+    stopped: bool,
+    input_stale: bool,
+    robot_stale: bool,
+    /// A stick deflected or the deadman held.
+    moved: bool,
+}
+
+/// The replay's part of a tick before the arms run: ends it (arms hold) on a stop, stale input or
+/// robot state, a stick or the deadman, a coupling; moves from the ease-in to playing once both arms
+/// reached the first frame; from playing to the move to rest after the last frame; finishes once the
+/// arms are at rest. Returns the frame the arms follow this tick and whether they play it (false:
+/// the ease-in's move runs, only the grippers go to the frame).
+fn replay_before_tick(
+    state: &mut TeleopState,
+    stop: ReplayStop,
+    dt: f64,
+    effects: &mut Vec<Effect>,
+    msgs: &mut Vec<Message>,
+) -> Option<([[f64; 7]; 2], bool)> {
+    let mut run = state.replay.take()?;
+    let why = if stop.stopped {
+        Some("the latched stop")
+    } else if stop.input_stale {
+        Some("input lost or stale")
+    } else if stop.robot_stale {
+        Some("robot state stale")
+    } else if stop.moved {
+        Some("a stick or the deadman moved")
+    } else if state.coupling.mode != Coupling::None {
+        Some("the arms were coupled")
+    } else {
+        None
+    };
+    if let Some(why) = why {
+        if run.phase != ReplayPhase::Rest {
+            for a in &mut state.arms {
+                a.hold(&state.cfg, &state.arm);
+            }
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "Replay stopped at frame {} of {} ({why}): arms hold where they are",
+                    run.frame,
+                    run.plan.frames.len()
+                ),
+            });
+        }
+        // The move to rest follows its own rules (paused by stale input, cancelled by a stop or
+        // the sticks); the replay itself is over.
+        return None;
+    }
+    let idle = |s: &TeleopState| s.arms.iter().all(|a| a.motion.is_none());
+    if run.phase == ReplayPhase::EaseIn {
+        let first = [run.plan.q(0, 0), run.plan.q(0, 1)];
+        let easing = state
+            .arms
+            .iter()
+            .any(|a| matches!(a.motion, Some(m) if m.kind == MoveKind::Replay));
+        if idle(state) && state.arms[0].q == first[0] && state.arms[1].q == first[1] {
+            run.phase = ReplayPhase::Play;
+            msgs.push(Message {
+                level: Level::Info,
+                text: format!(
+                    "Replay of episode {}: at the first frame, playing",
+                    run.plan.episode
+                ),
+            });
+        } else if !easing {
+            // Something else ended the ease-in (an arm re-seeded at its measured pose).
+            for a in &mut state.arms {
+                a.hold(&state.cfg, &state.arm);
+            }
+            msgs.push(Message {
+                level: Level::Warn,
+                text: "Replay stopped before the first frame: arms hold where they are".into(),
+            });
+            return None;
+        } else {
+            let f = run.plan.frames[0];
+            state.replay = Some(run);
+            return Some((f, false));
+        }
+    }
+    if run.phase == ReplayPhase::Play {
+        if let Some(k) = run.advance(dt) {
+            let f = run.plan.frames[k];
+            state.replay = Some(run);
+            return Some((f, true));
+        }
+        run.phase = ReplayPhase::Rest;
+        let end = match run.plan.end {
+            ReplayEnd::Hold => None,
+            ReplayEnd::Home => Some(MoveKind::Home),
+            ReplayEnd::Sleep => Some(MoveKind::Sleep),
+        };
+        msgs.push(Message {
+            level: Level::Info,
+            text: format!(
+                "Replay of episode {}: all {} frames played{}",
+                run.plan.episode,
+                run.plan.frames.len(),
+                match end {
+                    Some(MoveKind::Sleep) => ", going to rest",
+                    Some(_) => ", going home",
+                    None => ", holding",
+                }
+            ),
+        });
+        if let Some(kind) = end {
+            state.start_pose_move(ArmSelection::Both, kind, msgs);
+        }
+    }
+    // Rest: done once the arms stand still (at once when holding or when the move was refused).
+    if idle(state) {
+        if run.plan.quit_when_done && !state.quit_sent {
+            state.quit_sent = true;
+            effects.push(Effect::Quit);
+        }
+        return None;
+    }
+    state.replay = Some(run);
+    None
+}
+
+/// The replay's part after the arms ran: an arm that was blocked or re-seeded at its measured pose, or
+/// the collision guard holding them, ends it with both arms holding (the recorded path is not pushed
+/// through an obstacle, and one arm never goes on alone).
+fn replay_after_tick(state: &mut TeleopState, guard_held: bool, msgs: &mut Vec<Message>) {
+    let Some(run) = &state.replay else {
+        return;
+    };
+    if run.phase == ReplayPhase::Rest {
+        return;
+    }
+    let side_with = |f: &dyn Fn(&ArmState) -> bool| {
+        state
+            .arms
+            .iter()
+            .find(|a| f(a))
+            .map(|a| a.side.upper().to_string())
+    };
+    let why = if guard_held {
+        Some("the arms came too close".to_string())
+    } else if let Some(s) = side_with(&|a| a.reseeded) {
+        Some(format!("{s} arm left its command"))
+    } else {
+        side_with(&|a| a.blocked_ticks > 0).map(|s| format!("{s} arm blocked"))
+    };
+    if let Some(why) = why {
+        let (frame, frames) = (run.frame, run.plan.frames.len());
+        state.replay = None;
+        for a in &mut state.arms {
+            a.hold(&state.cfg, &state.arm);
+        }
+        msgs.push(Message {
+            level: Level::Warn,
+            text: format!(
+                "Replay stopped at frame {frame} of {frames} ({why}): arms hold where they are"
+            ),
+        });
+    }
 }
 
 /// The whole teleop core state. Create with [`TeleopState::new`], advance with [`step`].
@@ -85,7 +252,15 @@ pub struct TeleopState {
     drive: DriveState,
     /// Two arms from one pad: none, rigid or mirror (`teleop::coupling`).
     coupling: CouplingState,
+    /// A recorded episode being replayed (`teleop::replay`).
+    replay: Option<ReplayRun>,
+    /// When discard was pressed once after a take was saved (the second press within
+    /// `DISCARD_CONFIRM_S` discards the saved episode).
+    discard_armed: Option<f64>,
 }
+
+/// How long the first press of discard after a take waits for its confirming second press (s).
+pub const DISCARD_CONFIRM_S: f64 = 3.0;
 
 /// The tracker modes' part of the core state.
 #[derive(Debug, Clone)]
@@ -220,6 +395,8 @@ impl TeleopState {
             too_close_ticks: 0,
             pending,
             coupling: CouplingState::default(),
+            replay: None,
+            discard_armed: None,
         })
     }
 
@@ -245,6 +422,50 @@ impl TeleopState {
     /// Whether a recorder takes the episodes. Without one the record toggle still asks (the runtime
     /// answers that nothing is recorded) but never enters the recording state, so Home and Sleep are
     /// not refused "while recording", not even on the same tick.
+    /// Starts replaying a recorded episode (`teleop::replay`): refused (nothing moves) for an episode
+    /// outside the buffered limits, while recording, stopped, coupled or in a tracker mode, or when
+    /// the ease-in's path would bring the arms closer than `collision.min_clearance`.
+    pub fn start_replay(&mut self, plan: ReplayPlan) -> Result<(), String> {
+        plan.validate(&self.arm)?;
+        if self.recording {
+            return Err("a replay cannot run while recording: stop the take first".into());
+        }
+        if self.stopped {
+            return Err("a replay cannot start while stopped: resume first".into());
+        }
+        if self.coupling.mode != Coupling::None {
+            return Err(
+                "a replay cannot start while the arms are coupled: set the coupling to none".into(),
+            );
+        }
+        if self.pose.mode != InputMode::Pad {
+            return Err("a replay runs from a pad or keyboard session, not a tracker mode".into());
+        }
+        let to = [plan.q(0, 0), plan.q(0, 1)];
+        if let Some(d) = self.paths_clearance(MoveKind::Replay, &to) {
+            return Err(format!(
+                "the arms would pass {:.0} mm apart on the way to the episode's first frame (less than \
+                 collision.min_clearance = {:.0} mm); move them apart first",
+                d * 1000.0,
+                self.cfg.collision.min_clearance * 1000.0
+            ));
+        }
+        for (i, q) in to.iter().enumerate() {
+            self.arms[i].start_move(MoveKind::Replay, *q, &self.arm, self.cfg.home.duration_s);
+        }
+        self.pending.push(Message {
+            level: Level::Info,
+            text: format!(
+                "Replay of episode {}: easing in to its first frame, then {} frames ({:.1} s); stop (Space, R3) ends it",
+                plan.episode,
+                plan.frames.len(),
+                plan.duration_s()
+            ),
+        });
+        self.replay = Some(ReplayRun::new(plan));
+        Ok(())
+    }
+
     pub fn set_has_recorder(&mut self, yes: bool) {
         self.has_recorder = yes;
         if !yes {
@@ -905,6 +1126,27 @@ impl TeleopState {
         (worst < self.cfg.collision.min_clearance).then_some(worst)
     }
 
+    /// `path_clearance` for a move of each arm to its own goal (both arms move).
+    fn paths_clearance(&self, kind: MoveKind, to: &[Vector6<f64>; 2]) -> Option<f64> {
+        let moves: [JointMove; 2] = std::array::from_fn(|i| {
+            JointMove::plan(
+                kind,
+                self.arms[i].q,
+                to[i],
+                &self.arm,
+                self.cfg.home.duration_s,
+            )
+        });
+        let longest = moves[0].duration().max(moves[1].duration());
+        let n = ((longest * self.cfg.rate_hz).ceil() as usize).max(1);
+        let mut worst = f64::INFINITY;
+        for k in 0..=n {
+            let t = longest * k as f64 / n as f64;
+            worst = worst.min(self.clearance_at(&[moves[0].at(t), moves[1].at(t)]));
+        }
+        (worst < self.cfg.collision.min_clearance).then_some(worst)
+    }
+
     /// Surface distance (m) between the two arms as capsules at joints `q` (commanded grippers).
     fn clearance_at(&self, q: &[Vector6<f64>; 2]) -> f64 {
         let mounts = self.cfg.mounts.both();
@@ -942,9 +1184,28 @@ impl TeleopState {
                 // goes through the reset phase like any other: the next take re-records its index.
                 if self.recording {
                     self.rhythm.take_ended(&self.cfg.recording, self.last_now);
+                    self.recording = false;
+                    self.discard_armed = None;
+                    fx.push(Effect::DiscardEpisode);
+                } else if self
+                    .discard_armed
+                    .is_some_and(|t| self.last_now - t <= DISCARD_CONFIRM_S)
+                {
+                    // The second press: the saved episode goes (the recorder says which, or why not).
+                    self.discard_armed = None;
+                    fx.push(Effect::DiscardEpisode);
+                } else if self.has_recorder {
+                    // A saved episode is a demonstration someone made: one press never deletes it.
+                    self.discard_armed = Some(self.last_now);
+                    msgs.push(Message {
+                        level: Level::Warn,
+                        text: format!(
+                            "Discard the episode saved last? Press discard again within {DISCARD_CONFIRM_S:.0} s (Backspace, or Square on the pad)"
+                        ),
+                    });
+                } else {
+                    fx.push(Effect::DiscardEpisode);
                 }
-                self.recording = false;
-                fx.push(Effect::DiscardEpisode);
             }
             CoreAction::Rerecord => {
                 // One press: this take (or the last saved episode, while it can still be undone) is
@@ -1419,6 +1680,19 @@ pub fn step(
         let f = state.force_of(i, fb);
         state.arms[i].force.update(&state.cfg.force, f, dt);
     }
+    // A replay: this tick's recorded frame for each arm, or the reason it ends here.
+    let replay_frame = replay_before_tick(
+        state,
+        ReplayStop {
+            stopped,
+            input_stale,
+            robot_stale,
+            moved: cancel_move,
+        },
+        dt,
+        &mut effects,
+        &mut msgs,
+    );
     let pose_ticks = state.pose_drive(input.tracker.as_ref(), &pad, hold_all, dt, &mut msgs);
     let tracking = state.pose.mode != InputMode::Pad;
     let cfg = &state.cfg;
@@ -1460,6 +1734,20 @@ pub fn step(
             retreat_in_twist: tracking && pt.drive,
             stick_fraction: None,
             refine_ik: false,
+            follow: None,
+        };
+        // The replay commands the arm: its frame's joints (during the ease-in the move runs) and
+        // gripper; the sticks drive nothing (a deflection ended the replay above).
+        let t = match replay_frame {
+            Some((frame, play)) => ArmTick {
+                selected: true,
+                twist: ArmTwist::default(),
+                gripper_dir: 0.0,
+                gripper_to: Some(frame[i][6]),
+                follow: play.then(|| Vector6::from_column_slice(&frame[i][..6])),
+                ..t
+            },
+            None => t,
         };
         if coupled {
             coupled_ticks[i] = Some(t);
@@ -1485,6 +1773,7 @@ pub fn step(
     }
     let (arm_distance, guard_held) =
         collision_guard(state, &before, d_before, &q_meas_used, &mut msgs);
+    replay_after_tick(state, guard_held, &mut msgs);
     if !tracking {
         state
             .coupling
@@ -1608,6 +1897,7 @@ pub fn step(
         drive: state.drive.status(),
         tracker: state.tracker_status(),
         coupling,
+        replay: state.replay.as_ref().map(ReplayRun::status),
     };
     (
         Commands {

@@ -968,6 +968,9 @@ pub struct TeleopStatus {
     /// Two arms from one pad: none, rigid or mirror.
     #[serde(default)]
     pub coupling: CouplingStatus,
+    /// A recorded episode being replayed (`untether replay`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<super::replay::ReplayStatus>,
 }
 
 /// The output of one control tick.

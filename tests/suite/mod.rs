@@ -16,6 +16,7 @@ mod kin_cli;
 mod kinematics_reference;
 mod layering;
 mod mp4;
+mod replay;
 mod resim;
 mod review;
 mod rhythm;

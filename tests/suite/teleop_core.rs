@@ -1694,3 +1694,31 @@ fn the_wrist_and_fingers_stay_above_the_table() {
     );
     assert!(count(&texts, "below the table") >= 1, "{texts:?}");
 }
+
+#[test]
+fn discarding_a_saved_episode_takes_a_second_press_within_the_window() {
+    use untether::teleop::step::DISCARD_CONFIRM_S;
+    let mut op = Op::home();
+    op.tap(Button::Circle);
+    assert_eq!(op.tap(Button::Circle).effects, vec![Effect::StopEpisode]);
+    // One press after the take: nothing is discarded, the operator is asked.
+    let c = op.tap(Button::Square);
+    assert!(c.effects.is_empty(), "{:?}", c.effects);
+    assert!(
+        c.messages.iter().any(|m| m
+            .text
+            .starts_with("Discard the episode saved last? Press discard again")),
+        "{:?}",
+        c.messages
+    );
+    // The second press within the window discards it.
+    assert_eq!(op.tap(Button::Square).effects, vec![Effect::DiscardEpisode]);
+    // A press long after the first one only asks again.
+    op.tap(Button::Square);
+    let ticks = (DISCARD_CONFIRM_S / 0.02) as usize + 10;
+    for _ in 0..ticks {
+        op.tick();
+    }
+    assert!(op.tap(Button::Square).effects.is_empty());
+    assert_eq!(op.tap(Button::Square).effects, vec![Effect::DiscardEpisode]);
+}

@@ -422,6 +422,7 @@ mod screens {
                 drive: None,
                 tracker: None,
                 coupling: Default::default(),
+                replay: None,
             },
             loop_stats: LoopStats {
                 ticks: 1500,

@@ -80,6 +80,9 @@ pub(super) fn draw_arm(
             )),
             (false, None) => title_spans.push(styled(t, Role::Dim, " clutch off ")),
         }
+    } else if snap.status.replay.is_some() {
+        // Replaying a recorded episode: the arm follows the recording, not the sticks.
+        title_spans.push(styled(t, Role::Selection, " REPLAY "));
     } else if snap.status.coupling.mode != Coupling::None {
         // Coupled: both arms move together; say how.
         let cp = snap.status.coupling;
@@ -160,9 +163,15 @@ pub(super) fn draw_arm(
             dim(" / Options"),
         ]
     } else {
+        // A replay's joint commands come from the recording, not IK.
+        let replaying = snap.status.replay.is_some() && a.ik == crate::teleop::IkStatus::Homing;
         vec![
             dim("IK "),
-            styled(t, ik_role(a.ik), a.ik.name().to_uppercase()),
+            if replaying {
+                styled(t, Role::Selection, "REPLAY")
+            } else {
+                styled(t, ik_role(a.ik), a.ik.name().to_uppercase())
+            },
             dim(" fails "),
             styled(
                 t,

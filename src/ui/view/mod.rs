@@ -204,6 +204,23 @@ fn draw_header(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
         } else {
             spans.push(styled(t, Role::Accent, st.input_mode.name().to_uppercase()));
         }
+        if let Some(r) = st.replay {
+            use crate::teleop::replay::ReplayPhase;
+            let fps = r.fps.max(1.0);
+            let what = match r.phase {
+                ReplayPhase::EaseIn => "easing in".to_string(),
+                ReplayPhase::Play => {
+                    format!("{:.1}/{:.1} s", r.frame as f64 / fps, r.frames as f64 / fps)
+                }
+                ReplayPhase::Rest => "to rest".to_string(),
+            };
+            spans.push(sep());
+            spans.push(styled(
+                t,
+                Role::Selection,
+                format!(" ▶ REPLAY ep {} {what} ", r.episode),
+            ));
+        }
         if st.mode == OperateMode::Drive {
             spans.push(sep());
             spans.push(styled(t, Role::Warn, " DRIVE: arms hold "));

@@ -43,7 +43,11 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
             None => vec![dim("idle")],
         }));
     } else {
-        lines.push(Line::from(vec![dim("off: no --dataset given")]));
+        lines.push(Line::from(vec![dim(if snap.status.replay.is_some() {
+            "off: a replay records nothing"
+        } else {
+            "off: no --dataset given"
+        })]));
     }
     let w = inner.width as usize;
     let task = if rec.task.is_empty() {
