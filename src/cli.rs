@@ -326,9 +326,6 @@ pub struct TeleopArgs {
     /// Whose calibration the human-fixed mapping uses and saves (default: $USER)
     #[arg(long, value_name = "NAME", help_heading = "Input")]
     pub operator: Option<String>,
-    /// `untether replay`: the episode the core replays (not a command-line flag of teleop).
-    #[arg(skip)]
-    pub replay: Option<crate::teleop::replay::ReplayPlan>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -393,8 +390,8 @@ pub enum DatasetCommand {
     Delete {
         /// The dataset folder (the one holding meta/info.json)
         dir: PathBuf,
-        /// Episode indices to delete, e.g. 1,3,7
-        #[arg(long, value_delimiter = ',', required = true, value_name = "LIST")]
+        /// Episode indices to delete, e.g. 1,3,7 (spaces around the commas are fine)
+        #[arg(long, value_delimiter = ',', required = true, value_name = "LIST", value_parser = episode_index)]
         episodes: Vec<u64>,
         /// Write the result here and leave DIR untouched
         #[arg(long, value_name = "NEW_DIR")]
@@ -546,4 +543,11 @@ mod tests {
         ]);
         assert!(ok.is_ok());
     }
+}
+
+/// One episode index of a comma list, spaces around it allowed ("1, 3" is "1,3").
+fn episode_index(s: &str) -> Result<u64, String> {
+    s.trim().parse::<u64>().map_err(|_| {
+        format!("{:?} is not an episode index (a whole number such as 3); write e.g. 1,3,7", s.trim())
+    })
 }

@@ -27,7 +27,6 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<i32> {
         input: InputKind::Pad,
         mapping: None,
         operator: None,
-        replay: None,
     };
     let arm = super::teleop::load_arm(&session)?;
     let mut plan = load_plan(&args, &arm)?;
@@ -35,14 +34,10 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<i32> {
     // Refused here, before any robot is connected (the core checks again, with the ease-in's path).
     plan.validate(&arm)
         .map_err(|e| anyhow::anyhow!("replay refused: {e}"))?;
-    let session = TeleopArgs {
-        replay: Some(plan),
-        ..session
-    };
     if args.headless {
-        super::teleop::run_headless(session)
+        super::teleop::run_headless_with(session, Some(plan))
     } else {
-        super::teleop::run_console(session)
+        super::teleop::run_console_with(session, Some(plan))
     }
 }
 

@@ -29,6 +29,14 @@ pub fn run_teleop(args: TeleopArgs) -> anyhow::Result<i32> {
 /// Config errors in files named on the command line stop here, before the terminal is touched; broken
 /// files in the default location are shown in the console, which then runs on the defaults.
 pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
+    run_console_with(args, None)
+}
+
+/// The console, optionally replaying a recorded episode (`untether replay`: nothing is recorded).
+pub fn run_console_with(
+    args: TeleopArgs,
+    replay: Option<crate::teleop::replay::ReplayPlan>,
+) -> anyhow::Result<i32> {
     use crate::input::keyboard::KeyboardDevice;
     use crate::keymap;
     use crate::ui::{run, theme, Console};
@@ -42,7 +50,12 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     let theme = theme::load_theme(args.theme.as_deref(), dir.as_deref())?;
     let remap = PadRemap::from_keymap(&keymap.value, &cfg.input);
     let mut tracker = tracker_setup(&args, &cfg)?;
-    let session = Session::build(&args, &cfg, &arm, remap.clone(), SessionMode::CONSOLE)?;
+    let mode = SessionMode {
+        // A replay records nothing: no default dataset folder.
+        default_dir: replay.is_none(),
+        ..SessionMode::CONSOLE
+    };
+    let session = Session::build(&args, &cfg, &arm, remap.clone(), mode)?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
@@ -81,7 +94,7 @@ pub fn run_console(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.input_log = session.input_log.as_ref().and_then(|l| l.sender());
     let input_log = session.input_log;
     parts.task = args.task.clone().unwrap_or_default();
-    parts.replay = args.replay.clone();
+    parts.replay = replay;
     parts.require_task = true;
     parts.keep_periods = true;
     tracker.install(&mut parts);
@@ -317,8 +330,7 @@ fn recorder_for(
     ros_cameras: Option<Vec<(String, u32, u32)>>,
 ) -> anyhow::Result<RecorderParts> {
     use crate::recorder::{reserve_default_dataset_dir, utc_stamp, Recorder, RecorderConfig};
-    // A replay records nothing.
-    let default_dir = mode.default_dir && args.replay.is_none();
+    let default_dir = mode.default_dir;
     let dir = match (&args.dataset, default_dir) {
         (Some(d), _) => d.clone(),
         (None, true) => {
@@ -459,7 +471,16 @@ fn ros2_cameras(
 /// `untether teleop --headless --script FILE [--trace FILE] [--realtime]`: the same control loop
 /// without the TUI, driven by a script, on a simulated clock unless `--realtime`.
 pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
-    if args.script.is_none() && args.replay.is_none() {
+    run_headless_with(args, None)
+}
+
+/// A headless session, optionally replaying a recorded episode (then `--script` is optional: the
+/// session ends once the arms are at rest).
+pub fn run_headless_with(
+    args: TeleopArgs,
+    replay: Option<crate::teleop::replay::ReplayPlan>,
+) -> anyhow::Result<i32> {
+    if args.script.is_none() && replay.is_none() {
         anyhow::bail!("--headless needs --script FILE (see docs/HEADLESS.md)");
     }
     refuse_trace_over_an_input(&args)?;
@@ -477,7 +498,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
         // A replay without a script: an idle pad until the replay is over (the core quits then),
         // bounded by the replay's own length.
         None => {
-            let len = args.replay.as_ref().map_or(0.0, |p| p.duration_s());
+            let len = replay.as_ref().map_or(0.0, |p| p.duration_s());
             let t = len + 4.0 * cfg.home.duration_s + 60.0;
             ScriptDevice::from_events(
                 "replay",
@@ -544,7 +565,7 @@ pub fn run_headless(args: TeleopArgs) -> anyhow::Result<i32> {
     parts.input_log = session.input_log.as_ref().and_then(|l| l.sender());
     let input_log = session.input_log;
     parts.task = args.task.clone().unwrap_or_default();
-    parts.replay = args.replay.clone();
+    parts.replay = replay;
     parts.keep_periods = realtime;
     parts.clock = if realtime {
         Box::new(WallClock::new())

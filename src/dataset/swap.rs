@@ -700,7 +700,17 @@ mod tests {
         let s = scene();
         ds(&s.t, "orig");
         ds(&s.n, "building");
-        let _live = crate::dataset::repair::lock_only(&s.t).unwrap();
+        // Another edit's lock (`repair::lock_only` takes this flock; named here directly so the
+        // tests add no import back up to `repair`).
+        let lock = s.t.join(STATE_DIR).join(LOCK);
+        std::fs::create_dir_all(lock.parent().unwrap()).unwrap();
+        let live = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock)
+            .unwrap();
+        live.try_lock().unwrap();
         assert_eq!(recover_swap(&s.t).unwrap(), None);
         assert_eq!(tag(&s.n), "building");
     }

@@ -30,6 +30,8 @@ pub enum ScriptError {
         path: String,
         source: std::io::Error,
     },
+    #[error("script {path}: {message}")]
+    File { path: String, message: String },
     #[error("{path}:{line}: {message}")]
     Line {
         path: String,
@@ -561,6 +563,42 @@ pub fn wrench_at(samples: &[WrenchSample], t: f64) -> Option<WrenchReading> {
     Some(reading(last.force, last.torque))
 }
 
+/// The largest script read (bytes): a day of tracker lines at 100 Hz is about 1 GB, so a script
+/// beyond this is a mistake (`/dev/zero`, the wrong file), refused before it fills the memory.
+pub const MAX_SCRIPT_BYTES: u64 = 1 << 30;
+
+/// A script's bytes: only from a regular file (a FIFO, `/dev/urandom` or a terminal would block or
+/// never end), at most `MAX_SCRIPT_BYTES`.
+fn read_script_bytes(path: &Path) -> Result<Vec<u8>, ScriptError> {
+    let io = |source| ScriptError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(ScriptError::File {
+            path: path.display().to_string(),
+            message: "not a regular file (a pipe, device or folder would block or never end); save the script to a file"
+                .into(),
+        });
+    }
+    if meta.len() > MAX_SCRIPT_BYTES {
+        return Err(ScriptError::File {
+            path: path.display().to_string(),
+            message: format!(
+                "{} bytes is more than a script may hold ({MAX_SCRIPT_BYTES}); is it the right file?",
+                meta.len()
+            ),
+        });
+    }
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_SCRIPT_BYTES + 1).read_to_end(&mut bytes))
+        .map_err(io)?;
+    Ok(bytes)
+}
+
 impl ScriptDevice {
     /// [`ScriptDevice::load_with`] the default `[tracker]` health thresholds.
     pub fn load(path: &Path) -> Result<Self, ScriptError> {
@@ -574,10 +612,7 @@ impl ScriptDevice {
         health: HealthConfig,
         max_session_s: f64,
     ) -> Result<Self, ScriptError> {
-        let bytes = std::fs::read(path).map_err(|source| ScriptError::Io {
-            path: path.display().to_string(),
-            source,
-        })?;
+        let bytes = read_script_bytes(path)?;
         let text = String::from_utf8(bytes).map_err(|e| {
             let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
             let line_start = valid.iter().rposition(|b| *b == b'\n').map_or(0, |i| i + 1);

@@ -474,6 +474,27 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
         "{}",
         String::from_utf8_lossy(&bad.stderr)
     );
+    // Spaces around the commas are fine (the reliability report's D15); a non-number is named.
+    let spaced = tmp.path().join("spaced");
+    let out = untether()
+        .args(["dataset", "delete", "--episodes", " 1 , "])
+        .arg("--out")
+        .arg(&spaced)
+        .arg(&dir)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("\"\" is not an episode index"), "{err}");
+    let out = untether()
+        .args(["dataset", "delete", "--episodes", " 1 "])
+        .arg("--out")
+        .arg(&spaced)
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(Info::load(&spaced).unwrap().total_episodes, 1);
 }
 
 /// The console's recorder and `untether review` keep one notes file (`.untether/episodes.json`, one

@@ -1006,3 +1006,27 @@ fn without_a_dataset_the_record_button_never_blocks_home_or_sleep() {
         "{texts:?}"
     );
 }
+
+#[test]
+fn a_pipe_or_device_as_the_script_is_refused_at_once_not_waited_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("script.fifo");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    for script in [fifo.as_path(), Path::new("/dev/zero"), dir.path()] {
+        // Under `timeout`: a build that waits on the pipe fails the test instead of hanging it.
+        let out = std::process::Command::new("timeout")
+            .arg("60")
+            .arg(env!("CARGO_BIN_EXE_untether"))
+            .args(["teleop", "--headless", "--script"])
+            .arg(script)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{}", script.display());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("not a regular file"), "{err}");
+    }
+}

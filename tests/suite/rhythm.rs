@@ -257,8 +257,9 @@ fn the_console_counts_the_reset_down_large_and_pauses_and_rerecords() {
     // Re-record from the reset: the saved take is discarded and the same index records again; it
     // stops at the limit and the reset comes back.
     t.keys(&["C-r"]);
-    // (The message wraps in the 80-column panel: its first row is enough.)
-    t.wait_for_all(&["● REC", "Re-record: the last"], Duration::from_secs(20));
+    // (The core's "Re-record: the last episode discarded …" and the recorder's "episode 0 discarded:
+    // …" wrap in the 80-column panel, the later one may push the first out: either says it.)
+    t.wait_for_all(&["● REC", "discarded"], Duration::from_secs(20));
     t.wait_for("Reset the scene", Duration::from_secs(20));
     // The recorder catches up (the undo and the new encoders took a moment) before quitting.
     t.wait_for("idle ·", Duration::from_secs(20));
