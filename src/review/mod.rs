@@ -5,6 +5,7 @@
 //! dataset lock and checked before the new dataset replaces the old one.
 
 pub mod app;
+pub mod filter;
 pub mod run;
 pub mod view;
 
