@@ -326,13 +326,23 @@ pub enum DatasetCommand {
         #[arg(long)]
         quick: bool,
     },
-    /// Delete episodes, rewriting the dataset (built beside it, swapped in only on success)
+    /// Delete episodes, rewriting the dataset (built beside it, swapped in only on success); prints
+    /// the old → new index map
     Delete {
         /// The dataset folder (the one holding meta/info.json)
         dir: PathBuf,
-        /// Episode indices to delete, e.g. 1,3,7
-        #[arg(long, value_delimiter = ',', required = true, value_name = "LIST")]
-        episodes: Vec<u64>,
+        /// Episode indices to delete, e.g. 1,3,7 or 0,5-9
+        #[arg(
+            long,
+            value_name = "LIST",
+            required_unless_present = "from_review",
+            conflicts_with = "from_review"
+        )]
+        episodes: Option<String>,
+        /// Delete the episodes `untether review` marked delete and apply its trim marks (the
+        /// notes file DIR/.untether/episodes.json), as review's apply does
+        #[arg(long)]
+        from_review: bool,
         /// Write the result here and leave DIR untouched
         #[arg(long, value_name = "NEW_DIR")]
         out: Option<PathBuf>,
@@ -437,6 +447,22 @@ pub enum DatasetCommand {
         /// Write the result here and leave DIR untouched
         #[arg(long, value_name = "NEW_DIR")]
         out: Option<PathBuf>,
+    },
+    /// The episodes to train on, from review's decisions: JSON {"episodes": [...], "keep", "delete",
+    /// "needs_review", "undecided", "trims"} (or one index a line with --text). Needs-review
+    /// episodes are never in the list
+    KeepList {
+        /// The dataset folder (the one holding meta/info.json)
+        dir: PathBuf,
+        /// Write here instead of standard output
+        #[arg(long, short, value_name = "FILE")]
+        out: Option<PathBuf>,
+        /// One episode index a line instead of JSON
+        #[arg(long)]
+        text: bool,
+        /// Only the episodes marked keep (default: every episode not marked delete or needs review)
+        #[arg(long)]
+        only_keep: bool,
     },
     /// Re-encode the videos to lerobot's AV1 settings (after a session; live recording uses H.264)
     Transcode {

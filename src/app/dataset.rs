@@ -6,6 +6,7 @@
 use crate::cli::DatasetCommand;
 use crate::dataset::check::{check, CheckOptions, Report};
 use crate::dataset::edit::{self, EditOptions, EditReport, EditStop, TaskEdit, Trim};
+use crate::dataset::sidecar::{KeepList, Sidecar};
 use crate::dataset::swap::{canonical_dir, recover_swap};
 use crate::dataset::{delete_episodes, info, video, DatasetError};
 use std::path::{Path, PathBuf};
@@ -50,7 +51,9 @@ fn named(cmd: &DatasetCommand) -> (Vec<PathBuf>, bool, Option<PathBuf>) {
     use DatasetCommand as C;
     let in_place = |dir: &PathBuf, out: &Option<PathBuf>| out.is_none().then(|| dir.clone());
     match cmd {
-        C::Check { dir, .. } | C::Info { dir, .. } => (vec![dir.clone()], false, None),
+        C::Check { dir, .. } | C::Info { dir, .. } | C::KeepList { dir, .. } => {
+            (vec![dir.clone()], false, None)
+        }
         C::Split { dir, .. } => (vec![dir.clone()], true, None),
         C::Merge { sources, .. } => (sources.clone(), true, None),
         C::Transcode { dir } => (vec![dir.clone()], false, None),
@@ -113,9 +116,21 @@ fn run_command(cmd: DatasetCommand) -> anyhow::Result<i32> {
             quick,
         } => run_check(&dir, json, strict, quick),
         DatasetCommand::Info { dir, json } => run_info(&dir, json),
-        DatasetCommand::Delete { dir, episodes, out } => {
-            run_delete(&dir, &episodes, out.as_deref())
-        }
+        DatasetCommand::Delete {
+            dir,
+            episodes,
+            from_review,
+            out,
+        } => match (episodes, from_review) {
+            (Some(list), _) => run_delete(&dir, &parse_episode_list(&list)?, &[], out.as_deref()),
+            (None, _) => run_delete_from_review(&dir, out.as_deref()),
+        },
+        DatasetCommand::KeepList {
+            dir,
+            out,
+            text,
+            only_keep,
+        } => run_keep_list(&dir, out.as_deref(), text, only_keep),
         DatasetCommand::Trim {
             dir,
             episode,
@@ -229,14 +244,38 @@ fn run_check(dir: &Path, json: bool, strict: bool, quick: bool) -> anyhow::Resul
 }
 
 /// The `dataset delete` subcommand: progress on stderr, the result on stdout.
-fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Result<i32> {
-    let r = delete_episodes(dir, episodes, out, CLI_EDIT, &mut progress_line("deleting"))?;
+/// Delete `episodes` and trim `trims` (episode, frames `[from, to)`) in one rebuild, then say where
+/// every kept episode went.
+fn run_delete(
+    dir: &Path,
+    episodes: &[u64],
+    trims: &[(u64, [u64; 2])],
+    out: Option<&Path>,
+) -> anyhow::Result<i32> {
+    let mut progress = progress_line("deleting");
+    let r = if trims.is_empty() {
+        delete_episodes(dir, episodes, out, CLI_EDIT, &mut progress)?
+    } else {
+        edit::delete_and_trim(dir, episodes, trims, out, CLI_EDIT, &mut progress)?
+    };
     eprintln!();
     for n in &r.notes {
         eprintln!("note: {n}");
     }
+    let trimmed = if trims.is_empty() {
+        String::new()
+    } else {
+        format!(
+            ", trimmed {}",
+            trims
+                .iter()
+                .map(|(e, [a, b])| format!("{e} to frames {a}..{b}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
     println!(
-        "deleted episodes {:?}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were; checked: no errors)",
+        "deleted episodes {:?}{trimmed}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were; checked: no errors)",
         r.deleted,
         r.dir.display(),
         r.episodes,
@@ -245,6 +284,66 @@ fn run_delete(dir: &Path, episodes: &[u64], out: Option<&Path>) -> anyhow::Resul
         r.reencoded_files,
         r.copied_files
     );
+    let total = r.episodes + r.deleted.len() as u64;
+    println!(
+        "index map (old → new): {}",
+        edit::index_map_text(&edit::index_map(total, &r.deleted))
+    );
+    Ok(0)
+}
+
+/// `dataset delete --from-review`: the episodes review marked delete, and its trim marks.
+fn run_delete_from_review(dir: &Path, out: Option<&Path>) -> anyhow::Result<i32> {
+    let sc = Sidecar::load(dir)?;
+    let (del, trims) = (sc.to_delete(), sc.to_trim());
+    if del.is_empty() && trims.is_empty() {
+        eprintln!(
+            "untether: no episode of {} is marked delete or trimmed in {}; nothing to do",
+            dir.display(),
+            Sidecar::path(dir).display()
+        );
+        return Ok(0);
+    }
+    run_delete(dir, &del, &trims, out)
+}
+
+/// `dataset keep-list`: the episodes to train on, as JSON or one a line.
+fn run_keep_list(
+    dir: &Path,
+    out: Option<&Path>,
+    text: bool,
+    only_keep: bool,
+) -> anyhow::Result<i32> {
+    let total = crate::dataset::read::Dataset::open(dir)?.episodes.len() as u64;
+    let list = KeepList::new(&Sidecar::load(dir)?, total, only_keep);
+    let body = if text {
+        list.to_text()
+    } else {
+        format!("{}\n", serde_json::to_string_pretty(&list)?)
+    };
+    match out {
+        Some(path) => {
+            std::fs::write(path, body)
+                .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+            eprintln!(
+                "{}: {} of {total} episodes to train on ({} marked keep, {} undecided {}); {} marked delete",
+                path.display(),
+                list.episodes.len(),
+                list.keep.len(),
+                list.undecided.len(),
+                if only_keep { "left out" } else { "included" },
+                list.delete.len()
+            );
+        }
+        None => print!("{body}"),
+    }
+    if !list.needs_review.is_empty() {
+        eprintln!(
+            "note: {} episode(s) still need review and are left out: {:?}",
+            list.needs_review.len(),
+            list.needs_review
+        );
+    }
     Ok(0)
 }
 

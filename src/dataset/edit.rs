@@ -220,6 +220,44 @@ pub fn delete_locked(
     delete_and_trim_locked(dir, episodes, &[], out, opts, progress)
 }
 
+/// Where each kept episode goes when `deleted` (of `total`) are removed: (old, new), ascending. The
+/// rewrite numbers the kept episodes 0.. in their old order.
+pub fn index_map(total: u64, deleted: &[u64]) -> Vec<(u64, u64)> {
+    (0..total)
+        .filter(|e| !deleted.contains(e))
+        .enumerate()
+        .map(|(new, old)| (old, new as u64))
+        .collect()
+}
+
+/// An index map as runs, for people: "0-2 unchanged, 4-9 → 3-8, 11 → 9".
+pub fn index_map_text(map: &[(u64, u64)]) -> String {
+    let mut runs: Vec<[u64; 3]> = Vec::new(); // [first old, last old, first new]
+    for &(old, new) in map {
+        match runs.last_mut() {
+            Some(r) if r[1] + 1 == old && r[2] + (old - r[0]) == new => r[1] = old,
+            _ => runs.push([old, old, new]),
+        }
+    }
+    let span = |a: u64, b: u64| {
+        if a == b {
+            a.to_string()
+        } else {
+            format!("{a}-{b}")
+        }
+    };
+    runs.iter()
+        .map(|&[a, b, n]| {
+            if a == n {
+                format!("{} unchanged", span(a, b))
+            } else {
+                format!("{} → {}", span(a, b), span(n, n + (b - a)))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Review's apply: delete `episodes` and trim others (`trims`: source episode, frames `[from, to)`)
 /// in one rebuild.
 pub fn delete_and_trim(
@@ -2063,6 +2101,17 @@ pub fn merge(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn index_map_follows_the_renumbering_and_reads_as_runs() {
+        let m = index_map(12, &[3, 10]);
+        assert_eq!(m.len(), 10);
+        assert_eq!(&m[..4], &[(0, 0), (1, 1), (2, 2), (4, 3)]);
+        assert_eq!(m.last(), Some(&(11, 9)));
+        assert_eq!(index_map_text(&m), "0-2 unchanged, 4-9 → 3-8, 11 → 9");
+        assert_eq!(index_map_text(&index_map(3, &[0])), "1-2 → 0-1");
+        assert_eq!(index_map_text(&index_map(3, &[2])), "0-1 unchanged");
+    }
 
     fn rows(xs: &[f64]) -> EpisodeFrames {
         EpisodeFrames {

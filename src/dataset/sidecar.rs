@@ -356,6 +356,18 @@ impl Sidecar {
         }
     }
 
+    /// Put back the notes of `ep` as they were (`None`: it had none): review's undo.
+    pub fn replace(&mut self, ep: u64, notes: Option<EpisodeNotes>) {
+        match notes.filter(|n| !n.is_empty()) {
+            Some(n) => {
+                self.episodes.insert(ep, n);
+            }
+            None => {
+                self.episodes.remove(&ep);
+            }
+        }
+    }
+
     /// Episodes marked for deletion, ascending.
     pub fn to_delete(&self) -> Vec<u64> {
         self.episodes
@@ -395,6 +407,66 @@ impl Sidecar {
             out.insert(i - shift, n.clone());
         }
         self.episodes = out;
+    }
+}
+
+/// The triage as a training script reads it (`untether dataset keep-list`): the episodes to train
+/// on, and where every other one went. Episodes needing review are never in `episodes`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KeepList {
+    /// `"not_deleted"`: kept and undecided episodes; `"marked_keep"`: only those marked keep.
+    pub policy: &'static str,
+    pub total_episodes: u64,
+    /// The episodes to train on, ascending.
+    pub episodes: Vec<u64>,
+    pub keep: Vec<u64>,
+    pub delete: Vec<u64>,
+    pub needs_review: Vec<u64>,
+    pub undecided: Vec<u64>,
+    /// Trim marks of the episodes in `episodes` not yet applied: the frames `[from, to)` to use.
+    pub trims: BTreeMap<u64, [u64; 2]>,
+}
+
+impl KeepList {
+    /// The keep-list of a dataset of `total` episodes whose notes are `sidecar`.
+    pub fn new(sidecar: &Sidecar, total: u64, only_marked_keep: bool) -> KeepList {
+        let mut k = KeepList {
+            policy: if only_marked_keep {
+                "marked_keep"
+            } else {
+                "not_deleted"
+            },
+            total_episodes: total,
+            episodes: Vec::new(),
+            keep: Vec::new(),
+            delete: Vec::new(),
+            needs_review: Vec::new(),
+            undecided: Vec::new(),
+            trims: BTreeMap::new(),
+        };
+        for e in 0..total {
+            let n = sidecar.get(e);
+            let d = n.and_then(|n| n.decision);
+            match d {
+                Some(Decision::Keep) => k.keep.push(e),
+                Some(Decision::Delete) => k.delete.push(e),
+                Some(Decision::NeedsReview) => k.needs_review.push(e),
+                None => k.undecided.push(e),
+            }
+            let train = d == Some(Decision::Keep) || (d.is_none() && !only_marked_keep);
+            if train {
+                k.episodes.push(e);
+                if let Some(t) = n.and_then(|n| n.trim) {
+                    k.trims.insert(e, t);
+                }
+            }
+        }
+        k
+    }
+
+    /// One episode index a line: what a shell loop or `np.loadtxt` reads.
+    pub fn to_text(&self) -> String {
+        self.episodes.iter().map(|e| format!("{e}\n")).collect()
     }
 }
 
