@@ -81,10 +81,20 @@ pub enum ReviewAction {
     TrimStart,
     /// Detail view: the trim mark ends at (and keeps) the cursor's frame.
     TrimEnd,
+    /// Sort by the previous column (`Sort` is the next one).
+    SortPrev,
+    /// Start (or end) a range at the cursor: the next decision or label covers it.
+    SelectRange,
+    /// Select every shown (filtered) episode: the next decision or label covers them.
+    SelectAll,
+    /// Undo the last decision, label, note or trim (single or bulk), one level a press.
+    Undo,
+    /// Mark-and-advance on or off.
+    Advance,
 }
 
 impl ReviewAction {
-    pub const ALL: [ReviewAction; 18] = [
+    pub const ALL: [ReviewAction; 23] = [
         ReviewAction::Open,
         ReviewAction::Sort,
         ReviewAction::Reverse,
@@ -103,6 +113,11 @@ impl ReviewAction {
         ReviewAction::Problems,
         ReviewAction::TrimStart,
         ReviewAction::TrimEnd,
+        ReviewAction::SortPrev,
+        ReviewAction::SelectRange,
+        ReviewAction::SelectAll,
+        ReviewAction::Undo,
+        ReviewAction::Advance,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -124,6 +139,11 @@ impl ReviewAction {
             ReviewAction::Problems => "problems",
             ReviewAction::TrimStart => "trim_start",
             ReviewAction::TrimEnd => "trim_end",
+            ReviewAction::SortPrev => "sort_prev",
+            ReviewAction::SelectRange => "select_range",
+            ReviewAction::SelectAll => "select_all",
+            ReviewAction::Undo => "undo",
+            ReviewAction::Advance => "advance",
         }
     }
 }
@@ -139,7 +159,7 @@ sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, help, 
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
-trim_start|trim_end>, noop";
+trim_start|trim_end|sort_prev|select_range|select_all|undo|advance>, noop";
 
 fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     Button::from_name(s).ok_or_else(|| ActionParseError {

@@ -3,52 +3,118 @@
 //! here), background results as messages; loading, decoding, saving and deleting leave as
 //! [`Effect`]s for the executor in `run.rs`.
 
+use super::filter::{self, Filter};
 use crate::dataset::check::{Problem, Report, Severity};
+use crate::dataset::edit::{index_map, index_map_text};
 use crate::dataset::meta::{EpisodeMeta, Feature};
 use crate::dataset::metrics::EpisodeMetrics;
 use crate::dataset::read::EpisodeSeries;
-use crate::dataset::sidecar::{Decision, Sidecar};
+use crate::dataset::sidecar::{Decision, EpisodeLabel, EpisodeNotes, Sidecar};
 use crate::dataset::video::Frame;
 use crate::keymap::action::{Action, Key, ReviewAction};
 use crate::keymap::{Context, Keymap};
 use crate::ui::Theme;
 use crossterm::event::KeyCode;
 
+/// The column the table is sorted by: every column of the table, in its order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SortKey {
     Index,
     Length,
-    Task,
+    Duration,
     Decision,
+    Label,
     Flags,
     Idle,
     Jerk,
     Lag,
+    Grip,
+    Drop,
+    Task,
+    Note,
 }
 
 impl SortKey {
-    pub const ALL: [SortKey; 8] = [
+    /// In the table's column order: the sort keys move along the header.
+    pub const ALL: [SortKey; 13] = [
         SortKey::Index,
         SortKey::Length,
-        SortKey::Task,
+        SortKey::Duration,
         SortKey::Decision,
+        SortKey::Label,
         SortKey::Flags,
         SortKey::Idle,
         SortKey::Jerk,
         SortKey::Lag,
+        SortKey::Grip,
+        SortKey::Drop,
+        SortKey::Task,
+        SortKey::Note,
     ];
     pub fn name(self) -> &'static str {
         match self {
-            SortKey::Index => "index",
+            SortKey::Index => "episode",
             SortKey::Length => "length",
-            SortKey::Task => "task",
+            SortKey::Duration => "duration",
             SortKey::Decision => "decision",
+            SortKey::Label => "label",
             SortKey::Flags => "flags",
             SortKey::Idle => "idle",
             SortKey::Jerk => "jerk",
             SortKey::Lag => "lag",
+            SortKey::Grip => "grip",
+            SortKey::Drop => "drop",
+            SortKey::Task => "task",
+            SortKey::Note => "note",
         }
     }
+    /// The next (`step` 1) or previous (-1) column, wrapping.
+    fn step(self, step: isize) -> SortKey {
+        let n = SortKey::ALL.len() as isize;
+        let i = SortKey::ALL.iter().position(|&s| s == self).unwrap_or(0) as isize;
+        SortKey::ALL[(i + step).rem_euclid(n) as usize]
+    }
+}
+
+/// A change to the notes that one key applies to one or many episodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mark {
+    /// Set (or, `None`, clear) the decision.
+    Decide(Option<Decision>),
+    Label(EpisodeLabel),
+}
+
+impl Mark {
+    fn describe(self) -> &'static str {
+        match self {
+            Mark::Decide(Some(d)) => d.label(),
+            Mark::Decide(None) => "undecided",
+            Mark::Label(EpisodeLabel::Clear) => "label cleared",
+            Mark::Label(l) => l.as_str(),
+        }
+    }
+}
+
+/// The rows a decision acts on besides the highlighted one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Selection {
+    /// From this position in `visible` to the cursor.
+    Range { anchor: usize },
+    /// Every visible (filtered) row.
+    All,
+}
+
+/// A mark touching more episodes than this asks first.
+pub const BULK_CONFIRM_ABOVE: usize = 5;
+/// Undo levels kept.
+pub const UNDO_LEVELS: usize = 100;
+
+/// What one undo restores: the notes of these episodes as they were, and where the cursor was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UndoStep {
+    pub what: String,
+    pub before: Vec<(u64, Option<EpisodeNotes>)>,
+    pub cursor: Option<u64>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -65,6 +131,8 @@ pub enum Mode {
     },
     /// Asking before deleting these episodes and trimming these (episode, frames `[from, to)`).
     ConfirmDelete(Vec<u64>, Vec<(u64, [u64; 2])>),
+    /// Asking before applying a mark to more than [`BULK_CONFIRM_ABOVE`] episodes.
+    ConfirmBulk(Mark, Vec<i64>),
     /// The rewrite runs: progress 0..1.
     Applying(f64),
 }
@@ -156,8 +224,22 @@ pub struct ReviewApp {
     pub sidecar: Sidecar,
     pub sort: SortKey,
     pub descending: bool,
+    /// The text of the filter in force (the last one that parsed).
     pub filter: String,
+    pub filter_pred: Filter,
+    /// Why the text being typed does not parse (the filter in force stays).
+    pub filter_error: Option<filter::FilterError>,
+    /// The filter when the prompt opened: what Enter goes back to when the text does not parse.
+    pub filter_committed: String,
     pub flagged_only: bool,
+    /// Rows a decision or label acts on besides the highlighted one (table view).
+    pub selection: Option<Selection>,
+    /// The latest last: each entry undoes one key's change to the notes.
+    pub undo: Vec<UndoStep>,
+    /// Mark-and-advance: after a decision in the table the cursor moves to the next row.
+    pub advance: bool,
+    /// What the operator should still see after the screen closes (the index maps of applies).
+    pub applied: Vec<String>,
     /// Row positions into `episodes`, in display order.
     pub visible: Vec<usize>,
     /// Cursor into `visible`.
@@ -206,7 +288,14 @@ impl ReviewApp {
             sort: SortKey::Index,
             descending: false,
             filter: String::new(),
+            filter_pred: Filter::default(),
+            filter_error: None,
+            filter_committed: String::new(),
             flagged_only: false,
+            selection: None,
+            undo: Vec::new(),
+            advance: true,
+            applied: Vec::new(),
             visible: Vec::new(),
             selected: 0,
             view: View::Table,
@@ -244,78 +333,101 @@ impl ReviewApp {
             .unwrap_or(0)
     }
 
-    /// Text a filter matches against: task, note, label, decision, flags.
-    fn haystack(&self, row: usize) -> String {
-        let e = &self.episodes[row];
-        let notes = self.sidecar.get(e.episode_i64());
-        let mut s = e.task_label();
-        if let Some(n) = notes {
-            s.push(' ');
-            s.push_str(&n.note);
-            s.push(' ');
-            s.push_str(&n.label);
-            if let Some(d) = n.decision {
-                s.push(' ');
-                s.push_str(d.label());
-            }
+    /// Row `r` as the filter sees it.
+    fn filter_row(&self, r: usize) -> filter::Row<'_> {
+        let e = &self.episodes[r];
+        filter::Row {
+            episode: e.episode_i64(),
+            length: e.length,
+            duration_s: e.duration_s(self.fps),
+            task: match e.tasks.as_slice() {
+                [one] => one.as_str().into(),
+                _ => e.task_label().into(),
+            },
+            metrics: self.metrics.get(r).and_then(|m| m.as_ref()),
+            notes: self.sidecar.get(e.episode_i64()),
         }
-        if let Some(Some(m)) = self.metrics.get(row) {
-            for f in &m.flags {
-                s.push(' ');
-                s.push_str(f.label());
-            }
-        }
-        s.to_lowercase()
     }
 
-    pub fn refresh_visible(&mut self) {
-        let keep_ep = self.selected_episode().map(|e| e.episode_index);
-        let needle = self.filter.to_lowercase();
-        let mut rows: Vec<usize> = (0..self.episodes.len())
+    /// Rows (positions into `episodes`) the filter and "flagged only" keep, in episode order.
+    pub fn matching_rows(&self) -> Vec<usize> {
+        (0..self.episodes.len())
             .filter(|&r| !self.flagged_only || self.flags_of(r) > 0)
             .filter(|&r| {
-                needle.is_empty()
-                    || self.episodes[r].episode_i64().to_string() == needle
-                    || self.haystack(r).contains(&needle)
+                self.filter_pred.is_empty() || self.filter_pred.matches(&self.filter_row(r))
             })
-            .collect();
-        let metric = |r: usize, f: &dyn Fn(&EpisodeMetrics) -> Option<f64>| -> f64 {
-            self.metrics
-                .get(r)
-                .and_then(|m| m.as_ref())
-                .and_then(f)
-                .unwrap_or(f64::NEG_INFINITY)
-        };
-        let decision_rank = |r: usize| match self
-            .sidecar
-            .get(self.episodes[r].episode_i64())
-            .and_then(|n| n.decision)
-        {
-            Some(Decision::Delete) => 0,
-            Some(Decision::NeedsReview) => 1,
-            None => 2,
-            Some(Decision::Keep) => 3,
-        };
-        match self.sort {
-            SortKey::Index => rows.sort_by_key(|&r| self.episodes[r].episode_i64()),
-            SortKey::Length => rows.sort_by_key(|&r| self.episodes[r].length),
-            SortKey::Task => rows.sort_by_key(|&r| self.episodes[r].task_label()),
-            SortKey::Decision => rows.sort_by_key(|&r| decision_rank(r)),
-            SortKey::Flags => rows.sort_by_key(|&r| std::cmp::Reverse(self.flags_of(r))),
-            SortKey::Idle => rows.sort_by(|&a, &b| {
-                metric(a, &|m| m.idle_fraction).total_cmp(&metric(b, &|m| m.idle_fraction))
-            }),
-            SortKey::Jerk => rows.sort_by(|&a, &b| {
-                metric(a, &|m| m.jerk_rms).total_cmp(&metric(b, &|m| m.jerk_rms))
-            }),
-            SortKey::Lag => {
-                rows.sort_by(|&a, &b| metric(a, &|m| m.lag_s).total_cmp(&metric(b, &|m| m.lag_s)))
+            .collect()
+    }
+
+    /// The order of rows `a`, `b` under the current sort: episodes without the value (metrics not
+    /// computed, no label) always last, ties by episode.
+    fn compare_rows(&self, a: usize, b: usize) -> std::cmp::Ordering {
+        use std::cmp::Ordering;
+        let notes = |r: usize| self.sidecar.get(self.episodes[r].episode_i64());
+        let metric = |r: usize| self.metrics.get(r).and_then(|m| m.as_ref());
+        let num = |r: usize| -> Option<f64> {
+            let m = metric(r);
+            match self.sort {
+                SortKey::Length | SortKey::Duration => Some(self.episodes[r].length as f64),
+                SortKey::Flags => m.map(|m| m.flags.len() as f64),
+                SortKey::Idle => m.and_then(|m| m.idle_fraction),
+                SortKey::Jerk => m.and_then(|m| m.jerk_rms),
+                SortKey::Lag => m.and_then(|m| m.lag_s),
+                SortKey::Grip => m.and_then(|m| m.gripper_travel),
+                SortKey::Drop => m.map(|m| (m.dropped_frames + m.duplicate_frames) as f64),
+                SortKey::Decision => notes(r).and_then(|n| n.decision).map(|d| match d {
+                    Decision::Delete => 0.0,
+                    Decision::NeedsReview => 1.0,
+                    Decision::Keep => 2.0,
+                }),
+                _ => None,
             }
+        };
+        let text = |r: usize| -> Option<String> {
+            let t = match self.sort {
+                SortKey::Task => self.episodes[r].task_label(),
+                SortKey::Label => notes(r).map(|n| n.label.clone()).unwrap_or_default(),
+                SortKey::Note => notes(r).map(|n| n.note.clone()).unwrap_or_default(),
+                _ => return None,
+            };
+            (!t.is_empty()).then(|| t.to_lowercase())
+        };
+        let ep = |r: usize| self.episodes[r].episode_i64();
+        let by_value = match self.sort {
+            SortKey::Index => Some(ep(a).cmp(&ep(b))),
+            SortKey::Task | SortKey::Label | SortKey::Note => match (text(a), text(b)) {
+                (Some(x), Some(y)) => Some(x.cmp(&y)),
+                (Some(_), None) => return Ordering::Less,
+                (None, Some(_)) => return Ordering::Greater,
+                (None, None) => None,
+            },
+            _ => match (num(a), num(b)) {
+                (Some(x), Some(y)) => Some(x.total_cmp(&y)),
+                (Some(_), None) => return Ordering::Less,
+                (None, Some(_)) => return Ordering::Greater,
+                (None, None) => None,
+            },
+        };
+        match by_value {
+            Some(o) if o != Ordering::Equal => {
+                if self.descending {
+                    o.reverse()
+                } else {
+                    o
+                }
+            }
+            _ => ep(a).cmp(&ep(b)),
         }
-        if self.descending {
-            rows.reverse();
-        }
+    }
+
+    /// Re-filter and re-sort; the highlighted episode stays highlighted when it is still shown. A
+    /// selection ends (its rows moved).
+    pub fn refresh_visible(&mut self) {
+        let keep_ep = self.selected_episode().map(|e| e.episode_index);
+        let mut rows = self.matching_rows();
+        rows.sort_by(|&a, &b| self.compare_rows(a, b));
         self.visible = rows;
+        self.selection = None;
         self.selected = keep_ep
             .and_then(|e| {
                 self.visible
@@ -334,23 +446,127 @@ impl ReviewApp {
         self.selected = (self.selected as isize + delta).clamp(0, max) as usize;
     }
 
+    /// The episodes a decision or label acts on: the open one in the detail view, else the selection
+    /// (a range or every visible row) or the highlighted row (never a detail left open behind the
+    /// table).
+    fn targets(&self) -> Vec<i64> {
+        if self.view == View::Detail {
+            return self.current_episode_index().into_iter().collect();
+        }
+        let rows: &[usize] = match self.selection {
+            Some(Selection::All) => &self.visible,
+            Some(Selection::Range { anchor }) if !self.visible.is_empty() => {
+                let last = self.visible.len() - 1;
+                let (a, b) = (anchor.min(last), self.selected.min(last));
+                &self.visible[a.min(b)..=a.max(b)]
+            }
+            _ => return self.current_episode_index().into_iter().collect(),
+        };
+        rows.iter()
+            .map(|&r| self.episodes[r].episode_i64())
+            .collect()
+    }
+
+    /// Keep / delete / needs review on the targets. Like one key on one row, the decision toggles:
+    /// when every target already has it, it is cleared.
     fn decide(&mut self, d: Decision) -> Vec<Effect> {
-        // The episode on screen: the open one in the detail view, else the highlighted row (never a
-        // detail left open behind the table).
-        let Some(e) = self.current_episode_index() else {
+        let eps = self.targets();
+        if eps.is_empty() {
+            return vec![];
+        }
+        let all_have = eps
+            .iter()
+            .all(|&e| self.sidecar.get(e).and_then(|n| n.decision) == Some(d));
+        self.mark(Mark::Decide((!all_have).then_some(d)), eps)
+    }
+
+    /// Apply `m` to `eps`, asking first when they are more than a few.
+    fn mark(&mut self, m: Mark, eps: Vec<i64>) -> Vec<Effect> {
+        if eps.len() > BULK_CONFIRM_ABOVE {
+            self.mode = Mode::ConfirmBulk(m, eps);
+            return vec![];
+        }
+        self.apply_mark(m, &eps)
+    }
+
+    fn apply_mark(&mut self, m: Mark, eps: &[i64]) -> Vec<Effect> {
+        let bulk = self.selection.is_some() || eps.len() > 1;
+        let what = match eps {
+            [e] => format!("episode {e}: {}", m.describe()),
+            _ => format!("{} episodes: {}", eps.len(), m.describe()),
+        };
+        self.push_undo(what.clone(), eps);
+        for &e in eps {
+            self.sidecar.edit(e, |n| match m {
+                Mark::Decide(d) => n.decision = d,
+                Mark::Label(l) => n.set_label(l),
+            });
+        }
+        self.selection = None;
+        self.status = match eps {
+            [e] => format!(
+                "episode {e}: {}",
+                match m {
+                    Mark::Decide(d) => d.map(|d| d.label()).unwrap_or("undecided"),
+                    Mark::Label(_) => m.describe(),
+                }
+            ),
+            _ => format!("{what} ({} undoes)", self.review_key(ReviewAction::Undo)),
+        };
+        // Mark-and-advance: a decision set (not cleared) on one row of the table moves on.
+        if !bulk && self.advance && self.view == View::Table && matches!(m, Mark::Decide(Some(_))) {
+            self.move_cursor(1);
+        }
+        vec![Effect::SaveSidecar(self.sidecar.clone())]
+    }
+
+    fn review_key(&self, r: ReviewAction) -> String {
+        self.keymap
+            .key_label(Context::Review, &Action::Review(r))
+            .unwrap_or_else(|| format!("review {}", r.name()))
+    }
+
+    /// Remember the notes of `eps` before a change (`what`), for [`ReviewAction::Undo`].
+    fn push_undo(&mut self, what: String, eps: &[i64]) {
+        let before = eps
+            .iter()
+            .filter_map(|&e| u64::try_from(e).ok())
+            .map(|e| (e, self.sidecar.get(e).cloned()))
+            .collect();
+        let cursor = self
+            .current_episode_index()
+            .and_then(|e| u64::try_from(e).ok());
+        self.undo.push(UndoStep {
+            what,
+            before,
+            cursor,
+        });
+        if self.undo.len() > UNDO_LEVELS {
+            self.undo.remove(0);
+        }
+    }
+
+    fn undo_last(&mut self) -> Vec<Effect> {
+        let Some(step) = self.undo.pop() else {
+            self.status = "nothing to undo".into();
             return vec![];
         };
-        self.sidecar.edit(e, |n| {
-            n.decision = if n.decision == Some(d) { None } else { Some(d) };
-        });
-        self.status = format!(
-            "episode {e}: {}",
-            self.sidecar
-                .get(e)
-                .and_then(|n| n.decision)
-                .map(|d| d.label())
-                .unwrap_or("undecided")
-        );
+        for (e, notes) in step.before {
+            self.sidecar.replace(e, notes);
+        }
+        // Back to where the change was made (mark-and-advance moved on from it).
+        if let Some(e) = step.cursor {
+            if self.view == View::Table {
+                if let Some(p) = self
+                    .visible
+                    .iter()
+                    .position(|&r| self.episodes[r].episode_index == e)
+                {
+                    self.selected = p;
+                }
+            }
+        }
+        self.status = format!("undone: {} ({} more to undo)", step.what, self.undo.len());
         vec![Effect::SaveSidecar(self.sidecar.clone())]
     }
 
@@ -433,7 +649,9 @@ impl ReviewApp {
                 vec![]
             }
             Action::Back => {
-                if in_detail {
+                if self.selection.take().is_some() {
+                    self.status = "selection cleared".into();
+                } else if in_detail {
                     self.view = View::Table;
                     if let Some(d) = self.detail.as_mut() {
                         d.playing = false;
@@ -483,11 +701,11 @@ impl ReviewApp {
                 self.frame_effect().into_iter().collect()
             }
             Action::Label(l) => {
-                let Some(e) = self.current_episode_index() else {
+                let eps = self.targets();
+                if eps.is_empty() {
                     return vec![];
-                };
-                self.sidecar.edit(e, |n| n.set_label(l));
-                vec![Effect::SaveSidecar(self.sidecar.clone())]
+                }
+                self.mark(Mark::Label(l), eps)
             }
             Action::MarkDelete => self.decide(Decision::Delete),
             Action::ApplyDeletions => {
@@ -512,24 +730,67 @@ impl ReviewApp {
         let in_detail = self.view == View::Detail;
         let fps = self.fps.max(1.0).round() as i64;
         match r {
-            ReviewAction::Open if !in_detail => self.open_detail(),
-            ReviewAction::Sort => {
-                let i = SortKey::ALL
-                    .iter()
-                    .position(|&s| s == self.sort)
-                    .unwrap_or(0);
-                self.sort = SortKey::ALL[(i + 1) % SortKey::ALL.len()];
-                self.refresh_visible();
-                self.status = format!("sorted by {}", self.sort.name());
-                vec![]
+            ReviewAction::Open if !in_detail => {
+                self.selection = None;
+                self.open_detail()
             }
-            ReviewAction::Reverse => {
-                self.descending = !self.descending;
+            ReviewAction::Sort | ReviewAction::SortPrev | ReviewAction::Reverse => {
+                match r {
+                    ReviewAction::Sort => self.sort = self.sort.step(1),
+                    ReviewAction::SortPrev => self.sort = self.sort.step(-1),
+                    _ => self.descending = !self.descending,
+                }
                 self.refresh_visible();
+                self.status = format!(
+                    "sorted by {} {}",
+                    self.sort.name(),
+                    if self.descending { "▼" } else { "▲" }
+                );
                 vec![]
             }
             ReviewAction::Filter => {
+                self.filter_error = None;
+                self.filter_committed = self.filter.clone();
                 self.mode = Mode::Filter(self.filter.clone());
+                vec![]
+            }
+            ReviewAction::SelectRange if !in_detail && !self.visible.is_empty() => {
+                self.selection = match self.selection {
+                    Some(Selection::Range { .. }) => None,
+                    _ => Some(Selection::Range {
+                        anchor: self.selected,
+                    }),
+                };
+                self.status = if self.selection.is_some() {
+                    "range: move to its other end, then decide or label".into()
+                } else {
+                    "selection cleared".into()
+                };
+                vec![]
+            }
+            ReviewAction::SelectAll if !in_detail && !self.visible.is_empty() => {
+                self.selection = match self.selection {
+                    Some(Selection::All) => None,
+                    _ => Some(Selection::All),
+                };
+                self.status = if self.selection.is_some() {
+                    format!(
+                        "all {} shown episodes selected: decide or label them",
+                        self.visible.len()
+                    )
+                } else {
+                    "selection cleared".into()
+                };
+                vec![]
+            }
+            ReviewAction::Undo => self.undo_last(),
+            ReviewAction::Advance => {
+                self.advance = !self.advance;
+                self.status = if self.advance {
+                    "mark-and-advance on: a decision moves to the next row".into()
+                } else {
+                    "mark-and-advance off: the cursor stays on the decided row".into()
+                };
                 vec![]
             }
             ReviewAction::FlaggedOnly => {
@@ -602,6 +863,7 @@ impl ReviewApp {
                     [a, (f + 1).max(a + 1).min(len)]
                 };
                 let whole = [a, b] == [0, len];
+                self.push_undo(format!("trim of episode {e}"), &[e as i64]);
                 self.sidecar
                     .edit(e, |n| n.trim = (!whole).then_some([a, b]));
                 let fps = self.fps.max(1.0);
@@ -631,23 +893,22 @@ impl ReviewApp {
             KeyCode::Char(c) if !key.ctrl && !key.alt => {
                 text.push(c);
                 if !is_note {
-                    self.filter = text.clone();
-                    self.refresh_visible();
+                    let t = text.clone();
+                    self.set_filter_text(&t);
                 }
                 vec![]
             }
             KeyCode::Backspace => {
                 text.pop();
                 if !is_note {
-                    self.filter = text.clone();
-                    self.refresh_visible();
+                    let t = text.clone();
+                    self.set_filter_text(&t);
                 }
                 vec![]
             }
             KeyCode::Esc => {
                 if !is_note {
-                    self.filter.clear();
-                    self.refresh_visible();
+                    self.set_filter_text("");
                 }
                 self.mode = Mode::Normal;
                 vec![]
@@ -655,7 +916,24 @@ impl ReviewApp {
             KeyCode::Enter => {
                 let mode = std::mem::replace(&mut self.mode, Mode::Normal);
                 match mode {
+                    Mode::Filter(_) => {
+                        self.status = match self.filter_error.take() {
+                            Some(e) => {
+                                // The filter in force before the prompt opened stays.
+                                let before = std::mem::take(&mut self.filter_committed);
+                                self.set_filter_text(&before);
+                                if before.is_empty() {
+                                    format!("{e}; no filter")
+                                } else {
+                                    format!("{e}; still filtering by \"{before}\"")
+                                }
+                            }
+                            None => self.match_summary(),
+                        };
+                        vec![]
+                    }
                     Mode::Note { episode, text } => {
+                        self.push_undo(format!("note of episode {episode}"), &[episode]);
                         self.sidecar
                             .edit(episode, |n| n.note = text.trim().to_string());
                         self.status = format!("episode {episode}: note saved");
@@ -665,6 +943,34 @@ impl ReviewApp {
                 }
             }
             _ => vec![],
+        }
+    }
+
+    /// Filter by `text` when it parses; otherwise keep the filter in force and say why.
+    pub fn set_filter_text(&mut self, text: &str) {
+        match Filter::parse(text) {
+            Ok(f) => {
+                self.filter = text.trim().to_string();
+                self.filter_pred = f;
+                self.filter_error = None;
+                self.refresh_visible();
+            }
+            Err(e) => self.filter_error = Some(e),
+        }
+    }
+
+    /// "filter "len<30": 12 of 500 episodes" (or "no filter").
+    pub fn match_summary(&self) -> String {
+        let n = self.visible.len();
+        let total = self.episodes.len();
+        match (self.filter.is_empty(), self.flagged_only) {
+            (true, false) => format!("no filter: all {total} episodes"),
+            (true, true) => format!("flagged only: {n} of {total} episodes"),
+            (false, f) => format!(
+                "filter \"{}\"{}: {n} of {total} episodes",
+                self.filter,
+                if f { " + flagged only" } else { "" }
+            ),
         }
     }
 
@@ -726,6 +1032,22 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
                     Some(Action::ConfirmNo) => {
                         app.mode = Mode::Normal;
                         app.status = "deletion cancelled".into();
+                        vec![]
+                    }
+                    _ => vec![],
+                }
+            }
+            Mode::ConfirmBulk(m, eps) => {
+                let (m, eps) = (*m, eps.clone());
+                match app.keymap.lookup(Context::Confirm, &key).map(|b| b.run) {
+                    Some(Action::ConfirmYes) => {
+                        app.mode = Mode::Normal;
+                        app.apply_mark(m, &eps)
+                    }
+                    Some(Action::ConfirmNo) => {
+                        app.mode = Mode::Normal;
+                        app.status =
+                            format!("nothing marked ({} episodes left as they were)", eps.len());
                         vec![]
                     }
                     _ => vec![],
@@ -809,12 +1131,19 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
                 Ok((deleted, trimmed, episodes)) => {
                     app.sidecar.apply_trims(&trimmed);
                     app.sidecar.renumber_after_delete(&deleted);
+                    let total = (episodes.len() + deleted.len()) as u64;
+                    let map = index_map_text(&index_map(total, &deleted));
                     app.status = format!(
-                        "deleted {} and trimmed {} episode(s); {} remain (checked before the swap)",
+                        "deleted {} and trimmed {} episode(s); {} remain · old → new: {map}",
                         deleted.len(),
                         trimmed.len(),
                         episodes.len()
                     );
+                    app.applied.push(format!(
+                        "deleted episodes {deleted:?}; index map (old → new): {map}"
+                    ));
+                    // The undo steps name the old indices.
+                    app.undo.clear();
                     app.metrics = vec![None; episodes.len()];
                     app.metrics_progress = Some(0.0);
                     app.episodes = episodes;

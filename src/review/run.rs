@@ -270,6 +270,10 @@ pub fn run(
         Ok(())
     })();
     drop(guard);
+    // The index maps stay on the terminal after the screen closes (notes kept elsewhere need them).
+    for line in &app.applied {
+        eprintln!("untether: {line}");
+    }
     result?;
     Ok(0)
 }

@@ -2,7 +2,7 @@
 //! timeline, camera), overlays (help from the keymap, problems, prompts, confirm, progress).
 //! Styles come from theme roles only; key names come from the keymap only.
 
-use super::app::{Mode, Pending, ReviewApp, View};
+use super::app::{Mark, Mode, Pending, ReviewApp, Selection, SortKey, View};
 use crate::dataset::check::Severity;
 use crate::keymap::action::{Action, ReviewAction};
 use crate::keymap::Context;
@@ -59,6 +59,11 @@ fn key_of(app: &ReviewApp, a: Action) -> String {
 
 /// The footer hints of the bound actions in `list` (unbound ones are left out), never cut.
 fn hints(app: &ReviewApp, list: &[(Action, &str)]) -> Line<'static> {
+    hints_within(app, list, usize::MAX)
+}
+
+/// `hints` fitted to `width`: the later ones are dropped whole.
+fn hints_within(app: &ReviewApp, list: &[(Action, &str)], width: usize) -> Line<'static> {
     let pairs: Vec<(String, String)> = list
         .iter()
         .filter_map(|(a, label)| {
@@ -66,8 +71,65 @@ fn hints(app: &ReviewApp, list: &[(Action, &str)]) -> Line<'static> {
             Some((k, label.to_string()))
         })
         .collect();
-    widgets::hints(&app.theme, &pairs, usize::MAX)
+    widgets::hints(&app.theme, &pairs, width)
 }
+
+/// Whether the help overlay of `view` lists `a`: the keys of the other view only are left out, so
+/// that each view's keys fit 80x24.
+fn shown_in(view: View, a: &Action) -> bool {
+    use ReviewAction as R;
+    let detail_only = matches!(
+        a,
+        Action::PlayPause
+            | Action::StepForward
+            | Action::StepBack
+            | Action::NextCamera
+            | Action::Review(
+                R::NextFeature
+                    | R::PrevFeature
+                    | R::NextDim
+                    | R::PrevDim
+                    | R::AllDims
+                    | R::JumpForward
+                    | R::JumpBack
+                    | R::TrimStart
+                    | R::TrimEnd
+            )
+    );
+    let table_only = matches!(
+        a,
+        Action::Review(
+            R::Open
+                | R::Sort
+                | R::SortPrev
+                | R::Reverse
+                | R::Filter
+                | R::FlaggedOnly
+                | R::SelectRange
+                | R::SelectAll
+                | R::Advance
+        )
+    );
+    match view {
+        View::Table => !detail_only,
+        View::Detail => !table_only,
+    }
+}
+
+/// The table's columns: header, the sort key it shows, width at 80 columns.
+const COLUMNS: [(&str, SortKey, u16); 9] = [
+    ("ep", SortKey::Index, 5),
+    ("len", SortKey::Length, 5),
+    ("dur s", SortKey::Duration, 6),
+    ("decision", SortKey::Decision, 9),
+    ("label", SortKey::Label, 7),
+    ("flags", SortKey::Flags, 9),
+    ("idle", SortKey::Idle, 5),
+    ("jerk", SortKey::Jerk, 7),
+    ("lag ms", SortKey::Lag, 7),
+];
+/// The columns added at 110 columns and more (the task is always shown last but one).
+const WIDE_COLUMNS: [(&str, SortKey); 2] = [("grip", SortKey::Grip), ("drop", SortKey::Drop)];
 
 pub fn render(f: &mut Frame, app: &ReviewApp, images: &mut Images) {
     let area = f.area();
@@ -134,18 +196,38 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
         .split(area);
     f.render_widget(Paragraph::new(header_line(app)), chunks[0]);
 
-    let mut head = vec![
-        "ep", "len", "dur s", "decision", "label", "flags", "idle", "jerk", "lag ms",
-    ];
+    let mut cols: Vec<(&str, SortKey)> = COLUMNS.iter().map(|&(n, k, _)| (n, k)).collect();
     if wide {
-        head.extend(["grip", "drop", "task", "note"]);
+        cols.extend(WIDE_COLUMNS);
+        cols.extend([("task", SortKey::Task), ("note", SortKey::Note)]);
     } else {
-        head.push("task");
+        cols.push(("task", SortKey::Task));
     }
+    // The sorted column carries the direction.
+    let arrow = if app.descending { "▼" } else { "▲" };
+    let head: Vec<Cell> = cols
+        .iter()
+        .map(|&(name, k)| {
+            if k == app.sort {
+                Cell::from(format!("{name}{arrow}")).style(th.style(Role::Accent))
+            } else {
+                Cell::from(name)
+            }
+        })
+        .collect();
+    let selected_range = match app.selection {
+        Some(Selection::All) => Some((0, app.visible.len().saturating_sub(1))),
+        Some(Selection::Range { anchor }) => {
+            Some((anchor.min(app.selected), anchor.max(app.selected)))
+        }
+        None => None,
+    };
     let rows: Vec<Row> = app
         .visible
         .iter()
-        .map(|&r| {
+        .enumerate()
+        .map(|(pos, &r)| {
+            let in_selection = selected_range.is_some_and(|(a, b)| (a..=b).contains(&pos));
             let e = &app.episodes[r];
             let m = app.metrics.get(r).and_then(|m| m.as_ref());
             let n = app.sidecar.get(e.episode_i64());
@@ -160,7 +242,11 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 })
                 .unwrap_or_default();
             let mut cells = vec![
-                Cell::from(e.episode_i64().to_string()),
+                Cell::from(format!(
+                    "{}{}",
+                    if in_selection { "•" } else { "" },
+                    e.episode_i64()
+                )),
                 Cell::from(e.length.to_string()),
                 Cell::from(format!("{:.1}", e.duration_s(app.fps))),
                 Cell::from(format!(
@@ -201,36 +287,38 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
             if wide {
                 cells.push(Cell::from(n.map(|n| n.note.clone()).unwrap_or_default()));
             }
-            Row::new(cells)
+            let row = Row::new(cells);
+            if in_selection {
+                row.style(th.style(Role::Accent))
+            } else {
+                row
+            }
         })
         .collect();
-    let mut widths = vec![
-        Constraint::Length(5),
-        Constraint::Length(6),
-        Constraint::Length(6),
-        Constraint::Length(8),
-        Constraint::Length(7),
-        Constraint::Length(9),
-        Constraint::Length(5),
-        Constraint::Length(7),
-        Constraint::Length(6),
-    ];
+    let empty = rows.is_empty() && !app.episodes.is_empty();
+    let mut widths: Vec<Constraint> = COLUMNS
+        .iter()
+        .map(|&(_, _, w)| Constraint::Length(w))
+        .collect();
     if wide {
         widths.extend([
             Constraint::Length(5),
-            Constraint::Length(4),
+            Constraint::Length(5),
             Constraint::Min(16),
             Constraint::Min(10),
         ]);
     } else {
         widths.push(Constraint::Min(8));
     }
+    let selected = match selected_range {
+        Some((a, b)) if !app.visible.is_empty() => format!(" · {} selected", b - a + 1),
+        _ => String::new(),
+    };
     let title = format!(
-        " episodes {}/{} · sort {}{}{}{} ",
+        " episodes {}/{} · sort {} {arrow}{}{}{selected}{} ",
         app.visible.len(),
         app.episodes.len(),
         app.sort.name(),
-        if app.descending { " ↓" } else { " ↑" },
         if app.filter.is_empty() {
             String::new()
         } else {
@@ -240,7 +328,8 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
             " · flagged only"
         } else {
             ""
-        }
+        },
+        if app.advance { "" } else { " · stay" }
     );
     let table = Table::new(rows, widths)
         .header(Row::new(head).style(th.style(Role::Header)))
@@ -253,25 +342,61 @@ fn render_table(f: &mut Frame, app: &ReviewApp, area: Rect) {
         .row_highlight_style(th.style(Role::Selection));
     let mut state = TableState::default().with_selected(Some(app.selected));
     f.render_stateful_widget(table, chunks[1], &mut state);
+    if empty {
+        // An empty table says why, and how to get the rows back.
+        let why = match (app.filter.is_empty(), app.flagged_only) {
+            (false, true) => format!("filter \"{}\" and flagged only", app.filter),
+            (false, false) => format!("filter \"{}\"", app.filter),
+            _ => "flagged only".into(),
+        };
+        let body = Rect {
+            x: chunks[1].x + 2,
+            y: chunks[1].y + 2,
+            width: chunks[1].width.saturating_sub(4),
+            height: chunks[1].height.saturating_sub(3).min(2),
+        };
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from(Span::styled(
+                    format!("no episode matches {why}"),
+                    th.style(Role::Warn),
+                )),
+                Line::from(Span::styled(
+                    format!(
+                        "{} edits the filter (Esc there clears it) · {} shows unflagged ones too",
+                        key_of(app, Action::Review(ReviewAction::Filter)),
+                        key_of(app, Action::Review(ReviewAction::FlaggedOnly))
+                    ),
+                    th.style(Role::Dim),
+                )),
+            ])
+            .wrap(Wrap { trim: true }),
+            body,
+        );
+    }
     f.render_widget(
         Paragraph::new(Span::styled(app.status.clone(), th.style(Role::Accent))),
         chunks[2],
     );
     f.render_widget(
-        Paragraph::new(hints(
+        Paragraph::new(hints_within(
             app,
             &[
-                (Action::Review(ReviewAction::Open), "open"),
+                (Action::Help, "help"),
                 (Action::Review(ReviewAction::Keep), "keep"),
                 (Action::MarkDelete, "delete"),
                 (Action::Review(ReviewAction::NeedsReview), "review?"),
-                (Action::Review(ReviewAction::Note), "note"),
                 (Action::Review(ReviewAction::Filter), "filter"),
                 (Action::Review(ReviewAction::Sort), "sort"),
+                (Action::Review(ReviewAction::SelectRange), "range"),
+                (Action::Review(ReviewAction::SelectAll), "all"),
+                (Action::Review(ReviewAction::Undo), "undo"),
+                (Action::Review(ReviewAction::Open), "open"),
+                (Action::Review(ReviewAction::Note), "note"),
                 (Action::ApplyDeletions, "apply"),
-                (Action::Help, "help"),
                 (Action::Quit, "quit"),
             ],
+            chunks[3].width as usize,
         )),
         chunks[3],
     );
@@ -643,7 +768,7 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
             // One entry per action (keys joined), in two columns when they do not fit in one.
             let mut entries: Vec<(String, String)> = Vec::new();
             for b in app.keymap.section(Context::Review) {
-                if matches!(b.run, Action::Noop) {
+                if matches!(b.run, Action::Noop) || !shown_in(app.view, &b.run) {
                     continue;
                 }
                 match entries.iter_mut().find(|(_, d)| *d == b.desc) {
@@ -654,14 +779,15 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
             let rows_avail = area.height.saturating_sub(2).max(1) as usize;
             let cols = if entries.len() > rows_avail { 2 } else { 1 };
             let per_col = entries.len().div_ceil(cols);
-            let col_w = 38usize;
+            let col_w = 39usize;
+            let key_w = 10usize;
             let mut lines: Vec<Line> = Vec::new();
             for r in 0..per_col {
                 let mut spans = Vec::new();
                 for c in 0..cols {
                     if let Some((k, d)) = entries.get(c * per_col + r) {
-                        let k = format!("{k:>13} ");
-                        let d = format!("{d:<w$}", w = col_w - 14);
+                        let k = format!("{k:>key_w$} ");
+                        let d = format!("{d:<w$}", w = col_w - key_w - 1);
                         spans.push(Span::styled(k, th.style(Role::Key)));
                         spans.push(Span::styled(d, th.style(Role::Text)));
                     }
@@ -670,10 +796,11 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
             }
             let r = centered(area, (col_w * cols) as u16 + 2, per_col as u16 + 2);
             f.render_widget(Clear, r);
-            f.render_widget(
-                Paragraph::new(lines).block(overlay_block(app, " keys (any key closes) ")),
-                r,
-            );
+            let title = match app.view {
+                View::Table => " keys of the episode list (any key closes) ",
+                View::Detail => " keys of the episode view (any key closes) ",
+            };
+            f.render_widget(Paragraph::new(lines).block(overlay_block(app, title)), r);
         }
         Mode::Problems => {
             let mut lines: Vec<Line> = Vec::new();
@@ -709,11 +836,50 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 r,
             );
         }
-        Mode::Filter(t) | Mode::Note { text: t, .. } => {
-            let title = match &app.mode {
-                Mode::Note { episode, .. } => format!(" note for episode {episode} (Enter saves, Esc cancels) "),
-                _ => " filter: task, note, label, decision, flag or episode number (Enter keeps, Esc clears) ".into(),
+        Mode::Filter(t) => {
+            // The text, then what it does: the match count, or why it does not parse (the filter in
+            // force stays), or the syntax while empty.
+            let mut lines = vec![Line::from(vec![
+                Span::styled(t.clone(), th.style(Role::Text)),
+                Span::styled("█", th.style(Role::Accent)),
+            ])];
+            match &app.filter_error {
+                Some(e) => lines.push(Line::from(Span::styled(
+                    format!("✗ \"{}\": {}", e.term, e.why),
+                    th.style(Role::Halt),
+                ))),
+                None if !t.trim().is_empty() => lines.push(Line::from(Span::styled(
+                    format!("✓ {}", app.match_summary()),
+                    th.style(Role::Ok),
+                ))),
+                None => {}
+            }
+            if app.filter_error.is_some() || t.trim().is_empty() {
+                lines.push(Line::from(Span::styled(
+                    super::filter::SYNTAX,
+                    th.style(Role::Dim),
+                )));
+            }
+            let h = 8.min(area.height);
+            let r = Rect {
+                x: area.x,
+                y: area.y + area.height.saturating_sub(h),
+                width: area.width,
+                height: h,
             };
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Paragraph::new(lines)
+                    .wrap(Wrap { trim: true })
+                    .block(overlay_block(
+                        app,
+                        " filter: every term must hold (Enter keeps, Esc clears) ",
+                    )),
+                r,
+            );
+        }
+        Mode::Note { text: t, episode } => {
+            let title = format!(" note for episode {episode} (Enter saves, Esc cancels) ");
             let r = Rect {
                 x: area.x,
                 y: area.y + area.height.saturating_sub(3),
@@ -727,6 +893,49 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
                     Span::styled("█", th.style(Role::Accent)),
                 ]))
                 .block(overlay_block(app, &title)),
+                r,
+            );
+        }
+        Mode::ConfirmBulk(m, eps) => {
+            let yes = app
+                .keymap
+                .key_label(Context::Confirm, &Action::ConfirmYes)
+                .unwrap_or_else(|| "y".into());
+            let no = app
+                .keymap
+                .key_label(Context::Confirm, &Action::ConfirmNo)
+                .unwrap_or_else(|| "n".into());
+            let what = match m {
+                Mark::Decide(Some(d)) => format!("Mark {} episodes {}?", eps.len(), d.label()),
+                Mark::Decide(None) => format!("Clear the decision of {} episodes?", eps.len()),
+                Mark::Label(l) if l.as_str().is_empty() => {
+                    format!("Clear the label of {} episodes?", eps.len())
+                }
+                Mark::Label(l) => format!("Label {} episodes {}?", eps.len(), l.as_str()),
+            };
+            let mut list: Vec<String> = eps.iter().take(12).map(|e| e.to_string()).collect();
+            if eps.len() > 12 {
+                list.push(format!("… {}", eps[eps.len() - 1]));
+            }
+            let text = vec![
+                Line::from(what),
+                Line::from(Span::styled(
+                    format!("episodes {}", list.join(", ")),
+                    th.style(Role::Dim),
+                )),
+                Line::from(vec![
+                    Span::styled(yes, th.style(Role::Key)),
+                    Span::raw(" mark them   "),
+                    Span::styled(no, th.style(Role::Key)),
+                    Span::raw(" cancel   (undo takes it back)"),
+                ]),
+            ];
+            let r = centered(area, 70, 5);
+            f.render_widget(Clear, r);
+            f.render_widget(
+                Paragraph::new(text)
+                    .wrap(Wrap { trim: true })
+                    .block(overlay_block(app, " mark many episodes ")),
                 r,
             );
         }

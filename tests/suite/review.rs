@@ -823,17 +823,21 @@ fn triage_flow_decisions_notes_filter_sort_confirm() {
         panic!("{fx:?}")
     };
     assert_eq!(s.get(1).unwrap().decision, Some(Decision::Delete));
-    // d again undoes.
+    // Mark-and-advance: the cursor is on episode 2 now. Back up: d again clears, and stays.
+    assert_eq!(app.selected_episode().unwrap().episode_index, 2);
+    key(&mut app, "k");
     key(&mut app, "d");
     assert!(app.sidecar.get(1).is_none());
+    assert_eq!(app.selected_episode().unwrap().episode_index, 1);
     key(&mut app, "d");
 
-    key(&mut app, "k");
+    key(&mut app, "g");
     key(&mut app, "r");
     assert_eq!(
         app.sidecar.get(0).unwrap().decision,
         Some(Decision::NeedsReview)
     );
+    key(&mut app, "k");
     key(&mut app, "n");
     typed(&mut app, "gripper slips");
     let fx = key(&mut app, "<Enter>");
@@ -1367,8 +1371,7 @@ fn trim_marks_in_the_detail_view_are_applied_with_the_deletions() {
     let (_tmp, dir) = temp_copy("golden");
     let orig = Dataset::open(&golden("golden")).unwrap();
     let (ds, mut app) = app_for(&dir);
-    key(&mut app, "d"); // episode 0: delete
-    key(&mut app, "j");
+    key(&mut app, "d"); // episode 0: delete, and on to episode 1 (mark-and-advance)
     let fx = key(&mut app, "<Enter>");
     execute(&ds, &mut app, fx);
     for _ in 0..4 {
@@ -1541,4 +1544,439 @@ fn every_decision_acts_on_the_highlighted_row_after_every_view_transition() {
     for i in [0, 2] {
         assert_eq!(decision(&app, i), before[i as usize], "episode {i} changed");
     }
+}
+
+// ---- Leverage: the filter language, sort by any column, bulk marks, undo, export ----
+
+use untether::dataset::meta::EpisodeMeta;
+use untether::dataset::metrics::{EpisodeMetrics, Flag};
+use untether::review::app::{Mark, Selection, SortKey};
+
+/// A review of `n` synthetic episodes: episode i has 10 + i frames, idle i/n, jerk i, lag 10·i ms
+/// (none for every 7th: metrics missing), flag `jerk` on every 5th; no dataset on disk.
+fn synthetic(n: u64) -> ReviewApp {
+    let episodes: Vec<EpisodeMeta> = (0..n)
+        .map(|i| EpisodeMeta {
+            episode_index: i,
+            length: 10 + i,
+            tasks: vec![if i % 2 == 0 { "pick" } else { "place" }.into()],
+            ..Default::default()
+        })
+        .collect();
+    let mut app = ReviewApp::new(
+        "synthetic".into(),
+        50.0,
+        episodes,
+        &[],
+        Sidecar::default(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    );
+    let metrics = (0..n)
+        .map(|i| EpisodeMetrics {
+            episode_index: i,
+            length: 10 + i as usize,
+            idle_fraction: Some(i as f64 / n as f64),
+            jerk_rms: Some(i as f64),
+            lag_s: (i % 7 != 0).then_some(i as f64 * 0.01),
+            flags: if i % 5 == 0 { vec![Flag::Jerk] } else { vec![] },
+            ..Default::default()
+        })
+        .collect();
+    update(&mut app, Msg::MetricsDone(Ok(metrics)));
+    app
+}
+
+fn shown(app: &ReviewApp) -> Vec<u64> {
+    app.visible
+        .iter()
+        .map(|&r| app.episodes[r].episode_index)
+        .collect()
+}
+
+fn decision_of(app: &ReviewApp, e: i64) -> Option<Decision> {
+    app.sidecar.get(e).and_then(|n| n.decision)
+}
+
+#[test]
+fn filter_language_then_bulk_mark_then_undo() {
+    let mut app = synthetic(40);
+    // Numeric terms ANDed with a flag: len<30 is episodes 0..=19, flag:jerk every 5th.
+    key(&mut app, "/");
+    typed(&mut app, "len<30 flag:jerk");
+    assert_eq!(shown(&app), vec![0, 5, 10, 15]);
+    key(&mut app, "<Enter>");
+    assert_eq!(app.status, "filter \"len<30 flag:jerk\": 4 of 40 episodes");
+    // Ranges, lists, idle as a percentage, a negated term, words.
+    for (text, want) in [
+        ("10-12", vec![10, 11, 12]),
+        ("ep:3,5,30-31", vec![3, 5, 30, 31]),
+        ("idle>=95%", vec![38, 39]),
+        ("lag>350ms !flag:any", vec![36, 37, 38, 39]),
+        ("place 1-4", vec![1, 3]),
+    ] {
+        app.set_filter_text(text);
+        assert_eq!(shown(&app), want, "{text}");
+    }
+    // A bad term: the status names it and the valid forms; the last good filter stays.
+    key(&mut app, "/");
+    for _ in 0.."place 1-4".len() {
+        key(&mut app, "<Backspace>");
+    }
+    typed(&mut app, "len<30 jerk>x");
+    let err = app
+        .filter_error
+        .clone()
+        .expect("jerk>x does not parse")
+        .to_string();
+    assert!(err.starts_with("filter term \"jerk>x\""), "{err}");
+    // While typing, the last text that parsed shows ("len<30 jerk": the word matches the flag).
+    assert_eq!(shown(&app), vec![0, 5, 10, 15]);
+    key(&mut app, "<Enter>");
+    assert!(
+        app.status.contains("jerk>x") && app.status.contains("decision:keep|delete|review|none"),
+        "{}",
+        app.status
+    );
+    // Enter on a bad term: the filter in force before the prompt stays.
+    assert!(
+        app.status.ends_with("still filtering by \"place 1-4\""),
+        "{}",
+        app.status
+    );
+    assert_eq!(shown(&app), vec![1, 3]);
+    app.set_filter_text("len<30");
+    assert_eq!(shown(&app).len(), 20);
+
+    // Mark every filtered row delete: 20 > 5 asks first; n leaves them; y marks exactly them.
+    key(&mut app, "V");
+    assert_eq!(app.selection, Some(Selection::All));
+    assert!(key(&mut app, "d").is_empty());
+    let want: Vec<i64> = (0..20).collect();
+    assert_eq!(
+        app.mode,
+        Mode::ConfirmBulk(Mark::Decide(Some(Decision::Delete)), want.clone())
+    );
+    key(&mut app, "n");
+    assert_eq!(app.mode, Mode::Normal);
+    assert!(app.sidecar.to_delete().is_empty());
+    assert_eq!(
+        app.selection,
+        Some(Selection::All),
+        "a cancel keeps the selection"
+    );
+    key(&mut app, "d");
+    let fx = key(&mut app, "y");
+    assert!(
+        matches!(fx.as_slice(), [Effect::SaveSidecar(s)] if s.to_delete() == (0..20).collect::<Vec<u64>>())
+    );
+    assert_eq!(app.selection, None, "a bulk mark ends the selection");
+    assert!(
+        app.status.starts_with("20 episodes: DELETE"),
+        "{}",
+        app.status
+    );
+
+    // Then a label on the highlighted row, with mark-and-advance on a decision.
+    key(&mut app, "<Esc>"); // nothing selected: harmless
+    app.set_filter_text("");
+    key(&mut app, "g");
+    key(&mut app, "G");
+    key(&mut app, "f");
+    assert_eq!(app.sidecar.get(39).unwrap().label, "failure");
+    key(&mut app, "k");
+    key(&mut app, "a");
+    assert_eq!(decision_of(&app, 38), Some(Decision::Keep));
+    assert_eq!(
+        app.selected_episode().unwrap().episode_index,
+        39,
+        "advanced"
+    );
+
+    // Undo, one level a press: the keep (cursor back on 38), the label, the bulk delete.
+    key(&mut app, "U");
+    assert_eq!(decision_of(&app, 38), None);
+    assert_eq!(app.selected_episode().unwrap().episode_index, 38);
+    key(&mut app, "U");
+    assert!(app.sidecar.get(39).is_none());
+    let fx = key(&mut app, "U");
+    assert!(matches!(fx.as_slice(), [Effect::SaveSidecar(s)] if s.is_empty()));
+    assert!(
+        app.status.starts_with("undone: 20 episodes: DELETE"),
+        "{}",
+        app.status
+    );
+    assert!(key(&mut app, "U").is_empty());
+    assert_eq!(app.status, "nothing to undo");
+}
+
+#[test]
+fn range_marks_and_mark_and_advance() {
+    let mut app = synthetic(40);
+    // d on one row marks it and moves on; d on the next as well; d again on a marked row clears it
+    // and stays.
+    key(&mut app, "d");
+    key(&mut app, "d");
+    assert_eq!(app.selected_episode().unwrap().episode_index, 2);
+    assert_eq!(
+        (decision_of(&app, 0), decision_of(&app, 1)),
+        (Some(Decision::Delete), Some(Decision::Delete))
+    );
+    key(&mut app, "k");
+    key(&mut app, "d");
+    assert_eq!(decision_of(&app, 1), None);
+    assert_eq!(
+        app.selected_episode().unwrap().episode_index,
+        1,
+        "a clear stays"
+    );
+    // Off: the cursor stays.
+    key(&mut app, "M");
+    key(&mut app, "r");
+    assert_eq!(app.selected_episode().unwrap().episode_index, 1);
+    key(&mut app, "M");
+
+    // A range from episode 3 down to 6 (4 rows, no question), kept; the selection ends.
+    while app.selected_episode().unwrap().episode_index != 3 {
+        key(&mut app, "j");
+    }
+    key(&mut app, "v");
+    for _ in 0..3 {
+        key(&mut app, "j");
+    }
+    assert!(screen(&app, 80, 24).contains("4 selected"));
+    key(&mut app, "a");
+    for e in 3..=6 {
+        assert_eq!(decision_of(&app, e), Some(Decision::Keep), "episode {e}");
+    }
+    assert_eq!((decision_of(&app, 2), decision_of(&app, 7)), (None, None));
+    assert_eq!(app.selection, None);
+    assert_eq!(
+        app.selected_episode().unwrap().episode_index,
+        6,
+        "a bulk mark does not advance"
+    );
+    // The same range again with the same key clears it (the toggle of one row, for all).
+    key(&mut app, "v");
+    for _ in 0..3 {
+        key(&mut app, "k");
+    }
+    key(&mut app, "a");
+    assert!((3..=6).all(|e| decision_of(&app, e).is_none()));
+    // Upwards past a few rows asks; Esc cancels the range itself.
+    key(&mut app, "G");
+    key(&mut app, "v");
+    key(&mut app, "<PageUp>");
+    key(&mut app, "r");
+    assert_eq!(
+        app.mode,
+        Mode::ConfirmBulk(
+            Mark::Decide(Some(Decision::NeedsReview)),
+            (29..=39).collect()
+        )
+    );
+    key(&mut app, "y");
+    assert!((29..=39).all(|e| decision_of(&app, e) == Some(Decision::NeedsReview)));
+    key(&mut app, "v");
+    key(&mut app, "<Esc>");
+    assert_eq!(app.selection, None);
+    // "Delete every failure label": filter the label, select all, delete.
+    app.sidecar.edit(12, |n| n.label = "failure".into());
+    app.sidecar.edit(20, |n| n.label = "failure".into());
+    app.set_filter_text("label:failure");
+    key(&mut app, "V");
+    key(&mut app, "d");
+    assert_eq!(app.sidecar.to_delete(), vec![0, 12, 20]);
+}
+
+#[test]
+fn sort_by_any_column_with_the_indicator_in_the_header() {
+    let mut app = synthetic(30);
+    let header = |app: &ReviewApp, w: u16| screen(app, w, 24).lines().nth(2).unwrap().to_string();
+    assert!(header(&app, 80).contains("ep▲"), "{}", header(&app, 80));
+    // > moves along the header: len, then dur.
+    key(&mut app, ">");
+    assert_eq!(app.sort, SortKey::Length);
+    assert!(header(&app, 80).contains("len▲") && !header(&app, 80).contains("ep▲"));
+    key(&mut app, "O");
+    assert!(header(&app, 80).contains("len▼"), "{}", header(&app, 80));
+    assert_eq!(shown(&app)[0], 29);
+    // < back past ep wraps to the last column (note, shown at 110 columns and more).
+    key(&mut app, "<");
+    key(&mut app, "<");
+    assert_eq!(app.sort, SortKey::Note);
+    assert!(header(&app, 120).contains("note▼"), "{}", header(&app, 120));
+    // Lag, descending: episodes without a lag (every 7th) last whatever the direction.
+    while app.sort != SortKey::Lag {
+        key(&mut app, "o");
+    }
+    let order = shown(&app);
+    assert_eq!(&order[..3], &[29, 27, 26]);
+    assert_eq!(&order[order.len() - 5..], &[0, 7, 14, 21, 28]);
+    key(&mut app, "O");
+    let order = shown(&app);
+    assert_eq!(&order[..3], &[1, 2, 3]);
+    assert_eq!(&order[order.len() - 5..], &[0, 7, 14, 21, 28]);
+    assert!(header(&app, 80).contains("lag ms▲"), "{}", header(&app, 80));
+    assert!(app.status.contains("sorted by lag ▲"), "{}", app.status);
+}
+
+#[test]
+fn an_empty_filtered_table_says_why() {
+    let mut app = synthetic(10);
+    app.set_filter_text("len>1000");
+    let s = screen(&app, 80, 24);
+    assert!(s.contains("no episode matches filter \"len>1000\""), "{s}");
+    assert!(s.contains("episodes 0/10"), "{s}");
+}
+
+#[test]
+fn snapshot_bulk_selection_and_filter_error_80x24() {
+    let mut app = synthetic(12);
+    app.sidecar.edit(3, |n| n.label = "failure".into());
+    key(&mut app, "j");
+    key(&mut app, "v");
+    key(&mut app, "j");
+    key(&mut app, "j");
+    insta::assert_snapshot!("bulk_range_80x24", screen(&app, 80, 24));
+    key(&mut app, "<Esc>");
+    key(&mut app, "/");
+    typed(&mut app, "idle>50");
+    insta::assert_snapshot!("filter_error_80x24", screen(&app, 80, 24));
+    key(&mut app, "<Esc>");
+    key(&mut app, "?");
+    insta::assert_snapshot!("help_table_80x24", screen(&app, 80, 24));
+}
+
+#[test]
+fn delete_from_review_and_keep_list_from_the_cli() {
+    let (_tmp, dir) = temp_copy("golden");
+    let mut sc = Sidecar::default();
+    sc.edit(0u64, |n| n.decision = Some(Decision::Keep));
+    sc.edit(1u64, |n| n.decision = Some(Decision::Delete));
+    sc.edit(2u64, |n| {
+        n.trim = Some([0, 20]);
+        n.note = "slow start".into();
+    });
+    sc.save(&dir).unwrap();
+    let run = |args: &[&str]| {
+        let out = untether_cmd().args(args).arg(&dir).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8(out.stdout).unwrap()
+    };
+    // The keep-list: JSON by default, one a line with --text, only the kept with --only-keep.
+    let j: serde_json::Value = serde_json::from_str(&run(&["dataset", "keep-list"])).unwrap();
+    assert_eq!(j["episodes"], serde_json::json!([0, 2]));
+    assert_eq!(j["delete"], serde_json::json!([1]));
+    assert_eq!(j["undecided"], serde_json::json!([2]));
+    assert_eq!(j["trims"], serde_json::json!({"2": [0, 20]}));
+    assert_eq!(j["total_episodes"], 3);
+    assert_eq!(run(&["dataset", "keep-list", "--text"]), "0\n2\n");
+    let file = dir.parent().unwrap().join("keep.txt");
+    let f = file.to_str().unwrap();
+    assert_eq!(
+        run(&["dataset", "keep-list", "--only-keep", "--text", "-o", f]),
+        ""
+    );
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "0\n");
+
+    // --from-review deletes what review marked and applies its trims, and prints the index map.
+    let out = run(&["dataset", "delete", "--from-review"]);
+    assert!(
+        out.contains("deleted episodes [1], trimmed 2 to frames 0..20"),
+        "{out}"
+    );
+    assert!(
+        out.contains("index map (old → new): 0 unchanged, 2 → 1"),
+        "{out}"
+    );
+    let ds = Dataset::open(&dir).unwrap();
+    assert_eq!(
+        ds.episodes.iter().map(|e| e.length).collect::<Vec<_>>(),
+        vec![20, 20]
+    );
+    // The notes followed their episodes; the trim is done.
+    let sc = Sidecar::load(&dir).unwrap();
+    assert_eq!(sc.get(0).unwrap().decision, Some(Decision::Keep));
+    assert_eq!(sc.get(1).unwrap().note, "slow start");
+    assert_eq!(sc.get(1).unwrap().trim, None);
+    assert!(full_check(&dir).is_clean());
+    // Nothing marked any more: nothing to do, exit 0.
+    let out = untether_cmd()
+        .args(["dataset", "delete", "--from-review"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to do"));
+    // --episodes takes ranges now, and prints the map too; a bad list names itself.
+    let out = run(&["dataset", "delete", "--episodes", "0-0"]);
+    assert!(out.contains("index map (old → new): 1 → 0"), "{out}");
+    let bad = untether_cmd()
+        .args(["dataset", "delete", "--episodes", "x"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("\"x\" in the episode list"));
+}
+
+#[test]
+fn review_apply_reports_the_index_map() {
+    let mut app = synthetic(6);
+    let after: Vec<EpisodeMeta> = app
+        .episodes
+        .iter()
+        .filter(|e| e.episode_index != 2)
+        .cloned()
+        .collect();
+    key(&mut app, "U"); // nothing to undo yet
+    app.sidecar
+        .edit(2u64, |n| n.decision = Some(Decision::Delete));
+    update(&mut app, Msg::DeleteDone(Ok((vec![2], vec![], after))));
+    assert!(
+        app.status.contains("old → new: 0-1 unchanged, 3-5 → 2-4"),
+        "{}",
+        app.status
+    );
+    assert_eq!(
+        app.applied,
+        vec!["deleted episodes [2]; index map (old → new): 0-1 unchanged, 3-5 → 2-4".to_string()]
+    );
+    assert!(app.undo.is_empty());
+}
+
+#[test]
+fn filter_500_rows_is_cheap() {
+    let mut app = synthetic(500);
+    for e in (0..500).step_by(3) {
+        app.sidecar.edit(e as u64, |n| n.note = format!("note {e}"));
+    }
+    let text = "len>=30 idle<0.9 !flag:any decision:none note 1-400";
+    let filter = untether::review::filter::Filter::parse(text).unwrap();
+    app.set_filter_text(text);
+    let n = app.visible.len();
+    assert!(n > 50 && n < 400, "{n}");
+    let t = std::time::Instant::now();
+    let runs = 200;
+    for _ in 0..runs {
+        app.set_filter_text(text);
+    }
+    let per_refresh = t.elapsed() / runs;
+    let t = std::time::Instant::now();
+    for _ in 0..runs {
+        std::hint::black_box(app.matching_rows());
+    }
+    let per_filter = t.elapsed() / runs;
+    eprintln!("500 rows, {n} match: filter {per_filter:?}, parse + filter + sort {per_refresh:?}");
+    assert_eq!(app.filter_pred, filter);
+    // Far below a frame even in a debug build on a loaded machine.
+    assert!(
+        per_refresh < std::time::Duration::from_millis(30),
+        "{per_refresh:?}"
+    );
 }
