@@ -477,7 +477,7 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
     // Spaces around the commas are fine (the reliability report's D15); a non-number is named.
     let spaced = tmp.path().join("spaced");
     let out = untether()
-        .args(["dataset", "delete", "--episodes", " 1 , "])
+        .args(["dataset", "delete", "--episodes", " 1 , x"])
         .arg("--out")
         .arg(&spaced)
         .arg(&dir)
@@ -485,7 +485,7 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(err.contains("\"\" is not an episode index"), "{err}");
+    assert!(err.contains("\"x\" in the episode list"), "{err}");
     let out = untether()
         .args(["dataset", "delete", "--episodes", " 1 "])
         .arg("--out")
