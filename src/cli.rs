@@ -570,4 +570,3 @@ mod tests {
         assert!(ok.is_ok());
     }
 }
-

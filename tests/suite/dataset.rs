@@ -493,7 +493,11 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
         .arg(&dir)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(Info::load(&spaced).unwrap().total_episodes, 1);
 }
 
