@@ -10,7 +10,7 @@ use crate::kinematics::{ArmModel, GripperRange};
 use crate::runtime::ConsoleSnapshot;
 use crate::teleop::config::WorkspaceConfig;
 use crate::teleop::{CoreAction, TeleopConfig};
-use crossterm::event::{KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
+use crossterm::event::{Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
 /// The task text's length limit in the edit overlay (characters).
 const TASK_MAX_CHARS: usize = 200;
@@ -39,11 +39,50 @@ pub enum Overlay {
         scroll: u16,
     },
     Confirm(ConfirmAction),
-    /// Editing the language task; the text so far.
-    EditTask(String),
+    /// Editing the language task: the line so far, its cursor.
+    EditTask(TaskEdit),
     /// Config problems found at startup, shown in full until dismissed (they stay pinned in the log).
     Notice,
 }
+
+/// The task being typed: a line editor (`tui-input`: Left/Right, Home/End, Ctrl-A/E, Ctrl-Left/Right
+/// by word, Backspace/Delete, Ctrl-U/W/K/Y), at most `TASK_MAX_CHARS` characters.
+#[derive(Debug, Clone, Default)]
+pub struct TaskEdit {
+    pub input: tui_input::Input,
+    /// Why the last Enter did not close the editor (an empty task).
+    pub refused: Option<&'static str>,
+}
+
+impl TaskEdit {
+    pub fn new(text: impl Into<String>) -> TaskEdit {
+        TaskEdit {
+            input: tui_input::Input::new(text.into()),
+            refused: None,
+        }
+    }
+    pub fn text(&self) -> &str {
+        self.input.value()
+    }
+    /// One editing request; one that would make the task longer than the limit is dropped.
+    fn apply(&mut self, req: tui_input::InputRequest) {
+        let before = self.input.clone();
+        self.input.handle(req);
+        if self.input.value().chars().count() > TASK_MAX_CHARS {
+            self.input = before;
+        }
+        self.refused = None;
+    }
+}
+
+impl PartialEq for TaskEdit {
+    fn eq(&self, o: &TaskEdit) -> bool {
+        self.text() == o.text()
+            && self.input.cursor() == o.input.cursor()
+            && self.refused == o.refused
+    }
+}
+impl Eq for TaskEdit {}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Focus {
@@ -166,12 +205,10 @@ impl Console {
                 let plain = !ev
                     .modifiers
                     .intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
-                if let (Overlay::EditTask(text), KeyCode::Char(c), true) =
+                if let (Overlay::EditTask(edit), KeyCode::Char(c), true) =
                     (&mut self.overlay, ev.code, plain)
                 {
-                    if text.chars().count() < TASK_MAX_CHARS {
-                        text.push(c);
-                    }
+                    edit.apply(tui_input::InputRequest::InsertChar(c));
                 }
                 return effects;
             }
@@ -240,33 +277,31 @@ impl Console {
                     _ => Vec::new(),
                 }
             }
-            Overlay::EditTask(mut text) => {
-                let plain = !ev
-                    .modifiers
-                    .intersects(KeyModifiers::CONTROL | KeyModifiers::ALT);
-                match ev.code {
-                    KeyCode::Char(c) if plain => {
-                        if text.chars().count() < TASK_MAX_CHARS {
-                            text.push(c);
-                        }
-                        self.overlay = Overlay::EditTask(text);
-                        return Vec::new();
-                    }
-                    KeyCode::Backspace => {
-                        text.pop();
-                        self.overlay = Overlay::EditTask(text);
-                        return Vec::new();
-                    }
-                    _ => {}
+            Overlay::EditTask(mut edit) => {
+                // Typing and line editing first (Enter, Esc and Tab are not editing keys).
+                let editing = !matches!(ev.code, KeyCode::Enter | KeyCode::Esc | KeyCode::Tab);
+                if let Some(req) = editing
+                    .then(|| tui_input::backend::crossterm::to_input_request(&Event::Key(ev)))
+                    .flatten()
+                {
+                    edit.apply(req);
+                    self.overlay = Overlay::EditTask(edit);
+                    return Vec::new();
                 }
                 match self.lookup(&[Context::Confirm], &key) {
                     Some(Action::ConfirmYes) => {
+                        let t = edit.text().trim().to_string();
+                        if t.is_empty() {
+                            // Never silently: an empty task trains language-conditioned policies on
+                            // empty prompts (UX B2).
+                            edit.refused =
+                                Some("a task cannot be empty: type what the robot is doing");
+                            self.overlay = Overlay::EditTask(edit);
+                            return Vec::new();
+                        }
                         self.overlay = Overlay::None;
                         let record = std::mem::take(&mut self.record_after_task);
-                        let t = text.trim().to_string();
-                        if t.is_empty() {
-                            Vec::new()
-                        } else if record {
+                        if record {
                             vec![
                                 Effect::SetTask(t),
                                 Effect::Core(CoreAction::ToggleRecording),
@@ -367,7 +402,7 @@ impl Console {
                     && snap.recording.dataset.is_some()
                     && snap.recording.task.trim().is_empty() =>
             {
-                self.overlay = Overlay::EditTask(String::new());
+                self.overlay = Overlay::EditTask(TaskEdit::new(""));
                 self.record_after_task = true;
                 vec![Effect::ReleaseAll]
             }
@@ -382,7 +417,7 @@ impl Console {
                 Vec::new()
             }
             Action::EditTask => {
-                self.overlay = Overlay::EditTask(snap.recording.task.clone());
+                self.overlay = Overlay::EditTask(TaskEdit::new(snap.recording.task.clone()));
                 vec![Effect::ReleaseAll]
             }
             Action::FocusEpisodes => {

@@ -902,6 +902,54 @@ mod screens {
     }
 
     /// Review C7: raw mode turns Ctrl-C into a key, so every overlay must still quit on it, and the
+    /// The task editor edits like a line editor (UX S11) and never closes silently on an empty task.
+    #[test]
+    fn the_task_editor_edits_like_a_line_editor_and_refuses_an_empty_task() {
+        use untether::ui::Overlay;
+        let mut c = console(&Theme::dark());
+        let s = idle();
+        key(&mut c, &s, KeyCode::Char('E'), KeyModifiers::SHIFT);
+        let text = |c: &Console| match &c.overlay {
+            Overlay::EditTask(t) => t.text().to_string(),
+            o => panic!("{o:?}"),
+        };
+        // Clear whatever the snapshot's task is, then type, move and insert.
+        key(&mut c, &s, KeyCode::Char('u'), KeyModifiers::CONTROL);
+        assert_eq!(text(&c), "");
+        for ch in "the tube".chars() {
+            key(&mut c, &s, KeyCode::Char(ch), KeyModifiers::NONE);
+        }
+        key(&mut c, &s, KeyCode::Home, KeyModifiers::NONE);
+        for ch in "pick ".chars() {
+            key(&mut c, &s, KeyCode::Char(ch), KeyModifiers::NONE);
+        }
+        assert_eq!(text(&c), "pick the tube");
+        key(&mut c, &s, KeyCode::End, KeyModifiers::NONE);
+        key(&mut c, &s, KeyCode::Char('w'), KeyModifiers::CONTROL);
+        assert_eq!(text(&c), "pick the ");
+        key(&mut c, &s, KeyCode::Left, KeyModifiers::NONE);
+        key(&mut c, &s, KeyCode::Backspace, KeyModifiers::NONE);
+        assert_eq!(text(&c), "pick th ");
+        key(&mut c, &s, KeyCode::Delete, KeyModifiers::NONE);
+        assert_eq!(text(&c), "pick th");
+        // An empty task is refused with a reason, and the editor stays open.
+        key(&mut c, &s, KeyCode::Char('u'), KeyModifiers::CONTROL);
+        let e = key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE);
+        assert!(e.is_empty(), "{e:?}");
+        match &c.overlay {
+            Overlay::EditTask(t) => {
+                assert!(t.refused.is_some_and(|w| w.contains("cannot be empty")))
+            }
+            o => panic!("the editor closed: {o:?}"),
+        }
+        for ch in "wipe".chars() {
+            key(&mut c, &s, KeyCode::Char(ch), KeyModifiers::NONE);
+        }
+        let e = key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE);
+        assert!(e.contains(&Effect::SetTask("wipe".into())), "{e:?}");
+        assert_eq!(c.overlay, Overlay::None);
+    }
+
     /// stop key must still reach the core (the pad may be driving while the operator types).
     #[test]
     fn ctrl_c_and_stop_work_in_the_task_editor_and_the_quit_question() {
@@ -912,7 +960,7 @@ mod screens {
         key(&mut c, &s, KeyCode::Char('E'), KeyModifiers::SHIFT);
         assert!(matches!(c.overlay, Overlay::EditTask(_)));
         let before = match &c.overlay {
-            Overlay::EditTask(t) => t.clone(),
+            Overlay::EditTask(t) => t.text().to_string(),
             o => panic!("{o:?}"),
         };
         assert_eq!(
@@ -921,10 +969,10 @@ mod screens {
             "Space stops in the task editor"
         );
         key(&mut c, &s, KeyCode::Char('x'), KeyModifiers::NONE);
-        assert_eq!(
-            c.overlay,
-            Overlay::EditTask(format!("{before} x")),
-            "and still types a space"
+        assert!(
+            matches!(&c.overlay, Overlay::EditTask(t) if t.text() == format!("{before} x")),
+            "and still types a space: {:?}",
+            c.overlay
         );
         let e = key(&mut c, &s, KeyCode::Char('c'), KeyModifiers::CONTROL);
         assert!(e.contains(&Effect::Quit), "{e:?}");

@@ -85,7 +85,7 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
         Overlay::None => {}
         Overlay::Help { scroll } => draw_help(frame, area, c, *scroll),
         Overlay::Confirm(what) => draw_confirm(frame, area, c, what.question()),
-        Overlay::EditTask(text) => draw_edit_task(frame, area, c, text),
+        Overlay::EditTask(edit) => draw_edit_task(frame, area, c, edit),
         Overlay::Notice => draw_notice(frame, area, c),
     }
     if let (Overlay::None, Some(rs)) = (&c.overlay, snap.status.rhythm.as_ref()) {

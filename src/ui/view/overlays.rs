@@ -86,7 +86,12 @@ pub(super) fn draw_confirm(frame: &mut Frame, area: Rect, c: &Console, question:
     frame.render_widget(Paragraph::new(lines).wrap(Wrap { trim: true }), inner);
 }
 
-pub(super) fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &str) {
+pub(super) fn draw_edit_task(
+    frame: &mut Frame,
+    area: Rect,
+    c: &Console,
+    edit: &crate::ui::console::TaskEdit,
+) {
     let t = &c.theme;
     let r = centered(area, area.width.saturating_sub(6).min(90), 6);
     frame.render_widget(Clear, r);
@@ -101,24 +106,43 @@ pub(super) fn draw_edit_task(frame: &mut Frame, area: Rect, c: &Console, text: &
     frame.render_widget(block, r);
     let label = |a: Action| edit_keys(c, a);
     let w = inner.width as usize;
-    let shown: String = {
-        let n = text.chars().count();
-        text.chars()
-            .skip(n.saturating_sub(w.saturating_sub(2)))
-            .collect()
-    };
+    // The line scrolled so that the cursor stays in view; the cursor is the character under it in
+    // reverse (a thin bar at the end of the line).
+    let chars: Vec<char> = edit.text().chars().collect();
+    let cursor = edit.input.cursor().min(chars.len());
+    let room = w.saturating_sub(2).max(1);
+    let from = cursor.saturating_sub(room.saturating_sub(1));
+    let to = (from + room).min(chars.len());
+    let before: String = chars[from..cursor].iter().collect();
+    let mut line = vec![styled(t, Role::Text, before)];
+    if cursor < chars.len() {
+        line.push(styled(t, Role::Selection, chars[cursor].to_string()));
+        line.push(styled(
+            t,
+            Role::Text,
+            chars[cursor + 1..to.max(cursor + 1)]
+                .iter()
+                .collect::<String>(),
+        ));
+    } else {
+        line.push(styled(t, Role::Accent, "▏"));
+    }
+    let mut keys = vec![
+        styled(t, Role::Key, label(Action::ConfirmYes)),
+        styled(t, Role::Dim, if record { " record   " } else { " save   " }),
+        styled(t, Role::Key, label(Action::ConfirmNo)),
+        styled(t, Role::Dim, " cancel"),
+    ];
+    if w >= 70 {
+        keys.push(styled(t, Role::Dim, "   ←/→ Home/End ^U ^W edit"));
+    }
     let lines = vec![
-        Line::from(vec![
-            styled(t, Role::Text, shown),
-            styled(t, Role::Accent, "▏"),
-        ]),
-        Line::from(""),
-        Line::from(vec![
-            styled(t, Role::Key, label(Action::ConfirmYes)),
-            styled(t, Role::Dim, if record { " record   " } else { " save   " }),
-            styled(t, Role::Key, label(Action::ConfirmNo)),
-            styled(t, Role::Dim, " cancel"),
-        ]),
+        Line::from(line),
+        match edit.refused {
+            Some(why) => Line::from(styled(t, Role::Warn, why)),
+            None => Line::from(""),
+        },
+        Line::from(keys),
     ];
     frame.render_widget(Paragraph::new(lines), inner);
 }
