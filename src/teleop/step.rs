@@ -442,7 +442,7 @@ impl TeleopState {
             return Err("a replay runs from a pad or keyboard session, not a tracker mode".into());
         }
         let to = [plan.q(0, 0), plan.q(0, 1)];
-        if let Some(d) = self.paths_clearance(MoveKind::Replay, &to) {
+        if let Some(d) = self.paths_clearance(MoveKind::Replay, &to.map(Some)) {
             return Err(format!(
                 "the arms would pass {:.0} mm apart on the way to the episode's first frame (less than \
                  collision.min_clearance = {:.0} mm); move them apart first",
@@ -1089,21 +1089,28 @@ impl TeleopState {
         }
     }
 
-    /// Samples the joint-space paths of both arms as they would run together (the selected arms on
-    /// their minimum-jerk paths, the others where they are) and returns the smallest clearance if it
-    /// falls below `collision.min_clearance` anywhere.
+    /// `paths_clearance` for the selected arms moving to one pose (the others stay where they are).
     fn path_clearance(
         &self,
         which: ArmSelection,
         kind: MoveKind,
         to: &Vector6<f64>,
     ) -> Option<f64> {
+        let goals: [Option<Vector6<f64>>; 2] =
+            std::array::from_fn(|i| which.includes(Side::BOTH[i]).then_some(*to));
+        self.paths_clearance(kind, &goals)
+    }
+
+    /// Samples the joint-space paths of both arms as they would run together (an arm with a goal on
+    /// its minimum-jerk path to it, the other where it is) and returns the smallest clearance if it
+    /// falls below `collision.min_clearance` anywhere.
+    fn paths_clearance(&self, kind: MoveKind, to: &[Option<Vector6<f64>>; 2]) -> Option<f64> {
         let moves: [Option<JointMove>; 2] = std::array::from_fn(|i| {
-            which.includes(Side::BOTH[i]).then(|| {
+            to[i].map(|goal| {
                 JointMove::plan(
                     kind,
                     self.arms[i].q,
-                    *to,
+                    goal,
                     &self.arm,
                     self.cfg.home.duration_s,
                 )
@@ -1122,27 +1129,6 @@ impl TeleopState {
             let q: [Vector6<f64>; 2] =
                 std::array::from_fn(|i| moves[i].map_or(self.arms[i].q, |m| m.at(t)));
             worst = worst.min(self.clearance_at(&q));
-        }
-        (worst < self.cfg.collision.min_clearance).then_some(worst)
-    }
-
-    /// `path_clearance` for a move of each arm to its own goal (both arms move).
-    fn paths_clearance(&self, kind: MoveKind, to: &[Vector6<f64>; 2]) -> Option<f64> {
-        let moves: [JointMove; 2] = std::array::from_fn(|i| {
-            JointMove::plan(
-                kind,
-                self.arms[i].q,
-                to[i],
-                &self.arm,
-                self.cfg.home.duration_s,
-            )
-        });
-        let longest = moves[0].duration().max(moves[1].duration());
-        let n = ((longest * self.cfg.rate_hz).ceil() as usize).max(1);
-        let mut worst = f64::INFINITY;
-        for k in 0..=n {
-            let t = longest * k as f64 / n as f64;
-            worst = worst.min(self.clearance_at(&[moves[0].at(t), moves[1].at(t)]));
         }
         (worst < self.cfg.collision.min_clearance).then_some(worst)
     }
