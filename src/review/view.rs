@@ -769,6 +769,41 @@ fn render_chart(f: &mut Frame, app: &ReviewApp, area: Rect) {
     f.render_widget(chart, area);
 }
 
+/// A yes/no question box: the question, a dim detail line, and the [confirm] keys with what each does.
+fn confirm_box(
+    f: &mut Frame,
+    app: &ReviewApp,
+    area: Rect,
+    title: &str,
+    [question, detail]: [String; 2],
+    [yes_does, no_does]: [&'static str; 2],
+) {
+    let th = &app.theme;
+    let key = |a: Action, default: &str| {
+        app.keymap
+            .key_label(Context::Confirm, &a)
+            .unwrap_or_else(|| default.into())
+    };
+    let text = vec![
+        Line::from(question),
+        Line::from(Span::styled(detail, th.style(Role::Dim))),
+        Line::from(vec![
+            Span::styled(key(Action::ConfirmYes, "y"), th.style(Role::Key)),
+            Span::raw(yes_does),
+            Span::styled(key(Action::ConfirmNo, "n"), th.style(Role::Key)),
+            Span::raw(no_does),
+        ]),
+    ];
+    let r = centered(area, 70, 5);
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(text)
+            .wrap(Wrap { trim: true })
+            .block(overlay_block(app, title)),
+        r,
+    );
+}
+
 fn overlay_block<'a>(app: &ReviewApp, title: &'a str) -> Block<'a> {
     Block::default()
         .borders(Borders::ALL)
@@ -914,14 +949,6 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
             );
         }
         Mode::ConfirmBulk(m, eps) => {
-            let yes = app
-                .keymap
-                .key_label(Context::Confirm, &Action::ConfirmYes)
-                .unwrap_or_else(|| "y".into());
-            let no = app
-                .keymap
-                .key_label(Context::Confirm, &Action::ConfirmNo)
-                .unwrap_or_else(|| "n".into());
             let what = match m {
                 Mark::Decide(Some(d)) => format!("Mark {} episodes {}?", eps.len(), d.label()),
                 Mark::Decide(None) => format!("Clear the decision of {} episodes?", eps.len()),
@@ -934,37 +961,16 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
             if eps.len() > 12 {
                 list.push(format!("… {}", eps[eps.len() - 1]));
             }
-            let text = vec![
-                Line::from(what),
-                Line::from(Span::styled(
-                    format!("episodes {}", list.join(", ")),
-                    th.style(Role::Dim),
-                )),
-                Line::from(vec![
-                    Span::styled(yes, th.style(Role::Key)),
-                    Span::raw(" mark them   "),
-                    Span::styled(no, th.style(Role::Key)),
-                    Span::raw(" cancel   (undo takes it back)"),
-                ]),
-            ];
-            let r = centered(area, 70, 5);
-            f.render_widget(Clear, r);
-            f.render_widget(
-                Paragraph::new(text)
-                    .wrap(Wrap { trim: true })
-                    .block(overlay_block(app, " mark many episodes ")),
-                r,
+            confirm_box(
+                f,
+                app,
+                area,
+                " mark many episodes ",
+                [what, format!("episodes {}", list.join(", "))],
+                [" mark them   ", " cancel   (undo takes it back)"],
             );
         }
         Mode::ConfirmDelete(del, trims) => {
-            let yes = app
-                .keymap
-                .key_label(Context::Confirm, &Action::ConfirmYes)
-                .unwrap_or_else(|| "y".into());
-            let no = app
-                .keymap
-                .key_label(Context::Confirm, &Action::ConfirmNo)
-                .unwrap_or_else(|| "n".into());
             let list = del
                 .iter()
                 .map(|e| e.to_string())
@@ -987,26 +993,16 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
                     trims.len()
                 ),
             };
-            let text = vec![
-                Line::from(question),
-                Line::from(Span::styled(
-                    "A new dataset is written beside this one, checked, then swapped in.",
-                    th.style(Role::Dim),
-                )),
-                Line::from(vec![
-                    Span::styled(yes, th.style(Role::Key)),
-                    Span::raw(" apply   "),
-                    Span::styled(no, th.style(Role::Key)),
-                    Span::raw(" cancel"),
-                ]),
-            ];
-            let r = centered(area, 70, 5);
-            f.render_widget(Clear, r);
-            f.render_widget(
-                Paragraph::new(text)
-                    .wrap(Wrap { trim: true })
-                    .block(overlay_block(app, " apply the marks ")),
-                r,
+            confirm_box(
+                f,
+                app,
+                area,
+                " apply the marks ",
+                [
+                    question,
+                    "A new dataset is written beside this one, checked, then swapped in.".into(),
+                ],
+                [" apply   ", " cancel"],
             );
         }
         Mode::Applying(p) => {
