@@ -26,6 +26,7 @@ pub mod repair;
 pub mod salvage;
 pub mod sidecar;
 pub mod stats;
+pub mod stream;
 pub mod swap;
 pub mod video;
 pub mod write;

@@ -232,6 +232,41 @@ impl Dataset {
     }
 
     /// Decode frame `frame` (0-based within the episode) of `camera`.
+    /// Where camera `camera`'s frames of `ep` live in its video file: (file, time of the episode's
+    /// first frame, source width and height). `None` for image (PNG) features, which `load_frame` reads.
+    pub fn video_run(
+        &self,
+        ep: &EpisodeMeta,
+        camera: &str,
+    ) -> Result<Option<(PathBuf, f64, u32, u32)>, DatasetError> {
+        let Some(feature) = self.info.feature(camera) else {
+            return Err(DatasetError::invalid(
+                &Layout::new(&self.root).info_json(),
+                format!("has no feature '{camera}'"),
+                "pick a camera declared in info.json",
+            ));
+        };
+        if !matches!(feature.kind(), FeatureKind::Video) {
+            return Ok(None);
+        }
+        let Some(v) = ep.video(camera) else {
+            return Err(DatasetError::invalid(
+                &Layout::new(&self.root).episodes_dir(),
+                format!(
+                    "episode {} has no videos/{camera}/* columns",
+                    ep.episode_index
+                ),
+                "regenerate the episodes metadata",
+            ));
+        };
+        // The shape is [height, width, channels] as lerobot writes it.
+        let (h, w) = match feature.shape.as_slice() {
+            [h, w, ..] => (*h as u32, *w as u32),
+            _ => (0, 0),
+        };
+        Ok(Some((self.video_file(camera, v), v.from_timestamp, w, h)))
+    }
+
     pub fn load_frame(
         &self,
         ep: &EpisodeMeta,

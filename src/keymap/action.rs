@@ -91,10 +91,18 @@ pub enum ReviewAction {
     Undo,
     /// Mark-and-advance on or off.
     Advance,
+    /// Detail view: every camera of the episode at once (a grid) or one at a time.
+    CameraGrid,
+    /// Detail view: the camera panel fills the view (the plots hidden) or shares it.
+    CameraFull,
+    /// Detail view: play faster (0.5×, 1×, 2×, 4×).
+    Faster,
+    /// Detail view: play slower.
+    Slower,
 }
 
 impl ReviewAction {
-    pub const ALL: [ReviewAction; 23] = [
+    pub const ALL: [ReviewAction; 27] = [
         ReviewAction::Open,
         ReviewAction::Sort,
         ReviewAction::Reverse,
@@ -118,6 +126,10 @@ impl ReviewAction {
         ReviewAction::SelectAll,
         ReviewAction::Undo,
         ReviewAction::Advance,
+        ReviewAction::CameraGrid,
+        ReviewAction::CameraFull,
+        ReviewAction::Faster,
+        ReviewAction::Slower,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -144,6 +156,10 @@ impl ReviewAction {
             ReviewAction::SelectAll => "select_all",
             ReviewAction::Undo => "undo",
             ReviewAction::Advance => "advance",
+            ReviewAction::CameraGrid => "camera_grid",
+            ReviewAction::CameraFull => "camera_full",
+            ReviewAction::Faster => "faster",
+            ReviewAction::Slower => "slower",
         }
     }
 }
@@ -159,7 +175,7 @@ sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, help, 
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
-trim_start|trim_end|sort_prev|select_range|select_all|undo|advance>, noop";
+trim_start|trim_end|sort_prev|select_range|select_all|undo|advance|camera_grid|camera_full|faster|slower>, noop";
 
 fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     Button::from_name(s).ok_or_else(|| ActionParseError {

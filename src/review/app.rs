@@ -15,6 +15,22 @@ use crate::keymap::action::{Action, Key, ReviewAction};
 use crate::keymap::{Context, Keymap};
 use crate::ui::Theme;
 use crossterm::event::KeyCode;
+use std::sync::Arc;
+
+/// Playback speeds (× the dataset's fps), slowest first.
+pub const SPEEDS: [f64; 4] = [0.5, 1.0, 2.0, 4.0];
+
+/// A camera's last decoded frame: (frame number, the image or why there is none).
+pub type Shown = (usize, Result<Arc<Frame>, String>);
+
+/// How the detail view shows the cameras.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraLayout {
+    /// One camera (`NextCamera` picks which).
+    One,
+    /// Every camera of the episode at once, on one transport.
+    Grid,
+}
 
 /// The column the table is sorted by: every column of the table, in its order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -160,21 +176,45 @@ pub struct Detail {
     pub feature: usize,
     /// None = every dimension.
     pub dim: Option<usize>,
-    /// Index into `ReviewApp::cameras`.
+    /// Index into `ReviewApp::cameras`: the camera shown in `CameraLayout::One`.
     pub camera: usize,
-    /// The last decoded frame: (frame number, camera key, image or error).
-    pub image: Option<(usize, String, Result<Frame, String>)>,
+    /// The last decoded frame of each camera (same order as `ReviewApp::cameras`): (frame number,
+    /// image or why not).
+    pub images: Vec<Option<Shown>>,
     /// Fractional frames accumulated by ticks while playing.
     pub play_accum: f64,
+    /// Since play started: frames the shown cameras had to show (frames passed × cameras)…
+    pub play_due: u64,
+    /// …and of those, the ones decoded in time to be drawn (the rest were dropped).
+    pub play_shown: u64,
+}
+
+impl Detail {
+    /// The last decoded frame of camera `i`.
+    pub fn image(&self, i: usize) -> Option<&Shown> {
+        self.images.get(i).and_then(Option::as_ref)
+    }
+
+    /// The share of frames dropped since play started (0 before any frame was due).
+    pub fn dropped(&self) -> f64 {
+        if self.play_due == 0 {
+            0.0
+        } else {
+            1.0 - (self.play_shown.min(self.play_due) as f64 / self.play_due as f64)
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum Effect {
     LoadEpisode(EpisodeMeta),
+    /// Show this frame of the episode on these cameras (the others stop reading ahead).
     DecodeFrame {
         episode: EpisodeMeta,
-        camera: String,
+        cameras: Vec<String>,
         frame: usize,
+        playing: bool,
+        speed: f64,
     },
     SaveSidecar(Sidecar),
     /// Delete these episodes and trim these, in one rebuild.
@@ -200,7 +240,7 @@ pub enum Msg {
         episode_index: u64,
         camera: String,
         frame: usize,
-        result: Result<Frame, String>,
+        result: Result<Arc<Frame>, String>,
     },
     DeleteProgress(f64),
     /// The rewrite finished: the new episode list (or why it failed; the original is untouched).
@@ -247,6 +287,14 @@ pub struct ReviewApp {
     pub view: View,
     pub mode: Mode,
     pub detail: Option<Detail>,
+    pub camera_layout: CameraLayout,
+    /// `--out`: where the next apply writes the kept episodes (the reviewed dataset stays as it is).
+    /// After that apply the review goes on in the new dataset, and applies there are in place.
+    pub out: Option<std::path::PathBuf>,
+    /// The camera panel fills the detail view (no plots).
+    pub camera_full: bool,
+    /// Index into `SPEEDS` (kept across episodes).
+    pub speed: usize,
     pub status: String,
     pub keymap: Keymap,
     pub theme: Theme,
@@ -301,6 +349,10 @@ impl ReviewApp {
             view: View::Table,
             mode: Mode::Normal,
             detail: None,
+            camera_layout: CameraLayout::One,
+            out: None,
+            camera_full: false,
+            speed: 1,
             status: String::new(),
             keymap,
             theme,
@@ -592,8 +644,10 @@ impl ReviewApp {
             feature: feature.min(self.signals.len().saturating_sub(1)),
             dim,
             camera: camera.min(self.cameras.len().saturating_sub(1)),
-            image: None,
+            images: vec![None; self.cameras.len()],
             play_accum: 0.0,
+            play_due: 0,
+            play_shown: 0,
         });
         self.view = View::Detail;
         let mut fx = vec![Effect::LoadEpisode(ep)];
@@ -601,14 +655,49 @@ impl ReviewApp {
         fx
     }
 
-    fn frame_effect(&self) -> Option<Effect> {
+    /// The cameras the detail view shows (indices into `cameras`).
+    pub fn shown_cameras(&self) -> Vec<usize> {
+        match (self.camera_layout, &self.detail) {
+            _ if self.cameras.is_empty() => vec![],
+            (CameraLayout::Grid, _) => (0..self.cameras.len()).collect(),
+            (CameraLayout::One, Some(d)) => vec![d.camera.min(self.cameras.len() - 1)],
+            (CameraLayout::One, None) => vec![0],
+        }
+    }
+
+    /// Playback speed (× fps).
+    pub fn speed(&self) -> f64 {
+        SPEEDS[self.speed.min(SPEEDS.len() - 1)]
+    }
+
+    pub fn frame_effect(&self) -> Option<Effect> {
         let d = self.detail.as_ref()?;
-        let cam = self.cameras.get(d.camera)?;
+        let cameras: Vec<String> = self
+            .shown_cameras()
+            .into_iter()
+            .map(|i| self.cameras[i].key.clone())
+            .collect();
+        if cameras.is_empty() {
+            return None;
+        }
         Some(Effect::DecodeFrame {
             episode: d.episode.clone(),
-            camera: cam.key.clone(),
+            cameras,
             frame: d.frame,
+            playing: d.playing,
+            speed: self.speed(),
         })
+    }
+
+    /// Seconds until playback moves to the next frame (None while not playing): the runner sleeps
+    /// at most this long, so that frames are due on time.
+    pub fn until_next_frame(&self) -> Option<f64> {
+        let d = self.detail.as_ref()?;
+        if !d.playing || self.view != View::Detail {
+            return None;
+        }
+        let rate = self.fps.max(1.0) * self.speed();
+        Some(((1.0 - d.play_accum).max(0.0) / rate).max(0.0))
     }
 
     fn seek(&mut self, delta: i64) -> Vec<Effect> {
@@ -686,8 +775,14 @@ impl ReviewApp {
                     if d.frame + 1 >= d.episode.length as usize {
                         d.frame = 0;
                     }
+                    d.play_accum = 0.0;
+                    if d.playing {
+                        d.play_due = 0;
+                        d.play_shown = 0;
+                    }
                 }
-                vec![]
+                // The decoders read ahead as far as playback needs.
+                self.frame_effect().into_iter().collect()
             }
             Action::StepForward if in_detail => self.seek(1),
             Action::StepBack if in_detail => self.seek(-1),
@@ -845,6 +940,39 @@ impl ReviewApp {
                 }
                 vec![]
             }
+            ReviewAction::CameraGrid if in_detail => {
+                if self.cameras.len() < 2 {
+                    self.status = "this dataset has one camera".into();
+                    return vec![];
+                }
+                self.camera_layout = match self.camera_layout {
+                    CameraLayout::One => CameraLayout::Grid,
+                    CameraLayout::Grid => CameraLayout::One,
+                };
+                self.frame_effect().into_iter().collect()
+            }
+            ReviewAction::CameraFull if in_detail => {
+                if self.cameras.is_empty() {
+                    self.status = "this dataset has no camera".into();
+                } else {
+                    self.camera_full = !self.camera_full;
+                }
+                vec![]
+            }
+            ReviewAction::Faster | ReviewAction::Slower if in_detail => {
+                let s = if r == ReviewAction::Faster {
+                    (self.speed + 1).min(SPEEDS.len() - 1)
+                } else {
+                    self.speed.saturating_sub(1)
+                };
+                self.speed = s;
+                if let Some(d) = self.detail.as_mut() {
+                    d.play_due = 0;
+                    d.play_shown = 0;
+                }
+                self.status = format!("playback {}×", self.speed());
+                self.frame_effect().into_iter().collect()
+            }
             ReviewAction::JumpForward if in_detail => self.seek(fps),
             ReviewAction::JumpBack if in_detail => self.seek(-fps),
             ReviewAction::Problems => {
@@ -977,13 +1105,14 @@ impl ReviewApp {
     /// Frames to advance for `dt_s` of playback.
     fn on_tick(&mut self, dt_s: f64) -> Vec<Effect> {
         let fps = self.fps;
+        let shown = self.shown_cameras().len() as u64;
         let Some(d) = self.detail.as_mut() else {
             return vec![];
         };
         if !d.playing || self.view != View::Detail || !(dt_s > 0.0) {
             return vec![];
         }
-        d.play_accum += dt_s * fps;
+        d.play_accum += dt_s * fps * SPEEDS[self.speed.min(SPEEDS.len() - 1)];
         let step = d.play_accum.floor() as i64;
         if step < 1 {
             return vec![];
@@ -995,6 +1124,8 @@ impl ReviewApp {
             return vec![];
         }
         let before = d.frame;
+        let step = step.min(last as i64 - d.frame as i64);
+        d.play_due += step.max(0) as u64 * shown;
         let fx = self.seek(step);
         if let Some(d) = self.detail.as_mut() {
             if d.frame == before || d.frame >= last {
@@ -1112,9 +1243,18 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
             frame,
             result,
         } => {
+            let Some(i) = app.cameras.iter().position(|c| c.key == camera) else {
+                return vec![];
+            };
             if let Some(d) = app.detail.as_mut() {
                 if d.episode.episode_index == episode_index {
-                    d.image = Some((frame, camera, result));
+                    // In time: the frame the cursor shows now, drawn before the next one is due.
+                    if d.playing && frame == d.frame {
+                        d.play_shown += 1;
+                    }
+                    if let Some(slot) = d.images.get_mut(i) {
+                        *slot = Some((frame, result));
+                    }
                 }
             }
             vec![]
@@ -1133,8 +1273,20 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
                     app.sidecar.renumber_after_delete(&deleted);
                     let total = (episodes.len() + deleted.len()) as u64;
                     let map = index_map_text(&index_map(total, &deleted));
+                    let whither = match app.out.take() {
+                        Some(out) => {
+                            let from = std::mem::replace(
+                                &mut app.title,
+                                out.file_name()
+                                    .map(|n| n.to_string_lossy().into_owned())
+                                    .unwrap_or_else(|| out.display().to_string()),
+                            );
+                            format!("written to {} ({from} is unchanged)", out.display())
+                        }
+                        None => "in place".to_string(),
+                    };
                     app.status = format!(
-                        "deleted {} and trimmed {} episode(s); {} remain · old → new: {map}",
+                        "deleted {} and trimmed {} episode(s); {} remain, {whither} · old → new: {map}",
                         deleted.len(),
                         trimmed.len(),
                         episodes.len()

@@ -7,6 +7,7 @@
 pub mod app;
 pub mod filter;
 pub mod run;
+pub mod video;
 pub mod view;
 
 pub use app::{update, Effect, Msg, ReviewApp};

@@ -4,13 +4,13 @@
 //! All decisions are made in `app::update`; this file only moves data.
 
 use super::app::{update, Effect, Msg, ReviewApp};
+use super::video::{self, VideoService};
 use super::view::{self, Images};
 use crate::dataset::check::{self, CheckOptions};
 use crate::dataset::meta::EpisodeMeta;
 use crate::dataset::metrics;
 use crate::dataset::read::Dataset;
 use crate::dataset::sidecar::Sidecar;
-use crate::dataset::video::Frame;
 use crate::dataset::{edit, DeleteOptions};
 use crate::keymap::action::Key;
 use crate::keymap::Keymap;
@@ -18,87 +18,76 @@ use crate::ui::run::TerminalGuard;
 use crate::ui::Theme;
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use crossterm::event::{Event, KeyEventKind};
-use std::collections::{HashMap, VecDeque};
+use ratatui_image::picker::cap_parser::QueryStdioOptions;
+use ratatui_image::picker::{Picker, ProtocolType};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Decoded frames kept for scrubbing back and forth.
-const FRAME_CACHE: usize = 256;
 
 enum Job {
     /// The dataset was rewritten: read the new one from now on.
     Reopen(Arc<Dataset>),
     Episode(EpisodeMeta),
-    Frame {
-        episode: EpisodeMeta,
-        camera: String,
-        frame: usize,
-    },
 }
 
-/// Loads episodes and decodes frames off the UI thread. While the user scrubs, only the newest
-/// frame request is decoded; older ones are dropped.
+/// Loads episodes' data off the UI thread (camera frames are `video::VideoService`'s).
 fn spawn_loader(ds: Arc<Dataset>, jobs: Receiver<Job>, tx: Sender<Msg>) {
     std::thread::spawn(move || {
         let mut ds = ds;
-        let mut cache: HashMap<(u64, String, usize), Frame> = HashMap::new();
-        let mut order: VecDeque<(u64, String, usize)> = VecDeque::new();
-        while let Ok(first) = jobs.recv() {
-            let mut pending = vec![first];
-            pending.extend(jobs.try_iter());
-            // Episodes first (all of them, cheap); then only the last frame request.
-            let mut last_frame = None;
-            for j in pending {
-                match j {
-                    Job::Reopen(d) => {
-                        ds = d;
-                        cache.clear();
-                        order.clear();
-                        last_frame = None;
-                    }
-                    Job::Episode(ep) => {
-                        let result = ds.load_episode(&ep).map_err(|e| e.to_string());
-                        let _ = tx.send(Msg::EpisodeLoaded {
-                            episode_index: ep.episode_index,
-                            result,
-                        });
-                    }
-                    f @ Job::Frame { .. } => last_frame = Some(f),
+        while let Ok(job) = jobs.recv() {
+            match job {
+                Job::Reopen(d) => ds = d,
+                Job::Episode(ep) => {
+                    let result = ds.load_episode(&ep).map_err(|e| e.to_string());
+                    let _ = tx.send(Msg::EpisodeLoaded {
+                        episode_index: ep.episode_index,
+                        result,
+                    });
                 }
-            }
-            if let Some(Job::Frame {
-                episode,
-                camera,
-                frame,
-            }) = last_frame
-            {
-                let key = (episode.episode_index, camera.clone(), frame);
-                let result = match cache.get(&key) {
-                    Some(f) => Ok(f.clone()),
-                    None => {
-                        let r = ds.load_frame(&episode, &camera, frame);
-                        if let Ok(f) = &r {
-                            cache.insert(key.clone(), f.clone());
-                            order.push_back(key);
-                            while order.len() > FRAME_CACHE {
-                                if let Some(old) = order.pop_front() {
-                                    cache.remove(&old);
-                                }
-                            }
-                        }
-                        r.map_err(|e| e.to_string())
-                    }
-                };
-                let _ = tx.send(Msg::FrameDecoded {
-                    episode_index: episode.episode_index,
-                    camera,
-                    frame,
-                    result,
-                });
             }
         }
     });
+}
+
+/// How long the terminal may take to answer the graphics query (sixel, kitty, cell size). A terminal
+/// answers in milliseconds; this bounds a slow link.
+const GRAPHICS_QUERY_MS: i32 = 500;
+
+/// The terminal's graphics: `$UNTETHER_GRAPHICS` = `halfblocks` (no query), `sixel`, `kitty`, `query`
+/// (ask the terminal, also inside tmux) or `auto` (the default: ask the terminal, except inside tmux,
+/// which answers only with passthrough on: there half blocks at once). The query runs before the first
+/// screen and before the key reader: keys typed meanwhile would be read as the terminal's answer and
+/// lost, and a terminal that never answers would hold the first screen (UX S6).
+fn pick_graphics() -> (Picker, Option<String>) {
+    let want = std::env::var("UNTETHER_GRAPHICS").unwrap_or_default();
+    let in_tmux = std::env::var_os("TMUX").is_some_and(|t| !t.is_empty());
+    let query = || {
+        Picker::from_query_stdio_with_options(QueryStdioOptions {
+            timeout_ms: GRAPHICS_QUERY_MS,
+            ..QueryStdioOptions::default()
+        })
+        .unwrap_or_else(|_| Picker::halfblocks())
+    };
+    match want.as_str() {
+        "" | "auto" if in_tmux => (Picker::halfblocks(), None),
+        "" | "auto" | "query" => (query(), None),
+        "halfblocks" => (Picker::halfblocks(), None),
+        "sixel" | "kitty" => {
+            let mut p = query();
+            p.set_protocol_type(if want == "sixel" {
+                ProtocolType::Sixel
+            } else {
+                ProtocolType::Kitty
+            });
+            (p, None)
+        }
+        other => (
+            Picker::halfblocks(),
+            Some(format!(
+                "UNTETHER_GRAPHICS=\"{other}\" is not one of auto, query, halfblocks, sixel, kitty: using half blocks"
+            )),
+        ),
+    }
 }
 
 fn spawn_analysis(ds: Arc<Dataset>, tx: Sender<Msg>) {
@@ -133,12 +122,19 @@ pub fn run(
 ) -> anyhow::Result<i32> {
     let sc = Sidecar::load(dir).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut app = new_app(&ds, sc, keymap, theme);
+    app.out = out.map(Path::to_path_buf);
     app.warnings.extend(warnings);
     let ds = Arc::new(ds);
     let (tx, rx) = unbounded::<Msg>();
     let (job_tx, job_rx) = unbounded::<Job>();
     spawn_loader(ds.clone(), job_rx, tx.clone());
+    let camera_keys: Vec<String> = app.cameras.iter().map(|c| c.key.clone()).collect();
+    let mut video = VideoService::start(ds.clone(), &camera_keys, tx.clone());
     spawn_analysis(ds.clone(), tx.clone());
+    let mut guard = TerminalGuard::enter()?;
+    let (picker, graphics_warning) = pick_graphics();
+    app.warnings.extend(graphics_warning);
+    let mut images = Images::new(picker);
     {
         let tx = tx.clone();
         std::thread::spawn(move || loop {
@@ -153,24 +149,26 @@ pub fn run(
             }
         });
     }
-    let picker = ratatui_image::picker::Picker::from_query_stdio()
-        .unwrap_or_else(|_| ratatui_image::picker::Picker::halfblocks());
-    let mut images = Images::new(picker);
-    let mut guard = TerminalGuard::enter()?;
-    let out_dir = out.map(Path::to_path_buf);
+    let mut out_dir = out.map(Path::to_path_buf);
     let mut dir = dir.to_path_buf();
     // Where the dataset lives after a delete that succeeded (`--out`, or in place): set by the delete
     // thread before it sends `DeleteDone(Ok)`, so the loop switches folders only once the new dataset
     // exists. A failed delete leaves the notes (and retries) on the original.
     let moved_to: Arc<std::sync::Mutex<Option<PathBuf>>> = Arc::default();
     let mut last = Instant::now();
+    // The delete thread hands the rewritten dataset to the decoders through the loop.
+    let (reopen_tx, reopen_rx) = unbounded::<Arc<Dataset>>();
     let result: anyhow::Result<()> = (|| {
         while !app.quit {
             guard
                 .terminal
                 .draw(|f| view::render(f, &app, &mut images))?;
+            // Decode at the size each camera panel shows (changes with the layout and the terminal).
+            video.panels_drawn(&app, &images.panels);
             let mut msgs = Vec::new();
-            if let Ok(m) = rx.recv_timeout(Duration::from_millis(33)) {
+            // While playing, wake when the next frame is due.
+            let wait = video::wait_for(&app);
+            if let Ok(m) = rx.recv_timeout(wait) {
                 msgs.push(m);
                 msgs.extend(rx.try_iter());
             }
@@ -179,10 +177,15 @@ pub fn run(
                 dt_s: (now - last).as_secs_f64(),
             });
             last = now;
+            for d in reopen_rx.try_iter() {
+                video.reopen(d);
+            }
             for m in msgs {
                 if let Msg::DeleteDone(Ok(_)) = &m {
                     if let Some(target) = moved_to.lock().ok().and_then(|mut t| t.take()) {
                         dir = target;
+                        // The review goes on in the new dataset: later applies are in place there.
+                        out_dir = None;
                     }
                 }
                 for fx in update(&mut app, m) {
@@ -191,17 +194,7 @@ pub fn run(
                         Effect::LoadEpisode(ep) => {
                             let _ = job_tx.send(Job::Episode(ep));
                         }
-                        Effect::DecodeFrame {
-                            episode,
-                            camera,
-                            frame,
-                        } => {
-                            let _ = job_tx.send(Job::Frame {
-                                episode,
-                                camera,
-                                frame,
-                            });
-                        }
+                        fx @ Effect::DecodeFrame { .. } => video.run_effect(&fx),
                         Effect::SaveSidecar(s) => {
                             if let Err(e) = s.save_if_needed(&dir) {
                                 app.status = e.to_string();
@@ -213,6 +206,7 @@ pub fn run(
                             let src = dir.clone();
                             let out = out_dir.clone();
                             let moved_to = moved_to.clone();
+                            let reopen_video = reopen_tx.clone();
                             std::thread::spawn(move || {
                                 let mut last = Instant::now();
                                 let verify = DeleteOptions {
@@ -247,6 +241,7 @@ pub fn run(
                                         )));
                                         let d = Arc::new(d);
                                         let _ = jobs.send(Job::Reopen(d.clone()));
+                                        let _ = reopen_video.send(d.clone());
                                         let m = metrics::compute_all(&d, &mut |_| {});
                                         let episodes = d.episodes.clone();
                                         if let Ok(mut t) = moved_to.lock() {

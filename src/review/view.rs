@@ -17,26 +17,57 @@ use ratatui::widgets::{
     Row, Table, TableState, Wrap,
 };
 use ratatui::Frame;
-use ratatui_image::picker::Picker;
+use ratatui_image::picker::{Picker, ProtocolType};
 use ratatui_image::protocol::Protocol;
+use ratatui_image::FontSize;
 use ratatui_image::{Image, Resize};
+use std::collections::HashMap;
 
-/// The terminal-graphics side of the camera panel (kept by the runner between draws).
+/// The terminal-graphics side of the camera panels (kept by the runner between draws).
 pub struct Images {
     pub picker: Picker,
-    cached: Option<((u64, String, usize), Rect, Protocol)>,
+    /// Per camera key: the frame (episode, frame number) encoded for the terminal, for this area.
+    cached: HashMap<String, ((u64, usize), Rect, Protocol)>,
+    /// What the last draw showed: each shown camera's key and the most pixels its panel can show.
+    /// The runner hands these to the decoders, so that frames are decoded at the size drawn.
+    pub panels: Vec<(String, (u32, u32))>,
 }
 
 impl Images {
     pub fn new(picker: Picker) -> Images {
+        // Half blocks are 1x2 pixels a cell: frames are decoded at that size and drawn without a
+        // resize (the half-block picker's nominal 10x20 font would scale each frame up and down).
+        let picker = if picker.protocol_type() == ProtocolType::Halfblocks {
+            #[allow(deprecated)]
+            let mut p = Picker::from_fontsize(FontSize::new(1, 2));
+            p.set_protocol_type(ProtocolType::Halfblocks);
+            p
+        } else {
+            picker
+        };
         Images {
             picker,
-            cached: None,
+            cached: HashMap::new(),
+            panels: Vec::new(),
         }
     }
     /// Half blocks: works in every terminal (and in tests).
     pub fn halfblocks() -> Images {
         Images::new(Picker::halfblocks())
+    }
+    /// Pixels per cell of the terminal's graphics.
+    fn cell_px(&self) -> (u32, u32) {
+        let f = self.picker.font_size();
+        (u32::from(f.width.max(1)), u32::from(f.height.max(1)))
+    }
+    /// The graphics protocol in use, for the panel title.
+    pub fn protocol_name(&self) -> &'static str {
+        match self.picker.protocol_type() {
+            ProtocolType::Halfblocks => "half-blocks",
+            ProtocolType::Sixel => "sixel",
+            ProtocolType::Kitty => "kitty",
+            ProtocolType::Iterm2 => "iTerm2",
+        }
     }
 }
 
@@ -57,12 +88,8 @@ fn key_of(app: &ReviewApp, a: Action) -> String {
         .unwrap_or_else(|| "?".into())
 }
 
-/// The footer hints of the bound actions in `list` (unbound ones are left out), never cut.
-fn hints(app: &ReviewApp, list: &[(Action, &str)]) -> Line<'static> {
-    hints_within(app, list, usize::MAX)
-}
-
-/// `hints` fitted to `width`: the later ones are dropped whole.
+/// The footer hints of the bound actions in `list` (unbound ones are left out) fitted to `width`:
+/// the later ones are dropped whole.
 fn hints_within(app: &ReviewApp, list: &[(Action, &str)], width: usize) -> Line<'static> {
     let pairs: Vec<(String, String)> = list
         .iter()
@@ -94,6 +121,10 @@ fn shown_in(view: View, a: &Action) -> bool {
                     | R::JumpBack
                     | R::TrimStart
                     | R::TrimEnd
+                    | R::CameraGrid
+                    | R::CameraFull
+                    | R::Faster
+                    | R::Slower
             )
     );
     let table_only = matches!(
@@ -494,19 +525,24 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
     }
     f.render_widget(Paragraph::new(Line::from(head)), chunks[0]);
 
-    let main = if app.cameras.is_empty() {
-        vec![Rect::default(), chunks[1]]
+    images.panels.clear();
+    let shown = app.shown_cameras();
+    if shown.is_empty() {
+        render_chart(f, app, chunks[1]);
+    } else if app.camera_full {
+        render_cameras(f, app, &shown, chunks[1], images);
     } else {
-        Layout::default()
+        let share = if shown.len() > 1 { 50 } else { 40 };
+        let main = Layout::default()
             .direction(Direction::Horizontal)
-            .constraints([Constraint::Percentage(40), Constraint::Percentage(60)])
-            .split(chunks[1])
-            .to_vec()
-    };
-    if !app.cameras.is_empty() {
-        render_camera(f, app, main[0], images);
+            .constraints([
+                Constraint::Percentage(share),
+                Constraint::Percentage(100 - share),
+            ])
+            .split(chunks[1]);
+        render_cameras(f, app, &shown, main[0], images);
+        render_chart(f, app, main[1]);
     }
-    render_chart(f, app, main[1]);
 
     // Values at the cursor.
     let values = match (&d.data, app.signals.get(d.feature)) {
@@ -539,14 +575,18 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
     );
     let len = e.length.max(1) as f64;
     let ratio = ((d.frame as f64 + 1.0) / len).clamp(0.0, 1.0);
-    let label = format!(
-        "{} frame {}/{} · {:.2}/{:.2} s",
+    let mut label = format!(
+        "{} {}× frame {}/{} · {:.2}/{:.2} s",
         if d.playing { "▶" } else { "⏸" },
+        app.speed(),
         d.frame,
         e.length.saturating_sub(1),
         d.frame as f64 / app.fps.max(1.0),
         e.duration_s(app.fps)
     );
+    if d.play_due > 0 {
+        label.push_str(&format!(" · {:.1} % dropped", 100.0 * d.dropped()));
+    }
     f.render_widget(
         Gauge::default()
             .ratio(ratio)
@@ -559,7 +599,7 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
         chunks[4],
     );
     f.render_widget(
-        Paragraph::new(hints(
+        Paragraph::new(hints_within(
             app,
             &[
                 (Action::PlayPause, "play"),
@@ -574,24 +614,91 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
                 (Action::Review(ReviewAction::TrimEnd), "to"),
                 (Action::Back, "back"),
                 (Action::Help, "help"),
+                (Action::Review(ReviewAction::CameraGrid), "all cams"),
+                (Action::Review(ReviewAction::Faster), "faster"),
             ],
+            usize::from(chunks[5].width),
         )),
         chunks[5],
     );
 }
 
-fn render_camera(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images) {
+/// Columns of the camera grid for `n` cameras of aspect `aspect` (width / height) in `area`: the one
+/// that shows the largest images.
+fn grid_columns(n: usize, area: Rect, cell: (u32, u32), aspect: f64) -> usize {
+    let (w, h) = (
+        f64::from(area.width) * cell.0 as f64,
+        f64::from(area.height) * cell.1 as f64,
+    );
+    (1..=n.max(1))
+        .max_by(|&a, &b| {
+            let size = |cols: usize| {
+                let rows = n.div_ceil(cols);
+                let (tw, th) = (w / cols as f64, h / rows as f64);
+                let iw = tw.min(th * aspect);
+                iw * iw / aspect
+            };
+            size(a).total_cmp(&size(b))
+        })
+        .unwrap_or(1)
+}
+
+/// The shown cameras, one tile each, on one transport (the timeline below).
+fn render_cameras(
+    f: &mut Frame,
+    app: &ReviewApp,
+    shown: &[usize],
+    area: Rect,
+    images: &mut Images,
+) {
+    let cell = images.cell_px();
+    let aspect = app
+        .cameras
+        .get(shown[0])
+        .and_then(|c| match c.shape.as_slice() {
+            [h, w, ..] if *h > 0 => Some(*w as f64 / *h as f64),
+            _ => None,
+        })
+        .unwrap_or(4.0 / 3.0);
+    let cols = grid_columns(shown.len(), area, cell, aspect);
+    let rows = shown.len().div_ceil(cols);
+    let row_rects = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints(vec![Constraint::Ratio(1, rows as u32); rows])
+        .split(area);
+    for (r, row) in row_rects.iter().enumerate() {
+        let tiles = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints(vec![Constraint::Ratio(1, cols as u32); cols])
+            .split(*row);
+        for (c, tile) in tiles.iter().enumerate() {
+            if let Some(&cam) = shown.get(r * cols + c) {
+                render_camera(f, app, cam, *tile, images);
+            }
+        }
+    }
+}
+
+fn render_camera(f: &mut Frame, app: &ReviewApp, cam: usize, area: Rect, images: &mut Images) {
     let th = &app.theme;
     let Some(d) = app.detail.as_ref() else {
         return;
     };
-    let cam = app.cameras.get(d.camera);
-    let short = cam
-        .map(|c| c.key.rsplit('.').next().unwrap_or(&c.key).to_string())
-        .unwrap_or_default();
-    let shown = d.image.as_ref().map(|(fr, _, _)| *fr);
+    let Some(feature) = app.cameras.get(cam) else {
+        return;
+    };
+    let short = feature
+        .key
+        .rsplit('.')
+        .next()
+        .unwrap_or(&feature.key)
+        .to_string();
+    let image = d.image(cam);
+    let shown = image.map(|(fr, _)| *fr);
     let title = match shown {
-        Some(fr) if fr != d.frame => format!(" {short} · frame {fr} (decoding {}…) ", d.frame),
+        Some(fr) if fr != d.frame && !d.playing => {
+            format!(" {short} · frame {fr} (decoding {}…) ", d.frame)
+        }
         Some(fr) => format!(" {short} · frame {fr} "),
         None => format!(" {short} "),
     };
@@ -601,18 +708,26 @@ fn render_camera(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
         .title(Span::styled(title, th.style(Role::Title)));
     let inner = block.inner(area);
     f.render_widget(block, area);
-    match &d.image {
+    let cell = images.cell_px();
+    images.panels.push((
+        feature.key.clone(),
+        (
+            u32::from(inner.width) * cell.0,
+            u32::from(inner.height) * cell.1,
+        ),
+    ));
+    match image {
         None => f.render_widget(
             Paragraph::new(Span::styled("decoding…", th.style(Role::Dim))),
             inner,
         ),
-        Some((_, _, Err(e))) => f.render_widget(
+        Some((_, Err(e))) => f.render_widget(
             Paragraph::new(Span::styled(e.clone(), th.style(Role::Halt))).wrap(Wrap { trim: true }),
             inner,
         ),
-        Some((fr, camkey, Ok(img))) => {
-            let key = (d.episode.episode_index, camkey.clone(), *fr);
-            let fresh = matches!(&images.cached, Some((k, a, _)) if *k == key && *a == inner);
+        Some((fr, Ok(img))) => {
+            let key = (d.episode.episode_index, *fr);
+            let fresh = matches!(images.cached.get(&feature.key), Some((k, a, _)) if *k == key && *a == inner);
             if !fresh {
                 let Some(buf) = image::RgbImage::from_raw(img.width, img.height, img.rgb.clone())
                 else {
@@ -621,16 +736,18 @@ fn render_camera(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
                 let dynimg = image::DynamicImage::ImageRgb8(buf);
                 match images
                     .picker
-                    .new_protocol(dynimg, inner.as_size(), Resize::Scale(None))
+                    .new_protocol(dynimg, inner.as_size(), Resize::Fit(None))
                 {
-                    Ok(p) => images.cached = Some((key, inner, p)),
+                    Ok(p) => {
+                        images.cached.insert(feature.key.clone(), (key, inner, p));
+                    }
                     Err(e) => {
                         f.render_widget(Paragraph::new(e.to_string()), inner);
                         return;
                     }
                 }
             }
-            if let Some((_, _, p)) = &images.cached {
+            if let Some((_, _, p)) = images.cached.get(&feature.key) {
                 f.render_widget(Image::new(p), inner);
             }
         }
@@ -1000,7 +1117,17 @@ fn render_overlay(f: &mut Frame, app: &ReviewApp, area: Rect) {
                 " apply the marks ",
                 [
                     question,
-                    "A new dataset is written beside this one, checked, then swapped in.".into(),
+                    match &app.out {
+                        Some(out) => format!(
+                            "The kept episodes are written to {}, checked; {} stays as it is.",
+                            out.display(),
+                            app.title
+                        ),
+                        None => {
+                            "A new dataset is written beside this one, checked, then swapped in."
+                                .into()
+                        }
+                    },
                 ],
                 [" apply   ", " cancel"],
             );

@@ -22,12 +22,48 @@ use serde_json::json;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 use untether::dataset::read::Dataset;
+use untether::keymap::action::Key;
+use untether::review::app::{update, Effect, Msg, ReviewApp};
+use untether::review::video::{self, VideoService, Want};
 
 const FPS: usize = 50;
-const EPISODES: usize = 330;
-const FRAMES: usize = 500;
+/// What the generator builds.
+struct Shape {
+    name: &'static str,
+    episodes: usize,
+    frames: usize,
+    width: usize,
+    height: usize,
+}
+/// The 55-minute dataset (small frames: the data, not the pixels, is what it measures).
+const ALOHA_55MIN: Shape = Shape {
+    name: "aloha_55min",
+    episodes: 330,
+    frames: 500,
+    width: 64,
+    height: 48,
+};
+/// The triage dataset of issue 15: 500 episodes of 2 s, 3 cameras at ALOHA's 640x480.
+const TRIAGE_500: Shape = Shape {
+    name: "triage_500",
+    episodes: 500,
+    frames: 100,
+    width: 640,
+    height: 480,
+};
+static SHAPE: std::sync::OnceLock<&'static Shape> = std::sync::OnceLock::new();
+/// The dataset this run uses (`--triage` picks `TRIAGE_500`).
+fn sh() -> &'static Shape {
+    SHAPE.get_or_init(|| {
+        if std::env::args().any(|a| a == "--triage") {
+            &TRIAGE_500
+        } else {
+            &ALOHA_55MIN
+        }
+    })
+}
 const CAMERAS: [&str; 3] = [
     "observation.images.cam_high",
     "observation.images.cam_left_wrist",
@@ -87,7 +123,7 @@ fn stats_json(s: &[Vec<f64>; 10]) -> serde_json::Value {
 
 fn camera_stats() -> serde_json::Value {
     let c = |v: f64| json!([[[v]], [[v]], [[v]]]);
-    json!({"min": c(0.0), "max": c(1.0), "mean": c(0.5), "std": c(0.25), "count": [FRAMES as i64],
+    json!({"min": c(0.0), "max": c(1.0), "mean": c(0.5), "std": c(0.25), "count": [sh().frames as i64],
            "q01": c(0.01), "q10": c(0.1), "q50": c(0.5), "q90": c(0.9), "q99": c(0.99)})
 }
 
@@ -135,22 +171,24 @@ fn generate(dir: &Path) {
     let mut batches = Vec::new();
     let mut ep_stats: Vec<HashMap<&str, [Vec<f64>; 10]>> = Vec::new();
     let mut all: HashMap<&str, Vec<f64>> = HashMap::new();
-    for e in 0..EPISODES {
-        let mut st = Vec::with_capacity(FRAMES * 14);
-        let mut ac = Vec::with_capacity(FRAMES * 14);
-        let mut ve = Vec::with_capacity(FRAMES * 2);
-        for f in 0..FRAMES {
+    for e in 0..sh().episodes {
+        let mut st = Vec::with_capacity(sh().frames * 14);
+        let mut ac = Vec::with_capacity(sh().frames * 14);
+        let mut ve = Vec::with_capacity(sh().frames * 2);
+        for f in 0..sh().frames {
             st.extend(state(e, f));
-            ac.extend(state(e, (f + 4).min(FRAMES - 1)));
+            ac.extend(state(e, (f + 4).min(sh().frames - 1)));
             ve.extend([0.05 * (f as f32 * 0.01).sin(), 0.0]);
         }
-        let ts: Vec<f32> = (0..FRAMES)
+        let ts: Vec<f32> = (0..sh().frames)
             .map(|f| (f as f64 / FPS as f64) as f32)
             .collect();
-        let fi: Vec<i64> = (0..FRAMES as i64).collect();
-        let ei = vec![e as i64; FRAMES];
-        let gi: Vec<i64> = (0..FRAMES).map(|f| (e * FRAMES + f) as i64).collect();
-        let ti = vec![0i64; FRAMES];
+        let fi: Vec<i64> = (0..sh().frames as i64).collect();
+        let ei = vec![e as i64; sh().frames];
+        let gi: Vec<i64> = (0..sh().frames)
+            .map(|f| (e * sh().frames + f) as i64)
+            .collect();
+        let ti = vec![0i64; sh().frames];
         let mut s = HashMap::new();
         let cols: [(&str, Vec<f64>, usize); 8] = [
             (
@@ -242,36 +280,43 @@ fn generate(dir: &Path) {
     // Episodes metadata with per-episode stats.
     let mut cols: Vec<(String, ArrayRef)> = Vec::new();
     let ints = |f: &dyn Fn(usize) -> i64| -> ArrayRef {
-        Arc::new(Int64Array::from((0..EPISODES).map(f).collect::<Vec<_>>()))
+        Arc::new(Int64Array::from(
+            (0..sh().episodes).map(f).collect::<Vec<_>>(),
+        ))
     };
     let floats = |f: &dyn Fn(usize) -> f64| -> ArrayRef {
-        Arc::new(Float64Array::from((0..EPISODES).map(f).collect::<Vec<_>>()))
+        Arc::new(Float64Array::from(
+            (0..sh().episodes).map(f).collect::<Vec<_>>(),
+        ))
     };
     cols.push(("episode_index".into(), ints(&|e| e as i64)));
     let mut tb = ListBuilder::new(StringBuilder::new());
-    for _ in 0..EPISODES {
+    for _ in 0..sh().episodes {
         tb.values().append_value(task);
         tb.append(true);
     }
     cols.push(("tasks".into(), Arc::new(tb.finish())));
-    cols.push(("length".into(), ints(&|_| FRAMES as i64)));
+    cols.push(("length".into(), ints(&|_| sh().frames as i64)));
     cols.push(("data/chunk_index".into(), ints(&|_| 0)));
     cols.push(("data/file_index".into(), ints(&|_| 0)));
-    cols.push(("dataset_from_index".into(), ints(&|e| (e * FRAMES) as i64)));
+    cols.push((
+        "dataset_from_index".into(),
+        ints(&|e| (e * sh().frames) as i64),
+    ));
     cols.push((
         "dataset_to_index".into(),
-        ints(&|e| ((e + 1) * FRAMES) as i64),
+        ints(&|e| ((e + 1) * sh().frames) as i64),
     ));
     for cam in CAMERAS {
         cols.push((format!("videos/{cam}/chunk_index"), ints(&|_| 0)));
         cols.push((format!("videos/{cam}/file_index"), ints(&|_| 0)));
         cols.push((
             format!("videos/{cam}/from_timestamp"),
-            floats(&|e| (e * FRAMES) as f64 / FPS as f64),
+            floats(&|e| (e * sh().frames) as f64 / FPS as f64),
         ));
         cols.push((
             format!("videos/{cam}/to_timestamp"),
-            floats(&|e| ((e + 1) * FRAMES) as f64 / FPS as f64),
+            floats(&|e| ((e + 1) * sh().frames) as f64 / FPS as f64),
         ));
     }
     let numeric = [
@@ -307,8 +352,8 @@ fn generate(dir: &Path) {
         for (i, name) in STAT_NAMES.iter().enumerate() {
             if *name == "count" {
                 let mut b = ListBuilder::new(Int64Builder::new());
-                for _ in 0..EPISODES {
-                    b.values().append_value(FRAMES as i64);
+                for _ in 0..sh().episodes {
+                    b.values().append_value(sh().frames as i64);
                     b.append(true);
                 }
                 cols.push((format!("stats/{cam}/count"), Arc::new(b.finish())));
@@ -316,7 +361,7 @@ fn generate(dir: &Path) {
             }
             let v = [0.0, 1.0, 0.5, 0.25, 0.0, 0.01, 0.1, 0.5, 0.9, 0.99][i];
             let mut b = ListBuilder::new(ListBuilder::new(ListBuilder::new(Float64Builder::new())));
-            for _ in 0..EPISODES {
+            for _ in 0..sh().episodes {
                 for _ in 0..3 {
                     b.values().values().values().append_value(v);
                     b.values().values().append(true);
@@ -348,7 +393,7 @@ fn generate(dir: &Path) {
     }
     for cam in CAMERAS {
         let mut c = camera_stats();
-        c["count"] = json!([(EPISODES * FRAMES) as i64]);
+        c["count"] = json!([(sh().episodes * sh().frames) as i64]);
         stats_all.insert(cam.into(), c);
     }
     std::fs::write(
@@ -367,8 +412,8 @@ fn generate(dir: &Path) {
         vec_feat(2, json!(["vx", "wz"])),
     );
     for cam in CAMERAS {
-        features.insert(cam.into(), json!({"dtype": "video", "shape": [48, 64, 3], "names": ["height", "width", "channels"],
-            "info": {"video.height": 48, "video.width": 64, "video.codec": "h264", "video.pix_fmt": "yuv420p",
+        features.insert(cam.into(), json!({"dtype": "video", "shape": [sh().height, sh().width, 3], "names": ["height", "width", "channels"],
+            "info": {"video.height": sh().height, "video.width": sh().width, "video.codec": "h264", "video.pix_fmt": "yuv420p",
                      "video.is_depth_map": false, "video.fps": FPS, "video.channels": 3, "has_audio": false}}));
     }
     features.insert(
@@ -382,10 +427,10 @@ fn generate(dir: &Path) {
         );
     }
     let info = json!({
-        "codebase_version": "v3.0", "robot_type": "aloha", "total_episodes": EPISODES,
-        "total_frames": EPISODES * FRAMES, "total_tasks": 1, "chunks_size": 1000,
+        "codebase_version": "v3.0", "robot_type": "aloha", "total_episodes": sh().episodes,
+        "total_frames": sh().episodes * sh().frames, "total_tasks": 1, "chunks_size": 1000,
         "data_files_size_in_mb": 100, "video_files_size_in_mb": 200, "fps": FPS,
-        "splits": {"train": format!("0:{EPISODES}")},
+        "splits": {"train": format!("0:{}", sh().episodes)},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
         "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
         "features": features,
@@ -397,12 +442,16 @@ fn generate(dir: &Path) {
     .expect("info");
 
     // Videos: one real encode (every frame), copied for the three cameras.
-    let secs = (EPISODES * FRAMES) as f64 / FPS as f64;
+    let secs = (sh().episodes * sh().frames) as f64 / FPS as f64;
     let first = dir.join(format!("videos/{}/chunk-000/file-000.mp4", CAMERAS[0]));
     std::fs::create_dir_all(first.parent().expect("parent")).expect("mkdir");
     let ok = std::process::Command::new("ffmpeg")
         .args(["-nostdin", "-v", "error", "-y", "-f", "lavfi", "-i"])
-        .arg(format!("testsrc=size=64x48:rate={FPS}"))
+        .arg(format!(
+            "testsrc=size={}x{}:rate={FPS}",
+            sh().width,
+            sh().height
+        ))
         .args([
             "-t",
             &format!("{secs}"),
@@ -422,11 +471,11 @@ fn generate(dir: &Path) {
         std::fs::create_dir_all(p.parent().expect("parent")).expect("mkdir");
         std::fs::copy(&first, &p).expect("copy");
     }
-    std::fs::write(dir.join("../aloha_55min.ready"), "ok").expect("marker");
+    std::fs::write(dir.join(format!("../{}.ready", sh().name)), "ok").expect("marker");
     eprintln!(
         "generated {} ({} frames) in {:.1} s",
         dir.display(),
-        EPISODES * FRAMES,
+        sh().episodes * sh().frames,
         t0.elapsed().as_secs_f64()
     );
 }
@@ -439,8 +488,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn main() {
     let dir = std::env::var_os("UNTETHER_BENCH_DIR")
         .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from("/tmp/untether-bench/aloha_55min"));
-    if !dir.join("../aloha_55min.ready").exists() || !dir.join("meta/info.json").exists() {
+        .unwrap_or_else(|| PathBuf::from(format!("/tmp/untether-bench/{}", sh().name)));
+    if !dir.join(format!("../{}.ready", sh().name)).exists() || !dir.join("meta/info.json").exists()
+    {
         generate(&dir);
     }
     if std::env::args().any(|a| a == "--gen-only") {
@@ -465,14 +515,14 @@ fn main() {
             .expect("draw");
         list_ms.push(t.elapsed().as_secs_f64() * 1e3);
         open_ms.push(t_open);
-        assert_eq!(ds.episodes.len(), EPISODES);
+        assert_eq!(ds.episodes.len(), sh().episodes);
     }
     println!(
         "review_open/episode_list: open {:.1} ms, open + first table draw {:.1} ms (median of 15; {} episodes, {} frames)",
         median(open_ms),
         median(list_ms),
-        EPISODES,
-        EPISODES * FRAMES
+        sh().episodes,
+        sh().episodes * sh().frames
     );
     let ds = Dataset::open(&dir).expect("open");
     let mut m_ms = Vec::new();
@@ -480,12 +530,12 @@ fn main() {
         let t = Instant::now();
         let m = untether::dataset::metrics::compute_all(&ds, &mut |_| {}).expect("metrics");
         m_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        assert_eq!(m.len(), EPISODES);
+        assert_eq!(m.len(), sh().episodes);
     }
     println!(
         "review_open/metrics_all: {:.0} ms (median of 3; {} episodes)",
         median(m_ms),
-        EPISODES
+        sh().episodes
     );
     let ep = ds.episodes[100].clone();
     let t = Instant::now();
@@ -503,6 +553,9 @@ fn main() {
         f.width,
         f.height
     );
+    keypress_redraw(&ds);
+    video_step(&ds);
+    playback(&ds);
     let t = Instant::now();
     let rep = untether::dataset::check::check(&dir, Default::default());
     println!(
@@ -513,4 +566,184 @@ fn main() {
     for p in rep.problems.iter().take(5) {
         println!("  {p}");
     }
+}
+
+fn key(app: &mut ReviewApp, k: &str) -> Vec<Effect> {
+    update(app, Msg::Key(Key::parse(k).expect("key")))
+}
+
+fn pct(v: &[f64], p: f64) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Keypress → redraw in the table (the app's update plus a full draw at 120x40).
+fn keypress_redraw(ds: &Dataset) {
+    let mut app = untether::review::run::new_app(
+        ds,
+        Default::default(),
+        untether::keymap::Keymap::default_keymap(),
+        untether::ui::Theme::dark(),
+    );
+    let m = untether::dataset::metrics::compute_all(ds, &mut |_| {}).map_err(|e| e.to_string());
+    update(&mut app, Msg::MetricsDone(m));
+    let mut term = Terminal::new(TestBackend::new(120, 40)).expect("terminal");
+    let mut images = untether::review::view::Images::halfblocks();
+    let mut ms = Vec::new();
+    for i in 0..400 {
+        let t = Instant::now();
+        key(&mut app, if (i / 100) % 2 == 0 { "j" } else { "k" });
+        term.draw(|f| untether::review::view::render(f, &app, &mut images))
+            .expect("draw");
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    println!(
+        "review_open/keypress_redraw: median {:.2} ms, p99 {:.2} ms (400 j/k presses in the table, 120x40, {} episodes)",
+        median(ms.clone()),
+        pct(&ms, 0.99),
+        sh().episodes
+    );
+}
+
+/// Wait for every camera's frame `frame` of `ep` (or panic after 30 s).
+fn await_frames(rx: &crossbeam_channel::Receiver<Msg>, ep: u64, frame: usize, n: usize) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut got = 0;
+    while got < n {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match rx.recv_timeout(left).expect("frame in time") {
+            Msg::FrameDecoded {
+                episode_index,
+                frame: f,
+                result,
+                ..
+            } if episode_index == ep && f == frame => {
+                result.expect("decoded");
+                got += 1;
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Camera frame step anywhere in the file: a jump (new decoder) and steps one frame forward at key
+/// repeat pace (30/s), on the three cameras at once, at the half-block grid size and at full size.
+fn video_step(ds: &Dataset) {
+    let ds = Arc::new(Dataset::open(&ds.root).expect("open"));
+    let cams: Vec<String> = CAMERAS.iter().map(|c| c.to_string()).collect();
+    for (label, px) in [
+        ("half-block grid tile", (58u32, 32u32)),
+        ("full size", (640, 480)),
+    ] {
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let svc = VideoService::start(ds.clone(), &cams, tx);
+        for c in &cams {
+            svc.set_size(c, px);
+        }
+        let (mut jump, mut step) = (Vec::new(), Vec::new());
+        let n = ds.episodes.len();
+        for k in 0..12 {
+            let ep = ds.episodes[(k * 37 + 5) % n].clone();
+            let f0 = (ep.length as usize / 3 + k) % ep.length as usize;
+            let want = |frame: usize| Want {
+                episode: ep.clone(),
+                frame,
+                playing: false,
+                speed: 1.0,
+            };
+            let t = Instant::now();
+            svc.want(&cams, &want(f0));
+            await_frames(&rx, ep.episode_index, f0, cams.len());
+            jump.push(t.elapsed().as_secs_f64() * 1e3);
+            for f in f0 + 1..(f0 + 8).min(ep.length as usize) {
+                std::thread::sleep(Duration::from_millis(33));
+                let t = Instant::now();
+                svc.want(&cams, &want(f));
+                await_frames(&rx, ep.episode_index, f, cams.len());
+                step.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        println!(
+            "review_open/frame_step ({label}, decoded at most {}x{}): jump median {:.1} ms (max {:.1}), step median {:.2} ms (p95 {:.2}, max {:.1}); 3 cameras, 12 places in the file",
+            px.0, px.1,
+            median(jump.clone()),
+            pct(&jump, 1.0),
+            median(step.clone()),
+            pct(&step, 0.95),
+            pct(&step, 1.0)
+        );
+    }
+}
+
+/// 1× playback of the three cameras in the grid, drawn at 120x40 (half blocks) through the review's
+/// own loop pieces: the share of frames dropped.
+fn playback(ds: &Dataset) {
+    let ds = Arc::new(Dataset::open(&ds.root).expect("open"));
+    let mut app = untether::review::run::new_app(
+        &ds,
+        Default::default(),
+        untether::keymap::Keymap::default_keymap(),
+        untether::ui::Theme::dark(),
+    );
+    let cams: Vec<String> = app.cameras.iter().map(|c| c.key.clone()).collect();
+    let (tx, rx) = crossbeam_channel::unbounded();
+    let mut svc = VideoService::start(ds.clone(), &cams, tx);
+    let mut term = Terminal::new(TestBackend::new(120, 40)).expect("terminal");
+    let mut images = untether::review::view::Images::halfblocks();
+    for k in ["<Down>", "<Down>", "<Enter>", "C"] {
+        for fx in key(&mut app, k) {
+            svc.run_effect(&fx);
+        }
+    }
+    let seconds = 12.0;
+    let (mut due, mut shown, mut episodes) = (0u64, 0u64, 0);
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let mut draws = 0u64;
+    while start.elapsed().as_secs_f64() < seconds {
+        let playing = app.detail.as_ref().is_some_and(|d| d.playing);
+        if !playing {
+            if let Some(d) = app.detail.as_ref() {
+                due += d.play_due;
+                shown += d.play_shown;
+            }
+            episodes += 1;
+            // Next episode, play from its start.
+            for k in ["<Down>", "<Space>"] {
+                for fx in key(&mut app, k) {
+                    svc.run_effect(&fx);
+                }
+            }
+        }
+        term.draw(|f| untether::review::view::render(f, &app, &mut images))
+            .expect("draw");
+        draws += 1;
+        svc.panels_drawn(&app, &images.panels);
+        let mut msgs = Vec::new();
+        if let Ok(m) = rx.recv_timeout(video::wait_for(&app)) {
+            msgs.push(m);
+            msgs.extend(rx.try_iter());
+        }
+        let now = Instant::now();
+        msgs.push(Msg::Tick {
+            dt_s: (now - last).as_secs_f64(),
+        });
+        last = now;
+        for m in msgs {
+            for fx in update(&mut app, m) {
+                svc.run_effect(&fx);
+            }
+        }
+    }
+    if let Some(d) = app.detail.as_ref() {
+        due += d.play_due;
+        shown += d.play_shown;
+    }
+    println!(
+        "review_open/playback_1x: {:.2} % of frames dropped ({} of {} camera-frames shown, 3 cameras at {FPS} fps, {episodes} episodes in {seconds} s, {draws} draws at 120x40)",
+        100.0 * (1.0 - shown as f64 / due.max(1) as f64),
+        shown,
+        due
+    );
 }

@@ -769,21 +769,25 @@ fn execute(ds: &Dataset, app: &mut ReviewApp, fx: Vec<Effect>) {
             }
             Effect::DecodeFrame {
                 episode,
-                camera,
+                cameras,
                 frame,
+                ..
             } => {
-                let result = ds
-                    .load_frame(&episode, &camera, frame)
-                    .map_err(|e| e.to_string());
-                update(
-                    app,
-                    Msg::FrameDecoded {
-                        episode_index: episode.episode_index,
-                        camera,
-                        frame,
-                        result,
-                    },
-                );
+                for camera in cameras {
+                    let result = ds
+                        .load_frame(&episode, &camera, frame)
+                        .map(std::sync::Arc::new)
+                        .map_err(|e| e.to_string());
+                    update(
+                        app,
+                        Msg::FrameDecoded {
+                            episode_index: episode.episode_index,
+                            camera,
+                            frame,
+                            result,
+                        },
+                    );
+                }
             }
             _ => {}
         }
@@ -896,7 +900,7 @@ fn detail_view_loads_scrubs_plays_and_switches_features() {
     execute(&ds, &mut app, fx);
     let d = app.detail.as_ref().unwrap();
     assert!(matches!(&d.data, Pending::Ready(x) if x.len == 25));
-    assert!(matches!(&d.image, Some((0, _, Ok(f))) if f.width == 128));
+    assert!(matches!(d.image(0), Some((0, Ok(f))) if f.width == 128));
     assert_eq!(app.signals[0].key, "observation.state");
 
     let fx = key(&mut app, "l");
@@ -1979,4 +1983,370 @@ fn filter_500_rows_is_cheap() {
         per_refresh < std::time::Duration::from_millis(30),
         "{per_refresh:?}"
     );
+}
+
+/// A review of three 640x480 cameras over 4 synthetic episodes of 100 frames (no dataset on disk).
+fn three_cameras() -> ReviewApp {
+    let episodes: Vec<EpisodeMeta> = (0..4)
+        .map(|i| EpisodeMeta {
+            episode_index: i,
+            length: 100,
+            ..Default::default()
+        })
+        .collect();
+    let cams: Vec<untether::dataset::meta::Feature> =
+        ["cam_high", "cam_left_wrist", "cam_right_wrist"]
+            .iter()
+            .map(|c| untether::dataset::meta::Feature {
+                key: format!("observation.images.{c}"),
+                dtype: "video".into(),
+                shape: vec![480, 640, 3],
+                ..Default::default()
+            })
+            .collect();
+    ReviewApp::new(
+        "cams".into(),
+        50.0,
+        episodes,
+        &cams,
+        Sidecar::default(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    )
+}
+
+fn decode_fx(fx: &[Effect]) -> Option<(Vec<String>, usize, bool, f64)> {
+    fx.iter().find_map(|e| match e {
+        Effect::DecodeFrame {
+            cameras,
+            frame,
+            playing,
+            speed,
+            ..
+        } => Some((cameras.clone(), *frame, *playing, *speed)),
+        _ => None,
+    })
+}
+
+fn frame_msg(camera: &str, episode: u64, frame: usize) -> Msg {
+    Msg::FrameDecoded {
+        episode_index: episode,
+        camera: camera.into(),
+        frame,
+        result: Ok(Arc::new(untether::dataset::video::Frame {
+            width: 64,
+            height: 48,
+            rgb: vec![90; 64 * 48 * 3],
+        })),
+    }
+}
+
+#[test]
+fn camera_grid_full_view_and_speeds() {
+    let mut app = three_cameras();
+    let fx = key(&mut app, "<Enter>");
+    let (cams, frame, playing, speed) = decode_fx(&fx).unwrap();
+    assert_eq!(cams, vec!["observation.images.cam_high"]);
+    assert_eq!((frame, playing, speed), (0, false, 1.0));
+    // All cameras on one transport, then back to the one picked with `c`.
+    let (cams, ..) = decode_fx(&key(&mut app, "C")).unwrap();
+    assert_eq!(cams.len(), 3);
+    key(&mut app, "C");
+    key(&mut app, "c");
+    let (cams, ..) = decode_fx(&key(&mut app, "l")).unwrap();
+    assert_eq!(cams, vec!["observation.images.cam_left_wrist"]);
+    key(&mut app, "C");
+    // Speeds clamp at 0.5× and 4×, and say so.
+    for _ in 0..5 {
+        key(&mut app, ".");
+    }
+    assert_eq!(app.speed(), 4.0);
+    assert_eq!(app.status, "playback 4×");
+    for _ in 0..5 {
+        key(&mut app, ",");
+    }
+    assert_eq!(app.speed(), 0.5);
+    key(&mut app, ".");
+    assert_eq!(app.speed(), 1.0);
+    // Full view hides the plots: the camera tiles take the width.
+    key(&mut app, "m");
+    assert!(app.camera_full);
+    // The column where a camera's title starts.
+    let column_of = |s: &str, name: &str| {
+        s.lines()
+            .find_map(|l| l.find(name).map(|b| l[..b].chars().count()))
+            .unwrap_or_else(|| panic!("{name} not on the screen:\n{s}"))
+    };
+    let s = screen(&app, 120, 40);
+    assert_eq!(s.matches("cam_").count(), 3, "{s}");
+    assert!(
+        column_of(&s, "cam_left_wrist") >= 60,
+        "the full view spans the width:\n{s}"
+    );
+    key(&mut app, "m");
+    let s = screen(&app, 120, 40);
+    assert_eq!(s.matches("cam_").count(), 3, "{s}");
+    assert!(
+        column_of(&s, "cam_left_wrist") < 60,
+        "beside the plots:\n{s}"
+    );
+    // A dataset with one camera says why there is no grid.
+    let (_ds, mut one) = analysed(&golden("golden"));
+    key(&mut one, "<Enter>");
+    assert!(key(&mut one, "C").is_empty());
+    assert_eq!(one.status, "this dataset has one camera");
+}
+
+#[test]
+fn playback_counts_frames_drawn_in_time_and_dropped() {
+    let mut app = three_cameras();
+    key(&mut app, "<Enter>");
+    key(&mut app, "C");
+    key(&mut app, "<Space>");
+    assert!(app.detail.as_ref().unwrap().playing);
+    // At 1× and 50 fps the next frame is due in 20 ms: the runner sleeps no longer.
+    let due = app.until_next_frame().unwrap();
+    assert!((due - 0.02).abs() < 1e-9, "{due}");
+    let cams: Vec<String> = app.cameras.iter().map(|c| c.key.clone()).collect();
+    // Ten frames, each on time on every camera.
+    for f in 1..=10 {
+        let (_, frame, playing, _) =
+            decode_fx(&update(&mut app, Msg::Tick { dt_s: 0.02 })).unwrap();
+        assert_eq!((frame, playing), (f, true));
+        for c in &cams {
+            update(&mut app, frame_msg(c, 0, f));
+        }
+    }
+    let d = app.detail.as_ref().unwrap();
+    assert_eq!((d.play_due, d.play_shown), (30, 30));
+    assert_eq!(d.dropped(), 0.0);
+    // A late tick skips two frames (never decoded: dropped), and one camera is late for the next.
+    update(&mut app, Msg::Tick { dt_s: 0.06 });
+    for c in &cams {
+        update(&mut app, frame_msg(c, 0, 13));
+    }
+    update(&mut app, Msg::Tick { dt_s: 0.02 });
+    update(&mut app, frame_msg(&cams[0], 0, 14));
+    update(&mut app, frame_msg(&cams[1], 0, 14));
+    update(&mut app, Msg::Tick { dt_s: 0.02 });
+    update(&mut app, frame_msg(&cams[2], 0, 14));
+    let d = app.detail.as_ref().unwrap();
+    assert_eq!(d.frame, 15);
+    assert_eq!(d.play_due, 30 + 9 + 3 + 3);
+    assert_eq!(d.play_shown, 30 + 3 + 2);
+    let s = screen(&app, 120, 40);
+    assert!(s.contains("% dropped"), "{s}");
+    // 2×: the frames come twice as often; pausing stops the clock.
+    key(&mut app, ".");
+    let due = app.until_next_frame().unwrap();
+    assert!(due <= 0.01 + 1e-9, "{due}");
+    key(&mut app, "<Space>");
+    assert!(app.until_next_frame().is_none());
+}
+
+/// The decoders: one persistent ffmpeg per camera, reading ahead. Every frame they hand out equals the
+/// one-shot decode of the same frame (full size), stepping forward, back, jumping and changing episode.
+#[test]
+fn the_video_service_serves_the_frames_one_shot_decoding_gives() {
+    use std::time::{Duration, Instant};
+    use untether::review::video::{VideoService, Want};
+    let ds = Arc::new(Dataset::open(&golden("golden")).unwrap());
+    let cam = "observation.images.cam_high".to_string();
+    let (tx, rx) = crossbeam_channel::unbounded();
+    let svc = VideoService::start(ds.clone(), std::slice::from_ref(&cam), tx);
+    svc.set_size(&cam, (128, 96));
+    let get = |ep: u64, frame: usize| {
+        let episode = ds.episode(ep).unwrap().clone();
+        svc.want(
+            std::slice::from_ref(&cam),
+            &Want {
+                episode: episode.clone(),
+                frame,
+                playing: false,
+                speed: 1.0,
+            },
+        );
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match rx.recv_timeout(left).expect("a frame before the deadline") {
+                Msg::FrameDecoded {
+                    episode_index,
+                    frame: f,
+                    result,
+                    ..
+                } if episode_index == ep && f == frame => {
+                    let got = result.expect("decoded");
+                    let want = ds.load_frame(&episode, &cam, frame).unwrap();
+                    assert_eq!((got.width, got.height), (want.width, want.height));
+                    assert!(
+                        got.rgb == want.rgb,
+                        "episode {ep} frame {frame}: the persistent decoder differs from the one-shot decode"
+                    );
+                    return;
+                }
+                _ => {}
+            }
+        }
+    };
+    for (ep, frame) in [
+        (1, 0),
+        (1, 1),
+        (1, 2),
+        (1, 10),
+        (1, 9),
+        (1, 3),
+        (1, 24),
+        (0, 5),
+        (2, 24),
+        (2, 0),
+        (1, 12),
+    ] {
+        get(ep, frame);
+    }
+    // Past the end: an error that says so, not a hang.
+    let episode = ds.episode(1).unwrap().clone();
+    svc.want(
+        std::slice::from_ref(&cam),
+        &Want {
+            episode,
+            frame: 25,
+            playing: false,
+            speed: 1.0,
+        },
+    );
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if let Msg::FrameDecoded {
+            frame: 25, result, ..
+        } = rx.recv_timeout(left).unwrap()
+        {
+            let e = result.err().unwrap();
+            assert!(e.contains("past the end of episode 1"), "{e}");
+            break;
+        }
+    }
+}
+
+/// Scaled frames: the decoder fits the panel's pixels and keeps the aspect.
+#[test]
+fn frames_are_decoded_at_the_panel_size() {
+    use std::time::{Duration, Instant};
+    use untether::review::video::{VideoService, Want};
+    let ds = Arc::new(Dataset::open(&golden("golden")).unwrap());
+    let cam = "observation.images.cam_high".to_string();
+    let (tx, rx) = crossbeam_channel::unbounded();
+    let svc = VideoService::start(ds.clone(), std::slice::from_ref(&cam), tx);
+    svc.set_size(&cam, (40, 60));
+    svc.want(
+        std::slice::from_ref(&cam),
+        &Want {
+            episode: ds.episode(0).unwrap().clone(),
+            frame: 3,
+            playing: true,
+            speed: 2.0,
+        },
+    );
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if let Msg::FrameDecoded {
+            frame: 3, result, ..
+        } = rx.recv_timeout(left).unwrap()
+        {
+            let f = result.unwrap();
+            assert_eq!((f.width, f.height), (40, 30));
+            assert_eq!(f.rgb.len(), 40 * 30 * 3);
+            break;
+        }
+    }
+}
+
+/// A whole triage in a real terminal (tmux), as a user does it: open our own 3-camera recording,
+/// filter, mark a range in bulk, watch an episode with all cameras playing, apply with `--out`, quit;
+/// the result is what was meant and loads in the real lerobot; the original is untouched.
+#[test]
+fn a_whole_triage_in_tmux_ends_with_the_dataset_meant() {
+    use crate::support::{validate_with_lerobot, Tmux};
+    use std::time::Duration;
+    let tmp = tempfile::tempdir().unwrap();
+    let mut script = Script::new();
+    for i in 0..6 {
+        let t = 0.2 + i as f64 * 1.0;
+        script = script
+            .tap(t, "circle", 0.05)
+            .axis(t + 0.1, "left_y", if i % 2 == 0 { 0.8 } else { -0.8 })
+            .tap(t + 0.7, "circle", 0.05);
+    }
+    let script = script.end(6.5).write(&tmp.path().join("takes.jsonl"));
+    let dir = tmp.path().join("takes");
+    crate::support::record_headless(&script, &dir, "pick up the tube");
+    assert_eq!(Dataset::open(&dir).unwrap().episodes.len(), 6);
+    let out = tmp.path().join("kept");
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let shell = format!(
+        "XDG_CONFIG_HOME={0}/cfg {bin} review {1} --out {2}; echo EXIT=$?; sleep 60",
+        tmp.path().display(),
+        dir.display(),
+        out.display()
+    );
+    let t = Tmux::start(120, 40, &shell);
+    let long = Duration::from_secs(60);
+    t.wait_for_all(&["6 episodes", "decision"], long);
+    // Filter to episodes 1-3, select them all, mark them for deletion in one key.
+    t.keys(&["/"]);
+    t.literal("1-3");
+    t.keys(&["Enter"]);
+    t.wait_for("3 of 6 episodes", long);
+    t.keys(&["V"]);
+    t.keys(&["d"]);
+    t.wait_for_all(&["DELETE"], long);
+    // Back to every episode; open episode 0 and play all cameras.
+    t.keys(&["/"]);
+    t.keys(&["Escape"]);
+    t.wait_for("ep", long);
+    t.keys(&["g", "Enter"]);
+    t.wait_for("cam_high", long);
+    t.keys(&["C"]);
+    t.wait_for_all(&["cam_high", "cam_left_wrist", "cam_right_wrist"], long);
+    t.keys(&["Space"]);
+    let s = t.wait_for("% dropped", long);
+    assert!(s.contains("▶"), "{s}");
+    // Frames arrive while it plays: some camera title shows a frame past 0.
+    crate::support::wait_until(
+        "a camera title past frame 0",
+        long,
+        Duration::from_millis(100),
+        || {
+            let s = t.screen();
+            s.lines()
+                .any(|l| l.contains("cam_") && l.contains("· frame ") && !l.contains("· frame 0 "))
+                .then_some(())
+        },
+    );
+    t.keys(&["Escape"]);
+    // Apply the marks to a new dataset beside the original.
+    t.keys(&["D"]);
+    let s = t.wait_for("apply the marks", long);
+    assert!(s.contains("Delete 3 episode(s): 1, 2, 3?"), "{s}");
+    assert!(s.contains("stays as it is"), "the --out text (S2): {s}");
+    t.keys(&["y"]);
+    let s = t.wait_for("old → new", Duration::from_secs(180));
+    assert!(
+        s.contains("written to") && s.contains("takes is unchanged"),
+        "{s}"
+    );
+    t.keys(&["q"]);
+    t.wait_for("EXIT=0", long);
+    let kept = Dataset::open(&out).unwrap();
+    assert_eq!(kept.episodes.len(), 3, "episodes 1-3 deleted");
+    assert_eq!(
+        Dataset::open(&dir).unwrap().episodes.len(),
+        6,
+        "original untouched"
+    );
+    let rep = full_check(&out);
+    assert!(rep.problems.is_empty(), "{:#?}", rep.problems);
+    validate_with_lerobot(&out);
 }
