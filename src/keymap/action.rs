@@ -91,10 +91,18 @@ pub enum ReviewAction {
     Undo,
     /// Mark-and-advance on or off.
     Advance,
+    /// Detail view: draw the action and the state of the selected joint together, or stop.
+    Overlay,
+    /// Detail view: the y axis fits the time window's data, or the whole episode's.
+    YFit,
+    /// Detail view: halve the time window around the cursor.
+    ZoomIn,
+    /// Detail view: double the time window, up to the whole episode.
+    ZoomOut,
 }
 
 impl ReviewAction {
-    pub const ALL: [ReviewAction; 23] = [
+    pub const ALL: [ReviewAction; 27] = [
         ReviewAction::Open,
         ReviewAction::Sort,
         ReviewAction::Reverse,
@@ -118,6 +126,10 @@ impl ReviewAction {
         ReviewAction::SelectAll,
         ReviewAction::Undo,
         ReviewAction::Advance,
+        ReviewAction::Overlay,
+        ReviewAction::YFit,
+        ReviewAction::ZoomIn,
+        ReviewAction::ZoomOut,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -144,6 +156,10 @@ impl ReviewAction {
             ReviewAction::SelectAll => "select_all",
             ReviewAction::Undo => "undo",
             ReviewAction::Advance => "advance",
+            ReviewAction::Overlay => "overlay",
+            ReviewAction::YFit => "y_fit",
+            ReviewAction::ZoomIn => "zoom_in",
+            ReviewAction::ZoomOut => "zoom_out",
         }
     }
 }
@@ -159,7 +175,7 @@ sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, help, 
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
-trim_start|trim_end|sort_prev|select_range|select_all|undo|advance>, noop";
+trim_start|trim_end|sort_prev|select_range|select_all|undo|advance|overlay|y_fit|zoom_in|zoom_out>, noop";
 
 fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     Button::from_name(s).ok_or_else(|| ActionParseError {

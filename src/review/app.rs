@@ -166,6 +166,48 @@ pub struct Detail {
     pub image: Option<(usize, String, Result<Frame, String>)>,
     /// Fractional frames accumulated by ticks while playing.
     pub play_accum: f64,
+    /// The plot's time window, y range and overlay (kept from episode to episode).
+    pub plot: PlotView,
+}
+
+/// The shortest time window the zoom goes down to, in frames.
+pub const MIN_WINDOW_FRAMES: usize = 8;
+
+/// How the plot panel shows its feature. The window follows the cursor: it is centred on it and
+/// clamped to the episode, so the cursor is always inside it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlotView {
+    /// Frames shown around the cursor; `None` = the whole episode.
+    pub window: Option<usize>,
+    /// The y axis fits the data inside the window (else the range over the whole episode).
+    pub y_fit: bool,
+    /// The action and the state of the selected joint drawn together (single-dimension view).
+    pub overlay: bool,
+}
+
+impl PlotView {
+    /// The frames shown, `[from, to)`, of an episode of `len` frames with the cursor at `frame`.
+    pub fn frames(&self, frame: usize, len: usize) -> std::ops::Range<usize> {
+        match self.window {
+            Some(w) if w < len => {
+                let from = frame.saturating_sub(w / 2).min(len - w);
+                from..from + w
+            }
+            _ => 0..len,
+        }
+    }
+
+    /// Halve the window (down to [`MIN_WINDOW_FRAMES`]); an episode that short stays whole.
+    pub fn zoom_in(&mut self, len: usize) {
+        let w = self.window.unwrap_or(len).min(len);
+        let half = (w / 2).max(MIN_WINDOW_FRAMES);
+        self.window = (half < len).then_some(half);
+    }
+
+    /// Double the window, up to the whole episode.
+    pub fn zoom_out(&mut self, len: usize) {
+        self.window = self.window.map(|w| w * 2).filter(|&w| w < len);
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -582,8 +624,11 @@ impl ReviewApp {
         let Some(ep) = self.selected_episode().cloned() else {
             return vec![];
         };
-        let keep_feature = self.detail.as_ref().map(|d| (d.feature, d.dim, d.camera));
-        let (feature, dim, camera) = keep_feature.unwrap_or((0, None, 0));
+        let keep_feature = self
+            .detail
+            .as_ref()
+            .map(|d| (d.feature, d.dim, d.camera, d.plot));
+        let (feature, dim, camera, plot) = keep_feature.unwrap_or_default();
         self.detail = Some(Detail {
             episode: ep.clone(),
             data: Pending::Loading,
@@ -594,6 +639,7 @@ impl ReviewApp {
             camera: camera.min(self.cameras.len().saturating_sub(1)),
             image: None,
             play_accum: 0.0,
+            plot,
         });
         self.view = View::Detail;
         let mut fx = vec![Effect::LoadEpisode(ep)];
@@ -622,6 +668,28 @@ impl ReviewApp {
         }
         d.frame = f;
         self.frame_effect().into_iter().collect()
+    }
+
+    /// The curve drawn with dimension `dim` of signal `feature` when the overlay is on: the same
+    /// joint of the action (for the state) or of the state (for the action) as (signal, dimension),
+    /// matched by name, or by position when a side has no names and both have as many values.
+    pub fn overlay_partner(&self, feature: usize, dim: usize) -> Option<(usize, usize)> {
+        let f = self.signals.get(feature)?;
+        let other = match f.key.as_str() {
+            "observation.state" => "action",
+            "action" => "observation.state",
+            _ => return None,
+        };
+        let p = self.signals.iter().position(|s| s.key == other)?;
+        let (names, partner) = (f.dim_names(), &self.signals[p]);
+        let pnames = partner.dim_names();
+        let k = if names.is_empty() || pnames.is_empty() {
+            (f.dim() == partner.dim() && dim < f.dim()).then_some(dim)?
+        } else {
+            let name = names.get(dim)?;
+            pnames.iter().position(|n| n == name)?
+        };
+        Some((p, k))
     }
 
     fn dim_count(&self) -> usize {
@@ -845,6 +913,68 @@ impl ReviewApp {
                 }
                 vec![]
             }
+            ReviewAction::Overlay if in_detail => {
+                let Some(d) = self.detail.as_mut() else {
+                    return vec![];
+                };
+                d.plot.overlay = !d.plot.overlay;
+                let (on, feature, dim) = (d.plot.overlay, d.feature, d.dim);
+                let key = self.signals.get(feature).map(|f| f.key.as_str());
+                self.status = match (on, dim, key) {
+                    (false, ..) => "overlay off".into(),
+                    (true, None, _) => format!(
+                        "overlay on: it is drawn for one joint at a time ({} picks one)",
+                        self.review_key(ReviewAction::NextDim)
+                    ),
+                    (true, Some(k), Some(key)) => match self.overlay_partner(feature, k) {
+                        Some((p, pk)) => format!(
+                            "overlay: {} over {} of {}",
+                            self.signals[p].key,
+                            key,
+                            self.signals[p].dim_name(pk)
+                        ),
+                        None => format!("overlay on, but {key} has no action/state partner"),
+                    },
+                    (true, Some(_), None) => "overlay on".into(),
+                };
+                vec![]
+            }
+            ReviewAction::YFit if in_detail => {
+                if let Some(d) = self.detail.as_mut() {
+                    d.plot.y_fit = !d.plot.y_fit;
+                    self.status = if d.plot.y_fit {
+                        "y axis fits the data in the time window".into()
+                    } else {
+                        "y axis spans the whole episode's range".into()
+                    };
+                }
+                vec![]
+            }
+            ReviewAction::ZoomIn | ReviewAction::ZoomOut if in_detail => {
+                if let Some(d) = self.detail.as_mut() {
+                    let len = d.episode.length as usize;
+                    let before = d.plot.window;
+                    if r == ReviewAction::ZoomIn {
+                        d.plot.zoom_in(len);
+                    } else {
+                        d.plot.zoom_out(len);
+                    }
+                    let fps = self.fps.max(1.0);
+                    let whole = fmt_secs(len as f64 / fps);
+                    self.status = match d.plot.window {
+                        Some(w) if before == d.plot.window => format!(
+                            "window {} s of {whole} s: zoomed in as far as it goes",
+                            fmt_secs(w as f64 / fps)
+                        ),
+                        Some(w) => format!(
+                            "window {} s of {whole} s around the cursor",
+                            fmt_secs(w as f64 / fps)
+                        ),
+                        None => format!("the whole episode: {whole} s"),
+                    };
+                }
+                vec![]
+            }
             ReviewAction::JumpForward if in_detail => self.seek(fps),
             ReviewAction::JumpBack if in_detail => self.seek(-fps),
             ReviewAction::Problems => {
@@ -1005,6 +1135,15 @@ impl ReviewApp {
     }
 }
 
+/// Seconds as the plot and the status show them: two decimals under 10 s, one above.
+pub fn fmt_secs(s: f64) -> String {
+    if s < 10.0 {
+        format!("{s:.2}")
+    } else {
+        format!("{s:.1}")
+    }
+}
+
 /// A finished apply: the episodes deleted, those trimmed (episode, frames kept), the new episodes.
 pub type Applied = (Vec<u64>, Vec<(u64, [u64; 2])>, Vec<EpisodeMeta>);
 
@@ -1158,5 +1297,190 @@ pub fn update(app: &mut ReviewApp, msg: Msg) -> Vec<Effect> {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn feature(key: &str, names: &[&str]) -> Feature {
+        Feature {
+            key: key.into(),
+            dtype: "float32".into(),
+            shape: vec![names.len()],
+            names: serde_json::json!(names),
+            info: None,
+        }
+    }
+
+    /// One episode of `len` frames at 50 fps, open in the detail view.
+    fn detail_app(len: u64, features: &[Feature]) -> ReviewApp {
+        let episodes = vec![EpisodeMeta {
+            episode_index: 0,
+            length: len,
+            ..Default::default()
+        }];
+        let mut app = ReviewApp::new(
+            "t".into(),
+            50.0,
+            episodes,
+            features,
+            Sidecar::default(),
+            Keymap::default_keymap(),
+            Theme::dark(),
+        );
+        app.on_review(ReviewAction::Open);
+        assert_eq!(app.view, View::Detail);
+        app
+    }
+
+    fn press(app: &mut ReviewApp, r: ReviewAction) {
+        app.on_review(r);
+    }
+
+    fn set_frame(app: &mut ReviewApp, frame: usize) {
+        if let Some(d) = app.detail.as_mut() {
+            d.frame = frame;
+        }
+    }
+
+    fn plot(app: &ReviewApp) -> PlotView {
+        app.detail.as_ref().map(|d| d.plot).unwrap_or_default()
+    }
+
+    #[test]
+    fn the_window_is_centred_on_the_cursor_and_clamped_to_the_episode() {
+        let v = PlotView {
+            window: Some(20),
+            ..Default::default()
+        };
+        assert_eq!(v.frames(50, 100), 40..60, "centred");
+        assert_eq!(v.frames(3, 100), 0..20, "clamped at the start");
+        assert_eq!(v.frames(99, 100), 80..100, "clamped at the end");
+        assert_eq!(
+            v.frames(5, 12),
+            0..12,
+            "a window as long as the episode is all of it"
+        );
+        assert_eq!(PlotView::default().frames(7, 30), 0..30);
+        for f in 0..100 {
+            let r = v.frames(f, 100);
+            assert!(r.contains(&f) && r.len() == 20, "{f}: {r:?}");
+        }
+    }
+
+    #[test]
+    fn zoom_halves_and_doubles_within_the_episode() {
+        let mut app = detail_app(100, &[feature("observation.state", &["a", "b"])]);
+        set_frame(&mut app, 90);
+        press(&mut app, ReviewAction::ZoomIn);
+        assert_eq!(plot(&app).window, Some(50));
+        assert!(
+            app.status.contains("window 1.00 s of 2.00 s"),
+            "{}",
+            app.status
+        );
+        press(&mut app, ReviewAction::ZoomIn);
+        press(&mut app, ReviewAction::ZoomIn);
+        assert_eq!(plot(&app).window, Some(12));
+        let d = app.detail.as_ref().map(|d| plot(&app).frames(d.frame, 100));
+        assert_eq!(d, Some(84..96), "centred on frame 90");
+        press(&mut app, ReviewAction::ZoomIn);
+        assert_eq!(plot(&app).window, Some(MIN_WINDOW_FRAMES));
+        press(&mut app, ReviewAction::ZoomIn);
+        assert_eq!(plot(&app).window, Some(MIN_WINDOW_FRAMES), "no shorter");
+        assert!(app.status.contains("as far as it goes"), "{}", app.status);
+        for w in [Some(16), Some(32), Some(64), None, None] {
+            press(&mut app, ReviewAction::ZoomOut);
+            assert_eq!(plot(&app).window, w);
+        }
+        assert!(app.status.contains("whole episode"), "{}", app.status);
+        // Near the end the window is clamped to it.
+        press(&mut app, ReviewAction::ZoomIn);
+        set_frame(&mut app, 99);
+        let r = app.detail.as_ref().map(|d| d.plot.frames(d.frame, 100));
+        assert_eq!(r, Some(50..100));
+    }
+
+    #[test]
+    fn an_episode_shorter_than_the_smallest_window_stays_whole() {
+        let mut app = detail_app(6, &[feature("action", &["a"])]);
+        press(&mut app, ReviewAction::ZoomIn);
+        assert_eq!(plot(&app).window, None);
+    }
+
+    #[test]
+    fn the_plot_view_is_kept_when_moving_to_the_next_episode() {
+        let mut app = detail_app(100, &[feature("action", &["a"])]);
+        press(&mut app, ReviewAction::ZoomIn);
+        press(&mut app, ReviewAction::YFit);
+        press(&mut app, ReviewAction::Overlay);
+        let before = plot(&app);
+        assert!(before.y_fit && before.overlay && before.window == Some(50));
+        app.on_action(Action::Down);
+        assert_eq!(plot(&app), before);
+        press(&mut app, ReviewAction::YFit);
+        assert!(!plot(&app).y_fit);
+    }
+
+    #[test]
+    fn the_overlay_pairs_state_and_action_by_joint_name() {
+        let app = detail_app(
+            10,
+            &[
+                feature("action", &["left_waist", "left_gripper", "right_waist"]),
+                feature("observation.state", &["right_waist", "left_waist"]),
+                feature("observation.teleop", &["left_ik"]),
+            ],
+        );
+        // The state comes first.
+        assert_eq!(app.signals[0].key, "observation.state");
+        assert_eq!(app.overlay_partner(0, 0), Some((1, 2)), "right_waist");
+        assert_eq!(app.overlay_partner(0, 1), Some((1, 0)), "left_waist");
+        assert_eq!(app.overlay_partner(1, 0), Some((0, 1)));
+        assert_eq!(app.overlay_partner(1, 1), None, "the state has no gripper");
+        assert_eq!(app.overlay_partner(2, 0), None, "telemetry has no partner");
+        // Without names: by position, when both have as many values.
+        let unnamed = |key: &str, n: usize| Feature {
+            names: serde_json::Value::Null,
+            shape: vec![n],
+            ..feature(key, &[])
+        };
+        let app = detail_app(10, &[unnamed("action", 3), unnamed("observation.state", 3)]);
+        assert_eq!(app.overlay_partner(0, 2), Some((1, 2)));
+        assert_eq!(app.overlay_partner(0, 3), None);
+        let app = detail_app(10, &[unnamed("action", 2), unnamed("observation.state", 3)]);
+        assert_eq!(
+            app.overlay_partner(0, 1),
+            None,
+            "different shapes do not pair"
+        );
+    }
+
+    #[test]
+    fn the_overlay_toggle_says_what_it_draws() {
+        let mut app = detail_app(
+            10,
+            &[
+                feature("action", &["left_waist"]),
+                feature("observation.state", &["left_waist"]),
+            ],
+        );
+        press(&mut app, ReviewAction::Overlay);
+        assert!(plot(&app).overlay);
+        assert!(app.status.contains("one joint at a time"), "{}", app.status);
+        press(&mut app, ReviewAction::NextDim);
+        press(&mut app, ReviewAction::Overlay);
+        assert!(!plot(&app).overlay);
+        press(&mut app, ReviewAction::Overlay);
+        assert_eq!(
+            app.status,
+            "overlay: action over observation.state of left_waist"
+        );
+        // Outside the detail view the key does nothing.
+        app.on_action(Action::Back);
+        press(&mut app, ReviewAction::Overlay);
+        assert!(plot(&app).overlay);
     }
 }

@@ -94,6 +94,10 @@ fn shown_in(view: View, a: &Action) -> bool {
                     | R::JumpBack
                     | R::TrimStart
                     | R::TrimEnd
+                    | R::Overlay
+                    | R::YFit
+                    | R::ZoomIn
+                    | R::ZoomOut
             )
     );
     let table_only = matches!(
