@@ -6,6 +6,7 @@
 
 pub mod app;
 pub mod filter;
+pub mod plot;
 pub mod run;
 pub mod view;
 

@@ -1,20 +1,18 @@
-//! Drawing `untether review` from a [`ReviewApp`]: the episode table, the detail view (plots,
-//! timeline, camera), overlays (help from the keymap, problems, prompts, confirm, progress).
+//! Drawing `untether review` from a [`ReviewApp`]: the episode table, the detail view (timeline,
+//! camera; its plot panel is `plot.rs`), overlays (help from the keymap, problems, prompts, confirm, progress).
 //! Styles come from theme roles only; key names come from the keymap only.
 
-use super::app::{Mark, Mode, Pending, ReviewApp, Selection, SortKey, View};
+use super::app::{Mark, Mode, ReviewApp, Selection, SortKey, View};
 use crate::dataset::check::Severity;
 use crate::keymap::action::{Action, ReviewAction};
 use crate::keymap::Context;
 use crate::ui::widgets::{self, centered};
 use crate::ui::Role;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
-use ratatui::style::{Modifier, Style};
-use ratatui::symbols::Marker;
+use ratatui::style::Style;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{
-    Axis, Block, Borders, Cell, Chart, Clear, Dataset as ChartData, Gauge, GraphType, Paragraph,
-    Row, Table, TableState, Wrap,
+    Block, Borders, Cell, Clear, Gauge, Paragraph, Row, Table, TableState, Wrap,
 };
 use ratatui::Frame;
 use ratatui_image::picker::Picker;
@@ -40,35 +38,32 @@ impl Images {
     }
 }
 
-const PALETTE: [Role; 8] = [
-    Role::Accent,
-    Role::Ok,
-    Role::Warn,
-    Role::Halt,
-    Role::Key,
-    Role::Header,
-    Role::Title,
-    Role::Recording,
-];
-
 fn key_of(app: &ReviewApp, a: Action) -> String {
     app.keymap
         .key_label(Context::Review, &a)
         .unwrap_or_else(|| "?".into())
 }
 
-/// The footer hints of the bound actions in `list` (unbound ones are left out), never cut.
-fn hints(app: &ReviewApp, list: &[(Action, &str)]) -> Line<'static> {
-    hints_within(app, list, usize::MAX)
+/// The footer hints of the bound actions in `list` (unbound ones are left out), fitted to `width`:
+/// the later ones are dropped whole.
+fn hints_within(app: &ReviewApp, list: &[(Action, &str)], width: usize) -> Line<'static> {
+    let joined: Vec<(&[Action], &str)> = list
+        .iter()
+        .map(|(a, label)| (std::slice::from_ref(a), *label))
+        .collect();
+    hints_joined(app, &joined, width)
 }
 
-/// `hints` fitted to `width`: the later ones are dropped whole.
-fn hints_within(app: &ReviewApp, list: &[(Action, &str)], width: usize) -> Line<'static> {
+/// `hints_within` where one hint may name several actions (`+/- zoom`): their keys joined by `/`.
+fn hints_joined(app: &ReviewApp, list: &[(&[Action], &str)], width: usize) -> Line<'static> {
     let pairs: Vec<(String, String)> = list
         .iter()
-        .filter_map(|(a, label)| {
-            let k = app.keymap.key_label(Context::Review, a)?;
-            Some((k, label.to_string()))
+        .filter_map(|(actions, label)| {
+            let keys: Vec<String> = actions
+                .iter()
+                .filter_map(|a| app.keymap.key_label(Context::Review, a))
+                .collect();
+            (!keys.is_empty()).then(|| (keys.join("/"), label.to_string()))
         })
         .collect();
     widgets::hints(&app.theme, &pairs, width)
@@ -430,11 +425,11 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
             Constraint::Length(1),
             Constraint::Length(1),
             Constraint::Length(1),
-            Constraint::Length(1),
         ])
         .split(area);
     let tele_area = all[1];
-    let chunks = [all[0], all[2], all[3], all[4], all[5], all[6]];
+    // The values at the cursor are the plot's legends.
+    let chunks = [all[0], all[2], all[3], all[4], all[5]];
     if !findings.is_empty() {
         f.render_widget(
             Paragraph::new(Span::styled(
@@ -510,37 +505,8 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
     if !app.cameras.is_empty() {
         render_camera(f, app, main[0], images);
     }
-    render_chart(f, app, main[1]);
+    super::plot::render(f, app, main[1]);
 
-    // Values at the cursor.
-    let values = match (&d.data, app.signals.get(d.feature)) {
-        (Pending::Ready(data), Some(feat)) => match data.column(&feat.key) {
-            Some(s) => {
-                let dims: Vec<usize> = match d.dim {
-                    Some(x) => vec![x],
-                    None => (0..s.dim).collect(),
-                };
-                dims.iter()
-                    .map(|&k| {
-                        format!(
-                            "{}={}",
-                            feat.dim_name(k),
-                            s.get(d.frame, k)
-                                .map(|v| format!("{v:.3}"))
-                                .unwrap_or_else(|| "·".into())
-                        )
-                    })
-                    .collect::<Vec<_>>()
-                    .join("  ")
-            }
-            None => format!("no column '{}' in the data", feat.key),
-        },
-        _ => String::new(),
-    };
-    f.render_widget(
-        Paragraph::new(Span::styled(format!(" {values}"), th.style(Role::Text))),
-        chunks[2],
-    );
     let len = e.length.max(1) as f64;
     let ratio = ((d.frame as f64 + 1.0) / len).clamp(0.0, 1.0);
     let label = format!(
@@ -556,31 +522,38 @@ fn render_detail(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
             .ratio(ratio)
             .label(label)
             .gauge_style(th.style(Role::Gauge)),
-        chunks[3],
+        chunks[2],
     );
     f.render_widget(
         Paragraph::new(Span::styled(app.status.clone(), th.style(Role::Accent))),
-        chunks[4],
+        chunks[3],
     );
+    // The most used first: what does not fit the width is left out whole (help lists every key;
+    // at 80 columns the plot's keys come before frame stepping, which the arrows do).
+    let r = |x: ReviewAction| Action::Review(x);
     f.render_widget(
-        Paragraph::new(hints(
+        Paragraph::new(hints_joined(
             app,
             &[
-                (Action::PlayPause, "play"),
-                (Action::StepForward, "frame"),
-                (Action::Review(ReviewAction::JumpForward), "1 s"),
-                (Action::Review(ReviewAction::NextFeature), "feature"),
-                (Action::Review(ReviewAction::NextDim), "dim"),
-                (Action::NextCamera, "camera"),
-                (Action::Review(ReviewAction::Keep), "keep"),
-                (Action::MarkDelete, "delete"),
-                (Action::Review(ReviewAction::TrimStart), "trim from"),
-                (Action::Review(ReviewAction::TrimEnd), "to"),
-                (Action::Back, "back"),
-                (Action::Help, "help"),
+                (&[Action::Help], "help"),
+                (&[Action::PlayPause], "play"),
+                (&[r(ReviewAction::NextFeature)], "feature"),
+                (&[r(ReviewAction::NextDim)], "dim"),
+                (&[r(ReviewAction::Overlay)], "overlay"),
+                (&[r(ReviewAction::ZoomIn), r(ReviewAction::ZoomOut)], "zoom"),
+                (&[r(ReviewAction::YFit)], "y fit"),
+                (&[Action::StepForward], "frame"),
+                (&[r(ReviewAction::Keep)], "keep"),
+                (&[Action::MarkDelete], "delete"),
+                (&[Action::Back], "back"),
+                (&[r(ReviewAction::JumpForward)], "1 s"),
+                (&[Action::NextCamera], "camera"),
+                (&[r(ReviewAction::TrimStart)], "trim from"),
+                (&[r(ReviewAction::TrimEnd)], "to"),
             ],
+            chunks[4].width as usize,
         )),
-        chunks[5],
+        chunks[4],
     );
 }
 
@@ -639,138 +612,6 @@ fn render_camera(f: &mut Frame, app: &ReviewApp, area: Rect, images: &mut Images
             }
         }
     }
-}
-
-fn render_chart(f: &mut Frame, app: &ReviewApp, area: Rect) {
-    let th = &app.theme;
-    let Some(d) = app.detail.as_ref() else {
-        return;
-    };
-    let Some(feat) = app.signals.get(d.feature) else {
-        f.render_widget(
-            Paragraph::new("no vector features to plot")
-                .block(Block::default().borders(Borders::ALL)),
-            area,
-        );
-        return;
-    };
-    let title = format!(
-        " {} [{}] ({}/{}) ",
-        feat.key,
-        match d.dim {
-            Some(k) => feat.dim_name(k),
-            None => format!("all {}", feat.dim()),
-        },
-        d.feature + 1,
-        app.signals.len()
-    );
-    let block = Block::default()
-        .borders(Borders::ALL)
-        .border_style(th.style(Role::Border))
-        .title(Span::styled(title, th.style(Role::Title)));
-    let data = match &d.data {
-        Pending::Loading => {
-            f.render_widget(Paragraph::new("loading…").block(block), area);
-            return;
-        }
-        Pending::Failed(e) => {
-            f.render_widget(
-                Paragraph::new(Span::styled(e.clone(), th.style(Role::Halt)))
-                    .wrap(Wrap { trim: true })
-                    .block(block),
-                area,
-            );
-            return;
-        }
-        Pending::Ready(x) => x,
-    };
-    let Some(s) = data.column(&feat.key) else {
-        f.render_widget(
-            Paragraph::new(format!("no column '{}' in the data file", feat.key)).block(block),
-            area,
-        );
-        return;
-    };
-    let dt = 1.0 / app.fps.max(1.0);
-    let dims: Vec<usize> = match d.dim {
-        Some(k) if k < s.dim => vec![k],
-        _ => (0..s.dim).collect(),
-    };
-    let series: Vec<Vec<(f64, f64)>> = dims
-        .iter()
-        .map(|&k| {
-            (0..s.len())
-                .filter_map(|r| {
-                    let v = s.get(r, k)? as f64;
-                    v.is_finite().then_some((r as f64 * dt, v))
-                })
-                .collect()
-        })
-        .collect();
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in series.iter().flatten() {
-        lo = lo.min(p.1);
-        hi = hi.max(p.1);
-    }
-    if !lo.is_finite() {
-        lo = 0.0;
-        hi = 1.0;
-    }
-    if hi - lo < 1e-9 {
-        lo -= 0.5;
-        hi += 0.5;
-    }
-    let t_end = (s.len().max(2) - 1) as f64 * dt;
-    let t_cur = d.frame as f64 * dt;
-    let cursor = vec![(t_cur, lo), (t_cur, hi)];
-    let mut sets: Vec<ChartData> = series
-        .iter()
-        .zip(&dims)
-        .enumerate()
-        .map(|(i, (pts, &k))| {
-            ChartData::default()
-                .name(feat.dim_name(k))
-                .marker(Marker::Braille)
-                .graph_type(GraphType::Line)
-                .style(th.style(PALETTE[i % PALETTE.len()]))
-                .data(pts)
-        })
-        .collect();
-    sets.push(
-        ChartData::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(th.style(Role::Dim).add_modifier(Modifier::BOLD))
-            .data(&cursor),
-    );
-    let chart = Chart::new(sets)
-        .block(block)
-        .x_axis(
-            Axis::default()
-                .style(th.style(Role::Dim))
-                .bounds([0.0, t_end])
-                .labels([
-                    Line::from("0 s"),
-                    Line::from(format!("{:.1} s", t_end / 2.0)),
-                    Line::from(format!("{t_end:.1} s")),
-                ]),
-        )
-        .y_axis(
-            Axis::default()
-                .style(th.style(Role::Dim))
-                .bounds([lo, hi])
-                .labels([
-                    Line::from(format!("{lo:.2}")),
-                    Line::from(format!("{hi:.2}")),
-                ]),
-        )
-        .hidden_legend_constraints((Constraint::Ratio(1, 3), Constraint::Ratio(1, 2)));
-    let chart = if dims.len() > 4 {
-        chart.legend_position(None)
-    } else {
-        chart
-    };
-    f.render_widget(chart, area);
 }
 
 /// A yes/no question box: the question, a dim detail line, and the [confirm] keys with what each does.

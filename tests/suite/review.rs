@@ -1980,3 +1980,303 @@ fn filter_500_rows_is_cheap() {
         "{per_refresh:?}"
     );
 }
+
+// ---------------------------------------------------------------- the plot panel
+
+use untether::dataset::columns::Series;
+use untether::dataset::meta::Feature;
+use untether::dataset::read::EpisodeSeries;
+
+const ALOHA_JOINTS: [&str; 7] = [
+    "waist",
+    "shoulder",
+    "elbow",
+    "forearm_roll",
+    "wrist_angle",
+    "wrist_rotate",
+    "gripper",
+];
+const PLOT_FRAMES: usize = 200;
+const PLOT_CURSOR: usize = 120;
+
+/// Joint `k`'s state at frame `r`: every joint its own curve.
+fn plot_state(r: usize, k: usize) -> f32 {
+    k as f32 * 0.1 + (r as f32 * 0.03 + k as f32).sin() * 0.5
+}
+
+/// The action leads the state by 0.05 on every joint.
+fn plot_action(r: usize, k: usize) -> f32 {
+    plot_state(r, k) + 0.05
+}
+
+/// One episode of 4 s at 50 fps with the ALOHA state and action, the teleop telemetry (the left arm
+/// blocked over frames 100..140) and a camera, open in the detail view at frame 120.
+fn plot_app() -> ReviewApp {
+    let joints: Vec<String> = ["left", "right"]
+        .iter()
+        .flat_map(|s| ALOHA_JOINTS.iter().map(move |j| format!("{s}_{j}")))
+        .collect();
+    let tele = untether::runtime::teleop_names();
+    let feature = |key: &str, names: &[String]| Feature {
+        key: key.into(),
+        dtype: "float32".into(),
+        shape: vec![names.len()],
+        names: serde_json::json!(names),
+        info: None,
+    };
+    let camera = Feature {
+        key: "observation.images.cam_high".into(),
+        dtype: "video".into(),
+        shape: vec![48, 64, 3],
+        names: serde_json::json!(["height", "width", "channels"]),
+        info: None,
+    };
+    let features = [
+        feature("observation.state", &joints),
+        feature("action", &joints),
+        feature("observation.teleop", &tele),
+        camera,
+    ];
+    let episodes = vec![EpisodeMeta {
+        episode_index: 0,
+        length: PLOT_FRAMES as u64,
+        tasks: vec!["reach".into()],
+        ..Default::default()
+    }];
+    let mut app = ReviewApp::new(
+        "plots".into(),
+        50.0,
+        episodes,
+        &features,
+        Sidecar::default(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    );
+    let series = |dim: usize, v: &dyn Fn(usize, usize) -> f32| Series {
+        dim,
+        values: (0..PLOT_FRAMES)
+            .flat_map(|r| (0..dim).map(move |k| (r, k)))
+            .map(|(r, k)| v(r, k))
+            .collect(),
+    };
+    let blocked = tele.iter().position(|n| n == "left_blocked").unwrap();
+    let lead = tele.iter().position(|n| n == "left_lead").unwrap();
+    let telemetry = move |r: usize, k: usize| {
+        if k == blocked {
+            f32::from(u8::from((100..140).contains(&r)))
+        } else if k == lead {
+            r as f32 * 0.001
+        } else {
+            0.0
+        }
+    };
+    let columns = [
+        ("observation.state", series(14, &plot_state)),
+        ("action", series(14, &plot_action)),
+        ("observation.teleop", series(tele.len(), &telemetry)),
+    ]
+    .into_iter()
+    .map(|(k, s)| (k.to_string(), s))
+    .collect();
+    key(&mut app, "<Enter>");
+    update(
+        &mut app,
+        Msg::EpisodeLoaded {
+            episode_index: 0,
+            result: Ok(EpisodeSeries {
+                episode_index: 0,
+                len: PLOT_FRAMES,
+                columns,
+            }),
+        },
+    );
+    app.detail.as_mut().unwrap().frame = PLOT_CURSOR;
+    app
+}
+
+/// The legend lines naming `label` (its glyph, then the name), top to bottom.
+fn legend_lines_of<'a>(screen: &'a str, glyph: &str, label: &str) -> Vec<&'a str> {
+    screen
+        .lines()
+        .filter(|l| l.contains(&format!("{glyph} {label} ")))
+        .collect()
+}
+
+#[test]
+fn all_dimensions_by_arm_with_legends_that_are_the_values_at_the_cursor() {
+    for (w, h) in [(120u16, 40u16), (80, 24)] {
+        let app = plot_app();
+        let s = screen(&app, w, h);
+        insta::assert_snapshot!(format!("plot_all_dims_{w}x{h}"), s);
+        assert!(s.contains("observation.state [all 14]") || s.contains("state [all 14]"));
+        assert_eq!(s.matches("left arm").count(), 1, "{s}");
+        assert_eq!(s.matches("right arm").count(), 1, "{s}");
+        let left_row = s.lines().position(|l| l.contains("left arm")).unwrap();
+        let right_row = s.lines().position(|l| l.contains("right arm")).unwrap();
+        assert!(left_row < right_row, "the left arm's chart is above");
+        for (j, name) in ALOHA_JOINTS.iter().enumerate() {
+            // Each joint once per arm, whole, with its value at the cursor.
+            let lines = legend_lines_of(&s, "━", name);
+            assert_eq!(lines.len(), 2, "{name} at {w}x{h}:\n{s}");
+            for (arm, line) in lines.iter().enumerate() {
+                let v = format!("{:.3}", plot_state(PLOT_CURSOR, arm * 7 + j));
+                assert!(line.contains(&v), "{name} {v} at {w}x{h}: {line}");
+            }
+        }
+        // The values line under the plot is gone: the legends hold the values.
+        assert!(!s.contains("left_waist="), "{s}");
+        // The plot's keys are in the footer, whole, at both sizes.
+        let footer = s.lines().last().unwrap();
+        for hint in ["? help", "] dim", "t overlay", "+/- zoom", "y y fit"] {
+            assert!(footer.contains(hint), "{hint} at {w}x{h}: {footer}");
+        }
+    }
+}
+
+#[test]
+fn the_legends_fit_under_the_telemetry_line_and_tiny_screens_do_not_panic() {
+    let mut app = plot_app();
+    let findings = EpisodeMetrics {
+        episode_index: 0,
+        length: PLOT_FRAMES,
+        teleop: vec!["left arm blocked 0.80 s at 2.00 s".into()],
+        ..Default::default()
+    };
+    update(&mut app, Msg::MetricsDone(Ok(vec![findings])));
+    let s = screen(&app, 80, 24);
+    assert!(s.contains("teleop: left arm blocked"), "{s}");
+    for (j, name) in ALOHA_JOINTS.iter().enumerate() {
+        let lines = legend_lines_of(&s, "━", name);
+        assert_eq!(lines.len(), 2, "{name}:\n{s}");
+        for (arm, line) in lines.iter().enumerate() {
+            let v = format!("{:.3}", plot_state(PLOT_CURSOR, arm * 7 + j));
+            assert!(line.contains(&v), "{name} {v}: {line}");
+        }
+    }
+    for keys in [&[][..], &["]", "t"], &["<Tab>", "<Tab>"], &["+", "+", "y"]] {
+        let mut app = plot_app();
+        for k in keys {
+            key(&mut app, k);
+        }
+        for (w, h) in [(40u16, 12u16), (30, 8), (80, 10), (12, 5)] {
+            screen(&app, w, h);
+        }
+    }
+}
+
+#[test]
+fn the_overlay_draws_action_over_state_of_one_joint() {
+    for (w, h) in [(120u16, 40u16), (80, 24)] {
+        let mut app = plot_app();
+        key(&mut app, "t");
+        assert!(app.status.contains("one joint at a time"), "{}", app.status);
+        let all = screen(&app, w, h);
+        assert!(
+            !all.contains("· overlay"),
+            "not drawn over all dimensions: {all}"
+        );
+        key(&mut app, "]");
+        key(&mut app, "]");
+        let s = screen(&app, w, h);
+        insta::assert_snapshot!(format!("plot_overlay_{w}x{h}"), s);
+        assert!(
+            s.contains("[left_shoulder]") && s.contains("overlay"),
+            "{s}"
+        );
+        let state = format!("━ state {:.3}", plot_state(PLOT_CURSOR, 1));
+        let action = format!("• action {:.3}", plot_action(PLOT_CURSOR, 1));
+        assert!(s.contains(&state) && s.contains(&action), "{s}");
+        assert!(s.contains("lead 0.050"), "{s}");
+        // The action's dots are drawn in the chart, not only in the legend.
+        assert!(s.matches('•').count() > 10, "{s}");
+        // Off again: one curve.
+        key(&mut app, "t");
+        let s = screen(&app, w, h);
+        assert!(
+            !s.contains("• action") && s.contains("━ left_shoulder"),
+            "{s}"
+        );
+    }
+    // From the action's page the pair is the same, the state still drawn as the line.
+    let mut app = plot_app();
+    key(&mut app, "<Tab>");
+    key(&mut app, "]");
+    key(&mut app, "t");
+    assert_eq!(
+        app.status,
+        "overlay: observation.state over action of left_waist"
+    );
+    let s = screen(&app, 120, 40);
+    assert!(s.contains(&format!("━ state {:.3}", plot_state(PLOT_CURSOR, 0))));
+    assert!(s.contains(&format!("• action {:.3}", plot_action(PLOT_CURSOR, 0))));
+}
+
+#[test]
+fn the_time_window_zooms_around_the_cursor_and_the_y_axis_fits_it() {
+    let y_range = |from: usize, to: usize| {
+        let v: Vec<f32> = (from..to).map(|r| plot_state(r, 0)).collect();
+        let lo = v.iter().copied().fold(f32::INFINITY, f32::min) as f64;
+        let hi = v.iter().copied().fold(f32::NEG_INFINITY, f32::max) as f64;
+        (format!("{lo:.2}"), format!("{hi:.2}"))
+    };
+    for (w, h) in [(120u16, 40u16), (80, 24)] {
+        let mut app = plot_app();
+        key(&mut app, "]");
+        let whole = screen(&app, w, h);
+        assert!(!whole.contains("window"), "{whole}");
+        assert!(
+            whole.contains("0.00 s") && whole.contains("3.98 s"),
+            "{whole}"
+        );
+        key(&mut app, "+");
+        assert_eq!(app.detail.as_ref().unwrap().plot.window, Some(100));
+        let s = screen(&app, w, h);
+        insta::assert_snapshot!(format!("plot_zoomed_{w}x{h}"), s);
+        // 100 frames around frame 120: 70..170, 1.40 s to 3.38 s.
+        if w >= 120 {
+            assert!(s.contains("window 2.00 s of 4.00 s"), "{s}");
+        } else {
+            assert!(s.contains("2.00/4.00 s"), "{s}");
+        }
+        assert!(s.contains("1.40 s") && s.contains("3.38 s"), "{s}");
+        // The y axis spans the episode until it fits the window.
+        let (lo, hi) = y_range(0, PLOT_FRAMES);
+        assert!(s.contains(&lo) && s.contains(&hi), "{lo} {hi}: {s}");
+        key(&mut app, "y");
+        let s = screen(&app, w, h);
+        let (lo, hi) = y_range(70, 170);
+        assert!(
+            s.contains("y fit") && s.contains(&lo) && s.contains(&hi),
+            "{lo} {hi}: {s}"
+        );
+        // At the end of the episode the window stops at it.
+        app.detail.as_mut().unwrap().frame = PLOT_FRAMES - 1;
+        let s = screen(&app, w, h);
+        assert!(s.contains("2.00 s") && s.contains("3.98 s"), "{s}");
+        key(&mut app, "-");
+        assert!(!screen(&app, w, h).contains("window"));
+    }
+}
+
+#[test]
+fn the_teleop_telemetry_plots_by_arm_with_its_names() {
+    for (w, h) in [(120u16, 40u16), (80, 24)] {
+        let mut app = plot_app();
+        key(&mut app, "<Tab>");
+        key(&mut app, "<Tab>");
+        let s = screen(&app, w, h);
+        insta::assert_snapshot!(format!("plot_teleop_{w}x{h}"), s);
+        assert!(s.contains("teleop [all 20]"), "{s}");
+        assert!(s.contains("left arm") && s.contains("right arm") && s.contains("other"));
+        // The left arm is blocked at the cursor (a flag: a whole number), the right one is not.
+        let blocked: Vec<&str> = s.lines().filter(|l| l.contains(" block")).collect();
+        assert_eq!(blocked.len(), 2, "{s}");
+        assert!(
+            blocked[0].contains(" 1") && !blocked[1].contains(" 1"),
+            "{blocked:?}"
+        );
+        let lead = format!("{:.3}", PLOT_CURSOR as f32 * 0.001);
+        assert!(s.contains(&lead), "{lead}: {s}");
+        assert!(s.contains("speed") && s.contains("mode"), "{s}");
+    }
+}
