@@ -99,10 +99,18 @@ pub enum ReviewAction {
     Faster,
     /// Detail view: play slower.
     Slower,
+    /// Detail view: draw the action and the state of the selected joint together, or stop.
+    Overlay,
+    /// Detail view: the y axis fits the time window's data, or the whole episode's.
+    YFit,
+    /// Detail view: halve the time window around the cursor.
+    ZoomIn,
+    /// Detail view: double the time window, up to the whole episode.
+    ZoomOut,
 }
 
 impl ReviewAction {
-    pub const ALL: [ReviewAction; 27] = [
+    pub const ALL: [ReviewAction; 31] = [
         ReviewAction::Open,
         ReviewAction::Sort,
         ReviewAction::Reverse,
@@ -130,6 +138,10 @@ impl ReviewAction {
         ReviewAction::CameraFull,
         ReviewAction::Faster,
         ReviewAction::Slower,
+        ReviewAction::Overlay,
+        ReviewAction::YFit,
+        ReviewAction::ZoomIn,
+        ReviewAction::ZoomOut,
     ];
     pub fn name(self) -> &'static str {
         match self {
@@ -160,6 +172,10 @@ impl ReviewAction {
             ReviewAction::CameraFull => "camera_full",
             ReviewAction::Faster => "faster",
             ReviewAction::Slower => "slower",
+            ReviewAction::Overlay => "overlay",
+            ReviewAction::YFit => "y_fit",
+            ReviewAction::ZoomIn => "zoom_in",
+            ReviewAction::ZoomOut => "zoom_out",
         }
     }
 }
@@ -175,7 +191,8 @@ sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, help, 
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
-trim_start|trim_end|sort_prev|select_range|select_all|undo|advance|camera_grid|camera_full|faster|slower>, noop";
+trim_start|trim_end|sort_prev|select_range|select_all|undo|advance|camera_grid|camera_full|faster|slower|\
+overlay|y_fit|zoom_in|zoom_out>, noop";
 
 fn parse_button(s: &str) -> Result<Button, ActionParseError> {
     Button::from_name(s).ok_or_else(|| ActionParseError {
