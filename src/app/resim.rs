@@ -136,6 +136,7 @@ impl RecorderSink for ReplayRecorder {
                 level: Level::Info,
                 text: "the recorded session's runtime ended the take here".into(),
                 ended_take: Some(self.starts),
+                outcome: None,
             }];
         }
         Vec::new()

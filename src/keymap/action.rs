@@ -4,7 +4,7 @@
 //! (`"w"`, `"W"`, `"<Up>"`, `"<C-c>"`, `"<Space>"`). No terminal, no robot.
 
 use crate::teleop::config::{DriveMapping, TrackerMapping};
-use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Coupling, Side};
+use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Coupling, Side, TakeVerdict};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::fmt;
 
@@ -344,6 +344,20 @@ impl std::str::FromStr for Action {
                 }
             })),
             "mark_delete" => simple(Action::MarkDelete),
+            "label_take" if words.len() == 2 => {
+                Ok(Action::Core(CoreAction::LabelTake(match words[1] {
+                    "success" => TakeVerdict::Success,
+                    "failure" => TakeVerdict::Failure,
+                    "delete" => TakeVerdict::Delete,
+                    w => {
+                        return Err(ActionParseError {
+                            message: format!(
+                                "label_take takes success, failure or delete, not \"{w}\""
+                            ),
+                        })
+                    }
+                })))
+            }
             "apply_deletions" => simple(Action::ApplyDeletions),
             "review" if words.len() == 2 => ReviewAction::ALL
                 .iter()
@@ -353,8 +367,8 @@ impl std::str::FromStr for Action {
                     message: format!("unknown review command \"{}\"", words[1]),
                 }),
             "noop" => simple(Action::Noop),
-            "hold" | "select" | "speed" | "home" | "sleep" | "label" | "review" | "clutch"
-            | "mapping" | "calibrate" | "drive" | "tap" | "coupling" => Err(bad_arity()),
+            "hold" | "select" | "speed" | "home" | "sleep" | "label" | "label_take" | "review"
+            | "clutch" | "mapping" | "calibrate" | "drive" | "tap" | "coupling" => Err(bad_arity()),
             _ => Err(ActionParseError {
                 message: format!("unknown action \"{s}\""),
             }),
@@ -400,6 +414,7 @@ impl fmt::Display for Action {
                 CoreAction::TapTest => write!(f, "tap test"),
                 CoreAction::Coupling(c) => write!(f, "coupling {}", c.name()),
                 CoreAction::CouplingNext => write!(f, "coupling next"),
+                CoreAction::LabelTake(v) => write!(f, "label_take {}", verdict_word(*v)),
             },
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),
@@ -433,6 +448,15 @@ impl fmt::Display for Action {
             Action::Review(r) => write!(f, "review {}", r.name()),
             Action::Noop => write!(f, "noop"),
         }
+    }
+}
+
+/// The keymap word of a verdict (`label_take success`).
+fn verdict_word(v: TakeVerdict) -> &'static str {
+    match v {
+        TakeVerdict::Success => "success",
+        TakeVerdict::Failure => "failure",
+        TakeVerdict::Delete => "delete",
     }
 }
 

@@ -162,6 +162,10 @@ mod tests {
             Button::L1,
             Button::R3, // the stop button must reach the core
             Button::Options,
+            // The label buttons after a take, the coupling chord's and the tap routines' D-pad, L3.
+            Button::DpadRight,
+            Button::DpadLeft,
+            Button::L3,
         ] {
             phys.buttons.set(b, true);
         }

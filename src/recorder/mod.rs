@@ -22,7 +22,8 @@ use crate::dataset::{DatasetError, DeleteOptions, STATE_DIR};
 use crate::kinematics::ArmModel;
 use crate::robot::CameraFrame;
 use crate::runtime::{
-    EpisodeRow, Level, RecorderCommand, RecorderNotice, RecorderSink, RecordingSnapshot, TickRecord,
+    EpisodeRow, Level, RecorderCommand, RecorderNotice, RecorderSink, RecordingSnapshot,
+    TakeOutcome, TickRecord,
 };
 use crossbeam_channel::{unbounded, Receiver, Sender};
 use encoder::{CameraEncoder, Segment};
@@ -139,8 +140,9 @@ struct Shared {
 
 pub struct Recorder {
     tx: Sender<RecorderCommand>,
-    /// `Start`s sent, and answered by the thread (started or refused): a lossless session waits for
-    /// the answer, so a refusal reaches the core on the tick that asked.
+    /// `Start`s and `Stop`s sent, and answered by the thread (started or refused; saved or not): a
+    /// lossless session waits for the answer, so a refusal or a save reaches the core on the tick
+    /// that asked.
     starts_sent: u64,
     starts_answered: Arc<AtomicU64>,
     encode_lag: Arc<AtomicU64>,
@@ -302,9 +304,9 @@ impl RecorderSink for Recorder {
             }
             self.queued.fetch_add(1, Ordering::Relaxed);
         }
-        let start = matches!(cmd, RecorderCommand::Start { .. });
+        let ask = matches!(cmd, RecorderCommand::Start { .. } | RecorderCommand::Stop);
         let _ = self.tx.send(cmd);
-        if start {
+        if ask {
             self.starts_sent += 1;
             while self.lossless
                 && self.starts_answered.load(Ordering::Acquire) < self.starts_sent
@@ -489,7 +491,7 @@ struct Worker {
     warned_low: bool,
     /// When the disk was last measured during a take.
     disk_read: Option<Instant>,
-    /// `Start`s answered (see `Recorder::starts_answered`).
+    /// `Start`s and `Stop`s answered (see `Recorder::starts_answered`).
     starts_answered: Arc<AtomicU64>,
     _lock: DatasetLock,
 }
@@ -519,6 +521,7 @@ impl Worker {
                 self.queued.fetch_sub(1, Ordering::Relaxed);
             }
             let starting = matches!(cmd, RecorderCommand::Start { .. });
+            let stopping = matches!(cmd, RecorderCommand::Stop);
             if starting {
                 self.takes += 1;
             }
@@ -537,14 +540,19 @@ impl Worker {
                     self.lost(text);
                 } else if let Some((id, secs)) = saving {
                     let text = format!("the take of {secs:.1} s was lost: {e}");
-                    self.tell(Level::Error, text.clone(), Some(id));
+                    self.tell_end(
+                        Level::Error,
+                        text.clone(),
+                        Some(id),
+                        Some(TakeOutcome::NotSaved),
+                    );
                     self.lost(text);
                 } else if !is_frame {
                     self.tell(Level::Error, e.to_string(), None);
                 }
             }
-            if starting {
-                // Any refusal is in the notices already.
+            if starting || stopping {
+                // Any refusal, and a save, is in the notices already.
                 self.starts_answered.fetch_add(1, Ordering::Release);
             }
             if is_frame {
@@ -819,7 +827,12 @@ impl Worker {
             let _ = std::fs::remove_dir_all(&take.dir);
             let why = why.map_or_else(|| "the video encoder stopped".into(), |e| e.to_string());
             let text = format!("the take of {secs:.1} s was lost: {why}");
-            self.tell(Level::Error, text.clone(), Some(id));
+            self.tell_end(
+                Level::Error,
+                text.clone(),
+                Some(id),
+                Some(TakeOutcome::NotSaved),
+            );
             self.lost(text);
             return;
         }
@@ -859,7 +872,12 @@ impl Worker {
                 }
                 Err(e) => {
                     let text = format!("the take of {secs:.1} s was lost: {e}");
-                    self.tell(Level::Error, text.clone(), Some(id));
+                    self.tell_end(
+                        Level::Error,
+                        text.clone(),
+                        Some(id),
+                        Some(TakeOutcome::NotSaved),
+                    );
                     self.lost(text);
                 }
             }
@@ -893,11 +911,23 @@ impl Worker {
 
     /// A notice for the loop (shown in the console's messages and the trace).
     fn tell(&mut self, level: Level, text: String, ended_take: Option<u64>) {
+        self.tell_end(level, text, ended_take, None);
+    }
+
+    /// A notice that also says what became of a take that ended (the loop's cue and label window).
+    fn tell_end(
+        &mut self,
+        level: Level,
+        text: String,
+        ended_take: Option<u64>,
+        outcome: Option<TakeOutcome>,
+    ) {
         if let Ok(mut s) = self.shared.lock() {
             s.notices.push(RecorderNotice {
                 level,
                 text,
                 ended_take,
+                outcome,
             });
         }
     }
@@ -926,6 +956,12 @@ impl Worker {
         }
         if frames == 0 {
             let _ = std::fs::remove_dir_all(&take.dir);
+            self.tell_end(
+                Level::Info,
+                "the take had no frames: nothing was saved".into(),
+                Some(take.id),
+                Some(TakeOutcome::NotSaved),
+            );
             return Ok(());
         }
         let fps = self.cfg.fps as f64;
@@ -938,7 +974,12 @@ impl Worker {
                 health.summary()
             );
             // Told now, and listed at the exit: the session did not record what it was asked.
-            self.tell(Level::Warn, text.clone(), Some(take.id));
+            self.tell_end(
+                Level::Warn,
+                text.clone(),
+                Some(take.id),
+                Some(TakeOutcome::NotSaved),
+            );
             self.lost(text);
             return Ok(());
         }
@@ -1009,6 +1050,15 @@ impl Worker {
             s.stats.save_s.push(t0.elapsed().as_secs_f64());
             s.stats.saved += 1;
         }
+        self.tell_end(
+            Level::Info,
+            format!(
+                "episode {ep} saved: {frames} frames, {:.1} s",
+                frames as f64 / fps.max(1.0)
+            ),
+            Some(take.id),
+            Some(TakeOutcome::Saved { episode: ep }),
+        );
         let _ = take.task;
         Ok(())
     }

@@ -5,6 +5,7 @@
 //! Every exit path — quit, stop, Ctrl-C / SIGTERM, the input script ending, a panic inside the tick —
 //! ends in `robot.hold()` and `RecorderCommand::Finalize`.
 
+use crate::dataset::sidecar::EpisodeLabel;
 use crate::input::gesture::{TapConfig, TapTemplate};
 use crate::input::{InputDevice, InputMerge};
 use crate::kinematics::ArmModel;
@@ -12,13 +13,14 @@ use crate::robot::{CameraFrame, Robot, RobotState};
 use crate::runtime::clock::{raise_loop_priority, Clock, LoopPriority, Scheduler};
 use crate::runtime::stats::PeriodStats;
 use crate::runtime::{
-    ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord,
+    ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TakeOutcome, TickRecord,
 };
 use crate::teleop as core;
 use crate::teleop::cues::{Cue, CueEvent, CueWatch};
 use crate::teleop::{
     ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
-    JointEffort, Level, Message, Side, StencilPoints, TeleopConfig, TeleopStatus, WrenchReading,
+    JointEffort, Level, Message, Side, StencilPoints, TakeVerdict, TeleopConfig, TeleopStatus,
+    WrenchReading,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -678,6 +680,24 @@ fn run_loop(
                     to_saver(&parts.calibration_sink, e.clone(), &mut runtime_msgs);
                     None
                 }
+                Effect::LabelEpisode { episode, verdict } => {
+                    // The one store review reads: the label, and the deletion mark (the last verdict
+                    // wins, so each verdict sets both).
+                    if let Some(r) = &mut parts.recorder {
+                        r.send(RecorderCommand::Label {
+                            episode: *episode,
+                            label: match verdict {
+                                TakeVerdict::Success => EpisodeLabel::Success,
+                                TakeVerdict::Failure => EpisodeLabel::Failure,
+                                TakeVerdict::Delete => EpisodeLabel::Clear,
+                            },
+                        });
+                    }
+                    Some(RecorderCommand::MarkDelete {
+                        episode: *episode,
+                        marked: *verdict == TakeVerdict::Delete,
+                    })
+                }
             };
             match (rc, &mut parts.recorder) {
                 (Some(rc), Some(r)) => {
@@ -703,6 +723,9 @@ fn run_loop(
         }
         // The recorder's own news: a take it had to end (a full disk, a dead encoder) takes the core out
         // of recording at once, so nothing shows ● REC while nothing is written.
+        // What became of each take that ended (saved or not) is cued below, and a saved one opens
+        // the core's label window on the next tick.
+        let mut outcomes = Vec::new();
         if let Some(r) = &mut parts.recorder {
             for n in r.take_notices() {
                 if n.ended_take == Some(takes_sent) && status.recording {
@@ -710,10 +733,19 @@ fn run_loop(
                     status.recording = false;
                     rec_off = true;
                 }
-                runtime_msgs.push(Message {
-                    level: n.level,
-                    text: n.text,
-                });
+                if let Some(o) = n.outcome {
+                    state.take_answered(match o {
+                        TakeOutcome::Saved { episode } => Some(episode),
+                        TakeOutcome::NotSaved => None,
+                    });
+                    outcomes.push(o);
+                }
+                if !n.text.is_empty() {
+                    runtime_msgs.push(Message {
+                        level: n.level,
+                        text: n.text,
+                    });
+                }
             }
         }
         if let Some(tx) = &parts.input_log {
@@ -765,13 +797,26 @@ fn run_loop(
         if let Some(tx) = &parts.cues {
             let cfg = &parts.cfg.cues;
             let mut events = cue_watch.status(cfg, &status);
+            // A stop is cued when the recorder says what became of the take (a take refused as too
+            // slow, or lost, is not "saved"); a discard at once.
             for e in &commands.effects {
-                let saved = match e {
-                    Effect::StopEpisode => true,
-                    Effect::DiscardEpisode => false,
-                    _ => continue,
-                };
-                events.extend(cue_watch.take(cfg, saved, take_episode, now));
+                match e {
+                    Effect::DiscardEpisode => {
+                        events.extend(cue_watch.take(cfg, false, take_episode, now))
+                    }
+                    Effect::LabelEpisode { episode, verdict } => {
+                        events.extend(cue_watch.verdict(cfg, *verdict, *episode, now))
+                    }
+                    _ => {}
+                }
+            }
+            for o in &outcomes {
+                events.extend(match o {
+                    TakeOutcome::Saved { episode } => {
+                        cue_watch.take(cfg, true, Some(*episode), now)
+                    }
+                    TakeOutcome::NotSaved => cue_watch.take(cfg, false, take_episode, now),
+                });
             }
             for mut ev in events {
                 if ev.cue == Cue::RecordingStarted {

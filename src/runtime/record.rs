@@ -159,6 +159,19 @@ pub struct RecorderNotice {
     /// The take this ended (or refused to start): the n-th `Start` the recorder received, from 1. The
     /// loop lowers the core's recording flag unless it has sent a newer `Start` since.
     pub ended_take: Option<u64>,
+    /// What became of a take that ended (stopped by the loop or by the recorder itself): the loop
+    /// cues it (saved, or not saved) and opens the label window of a saved one.
+    pub outcome: Option<TakeOutcome>,
+}
+
+/// A take's end as the recorder saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TakeOutcome {
+    /// Saved (durably committed) as this episode.
+    Saved { episode: u64 },
+    /// Nothing was saved: refused (slower than `[recording] min_rate_hz` with `refuse_slow`), empty,
+    /// or lost (a failed save, a dead encoder).
+    NotSaved,
 }
 
 pub trait RecorderSink: Send {

@@ -1073,12 +1073,18 @@ pub enum Cue {
     /// Near a singularity the twist was slowed down.
     Singularity,
     RecordingStarted,
+    /// The recorder saved the take (it is on disk).
     TakeSaved,
+    /// The take was discarded, refused (too slow) or lost: nothing was saved.
     TakeDiscarded,
+    /// The take just saved was labelled success / failure / marked for deletion (`teleop::label`).
+    TakeSuccess,
+    TakeFailure,
+    TakeMarkedDelete,
 }
 
 impl Cue {
-    pub const ALL: [Cue; 8] = [
+    pub const ALL: [Cue; 11] = [
         Cue::LimitContact,
         Cue::IkFallback,
         Cue::Blocked,
@@ -1087,6 +1093,9 @@ impl Cue {
         Cue::RecordingStarted,
         Cue::TakeSaved,
         Cue::TakeDiscarded,
+        Cue::TakeSuccess,
+        Cue::TakeFailure,
+        Cue::TakeMarkedDelete,
     ];
 
     pub fn name(self) -> &'static str {
@@ -1099,6 +1108,9 @@ impl Cue {
             Cue::RecordingStarted => "recording_started",
             Cue::TakeSaved => "take_saved",
             Cue::TakeDiscarded => "take_discarded",
+            Cue::TakeSuccess => "take_success",
+            Cue::TakeFailure => "take_failure",
+            Cue::TakeMarkedDelete => "take_marked_delete",
         }
     }
 }

@@ -30,6 +30,14 @@ impl Cue {
         const STARTED: &[Pulse] = &[p(0.0, 0.6, 90, 70), p(0.8, 0.0, 110, 0)];
         const SAVED: &[Pulse] = &[p(0.7, 0.3, 140, 90), p(0.7, 0.3, 140, 0)];
         const DISCARDED: &[Pulse] = &[p(0.8, 0.0, 110, 70), p(0.0, 0.6, 90, 0)];
+        const SUCCESS: &[Pulse] = &[p(0.0, 0.4, 60, 40), p(0.0, 0.7, 60, 40), p(0.0, 1.0, 90, 0)];
+        const FAILURE: &[Pulse] = &[p(0.9, 0.0, 200, 80), p(0.4, 0.0, 60, 0)];
+        const MARKED_DELETE: &[Pulse] = &[
+            p(1.0, 0.0, 40, 40),
+            p(1.0, 0.0, 40, 40),
+            p(1.0, 0.0, 40, 40),
+            p(1.0, 0.0, 40, 0),
+        ];
         match self {
             // One light tick.
             Cue::LimitContact => LIMIT,
@@ -47,6 +55,12 @@ impl Cue {
             Cue::TakeSaved => SAVED,
             // Strong then light: falling.
             Cue::TakeDiscarded => DISCARDED,
+            // Three light ticks growing: rising, on the weak motor.
+            Cue::TakeSuccess => SUCCESS,
+            // A long low buzz and a short one.
+            Cue::TakeFailure => FAILURE,
+            // Four hard quick knocks.
+            Cue::TakeMarkedDelete => MARKED_DELETE,
         }
     }
 }
@@ -134,7 +148,18 @@ impl CueEvent {
                 Some(e) => format!("episode {e} saved"),
                 None => "saved".into(),
             },
-            Cue::TakeDiscarded => "take discarded".into(),
+            Cue::TakeDiscarded => "take not saved".into(),
+            Cue::TakeSuccess | Cue::TakeFailure | Cue::TakeMarkedDelete => {
+                let what = match self.cue {
+                    Cue::TakeSuccess => "success",
+                    Cue::TakeFailure => "failure",
+                    _ => "marked for deletion",
+                };
+                match self.episode {
+                    Some(e) => format!("episode {e} {what}"),
+                    None => what.into(),
+                }
+            }
         }
     }
 }
@@ -201,6 +226,23 @@ impl CueWatch {
         out
     }
 
+    /// The cue of a verdict on a saved episode (`teleop::label`).
+    pub fn verdict(
+        &mut self,
+        cfg: &CueConfig,
+        v: super::label::TakeVerdict,
+        episode: u64,
+        t: f64,
+    ) -> Option<CueEvent> {
+        use super::label::TakeVerdict;
+        let cue = match v {
+            TakeVerdict::Success => Cue::TakeSuccess,
+            TakeVerdict::Failure => Cue::TakeFailure,
+            TakeVerdict::Delete => Cue::TakeMarkedDelete,
+        };
+        self.fire(cfg, cue, None, Some(episode), t)
+    }
+
     /// The cue of a take the recorder saved (or discarded) at time `t`.
     pub fn take(
         &mut self,
@@ -231,7 +273,12 @@ impl CueWatch {
         // Take events always cue: each is a different take.
         let take = matches!(
             cue,
-            Cue::TakeSaved | Cue::TakeDiscarded | Cue::RecordingStarted
+            Cue::TakeSaved
+                | Cue::TakeDiscarded
+                | Cue::RecordingStarted
+                | Cue::TakeSuccess
+                | Cue::TakeFailure
+                | Cue::TakeMarkedDelete
         );
         let key = (cue, side);
         if !take {

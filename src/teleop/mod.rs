@@ -8,6 +8,7 @@ pub mod coupling;
 pub mod cues;
 pub mod drive;
 pub mod force;
+pub mod label;
 pub mod replay;
 pub mod rhythm;
 pub mod step;
@@ -15,5 +16,6 @@ pub mod tracker;
 pub mod types;
 
 pub use config::TeleopConfig;
+pub use label::{LabelStatus, TakeVerdict};
 pub use step::{deadzone, step, TeleopError, TeleopState};
 pub use types::*;

@@ -28,6 +28,9 @@ pub struct RhythmConfig {
     /// A slow take is not saved (the recorder says why) instead of being saved with the flag, as
     /// Trossen's collector refuses takes below 30 Hz.
     pub refuse_slow: bool,
+    /// After a take is saved, this long (s) to label it from the pad or the keys (success, failure,
+    /// delete mark); the next take closes it sooner. 0 = no window.
+    pub label_window_s: f64,
 }
 
 impl Default for RhythmConfig {
@@ -39,6 +42,7 @@ impl Default for RhythmConfig {
             warn_free_mb: 2048.0,
             min_rate_hz: 0.0,
             refuse_slow: false,
+            label_window_s: 10.0,
         }
     }
 }
@@ -49,6 +53,8 @@ const MAX_S: f64 = 86_400.0;
 const MAX_FREE_MB: f64 = 1.0e7;
 /// Largest take rate floor accepted (Hz): the loop's own bound.
 const MAX_RATE_HZ: f64 = 1000.0;
+/// Longest label window accepted (s): past it the next take has long started.
+const MAX_LABEL_S: f64 = 600.0;
 
 impl RhythmConfig {
     pub fn validate(&self) -> Result<(), String> {
@@ -81,6 +87,13 @@ impl RhythmConfig {
             return Err(format!(
                 "recording.min_rate_hz = {}: must be 0 (90 % of the dataset's fps) or a rate in Hz up to {MAX_RATE_HZ}",
                 self.min_rate_hz
+            ));
+        }
+        if !(self.label_window_s.is_finite() && (0.0..=MAX_LABEL_S).contains(&self.label_window_s))
+        {
+            return Err(format!(
+                "recording.label_window_s = {}: must be 0 (no label window) or a number of seconds up to {MAX_LABEL_S}",
+                self.label_window_s
             ));
         }
         Ok(())

@@ -7,6 +7,7 @@ use super::config::{ForceSourceKind, TeleopConfig, TrackerFrameConfig, TrackerMa
 use super::coupling::{coupled_tick, CoupledTick, CouplingState};
 use super::drive::{DriveCommand, DriveState, GestureDrive};
 use super::force::{approach_axis, effort_force, pull_back, wrench_force};
+use super::label::TakeVerdict;
 use super::replay::{ReplayEnd, ReplayPhase, ReplayPlan, ReplayRun};
 use super::rhythm::Ask;
 use super::tracker::{
@@ -211,6 +212,17 @@ fn replay_after_tick(state: &mut TeleopState, guard_held: bool, msgs: &mut Vec<M
     }
 }
 
+/// "Episode 3: success (in the dataset's notes; review shows it)".
+fn verdict_message(episode: u64, v: TakeVerdict) -> Message {
+    Message {
+        level: Level::Info,
+        text: format!(
+            "Episode {episode}: {} (in the dataset's notes: untether review shows it)",
+            v.name()
+        ),
+    }
+}
+
 /// The whole teleop core state. Create with [`TeleopState::new`], advance with [`step`].
 #[derive(Debug, Clone)]
 pub struct TeleopState {
@@ -257,6 +269,8 @@ pub struct TeleopState {
     /// When discard was pressed once after a take was saved (the second press within
     /// `DISCARD_CONFIRM_S` discards the saved episode).
     discard_armed: Option<f64>,
+    /// The take just saved, waiting for its verdict (`teleop::label`).
+    label: super::label::LabelWindow,
 }
 
 /// How long the first press of discard after a take waits for its confirming second press (s).
@@ -397,6 +411,7 @@ impl TeleopState {
             coupling: CouplingState::default(),
             replay: None,
             discard_armed: None,
+            label: super::label::LabelWindow::default(),
         })
     }
 
@@ -412,6 +427,11 @@ impl TeleopState {
     }
     /// The take did not start (the runtime refused it: no task): keep the core's flag truthful. A
     /// recorder that fails to start a take is not wired back yet (its state is asynchronous).
+    /// The recorder's word on the take that ended last: saved as `episode`, or not saved (`None`:
+    /// refused as too slow, lost). Taken up on the next tick (the label window opens then).
+    pub fn take_answered(&mut self, episode: Option<u64>) {
+        self.label.answer(episode);
+    }
     pub fn set_recording(&mut self, on: bool) {
         self.recording = on;
         if !on {
@@ -676,9 +696,11 @@ impl TeleopState {
         if !matches!(self.pose.mode, InputMode::Tracker(_)) {
             return;
         }
+        // R2 + D-pad labels the take just saved: not a tap routine.
+        let dpad = !(self.label.accepts() && pad.held(Button::R2));
         let want = [
-            pad.held(Button::DpadLeft) || self.drive.tap_latch[0],
-            pad.held(Button::DpadRight) || self.drive.tap_latch[1],
+            (dpad && pad.held(Button::DpadLeft)) || self.drive.tap_latch[0],
+            (dpad && pad.held(Button::DpadRight)) || self.drive.tap_latch[1],
         ];
         let cmds = [
             (TapCommand::StartRecord, TapCommand::StopRecord),
@@ -1149,6 +1171,38 @@ impl TeleopState {
         clearance(&caps[0], &caps[1]).0
     }
 
+    /// The operator's verdict on the take just saved: written now, after the recorder's answer, or
+    /// refused with the reason.
+    fn give_verdict(&mut self, v: TakeVerdict, fx: &mut Vec<Effect>, msgs: &mut Vec<Message>) {
+        if self.recording {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "Label refused while recording: the verdict ({}) goes to a take once it is saved",
+                    v.name()
+                ),
+            });
+            return;
+        }
+        match self.label.give(v) {
+            super::label::Given::Now(episode) => {
+                fx.push(Effect::LabelEpisode {
+                    episode,
+                    verdict: v,
+                });
+                msgs.push(verdict_message(episode, v));
+            }
+            super::label::Given::Pending => {}
+            super::label::Given::Refused => msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "Nothing to label: a verdict goes to the take just saved, within {:.0} s of saving it (untether review labels any episode)",
+                    self.cfg.recording.label_window_s
+                ),
+            }),
+        }
+    }
+
     fn apply_action(&mut self, a: CoreAction, fx: &mut Vec<Effect>, msgs: &mut Vec<Message>) {
         match a {
             CoreAction::SelectArm(s) => self.selected = s,
@@ -1159,10 +1213,12 @@ impl TeleopState {
                     self.recording = false;
                     fx.push(Effect::StopEpisode);
                     self.rhythm.take_ended(&self.cfg.recording, self.last_now);
+                    self.label.take_stopped();
                 } else {
                     self.recording = self.has_recorder;
                     fx.push(Effect::StartEpisode);
                     self.rhythm.take_started(self.last_now);
+                    self.label.close();
                 }
             }
             CoreAction::DiscardTake => {
@@ -1179,6 +1235,7 @@ impl TeleopState {
                 {
                     // The second press: the saved episode goes (the recorder says which, or why not).
                     self.discard_armed = None;
+                    self.label.close();
                     fx.push(Effect::DiscardEpisode);
                 } else if self.has_recorder {
                     // A saved episode is a demonstration someone made: one press never deletes it.
@@ -1205,11 +1262,13 @@ impl TeleopState {
                 fx.push(Effect::StartEpisode);
                 self.recording = self.has_recorder;
                 self.rhythm.take_started(self.last_now);
+                self.label.close();
                 msgs.push(Message {
                     level: Level::Info,
                     text: format!("Re-record: {what} discarded, recording again"),
                 });
             }
+            CoreAction::LabelTake(v) => self.give_verdict(v, fx, msgs),
             CoreAction::TogglePause => {
                 let paused = self.rhythm.toggle_pause(self.last_now);
                 msgs.push(Message {
@@ -1521,10 +1580,24 @@ pub fn step(
     if input.tracker.is_some() {
         state.pose.sensors = input.tracker;
     }
+    // The label window takes up the recorder's answer (a verdict given meanwhile is written now).
+    if let Some((episode, verdict)) =
+        state
+            .label
+            .tick(now, state.cfg.recording.label_window_s, state.recording)
+    {
+        effects.push(Effect::LabelEpisode { episode, verdict });
+        msgs.push(verdict_message(episode, verdict));
+    }
+    let labelling = state.label.accepts() && !state.recording;
     let mut actions: Vec<CoreAction> = Vec::new();
     if pressed.0 != 0 {
         for b in pressed.iter() {
             let a = match b {
+                // Right after a take: R2 + Square marks it for deletion (Square alone discards).
+                Button::Square if labelling && held.contains(Button::R2) => {
+                    Some(CoreAction::LabelTake(TakeVerdict::Delete))
+                }
                 Button::DpadUp => Some(CoreAction::SpeedUp),
                 Button::DpadDown => Some(CoreAction::SpeedDown),
                 Button::Circle => Some(CoreAction::ToggleRecording),
@@ -1552,6 +1625,18 @@ pub fn step(
                         && held.contains(Button::R1) =>
                 {
                     Some(CoreAction::CouplingNext)
+                }
+                // Right after a take: D-pad right / left label it success / failure (free buttons
+                // with pad input; in tracker input they are the tap routines', so R2 goes with them).
+                Button::DpadRight | Button::DpadLeft
+                    if labelling
+                        && (state.pose.mode == InputMode::Pad || held.contains(Button::R2)) =>
+                {
+                    Some(CoreAction::LabelTake(if b == Button::DpadRight {
+                        TakeVerdict::Success
+                    } else {
+                        TakeVerdict::Failure
+                    }))
                 }
                 Button::Triangle if state.drive.calibrating() => Some(CoreAction::CalibrateAccept),
                 _ => None,
@@ -1836,15 +1921,16 @@ pub fn step(
             state.recording = false;
             effects.push(Effect::StopEpisode);
             state.rhythm.take_ended(&rcfg, now);
+            state.label.take_stopped();
             msgs.push(Message {
                 level: Level::Info,
                 text: if rcfg.reset_s > 0.0 {
                     format!(
-                        "Episode limit {} s: take saved; reset the scene, the next take starts in {} s",
+                        "Episode limit {} s: take stopped (saving); reset the scene, the next take starts in {} s",
                         rcfg.episode_s, rcfg.reset_s
                     )
                 } else {
-                    format!("Episode limit {} s: take saved", rcfg.episode_s)
+                    format!("Episode limit {} s: take stopped (saving)", rcfg.episode_s)
                 },
             });
         }
@@ -1852,6 +1938,7 @@ pub fn step(
             state.recording = state.has_recorder;
             effects.push(Effect::StartEpisode);
             state.rhythm.take_started(now);
+            state.label.close();
             msgs.push(Message {
                 level: Level::Info,
                 text: "Reset over: recording the next take".into(),
@@ -1884,6 +1971,7 @@ pub fn step(
         tracker: state.tracker_status(),
         coupling,
         replay: state.replay.as_ref().map(ReplayRun::status),
+        label: state.label.status(now),
     };
     (
         Commands {

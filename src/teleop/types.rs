@@ -279,6 +279,9 @@ pub enum CoreAction {
     Coupling(Coupling),
     /// The next coupling: none → rigid → mirror → none (`u`; L1 + R1 held and D-pad right on the pad).
     CouplingNext,
+    /// The verdict on the take just saved, within its label window (`teleop::label`; scripts:
+    /// `{"action":"label_take","arg":"success"}`, `failure`, `delete`).
+    LabelTake(super::label::TakeVerdict),
 }
 
 /// How one pad drives the two arms: each selected arm on its own (`none`), both end effectors as
@@ -720,6 +723,11 @@ pub enum Effect {
     SaveTapTemplate(Vec<[f64; 3]>),
     /// The tap detector's routines (the edge hands it to the tracker source).
     Tap(TapCommand),
+    /// The operator's verdict on a saved episode (the edge writes it into the dataset's notes).
+    LabelEpisode {
+        episode: u64,
+        verdict: super::label::TakeVerdict,
+    },
 }
 
 /// Why an arm in a tracker mode does not follow the hand although its clutch is held. The arm holds
@@ -971,6 +979,9 @@ pub struct TeleopStatus {
     /// A recorded episode being replayed (`untether replay`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replay: Option<super::replay::ReplayStatus>,
+    /// The take just saved can be labelled (`teleop::label`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label: Option<super::label::LabelStatus>,
 }
 
 /// The output of one control tick.

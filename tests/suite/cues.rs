@@ -13,15 +13,25 @@ use untether::runtime::{spawn, RuntimeParts, SimClock};
 use untether::teleop::cues::{Cue, CueEvent, Pulse};
 use untether::teleop::{Side, TeleopConfig};
 
-/// A recorder that takes every command and says it has `n` saved episodes.
+/// A recorder that takes every command, says it has `n` saved episodes and that each stop saved one.
 #[derive(Clone, Default)]
-struct Counting(Arc<Mutex<u64>>);
+struct Counting(Arc<Mutex<u64>>, Vec<untether::runtime::RecorderNotice>);
 
 impl untether::runtime::RecorderSink for Counting {
     fn send(&mut self, cmd: untether::runtime::RecorderCommand) {
         if cmd == untether::runtime::RecorderCommand::Stop {
-            *self.0.lock().unwrap() += 1;
+            let mut n = self.0.lock().unwrap();
+            self.1.push(untether::runtime::RecorderNotice {
+                level: untether::teleop::Level::Info,
+                text: format!("episode {} saved", *n),
+                ended_take: None,
+                outcome: Some(untether::runtime::TakeOutcome::Saved { episode: *n }),
+            });
+            *n += 1;
         }
+    }
+    fn take_notices(&mut self) -> Vec<untether::runtime::RecorderNotice> {
+        std::mem::take(&mut self.1)
     }
     fn snapshot(&self) -> untether::runtime::RecordingSnapshot {
         let n = *self.0.lock().unwrap();
@@ -153,4 +163,98 @@ fn each_event_gives_its_own_cue_once_through_rumble_bell_and_speech() {
     // The prompts were spoken (one at a time: a prompt still running skips the next).
     let text = std::fs::read_to_string(&said).unwrap_or_default();
     assert!(text.contains("recording episode 0"), "{text}");
+}
+
+/// The cues of a session of two takes recorded by the real recorder at a rate floor above the loop's
+/// own rate (every take is slow), with the slow takes refused or kept.
+fn take_cues(refuse_slow: bool) -> (Vec<CueEvent>, Vec<String>) {
+    use untether::recorder::{Recorder, RecorderConfig};
+    let tmp = tempfile::tempdir().unwrap();
+    let mut rc = RecorderConfig::new(&tmp.path().join("ds"), Vec::new(), "pick");
+    // The simulated clock: the recorder answers each start and stop on the tick that asked.
+    rc.lossless = true;
+    rc.min_rate_hz = 60.0;
+    rc.refuse_slow = refuse_slow;
+    let (rec, _) = Recorder::start(rc).unwrap();
+    let (tx, rx) = crossbeam_channel::unbounded::<CueEvent>();
+    let mut p = RuntimeParts::new(
+        Box::new(SimRobot::new(ArmModel::vx300s(), CameraMode::Off)),
+        TeleopConfig::default(),
+        ArmModel::vx300s(),
+    );
+    p.clock = Box::new(SimClock::new());
+    let script = r#"{"t":0.2,"press":"circle"}
+{"t":0.3,"release":"circle"}
+{"t":1.2,"press":"circle"}
+{"t":1.3,"release":"circle"}
+{"t":1.6,"press":"circle"}
+{"t":1.7,"release":"circle"}
+{"t":2.6,"press":"circle"}
+{"t":2.7,"release":"circle"}
+{"t":3.0,"end":true}"#;
+    p.devices.push(Box::new(ScriptDevice::from_events(
+        "takes",
+        parse_script(script, "takes").unwrap(),
+    )));
+    p.recorder = Some(Box::new(rec));
+    p.cues = Some(tx);
+    let h = spawn(p).unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !h.is_finished() && std::time::Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // The messages as the console would show them (the last snapshot the loop published).
+    let messages = h
+        .snapshot()
+        .messages
+        .iter()
+        .map(|(_, m)| m.text.clone())
+        .collect();
+    let exit = h.join();
+    assert!(
+        matches!(exit.reason, untether::runtime::ExitReason::InputEnded),
+        "{:?}",
+        exit.reason
+    );
+    (rx.try_iter().collect(), messages)
+}
+
+#[test]
+fn a_take_refused_as_too_slow_cues_not_saved_and_a_kept_one_cues_saved() {
+    let (cues, msgs) = take_cues(true);
+    let takes: Vec<(Cue, Option<u64>)> = cues.iter().map(|e| (e.cue, e.episode)).collect();
+    assert_eq!(
+        takes,
+        vec![
+            (Cue::RecordingStarted, Some(0)),
+            (Cue::TakeDiscarded, Some(0)),
+            (Cue::RecordingStarted, Some(0)),
+            (Cue::TakeDiscarded, Some(0)),
+        ],
+        "a refused take must not feel saved"
+    );
+    assert_eq!(cues[1].spoken(), "take not saved");
+    assert!(
+        msgs.iter()
+            .any(|m| m.starts_with("take not saved: it ran at 50.0 Hz")),
+        "{msgs:?}"
+    );
+    assert!(!msgs.iter().any(|m| m.starts_with("episode ")), "{msgs:?}");
+
+    // The same takes kept (flagged slow): each is cued saved with its episode, once it is on disk.
+    let (cues, msgs) = take_cues(false);
+    let takes: Vec<(Cue, Option<u64>)> = cues.iter().map(|e| (e.cue, e.episode)).collect();
+    assert_eq!(
+        takes,
+        vec![
+            (Cue::RecordingStarted, Some(0)),
+            (Cue::TakeSaved, Some(0)),
+            (Cue::RecordingStarted, Some(1)),
+            (Cue::TakeSaved, Some(1)),
+        ]
+    );
+    assert!(
+        msgs.iter().any(|m| m.starts_with("episode 1 saved: ")),
+        "{msgs:?}"
+    );
 }

@@ -14,6 +14,7 @@ mod gesture;
 mod headless;
 mod kin_cli;
 mod kinematics_reference;
+mod labels;
 mod layering;
 mod mp4;
 mod replay;

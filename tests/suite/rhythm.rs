@@ -135,7 +135,7 @@ fn takes_stop_at_the_limit_and_start_again_after_the_reset() {
     let m = messages(&trace);
     assert!(
         m.iter()
-            .any(|t| t.starts_with("Episode limit 2 s: take saved")),
+            .any(|t| t.starts_with("Episode limit 2 s: take stopped (saving)")),
         "{m:?}"
     );
     assert!(m.iter().any(|t| t == "Reset over: recording the next take"));

@@ -1722,3 +1722,59 @@ fn discarding_a_saved_episode_takes_a_second_press_within_the_window() {
     assert!(op.tap(Button::Square).effects.is_empty());
     assert_eq!(op.tap(Button::Square).effects, vec![Effect::DiscardEpisode]);
 }
+
+#[test]
+fn the_pad_labels_the_take_just_saved_only_in_its_window() {
+    use untether::teleop::TakeVerdict;
+    let label = |c: &Commands| {
+        c.effects.iter().find_map(|e| match e {
+            Effect::LabelEpisode { episode, verdict } => Some((*episode, *verdict)),
+            _ => None,
+        })
+    };
+    let mut op = Op::home();
+    // No take saved yet: the D-pad does nothing.
+    assert!(op.tap(Button::DpadRight).effects.is_empty());
+    op.tap(Button::Circle);
+    op.tap(Button::Circle);
+    // Before the recorder's answer a verdict waits; the answer (episode 5) writes it on the next tick.
+    assert!(op.tap(Button::DpadLeft).effects.is_empty());
+    op.st.take_answered(Some(5));
+    let (c, s) = op.tick();
+    assert_eq!(label(&c), Some((5, TakeVerdict::Failure)));
+    assert_eq!(
+        s.label.map(|l| (l.episode, l.verdict)),
+        Some((5, Some(TakeVerdict::Failure)))
+    );
+    assert_eq!(
+        label(&op.tap(Button::DpadRight)),
+        Some((5, TakeVerdict::Success))
+    );
+    // R2 + Square marks it; it neither discards nor asks to.
+    op.press(Button::R2);
+    let c = op.tap(Button::Square);
+    op.release(Button::R2);
+    assert_eq!(label(&c), Some((5, TakeVerdict::Delete)));
+    assert!(!c.effects.contains(&Effect::DiscardEpisode));
+    assert!(
+        !c.messages.iter().any(|m| m.text.starts_with("Discard")),
+        "{:?}",
+        c.messages
+    );
+    // The next take closes the window: the D-pad is free again.
+    op.tap(Button::Circle);
+    op.tap(Button::Circle);
+    op.st.take_answered(None);
+    op.tick();
+    assert!(label(&op.tap(Button::DpadRight)).is_none());
+    // The window closes after label_window_s.
+    op.tap(Button::Circle);
+    op.tap(Button::Circle);
+    op.st.take_answered(Some(6));
+    let (_, s) = op.tick();
+    assert!(s.label.is_some());
+    let n = (TeleopConfig::default().recording.label_window_s / 0.02) as usize + 2;
+    let (_, _, s) = op.run(n);
+    assert!(s.label.is_none());
+    assert!(label(&op.tap(Button::DpadRight)).is_none());
+}

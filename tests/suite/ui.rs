@@ -393,6 +393,17 @@ mod screens {
         }
     }
 
+    /// Right after a take: episode 3 is saved and labelled success, the window closes in 7.4 s.
+    fn label_window() -> ConsoleSnapshot {
+        let mut s = idle();
+        s.status.label = Some(untether::teleop::LabelStatus {
+            episode: 3,
+            left_s: 7.4,
+            verdict: Some(untether::teleop::TakeVerdict::Success),
+        });
+        s
+    }
+
     pub fn idle() -> ConsoleSnapshot {
         ConsoleSnapshot {
             robot: "sim".into(),
@@ -423,6 +434,7 @@ mod screens {
                 tracker: None,
                 coupling: Default::default(),
                 replay: None,
+                label: None,
             },
             loop_stats: LoopStats {
                 ticks: 1500,
@@ -775,6 +787,7 @@ mod screens {
         let none: Setup = Box::new(|_, _| {});
         vec![
             ("main_idle", idle(), none),
+            ("label_window", label_window(), Box::new(|_, _| {})),
             ("main_busy", busy(), Box::new(|_, _| {})),
             ("main_stale", stale(), Box::new(|_, _| {})),
             ("main_stopped", stopped(), Box::new(|_, _| {})),

@@ -34,6 +34,8 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
                 format!(" {}  {} fr", fmt_dur(rec.take_s), rec.take_frames),
             ),
         ]));
+    } else if let Some(l) = snap.status.label.filter(|_| rec.dataset.is_some()) {
+        lines.push(label_line(c, &l, inner.width as usize));
     } else if rec.dataset.is_some() {
         let key = c
             .keymap
@@ -102,6 +104,60 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
         lines.push(Line::from(dim(&ellipsize(&format!("into {d}"), w))));
     }
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// The take just saved waits for its verdict: the episode, the keys (from the keymap), the time left,
+/// the verdict so far. Narrower variants drop words, never the keys.
+fn label_line(c: &Console, l: &LabelStatus, w: usize) -> Line<'static> {
+    let t = &c.theme;
+    let key = |v: TakeVerdict| {
+        c.keymap
+            .key_label(Context::Record, &Action::Core(CoreAction::LabelTake(v)))
+    };
+    let left = format!(" {:.0} s", l.left_s.ceil());
+    let head = match l.verdict {
+        Some(v) => styled(
+            t,
+            if v == TakeVerdict::Success {
+                Role::Ok
+            } else {
+                Role::Warn
+            },
+            format!("ep {}: {}", l.episode, v.name()),
+        ),
+        None => styled(t, Role::Accent, format!("label ep {}", l.episode)),
+    };
+    let words = [
+        (TakeVerdict::Success, "success", "ok"),
+        (TakeVerdict::Failure, "failure", "fail"),
+        (TakeVerdict::Delete, "delete", "del"),
+    ];
+    for variant in 0..3 {
+        let mut spans = vec![head.clone()];
+        if variant == 2 {
+            // Only the keys: "G/F/D".
+            let ks: Vec<String> = words.iter().filter_map(|(v, _, _)| key(*v)).collect();
+            spans.push(styled(t, Role::Dim, " "));
+            spans.push(styled(t, Role::Key, ks.join("/")));
+        } else {
+            for (v, long, short) in words {
+                if let Some(k) = key(v) {
+                    spans.push(styled(t, Role::Dim, " "));
+                    spans.push(styled(t, Role::Key, k));
+                    spans.push(styled(
+                        t,
+                        Role::Dim,
+                        format!(" {}", if variant == 0 { long } else { short }),
+                    ));
+                }
+            }
+        }
+        spans.push(styled(t, Role::Dim, left.clone()));
+        if line_width(&spans) <= w || variant == 2 {
+            return Line::from(spans);
+        }
+    }
+    Line::from(head)
 }
 
 pub(super) fn draw_devices(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) {

@@ -1,0 +1,209 @@
+//! The "label this take" window: right after a take is saved the operator gives it a verdict from the
+//! pad or the keys (success, failure, or the deletion mark) without walking to the laptop; the runtime
+//! writes it into the dataset's notes, the one store `untether review` reads. Pure: the runtime says
+//! what became of a stopped take (`answer`), the core asks each tick (`tick`) and turns a verdict into
+//! an effect. The window opens when the save is confirmed and closes when the next take starts, when
+//! the saved episode is discarded, or `[recording] label_window_s` after it opened. A verdict given
+//! between the stop and the recorder's answer (a fraction of a second) waits for the answer.
+//! May not touch: I/O, clocks (time is an argument).
+
+use serde::{Deserialize, Serialize};
+
+/// What the operator says about the take just saved. The last one given wins: success and failure
+/// are the episode's label (and lift a deletion mark given in the same window), `delete` marks it for
+/// deletion (review applies the marks) and clears the label.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TakeVerdict {
+    Success,
+    Failure,
+    Delete,
+}
+
+impl TakeVerdict {
+    pub fn name(self) -> &'static str {
+        match self {
+            TakeVerdict::Success => "success",
+            TakeVerdict::Failure => "failure",
+            TakeVerdict::Delete => "marked for deletion",
+        }
+    }
+}
+
+/// The open window, for the console and the trace.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LabelStatus {
+    /// The episode the verdict goes to.
+    pub episode: u64,
+    /// Seconds until the window closes.
+    pub left_s: f64,
+    /// The verdict given so far in this window.
+    pub verdict: Option<TakeVerdict>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Open {
+    episode: u64,
+    until: f64,
+    verdict: Option<TakeVerdict>,
+}
+
+/// The window's state inside the core.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LabelWindow {
+    /// A take was stopped and the recorder has not said yet whether it was saved.
+    awaiting: bool,
+    /// A verdict given while awaiting: applied when the take is saved, dropped when it is not.
+    pending: Option<TakeVerdict>,
+    /// The recorder's answer, taken up on the next tick: `Some(episode)` saved, `None` not saved.
+    answer: Option<Option<u64>>,
+    open: Option<Open>,
+}
+
+/// What a verdict did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Given {
+    /// Goes to this episode now.
+    Now(u64),
+    /// Waits for the recorder's answer.
+    Pending,
+    /// Nothing to label: no take was saved just now.
+    Refused,
+}
+
+impl LabelWindow {
+    /// A take was stopped (to be saved): a verdict may come before the answer.
+    pub fn take_stopped(&mut self) {
+        self.awaiting = true;
+        self.pending = None;
+        self.open = None;
+    }
+
+    /// A take started, or the saved episode was discarded: nothing to label any more.
+    pub fn close(&mut self) {
+        self.awaiting = false;
+        self.pending = None;
+        self.open = None;
+        self.answer = None;
+    }
+
+    /// The recorder's word on the take that ended: saved as `episode`, or not saved (`None`).
+    pub fn answer(&mut self, episode: Option<u64>) {
+        self.answer = Some(episode);
+    }
+
+    /// Each tick: takes up the answer (opening the window unless a take is being recorded or the
+    /// window is off), closes an expired window. Returns the pending verdict to write, if the take it
+    /// waited for was saved.
+    pub fn tick(&mut self, now: f64, window_s: f64, recording: bool) -> Option<(u64, TakeVerdict)> {
+        let mut out = None;
+        if let Some(answer) = self.answer.take() {
+            let pending = self.pending.take();
+            self.awaiting = false;
+            self.open = match answer {
+                Some(episode) if !recording && window_s > 0.0 => Some(Open {
+                    episode,
+                    until: now + window_s,
+                    verdict: pending,
+                }),
+                _ => None,
+            };
+            if let (Some(v), Some(o)) = (pending, self.open) {
+                out = Some((o.episode, v));
+            }
+        }
+        if self.open.is_some_and(|o| now >= o.until) {
+            self.open = None;
+        }
+        out
+    }
+
+    /// The operator's verdict.
+    pub fn give(&mut self, v: TakeVerdict) -> Given {
+        if let Some(o) = &mut self.open {
+            o.verdict = Some(v);
+            return Given::Now(o.episode);
+        }
+        if self.awaiting {
+            self.pending = Some(v);
+            return Given::Pending;
+        }
+        Given::Refused
+    }
+
+    /// A verdict would be taken now (the window is open, or the save is being answered): the pad's
+    /// label buttons mean labels only then.
+    pub fn accepts(&self) -> bool {
+        self.open.is_some() || self.awaiting
+    }
+
+    pub fn status(&self, now: f64) -> Option<LabelStatus> {
+        self.open.map(|o| LabelStatus {
+            episode: o.episode,
+            left_s: (o.until - now).max(0.0),
+            verdict: o.verdict,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_saved_take_opens_the_window_until_it_expires() {
+        let mut w = LabelWindow::default();
+        assert_eq!(w.give(TakeVerdict::Success), Given::Refused);
+        w.take_stopped();
+        w.answer(Some(4));
+        assert_eq!(w.tick(10.0, 8.0, false), None);
+        assert_eq!(w.give(TakeVerdict::Failure), Given::Now(4));
+        assert_eq!(w.give(TakeVerdict::Delete), Given::Now(4));
+        let s = w.status(12.0).unwrap();
+        assert_eq!((s.episode, s.verdict), (4, Some(TakeVerdict::Delete)));
+        assert!((s.left_s - 6.0).abs() < 1e-12);
+        w.tick(17.99, 8.0, false);
+        assert!(w.accepts());
+        w.tick(18.0, 8.0, false);
+        assert!(!w.accepts() && w.status(18.0).is_none());
+        assert_eq!(w.give(TakeVerdict::Success), Given::Refused);
+    }
+
+    #[test]
+    fn a_verdict_before_the_answer_waits_and_is_dropped_when_nothing_was_saved() {
+        let mut w = LabelWindow::default();
+        w.take_stopped();
+        assert_eq!(w.give(TakeVerdict::Success), Given::Pending);
+        w.answer(Some(2));
+        assert_eq!(w.tick(1.0, 5.0, false), Some((2, TakeVerdict::Success)));
+        assert_eq!(w.status(1.0).unwrap().verdict, Some(TakeVerdict::Success));
+
+        let mut w = LabelWindow::default();
+        w.take_stopped();
+        assert_eq!(w.give(TakeVerdict::Failure), Given::Pending);
+        // The take was refused (too slow): nothing to label, the verdict goes nowhere.
+        w.answer(None);
+        assert_eq!(w.tick(1.0, 5.0, false), None);
+        assert!(!w.accepts());
+        assert_eq!(w.give(TakeVerdict::Failure), Given::Refused);
+    }
+
+    #[test]
+    fn a_new_take_or_a_late_answer_while_recording_opens_nothing() {
+        let mut w = LabelWindow::default();
+        w.take_stopped();
+        w.answer(Some(0));
+        w.tick(1.0, 5.0, false);
+        w.close();
+        assert!(!w.accepts());
+        w.take_stopped();
+        w.answer(Some(1));
+        assert_eq!(w.tick(2.0, 5.0, true), None);
+        assert!(!w.accepts());
+        // The window switched off.
+        w.take_stopped();
+        w.answer(Some(2));
+        w.tick(3.0, 0.0, false);
+        assert!(!w.accepts());
+    }
+}

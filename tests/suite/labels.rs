@@ -1,0 +1,108 @@
+//! The label window after a take (issue 14): a verdict from the pad or a script right after a take is
+//! saved lands in the dataset's notes, the one store `untether review` reads; a verdict outside the
+//! window, or while recording, is refused with a message. Headless, through the real binary, on the
+//! simulated clock.
+
+use crate::support::{self, Script};
+use std::path::Path;
+use untether::dataset::read::Dataset;
+use untether::dataset::sidecar::{Decision, Sidecar};
+use untether::keymap::Keymap;
+use untether::ui::Theme;
+
+fn messages(trace: &Path) -> Vec<String> {
+    std::fs::read_to_string(trace)
+        .unwrap()
+        .lines()
+        .filter_map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            v["message"].as_str().map(str::to_string)
+        })
+        .collect()
+}
+
+#[test]
+fn a_take_labelled_right_after_it_is_saved_is_in_the_notes_review_reads() {
+    let work = tempfile::tempdir().unwrap();
+    let cfg = work.path().join("label.toml");
+    std::fs::write(&cfg, "[recording]\nlabel_window_s = 2.0\n").unwrap();
+    let script = Script::new()
+        // Episode 0: D-pad right on the pad right after the stop: success.
+        .tap(0.2, "circle", 0.05)
+        .axis(0.3, "left_y", 0.5)
+        .tap(1.2, "circle", 0.05)
+        .tap(1.5, "dpad_right", 0.05)
+        // Episode 1: a script's failure, then R2 + Square: marked for deletion (the last verdict wins).
+        .tap(2.0, "circle", 0.05)
+        .tap(2.8, "circle", 0.05)
+        .raw(r#"{"t":3.0,"action":"label_take","arg":"failure"}"#)
+        .press(3.2, "r2")
+        .tap(3.25, "square", 0.05)
+        .release(3.4, "r2")
+        // Episode 2: a verdict while recording, and one after the window closed: both refused.
+        .tap(3.6, "circle", 0.05)
+        .raw(r#"{"t":3.8,"action":"label_take","arg":"success"}"#)
+        .tap(4.4, "circle", 0.05)
+        .raw(r#"{"t":7.0,"action":"label_take","arg":"success"}"#)
+        .tap(7.2, "dpad_left", 0.05)
+        .end(7.5)
+        .write(&work.path().join("script.jsonl"));
+    let ds = work.path().join("ds");
+    let trace = work.path().join("trace.jsonl");
+    let out = support::untether_cmd()
+        .args(["teleop", "--headless", "--task", "pick", "--script"])
+        .arg(&script)
+        .arg("--dataset")
+        .arg(&ds)
+        .arg("--trace")
+        .arg(&trace)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let notes = Sidecar::load(&ds).unwrap();
+    let label = |e: u64| notes.get(e).map_or("", |n| n.label.as_str()).to_string();
+    let decision = |e: u64| notes.get(e).and_then(|n| n.decision);
+    assert_eq!(label(0), "success", "{notes:?}");
+    assert_eq!(decision(0), None);
+    assert_eq!(label(1), "", "{notes:?}");
+    assert_eq!(decision(1), Some(Decision::Delete));
+    assert_eq!(label(2), "", "{notes:?}");
+    assert_eq!(decision(2), None);
+
+    let msgs = messages(&trace);
+    let has = |s: &str| msgs.iter().any(|m| m.contains(s));
+    assert!(has("episode 0 saved: "), "{msgs:?}");
+    assert!(has("Episode 0: success"), "{msgs:?}");
+    assert!(has("Episode 1: failure"), "{msgs:?}");
+    assert!(has("Episode 1: marked for deletion"), "{msgs:?}");
+    assert!(has("Label refused while recording"), "{msgs:?}");
+    assert!(has("Nothing to label"), "{msgs:?}");
+    // R2 + Square marked: it did not ask to discard the saved episode, and nothing was discarded.
+    assert!(!has("Discard the episode saved last?"), "{msgs:?}");
+    assert!(
+        !msgs.iter().any(|m| m.starts_with("Episode 2:")),
+        "{msgs:?}"
+    );
+
+    // The review core reads the same notes: its filters find the verdicts.
+    let dataset = Dataset::open(&ds).unwrap();
+    assert_eq!(dataset.episodes.len(), 3);
+    let mut app = untether::review::run::new_app(
+        &dataset,
+        Sidecar::load(&ds).unwrap(),
+        Keymap::default_keymap(),
+        Theme::dark(),
+    );
+    app.set_filter_text("label:success");
+    assert_eq!(app.matching_rows(), vec![0]);
+    app.set_filter_text("decision:delete");
+    assert_eq!(app.matching_rows(), vec![1]);
+    assert_eq!(app.sidecar.to_delete(), vec![1]);
+}
