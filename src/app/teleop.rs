@@ -97,8 +97,12 @@ pub fn run_console_with(
     parts.replay = replay;
     parts.require_task = true;
     parts.keep_periods = true;
+    // The camera preview's frames (a latest-only slot; the preview thread shrinks them off the loop).
+    parts.publish_frames = true;
     tracker.install(&mut parts);
     let handle = runtime::spawn(parts)?;
+    let preview = crate::runtime::preview::Preview::spawn(handle.frame_slot())
+        .context("cannot start the camera preview thread")?;
     handle.stop_on_signals()?;
     let before = SavedSoFar::of(&handle.snapshot().recording);
     let mut console = Console::new(keymap.value, theme.value, guard.key_mode, &cfg).with_arm(&arm);
@@ -111,7 +115,8 @@ pub fn run_console_with(
             "{w}\n  (running on the defaults until the file is fixed)"
         ));
     }
-    let ui = run::run_console(&mut guard, &mut console, &feeder, &handle);
+    let ui = run::run_console(&mut guard, &mut console, &feeder, &handle, Some(&preview));
+    drop(preview);
     // The keyboard stops vouching (everything released), then the terminal comes back.
     drop(feeder);
     drop(guard);

@@ -30,6 +30,8 @@ pub enum Action {
     /// Console: quit (asks first while recording).
     Quit,
     ToggleTheme,
+    /// Console: the camera preview on / off (shown where there is room).
+    TogglePreview,
     /// Edit the language task of the next episodes.
     EditTask,
     /// Move keyboard focus to the episode list (and back).
@@ -318,6 +320,7 @@ impl std::str::FromStr for Action {
             "help" => simple(Action::Help),
             "quit" => simple(Action::Quit),
             "toggle_theme" => simple(Action::ToggleTheme),
+            "toggle_preview" => simple(Action::TogglePreview),
             "edit_task" => simple(Action::EditTask),
             "focus_episodes" => simple(Action::FocusEpisodes),
             "confirm_yes" => simple(Action::ConfirmYes),
@@ -419,6 +422,7 @@ impl fmt::Display for Action {
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),
             Action::ToggleTheme => write!(f, "toggle_theme"),
+            Action::TogglePreview => write!(f, "toggle_preview"),
             Action::EditTask => write!(f, "edit_task"),
             Action::FocusEpisodes => write!(f, "focus_episodes"),
             Action::ConfirmYes => write!(f, "confirm_yes"),

@@ -11,6 +11,7 @@ use crate::input::{InputDevice, InputMerge};
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraFrame, Robot, RobotState};
 use crate::runtime::clock::{raise_loop_priority, Clock, LoopPriority, Scheduler};
+use crate::runtime::preview::LatestSlot;
 use crate::runtime::stats::PeriodStats;
 use crate::runtime::{
     ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TakeOutcome, TickRecord,
@@ -206,7 +207,7 @@ fn to_saver(sink: &Option<Sender<Effect>>, e: Effect, msgs: &mut Vec<Message>) {
 /// The running loop. Dropping the handle stops the loop and waits for it (the robot is held).
 pub struct RuntimeHandle {
     snapshot: Slot<Arc<ConsoleSnapshot>>,
-    frames: Slot<Vec<Arc<CameraFrame>>>,
+    frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>>,
     tx: Sender<LoopCommand>,
     stop: Arc<AtomicBool>,
     /// Set once the loop's exit hold was sent to the robot (a forced exit waits for it).
@@ -225,10 +226,13 @@ impl RuntimeHandle {
 
     /// The latest camera frames (when `publish_frames` was set), in `Robot::cameras()` order.
     pub fn frames(&self) -> Vec<Arc<CameraFrame>> {
-        match self.frames.lock() {
-            Ok(g) => g.clone(),
-            Err(p) => p.into_inner().clone(),
-        }
+        self.frames.peek().unwrap_or_default()
+    }
+
+    /// The slot the loop offers the latest camera frames to (when `publish_frames` was set): the
+    /// console's preview thread reads it (`runtime::preview`).
+    pub fn frame_slot(&self) -> Arc<LatestSlot<Vec<Arc<CameraFrame>>>> {
+        self.frames.clone()
     }
 
     /// Queue a command for the next tick. Never blocks.
@@ -354,7 +358,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
     let (init_tx, init_rx) = crossbeam_channel::bounded(1);
     let stop = Arc::new(AtomicBool::new(false));
     let held = Arc::new(AtomicBool::new(false));
-    let frames: Slot<Vec<Arc<CameraFrame>>> = Arc::new(Mutex::new(Vec::new()));
+    let frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>> = Arc::new(LatestSlot::new());
     let shared = Shared {
         frames: frames.clone(),
         stop: stop.clone(),
@@ -385,7 +389,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
 }
 
 struct Shared {
-    frames: Slot<Vec<Arc<CameraFrame>>>,
+    frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>>,
     stop: Arc<AtomicBool>,
     held: Arc<AtomicBool>,
 }
@@ -857,10 +861,8 @@ fn run_loop(
             }
         }
         if parts.publish_frames {
-            let frames = parts.robot.latest_frames();
-            if let Ok(mut g) = shared.frames.try_lock() {
-                *g = frames;
-            }
+            // Never waits: a reader holding the slot makes this tick skip its offer.
+            shared.frames.offer(parts.robot.latest_frames());
         }
         tick += 1;
 
@@ -1022,6 +1024,32 @@ mod tests {
         assert_eq!(
             rec.0.lock().unwrap().last(),
             Some(&RecorderCommand::Finalize)
+        );
+    }
+
+    #[test]
+    fn a_preview_reader_that_never_lets_go_of_the_frame_slot_never_holds_up_the_loop() {
+        let robot = SimRobot::new(ArmModel::vx300s(), CameraMode::OnDemand);
+        let mut p = parts(Box::new(robot), "{\"t\":20.0,\"end\":true}");
+        p.publish_frames = true;
+        let h = spawn(p).unwrap();
+        // A reader holds the slot and never reads: every offer from now on is skipped.
+        let slot = h.frame_slot();
+        let guard = slot.hold();
+        let held_at = h.snapshot().loop_stats.ticks;
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while !h.is_finished() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(h.is_finished(), "the loop stalled behind the frame slot");
+        drop(guard);
+        let exit = h.join();
+        assert_eq!(exit.reason, ExitReason::InputEnded);
+        // The loop ran on to the script's end (20 s of the simulated clock) while the slot was held.
+        assert!(
+            exit.stats.ticks >= held_at + 100 && exit.stats.ticks >= 1000,
+            "{held_at} → {}",
+            exit.stats.ticks
         );
     }
 

@@ -7,6 +7,7 @@
 pub mod clock;
 pub mod control;
 pub mod inputlog;
+pub mod preview;
 pub mod record;
 pub mod snapshot;
 pub mod stats;

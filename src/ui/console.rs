@@ -139,6 +139,12 @@ pub struct Console {
     pub force_max: f64,
     /// `[recording] episode_s` (0 = none), shown beside the take's time.
     pub episode_limit_s: f64,
+    /// The camera preview is wanted (the toggle key); it shows where the terminal has room.
+    pub show_preview: bool,
+    /// Each camera's frame size (pixels), in the robot's order; empty: no cameras, no preview.
+    pub camera_sizes: Vec<(u32, u32)>,
+    /// The newest thumbnails from the preview thread (`runtime::preview`), set before each frame.
+    pub previews: Option<crate::runtime::preview::Previews>,
 }
 
 impl Console {
@@ -163,6 +169,9 @@ impl Console {
             drive_persistence_s: cfg.drive.persistence_s,
             tap_threshold: cfg.gesture.threshold,
             episode_limit_s: cfg.recording.episode_s,
+            show_preview: true,
+            camera_sizes: Vec::new(),
+            previews: None,
         }
     }
 
@@ -414,6 +423,10 @@ impl Console {
             Action::Quit => self.quit(snap),
             Action::ToggleTheme => {
                 self.theme = self.theme.toggled();
+                Vec::new()
+            }
+            Action::TogglePreview => {
+                self.show_preview = !self.show_preview;
                 Vec::new()
             }
             Action::EditTask => {

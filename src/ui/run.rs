@@ -6,6 +6,7 @@
 use super::console::{Console, Effect};
 use super::view;
 use crate::input::keyboard::{KeyMode, KeyboardFeeder};
+use crate::runtime::preview::Preview;
 use crate::runtime::{LoopCommand, RecorderCommand, RuntimeHandle};
 use crossterm::event::{
     self, DisableFocusChange, EnableFocusChange, Event, KeyboardEnhancementFlags,
@@ -14,6 +15,7 @@ use crossterm::event::{
 use crossterm::terminal::{self, EnterAlternateScreen, LeaveAlternateScreen};
 use crossterm::{cursor, execute};
 use ratatui::backend::CrosstermBackend;
+use ratatui::layout::Rect;
 use ratatui::Terminal;
 use std::io::{self, Stdout};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -118,6 +120,7 @@ pub fn run_console(
     console: &mut Console,
     feeder: &KeyboardFeeder,
     handle: &RuntimeHandle,
+    preview: Option<&Preview>,
 ) -> io::Result<()> {
     let mut last_draw: Option<Instant> = None;
     let mut quit_at: Option<Instant> = None;
@@ -139,6 +142,19 @@ pub fn run_console(
         let due = last_draw.is_none_or(|t| t.elapsed() >= FRAME);
         if due {
             let snap = handle.snapshot();
+            if let Some(p) = preview {
+                // The cameras there are, the size there is room for, the newest thumbnails.
+                console.camera_sizes = handle
+                    .frames()
+                    .iter()
+                    .map(|f| (f.width, f.height))
+                    .collect();
+                let area = guard.terminal.size()?;
+                let (w, h) = view::preview_size(console, Rect::new(0, 0, area.width, area.height))
+                    .unwrap_or((0, 0));
+                p.want(w, h);
+                console.previews = p.latest();
+            }
             guard.terminal.draw(|f| view::draw(f, console, &snap))?;
             last_draw = Some(Instant::now());
             // The cue player's bells, between frames (a BEL inside an escape sequence could end it).

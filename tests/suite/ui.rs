@@ -316,6 +316,9 @@ mod screens {
                     && cell.modifier == Modifier::empty();
                 let ch = if cell.symbol() == " " && cell.bg == Color::Reset {
                     ' '
+                } else if cell.symbol() == "▀" && matches!(cell.fg, Color::Rgb(..)) {
+                    // A camera preview pixel pair: the only colours that are no theme role.
+                    'p'
                 } else if plain {
                     // Unstyled text is allowed only for spaces; anything else must have a role.
                     if cell.symbol().trim().is_empty() {
@@ -885,6 +888,85 @@ mod screens {
                 }
             }
         }
+    }
+
+    /// Three cameras with their newest thumbnails (a colour ramp each, so the half blocks differ).
+    fn with_cameras(c: &mut Console) {
+        use untether::runtime::preview::Thumbnail;
+        c.camera_sizes = vec![(640, 480); 3];
+        let (w, h) = view::preview_size(c, ratatui::layout::Rect::new(0, 0, 120, 40)).unwrap();
+        let thumbs = ["cam_high", "cam_left_wrist", "cam_right_wrist"]
+            .iter()
+            .enumerate()
+            .map(|(i, name)| Thumbnail {
+                camera: name.to_string(),
+                width: w,
+                height: h,
+                rgb: (0..w * h)
+                    .map(|k| {
+                        [
+                            (k % w * 255 / w) as u8,
+                            (k / w * 255 / h) as u8,
+                            80 * i as u8,
+                        ]
+                    })
+                    .collect(),
+                seq: 1,
+                stamp: 30.0,
+            })
+            .collect();
+        c.previews = Some(std::sync::Arc::new(thumbs));
+    }
+
+    #[test]
+    fn the_camera_preview_shows_at_120x40_and_says_why_not_at_80x24() {
+        use ratatui::layout::Rect;
+        let snap = idle();
+        let mut c = console(&Theme::dark());
+        with_cameras(&mut c);
+        // 120x40: a row of three half-block thumbnails (16 rows of the sim's 4:3 at 14 px tall).
+        assert_eq!(
+            view::preview_size(&c, Rect::new(0, 0, 120, 40)),
+            Some((18, 14))
+        );
+        let mut term = Terminal::new(TestBackend::new(120, 40)).unwrap();
+        term.draw(|f| view::draw(f, &c, &snap)).unwrap();
+        let buf = term.backend().buffer().clone();
+        let pixels = |buf: &Buffer| {
+            (0..buf.area.height)
+                .flat_map(|y| (0..buf.area.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| {
+                    let cell = &buf[(x, y)];
+                    cell.symbol() == "▀" && matches!(cell.fg, Color::Rgb(..))
+                })
+                .count()
+        };
+        assert_eq!(pixels(&buf), 3 * 18 * 7);
+        // The upper pixel of the first cell is the ramp's first pixel, the lower one the next row's.
+        let text = render_text(&buf, &c.theme);
+        let row = text.lines().position(|l| l.contains("cam_high")).unwrap() as u16 + 1;
+        let first = &buf[(1, row)];
+        assert_eq!(first.fg, Color::Rgb(0, 0, 0));
+        assert_eq!(first.bg, Color::Rgb(0, 255 / 14, 0));
+        assert!(text.contains("cam_left_wrist") && text.contains("cam_right_wrist"));
+        assert!(!text.contains("camera preview: needs"));
+        insta::assert_snapshot!("camera_preview_120x40_dark", text);
+
+        // 80x24: no room; the preview is hidden and the Messages panel says so.
+        assert_eq!(view::preview_size(&c, Rect::new(0, 0, 80, 24)), None);
+        let out = draw(&c, &snap, 80, 24);
+        assert!(!out.contains('▀'), "{out}");
+        assert!(out.contains("camera preview: needs 36 rows"), "{out}");
+        insta::assert_snapshot!("camera_preview_80x24_dark", out);
+
+        // The toggle key hides it where there is room (and there is nothing to say then).
+        key(&mut c, &snap, KeyCode::Char('V'), KeyModifiers::SHIFT);
+        assert!(!c.show_preview);
+        assert_eq!(view::preview_size(&c, Rect::new(0, 0, 120, 40)), None);
+        let mut term = Terminal::new(TestBackend::new(120, 40)).unwrap();
+        term.draw(|f| view::draw(f, &c, &snap)).unwrap();
+        assert_eq!(pixels(term.backend().buffer()), 0);
+        assert!(!draw(&c, &snap, 80, 24).contains("camera preview"));
     }
 
     #[test]

@@ -6,10 +6,12 @@
 mod arm;
 mod overlays;
 mod panels;
+mod preview;
 
 use arm::*;
 use overlays::*;
 use panels::*;
+pub use preview::{preview_no_room, preview_size, PREVIEW_MIN_H};
 
 use super::console::{is_recording, Console, Focus, Overlay};
 use super::theme::Role;
@@ -76,10 +78,32 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
     draw_base(frame, base, c, snap);
     draw_recording(frame, rec, c, snap);
     draw_devices(frame, dev, c, snap);
+    // The camera preview takes the top of the bottom area where there is room for it.
+    let bottom = match preview_size(c, area) {
+        Some(size) => {
+            let [cams, rest] = Layout::vertical([
+                Constraint::Length(preview::PREVIEW_ROWS),
+                Constraint::Min(3),
+            ])
+            .areas(bottom);
+            preview::draw_preview(frame, cams, c, size);
+            rest
+        }
+        None => bottom,
+    };
     let [eps, log] =
         Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(bottom);
     draw_episodes(frame, eps, c, snap);
     draw_messages(frame, log, c, snap);
+    if preview_no_room(c, area) {
+        // Said on the Messages panel's lower border: the preview is on, the terminal too small.
+        let note = format!(" camera preview: needs {PREVIEW_MIN_H} rows ");
+        let w = (note.chars().count() as u16).min(log.width.saturating_sub(2));
+        if w > 0 && log.height >= 2 {
+            let r = Rect::new(log.x + log.width - 1 - w, log.y + log.height - 1, w, 1);
+            frame.render_widget(Paragraph::new(styled(&c.theme, Role::Dim, note)), r);
+        }
+    }
     draw_footer(frame, footer, c, snap);
     match &c.overlay {
         Overlay::None => {}
