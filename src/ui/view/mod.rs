@@ -78,21 +78,21 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
     draw_base(frame, base, c, snap);
     draw_recording(frame, rec, c, snap);
     draw_devices(frame, dev, c, snap);
-    // The camera preview takes the top of the bottom area where there is room for it.
-    let bottom = match preview_size(c, area) {
+    let [eps, log] =
+        Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(bottom);
+    // The camera preview takes the top of the episode list's half where there is room for it.
+    let eps = match preview_size(c, area) {
         Some(size) => {
             let [cams, rest] = Layout::vertical([
                 Constraint::Length(preview::PREVIEW_ROWS),
                 Constraint::Min(3),
             ])
-            .areas(bottom);
+            .areas(eps);
             preview::draw_preview(frame, cams, c, size);
             rest
         }
-        None => bottom,
+        None => eps,
     };
-    let [eps, log] =
-        Layout::horizontal([Constraint::Ratio(1, 2), Constraint::Ratio(1, 2)]).areas(bottom);
     draw_episodes(frame, eps, c, snap);
     draw_messages(frame, log, c, snap);
     if preview_no_room(c, area) {

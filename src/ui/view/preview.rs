@@ -23,8 +23,9 @@ pub fn preview_size(c: &Console, area: Rect) -> Option<(u32, u32)> {
     let h_px = 2 * (PREVIEW_ROWS as u32 - 2);
     let (sw, sh) = c.camera_sizes[0];
     let natural = (h_px * sw / sh.max(1)).max(1);
-    // Each thumbnail in a box of its own (2 border columns), side by side.
-    let fit = (area.width as u32 / n).saturating_sub(2);
+    // Each thumbnail in a box of its own (2 border columns), side by side above the episode list
+    // (the left half: the messages keep their whole height).
+    let fit = (area.width as u32 / 2 / n).saturating_sub(2);
     let w_px = natural.min(fit);
     (w_px >= 4).then_some((w_px, h_px))
 }
