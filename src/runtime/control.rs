@@ -5,20 +5,23 @@
 //! Every exit path — quit, stop, Ctrl-C / SIGTERM, the input script ending, a panic inside the tick —
 //! ends in `robot.hold()` and `RecorderCommand::Finalize`.
 
+use crate::dataset::sidecar::EpisodeLabel;
 use crate::input::gesture::{TapConfig, TapTemplate};
 use crate::input::{InputDevice, InputMerge};
 use crate::kinematics::ArmModel;
 use crate::robot::{CameraFrame, Robot, RobotState};
 use crate::runtime::clock::{raise_loop_priority, Clock, LoopPriority, Scheduler};
+use crate::runtime::preview::LatestSlot;
 use crate::runtime::stats::PeriodStats;
 use crate::runtime::{
-    ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TickRecord,
+    ConsoleSnapshot, RecorderCommand, RecorderSink, RecordingSnapshot, TakeOutcome, TickRecord,
 };
 use crate::teleop as core;
 use crate::teleop::cues::{Cue, CueEvent, CueWatch};
 use crate::teleop::{
     ArmCalibration, ArmCommand, Commands, CoreAction, Effect, Feedback, InputMode, InputSnapshot,
-    JointEffort, Level, Message, Side, StencilPoints, TeleopConfig, TeleopStatus, WrenchReading,
+    JointEffort, Level, Message, Side, StencilPoints, TakeVerdict, TeleopConfig, TeleopStatus,
+    WrenchReading,
 };
 use crossbeam_channel::{Receiver, Sender};
 use nalgebra::Vector6;
@@ -204,7 +207,7 @@ fn to_saver(sink: &Option<Sender<Effect>>, e: Effect, msgs: &mut Vec<Message>) {
 /// The running loop. Dropping the handle stops the loop and waits for it (the robot is held).
 pub struct RuntimeHandle {
     snapshot: Slot<Arc<ConsoleSnapshot>>,
-    frames: Slot<Vec<Arc<CameraFrame>>>,
+    frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>>,
     tx: Sender<LoopCommand>,
     stop: Arc<AtomicBool>,
     /// Set once the loop's exit hold was sent to the robot (a forced exit waits for it).
@@ -223,10 +226,13 @@ impl RuntimeHandle {
 
     /// The latest camera frames (when `publish_frames` was set), in `Robot::cameras()` order.
     pub fn frames(&self) -> Vec<Arc<CameraFrame>> {
-        match self.frames.lock() {
-            Ok(g) => g.clone(),
-            Err(p) => p.into_inner().clone(),
-        }
+        self.frames.peek().unwrap_or_default()
+    }
+
+    /// The slot the loop offers the latest camera frames to (when `publish_frames` was set): the
+    /// console's preview thread reads it (`runtime::preview`).
+    pub fn frame_slot(&self) -> Arc<LatestSlot<Vec<Arc<CameraFrame>>>> {
+        self.frames.clone()
     }
 
     /// Queue a command for the next tick. Never blocks.
@@ -352,7 +358,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
     let (init_tx, init_rx) = crossbeam_channel::bounded(1);
     let stop = Arc::new(AtomicBool::new(false));
     let held = Arc::new(AtomicBool::new(false));
-    let frames: Slot<Vec<Arc<CameraFrame>>> = Arc::new(Mutex::new(Vec::new()));
+    let frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>> = Arc::new(LatestSlot::new());
     let shared = Shared {
         frames: frames.clone(),
         stop: stop.clone(),
@@ -383,7 +389,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
 }
 
 struct Shared {
-    frames: Slot<Vec<Arc<CameraFrame>>>,
+    frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>>,
     stop: Arc<AtomicBool>,
     held: Arc<AtomicBool>,
 }
@@ -678,6 +684,24 @@ fn run_loop(
                     to_saver(&parts.calibration_sink, e.clone(), &mut runtime_msgs);
                     None
                 }
+                Effect::LabelEpisode { episode, verdict } => {
+                    // The one store review reads: the label, and the deletion mark (the last verdict
+                    // wins, so each verdict sets both).
+                    if let Some(r) = &mut parts.recorder {
+                        r.send(RecorderCommand::Label {
+                            episode: *episode,
+                            label: match verdict {
+                                TakeVerdict::Success => EpisodeLabel::Success,
+                                TakeVerdict::Failure => EpisodeLabel::Failure,
+                                TakeVerdict::Delete => EpisodeLabel::Clear,
+                            },
+                        });
+                    }
+                    Some(RecorderCommand::MarkDelete {
+                        episode: *episode,
+                        marked: *verdict == TakeVerdict::Delete,
+                    })
+                }
             };
             match (rc, &mut parts.recorder) {
                 (Some(rc), Some(r)) => {
@@ -703,6 +727,9 @@ fn run_loop(
         }
         // The recorder's own news: a take it had to end (a full disk, a dead encoder) takes the core out
         // of recording at once, so nothing shows ● REC while nothing is written.
+        // What became of each take that ended (saved or not) is cued below, and a saved one opens
+        // the core's label window on the next tick.
+        let mut outcomes = Vec::new();
         if let Some(r) = &mut parts.recorder {
             for n in r.take_notices() {
                 if n.ended_take == Some(takes_sent) && status.recording {
@@ -710,10 +737,19 @@ fn run_loop(
                     status.recording = false;
                     rec_off = true;
                 }
-                runtime_msgs.push(Message {
-                    level: n.level,
-                    text: n.text,
-                });
+                if let Some(o) = n.outcome {
+                    state.take_answered(match o {
+                        TakeOutcome::Saved { episode } => Some(episode),
+                        TakeOutcome::NotSaved => None,
+                    });
+                    outcomes.push(o);
+                }
+                if !n.text.is_empty() {
+                    runtime_msgs.push(Message {
+                        level: n.level,
+                        text: n.text,
+                    });
+                }
             }
         }
         if let Some(tx) = &parts.input_log {
@@ -765,13 +801,26 @@ fn run_loop(
         if let Some(tx) = &parts.cues {
             let cfg = &parts.cfg.cues;
             let mut events = cue_watch.status(cfg, &status);
+            // A stop is cued when the recorder says what became of the take (a take refused as too
+            // slow, or lost, is not "saved"); a discard at once.
             for e in &commands.effects {
-                let saved = match e {
-                    Effect::StopEpisode => true,
-                    Effect::DiscardEpisode => false,
-                    _ => continue,
-                };
-                events.extend(cue_watch.take(cfg, saved, take_episode, now));
+                match e {
+                    Effect::DiscardEpisode => {
+                        events.extend(cue_watch.take(cfg, false, take_episode, now))
+                    }
+                    Effect::LabelEpisode { episode, verdict } => {
+                        events.extend(cue_watch.verdict(cfg, *verdict, *episode, now))
+                    }
+                    _ => {}
+                }
+            }
+            for o in &outcomes {
+                events.extend(match o {
+                    TakeOutcome::Saved { episode } => {
+                        cue_watch.take(cfg, true, Some(*episode), now)
+                    }
+                    TakeOutcome::NotSaved => cue_watch.take(cfg, false, take_episode, now),
+                });
             }
             for mut ev in events {
                 if ev.cue == Cue::RecordingStarted {
@@ -812,10 +861,8 @@ fn run_loop(
             }
         }
         if parts.publish_frames {
-            let frames = parts.robot.latest_frames();
-            if let Ok(mut g) = shared.frames.try_lock() {
-                *g = frames;
-            }
+            // Never waits: a reader holding the slot makes this tick skip its offer.
+            shared.frames.offer(parts.robot.latest_frames());
         }
         tick += 1;
 
@@ -977,6 +1024,32 @@ mod tests {
         assert_eq!(
             rec.0.lock().unwrap().last(),
             Some(&RecorderCommand::Finalize)
+        );
+    }
+
+    #[test]
+    fn a_preview_reader_that_never_lets_go_of_the_frame_slot_never_holds_up_the_loop() {
+        let robot = SimRobot::new(ArmModel::vx300s(), CameraMode::OnDemand);
+        let mut p = parts(Box::new(robot), "{\"t\":20.0,\"end\":true}");
+        p.publish_frames = true;
+        let h = spawn(p).unwrap();
+        // A reader holds the slot and never reads: every offer from now on is skipped.
+        let slot = h.frame_slot();
+        let guard = slot.hold();
+        let held_at = h.snapshot().loop_stats.ticks;
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while !h.is_finished() && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert!(h.is_finished(), "the loop stalled behind the frame slot");
+        drop(guard);
+        let exit = h.join();
+        assert_eq!(exit.reason, ExitReason::InputEnded);
+        // The loop ran on to the script's end (20 s of the simulated clock) while the slot was held.
+        assert!(
+            exit.stats.ticks >= held_at + 100 && exit.stats.ticks >= 1000,
+            "{held_at} → {}",
+            exit.stats.ticks
         );
     }
 
