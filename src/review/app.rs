@@ -187,6 +187,10 @@ pub struct Detail {
     pub play_due: u64,
     /// …and of those, the ones decoded in time to be drawn (the rest were dropped).
     pub play_shown: u64,
+    /// Play was pressed and the frame it starts from is not decoded yet: the clock waits for it
+    /// (a cold decoder takes a few hundred ms), like a player buffering, instead of dropping the
+    /// first frames.
+    pub play_waiting: bool,
     /// The plot's time window, y range and overlay (kept from episode to episode).
     pub plot: PlotView,
 }
@@ -691,6 +695,7 @@ impl ReviewApp {
             camera: camera.min(self.cameras.len().saturating_sub(1)),
             images: vec![None; self.cameras.len()],
             play_accum: 0.0,
+            play_waiting: false,
             play_due: 0,
             play_shown: 0,
             plot,
@@ -844,6 +849,7 @@ impl ReviewApp {
                         d.frame = 0;
                     }
                     d.play_accum = 0.0;
+                    d.play_waiting = d.playing;
                     if d.playing {
                         d.play_due = 0;
                         d.play_shown = 0;
@@ -1235,11 +1241,26 @@ impl ReviewApp {
     /// Frames to advance for `dt_s` of playback.
     fn on_tick(&mut self, dt_s: f64) -> Vec<Effect> {
         let fps = self.fps;
-        let shown = self.shown_cameras().len() as u64;
+        let shown_idx = self.shown_cameras();
+        let shown = shown_idx.len() as u64;
         let Some(d) = self.detail.as_mut() else {
             return vec![];
         };
         if !d.playing || self.view != View::Detail || !(dt_s > 0.0) {
+            return vec![];
+        }
+        if d.play_waiting {
+            // Every shown camera has the starting frame (or its error): the clock starts now.
+            let ready = shown_idx
+                .iter()
+                .all(|&i| matches!(d.image(i), Some((f, _)) if *f == d.frame));
+            if !ready {
+                return vec![];
+            }
+            d.play_waiting = false;
+            d.play_accum = 0.0;
+            // The starting frame was due, and was shown.
+            d.play_due += shown;
             return vec![];
         }
         d.play_accum += dt_s * fps * SPEEDS[self.speed.min(SPEEDS.len() - 1)];

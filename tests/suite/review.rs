@@ -918,8 +918,10 @@ fn detail_view_loads_scrubs_plays_and_switches_features() {
     key(&mut app, "H");
     assert_eq!(app.detail.as_ref().unwrap().frame, 0);
 
-    // Play: 0.1 s at 50 fps is 5 frames.
+    // Play: the clock starts once the frame it starts from is shown (it is: frame 0, decoded on
+    // opening); then 0.1 s at 50 fps is 5 frames.
     key(&mut app, "<Space>");
+    assert!(update(&mut app, Msg::Tick { dt_s: 0.1 }).is_empty());
     let fx = update(&mut app, Msg::Tick { dt_s: 0.1 });
     assert!(matches!(
         fx.as_slice(),
@@ -2108,6 +2110,21 @@ fn playback_counts_frames_drawn_in_time_and_dropped() {
     let due = app.until_next_frame().unwrap();
     assert!((due - 0.02).abs() < 1e-9, "{due}");
     let cams: Vec<String> = app.cameras.iter().map(|c| c.key.clone()).collect();
+    // The clock waits (a cold decoder) until every camera shows the starting frame: nothing is
+    // dropped meanwhile.
+    for c in &cams[..2] {
+        update(&mut app, frame_msg(c, 0, 0));
+    }
+    for _ in 0..5 {
+        assert!(update(&mut app, Msg::Tick { dt_s: 0.1 }).is_empty());
+    }
+    assert_eq!(app.detail.as_ref().unwrap().frame, 0);
+    update(&mut app, frame_msg(&cams[2], 0, 0));
+    assert!(
+        update(&mut app, Msg::Tick { dt_s: 0.1 }).is_empty(),
+        "the clock starts now"
+    );
+    assert_eq!(app.detail.as_ref().unwrap().play_due, 3);
     // Ten frames, each on time on every camera.
     for f in 1..=10 {
         let (_, frame, playing, _) =
@@ -2118,7 +2135,7 @@ fn playback_counts_frames_drawn_in_time_and_dropped() {
         }
     }
     let d = app.detail.as_ref().unwrap();
-    assert_eq!((d.play_due, d.play_shown), (30, 30));
+    assert_eq!((d.play_due, d.play_shown), (33, 33));
     assert_eq!(d.dropped(), 0.0);
     // A late tick skips two frames (never decoded: dropped), and one camera is late for the next.
     update(&mut app, Msg::Tick { dt_s: 0.06 });
@@ -2132,8 +2149,8 @@ fn playback_counts_frames_drawn_in_time_and_dropped() {
     update(&mut app, frame_msg(&cams[2], 0, 14));
     let d = app.detail.as_ref().unwrap();
     assert_eq!(d.frame, 15);
-    assert_eq!(d.play_due, 30 + 9 + 3 + 3);
-    assert_eq!(d.play_shown, 30 + 3 + 2);
+    assert_eq!(d.play_due, 33 + 9 + 3 + 3);
+    assert_eq!(d.play_shown, 33 + 3 + 2);
     let s = screen(&app, 120, 40);
     assert!(s.contains("% dropped"), "{s}");
     // 2×: the frames come twice as often; pausing stops the clock.
