@@ -706,6 +706,15 @@ impl ReviewApp {
         fx
     }
 
+    /// Warnings about the user's own files (a broken keymap or theme: the defaults run), shown at
+    /// once on the status line and counted in the header, and listed with the problems (UX S7).
+    pub fn add_startup_warnings(&mut self, warnings: Vec<String>) {
+        if let Some(first) = warnings.first() {
+            self.status = first.clone();
+        }
+        self.warnings.extend(warnings);
+    }
+
     /// The cameras the detail view shows (indices into `cameras`).
     pub fn shown_cameras(&self) -> Vec<usize> {
         match (self.camera_layout, &self.detail) {

@@ -123,7 +123,7 @@ pub fn run(
     let sc = Sidecar::load(dir).map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut app = new_app(&ds, sc, keymap, theme);
     app.out = out.map(Path::to_path_buf);
-    app.warnings.extend(warnings);
+    app.add_startup_warnings(warnings);
     let ds = Arc::new(ds);
     let (tx, rx) = unbounded::<Msg>();
     let (job_tx, job_rx) = unbounded::<Job>();
@@ -133,7 +133,7 @@ pub fn run(
     spawn_analysis(ds.clone(), tx.clone());
     let mut guard = TerminalGuard::enter()?;
     let (picker, graphics_warning) = pick_graphics();
-    app.warnings.extend(graphics_warning);
+    app.add_startup_warnings(graphics_warning.into_iter().collect());
     let mut images = Images::new(picker);
     {
         let tx = tx.clone();

@@ -209,6 +209,17 @@ fn header_line(app: &ReviewApp) -> Line<'static> {
         )),
         Some(_) => spans.push(Span::styled(" check ok ", th.style(Role::Ok))),
     }
+    // Broken user files (keymap, theme) and reader warnings: never only inside an overlay (UX S7).
+    if !app.warnings.is_empty() {
+        spans.push(Span::styled(
+            format!(
+                " ⚠ {} ({}) ",
+                app.warnings.len(),
+                key_of(app, Action::Review(ReviewAction::Problems))
+            ),
+            th.style(Role::Warn),
+        ));
+    }
     Line::from(spans)
 }
 
@@ -728,7 +739,16 @@ fn render_camera(f: &mut Frame, app: &ReviewApp, cam: usize, area: Rect, images:
                 }
             }
             if let Some((_, _, p)) = images.cached.get(&feature.key) {
-                f.render_widget(Image::new(p), inner);
+                // Centred in its tile.
+                let size = p.size();
+                let (w, h) = (size.width.min(inner.width), size.height.min(inner.height));
+                let at = Rect {
+                    x: inner.x + (inner.width - w) / 2,
+                    y: inner.y + (inner.height - h) / 2,
+                    width: w,
+                    height: h,
+                };
+                f.render_widget(Image::new(p), at);
             }
         }
     }

@@ -2667,3 +2667,19 @@ fn the_teleop_telemetry_plots_by_arm_with_its_names() {
         assert!(s.contains("speed") && s.contains("mode"), "{s}");
     }
 }
+
+/// A broken user keymap is said on the first screen (status line and header), not only inside the
+/// problems overlay (UX S7), at 80x24.
+#[test]
+fn a_broken_user_keymap_is_shown_on_the_first_screen() {
+    let (_ds, mut app) = analysed(&golden("golden"));
+    let w =
+        "keymap.toml:3: unknown action \"fly\" (running on the defaults until the file is fixed)";
+    app.add_startup_warnings(vec![w.into()]);
+    let s = screen(&app, 80, 24);
+    assert!(s.contains("check ok  ⚠ 1 (p)"), "{s}");
+    assert!(s.contains("keymap.toml:3: unknown action"), "{s}");
+    key(&mut app, "p");
+    let s = screen(&app, 80, 24);
+    assert!(s.contains("unknown action"), "{s}");
+}
