@@ -273,30 +273,13 @@ impl Dataset {
         camera: &str,
         frame: usize,
     ) -> Result<Frame, DatasetError> {
-        let Some(feature) = self.info.feature(camera) else {
-            return Err(DatasetError::invalid(
-                &Layout::new(&self.root).info_json(),
-                format!("has no feature '{camera}'"),
-                "pick a camera declared in info.json",
-            ));
-        };
-        match feature.kind() {
-            FeatureKind::Video => {
-                let Some(v) = ep.video(camera) else {
-                    return Err(DatasetError::invalid(
-                        &Layout::new(&self.root).episodes_dir(),
-                        format!(
-                            "episode {} has no videos/{camera}/* columns",
-                            ep.episode_index
-                        ),
-                        "regenerate the episodes metadata",
-                    ));
-                };
-                let path = self.video_file(camera, v);
-                let t = v.from_timestamp + frame as f64 / self.fps().max(1.0);
-                decode_video_frame(&path, t, self.fps())
-            }
-            FeatureKind::Image => {
+        // `video_run` names a missing feature or an episode without the camera's video columns.
+        if let Some((path, from_s, _, _)) = self.video_run(ep, camera)? {
+            let t = from_s + frame as f64 / self.fps().max(1.0);
+            return decode_video_frame(&path, t, self.fps());
+        }
+        match self.info.feature(camera).map(|f| f.kind()) {
+            Some(FeatureKind::Image) => {
                 let png = self.image_bytes(ep, camera, frame)?;
                 decode_png(&self.data_file(ep), &png)
             }
