@@ -17,6 +17,7 @@ pub mod encode;
 pub mod error;
 pub mod info;
 pub mod layout;
+pub mod live;
 pub mod load;
 pub mod meta;
 pub mod metrics;

@@ -53,11 +53,58 @@ fn spawn_loader(ds: Arc<Dataset>, jobs: Receiver<Job>, tx: Sender<Msg>) {
 /// answers in milliseconds; this bounds a slow link.
 const GRAPHICS_QUERY_MS: i32 = 500;
 
-/// The terminal's graphics: `$UNTETHER_GRAPHICS` = `halfblocks` (no query), `sixel`, `kitty`, `query`
-/// (ask the terminal, also inside tmux) or `auto` (the default: ask the terminal, except inside tmux,
-/// which answers only with passthrough on: there half blocks at once). The query runs before the first
-/// screen and before the key reader: keys typed meanwhile would be read as the terminal's answer and
-/// lost, and a terminal that never answers would hold the first screen (UX S6).
+/// What `$UNTETHER_GRAPHICS` and the terminal make of the graphics: ask the terminal, or half blocks at
+/// once, or a forced protocol (after asking for the cell size).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GraphicsChoice {
+    Query,
+    Halfblocks,
+    Force(ProtocolType),
+    /// Not a value `$UNTETHER_GRAPHICS` takes: half blocks, and say so.
+    Unknown,
+}
+
+/// `want` is `$UNTETHER_GRAPHICS`: `halfblocks` (no query), `sixel`, `kitty`, `query` (ask the
+/// terminal, also inside tmux) or `auto` (the default: ask the terminal; inside tmux only when the pane
+/// lets escape sequences through to the terminal outside — `allow-passthrough on` — since tmux itself
+/// answers no graphics query, and ratatui-image then wraps its query and its images for passthrough).
+pub fn graphics_choice(
+    want: &str,
+    in_tmux: bool,
+    tmux_passthrough: impl FnOnce() -> bool,
+) -> GraphicsChoice {
+    if matches!(want, "" | "auto") && in_tmux && !tmux_passthrough() {
+        return GraphicsChoice::Halfblocks;
+    }
+    match want {
+        "" | "auto" | "query" => GraphicsChoice::Query,
+        "halfblocks" => GraphicsChoice::Halfblocks,
+        "sixel" => GraphicsChoice::Force(ProtocolType::Sixel),
+        "kitty" => GraphicsChoice::Force(ProtocolType::Kitty),
+        _ => GraphicsChoice::Unknown,
+    }
+}
+
+/// Whether the tmux pane we run in passes escape sequences through (`allow-passthrough` on or all,
+/// tmux ≥ 3.3; an older tmux has no such option: no).
+fn tmux_passthrough() -> bool {
+    let mut cmd = std::process::Command::new("tmux");
+    cmd.arg("show-options");
+    if let Some(pane) = std::env::var_os("TMUX_PANE") {
+        cmd.arg("-t").arg(pane);
+    }
+    cmd.args(["-Apv", "allow-passthrough"])
+        .stdin(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .is_some_and(|o| matches!(String::from_utf8_lossy(&o.stdout).trim(), "on" | "all"))
+}
+
+/// The terminal's graphics (`graphics_choice`). The query runs before the first screen and before the
+/// key reader: keys typed meanwhile would be read as the terminal's answer and lost, and a terminal
+/// that never answers would hold the first screen (UX S6).
 fn pick_graphics() -> (Picker, Option<String>) {
     let want = std::env::var("UNTETHER_GRAPHICS").unwrap_or_default();
     let in_tmux = std::env::var_os("TMUX").is_some_and(|t| !t.is_empty());
@@ -68,23 +115,18 @@ fn pick_graphics() -> (Picker, Option<String>) {
         })
         .unwrap_or_else(|_| Picker::halfblocks())
     };
-    match want.as_str() {
-        "" | "auto" if in_tmux => (Picker::halfblocks(), None),
-        "" | "auto" | "query" => (query(), None),
-        "halfblocks" => (Picker::halfblocks(), None),
-        "sixel" | "kitty" => {
-            let mut p = query();
-            p.set_protocol_type(if want == "sixel" {
-                ProtocolType::Sixel
-            } else {
-                ProtocolType::Kitty
-            });
-            (p, None)
+    match graphics_choice(&want, in_tmux, tmux_passthrough) {
+        GraphicsChoice::Query => (query(), None),
+        GraphicsChoice::Halfblocks => (Picker::halfblocks(), None),
+        GraphicsChoice::Force(p) => {
+            let mut picker = query();
+            picker.set_protocol_type(p);
+            (picker, None)
         }
-        other => (
+        GraphicsChoice::Unknown => (
             Picker::halfblocks(),
             Some(format!(
-                "UNTETHER_GRAPHICS=\"{other}\" is not one of auto, query, halfblocks, sixel, kitty: using half blocks"
+                "UNTETHER_GRAPHICS=\"{want}\" is not one of auto, query, halfblocks, sixel, kitty: using half blocks"
             )),
         ),
     }
@@ -291,4 +333,45 @@ pub fn new_app(ds: &Dataset, sc: Sidecar, keymap: Keymap, theme: Theme) -> Revie
     );
     app.warnings = ds.warnings.clone();
     app
+}
+
+#[cfg(test)]
+mod graphics_tests {
+    use super::*;
+
+    #[test]
+    fn tmux_is_asked_only_with_passthrough_on() {
+        assert_eq!(
+            graphics_choice("", true, || false),
+            GraphicsChoice::Halfblocks
+        );
+        assert_eq!(
+            graphics_choice("auto", true, || true),
+            GraphicsChoice::Query
+        );
+        assert_eq!(
+            graphics_choice("", false, || panic!("not in tmux")),
+            GraphicsChoice::Query
+        );
+        assert_eq!(
+            graphics_choice("query", true, || panic!("forced")),
+            GraphicsChoice::Query
+        );
+        assert_eq!(
+            graphics_choice("halfblocks", false, || false),
+            GraphicsChoice::Halfblocks
+        );
+        assert_eq!(
+            graphics_choice("sixel", true, || false),
+            GraphicsChoice::Force(ProtocolType::Sixel)
+        );
+        assert_eq!(
+            graphics_choice("kitty", false, || false),
+            GraphicsChoice::Force(ProtocolType::Kitty)
+        );
+        assert_eq!(
+            graphics_choice("sixels", false, || false),
+            GraphicsChoice::Unknown
+        );
+    }
 }

@@ -4,14 +4,21 @@
 //! jump. The UI thread only sends the cursor (`Want`) and receives `Msg::FrameDecoded`; nothing here
 //! ever blocks it. Frames are decoded at the size the camera panel shows (`set_size`), never larger
 //! than the source.
+//!
+//! The decoder of an MP4 file is a warm `dataset::live::LiveDecoder` that stays with the worker from
+//! episode to episode and jump to jump (fed the file's packets: a jump costs a few frames of decoding,
+//! not an ffmpeg start); a file it cannot take, or one where it failed once, is decoded by
+//! `FrameStream` runs (an ffmpeg per run) instead.
 
 use super::app::{Effect, Msg, ReviewApp};
+use crate::dataset::live::LiveDecoder;
 use crate::dataset::meta::EpisodeMeta;
 use crate::dataset::read::Dataset;
 use crate::dataset::stream::{fit_within, FrameStream};
 use crate::dataset::video::Frame;
-use crossbeam_channel::{unbounded, Receiver, Sender, TryRecvError};
-use std::collections::{HashMap, VecDeque};
+use crossbeam_channel::{unbounded, Receiver, Select, Sender, TryRecvError};
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -189,6 +196,41 @@ impl Cache {
     }
 }
 
+/// Whether MP4 files get a warm decoder: `$UNTETHER_VIDEO_DECODER` = `warm` (the default) or `run` (an
+/// ffmpeg per run of frames, as before the warm decoder; for comparing and as a way out).
+fn warm_decoders() -> bool {
+    std::env::var("UNTETHER_VIDEO_DECODER").map_or(true, |v| v != "run")
+}
+
+/// A decoder positioned on a run of an episode's frames.
+enum Source {
+    Run(FrameStream),
+    Live(Box<LiveDecoder>),
+}
+
+impl Source {
+    fn position(&self) -> u64 {
+        match self {
+            Source::Run(s) => s.position(),
+            Source::Live(s) => s.position(),
+        }
+    }
+    fn has_more(&self) -> bool {
+        match self {
+            Source::Run(s) => s.has_more(),
+            Source::Live(s) => s.has_more(),
+        }
+    }
+}
+
+/// What a unit of work came to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Progress {
+    Done,
+    /// The warm decoder has not decoded the frame yet.
+    Waiting,
+}
+
 /// One unit of work, chosen by `Worker::next_work` between messages.
 enum Work {
     /// The wanted frame is cached: send it.
@@ -210,7 +252,11 @@ struct Worker {
     max_px: (u32, u32),
     cache: Cache,
     /// The decoder: (episode, its first frame, the stream).
-    stream: Option<(u64, usize, FrameStream)>,
+    stream: Option<(u64, usize, Source)>,
+    /// The warm decoder while no run uses it (kept for the next run in its file).
+    spare: Option<Box<LiveDecoder>>,
+    /// Files the warm decoder failed on: decoded by `FrameStream` runs from then on.
+    no_live: HashSet<PathBuf>,
     want: Option<Want>,
     /// The wanted frame was sent (or its error).
     served: bool,
@@ -227,9 +273,18 @@ impl Worker {
             max_px: (160, 120),
             cache: Cache::new(),
             stream: None,
+            spare: None,
+            no_live: HashSet::new(),
             want: None,
             served: true,
             stuck: None,
+        }
+    }
+
+    /// The run ends; a warm decoder waits for the next one.
+    fn end_stream(&mut self) {
+        if let Some((_, _, Source::Live(d))) = self.stream.take() {
+            self.spare = Some(d);
         }
     }
 
@@ -249,7 +304,16 @@ impl Worker {
                 }
             }
             if let Some(w) = self.next_work() {
-                self.work(w);
+                if self.work(w) == Progress::Waiting {
+                    // The warm decoder has no frame yet: wait for one or for a new job, whichever
+                    // comes first (a step never waits behind a frame being decoded ahead).
+                    if let Some((_, _, Source::Live(d))) = &self.stream {
+                        let mut sel = Select::new();
+                        sel.recv(&jobs);
+                        sel.recv(d.signal());
+                        sel.ready();
+                    }
+                }
             }
         }
     }
@@ -260,6 +324,8 @@ impl Worker {
                 self.ds = ds;
                 self.cache.clear();
                 self.stream = None;
+                self.spare = None;
+                self.no_live.clear();
                 self.want = None;
                 self.served = true;
             }
@@ -268,6 +334,7 @@ impl Worker {
                     self.max_px = px;
                     self.cache.clear();
                     self.stream = None;
+                    self.spare = None;
                     self.served = false;
                     self.stuck = None;
                 }
@@ -285,7 +352,7 @@ impl Worker {
                     .as_ref()
                     .is_some_and(|o| o.episode.episode_index != w.episode.episode_index)
                 {
-                    self.stream = None;
+                    self.end_stream();
                 }
                 self.want = Some(w);
             }
@@ -345,9 +412,9 @@ impl Worker {
         }
     }
 
-    fn work(&mut self, work: Work) {
+    fn work(&mut self, work: Work) -> Progress {
         let Some(want) = self.want.clone() else {
-            return;
+            return Progress::Done;
         };
         let ep = want.episode.episode_index;
         match work {
@@ -383,7 +450,7 @@ impl Worker {
                     }
                     _ => frame,
                 };
-                self.stream = None;
+                self.end_stream();
                 match self.open(&want.episode, start) {
                     Ok(s) => self.stream = Some((ep, start, s)),
                     Err(e) => self.fail(&want, frame, e),
@@ -391,10 +458,18 @@ impl Worker {
             }
             Work::Decode => {
                 let Some((_, first, s)) = self.stream.as_mut() else {
-                    return;
+                    return Progress::Done;
                 };
                 let at = *first + s.position() as usize;
-                match s.next_frame() {
+                let next = match s {
+                    Source::Run(s) => s.next_frame(),
+                    Source::Live(d) => match d.try_next_frame() {
+                        Ok(Some(f)) => Ok(f),
+                        Ok(None) => return Progress::Waiting,
+                        Err(e) => Err(e),
+                    },
+                };
+                match next {
                     Ok(Some(f)) => {
                         let f = Arc::new(f);
                         self.cache.put((ep, at), f.clone());
@@ -402,17 +477,24 @@ impl Worker {
                             self.send(&want, Ok(f));
                         }
                     }
-                    Ok(None) => self.stream = None,
+                    Ok(None) => self.end_stream(),
                     Err(e) => {
-                        self.stream = None;
-                        self.fail(&want, at, e.to_string());
+                        // A warm decoder that fails is not trusted with this file again; the run is
+                        // reopened as a `FrameStream`, whose error (if the file is bad) is the one
+                        // shown.
+                        if let Some((_, _, Source::Live(d))) = self.stream.take() {
+                            self.no_live.insert(d.path().to_path_buf());
+                        } else {
+                            self.fail(&want, at, e.to_string());
+                        }
                     }
                 }
             }
         }
+        Progress::Done
     }
 
-    fn open(&self, ep: &EpisodeMeta, start: usize) -> Result<FrameStream, String> {
+    fn open(&mut self, ep: &EpisodeMeta, start: usize) -> Result<Source, String> {
         let fps = self.ds.fps();
         let Some((path, from_s, w, h)) = self
             .ds
@@ -423,15 +505,26 @@ impl Worker {
         };
         let size = fit_within(w, h, self.max_px);
         let count = (ep.length as usize).saturating_sub(start) as u64;
-        FrameStream::open(
-            &path,
-            from_s + start as f64 / fps.max(1.0),
-            fps,
-            count,
-            (w, h),
-            size,
-        )
-        .map_err(|e| e.to_string())
+        let start_s = from_s + start as f64 / fps.max(1.0);
+        if !self.no_live.contains(&path) && warm_decoders() {
+            let warm = self
+                .spare
+                .take()
+                .filter(|d| d.path() == path && d.size() == size && d.takes_input());
+            match warm.or_else(|| LiveDecoder::open(&path, (w, h), size).map(Box::new)) {
+                Some(mut d) => match d.seek(start_s, fps, count) {
+                    Ok(()) => return Ok(Source::Live(d)),
+                    // A run past the file's end: `FrameStream` says what is wrong with it.
+                    Err(_) => self.spare = Some(d),
+                },
+                None => {
+                    self.no_live.insert(path.clone());
+                }
+            }
+        }
+        FrameStream::open(&path, start_s, fps, count, (w, h), size)
+            .map(Source::Run)
+            .map_err(|e| e.to_string())
     }
 
     /// A frame that cannot be had: the cursor's frame reports the error, reading ahead stops.

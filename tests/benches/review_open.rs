@@ -554,8 +554,14 @@ fn main() {
         f.height
     );
     keypress_redraw(&ds);
-    video_step(&ds);
-    playback(&ds);
+    // The warm decoder (the default) and, for comparison at the same load, an ffmpeg per run.
+    for decoder in ["warm", "run"] {
+        std::env::set_var("UNTETHER_VIDEO_DECODER", decoder);
+        println!("review_open: video with UNTETHER_VIDEO_DECODER={decoder}");
+        video_step(&ds);
+        playback(&ds);
+    }
+    std::env::remove_var("UNTETHER_VIDEO_DECODER");
     let t = Instant::now();
     let rep = untether::dataset::check::check(&dir, Default::default());
     println!(

@@ -16,6 +16,7 @@ mod kin_cli;
 mod kinematics_reference;
 mod labels;
 mod layering;
+mod live;
 mod mp4;
 mod replay;
 mod resim;
