@@ -132,6 +132,22 @@ fn pick_graphics() -> (Picker, Option<String>) {
     }
 }
 
+/// The loop's wait: the messages that arrive until the next frame is due while playing (else the
+/// spinner's pace), then a `Tick` with the time since `last`.
+pub fn next_messages(rx: &Receiver<Msg>, app: &ReviewApp, last: &mut Instant) -> Vec<Msg> {
+    let mut msgs = Vec::new();
+    if let Ok(m) = rx.recv_timeout(video::wait_for(app)) {
+        msgs.push(m);
+        msgs.extend(rx.try_iter());
+    }
+    let now = Instant::now();
+    msgs.push(Msg::Tick {
+        dt_s: (now - *last).as_secs_f64(),
+    });
+    *last = now;
+    msgs
+}
+
 fn spawn_analysis(ds: Arc<Dataset>, tx: Sender<Msg>) {
     let t2 = tx.clone();
     let d2 = ds.clone();
@@ -207,18 +223,7 @@ pub fn run(
                 .draw(|f| view::render(f, &app, &mut images))?;
             // Decode at the size each camera panel shows (changes with the layout and the terminal).
             video.panels_drawn(&app, &images.panels);
-            let mut msgs = Vec::new();
-            // While playing, wake when the next frame is due.
-            let wait = video::wait_for(&app);
-            if let Ok(m) = rx.recv_timeout(wait) {
-                msgs.push(m);
-                msgs.extend(rx.try_iter());
-            }
-            let now = Instant::now();
-            msgs.push(Msg::Tick {
-                dt_s: (now - last).as_secs_f64(),
-            });
-            last = now;
+            let msgs = next_messages(&rx, &app, &mut last);
             for d in reopen_rx.try_iter() {
                 video.reopen(d);
             }

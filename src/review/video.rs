@@ -67,6 +67,41 @@ pub fn wait_for(app: &ReviewApp) -> Duration {
         .unwrap_or(Duration::from_millis(33))
 }
 
+/// One camera's answer for a frame: its key and the frame or why not.
+pub type Answer = (String, Result<Arc<Frame>, String>);
+
+/// Wait until `n` cameras have answered for `frame` of `episode`, at most `timeout`; other messages are
+/// dropped. For callers that drive the service without the review loop (the bench, the tests).
+pub fn await_frames(
+    rx: &Receiver<Msg>,
+    episode: u64,
+    frame: usize,
+    n: usize,
+    timeout: Duration,
+) -> Result<Vec<Answer>, String> {
+    let deadline = std::time::Instant::now() + timeout;
+    let mut got = Vec::new();
+    while got.len() < n {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        match rx.recv_timeout(left) {
+            Ok(Msg::FrameDecoded {
+                episode_index,
+                camera,
+                frame: f,
+                result,
+            }) if episode_index == episode && f == frame => got.push((camera, result)),
+            Ok(_) => {}
+            Err(_) => {
+                return Err(format!(
+                    "{} of {n} cameras answered for frame {frame} of episode {episode} within {timeout:?}",
+                    got.len()
+                ))
+            }
+        }
+    }
+    Ok(got)
+}
+
 impl VideoService {
     /// Start one worker per camera of `ds`; frames go to `tx` as `Msg::FrameDecoded`.
     pub fn start(ds: Arc<Dataset>, cameras: &[String], tx: Sender<Msg>) -> VideoService {

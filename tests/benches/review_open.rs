@@ -614,22 +614,10 @@ fn keypress_redraw(ds: &Dataset) {
 
 /// Wait for every camera's frame `frame` of `ep` (or panic after 30 s).
 fn await_frames(rx: &crossbeam_channel::Receiver<Msg>, ep: u64, frame: usize, n: usize) {
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let mut got = 0;
-    while got < n {
-        let left = deadline.saturating_duration_since(Instant::now());
-        match rx.recv_timeout(left).expect("frame in time") {
-            Msg::FrameDecoded {
-                episode_index,
-                frame: f,
-                result,
-                ..
-            } if episode_index == ep && f == frame => {
-                result.expect("decoded");
-                got += 1;
-            }
-            _ => {}
-        }
+    for (cam, r) in
+        video::await_frames(rx, ep, frame, n, Duration::from_secs(30)).expect("frames in time")
+    {
+        r.unwrap_or_else(|e| panic!("{cam}: {e}"));
     }
 }
 
@@ -726,16 +714,7 @@ fn playback(ds: &Dataset) {
             .expect("draw");
         draws += 1;
         svc.panels_drawn(&app, &images.panels);
-        let mut msgs = Vec::new();
-        if let Ok(m) = rx.recv_timeout(video::wait_for(&app)) {
-            msgs.push(m);
-            msgs.extend(rx.try_iter());
-        }
-        let now = Instant::now();
-        msgs.push(Msg::Tick {
-            dt_s: (now - last).as_secs_f64(),
-        });
-        last = now;
+        let msgs = untether::review::run::next_messages(&rx, &app, &mut last);
         for m in msgs {
             for fx in update(&mut app, m) {
                 svc.run_effect(&fx);

@@ -2165,8 +2165,8 @@ fn playback_counts_frames_drawn_in_time_and_dropped() {
 /// one-shot decode of the same frame (full size), stepping forward, back, jumping and changing episode.
 #[test]
 fn the_video_service_serves_the_frames_one_shot_decoding_gives() {
-    use std::time::{Duration, Instant};
-    use untether::review::video::{VideoService, Want};
+    use std::time::Duration;
+    use untether::review::video::{await_frames, VideoService, Want};
     let ds = Arc::new(Dataset::open(&golden("golden")).unwrap());
     let cam = "observation.images.cam_high".to_string();
     let (tx, rx) = crossbeam_channel::unbounded();
@@ -2183,28 +2183,16 @@ fn the_video_service_serves_the_frames_one_shot_decoding_gives() {
                 speed: 1.0,
             },
         );
-        let deadline = Instant::now() + Duration::from_secs(60);
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match rx.recv_timeout(left).expect("a frame before the deadline") {
-                Msg::FrameDecoded {
-                    episode_index,
-                    frame: f,
-                    result,
-                    ..
-                } if episode_index == ep && f == frame => {
-                    let got = result.expect("decoded");
-                    let want = ds.load_frame(&episode, &cam, frame).unwrap();
-                    assert_eq!((got.width, got.height), (want.width, want.height));
-                    assert!(
-                        got.rgb == want.rgb,
-                        "episode {ep} frame {frame}: the persistent decoder differs from the one-shot decode"
-                    );
-                    return;
-                }
-                _ => {}
-            }
-        }
+        let (_, got) = await_frames(&rx, ep, frame, 1, Duration::from_secs(60))
+            .unwrap()
+            .remove(0);
+        let got = got.expect("decoded");
+        let want = ds.load_frame(&episode, &cam, frame).unwrap();
+        assert_eq!((got.width, got.height), (want.width, want.height));
+        assert!(
+            got.rgb == want.rgb,
+            "episode {ep} frame {frame}: the persistent decoder differs from the one-shot decode"
+        );
     };
     for (ep, frame) in [
         (1, 0),
@@ -2232,18 +2220,11 @@ fn the_video_service_serves_the_frames_one_shot_decoding_gives() {
             speed: 1.0,
         },
     );
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        if let Msg::FrameDecoded {
-            frame: 25, result, ..
-        } = rx.recv_timeout(left).unwrap()
-        {
-            let e = result.err().unwrap();
-            assert!(e.contains("past the end of episode 1"), "{e}");
-            break;
-        }
-    }
+    let (_, r) = await_frames(&rx, 1, 25, 1, Duration::from_secs(60))
+        .unwrap()
+        .remove(0);
+    let e = r.err().unwrap();
+    assert!(e.contains("past the end of episode 1"), "{e}");
 }
 
 // ---------------------------------------------------------------- the plot panel
@@ -2432,8 +2413,8 @@ fn the_legends_fit_under_the_telemetry_line_and_tiny_screens_do_not_panic() {
 /// Scaled frames: the decoder fits the panel's pixels and keeps the aspect.
 #[test]
 fn frames_are_decoded_at_the_panel_size() {
-    use std::time::{Duration, Instant};
-    use untether::review::video::{VideoService, Want};
+    use std::time::Duration;
+    use untether::review::video::{await_frames, VideoService, Want};
     let ds = Arc::new(Dataset::open(&golden("golden")).unwrap());
     let cam = "observation.images.cam_high".to_string();
     let (tx, rx) = crossbeam_channel::unbounded();
@@ -2448,19 +2429,12 @@ fn frames_are_decoded_at_the_panel_size() {
             speed: 2.0,
         },
     );
-    let deadline = Instant::now() + Duration::from_secs(60);
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        if let Msg::FrameDecoded {
-            frame: 3, result, ..
-        } = rx.recv_timeout(left).unwrap()
-        {
-            let f = result.unwrap();
-            assert_eq!((f.width, f.height), (40, 30));
-            assert_eq!(f.rgb.len(), 40 * 30 * 3);
-            break;
-        }
-    }
+    let (_, r) = await_frames(&rx, 0, 3, 1, Duration::from_secs(60))
+        .unwrap()
+        .remove(0);
+    let f = r.unwrap();
+    assert_eq!((f.width, f.height), (40, 30));
+    assert_eq!(f.rgb.len(), 40 * 30 * 3);
 }
 
 /// A whole triage in a real terminal (tmux), as a user does it: open our own 3-camera recording,
