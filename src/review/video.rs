@@ -35,6 +35,9 @@ const REUSE: usize = 48;
 /// so that the next steps back are cache hits.
 const BACK: usize = 12;
 
+/// How long the first frame waits for its panel's size.
+const FIRST_SIZE_WAIT: Duration = Duration::from_millis(150);
+
 /// What the cursor shows: the frame of the episode, and how fast it moves.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Want {
@@ -285,6 +288,9 @@ struct Worker {
     camera: String,
     tx: Sender<Msg>,
     max_px: (u32, u32),
+    /// A panel size arrived (before it, a decoder would start at a guessed size and again at the
+    /// real one).
+    sized: bool,
     cache: Cache,
     /// The decoder: (episode, its first frame, the stream).
     stream: Option<(u64, usize, Source)>,
@@ -306,6 +312,7 @@ impl Worker {
             camera,
             tx,
             max_px: (160, 120),
+            sized: false,
             cache: Cache::new(),
             stream: None,
             spare: None,
@@ -339,6 +346,15 @@ impl Worker {
                 }
             }
             if let Some(w) = self.next_work() {
+                if matches!(w, Work::Open(_)) && !self.sized {
+                    // The first frame is asked for before its panel is drawn; the panel's size
+                    // follows within a frame. Starting the decoder at a guess would start it twice.
+                    self.sized = true;
+                    if let Ok(j) = jobs.recv_timeout(FIRST_SIZE_WAIT) {
+                        self.apply(j);
+                    }
+                    continue;
+                }
                 if self.work(w) == Progress::Waiting {
                     // The warm decoder has no frame yet: wait for one or for a new job, whichever
                     // comes first (a step never waits behind a frame being decoded ahead).
@@ -365,6 +381,7 @@ impl Worker {
                 self.served = true;
             }
             Job::Size(px) => {
+                self.sized = true;
                 if px != self.max_px && px.0 > 0 && px.1 > 0 {
                     self.max_px = px;
                     self.cache.clear();
