@@ -12,7 +12,8 @@ for ep in 1 2 3; do
   tmux send-keys -t fo j; sleep 0.3
   t0=$(date +%s.%N)
   tmux send-keys -t fo Enter
-  while true; do
+  deadline=$(( $(date +%s) + 10 ))
+  while [ "$(date +%s)" -lt "$deadline" ]; do
     s=$(tmux capture-pane -t fo -p)
     if echo "$s" | grep -q "cam_high · frame" && ! echo "$s" | grep -q "decoding"; then break; fi
     sleep 0.01
