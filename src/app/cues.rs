@@ -4,7 +4,7 @@
 //! command (a child in its own process group, never waited on by the loop). Each channel is switched
 //! in `[cues]`; a speech command that is not installed is said once, at start (`speech_problem`).
 
-use crate::teleop::cues::{CueConfig, CueEvent, Pulse};
+use crate::teleop::cues::{Cue, CueConfig, CueEvent, Pulse};
 use crossbeam_channel::{Receiver, Sender};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -31,7 +31,7 @@ pub fn spawn_player(
 }
 
 fn play(cfg: CueConfig, mut sinks: CueSinks, rx: Receiver<CueEvent>) {
-    let mut speaking: Vec<Child> = Vec::new();
+    let mut speaking: Vec<(Child, Cue)> = Vec::new();
     let mut speech_failed = false;
     for ev in rx {
         if cfg.rumble {
@@ -44,7 +44,17 @@ fn play(cfg: CueConfig, mut sinks: CueSinks, rx: Receiver<CueEvent>) {
                 b.fetch_add(1, Ordering::Relaxed);
             }
         }
-        speaking.retain_mut(|c| matches!(c.try_wait(), Ok(None)));
+        // Walking the task list: the newest choice is the one to hear, not the first of the presses.
+        if ev.cue == Cue::TaskChosen {
+            for (c, _) in speaking
+                .iter_mut()
+                .filter(|(_, cue)| *cue == Cue::TaskChosen)
+            {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+        speaking.retain_mut(|(c, _)| matches!(c.try_wait(), Ok(None)));
         // One prompt at a time is enough: a newer event does not queue behind an old sentence.
         if cfg.speech && !speech_failed && speaking.is_empty() {
             let mut cmd = Command::new(&cfg.speech_command);
@@ -57,13 +67,13 @@ fn play(cfg: CueConfig, mut sinks: CueSinks, rx: Receiver<CueEvent>) {
                 cmd.process_group(0);
             }
             match cmd.spawn() {
-                Ok(c) => speaking.push(c),
+                Ok(c) => speaking.push((c, ev.cue)),
                 // The console said so at start (`speech_problem`); nothing more to say here.
                 Err(_) => speech_failed = true,
             }
         }
     }
-    for mut c in speaking {
+    for (mut c, _) in speaking {
         let _ = c.wait();
     }
 }

@@ -4,6 +4,7 @@
 //! (`"w"`, `"W"`, `"<Up>"`, `"<C-c>"`, `"<Space>"`). No terminal, no robot.
 
 use crate::teleop::config::{DriveMapping, TrackerMapping};
+use crate::teleop::task::TaskPick;
 use crate::teleop::{ArmSelection, Axis, Button, CoreAction, Coupling, Side, TakeVerdict};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::fmt;
@@ -189,7 +190,7 @@ pub struct ActionParseError {
 
 pub const ACTION_GRAMMAR: &str = "axis <left_x|left_y|right_x|right_y> <+1|-1> [with <button>], hold <button>, \
 select <left|right|both>, speed <up|down>, record, discard, rerecord, pause, home <selected|left|right|both>, \
-sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
+sleep <left|right|both>, stop, resume, coupling <none|rigid|mirror|next>, task <next|previous>, help, quit, toggle_theme, edit_task, focus_episodes, confirm_yes, confirm_no, \
 back, up, down, page_up, page_down, first, last, play_pause, step_forward, step_back, next_camera, \
 label <success|failure|clear>, mark_delete, apply_deletions, review <open|sort|reverse|filter|flagged|keep|\
 needs_review|note|next_feature|prev_feature|next_dim|prev_dim|all_dims|jump_forward|jump_back|problems|\
@@ -380,6 +381,15 @@ impl std::str::FromStr for Action {
                 }
             })),
             "mark_delete" => simple(Action::MarkDelete),
+            "task" if words.len() == 2 => Ok(Action::Core(CoreAction::Task(match words[1] {
+                "next" => TaskPick::Next,
+                "previous" => TaskPick::Previous,
+                w => {
+                    return Err(ActionParseError {
+                        message: format!("task takes next or previous, not \"{w}\""),
+                    })
+                }
+            }))),
             "label_take" if words.len() == 2 => {
                 Ok(Action::Core(CoreAction::LabelTake(match words[1] {
                     "success" => TakeVerdict::Success,
@@ -404,7 +414,9 @@ impl std::str::FromStr for Action {
                 }),
             "noop" => simple(Action::Noop),
             "hold" | "select" | "speed" | "home" | "sleep" | "label" | "label_take" | "review"
-            | "clutch" | "mapping" | "calibrate" | "drive" | "tap" | "coupling" => Err(bad_arity()),
+            | "clutch" | "mapping" | "calibrate" | "drive" | "tap" | "coupling" | "task" => {
+                Err(bad_arity())
+            }
             _ => Err(ActionParseError {
                 message: format!("unknown action \"{s}\""),
             }),
@@ -451,6 +463,7 @@ impl fmt::Display for Action {
                 CoreAction::Coupling(c) => write!(f, "coupling {}", c.name()),
                 CoreAction::CouplingNext => write!(f, "coupling next"),
                 CoreAction::LabelTake(v) => write!(f, "label_take {}", verdict_word(*v)),
+                CoreAction::Task(p) => write!(f, "task {}", p.name()),
             },
             Action::Help => write!(f, "help"),
             Action::Quit => write!(f, "quit"),

@@ -502,6 +502,7 @@ fn run_loop(
     .map_err(|e| RuntimeError::Core(e.to_string()))?;
     state.set_has_recorder(parts.recorder.is_some());
     state.set_input_mode(parts.input_mode);
+    state.set_task(&parts.task);
     for side in Side::BOTH {
         state.set_calibration(side, parts.calibration[side.index()]);
     }
@@ -596,6 +597,7 @@ fn run_loop(
                 LoopCommand::Recorder(rc) => {
                     if let RecorderCommand::SetTask(t) = &rc {
                         parts.task = t.clone();
+                        state.set_task(t);
                     }
                     if let Some(r) = &mut parts.recorder {
                         r.send(rc);
@@ -638,6 +640,8 @@ fn run_loop(
             }
         }
         let mut tap_saves = Vec::new();
+        // A take refused for want of a task (cued: the operator at the robot hears why nothing started).
+        let mut no_task = false;
         for e in &commands.effects {
             let rc = match e {
                 Effect::StartEpisode
@@ -649,10 +653,16 @@ fn run_loop(
                     state.set_recording(false);
                     status.recording = false;
                     rec_off = true;
+                    let pad_list = !parts.cfg.recording.tasks.is_empty();
                     runtime_msgs.push(Message {
                         level: Level::Warn,
-                        text: "Not recording: the take has no task; press E to give it one (an empty task trains language-conditioned policies on empty prompts)".into(),
+                        text: if pad_list {
+                            "Not recording: the take has no task; choose one with R2 + D-pad up / down (the task list) or press E to type it (an empty task trains language-conditioned policies on empty prompts)".into()
+                        } else {
+                            "Not recording: the take has no task; press E to give it one (an empty task trains language-conditioned policies on empty prompts)".into()
+                        },
                     });
+                    no_task = true;
                     None
                 }
                 Effect::StartEpisode => Some(RecorderCommand::Start {
@@ -682,6 +692,14 @@ fn run_loop(
                 | Effect::SaveStencil(_)
                 | Effect::SaveTapTemplate(_) => {
                     to_saver(&parts.calibration_sink, e.clone(), &mut runtime_msgs);
+                    None
+                }
+                Effect::SetTask { task, .. } => {
+                    // The takes that follow; the recorder shows it (nothing to warn about without one).
+                    parts.task = task.clone();
+                    if let Some(r) = &mut parts.recorder {
+                        r.send(RecorderCommand::SetTask(task.clone()));
+                    }
                     None
                 }
                 Effect::LabelEpisode { episode, verdict } => {
@@ -811,8 +829,15 @@ fn run_loop(
                     Effect::LabelEpisode { episode, verdict } => {
                         events.extend(cue_watch.verdict(cfg, *verdict, *episode, now))
                     }
+                    Effect::SetTask { index, task } => {
+                        events.extend(cue_watch.task(cfg, *index, task, now))
+                    }
                     _ => {}
                 }
+            }
+            if no_task {
+                let pad_list = !parts.cfg.recording.tasks.is_empty();
+                events.extend(cue_watch.no_task(cfg, pad_list, now));
             }
             for o in &outcomes {
                 events.extend(match o {

@@ -92,6 +92,30 @@ struct TickLine<'a> {
     /// `untether replay`: the episode, phase ("easein", "play", "rest"), the frame commanded.
     #[serde(skip_serializing_if = "Option::is_none")]
     replay: Option<crate::teleop::replay::ReplayStatus>,
+    /// The label window after a saved take (`teleop::label`): awaiting the save, open (the episode,
+    /// seconds left, the verdict so far) or closed (the last window's episode and verdict); absent
+    /// without a dataset or with `[recording] label_window_s = 0`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    label: Option<LabelLine>,
+    /// The task of the takes that follow: its text and its number in `[recording] tasks` (from 1,
+    /// `null` when typed), of how many; absent without a task and a list.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    task: Option<TaskLine<'a>>,
+}
+
+#[derive(Debug, Serialize)]
+struct LabelLine {
+    state: &'static str,
+    episode: Option<u64>,
+    left_s: Option<f64>,
+    label: Option<&'static str>,
+}
+
+#[derive(Debug, Serialize)]
+struct TaskLine<'a> {
+    text: &'a str,
+    number: Option<usize>,
+    of: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -195,6 +219,21 @@ pub fn format_tick(v: &TickView) -> Vec<String> {
         mode: v.status.mode.name(),
         coupling: v.status.coupling.mode.name(),
         replay: v.status.replay,
+        label: v.status.label.map(|l| LabelLine {
+            state: l.state.name(),
+            episode: l.episode,
+            left_s: l.left_s,
+            label: l.verdict.map(|v| match v {
+                crate::teleop::TakeVerdict::Success => "success",
+                crate::teleop::TakeVerdict::Failure => "failure",
+                crate::teleop::TakeVerdict::Delete => "delete",
+            }),
+        }),
+        task: v.status.task.as_ref().map(|t| TaskLine {
+            text: &t.text,
+            number: t.index.map(|i| i + 1),
+            of: t.of,
+        }),
         drive: v.status.drive.as_ref().map(|d| DriveLine {
             mapping: d.mapping.name(),
             v: d.v,

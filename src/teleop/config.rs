@@ -1081,10 +1081,12 @@ pub enum Cue {
     TakeSuccess,
     TakeFailure,
     TakeMarkedDelete,
+    /// A task was chosen from `[recording] tasks` (`teleop::task`): said with its number and text.
+    TaskChosen,
 }
 
 impl Cue {
-    pub const ALL: [Cue; 11] = [
+    pub const ALL: [Cue; 12] = [
         Cue::LimitContact,
         Cue::IkFallback,
         Cue::Blocked,
@@ -1096,6 +1098,7 @@ impl Cue {
         Cue::TakeSuccess,
         Cue::TakeFailure,
         Cue::TakeMarkedDelete,
+        Cue::TaskChosen,
     ];
 
     pub fn name(self) -> &'static str {
@@ -1111,6 +1114,7 @@ impl Cue {
             Cue::TakeSuccess => "take_success",
             Cue::TakeFailure => "take_failure",
             Cue::TakeMarkedDelete => "take_marked_delete",
+            Cue::TaskChosen => "task_chosen",
         }
     }
 }

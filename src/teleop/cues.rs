@@ -38,6 +38,7 @@ impl Cue {
             p(1.0, 0.0, 40, 40),
             p(1.0, 0.0, 40, 0),
         ];
+        const TASK: &[Pulse] = &[p(0.5, 0.5, 40, 120), p(0.5, 0.5, 40, 0)];
         match self {
             // One light tick.
             Cue::LimitContact => LIMIT,
@@ -61,6 +62,8 @@ impl Cue {
             Cue::TakeFailure => FAILURE,
             // Four hard quick knocks.
             Cue::TakeMarkedDelete => MARKED_DELETE,
+            // Two short even clicks on both motors, well apart: a list moved on.
+            Cue::TaskChosen => TASK,
         }
     }
 }
@@ -123,11 +126,16 @@ pub struct CueEvent {
     pub cue: Cue,
     pub side: Option<Side>,
     pub episode: Option<u64>,
+    /// What to say instead of the event's own words ("task 2: wipe the table").
+    pub say: Option<String>,
 }
 
 impl CueEvent {
     /// The spoken prompt: "left arm blocked", "recording episode 12".
     pub fn spoken(&self) -> String {
+        if let Some(s) = &self.say {
+            return s.clone();
+        }
         let arm = match self.side {
             Some(Side::Left) => "left arm ",
             Some(Side::Right) => "right arm ",
@@ -160,6 +168,7 @@ impl CueEvent {
                     None => what.into(),
                 }
             }
+            Cue::TaskChosen => "task chosen".into(),
         }
     }
 }
@@ -243,6 +252,23 @@ impl CueWatch {
         self.fire(cfg, cue, None, Some(episode), t)
     }
 
+    /// The cue of a task chosen from the list (`index` from 0): "task 2: wipe the table".
+    pub fn task(&mut self, cfg: &CueConfig, index: usize, task: &str, t: f64) -> Option<CueEvent> {
+        self.fire(cfg, Cue::TaskChosen, None, None, t)
+            .map(|e| e.saying(format!("task {}: {task}", index + 1)))
+    }
+
+    /// The cue of a take that could not start because it has no task; `pad_list`: the pad can choose one.
+    pub fn no_task(&mut self, cfg: &CueConfig, pad_list: bool, t: f64) -> Option<CueEvent> {
+        self.fire(cfg, Cue::TakeDiscarded, None, None, t).map(|e| {
+            e.saying(if pad_list {
+                "not recording: no task. R2 and D-pad up chooses one".into()
+            } else {
+                "not recording: no task".into()
+            })
+        })
+    }
+
     /// The cue of a take the recorder saved (or discarded) at time `t`.
     pub fn take(
         &mut self,
@@ -279,6 +305,7 @@ impl CueWatch {
                 | Cue::TakeSuccess
                 | Cue::TakeFailure
                 | Cue::TakeMarkedDelete
+                | Cue::TaskChosen
         );
         let key = (cue, side);
         if !take {
@@ -289,7 +316,21 @@ impl CueWatch {
             }
         }
         self.last.insert(key, t);
-        Some(CueEvent { cue, side, episode })
+        Some(CueEvent {
+            cue,
+            side,
+            episode,
+            say: None,
+        })
+    }
+}
+
+impl CueEvent {
+    fn saying(self, say: String) -> CueEvent {
+        CueEvent {
+            say: Some(say),
+            ..self
+        }
     }
 }
 
@@ -347,6 +388,31 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_chosen_task_is_said_with_its_number_and_every_choice_cues() {
+        let cfg = CueConfig::default();
+        let mut w = CueWatch::default();
+        let e = w.task(&cfg, 1, "wipe the table", 1.0).unwrap();
+        assert_eq!(e.cue, Cue::TaskChosen);
+        assert_eq!(e.spoken(), "task 2: wipe the table");
+        // Quick presses through the list: each one is said (no refractory time).
+        assert_eq!(
+            w.task(&cfg, 2, "open the drawer", 1.1).unwrap().spoken(),
+            "task 3: open the drawer"
+        );
+        let e = w.no_task(&cfg, true, 2.0).unwrap();
+        assert!(
+            e.spoken().contains("no task") && e.spoken().contains("R2"),
+            "{}",
+            e.spoken()
+        );
+        let off = CueConfig {
+            off: vec![Cue::TaskChosen],
+            ..CueConfig::default()
+        };
+        assert_eq!(w.task(&off, 0, "pick", 3.0), None);
     }
 
     #[test]

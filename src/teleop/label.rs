@@ -30,15 +30,47 @@ impl TakeVerdict {
     }
 }
 
-/// The open window, for the console and the trace.
+/// Where the window is: waiting for the recorder's answer on a stopped take, open for a verdict, or
+/// closed (expired, the next take started, the episode discarded).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LabelState {
+    Awaiting,
+    Open,
+    Closed,
+}
+
+impl LabelState {
+    pub fn name(self) -> &'static str {
+        match self {
+            LabelState::Awaiting => "awaiting",
+            LabelState::Open => "open",
+            LabelState::Closed => "closed",
+        }
+    }
+}
+
+/// The window, for the console and the trace.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LabelStatus {
-    /// The episode the verdict goes to.
-    pub episode: u64,
-    /// Seconds until the window closes.
-    pub left_s: f64,
-    /// The verdict given so far in this window.
+    pub state: LabelState,
+    /// Open: the episode the verdict goes to; closed: the last window's (`None` before the first).
+    pub episode: Option<u64>,
+    /// Open: seconds until the window closes.
+    pub left_s: Option<f64>,
+    /// The verdict given so far (awaiting: the one that waits for the answer; closed: the last
+    /// window's, as written).
     pub verdict: Option<TakeVerdict>,
+}
+
+impl LabelStatus {
+    /// The open window: episode, seconds left, verdict so far.
+    pub fn open(&self) -> Option<(u64, f64, Option<TakeVerdict>)> {
+        match (self.state, self.episode) {
+            (LabelState::Open, Some(e)) => Some((e, self.left_s.unwrap_or(0.0), self.verdict)),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,6 +90,8 @@ pub struct LabelWindow {
     /// The recorder's answer, taken up on the next tick: `Some(episode)` saved, `None` not saved.
     answer: Option<Option<u64>>,
     open: Option<Open>,
+    /// The last window that closed: its episode and verdict.
+    last: Option<(u64, Option<TakeVerdict>)>,
 }
 
 /// What a verdict did.
@@ -74,17 +108,24 @@ pub enum Given {
 impl LabelWindow {
     /// A take was stopped (to be saved): a verdict may come before the answer.
     pub fn take_stopped(&mut self) {
+        self.shut();
         self.awaiting = true;
         self.pending = None;
-        self.open = None;
     }
 
     /// A take started, or the saved episode was discarded: nothing to label any more.
     pub fn close(&mut self) {
+        self.shut();
         self.awaiting = false;
         self.pending = None;
-        self.open = None;
         self.answer = None;
+    }
+
+    /// Closes the open window, keeping what it was for the status.
+    fn shut(&mut self) {
+        if let Some(o) = self.open.take() {
+            self.last = Some((o.episode, o.verdict));
+        }
     }
 
     /// The recorder's word on the take that ended: saved as `episode`, or not saved (`None`).
@@ -113,7 +154,7 @@ impl LabelWindow {
             }
         }
         if self.open.is_some_and(|o| now >= o.until) {
-            self.open = None;
+            self.shut();
         }
         out
     }
@@ -137,12 +178,29 @@ impl LabelWindow {
         self.open.is_some() || self.awaiting
     }
 
-    pub fn status(&self, now: f64) -> Option<LabelStatus> {
-        self.open.map(|o| LabelStatus {
-            episode: o.episode,
-            left_s: (o.until - now).max(0.0),
-            verdict: o.verdict,
-        })
+    pub fn status(&self, now: f64) -> LabelStatus {
+        if let Some(o) = self.open {
+            return LabelStatus {
+                state: LabelState::Open,
+                episode: Some(o.episode),
+                left_s: Some((o.until - now).max(0.0)),
+                verdict: o.verdict,
+            };
+        }
+        if self.awaiting {
+            return LabelStatus {
+                state: LabelState::Awaiting,
+                episode: None,
+                left_s: None,
+                verdict: self.pending,
+            };
+        }
+        LabelStatus {
+            state: LabelState::Closed,
+            episode: self.last.map(|l| l.0),
+            left_s: None,
+            verdict: self.last.and_then(|l| l.1),
+        }
     }
 }
 
@@ -159,24 +217,39 @@ mod tests {
         assert_eq!(w.tick(10.0, 8.0, false), None);
         assert_eq!(w.give(TakeVerdict::Failure), Given::Now(4));
         assert_eq!(w.give(TakeVerdict::Delete), Given::Now(4));
-        let s = w.status(12.0).unwrap();
-        assert_eq!((s.episode, s.verdict), (4, Some(TakeVerdict::Delete)));
-        assert!((s.left_s - 6.0).abs() < 1e-12);
+        let (episode, left_s, verdict) = w.status(12.0).open().unwrap();
+        assert_eq!((episode, verdict), (4, Some(TakeVerdict::Delete)));
+        assert!((left_s - 6.0).abs() < 1e-12);
         w.tick(17.99, 8.0, false);
         assert!(w.accepts());
         w.tick(18.0, 8.0, false);
-        assert!(!w.accepts() && w.status(18.0).is_none());
+        assert!(!w.accepts() && w.status(18.0).open().is_none());
+        // Closed, it still says what the last window was and what it got.
+        let s = w.status(18.0);
+        assert_eq!(s.state, LabelState::Closed);
+        assert_eq!(
+            (s.episode, s.verdict, s.left_s),
+            (Some(4), Some(TakeVerdict::Delete), None)
+        );
         assert_eq!(w.give(TakeVerdict::Success), Given::Refused);
     }
 
     #[test]
     fn a_verdict_before_the_answer_waits_and_is_dropped_when_nothing_was_saved() {
         let mut w = LabelWindow::default();
+        assert_eq!(w.status(0.0).state, LabelState::Closed);
+        assert_eq!(w.status(0.0).episode, None);
         w.take_stopped();
         assert_eq!(w.give(TakeVerdict::Success), Given::Pending);
+        let s = w.status(0.5);
+        assert_eq!(
+            (s.state, s.verdict),
+            (LabelState::Awaiting, Some(TakeVerdict::Success))
+        );
         w.answer(Some(2));
         assert_eq!(w.tick(1.0, 5.0, false), Some((2, TakeVerdict::Success)));
-        assert_eq!(w.status(1.0).unwrap().verdict, Some(TakeVerdict::Success));
+        assert_eq!(w.status(1.0).verdict, Some(TakeVerdict::Success));
+        assert_eq!(w.status(1.0).state, LabelState::Open);
 
         let mut w = LabelWindow::default();
         w.take_stopped();
@@ -196,6 +269,11 @@ mod tests {
         w.tick(1.0, 5.0, false);
         w.close();
         assert!(!w.accepts());
+        let s = w.status(1.5);
+        assert_eq!(
+            (s.state, s.episode, s.verdict),
+            (LabelState::Closed, Some(0), None)
+        );
         w.take_stopped();
         w.answer(Some(1));
         assert_eq!(w.tick(2.0, 5.0, true), None);

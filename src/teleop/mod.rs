@@ -12,6 +12,7 @@ pub mod label;
 pub mod replay;
 pub mod rhythm;
 pub mod step;
+pub mod task;
 pub mod tracker;
 pub mod types;
 

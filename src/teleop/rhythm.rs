@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 /// `[recording]` of the teleop config. Both 0 (the default): takes start and stop by hand only.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RhythmConfig {
     /// A take stops (and is saved) after this long (s); 0 = no limit.
@@ -31,7 +31,14 @@ pub struct RhythmConfig {
     /// After a take is saved, this long (s) to label it from the pad or the keys (success, failure,
     /// delete mark); the next take closes it sooner. 0 = no window.
     pub label_window_s: f64,
+    /// The session's task list: between takes R2 + D-pad up / down (scripts `{"action":"task",
+    /// "arg":"next"}`) make the next / previous one the task of the takes that follow, so an operator
+    /// at the robot never needs the keyboard. Empty: the task is typed (`--task`, the console's editor).
+    pub tasks: Vec<String>,
 }
+
+/// The longest task accepted (characters), in the list and in the console's editor.
+pub const MAX_TASK_CHARS: usize = 200;
 
 impl Default for RhythmConfig {
     fn default() -> Self {
@@ -43,6 +50,7 @@ impl Default for RhythmConfig {
             min_rate_hz: 0.0,
             refuse_slow: false,
             label_window_s: 10.0,
+            tasks: Vec::new(),
         }
     }
 }
@@ -95,6 +103,35 @@ impl RhythmConfig {
                 "recording.label_window_s = {}: must be 0 (no label window) or a number of seconds up to {MAX_LABEL_S}",
                 self.label_window_s
             ));
+        }
+        for (i, task) in self.tasks.iter().enumerate() {
+            if task.trim().is_empty() {
+                return Err(format!(
+                    "recording.tasks[{i}] = {task:?}: a task cannot be empty (it trains language-conditioned policies on an empty prompt): write what the robot does, e.g. \"pick the cup\", or remove the entry"
+                ));
+            }
+            if task.trim() != task {
+                return Err(format!(
+                    "recording.tasks[{i}] = {task:?}: remove the spaces at its start or end (the dataset's task text is exactly this string)"
+                ));
+            }
+            if task.chars().count() > MAX_TASK_CHARS {
+                return Err(format!(
+                    "recording.tasks[{i}] = {:?}…: {} characters, at most {MAX_TASK_CHARS}: shorten it",
+                    task.chars().take(40).collect::<String>(),
+                    task.chars().count()
+                ));
+            }
+            if task.chars().any(char::is_control) {
+                return Err(format!(
+                    "recording.tasks[{i}] = {task:?}: a task is one line of text without control characters (tabs, newlines)"
+                ));
+            }
+            if let Some(j) = self.tasks[..i].iter().position(|t| t == task) {
+                return Err(format!(
+                    "recording.tasks[{i}] = {task:?}: the same task as recording.tasks[{j}]: list each task once"
+                ));
+            }
         }
         Ok(())
     }
@@ -335,5 +372,38 @@ mod tests {
             assert!(err.starts_with("recording."), "{err}");
         }
         assert!(cfg(30.0, 10.0).validate().is_ok());
+    }
+
+    #[test]
+    fn a_task_list_of_empty_padded_long_or_repeated_tasks_is_refused_naming_the_entry() {
+        let with = |tasks: &[&str]| RhythmConfig {
+            tasks: tasks.iter().map(|t| t.to_string()).collect(),
+            ..Default::default()
+        };
+        assert!(with(&["pick the cup", "wipe the table"]).validate().is_ok());
+        let long = "x".repeat(MAX_TASK_CHARS + 1);
+        for (tasks, want) in [
+            (
+                vec!["pick", ""],
+                "recording.tasks[1] = \"\": a task cannot be empty",
+            ),
+            (
+                vec!["  "],
+                "recording.tasks[0] = \"  \": a task cannot be empty",
+            ),
+            (
+                vec![" pick"],
+                "recording.tasks[0] = \" pick\": remove the spaces",
+            ),
+            (vec![long.as_str()], "at most 200"),
+            (vec!["a\tb"], "without control characters"),
+            (
+                vec!["a", "b", "a"],
+                "recording.tasks[2] = \"a\": the same task as recording.tasks[0]",
+            ),
+        ] {
+            let err = with(&tasks).validate().unwrap_err();
+            assert!(err.contains(want), "{tasks:?}: {err}");
+        }
     }
 }

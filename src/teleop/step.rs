@@ -10,6 +10,7 @@ use super::force::{approach_axis, effort_force, pull_back, wrench_force};
 use super::label::TakeVerdict;
 use super::replay::{ReplayEnd, ReplayPhase, ReplayPlan, ReplayRun};
 use super::rhythm::Ask;
+use super::task::TaskPick;
 use super::tracker::{
     body_frame, chase, forward_yaw, hand_from_body, hand_of, human_position, pinch_opening,
     reference_target, rz, Anchor, Clutch, HandPose, Sweep,
@@ -271,6 +272,8 @@ pub struct TeleopState {
     discard_armed: Option<f64>,
     /// The take just saved, waiting for its verdict (`teleop::label`).
     label: super::label::LabelWindow,
+    /// The task of the takes that follow, chosen from `[recording] tasks` (`teleop::task`).
+    task: super::task::TaskChoice,
 }
 
 /// How long the first press of discard after a take waits for its confirming second press (s).
@@ -412,6 +415,7 @@ impl TeleopState {
             replay: None,
             discard_armed: None,
             label: super::label::LabelWindow::default(),
+            task: super::task::TaskChoice::default(),
         })
     }
 
@@ -484,6 +488,17 @@ impl TeleopState {
         });
         self.replay = Some(ReplayRun::new(plan));
         Ok(())
+    }
+
+    /// The task was given or typed (`--task`, the console's editor): choices from the list go on
+    /// from it when it is one of the list's.
+    pub fn set_task(&mut self, text: &str) {
+        self.task.set(&self.cfg.recording.tasks, text);
+    }
+
+    /// The task of the takes that follow, as far as the core knows.
+    pub fn task(&self) -> &str {
+        self.task.text()
     }
 
     pub fn set_has_recorder(&mut self, yes: bool) {
@@ -1203,6 +1218,44 @@ impl TeleopState {
         }
     }
 
+    /// The next / previous task of the list, between takes.
+    fn choose_task(
+        &mut self,
+        pick: super::task::TaskPick,
+        fx: &mut Vec<Effect>,
+        msgs: &mut Vec<Message>,
+    ) {
+        let tasks = &self.cfg.recording.tasks;
+        if tasks.is_empty() {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: "No task list to choose from: list the session's tasks in the teleop config ([recording] tasks = [\"pick the cup\", \"wipe the table\"]) or type the task (E, or --task)".into(),
+            });
+            return;
+        }
+        if self.recording {
+            msgs.push(Message {
+                level: Level::Warn,
+                text: format!(
+                    "Task not changed while recording: this take is \"{}\"; choose the next take's task after stopping it",
+                    self.task.text()
+                ),
+            });
+            return;
+        }
+        if let Some((index, task)) = self.task.pick(tasks, pick) {
+            msgs.push(Message {
+                level: Level::Info,
+                text: format!(
+                    "Task {} of {}: {task} (the takes that follow)",
+                    index + 1,
+                    tasks.len()
+                ),
+            });
+            fx.push(Effect::SetTask { index, task });
+        }
+    }
+
     fn apply_action(&mut self, a: CoreAction, fx: &mut Vec<Effect>, msgs: &mut Vec<Message>) {
         match a {
             CoreAction::SelectArm(s) => self.selected = s,
@@ -1269,6 +1322,7 @@ impl TeleopState {
                 });
             }
             CoreAction::LabelTake(v) => self.give_verdict(v, fx, msgs),
+            CoreAction::Task(pick) => self.choose_task(pick, fx, msgs),
             CoreAction::TogglePause => {
                 let paused = self.rhythm.toggle_pause(self.last_now);
                 msgs.push(Message {
@@ -1598,6 +1652,20 @@ pub fn step(
                 Button::Square if labelling && held.contains(Button::R2) => {
                     Some(CoreAction::LabelTake(TakeVerdict::Delete))
                 }
+                // Between takes R2 + D-pad up / down walk the task list (`teleop::task`): an operator
+                // at the robot chooses the task without the keyboard. While recording they keep
+                // changing the speed, as without R2.
+                Button::DpadUp | Button::DpadDown
+                    if !state.recording
+                        && held.contains(Button::R2)
+                        && !state.cfg.recording.tasks.is_empty() =>
+                {
+                    Some(CoreAction::Task(if b == Button::DpadUp {
+                        TaskPick::Next
+                    } else {
+                        TaskPick::Previous
+                    }))
+                }
                 Button::DpadUp => Some(CoreAction::SpeedUp),
                 Button::DpadDown => Some(CoreAction::SpeedDown),
                 Button::Circle => Some(CoreAction::ToggleRecording),
@@ -1914,13 +1982,13 @@ pub fn step(
     }
     // The rhythm: the episode limit stops a take, the end of the reset phase starts the next one
     // (only on live input, never while stopped).
-    let rcfg = state.cfg.recording;
+    let rcfg = &state.cfg.recording;
     let live = !frozen && !stopped;
-    match state.rhythm.tick(&rcfg, now, state.recording, live) {
+    match state.rhythm.tick(rcfg, now, state.recording, live) {
         Some(Ask::StopTake) => {
             state.recording = false;
             effects.push(Effect::StopEpisode);
-            state.rhythm.take_ended(&rcfg, now);
+            state.rhythm.take_ended(rcfg, now);
             state.label.take_stopped();
             msgs.push(Message {
                 level: Level::Info,
@@ -1946,7 +2014,7 @@ pub fn step(
         }
         None => {}
     }
-    let rhythm = rcfg.active().then(|| state.rhythm.status(&rcfg, now));
+    let rhythm = rcfg.active().then(|| state.rhythm.status(rcfg, now));
     let status = TeleopStatus {
         tick: state.tick,
         t: now,
@@ -1971,7 +2039,8 @@ pub fn step(
         tracker: state.tracker_status(),
         coupling,
         replay: state.replay.as_ref().map(ReplayRun::status),
-        label: state.label.status(now),
+        label: (state.has_recorder && rcfg.label_window_s > 0.0).then(|| state.label.status(now)),
+        task: state.task.status(&rcfg.tasks),
     };
     (
         Commands {

@@ -282,6 +282,10 @@ pub enum CoreAction {
     /// The verdict on the take just saved, within its label window (`teleop::label`; scripts:
     /// `{"action":"label_take","arg":"success"}`, `failure`, `delete`).
     LabelTake(super::label::TakeVerdict),
+    /// Between takes: the next / previous task of `[recording] tasks` becomes the task of the takes
+    /// that follow (`teleop::task`; R2 + D-pad up / down on the pad; scripts:
+    /// `{"action":"task","arg":"next"}` or `"previous"`).
+    Task(super::task::TaskPick),
 }
 
 /// How one pad drives the two arms: each selected arm on its own (`none`), both end effectors as
@@ -728,6 +732,12 @@ pub enum Effect {
         episode: u64,
         verdict: super::label::TakeVerdict,
     },
+    /// A task chosen from `[recording] tasks` (its index from 0): the task of the takes that follow
+    /// (the edge hands it to the recorder and says it).
+    SetTask {
+        index: usize,
+        task: String,
+    },
 }
 
 /// Why an arm in a tracker mode does not follow the hand although its clutch is held. The arm holds
@@ -982,6 +992,10 @@ pub struct TeleopStatus {
     /// The take just saved can be labelled (`teleop::label`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub label: Option<super::label::LabelStatus>,
+    /// The task of the takes that follow and its place in `[recording] tasks` (`teleop::task`); `None`
+    /// without a list or a task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<super::task::TaskStatus>,
 }
 
 /// The output of one control tick.

@@ -12,8 +12,8 @@ use crate::teleop::config::WorkspaceConfig;
 use crate::teleop::{CoreAction, TeleopConfig};
 use crossterm::event::{Event, KeyCode, KeyEvent, KeyEventKind, KeyModifiers};
 
-/// The task text's length limit in the edit overlay (characters).
-const TASK_MAX_CHARS: usize = 200;
+/// The task text's length limit in the edit overlay (characters): the task list's.
+const TASK_MAX_CHARS: usize = crate::teleop::rhythm::MAX_TASK_CHARS;
 
 /// A destructive action waiting for a yes (gitui's `ConfirmAction`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -122,6 +122,10 @@ pub struct Console {
     pub bell: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
     /// The task editor was opened by the record key (no task yet): Enter sets the task and records.
     record_after_task: bool,
+    /// `[recording] tasks`: the editor says the pad can choose from them.
+    pub tasks: Vec<String>,
+    /// The core's count of tasks chosen from the list, as last seen (`observe`).
+    task_chosen_seen: u64,
     /// For gauge scaling and the loop-rate colour.
     pub workspace: WorkspaceConfig,
     pub rate_hz: f64,
@@ -159,6 +163,8 @@ impl Console {
             notices: Vec::new(),
             bell: None,
             record_after_task: false,
+            tasks: cfg.recording.tasks.clone(),
+            task_chosen_seen: 0,
             workspace: cfg.workspace,
             force_max: cfg.force.f_max,
             rate_hz: cfg.rate_hz,
@@ -172,6 +178,27 @@ impl Console {
             show_preview: true,
             camera_sizes: Vec::new(),
             previews: None,
+        }
+    }
+
+    /// Follows the session between keys (before each frame): a task chosen from the list on the pad
+    /// becomes the text of an open task editor (Enter keeps it, typing changes it), and a take that
+    /// started closes the editor the record key opened (the pad answered its question).
+    pub fn observe(&mut self, snap: &ConsoleSnapshot) {
+        let task = snap.status.task.as_ref();
+        let chosen = task.map_or(0, |t| t.chosen);
+        let new_choice = chosen != self.task_chosen_seen;
+        self.task_chosen_seen = chosen;
+        if !matches!(self.overlay, Overlay::EditTask(_)) {
+            return;
+        }
+        if self.record_after_task && is_recording(snap) {
+            self.overlay = Overlay::None;
+            self.record_after_task = false;
+            return;
+        }
+        if let (true, Some(t)) = (new_choice, task) {
+            self.overlay = Overlay::EditTask(TaskEdit::new(t.text.clone()));
         }
     }
 

@@ -142,6 +142,7 @@ pub fn run_console(
         let due = last_draw.is_none_or(|t| t.elapsed() >= FRAME);
         if due {
             let snap = handle.snapshot();
+            console.observe(&snap);
             if let Some(p) = preview {
                 // The cameras there are, the size there is room for, the newest thumbnails.
                 console.camera_sizes = handle

@@ -106,3 +106,117 @@ fn a_take_labelled_right_after_it_is_saved_is_in_the_notes_review_reads() {
     assert_eq!(app.matching_rows(), vec![1]);
     assert_eq!(app.sidecar.to_delete(), vec![1]);
 }
+
+/// The label window in the headless trace: closed before the first take, awaiting the save right after
+/// the stop, open with the episode, the seconds left and the verdict so far, then closed with the last
+/// window's episode and verdict, through the next take.
+#[test]
+fn the_trace_follows_the_label_window_from_the_stop_to_its_close() {
+    let work = tempfile::tempdir().unwrap();
+    let cfg = work.path().join("label.toml");
+    std::fs::write(&cfg, "[recording]\nlabel_window_s = 1.0\n").unwrap();
+    let script = Script::new()
+        .tap(0.2, "circle", 0.05)
+        .tap(0.8, "circle", 0.05)
+        .tap(1.2, "dpad_right", 0.05)
+        .tap(2.5, "circle", 0.05)
+        .tap(3.0, "circle", 0.05)
+        .end(4.5)
+        .write(&work.path().join("script.jsonl"));
+    let ds = work.path().join("ds");
+    let trace = work.path().join("trace.jsonl");
+    let out = support::untether_cmd()
+        .args(["teleop", "--headless", "--task", "pick", "--script"])
+        .arg(&script)
+        .arg("--dataset")
+        .arg(&ds)
+        .arg("--trace")
+        .arg(&trace)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ticks: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v.get("tick").is_some())
+        .collect();
+    let at = |t: f64| {
+        ticks
+            .iter()
+            .find(|v| v["t"].as_f64().unwrap() >= t - 1e-9)
+            .unwrap()
+    };
+    let state = |v: &serde_json::Value| v["label"]["state"].as_str().unwrap().to_string();
+    use serde_json::json;
+    assert_eq!(
+        at(0.1)["label"],
+        json!({"state":"closed","episode":null,"left_s":null,"label":null})
+    );
+    // The stop's tick waits for the recorder; the next opens the window for 1 s.
+    let stop = ticks
+        .iter()
+        .position(|v| v["recording"] == false && v["t"].as_f64().unwrap() > 0.5)
+        .unwrap();
+    assert_eq!(
+        ticks[stop]["label"],
+        json!({"state":"awaiting","episode":null,"left_s":null,"label":null})
+    );
+    let open = &ticks[stop + 1]["label"];
+    assert_eq!(state(&ticks[stop + 1]), "open", "{open}");
+    assert_eq!(
+        (open["episode"].as_u64(), open["label"].as_str()),
+        (Some(0), None)
+    );
+    assert!(
+        (open["left_s"].as_f64().unwrap() - 1.0).abs() < 1e-9,
+        "{open}"
+    );
+    let later = &at(1.1)["label"];
+    assert!(later["left_s"].as_f64().unwrap() < 1.0 - 0.25, "{later}");
+    assert_eq!(at(1.3)["label"]["label"], "success");
+    assert_eq!(state(at(1.3)), "open");
+    // Its time is up: closed, and it still says what the last window got.
+    let t_open = ticks[stop + 1]["t"].as_f64().unwrap();
+    assert_eq!(
+        at(t_open + 1.0)["label"],
+        json!({"state":"closed","episode":0,"left_s":null,"label":"success"})
+    );
+    assert_eq!(state(at(t_open + 0.98)), "open");
+    // Recording the next take: still the last window; after it, a window for episode 1 that closes
+    // without a verdict.
+    assert_eq!(at(2.8)["recording"], true);
+    assert_eq!(at(2.8)["label"]["episode"], 0);
+    assert_eq!(at(3.3)["label"]["episode"], 1);
+    assert_eq!(state(at(3.3)), "open");
+    assert_eq!(
+        at(4.4)["label"],
+        json!({"state":"closed","episode":1,"left_s":null,"label":null})
+    );
+
+    // Without a dataset there is nothing to label: no field.
+    let bare = work.path().join("bare.jsonl");
+    let out = support::untether_cmd()
+        .args(["teleop", "--headless", "--script"])
+        .arg(&script)
+        .arg("--trace")
+        .arg(&bare)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let first: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(&bare)
+            .unwrap()
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    assert!(first.get("label").is_none(), "{first}");
+}

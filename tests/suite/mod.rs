@@ -24,6 +24,7 @@ mod rhythm;
 mod ros;
 mod safety;
 mod swap;
+mod tasks;
 mod teleop_core;
 mod tracker;
 mod ui;

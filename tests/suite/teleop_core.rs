@@ -1743,7 +1743,7 @@ fn the_pad_labels_the_take_just_saved_only_in_its_window() {
     let (c, s) = op.tick();
     assert_eq!(label(&c), Some((5, TakeVerdict::Failure)));
     assert_eq!(
-        s.label.map(|l| (l.episode, l.verdict)),
+        s.label.and_then(|l| l.open()).map(|l| (l.0, l.2)),
         Some((5, Some(TakeVerdict::Failure)))
     );
     assert_eq!(
@@ -1772,9 +1772,96 @@ fn the_pad_labels_the_take_just_saved_only_in_its_window() {
     op.tap(Button::Circle);
     op.st.take_answered(Some(6));
     let (_, s) = op.tick();
-    assert!(s.label.is_some());
+    assert!(s.label.and_then(|l| l.open()).is_some());
     let n = (TeleopConfig::default().recording.label_window_s / 0.02) as usize + 2;
     let (_, _, s) = op.run(n);
-    assert!(s.label.is_none());
+    assert!(s.label.and_then(|l| l.open()).is_none());
+    assert_eq!(
+        s.label.unwrap().state,
+        untether::teleop::label::LabelState::Closed
+    );
+    assert_eq!(s.label.unwrap().episode, Some(6));
     assert!(label(&op.tap(Button::DpadRight)).is_none());
+}
+
+#[test]
+fn r2_and_the_d_pad_walk_the_task_list_between_takes_and_change_the_speed_while_recording() {
+    let mut cfg = TeleopConfig::default();
+    cfg.recording.tasks = vec!["pick the cup".into(), "wipe the table".into()];
+    let mut op = Op::with_cfg(cfg, HOME, HOME);
+    op.tick();
+    let chosen = |c: &Commands| -> Vec<(usize, String)> {
+        c.effects
+            .iter()
+            .filter_map(|e| match e {
+                Effect::SetTask { index, task } => Some((*index, task.clone())),
+                _ => None,
+            })
+            .collect()
+    };
+    op.press(Button::R2);
+    op.tick();
+    let c = op.tap(Button::DpadUp);
+    assert_eq!(chosen(&c), vec![(0, "pick the cup".to_string())]);
+    assert!(c
+        .messages
+        .iter()
+        .any(|m| m.text == "Task 1 of 2: pick the cup (the takes that follow)"));
+    assert_eq!(
+        chosen(&op.tap(Button::DpadUp)),
+        vec![(1, "wipe the table".to_string())]
+    );
+    assert_eq!(chosen(&op.tap(Button::DpadUp))[0].0, 0, "wraps round");
+    assert_eq!(chosen(&op.tap(Button::DpadDown))[0].0, 1, "and back");
+    // The speed did not change: R2 + D-pad was the list.
+    assert_eq!(op.st.speed(), 0.5);
+    let (_, s) = op.tick();
+    let t = s.task.unwrap();
+    assert_eq!(
+        (t.text.as_str(), t.index, t.of, t.chosen),
+        ("wipe the table", Some(1), 2, 4)
+    );
+    assert_eq!(op.st.task(), "wipe the table");
+    // While recording the same presses change the speed, and a script's choice is refused.
+    op.release(Button::R2);
+    op.tap(Button::Circle);
+    op.press(Button::R2);
+    op.tick();
+    let c = op.tap(Button::DpadUp);
+    assert!(chosen(&c).is_empty());
+    assert!((op.st.speed() - 0.6).abs() < 1e-12);
+    op.actions
+        .push(CoreAction::Task(untether::teleop::task::TaskPick::Next));
+    let (c, _) = op.tick();
+    assert!(chosen(&c).is_empty());
+    assert!(c
+        .messages
+        .iter()
+        .any(|m| m.text.starts_with("Task not changed while recording")));
+    // A typed task that is in the list: the next choice goes on from it.
+    op.release(Button::R2);
+    op.tap(Button::Circle);
+    op.st.set_task("pick the cup");
+    op.actions
+        .push(CoreAction::Task(untether::teleop::task::TaskPick::Next));
+    assert_eq!(
+        chosen(&op.tick().0),
+        vec![(1, "wipe the table".to_string())]
+    );
+
+    // Without a list R2 + D-pad up is the speed, as before; a script's choice says how to make one.
+    let mut op = Op::home();
+    op.tick();
+    op.press(Button::R2);
+    op.tick();
+    op.tap(Button::DpadUp);
+    assert!((op.st.speed() - 0.6).abs() < 1e-12);
+    op.actions
+        .push(CoreAction::Task(untether::teleop::task::TaskPick::Next));
+    let (c, s) = op.tick();
+    assert!(chosen(&c).is_empty() && s.task.is_none());
+    assert!(c
+        .messages
+        .iter()
+        .any(|m| m.text.starts_with("No task list to choose from")));
 }

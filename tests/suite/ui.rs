@@ -148,6 +148,12 @@ const INVALID: &[(&str, usize, &str, &str)] = &[
         "change that value in the teleop config",
     ),
     (
+        "teleop-task-empty.toml",
+        3,
+        "recording.tasks[1] = \"\": a task cannot be empty",
+        "change that value in the teleop config",
+    ),
+    (
         "theme-bad-extends.toml",
         0,
         "extends = \"solarized\" is not a built-in theme",
@@ -275,7 +281,7 @@ mod screens {
     use untether::teleop::{
         ArmSelection, ArmStatus, BaseStatus, IkStatus, Level, Message, TeleopConfig, TeleopStatus,
     };
-    use untether::ui::console::{Console, Effect};
+    use untether::ui::console::{Console, Effect, Overlay};
     use untether::ui::theme::{Role, Theme};
     use untether::ui::view;
 
@@ -400,11 +406,36 @@ mod screens {
     fn label_window() -> ConsoleSnapshot {
         let mut s = idle();
         s.status.label = Some(untether::teleop::LabelStatus {
-            episode: 3,
-            left_s: 7.4,
+            state: untether::teleop::label::LabelState::Open,
+            episode: Some(3),
+            left_s: Some(7.4),
             verdict: Some(untether::teleop::TakeVerdict::Success),
         });
         s
+    }
+
+    /// A session with a task list of three: `index` is the current task's place in it.
+    fn task_listed(index: Option<usize>, text: &str) -> ConsoleSnapshot {
+        let mut s = idle();
+        s.recording.dataset = Some("/data/untether/20261223-2200".into());
+        s.recording.task = text.into();
+        s.status.task = Some(untether::teleop::task::TaskStatus {
+            text: text.into(),
+            index,
+            of: 3,
+            chosen: index.map_or(0, |_| 2),
+        });
+        s
+    }
+
+    fn three_tasks(c: &mut Console) {
+        c.tasks = [
+            "pick up the tube from the rack",
+            "wipe the table",
+            "open the drawer",
+        ]
+        .map(String::from)
+        .to_vec();
     }
 
     pub fn idle() -> ConsoleSnapshot {
@@ -438,6 +469,7 @@ mod screens {
                 coupling: Default::default(),
                 replay: None,
                 label: None,
+                task: None,
             },
             loop_stats: LoopStats {
                 ticks: 1500,
@@ -791,6 +823,24 @@ mod screens {
         vec![
             ("main_idle", idle(), none),
             ("label_window", label_window(), Box::new(|_, _| {})),
+            (
+                "task_from_the_list",
+                task_listed(Some(0), "pick up the tube from the rack"),
+                Box::new(|c, _| three_tasks(c)),
+            ),
+            (
+                "task_list_no_task_yet",
+                task_listed(None, ""),
+                Box::new(|c, _| three_tasks(c)),
+            ),
+            (
+                "task_list_record_asks",
+                task_listed(None, ""),
+                Box::new(|c, s| {
+                    three_tasks(c);
+                    key(c, s, KeyCode::Enter, KeyModifiers::NONE);
+                }),
+            ),
             ("main_busy", busy(), Box::new(|_, _| {})),
             ("main_stale", stale(), Box::new(|_, _| {})),
             ("main_stopped", stopped(), Box::new(|_, _| {})),
@@ -1209,6 +1259,33 @@ mod screens {
             key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE),
             vec![Effect::Core(CoreAction::ToggleRecording)]
         );
+    }
+
+    /// A task chosen on the pad while the console asks for one becomes the editor's text (Enter keeps
+    /// it); the take the pad then starts closes the question.
+    #[test]
+    fn a_task_chosen_on_the_pad_fills_the_open_editor_and_a_started_take_closes_it() {
+        let mut s = task_listed(None, "");
+        let mut c = console(&Theme::dark());
+        three_tasks(&mut c);
+        c.observe(&s);
+        key(&mut c, &s, KeyCode::Enter, KeyModifiers::NONE);
+        assert!(c.records_after_task());
+        // Nothing new from the pad: the editor keeps what is typed.
+        key(&mut c, &s, KeyCode::Char('x'), KeyModifiers::NONE);
+        c.observe(&s);
+        assert!(matches!(&c.overlay, Overlay::EditTask(e) if e.text() == "x"));
+        s = task_listed(Some(1), "wipe the table");
+        c.observe(&s);
+        assert!(matches!(&c.overlay, Overlay::EditTask(e) if e.text() == "wipe the table"));
+        let screen = draw(&c, &s, 80, 24);
+        assert!(screen.contains("wipe the table"), "{screen}");
+        // The pad's Circle started the take: the question is answered.
+        s.status.recording = true;
+        s.recording.active = true;
+        c.observe(&s);
+        assert_eq!(c.overlay, Overlay::None);
+        assert!(!c.records_after_task());
     }
 
     #[test]

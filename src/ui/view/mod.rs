@@ -28,8 +28,8 @@ use crate::teleop::config::DriveMapping;
 use crate::teleop::rhythm::PhaseKind;
 use crate::teleop::{
     ArmSelection, ArmStatus, Axis, Button, ClutchHold, CoreAction, Coupling, IkStatus, InputMode,
-    LabelStatus, Level, OperateMode, SensorRole, SensorState, Side, StencilCalibStatus,
-    StencilZone, SweepStatus, TakeVerdict, TapRoutine, TrackerStatus, STENCIL_POINTS,
+    Level, OperateMode, SensorRole, SensorState, Side, StencilCalibStatus, StencilZone,
+    SweepStatus, TakeVerdict, TapRoutine, TrackerStatus, STENCIL_POINTS,
 };
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::text::{Line, Span};

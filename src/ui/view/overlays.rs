@@ -136,10 +136,25 @@ pub(super) fn draw_edit_task(
     if w >= 70 {
         keys.push(styled(t, Role::Dim, "   ←/→ Home/End ^U ^W edit"));
     }
+    // With a task list the operator at the robot can answer from the pad.
+    let pad_hint = |n: usize| {
+        let s = if n == 1 { "" } else { "s" };
+        [
+            format!("or on the pad: R2 + D-pad ↑/↓ picks one of the {n} listed task{s}"),
+            format!("pad: R2 + D-pad ↑/↓, {n} listed task{s}"),
+            format!("pad: R2+↑/↓ ({n})"),
+        ]
+        .into_iter()
+        .find(|h| h.chars().count() <= w)
+        .unwrap_or_default()
+    };
     let lines = vec![
         Line::from(line),
         match edit.refused {
             Some(why) => Line::from(styled(t, Role::Warn, why)),
+            None if !c.tasks.is_empty() => {
+                Line::from(styled(t, Role::Dim, pad_hint(c.tasks.len())))
+            }
             None => Line::from(""),
         },
         Line::from(keys),

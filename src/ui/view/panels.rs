@@ -34,8 +34,13 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
                 format!(" {}  {} fr", fmt_dur(rec.take_s), rec.take_frames),
             ),
         ]));
-    } else if let Some(l) = snap.status.label.filter(|_| rec.dataset.is_some()) {
-        lines.push(label_line(c, &l, inner.width as usize));
+    } else if let Some(l) = snap
+        .status
+        .label
+        .and_then(|l| l.open())
+        .filter(|_| rec.dataset.is_some())
+    {
+        lines.push(label_line(c, l, inner.width as usize));
     } else if rec.dataset.is_some() {
         let key = c
             .keymap
@@ -57,10 +62,33 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
     } else {
         rec.task.clone()
     };
-    lines.push(Line::from(vec![
-        dim("task "),
-        styled(t, Role::Text, ellipsize(&task, w.saturating_sub(5))),
-    ]));
+    // With a task list: the task's number in it ("task 2/3"), or how to choose one from the pad.
+    let head = match snap.status.task.as_ref().filter(|s| s.of > 0) {
+        Some(s) => match s.index.filter(|_| s.text == rec.task) {
+            Some(i) => format!("task {}/{} ", i + 1, s.of),
+            None => "task ".to_string(),
+        },
+        None => "task ".to_string(),
+    };
+    let listed = snap.status.task.as_ref().is_some_and(|s| s.of > 0);
+    let mut spans = vec![
+        dim(&head),
+        styled(
+            t,
+            Role::Text,
+            ellipsize(&task, w.saturating_sub(head.chars().count())),
+        ),
+    ];
+    if listed && rec.task.is_empty() && !active {
+        spans = vec![dim("task "), styled(t, Role::Warn, "none")];
+        let hint = [" · R2+D-pad ↑↓ list", " · R2+↑↓"]
+            .into_iter()
+            .find(|h| line_width(&spans) + h.chars().count() <= w);
+        if let Some(h) = hint {
+            spans.push(dim(h));
+        }
+    }
+    lines.push(Line::from(spans));
     if let Some(e) = &rec.error {
         lines.push(Line::from(styled(t, Role::Halt, ellipsize(e, w))));
     } else {
@@ -108,14 +136,18 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
 
 /// The take just saved waits for its verdict: the episode, the keys (from the keymap), the time left,
 /// the verdict so far. Narrower variants drop words, never the keys.
-fn label_line(c: &Console, l: &LabelStatus, w: usize) -> Line<'static> {
+fn label_line(
+    c: &Console,
+    (episode, left_s, verdict): (u64, f64, Option<TakeVerdict>),
+    w: usize,
+) -> Line<'static> {
     let t = &c.theme;
     let key = |v: TakeVerdict| {
         c.keymap
             .key_label(Context::Record, &Action::Core(CoreAction::LabelTake(v)))
     };
-    let left = format!(" {:.0} s", l.left_s.ceil());
-    let head = match l.verdict {
+    let left = format!(" {:.0} s", left_s.ceil());
+    let head = match verdict {
         Some(v) => styled(
             t,
             if v == TakeVerdict::Success {
@@ -123,9 +155,9 @@ fn label_line(c: &Console, l: &LabelStatus, w: usize) -> Line<'static> {
             } else {
                 Role::Warn
             },
-            format!("ep {}: {}", l.episode, v.name()),
+            format!("ep {episode}: {}", v.name()),
         ),
-        None => styled(t, Role::Accent, format!("label ep {}", l.episode)),
+        None => styled(t, Role::Accent, format!("label ep {episode}")),
     };
     let words = [
         (TakeVerdict::Success, "success", "ok"),
