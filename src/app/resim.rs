@@ -19,9 +19,10 @@ use crate::runtime::inputlog::{read_log, InputLog, LogTick};
 use crate::runtime::trace::format_tick;
 use crate::runtime::{
     Clock, ExitReason, RecorderCommand, RecorderNotice, RecorderSink, RecordingSnapshot,
-    RuntimeParts, TickObserver, TickView,
+    RuntimeParts, TakeOutcome, TickObserver, TickView,
 };
-use crate::teleop::{InputSnapshot, Level, TeleopConfig, WrenchReading};
+use crate::teleop::config::TrackerMapping;
+use crate::teleop::{InputMode, InputSnapshot, Level, TeleopConfig, WrenchReading};
 use anyhow::Context;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
@@ -108,6 +109,9 @@ struct Capture(Arc<Mutex<BTreeMap<u64, [f32; 14]>>>);
 struct ReplayRecorder {
     capture: Capture,
     rec_off: BTreeSet<u64>,
+    /// The recorder's answers on ended takes, by the tick the session's loop took them up: they open
+    /// the label window again where it opened (what the pad's label buttons mean depends on it).
+    answers: BTreeMap<u64, Vec<Option<u64>>>,
     calls: u64,
     starts: u64,
 }
@@ -131,15 +135,27 @@ impl RecorderSink for ReplayRecorder {
         // Called once per tick, after the tick's effects: this is tick `calls`.
         let k = self.calls;
         self.calls += 1;
+        let mut out = Vec::new();
         if self.rec_off.contains(&k) {
-            return vec![RecorderNotice {
+            out.push(RecorderNotice {
                 level: Level::Info,
                 text: "the recorded session's runtime ended the take here".into(),
                 ended_take: Some(self.starts),
                 outcome: None,
-            }];
+            });
         }
-        Vec::new()
+        for a in self.answers.get(&k).into_iter().flatten() {
+            out.push(RecorderNotice {
+                level: Level::Info,
+                text: String::new(),
+                ended_take: None,
+                outcome: Some(match a {
+                    Some(episode) => TakeOutcome::Saved { episode: *episode },
+                    None => TakeOutcome::NotSaved,
+                }),
+            });
+        }
+        out
     }
 }
 
@@ -297,12 +313,18 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
             args.episode
         );
     }
-    if log.header.input_mode != "pad" {
+    let tracker_input = match log.header.input_mode.as_str() {
+        "pad" => false,
+        "tracker" => true,
+        other => anyhow::bail!(
+            "{}: input mode {other:?} in the log's header: resim re-runs \"pad\" and \"tracker\" sessions",
+            log_path.display()
+        ),
+    };
+    if tracker_input && args.script_out.is_some() {
         anyhow::bail!(
-            "episode {} was recorded with {} input: resim replays pad and keyboard sessions (tracker \
-             sessions are logged but not re-run yet)",
-            args.episode,
-            log.header.input_mode
+            "--script-out writes the pad's part of a session only, and episode {} was recorded with tracker input: its sensors are logged as the core read them each tick, not as the script's sensor lines (leave out --script-out; --trace writes the re-run)",
+            args.episode
         );
     }
     // The session's config, with the user's file over it.
@@ -317,6 +339,18 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
             )?
         }
         None => TeleopConfig::from_toml(&log.header.teleop_config, &session_cfg)?,
+    };
+    // Tracker input: the session's mapping (a --mapping flag wins over the config there, so the log
+    // says which), unless the new config changes it; the operator's calibrations and stencil as loaded.
+    let input_mode = if tracker_input {
+        let logged = TeleopConfig::from_toml(&log.header.teleop_config, &session_cfg)?;
+        let mapping = match &log.header.tracker {
+            Some(t) if cfg.tracker.mapping == logged.tracker.mapping => t.mapping,
+            _ => cfg.tracker.mapping,
+        };
+        InputMode::Tracker(mapping)
+    } else {
+        InputMode::Pad
     };
     let arm = match &log.header.robot_description {
         Some(text) => ArmModel::from_toml(text, &session_cfg)?,
@@ -350,6 +384,11 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
         cfg.clone(),
         arm,
     );
+    parts.input_mode = input_mode;
+    if let Some(t) = &log.header.tracker {
+        parts.calibration = t.calibration;
+        parts.stencil = t.stencil;
+    }
     parts.clock = Box::new(ReplayClock {
         times: times.clone(),
         at: None,
@@ -369,6 +408,12 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
             .iter()
             .filter(|l| l.rec_off)
             .map(|l| l.k)
+            .collect(),
+        answers: log
+            .ticks
+            .iter()
+            .filter(|l| !l.answers.is_empty())
+            .map(|l| (l.k, l.answers.clone()))
             .collect(),
         calls: 0,
         starts: 0,
@@ -405,6 +450,15 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
         println!("{}", serde_json::to_string_pretty(&c)?);
     } else {
         print_report(&c, &input, &log.header.robot, args.teleop_config.is_some());
+        if let InputMode::Tracker(m) = input_mode {
+            println!(
+                "  tracker input ({} mapping): each tick's sensor readings as the session's tracker source judged them (pose, age, health) drive the core again; [tracker] health thresholds and [gesture] are not re-judged",
+                match m {
+                    TrackerMapping::Reference => "reference",
+                    TrackerMapping::Human => "human",
+                }
+            );
+        }
     }
     Ok(if args.expect_exact && !c.exact() {
         1

@@ -11,6 +11,7 @@ use crate::keymap::pad::PadRemap;
 use crate::kinematics::ArmModel;
 use crate::robot::sim::SimParams;
 use crate::robot::{CameraMode, Robot, SimRobot};
+use crate::runtime::inputlog::TrackerStart;
 use crate::runtime::stats::quantile;
 use crate::runtime::trace::TraceWriter;
 use crate::runtime::{self, ExitReason, RecorderSink, RuntimeParts, SimClock, WallClock};
@@ -55,7 +56,7 @@ pub fn run_console_with(
         default_dir: replay.is_none(),
         ..SessionMode::CONSOLE
     };
-    let session = Session::build(&args, &cfg, &arm, remap.clone(), mode)?;
+    let session = Session::build(&args, &cfg, &arm, remap.clone(), mode, tracker.start())?;
     let mut guard = run::TerminalGuard::enter().context("cannot set up the terminal")?;
     let (device, feeder) = KeyboardDevice::new(guard.key_mode, keymap.value.hold);
     let mut parts = RuntimeParts::new(session.robot, cfg.clone(), arm.clone());
@@ -267,6 +268,18 @@ pub fn tracker_setup(args: &TeleopArgs, cfg: &TeleopConfig) -> anyhow::Result<Tr
 }
 
 impl TrackerSetup {
+    /// What the core starts with in tracker input, for the input log.
+    fn start(&self) -> Option<TrackerStart> {
+        match self.mode {
+            InputMode::Tracker(mapping) => Some(TrackerStart {
+                mapping,
+                calibration: self.calibration,
+                stencil: self.stencil,
+            }),
+            InputMode::Pad => None,
+        }
+    }
+
     fn install(&mut self, parts: &mut RuntimeParts) {
         parts.input_mode = self.mode;
         parts.calibration = self.calibration;
@@ -333,6 +346,7 @@ fn recorder_for(
     mode: SessionMode,
     lossless: bool,
     ros_cameras: Option<Vec<(String, u32, u32)>>,
+    tracker: Option<TrackerStart>,
 ) -> anyhow::Result<RecorderParts> {
     use crate::recorder::{reserve_default_dataset_dir, utc_stamp, Recorder, RecorderConfig};
     let default_dir = mode.default_dir;
@@ -405,6 +419,7 @@ fn recorder_for(
             None => None,
         },
         task: args.task.clone().unwrap_or_default(),
+        tracker,
     };
     let log_path = dir
         .join(crate::dataset::STATE_DIR)
@@ -537,7 +552,7 @@ pub fn run_headless_with(
         );
     }
     let mut tracker = tracker_setup(&args, &cfg)?;
-    let session = Session::build(&args, &cfg, &arm, remap, mode)?;
+    let session = Session::build(&args, &cfg, &arm, remap, mode, tracker.start())?;
     // The pad on the robot (ROS joy feedback) rumbles the cues of a headless session too; the bell
     // and speech are the console's.
     let cue_player = match session.pad_rumble {
@@ -721,10 +736,12 @@ impl Session {
         arm: &ArmModel,
         remap: Option<PadRemap>,
         mode: SessionMode,
+        tracker: Option<TrackerStart>,
     ) -> anyhow::Result<Session> {
         match args.robot {
             RobotKind::Sim => {
-                let (recorder, input_log) = recorder_for(args, cfg, mode, !mode.realtime, None)?;
+                let (recorder, input_log) =
+                    recorder_for(args, cfg, mode, !mode.realtime, None, tracker)?;
                 // Cameras only matter when someone records them; live sessions render off the loop thread.
                 let cameras = match (&recorder, mode.realtime) {
                     (None, _) => CameraMode::Off,
@@ -758,7 +775,8 @@ impl Session {
                     connect_ros2(args, arm, remap, ros_tracker(args, cfg, mode))?;
                 let cams = ros2_cameras(&mut robot, args.dataset.is_some())?;
                 // Wall clock: the recorder must never hold up the loop (lossless is for simulated time).
-                let (recorder, input_log) = recorder_for(args, cfg, mode, false, Some(cams))?;
+                let (recorder, input_log) =
+                    recorder_for(args, cfg, mode, false, Some(cams), tracker)?;
                 Ok(Session {
                     pad_rumble: robot.pad_rumble(),
                     robot: Box::new(robot),

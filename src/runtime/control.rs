@@ -771,7 +771,21 @@ fn run_loop(
             }
         }
         if let Some(tx) = &parts.input_log {
-            let _ = tx.send(input_log.line(tick, now, &input, faults, script_wrench, rec_off));
+            let answers = outcomes
+                .iter()
+                .map(|o| match o {
+                    TakeOutcome::Saved { episode } => Some(*episode),
+                    TakeOutcome::NotSaved => None,
+                })
+                .collect();
+            let events = super::inputlog::LogTick {
+                faults,
+                wrench: script_wrench,
+                rec_off,
+                answers,
+                ..Default::default()
+            };
+            let _ = tx.send(input_log.line(tick, now, &input, events));
         }
         if status.recording {
             if let Some(r) = &mut parts.recorder {

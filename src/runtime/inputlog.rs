@@ -8,7 +8,8 @@
 //! the session had. The loop only sends to an unbounded channel; a thread writes and flushes.
 
 use crate::input::script::SimFault;
-use crate::teleop::{InputSnapshot, WrenchReading};
+use crate::teleop::config::TrackerMapping;
+use crate::teleop::{ArmCalibration, InputSnapshot, StencilPoints, WrenchReading};
 use crossbeam_channel::{unbounded, Receiver, RecvTimeoutError, Sender};
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, Write};
@@ -41,6 +42,18 @@ pub struct LogHeader {
     /// The task when the session started.
     #[serde(default)]
     pub task: String,
+    /// Tracker input: the mapping and the operator's calibrations and stencil when the session started
+    /// (the core's pose mapping starts from them; a replay needs the same).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<TrackerStart>,
+}
+
+/// What a tracker session's core started with besides the config.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackerStart {
+    pub mapping: TrackerMapping,
+    pub calibration: [Option<ArmCalibration>; 2],
+    pub stencil: Option<StencilPoints>,
 }
 
 /// One control tick.
@@ -67,6 +80,10 @@ pub struct LogTick {
     /// The runtime took the core out of recording this tick (a take refused or ended by the recorder).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub rec_off: bool,
+    /// The recorder's word on the takes that ended, taken up this tick: the episode saved, or `null`
+    /// (not saved). It opens the label window, which decides what the pad's label buttons do.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub answers: Vec<Option<u64>>,
 }
 
 fn no_wrench(w: &[Option<WrenchReading>; 2]) -> bool {
@@ -158,16 +175,9 @@ pub struct LogState {
 }
 
 impl LogState {
-    /// This tick's line: the input only when it changed.
-    pub fn line(
-        &mut self,
-        k: u64,
-        t: f64,
-        input: &InputSnapshot,
-        faults: Vec<SimFault>,
-        wrench: [Option<WrenchReading>; 2],
-        rec_off: bool,
-    ) -> LogTick {
+    /// This tick's line: the input only when it changed. `events` carries the tick's faults, wrenches,
+    /// `rec_off` and answers; its time, input and stamp are filled in here.
+    pub fn line(&mut self, k: u64, t: f64, input: &InputSnapshot, events: LogTick) -> LogTick {
         // The stamp moves every tick: it is written apart, and only when it is not `t` itself.
         let bare = InputSnapshot {
             stamp: None,
@@ -188,9 +198,7 @@ impl LogState {
             }),
             s,
             no_stamp,
-            faults,
-            wrench,
-            rec_off,
+            ..events
         }
     }
 }
@@ -277,6 +285,7 @@ mod tests {
             teleop_config: "rate_hz = 50.0\n".into(),
             robot_description: None,
             task: "pick".into(),
+            tracker: None,
         };
         let w = InputLogWriter::create(&path, &header).unwrap();
         let tx = w.sender().unwrap();
@@ -313,8 +322,14 @@ mod tests {
             } else {
                 vec![]
             };
-            tx.send(st.line(k, t, &a, faults, [None, None], k == 12))
-                .unwrap();
+            let answers = if k == 13 { vec![Some(4), None] } else { vec![] };
+            let events = LogTick {
+                faults,
+                rec_off: k == 12,
+                answers,
+                ..Default::default()
+            };
+            tx.send(st.line(k, t, &a, events)).unwrap();
             written.push((t, a.clone()));
         }
         drop(tx);
@@ -329,6 +344,7 @@ mod tests {
         }
         assert_eq!(log.ticks[9].faults.len(), 1);
         assert!(log.ticks[12].rec_off && !log.ticks[11].rec_off);
+        assert_eq!(log.ticks[13].answers, vec![Some(4), None]);
         // Only changes are written: 20 ticks, 4 inputs (0, 5, 6, 7).
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(text.matches("\"input\"").count(), 4, "{text}");

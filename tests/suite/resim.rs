@@ -232,3 +232,194 @@ fn a_take_still_re_runs_exactly_after_an_edit_removed_the_take_before_it() {
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("reproduced exactly"), "{out}");
 }
+
+/// Records `script` headless with `extra` flags (a config, `--input tracker`) into `dir/ds`, with the
+/// operator's files in `dir` (nothing of the user's is read or written); returns the dataset and the
+/// session's trace.
+fn record_with(dir: &Path, script: &Script, extra: &[&str]) -> (PathBuf, PathBuf) {
+    let s = script.write(&dir.join("session.jsonl"));
+    let ds = dir.join("ds");
+    let trace = dir.join("live.jsonl");
+    let out = support::untether_cmd()
+        .args(["teleop", "--headless", "--task", "pick"])
+        .arg("--script")
+        .arg(&s)
+        .arg("--dataset")
+        .arg(&ds)
+        .arg("--trace")
+        .arg(&trace)
+        .args(extra)
+        .env("XDG_DATA_HOME", dir.join("data"))
+        .env("XDG_CONFIG_HOME", dir.join("config"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (ds, trace)
+}
+
+/// Keyframes of the right hand pair at `p` (index and thumb 6 cm apart along y).
+fn right_hand(s: Script, t: f64, p: [f64; 3]) -> Script {
+    let line = |role: &str, dy: f64| {
+        format!(
+            "{{\"t\":{t},\"sensor\":\"right_{role}\",\"p\":[{},{},{}],\"q\":[0,0,0,1]}}",
+            p[0],
+            p[1] + dy,
+            p[2]
+        )
+    };
+    s.raw(&line("index", 0.03)).raw(&line("thumb", -0.03))
+}
+
+#[test]
+fn a_tracker_take_is_re_run_bit_for_bit_and_a_new_scale_shows_frame_by_frame() {
+    let work = tempfile::tempdir().unwrap();
+    let mut s = Script::new();
+    for (t, p) in [
+        (0.0, [0.30, -0.20, 1.10]),
+        (1.0, [0.30, -0.20, 1.10]),
+        (2.2, [0.36, -0.20, 1.07]),
+        (2.6, [0.36, -0.16, 1.07]),
+        (3.6, [0.36, -0.16, 1.07]),
+    ] {
+        s = right_hand(s, t, p);
+    }
+    // The clutch (R1) held, a take across the hand's motion, the sensor dropping out inside it.
+    let s = s
+        .press(0.5, "r1")
+        .tap(0.8, "circle", 0.05)
+        .raw(r#"{"t":2.3,"sensor":"right_index","lost":true}"#)
+        .raw(r#"{"t":2.6,"sensor":"right_index","found":true}"#)
+        // A sensor that was bad holds the arm until the clutch is pressed again.
+        .release(2.7, "r1")
+        .press(2.8, "r1")
+        .tap(3.2, "circle", 0.05)
+        .end(3.5);
+    let (ds, _) = record_with(work.path(), &s, &["--input", "tracker"]);
+    assert_eq!(lengths(&ds).len(), 1);
+    let trace = work.path().join("re.jsonl");
+    let (code, out, err) = resim(
+        &ds,
+        &[
+            "--episode",
+            "0",
+            "--expect-exact",
+            "--trace",
+            trace.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("reproduced exactly"), "{out}");
+    assert!(out.contains("tracker input (reference mapping)"), "{out}");
+    // The re-run drove the arm from the hand: the clutch is engaged and the right arm moved.
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.iter().all(|l| l["input"] == "tracker"));
+    assert!(lines.iter().any(|l| l["arms"]["right"]["clutch"] == true));
+    let q = |l: &serde_json::Value| l["arms"]["right"]["q"][0].as_f64().unwrap();
+    assert!((q(lines.last().unwrap()) - q(&lines[0])).abs() > 0.01);
+    assert!(lines
+        .iter()
+        .any(|l| l["sensors"]["right_index"]["state"] != "ok"));
+
+    // Half the motion scale: the commands differ, frame by frame, from where the hand moved.
+    let cfg = work.path().join("half.toml");
+    std::fs::write(&cfg, "[tracker]\nscale = 0.5\n").unwrap();
+    let (code, out, err) = resim(
+        &ds,
+        &[
+            "--episode",
+            "0",
+            "--teleop-config",
+            cfg.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(
+        v["identical"].as_u64().unwrap() < v["frames"].as_u64().unwrap(),
+        "{v}"
+    );
+    assert_eq!(v["missing"], 0, "{v}");
+    // (The sensor noise moves the target from the first frame on, half as much now: tiny
+    // differences from frame 0; the large ones come with the hand's motion, from 1.0 s = frame 10.)
+    assert!(v["worst"][1].as_f64().unwrap() > 1e-2, "{v}");
+    assert!(v["worst"][2].as_u64().unwrap() > 10, "{v}");
+    assert_eq!(v["max_abs"][0][1], 0.0, "the left arm was not driven: {v}");
+    // A pad-only script export does not pretend to carry the sensors.
+    let (code, _, err) = resim(&ds, &["--episode", "0", "--script-out", "/dev/null"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("tracker input"), "{err}");
+}
+
+#[test]
+fn label_and_task_choices_in_the_log_re_run_exactly_with_the_label_window_where_it_was() {
+    let work = tempfile::tempdir().unwrap();
+    let cfg = work.path().join("day.toml");
+    std::fs::write(
+        &cfg,
+        "[recording]\nlabel_window_s = 2.0\ntasks = [\"pick the cup\", \"wipe the table\"]\n",
+    )
+    .unwrap();
+    // Take 0, labelled from the pad (D-pad right), re-labelled for deletion (R2 + Square: a discard
+    // without the window), the task changed (R2 + D-pad up), then take 1 and a failure for it.
+    let s = Script::new()
+        .axis(0.1, "left_y", 0.6)
+        .tap(0.2, "circle", 0.05)
+        .tap(0.9, "circle", 0.05)
+        .tap(1.1, "dpad_right", 0.05)
+        .press(1.3, "r2")
+        .tap(1.35, "square", 0.05)
+        .tap(1.5, "dpad_up", 0.05)
+        .release(1.6, "r2")
+        .tap(1.8, "square", 0.05)
+        .axis(1.9, "left_x", 0.5)
+        .tap(2.0, "circle", 0.05)
+        .tap(2.8, "circle", 0.05)
+        .tap(3.0, "dpad_left", 0.05)
+        .tap(3.2, "circle", 0.05)
+        .axis(3.3, "left_y", -0.6)
+        .tap(3.9, "circle", 0.05)
+        .end(4.2);
+    let (ds, live) = record_with(work.path(), &s, &["--config", cfg.to_str().unwrap()]);
+    assert_eq!(lengths(&ds).len(), 3);
+    let live: Vec<serde_json::Value> = std::fs::read_to_string(&live)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v.get("tick").is_some())
+        .collect();
+    for ep in [1u64, 2] {
+        let trace = work.path().join(format!("re{ep}.jsonl"));
+        let (code, out, err) = resim(
+            &ds,
+            &[
+                "--episode",
+                &ep.to_string(),
+                "--expect-exact",
+                "--trace",
+                trace.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(code, 0, "episode {ep}: {out}{err}");
+        // The re-run's label window and task are the session's, tick for tick.
+        for l in std::fs::read_to_string(&trace).unwrap().lines() {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let k = v["tick"].as_u64().unwrap() as usize;
+            assert_eq!(v["label"], live[k]["label"], "episode {ep} tick {k}");
+            assert_eq!(v["task"]["number"], live[k]["task"]["number"], "tick {k}");
+            assert_eq!(v["arms"], live[k]["arms"], "tick {k}");
+        }
+    }
+    // Take 1 was recorded after the window of take 0 closed with its verdict.
+    let notes = Sidecar::load(&ds).unwrap();
+    assert_eq!(notes.get(0).map(|n| n.label.as_str()), Some(""));
+    assert_eq!(notes.get(1).map(|n| n.label.as_str()), Some("failure"));
+}
