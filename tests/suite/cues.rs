@@ -258,3 +258,46 @@ fn a_take_refused_as_too_slow_cues_not_saved_and_a_kept_one_cues_saved() {
         "{msgs:?}"
     );
 }
+
+/// Walking the task list quickly: each choice cuts the previous task prompt short, so the operator
+/// hears where they stopped, not the first of their presses.
+#[test]
+fn a_newer_task_choice_is_said_instead_of_the_older_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let said = tmp.path().join("said.txt");
+    // A slow speaker: it says its text only after 0.4 s.
+    let speak = tmp.path().join("speak");
+    std::fs::write(
+        &speak,
+        format!("#!/bin/sh\nsleep 0.4\necho \"$1\" >> {}\n", said.display()),
+    )
+    .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&speak, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let mut cfg = TeleopConfig::default().cues;
+    cfg.speech = true;
+    cfg.speech_command = speak.display().to_string();
+    let (tx, player) = spawn_player(
+        cfg,
+        CueSinks {
+            rumble: None,
+            bell: None,
+        },
+    )
+    .unwrap();
+    let mut watch = untether::teleop::cues::CueWatch::default();
+    let cues_cfg = TeleopConfig::default().cues;
+    for (i, task) in ["pick the cup", "wipe the table", "open the drawer"]
+        .iter()
+        .enumerate()
+    {
+        tx.send(watch.task(&cues_cfg, i, task, i as f64 * 0.1).unwrap())
+            .unwrap();
+    }
+    drop(tx);
+    player.join().unwrap();
+    assert_eq!(
+        std::fs::read_to_string(&said).unwrap(),
+        "task 3: open the drawer\n"
+    );
+}
