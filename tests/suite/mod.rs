@@ -25,6 +25,7 @@ mod rhythm;
 mod ros;
 mod safety;
 mod swap;
+mod tasks;
 mod teleop_core;
 mod tracker;
 mod ui;
