@@ -28,6 +28,8 @@ pub enum Action {
     Core(CoreAction),
     /// Console: toggle the help overlay.
     Help,
+    /// Console: the message history (every message kept, scrollable).
+    Messages,
     /// Console: quit (asks first while recording).
     Quit,
     ToggleTheme,
@@ -352,6 +354,7 @@ impl std::str::FromStr for Action {
                 w => Ok(Action::Core(CoreAction::Calibrate(parse_side(w)?))),
             },
             "help" => simple(Action::Help),
+            "messages" => simple(Action::Messages),
             "quit" => simple(Action::Quit),
             "toggle_theme" => simple(Action::ToggleTheme),
             "toggle_preview" => simple(Action::TogglePreview),
@@ -466,6 +469,7 @@ impl fmt::Display for Action {
                 CoreAction::Task(p) => write!(f, "task {}", p.name()),
             },
             Action::Help => write!(f, "help"),
+            Action::Messages => write!(f, "messages"),
             Action::Quit => write!(f, "quit"),
             Action::ToggleTheme => write!(f, "toggle_theme"),
             Action::TogglePreview => write!(f, "toggle_preview"),

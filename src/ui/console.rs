@@ -43,6 +43,11 @@ pub enum Overlay {
     EditTask(TaskEdit),
     /// Config problems found at startup, shown in full until dismissed (they stay pinned in the log).
     Notice,
+    /// The message history: every message the loop keeps, repeats collapsed; `scroll` rows up from
+    /// the newest.
+    Messages {
+        scroll: u16,
+    },
 }
 
 /// The task being typed: a line editor (`tui-input`: Left/Right, Home/End, Ctrl-A/E, Ctrl-Left/Right
@@ -282,6 +287,26 @@ impl Console {
                 }
                 Vec::new()
             }
+            Overlay::Messages { scroll } => {
+                let to = |scroll: u16| Overlay::Messages { scroll };
+                match self.lookup(&[Context::Record, Context::Teleop, Context::Confirm], &key) {
+                    // Up goes back in time (the newest message is at the bottom).
+                    Some(Action::Up) => self.overlay = to(scroll.saturating_add(1)),
+                    Some(Action::Down) => self.overlay = to(scroll.saturating_sub(1)),
+                    Some(Action::PageUp) => self.overlay = to(scroll.saturating_add(10)),
+                    Some(Action::PageDown) => self.overlay = to(scroll.saturating_sub(10)),
+                    Some(Action::Quit) if !repeat => return self.quit(snap),
+                    Some(
+                        Action::Messages
+                        | Action::Help
+                        | Action::Back
+                        | Action::ConfirmNo
+                        | Action::ConfirmYes,
+                    ) if !repeat => self.overlay = Overlay::None,
+                    _ => {}
+                }
+                Vec::new()
+            }
             Overlay::Notice => {
                 if !repeat
                     && matches!(
@@ -445,6 +470,10 @@ impl Console {
             Action::Core(c) => vec![Effect::Core(c)],
             Action::Help => {
                 self.overlay = Overlay::Help { scroll: 0 };
+                vec![Effect::ReleaseAll]
+            }
+            Action::Messages => {
+                self.overlay = Overlay::Messages { scroll: 0 };
                 vec![Effect::ReleaseAll]
             }
             Action::Quit => self.quit(snap),

@@ -1319,4 +1319,58 @@ mod screens {
         assert!(screen.contains("3.0s"), "{screen}");
         assert!(screen.contains("Input back"), "{screen}");
     }
+
+    /// UX item 6: a scrollable message history. The panel shows the newest that fit; `L` shows every
+    /// kept message (repeats collapsed), ↑ goes back to the oldest, ↓ forward, Esc closes.
+    #[test]
+    fn the_message_history_scrolls_back_to_the_oldest_message() {
+        let mut c = console(&Theme::dark());
+        let mut s = idle();
+        s.messages = (0..60)
+            .map(|i| {
+                (
+                    i as f64,
+                    Message {
+                        level: Level::Info,
+                        text: format!("message number {i:02}"),
+                    },
+                )
+            })
+            .collect();
+        // Two runs of repeats collapse in the history too.
+        for t in [60.0, 61.0, 62.0] {
+            s.messages.push((
+                t,
+                Message {
+                    level: Level::Warn,
+                    text: "left arm at the z floor".into(),
+                },
+            ));
+        }
+        let main = draw(&c, &s, 100, 30);
+        assert!(!main.contains("message number 00"), "{main}");
+        assert_eq!(
+            key(&mut c, &s, KeyCode::Char('L'), KeyModifiers::SHIFT),
+            vec![Effect::ReleaseAll]
+        );
+        let newest = draw(&c, &s, 100, 30);
+        assert!(newest.contains("Messages: 61"), "{newest}");
+        assert!(newest.contains("left arm at the z floor ×3"), "{newest}");
+        assert!(!newest.contains("message number 00"), "{newest}");
+        for _ in 0..4 {
+            key(&mut c, &s, KeyCode::PageUp, KeyModifiers::NONE);
+        }
+        let oldest = draw(&c, &s, 100, 30);
+        assert!(oldest.contains("message number 00"), "{oldest}");
+        assert!(!oldest.contains("z floor"), "{oldest}");
+        // Scrolling past the oldest stays there.
+        key(&mut c, &s, KeyCode::Down, KeyModifiers::NONE);
+        assert!(draw(&c, &s, 100, 30).contains("message number 00"));
+        key(&mut c, &s, KeyCode::Esc, KeyModifiers::NONE);
+        assert!(!draw(&c, &s, 100, 30).contains("Messages: 61"));
+        // At 80x24 it fits too.
+        key(&mut c, &s, KeyCode::Char('L'), KeyModifiers::SHIFT);
+        let small = draw(&c, &s, 80, 24);
+        assert!(small.contains("z floor ×3"), "{small}");
+    }
 }

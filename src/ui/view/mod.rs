@@ -111,6 +111,7 @@ pub fn draw(frame: &mut Frame, c: &Console, snap: &ConsoleSnapshot) {
         Overlay::Confirm(what) => draw_confirm(frame, area, c, what.question()),
         Overlay::EditTask(edit) => draw_edit_task(frame, area, c, edit),
         Overlay::Notice => draw_notice(frame, area, c),
+        Overlay::Messages { scroll } => draw_message_history(frame, area, c, snap, *scroll),
     }
     if let (Overlay::None, Some(rs)) = (&c.overlay, snap.status.rhythm.as_ref()) {
         if rs.phase == crate::teleop::rhythm::PhaseKind::Reset {
@@ -368,6 +369,19 @@ fn draw_footer(frame: &mut Frame, r: Rect, c: &Console, snap: &ConsoleSnapshot) 
             return;
         }
         (Overlay::Notice, _) => vec![(Context::Confirm, vec![Action::ConfirmYes], "close")],
+        (Overlay::Messages { .. }, _) => vec![
+            (Context::Teleop, vec![Action::Messages], "close"),
+            (
+                Context::Record,
+                vec![Action::Up, Action::Down],
+                "older/newer",
+            ),
+            (
+                Context::Record,
+                vec![Action::PageUp, Action::PageDown],
+                "page",
+            ),
+        ],
         (Overlay::None, Focus::Episodes) => vec![
             (Context::Record, vec![Action::Up, Action::Down], "select"),
             (

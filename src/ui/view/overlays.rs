@@ -173,6 +173,60 @@ pub(super) fn edit_keys(c: &Console, a: Action) -> String {
         .join("/")
 }
 
+/// The message history (`L`): every message the loop keeps (the last `MESSAGE_LOG_LEN`), repeats
+/// collapsed, oldest at the top; `scroll` rows up from the newest.
+pub(super) fn draw_message_history(
+    frame: &mut Frame,
+    area: Rect,
+    c: &Console,
+    snap: &ConsoleSnapshot,
+    scroll: u16,
+) {
+    let t = &c.theme;
+    let width = area.width.saturating_sub(4).min(120);
+    let w = width.saturating_sub(2) as usize;
+    let entries = collapse_repeats(&snap.messages);
+    let mut lines: Vec<Line> = Vec::new();
+    for (at, m, repeats) in entries.iter().rev() {
+        lines.extend(message_rows(t, *at, m, *repeats, w));
+    }
+    if lines.is_empty() {
+        lines.push(Line::from(styled(t, Role::Dim, "no messages yet")));
+    }
+    // As tall as the history, at most the screen.
+    let height = (lines.len() as u16 + 2).clamp(5, area.height.saturating_sub(2).max(3));
+    let r = centered(area, width, height);
+    frame.render_widget(Clear, r);
+    let count = entries.len();
+    let block = panel(
+        t,
+        Line::from(title(
+            t,
+            &format!("Messages: {count} (newest last, repeats collapsed)"),
+        )),
+        true,
+    );
+    let inner = block.inner(r);
+    let h = inner.height;
+    let max_up = (lines.len() as u16).saturating_sub(h);
+    let up = scroll.min(max_up);
+    let top = max_up - up;
+    let keys = |a: Action| keys_of(c, Context::Record, &[a]).unwrap_or_default();
+    let hint = match (top > 0, up > 0) {
+        (true, true) => format!(
+            " {} older · {} newer ",
+            keys(Action::Up),
+            keys(Action::Down)
+        ),
+        (true, false) => format!(" {} older ", keys(Action::Up)),
+        (false, true) => format!(" {} newer ", keys(Action::Down)),
+        (false, false) => String::new(),
+    };
+    let block = block.title_bottom(Line::from(styled(t, Role::Dim, hint)));
+    frame.render_widget(block, r);
+    frame.render_widget(Paragraph::new(lines).scroll((top, 0)), inner);
+}
+
 pub(super) fn draw_notice(frame: &mut Frame, area: Rect, c: &Console) {
     let t = &c.theme;
     let w = area.width.saturating_sub(4).min(100);

@@ -335,33 +335,10 @@ pub(super) fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &Cons
     let room = h - lines.len();
     let mut rows: Vec<Line> = Vec::new();
     for (at, m, repeats) in collapse_repeats(&snap.messages) {
-        let (role, mark) = match m.level {
-            Level::Info => (Role::Text, " "),
-            Level::Warn => (Role::Warn, "!"),
-            Level::Error => (Role::Halt, "✖"),
-        };
-        let stamp = format!("{at:>6.1}s {mark} ");
-        let text = if repeats > 1 {
-            format!("{} ×{repeats}", m.text)
-        } else {
-            m.text.clone()
-        };
-        let body = wrap_rows(&text, w.saturating_sub(stamp.chars().count()), 0);
-        if rows.len() + body.len() > room {
+        let mut msg_rows = message_rows(t, at, m, repeats, w);
+        if rows.len() + msg_rows.len() > room {
             break;
         }
-        let mut msg_rows: Vec<Line> = body
-            .into_iter()
-            .enumerate()
-            .map(|(i, b)| {
-                let head = if i == 0 {
-                    stamp.clone()
-                } else {
-                    " ".repeat(stamp.chars().count())
-                };
-                Line::from(vec![styled(t, Role::Dim, head), styled(t, role, b)])
-            })
-            .collect();
         msg_rows.append(&mut rows);
         rows = msg_rows;
     }
@@ -370,6 +347,41 @@ pub(super) fn draw_messages(frame: &mut Frame, r: Rect, c: &Console, snap: &Cons
         lines.push(Line::from(styled(t, Role::Dim, "no messages")));
     }
     frame.render_widget(Paragraph::new(lines), inner);
+}
+
+/// One message as rows of width `w`: its time and level mark, its text wrapped under it, `×N` for a run
+/// of repeats.
+pub(super) fn message_rows(
+    t: &crate::ui::Theme,
+    at: f64,
+    m: &crate::teleop::Message,
+    repeats: usize,
+    w: usize,
+) -> Vec<Line<'static>> {
+    let (role, mark) = match m.level {
+        Level::Info => (Role::Text, " "),
+        Level::Warn => (Role::Warn, "!"),
+        Level::Error => (Role::Halt, "✖"),
+    };
+    let stamp = format!("{at:>6.1}s {mark} ");
+    let text = if repeats > 1 {
+        format!("{} ×{repeats}", m.text)
+    } else {
+        m.text.clone()
+    };
+    let pad = stamp.chars().count();
+    wrap_rows(&text, w.saturating_sub(pad), 0)
+        .into_iter()
+        .enumerate()
+        .map(|(i, b)| {
+            let head = if i == 0 {
+                stamp.clone()
+            } else {
+                " ".repeat(pad)
+            };
+            Line::from(vec![styled(t, Role::Dim, head), styled(t, role, b)])
+        })
+        .collect()
 }
 
 /// The messages newest first, a run of the same message (text and level) as one entry: the time of
