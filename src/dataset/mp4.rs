@@ -210,10 +210,28 @@ pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<S
     Ok(out)
 }
 
-/// (codec, pix_fmt, width, height) of `trak` as ffprobe names them, for the codecs whose sample entry
-/// says all of it (AV1); `None` for the others (H.264/HEVC keep the range and depth in the bitstream).
+/// (codec, pix_fmt, width, height) of `trak` as ffprobe names them, for the sample entries that say
+/// all of it: AV1 (its av1C), and H.264 in `avc1` (every parameter set in the avcC: its one sequence
+/// parameter set gives the size, the chroma format, the bit depth and the range). `None` for the
+/// others and for anything this reading does not cover (HEVC, `avc3`, several SPS, 4:0:0/4:2:2/4:4:4
+/// or more than 8 bits, interlaced coding, a `colr` box beside the SPS): the caller asks ffprobe.
 pub fn stream_format(trak: &Trak) -> Option<(String, String, u64, u64)> {
     match trak.mdia.minf.stbl.stsd.codecs.first()? {
+        mp4_atom::Codec::Avc1(a) => {
+            if a.colr.is_some() || a.avcc.sequence_parameter_sets.len() != 1 {
+                return None;
+            }
+            let sps = h264_sps(&a.avcc.sequence_parameter_sets[0])?;
+            if (sps.width, sps.height) != (a.visual.width as u64, a.visual.height as u64) {
+                return None;
+            }
+            let pix = if sps.full_range {
+                "yuvj420p"
+            } else {
+                "yuv420p"
+            };
+            Some(("h264".into(), pix.into(), sps.width, sps.height))
+        }
         mp4_atom::Codec::Av01(a) => {
             let c = &a.av1c;
             let bits = match (c.high_bitdepth, c.twelve_bit) {
@@ -240,6 +258,163 @@ pub fn stream_format(trak: &Trak) -> Option<(String, String, u64, u64)> {
             ))
         }
         _ => None,
+    }
+}
+
+/// What `stream_format` needs of an H.264 sequence parameter set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct H264Sps {
+    /// Luma samples after the frame cropping, as the decoder outputs them.
+    pub width: u64,
+    pub height: u64,
+    /// `video_full_range_flag` (ffmpeg's yuvj420p).
+    pub full_range: bool,
+}
+
+/// Read an H.264 SPS NAL unit (header byte included, emulation prevention bytes in place) far enough
+/// for the picture size and the range (ITU-T H.264 §7.3.2.1.1, E.1.1). `None` for what ffprobe
+/// should describe instead: not 4:2:0 8-bit progressive frames, or a unit that does not parse.
+pub fn h264_sps(nal: &[u8]) -> Option<H264Sps> {
+    if nal.first()? & 0x1f != 7 {
+        return None;
+    }
+    // The RBSP: every 0x000003 loses its 0x03.
+    let mut rbsp = Vec::with_capacity(nal.len());
+    let mut zeros = 0;
+    for &b in &nal[1..] {
+        if zeros >= 2 && b == 3 {
+            zeros = 0;
+            continue;
+        }
+        zeros = if b == 0 { zeros + 1 } else { 0 };
+        rbsp.push(b);
+    }
+    let mut r = Bits {
+        data: &rbsp,
+        pos: 0,
+    };
+    let profile = r.u(8)?;
+    r.u(16)?; // constraint flags, level
+    r.ue()?; // seq_parameter_set_id
+    let (mut chroma, mut depth_luma, mut depth_chroma) = (1, 0, 0);
+    if matches!(
+        profile,
+        100 | 110 | 122 | 244 | 44 | 83 | 86 | 118 | 128 | 138 | 139 | 134 | 135
+    ) {
+        chroma = r.ue()?;
+        if chroma == 3 {
+            r.u(1)?;
+        }
+        depth_luma = r.ue()?;
+        depth_chroma = r.ue()?;
+        r.u(1)?; // qpprime_y_zero_transform_bypass_flag
+        if r.u(1)? == 1 {
+            for i in 0..(if chroma == 3 { 12 } else { 8 }) {
+                if r.u(1)? == 1 {
+                    let size = if i < 6 { 16 } else { 64 };
+                    let (mut last, mut next) = (8i64, 8i64);
+                    for _ in 0..size {
+                        if next != 0 {
+                            next = (last + r.se()? + 256).rem_euclid(256);
+                        }
+                        if next != 0 {
+                            last = next;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    if (chroma, depth_luma, depth_chroma) != (1, 0, 0) {
+        return None;
+    }
+    r.ue()?; // log2_max_frame_num_minus4
+    match r.ue()? {
+        0 => {
+            r.ue()?;
+        }
+        1 => {
+            r.u(1)?;
+            r.se()?;
+            r.se()?;
+            for _ in 0..r.ue()? {
+                r.se()?;
+            }
+        }
+        _ => {}
+    }
+    r.ue()?; // max_num_ref_frames
+    r.u(1)?; // gaps_in_frame_num_value_allowed_flag
+    let mbs_w = r.ue()? + 1;
+    let map_units_h = r.ue()? + 1;
+    if r.u(1)? != 1 {
+        return None; // field or MBAFF coding
+    }
+    r.u(1)?; // direct_8x8_inference_flag
+    let (mut cl, mut cr, mut ct, mut cb) = (0, 0, 0, 0);
+    if r.u(1)? == 1 {
+        (cl, cr, ct, cb) = (r.ue()?, r.ue()?, r.ue()?, r.ue()?);
+    }
+    if cl != 0 || ct != 0 {
+        return None; // ffmpeg aligns a left or top crop its own way
+    }
+    // 4:2:0 frames: the crop counts pairs of luma samples.
+    let width = (mbs_w * 16).checked_sub(2 * (cl + cr))?;
+    let height = (map_units_h * 16).checked_sub(2 * (ct + cb))?;
+    if width == 0 || height == 0 {
+        return None;
+    }
+    let mut full_range = false;
+    if r.u(1)? == 1 {
+        if r.u(1)? == 1 && r.u(8)? == 255 {
+            r.u(32)?; // sar_width, sar_height
+        }
+        if r.u(1)? == 1 {
+            r.u(1)?;
+        }
+        if r.u(1)? == 1 {
+            r.u(3)?;
+            full_range = r.u(1)? == 1;
+        }
+    }
+    Some(H264Sps {
+        width,
+        height,
+        full_range,
+    })
+}
+
+/// A big-endian bit reader with Exp-Golomb codes.
+struct Bits<'a> {
+    data: &'a [u8],
+    pos: usize,
+}
+
+impl Bits<'_> {
+    fn u(&mut self, n: u32) -> Option<u64> {
+        let mut v = 0u64;
+        for _ in 0..n {
+            let byte = *self.data.get(self.pos / 8)?;
+            v = (v << 1) | ((byte >> (7 - self.pos % 8)) & 1) as u64;
+            self.pos += 1;
+        }
+        Some(v)
+    }
+
+    fn ue(&mut self) -> Option<u64> {
+        let mut zeros = 0;
+        while self.u(1)? == 0 {
+            zeros += 1;
+            if zeros > 31 {
+                return None;
+            }
+        }
+        Some((1u64 << zeros) - 1 + self.u(zeros)?)
+    }
+
+    fn se(&mut self) -> Option<i64> {
+        let k = self.ue()? as i64;
+        Some(if k % 2 == 1 { (k + 1) / 2 } else { -(k / 2) })
     }
 }
 

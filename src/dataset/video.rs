@@ -455,8 +455,23 @@ impl Probe {
     }
 }
 
-/// A video file's first stream as (codec, pix_fmt, width, height), without reading its packets.
+/// A video file's first stream as (codec, pix_fmt, width, height), without reading its packets: from
+/// the MP4's sample entry where it says all of it (`mp4::stream_format`: AV1, H.264 in avc1), else
+/// ffprobe's header read.
 pub fn stream_format(path: &Path) -> Result<(String, String, u64, u64), DatasetError> {
+    let ours = super::mp4::read_moov(path).ok().and_then(|(moov, _)| {
+        super::mp4::video_track(&moov)
+            .ok()
+            .and_then(super::mp4::stream_format)
+    });
+    match ours {
+        Some(f) => Ok(f),
+        None => stream_format_ffprobe(path),
+    }
+}
+
+/// `stream_format` as ffprobe reads it (0.1-0.2 s: most of it ffprobe's start).
+pub fn stream_format_ffprobe(path: &Path) -> Result<(String, String, u64, u64), DatasetError> {
     let (_, st) =
         ffprobe_json(path, "stream=codec_name,pix_fmt,width,height").map_err(|detail| {
             DatasetError::Ffmpeg {
@@ -507,7 +522,7 @@ pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
             let (codec, pix_fmt, width, height) = super::mp4::video_track(&moov)
                 .ok()
                 .and_then(super::mp4::stream_format)
-                .or_else(|| stream_format(path).ok())?;
+                .or_else(|| stream_format_ffprobe(path).ok())?;
             let mut packets: Vec<(f64, bool)> = samples.iter().map(|s| (s.pts, s.key)).collect();
             packets.sort_by(|a, b| a.0.total_cmp(&b.0));
             let (pts, key) = packets.into_iter().unzip();

@@ -23,7 +23,12 @@ fn the_golden_videos_read_as_ffprobe_lists_their_packets() {
     for f in files {
         let (moov, _) = read_samples(&f).unwrap();
         let format = stream_format(video_track(&moov).unwrap()).unwrap();
-        assert_eq!(format, video::stream_format(&f).unwrap(), "{}", f.display());
+        assert_eq!(
+            format,
+            video::stream_format_ffprobe(&f).unwrap(),
+            "{}",
+            f.display()
+        );
         assert_packets_as_ffprobe_lists_them(&f);
     }
 }
@@ -57,6 +62,71 @@ fn testsrc(f: &Path, args: &[&str]) {
         .status()
         .unwrap();
     assert!(st.success(), "ffmpeg could not make {}", f.display());
+}
+
+#[test]
+fn the_h264_stream_format_is_ffprobes_or_left_to_it() {
+    // Read from the avcC's sequence parameter set where it says all (4:2:0 8-bit progressive, no
+    // colr box), else None and ffprobe answers: either way the answer is ffprobe's.
+    let tmp = tempfile::tempdir().unwrap();
+    let cases: [(&str, &str, &[&str], bool); 9] = [
+        ("ultrafast", "64x48", &["-preset", "ultrafast"], true),
+        ("high", "64x48", &["-preset", "medium"], true),
+        ("cropped", "66x46", &["-preset", "ultrafast"], true),
+        ("full-range", "64x48", &["-pix_fmt", "yuvj420p"], true),
+        ("color-range-pc", "64x48", &["-color_range", "pc"], true),
+        ("scaling-lists", "64x48", &["-x264-params", "cqm=jvt"], true),
+        (
+            "vui",
+            "64x48",
+            &[
+                "-x264-params",
+                "sar=4/3:colorprim=bt709:transfer=bt709:colormatrix=bt709",
+            ],
+            true,
+        ),
+        ("yuv444", "64x48", &["-pix_fmt", "yuv444p"], false),
+        (
+            "colr",
+            "64x48",
+            &[
+                "-color_primaries",
+                "bt709",
+                "-color_trc",
+                "bt709",
+                "-colorspace",
+                "bt709",
+                "-movflags",
+                "+write_colr",
+            ],
+            false,
+        ),
+    ];
+    for (name, size, args, ours) in cases {
+        let f = tmp.path().join(format!("{name}.mp4"));
+        let st = std::process::Command::new(video::ffmpeg_bin())
+            .args(["-hide_banner", "-loglevel", "error", "-f", "lavfi", "-i"])
+            .arg(format!("testsrc=size={size}:rate=30:duration=1"))
+            .args(["-c:v", "libx264"])
+            .args(if args.contains(&"-pix_fmt") {
+                &[][..]
+            } else {
+                &["-pix_fmt", "yuv420p"][..]
+            })
+            .args(args)
+            .arg(&f)
+            .status()
+            .unwrap();
+        assert!(st.success(), "ffmpeg could not make {name}");
+        let (moov, _) = read_samples(&f).unwrap();
+        let got = stream_format(video_track(&moov).unwrap());
+        let want = video::stream_format_ffprobe(&f).unwrap();
+        assert_eq!(got.is_some(), ours, "{name}: {got:?} (ffprobe {want:?})");
+        if let Some(got) = got {
+            assert_eq!(got, want, "{name}");
+        }
+        assert_eq!(video::stream_format(&f).unwrap(), want, "{name}");
+    }
 }
 
 #[test]
