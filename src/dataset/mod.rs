@@ -28,6 +28,7 @@ pub mod sidecar;
 pub mod stats;
 pub mod stream;
 pub mod swap;
+pub mod timing;
 pub mod video;
 pub mod write;
 

@@ -296,6 +296,7 @@ pub fn check(root: &Path, opts: CheckOptions) -> Report {
     info::check_info(&mut rep, &info);
     let tasks = tasks::check_tasks(&mut rep, root, &info);
     let eps = episodes::check_episodes(&mut rep, root, &info, &tasks);
+    crate::dataset::timing::mark("check: info, tasks, episodes");
     // The video files are probed (ffprobe, its own processes) while the data is decoded here.
     let files = if opts.videos {
         videos::video_files(root, &info, &eps)
@@ -305,9 +306,12 @@ pub fn check(root: &Path, opts: CheckOptions) -> Report {
     let (data, scans) = std::thread::scope(|sc| {
         let scans = sc.spawn(|| videos::scan_all(&files, opts.decode));
         let data = data::check_data(&mut rep, root, &info, &eps, &tasks, opts.decode);
+        crate::dataset::timing::mark("check: data");
         (data, scans.join().unwrap_or_default())
     });
+    crate::dataset::timing::mark("check: video scans joined");
     stats::check_stats(&mut rep, root, &info, &eps, &data);
+    crate::dataset::timing::mark("check: stats");
     if opts.videos {
         videos::check_videos(&mut rep, root, &info, &eps, &scans, opts.decode);
     }
