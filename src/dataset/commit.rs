@@ -17,6 +17,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
     std::fs::rename(&tmp, path).map_err(|e| DatasetError::io("rename into place", path, e))
 }
 
+/// `bytes` into `path` (its folder created), not synced: for a build that is synced as a whole.
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| DatasetError::io("create folder", dir, e))?;
+    }
+    std::fs::write(path, bytes).map_err(|e| DatasetError::io("write", path, e))
+}
+
 pub fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|e| DatasetError::io("create folder", dir, e))?;

@@ -20,10 +20,11 @@ use super::repair;
 use super::sidecar::{InputRef, Sidecar};
 use super::stats::FeatureStats;
 use super::swap::{self, canonical_dir, sibling};
+use super::timing;
 use super::video::{
     copy_ranges, probe, range_histogram, reencode_frames, stream_format, VideoConfig, SVT_MIN_SIDE,
 };
-use super::write::DatasetWriter;
+use super::write::{CopiedRows, DatasetWriter};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -204,6 +205,7 @@ pub fn delete_episodes(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
+    timing::mark("delete: start");
     let (dir, lock) = open_source(dir)?;
     let r = delete_locked(&dir, episodes, out, opts, progress)?;
     Ok(noted(&lock, r))
@@ -281,8 +283,10 @@ fn delete_and_trim_locked(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
+    timing::mark("delete: locked");
     let dir = &canonical_dir(dir)?;
     let src = Source::load(dir)?;
+    timing::mark("delete: source loaded");
     let total = src.eps.len() as u64;
     let mut deleted: Vec<u64> = episodes.to_vec();
     deleted.sort_unstable();
@@ -601,9 +605,11 @@ fn finish_build(
         }
     }
     sidecar.save_if_needed(build)?;
+    timing::mark("finish: notes");
     opts.go_on(&src.home)?;
     if opts.verify {
         let rep = check::check(build, CheckOptions::default());
+        timing::mark("finish: check");
         if !rep.is_clean() {
             let first = rep
                 .problems
@@ -626,11 +632,13 @@ fn finish_build(
         crate::dataset::commit::sync_tree(build)?;
         // The last look at a signal: from here the swap runs to the end (or a crash is recovered).
         opts.go_on(&src.home)?;
+        timing::mark("finish: synced");
         swap::swap_into_place(build, final_dir, opts.verify)?;
     } else {
         opts.go_on(&src.home)?;
         move_to_out(build, final_dir)?;
     }
+    timing::mark("finish: in place");
     Ok(lock)
 }
 
@@ -971,7 +979,9 @@ fn rebuild(
             }
         }
     }
+    timing::mark("rebuild: jobs planned");
     let results = run_jobs(&jobs, info.fps, &srcs[0].dir, opts, progress);
+    timing::mark("rebuild: video cuts");
     // A stop asked for while the cuts ran wins over the "did not run" of the cuts it skipped.
     opts.go_on(home)?;
     swap::pause_for_signal("edit-pause-after-cuts", &|| opts.stop_asked());
@@ -1018,8 +1028,13 @@ fn rebuild(
         }
     }
 
-    // Then the frames, take by take in order, renumbered by the writer.
+    timing::mark("rebuild: video segments placed");
+    // Then the frames, take by take in order, renumbered by the writer. A whole episode whose rows
+    // are one row group of its source file is copied column chunk by column chunk (no decode), with
+    // the statistics of its value features as the source has them; the others are decoded and
+    // written anew.
     let mut cache: Option<CachedFile> = None;
+    let mut copy_src: Option<((usize, u64, u64), Option<CopySource>)> = None;
     let n_takes = plan.takes.len();
     for (n, t) in plan.takes.iter().enumerate() {
         opts.go_on(home)?;
@@ -1028,9 +1043,42 @@ fn rebuild(
         let info = &src.info;
         let e = &src.eps[t.episode as usize];
         let key = (t.source, e.data_chunk, e.data_file);
+        let whole = t.frames.is_none_or(|f| f == (0, e.length));
+        if whole && !plan.restat_videos {
+            if copy_src.as_ref().map(|c| c.0) != Some(key) {
+                let path = src.dir.join(info.data_file(e.data_chunk, e.data_file));
+                copy_src = Some((key, CopySource::open(&path, &w)));
+            }
+            let copy = copy_src.as_ref().and_then(|c| c.1.as_ref());
+            if let Some((cs, rg)) = copy.and_then(|c| c.row_group_of(e).map(|rg| (c, rg))) {
+                if let Some(value_stats) = carried_stats(&new_info, e) {
+                    let rows = cs.rows(rg);
+                    let frames = EpisodeFrames {
+                        tasks: Vec::new(),
+                        task_of_frame: Vec::new(),
+                        columns: Vec::new(),
+                        images: Vec::new(),
+                    };
+                    let frames = edit_frames(&cs.tasks_of(rg, &src.tasks, frames), t, plan);
+                    let mut stats = visual.remove(&n).unwrap_or_default();
+                    for (k, s) in &e.stats {
+                        let is_visual = new_info.features.get(k).is_some_and(|f| f.is_visual());
+                        if is_visual && !stats.iter().any(|(sk, _)| sk == k) {
+                            stats.push((k.clone(), s.clone()));
+                        }
+                    }
+                    stats.extend(value_stats);
+                    let mut v = locs.remove(&n).unwrap_or_default();
+                    v.sort_by_key(|l| video_keys.iter().position(|k| *k == l.key));
+                    w.add_copied_episode(&frames, rows, v, stats)?;
+                    continue;
+                }
+            }
+        }
         if cache.as_ref().map(|c| c.0) != Some(key) {
             let path = src.dir.join(info.data_file(e.data_chunk, e.data_file));
             cache = Some((key, read_data_file(&path, info, &src.tasks)?));
+            timing::mark("rebuild: data file read");
         }
         let rows = cache
             .as_ref()
@@ -1075,7 +1123,9 @@ fn rebuild(
         v.sort_by_key(|l| video_keys.iter().position(|k| *k == l.key));
         w.add_episode(&rows, v, stats)?;
     }
+    timing::mark("rebuild: data rows written");
     let written = w.finish()?;
+    timing::mark("rebuild: data closed, metadata written");
     let _ = std::fs::remove_dir_all(&staging);
     let frames = written.last().map(|e| e.dataset_to_index).unwrap_or(0);
     Ok((written.len() as u64, frames, counts))
@@ -1168,6 +1218,171 @@ fn run_jobs(
 
 /// The frames of one source data file, keyed by (source, chunk, file).
 type CachedFile = ((usize, u64, u64), Vec<(u64, EpisodeFrames)>);
+
+/// A source data file whose row groups can be copied into the new dataset: its footer, the five
+/// default columns decoded (the only ones read), and the row group of each episode that has one to
+/// itself.
+struct CopySource {
+    file: super::encode::RowGroupSource,
+    /// First row of each row group.
+    starts: Vec<usize>,
+    timestamp: Vec<f32>,
+    frame_index: Vec<i64>,
+    episode_index: Vec<i64>,
+    index: Vec<i64>,
+    task_index: Vec<i64>,
+    /// Episode → the row group holding its rows and nothing else.
+    by_episode: HashMap<u64, usize>,
+}
+
+impl CopySource {
+    /// `None` when the file's row groups cannot be copied (its columns differ from the writer's, a
+    /// default column holds nulls or another type, it does not read): its episodes are then decoded
+    /// and written anew, which reports what is wrong.
+    fn open(path: &Path, w: &DatasetWriter) -> Option<CopySource> {
+        use arrow_array::cast::AsArray;
+        use arrow_array::types::{Float32Type, Int64Type};
+        use arrow_array::Array;
+        let builder = super::columns::open_parquet(path).ok()?;
+        if !w.copyable_from(builder.parquet_schema()) {
+            return None;
+        }
+        let meta = builder.metadata().clone();
+        let names = [
+            "timestamp",
+            "frame_index",
+            "episode_index",
+            "index",
+            "task_index",
+        ];
+        let roots: Vec<usize> = names
+            .iter()
+            .map(|n| builder.schema().index_of(n).ok())
+            .collect::<Option<_>>()?;
+        let mask = parquet::arrow::ProjectionMask::roots(builder.parquet_schema(), roots);
+        let reader = builder
+            .with_projection(mask)
+            .with_batch_size(64 * 1024)
+            .build()
+            .ok()?;
+        let mut cs = CopySource {
+            file: super::encode::RowGroupSource {
+                path: path.to_path_buf(),
+                file: std::fs::File::open(path).ok()?,
+                meta: meta.clone(),
+            },
+            starts: Vec::new(),
+            timestamp: Vec::new(),
+            frame_index: Vec::new(),
+            episode_index: Vec::new(),
+            index: Vec::new(),
+            task_index: Vec::new(),
+            by_episode: HashMap::new(),
+        };
+        for b in reader {
+            let b = b.ok()?;
+            let ints = |name: &str| -> Option<Vec<i64>> {
+                let a = b.column_by_name(name)?.as_primitive_opt::<Int64Type>()?;
+                (a.null_count() == 0).then(|| a.values().to_vec())
+            };
+            let ts = b
+                .column_by_name("timestamp")?
+                .as_primitive_opt::<Float32Type>()?;
+            if ts.null_count() != 0 {
+                return None;
+            }
+            cs.timestamp.extend_from_slice(ts.values());
+            cs.frame_index.extend(ints("frame_index")?);
+            cs.episode_index.extend(ints("episode_index")?);
+            cs.index.extend(ints("index")?);
+            cs.task_index.extend(ints("task_index")?);
+        }
+        // A row group is an episode's when it holds that episode's rows and no other rows, and the
+        // episode has no rows anywhere else in the file.
+        let mut rows_of: HashMap<i64, usize> = HashMap::new();
+        for &e in &cs.episode_index {
+            *rows_of.entry(e).or_default() += 1;
+        }
+        let mut at = 0usize;
+        for (i, rg) in meta.row_groups().iter().enumerate() {
+            cs.starts.push(at);
+            let n = rg.num_rows() as usize;
+            let eps = cs.episode_index.get(at..at + n)?;
+            if let Some(&first) = eps.first() {
+                if first >= 0 && eps.iter().all(|&x| x == first) && rows_of.get(&first) == Some(&n)
+                {
+                    cs.by_episode.insert(first as u64, i);
+                }
+            }
+            at += n;
+        }
+        if at != cs.episode_index.len() {
+            return None;
+        }
+        Some(cs)
+    }
+
+    /// The row group holding exactly `e`'s rows, all of them.
+    fn row_group_of(&self, e: &EpisodeMeta) -> Option<usize> {
+        let rg = *self.by_episode.get(&e.episode_index)?;
+        (self.file.meta.row_group(rg).num_rows() as u64 == e.length).then_some(rg)
+    }
+
+    fn span(&self, rg: usize) -> std::ops::Range<usize> {
+        let a = self.starts[rg];
+        a..a + self.file.meta.row_group(rg).num_rows() as usize
+    }
+
+    fn rows(&self, rg: usize) -> CopiedRows<'_> {
+        let r = self.span(rg);
+        CopiedRows {
+            src: &self.file,
+            row_group: rg,
+            timestamp: &self.timestamp[r.clone()],
+            frame_index: &self.frame_index[r.clone()],
+            episode_index: &self.episode_index[r.clone()],
+            index: &self.index[r.clone()],
+            task_index: &self.task_index[r],
+        }
+    }
+
+    /// `frames` with the tasks of row group `rg`'s frames (texts from `tasks`, the source's table),
+    /// as `load::read_data_file` gives them.
+    fn tasks_of(&self, rg: usize, tasks: &[String], mut frames: EpisodeFrames) -> EpisodeFrames {
+        for &t in &self.task_index[self.span(rg)] {
+            let t = tasks.get(t.max(0) as usize).cloned().unwrap_or_default();
+            let local = match frames.tasks.iter().position(|x| *x == t) {
+                Some(i) => i,
+                None => {
+                    frames.tasks.push(t);
+                    frames.tasks.len() - 1
+                }
+            };
+            frames.task_of_frame.push(local as u32);
+        }
+        frames
+    }
+}
+
+/// The statistics of `e`'s value features (every numeric data feature of `info` but the five
+/// defaults) as the source's episodes table holds them; `None` when one is missing or does not
+/// count the episode's frames (its rows are then decoded and the statistics computed).
+fn carried_stats(info: &Info, e: &EpisodeMeta) -> Option<Vec<(String, FeatureStats)>> {
+    info.features
+        .value_keys()
+        .into_iter()
+        .filter(|k| info.features.get(k).is_some_and(|f| f.has_stats()))
+        .map(|k| {
+            let s = e
+                .stats
+                .iter()
+                .find(|(sk, _)| *sk == k)
+                .map(|(_, s)| s.clone())
+                .filter(|s| s.count == e.length && !s.image)?;
+            Some((k, s))
+        })
+        .collect()
+}
 
 /// Where `dataset trim` cuts an episode, in frames of the episode (half-open `start..end`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]

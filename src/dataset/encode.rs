@@ -15,15 +15,18 @@ use arrow_array::{
     StringArray, StructArray,
 };
 use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
-use parquet::arrow::arrow_writer::{compute_leaves, ArrowWriter};
+use parquet::arrow::arrow_writer::{compute_leaves, ArrowRowGroupWriterFactory, ArrowWriter};
+use parquet::arrow::ArrowSchemaConverter;
 use parquet::basic::Compression;
 use parquet::column::writer::ColumnCloseResult;
-use parquet::file::metadata::KeyValue;
+use parquet::file::metadata::{KeyValue, ParquetMetaData};
 use parquet::file::properties::WriterProperties;
 use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::file::writer::SerializedFileWriter;
+use parquet::schema::types::SchemaDescriptor;
 use std::collections::HashMap;
 use std::fs::File;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 // ------------------------------------------------------------------------------------------ schemas
@@ -349,6 +352,215 @@ pub fn append_row_group(
     file.sync_all()
         .map_err(|e| DatasetError::io("sync", out, e))?;
     Ok(())
+}
+
+/// A data file being written one row group per episode: each row group either encoded from a record
+/// batch, or copied from a source file column chunk by column chunk (the encoded pages as they are,
+/// no decode), with the columns that change encoded anew.
+pub struct DataFileWriter {
+    path: PathBuf,
+    schema: SchemaRef,
+    fw: SerializedFileWriter<File>,
+    factory: ArrowRowGroupWriterFactory,
+}
+
+/// A source data file whose row groups a `DataFileWriter` can copy: the open file and its footer.
+pub struct RowGroupSource {
+    pub path: PathBuf,
+    pub file: File,
+    pub meta: Arc<ParquetMetaData>,
+}
+
+impl DataFileWriter {
+    pub fn create(path: &Path, schema: &SchemaRef) -> Result<DataFileWriter, DatasetError> {
+        let f = File::create(path).map_err(|e| DatasetError::io("create", path, e))?;
+        let w = ArrowWriter::try_new(f, schema.clone(), Some(props(schema)))
+            .map_err(|e| DatasetError::parquet(path, e))?;
+        let (fw, factory) = w
+            .into_serialized_writer()
+            .map_err(|e| DatasetError::parquet(path, e))?;
+        Ok(DataFileWriter {
+            path: path.to_path_buf(),
+            schema: schema.clone(),
+            fw,
+            factory,
+        })
+    }
+
+    pub fn bytes_written(&self) -> u64 {
+        self.fw.bytes_written() as u64
+    }
+
+    /// `batch` as the next row group (what `ArrowWriter::write` + `flush` write).
+    pub fn write_batch(&mut self, batch: &RecordBatch) -> Result<(), DatasetError> {
+        let out = &self.path;
+        let n = self.fw.flushed_row_groups().len();
+        let mut writers = self
+            .factory
+            .create_column_writers(n)
+            .map_err(|e| DatasetError::parquet(out, e))?;
+        let mut wi = writers.iter_mut();
+        for (field, col) in self.schema.fields().iter().zip(batch.columns()) {
+            for leaf in compute_leaves(field, col).map_err(|e| DatasetError::parquet(out, e))? {
+                let w = wi.next().ok_or_else(|| {
+                    DatasetError::invalid(out, "more leaves than column writers", "report this bug")
+                })?;
+                w.write(&leaf).map_err(|e| DatasetError::parquet(out, e))?;
+            }
+        }
+        let mut rg = self
+            .fw
+            .next_row_group()
+            .map_err(|e| DatasetError::parquet(out, e))?;
+        for w in writers {
+            w.close()
+                .map_err(|e| DatasetError::parquet(out, e))?
+                .append_to_row_group(&mut rg)
+                .map_err(|e| DatasetError::parquet(out, e))?;
+        }
+        rg.close().map_err(|e| DatasetError::parquet(out, e))?;
+        Ok(())
+    }
+
+    /// Row group `row_group` of `src` as the next row group: every column chunk copied as it is
+    /// (pages, dictionary and statistics byte for byte; the offsets moved), except the top-level
+    /// columns in `fresh` (name, its `num_rows` values), which are encoded anew. The source's columns
+    /// must be ours (`copyable_from`).
+    pub fn copy_row_group(
+        &mut self,
+        src: &RowGroupSource,
+        row_group: usize,
+        fresh: &[(&str, ArrayRef)],
+    ) -> Result<(), DatasetError> {
+        let out = &self.path;
+        let rg_meta = src.meta.row_group(row_group);
+        let rows = rg_meta.num_rows();
+        let map = leaf_map(
+            self.fw.schema_descr(),
+            src.meta.file_metadata().schema_descr(),
+        )
+        .ok_or_else(|| {
+            DatasetError::invalid(
+                &src.path,
+                "its columns are not the ones this dataset writes",
+                "report this bug (such a file is rewritten, not copied)",
+            )
+        })?;
+        let roots: Vec<usize> = (0..map.len())
+            .map(|l| self.fw.schema_descr().get_column_root_idx(l))
+            .collect();
+        let fresh_root = |leaf: usize| -> Option<&ArrayRef> {
+            let name = self.schema.field(roots[leaf]).name();
+            fresh.iter().find(|(n, _)| *n == name).map(|(_, a)| a)
+        };
+        let mut writers = if fresh.is_empty() {
+            Vec::new()
+        } else {
+            let n = self.fw.flushed_row_groups().len();
+            self.factory
+                .create_column_writers(n)
+                .map_err(|e| DatasetError::parquet(out, e))?
+        };
+        // The fresh columns are encoded first (their writers are independent of the row group's).
+        let mut encoded: Vec<Option<parquet::arrow::arrow_writer::ArrowColumnChunk>> =
+            Vec::with_capacity(map.len());
+        let mut writers_iter = writers.drain(..);
+        let mut leaf = 0usize;
+        while leaf < map.len() {
+            let root = roots[leaf];
+            match fresh_root(leaf) {
+                None => {
+                    let _ = writers_iter.next();
+                    encoded.push(None);
+                    leaf += 1;
+                }
+                Some(array) => {
+                    if array.len() as i64 != rows {
+                        return Err(DatasetError::invalid(
+                            out,
+                            format!("a fresh column has {} values for {rows} rows", array.len()),
+                            "report this bug",
+                        ));
+                    }
+                    let field = self.schema.field(root);
+                    for l in
+                        compute_leaves(field, array).map_err(|e| DatasetError::parquet(out, e))?
+                    {
+                        let mut w = writers_iter.next().ok_or_else(|| {
+                            DatasetError::invalid(
+                                out,
+                                "more leaves than column writers",
+                                "report this bug",
+                            )
+                        })?;
+                        w.write(&l).map_err(|e| DatasetError::parquet(out, e))?;
+                        encoded.push(Some(w.close().map_err(|e| DatasetError::parquet(out, e))?));
+                        leaf += 1;
+                    }
+                }
+            }
+        }
+        drop(writers_iter);
+        let mut rg = self
+            .fw
+            .next_row_group()
+            .map_err(|e| DatasetError::parquet(out, e))?;
+        for (leaf, chunk) in encoded.into_iter().enumerate() {
+            match chunk {
+                Some(c) => c
+                    .append_to_row_group(&mut rg)
+                    .map_err(|e| DatasetError::parquet(out, e))?,
+                None => {
+                    let column = rg_meta.column(map[leaf]);
+                    let close = ColumnCloseResult {
+                        bytes_written: column.compressed_size() as _,
+                        rows_written: rows as _,
+                        metadata: column.clone(),
+                        bloom_filter: None,
+                        column_index: None,
+                        offset_index: None,
+                    };
+                    rg.append_column(&src.file, close)
+                        .map_err(|e| DatasetError::parquet(out, e))?;
+                }
+            }
+        }
+        rg.close().map_err(|e| DatasetError::parquet(out, e))?;
+        Ok(())
+    }
+
+    /// Row groups of `src` can be copied into this file: every column of ours is one of its columns,
+    /// with the same path and type.
+    pub fn copyable_from(schema: &SchemaRef, src: &SchemaDescriptor) -> bool {
+        ArrowSchemaConverter::new()
+            .convert(schema)
+            .ok()
+            .and_then(|ours| leaf_map(&ours, src))
+            .is_some()
+    }
+
+    /// Write the footer (the file is not synced: the edit syncs its whole build at once).
+    pub fn close(self) -> Result<(), DatasetError> {
+        let p = self.path;
+        self.fw
+            .into_inner()
+            .map_err(|e| DatasetError::parquet(&p, e))?;
+        Ok(())
+    }
+}
+
+/// For each leaf column of `ours`, the leaf of `src` with the same path and the same type; `None` when
+/// one is missing or differs.
+fn leaf_map(ours: &SchemaDescriptor, src: &SchemaDescriptor) -> Option<Vec<usize>> {
+    ours.columns()
+        .iter()
+        .map(|c| {
+            src.columns()
+                .iter()
+                .position(|s| s.path() == c.path())
+                .filter(|&i| src.column(i).as_ref() == c.as_ref())
+        })
+        .collect()
 }
 
 // ------------------------------------------------------------------------------------------ meta tables

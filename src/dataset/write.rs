@@ -8,19 +8,21 @@
 //! atomically, then the renames run; `repair` rolls an interrupted commit forward. *Batch* (delete):
 //! files are written straight into a fresh folder and closed at the end.
 
-use super::commit::{commit_staged, move_or_copy, sync_path, tmp_path, write_synced, Staged};
+use super::commit::{
+    commit_staged, move_or_copy, sync_path, tmp_path, write_file, write_synced, Staged,
+};
 use super::encode::{
     append_row_group, data_schema, episode_batch, episodes_batch, numeric_stats, parquet_bytes,
-    props, stats_json, tasks_bytes,
+    stats_json, tasks_bytes, DataFileWriter, RowGroupSource,
 };
 use super::error::DatasetError;
 use super::layout::{format_template, Layout, DEFAULT_FEATURES, EPISODES_PATH, INFO, STATS, TASKS};
 use super::meta::{EpisodeFrames, EpisodeMeta, Info, VideoLoc};
 use super::stats::FeatureStats;
+use arrow_array::{ArrayRef, Float32Array, Int64Array};
 use arrow_schema::SchemaRef;
-use parquet::arrow::arrow_writer::ArrowWriter;
-use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 // ------------------------------------------------------------------------------------------ the writer
 
@@ -57,7 +59,7 @@ pub struct DatasetWriter {
     data_current: Option<(u64, u64)>,
     data_bytes: u64,
     /// Batch mode: the data file being written.
-    open: Option<(PathBuf, ArrowWriter<File>)>,
+    open: Option<DataFileWriter>,
     videos: Vec<VideoTrack>,
     staged: Vec<Staged>,
     tasks_dirty: bool,
@@ -313,6 +315,37 @@ impl DatasetWriter {
         videos: Vec<VideoLoc>,
         visual_stats: Vec<(String, FeatureStats)>,
     ) -> Result<&EpisodeMeta, DatasetError> {
+        self.add_rows(data, None, videos, visual_stats)
+    }
+
+    /// Batch mode: add one episode whose rows are a row group of a source data file, copied column
+    /// chunk by column chunk (`CopiedRows`); `data` holds only its frames' tasks (no value columns),
+    /// `stats` the statistics of its value and visual features (the five default features' are
+    /// computed here, from the values written).
+    pub fn add_copied_episode(
+        &mut self,
+        data: &EpisodeFrames,
+        rows: CopiedRows<'_>,
+        videos: Vec<VideoLoc>,
+        stats: Vec<(String, FeatureStats)>,
+    ) -> Result<&EpisodeMeta, DatasetError> {
+        if self.durable {
+            return Err(DatasetError::invalid(
+                &self.root,
+                "a copied episode in a durable commit",
+                "report this bug",
+            ));
+        }
+        self.add_rows(data, Some(rows), videos, stats)
+    }
+
+    fn add_rows(
+        &mut self,
+        data: &EpisodeFrames,
+        copied: Option<CopiedRows<'_>>,
+        videos: Vec<VideoLoc>,
+        visual_stats: Vec<(String, FeatureStats)>,
+    ) -> Result<&EpisodeMeta, DatasetError> {
         let n = data.len() as u64;
         if n == 0 {
             return Err(DatasetError::invalid(
@@ -342,19 +375,25 @@ impl DatasetWriter {
             }
         }
         let info_path = Layout::new(&self.root).info_json();
-        let batch = episode_batch(
-            &self.schema,
-            data,
-            episode_index,
-            index_from,
-            self.info.fps,
-            &task_index,
-            &info_path,
-        )?;
+        let batch = match &copied {
+            None => Some(episode_batch(
+                &self.schema,
+                data,
+                episode_index,
+                index_from,
+                self.info.fps,
+                &task_index,
+                &info_path,
+            )?),
+            Some(_) => None,
+        };
 
         // Data file: lerobot's rule — a new file once the current one would reach the cap.
         let cap = self.info.data_files_size_in_mb * 1024 * 1024;
-        let ep_bytes = data.approx_bytes() / 3; // snappy + dictionary pages shrink it roughly this much
+        let ep_bytes = match &copied {
+            Some(c) => c.src.meta.row_group(c.row_group).compressed_size() as u64,
+            None => data.approx_bytes() / 3, // snappy + dictionary pages shrink it roughly this much
+        };
         let (chunk, file, append) = match self.data_current {
             Some((c, f)) if self.data_bytes + ep_bytes < cap => (c, f, true),
             Some((c, f)) => {
@@ -367,33 +406,42 @@ impl DatasetWriter {
         if let Some(dir) = target.parent() {
             std::fs::create_dir_all(dir).map_err(|e| DatasetError::io("create folder", dir, e))?;
         }
-        if self.durable {
+        if let (true, Some(batch)) = (self.durable, &batch) {
             let tmp = tmp_path(&target);
             if append && target.exists() {
-                append_row_group(&target, &tmp, &self.schema, &batch)?;
+                append_row_group(&target, &tmp, &self.schema, batch)?;
             } else {
-                write_synced(&tmp, &parquet_bytes(&self.schema, &[batch], &target)?)?;
+                write_synced(
+                    &tmp,
+                    &parquet_bytes(&self.schema, std::slice::from_ref(batch), &target)?,
+                )?;
             }
             self.data_bytes = file_len(&tmp);
             self.stage(tmp, target);
         } else {
-            if !append {
+            if !append || self.open.is_none() {
                 self.close_open_data()?;
-                let f =
-                    File::create(&target).map_err(|e| DatasetError::io("create", &target, e))?;
-                let w = ArrowWriter::try_new(f, self.schema.clone(), Some(props(&self.schema)))
-                    .map_err(|e| DatasetError::parquet(&target, e))?;
-                self.open = Some((target.clone(), w));
+                self.open = Some(DataFileWriter::create(&target, &self.schema)?);
             }
-            if let Some((p, w)) = self.open.as_mut() {
-                w.write(&batch).map_err(|e| DatasetError::parquet(p, e))?;
-                w.flush().map_err(|e| DatasetError::parquet(p, e))?;
-                self.data_bytes = w.bytes_written() as u64;
+            if let Some(w) = self.open.as_mut() {
+                match (&batch, &copied) {
+                    (Some(b), _) => w.write_batch(b)?,
+                    (None, Some(c)) => {
+                        let fresh = c.fresh(episode_index, index_from, self.info.fps, &task_index);
+                        let fresh: Vec<(&str, ArrayRef)> =
+                            fresh.iter().map(|(k, a)| (*k, a.clone())).collect();
+                        w.copy_row_group(c.src, c.row_group, &fresh)?;
+                    }
+                    (None, None) => {}
+                }
+                self.data_bytes = w.bytes_written();
             }
         }
         self.data_current = Some((chunk, file));
 
         let mut stats = numeric_stats(&self.info, data, episode_index, index_from, &task_index);
+        // A copied episode's value features come with their statistics (`data` has no values).
+        stats.retain(|(k, _)| !visual_stats.iter().any(|(v, _)| v == k));
         stats.extend(visual_stats);
         // Feature order, as lerobot writes the stats/* columns.
         let order = self.info.features.keys();
@@ -429,11 +477,16 @@ impl DatasetWriter {
     }
 
     fn close_open_data(&mut self) -> Result<(), DatasetError> {
-        if let Some((p, w)) = self.open.take() {
-            let f = w.into_inner().map_err(|e| DatasetError::parquet(&p, e))?;
-            f.sync_all().map_err(|e| DatasetError::io("sync", &p, e))?;
+        match self.open.take() {
+            Some(w) => w.close(),
+            None => Ok(()),
         }
-        Ok(())
+    }
+
+    /// Row groups of a data file with this footer can be copied into this dataset's data files
+    /// (`add_copied_episode`): the same columns, paths and types.
+    pub fn copyable_from(&self, src: &parquet::schema::types::SchemaDescriptor) -> bool {
+        DataFileWriter::copyable_from(&self.schema, src)
     }
 
     /// Stage the metadata files for the current episode list.
@@ -452,7 +505,9 @@ impl DatasetWriter {
                     w.stage(tmp, target);
                     Ok(())
                 } else {
-                    write_synced(&target, &bytes)
+                    // Batch mode builds a whole new dataset: the edit syncs it as one tree before it
+                    // replaces anything (an `--out` result is not synced).
+                    write_file(&target, &bytes)
                 }
             };
         // The episodes file holding the newest episode (older files are left as they are).
@@ -499,6 +554,62 @@ impl DatasetWriter {
             self.stage_meta()?;
         }
         Ok(self.episodes)
+    }
+}
+
+/// One episode's rows as a source data file holds them: row group `row_group` of `src`, and the five
+/// default columns' values there. The writer copies every column chunk whose values stay what they
+/// were and encodes the others anew (`episode_index` and `index` after a deleted episode,
+/// `task_index` when the tasks are renumbered, `frame_index`/`timestamp` when the source's are not
+/// exactly 0.. and frame/fps).
+pub struct CopiedRows<'a> {
+    pub src: &'a RowGroupSource,
+    pub row_group: usize,
+    pub timestamp: &'a [f32],
+    pub frame_index: &'a [i64],
+    pub episode_index: &'a [i64],
+    pub index: &'a [i64],
+    pub task_index: &'a [i64],
+}
+
+impl CopiedRows<'_> {
+    /// The default columns whose new values differ from the source's, as arrays to encode.
+    fn fresh(
+        &self,
+        episode_index: u64,
+        index_from: u64,
+        fps: u32,
+        task_index: &[i64],
+    ) -> Vec<(&'static str, ArrayRef)> {
+        let n = self.frame_index.len();
+        let mut out: Vec<(&'static str, ArrayRef)> = Vec::new();
+        let ts: Vec<f32> = (0..n).map(|i| (i as f64 / fps as f64) as f32).collect();
+        if !ts
+            .iter()
+            .zip(self.timestamp)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+            || self.timestamp.len() != n
+        {
+            out.push(("timestamp", Arc::new(Float32Array::from(ts))));
+        }
+        let mut int = |name: &'static str, new: Vec<i64>, old: &[i64]| {
+            if new != old {
+                out.push((name, Arc::new(Int64Array::from(new)) as ArrayRef));
+            }
+        };
+        int("frame_index", (0..n as i64).collect(), self.frame_index);
+        int(
+            "episode_index",
+            vec![episode_index as i64; n],
+            self.episode_index,
+        );
+        int(
+            "index",
+            (0..n as i64).map(|i| i + index_from as i64).collect(),
+            self.index,
+        );
+        int("task_index", task_index.to_vec(), self.task_index);
+        out
     }
 }
 

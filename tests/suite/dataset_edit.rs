@@ -1096,3 +1096,84 @@ fn repair_salvages_a_recording_lerobot_never_finalized() {
     assert_eq!(Info::load(&crashed).unwrap().total_episodes, 2);
     validate(&crashed);
 }
+
+// ------------------------------------------------------------------ the data rows' column-chunk copy
+
+/// Every column chunk of row group `rg` of a parquet file: (column path, its encoded bytes).
+fn chunks(path: &Path, rg: usize) -> Vec<(String, Vec<u8>)> {
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    let bytes = std::fs::read(path).unwrap();
+    let r = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
+    let g = r.metadata().row_group(rg);
+    g.columns()
+        .iter()
+        .map(|c| {
+            let a = c.dictionary_page_offset().unwrap_or(c.data_page_offset()) as usize;
+            let n = c.compressed_size() as usize;
+            (c.column_path().string(), bytes[a..a + n].to_vec())
+        })
+        .collect()
+}
+
+/// A delete copies the kept episodes' rows as encoded column chunks (lerobot's data file: one row
+/// group per episode): before the first deleted episode every chunk is the source's byte for byte,
+/// after it every chunk but the renumbered `episode_index` and `index`; every value of every kept row
+/// is the source's, the value statistics are the source's, and the real lerobot validator passes.
+/// A trimmed episode in the same file is decoded and written anew beside the copied ones.
+#[test]
+fn a_delete_copies_the_kept_rows_column_chunk_by_column_chunk() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    let info = Info::load(&src).unwrap();
+    let data = |d: &Path| d.join(info.data_file(0, 0));
+    let out = tmp.path().join("without-1");
+    delete_episodes(&src, &[1], Some(&out), CHECKED, &mut |_| {}).unwrap();
+    assert_eq!(rows_of(&out, 0), rows_of(&src, 0));
+    assert_eq!(rows_of(&out, 1), rows_of(&src, 2));
+    assert_eq!(chunks(&data(&out), 0), chunks(&data(&src), 0));
+    let renumbered = ["episode_index", "index"];
+    let (got, want) = (chunks(&data(&out), 1), chunks(&data(&src), 2));
+    assert_eq!(got.len(), want.len());
+    for ((k, a), (_, b)) in got.iter().zip(&want) {
+        assert_eq!(a == b, !renumbered.contains(&k.as_str()), "{k}");
+    }
+    let (s, o) = (
+        read_episodes(&src, &info).unwrap(),
+        read_episodes(&out, &info).unwrap(),
+    );
+    // The value features' statistics travel with the rows (the five defaults' are recomputed).
+    let values = info.features.value_keys();
+    assert!(!values.is_empty());
+    for (from, to) in [(0usize, 0usize), (2, 1)] {
+        for (k, st) in s[from].stats.iter().filter(|(k, _)| values.contains(k)) {
+            let new = o[to].stats.iter().find(|(x, _)| x == k).unwrap();
+            assert_eq!(&new.1, st, "episode {from}: stats of {k}");
+        }
+    }
+    validate(&out);
+
+    let trimmed = tmp.path().join("trimmed");
+    edit::delete_and_trim(
+        &src,
+        &[1],
+        &[(2, [2, 20])],
+        Some(&trimmed),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(chunks(&data(&trimmed), 0), chunks(&data(&src), 0));
+    assert_eq!(rows_of(&trimmed, 0), rows_of(&src, 0));
+    let (cols, tasks) = rows_of(&src, 2);
+    let width = |k: &str| info.features.get(k).unwrap().width();
+    let sliced: Vec<(String, Vec<f64>)> = cols
+        .into_iter()
+        .map(|(k, v)| {
+            let w = width(&k);
+            (k, v[2 * w..20 * w].to_vec())
+        })
+        .collect();
+    assert_eq!(rows_of(&trimmed, 1), (sliced, tasks[2..20].to_vec()));
+    validate(&trimmed);
+}
