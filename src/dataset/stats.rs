@@ -190,20 +190,27 @@ pub fn flatten(v: &Value) -> (Vec<f64>, bool) {
 
 /// (min, max, mean, population std), two-pass for accuracy.
 pub fn moments(col: &[f64]) -> (f64, f64, f64, f64) {
-    if col.is_empty() {
-        return (0.0, 0.0, 0.0, 0.0);
-    }
-    let n = col.len() as f64;
+    moments_of(|| col.iter().copied())
+}
+
+/// `moments` of the values `col()` yields (called twice: the mean, then the variance about it).
+pub fn moments_of<I: Iterator<Item = f64>>(col: impl Fn() -> I) -> (f64, f64, f64, f64) {
+    let mut n = 0usize;
     let mut mn = f64::INFINITY;
     let mut mx = f64::NEG_INFINITY;
     let mut sum = 0.0;
-    for &x in col {
+    for x in col() {
+        n += 1;
         mn = mn.min(x);
         mx = mx.max(x);
         sum += x;
     }
+    if n == 0 {
+        return (0.0, 0.0, 0.0, 0.0);
+    }
+    let n = n as f64;
     let mean = sum / n;
-    let var = col.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
+    let var = col().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n;
     (mn, mx, mean, var.sqrt())
 }
 

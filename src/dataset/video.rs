@@ -516,25 +516,32 @@ fn ffprobe_json(path: &Path, entries: &str) -> Result<(Value, Value), String> {
 /// the sample entry (AV1) or ffprobe's header read (0.1 s); a file those tables do not describe whole goes to ffprobe's packet
 /// listing, whose message names what is wrong.
 pub fn probe(path: &Path) -> Result<Probe, DatasetError> {
-    let from_tables = super::mp4::read_samples(path)
-        .ok()
-        .and_then(|(moov, samples)| {
-            let (codec, pix_fmt, width, height) = super::mp4::video_track(&moov)
-                .ok()
-                .and_then(super::mp4::stream_format)
-                .or_else(|| stream_format_ffprobe(path).ok())?;
-            let mut packets: Vec<(f64, bool)> = samples.iter().map(|s| (s.pts, s.key)).collect();
-            packets.sort_by(|a, b| a.0.total_cmp(&b.0));
-            let (pts, key) = packets.into_iter().unzip();
-            Some(Probe {
-                codec,
-                pix_fmt,
-                width,
-                height,
-                pts,
-                key,
-            })
-        });
+    probe_from(path, super::mp4::read_samples(path))
+}
+
+/// `probe` from the sample tables `mp4::read_samples(path)` gave (a caller that needs them too reads
+/// them once).
+pub fn probe_from(
+    path: &Path,
+    tables: Result<(mp4_atom::Moov, Vec<super::mp4::Sample>), String>,
+) -> Result<Probe, DatasetError> {
+    let from_tables = tables.ok().and_then(|(moov, samples)| {
+        let (codec, pix_fmt, width, height) = super::mp4::video_track(&moov)
+            .ok()
+            .and_then(super::mp4::stream_format)
+            .or_else(|| stream_format_ffprobe(path).ok())?;
+        let mut packets: Vec<(f64, bool)> = samples.iter().map(|s| (s.pts, s.key)).collect();
+        packets.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (pts, key) = packets.into_iter().unzip();
+        Some(Probe {
+            codec,
+            pix_fmt,
+            width,
+            height,
+            pts,
+            key,
+        })
+    });
     match from_tables {
         Some(p) => Ok(p),
         None => probe_ffprobe(path),

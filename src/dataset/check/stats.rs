@@ -34,12 +34,10 @@ fn moments(s: &Series, rows: &[usize]) -> Option<Moments> {
         count: rows.len(),
     };
     for d in 0..s.dim {
-        let col: Vec<f64> = rows
-            .iter()
-            .filter_map(|&r| s.get(r, d))
-            .map(f64::from)
-            .collect();
-        let (min, max, mean, std) = stats::moments(&col);
+        // `stats::moments` over the dimension's values, without collecting them (the same sums in
+        // the same order).
+        let col = || rows.iter().filter_map(|&r| s.get(r, d)).map(f64::from);
+        let (min, max, mean, std) = stats::moments_of(col);
         m.min.push(min);
         m.max.push(max);
         m.mean.push(mean);

@@ -42,16 +42,17 @@ pub(super) struct Scan {
 pub(super) type Scans = std::collections::HashMap<std::path::PathBuf, Scan>;
 
 fn scan(path: &Path, decode: bool) -> Scan {
-    let probe = video::probe(path).map_err(|e| match e {
+    let tables = mp4::read_samples(path);
+    // `probe` falls back to ffprobe's packet list when the sample table does not add up; a table
+    // whose last frames lie past the end of the file is a truncated file whatever ffprobe says.
+    let truncated = match &tables {
+        Err(e) if e.contains("past the end of the file") => Some(e.clone()),
+        _ => None,
+    };
+    let probe = video::probe_from(path, tables).map_err(|e| match e {
         DatasetError::Ffmpeg { detail, .. } => detail,
         other => other.to_string(),
     });
-    // `probe` falls back to ffprobe's packet list when the sample table does not add up; a table
-    // whose last frames lie past the end of the file is a truncated file whatever ffprobe says.
-    let truncated = match mp4::read_samples(path) {
-        Err(e) if e.contains("past the end of the file") => Some(e),
-        _ => None,
-    };
     let decoded = match (&probe, decode) {
         (Ok(p), true) => Some(video::decode_all(path, &p.codec)),
         _ => None,
