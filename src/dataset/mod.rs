@@ -3,7 +3,7 @@
 //! chunk/file placement (`write`), the durable commit (`commit`), lock and crash repair (`repair`),
 //! per-episode notes (`sidecar`), the journaled in-place swap of an edit and its recovery (`swap`), strict reads for resume/delete (`load`), the lenient reader for
 //! review (`read`), ffmpeg/ffprobe (`video`), MP4 sample tables (`mp4`), statistics, metrics, checks, `dataset info`'s summary
-//! and the safe delete.
+//! and the safe delete; `timing` prints an edit's phases when `UNTETHER_TIMING` is set.
 //! This file holds module declarations and re-exports only. Files point down to layout, error,
 //! columns, meta and commit; nothing here imports `runtime`, `robot` or the recorder
 //! (`crate::recorder` sits above and implements the runtime's port).
