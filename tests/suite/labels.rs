@@ -49,22 +49,7 @@ fn a_take_labelled_right_after_it_is_saved_is_in_the_notes_review_reads() {
         .write(&work.path().join("script.jsonl"));
     let ds = work.path().join("ds");
     let trace = work.path().join("trace.jsonl");
-    let out = support::untether_cmd()
-        .args(["teleop", "--headless", "--task", "pick", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&ds)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::headless_recording(&script, &ds, &trace, &cfg, &["--task", "pick"]);
 
     let notes = Sidecar::load(&ds).unwrap();
     let label = |e: u64| notes.get(e).map_or("", |n| n.label.as_str()).to_string();
@@ -125,22 +110,7 @@ fn the_trace_follows_the_label_window_from_the_stop_to_its_close() {
         .write(&work.path().join("script.jsonl"));
     let ds = work.path().join("ds");
     let trace = work.path().join("trace.jsonl");
-    let out = support::untether_cmd()
-        .args(["teleop", "--headless", "--task", "pick", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&ds)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::headless_recording(&script, &ds, &trace, &cfg, &["--task", "pick"]);
     let ticks: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
         .unwrap()
         .lines()

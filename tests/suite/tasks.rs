@@ -49,22 +49,7 @@ fn three_takes_get_their_tasks_from_the_pad_alone_and_lerobot_loads_them() {
     let ds = work.path().join("ds");
     let trace = work.path().join("trace.jsonl");
     // No --task: the pad gives every take its task.
-    let out = support::untether_cmd()
-        .args(["teleop", "--headless", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&ds)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::headless_recording(&script, &ds, &trace, &cfg, &[]);
 
     let info = Info::load(&ds).unwrap();
     let eps = read_episodes(&ds, &info).unwrap();
@@ -148,22 +133,7 @@ fn a_script_chooses_the_task_with_an_action_and_a_bad_one_names_its_line() {
         .write(&work.path().join("script.jsonl"));
     let ds = work.path().join("ds");
     let trace = work.path().join("trace.jsonl");
-    let out = support::untether_cmd()
-        .args(["teleop", "--headless", "--script"])
-        .arg(&script)
-        .arg("--dataset")
-        .arg(&ds)
-        .arg("--trace")
-        .arg(&trace)
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    support::headless_recording(&script, &ds, &trace, &cfg, &[]);
     let info = Info::load(&ds).unwrap();
     let eps = read_episodes(&ds, &info).unwrap();
     assert_eq!(eps.len(), 1);

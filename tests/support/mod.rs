@@ -238,6 +238,29 @@ pub fn untether_output(args: &[&str]) -> Output {
     untether_cmd().args(args).output().expect("run untether")
 }
 
+/// A headless session of `script` on the simulated robot recording into `ds`, with `--trace trace
+/// --config config` and the `extra` arguments; panics with untether's stderr unless it exits 0.
+pub fn headless_recording(script: &Path, ds: &Path, trace: &Path, config: &Path, extra: &[&str]) {
+    let out = untether_cmd()
+        .args(["teleop", "--headless"])
+        .args(extra)
+        .arg("--script")
+        .arg(script)
+        .arg("--dataset")
+        .arg(ds)
+        .arg("--trace")
+        .arg(trace)
+        .arg("--config")
+        .arg(config)
+        .output()
+        .expect("run untether");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 /// Records into the dataset `dir` what the headless `script` plays on the simulated robot, under
 /// `task`; panics with untether's stderr unless it succeeds.
 pub fn record_headless(script: &Path, dir: &Path, task: &str) {
