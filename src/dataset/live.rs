@@ -13,6 +13,7 @@
 
 use super::error::DatasetError;
 use super::mp4::{read_samples, video_track, Sample};
+use super::stream::collect_stderr;
 use super::video::{ffmpeg_bin, tool_command, Frame};
 use crossbeam_channel::{bounded, unbounded, Receiver, Sender};
 use mp4_atom::{Codec, Colr};
@@ -194,23 +195,7 @@ impl LiveDecoder {
                 return;
             }
         });
-        let stderr = Arc::new(Mutex::new(String::new()));
-        if let Some(mut err) = child.stderr.take() {
-            let sink = stderr.clone();
-            std::thread::spawn(move || {
-                let mut buf = [0u8; 4096];
-                while let Ok(n) = err.read(&mut buf) {
-                    if n == 0 {
-                        break;
-                    }
-                    if let Ok(mut s) = sink.lock() {
-                        if s.len() < 16 * 1024 {
-                            s.push_str(&String::from_utf8_lossy(&buf[..n]));
-                        }
-                    }
-                }
-            });
-        }
+        let stderr = collect_stderr(&mut child);
         // The writer has a thread of its own: ffmpeg blocked on a full output pipe stops reading its
         // input, and the caller must be free to read that output then.
         let (tx, rx) = unbounded::<Vec<u8>>();

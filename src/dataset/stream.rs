@@ -26,6 +26,29 @@ pub fn fit_within(w: u32, h: u32, max: (u32, u32)) -> (u32, u32) {
     )
 }
 
+/// ffmpeg's complaints, collected on a thread of their own (the first 16 kB), so that a chatty decoder
+/// never fills its stderr pipe and stalls the frames.
+pub(crate) fn collect_stderr(child: &mut Child) -> Arc<Mutex<String>> {
+    let stderr = Arc::new(Mutex::new(String::new()));
+    if let Some(mut err) = child.stderr.take() {
+        let sink = stderr.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            while let Ok(n) = err.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                if let Ok(mut s) = sink.lock() {
+                    if s.len() < 16 * 1024 {
+                        s.push_str(&String::from_utf8_lossy(&buf[..n]));
+                    }
+                }
+            }
+        });
+    }
+    stderr
+}
+
 /// One ffmpeg decoding `count` frames of a file from time `start_s`, as RGB8 frames of `size`.
 pub struct FrameStream {
     child: Child,
@@ -98,25 +121,7 @@ impl FrameStream {
             .stdout
             .take()
             .ok_or_else(|| fail("ffmpeg has no output pipe".into()))?;
-        // ffmpeg's complaints are collected on the side, so that a chatty decoder never fills the
-        // pipe and stalls the frames.
-        let stderr = Arc::new(Mutex::new(String::new()));
-        if let Some(mut err) = child.stderr.take() {
-            let sink = stderr.clone();
-            std::thread::spawn(move || {
-                let mut buf = [0u8; 4096];
-                while let Ok(n) = err.read(&mut buf) {
-                    if n == 0 {
-                        break;
-                    }
-                    if let Ok(mut s) = sink.lock() {
-                        if s.len() < 16 * 1024 {
-                            s.push_str(&String::from_utf8_lossy(&buf[..n]));
-                        }
-                    }
-                }
-            });
-        }
+        let stderr = collect_stderr(&mut child);
         Ok(FrameStream {
             child,
             out,
