@@ -10,7 +10,9 @@
 use crate::cli::ResimArgs;
 use crate::dataset::read::Dataset;
 use crate::dataset::sidecar::{InputRef, Sidecar};
+use crate::input::gesture::{TapConfig, TapTemplate};
 use crate::input::script::SimFault;
+use crate::input::tracker::{FootTap, HealthConfig, TrackerBank};
 use crate::input::{DeviceState, DeviceStatus, InputDevice};
 use crate::kinematics::ArmModel;
 use crate::robot::sim::{SimParams, SimRobot};
@@ -22,11 +24,14 @@ use crate::runtime::{
     RuntimeParts, TakeOutcome, TickObserver, TickView,
 };
 use crate::teleop::config::TrackerMapping;
-use crate::teleop::{InputMode, InputSnapshot, Level, TeleopConfig, WrenchReading};
+use crate::teleop::{
+    InputMode, InputSnapshot, Level, SensorRole, TeleopConfig, TrackerSnapshot, WrenchReading,
+};
 use anyhow::Context;
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// The logged loop times, one per tick; the replay ends after the last one.
@@ -55,6 +60,19 @@ struct ReplayDevice {
     remap: Option<crate::keymap::pad::PadRemap>,
     served: Option<usize>,
     faults_taken: Option<usize>,
+    /// Tracker input with the raw samples logged: a bank with the session's roles and the re-run's
+    /// `[tracker]` thresholds judges them again each tick; `tap` is the foot-tap detector it sets up
+    /// where the session did (the re-run's `[gesture]`, the session's starting template).
+    rejudge: Option<Rejudge>,
+}
+
+struct Rejudge {
+    bank: TrackerBank,
+    tap: Option<(TapConfig, Option<TapTemplate>)>,
+    /// The tick last played into the bank, and its snapshot (a tick asked for again is not replayed).
+    played: Option<(usize, TrackerSnapshot)>,
+    /// Ticks whose judged readings differ from the session's.
+    differ: Arc<AtomicU64>,
 }
 
 impl ReplayDevice {
@@ -70,11 +88,29 @@ impl InputDevice for ReplayDevice {
             return InputSnapshot::default();
         };
         let (k, mut input) = (line.k as usize, line.input.clone().unwrap_or_default());
+        let raw = line.sensors.clone();
         self.served = Some(k);
         if let Some(r) = &self.remap {
             input.pad = r.apply(&input.pad);
         }
+        if let (Some(j), Some(raw)) = (self.rejudge.as_mut(), raw.as_ref()) {
+            let snap = match &j.played {
+                Some((at, snap)) if *at == k => *snap,
+                _ => {
+                    let snap = j.bank.replay(raw, j.tap.as_ref());
+                    if input.tracker != Some(snap) {
+                        j.differ.fetch_add(1, Ordering::Relaxed);
+                    }
+                    j.played = Some((k, snap));
+                    snap
+                }
+            };
+            input.tracker = Some(snap);
+        }
         input
+    }
+    fn take_tap_template(&mut self) -> Option<TapTemplate> {
+        self.rejudge.as_mut()?.bank.take_tap_template()
     }
     fn status(&self) -> DeviceStatus {
         DeviceStatus {
@@ -393,6 +429,48 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
         times: times.clone(),
         at: None,
     });
+    // The raw samples, when the session logged them (older logs hold only the judged readings).
+    let differ = Arc::new(AtomicU64::new(0));
+    let rejudge = (tracker_input && log.ticks.iter().any(|l| l.sensors.is_some()))
+        .then(|| -> anyhow::Result<Rejudge> {
+            let roles: Vec<SensorRole> = log
+                .ticks
+                .first()
+                .and_then(|l| l.input.as_ref())
+                .and_then(|i| i.tracker.as_ref())
+                .map(|t| {
+                    SensorRole::ALL
+                        .into_iter()
+                        .filter(|r| t.sensors[r.index()].is_some())
+                        .collect()
+                })
+                .unwrap_or_default();
+            let tap_cfg = FootTap::config(&cfg.gesture);
+            let template = match log
+                .header
+                .tracker
+                .as_ref()
+                .and_then(|t| t.tap_template.as_ref())
+            {
+                Some(text) => Some(
+                    TapTemplate::from_json_lines(
+                        text,
+                        &format!("<the tap template in {}>", log_path.display()),
+                        &tap_cfg,
+                    )
+                    .map_err(|e| anyhow::anyhow!("{e}"))?,
+                ),
+                None => None,
+            };
+            Ok(Rejudge {
+                bank: TrackerBank::new(&roles, HealthConfig::from_config(&cfg.tracker)),
+                tap: Some((tap_cfg, template)),
+                played: None,
+                differ: differ.clone(),
+            })
+        })
+        .transpose()?;
+    let rejudged = rejudge.is_some();
     parts.devices.push(Box::new(ReplayDevice {
         log: log.clone(),
         times,
@@ -400,6 +478,7 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
         remap,
         served: None,
         faults_taken: None,
+        rejudge,
     }));
     parts.recorder = Some(Box::new(ReplayRecorder {
         capture: capture.clone(),
@@ -418,6 +497,11 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
         calls: 0,
         starts: 0,
     }));
+    parts.tasks_at = log
+        .ticks
+        .iter()
+        .filter_map(|l| l.task.clone().map(|t| (l.k, t)))
+        .collect();
     parts.task = if log.header.task.is_empty() {
         "resim".into()
     } else {
@@ -451,13 +535,25 @@ pub fn run(args: ResimArgs) -> anyhow::Result<i32> {
     } else {
         print_report(&c, &input, &log.header.robot, args.teleop_config.is_some());
         if let InputMode::Tracker(m) = input_mode {
-            println!(
-                "  tracker input ({} mapping): each tick's sensor readings as the session's tracker source judged them (pose, age, health) drive the core again; [tracker] health thresholds and [gesture] are not re-judged",
-                match m {
-                    TrackerMapping::Reference => "reference",
-                    TrackerMapping::Human => "human",
-                }
-            );
+            let mapping = match m {
+                TrackerMapping::Reference => "reference",
+                TrackerMapping::Human => "human",
+            };
+            if rejudged {
+                let n = differ.load(Ordering::Relaxed);
+                println!(
+                    "  tracker input ({mapping} mapping): the session's raw sensor samples and tap commands were judged again with this config's [tracker] health thresholds and [gesture]; {}",
+                    if n == 0 {
+                        "every tick's readings are the session's".to_string()
+                    } else {
+                        format!("the readings of {n} ticks differ from the session's")
+                    }
+                );
+            } else {
+                println!(
+                    "  tracker input ({mapping} mapping): each tick's sensor readings as the session's tracker source judged them (pose, age, health) drive the core again; this log has no raw samples (an older session), so [tracker] health thresholds and [gesture] are not re-judged"
+                );
+            }
         }
     }
     Ok(if args.expect_exact && !c.exact() {

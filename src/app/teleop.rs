@@ -97,6 +97,12 @@ pub fn run_console_with(
     parts.task = args.task.clone().unwrap_or_default();
     parts.replay = replay;
     parts.require_task = true;
+    parts.task_hints = crate::runtime::control::TaskHints {
+        pad: keymap.value.task_pick_hint().map(|h| h.long),
+        key: keymap
+            .value
+            .key_label(keymap::Context::Record, &keymap::action::Action::EditTask),
+    };
     parts.keep_periods = true;
     // The camera preview's frames (a latest-only slot; the preview thread shrinks them off the loop).
     parts.publish_frames = true;
@@ -275,6 +281,11 @@ impl TrackerSetup {
                 mapping,
                 calibration: self.calibration,
                 stencil: self.stencil,
+                tap_template: self
+                    .tap
+                    .as_ref()
+                    .and_then(|(_, t)| t.as_ref())
+                    .map(|t| t.to_json_lines()),
             }),
             InputMode::Pad => None,
         }

@@ -57,6 +57,13 @@ pub trait InputDevice: Send {
     /// sensor of a device that carries one; others ignore it.
     fn tap_setup(&mut self, _cfg: gesture::TapConfig, _template: Option<gesture::TapTemplate>) {}
 
+    /// What reached the device's tracker bank before its last snapshot (its samples and tap commands,
+    /// in order, and the time the snapshot was judged at), once: the input log keeps it so a re-run
+    /// judges the sensors again. Devices without trackers have none.
+    fn take_tracker_log(&mut self) -> Option<tracker::BankLog> {
+        None
+    }
+
     /// A tap template that just passed its test, once (the app saves it in the operator file).
     fn take_tap_template(&mut self) -> Option<gesture::TapTemplate> {
         None

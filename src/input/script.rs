@@ -525,6 +525,8 @@ pub struct ScriptDevice {
     faults: Vec<SimFault>,
     /// The tracker sensors, when the script names any.
     tracker: Option<TrackerPlayer>,
+    /// What reached the sensors' bank before the last snapshot (`InputDevice::take_tracker_log`).
+    tracker_log: Option<crate::input::tracker::BankLog>,
     /// Wrench lines per arm (left, right), sorted by time, played as pose_pub plays them.
     wrenches: [Vec<WrenchSample>; 2],
     /// Wrench lines on a topic that is no arm's (1-based line, topic): `load_with` refuses them.
@@ -690,6 +692,7 @@ impl ScriptDevice {
             ended: false,
             faults: Vec::new(),
             tracker,
+            tracker_log: None,
             wrenches,
             unknown_wrench,
         }
@@ -715,6 +718,10 @@ impl InputDevice for ScriptDevice {
 
     fn take_tap_template(&mut self) -> Option<crate::input::gesture::TapTemplate> {
         self.tracker.as_mut()?.bank_mut().take_tap_template()
+    }
+
+    fn take_tracker_log(&mut self) -> Option<crate::input::tracker::BankLog> {
+        self.tracker_log.take()
     }
 
     fn snapshot(&mut self, now: f64) -> InputSnapshot {
@@ -755,7 +762,9 @@ impl InputDevice for ScriptDevice {
         };
         let tracker = self.tracker.as_mut().map(|p| {
             p.advance(now);
-            p.snapshot(now)
+            let (snap, log) = p.bank_mut().snapshot_logged(now);
+            self.tracker_log = Some(log);
+            snap
         });
         InputSnapshot {
             pad: self.pad,

@@ -3,7 +3,9 @@
 //! `tracker.lost_s`, or never heard), frozen (`tracker.frozen_samples` bit-identical samples in a row:
 //! a lost radio link keeps repeating the last pose) and flipped (z jumps to ≈ −z with x and y
 //! continuous: the magnetic hemisphere). Sources (headless scripts, ROS `PoseStamped`) push samples
-//! into a [`TrackerBank`]; the control loop reads a [`TrackerSnapshot`] once per tick.
+//! into a [`TrackerBank`]; the control loop reads a [`TrackerSnapshot`] once per tick. The bank also
+//! keeps what reached it since the last snapshot ([`BankLog`]: every sample and tap command, in order):
+//! the input log stores it, so `untether resim` judges the sensors again under a changed config.
 
 use crate::input::gesture::{TapConfig, TapPhase, TapRoutine, TapTemplate};
 use crate::teleop::config::{GestureConfig, TrackerConfig};
@@ -11,6 +13,7 @@ use crate::teleop::{
     SensorReading, SensorRole, SensorState, TapCommand, TapOutcome, TapRefusal, TapStatus,
     TrackerSnapshot,
 };
+use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
 /// The thresholds of the health checks (from `[tracker]`).
@@ -269,12 +272,42 @@ impl FootTap {
     }
 }
 
+/// One thing that reached a bank, as the input log keeps it (JSON: `{"sample":["foot",t,[x,y,z],
+/// [qx,qy,qz,qw]]}`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BankEvent {
+    /// A sample of a tracked role: receipt time, position, quaternion [x, y, z, w].
+    Sample(SensorRole, f64, [f64; 3], [f64; 4]),
+    /// A sample with a non-finite value (the health check refuses it; JSON has no NaN).
+    Bad(SensorRole, f64),
+    /// A tap-detector routine command and its time.
+    Tap(TapCommand, f64),
+    /// The foot-tap detector was set up here (a re-run sets up its own, from its `[gesture]`).
+    TapSetup,
+}
+
+/// What reached a bank since the last snapshot, and the time that snapshot was judged at: replayed
+/// into a fresh bank (`TrackerBank::replay`), it gives the same snapshot under the same thresholds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BankLog {
+    pub now: f64,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub events: Vec<BankEvent>,
+}
+
+/// A bank not read for this many events forgets the oldest (no loop is reading it: ~100 s of five
+/// sensors at 120 Hz).
+const MAX_EVENTS: usize = 1 << 16;
+
 /// The sensors of one source, by role (a role not configured reads as `None` in the snapshot), and
 /// the foot-tap detector when the foot is one of them and a `[gesture]` was given (`with_tap`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackerBank {
     sensors: [Option<SensorHealth>; 8],
     tap: Option<FootTap>,
+    /// Since the last `snapshot_logged`.
+    events: VecDeque<BankEvent>,
 }
 
 impl TrackerBank {
@@ -283,13 +316,18 @@ impl TrackerBank {
         for r in roles {
             sensors[r.index()] = Some(SensorHealth::new(cfg));
         }
-        TrackerBank { sensors, tap: None }
+        TrackerBank {
+            sensors,
+            tap: None,
+            events: VecDeque::new(),
+        }
     }
 
     /// Runs the foot-tap detector on the foot's samples (no foot role: nothing to run).
     pub fn set_tap(&mut self, cfg: TapConfig, template: Option<TapTemplate>) {
         if self.sensors[SensorRole::Foot.index()].is_some() {
             self.tap = Some(FootTap::new(cfg, template));
+            self.note(BankEvent::TapSetup);
         }
     }
 
@@ -297,7 +335,15 @@ impl TrackerBank {
     pub fn tap_command(&mut self, cmd: TapCommand, now: f64) {
         if let Some(t) = self.tap.as_mut() {
             t.command(cmd, now);
+            self.note(BankEvent::Tap(cmd, now));
         }
+    }
+
+    fn note(&mut self, e: BankEvent) {
+        if self.events.len() >= MAX_EVENTS {
+            self.events.pop_front();
+        }
+        self.events.push_back(e);
     }
 
     /// The template that last passed its test, once.
@@ -315,6 +361,14 @@ impl TrackerBank {
 
     /// A sample for `role` (ignored when the role is not tracked).
     pub fn push(&mut self, role: SensorRole, t: f64, p: [f64; 3], q: [f64; 4]) {
+        if self.sensors[role.index()].is_some() {
+            let finite = t.is_finite() && p.iter().chain(&q).all(|v| v.is_finite());
+            self.note(if finite {
+                BankEvent::Sample(role, t, p, q)
+            } else {
+                BankEvent::Bad(role, t)
+            });
+        }
         if let Some(h) = self.sensors[role.index()].as_mut() {
             // A gap longer than stale_s before this sample: the window would span it.
             let gap = h.last.is_none_or(|(t0, ..)| !(t - t0 <= h.cfg.stale_s));
@@ -331,6 +385,40 @@ impl TrackerBank {
 
     pub fn sensor(&self, role: SensorRole) -> Option<&SensorHealth> {
         self.sensors[role.index()].as_ref()
+    }
+
+    /// The snapshot at `now`, and what reached the bank since the last one (for the input log).
+    pub fn snapshot_logged(&mut self, now: f64) -> (TrackerSnapshot, BankLog) {
+        let log = BankLog {
+            now,
+            events: self.events.drain(..).collect(),
+        };
+        (self.snapshot(now), log)
+    }
+
+    /// Plays `log` into this bank (a fresh one with the roles of the logged session, and the re-run's
+    /// thresholds) and returns its snapshot at the logged time. `tap`: the detector a `TapSetup`
+    /// event sets up (the re-run's `[gesture]` and the session's starting template); None leaves it
+    /// out.
+    pub fn replay(
+        &mut self,
+        log: &BankLog,
+        tap: Option<&(TapConfig, Option<TapTemplate>)>,
+    ) -> TrackerSnapshot {
+        for e in &log.events {
+            match e {
+                BankEvent::Sample(r, t, p, q) => self.push(*r, *t, *p, *q),
+                BankEvent::Bad(r, t) => self.push(*r, *t, [f64::NAN; 3], [0.0, 0.0, 0.0, 1.0]),
+                BankEvent::Tap(c, t) => self.tap_command(*c, *t),
+                BankEvent::TapSetup => {
+                    if let Some((cfg, template)) = tap {
+                        self.set_tap(*cfg, template.clone());
+                    }
+                }
+            }
+        }
+        self.events.clear();
+        self.snapshot(log.now)
     }
 
     pub fn snapshot(&self, now: f64) -> TrackerSnapshot {
@@ -439,5 +527,89 @@ mod tests {
             b.roles(),
             vec![SensorRole::RightIndex, SensorRole::RightThumb]
         );
+    }
+
+    /// What a bank logs, played into a fresh one through JSON, gives every snapshot bit for bit:
+    /// samples, a malformed one, a gap, a freeze, the tap detector's setup and commands. Played with a
+    /// tighter threshold it judges differently.
+    #[test]
+    fn a_bank_log_replays_into_the_same_snapshots_and_a_new_threshold_judges_again() {
+        let roles = [SensorRole::RightIndex, SensorRole::Foot];
+        let mut live = TrackerBank::new(&roles, HealthConfig::default());
+        let mut logs = Vec::new();
+        let mut snaps = Vec::new();
+        let mut t = 0.0;
+        for tick in 0..150u32 {
+            let now = tick as f64 * 0.02;
+            if tick == 5 {
+                live.set_tap(TapConfig::default(), None);
+            }
+            if tick == 20 {
+                live.tap_command(TapCommand::StartRecord, now);
+            }
+            if tick == 90 {
+                live.tap_command(TapCommand::StopRecord, now);
+            }
+            while t <= now {
+                let k = (t * 120.0).round();
+                // Silent 1.0–1.1 s (a gap under stale_s), frozen 2.0–2.3 s, one NaN at 0.5 s.
+                if !(1.0..1.1).contains(&t) {
+                    let z = if (2.0..2.3).contains(&t) {
+                        1.0
+                    } else {
+                        1.0 + 0.02 * (k * 0.3).sin()
+                    };
+                    let x = if (0.5..0.505).contains(&t) {
+                        f64::NAN
+                    } else {
+                        0.3
+                    };
+                    live.push(SensorRole::RightIndex, t, [x, 0.0, z], Q);
+                    live.push(
+                        SensorRole::Foot,
+                        t,
+                        [0.1, 0.2, 0.05 + 0.03 * (k * 0.2).sin()],
+                        Q,
+                    );
+                }
+                t += 1.0 / 120.0;
+            }
+            let (snap, log) = live.snapshot_logged(now);
+            snaps.push(snap);
+            logs.push(serde_json::to_string(&log).unwrap());
+        }
+        assert!(
+            logs.iter().any(|l| l.contains("\"bad\"")),
+            "the NaN sample is logged as bad"
+        );
+        assert!(logs.iter().any(|l| l.contains("tap_setup")));
+        let tap = (TapConfig::default(), None);
+        let mut again = TrackerBank::new(&roles, HealthConfig::default());
+        for (i, l) in logs.iter().enumerate() {
+            let log: BankLog = serde_json::from_str(l).unwrap();
+            assert_eq!(again.replay(&log, Some(&tap)), snaps[i], "tick {i}");
+        }
+        assert_eq!(again, live, "the banks end in the same state");
+        // The gap at 1.0–1.1 s is stale under stale_s = 0.05 (and not under the default 0.15).
+        let tight = HealthConfig {
+            stale_s: 0.05,
+            ..HealthConfig::default()
+        };
+        let mut judged = TrackerBank::new(&roles, tight);
+        let states: Vec<SensorState> = logs
+            .iter()
+            .map(|l| {
+                let log: BankLog = serde_json::from_str(l).unwrap();
+                judged
+                    .replay(&log, Some(&tap))
+                    .get(SensorRole::RightIndex)
+                    .unwrap()
+                    .state
+            })
+            .collect();
+        assert!(snaps[52..55]
+            .iter()
+            .all(|s| s.get(SensorRole::RightIndex).unwrap().state != SensorState::Stale));
+        assert!(states[52..55].contains(&SensorState::Stale), "{states:?}");
     }
 }

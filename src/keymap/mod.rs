@@ -493,6 +493,50 @@ impl Keymap {
     }
 }
 
+/// How the operator picks a task from the list on the pad (R2 + D-pad up / down as the core reads the
+/// virtual pad), named by the physical controls the `[gamepad]` section puts there.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PadChordHint {
+    /// "R2 + D-pad ↑/↓".
+    pub long: String,
+    /// "R2+↑/↓".
+    pub short: String,
+}
+
+impl Keymap {
+    /// The physical button that drives the virtual pad's `button` ("R2", "D-pad ↑"):
+    /// the first `[gamepad]` entry that holds it, the button itself when the section is empty (the
+    /// identity remap), None when no control drives it (a hint naming it would lie).
+    pub fn pad_label(&self, button: Button) -> Option<String> {
+        let pad = self.section(Context::Gamepad);
+        if pad.is_empty() {
+            return Some(button.label().to_string());
+        }
+        pad.iter().find_map(|b| match (b.on, &b.run) {
+            // Only a button may hold one (the parser refuses an axis there).
+            (Trigger::Pad(PadControl::Button(p)), Action::Hold(v)) if *v == button => {
+                Some(p.label().to_string())
+            }
+            _ => None,
+        })
+    }
+
+    /// The pad's task-list chord (R2 held, D-pad up / down), or None when a control of it is unbound.
+    pub fn task_pick_hint(&self) -> Option<PadChordHint> {
+        let with = self.pad_label(Button::R2)?;
+        let up = self.pad_label(Button::DpadUp)?;
+        let down = self.pad_label(Button::DpadDown)?;
+        let (long, short) = match (up.strip_prefix("D-pad "), down.strip_prefix("D-pad ")) {
+            (Some(u), Some(d)) => (format!("D-pad {u}/{d}"), format!("{u}/{d}")),
+            _ => (format!("{up}/{down}"), format!("{up}/{down}")),
+        };
+        Some(PadChordHint {
+            long: format!("{with} + {long}"),
+            short: format!("{with}+{short}"),
+        })
+    }
+}
+
 /// Resolve `--keymap FILE` and the user file `keymap.toml` in `user_dir`. The explicit file must work;
 /// a broken default-location file is returned as a warning with the default keymap.
 pub fn load_keymap(
@@ -589,6 +633,44 @@ mod tests {
         ] {
             assert!(has(a), "{a}");
         }
+    }
+
+    /// The pad hints name the physical controls the `[gamepad]` section puts on the core's chord, and
+    /// none when a control of it is unbound.
+    #[test]
+    fn the_task_list_hint_names_the_remapped_pad_controls() {
+        let km = Keymap::default_keymap();
+        let h = km.task_pick_hint().unwrap();
+        assert_eq!(h.long, "R2 + D-pad ↑/↓");
+        assert_eq!(h.short, "R2+↑/↓");
+        // R2 moved to L1, the D-pad's up / down to Triangle / Cross.
+        let text = r#"
+[gamepad]
+keymap = [
+  { on = "r2", run = "noop", desc = "" },
+  { on = "l1", run = "hold r2", desc = "" },
+  { on = "dpad_up", run = "noop", desc = "" },
+  { on = "triangle", run = "hold dpad_up", desc = "" },
+  { on = "dpad_down", run = "noop", desc = "" },
+  { on = "cross", run = "hold dpad_down", desc = "" },
+]
+"#;
+        let re = Keymap::parse("mine.toml", text, Some(&km)).unwrap();
+        assert_eq!(re.pad_label(Button::R2).as_deref(), Some("L1"));
+        let h = re.task_pick_hint().unwrap();
+        assert_eq!(h.long, "L1 + Triangle/Cross");
+        assert_eq!(h.short, "L1+Triangle/Cross");
+        // Nothing holding R2 means no hint at all.
+        let text = r#"
+[gamepad]
+keymap = [
+  { on = "r2", run = "noop", desc = "" },
+  { on = "l1", run = "noop", desc = "" },
+]
+"#;
+        let none = Keymap::parse("mine.toml", text, Some(&re)).unwrap();
+        assert_eq!(none.pad_label(Button::R2), None);
+        assert_eq!(none.task_pick_hint(), None);
     }
 
     #[test]

@@ -156,8 +156,43 @@ pub struct RuntimeParts {
     /// Refuse to start a take without a task (the console: an empty task trains language-conditioned
     /// policies on empty prompts). Headless scripts may record without one.
     pub require_task: bool,
+    /// How the refusal tells the operator to give a task: the pad's task-list chord and the key of the
+    /// task editor, as the keymap binds them (None: not bound; the message then does not name it).
+    pub task_hints: TaskHints,
+    /// `untether resim`: the tasks the recorded session's console set, by tick, taken up at that tick
+    /// as if typed again.
+    pub tasks_at: std::collections::BTreeMap<u64, String>,
     /// `untether replay`: the episode the core replays from the first tick (`teleop::replay`).
     pub replay: Option<crate::teleop::replay::ReplayPlan>,
+}
+
+/// The controls a refused take names (see `RuntimeParts::task_hints`).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct TaskHints {
+    /// "R2 + D-pad ↑/↓".
+    pub pad: Option<String>,
+    /// "E".
+    pub key: Option<String>,
+}
+
+impl TaskHints {
+    /// Why a take did not start for want of a task, and how to give one; `pad_list`: a task list is
+    /// configured, so the pad can choose.
+    pub fn no_task_message(&self, pad_list: bool) -> String {
+        let why = "an empty task trains language-conditioned policies on empty prompts";
+        let how = match (
+            self.pad.as_deref().filter(|_| pad_list),
+            self.key.as_deref(),
+        ) {
+            (Some(p), Some(k)) => {
+                format!("choose one with {p} (the task list) or press {k} to type it")
+            }
+            (Some(p), None) => format!("choose one with {p} (the task list)"),
+            (None, Some(k)) => format!("press {k} to give it one"),
+            (None, None) => "give it one with --task".to_string(),
+        };
+        format!("Not recording: the take has no task; {how} ({why})")
+    }
 }
 
 impl RuntimeParts {
@@ -183,6 +218,8 @@ impl RuntimeParts {
             tap: None,
             cues: None,
             require_task: false,
+            task_hints: TaskHints::default(),
+            tasks_at: Default::default(),
             replay: None,
         }
     }
@@ -588,16 +625,33 @@ fn run_loop(
             }),
         };
         let snaps: Vec<InputSnapshot> = parts.devices.iter_mut().map(|d| d.snapshot(now)).collect();
+        // What reached the tracker source since its last snapshot (the first device with one, as the
+        // merge takes its sensors): the input log keeps it for re-runs. Taken every tick (bounded).
+        let mut sensor_log = None;
+        for d in parts.devices.iter_mut() {
+            let l = d.take_tracker_log();
+            if sensor_log.is_none() {
+                sensor_log = l;
+            }
+        }
         let mut input = merger.merge(&snaps, now);
 
         let mut quit = false;
-        for cmd in rx.try_iter() {
+        // A task typed in the console this tick (the input log keeps it: the pad's task choices go on
+        // from it, so a re-run needs it at its tick).
+        let mut typed_task: Option<String> = None;
+        let replayed = parts
+            .tasks_at
+            .remove(&tick)
+            .map(|t| LoopCommand::Recorder(RecorderCommand::SetTask(t)));
+        for cmd in replayed.into_iter().chain(rx.try_iter()) {
             match cmd {
                 LoopCommand::Action(a) => input.actions.push(a),
                 LoopCommand::Recorder(rc) => {
                     if let RecorderCommand::SetTask(t) = &rc {
                         parts.task = t.clone();
                         state.set_task(t);
+                        typed_task = Some(t.clone());
                     }
                     if let Some(r) = &mut parts.recorder {
                         r.send(rc);
@@ -656,11 +710,7 @@ fn run_loop(
                     let pad_list = !parts.cfg.recording.tasks.is_empty();
                     runtime_msgs.push(Message {
                         level: Level::Warn,
-                        text: if pad_list {
-                            "Not recording: the take has no task; choose one with R2 + D-pad up / down (the task list) or press E to type it (an empty task trains language-conditioned policies on empty prompts)".into()
-                        } else {
-                            "Not recording: the take has no task; press E to give it one (an empty task trains language-conditioned policies on empty prompts)".into()
-                        },
+                        text: parts.task_hints.no_task_message(pad_list),
                     });
                     no_task = true;
                     None
@@ -783,6 +833,8 @@ fn run_loop(
                 wrench: script_wrench,
                 rec_off,
                 answers,
+                task: typed_task,
+                sensors: sensor_log,
                 ..Default::default()
             };
             let _ = tx.send(input_log.line(tick, now, &input, events));

@@ -54,6 +54,10 @@ pub struct TrackerStart {
     pub mapping: TrackerMapping,
     pub calibration: [Option<ArmCalibration>; 2],
     pub stencil: Option<StencilPoints>,
+    /// The operator's tested tap template the session started with (its JSON lines), for a re-run's
+    /// foot-tap detector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tap_template: Option<String>,
 }
 
 /// One control tick.
@@ -84,6 +88,14 @@ pub struct LogTick {
     /// (not saved). It opens the label window, which decides what the pad's label buttons do.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub answers: Vec<Option<u64>>,
+    /// Tracker input: every sample and tap command that reached the tracker source since the last
+    /// tick, and the time its snapshot was judged at (`input::tracker::BankLog`): a re-run judges the
+    /// sensors' health and the foot taps again from them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensors: Option<crate::input::tracker::BankLog>,
+    /// A task set in the console (its editor) and taken up this tick.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<String>,
 }
 
 fn no_wrench(w: &[Option<WrenchReading>; 2]) -> bool {

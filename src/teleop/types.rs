@@ -139,6 +139,28 @@ impl Button {
             Button::DpadRight => "dpad_right",
         }
     }
+    /// The name printed on a PS4 pad ("R2", "D-pad ↑"), for hints shown to the operator.
+    pub fn label(self) -> &'static str {
+        match self {
+            Button::Cross => "Cross",
+            Button::Circle => "Circle",
+            Button::Triangle => "Triangle",
+            Button::Square => "Square",
+            Button::L1 => "L1",
+            Button::R1 => "R1",
+            Button::L2 => "L2",
+            Button::R2 => "R2",
+            Button::Share => "Share",
+            Button::Options => "Options",
+            Button::Ps => "PS",
+            Button::L3 => "L3",
+            Button::R3 => "R3",
+            Button::DpadUp => "D-pad ↑",
+            Button::DpadDown => "D-pad ↓",
+            Button::DpadLeft => "D-pad ←",
+            Button::DpadRight => "D-pad →",
+        }
+    }
     pub fn from_name(s: &str) -> Option<Button> {
         let s = s.to_ascii_lowercase();
         if s == "x" {

@@ -423,3 +423,167 @@ fn label_and_task_choices_in_the_log_re_run_exactly_with_the_label_window_where_
     assert_eq!(notes.get(0).map(|n| n.label.as_str()), Some(""));
     assert_eq!(notes.get(1).map(|n| n.label.as_str()), Some("failure"));
 }
+
+/// A task typed in the console's editor is in the input log at its tick, and the re-run takes it up
+/// there: the pad's task choices go on from it, so the re-run's task is the session's (the trace says
+/// `task 2 of 2`, not the resim placeholder).
+#[test]
+fn a_task_typed_in_the_console_is_logged_and_re_run_at_its_tick() {
+    let bin = env!("CARGO_BIN_EXE_untether");
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("day.toml");
+    std::fs::write(
+        &cfg,
+        "[recording]\ntasks = [\"pick the cup\", \"wipe the table\"]\n",
+    )
+    .unwrap();
+    let ds = tmp.path().join("ds");
+    let script = format!(
+        "XDG_CONFIG_HOME={0} XDG_DATA_HOME={0}/data {bin} teleop --config {1} --dataset {2}; echo EXIT=$?; sleep 30",
+        tmp.path().display(),
+        cfg.display(),
+        ds.display()
+    );
+    let t = support::Tmux::start(120, 40, &script);
+    t.wait_for("LEFT arm", std::time::Duration::from_secs(20));
+    // Enter with no task asks for one; the typed one is the list's second.
+    t.keys(&["Enter"]);
+    t.wait_for("listed task", std::time::Duration::from_secs(20));
+    t.literal("wipe the table");
+    t.wait_for("wipe the table", std::time::Duration::from_secs(20));
+    t.keys(&["Enter"]);
+    t.wait_for("● REC", std::time::Duration::from_secs(20));
+    t.keys(&["w"]);
+    t.wait_for("task 2/2", std::time::Duration::from_secs(20));
+    t.keys(&["Enter"]);
+    t.wait_for("idle ·", std::time::Duration::from_secs(20));
+    t.keys(&["Q"]);
+    t.wait_for("EXIT=0", std::time::Duration::from_secs(20));
+    assert_eq!(lengths(&ds).len(), 1);
+    let input = Sidecar::load(&ds).unwrap().episodes[&0]
+        .input
+        .clone()
+        .expect("episode 0 has an input ref");
+    let text = std::fs::read_to_string(ds.join(".untether/inputs").join(&input.log)).unwrap();
+    let typed: Vec<serde_json::Value> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v.get("k").is_some() && v.get("task").is_some())
+        .collect();
+    assert_eq!(typed.len(), 1, "one typed task in the log's ticks");
+    assert_eq!(typed[0]["task"], "wipe the table");
+    let trace = tmp.path().join("re.jsonl");
+    let (code, out, err) = resim(
+        &ds,
+        &[
+            "--episode",
+            "0",
+            "--expect-exact",
+            "--trace",
+            trace.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    let lines = std::fs::read_to_string(&trace).unwrap();
+    assert!(!lines.is_empty());
+    for l in lines.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(v["task"]["text"], "wipe the table", "{l}");
+        assert_eq!(v["task"]["number"], 2, "{l}");
+    }
+}
+
+/// The log keeps every raw tracker sample: a re-run with a tighter `[tracker] stale_s` judges a short
+/// dropout stale, which holds the arm (until its clutch is pressed again) where the session's arm
+/// followed the hand; the same config re-judges every tick as the session did.
+#[test]
+fn a_tighter_health_threshold_is_judged_again_from_the_raw_samples() {
+    let work = tempfile::tempdir().unwrap();
+    let mut s = Script::new();
+    for (t, p) in [
+        (0.0, [0.30, -0.20, 1.10]),
+        (1.0, [0.30, -0.20, 1.10]),
+        (2.6, [0.37, -0.20, 1.06]),
+        (3.6, [0.37, -0.20, 1.06]),
+    ] {
+        s = right_hand(s, t, p);
+    }
+    // The clutch held through the take; the index sensor silent for 0.1 s (under the default
+    // stale_s = 0.15) while the hand moves.
+    let s = s
+        .press(0.5, "r1")
+        .tap(0.8, "circle", 0.05)
+        .raw(r#"{"t":1.5,"sensor":"right_index","lost":true}"#)
+        .raw(r#"{"t":1.6,"sensor":"right_index","found":true}"#)
+        .tap(3.2, "circle", 0.05)
+        .end(3.5);
+    let (ds, live) = record_with(work.path(), &s, &["--input", "tracker"]);
+    assert_eq!(lengths(&ds).len(), 1);
+    let live: Vec<serde_json::Value> = std::fs::read_to_string(&live)
+        .unwrap()
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+    assert!(
+        live.iter()
+            .all(|l| l["sensors"]["right_index"]["state"] != "stale"),
+        "the session never judged the dropout stale"
+    );
+    let (code, out, err) = resim(&ds, &["--episode", "0", "--expect-exact"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("judged again"), "{out}");
+    assert!(
+        out.contains("every tick's readings are the session's"),
+        "{out}"
+    );
+
+    let cfg = work.path().join("tight.toml");
+    std::fs::write(&cfg, "[tracker]\nstale_s = 0.05\n").unwrap();
+    let trace = work.path().join("re.jsonl");
+    let (code, out, err) = resim(
+        &ds,
+        &[
+            "--episode",
+            "0",
+            "--teleop-config",
+            cfg.to_str().unwrap(),
+            "--trace",
+            trace.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("ticks differ from the session's"), "{out}");
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(
+        lines
+            .iter()
+            .any(|l| l["sensors"]["right_index"]["state"] == "stale"),
+        "the dropout is stale now"
+    );
+    // The right arm held from the dropout on: its last frame is where it was at 1.5 s, not where the
+    // hand took the session's arm.
+    let (code, out, err) = resim(
+        &ds,
+        &[
+            "--episode",
+            "0",
+            "--teleop-config",
+            cfg.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(
+        v["identical"].as_u64().unwrap() < v["frames"].as_u64().unwrap(),
+        "{v}"
+    );
+    assert!(v["worst"][1].as_f64().unwrap() > 1e-2, "{v}");
+    // The frames before the dropout (1.5 s = frame 35 of a take from 0.8 s at 50 fps) are the same.
+    assert!(v["first_diff"][0].as_u64().unwrap() >= 30, "{v}");
+    assert_eq!(v["max_abs"][0][1], 0.0, "the left arm was not driven: {v}");
+}

@@ -626,9 +626,10 @@ impl Feed {
     }
 
     /// The bank as of now (on the feed's clock: only ages and rates leave it, so no mapping).
-    pub fn snapshot(&self) -> TrackerSnapshot {
+    /// And what reached the bank since the last snapshot (for the input log), in one lock.
+    pub fn snapshot_logged(&self) -> (TrackerSnapshot, crate::input::tracker::BankLog) {
         let t = self.elapsed();
-        self.bank().snapshot(t)
+        self.bank().snapshot_logged(t)
     }
 }
 

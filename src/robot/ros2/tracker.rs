@@ -51,6 +51,8 @@ impl Drop for OwnNode {
 pub struct TrackerDevice {
     feed: Arc<Feed>,
     last: Option<TrackerSnapshot>,
+    /// What reached the bank before the last snapshot (`InputDevice::take_tracker_log`).
+    log: Option<crate::input::tracker::BankLog>,
     _node: Option<OwnNode>,
 }
 
@@ -59,6 +61,7 @@ impl TrackerDevice {
         TrackerDevice {
             feed,
             last: None,
+            log: None,
             _node: None,
         }
     }
@@ -95,6 +98,7 @@ impl TrackerDevice {
         Ok(TrackerDevice {
             feed,
             last: None,
+            log: None,
             _node: Some(node),
         })
     }
@@ -129,9 +133,14 @@ impl InputDevice for TrackerDevice {
         self.feed.bank().take_tap_template()
     }
 
+    fn take_tracker_log(&mut self) -> Option<crate::input::tracker::BankLog> {
+        self.log.take()
+    }
+
     fn snapshot(&mut self, _now: f64) -> InputSnapshot {
-        let s = self.feed.snapshot();
+        let (s, log) = self.feed.snapshot_logged();
         self.last = Some(s);
+        self.log = Some(log);
         InputSnapshot {
             tracker: Some(s),
             stamp: None,

@@ -139,10 +139,16 @@ pub(super) fn draw_edit_task(
     // With a task list the operator at the robot can answer from the pad.
     let pad_hint = |n: usize| {
         let s = if n == 1 { "" } else { "s" };
+        let Some(h) = c.keymap.task_pick_hint() else {
+            return String::new();
+        };
         [
-            format!("or on the pad: R2 + D-pad ↑/↓ picks one of the {n} listed task{s}"),
-            format!("pad: R2 + D-pad ↑/↓, {n} listed task{s}"),
-            format!("pad: R2+↑/↓ ({n})"),
+            format!(
+                "or on the pad: {} picks one of the {n} listed task{s}",
+                h.long
+            ),
+            format!("pad: {}, {n} listed task{s}", h.long),
+            format!("pad: {} ({n})", h.short),
         ]
         .into_iter()
         .find(|h| h.chars().count() <= w)

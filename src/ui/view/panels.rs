@@ -81,11 +81,13 @@ pub(super) fn draw_recording(frame: &mut Frame, r: Rect, c: &Console, snap: &Con
     ];
     if listed && rec.task.is_empty() && !active {
         spans = vec![dim("task "), styled(t, Role::Warn, "none")];
-        let hint = [" · R2+D-pad ↑↓ list", " · R2+↑↓"]
-            .into_iter()
-            .find(|h| line_width(&spans) + h.chars().count() <= w);
+        let hint = c.keymap.task_pick_hint().and_then(|h| {
+            [format!(" · {} list", h.long), format!(" · {}", h.short)]
+                .into_iter()
+                .find(|h| line_width(&spans) + h.chars().count() <= w)
+        });
         if let Some(h) = hint {
-            spans.push(dim(h));
+            spans.push(dim(&h));
         }
     }
     lines.push(Line::from(spans));
