@@ -125,6 +125,9 @@ pub struct Console {
     /// Bells the cue player asked for (`app::cues`); the run loop rings one BEL between frames
     /// whenever it grows.
     pub bell: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
+    /// How far the scrolling overlay on screen (help, message history) can scroll, as last drawn: a
+    /// scroll key never stores rows past its end, so the way back moves at the first press.
+    pub scroll_max: std::cell::Cell<u16>,
     /// The task editor was opened by the record key (no task yet): Enter sets the task and records.
     record_after_task: bool,
     /// `[recording] tasks`: the editor says the pad can choose from them.
@@ -167,6 +170,7 @@ impl Console {
             key_mode,
             notices: Vec::new(),
             bell: None,
+            scroll_max: std::cell::Cell::new(u16::MAX),
             record_after_task: false,
             tasks: cfg.recording.tasks.clone(),
             task_chosen_seen: 0,
@@ -256,27 +260,15 @@ impl Console {
         }
         match self.overlay.clone() {
             Overlay::Help { scroll } => {
+                let max = self.scroll_max.get();
+                let to = |scroll: u16| Overlay::Help {
+                    scroll: scroll.min(max),
+                };
                 match self.lookup(&[Context::Record, Context::Teleop, Context::Confirm], &key) {
-                    Some(Action::Down) => {
-                        self.overlay = Overlay::Help {
-                            scroll: scroll.saturating_add(1),
-                        }
-                    }
-                    Some(Action::Up) => {
-                        self.overlay = Overlay::Help {
-                            scroll: scroll.saturating_sub(1),
-                        }
-                    }
-                    Some(Action::PageDown) => {
-                        self.overlay = Overlay::Help {
-                            scroll: scroll.saturating_add(10),
-                        }
-                    }
-                    Some(Action::PageUp) => {
-                        self.overlay = Overlay::Help {
-                            scroll: scroll.saturating_sub(10),
-                        }
-                    }
+                    Some(Action::Down) => self.overlay = to(scroll.saturating_add(1)),
+                    Some(Action::Up) => self.overlay = to(scroll.saturating_sub(1)),
+                    Some(Action::PageDown) => self.overlay = to(scroll.saturating_add(10)),
+                    Some(Action::PageUp) => self.overlay = to(scroll.saturating_sub(10)),
                     Some(Action::Quit) if !repeat => return self.quit(snap),
                     Some(Action::Help | Action::Back | Action::ConfirmNo | Action::ConfirmYes)
                         if !repeat =>
@@ -288,7 +280,10 @@ impl Console {
                 Vec::new()
             }
             Overlay::Messages { scroll } => {
-                let to = |scroll: u16| Overlay::Messages { scroll };
+                let max = self.scroll_max.get();
+                let to = |scroll: u16| Overlay::Messages {
+                    scroll: scroll.min(max),
+                };
                 match self.lookup(&[Context::Record, Context::Teleop, Context::Confirm], &key) {
                     // Up goes back in time (the newest message is at the bottom).
                     Some(Action::Up) => self.overlay = to(scroll.saturating_add(1)),
@@ -470,10 +465,12 @@ impl Console {
             Action::Core(c) => vec![Effect::Core(c)],
             Action::Help => {
                 self.overlay = Overlay::Help { scroll: 0 };
+                self.scroll_max.set(u16::MAX);
                 vec![Effect::ReleaseAll]
             }
             Action::Messages => {
                 self.overlay = Overlay::Messages { scroll: 0 };
+                self.scroll_max.set(u16::MAX);
                 vec![Effect::ReleaseAll]
             }
             Action::Quit => self.quit(snap),

@@ -1320,6 +1320,26 @@ mod screens {
         assert!(screen.contains("Input back"), "{screen}");
     }
 
+    /// The help scrolls to its end and no further: the first key back moves it.
+    #[test]
+    fn the_help_scrolls_to_its_end_and_the_first_key_back_moves_it() {
+        let mut c = console(&Theme::dark());
+        let s = idle();
+        key(&mut c, &s, KeyCode::Char('?'), KeyModifiers::NONE);
+        let top = draw(&c, &s, 80, 24);
+        assert!(top.contains("more below"), "{top}");
+        let mut end = String::new();
+        for _ in 0..40 {
+            key(&mut c, &s, KeyCode::PageDown, KeyModifiers::NONE);
+            end = draw(&c, &s, 80, 24);
+        }
+        assert!(!end.contains("more below"), "{end}");
+        key(&mut c, &s, KeyCode::Up, KeyModifiers::NONE);
+        let back = draw(&c, &s, 80, 24);
+        assert!(back.contains("more below"), "{back}");
+        assert_ne!(back, end);
+    }
+
     /// UX item 6: a scrollable message history. The panel shows the newest that fit; `L` shows every
     /// kept message (repeats collapsed), ↑ goes back to the oldest, ↓ forward, Esc closes.
     #[test]
@@ -1363,9 +1383,16 @@ mod screens {
         let oldest = draw(&c, &s, 100, 30);
         assert!(oldest.contains("message number 00"), "{oldest}");
         assert!(!oldest.contains("z floor"), "{oldest}");
-        // Scrolling past the oldest stays there.
+        // Scrolling past the oldest stays there, and stores no rows past it: the first key back
+        // moves the view.
+        for _ in 0..5 {
+            key(&mut c, &s, KeyCode::PageUp, KeyModifiers::NONE);
+            assert!(draw(&c, &s, 100, 30).contains("message number 00"));
+        }
         key(&mut c, &s, KeyCode::Down, KeyModifiers::NONE);
-        assert!(draw(&c, &s, 100, 30).contains("message number 00"));
+        let back = draw(&c, &s, 100, 30);
+        assert!(!back.contains("message number 00"), "{back}");
+        assert!(back.contains("message number 01"), "{back}");
         key(&mut c, &s, KeyCode::Esc, KeyModifiers::NONE);
         assert!(!draw(&c, &s, 100, 30).contains("Messages: 61"));
         // At 80x24 it fits too.

@@ -40,6 +40,7 @@ pub(super) fn draw_help(frame: &mut Frame, area: Rect, c: &Console, scroll: u16)
     let inner = block.inner(r);
     let lines = help_lines(c, inner.width as usize);
     let max_scroll = (lines.len() as u16).saturating_sub(inner.height);
+    c.scroll_max.set(max_scroll);
     let scroll = scroll.min(max_scroll);
     let more = if scroll < max_scroll {
         let k = keys_of(c, Context::Record, &[Action::Down]).unwrap_or_default();
@@ -215,6 +216,7 @@ pub(super) fn draw_message_history(
     let inner = block.inner(r);
     let h = inner.height;
     let max_up = (lines.len() as u16).saturating_sub(h);
+    c.scroll_max.set(max_up);
     let up = scroll.min(max_up);
     let top = max_up - up;
     let keys = |a: Action| keys_of(c, Context::Record, &[a]).unwrap_or_default();
