@@ -274,30 +274,50 @@ fn right_hand(s: Script, t: f64, p: [f64; 3]) -> Script {
     s.raw(&line("index", 0.03)).raw(&line("thumb", -0.03))
 }
 
+/// A script of the right hand pair moving through `keys` (time, position).
+fn right_hand_path(keys: &[(f64, [f64; 3])]) -> Script {
+    keys.iter()
+        .fold(Script::new(), |s, &(t, p)| right_hand(s, t, p))
+}
+
+/// The lines of a JSON-lines file (a trace).
+fn json_lines(path: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+/// `resim` of episode 0 with `cfg` over the session's config and `extra` flags; it must succeed.
+fn resim_over(ds: &Path, cfg: &Path, extra: &[&str]) -> String {
+    let mut args = vec!["--episode", "0", "--teleop-config", cfg.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let (code, out, err) = resim(ds, &args);
+    assert_eq!(code, 0, "{out}{err}");
+    out
+}
+
 #[test]
 fn a_tracker_take_is_re_run_bit_for_bit_and_a_new_scale_shows_frame_by_frame() {
     let work = tempfile::tempdir().unwrap();
-    let mut s = Script::new();
-    for (t, p) in [
+    // The clutch (R1) held, a take across the hand's motion, the sensor dropping out inside it.
+    let s = right_hand_path(&[
         (0.0, [0.30, -0.20, 1.10]),
         (1.0, [0.30, -0.20, 1.10]),
         (2.2, [0.36, -0.20, 1.07]),
         (2.6, [0.36, -0.16, 1.07]),
         (3.6, [0.36, -0.16, 1.07]),
-    ] {
-        s = right_hand(s, t, p);
-    }
-    // The clutch (R1) held, a take across the hand's motion, the sensor dropping out inside it.
-    let s = s
-        .press(0.5, "r1")
-        .tap(0.8, "circle", 0.05)
-        .raw(r#"{"t":2.3,"sensor":"right_index","lost":true}"#)
-        .raw(r#"{"t":2.6,"sensor":"right_index","found":true}"#)
-        // A sensor that was bad holds the arm until the clutch is pressed again.
-        .release(2.7, "r1")
-        .press(2.8, "r1")
-        .tap(3.2, "circle", 0.05)
-        .end(3.5);
+    ])
+    .press(0.5, "r1")
+    .tap(0.8, "circle", 0.05)
+    .raw(r#"{"t":2.3,"sensor":"right_index","lost":true}"#)
+    .raw(r#"{"t":2.6,"sensor":"right_index","found":true}"#)
+    // A sensor that was bad holds the arm until the clutch is pressed again.
+    .release(2.7, "r1")
+    .press(2.8, "r1")
+    .tap(3.2, "circle", 0.05)
+    .end(3.5);
     let (ds, _) = record_with(work.path(), &s, &["--input", "tracker"]);
     assert_eq!(lengths(&ds).len(), 1);
     let trace = work.path().join("re.jsonl");
@@ -315,11 +335,7 @@ fn a_tracker_take_is_re_run_bit_for_bit_and_a_new_scale_shows_frame_by_frame() {
     assert!(out.contains("reproduced exactly"), "{out}");
     assert!(out.contains("tracker input (reference mapping)"), "{out}");
     // The re-run drove the arm from the hand: the clutch is engaged and the right arm moved.
-    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
+    let lines = json_lines(&trace);
     assert!(lines.iter().all(|l| l["input"] == "tracker"));
     assert!(lines.iter().any(|l| l["arms"]["right"]["clutch"] == true));
     let q = |l: &serde_json::Value| l["arms"]["right"]["q"][0].as_f64().unwrap();
@@ -331,18 +347,7 @@ fn a_tracker_take_is_re_run_bit_for_bit_and_a_new_scale_shows_frame_by_frame() {
     // Half the motion scale: the commands differ, frame by frame, from where the hand moved.
     let cfg = work.path().join("half.toml");
     std::fs::write(&cfg, "[tracker]\nscale = 0.5\n").unwrap();
-    let (code, out, err) = resim(
-        &ds,
-        &[
-            "--episode",
-            "0",
-            "--teleop-config",
-            cfg.to_str().unwrap(),
-            "--json",
-        ],
-    );
-    assert_eq!(code, 0, "{out}{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&resim_over(&ds, &cfg, &["--json"])).unwrap();
     assert!(
         v["identical"].as_u64().unwrap() < v["frames"].as_u64().unwrap(),
         "{v}"
@@ -499,33 +504,25 @@ fn a_task_typed_in_the_console_is_logged_and_re_run_at_its_tick() {
 #[test]
 fn a_tighter_health_threshold_is_judged_again_from_the_raw_samples() {
     let work = tempfile::tempdir().unwrap();
-    let mut s = Script::new();
-    for (t, p) in [
+    // The clutch held through the take; the index sensor silent for 0.1 s (under the default
+    // stale_s = 0.15) while the hand moves.
+    let s = right_hand_path(&[
         (0.0, [0.30, -0.20, 1.10]),
         (1.0, [0.30, -0.20, 1.10]),
         (2.6, [0.37, -0.20, 1.06]),
         (3.6, [0.37, -0.20, 1.06]),
-    ] {
-        s = right_hand(s, t, p);
-    }
-    // The clutch held through the take; the index sensor silent for 0.1 s (under the default
-    // stale_s = 0.15) while the hand moves.
-    let s = s
-        .press(0.5, "r1")
-        .tap(0.8, "circle", 0.05)
-        .raw(r#"{"t":1.5,"sensor":"right_index","lost":true}"#)
-        .raw(r#"{"t":1.6,"sensor":"right_index","found":true}"#)
-        .tap(3.2, "circle", 0.05)
-        .end(3.5);
+    ])
+    .press(0.5, "r1")
+    .tap(0.8, "circle", 0.05)
+    .raw(r#"{"t":1.5,"sensor":"right_index","lost":true}"#)
+    .raw(r#"{"t":1.6,"sensor":"right_index","found":true}"#)
+    .tap(3.2, "circle", 0.05)
+    .end(3.5);
     let (ds, live) = record_with(work.path(), &s, &["--input", "tracker"]);
     assert_eq!(lengths(&ds).len(), 1);
-    let live: Vec<serde_json::Value> = std::fs::read_to_string(&live)
-        .unwrap()
-        .lines()
-        .filter_map(|l| serde_json::from_str(l).ok())
-        .collect();
     assert!(
-        live.iter()
+        json_lines(&live)
+            .iter()
             .all(|l| l["sensors"]["right_index"]["state"] != "stale"),
         "the session never judged the dropout stale"
     );
@@ -540,44 +537,17 @@ fn a_tighter_health_threshold_is_judged_again_from_the_raw_samples() {
     let cfg = work.path().join("tight.toml");
     std::fs::write(&cfg, "[tracker]\nstale_s = 0.05\n").unwrap();
     let trace = work.path().join("re.jsonl");
-    let (code, out, err) = resim(
-        &ds,
-        &[
-            "--episode",
-            "0",
-            "--teleop-config",
-            cfg.to_str().unwrap(),
-            "--trace",
-            trace.to_str().unwrap(),
-        ],
-    );
-    assert_eq!(code, 0, "{out}{err}");
+    let out = resim_over(&ds, &cfg, &["--trace", trace.to_str().unwrap()]);
     assert!(out.contains("ticks differ from the session's"), "{out}");
-    let lines: Vec<serde_json::Value> = std::fs::read_to_string(&trace)
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
-        .collect();
     assert!(
-        lines
+        json_lines(&trace)
             .iter()
             .any(|l| l["sensors"]["right_index"]["state"] == "stale"),
         "the dropout is stale now"
     );
     // The right arm held from the dropout on: its last frame is where it was at 1.5 s, not where the
     // hand took the session's arm.
-    let (code, out, err) = resim(
-        &ds,
-        &[
-            "--episode",
-            "0",
-            "--teleop-config",
-            cfg.to_str().unwrap(),
-            "--json",
-        ],
-    );
-    assert_eq!(code, 0, "{out}{err}");
-    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&resim_over(&ds, &cfg, &["--json"])).unwrap();
     assert!(
         v["identical"].as_u64().unwrap() < v["frames"].as_u64().unwrap(),
         "{v}"
