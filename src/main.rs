@@ -5,7 +5,7 @@ fn main() {
     match untether::app::run(cli) {
         Ok(code) => std::process::exit(code),
         Err(e) => {
-            eprintln!("untether: {e:#}");
+            eprintln!("untether: {}", untether::app::error_text(&e));
             std::process::exit(2);
         }
     }

@@ -82,6 +82,13 @@ impl DatasetError {
                 detail: format!("cannot {action} it: {source}"),
             };
         }
+        if source.kind() == std::io::ErrorKind::NotFound && path.ends_with("meta/info.json") {
+            return DatasetError::invalid(
+                path,
+                "does not exist",
+                "point at the dataset folder (the one holding meta/info.json)",
+            );
+        }
         DatasetError::Io {
             action,
             path: path.to_path_buf(),
