@@ -30,21 +30,12 @@ fn session_script() -> Script {
 fn record(dir: &Path, script: &Script, realtime: bool) -> PathBuf {
     let s = script.write(&dir.join("session.jsonl"));
     let ds = dir.join("ds");
-    let mut cmd = support::untether_cmd();
-    cmd.args(["teleop", "--headless", "--task", "pick"])
-        .arg("--script")
-        .arg(&s)
-        .arg("--dataset")
-        .arg(&ds);
-    if realtime {
-        cmd.arg("--realtime");
-    }
-    let out = cmd.output().unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let extra: &[&str] = if realtime {
+        &["--task", "pick", "--realtime"]
+    } else {
+        &["--task", "pick"]
+    };
+    support::headless_session(support::untether_cmd(), &s, &ds, extra);
     ds
 }
 
@@ -240,24 +231,12 @@ fn record_with(dir: &Path, script: &Script, extra: &[&str]) -> (PathBuf, PathBuf
     let s = script.write(&dir.join("session.jsonl"));
     let ds = dir.join("ds");
     let trace = dir.join("live.jsonl");
-    let out = support::untether_cmd()
-        .args(["teleop", "--headless", "--task", "pick"])
-        .arg("--script")
-        .arg(&s)
-        .arg("--dataset")
-        .arg(&ds)
-        .arg("--trace")
-        .arg(&trace)
-        .args(extra)
-        .env("XDG_DATA_HOME", dir.join("data"))
-        .env("XDG_CONFIG_HOME", dir.join("config"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let mut cmd = support::untether_cmd();
+    cmd.env("XDG_DATA_HOME", dir.join("data"))
+        .env("XDG_CONFIG_HOME", dir.join("config"));
+    let mut args = vec!["--task", "pick", "--trace", trace.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    support::headless_session(cmd, &s, &ds, &args);
     (ds, trace)
 }
 

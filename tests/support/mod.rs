@@ -238,20 +238,16 @@ pub fn untether_output(args: &[&str]) -> Output {
     untether_cmd().args(args).output().expect("run untether")
 }
 
-/// A headless session of `script` on the simulated robot recording into `ds`, with `--trace trace
-/// --config config` and the `extra` arguments; panics with untether's stderr unless it exits 0.
-pub fn headless_recording(script: &Path, ds: &Path, trace: &Path, config: &Path, extra: &[&str]) {
-    let out = untether_cmd()
-        .args(["teleop", "--headless"])
-        .args(extra)
-        .arg("--script")
+/// `cmd` (an `untether_cmd()`, with any environment set) running a headless session of `script` on
+/// the simulated robot, recording into `ds`, with the `extra` arguments; panics with untether's stderr
+/// unless it exits 0.
+pub fn headless_session(mut cmd: Command, script: &Path, ds: &Path, extra: &[&str]) -> Output {
+    let out = cmd
+        .args(["teleop", "--headless", "--script"])
         .arg(script)
         .arg("--dataset")
         .arg(ds)
-        .arg("--trace")
-        .arg(trace)
-        .arg("--config")
-        .arg(config)
+        .args(extra)
         .output()
         .expect("run untether");
     assert!(
@@ -259,24 +255,22 @@ pub fn headless_recording(script: &Path, ds: &Path, trace: &Path, config: &Path,
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    out
+}
+
+/// A headless session of `script` on the simulated robot recording into `ds`, with `--trace trace
+/// --config config` and the `extra` arguments; panics with untether's stderr unless it exits 0.
+pub fn headless_recording(script: &Path, ds: &Path, trace: &Path, config: &Path, extra: &[&str]) {
+    let (trace, config) = (trace.to_str().unwrap(), config.to_str().unwrap());
+    let mut args = vec!["--trace", trace, "--config", config];
+    args.extend_from_slice(extra);
+    headless_session(untether_cmd(), script, ds, &args);
 }
 
 /// Records into the dataset `dir` what the headless `script` plays on the simulated robot, under
 /// `task`; panics with untether's stderr unless it succeeds.
 pub fn record_headless(script: &Path, dir: &Path, task: &str) {
-    let out = untether_cmd()
-        .args(["teleop", "--headless", "--script"])
-        .arg(script)
-        .arg("--dataset")
-        .arg(dir)
-        .args(["--task", task])
-        .output()
-        .expect("run untether");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    headless_session(untether_cmd(), script, dir, &["--task", task]);
 }
 
 // ---------------------------------------------------------------- waiting
