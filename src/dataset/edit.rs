@@ -206,7 +206,7 @@ pub fn delete_episodes(
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
     timing::mark("delete: start");
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let r = delete_locked(&dir, episodes, out, opts, progress)?;
     Ok(noted(&lock, r))
 }
@@ -270,7 +270,7 @@ pub fn delete_and_trim(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let r = delete_and_trim_locked(&dir, episodes, trims, out, opts, progress)?;
     Ok(noted(&lock, r))
 }
@@ -331,7 +331,7 @@ pub fn apply(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let src = Source::load(&dir)?;
     let r = apply_locked(std::slice::from_ref(&src), plan, out, opts, progress)?;
     Ok(noted(&lock, r))
@@ -340,9 +340,18 @@ pub fn apply(
 /// The dataset an edit reads, by its canonical path (so that the staging folder lands in its real
 /// parent whatever `.`, `..` or symlink named it), locked once any interrupted swap beside it is
 /// finished (`swap::recover_swap`, inside `repair::lock`).
-fn open_source(dir: &Path) -> Result<(PathBuf, repair::DatasetLock), DatasetError> {
+fn open_source(
+    dir: &Path,
+    read_only: bool,
+) -> Result<(PathBuf, repair::DatasetLock), DatasetError> {
     let dir = canonical_dir(dir)?;
-    let lock = repair::lock(&dir)?;
+    // A source the edit only reads (`--out`, a split, a dry run) gets nothing created in it
+    // (`repair::lock_to_read`).
+    let lock = if read_only {
+        repair::lock_to_read(&dir)?
+    } else {
+        repair::lock(&dir)?
+    };
     Ok((dir, lock))
 }
 
@@ -1587,7 +1596,7 @@ pub fn trim_episode(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(TrimCut, EditReport), DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let src = Source::load(&dir)?;
     let c = trim_cut(&src, episode, how)?;
     let plan = Plan {
@@ -1623,7 +1632,7 @@ pub fn edit_tasks(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let dir = dir.as_path();
     let src = Source::load(dir)?;
     let n = src.eps.len() as u64;
@@ -1667,7 +1676,7 @@ pub fn remove_features(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<EditReport, DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let src = Source::load(&dir)?;
     let plan = Plan {
         takes: (0..src.eps.len() as u64).map(Take::whole).collect(),
@@ -1687,7 +1696,7 @@ pub fn split(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Vec<EditReport>, DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, true)?;
     let dir = dir.as_path();
     let out_root = &canonical_dir(out_root)?;
     let src = Source::load(dir)?;
@@ -2029,7 +2038,7 @@ pub fn repair_dataset(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(RepairFinding, Option<EditReport>), DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, dry_run || out.is_some())?;
     let dir = dir.as_path();
     let mut rolled: Vec<String> = lock.recovered.iter().cloned().collect();
     if !dry_run {
@@ -2112,7 +2121,7 @@ pub fn recompute_stats(
     opts: EditOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<(EditReport, Vec<StatChange>), DatasetError> {
-    let (dir, lock) = open_source(dir)?;
+    let (dir, lock) = open_source(dir, out.is_some())?;
     let dir = dir.as_path();
     let src = Source::load(dir)?;
     let read = |d: &Path| -> serde_json::Value {
@@ -2292,7 +2301,7 @@ pub fn merge(
     refuse_nonempty_out(out)?;
     let locks = seen
         .iter()
-        .map(|s| repair::lock(s))
+        .map(|s| repair::lock_to_read(s))
         .collect::<Result<Vec<_>, _>>()?;
     let srcs = seen
         .iter()

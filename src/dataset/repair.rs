@@ -39,7 +39,8 @@ impl std::fmt::Display for RepairReport {
 /// when the process dies, so kill -9 never leaves a stale lock).
 #[derive(Debug)]
 pub struct DatasetLock {
-    _file: File,
+    /// None: a dataset read without a lock file to share (`lock_to_read`).
+    _file: Option<File>,
     /// What finishing an interrupted edit's swap did before the lock was taken (`swap::recover_swap`).
     pub recovered: Option<String>,
 }
@@ -50,6 +51,37 @@ pub fn lock(dir: &Path) -> Result<DatasetLock, DatasetError> {
     let mut l = lock_only(dir)?;
     l.recovered = recovered;
     Ok(l)
+}
+
+/// For an edit that only reads `dir` (its result goes to `--out`, a split's or merge's sources): finish
+/// an interrupted swap beside it (writes only if one is pending), then share the lock when the dataset
+/// has a lock file, so no recorder or in-place edit changes it meanwhile (they take it exclusively; one
+/// that holds it now is `Locked`). Creates nothing in `dir`: a dataset on a read-only disk, or one the
+/// user only reads from, is left as it was. Without a lock file no untether process is writing it.
+pub fn lock_to_read(dir: &Path) -> Result<DatasetLock, DatasetError> {
+    let recovered = super::swap::recover_swap(dir)?;
+    let path = Layout::new(dir).state_dir().join(LOCK);
+    let file = match File::open(&path) {
+        Ok(f) => f,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Ok(DatasetLock {
+                _file: None,
+                recovered,
+            })
+        }
+        Err(e) => return Err(DatasetError::io("open", &path, e)),
+    };
+    match file.try_lock_shared() {
+        Ok(()) => Ok(DatasetLock {
+            _file: Some(file),
+            recovered,
+        }),
+        Err(std::fs::TryLockError::WouldBlock) => Err(DatasetError::Locked {
+            dir: dir.to_path_buf(),
+            lock: path,
+        }),
+        Err(std::fs::TryLockError::Error(e)) => Err(DatasetError::io("lock", &path, e)),
+    }
 }
 
 /// The lock alone, for a folder no crash can have left anything beside (an edit's own staging folder).
@@ -66,7 +98,7 @@ pub fn lock_only(dir: &Path) -> Result<DatasetLock, DatasetError> {
     // flock(2) underneath: the kernel releases it when the process dies.
     match file.try_lock() {
         Ok(()) => Ok(DatasetLock {
-            _file: file,
+            _file: Some(file),
             recovered: None,
         }),
         Err(std::fs::TryLockError::WouldBlock) => Err(DatasetError::Locked {

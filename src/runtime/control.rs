@@ -249,6 +249,8 @@ pub struct RuntimeHandle {
     stop: Arc<AtomicBool>,
     /// Set once the loop's exit hold was sent to the robot (a forced exit waits for it).
     held: Arc<AtomicBool>,
+    /// Set once the loop thread has held the robot and finished the recorder and the observer.
+    done: Arc<AtomicBool>,
     thread: Option<JoinHandle<LoopExit>>,
 }
 
@@ -304,7 +306,7 @@ impl RuntimeHandle {
         // once the hold was sent (or after 2 s without it: the loop is stuck).
         let mut signals = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP])
             .map_err(RuntimeError::Signal)?;
-        let (stop, held) = (self.stop.clone(), self.held.clone());
+        let (stop, held, done) = (self.stop.clone(), self.held.clone(), self.done.clone());
         std::thread::Builder::new()
             .name("untether-signals".into())
             .spawn(move || {
@@ -312,6 +314,19 @@ impl RuntimeHandle {
                 for _ in signals.forever() {
                     n += 1;
                     stop.store(true, Ordering::SeqCst);
+                    if n == 1 {
+                        // The loop stops in order by itself; should the thread that waits for it
+                        // never return (the console's terminal reader can spin on a tty that hung up
+                        // mid-read), the process still ends once the loop is done.
+                        let done = done.clone();
+                        let _ = std::thread::Builder::new()
+                            .name("untether-exit-watch".into())
+                            .spawn(move || {
+                                exit_when_stuck(&done, EXIT_GRACE, || {
+                                    force_exit();
+                                })
+                            });
+                    }
                     if n >= 3 {
                         let t0 = Instant::now();
                         while !held.load(Ordering::SeqCst) && t0.elapsed() < Duration::from_secs(2)
@@ -388,6 +403,20 @@ fn force_exit() -> ! {
     std::process::exit(130)
 }
 
+/// How long the process may go on after a signal once the loop is done (the robot held, the recorder
+/// and observer finished): the console restores the terminal and prints its summary well within it.
+const EXIT_GRACE: Duration = Duration::from_secs(20);
+
+/// After a signal: waits until the loop is `done`, then `grace` more, then calls `exit` (the process
+/// exits first whenever its main thread returns in time).
+fn exit_when_stuck(done: &AtomicBool, grace: Duration, exit: impl FnOnce()) {
+    while !done.load(Ordering::SeqCst) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(grace);
+    exit();
+}
+
 /// Start the control loop on its own thread. Returns once the first tick has run and published its
 /// snapshot, or with the error that kept the loop from starting (no robot state, core refused).
 pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
@@ -395,11 +424,13 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
     let (init_tx, init_rx) = crossbeam_channel::bounded(1);
     let stop = Arc::new(AtomicBool::new(false));
     let held = Arc::new(AtomicBool::new(false));
+    let done = Arc::new(AtomicBool::new(false));
     let frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>> = Arc::new(LatestSlot::new());
     let shared = Shared {
         frames: frames.clone(),
         stop: stop.clone(),
         held: held.clone(),
+        done: done.clone(),
     };
     let thread = std::thread::Builder::new()
         .name("control-loop".into())
@@ -412,6 +443,7 @@ pub fn spawn(parts: RuntimeParts) -> Result<RuntimeHandle, RuntimeError> {
             tx,
             stop,
             held,
+            done,
             thread: Some(thread),
         }),
         Ok(Err(e)) => {
@@ -429,6 +461,7 @@ struct Shared {
     frames: Arc<LatestSlot<Vec<Arc<CameraFrame>>>>,
     stop: Arc<AtomicBool>,
     held: Arc<AtomicBool>,
+    done: Arc<AtomicBool>,
 }
 
 type InitResult = Result<Slot<Arc<ConsoleSnapshot>>, RuntimeError>;
@@ -481,6 +514,7 @@ fn run_thread(
         (r, Ok(_)) => r,
         (_, Err(p)) => ExitReason::Panicked(format!("robot.hold(): {}", panic_text(&*p))),
     };
+    shared.done.store(true, Ordering::SeqCst);
     LoopExit {
         reason,
         stats: stats.stats(),
@@ -1028,6 +1062,28 @@ fn tick_record(arm: &ArmModel, k: TickInputs, frames: Vec<Arc<CameraFrame>>) -> 
 
 #[cfg(test)]
 mod tests {
+    /// After a signal a stuck main thread cannot keep the process alive: the exit comes only once the
+    /// loop is done (the robot held, the recorder finished) and the grace has passed.
+    #[test]
+    fn a_stuck_exit_is_forced_only_after_the_loop_is_done_and_its_grace() {
+        use std::sync::Mutex as M;
+        let done = Arc::new(AtomicBool::new(false));
+        let fired: Arc<M<Option<Instant>>> = Arc::new(M::new(None));
+        let (d, f) = (done.clone(), fired.clone());
+        let grace = Duration::from_millis(150);
+        let t = std::thread::spawn(move || {
+            exit_when_stuck(&d, grace, || *f.lock().unwrap() = Some(Instant::now()))
+        });
+        assert!(fired.lock().unwrap().is_none(), "fired while the loop ran");
+        let done_at = Instant::now();
+        done.store(true, Ordering::SeqCst);
+        t.join().unwrap();
+        let at = fired.lock().unwrap().expect("the exit came");
+        assert!(at
+            .checked_duration_since(done_at)
+            .is_some_and(|d| d >= grace));
+    }
+
     use super::*;
     use crate::input::script::{parse_script, ScriptDevice};
     use crate::robot::{CameraMode, SimRobot, StreamHealth};

@@ -1177,3 +1177,113 @@ fn a_delete_copies_the_kept_rows_column_chunk_by_column_chunk() {
     assert_eq!(rows_of(&trimmed, 1), (sliced, tasks[2..20].to_vec()));
     validate(&trimmed);
 }
+
+/// Every file below `dir` with its bytes (the whole tree, hidden folders included).
+fn tree(dir: &Path) -> Vec<(std::path::PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                out.push((p.strip_prefix(dir).unwrap().to_path_buf(), Vec::new()));
+                stack.push(p);
+            } else {
+                out.push((
+                    p.strip_prefix(dir).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// An edit that only reads its source (`--out`, a split, a merge's sources, a dry-run repair) creates
+/// nothing in it, not even the lock folder: a dataset on a read-only disk, or one a user only reads
+/// from, is left as it was. A recorder holding the source's lock still stops it.
+#[test]
+fn an_edit_that_only_reads_its_source_writes_nothing_into_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("golden");
+    copy_dir(&golden("golden"), &src);
+    assert!(!src.join(".untether").exists());
+    let before = tree(&src);
+    let o = |name: &str| tmp.path().join(name).to_str().unwrap().to_string();
+    let s = src.to_str().unwrap();
+    for args in [
+        vec![
+            "dataset",
+            "delete",
+            s,
+            "--episodes",
+            "1",
+            "--out",
+            &o("del"),
+        ],
+        vec![
+            "dataset",
+            "trim",
+            s,
+            "--episode",
+            "0",
+            "--start",
+            "0.2",
+            "--out",
+            &o("trim"),
+        ],
+        vec!["dataset", "tasks", s, "--set", "wipe", "--out", &o("tasks")],
+        vec!["dataset", "stats", s, "--out", &o("stats")],
+        vec![
+            "dataset",
+            "split",
+            s,
+            "--parts",
+            "a=0",
+            "b=1,2",
+            "--out-root",
+            &o("split"),
+        ],
+        vec!["dataset", "merge", &o("merged"), s, &o("del")],
+        vec!["dataset", "repair", s, "--dry-run"],
+        vec![
+            "dataset",
+            "trim",
+            s,
+            "--episode",
+            "0",
+            "--auto",
+            "--dry-run",
+        ],
+    ] {
+        let out = crate::support::untether_cmd().args(&args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(tree(&src), before, "{args:?} wrote into its source");
+    }
+    validate(&tmp.path().join("merged"));
+    // A writer holding the lock (a recorder, an in-place edit) still keeps a reading edit out.
+    std::fs::create_dir_all(src.join(".untether")).unwrap();
+    let lock = std::fs::File::create(src.join(".untether/lock")).unwrap();
+    lock.lock().unwrap();
+    let out = crate::support::untether_cmd()
+        .args([
+            "dataset",
+            "delete",
+            s,
+            "--episodes",
+            "1",
+            "--out",
+            &o("del2"),
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("in use by another untether process"), "{err}");
+    drop(lock);
+}
