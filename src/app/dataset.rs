@@ -275,13 +275,14 @@ fn run_delete(
         )
     };
     println!(
-        "deleted episodes {:?}{trimmed}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were; checked: no errors)",
+        "deleted episodes {:?}{trimmed}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded ({} frames), {} kept as they were; checked: no errors)",
         r.deleted,
         r.dir.display(),
         r.episodes,
         r.frames,
         r.cut_files,
         r.reencoded_files,
+        r.reencoded_frames,
         r.copied_files
     );
     let total = r.episodes + r.deleted.len() as u64;
@@ -403,12 +404,13 @@ fn print_edit(what: &str, r: &EditReport) {
         eprintln!("note: {n}");
     }
     println!(
-        "{what}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded, {} kept as they were; checked: no errors)",
+        "{what}: {} now holds {} episodes, {} frames (video files: {} cut without re-encoding, {} re-encoded ({} frames), {} kept as they were; checked: no errors)",
         r.dir.display(),
         r.episodes,
         r.frames,
         r.cut_files,
         r.reencoded_files,
+        r.reencoded_frames,
         r.copied_files
     );
 }

@@ -2,8 +2,9 @@
 //! dataset (which source episode, which of its frames, under which task) and the features it drops;
 //! `rebuild` writes a complete new dataset beside the original (renumbered episode_index / index /
 //! task_index, statistics recomputed and re-pooled, video files copied packet for packet where every
-//! kept run starts on a keyframe, re-encoded with the file's own codec only where one does not,
-//! untouched files linked), and only when it is complete (and, with `EditOptions::verify`, passes
+//! kept run starts on a keyframe; where one does not, only its frames up to the next keyframe are
+//! re-encoded with the file's own codec and spliced before the copied rest (the whole run re-encoded
+//! where the file does not allow that, and the report says why); untouched files linked), and only when it is complete (and, with `EditOptions::verify`, passes
 //! `check`) does it replace the original (or land at `--out`), all under the dataset lock. The
 //! replacement is `swap::swap_into_place` (journaled, finished by the next opener after a crash);
 //! paths are made canonical first, so the staging folder always sits in the dataset's real parent. A
@@ -22,7 +23,8 @@ use super::stats::FeatureStats;
 use super::swap::{self, canonical_dir, sibling};
 use super::timing;
 use super::video::{
-    copy_ranges, probe, range_histogram, reencode_frames, stream_format, VideoConfig, SVT_MIN_SIDE,
+    copy_ranges, cut_inside_gops, probe, range_histogram, reencode_frames, stream_format,
+    VideoConfig, SVT_MIN_SIDE,
 };
 use super::write::{CopiedRows, DatasetWriter};
 use std::collections::{BTreeMap, HashMap};
@@ -41,8 +43,11 @@ pub struct EditReport {
     /// Video files that lost frames, cut by copying the kept packets (no decode, frames
     /// bit-identical).
     pub cut_files: u64,
-    /// Video files re-encoded because a kept run did not start on a keyframe.
+    /// Video files some of whose frames were re-encoded because a kept run did not start on a
+    /// keyframe: only the frames up to the next keyframe where the file allows it, else the run.
     pub reencoded_files: u64,
+    /// Frames re-encoded, over all files (the rest were copied or linked).
+    pub reencoded_frames: u64,
     /// Video files carried over unchanged.
     pub copied_files: u64,
     /// What the operator should know: a file re-encoded, and with which encoder and why.
@@ -443,6 +448,7 @@ fn apply_locked(
         frames,
         cut_files: counts.cut,
         reencoded_files: counts.reencoded,
+        reencoded_frames: counts.reencoded_frames,
         copied_files: counts.copied,
         notes: counts.notes,
     })
@@ -700,8 +706,12 @@ struct FileJob {
 enum How {
     Untouched,
     Copied,
-    /// Re-encoded, and what to tell the operator.
-    Reencoded(String),
+    /// Re-encoded (`frames` of them), and what to tell the operator; the other frames of the piece
+    /// are the source's packets.
+    Reencoded {
+        frames: u64,
+        note: String,
+    },
 }
 
 /// One segment made of a source file: a new video file of the result holding `runs` (indices into
@@ -720,8 +730,10 @@ struct Cut {
 }
 
 /// Make `job`'s segments: the file as it is; else the runs that start on a keyframe copied packet for
-/// packet (no decode), and only the runs that start inside a GOP (a trimmed head) re-encoded with the
-/// file's own codec, into a file of their own.
+/// packet (no decode), and of a run that starts inside a GOP (a trimmed head) only the frames up to
+/// the next keyframe re-encoded with the file's own codec, spliced before the rest of its frames'
+/// packets, all in one file (`cut_inside_gops`). Where the file does not allow that splice, those
+/// runs are re-encoded whole into a file of their own, and the note says why.
 fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
     let path = &job.path;
     let seg = |tag: &str| PathBuf::from(format!("{}.{tag}.mp4", job.seg.display()));
@@ -751,6 +763,21 @@ fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
         });
     }
     let on_key = |r: &Run| src_probe.key.get(r.from as usize).copied().unwrap_or(false);
+    let eps_of = |runs: &[usize]| -> String {
+        runs.iter()
+            .map(|&i| job.runs[i].episode.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let cfg = job.cfg.for_source(&src_probe);
+    let with = if cfg.encoder() == "libaom-av1" {
+        format!(
+            " with libaom-av1: libsvtav1 needs frames of at least {SVT_MIN_SIDE} px, these are {}x{}",
+            src_probe.width, src_probe.height
+        )
+    } else {
+        format!(" with {}", cfg.encoder())
+    };
     let mut pieces = Vec::new();
     let copyable: Vec<usize> = (0..job.runs.len())
         .filter(|&i| on_key(&job.runs[i]))
@@ -758,6 +785,39 @@ fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
     let mut rest: Vec<usize> = (0..job.runs.len())
         .filter(|&i| !on_key(&job.runs[i]))
         .collect();
+    let all_ranges: Vec<(u64, u64)> = job.runs.iter().map(|r| (r.from, r.to)).collect();
+    // Why the frames after the next keyframe could not be copied, when they could not.
+    let mut whole_why = None;
+    if !rest.is_empty() {
+        let s = seg("splice");
+        match cut_inside_gops(path, &src_probe, &all_ranges, &s, fps, &cfg)? {
+            Ok(c) => {
+                let entries = if c.entries > 1 {
+                    " (a second sample description holds their codec configuration)"
+                } else {
+                    ""
+                };
+                return Ok(Cut {
+                    pieces: vec![Piece {
+                        seg: s,
+                        frames: c.frames,
+                        runs: (0..job.runs.len()).collect(),
+                        how: How::Reencoded {
+                            frames: c.reencoded,
+                            note: format!(
+                                "{}: the kept frames of episode(s) {} do not start on a keyframe, so the {} frame(s) up to the next keyframe were re-encoded{with}{entries}; every other frame was copied without re-encoding",
+                                path.display(),
+                                eps_of(&rest),
+                                c.reencoded
+                            ),
+                        },
+                    }],
+                    stats,
+                });
+            }
+            Err(why) => whole_why = Some(why),
+        }
+    }
     if !copyable.is_empty() {
         let ranges: Vec<(u64, u64)> = copyable
             .iter()
@@ -781,7 +841,6 @@ fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
             .map(|&i| (job.runs[i].from, job.runs[i].to))
             .collect();
         let want: u64 = ranges.iter().map(|(a, b)| b - a).sum();
-        let cfg = job.cfg.for_source(&src_probe);
         let s = seg("encode");
         reencode_frames(path, &ranges, &s, fps, &cfg)?;
         let got = probe(&s)?.frames();
@@ -791,32 +850,28 @@ fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
                 detail: format!("kept {got} frames, expected {want}"),
             });
         }
-        let why = if cfg.encoder() == "libaom-av1" {
-            format!(
-                " with libaom-av1: libsvtav1 needs frames of at least {SVT_MIN_SIDE} px, these are {}x{}",
-                src_probe.width, src_probe.height
-            )
-        } else {
-            format!(" with {}", cfg.encoder())
-        };
-        let eps: Vec<String> = rest
-            .iter()
-            .map(|&i| job.runs[i].episode.to_string())
-            .collect();
         let others = if pieces.is_empty() {
             String::new()
         } else {
             "; the other episodes were copied without re-encoding".to_string()
         };
+        let why = whole_why
+            .map(|w| {
+                format!(" (whole: the frames after the next keyframe could not be copied: {w})")
+            })
+            .unwrap_or_default();
         pieces.push(Piece {
             seg: s,
             frames: got,
+            how: How::Reencoded {
+                frames: got,
+                note: format!(
+                    "{}: the kept frames of episode(s) {} do not start on a keyframe, so they were re-encoded{with}{why}{others}",
+                    path.display(),
+                    eps_of(&rest)
+                ),
+            },
             runs: rest,
-            how: How::Reencoded(format!(
-                "{}: the kept frames of episode(s) {} do not start on a keyframe, so they were re-encoded{why}{others}",
-                path.display(),
-                eps.join(", ")
-            )),
         });
     }
     Ok(Cut { pieces, stats })
@@ -827,6 +882,7 @@ fn cut(job: &FileJob, fps: u32) -> Result<Cut, DatasetError> {
 struct FileCounts {
     cut: u64,
     reencoded: u64,
+    reencoded_frames: u64,
     copied: u64,
     notes: Vec<String>,
 }
@@ -1000,7 +1056,7 @@ fn rebuild(
         if hows.contains(&&How::Copied) {
             counts.cut += 1;
         }
-        if hows.iter().any(|h| matches!(h, How::Reencoded(_))) {
+        if hows.iter().any(|h| matches!(h, How::Reencoded { .. })) {
             counts.reencoded += 1;
         }
         for piece in c.pieces {
@@ -1022,7 +1078,8 @@ fn rebuild(
                 });
                 offset += r.to - r.from;
             }
-            if let How::Reencoded(note) = piece.how {
+            if let How::Reencoded { frames, note } = piece.how {
+                counts.reencoded_frames += frames;
                 counts.notes.push(note);
             }
         }

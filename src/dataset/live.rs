@@ -91,7 +91,12 @@ impl LiveDecoder {
         if samples.windows(2).any(|w| w[1].pts <= w[0].pts) {
             return None;
         }
-        let codec = trak.mdia.minf.stbl.stsd.codecs.first()?;
+        // One sample description: the parameter sets are fed once, at the start. A spliced file
+        // with two (a re-encoded head, then copied frames) goes to `FrameStream`, whose demuxer
+        // switches them at the chunk that names the other.
+        let [codec] = trak.mdia.minf.stbl.stsd.codecs.as_slice() else {
+            return None;
+        };
         let (es, colr) = match codec {
             Codec::Avc1(a) => {
                 let c = &a.avcc;

@@ -1,20 +1,22 @@
 //! The sample tables of an MP4's video track, read from its `moov` box (mp4-atom decodes the boxes):
 //! the frame count, every frame's presentation time and which frames are keyframes, in milliseconds
 //! where ffprobe's packet listing of a 55-minute file takes 1.4 s. Files this reader does not take
-//! (fragmented, no moov, sample data past the end of the file, more than one sample description)
-//! are `Err`, and the caller asks ffprobe, whose message then names what is wrong.
+//! (fragmented, no moov, sample data past the end of the file, a chunk naming a sample description
+//! that is not there) are `Err`, and the caller asks ffprobe, whose message then names what is wrong.
 //!
 //! `copy_runs` writes the frames of kept runs into a new file without ffmpeg: the sample bytes are
 //! copied by the kernel (`copy_file_range`), the sample tables are rebuilt for the kept samples and
 //! every other box of the source (the sample description with its codec configuration, colour and
-//! aspect boxes) is carried over byte for byte.
+//! aspect boxes) is carried over byte for byte. `splice` is the same over runs of several files (a
+//! re-encoded head, then the source's packets): a part whose sample entry differs gets a second
+//! entry in `stsd`, its chunks pointing at it.
 
 use mp4_atom::{
     Atom, Co64, Ctts, CttsEntry, Decode, Elst, Encode, FourCC, Header, Mdhd, Moov, Mvhd, ReadFrom,
     Stco, Stsc, StscEntry, Stss, Stsz, StszSamples, Stts, SttsEntry, Tkhd, Trak,
 };
 use std::io::{Read, Seek, SeekFrom, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// One sample (a frame) of the video track, in decode order.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -28,6 +30,9 @@ pub struct Sample {
     /// Presentation time in seconds, with the track's edit list applied (as ffmpeg presents it).
     pub pts: f64,
     pub key: bool,
+    /// Its sample description: the 1-based index into the track's `stsd` (a spliced file has two
+    /// when a re-encoded head's codec configuration differs from the copied frames').
+    pub entry: u32,
 }
 
 /// The `moov` box of `path` and the file's length. Boxes before and after it are skipped, never
@@ -103,8 +108,9 @@ pub fn video_track(moov: &Moov) -> Result<&Trak, String> {
 pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<Sample>, String> {
     let stbl = &trak.mdia.minf.stbl;
     let timescale = trak.mdia.mdhd.timescale.max(1) as f64;
-    if stbl.stsd.codecs.len() != 1 {
-        return Err("more than one sample description".into());
+    let n_entries = stbl.stsd.codecs.len() as u32;
+    if n_entries == 0 {
+        return Err("no sample description".into());
     }
     let sizes: Vec<u32> = match &stbl.stsz.samples {
         StszSamples::Identical { count, size } => vec![*size; *count as usize],
@@ -118,6 +124,7 @@ pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<S
         (None, None) => return Err("no chunk offsets".into()),
     };
     let mut offsets = Vec::with_capacity(n);
+    let mut entries = Vec::with_capacity(n);
     let runs = &stbl.stsc.entries;
     for (ri, r) in runs.iter().enumerate() {
         let first = r.first_chunk.max(1) as usize - 1;
@@ -126,12 +133,19 @@ pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<S
             .map(|x| x.first_chunk.max(1) as usize - 1)
             .unwrap_or(chunks.len())
             .min(chunks.len());
+        if !(1..=n_entries).contains(&r.sample_description_index) {
+            return Err(format!(
+                "chunk {} names sample description {} of {n_entries}",
+                r.first_chunk, r.sample_description_index
+            ));
+        }
         for &chunk in chunks.iter().take(end).skip(first) {
             let mut at = chunk;
             for _ in 0..r.samples_per_chunk {
                 let i = offsets.len();
                 let Some(&s) = sizes.get(i) else { break };
                 offsets.push(at);
+                entries.push(r.sample_description_index);
                 at += s as u64;
             }
         }
@@ -205,6 +219,7 @@ pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<S
             cts: cts[i],
             pts: (dts[i] as i64 + cts[i]) as f64 / timescale + shift,
             key: key[i],
+            entry: entries[i],
         });
     }
     Ok(out)
@@ -215,8 +230,22 @@ pub fn samples(trak: &Trak, movie_timescale: u32, file_len: u64) -> Result<Vec<S
 /// parameter set gives the size, the chroma format, the bit depth and the range). `None` for the
 /// others and for anything this reading does not cover (HEVC, `avc3`, several SPS, 4:0:0/4:2:2/4:4:4
 /// or more than 8 bits, interlaced coding, a `colr` box beside the SPS): the caller asks ffprobe.
+///
+/// A track with several sample descriptions (a spliced file) has a format when they all give the same.
 pub fn stream_format(trak: &Trak) -> Option<(String, String, u64, u64)> {
-    match trak.mdia.minf.stbl.stsd.codecs.first()? {
+    let codecs = &trak.mdia.minf.stbl.stsd.codecs;
+    let first = entry_format(codecs.first()?)?;
+    for c in &codecs[1..] {
+        if entry_format(c)? != first {
+            return None;
+        }
+    }
+    Some(first)
+}
+
+/// `stream_format` of one sample entry.
+fn entry_format(codec: &mp4_atom::Codec) -> Option<(String, String, u64, u64)> {
+    match codec {
         mp4_atom::Codec::Avc1(a) => {
             if a.colr.is_some() || a.avcc.sequence_parameter_sets.len() != 1 {
                 return None;
@@ -436,17 +465,71 @@ const PER_SAMPLE: [&[u8; 4]; 8] = [
 /// not a file this can cut (more than one track, per-sample side tables, an open GOP across a cut):
 /// the caller then asks ffmpeg. Returns the number of frames written.
 pub fn copy_runs(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, String> {
-    let r = copy_runs_inner(src, runs, out);
+    let parts: Vec<Part> = runs
+        .iter()
+        .map(|&(from, to)| Part {
+            file: src,
+            from,
+            to,
+        })
+        .collect();
+    splice(src, &parts, out).map(|s| s.frames)
+}
+
+/// One run of a splice: frames `from..to` (presentation order, half-open) of `file`, starting on a
+/// keyframe.
+#[derive(Debug, Clone, Copy)]
+pub struct Part<'a> {
+    pub file: &'a Path,
+    pub from: u64,
+    pub to: u64,
+}
+
+/// What `splice` wrote.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Spliced {
+    pub frames: u64,
+    /// Sample descriptions in the result's `stsd`: 1 when every part's codec configuration is the
+    /// first part's.
+    pub entries: usize,
+}
+
+/// Write `out`: the `parts` one after the other as one MP4 (ftyp, moov, mdat) whose timestamps start
+/// at 0 and run on without gaps. `template` (the source a cut is made of) gives the ftyp and every box
+/// of the moov but the sample tables, and its sample entries come first. The samples' bytes are the parts' own, copied. A part
+/// from another file (a re-encoded head) whose sample entry differs from the template's gets a second
+/// entry in `stsd`, its chunks pointing at it (`stsc` sample_description_index); entries that differ
+/// only in their `btrt` (bit rate hints, which no decoder reads) count as one. `Err` (nothing left at
+/// `out`) when a file is not one this can cut, or when parts of different files do not share the
+/// timing rules a splice needs (composition offsets, edit-list shifts, timescales that do not
+/// convert exactly).
+pub fn splice(template: &Path, parts: &[Part], out: &Path) -> Result<Spliced, String> {
+    let r = splice_inner(template, parts, out);
     if r.is_err() {
         let _ = std::fs::remove_file(out);
     }
     r
 }
 
-fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, String> {
-    let top = read_top(src)?;
+/// One source file of a splice.
+struct Source {
+    path: PathBuf,
+    top: Top,
+    all: Vec<Sample>,
+    /// Presentation rank of each decode-order sample.
+    rank: Vec<u64>,
+    /// Its sample entries as they are in the file (whole boxes).
+    entries: Vec<Vec<u8>>,
+    timescale: u32,
+}
+
+fn open_source(path: &Path) -> Result<Source, String> {
+    let top = read_top(path)?;
     if top.moov.trak.len() != 1 || top.moov.mvex.is_some() || top.ftyp_raw.is_empty() {
-        return Err("not a single-track, unfragmented MP4".into());
+        return Err(format!(
+            "{}: not a single-track, unfragmented MP4",
+            path.display()
+        ));
     }
     let trak = video_track(&top.moov)?;
     let stbl = &trak.mdia.minf.stbl;
@@ -458,31 +541,203 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
         return Err("per-sample side tables".into());
     }
     let all = samples(trak, top.moov.mvhd.timescale, top.len)?;
-    // Presentation rank of each decode-order sample.
     let mut order: Vec<usize> = (0..all.len()).collect();
     order.sort_by(|&a, &b| all[a].pts.total_cmp(&all[b].pts));
     let mut rank = vec![0u64; all.len()];
     for (r, &i) in order.iter().enumerate() {
         rank[i] = r as u64;
     }
-    // Each run is a contiguous decode range (a closed GOP sequence) starting on a keyframe.
-    let mut kept: Vec<usize> = Vec::new();
-    let mut chunk_lens: Vec<u32> = Vec::new();
-    for &(a, b) in runs {
-        if b <= a || b > all.len() as u64 {
-            return Err(format!("frames {a}..{b} are not in the file"));
+    let entries = sample_entries(&top.moov_raw)?;
+    if entries.len() != stbl.stsd.codecs.len() {
+        return Err("the sample descriptions do not add up".into());
+    }
+    let timescale = trak.mdia.mdhd.timescale.max(1);
+    Ok(Source {
+        path: path.to_path_buf(),
+        top,
+        all,
+        rank,
+        entries,
+        timescale,
+    })
+}
+
+/// A box inside a buffer: (kind, the whole box, its body).
+type BoxRef<'a> = ([u8; 4], &'a [u8], &'a [u8]);
+
+/// The boxes of `raw` (a run of whole boxes).
+fn children(raw: &[u8]) -> Result<Vec<BoxRef<'_>>, String> {
+    let mut out = Vec::new();
+    let mut pos = 0usize;
+    while pos < raw.len() {
+        let mut b = &raw[pos..];
+        let h = Header::decode(&mut b).map_err(|e| format!("moov: {e}"))?;
+        let head = raw.len() - pos - b.len();
+        let end = pos + head + h.size.unwrap_or(raw.len() - pos - head);
+        if end > raw.len() {
+            return Err(format!("moov: the {} box runs past its parent", h.kind));
         }
-        let idx: Vec<usize> = (0..all.len())
-            .filter(|&i| (a..b).contains(&rank[i]))
+        out.push((h.kind.into(), &raw[pos..end], &raw[pos + head..end]));
+        pos = end;
+    }
+    Ok(out)
+}
+
+/// The sample entries of the (one) track of `moov_raw`, each a whole box as the file has it.
+fn sample_entries(moov_raw: &[u8]) -> Result<Vec<Vec<u8>>, String> {
+    let mut body = moov_raw;
+    for kind in [b"moov", b"trak", b"mdia", b"minf", b"stbl", b"stsd"] {
+        body = children(body)?
+            .into_iter()
+            .find(|(k, _, _)| k == kind)
+            .map(|(_, _, b)| b)
+            .ok_or_else(|| format!("no {} box", String::from_utf8_lossy(kind)))?;
+    }
+    // A full box: version and flags, the entry count, then the entries.
+    let entries = body.get(8..).ok_or("a short stsd box")?;
+    Ok(children(entries)?
+        .into_iter()
+        .map(|(_, whole, _)| whole.to_vec())
+        .collect())
+}
+
+/// What two sample entries are compared by: the entry without its `btrt` boxes (bit rate hints:
+/// a re-encoded piece's differ, and no decoder reads them). A visual sample entry's children start
+/// after its 8-byte header and 78 bytes of fields.
+fn entry_key(entry: &[u8]) -> Vec<u8> {
+    const FIELDS: usize = 8 + 78;
+    let Some(kids) = entry.get(FIELDS..).and_then(|k| children(k).ok()) else {
+        return entry.to_vec();
+    };
+    let mut key = entry[4..FIELDS].to_vec();
+    for (kind, whole, _) in kids {
+        if &kind != b"btrt" {
+            key.extend_from_slice(whole);
+        }
+    }
+    key
+}
+
+/// A sample of the result: where its bytes are and its timing in the template's timescale.
+struct Kept {
+    source: usize,
+    offset: u64,
+    size: u32,
+    duration: u32,
+    cts: i64,
+    key: bool,
+    /// 1-based index into the result's sample entries.
+    entry: u32,
+}
+
+fn splice_inner(template: &Path, parts: &[Part], out: &Path) -> Result<Spliced, String> {
+    if parts.is_empty() {
+        return Err("nothing to write".into());
+    }
+    let mut sources: Vec<Source> = vec![open_source(template)?];
+    let mut source_of = Vec::with_capacity(parts.len());
+    for p in parts {
+        match sources.iter().position(|s| s.path == p.file) {
+            Some(i) => source_of.push(i),
+            None => {
+                sources.push(open_source(p.file)?);
+                source_of.push(sources.len() - 1);
+            }
+        }
+    }
+    let template = &sources[0];
+    let timescale = template.timescale;
+    if sources.len() > 1 {
+        // The template's edit list and composition offsets are the result's: a splice of several
+        // files needs none (presentation order = decode order, the first frame at 0).
+        for s in &sources {
+            if s.all.iter().any(|x| x.cts != 0) {
+                return Err(format!(
+                    "{}: frames are reordered (composition offsets)",
+                    s.path.display()
+                ));
+            }
+            if s.all.first().is_some_and(|x| x.pts.abs() > 1e-9) {
+                return Err(format!("{}: an edit list shifts it", s.path.display()));
+            }
+        }
+    }
+    // The result's sample entries: the template's, then each other one that differs.
+    let mut entries: Vec<Vec<u8>> = Vec::new();
+    let mut keys: Vec<Vec<u8>> = Vec::new();
+    let mut entry_map: Vec<Vec<u32>> = Vec::new();
+    for s in &sources {
+        let mut map = Vec::new();
+        for e in &s.entries {
+            let k = entry_key(e);
+            let i = match keys.iter().position(|x| *x == k) {
+                Some(i) => i,
+                None => {
+                    if entries.first().is_some_and(|f| f.get(4..8) != e.get(4..8)) {
+                        return Err("the parts are in different codecs".into());
+                    }
+                    keys.push(k);
+                    entries.push(e.clone());
+                    keys.len() - 1
+                }
+            };
+            map.push(i as u32 + 1);
+        }
+        entry_map.push(map);
+    }
+    let rescale = |v: i64, from: u32| -> Result<i64, String> {
+        let x = v as i128 * timescale as i128;
+        if x % from as i128 != 0 {
+            return Err(format!(
+                "a time of {v}/{from} s is not a whole tick of 1/{timescale} s"
+            ));
+        }
+        Ok((x / from as i128) as i64)
+    };
+    // Each part is a contiguous decode range (a closed GOP sequence) starting on a keyframe.
+    let mut ks: Vec<Kept> = Vec::new();
+    let mut part_of: Vec<usize> = Vec::new();
+    for (pi, (p, &si)) in parts.iter().zip(&source_of).enumerate() {
+        let s = &sources[si];
+        let (a, b) = (p.from, p.to);
+        if b <= a || b > s.all.len() as u64 {
+            return Err(format!("frames {a}..{b} are not in {}", s.path.display()));
+        }
+        let idx: Vec<usize> = (0..s.all.len())
+            .filter(|&i| (a..b).contains(&s.rank[i]))
             .collect();
         let (lo, hi) = (idx[0], idx[idx.len() - 1]);
-        if hi - lo + 1 != idx.len() || !all[lo].key {
+        if hi - lo + 1 != idx.len() || !s.all[lo].key {
             return Err(format!("frames {a}..{b} are not a whole run of GOPs"));
         }
-        kept.extend(lo..=hi);
-        chunk_lens.push(idx.len() as u32);
+        for x in &s.all[lo..=hi] {
+            let duration = rescale(x.duration as i64, s.timescale)?;
+            ks.push(Kept {
+                source: si,
+                offset: x.offset,
+                size: x.size,
+                duration: u32::try_from(duration).map_err(|_| "a frame too long")?,
+                cts: rescale(x.cts, s.timescale)?,
+                key: x.key,
+                entry: entry_map[si][(x.entry - 1) as usize],
+            });
+            part_of.push(pi);
+        }
     }
-    let ks: Vec<&Sample> = kept.iter().map(|&i| &all[i]).collect();
+    // Chunks: a new one where a part starts or the sample entry changes.
+    let mut chunk_lens: Vec<u32> = Vec::new();
+    let mut chunk_entry: Vec<u32> = Vec::new();
+    for (i, k) in ks.iter().enumerate() {
+        if i == 0 || part_of[i] != part_of[i - 1] || k.entry != ks[i - 1].entry {
+            chunk_lens.push(0);
+            chunk_entry.push(k.entry);
+        }
+        if let Some(n) = chunk_lens.last_mut() {
+            *n += 1;
+        }
+    }
+    let trak = video_track(&template.top.moov)?;
+    let stbl = &trak.mdia.minf.stbl;
 
     // The new tables.
     let mut stts: Vec<SttsEntry> = Vec::new();
@@ -508,7 +763,10 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
         }
         Ctts { entries: v }
     });
-    let stss = stbl.stss.as_ref().map(|_| Stss {
+    let any_stss = sources
+        .iter()
+        .any(|s| video_track(&s.top.moov).is_ok_and(|t| t.mdia.minf.stbl.stss.is_some()));
+    let stss = any_stss.then(|| Stss {
         entries: (0..ks.len())
             .filter(|&i| ks[i].key)
             .map(|i| i as u32 + 1)
@@ -520,20 +778,41 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
         },
     };
     let mut stsc: Vec<StscEntry> = Vec::new();
-    for (c, &n) in chunk_lens.iter().enumerate() {
-        if stsc.last().map(|e| e.samples_per_chunk) != Some(n) {
+    for (c, (&n, &e)) in chunk_lens.iter().zip(&chunk_entry).enumerate() {
+        if stsc
+            .last()
+            .map(|x| (x.samples_per_chunk, x.sample_description_index))
+            != Some((n, e))
+        {
             stsc.push(StscEntry {
                 first_chunk: c as u32 + 1,
                 samples_per_chunk: n,
-                sample_description_index: 1,
+                sample_description_index: e,
             });
         }
     }
+    // The template's stsd as it is when its entries are the result's; else a new one.
+    let stsd = (entries != template.entries).then(|| {
+        let mut body = vec![0u8; 4];
+        body.extend_from_slice(&(entries.len() as u32).to_be_bytes());
+        for e in &entries {
+            body.extend_from_slice(e);
+        }
+        let mut b = Vec::new();
+        boxed(&mut b, FourCC::new(b"stsd"), &body);
+        b
+    });
     let media: u64 = ks.iter().map(|s| s.duration as u64).sum();
-    let movie = (media as u128 * top.moov.mvhd.timescale as u128
-        / trak.mdia.mdhd.timescale.max(1) as u128) as u64;
+    let movie = (media as u128 * template.top.moov.mvhd.timescale as u128
+        / timescale.max(1) as u128) as u64;
     let data: u64 = ks.iter().map(|s| s.size as u64).sum();
-    let big = data + top.ftyp_raw.len() as u64 + top.moov_raw.len() as u64 + 1024 > u32::MAX as u64;
+    let extra: u64 = entries.iter().map(|e| e.len() as u64).sum();
+    let big = data
+        + template.top.ftyp_raw.len() as u64
+        + template.top.moov_raw.len() as u64
+        + extra
+        + 1024
+        > u32::MAX as u64;
     let mdat_head: u64 = if big { 16 } else { 8 };
 
     // The moov with placeholder offsets, to learn its size; then with the real ones.
@@ -570,9 +849,10 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
         media,
         movie,
         tables: tables(&vec![0; chunk_lens.len()])?,
+        stsd,
     };
-    let moov_len = rewrite(&top.moov_raw, &edit)?.len() as u64;
-    let mut at = top.ftyp_raw.len() as u64 + moov_len + mdat_head;
+    let moov_len = rewrite(&template.top.moov_raw, &edit)?.len() as u64;
+    let mut at = template.top.ftyp_raw.len() as u64 + moov_len + mdat_head;
     let mut offsets = Vec::with_capacity(chunk_lens.len());
     let mut i = 0usize;
     for &n in &chunk_lens {
@@ -587,7 +867,7 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
         tables: tables(&offsets)?,
         ..edit
     };
-    let moov = rewrite(&top.moov_raw, &edit)?;
+    let moov = rewrite(&template.top.moov_raw, &edit)?;
     if moov.len() as u64 != moov_len {
         return Err("the moov changed size between passes".into());
     }
@@ -595,7 +875,7 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
     // ftyp, moov, mdat: the kept bytes in contiguous blocks, copied in the kernel.
     let io = |e: std::io::Error| format!("writing {}: {e}", out.display());
     let mut o = std::fs::File::create(out).map_err(io)?;
-    o.write_all(&top.ftyp_raw).map_err(io)?;
+    o.write_all(&template.top.ftyp_raw).map_err(io)?;
     o.write_all(&moov).map_err(io)?;
     if big {
         o.write_all(&1u32.to_be_bytes()).map_err(io)?;
@@ -606,23 +886,30 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
             .map_err(io)?;
         o.write_all(b"mdat").map_err(io)?;
     }
-    let mut f = std::fs::File::open(src).map_err(|e| e.to_string())?;
-    let mut blocks: Vec<(u64, u64)> = Vec::new();
+    let mut files = Vec::with_capacity(sources.len());
+    for s in &sources {
+        files.push(std::fs::File::open(&s.path).map_err(|e| e.to_string())?);
+    }
+    let mut blocks: Vec<(usize, u64, u64)> = Vec::new();
     for s in &ks {
         match blocks.last_mut() {
-            Some((o, l)) if *o + *l == s.offset => *l += s.size as u64,
-            _ => blocks.push((s.offset, s.size as u64)),
+            Some((f, o, l)) if *f == s.source && *o + *l == s.offset => *l += s.size as u64,
+            _ => blocks.push((s.source, s.offset, s.size as u64)),
         }
     }
-    for (off, len) in blocks {
+    for (fi, off, len) in blocks {
+        let f = &mut files[fi];
         f.seek(SeekFrom::Start(off)).map_err(|e| e.to_string())?;
-        let n = std::io::copy(&mut (&mut f).take(len), &mut o).map_err(io)?;
+        let n = std::io::copy(&mut f.take(len), &mut o).map_err(io)?;
         if n != len {
-            return Err(format!("{} ended inside a frame", src.display()));
+            return Err(format!(
+                "{} ended inside a frame",
+                sources[fi].path.display()
+            ));
         }
     }
     drop(o);
-    // Read it back as any reader would: the frames, keyframes and times we meant.
+    // Read it back as any reader would: the frames, keyframes, times and entries we meant.
     let (_, got) = read_samples(out)?;
     let mut pts: Vec<f64> = got.iter().map(|s| s.pts).collect();
     pts.sort_by(f64::total_cmp);
@@ -633,7 +920,17 @@ fn copy_runs_inner(src: &Path, runs: &[(u64, u64)], out: &Path) -> Result<u64, S
             pts.first()
         ));
     }
-    Ok(ks.len() as u64)
+    if got
+        .iter()
+        .zip(&ks)
+        .any(|(g, k)| g.entry != k.entry || g.key != k.key)
+    {
+        return Err("the copy reads back with other keyframes or sample entries".into());
+    }
+    Ok(Spliced {
+        frames: ks.len() as u64,
+        entries: entries.len(),
+    })
 }
 
 /// What `rewrite` puts into the moov: the new durations and the encoded sample tables.
@@ -642,6 +939,8 @@ struct Edit {
     media: u64,
     movie: u64,
     tables: Vec<u8>,
+    /// A new `stsd` box (whole) when the result's sample entries are not the template's.
+    stsd: Option<Vec<u8>>,
 }
 
 /// The boxes of `raw` (a run of whole boxes) with the sample tables replaced and the durations set,
@@ -686,7 +985,10 @@ fn rewrite(raw: &[u8], edit: &Edit) -> Result<Vec<u8>, String> {
                 let k = &ch.kind;
                 let kb: [u8; 4] = (*k).into();
                 if kb == *b"stsd" {
-                    inner.extend_from_slice(&body[q..cend]);
+                    match &edit.stsd {
+                        Some(new) => inner.extend_from_slice(new),
+                        None => inner.extend_from_slice(&body[q..cend]),
+                    }
                 } else if PER_SAMPLE.iter().any(|p| **p == kb) {
                     return Err(format!("stbl: a {k} box"));
                 } else if !matches!(

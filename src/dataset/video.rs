@@ -1,6 +1,8 @@
 //! Video through Debian's ffmpeg as a subprocess: the encoder settings (MP4, constant frame rate with
 //! pts of frame k = k/fps, yuv420p, GOP 2 like lerobot), stream-copy concatenation of finished
-//! segments into a dataset file, frame-exact re-encoding of kept episodes (delete), the one ffprobe call
+//! segments into a dataset file, frame-exact re-encoding of kept episodes (delete), the smart cut of a
+//! run that starts inside a GOP (`cut_inside_gops`: the frames up to the next keyframe re-encoded,
+//! spliced before the copied rest), the one ffprobe call
 //! (`probe`), decoding one frame for review (`decode_video_frame`, `decode_png`), AV1 transcode.
 //! Every ffmpeg/ffprobe run of the crate goes through `ffmpeg_bin()`/`ffprobe_bin()` and
 //! `tool_command()` (its own process group). The live
@@ -433,6 +435,148 @@ pub fn copy_ranges(
         return Ok(None);
     }
     Ok(Some(want))
+}
+
+/// What `cut_inside_gops` made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SmartCut {
+    /// Frames written (the kept frames).
+    pub frames: u64,
+    /// Of those, re-encoded: the heads of the runs that start inside a GOP.
+    pub reencoded: u64,
+    /// Sample descriptions of the result (2 when a re-encoded head's codec configuration differs
+    /// from the source's).
+    pub entries: usize,
+}
+
+/// Write the frames `ranges` (half-open frame ranges, in order) of `src` into `out`, re-encoding only
+/// what must be: a run (a, b) that starts inside a GOP has frames a..k re-encoded with `cfg` (k the
+/// next keyframe, or b), and frames k..b are the source's packets, copied; a run that starts on a
+/// keyframe is copied whole. The pieces are spliced into one MP4 (`mp4::splice`). A run may end
+/// inside a GOP only when presentation order is decode order (no B-frames), which the splice checks.
+/// A re-encoded head whose codec configuration differs from the file's takes a second sample entry
+/// for AV1 only (H.264/HEVC: see below).
+/// `Ok(Err(why))` when this cannot (then nothing is left at `out` and the caller re-encodes the
+/// runs whole).
+pub fn cut_inside_gops(
+    src: &Path,
+    src_probe: &Probe,
+    ranges: &[(u64, u64)],
+    out: &Path,
+    fps: u32,
+    cfg: &VideoConfig,
+) -> Result<Result<SmartCut, String>, DatasetError> {
+    let runs = merge_ranges(ranges);
+    let n = src_probe.frames();
+    if runs.is_empty() || runs.iter().any(|&(_, b)| b > n) {
+        return Ok(Err("the kept frames are not all in the file".into()));
+    }
+    let mut heads: Vec<(PathBuf, u64)> = Vec::new();
+    let r = (|| {
+        let mut plan: Vec<(Option<usize>, u64, u64)> = Vec::new();
+        let mut reencoded = 0u64;
+        for &(a, b) in &runs {
+            if src_probe.key[a as usize] {
+                plan.push((None, a, b));
+                continue;
+            }
+            let k = (a + 1..b).find(|&i| src_probe.key[i as usize]).unwrap_or(b);
+            let head = tmp_sibling(out, &format!("head{}.mp4", heads.len()));
+            encode_head(src, src_probe, a, k, &head, fps, cfg)?;
+            let got = super::mp4::read_samples(&head).map(|(_, s)| s.len() as u64);
+            if got != Ok(k - a) {
+                return Err(format!(
+                    "the re-encoded head of frames {a}..{k} reads back as {got:?} frames"
+                ));
+            }
+            heads.push((head, k - a));
+            plan.push((Some(heads.len() - 1), 0, k - a));
+            if k < b {
+                plan.push((None, k, b));
+            }
+            reencoded += k - a;
+        }
+        let parts: Vec<super::mp4::Part> = plan
+            .iter()
+            .map(|&(h, from, to)| super::mp4::Part {
+                file: h.map(|i| heads[i].0.as_path()).unwrap_or(src),
+                from,
+                to,
+            })
+            .collect();
+        let s = super::mp4::splice(src, &parts, out)?;
+        if s.entries > 1 && src_probe.codec != "av1" {
+            // H.264/HEVC keep their parameter sets in the sample entry: the decoders follow the
+            // switch to a second entry (ffmpeg's, PyAV's, torchcodec's frames are right), but
+            // ffmpeg's parser keeps the first entry's and reports the re-encoded slices as errors,
+            // which `check` would fail. AV1 repeats its sequence header in every keyframe.
+            let _ = std::fs::remove_file(out);
+            return Err(format!(
+                "the re-encoded frames' {} parameter sets differ from the file's",
+                src_probe.codec
+            ));
+        }
+        let want: u64 = runs.iter().map(|(a, b)| b - a).sum();
+        if s.frames != want {
+            let _ = std::fs::remove_file(out);
+            return Err(format!("the splice holds {} of {want} frames", s.frames));
+        }
+        Ok(SmartCut {
+            frames: s.frames,
+            reencoded,
+            entries: s.entries,
+        })
+    })();
+    for (h, _) in &heads {
+        let _ = std::fs::remove_file(h);
+    }
+    Ok(r)
+}
+
+/// Re-encode frames `a..k` of `src` into `out` with `cfg`, decoding from the keyframe before `a`
+/// (an accurate input seek half a frame before it), not from the file's start.
+fn encode_head(
+    src: &Path,
+    p: &Probe,
+    a: u64,
+    k: u64,
+    out: &Path,
+    fps: u32,
+    cfg: &VideoConfig,
+) -> Result<(), String> {
+    let t0 = p.pts[a as usize];
+    let half = p
+        .pts
+        .get(a as usize + 1)
+        .map(|t1| (t1 - t0) / 2.0)
+        .unwrap_or(0.5 / fps.max(1) as f64);
+    let ss = (t0 - half).max(0.0);
+    let mut cmd = tool_command(&ffmpeg_bin());
+    cmd.args([
+        "-hide_banner",
+        "-loglevel",
+        "error",
+        "-ss",
+        &format!("{ss:.6}"),
+        "-i",
+    ])
+    .arg(src)
+    .args(["-map", "0:v:0", "-frames:v", &(k - a).to_string()])
+    .args([
+        "-vf",
+        &format!("setpts=N/({fps}*TB)"),
+        "-fps_mode",
+        "passthrough",
+    ])
+    .args(cfg.encoder_args(None))
+    .arg("-y")
+    .arg(out);
+    run(
+        &mut cmd,
+        &format!("re-encoding frames {a}..{k} of {}", src.display()),
+    )
+    .map(|_| ())
+    .map_err(|e| e.to_string())
 }
 
 /// What ffprobe says about a video file.

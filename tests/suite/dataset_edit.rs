@@ -1,7 +1,8 @@
 //! Lossless dataset edits (issue 13): a delete copies the kept episodes' packets without decoding (each
 //! episode of a v3.0 video file starts on a keyframe), so their decoded frames are bit-identical to the
-//! source's; where a kept run starts inside a GOP the file is re-encoded with its own codec, with libaom
-//! for AV1 frames below libsvtav1's 64 px, and the report says so. Every result passes the real lerobot
+//! source's; where a kept run starts inside a GOP only its frames up to the next keyframe are
+//! re-encoded with the file's own codec (the rest copied), the whole run where that cannot be, with
+//! libaom for AV1 frames below libsvtav1's 64 px, and the report says so. Every result passes the real lerobot
 //! validator.
 
 use crate::support::{copy_dir, golden, validate_with_lerobot as validate};
@@ -9,6 +10,7 @@ use std::path::Path;
 use std::process::Command;
 use untether::dataset::load::read_episodes;
 use untether::dataset::meta::{Info, Parse};
+use untether::dataset::mp4::read_samples;
 use untether::dataset::video::probe;
 use untether::dataset::{delete_episodes, DeleteOptions};
 
@@ -238,14 +240,50 @@ fn a_trim_on_a_keyframe_keeps_the_frames_bit_identical() {
     validate(&out);
 }
 
-/// A head trim inside a GOP: only that episode is re-encoded (into a file of its own), the others are
-/// still copied bit-identical, the report names the episode; the result loads in lerobot.
+/// The samples of a video file in decode order: (its bytes, its sample description index).
+fn samples_of(path: &Path) -> Vec<(Vec<u8>, u32)> {
+    use std::io::{Read, Seek, SeekFrom};
+    let (_, s) = read_samples(path).unwrap();
+    let mut f = std::fs::File::open(path).unwrap();
+    s.iter()
+        .map(|x| {
+            f.seek(SeekFrom::Start(x.offset)).unwrap();
+            let mut b = vec![0u8; x.size as usize];
+            f.read_exact(&mut b).unwrap();
+            (b, x.entry)
+        })
+        .collect()
+}
+
+/// Mean absolute difference of two decoded frames (yuv420p bytes).
+fn mean_abs_diff(a: &[u8], b: &[u8]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (*x as f64 - *y as f64).abs())
+        .sum::<f64>()
+        / a.len() as f64
+}
+
+/// Episode `ep`'s first frame in its video file (from its from_timestamp).
+fn first_frame(dir: &Path, ep: u64, key: &str) -> usize {
+    let info = Info::load(dir).unwrap();
+    let e = &read_episodes(dir, &info).unwrap()[ep as usize];
+    (e.video(key).unwrap().from_timestamp * info.fps as f64).round() as usize
+}
+
+/// A head trim inside a GOP of lerobot's AV1 (libsvtav1, a keyframe every 2 frames): only the one
+/// frame before the next keyframe is re-encoded, every sample from that keyframe on is the source's
+/// bytes, the other episodes stay in the same file bit-identical, and the re-encoded frame's sample
+/// entry (Debian's libsvtav1 writes other boxes beside the same av1C) is a second one in stsd; the
+/// result loads in lerobot, passes `check`, and trims again.
 #[test]
-fn a_trim_inside_a_gop_re_encodes_only_that_episode() {
+fn a_trim_inside_a_gop_re_encodes_only_the_frames_up_to_the_next_keyframe() {
     let tmp = tempfile::tempdir().unwrap();
     let src = tmp.path().join("golden");
     copy_dir(&golden("golden"), &src);
     let out = tmp.path().join("trimmed");
+    let before = episode_frames(&src, 1);
     let (c, r) = edit::trim_episode(
         &src,
         1,
@@ -258,9 +296,18 @@ fn a_trim_inside_a_gop_re_encodes_only_that_episode() {
         &mut |_| {},
     )
     .unwrap();
-    assert_eq!((c.start, c.end), (1, 25));
-    assert_eq!((r.cut_files, r.reencoded_files), (1, 1), "{r:?}");
-    assert!(r.notes[0].contains("episode(s) 1 "), "{}", r.notes[0]);
+    assert_eq!((c.start, c.end, c.length), (1, 25, 25));
+    assert_eq!(
+        (r.cut_files, r.reencoded_files, r.reencoded_frames),
+        (0, 1, 1),
+        "{r:?}"
+    );
+    assert!(
+        r.notes[0].contains("episode(s) 1 ")
+            && r.notes[0].contains("the 1 frame(s) up to the next keyframe"),
+        "{}",
+        r.notes[0]
+    );
     for ep in [0, 2] {
         assert!(
             episode_frames(&out, ep) == episode_frames(&src, ep),
@@ -269,11 +316,135 @@ fn a_trim_inside_a_gop_re_encodes_only_that_episode() {
     }
     let info = Info::load(&out).unwrap();
     let eps = read_episodes(&out, &info).unwrap();
-    assert_ne!(
+    assert_eq!(
         eps[1].video(CAM).unwrap().file,
         eps[0].video(CAM).unwrap().file
     );
-    assert_eq!(episode_frames(&out, 1).len(), 24);
+    // The samples: the re-encoded head under the second entry, everything else the source's bytes.
+    let (a_src, a_out) = (first_frame(&src, 1, CAM), first_frame(&out, 1, CAM));
+    let s_src = samples_of(&video(&src));
+    let s_out = samples_of(&video(&out));
+    assert_eq!(s_out.len(), s_src.len() - 1);
+    assert_eq!(s_out[a_out].1, 2, "the head's entry");
+    assert_ne!(
+        s_out[a_out].0,
+        s_src[a_src + 1].0,
+        "the head is a new encode"
+    );
+    for (i, (bytes, entry)) in s_out.iter().enumerate() {
+        if i == a_out {
+            continue;
+        }
+        let j = if i < a_out { i } else { i + 1 };
+        assert_eq!(*entry, 1, "sample {i}");
+        assert!(*bytes == s_src[j].0, "sample {i} is not source sample {j}");
+    }
+    let after = episode_frames(&out, 1);
+    assert_eq!(after.len(), 24);
+    assert!(after[1..] == before[2..], "a copied frame changed");
+    let d = mean_abs_diff(&after[0], &before[1]);
+    assert!(d < 2.0, "the re-encoded frame is {d} off");
+    validate(&out);
+    // A second trim of the edited file (two entries in, a head that matches the second): the kept
+    // frames are spliced again, the result loads.
+    let again = tmp.path().join("again");
+    let (_, r) = edit::trim_episode(
+        &out,
+        0,
+        Trim::Times {
+            start_s: Some(0.02),
+            end_s: None,
+        },
+        Some(&again),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!((r.reencoded_files, r.reencoded_frames), (1, 1), "{r:?}");
+    let (moov, s) = read_samples(&video(&again)).unwrap();
+    let trak = untether::dataset::mp4::video_track(&moov).unwrap();
+    assert_eq!(trak.mdia.minf.stbl.stsd.codecs.len(), 2);
+    assert_eq!(s.iter().filter(|x| x.entry == 2).count(), 2);
+    assert!(episode_frames(&again, 1)[1..] == before[2..]);
+    validate(&again);
+}
+
+/// The same on a dataset of ours (H.264, libx264, recorded headless): two takes, the second's head
+/// cut inside a GOP; the re-encoded frame's avcC is the recording's, so the file keeps one sample
+/// entry; every camera re-encodes one frame; the copied frames decode bit-identical.
+#[test]
+fn a_trim_inside_a_gop_of_our_h264_re_encodes_one_frame_per_camera() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("take");
+    let script = tmp.path().join("s.jsonl");
+    std::fs::write(
+        &script,
+        concat!(
+            "{\"t\":0.0,\"action\":\"toggle_recording\"}\n",
+            "{\"t\":0.3,\"axis\":\"left_y\",\"value\":1.0}\n",
+            "{\"t\":1.0,\"action\":\"toggle_recording\"}\n",
+            "{\"t\":1.5,\"action\":\"toggle_recording\"}\n",
+            "{\"t\":2.5,\"action\":\"toggle_recording\"}\n",
+            "{\"t\":3.0,\"end\":true}\n",
+        ),
+    )
+    .unwrap();
+    crate::support::record_headless(&script, &ds, "reach");
+    let info = Info::load(&ds).unwrap();
+    assert_eq!(info.total_episodes, 2);
+    let cams = info.features.video_keys();
+    assert!(!cams.is_empty());
+    let file = |dir: &Path, key: &str| {
+        let info = Info::load(dir).unwrap();
+        let l = read_episodes(dir, &info).unwrap()[1]
+            .video(key)
+            .unwrap()
+            .clone();
+        dir.join(info.video_file(key, l.chunk, l.file))
+    };
+    let p = probe(&file(&ds, &cams[0])).unwrap();
+    assert_eq!(p.codec, "h264");
+    let a = first_frame(&ds, 1, &cams[0]);
+    assert!(p.key[a] && !p.key[a + 1], "GOP 2 from the episode's start");
+    let out = tmp.path().join("trimmed");
+    let (c, r) = edit::trim_episode(
+        &ds,
+        1,
+        Trim::Times {
+            start_s: Some(1.0 / info.fps as f64),
+            end_s: None,
+        },
+        Some(&out),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(c.start, 1);
+    let n = cams.len() as u64;
+    assert_eq!((r.reencoded_files, r.reencoded_frames), (n, n), "{r:?}");
+    for key in &cams {
+        let (src_f, out_f) = (file(&ds, key), file(&out, key));
+        let (moov, _) = read_samples(&out_f).unwrap();
+        let trak = untether::dataset::mp4::video_track(&moov).unwrap();
+        assert_eq!(trak.mdia.minf.stbl.stsd.codecs.len(), 1, "{key}");
+        let (a_src, a_out) = (first_frame(&ds, 1, key), first_frame(&out, 1, key));
+        let s_src = samples_of(&src_f);
+        let s_out = samples_of(&out_f);
+        assert_eq!(s_out.len(), s_src.len() - 1, "{key}");
+        assert!(s_out[..a_out] == s_src[..a_out], "{key}: episode 0 changed");
+        assert!(
+            s_out[a_out + 1..] == s_src[a_src + 2..],
+            "{key}: copied samples"
+        );
+        let before = decoded_frames(&src_f);
+        let after = decoded_frames(&out_f);
+        assert!(
+            after[a_out + 1..] == before[a_src + 2..],
+            "{key}: a copied frame changed"
+        );
+        let d = mean_abs_diff(&after[a_out], &before[a_src + 1]);
+        assert!(d < 3.0, "{key}: the re-encoded frame is {d} off");
+    }
     validate(&out);
 }
 

@@ -3,7 +3,9 @@
 
 use crate::support;
 use std::path::Path;
-use untether::dataset::mp4::{copy_runs, read_samples, stream_format, video_track};
+use untether::dataset::mp4::{
+    copy_runs, read_samples, splice, stream_format, video_track, Part, Spliced,
+};
 use untether::dataset::video;
 
 #[test]
@@ -261,6 +263,128 @@ fn a_run_that_starts_inside_a_gop_is_refused_and_leaves_nothing() {
     let out = dir.path().join("out.mp4");
     let e = copy_runs(&f, &[(inside, inside + 1)], &out).unwrap_err();
     assert!(e.contains("GOP"), "{e}");
+    assert!(!out.exists());
+}
+
+/// A splice of two files whose H.264 configurations differ (Constrained Baseline from ultrafast, High
+/// from slow): two sample entries, the head's chunk pointing at the second. `mp4::samples` gives
+/// each sample its entry, the stream format is still known, the packets are ffprobe's, ffmpeg's
+/// decoder follows the switch (the head decodes as the head, the copied frames as the source's, bit
+/// for bit), and the warm decoder (which feeds one entry's parameter sets) refuses the file. (ffmpeg's
+/// h264 parser does not follow it and logs an error, so an edit keeps H.264 to one entry and falls
+/// back to a whole re-encode: `video::cut_inside_gops`; the two-entry AV1 case is in dataset_edit.)
+#[test]
+fn a_spliced_file_with_two_sample_entries_reads_back_and_decodes() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src.mp4");
+    let head = dir.path().join("head.mp4");
+    let h264 = [
+        "-c:v", "libx264", "-bf", "0", "-g", "10", "-pix_fmt", "yuv420p",
+    ];
+    testsrc(&src, &[&h264[..], &["-preset", "ultrafast"]].concat());
+    testsrc(
+        &head,
+        &[&h264[..], &["-preset", "slow", "-crf", "40"]].concat(),
+    );
+    let out = dir.path().join("out.mp4");
+    let parts = [
+        Part {
+            file: &head,
+            from: 0,
+            to: 7,
+        },
+        Part {
+            file: &src,
+            from: 10,
+            to: 90,
+        },
+    ];
+    let s = splice(&src, &parts, &out).unwrap();
+    assert_eq!(
+        s,
+        Spliced {
+            frames: 87,
+            entries: 2
+        }
+    );
+    let (moov, samples) = read_samples(&out).unwrap();
+    let entries: Vec<u32> = samples.iter().map(|x| x.entry).collect();
+    assert_eq!(entries, [vec![2u32; 7], vec![1; 80]].concat());
+    let trak = video_track(&moov).unwrap();
+    assert_eq!(trak.mdia.minf.stbl.stsd.codecs.len(), 2);
+    assert_eq!(
+        stream_format(trak),
+        Some(video::stream_format_ffprobe(&out).unwrap())
+    );
+    assert_eq!(assert_packets_as_ffprobe_lists_them(&out), 87);
+    let got = decoded(&out);
+    assert_eq!(got.len(), 87);
+    assert!(got[..7] == decoded(&head)[..7], "the head");
+    assert!(got[7..] == decoded(&src)[10..], "the copied frames");
+
+    assert!(untether::dataset::live::LiveDecoder::open(&out, (64, 48), (64, 48)).is_none());
+    // A run that ends inside a GOP is fine without B-frames; copying the result again keeps both
+    // entries where both are used.
+    let again = dir.path().join("again.mp4");
+    let s = splice(
+        &out,
+        &[Part {
+            file: &out,
+            from: 0,
+            to: 13,
+        }],
+        &again,
+    )
+    .unwrap();
+    assert_eq!(
+        s,
+        Spliced {
+            frames: 13,
+            entries: 2
+        }
+    );
+    assert!(decoded(&again)[..] == got[..13]);
+}
+
+/// A splice refuses what it cannot time: a part with reordered frames (B-frames) from another file.
+#[test]
+fn a_splice_with_b_frames_from_two_files_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("b.mp4");
+    let head = dir.path().join("head.mp4");
+    testsrc(
+        &src,
+        &[
+            "-c:v",
+            "libx264",
+            "-bf",
+            "3",
+            "-g",
+            "12",
+            "-sc_threshold",
+            "0",
+        ],
+    );
+    testsrc(&head, &["-c:v", "libx264", "-bf", "0", "-g", "2"]);
+    let out = dir.path().join("out.mp4");
+    let e = splice(
+        &src,
+        &[
+            Part {
+                file: &head,
+                from: 0,
+                to: 1,
+            },
+            Part {
+                file: &src,
+                from: 12,
+                to: 24,
+            },
+        ],
+        &out,
+    )
+    .unwrap_err();
+    assert!(e.contains("reordered"), "{e}");
     assert!(!out.exists());
 }
 
