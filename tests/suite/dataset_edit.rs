@@ -448,6 +448,67 @@ fn a_trim_inside_a_gop_of_our_h264_re_encodes_one_frame_per_camera() {
     validate(&out);
 }
 
+/// H.264 whose parameter sets our re-encode cannot reproduce (x264's slow preset: High profile, CABAC,
+/// where ours is ultrafast's Constrained Baseline): a second sample entry would make ffmpeg's h264
+/// parser log errors, so the kept run is re-encoded whole, as before, and the note says why.
+#[test]
+fn a_trim_inside_a_gop_of_other_h264_settings_re_encodes_the_whole_run_and_says_why() {
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("slow");
+    copy_dir(&golden("golden"), &src);
+    let path = video(&src);
+    let tmp_mp4 = path.with_extension("tmp.mp4");
+    let st = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(&path)
+        .args(["-c:v", "libx264", "-preset", "slow", "-bf", "0", "-g", "2"])
+        // Every episode starts on a keyframe (the third at frame 45).
+        .args(["-force_key_frames", "expr:eq(n,45)"])
+        .args(["-pix_fmt", "yuv420p", "-f", "mp4", "-y"])
+        .arg(&tmp_mp4)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    std::fs::rename(&tmp_mp4, &path).unwrap();
+    let info_path = src.join("meta/info.json");
+    let mut info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&info_path).unwrap()).unwrap();
+    info["features"][CAM]["info"]["video.codec"] = "h264".into();
+    std::fs::write(&info_path, serde_json::to_string_pretty(&info).unwrap()).unwrap();
+    let before = episode_frames(&src, 1);
+    let out = tmp.path().join("trimmed");
+    let (c, r) = edit::trim_episode(
+        &src,
+        1,
+        Trim::Times {
+            start_s: Some(0.02),
+            end_s: None,
+        },
+        Some(&out),
+        CHECKED,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!((c.start, c.end), (1, 25));
+    assert_eq!(
+        (r.cut_files, r.reencoded_files, r.reencoded_frames),
+        (1, 1, 24),
+        "{r:?}"
+    );
+    assert!(
+        r.notes[0].contains("parameter sets differ") && r.notes[0].contains("libx264"),
+        "{}",
+        r.notes[0]
+    );
+    let after = episode_frames(&out, 1);
+    assert_eq!(after.len(), 24);
+    for (i, (a, b)) in after.iter().zip(&before[1..]).enumerate() {
+        let d = mean_abs_diff(a, b);
+        assert!(d < 3.0, "frame {i} is {d} off");
+    }
+    validate(&out);
+}
+
 /// `--auto`: the idle head and tail of a recorded take (the arm still, then moving, then still) are
 /// found from the state, widened by the margin; `--dry-run` only prints; the trim itself loads.
 #[test]
