@@ -32,6 +32,8 @@ pub const STATE_DIR: &str = ".untether";
 /// The journal of a commit in progress (inside `STATE_DIR`).
 pub const JOURNAL: &str = "journal.json";
 pub const TAKE_DIR: &str = "take";
+/// The next take's encoders' files before it starts (inside `STATE_DIR`; never part of the dataset).
+pub const WARM_DIR: &str = "warm";
 pub const UNDO_DIR: &str = "undo";
 pub const UNDO_JOURNAL: &str = "undo.json";
 pub const SIDECAR: &str = "episodes.json";

@@ -1,6 +1,6 @@
 //! Leftovers of a crash or kill -9, found and repaired when a dataset is opened: an interrupted save is
-//! rolled forward from its journal (or an interrupted undo from its own), the unfinished take and stray
-//! temp files are removed. The dataset ends at its last complete episode; the report says what was done.
+//! rolled forward from its journal (or an interrupted undo from its own), the unfinished take, the
+//! warm encoders' files and stray temp files are removed. The dataset ends at its last complete episode; the report says what was done.
 //! Also the per-dataset lock (one untether process per dataset), which first finishes an edit's
 //! interrupted swap (`swap::recover_swap`): every process that locks a dataset goes through it. The
 //! commit transaction itself lives in `commit`, the notes file in `sidecar`, the swap in `swap`.
@@ -8,7 +8,7 @@
 use super::commit::{read_journal, remove_new_files, run_renames};
 use super::error::DatasetError;
 use super::layout::{
-    Layout, DATA_DIR, JOURNAL, LOCK, META_DIR, TAKE_DIR, UNDO_JOURNAL, VIDEOS_DIR,
+    Layout, DATA_DIR, JOURNAL, LOCK, META_DIR, TAKE_DIR, UNDO_JOURNAL, VIDEOS_DIR, WARM_DIR,
 };
 use std::fs::File;
 use std::path::Path;
@@ -107,10 +107,13 @@ pub fn repair(dir: &Path) -> Result<RepairReport, DatasetError> {
         let task = serde_json::from_str::<serde_json::Value>(&what)
             .ok()
             .and_then(|v| v.get("task").and_then(|t| t.as_str()).map(String::from));
+        // The encoders' files exist from the take's start; ffmpeg writes them once frames come.
         let had_frames = std::fs::read_dir(&take)
             .map(|d| {
-                d.flatten()
-                    .any(|f| f.path().extension().is_some_and(|e| e == "mp4"))
+                d.flatten().any(|f| {
+                    f.path().extension().is_some_and(|e| e == "mp4")
+                        && f.metadata().is_ok_and(|m| m.len() > 0)
+                })
             })
             .unwrap_or(false);
         std::fs::remove_dir_all(&take).map_err(|e| DatasetError::io("remove", &take, e))?;
@@ -120,6 +123,11 @@ pub fn repair(dir: &Path) -> Result<RepairReport, DatasetError> {
                 None => "dropped the take that was being recorded".into(),
             });
         }
+    }
+    // The next take's encoders, started ahead by a session that did not end in order: never a take.
+    let warm = state.join(WARM_DIR);
+    if warm.exists() {
+        std::fs::remove_dir_all(&warm).map_err(|e| DatasetError::io("remove", &warm, e))?;
     }
     let mut stray = 0;
     for sub in [DATA_DIR, VIDEOS_DIR, META_DIR] {
@@ -154,4 +162,33 @@ fn remove_tmp_files(dir: &Path) -> Result<usize, DatasetError> {
         }
     }
     Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The warm encoders' folder is never a take: removed without a word. A take whose encoder
+    /// files are still empty (no frame came) is removed without a word too; one with frames is said.
+    #[test]
+    fn warm_files_and_a_take_without_frames_go_quietly() {
+        let tmp = tempfile::tempdir().unwrap();
+        let state = tmp.path().join(super::super::layout::STATE_DIR);
+        std::fs::create_dir_all(state.join(WARM_DIR)).unwrap();
+        std::fs::write(state.join(WARM_DIR).join("cam_high.mp4"), b"").unwrap();
+        std::fs::create_dir_all(state.join(TAKE_DIR)).unwrap();
+        std::fs::write(state.join(TAKE_DIR).join("take.json"), r#"{"task":"t"}"#).unwrap();
+        std::fs::write(state.join(TAKE_DIR).join("cam_high.mp4"), b"").unwrap();
+        let report = repair(tmp.path()).unwrap();
+        assert!(report.is_empty(), "{report}");
+        assert!(!state.join(WARM_DIR).exists() && !state.join(TAKE_DIR).exists());
+
+        std::fs::create_dir_all(state.join(TAKE_DIR)).unwrap();
+        std::fs::write(state.join(TAKE_DIR).join("cam_high.mp4"), b"mdat").unwrap();
+        let report = repair(tmp.path()).unwrap();
+        assert_eq!(
+            report.actions,
+            ["dropped the take that was being recorded".to_string()]
+        );
+    }
 }

@@ -1,6 +1,9 @@
 //! One camera's encoder while a take is recorded: a writer thread feeds raw rgb24 frames to an ffmpeg
 //! subprocess (so a slow pipe never blocks the recorder or the control loop) and keeps the camera's
 //! pixel histogram for the statistics. The ffmpeg arguments come from `dataset::video::VideoConfig`.
+//! An encoder can be started before its take (warm, `CameraEncoder::start` into `.untether/warm/`):
+//! ffmpeg writes to the file it was handed as its stdout (`/proc/self/fd/1`), so the file can be
+//! renamed into the take's folder when the take starts (`move_to`) while ffmpeg keeps writing it.
 //! May not touch: the dataset files (the recorder hands the finished segment to the writer).
 
 use super::RecorderError;
@@ -13,8 +16,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 use std::thread::JoinHandle;
+use std::time::Instant;
 
 /// What a finished camera stream produced.
 #[derive(Debug, Clone)]
@@ -24,30 +28,55 @@ pub struct Segment {
     pub stats: FeatureStats,
 }
 
+/// What an encoder was started for: a take whose camera size or video settings differ needs another.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct EncoderSpec {
+    pub width: u32,
+    pub height: u32,
+    pub fps: u32,
+    /// ffmpeg's encoder arguments (`VideoConfig::encoder_args`).
+    pub args: Vec<String>,
+}
+
+impl EncoderSpec {
+    pub fn new(width: u32, height: u32, fps: u32, cfg: &VideoConfig) -> EncoderSpec {
+        EncoderSpec {
+            width,
+            height,
+            fps,
+            args: cfg.encoder_args(Some(fps)),
+        }
+    }
+}
+
 /// One camera's encoder: a writer thread feeding an ffmpeg subprocess.
 pub struct CameraEncoder {
     tx: Option<Sender<Arc<CameraFrame>>>,
     thread: Option<JoinHandle<Result<Segment, RecorderError>>>,
     queued: Arc<AtomicU64>,
-    child: Arc<std::sync::Mutex<Option<Child>>>,
+    child: Arc<Mutex<Option<Child>>>,
     /// Set by the writer thread when ffmpeg stopped taking frames (it died: a full disk, a crash).
     failed: Arc<AtomicBool>,
-    out: PathBuf,
+    /// The file ffmpeg writes (it moves from the warm folder into the take's at the take's start).
+    out: Arc<Mutex<PathBuf>>,
+    spec: EncoderSpec,
+    /// When ffmpeg took the first frame whole (the pipe wrote it): the start cost a take sees.
+    first_accepted: Arc<OnceLock<Instant>>,
 }
 
 /// Frames of this many ticks may wait per camera before the recorder waits (bounded memory).
 pub const CAMERA_QUEUE: usize = 16;
 
 impl CameraEncoder {
-    /// Start ffmpeg writing `out` for `width`x`height` rgb24 frames at `fps`.
+    /// Start ffmpeg writing `out` (created now) for `spec`'s rgb24 frames. ffmpeg writes the file
+    /// through its stdout's inode, not its name: `out` may be renamed before or while it writes.
     pub fn start(
         out: &Path,
-        width: u32,
-        height: u32,
-        fps: u32,
-        cfg: &VideoConfig,
+        spec: &EncoderSpec,
         total_lag: Arc<AtomicU64>,
     ) -> Result<CameraEncoder, RecorderError> {
+        let (width, height, fps) = (spec.width, spec.height, spec.fps);
+        let file = std::fs::File::create(out).map_err(|e| DatasetError::io("create", out, e))?;
         let mut cmd = tool_command(&ffmpeg_bin());
         cmd.args([
             "-hide_banner",
@@ -60,11 +89,12 @@ impl CameraEncoder {
         ])
         .args(["-video_size", &format!("{width}x{height}")])
         .args(["-framerate", &fps.to_string(), "-i", "pipe:0"])
-        .args(cfg.encoder_args(Some(fps)))
-        .arg("-y")
-        .arg(out)
+        .args(&spec.args)
+        // A seekable file (the MP4 muxer seeks back at the end), opened by ffmpeg only once the
+        // first frame came: the magic link reaches the same inode wherever `out` was renamed to.
+        .args(["-y", "/proc/self/fd/1"])
         .stdin(Stdio::piped())
-        .stdout(Stdio::null())
+        .stdout(Stdio::from(file))
         .stderr(Stdio::piped());
         let mut child = cmd.spawn().map_err(|e| DatasetError::Ffmpeg {
             what: "start".into(),
@@ -76,16 +106,23 @@ impl CameraEncoder {
         })?;
         let (tx, rx) = bounded::<Arc<CameraFrame>>(CAMERA_QUEUE);
         let queued = total_lag;
-        let child = Arc::new(std::sync::Mutex::new(Some(child)));
+        let child = Arc::new(Mutex::new(Some(child)));
         let failed = Arc::new(AtomicBool::new(false));
+        let out = Arc::new(Mutex::new(out.to_path_buf()));
+        let first_accepted = Arc::new(OnceLock::new());
         let thread = {
-            let queued = queued.clone();
-            let child = child.clone();
-            let out = out.to_path_buf();
-            let failed = failed.clone();
+            let w = Writer {
+                queued: queued.clone(),
+                child: child.clone(),
+                failed: failed.clone(),
+                out: out.clone(),
+                first_accepted: first_accepted.clone(),
+                width,
+                height,
+            };
             std::thread::Builder::new()
                 .name("untether-video".into())
-                .spawn(move || writer_thread(rx, stdin, child, queued, failed, out, width, height))
+                .spawn(move || w.run(rx, stdin))
                 .map_err(|e| RecorderError::Session(format!("cannot start a video thread: {e}")))?
         };
         Ok(CameraEncoder {
@@ -94,8 +131,47 @@ impl CameraEncoder {
             queued,
             child,
             failed,
-            out: out.to_path_buf(),
+            out,
+            spec: spec.clone(),
+            first_accepted,
         })
+    }
+
+    /// What it was started for.
+    pub fn spec(&self) -> &EncoderSpec {
+        &self.spec
+    }
+
+    /// `Err(why)` when ffmpeg is no longer running (it crashed or was killed while it waited).
+    pub fn alive(&self) -> Result<(), String> {
+        let mut c = self.child.lock().map_err(|_| "its lock was poisoned")?;
+        match c.as_mut().map(|ch| ch.try_wait()) {
+            Some(Ok(None)) => Ok(()),
+            Some(Ok(Some(status))) => Err(format!("ffmpeg had exited ({status})")),
+            Some(Err(e)) => Err(format!("ffmpeg cannot be asked: {e}")),
+            None => Err("ffmpeg was stopped".into()),
+        }
+    }
+
+    /// Rename the file ffmpeg writes to `to` (same filesystem; ffmpeg writes on through its inode).
+    pub fn move_to(&self, to: &Path) -> Result<(), DatasetError> {
+        let mut out = self
+            .out
+            .lock()
+            .map_err(|_| DatasetError::io("rename", to, std::io::Error::other("lock poisoned")))?;
+        std::fs::rename(&*out, to).map_err(|e| DatasetError::io("rename", &out, e))?;
+        *out = to.to_path_buf();
+        Ok(())
+    }
+
+    /// The file ffmpeg writes.
+    pub fn path(&self) -> PathBuf {
+        self.out.lock().map(|p| p.clone()).unwrap_or_default()
+    }
+
+    /// When ffmpeg took the first frame whole, if it did yet.
+    pub fn first_accepted(&self) -> Option<Instant> {
+        self.first_accepted.get().copied()
     }
 
     /// Queue one frame (waits only when `CAMERA_QUEUE` frames are already waiting).
@@ -116,7 +192,7 @@ impl CameraEncoder {
 
     /// Bytes of the segment ffmpeg has written so far.
     pub fn bytes_so_far(&self) -> u64 {
-        std::fs::metadata(&self.out).map(|m| m.len()).unwrap_or(0)
+        std::fs::metadata(self.path()).map(|m| m.len()).unwrap_or(0)
     }
 
     /// Frames waiting to be encoded (the counter shared by the encoders of a recorder).
@@ -136,7 +212,8 @@ impl CameraEncoder {
         }
     }
 
-    /// Drop the take: stop ffmpeg without waiting for it to finish the file.
+    /// Drop the take (or a warm encoder no take used): stop ffmpeg without waiting for it to finish
+    /// the file, and reap it.
     pub fn abort(mut self) {
         self.tx.take();
         if let Ok(mut c) = self.child.lock() {
@@ -146,6 +223,11 @@ impl CameraEncoder {
         }
         if let Some(t) = self.thread.take() {
             let _ = t.join();
+        }
+        if let Ok(mut c) = self.child.lock() {
+            if let Some(mut ch) = c.take() {
+                let _ = ch.wait();
+            }
         }
     }
 }
@@ -159,78 +241,100 @@ impl Drop for CameraEncoder {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn writer_thread(
-    rx: Receiver<Arc<CameraFrame>>,
-    mut stdin: std::process::ChildStdin,
-    child: Arc<std::sync::Mutex<Option<Child>>>,
+/// The writer thread's share of an encoder.
+struct Writer {
     queued: Arc<AtomicU64>,
+    child: Arc<Mutex<Option<Child>>>,
     failed: Arc<AtomicBool>,
-    out: PathBuf,
+    out: Arc<Mutex<PathBuf>>,
+    first_accepted: Arc<OnceLock<Instant>>,
     width: u32,
     height: u32,
-) -> Result<Segment, RecorderError> {
-    let mut hist = ImageHistogram::default();
-    let mut frames = 0u64;
-    let mut pipe_error: Option<String> = None;
-    let size = (width * height * 3) as usize;
-    let black = vec![0u8; size];
-    for frame in rx.iter() {
-        // A frame of the wrong size (camera reconfigured) is replaced by black to keep the frame count.
-        let px: &[u8] = if frame.rgb.len() == size && frame.width == width {
-            frame.rgb.as_slice()
-        } else {
-            &black
-        };
-        hist.add_frame(px, width as usize, height as usize, 4);
-        if pipe_error.is_none() {
-            if let Err(e) = stdin.write_all(px) {
-                pipe_error = Some(e.to_string());
-                failed.store(true, Ordering::Relaxed);
+}
+
+impl Writer {
+    fn run(
+        self,
+        rx: Receiver<Arc<CameraFrame>>,
+        mut stdin: std::process::ChildStdin,
+    ) -> Result<Segment, RecorderError> {
+        let Writer {
+            queued,
+            child,
+            failed,
+            out,
+            first_accepted,
+            width,
+            height,
+        } = self;
+        let mut hist = ImageHistogram::default();
+        let mut frames = 0u64;
+        let mut pipe_error: Option<String> = None;
+        let size = (width * height * 3) as usize;
+        let black = vec![0u8; size];
+        for frame in rx.iter() {
+            // A frame of the wrong size (camera reconfigured) is replaced by black to keep the frame count.
+            let px: &[u8] = if frame.rgb.len() == size && frame.width == width {
+                frame.rgb.as_slice()
+            } else {
+                &black
+            };
+            hist.add_frame(px, width as usize, height as usize, 4);
+            if pipe_error.is_none() {
+                match stdin.write_all(px) {
+                    Ok(()) => {
+                        let _ = first_accepted.set(Instant::now());
+                    }
+                    Err(e) => {
+                        pipe_error = Some(e.to_string());
+                        failed.store(true, Ordering::Relaxed);
+                    }
+                }
             }
+            frames += 1;
+            queued.fetch_sub(1, Ordering::Relaxed);
         }
-        frames += 1;
-        queued.fetch_sub(1, Ordering::Relaxed);
-    }
-    drop(stdin);
-    let taken = child.lock().ok().and_then(|mut c| c.take());
-    let Some(ch) = taken else {
-        return Err(RecorderError::Session("ffmpeg was stopped".into()));
-    };
-    let res = ch.wait_with_output().map_err(|e| DatasetError::Ffmpeg {
-        what: "encode".into(),
-        detail: e.to_string(),
-    })?;
-    if !res.status.success() || pipe_error.is_some() {
-        let stderr = String::from_utf8_lossy(&res.stderr);
-        let detail = match &pipe_error {
-            Some(p) => format!("{p}; {}", stderr.trim()),
-            None => stderr.trim().to_string(),
+        drop(stdin);
+        let out = out.lock().map(|p| p.clone()).unwrap_or_default();
+        let taken = child.lock().ok().and_then(|mut c| c.take());
+        let Some(ch) = taken else {
+            return Err(RecorderError::Session("ffmpeg was stopped".into()));
         };
-        let e = DatasetError::Ffmpeg {
-            what: format!("encoding {}", out.display()),
-            detail,
-        };
-        // ffmpeg's "No space left on device", or a dead pipe on a disk with no room left: say it plainly.
-        let full = e.is_disk_full()
-            || fs4::available_space(out.parent().unwrap_or(&out)).is_ok_and(|b| b < 1 << 20);
-        return Err(RecorderError::Dataset(if full {
-            // out is DATASET/.untether/take/CAM.mp4: name the dataset's disk.
-            let dataset = out.ancestors().nth(3).unwrap_or(&out).to_path_buf();
-            DatasetError::DiskFull {
-                path: dataset,
-                detail: format!(
-                    "ffmpeg could not write {}",
-                    out.file_name().unwrap_or_default().to_string_lossy()
-                ),
-            }
-        } else {
-            e
-        }));
+        let res = ch.wait_with_output().map_err(|e| DatasetError::Ffmpeg {
+            what: "encode".into(),
+            detail: e.to_string(),
+        })?;
+        if !res.status.success() || pipe_error.is_some() {
+            let stderr = String::from_utf8_lossy(&res.stderr);
+            let detail = match &pipe_error {
+                Some(p) => format!("{p}; {}", stderr.trim()),
+                None => stderr.trim().to_string(),
+            };
+            let e = DatasetError::Ffmpeg {
+                what: format!("encoding {}", out.display()),
+                detail,
+            };
+            // ffmpeg's "No space left on device", or a dead pipe on a disk with no room left: say it plainly.
+            let full = e.is_disk_full()
+                || fs4::available_space(out.parent().unwrap_or(&out)).is_ok_and(|b| b < 1 << 20);
+            return Err(RecorderError::Dataset(if full {
+                // out is DATASET/.untether/take/CAM.mp4: name the dataset's disk.
+                let dataset = out.ancestors().nth(3).unwrap_or(&out).to_path_buf();
+                DatasetError::DiskFull {
+                    path: dataset,
+                    detail: format!(
+                        "ffmpeg could not write {}",
+                        out.file_name().unwrap_or_default().to_string_lossy()
+                    ),
+                }
+            } else {
+                e
+            }));
+        }
+        Ok(Segment {
+            path: out,
+            frames,
+            stats: hist.stats(),
+        })
     }
-    Ok(Segment {
-        path: out,
-        frames,
-        stats: hist.stats(),
-    })
 }

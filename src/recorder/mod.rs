@@ -1,8 +1,12 @@
 //! The recorder: its own thread behind `RecorderSink`. The control loop's `send` never blocks: control
 //! commands always queue, frames queue while fewer than `max_queued_frames` wait (else the tick is
-//! dropped whole, so data and video stay aligned, and the take's measured rate shows it). A take
+//! dropped whole, so data and video stay aligned, and the take's measured rate shows it); in a take's
+//! first seconds `start_queued_frames` more may wait, while the thread may still be saving the take
+//! before or the encoders take their first frames. A take
 //! streams: numbers into columns (small), camera frames to one ffmpeg per camera as they arrive, so
-//! memory stays bounded and stopping only waits for the last few frames. Each stop commits the episode
+//! memory stays bounded and stopping only waits for the last few frames. The next take's encoders are
+//! started ahead (warm, see `WarmSet`), so a take's start hands its first frames to running ffmpegs
+//! instead of waiting for three process starts while the queues overflow. Each stop commits the episode
 //! durably (see `dataset::write`); the last episode can be discarded in place until the next take
 //! starts. Also the default dataset folder of a session without `--dataset`.
 //! The session adapter above the `runtime` port it implements and the `dataset` format library it uses.
@@ -12,7 +16,7 @@ pub mod encoder;
 pub mod features;
 
 use crate::dataset::commit::{can_undo, drop_undo, undo_last_commit};
-use crate::dataset::layout::TAKE_DIR;
+use crate::dataset::layout::{TAKE_DIR, WARM_DIR};
 use crate::dataset::meta::{EpisodeFrames, Info, Values, VideoLoc};
 use crate::dataset::repair::{self, DatasetLock, RepairReport};
 use crate::dataset::sidecar::{EpisodeFlag, EpisodeNotes, InputRef, Sidecar};
@@ -26,7 +30,7 @@ use crate::runtime::{
     TakeOutcome, TickRecord,
 };
 use crossbeam_channel::{unbounded, Receiver, Sender};
-use encoder::{CameraEncoder, Segment};
+use encoder::{CameraEncoder, EncoderSpec, Segment};
 use features::{camera_key, robot_features};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -58,6 +62,9 @@ pub struct RecorderConfig {
     pub task: String,
     /// Frames that may wait for the recorder thread before ticks are dropped (bounded memory).
     pub max_queued_frames: usize,
+    /// More frames that may wait during a take's first `START_ROOM_S` (the save of the take before
+    /// it, which holds up the thread, and the encoders' first frames): bounded, for a few seconds.
+    pub start_queued_frames: usize,
     /// Wait instead of dropping when the queue is full. Only for a simulated clock (headless scripts),
     /// where waiting cannot make the loop miss a deadline; a wall-clock loop must never wait.
     pub lossless: bool,
@@ -74,6 +81,9 @@ pub struct RecorderConfig {
     pub min_rate_hz: f64,
     /// A slow take is not saved (`[recording] refuse_slow`).
     pub refuse_slow: bool,
+    /// Start the next take's encoders ahead (`$UNTETHER_VIDEO_ENCODER` = `warm`, the default, or
+    /// `cold`: each take starts its own, as before, for comparing the two).
+    pub warm_encoders: bool,
 }
 
 impl RecorderConfig {
@@ -87,6 +97,12 @@ impl RecorderConfig {
             video: VideoConfig::default(),
             task: task.to_string(),
             max_queued_frames: 25,
+            // One second at 50 Hz: 50 ticks of three 640x480 frames are 138 MB more, for two seconds.
+            // `$UNTETHER_START_QUEUE` sets it, for comparing (0: none, as before).
+            start_queued_frames: std::env::var("UNTETHER_START_QUEUE")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(50),
             lossless: false,
             remove_if_unused: false,
             min_free_bytes: 256 << 20,
@@ -94,7 +110,14 @@ impl RecorderConfig {
             input_log: None,
             min_rate_hz: 0.0,
             refuse_slow: false,
+            warm_encoders: std::env::var("UNTETHER_VIDEO_ENCODER").map_or(true, |v| v != "cold"),
         }
+    }
+
+    /// What camera `i`'s encoder is started for.
+    fn encoder_spec(&self, i: usize) -> Option<EncoderSpec> {
+        let (_, w, h) = self.cameras.get(i)?;
+        Some(EncoderSpec::new(*w, *h, self.fps, &self.video))
     }
 
     /// The rate below which a take is slow.
@@ -121,6 +144,8 @@ impl RecorderConfig {
 pub struct RecorderStats {
     /// Ticks dropped because the recorder fell behind.
     pub dropped_frames: u64,
+    /// Of those, the ticks dropped in a take's first `START_ROOM_S` (the start of a take lost).
+    pub dropped_at_start: u64,
     /// Seconds from each Stop to the episode being on disk and loadable.
     pub save_s: Vec<f64>,
     /// Largest number of frames that waited for an encoder.
@@ -149,10 +174,21 @@ pub struct Recorder {
     queued: Arc<AtomicUsize>,
     dropped: Arc<AtomicU64>,
     max_queued: usize,
+    /// The extra room of a take's first frames, and the frames of the take that still get it.
+    start_room: usize,
+    start_room_left: u64,
+    start_ticks: u64,
+    /// `Start`s sent, and per take (by that count) the ticks dropped in its first `START_ROOM_S`:
+    /// counted here, where they are dropped, since the thread may reach the `Start` late.
+    takes_sent: u64,
+    start_drops: Arc<Mutex<Vec<u64>>>,
     lossless: bool,
     shared: Arc<Mutex<Shared>>,
     thread: Option<JoinHandle<()>>,
 }
+
+/// A take's first this many seconds of frames get `start_queued_frames` more room in the queue.
+pub const START_ROOM_S: f64 = 2.0;
 
 impl Recorder {
     /// Open (repairing leftovers of a crash) or create the dataset and start the recorder thread.
@@ -214,10 +250,14 @@ impl Recorder {
         let queued = Arc::new(AtomicUsize::new(0));
         let dropped = Arc::new(AtomicU64::new(0));
         let max_queued = cfg.max_queued_frames.max(1);
+        let start_room = cfg.start_queued_frames;
+        let start_ticks = (START_ROOM_S * cfg.fps as f64).round() as u64;
         let lossless = cfg.lossless;
         let encode_lag = Arc::new(AtomicU64::new(0));
         let starts_answered = Arc::new(AtomicU64::new(0));
+        let start_drops = Arc::new(Mutex::new(Vec::new()));
         let mut worker = Worker {
+            start_drops: start_drops.clone(),
             starts_answered: starts_answered.clone(),
             cfg,
             writer,
@@ -233,6 +273,7 @@ impl Recorder {
             takes: 0,
             warned_low: false,
             disk_read: None,
+            warm: None,
             _lock: lock,
         };
         worker.publish(None, true);
@@ -251,6 +292,11 @@ impl Recorder {
                 queued,
                 dropped,
                 max_queued,
+                start_room,
+                start_room_left: 0,
+                start_ticks,
+                takes_sent: 0,
+                start_drops,
                 lossless,
                 shared,
                 thread: Some(thread),
@@ -266,6 +312,7 @@ impl Recorder {
             .map(|s| s.stats.clone())
             .unwrap_or_default();
         s.dropped_frames = self.dropped.load(Ordering::Relaxed);
+        s.dropped_at_start = self.start_drops.lock().map(|d| d.iter().sum()).unwrap_or(0);
         s
     }
 
@@ -291,6 +338,10 @@ impl Drop for Recorder {
 
 impl RecorderSink for Recorder {
     fn send(&mut self, cmd: RecorderCommand) {
+        if let RecorderCommand::Start { .. } = cmd {
+            self.start_room_left = self.start_ticks;
+            self.takes_sent += 1;
+        }
         if let RecorderCommand::Frame(_) = cmd {
             while self.lossless
                 && self.queued.load(Ordering::Relaxed) >= self.max_queued
@@ -298,8 +349,24 @@ impl RecorderSink for Recorder {
             {
                 std::thread::sleep(std::time::Duration::from_micros(200));
             }
-            if self.queued.load(Ordering::Relaxed) >= self.max_queued {
+            let at_start = self.start_room_left > 0;
+            let limit = if at_start {
+                self.start_room_left -= 1;
+                self.max_queued + self.start_room
+            } else {
+                self.max_queued
+            };
+            if self.queued.load(Ordering::Relaxed) >= limit {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
+                if at_start {
+                    if let Ok(mut d) = self.start_drops.lock() {
+                        let i = self.takes_sent as usize;
+                        if d.len() <= i {
+                            d.resize(i + 1, 0);
+                        }
+                        d[i] += 1;
+                    }
+                }
                 return;
             }
             self.queued.fetch_add(1, Ordering::Relaxed);
@@ -429,6 +496,13 @@ struct Take {
     late: u64,
     /// The longest time between two frames (s).
     max_gap_s: f64,
+    /// When the `Start` was handled, how many encoders were warm, and whether the start's timing was
+    /// told (`UNTETHER_TIMING`).
+    started: Instant,
+    /// Frames already waiting in the queue when the `Start` was handled (the thread was behind).
+    waiting: usize,
+    warm_used: usize,
+    timing_told: bool,
 }
 
 /// How well a take kept time: its rate over its own span, the frames that came late (over 1.5
@@ -493,8 +567,59 @@ struct Worker {
     disk_read: Option<Instant>,
     /// `Start`s and `Stop`s answered (see `Recorder::starts_answered`).
     starts_answered: Arc<AtomicU64>,
+    /// The next take's encoders, running and waiting for its first frame.
+    warm: Option<WarmSet>,
+    /// Per take, the ticks the loop dropped in its first `START_ROOM_S` (see `Recorder`).
+    start_drops: Arc<Mutex<Vec<u64>>>,
     _lock: DatasetLock,
 }
+
+/// The next take's encoders, one per camera in `cfg.cameras` order, started ahead into
+/// `.untether/warm/` (ffmpeg's process start and library loading, ~0.14 s each on two cores, more under
+/// load, happen before the take). A take takes each file over by renaming it into its own folder.
+/// Dropped unused (exit, a panic's unwinding, an edit): the ffmpegs are killed and the folder removed.
+/// After a crash, `repair` removes the folder and ffmpeg, its stdin closed, ends by itself.
+struct WarmSet {
+    dir: PathBuf,
+    encoders: Vec<Option<CameraEncoder>>,
+}
+
+impl WarmSet {
+    fn start(cfg: &RecorderConfig, lag: &Arc<AtomicU64>) -> Result<WarmSet, RecorderError> {
+        let dir = cfg.dir.join(STATE_DIR).join(WARM_DIR);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|e| DatasetError::io("remove", &dir, e))?;
+        }
+        std::fs::create_dir_all(&dir).map_err(|e| DatasetError::io("create folder", &dir, e))?;
+        let mut set = WarmSet {
+            dir,
+            encoders: Vec::new(),
+        };
+        for (i, (name, _, _)) in cfg.cameras.iter().enumerate() {
+            let spec = cfg
+                .encoder_spec(i)
+                .ok_or_else(|| RecorderError::Session(format!("no camera {i}")))?;
+            let out = set.dir.join(format!("{name}.mp4"));
+            // On error `set` drops: the ones started are killed and the folder goes.
+            set.encoders
+                .push(Some(CameraEncoder::start(&out, &spec, lag.clone())?));
+        }
+        Ok(set)
+    }
+}
+
+impl Drop for WarmSet {
+    fn drop(&mut self) {
+        for enc in self.encoders.drain(..).flatten() {
+            enc.abort();
+        }
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
+/// The next take's encoders start this long into a take, not at its start: their process starts would
+/// compete with the take's own first frames for the cores. A take that ends sooner starts them then.
+const WARM_AFTER_S: f64 = 1.0;
 
 /// How often a take measures the disk's free space (a statvfs: microseconds).
 const DISK_EVERY_S: f64 = 0.2;
@@ -513,6 +638,7 @@ fn size(bytes: u64) -> String {
 
 impl Worker {
     fn run(&mut self, rx: Receiver<RecorderCommand>) {
+        self.warm_up();
         loop {
             let cmd = rx.recv().unwrap_or(RecorderCommand::Finalize);
             let finalize = matches!(cmd, RecorderCommand::Finalize);
@@ -529,6 +655,7 @@ impl Worker {
             let saving = matches!(cmd, RecorderCommand::Stop | RecorderCommand::Finalize)
                 .then(|| self.take.as_ref().map(|t| (t.id, take_secs(t))))
                 .flatten();
+            let take_before = self.take.as_ref().map(|t| t.id);
             let result = self.handle(cmd).map_err(|e| match e {
                 RecorderError::Dataset(d) => RecorderError::Dataset(d.or_disk_full(&self.cfg.dir)),
                 other => other,
@@ -558,6 +685,11 @@ impl Worker {
             if is_frame {
                 self.watch_take();
             }
+            if let Some(id) = take_before {
+                if self.take.as_ref().map(|t| t.id) != Some(id) {
+                    self.tell_end_timing(id);
+                }
+            }
             // The last error stays until the next command that succeeds (frames do not count).
             let error = match result {
                 Err(e) => Some(Some(e.to_string())),
@@ -568,7 +700,12 @@ impl Worker {
             if finalize {
                 break;
             }
+            if self.take.is_none() {
+                // A take ended (saved, discarded, lost) or never started: have the next one's ready.
+                self.warm_up();
+            }
         }
+        self.warm = None;
         if self.cfg.remove_if_unused && self.writer.episodes.is_empty() {
             let only_state = std::fs::read_dir(&self.cfg.dir)
                 .map(|d| d.flatten().all(|e| e.file_name() == STATE_DIR))
@@ -663,16 +800,49 @@ impl Worker {
         let marker = serde_json::json!({ "task": task }).to_string();
         std::fs::write(dir.join("take.json"), marker)
             .map_err(|e| DatasetError::io("write", &dir, e))?;
+        let started = Instant::now();
+        let waiting = self.queued.load(Ordering::Relaxed);
+        let mut warm = self.warm.take();
         let mut encoders = Vec::new();
-        for (name, w, h) in &self.cfg.cameras {
-            encoders.push(CameraEncoder::start(
-                &dir.join(format!("{name}.mp4")),
-                *w,
-                *h,
-                self.cfg.fps,
-                &self.cfg.video,
-                self.encode_lag.clone(),
-            )?);
+        let mut warm_used = 0;
+        let mut replaced = Vec::new();
+        for (i, (name, _, _)) in self.cfg.cameras.iter().enumerate() {
+            let out = dir.join(format!("{name}.mp4"));
+            let spec = self
+                .cfg
+                .encoder_spec(i)
+                .ok_or_else(|| RecorderError::Session(format!("no camera {i}")))?;
+            let ready = warm
+                .as_mut()
+                .and_then(|w| w.encoders.get_mut(i))
+                .and_then(Option::take);
+            if let Some(enc) = ready {
+                let usable = if enc.spec() != &spec {
+                    Err("was started for other camera or video settings".to_string())
+                } else {
+                    enc.alive()
+                        .and_then(|()| enc.move_to(&out).map_err(|e| e.to_string()))
+                };
+                match usable {
+                    Ok(()) => {
+                        encoders.push(enc);
+                        warm_used += 1;
+                        continue;
+                    }
+                    Err(why) => {
+                        enc.abort();
+                        replaced.push(format!(
+                            "camera {name}: the encoder made ready for this take {why}; a new one was started (the take's first frames may be dropped)"
+                        ));
+                    }
+                }
+            }
+            encoders.push(CameraEncoder::start(&out, &spec, self.encode_lag.clone())?);
+        }
+        // Any left over (none, unless the cameras changed) are killed and the warm folder removed.
+        drop(warm);
+        for text in replaced {
+            self.tell(Level::Warn, text, None);
         }
         let mut data = EpisodeFrames::for_info(&self.writer.info, &self.cfg.dir)?;
         data.tasks = vec![task.clone()];
@@ -691,8 +861,76 @@ impl Worker {
             ticks: Vec::new(),
             late: 0,
             max_gap_s: 0.0,
+            started,
+            waiting,
+            warm_used,
+            timing_told: false,
         });
         Ok(())
+    }
+
+    /// Start the next take's encoders unless they run already (or warm encoders are off). A failure
+    /// is not an error here: the take then starts its own and reports why if that fails too.
+    fn warm_up(&mut self) {
+        if !self.cfg.warm_encoders || self.warm.is_some() || self.cfg.cameras.is_empty() {
+            return;
+        }
+        match WarmSet::start(&self.cfg, &self.encode_lag) {
+            Ok(w) => self.warm = Some(w),
+            Err(e) => crate::dataset::timing::note(&format!("no warm encoders: {e}")),
+        }
+    }
+
+    /// `UNTETHER_TIMING`: once a take is `WARM_AFTER_S` old, when each encoder took its first frame
+    /// and how many ticks were dropped since the start.
+    fn tell_start_timing(&mut self) {
+        let Some(take) = self.take.as_mut() else {
+            return;
+        };
+        if take.timing_told || take.started.elapsed().as_secs_f64() < WARM_AFTER_S {
+            return;
+        }
+        take.timing_told = true;
+        if !crate::dataset::timing::on() {
+            return;
+        }
+        let firsts: Vec<String> = self
+            .cfg
+            .cameras
+            .iter()
+            .zip(&take.encoders)
+            .map(|((name, _, _), e)| match e.first_accepted() {
+                Some(t) => format!(
+                    "{name} +{:.3} s",
+                    t.duration_since(take.started).as_secs_f64()
+                ),
+                None => format!("{name} none yet"),
+            })
+            .collect();
+        crate::dataset::timing::note(&format!(
+            "take {}: {} frames waited when it started; {} of {} encoders warm; first frame accepted: {}",
+            take.id,
+            take.waiting,
+            take.warm_used,
+            take.encoders.len(),
+            firsts.join(", "),
+        ));
+    }
+
+    /// `UNTETHER_TIMING`: the ticks the loop dropped in the first `START_ROOM_S` of take `id`, which
+    /// just ended.
+    fn tell_end_timing(&self, id: u64) {
+        if !crate::dataset::timing::on() {
+            return;
+        }
+        let n = self
+            .start_drops
+            .lock()
+            .map(|d| d.get(id as usize).copied().unwrap_or(0))
+            .unwrap_or(0);
+        crate::dataset::timing::note(&format!(
+            "take {id}: ended; {n} ticks dropped in its first {START_ROOM_S:.1} s"
+        ));
     }
 
     fn frame(&mut self, rec: &TickRecord) -> Result<(), RecorderError> {
@@ -784,6 +1022,8 @@ impl Worker {
     /// commit is finished, and the writer starts again from what is on disk (the last saved episode).
     fn recover_from_failed_save(&mut self, take_dir: &Path) {
         let _ = std::fs::remove_dir_all(take_dir);
+        // The repair below removes the warm folder: its encoders go first (the loop starts new ones).
+        self.warm = None;
         self.writer.discard_staged();
         let dir = self.cfg.dir.clone();
         if let Err(e) = repair::repair(&dir) {
@@ -810,6 +1050,14 @@ impl Worker {
     /// During a take: a dead encoder loses it (said at once, not at the stop); a disk about to be too
     /// full to save it stops and saves it; a low disk is said once.
     fn watch_take(&mut self) {
+        self.tell_start_timing();
+        if self
+            .take
+            .as_ref()
+            .is_some_and(|t| t.started.elapsed().as_secs_f64() >= WARM_AFTER_S)
+        {
+            self.warm_up();
+        }
         let Some(take) = self.take.as_ref() else {
             return;
         };
@@ -1050,6 +1298,11 @@ impl Worker {
             s.stats.save_s.push(t0.elapsed().as_secs_f64());
             s.stats.saved += 1;
         }
+        crate::dataset::timing::note(&format!(
+            "take {}: saved in {:.3} s",
+            take.id,
+            t0.elapsed().as_secs_f64()
+        ));
         self.tell_end(
             Level::Info,
             format!(
@@ -1113,6 +1366,8 @@ impl Worker {
         if marked.is_empty() {
             return Ok(());
         }
+        // The edit replaces the dataset folder: the warm encoders' files would go with the old one.
+        self.warm = None;
         let shared = self.shared.clone();
         let mut progress = |p: f64| {
             if let Ok(mut s) = shared.lock() {
