@@ -409,6 +409,18 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
         dir.join(".untether/take").exists(),
         "the kill should leave the unfinished take behind"
     );
+    // The take's and the warm encoders' ffmpegs (their own process group) see their stdin close and
+    // end by themselves: none outlives the kill for long.
+    crate::support::wait_until(
+        "the orphaned encoders to end",
+        std::time::Duration::from_secs(60),
+        std::time::Duration::from_millis(20),
+        || {
+            crate::support::open_files_under(&dir)
+                .is_empty()
+                .then_some(())
+        },
+    );
 
     let s2 = tmp.path().join("s2.jsonl");
     Script::new()
@@ -435,6 +447,7 @@ fn kill_9_mid_take_then_restart_repairs_and_records() {
         "{stderr}"
     );
     assert!(!dir.join(".untether/take").exists());
+    assert!(!dir.join(".untether/warm").exists());
     let info = Info::load(&dir).unwrap();
     assert_eq!(info.total_episodes, 2);
     validate(&dir);
@@ -586,5 +599,68 @@ fn frames_recorded_while_the_robot_is_stale_are_marked_and_the_episode_flagged()
     let e1 = notes.get(1).unwrap();
     assert!(!e1.flags.contains(&EpisodeFlag::RobotStale) && e1.stale_frames.is_empty());
     // The flagged dataset still loads with the real lerobot.
+    validate(&dir);
+}
+
+/// A warm encoder (the next take's, started ahead) that died while it waited — ffmpeg crashed or was
+/// killed — is noticed at the take's start and replaced by one started then, with a message; the
+/// take is saved whole, the other cameras use theirs, and no warm file outlives the session.
+#[test]
+fn a_warm_encoder_that_died_is_replaced_at_the_take_start() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("warm");
+    let mut cfg = config(&dir, "pick up the tube");
+    cfg.warm_encoders = true;
+    let (mut rec, _) = Recorder::start(cfg).unwrap();
+    let warm = dir.join(".untether/warm");
+    // The warm ffmpegs hold their files (their stdout) open from the start.
+    let pid = crate::support::wait_until(
+        "the three warm encoders",
+        std::time::Duration::from_secs(60),
+        std::time::Duration::from_millis(10),
+        || {
+            let open = crate::support::open_files_under(&warm);
+            (open.len() >= 3).then(|| {
+                open.iter()
+                    .find(|(_, f)| f.ends_with("cam_high.mp4"))
+                    .map(|(p, _)| *p)
+            })?
+        },
+    );
+    // SAFETY: kill(2) on the warm ffmpeg (a child of this process); no memory is involved.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    crate::support::wait_until(
+        "the killed encoder to exit",
+        std::time::Duration::from_secs(30),
+        std::time::Duration::from_millis(5),
+        || {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+            let state = stat.rsplit_once(") ").map(|x| x.1).unwrap_or("Z");
+            state.starts_with('Z').then_some(())
+        },
+    );
+    take(&mut rec, "", 0, 60);
+    wait_saved(&rec, 1);
+    let notes: Vec<String> = rec.take_notices().into_iter().map(|n| n.text).collect();
+    let replaced: Vec<&String> = notes
+        .iter()
+        .filter(|t| t.contains("the encoder made ready for this take"))
+        .collect();
+    assert_eq!(replaced.len(), 1, "{notes:#?}");
+    assert!(
+        replaced[0].contains("camera cam_high") && replaced[0].contains("ffmpeg had exited"),
+        "{notes:#?}"
+    );
+    assert!(
+        notes
+            .iter()
+            .any(|t| t.contains("episode 0 saved: 60 frames")),
+        "{notes:#?}"
+    );
+    rec.finish();
+    assert!(!warm.exists(), "the warm folder outlived the session");
+    assert!(crate::support::open_files_under(&dir).is_empty());
+    let info = Info::load(&dir).unwrap();
+    assert_eq!((info.total_episodes, info.total_frames), (1, 60));
     validate(&dir);
 }

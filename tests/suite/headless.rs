@@ -718,7 +718,27 @@ fn assert_saved_in_order(stderr: &str, dir: &Path) {
         last.contains("\"hold\""),
         "the trace does not end with the hold: {last}"
     );
+    assert_no_warm_encoders_left(&dataset);
     crate::support::validate_with_lerobot(&dataset);
+}
+
+/// The next take's encoders, started ahead, were killed and their folder removed: no process holds
+/// a file of the dataset once the session ended.
+fn assert_no_warm_encoders_left(dataset: &Path) {
+    assert!(
+        !dataset.join(".untether/warm").exists(),
+        "the warm encoders' folder outlived the session"
+    );
+    crate::support::wait_until(
+        "no process to hold a file of the dataset",
+        std::time::Duration::from_secs(30),
+        std::time::Duration::from_millis(20),
+        || {
+            crate::support::open_files_under(dataset)
+                .is_empty()
+                .then_some(())
+        },
+    );
 }
 
 fn kill(pid: i32, sig: i32) {
@@ -798,6 +818,7 @@ fn a_third_signal_forces_the_exit_and_the_dataset_still_loads() {
     crate::support::record_headless(&script, &dataset, "after");
     let info = untether::dataset::meta::Info::load(&dataset).unwrap();
     assert!(info.total_episodes >= 1);
+    assert_no_warm_encoders_left(&dataset);
     crate::support::validate_with_lerobot(&dataset);
 }
 

@@ -25,6 +25,7 @@ mod rhythm;
 mod ros;
 mod safety;
 mod swap;
+mod take_start;
 mod tasks;
 mod teleop_core;
 mod tracker;

@@ -279,6 +279,34 @@ pub fn record_headless(script: &Path, dir: &Path, task: &str) {
     );
 }
 
+// ---------------------------------------------------------------- processes
+
+/// Every process (pid, file) that holds a file under `dir` open (its `/proc/PID/fd` links): the
+/// encoders untether starts write the dataset's `.untether/` files through such descriptors.
+pub fn open_files_under(dir: &Path) -> Vec<(i32, PathBuf)> {
+    let dir = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    let mut found = Vec::new();
+    let Ok(procs) = std::fs::read_dir("/proc") else {
+        return found;
+    };
+    for p in procs.flatten() {
+        let Some(pid) = p.file_name().to_str().and_then(|n| n.parse::<i32>().ok()) else {
+            continue;
+        };
+        let Ok(fds) = std::fs::read_dir(p.path().join("fd")) else {
+            continue;
+        };
+        for fd in fds.flatten() {
+            if let Ok(target) = std::fs::read_link(fd.path()) {
+                if target.starts_with(&dir) {
+                    found.push((pid, target));
+                }
+            }
+        }
+    }
+    found
+}
+
 // ---------------------------------------------------------------- waiting
 
 /// Polls `f` every `every` until it returns `Some`, or panics after `timeout` naming `what`.
