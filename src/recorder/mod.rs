@@ -274,6 +274,7 @@ impl Recorder {
             warned_low: false,
             disk_read: None,
             warm: None,
+            warm_failed: false,
             _lock: lock,
         };
         worker.publish(None, true);
@@ -567,8 +568,10 @@ struct Worker {
     disk_read: Option<Instant>,
     /// `Start`s and `Stop`s answered (see `Recorder::starts_answered`).
     starts_answered: Arc<AtomicU64>,
-    /// The next take's encoders, running and waiting for its first frame.
+    /// The next take's encoders, running and waiting for its first frame; starting them failed
+    /// (tried again once a take has started).
     warm: Option<WarmSet>,
+    warm_failed: bool,
     /// Per take, the ticks the loop dropped in its first `START_ROOM_S` (see `Recorder`).
     start_drops: Arc<Mutex<Vec<u64>>>,
     _lock: DatasetLock,
@@ -803,6 +806,7 @@ impl Worker {
         let started = Instant::now();
         let waiting = self.queued.load(Ordering::Relaxed);
         let mut warm = self.warm.take();
+        self.warm_failed = false;
         let mut encoders = Vec::new();
         let mut warm_used = 0;
         let mut replaced = Vec::new();
@@ -872,17 +876,25 @@ impl Worker {
     /// Start the next take's encoders unless they run already (or warm encoders are off). A failure
     /// is not an error here: the take then starts its own and reports why if that fails too.
     fn warm_up(&mut self) {
-        if !self.cfg.warm_encoders || self.warm.is_some() || self.cfg.cameras.is_empty() {
+        if !self.cfg.warm_encoders
+            || self.warm.is_some()
+            || self.warm_failed
+            || self.cfg.cameras.is_empty()
+        {
             return;
         }
         match WarmSet::start(&self.cfg, &self.encode_lag) {
             Ok(w) => self.warm = Some(w),
-            Err(e) => crate::dataset::timing::note(&format!("no warm encoders: {e}")),
+            Err(e) => {
+                // Not again before the next take's start (not on every frame of this one).
+                self.warm_failed = true;
+                crate::dataset::timing::note(&format!("no warm encoders: {e}"));
+            }
         }
     }
 
-    /// `UNTETHER_TIMING`: once a take is `WARM_AFTER_S` old, when each encoder took its first frame
-    /// and how many ticks were dropped since the start.
+    /// `UNTETHER_TIMING`: once a take is `WARM_AFTER_S` old, how far behind the thread was at its
+    /// start, how many encoders were warm and when each took its first frame.
     fn tell_start_timing(&mut self) {
         let Some(take) = self.take.as_mut() else {
             return;
