@@ -533,23 +533,16 @@ pub fn cut_inside_gops(
     Ok(r)
 }
 
-/// Re-encode frames `a..k` of `src` into `out` with `cfg`, decoding from the keyframe before `a`
-/// (an accurate input seek half a frame before it), not from the file's start.
-fn encode_head(
-    src: &Path,
-    p: &Probe,
-    a: u64,
-    k: u64,
-    out: &Path,
-    fps: u32,
-    cfg: &VideoConfig,
-) -> Result<(), String> {
-    let t0 = p.pts[a as usize];
-    let half = p
-        .pts
-        .get(a as usize + 1)
+/// ffmpeg reading exactly frames `from..from + n` of `src` (presentation times `pts`): an accurate
+/// input seek half a frame before frame `from` (decoding starts at the keyframe before it and drops
+/// what comes before the seek point), then `-frames:v n`; `last_half` is the half frame when `from`
+/// is the last frame. The caller adds the output.
+fn seek_frames(src: &Path, pts: &[f64], from: u64, n: u64, last_half: f64) -> Command {
+    let t0 = pts.get(from as usize).copied().unwrap_or(0.0);
+    let half = pts
+        .get(from as usize + 1)
         .map(|t1| (t1 - t0) / 2.0)
-        .unwrap_or(0.5 / fps.max(1) as f64);
+        .unwrap_or(last_half);
     let ss = (t0 - half).max(0.0);
     let mut cmd = tool_command(&ffmpeg_bin());
     cmd.args([
@@ -561,8 +554,23 @@ fn encode_head(
         "-i",
     ])
     .arg(src)
-    .args(["-map", "0:v:0", "-frames:v", &(k - a).to_string()])
-    .args([
+    .args(["-map", "0:v:0", "-frames:v", &n.to_string()]);
+    cmd
+}
+
+/// Re-encode frames `a..k` of `src` into `out` with `cfg`, decoding from the keyframe before `a`
+/// (an accurate input seek half a frame before it), not from the file's start.
+fn encode_head(
+    src: &Path,
+    p: &Probe,
+    a: u64,
+    k: u64,
+    out: &Path,
+    fps: u32,
+    cfg: &VideoConfig,
+) -> Result<(), String> {
+    let mut cmd = seek_frames(src, &p.pts, a, k - a, 0.5 / fps.max(1) as f64);
+    cmd.args([
         "-vf",
         &format!("setpts=N/({fps}*TB)"),
         "-fps_mode",
@@ -1013,32 +1021,14 @@ pub fn range_histogram(
     use std::io::Read;
     let what = format!("decoding frames {from}..{to} of {}", src.display());
     let p = probe(src)?;
-    let Some(&t0) = p.pts.get(from as usize) else {
+    if p.pts.get(from as usize).is_none() {
         return Err(DatasetError::Ffmpeg {
             what,
             detail: format!("the file has {} frames", p.frames()),
         });
-    };
-    // Accurate input seek: decoding starts at the keyframe before and drops frames before `ss`; half
-    // a frame before the first kept pts keeps exactly frames `from..`.
-    let half = p
-        .pts
-        .get(from as usize + 1)
-        .map(|t1| (t1 - t0) / 2.0)
-        .unwrap_or(0.0);
-    let ss = (t0 - half).max(0.0);
+    }
     let n = to.saturating_sub(from);
-    let mut child = tool_command(&ffmpeg_bin())
-        .args([
-            "-hide_banner",
-            "-loglevel",
-            "error",
-            "-ss",
-            &format!("{ss:.6}"),
-            "-i",
-        ])
-        .arg(src)
-        .args(["-map", "0:v:0", "-frames:v", &n.to_string()])
+    let mut child = seek_frames(src, &p.pts, from, n, 0.0)
         .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
         .stdin(Stdio::null())
         .stdout(Stdio::piped())

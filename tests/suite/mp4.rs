@@ -8,6 +8,18 @@ use untether::dataset::mp4::{
 };
 use untether::dataset::video;
 
+/// libx264 with B-frames (decode order is not presentation order), GOPs of 12.
+const B_FRAMES: &[&str] = &[
+    "-c:v",
+    "libx264",
+    "-bf",
+    "3",
+    "-g",
+    "12",
+    "-sc_threshold",
+    "0",
+];
+
 #[test]
 fn the_golden_videos_read_as_ffprobe_lists_their_packets() {
     let golden = support::golden("golden");
@@ -185,19 +197,7 @@ fn copied_runs_decode_to_the_source_frames_bit_for_bit() {
         .take(1)
         .collect();
     for (name, args) in [
-        (
-            "b.mp4",
-            &[
-                "-c:v",
-                "libx264",
-                "-bf",
-                "3",
-                "-g",
-                "12",
-                "-sc_threshold",
-                "0",
-            ][..],
-        ),
+        ("b.mp4", B_FRAMES),
         (
             "hevc.mp4",
             &[
@@ -352,19 +352,7 @@ fn a_splice_with_b_frames_from_two_files_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let src = dir.path().join("b.mp4");
     let head = dir.path().join("head.mp4");
-    testsrc(
-        &src,
-        &[
-            "-c:v",
-            "libx264",
-            "-bf",
-            "3",
-            "-g",
-            "12",
-            "-sc_threshold",
-            "0",
-        ],
-    );
+    testsrc(&src, B_FRAMES);
     testsrc(&head, &["-c:v", "libx264", "-bf", "0", "-g", "2"]);
     let out = dir.path().join("out.mp4");
     let e = splice(
